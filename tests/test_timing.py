@@ -1,18 +1,22 @@
 """The timing model: the fast model (fast.py) against the stepped reference (stepped.py), and both
 against the model's defining properties (archsim/timing/network.py's docstring).
 
-- Random valid networks (a forest of 1-8 units, FIFO depths 1-4, up to 60 items with 1-4 children each,
-  services of 1-6 cycles) must give exactly the same Timing in both models; the stepped model must also
-  satisfy the docstring's recurrence, evaluated literally here (_recurrence) as a third opinion, and
-  the fast model must agree with its kernel run as plain Python too (jit.disabled()).
-- Tight gates (the Ramulator habit): hand-made networks with every cycle written out, and on random
-  networks every start/leave equals the earliest cycle its constraints allow, never one earlier or later.
+- Random valid networks (a forest of 1-8 units, FIFO depths 1-4, up to 60 items with 0-4 children each,
+  services of 1-6 cycles, and now and then ready/hold floors) must give exactly the same Timing in both
+  models; the stepped model must also satisfy the docstring's recurrence, evaluated literally here
+  (_recurrence) as a third opinion, and the fast model must agree with its kernel run as plain Python
+  too (jit.disabled()).
+- Tight gates (the Ramulator habit): hand-made networks with every cycle written out (childless items
+  and floors among them), and on random networks every start/leave equals the earliest cycle its
+  constraints allow, never one earlier or later.
 - Closed forms: a stream of identical items runs at the slowest unit's rate; a lone item's latency is the
   sum of the services on its path.
 - FIFO depths change timing only: each unit's start order is fixed, and deeper FIFOs never delay anything.
 - The fast model's cost grows with the items, not the cycles: scaling every service by 1000 scales every
   cycle by 1000 exactly (the model is max-plus) and leaves the fast model's run time alone.
 - validate() rejects each broken rule with a message.
+- Chunks (chunks.py): a random network cut into 1-4 chunks between source items' subtrees, solved chunk
+  by chunk with the carried state, gives exactly the whole network's timing; hand-made carries too.
 
 fast.py is imported lazily: until it exists, the tests that need it skip (with that reason); an error
 inside fast.py fails them.
@@ -20,6 +24,7 @@ inside fast.py fails them.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import importlib.util
 import re
@@ -51,8 +56,13 @@ def simulator(model: str):
 MODELS = ["stepped", "fast"]
 
 
-def make_net(parent_unit, depth, items, names=None) -> Network:
-    """A Network from per-unit lists and items given as (unit, service, parent item) in array order."""
+def _floor(values, n):
+    return None if values is None else np.array(values, np.int64).reshape(n)
+
+
+def make_net(parent_unit, depth, items, names=None, ready=None, hold=None) -> Network:
+    """A Network from per-unit lists and items given as (unit, service, parent item) in array order,
+    with optional per-item ready/hold floors (lists, or None for all zeros)."""
     items = list(items)
     net = Network(
         unit_names=tuple(names or (chr(ord("A") + u) for u in range(len(parent_unit)))),
@@ -61,22 +71,28 @@ def make_net(parent_unit, depth, items, names=None) -> Network:
         item_unit=np.array([i[0] for i in items], np.int64).reshape(len(items)),
         service=np.array([i[1] for i in items], np.int64).reshape(len(items)),
         parent=np.array([i[2] for i in items], np.int64).reshape(len(items)),
+        ready=_floor(ready, len(items)),
+        hold=_floor(hold, len(items)),
     )
     return net
 
 
 def with_(net: Network, **changes) -> Network:
+    """net with some fields replaced (ready=None / hold=None drop a floor)."""
     fields = dict(unit_names=net.unit_names, parent_unit=net.parent_unit, fifo_depth=net.fifo_depth,
-                  item_unit=net.item_unit, service=net.service, parent=net.parent)
-    fields.update({k: np.asarray(v, np.int64) if k != "unit_names" else v for k, v in changes.items()})
+                  item_unit=net.item_unit, service=net.service, parent=net.parent, ready=net.ready,
+                  hold=net.hold)
+    fields.update({k: v if k == "unit_names" or v is None else np.asarray(v, np.int64) for k, v in changes.items()})
     return Network(**fields)
 
 
 def describe(net: Network) -> str:
     """The network as text that can be pasted back into make_net()."""
     items = [(int(u), int(s), int(p)) for u, s, p in zip(net.item_unit, net.service, net.parent)]
+    floors = "".join(f",\n         {k}={np.asarray(v).tolist()}" for k, v in (("ready", net.ready), ("hold", net.hold))
+                     if v is not None)
     return (f"make_net(parent_unit={net.parent_unit.tolist()}, depth={net.fifo_depth.tolist()},\n"
-            f"         items={items})")
+            f"         items={items}{floors})")
 
 
 def describe_timing(t: Timing) -> str:
@@ -118,11 +134,12 @@ def _recurrence(net: Network) -> tuple[list[int], list[int]]:
     acyclic, and failing to converge would show a cycle)."""
     N = net.n_items
     svc, par = net.service.tolist(), net.parent.tolist()
+    ready, hold = net.ready_floor().tolist(), net.hold_floor().tolist()
     prev, last_child, blocker = links(net)
     S, L = [0] * N, [0] * N
     for _ in range(2 * N + 2):
-        S2 = [max(L[par[j]] if par[j] >= 0 else 0, L[prev[j]] if prev[j] >= 0 else 0) for j in range(N)]
-        L2 = [max(S2[j] + svc[j], S[last_child[blocker[j]]] if blocker[j] >= 0 else 0) for j in range(N)]
+        S2 = [max(L[par[j]] if par[j] >= 0 else 0, L[prev[j]] if prev[j] >= 0 else 0, ready[j]) for j in range(N)]
+        L2 = [max(S2[j] + svc[j], S[last_child[blocker[j]]] if blocker[j] >= 0 else 0, hold[j]) for j in range(N)]
         if S2 == S and L2 == L:
             return S, L
         S, L = S2, L2
@@ -185,35 +202,34 @@ def heights(parent_unit):
     return H
 
 
-@st.composite
-def networks(draw, max_items=MAX_ITEMS, depths=st.integers(1, 4)):
-    """A random valid network. Each unit draws its own largest service (1-6) and its items draw theirs
-    up to it, so that some units are steadily slower than others and back-pressure is common."""
-    parent_unit = draw(forests())
+def _draw_items(draw, rnd, parent_unit, slowest, max_items, childless):
+    """One random forest of items over the units, as (unit, service, parent index) in array order, at
+    most max_items of them: 1-6 source items, each item of a unit with downstream units 1-4 children in
+    one of them, or none (childless tenths of the time: the item is consumed by its unit), every
+    parent placed before its children."""
     U = len(parent_unit)
     down = [[v for v in range(U) if parent_unit[v] == u] for u in range(U)]
     H = heights(parent_unit)
-    depth = [draw(depths) for _ in range(U)]  # drawn for sources too: the models must ignore those
-    slowest = [draw(st.integers(1, 6)) for _ in range(U)]
     sources = [u for u in range(U) if parent_unit[u] < 0]
     # per unit, its items in order as (service, parent as (unit, index in that unit's list))
     per_unit: list[list[tuple[int, tuple[int, int] | None]]] = [[] for _ in range(U)]
-    for _ in range(draw(st.integers(1, 6))):
+    for _ in range(draw(st.integers(1, max(1, min(6, max_items // max(H[u] for u in sources)))))):
         per_unit[draw(st.sampled_from(sources))].append((0, None))
     # committed: the items there will be if every item not yet expanded gets one child (an upper
-    # bound, H[u] per pending item; <= 6 * 8 = 48 to begin with); extra children only within the budget
+    # bound, H[u] per pending item; <= max_items to begin with); extra children only within the budget
     committed = sum(H[u] * len(per_unit[u]) for u in sources)
     for u in range(U):  # units in index order: a unit's items are all known before it is expanded
         for k in range(len(per_unit[u])):
             per_unit[u][k] = (draw(st.integers(1, slowest[u])), per_unit[u][k][1])
-            if down[u]:
+            if down[u] and not (childless and draw(st.integers(0, 9)) < childless):
                 v = draw(st.sampled_from(down[u]))
                 room = (max_items - committed + H[u] - 1) // H[v]
                 c = min(draw(st.integers(1, 4)), max(1, room))
                 committed += 1 + c * H[v] - H[u]
                 per_unit[v].extend([(0, (u, k))] * c)
+            else:  # a sink item, or one consumed by its unit
+                committed += 1 - H[u]
     # a random interleave of the units' lists into one array, every parent before its children
-    rnd = draw(st.randoms(use_true_random=False))
     placed: dict[tuple[int, int], int] = {}
     nxt = [0] * U
     items = []
@@ -225,10 +241,72 @@ def networks(draw, max_items=MAX_ITEMS, depths=st.integers(1, 4)):
         placed[(u, nxt[u])] = len(items)
         items.append((u, svc, -1 if p is None else placed[p]))
         nxt[u] += 1
-    net = make_net(parent_unit, depth, items)
+    assert len(items) <= max_items
+    return items
+
+
+@st.composite
+def floors(draw, n):
+    """ready or hold floors for n items: None half the time; otherwise a drawn share of the items get a
+    cycle up to a drawn top (small ones interleave with the items' own timing, large ones dominate it),
+    the others 0."""
+    if not draw(st.booleans()):
+        return None
+    share, top = draw(st.sampled_from([1, 3, 10])), draw(st.sampled_from([4, 30, 200]))
+    return [draw(st.integers(1, top)) if draw(st.integers(0, 9)) < share else 0 for _ in range(n)]
+
+
+@st.composite
+def networks(draw, max_items=MAX_ITEMS, depths=st.integers(1, 4), with_floors=True):
+    """A random valid network. Each unit draws its own largest service (1-6) and its items draw theirs
+    up to it, so that some units are steadily slower than others and back-pressure is common. Some
+    networks have childless items in units with downstream units, some ready and hold floors."""
+    parent_unit = draw(forests())
+    U = len(parent_unit)
+    depth = [draw(depths) for _ in range(U)]  # drawn for sources too: the models must ignore those
+    slowest = [draw(st.integers(1, 6)) for _ in range(U)]
+    childless = draw(st.sampled_from([0, 1, 3]))  # tenths of the items (of non-sink units) without children
+    rnd = draw(st.randoms(use_true_random=False))
+    items = _draw_items(draw, rnd, parent_unit, slowest, max_items, childless)
+    ready = draw(floors(len(items))) if with_floors else None
+    hold = draw(floors(len(items))) if with_floors else None
+    net = make_net(parent_unit, depth, items, ready=ready, hold=hold)
     net.validate()
-    assert net.n_items <= max_items
     return net
+
+
+def chunk_of(net: Network, a: int, b: int) -> Network:
+    """Items [a, b) of net as a network of their own, parents made local (a parent before a would turn
+    into a negative index, or -1 for a non-source item: invalid either way)."""
+    par = net.parent[a:b]
+    return with_(net, item_unit=net.item_unit[a:b], service=net.service[a:b], parent=np.where(par >= 0, par - a, -1),
+                 ready=None if net.ready is None else net.ready[a:b], hold=None if net.hold is None else net.hold[a:b])
+
+
+@st.composite
+def chunked_networks(draw, max_items=MAX_ITEMS):
+    """(net, bounds): a random valid network built chunk by chunk, 1-4 chunks with [a, b) item ranges
+    bounds. Each chunk is a valid network of its own (drawn like networks(), childless items included)
+    placed after all earlier chunks' items in the arrays, hence in every unit's order; every source
+    item draws a ready floor now and then (the host supplying it late)."""
+    parent_unit = draw(forests())
+    U = len(parent_unit)
+    depth = [draw(st.integers(1, 4)) for _ in range(U)]
+    slowest = [draw(st.integers(1, 6)) for _ in range(U)]
+    childless = draw(st.sampled_from([0, 1, 3]))
+    rnd = draw(st.randoms(use_true_random=False))
+    n_chunks = draw(st.integers(1, 4))
+    items, ready, bounds = [], [], []
+    for _ in range(n_chunks):
+        a = len(items)
+        for u, svc, p in _draw_items(draw, rnd, parent_unit, slowest, max_items // n_chunks, childless):
+            items.append((u, svc, p + a if p >= 0 else -1))
+            ready.append(draw(st.integers(1, 60)) if p < 0 and draw(st.integers(0, 3)) == 0 else 0)
+        bounds.append((a, len(items)))
+    net = make_net(parent_unit, depth, items, ready=ready)
+    for a, b in bounds:
+        chunk_of(net, a, b).validate()
+    return net, bounds
 
 
 # ------------------------------------------------------------------------------- agreement of the models
@@ -344,22 +422,61 @@ def test_gate_fifo_depth_changes_the_total(model):
 
 
 @pytest.mark.parametrize("model", MODELS)
+def test_gate_childless_item_takes_no_fifo_slot(model):
+    # A (1 cycle) -> B (5 cycles), depth 1; a1 has no child (consumed by A, like a culled triangle).
+    # a1 leaves at its finish (2) and pushes no token, so a2 finds the FIFO empty (a0's token was popped
+    # when b0 started at 1) and leaves at 3; only a3 waits, for a2's token, released when b1 starts (6).
+    # Were a1 a parent, its token would hold a2 until 6 and a3 until 11.
+    net = make_net([-1, 0], [1, 1], [(0, 1, -1)] * 4 + [(1, 5, 0), (1, 5, 2), (1, 5, 3)])
+    t = simulator(model)(net)
+    expect(t, start=[0, 1, 2, 3, 1, 6, 11], finish=[1, 2, 3, 4, 6, 11, 16], leave=[1, 2, 3, 6, 6, 11, 16],
+           total=16, busy=[4, 15], stalled=[2, 0], starved=[10, 1])
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_gate_ready_and_hold_floors(model):
+    # A (1) -> B (2), depth 1, two items each. a0 is held until 3 (stalled 1..3), so b0 starts at 3;
+    # a1 may not start before 5 (A starved 3..5); b1 starts when a1 leaves (6); b1, a sink item, is
+    # held until 10 (stalled 8..10). b0's ready floor 2 and a1's hold floor 6 are already met: no effect.
+    net = make_net([-1, 0], [1, 1], [(0, 1, -1), (0, 1, -1), (1, 2, 0), (1, 2, 1)],
+                   ready=[0, 5, 2, 0], hold=[3, 6, 0, 10])
+    t = simulator(model)(net)
+    expect(t, start=[0, 5, 3, 6], finish=[1, 6, 5, 8], leave=[3, 6, 5, 10],
+           total=10, busy=[2, 4], stalled=[2, 2], starved=[6, 4])
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_gate_floors_on_a_childless_item(model):
+    # the same A -> B, a0 childless with ready 2 and hold 7: it starts at 2, leaves at 7 without a token
+    # (no FIFO slot, but its server is held), so a1 starts at 7; b0 (a1's child) at 8.
+    net = make_net([-1, 0], [1, 1], [(0, 1, -1), (0, 1, -1), (1, 2, 1)], ready=[2, 0, 0], hold=[7, 0, 0])
+    t = simulator(model)(net)
+    expect(t, start=[2, 7, 8], finish=[3, 8, 10], leave=[7, 8, 10], total=10, busy=[2, 2], stalled=[4, 0],
+           starved=[4, 8])
+
+
+@pytest.mark.parametrize("model", MODELS)
 @settings(max_examples=200)
 @given(net=networks())
 def test_gates_are_tight(model, net):
-    """Every start is the earliest cycle its parent and its predecessor allow, and every leave the
-    earliest cycle at which the item has finished and its token fits downstream: never a cycle
-    earlier (too loose) or later (too strict). leave == finish exactly when the FIFO has room then."""
+    """Every start is the earliest cycle its parent, its predecessor and its ready floor allow, and
+    every leave the earliest cycle at which the item has finished, its hold floor has passed and its
+    token (if it has children) fits downstream: never a cycle earlier (too loose) or later (too
+    strict). leave == finish exactly when the FIFO has room then and the hold floor is no later."""
     t = simulator(model)(net)
     note(describe(net))
     prev, last_child, blocker = links(net)
+    ready_f, hold_f = net.ready_floor(), net.hold_floor()
     for j in range(net.n_items):
         p = int(net.parent[j])
-        ready = max(t.leave[p] if p >= 0 else 0, t.leave[prev[j]] if prev[j] >= 0 else 0)
+        ready = max(t.leave[p] if p >= 0 else 0, t.leave[prev[j]] if prev[j] >= 0 else 0, ready_f[j])
         assert t.start[j] == ready, f"item {j} starts at {t.start[j]}, may start at {ready}"
         room_at = t.start[last_child[blocker[j]]] if blocker[j] >= 0 else 0  # when its token fits
-        assert t.leave[j] == max(t.finish[j], room_at), f"item {j} leaves at {t.leave[j]}"
-        assert (t.leave[j] == t.finish[j]) == (room_at <= t.finish[j])
+        may_leave = max(room_at, hold_f[j])
+        assert t.leave[j] == max(t.finish[j], may_leave), f"item {j} leaves at {t.leave[j]}"
+        assert (t.leave[j] == t.finish[j]) == (may_leave <= t.finish[j])
+        if last_child[j] == -1:  # a childless item is never blocked by a FIFO: it has no token
+            assert blocker[j] == -1 and t.leave[j] == max(t.finish[j], hold_f[j])
 
 
 # -------------------------------------------------------------------------------------- closed forms
@@ -442,7 +559,9 @@ def test_deeper_fifos_change_timing_only_and_never_delay(model, net, data):
 # ---------------------------------------------------------------------- cost grows with work, not cycles
 
 def scaled(net: Network, k: int) -> Network:
-    return with_(net, service=net.service * k)
+    """Every constant of the model times k: the services and the floors."""
+    return with_(net, service=net.service * k, ready=None if net.ready is None else net.ready * k,
+                 hold=None if net.hold is None else net.hold * k)
 
 
 def assert_scaled(a: Timing, b: Timing, k: int) -> None:
@@ -470,7 +589,7 @@ def test_stepped_scales_exactly_with_services(net, k):
 def test_fast_work_does_not_grow_with_the_cycles():
     """The fast model's work is counted, not timed (speed belongs to benchmarks): its kernel settles
     exactly two nodes (start, leave) per item, whether the services are 1..6 cycles or 1000 times that."""
-    from archsim.timing.fast import _links, _solve
+    from archsim.timing.fast import _simulate_kernel, kernel_args
 
     simulate = fast_simulate()
     rng = np.random.default_rng(4)
@@ -480,11 +599,7 @@ def test_fast_work_does_not_grow_with_the_cycles():
     big = scaled(net, 1000)
     assert_scaled(simulate(net), simulate(big), 1000)
     for x in (net, big):
-        prev_u, first_child, last_child, later = _links(x)
-        next_u = np.full(x.n_items, -1, np.int64)
-        next_u[prev_u[prev_u >= 0]] = np.flatnonzero(prev_u >= 0)
-        *_, settled = _solve(np.asarray(x.service, np.int64), np.asarray(x.parent, np.int64), prev_u, first_child,
-                             last_child, later, next_u)
+        *_, settled = _simulate_kernel(*kernel_args(x))
         assert settled == 2 * x.n_items
 
 
@@ -502,6 +617,20 @@ def valid_fork() -> tuple[list, list, list]:
 
 def test_valid_fork_is_valid():
     make_net(*valid_fork()).validate()
+
+
+def test_childless_items_are_valid():
+    # b1 (of B, which has the downstream unit D) without its child d1: consumed by B; and a0 too
+    parent_unit, depth, items = valid_fork()
+    make_net(parent_unit, depth, items[:6]).validate()
+    make_net(parent_unit, depth, [A0, A1, (2, 3, 1)]).validate()
+
+
+def test_floors_are_valid():
+    n = len(valid_fork()[2])
+    make_net(*valid_fork(), ready=[0, 3, 0, 9, 0, 0, 1], hold=[5] * n).validate()
+    make_net(*valid_fork(), ready=[0] * n, hold=None).validate()
+    dataclasses.replace(make_net(*valid_fork()), ready=np.zeros(n, np.int32)).validate()  # any integer dtype
 
 
 def broken(parent_unit=None, depth=None, items=None, **item_changes):
@@ -529,14 +658,18 @@ BROKEN = {
     "later-parent": (broken(item_2=(1, 2, 5)), "item 2: its parent must be an earlier item of unit A"),
     # a source item with a parent
     "source-parent": (broken(item_1=(0, 1, 0)), "item 1 of source unit A must have no parent"),
-    # b1 (of B, which has the downstream unit D) without its child d1
-    "no-child": (broken(items=valid_fork()[2][:6]), "item 3 of unit B has no child"),
     "service-0": (broken(item_4=(2, 0, 1)), "item 4: service time must be >= 1 cycle"),
     "depth-0": (broken(depth=[1, 2, 2, 0]), "unit D: FIFO depth must be >= 1, got 0"),
     # A's parent is D: A -> B -> D -> A, no source left
     "unit-cycle": (broken(parent_unit=[3, 0, 0, 1], items=[]), "the units' parents form a cycle"),
     "self-parent": (broken(parent_unit=[-1, 0, 2, 1]), "unit C: bad parent unit 2"),
     "missing-unit": (broken(parent_unit=[-1, 0, 0, 7]), "unit D: bad parent unit 7"),
+    "ready-shape": (with_(make_net(*valid_fork()), ready=[0, 0, 0]), "ready needs one entry per item"),
+    "ready-negative": (make_net(*valid_fork(), ready=[0, 0, 0, 0, -2, 0, 0]),
+                       "item 4: ready floor must be >= 0 cycles, got -2"),
+    "hold-float": (dataclasses.replace(make_net(*valid_fork()), hold=np.zeros(7)), "hold must be integers"),
+    "hold-negative": (make_net(*valid_fork(), hold=[0, -1, 0, 0, 0, 0, 0]),
+                      "item 1: hold floor must be >= 0 cycles, got -1"),
 }
 
 
@@ -550,3 +683,95 @@ def test_validate_rejects(case):
 def test_stepped_validates_its_input():
     with pytest.raises(ValueError, match="FIFO depth"):
         simulate_stepped(BROKEN["depth-0"][0])
+
+
+# ---------------------------------------------------------------------------------------------- chunks
+
+def chunked_timing():
+    """archsim.timing.chunks.ChunkedTiming (it needs fast.py: skip while that does not exist yet)."""
+    fast_simulate()
+    return importlib.import_module("archsim.timing.chunks").ChunkedTiming
+
+
+def run_chunks(net: Network, bounds):
+    """net solved chunk by chunk; returns the ChunkedTiming and the chunks' Timings."""
+    ct = chunked_timing()(net.unit_names, net.parent_unit, net.fifo_depth)
+    parts = []
+    for a, b in bounds:
+        c = chunk_of(net, a, b)
+        parts.append(ct.run(c.item_unit, c.service, c.parent, c.ready))
+    return ct, parts
+
+
+@settings(max_examples=300)
+@given(chunked_networks())
+def test_chunks_give_the_whole_networks_timing(case):
+    """Cut between source items' subtrees, solved chunk by chunk with only the carried state, a network
+    has exactly the timing of the whole: every item's cycles, and the units' cumulative accounting."""
+    net, bounds = case
+    note(describe(net) + f"\nchunks: {bounds}")
+    net.validate()  # the concatenation of valid chunks in this order is a valid network
+    whole, stepped = fast_simulate()(net), simulate_stepped(net)
+    ct, parts = run_chunks(net, bounds)
+    for (a, b), t in zip(bounds, parts):
+        # each chunk's Timing: its items' busy and stalled, over [0, the largest leave so far)
+        assert t.total_cycles == int(whole.leave[:b].max(initial=0))
+        c = chunk_of(net, a, b)
+        np.testing.assert_array_equal(t.busy, np.bincount(c.item_unit, c.service, net.n_units).astype(np.int64))
+        stalled = np.bincount(c.item_unit, whole.leave[a:b] - whole.finish[a:b], net.n_units).astype(np.int64)
+        np.testing.assert_array_equal(t.stalled, stalled)
+        np.testing.assert_array_equal(t.busy + t.stalled + t.starved, np.full(net.n_units, t.total_cycles))
+        assert (t.starved >= 0).all()
+    assert ct.drain_cycle == whole.total_cycles
+    chunked = Timing(start=np.concatenate([t.start for t in parts]), finish=np.concatenate([t.finish for t in parts]),
+                     leave=np.concatenate([t.leave for t in parts]), total_cycles=ct.drain_cycle, busy=ct.busy,
+                     stalled=ct.stalled, starved=ct.starved)
+    assert_same(chunked, whole, net, what=("chunked", "whole fast"))
+    assert_same(chunked, stepped, net, what=("chunked", "whole stepped"))
+
+
+def carried_chain(depth: int, second_chunk):
+    """A (1 cycle) -> B, chunk 1: a0 -> b0 (10 cycles), a1 -> b1 (1 cycle); then second_chunk."""
+    ct = chunked_timing()(("A", "B"), [-1, 0], [1, depth])
+    t1 = ct.run([0, 0, 1, 1], [1, 1, 10, 1], [-1, -1, 0, 1])
+    # b0 starts at 1 (popping a0's token) and runs to 11; a1 leaves at 2 into the empty FIFO, and its
+    # token is released late, when b1 starts at 11
+    expect(t1, start=[0, 1, 1, 11], finish=[1, 2, 11, 12], leave=[1, 2, 11, 12], total=12, busy=[2, 11],
+           stalled=[0, 0], starved=[10, 1])
+    units, service, parent = second_chunk
+    return ct, ct.run(units, service, parent)
+
+
+def test_chunks_carry_a_fifo_hold():
+    # depth 1: a1's token from chunk 1 fills B's FIFO until 11, so chunk 2's a2 (finished at 3) is held
+    # until 11; b2 starts when b1 leaves (12), B's carried last leave
+    ct, t2 = carried_chain(1, ([0, 1], [1, 1], [-1, 0]))
+    expect(t2, start=[2, 12], finish=[3, 13], leave=[11, 13], total=13, busy=[1, 1], stalled=[8, 0],
+           starved=[4, 12])
+    assert ct.drain_cycle == 13
+    assert ct.busy.tolist() == [3, 12] and ct.stalled.tolist() == [8, 0] and ct.starved.tolist() == [2, 1]
+    # the same network in one piece
+    whole = fast_simulate()(make_net([-1, 0], [1, 1], [(0, 1, -1), (0, 1, -1), (1, 10, 0), (1, 1, 1),
+                                                       (0, 1, -1), (1, 1, 4)]))
+    assert whole.leave.tolist() == [1, 2, 11, 12, 11, 13]
+
+
+def test_chunks_carry_only_the_last_depth_tokens():
+    # depth 2: a2's blocker is a0's token (two places earlier), released at 1: a2 leaves at its finish
+    ct, t2 = carried_chain(2, ([0, 1], [1, 1], [-1, 0]))
+    expect(t2, start=[2, 12], finish=[3, 13], leave=[3, 13], total=13, busy=[1, 1], stalled=[0, 0],
+           starved=[12, 12])
+    assert ct.starved.tolist() == [10, 1]
+
+
+def test_chunks_ready_and_drain():
+    # chunk 2, a single childless item of A, leaves at 3 without a token (the full FIFO does not hold
+    # it): the drain stays at chunk 1's 12. Chunk 3, released by the host at 20, runs 20..22; an empty
+    # chunk changes nothing.
+    ct, t2 = carried_chain(1, ([0], [1], [-1]))
+    expect(t2, start=[2], finish=[3], leave=[3], total=12, busy=[1, 0], stalled=[0, 0], starved=[11, 12])
+    t3 = ct.run([0], [2], [-1], ready=[20])
+    expect(t3, start=[20], finish=[22], leave=[22], total=22, busy=[2, 0], stalled=[0, 0], starved=[20, 22])
+    t4 = ct.run([], [], [])
+    assert t4.total_cycles == ct.drain_cycle == 22 and t4.start.shape == (0,)
+    assert ct.busy.tolist() == [5, 11] and ct.stalled.tolist() == [0, 0] and ct.starved.tolist() == [17, 11]

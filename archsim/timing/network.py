@@ -4,25 +4,31 @@ The model (what fast.py and stepped.py both compute):
 - Units form a forest: each unit has at most one upstream unit (parent_unit, -1 for a source) and any
   number of downstream units. A unit has one server that processes its items one at a time, in the
   order they appear in the item arrays (restricted to that unit), and an input FIFO of fifo_depth
-  tokens (a source unit has no FIFO: the host supplies its items from cycle 0).
+  tokens (a source unit has no FIFO: the host supplies each of its items at the item's ready floor).
 - Every item of a non-source unit has a parent item, an earlier item of the upstream unit. An item's
   children all lie in one downstream unit, appear contiguously in that unit's order, and children come
-  in their parents' order. Every item of a unit that has downstream units has at least one child (the
-  functional model emits a costed no-op item where a parent produces no real output).
+  in their parents' order. An item may have no children (at a sink, always): it is consumed by its
+  unit, so it pushes no token into any FIFO and occupies no downstream FIFO slot.
+- Floors (optional, None meaning 0 for every item): ready(j) is the earliest cycle item j may start
+  (the host supplies it no earlier, or its unit was busy before this network began), hold(j) the
+  earliest cycle it may leave its server (a downstream FIFO occupied from before).
 - Cycles are counted at cycle boundaries t = 0, 1, 2, ... For item j at unit u with service s(j) >= 1:
-      start(j)  = max(leave(parent(j)) [0 for source items], leave(previous item of u) [0 for the first])
+      start(j)  = max(leave(parent(j)) [0 for source items], leave(previous item of u) [0 for the first],
+                      ready(j))
       finish(j) = start(j) + s(j)
-      leave(j)  = finish(j) at a sink unit; otherwise max(finish(j), release(k)), where k is the token
-                  fifo_depth(v) places before j's own token in the FIFO of v, the unit of j's children
-                  (no constraint if there is none), and release(k) = start(last child of k).
+      leave(j)  = max(finish(j), hold(j)) for an item without children (every item of a sink unit);
+                  otherwise max(finish(j), hold(j), release(k)), where k is the token fifo_depth(v)
+                  places before j's own token in the FIFO of v, the unit of j's children (no constraint
+                  if there is none), and release(k) = start(last child of k).
   That is: an item that has finished leaves its server only when its token fits in the downstream
   FIFO (back-pressure, blocking after service); a token occupies the FIFO from its item's leave until
   the downstream unit starts its last child; transfers take no cycle of their own. FIFO capacity is
-  counted in tokens (parent items: a triangle with 40 spans takes one slot), so a unit holds at most
-  fifo_depth tokens waiting plus the one its server works on.
+  counted in tokens (parent items with children: a triangle with 40 spans takes one slot, a culled
+  triangle none), so a unit holds at most fifo_depth tokens waiting plus the one its server works on.
 - For every unit, over [0, total_cycles) with total_cycles = the largest leave:
-      busy = sum of s(j); stalled = sum of (leave(j) - finish(j)) (finished, output blocked);
-      starved = total_cycles - busy - stalled (no item in the server).
+      busy = sum of s(j); stalled = sum of (leave(j) - finish(j)) (finished, output blocked or held by
+      its hold floor); starved = total_cycles - busy - stalled (no item in the server, including an
+      empty server waiting for its next item's ready floor).
 """
 
 from __future__ import annotations
@@ -40,6 +46,8 @@ class Network:
     item_unit: np.ndarray  # (N,) int64
     service: np.ndarray  # (N,) int64 >= 1, cycles
     parent: np.ndarray  # (N,) int64: the parent item, -1 for items of source units
+    ready: np.ndarray | None = None  # (N,) int64 >= 0: the earliest start of each item; None: all 0
+    hold: np.ndarray | None = None  # (N,) int64 >= 0: the earliest leave of each item; None: all 0
 
     @property
     def n_units(self) -> int:
@@ -48,6 +56,14 @@ class Network:
     @property
     def n_items(self) -> int:
         return int(self.item_unit.shape[0])
+
+    def ready_floor(self) -> np.ndarray:
+        """ready as an (N,) int64 array (zeros when None)."""
+        return np.zeros(self.n_items, np.int64) if self.ready is None else np.asarray(self.ready, np.int64)
+
+    def hold_floor(self) -> np.ndarray:
+        """hold as an (N,) int64 array (zeros when None)."""
+        return np.zeros(self.n_items, np.int64) if self.hold is None else np.asarray(self.hold, np.int64)
 
     def validate(self) -> None:
         """Raise ValueError naming the first broken rule of the model (see the module docstring)."""
@@ -75,12 +91,21 @@ class Network:
                     raise ValueError(f"unit {self.unit_names[u]}: the units' parents form a cycle")
                 seen.add(v)
                 v = pu[v]
+        for name, floor in (("ready", self.ready), ("hold", self.hold)):
+            if floor is None:
+                continue
+            arr = np.asarray(floor)
+            if arr.shape != (N,):
+                raise ValueError(f"{name} needs one entry per item (or None), got shape {arr.shape}")
+            if arr.size and not np.issubdtype(arr.dtype, np.integer):
+                raise ValueError(f"{name} must be integers (cycles), not {arr.dtype}")
+            if arr.size and arr.min() < 0:
+                raise ValueError(f"item {int(np.argmin(arr))}: {name} floor must be >= 0 cycles, "
+                                 f"got {int(arr.min())}")
         if N and (iu.min() < 0 or iu.max() >= U):
             raise ValueError("item_unit out of range")
         if N and svc.min() < 1:
             raise ValueError(f"item {int(np.argmin(svc))}: service time must be >= 1 cycle")
-        has_down = np.zeros(U, bool)
-        has_down[pu[pu >= 0]] = True
         child_unit = np.full(N, -1)
         last_parent_pos = {}
         n_children = np.zeros(N, np.int64)
@@ -101,9 +126,7 @@ class Network:
                 raise ValueError(f"unit {self.unit_names[u]}: children come out of their parents' order")
             last_parent_pos[u] = p
             n_children[p] += 1
-        for i in range(N):
-            if has_down[iu[i]] and n_children[i] == 0:
-                raise ValueError(f"item {i} of unit {self.unit_names[iu[i]]} has no child")
+        # an item without children is allowed anywhere: it is consumed by its unit (no token)
 
 
 @dataclass

@@ -9,19 +9,23 @@ State, per unit u:
   start + service, recorded when it starts;
 - nxt[u]: the position (in u's processing order) of the next item u will start;
 - fifo[u]: u's input FIFO, a deque of parent item ids ("tokens"). A token is pushed when its item
-  leaves the upstream server, and popped when u starts the token's LAST child. A source unit has no
-  FIFO (its deque stays empty): the host supplies its items from cycle 0.
+  leaves the upstream server, and popped when u starts the token's LAST child. An item without
+  children pushes no token. A source unit has no FIFO (its deque stays empty): the host supplies each
+  of its items from the item's ready floor.
 
 At every cycle boundary t = 0, 1, 2, ... the events of that instant are applied until nothing
 changes (transfers take no cycle of their own, so one event can enable another at the same t):
-  (a) leave: if u's server holds an item j with finish(j) <= t, and u is a sink or the FIFO of the unit
-      of j's children holds fewer than fifo_depth tokens, j leaves at t: leave(j) = t, the server
-      empties, and j's token is pushed into that FIFO;
-  (b) start: if u's server is empty and u's next item j is ready (a source item, or its parent's
-      token is in u's FIFO, i.e. the parent has left), j starts at t: start(j) = t,
-      finish(j) = t + service(j); if j is its parent's last child, the parent's token is popped.
+  (a) leave: if u's server holds an item j with finish(j) <= t and hold(j) <= t, and j has no
+      children or the FIFO of the unit of its children holds fewer than fifo_depth tokens, j leaves
+      at t: leave(j) = t, the server empties, and j's token (if it has children) is pushed into that
+      FIFO;
+  (b) start: if u's server is empty and u's next item j is ready (ready(j) <= t, and j is a source
+      item or its parent's token is in u's FIFO, i.e. the parent has left), j starts at t:
+      start(j) = t, finish(j) = t + service(j); if j is its parent's last child, the parent's token
+      is popped.
 Then the cycle [t, t+1) is accounted for each unit: busy if its server holds an unfinished item,
-stalled if it holds a finished item that could not leave (output blocked), starved if it is empty.
+stalled if it holds a finished item that could not leave (output blocked, or held by its hold floor),
+starved if it is empty (also while its next item waits for its ready floor).
 The run ends at the boundary where the last item leaves (that boundary is total_cycles, and no cycle
 after it is accounted). The per-cycle counts are checked against network.unit_totals() of the
 recorded cycles: this is a reference, so any disagreement is raised, never papered over.
@@ -47,6 +51,8 @@ def simulate_stepped(net: Network, max_cycles: int = 1_000_000) -> Timing:
     item_unit = [int(x) for x in net.item_unit]
     service = [int(x) for x in net.service]
     parent = [int(x) for x in net.parent]
+    ready = [int(x) for x in net.ready_floor()]
+    hold = [int(x) for x in net.hold_floor()]
 
     # Each unit processes its items in array order.
     order: list[list[int]] = [[] for _ in range(U)]
@@ -83,16 +89,14 @@ def simulate_stepped(net: Network, max_cycles: int = 1_000_000) -> Timing:
         while changed:
             changed = False
             for u in range(U):
-                # (a) the item in the server leaves if it has finished and its token fits downstream
+                # (a) the item in the server leaves if it has finished, its hold floor has passed and
+                # its token (if it has children) fits downstream
                 j = server[u]
-                if j >= 0 and finish[j] <= t:
+                if j >= 0 and finish[j] <= t and hold[j] <= t:
                     v = child_unit[j]
-                    if is_sink[u]:
-                        assert v == -1, "an item of a sink unit has children"
-                        can_leave = True
-                    else:
-                        assert v >= 0, "an item of a unit with downstream units has no child"
-                        can_leave = len(fifo[v]) < depth[v]
+                    assert v == -1 or not is_sink[u], "an item of a sink unit has children"
+                    # an item without children is consumed here: no token, no FIFO slot
+                    can_leave = v == -1 or len(fifo[v]) < depth[v]
                     if can_leave:
                         leave[j] = t
                         server[u] = -1
@@ -104,7 +108,7 @@ def simulate_stepped(net: Network, max_cycles: int = 1_000_000) -> Timing:
                 if server[u] == -1 and nxt[u] < len(order[u]):
                     j = order[u][nxt[u]]
                     p = parent[j]
-                    if p == -1 or p in fifo[u]:
+                    if ready[j] <= t and (p == -1 or p in fifo[u]):
                         if p != -1:
                             # the model's ordering rules make the parent's token the oldest in the FIFO
                             assert fifo[u][0] == p, "a token is not at the head of the FIFO when its child starts"

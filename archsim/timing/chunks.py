@@ -1,0 +1,138 @@
+"""A long run's timing solved chunk by chunk, so that memory stays proportional to one chunk.
+
+A chunk is a closed set of items of one unit network (network.py's model): every item's parent lies
+in the same chunk (so chunk boundaries fall between source items' whole subtrees), and in every unit's
+processing order the items of a chunk come after all items of earlier chunks. Then no item of an
+earlier chunk depends on a later one (its parent, its unit's previous item and the token that blocks
+its leave, with that token's children, are all earlier), and a chunk depends on the earlier ones only
+through two kinds of state, carried here exactly:
+- per unit, the leave of its last item so far: the first item of the unit in the next chunk starts
+  no earlier (a ready floor);
+- per FIFO (unit v with an upstream unit), the release cycles (start of the token's last child) of the
+  last fifo_depth(v) tokens pushed into v's FIFO, oldest first: the k-th token of the next chunk
+  (k = 0, 1, ...) with k < fifo_depth(v) has, as its blocker in the whole network, the token
+  fifo_depth(v) places earlier, which is the carried token k; it leaves no earlier than that token's
+  release (a hold floor). Fewer tokens so far count as releases at cycle 0, which constrain nothing.
+Each chunk is then one Network with those floors, solved by fast.simulate, and the concatenated chunk
+timings are exactly the timing of the whole network (tests/test_timing.py holds them to it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from archsim.jit import kernel
+from archsim.timing.fast import link, solve
+from archsim.timing.network import Network, Timing
+
+
+@kernel
+def _chunk_kernel(item_unit, service, parent, fifo_depth, ready, last_leave, release):
+    """One chunk with the carried state (module docstring): floors from last_leave (U,) and release
+    (U, max depth; each FIFO's last fifo_depth releases, oldest first), the longest paths, then the
+    state updated in place for the next chunk. Returns S, L, settled, and busy and stalled per unit."""
+    N = item_unit.shape[0]
+    U = fifo_depth.shape[0]
+    prev_u, next_u, first_child, last_child, later, position = link(item_unit, parent, fifo_depth)
+    S = ready.copy()
+    L = np.zeros(N, np.int64)
+    for j in range(N):
+        u = item_unit[j]
+        if prev_u[j] < 0 and last_leave[u] > S[j]:  # the unit's first item in this chunk
+            S[j] = last_leave[u]
+        k = position[j]
+        if k >= 0:
+            v = item_unit[first_child[j]]
+            if k < fifo_depth[v]:  # blocked by the token fifo_depth places earlier: a carried one
+                L[j] = release[v, k]
+    settled = solve(service, parent, S, L, prev_u, next_u, first_child, last_child, later)
+    busy = np.zeros(U, np.int64)
+    stalled = np.zeros(U, np.int64)
+    tokens = np.zeros(U, np.int64)
+    for j in range(N):
+        u = item_unit[j]
+        busy[u] += service[j]
+        stalled[u] += L[j] - S[j] - service[j]
+        if next_u[j] < 0:
+            last_leave[u] = L[j]  # leaves increase along a unit's order: the last is the largest
+        if position[j] >= 0:
+            tokens[item_unit[first_child[j]]] += 1
+    # each FIFO's last fifo_depth releases: the old ones shift left by the chunk's tokens, the
+    # chunk's last tokens fill the right
+    for v in range(U):
+        d = fifo_depth[v]
+        n = tokens[v]
+        if 0 < n < d:
+            for i in range(d - n):
+                release[v, i] = release[v, i + n]
+    for j in range(N):
+        k = position[j]
+        if k >= 0:
+            v = item_unit[first_child[j]]
+            slot = k - (tokens[v] - fifo_depth[v])
+            if slot >= 0:
+                release[v, slot] = S[last_child[j]]
+    return S, L, settled, busy, stalled
+
+
+class ChunkedTiming:
+    """The timing of one unit network fed chunk by chunk (see the module docstring)."""
+
+    def __init__(self, unit_names, parent_unit, fifo_depth):
+        self.unit_names = tuple(unit_names)
+        self.parent_unit = np.asarray(parent_unit, np.int64)
+        self.fifo_depth = np.asarray(fifo_depth, np.int64)
+        U = len(self.unit_names)
+        empty = np.zeros(0, np.int64)
+        Network(self.unit_names, self.parent_unit, self.fifo_depth, empty, empty, empty).validate()  # the units
+        self._last_leave = np.zeros(U, np.int64)  # 0 before a unit's first item: no constraint
+        # per FIFO, the last fifo_depth releases, oldest first (0: no token that far back yet)
+        self._release = np.zeros((U, int(self.fifo_depth.max(initial=1))), np.int64)
+        self._drain = 0
+        self._busy = np.zeros(U, np.int64)
+        self._stalled = np.zeros(U, np.int64)
+
+    @property
+    def drain_cycle(self) -> int:
+        """The largest leave so far: the cycle at which the whole pipeline is empty."""
+        return self._drain
+
+    @property
+    def busy(self) -> np.ndarray:
+        """(U,) busy cycles of every unit over all chunks so far."""
+        return self._busy.copy()
+
+    @property
+    def stalled(self) -> np.ndarray:
+        """(U,) stalled cycles of every unit over all chunks so far."""
+        return self._stalled.copy()
+
+    @property
+    def starved(self) -> np.ndarray:
+        """(U,) starved cycles of every unit over [0, drain_cycle)."""
+        return self._drain - self._busy - self._stalled
+
+    def run(self, item_unit, service, parent, ready=None) -> Timing:
+        """Solve the next chunk: its items in array order, parent indices local to the chunk (-1 for
+        source items), ready optional extra start floors (e.g. the host releasing the chunk late).
+
+        Returns the chunk's items' start, finish and leave in absolute cycles, busy and stalled of this
+        chunk's items, total_cycles = drain_cycle (over all chunks so far) and starved = total_cycles -
+        busy - stalled: the cycles of [0, total_cycles) in which the unit's server held no item of this
+        chunk. The chunk must be valid (Network.validate of the chunk alone, and the ordering rule of
+        the module docstring); that is not checked here."""
+        iu = np.ascontiguousarray(item_unit, np.int64)
+        svc = np.ascontiguousarray(service, np.int64)
+        par = np.ascontiguousarray(parent, np.int64)
+        N = iu.shape[0]
+        floor_s = np.zeros(N, np.int64) if ready is None else np.array(ready, np.int64).reshape(N)
+        S, L, settled, busy, stalled = _chunk_kernel(iu, svc, par, self.fifo_depth, floor_s, self._last_leave,
+                                                     self._release)
+        if settled != 2 * N:  # pragma: no cover - the graph is acyclic for every valid chunk
+            raise RuntimeError("timing chunk has a dependency cycle (is it valid? see Network.validate)")
+        if N:
+            self._drain = max(self._drain, int(L.max()))
+        self._busy += busy
+        self._stalled += stalled
+        return Timing(start=S, finish=S + svc, leave=L, total_cycles=self._drain, busy=busy, stalled=stalled,
+                      starved=self._drain - busy - stalled)
