@@ -116,8 +116,9 @@ class AccumConfig:
     implementation: str = param(
         "hardware", "-",
         "hardware: accumulation memory and image-engine ops (the VGX MultiBuffer option, pstech/17); "
-        "none: the machine has no accumulation buffer and accumulation ops are errors",
-        choices=("hardware", "none"))
+        "software: the host emulates the buffer in its memory (the base VGX, pstech/17): same arithmetic, "
+        "host timing; none: the machine has no accumulation buffer and accumulation ops are errors",
+        choices=("hardware", "software", "none"))
     preset: str = param("vgx", "-", "named set of the values below that the file's own keys then override",
                         choices=("vgx", "paper", "gl-mesa"))
     arithmetic: str = param("fixed", "-",
@@ -160,6 +161,163 @@ class AccumConfig:
                     out.append((key, f"must be {_toml_value(value)} with arithmetic = \"mesa-float32\" "
                                 f"(Mesa's RGBA_SNORM16 buffer), got {_toml_value(getattr(self, key))}"))
         return out
+
+
+# ------------------------------------------------------------------------------- timing (cost tables)
+# One section per timed unit: its clock, its input FIFO and its cost table (cycles of its own clock per
+# item of each kind, Ramulator's habit of timing as data). archsim/timing/pipeline.py turns the units'
+# work items into service times with these tables; no cost lives in code.
+
+def _clock_problems(clock_mhz: float) -> list[tuple[str, str]]:
+    khz = clock_mhz * 1000
+    if abs(khz - round(khz)) > 1e-6:
+        return [("clock_mhz", f"must be a whole number of kHz (the model clock is the least common multiple "
+                 f"of the unit clocks), got {clock_mhz}")]
+    return []
+
+
+@dataclass(frozen=True)
+class HostConfig:
+    """Timing of the host: pixel reads into host memory and software accumulation (base VGX).
+
+    A pixel read (software accumulation reading the colour buffer back) waits until the pipeline has
+    drained, as glReadPixels does, and then moves pixels at read_cycles_per_pixel; the host then does
+    the accumulation op in its own memory at the op's cycles per pixel, and the next command leaves the
+    host only after that. RETURN's pixels go back down the pipeline as a pixel write (the Geometry
+    Engine's pixel path). Every figure is in cycles of the host clock.
+    """
+
+    clock_mhz: float = param(33.0, "MHz", "host CPU clock", min=1.0, max=10000.0)
+    read_cycles_per_pixel: float = param(1.65, "cycles", "framebuffer-to-host pixel read, per pixel", min=0.0)
+    clear_cycles_per_pixel: float = param(2.0, "cycles", "software accumulation CLEAR, per pixel", min=0.0)
+    accumulate_cycles_per_pixel: float = param(16.0, "cycles", "software ACCUMULATE, per pixel", min=0.0)
+    clear_accumulate_cycles_per_pixel: float = param(14.0, "cycles", "software CLEAR_ACCUMULATE, per pixel",
+                                                     min=0.0)
+    load_cycles_per_pixel: float = param(14.0, "cycles", "software LOAD, per pixel", min=0.0)
+    add_cycles_per_pixel: float = param(10.0, "cycles", "software ADD, per pixel", min=0.0)
+    mult_cycles_per_pixel: float = param(14.0, "cycles", "software MULT, per pixel", min=0.0)
+    return_cycles_per_pixel: float = param(14.0, "cycles", "software RETURN, per pixel, before the pixel write",
+                                           min=0.0)
+
+    def problems(self):
+        return _clock_problems(self.clock_mhz)
+
+
+@dataclass(frozen=True)
+class GeometryEngineConfig:
+    """Timing of the Geometry Engine: the pipeline's first unit, fed by the host from cycle 0.
+
+    One server at the vertex rate of its 4 SIMD datapaths (pstech/11: up to 4 vertices at once), so
+    a cost here is the datapaths' time for a group divided by the group's vertices. A vertex costs
+    vertex_cycles, plus light_cycles per light evaluated, plus clip_cycles for every triangle it
+    completes that needs clipping (not trivially accepted or rejected). Pixel writes (draw_pixels,
+    RETURN) pass its pixel path, one row per item; commands (state changes, clears, accumulation ops)
+    cost command_cycles each.
+    """
+
+    clock_mhz: float = param(16.0, "MHz", "clock", min=1.0, max=10000.0)
+    vertex_cycles: float = param(16.0, "cycles", "per vertex: transform, window transform, snapping", min=0.0)
+    light_cycles: float = param(5.0, "cycles", "per light evaluated for one lit vertex", min=0.0)
+    clip_cycles: float = param(48.0, "cycles", "per triangle that is clipped (split against the planes)", min=0.0)
+    pixel_cycles: float = param(0.8, "cycles", "per pixel written through the pixel path (draw_pixels, RETURN)",
+                                min=0.0)
+    command_cycles: float = param(4.0, "cycles", "per command that is not vertex data", min=0.0)
+
+    def problems(self):
+        return _clock_problems(self.clock_mhz)
+
+
+@dataclass(frozen=True)
+class VertexReorganizerConfig:
+    """Timing of the Vertex Reorganizer: one item per vertex; emits the triangles a vertex completes."""
+
+    clock_mhz: float = param(16.0, "MHz", "clock", min=1.0, max=10000.0)
+    fifo_depth: int = param(16, "items", "input FIFO, in vertices or commands", min=1, max=4096)
+    vertex_cycles: float = param(4.0, "cycles", "per vertex: grouping, sorting by x, culling", min=0.0)
+    command_cycles: float = param(1.0, "cycles", "per command passed on", min=0.0)
+
+    def problems(self):
+        return _clock_problems(self.clock_mhz)
+
+
+@dataclass(frozen=True)
+class PolyEngineConfig:
+    """Timing of the Poly Engine: one item per triangle set up (edge and parameter equations)."""
+
+    clock_mhz: float = param(16.0, "MHz", "clock", min=1.0, max=10000.0)
+    fifo_depth: int = param(8, "items", "input FIFO, in triangles or commands", min=1, max=4096)
+    triangle_cycles: float = param(12.0, "cycles", "per triangle set up", min=0.0)
+    command_cycles: float = param(1.0, "cycles", "per command passed on", min=0.0)
+
+    def problems(self):
+        return _clock_problems(self.clock_mhz)
+
+
+@dataclass(frozen=True)
+class AreaEngineConfig:
+    """Timing of the Area Engine: one item per span (column) a triangle covers."""
+
+    clock_mhz: float = param(10.0, "MHz", "clock", min=1.0, max=10000.0)
+    fifo_depth: int = param(4, "items", "input FIFO, in triangles or commands", min=1, max=4096)
+    span_cycles: float = param(2.0, "cycles", "per span: step both edges, exact start values", min=0.0)
+    command_cycles: float = param(1.0, "cycles", "per command passed to one span processor", min=0.0)
+
+    def problems(self):
+        return _clock_problems(self.clock_mhz)
+
+
+@dataclass(frozen=True)
+class SpanProcessorConfig:
+    """Timing of each Span Processor: one item per fragment; the first of a span also pays the span's setup."""
+
+    clock_mhz: float = param(10.0, "MHz", "clock", min=1.0, max=10000.0)
+    fifo_depth: int = param(8, "items", "input FIFO, in spans or commands", min=1, max=4096)
+    span_cycles: float = param(2.0, "cycles", "per span, before its first fragment", min=0.0)
+    fragment_cycles: float = param(1.0, "cycles", "per fragment iterated", min=0.0)
+    command_cycles: float = param(1.0, "cycles", "per command passed to one image engine", min=0.0)
+
+    def problems(self):
+        return _clock_problems(self.clock_mhz)
+
+
+@dataclass(frozen=True)
+class ImageEngineConfig:
+    """Timing of each Image Engine: fragments, pixel writes, clears and accumulation ops on its pixels.
+
+    An item's cycles are its operation's cycles (the table below) plus its memory bytes over
+    memory_bytes_per_cycle (the engine waits for its memory; page and bank effects are not modelled).
+    A fragment's bytes are the ones the functional model counts for its outcome: stencil read and
+    write, z read and write, colour read (blending) and write, per draw buffer. Clears of colour, z
+    and stencil use the fast clear (VRAM block writes) at fast_clear_pixels_per_cycle; an
+    accumulation op costs its cycles per pixel plus its bytes (colour read 4, accumulation read or
+    write 8 per pixel).
+    """
+
+    clock_mhz: float = param(10.0, "MHz", "clock", min=1.0, max=10000.0)
+    fifo_depth: int = param(8, "items", "input FIFO, in fragments or commands", min=1, max=4096)
+    memory_bytes_per_cycle: float = param(4.0, "bytes", "framebuffer and accumulation memory bytes per cycle",
+                                          min=0.001)
+    fragment_cycles: float = param(1.0, "cycles", "per fragment received, before its memory accesses", min=0.0)
+    blend_cycles: float = param(2.0, "cycles", "extra per blended colour write", min=0.0)
+    pixel_write_cycles: float = param(1.0, "cycles", "per pixel of a pixel write, before its memory access",
+                                      min=0.0)
+    fast_clear_pixels_per_cycle: float = param(4.0, "pixels", "fast clear of colour, z and stencil", min=0.001)
+    accum_clear_pixels_per_cycle: float = param(2.0, "pixels", "clear of the accumulation buffer (block writes)",
+                                                min=0.001)
+    accumulate_cycles: float = param(2.0, "cycles", "ACCUMULATE, per pixel, before memory", min=0.0)
+    clear_accumulate_cycles: float = param(2.0, "cycles", "CLEAR_ACCUMULATE, per pixel, before memory", min=0.0)
+    load_cycles: float = param(2.0, "cycles", "LOAD, per pixel, before memory", min=0.0)
+    add_cycles: float = param(1.0, "cycles", "ADD, per pixel, before memory", min=0.0)
+    mult_cycles: float = param(2.0, "cycles", "MULT, per pixel, before memory", min=0.0)
+    return_cycles: float = param(2.0, "cycles", "RETURN, per pixel, before memory", min=0.0)
+    command_cycles: float = param(1.0, "cycles", "per command (every clear and op costs at least this)", min=0.0)
+
+    def problems(self):
+        return _clock_problems(self.clock_mhz)
+
+
+TIMED_UNITS = ("host", "geometry_engine", "vertex_reorganizer", "poly_engine", "area_engine", "span_processor",
+               "image_engine")
 
 
 # Presets of [accum]: every value with its source, or "estimate" and why. The generated reference
@@ -228,6 +386,13 @@ class Config:
     geometry: GeometryConfig = dataclasses.field(default_factory=GeometryConfig)
     raster: RasterConfig = dataclasses.field(default_factory=RasterConfig)
     accum: AccumConfig = dataclasses.field(default_factory=AccumConfig)
+    host: HostConfig = dataclasses.field(default_factory=HostConfig)
+    geometry_engine: GeometryEngineConfig = dataclasses.field(default_factory=GeometryEngineConfig)
+    vertex_reorganizer: VertexReorganizerConfig = dataclasses.field(default_factory=VertexReorganizerConfig)
+    poly_engine: PolyEngineConfig = dataclasses.field(default_factory=PolyEngineConfig)
+    area_engine: AreaEngineConfig = dataclasses.field(default_factory=AreaEngineConfig)
+    span_processor: SpanProcessorConfig = dataclasses.field(default_factory=SpanProcessorConfig)
+    image_engine: ImageEngineConfig = dataclasses.field(default_factory=ImageEngineConfig)
 
 
 SECTION_PRESETS = {"accum": ACCUM_PRESETS}
@@ -361,9 +526,17 @@ def _check_value(dotted: str, where: str, value, ftype: type, meta: dict):
     lo, hi = meta["min"], meta["max"]
     if (lo is not None and value < lo) or (hi is not None and value > hi):
         unit = "" if meta["unit"] == "-" else f" {meta['unit']}"
-        raise ConfigError(f"{where}: {dotted}: expected a value in [{_toml_value(lo)}, {_toml_value(hi)}]{unit}, "
+        raise ConfigError(f"{where}: {dotted}: expected a value {_range_text(lo, hi)}{unit}, "
                           f"got {_toml_value(value)}")
     return value
+
+
+def _range_text(lo, hi) -> str:
+    if hi is None:
+        return f">= {_toml_value(lo)}"
+    if lo is None:
+        return f"<= {_toml_value(hi)}"
+    return f"in [{_toml_value(lo)}, {_toml_value(hi)}]"
 
 
 def _build_section(name: str, cls, raw: dict, sources: _Sources, origin: str):
@@ -486,7 +659,8 @@ def reference_markdown() -> str:
             if m["choices"]:
                 allowed = ", ".join(f"`{_toml_value(c)}`" for c in m["choices"])
             elif m["min"] is not None or m["max"] is not None:
-                allowed = f"{_toml_value(m['min'])} .. {_toml_value(m['max'])}"
+                allowed = (f"{_toml_value(m['min'])} .. {_toml_value(m['max'])}"
+                           if m["min"] is not None and m["max"] is not None else _range_text(m["min"], m["max"]))
             else:
                 allowed = "any"
             out.append(f"| `{f.name}` | {t.__name__} | {m['unit']} | `{_toml_value(f.default)}` | {allowed} | "

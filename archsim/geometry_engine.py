@@ -688,7 +688,8 @@ def clip_triangles(clip, attrs, tris):
     tris (m, 3) int64 vertex indices. Returns the vertices (the n inputs unchanged, then the new ones),
     their attributes, the output triangles tris2 (m2, 3) indexing them, src (m2,) the input triangle
     of each output triangle (output in input order), and counts: trivially_accepted,
-    trivially_rejected, clipped, triangles_out, vertices_new (and invalid, a part of trivially_rejected).
+    trivially_rejected, clipped, triangles_out, vertices_new (and invalid, a part of trivially_rejected),
+    and split: the indices of the clipped input triangles (int64 array; the timing model costs them).
 
     - Trivially accepted: all 3 vertices inside all 6 planes (and w > 0): passed on unchanged.
     - Trivially rejected: all 3 outside one plane; also triangles with a NaN, infinite or huge
@@ -749,7 +750,7 @@ def clip_triangles(clip, attrs, tris):
     attrs2 = np.concatenate([attrs, new_v[:, 4:]], axis=0)
     counts = {"trivially_accepted": int(accept.sum()), "trivially_rejected": int(reject.sum()),
               "clipped": int(split.sum()), "triangles_out": total, "vertices_new": int(len(new_v)),
-              "invalid": int((~valid).sum())}
+              "invalid": int((~valid).sum()), "split": sel}
     return clip2, attrs2, tris2, src, counts
 
 

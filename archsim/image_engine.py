@@ -175,11 +175,9 @@ def engine_of(x: np.ndarray, y: np.ndarray, n_sp: int, n_ie: int, interleave: st
 
 
 def process(xs, ys, zs, rgba, state: FragmentState, framebuffer, draw_buffers: tuple[str, ...],
-            engine: np.ndarray, works: list[ImageEngineWork]) -> None:
+            engine: np.ndarray, works: list[ImageEngineWork]) -> FragmentOutcomes:
     """Run the fragments of one draw call through the image engines into the framebuffer."""
     n = xs.shape[0]
-    if n == 0:
-        return
     result = np.zeros(n, np.int8)
     stencil_max = (1 << framebuffer.cfg.stencil_bits) - 1
     ops = [STENCIL_OP_CODE[o] for o in state.stencil_ops]
@@ -200,25 +198,69 @@ def process(xs, ys, zs, rgba, state: FragmentState, framebuffer, draw_buffers: t
     # (0 passed, 1 stencil failed, 2 depth failed) decides every counter, as the stencil ops are fixed.
     n_eng = len(works)
     table = np.bincount(engine * 3 + result, minlength=3 * n_eng).reshape(n_eng, 3)
-    none = np.zeros(n_eng, np.int64)
-    counts = {"fragments": table.sum(axis=1), "passed": table[:, 0], "stencil_fail": table[:, 1],
-              "depth_fail": table[:, 2]}
-    targets = len(draw_buffers) if writes_colour else 0
-    counts["blended"] = counts["passed"] * targets if state.blend else none
-    counts["colour_writes"] = counts["passed"] * targets
-    counts["depth_reads"] = table[:, 0] + table[:, 2] if state.depth_test else none
-    counts["depth_writes"] = counts["passed"] if state.depth_test and state.depth_write else none
-    counts["stencil_reads"] = counts["fragments"] if state.stencil_test else none
-    # ops are (fail, zfail, zpass); outcome columns are (passed, stencil failed, depth failed)
-    changed = [ops[2] != 0, ops[0] != 0, ops[1] != 0]
-    counts["stencil_writes"] = (table[:, changed].sum(axis=1) if state.stencil_test else none)
+    per_outcome = outcome_work(state, len(draw_buffers))
+    counts = {key: table @ inc for key, inc in per_outcome.items()}
     for i, work in enumerate(works):
         for key, arr in counts.items():
             setattr(work, key, getattr(work, key) + int(arr[i]))
     traffic = framebuffer.traffic
-    traffic.read("colour", 4 * int(counts["blended"].sum()))
-    traffic.write("colour", 4 * int(counts["colour_writes"].sum()))
-    traffic.read("depth", framebuffer.depth_bytes * int(counts["depth_reads"].sum()))
-    traffic.write("depth", framebuffer.depth_bytes * int(counts["depth_writes"].sum()))
-    traffic.read("stencil", int(counts["stencil_reads"].sum()))
-    traffic.write("stencil", int(counts["stencil_writes"].sum()))
+    for key, (memory, direction, size) in _ACCESS_BYTES.items():
+        nbytes = (framebuffer.depth_bytes if size == "depth" else size) * int(counts[key].sum())
+        (traffic.read if direction == "read" else traffic.write)(memory, nbytes)
+    return FragmentOutcomes(result=result, bytes=outcome_bytes(per_outcome, framebuffer.depth_bytes),
+                            blends=per_outcome["blended"])
+
+
+# Which counter is a memory access, and its memory, direction and bytes ("depth": framebuffer.depth_bytes).
+_ACCESS_BYTES = {"blended": ("colour", "read", 4), "colour_writes": ("colour", "write", 4),
+                 "depth_reads": ("depth", "read", "depth"), "depth_writes": ("depth", "write", "depth"),
+                 "stencil_reads": ("stencil", "read", 1), "stencil_writes": ("stencil", "write", 1)}
+
+
+def outcome_work(state: FragmentState, n_targets: int) -> dict[str, np.ndarray]:
+    """Per counter of ImageEngineWork, what one fragment of each outcome (passed, stencil failed, depth
+    failed) adds to it under this state: the one table behind the work records, the traffic and the
+    image engines' timing."""
+    one = lambda *v: np.array(v, np.int64)  # noqa: E731 - (passed, stencil failed, depth failed)
+    none = one(0, 0, 0)
+    targets = n_targets if any(state.colour_mask) else 0
+    ops = [STENCIL_OP_CODE[o] for o in state.stencil_ops]
+    work = {"fragments": one(1, 1, 1), "passed": one(1, 0, 0), "stencil_fail": one(0, 1, 0),
+            "depth_fail": one(0, 0, 1)}
+    work["blended"] = one(targets, 0, 0) if state.blend else none
+    work["colour_writes"] = one(targets, 0, 0)
+    work["depth_reads"] = one(1, 0, 1) if state.depth_test else none
+    work["depth_writes"] = one(1, 0, 0) if state.depth_test and state.depth_write else none
+    work["stencil_reads"] = one(1, 1, 1) if state.stencil_test else none
+    # stencil ops are (fail, zfail, zpass); outcomes are (passed, stencil failed, depth failed)
+    work["stencil_writes"] = (one(ops[2] != 0, ops[0] != 0, ops[1] != 0) if state.stencil_test else none)
+    return work
+
+
+def outcome_bytes(per_outcome: dict[str, np.ndarray], depth_bytes: int) -> np.ndarray:
+    """Memory bytes one fragment of each outcome moves (all buffers, reads and writes): (3,) int64."""
+    total = np.zeros(3, np.int64)
+    for key, (_, _, size) in _ACCESS_BYTES.items():
+        total += per_outcome[key] * (depth_bytes if size == "depth" else size)
+    return total
+
+
+@dataclass
+class FragmentOutcomes:
+    """What the image engines did with each fragment of a draw call, for the timing model."""
+
+    result: np.ndarray  # (nf,) int8: 0 passed, 1 stencil failed, 2 depth failed
+    bytes: np.ndarray  # (3,) memory bytes of one fragment of each outcome
+    blends: np.ndarray  # (3,) blended colour writes of one fragment of each outcome
+
+
+def engine_pixel_counts(x0: int, y0: int, x1: int, y1: int, n_sp: int, n_ie: int, interleave: str) -> np.ndarray:
+    """Pixels of the box [x0, x1) x [y0, y1) that each image engine owns: (n_residues, n_sp * n_ie) counts
+    for the rows of each residue y mod n_ie (row r of the box has residue (y0 + r) mod n_ie, stored at
+    index (y0 + r) mod n_ie), from the box's columns, so the cost is O(width * n_ie), not O(area)."""
+    n_eng = n_sp * n_ie
+    xs = np.arange(x0, x1, dtype=np.int64)
+    out = np.zeros((n_ie, n_eng), np.int64)
+    for k in range(n_ie):
+        out[k] = np.bincount(engine_of(xs, np.full_like(xs, k), n_sp, n_ie, interleave), minlength=n_eng)
+    return out

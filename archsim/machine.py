@@ -30,6 +30,7 @@ from archsim.fixedpoint import Rounding, round_fraction
 from archsim.framebuffer import Box, Framebuffer
 from archsim.poly_engine import COORD_LIMIT
 from archsim.stats import MemoryTraffic, StatsCollector
+from archsim.timing.pipeline import DrawItems, PipelineTiming
 from archsim.trace import Command, Trace
 
 # Per-fragment operations that this version does not apply to draw_pixels rectangles.
@@ -37,6 +38,9 @@ FRAGMENT_CAPS = ("depth_test", "stencil_test", "blend")
 MATRIX_STACK_DEPTH = 32  # Mesa's depth for both stacks (OpenGL's minimum is 32 and 2)
 MAX_VIEWPORT = 8192  # pixels; with COORD_LIMIT, what the raster arithmetic's headroom is proven for
 DRAW_COMMANDS = ("begin", "vertex", "draw_arrays", "draw_elements")
+# Commands whose handlers hand their work to the timing model themselves; every other command outside
+# begin/end is a state command, which costs the geometry engine a command's time.
+TIMED_COMMANDS = ("begin", "vertex", "end", "draw_arrays", "draw_elements", "clear", "accum", "draw_pixels", "swap")
 
 
 def uses_accumulation(cmd: Command) -> bool:
@@ -114,6 +118,7 @@ class Machine:
             records.update({f"image_engine[{i}]": w for i, w in enumerate(self.engine_work)})
         records.update({f"memory.{name}": rec for name, rec in self.traffic.buffers.items()})
         self.stats = StatsCollector(records)
+        self.timing = PipelineTiming(config, self.traffic)
 
     def _precheck(self) -> None:
         """Refuse, before anything runs, what this machine cannot execute."""
@@ -144,19 +149,25 @@ class Machine:
     def run(self, on_frame: Callable[[int, np.ndarray], None]) -> StatsCollector:
         """Execute every command; on_frame(index, rgba) receives each displayed frame."""
         for cmd in self.trace.commands:
-            if self.state.primitive is not None and cmd.name not in ("vertex", "color", "normal", "material", "end"):
+            inside = self.state.primitive is not None
+            if inside and cmd.name not in ("vertex", "color", "normal", "material", "end"):
                 raise TraceError(f"{self._where(cmd)}: not allowed between begin and end "
                                  f"(only vertex, color, normal, material and end are)")
             try:
                 getattr(self, f"_do_{cmd.name}")(cmd)
             except ValueError as e:  # a unit refused its input (e.g. a degenerate frustum)
                 raise TraceError(f"{self._where(cmd)}: {e}") from None
+            if not inside and cmd.name not in TIMED_COMMANDS:
+                self.timing.command()
             if cmd.name == "swap":
                 index = len(self.stats.frames)
                 self.stats.end_frame({"frame": index, "line": cmd.line})
                 on_frame(index, self.framebuffer.colour["front"])
         if self.state.primitive is not None:
             raise TraceError(f"{self.trace.path}: the trace ends inside begin/end (no end command)")
+        self.timing.finish(self.trace.commands[-1].line if self.trace.commands else 1)
+        frames, totals = self.timing.report()
+        self.stats.add_timing(frames, totals, self.timing.schema(), self.timing.clock_khz / 1000)
         return self.stats
 
     # --- viewport and per-fragment state
@@ -381,12 +392,17 @@ class Machine:
 
     def _draw(self, cmd, primitive: str, pos: np.ndarray, col: np.ndarray, nrm: np.ndarray,
               indices: np.ndarray | None = None) -> None:
+        self.timing.draw(self._draw_units(cmd, primitive, pos, col, nrm, indices))
+
+    def _draw_units(self, cmd, primitive: str, pos: np.ndarray, col: np.ndarray, nrm: np.ndarray,
+                    indices: np.ndarray | None = None) -> DrawItems:
         """One draw call through the units. Vertex data arrives as float64 from the trace and enters the
         Geometry Engine as float32 (rounded to nearest, as a host's float32 vertex arrays are).
 
         Every vertex sent (every index of draw_elements) is one vertex through the Geometry Engine, and
         the work records count it so; the simulator transforms and lights each distinct array vertex
-        once, which gives the same values, since the Geometry Engine's arithmetic is per vertex."""
+        once, which gives the same values, since the Geometry Engine's arithmetic is per vertex. Returns
+        the draw call's work item by item, for the timing model."""
         st, geo, ras = self.state, self.config.geometry, self.config.raster
         gw, rw = self.geometry_work, self.reorganizer_work
         n = len(pos) if indices is None else len(indices)
@@ -395,8 +411,13 @@ class Machine:
         tris, provoking, ignored = vr.assemble(primitive, n)
         rw.vertices_ignored += ignored
         rw.triangles += len(tris)
+        last = tris.max(axis=1) if len(tris) else np.zeros(0, np.int64)  # a triangle leaves at its last vertex
+        lights = len([light for light in st.lights if light.enabled]) if "lighting" in st.enabled else 0
+        none = np.zeros(0, np.int64)
+        items = DrawItems(vertices=n, lights=lights, clipped_at_vertex=np.zeros(n, np.int64), triangle_vertex=none,
+                          span_triangle=none, span_length=none, engine=none, outcomes=None)
         if len(tris) == 0:
-            return
+            return items
         if indices is not None:
             tris, provoking = indices[tris], indices[provoking]
         used, remap = np.unique(tris, return_inverse=True)
@@ -434,8 +455,9 @@ class Machine:
         attrs = front if not two_side else np.concatenate([front, back], axis=1)
         clip2, attrs2, tris2, src, counts = ge.clip_triangles(clip, np.ascontiguousarray(attrs), tris)
         gw.count_clip(counts)
+        items.clipped_at_vertex = np.bincount(last[counts["split"]], minlength=n).astype(np.int64)
         if len(tris2) == 0:
-            return
+            return items
         if counts["clipped"] or counts["trivially_rejected"]:
             # Only the vertices that surviving triangles use go on (clipping keeps rejected ones in place).
             used, remap = np.unique(tris2, return_inverse=True)
@@ -457,12 +479,14 @@ class Machine:
             corner = np.where(front_facing[:, None, None], corner, back_corner)
         V = np.concatenate([Z[tris2][:, :, None], corner], axis=2)
         TX, TY, V = TX[keep], TY[keep], V[keep]
+        items.triangle_vertex = last[src[keep]]
         if len(TX):
-            self._rasterize(TX, TY, V)
+            self._rasterize(TX, TY, V, items)
+        return items
 
-    def _rasterize(self, X: np.ndarray, Y: np.ndarray, V: np.ndarray) -> None:
+    def _rasterize(self, X: np.ndarray, Y: np.ndarray, V: np.ndarray, items: DrawItems) -> None:
         """Snapped triangles (corners X, Y (m, 3), corner values V (m, 3, z r g b a)) from the Poly
-        Engine's setup to the Image Engines' writes."""
+        Engine's setup to the Image Engines' writes; their spans and fragments go into items."""
         st, ras, sb = self.state, self.config.raster, self.config.geometry.subpixel_bits
         setup = poly_engine.setup(X, Y, V, ras, sb)
         self.poly_work.add(setup.work)
@@ -473,8 +497,10 @@ class Machine:
         for i, work in enumerate(self.span_work):
             work.add_counts(frags.spans_per_sp[i], frags.fragments_per_sp[i])
         engine = image_engine.engine_of(frags.x, frags.y, self.n_sp, self.n_ie, ras.image_engine_interleave)
-        image_engine.process(frags.x, frags.y, frags.values[:, 0], frags.values[:, 1:], st.fragment, self.framebuffer,
-                             self.framebuffer.targets(st.draw_buffer), engine, self.engine_work)
+        items.outcomes = image_engine.process(frags.x, frags.y, frags.values[:, 0], frags.values[:, 1:], st.fragment,
+                                              self.framebuffer, self.framebuffer.targets(st.draw_buffer), engine,
+                                              self.engine_work)
+        items.span_triangle, items.span_length, items.engine = spans.tri, spans.length, engine
 
     # --- framebuffer
     def _do_clear_color(self, cmd):
@@ -497,15 +523,20 @@ class Machine:
 
     def _do_clear(self, cmd):
         box, fb, st = self._box(), self.framebuffer, self.state
+        planes = False  # colour, z or stencil: the image engines' fast clear
         if "color" in cmd["buffers"]:
             rgba = np.array([_unorm8(v) for v in st.clear_colour], np.uint8)
             fb.clear_colour(st.draw_buffer, box, rgba, st.colour_mask)
+            planes = True
         if "depth" in cmd["buffers"] and st.fragment.depth_write:  # glDepthMask(false) also stops clears
             fb.clear_depth(box, st.clear_depth)
+            planes = True
         if "stencil" in cmd["buffers"]:
             fb.clear_stencil(box, st.clear_stencil, st.fragment.stencil_writemask)
+            planes = True
         if "accum" in cmd["buffers"]:
             self.accum.clear(box, st.clear_accum)
+        self.timing.clear(box, planes and box.pixels > 0, "accum" in cmd["buffers"] and box.pixels > 0)
 
     def _do_draw_pixels(self, cmd):
         on = [cap for cap in FRAGMENT_CAPS if cap in self.state.enabled]
@@ -519,15 +550,24 @@ class Machine:
         target = Box(x, y, x + img.shape[1], y + img.shape[0])
         box = target.clip(self._box())
         if box.pixels == 0:
+            self.timing.command()
             return
         part = img[box.y0 - y:box.y1 - y, box.x0 - x:box.x1 - x]
+        before = self.traffic.snapshot()
         self.framebuffer.write_pixels(self.state.draw_buffer, box, part, self.state.colour_mask, "draw_pixels_pixels")
+        self.timing.pixel_write(box, sum(self.traffic.moved_since(before).values()))
 
     def _do_swap(self, cmd):
         self.framebuffer.swap()
+        self.timing.end_frame(cmd.line)
 
     # --- accumulation
     def _do_accum(self, cmd):
+        before = self.traffic.snapshot()
+        self._accum_op(cmd)
+        self.timing.accum_op(cmd["op"], self._box(), self.traffic.moved_since(before), cmd.line)
+
+    def _accum_op(self, cmd):
         op, value, box, st = cmd["op"], cmd["value"], self._box(), self.state
         acc = self.accum
         if box.pixels == 0:

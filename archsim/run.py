@@ -81,5 +81,35 @@ def summary(cfg, trace, stats, out: Path, frames: list[str]) -> str:
         r, wr = totals[f"memory.{mem}.bytes_read"], totals[f"memory.{mem}.bytes_written"]
         if r or wr:
             lines.append(f"  {mem:<10}  {_bytes(r):>10}  {_bytes(wr):>10}")
+    lines += timing_summary(stats)
     lines.append(f"  stats       {out}/stats.json, config {out}/config.resolved.toml")
     return "\n".join(lines)
+
+
+def _ms(seconds: float) -> str:
+    return f"{seconds * 1e3:.3f} ms"
+
+
+def timing_summary(stats) -> list[str]:
+    """The timing model's figures at a glance: time, frame rate, passes, bottleneck, utilization."""
+    t = stats.timing_totals
+    if not t:
+        return []
+    frames = [f["timing"] for f in stats.frames]
+    line = f"  time        {_ms(t['timing.seconds'])} modelled at {stats.clock_mhz:g} MHz"
+    if frames:
+        per = sum(f["timing.seconds"] for f in frames) / len(frames)
+        line += f"; {_ms(per)} per frame ({1 / per:.1f} frames/s)" if per else ""
+    lines = [line]
+    passes = [p["stats"]["timing.seconds"] for f in stats.frames for p in f["passes"]]
+    if passes:
+        lines.append(f"  passes      {len(passes)}, {_ms(sum(passes) / len(passes))} each on average; "
+                     f"accumulation ops {100 * t['timing.accum_share']:.1f}% of the time")
+    groups: dict[str, list[float]] = {}
+    for key, value in t.items():
+        if key.endswith(".utilization"):
+            groups.setdefault(key.split("[")[0].split(".")[0], []).append(value)
+    shown = ", ".join(f"{name.replace('_', ' ')} {100 * max(v):.0f}%" if len(v) == 1 else
+                      f"{name.replace('_', ' ')}s {100 * min(v):.0f}-{100 * max(v):.0f}%" for name, v in groups.items())
+    lines.append(f"  busy        {shown}; bottleneck {t['timing.bottleneck']}")
+    return lines

@@ -14,7 +14,7 @@ import json
 from dataclasses import dataclass
 
 STATS_FORMAT = "archsim-stats"
-STATS_VERSION = 1
+STATS_VERSION = 2
 
 
 def counter(unit: str, doc: str):
@@ -67,6 +67,13 @@ class MemoryTraffic:
     def write(self, memory: str, nbytes: int) -> None:
         self.buffers[memory].bytes_written += int(nbytes)
 
+    def snapshot(self) -> dict[str, int]:
+        """Bytes moved so far per memory (read and written together)."""
+        return {name: b.bytes_read + b.bytes_written for name, b in self.buffers.items()}
+
+    def moved_since(self, snapshot: dict[str, int]) -> dict[str, int]:
+        return {name: moved - snapshot[name] for name, moved in self.snapshot().items()}
+
 
 class StatsCollector:
     """Snapshots the work records of named units at every frame boundary and writes stats.json."""
@@ -75,6 +82,18 @@ class StatsCollector:
         self.records = records
         self.frames: list[dict[str, int]] = []
         self._last = {name: r.copy() for name, r in records.items()}
+        self.timing_totals: dict = {}
+        self.timing_schema: dict = {}
+        self.clock_mhz = 0.0
+
+    def add_timing(self, frames: list[tuple[dict, list[dict]]], totals: dict, schema: dict, clock_mhz: float) -> None:
+        """The timing model's figures: per frame (with its passes) and for the whole run."""
+        if len(frames) != len(self.frames):  # pragma: no cover - both count the swaps
+            raise AssertionError(f"timing has {len(frames)} frames, the work records {len(self.frames)}")
+        for frame, (figures, passes) in zip(self.frames, frames):
+            frame["timing"] = figures
+            frame["passes"] = passes
+        self.timing_totals, self.timing_schema, self.clock_mhz = totals, schema, clock_mhz
 
     def totals(self) -> dict[str, int]:
         out = {}
@@ -94,9 +113,10 @@ class StatsCollector:
         out = {}
         for name, r in self.records.items():
             out.update(type(r).schema(name))
+        out.update(self.timing_schema)
         return out
 
     def to_json(self, run: dict) -> str:
-        doc = {"format": STATS_FORMAT, "version": STATS_VERSION, "run": run, "schema": self.schema(),
-               "totals": self.totals(), "frames": self.frames}
+        doc = {"format": STATS_FORMAT, "version": STATS_VERSION, "run": {**run, "model_clock_mhz": self.clock_mhz},
+               "schema": self.schema(), "totals": {**self.totals(), **self.timing_totals}, "frames": self.frames}
         return json.dumps(doc, indent=1) + "\n"

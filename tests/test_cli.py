@@ -37,13 +37,25 @@ def test_quickstart_run_writes_frames_stats_and_resolved_config(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["config.resolved.toml", "frame-0000.png", "frame-0001.png",
                                                       "stats.json"]
     stats = json.loads((out / "stats.json").read_text())
-    assert (stats["format"], stats["version"]) == ("archsim-stats", 1)
+    assert (stats["format"], stats["version"]) == ("archsim-stats", 2)
     assert stats["totals"]["accumulation_buffer.accumulate_ops"] == 18
     assert stats["totals"]["accumulation_buffer.accumulate_pixels"] == 18 * 256 * 256
     assert stats["schema"]["memory.accum.bytes_read"]["unit"] == "bytes"
     assert [f["image"] for f in stats["frames"]] == ["frame-0000.png", "frame-0001.png"]
     per_frame = sum(f["stats"]["accumulation_buffer.accumulate_ops"] for f in stats["frames"])
     assert per_frame == 18
+    # timing: every name has a schema entry; frames and passes add up to the run
+    for name in stats["totals"]:
+        assert name in stats["schema"], name
+    assert stats["totals"]["timing.cycles"] == sum(f["timing"]["timing.cycles"] for f in stats["frames"])
+    assert [len(f["passes"]) for f in stats["frames"]] == [16, 2]
+    for frame in stats["frames"]:
+        t = frame["timing"]
+        assert sum(p["stats"]["timing.cycles"] for p in frame["passes"]) <= t["timing.cycles"]
+        for unit in ("geometry_engine", "image_engine[7]"):
+            assert (t[f"{unit}.busy_cycles"] + t[f"{unit}.stalled_cycles"] + t[f"{unit}.starved_cycles"]
+                    == t["timing.cycles"])
+    assert "time " in r.stdout and "bottleneck" in r.stdout
     assert load_config(out / "config.resolved.toml") == load_config(VGX)
 
 

@@ -707,6 +707,7 @@ def test_a_crossing_triangle_is_really_split():
     clip = f32([[0, 0, 0, 1], [2, 0, 0, 1], [0, 0.5, 0, 1]])  # vertex 1 beyond x = w
     attrs = f32([[0], [1], [0]])
     clip2, attrs2, tris2, src, counts = ge.clip_triangles(clip, attrs, np.array([[0, 1, 2]]))
+    assert np.array_equal(counts.pop("split"), [0])
     assert counts == {"trivially_accepted": 0, "trivially_rejected": 0, "clipped": 1, "triangles_out": 2,
                       "vertices_new": 2, "invalid": 0}
     assert np.array_equal(src, [0, 0])
@@ -764,6 +765,7 @@ def test_jitted_and_plain_clipping_agree():
     jitted = ge.clip_triangles(clip, attrs, tris)
     with jit.disabled():
         plain = ge.clip_triangles(clip, attrs, tris)
+    assert np.array_equal(jitted[4].pop("split"), plain[4].pop("split"))
     assert jitted[4] == plain[4] and jitted[4]["clipped"] > 100
     for a, b in zip(jitted[:4], plain[:4]):
         assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8))

@@ -64,8 +64,9 @@ def test_a_one_pixel_column_lands_on_one_span_processor(tmp_path):
         w.cmd("end")
 
     _, totals, _ = render(tmp_path, build)
-    per_sp = [totals[f"span_processor[{i}].fragments"] for i in range(5)]
-    assert per_sp == [0, 0, 30, 0, 0]
+    n_sp = sum(1 for k in totals if k.startswith("span_processor[") and k.endswith("].fragments"))
+    per_sp = [totals[f"span_processor[{i}].fragments"] for i in range(n_sp)]
+    assert per_sp == [30 if i == 7 % n_sp else 0 for i in range(n_sp)] and n_sp in (5, 10)
 
 
 def test_depth_test_keeps_the_nearer_triangle(tmp_path):
