@@ -149,3 +149,71 @@ def test_software_accumulation_gives_the_same_images_more_slowly():
     # software accumulation moves no accumulation bytes through the image engines' memory timing,
     # but the functional traffic (now host memory) is the same
     assert sw.totals()["memory.accum.bytes_read"] == hw.totals()["memory.accum.bytes_read"]
+
+
+# ------------------------------------------------------------------- random traces: chunks == stepped
+
+from hypothesis import HealthCheck, given, note, settings, strategies as st  # noqa: E402
+
+from archsim.timing.stepped import simulate_stepped  # noqa: E402
+
+SLOW_CLOCKS = [f"{k}.clock_mhz=10" for k in ("host", "geometry_engine", "vertex_reorganizer", "poly_engine",
+                                              "area_engine", "span_processor", "image_engine")]
+coords = st.floats(-1.2, 1.2, allow_nan=False).map(lambda v: round(v, 3))
+
+
+@st.composite
+def small_traces(draw):
+    """Commands of a random 12x12 trace: triangles, clears, accumulation ops, pixel writes, state."""
+    cmds = []
+    for _ in range(draw(st.integers(1, 5))):
+        kind = draw(st.sampled_from(["tris", "tris", "clear", "accum", "pixels", "state"]))
+        if kind == "tris":
+            n = 3 * draw(st.integers(1, 2))
+            pos = np.array([[draw(coords), draw(coords), draw(st.sampled_from([0.0, 0.5]))] for _ in range(n)])
+            cmds.append(("draw_arrays", "triangles", {"vertex": pos}))
+        elif kind == "clear":
+            cmds.append(("clear", draw(st.sampled_from([["color"], ["color", "depth"], ["accum"], ["depth"]]))))
+        elif kind == "accum":
+            cmds.append(("accum", draw(st.sampled_from(["accumulate", "load", "return", "mult"])), 0.5))
+        elif kind == "pixels":
+            img = np.full((draw(st.integers(1, 3)), draw(st.integers(1, 5)), 4), 200, np.uint8)
+            cmds.append(("disable", "depth_test"))  # pixel rectangles take no per-fragment operations
+            cmds.append(("draw_pixels", draw(st.integers(0, 10)), draw(st.integers(0, 10)), img))
+        else:
+            cmds.append(draw(st.sampled_from([("enable", "depth_test"), ("disable", "depth_test"),
+                                              ("shade_model", "flat")])))
+    return cmds
+
+
+def recorded_run(tmp_path, cmds, overrides):
+    path = tmp_path / "r.jsonl"
+    with TraceWriter(path, (12, 12)) as w:
+        for c in cmds:
+            w.cmd(*c)
+        w.cmd("swap")
+    machine = Machine(load_config(VGX, overrides), read_trace(path))
+    machine.timing.recorded = []
+    stats = machine.run(lambda i, rgba: None)
+    return machine, stats
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(small_traces(), st.lists(st.integers(1, 4), min_size=5, max_size=5), st.sampled_from(["hardware", "software"]))
+def test_random_traces_chunked_timing_equals_the_stepped_reference(tmp_path, cmds, depths, accum):
+    overrides = SLOW_CLOCKS + [f"{u}.fifo_depth={d}" for u, d in zip(FIFOS, depths)]
+    overrides += ["accum.implementation=software"] if accum == "software" else []
+    note(repr(cmds))
+    machine, stats = recorded_run(tmp_path, cmds, overrides)
+    net = machine.timing.recorded_network()
+    net.validate()
+    ref = simulate_stepped(net, max_cycles=2_000_000)
+    t = stats.timing_totals
+    assert machine.timing.chunks.drain_cycle == ref.total_cycles
+    for u, name in enumerate(net.unit_names):
+        assert t[f"{name}.busy_cycles"] == ref.busy[u], name
+        assert t[f"{name}.stalled_cycles"] == ref.stalled[u], name
+        if accum == "hardware":  # the run ends when the network drains (no host work after it)
+            assert t[f"{name}.starved_cycles"] == ref.starved[u], name
+    if accum == "hardware":
+        assert t["timing.cycles"] == ref.total_cycles

@@ -59,6 +59,7 @@ import numpy as np
 from archsim.config import Config
 from archsim.image_engine import FragmentOutcomes, engine_pixel_counts
 from archsim.timing.chunks import ChunkedTiming
+from archsim.timing.network import Network
 
 # The accumulation ops that take the colour buffer in: they end a pass, and in software they read pixels back.
 READS_COLOUR = ("accumulate", "load", "clear_accumulate")
@@ -135,6 +136,7 @@ class PipelineTiming:
             "accum_clear_pixel": 1 / Fraction(str(ie.accum_clear_pixels_per_cycle))})
         self.software = config.accum.implementation == "software"
         self.interleave = ras.image_engine_interleave
+        self.recorded: list | None = None  # set to [] to keep every chunk's items (for the stepped reference)
         self.pending = 0  # state commands not yet issued
         self.host_free = 0  # the host's work is done by this cycle
         self.host_busy = 0
@@ -329,6 +331,8 @@ class PipelineTiming:
         unit, service, parent = _assemble(levels)
         ready = np.where(parent < 0, self.host_free, 0).astype(np.int64)
         t = self.chunks.run(unit, service, parent, ready=ready)
+        if self.recorded is not None:
+            self.recorded.append((unit, service, parent, ready))
         host = np.zeros(1, np.int64)  # the host takes no part in the network
         self._attribute(unit, t.start, t.finish, t.leave, np.concatenate([t.busy, host]),
                         np.concatenate([t.stalled, host]))
@@ -344,6 +348,17 @@ class PipelineTiming:
         self.host_busy += busy
         U = len(self.unit_names)
         self._attribute(np.array([U - 1]), np.array([start]), np.array([start + busy]), np.array([start + busy]))
+
+    def recorded_network(self) -> Network:
+        """Every chunk recorded so far as one network (the chunks' items in order, parents made global):
+        the network whose exact timing the chunks computed, for the stepped reference to check."""
+        sizes = [len(c[0]) for c in self.recorded]
+        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        cat = lambda i: np.concatenate([c[i] for c in self.recorded]).astype(np.int64)  # noqa: E731
+        parent = np.concatenate([np.where(c[2] < 0, -1, c[2] + off) for c, off in zip(self.recorded, offsets)])
+        ch = self.chunks
+        return Network(ch.unit_names, ch.parent_unit, ch.fifo_depth, cat(0), cat(1), parent.astype(np.int64),
+                       ready=cat(3))
 
     # ------------------------------------------------------------------------------------- accounting
     def _traffic_now(self) -> dict:
