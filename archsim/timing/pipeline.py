@@ -276,6 +276,8 @@ class PipelineTiming:
             out[f"{name}.utilization"] = {"unit": "-", "desc": "busy_cycles / timing.cycles"}
         if self.traffic is not None:
             for name in self.traffic.buffers:
+                out[f"memory.{name}.bytes_moved"] = {"unit": "bytes", "desc": "bytes read and written in the "
+                                                     "interval"}
                 out[f"memory.{name}.bandwidth"] = {"unit": "bytes/s", "desc": "bytes read and written per "
                                                    "modelled second"}
         return out
@@ -428,6 +430,7 @@ class PipelineTiming:
             for name in self.traffic.buffers:
                 moved = sum(s.traffic.get(f"{name}.bytes_read", 0) + s.traffic.get(f"{name}.bytes_written", 0)
                             for s in segs)
+                out[f"memory.{name}.bytes_moved"] = int(moved)
                 out[f"memory.{name}.bandwidth"] = moved / seconds if seconds else 0.0
         return out
 
