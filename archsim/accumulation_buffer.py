@@ -52,6 +52,8 @@ class AccumulationWork(WorkRecord):
     mult_pixels: int = counter("pixels", "pixels multiplied")
     return_ops: int = counter("ops", "RETURN operations (scaled, clamped write to the draw buffer)")
     return_pixels: int = counter("pixels", "pixels returned")
+    convolve_ops: int = counter("ops", "ACCUMULATE of the read buffer convolved by a 3x3 kernel (accum_convolve)")
+    convolve_pixels: int = counter("pixels", "pixels accumulated through the 3x3 convolution")
     values_clamped: int = counter("ops", "operations whose weight or scale was clamped to the configured range")
     overflow_components: int = counter("components", "component results outside the range, wrapped or saturated")
 
@@ -191,6 +193,28 @@ def add_operands(memory, colour, table, add, lo, hi, bits, saturate):
     return over
 
 
+@kernel
+def convolve_operands(memory, padded, tables, lo, hi, bits, saturate):
+    """memory += sum over the 9 taps t of tables[t][padded[y + j, x + i]] per component, then fit;
+    returns the overflow count. padded is the read colour with a one-pixel border; tap t = 3 j + i.
+
+    Headroom: each table entry is below 2**48 in magnitude (add_operands), so 9 of them plus |memory|
+    < 2**32 stay below 2**52."""
+    over = 0
+    for y in range(memory.shape[0]):
+        for x in range(memory.shape[1]):
+            for c in range(4):
+                v = memory[y, x, c]
+                for j in range(3):
+                    for i in range(3):
+                        v += tables[3 * j + i, padded[y + j, x + i, c]]
+                if v < lo or v > hi:
+                    over += 1
+                    v = fit_code(v, lo, hi, bits, saturate)
+                memory[y, x, c] = v
+    return over
+
+
 ARITHMETIC = {"fixed": FixedArithmetic, "mesa-float32": MesaFloat32Arithmetic}
 
 
@@ -249,6 +273,24 @@ class AccumulationBuffer:
     def clear_accumulate(self, box: Box, colour: np.ndarray, weight: float) -> None:
         # acbuf's fused CLEAR (to zero) + ACCUMULATE: 0 + operand, the same as LOAD.
         self.load(box, colour, weight, op="clear_accumulate")
+
+    def accumulate_convolved(self, box: Box, padded: np.ndarray, kernel) -> None:
+        """acc += the read colour convolved by the 3x3 kernel (kernel[3 j + i] weighs the pixel at
+        (x + i - 1, y + j - 1); padded: the colour of the box with a one-pixel border, uint8 (h+2) x
+        (w+2) x 4). Each tap is a product with its own rounding, as ACCUMULATE's (operand_table), and
+        the 9 rounded products are added exactly: the result is within 9/2 LSB of the exact sum with
+        a nearest rounding. Only the fixed datapath has it (Mesa has no convolution in accum.c)."""
+        if not isinstance(self.arith, FixedArithmetic):
+            raise ValueError("accum_convolve: the mesa-float32 arithmetic has no convolution (Mesa's accum.c "
+                             "has none to follow); use a fixed preset such as vgx")
+        tables, clamped = zip(*(self.arith.operand_table(float(k)) for k in kernel))
+        fmt = self.fmt
+        self.work.overflow_components += convolve_operands(
+            self.memory[box.slices], np.ascontiguousarray(padded), np.stack(tables), fmt.lo, fmt.hi, fmt.bits,
+            fmt.overflow is Overflow.SATURATE)
+        self.traffic.read("accum", box.pixels * self.bytes_per_pixel)
+        self.traffic.write("accum", box.pixels * self.bytes_per_pixel)
+        self._count("convolve", box, any(clamped))
 
     def add(self, box: Box, value: float) -> None:
         self._store(box, self._read(box) + self.arith.constant(value))

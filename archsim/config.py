@@ -198,6 +198,7 @@ class HostConfig:
     mult_cycles_per_pixel: float = param(14.0, "cycles", "software MULT, per pixel", min=0.0)
     return_cycles_per_pixel: float = param(14.0, "cycles", "software RETURN, per pixel, before the pixel write",
                                            min=0.0)
+    convolve_cycles_per_pixel: float = param(60.0, "cycles", "software accum_convolve (3x3), per pixel", min=0.0)
 
     def problems(self):
         return _clock_problems(self.clock_mhz)
@@ -310,6 +311,7 @@ class ImageEngineConfig:
     add_cycles: float = param(1.0, "cycles", "ADD, per pixel, before memory", min=0.0)
     mult_cycles: float = param(2.0, "cycles", "MULT, per pixel, before memory", min=0.0)
     return_cycles: float = param(2.0, "cycles", "RETURN, per pixel, before memory", min=0.0)
+    convolve_cycles: float = param(18.0, "cycles", "accum_convolve (9 taps), per pixel, before memory", min=0.0)
     command_cycles: float = param(1.0, "cycles", "per command (every clear and op costs at least this)", min=0.0)
 
     def problems(self):

@@ -27,7 +27,7 @@ from archsim.accumulation_buffer import AccumulationBuffer
 from archsim.config import Config
 from archsim.errors import TraceError
 from archsim.fixedpoint import Rounding, round_fraction
-from archsim.framebuffer import Box, Framebuffer
+from archsim.framebuffer import COLOUR_BYTES, Box, Framebuffer
 from archsim.poly_engine import COORD_LIMIT
 from archsim.stats import MemoryTraffic, StatsCollector
 from archsim.timing.pipeline import DrawItems, PipelineTiming
@@ -40,11 +40,12 @@ MAX_VIEWPORT = 8192  # pixels; with COORD_LIMIT, what the raster arithmetic's he
 DRAW_COMMANDS = ("begin", "vertex", "draw_arrays", "draw_elements")
 # Commands whose handlers hand their work to the timing model themselves; every other command outside
 # begin/end is a state command, which costs the geometry engine a command's time.
-TIMED_COMMANDS = ("begin", "vertex", "end", "draw_arrays", "draw_elements", "clear", "accum", "draw_pixels", "swap")
+TIMED_COMMANDS = ("begin", "vertex", "end", "draw_arrays", "draw_elements", "clear", "accum", "accum_convolve",
+                  "draw_pixels", "swap")
 
 
 def uses_accumulation(cmd: Command) -> bool:
-    return cmd.name in ("accum", "clear_accum") or (cmd.name == "clear" and "accum" in cmd["buffers"])
+    return cmd.name in ("accum", "clear_accum", "accum_convolve") or (cmd.name == "clear" and "accum" in cmd["buffers"])
 
 
 def _unorm8(v: float) -> int:
@@ -566,6 +567,19 @@ class Machine:
         before = self.traffic.snapshot()
         self._accum_op(cmd)
         self.timing.accum_op(cmd["op"], self._box(), self.traffic.moved_since(before), cmd.line)
+
+    def _do_accum_convolve(self, cmd):
+        before = self.traffic.snapshot()
+        box, fb = self._box(), self.framebuffer
+        if box.pixels:
+            # the box and a one-pixel border, each border pixel outside the window replaced by the
+            # nearest window pixel (a replicated border)
+            ys = np.clip(np.arange(box.y0 - 1, box.y1 + 1), 0, fb.height - 1)
+            xs = np.clip(np.arange(box.x0 - 1, box.x1 + 1), 0, fb.width - 1)
+            colour = fb.colour[self.state.read_buffer][np.ix_(ys, xs)]
+            fb.traffic.read("colour", 9 * box.pixels * COLOUR_BYTES)  # each pixel's 3x3 neighbourhood
+            self.accum.accumulate_convolved(box, colour, cmd["kernel"])
+        self.timing.accum_op("convolve", box, self.traffic.moved_since(before), cmd.line)
 
     def _accum_op(self, cmd):
         op, value, box, st = cmd["op"], cmd["value"], self._box(), self.state

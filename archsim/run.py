@@ -66,7 +66,7 @@ def summary(cfg, trace, stats, out: Path, frames: list[str]) -> str:
                      + " ".join(str(f) for f in frags))
     if "accumulation_buffer.accumulate_ops" in totals:
         ops = [(op, totals[f"accumulation_buffer.{op}_ops"], totals[f"accumulation_buffer.{op}_pixels"])
-               for op in ("clear", "accumulate", "clear_accumulate", "load", "add", "mult", "return")]
+               for op in ("clear", "accumulate", "clear_accumulate", "load", "add", "mult", "return", "convolve")]
         lines.append("  accum ops   " + ", ".join(f"{op} {n}" for op, n, _ in ops if n)
                      + f"  ({cfg.accum.preset}: {cfg.accum.bits}-bit {'signed' if cfg.accum.signed else 'unsigned'}, "
                        f"{cfg.accum.arithmetic})")

@@ -219,6 +219,11 @@ _SPECS = [
                 "load (replace by the read buffer times value), add (add value), mult (multiply by value), "
                 "return (write the buffer times value, clamped to the colour range, to the draw buffer).",
                 (_e("op", ACCUM_OPS, "operation"), _f("value", "weight, value or scale"))),
+    CommandSpec("accum_convolve", "accumulation", "ACCUMULATE the read buffer convolved by a 3x3 kernel (section "
+                "3.4's third way): acc(x, y) += sum over i, j in 0..2 of kernel[3 j + i] * colour(x + i - 1, "
+                "y + j - 1), on the pixels of the scissor box; rows of the kernel from the bottom (y - 1) up, "
+                "columns from the left; a neighbour outside the window reads as the nearest window pixel.",
+                (Arg("kernel", "floats", "the 9 weights, row by row from the bottom row", count=9),)),
     CommandSpec("swap", "framebuffer", "End a frame: swap front and back colour buffers; the new front "
                 "buffer is written as frame-NNNN.png."),
 ]

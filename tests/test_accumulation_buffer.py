@@ -425,3 +425,62 @@ def test_traffic_and_work_are_counted_per_pixel():
     assert traffic.bytes_read == 2 * px * 8  # accumulate and return read them
     assert (acc.work.clear_pixels, acc.work.accumulate_pixels, acc.work.return_pixels) == (px, px, px)
     assert unit("vgx", bits=12).bytes_per_pixel == 6 and unit("vgx", bits=32).bytes_per_pixel == 16
+
+
+# ------------------------------------------------------------------------------ accum_convolve (3x3)
+
+kernels = st.lists(st.one_of(st.floats(-2.0, 2.0, allow_nan=False, width=32), st.just(0.0)), min_size=9, max_size=9)
+
+
+def padded_of(image: np.ndarray) -> np.ndarray:
+    """image with a one-pixel replicated border, as the machine reads it for a whole-window box."""
+    return np.pad(image, ((1, 1), (1, 1), (0, 0)), mode="edge")
+
+
+@pytest.mark.parametrize("preset", FIXED_PRESETS)
+@given(image=images, kernel=kernels)
+def test_convolution_is_nine_rounded_products_added_exactly(preset, image, kernel):
+    # Each tap is ACCUMULATE's product (one rounding each, from the format's definition), the nine are
+    # added exactly, then the overflow rule: the operand of tap (i, j) reads pixel (x + i - 1, y + j - 1).
+    acc = unit(preset)
+    cfg = acc.cfg
+    acc.accumulate_convolved(BOX, padded_of(image), kernel)
+    pad = padded_of(image).astype(np.int64)
+    want = np.zeros((H, W, 4), np.int64)
+    for y in range(H):
+        for x in range(W):
+            for c in range(4):
+                want[y, x, c] = sum(fixed_operand(cfg, int(pad[y + j, x + i, c]), kernel[3 * j + i])
+                                    for j in range(3) for i in range(3))
+    assert np.array_equal(acc.memory, acc.fmt.fit(want))
+    assert acc.work.convolve_ops == 1 and acc.work.convolve_pixels == H * W
+
+
+@pytest.mark.parametrize("preset", FIXED_PRESETS)
+@given(image=images, w=weights)
+def test_a_centre_only_kernel_is_accumulate(preset, image, w):
+    a, b = unit(preset), unit(preset)
+    a.accumulate(BOX, image, w)
+    b.accumulate_convolved(BOX, padded_of(image), [0.0] * 4 + [w] + [0.0] * 4)
+    assert np.array_equal(a.memory, b.memory)
+
+
+@pytest.mark.parametrize("preset", FIXED_PRESETS)
+@given(image=images, kernel=kernels)
+def test_convolution_equals_nine_accumulates_of_shifted_images(preset, image, kernel):
+    # Integer addition is exact and wrapping is modular: one pass through the 3x3 kernel equals nine
+    # ACCUMULATEs of the image shifted by each tap's offset (saturation is not modular: wrap only).
+    assume(ACCUM_PRESETS[preset]["overflow"] == "wrap")
+    conv, taps = unit(preset), unit(preset)
+    conv.accumulate_convolved(BOX, padded_of(image), kernel)
+    pad = padded_of(image)
+    for j in range(3):
+        for i in range(3):
+            taps.accumulate(BOX, np.ascontiguousarray(pad[j:j + H, i:i + W]), kernel[3 * j + i])
+    assert np.array_equal(conv.memory, taps.memory)
+
+
+def test_mesa_arithmetic_has_no_convolution():
+    acc = unit("gl-mesa")
+    with pytest.raises(ValueError, match="mesa-float32 arithmetic has no convolution"):
+        acc.accumulate_convolved(BOX, padded_of(np.zeros((H, W, 4), np.uint8)), [0.0] * 9)

@@ -181,3 +181,23 @@ def test_viewport_limit_follows_the_subpixel_bits(tmp_path):
                                              *[w.cmd("vertex", x, y) for x, y in ((0.0, 0.0), (32.0, 0.0), (0.0, 32.0))],
                                              w.cmd("end")), overrides=["geometry.subpixel_bits=8"])
     assert img[..., 0].any()
+
+
+def test_accum_convolve_reads_replicated_neighbours_at_the_window_edge(tmp_path):
+    image = np.random.default_rng(3).integers(0, 256, (3, 4, 4), dtype=np.uint8)
+    left = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # tap (i, j) = (0, 1): the pixel at (x - 1, y)
+    below = [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # tap (1, 0): the pixel at (x, y - 1)
+
+    def build(kernel):
+        def b(w):
+            w.cmd("draw_pixels", 0, 0, image)
+            w.cmd("clear", ["accum"])
+            w.cmd("accum_convolve", kernel)
+            w.cmd("accum", "return", 1.0)
+        return b
+
+    out, totals, _ = render(tmp_path, build(left), window=(4, 3), name="l.jsonl")
+    assert np.array_equal(out, image[:, [0, 0, 1, 2]])
+    assert totals["accumulation_buffer.convolve_ops"] == 1 and totals["accumulation_buffer.convolve_pixels"] == 12
+    out, _, _ = render(tmp_path, build(below), window=(4, 3), name="b.jsonl")
+    assert np.array_equal(out, image[[0, 0, 1]])

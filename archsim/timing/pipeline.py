@@ -62,7 +62,7 @@ from archsim.timing.chunks import ChunkedTiming
 from archsim.timing.network import Network
 
 # The accumulation ops that take the colour buffer in: they end a pass, and in software they read pixels back.
-READS_COLOUR = ("accumulate", "load", "clear_accumulate")
+READS_COLOUR = ("accumulate", "load", "clear_accumulate", "convolve")
 
 
 class UnitCosts:
