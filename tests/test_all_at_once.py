@@ -97,3 +97,40 @@ def test_cli_generates_and_bad_option_is_one_line(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert code == 2 and len(err) == 1 and "Traceback" not in err[0], (args, err)
     assert not (tmp_path / "bad.jsonl").exists()
+
+
+# ------------------------------------------------------------------ anisotropic reflection (section 5)
+
+def _luminance(tmp_path, spread, name):
+    # only the normals vary: no motion, lens or light spread, so any difference is the highlight's
+    A.write_all_at_once(tmp_path / name, samples=16, size=128, normal_spread=spread, travel=0.0, aperture=0.0,
+                        light_size=0.0)
+    return _image(tmp_path / name)[..., :3].astype(int).sum(axis=2)
+
+
+def test_distributed_normals_streak_the_highlight_along_x_only(tmp_path):
+    still = _luminance(tmp_path, 0.0, "s.jsonl")
+    y0, x0 = np.unravel_index(np.argmax(still), still.shape)
+    # the glossy ground's highlight lies under the light (x = 2 eye units, y = 0): right of the centre
+    assert abs(y0 - 64) <= 2 and x0 > 80
+    bands = {}
+    for spread in (4.0, 10.0):
+        d = _luminance(tmp_path, spread, f"a{spread}.jsonl") - still
+        gained = np.clip(d, 0, None)
+        across_x = gained[y0 - 2:y0 + 3].sum()  # the row band through the highlight
+        across_y = gained[:, x0 - 2:x0 + 3].sum() - gained[y0 - 2:y0 + 3, x0 - 2:x0 + 3].sum()
+        assert d[y0, x0] < 0 and across_x > 0 and across_y == 0, (spread, d[y0, x0], across_x, across_y)
+        bands[spread] = across_x
+    assert bands[10.0] > bands[4.0]  # a wider spread carries more of the highlight sideways
+
+
+def test_normal_spread_tilts_about_y_in_equal_steps(tmp_path):
+    meta = A.write_all_at_once(tmp_path / "a.jsonl", samples=8, size=32, normal_spread=14.0)
+    n = np.array(meta["ground_normals"])
+    tilts = np.degrees(np.arctan2(n[:, 0], n[:, 2]))
+    assert np.allclose(n[:, 1], 0) and np.allclose(np.linalg.norm(n, axis=1), 1)
+    assert np.allclose(np.sort(tilts), 14.0 * ((np.arange(8) + 0.5) / 8 - 0.5))
+    assert not np.allclose(tilts, np.sort(tilts))  # in an order of their own, not tied to the pass index
+    assert A.write_all_at_once(tmp_path / "b.jsonl", samples=8, size=32)["ground_normals"] is None
+    with pytest.raises(GeneratorError, match="normal_spread"):
+        A.write_all_at_once(tmp_path / "c.jsonl", samples=8, size=32, normal_spread=-1.0)

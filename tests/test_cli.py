@@ -267,7 +267,7 @@ def test_generate_writes_a_trace_that_runs(tmp_path):
 
 def test_generate_bad_options_are_one_line_errors(tmp_path):
     for args, pattern in ((["antialias", "--sampels", "4"], "did you mean '--samples'?"),
-                          (["antialias", "--filter", "convolution"], "convolution"),
+                          (["antialias", "--filter", "convolve"], "did you mean 'convolution'"),
                           (["blur"], "blur"),
                           (["antialias"], "-o")):
         r = run_cli("generate", *args, *(["-o", str(tmp_path / "t.jsonl")] if args != ["antialias"] else []))

@@ -152,12 +152,44 @@ def test_gaussian_weights_in_the_trace_are_hardware_exact_and_sum_to_one(n, tmp_
     path = tmp_path / "t.jsonl"
     meta = AA.write_antialias(path, "polygons", samples=n, filter="gaussian", size=16)
     weights, (scale,) = accum_values(path, "accumulate"), accum_values(path, "return")
-    assert scale == 1.0 and all(hw(w) == Fraction(w) for w in weights)
-    assert sum(map(Fraction, weights)) == 1
+    # scaled to the 128 frames of white the vgx buffer holds, so that each pass keeps its colour's bits
+    assert scale == 1.0 / 128 and all(hw(w) == Fraction(w) for w in weights)
+    assert sum(map(Fraction, weights)) * Fraction(scale) == 1
     offsets = np.array(meta["offsets"])
     assert np.abs(offsets).max() <= 1.5 and np.abs(offsets).max() > 0.5  # spread over the 3x3 support
     centre = np.argmin(np.hypot(*offsets.T))
     assert weights[centre] == max(weights)
+
+
+@pytest.mark.parametrize("n", [4, 16])
+def test_convolution_kernels_in_the_trace_are_hardware_exact_and_sum_to_one(n, tmp_path):
+    path = tmp_path / "t.jsonl"
+    meta = AA.write_antialias(path, "polygons", samples=n, filter="convolution", size=16)
+    kernels = [c["kernel"] for c in read_trace(path).commands if c.name == "accum_convolve"]
+    (scale,) = accum_values(path, "return")
+    assert len(kernels) == n and not accum_values(path, "accumulate") and all(len(k) == 9 for k in kernels)
+    assert scale == 1.0 / 128 and all(hw(w) == Fraction(w) for k in kernels for w in k)
+    assert sum(Fraction(w) for k in kernels for w in k) * Fraction(scale) == 1
+    assert meta["weights"] == [list(k) for k in kernels]
+    # each pass's kernel is the Gaussian at (tap - offset): its largest tap is the one nearest the offset
+    for k, (dx, dy) in zip(kernels, meta["offsets"]):
+        j, i = divmod(int(np.argmax(k)), 3)
+        assert (i - 1, j - 1) == (int(np.rint(dx)), int(np.rint(dy)))
+
+
+def test_convolution_equals_the_first_way_on_the_same_samples(tmp_path):
+    # Section 3.4's third way with a regular 2x2 pattern puts samples at tap - offset: the regular 6x6
+    # grid over [-1.25, 1.25]^2, which is where the first way puts a regular 6x6 pattern spread over
+    # the 3x3-pixel support (radius 1.5). Both weigh each sample by its Gaussian, normalised over all:
+    # the images agree inside the window up to the roundings (the border pixels read replicated
+    # neighbours in the third way, real samples in the first).
+    AA.write_antialias(tmp_path / "c.jsonl", "polygons", samples=4, pattern="regular", filter="convolution",
+                       size=32)
+    AA.write_antialias(tmp_path / "g.jsonl", "polygons", samples=36, pattern="regular", filter="gaussian",
+                       size=32)
+    conv, gauss = (run(tmp_path / f"{k}.jsonl")[0][0][1:-1, 1:-1, :3].astype(int) for k in ("c", "g"))
+    assert np.abs(conv - gauss).max() <= 2
+    assert len(np.unique(conv)) > 8  # edges are filtered: many levels, not a point-sampled image
 
 
 # ------------------------------------------------------------------------------ motion blur
@@ -208,9 +240,9 @@ def test_a_fresh_window_sum_is_what_the_moving_average_starts_with(tmp_path):
 # ------------------------------------------------------------------------------ refusals and the CLI
 
 
-def test_the_convolution_filter_is_refused_naming_it(tmp_path):
-    with pytest.raises(GeneratorError, match="convolution.*does not have yet"):
-        AA.write_antialias(tmp_path / "t.jsonl", filter="convolution", size=16)
+def test_the_convolution_filter_is_refused_for_mesa_arithmetic(tmp_path):
+    with pytest.raises(GeneratorError, match="convolution.*'gl-mesa'.*does not have"):
+        AA.write_antialias(tmp_path / "t.jsonl", filter="convolution", size=16, accum="gl-mesa")
     assert not (tmp_path / "t.jsonl").exists()
 
 
@@ -255,7 +287,6 @@ def test_cli_writes_the_same_trace_as_the_api(tmp_path):
     (["generate", "blur", "-o", "x.jsonl"], "unknown technique 'blur'.*motion-blur"),
     (["generate", "-o", "x.jsonl"], "give a TECHNIQUE"),
     (["generate", "antialias"], "-o TRACE"),
-    (["generate", "antialias", "-o", "x.jsonl", "--filter", "convolution"], "convolution"),
     (["generate", "antialias", "-o", "x.jsonl", "--filter", "gauss"], "did you mean 'gaussian'"),
     (["generate", "antialias", "-o", "x.jsonl", "--samples", "many"], "--samples must be an integer"),
     (["generate", "motion-blur", "-o", "x.jsonl", "--samples", "4"], "--samples does not apply"),

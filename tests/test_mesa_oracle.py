@@ -576,7 +576,9 @@ def test_gl_mesa_config_gouraud_colour_within_one_and_z_within_tolerance(tris):
 
 # ------------------------------------------------------------------- the technique traces, against Mesa
 
-FIGURE_TRACES = sorted((ROOT / "traces").glob("fig*.jsonl"))
+# Mesa has no convolution in its accumulation path (accum.c; the imaging subset's glConvolutionFilter2D
+# is gone from Mesa), so the third-way Gaussian traces (accum_convolve) have no Mesa rendering.
+FIGURE_TRACES = sorted(p for p in (ROOT / "traces").glob("fig*.jsonl") if '"accum_convolve"' not in p.read_text())
 
 
 @pytest.mark.parametrize("path", FIGURE_TRACES, ids=lambda p: p.stem)

@@ -39,7 +39,11 @@ SIZE = 256
 CONFIG = "configs/vgx.toml"
 FIG4_COUNTS = (1, 2, 3, 4, 5, 8, 16, 23, 33, 60, 66)
 FIG6_COUNTS = (1, 4, 16, 64)
-FIG6_FILTERS = ("box", "gaussian")
+FIG6_FILTERS = ("box", "gaussian", "convolution")
+FIG6_ROW = {"box": "top row", "gaussian": "bottom row", "convolution": "bottom row, the third way"}
+FIG6_WHAT = {"box": "box filter",
+             "gaussian": "Gaussian filter (samples spread over 3x3 pixels, Gaussian weights)",
+             "convolution": "Gaussian filter, section 3.4's third way (each pass through its 3x3 kernel)"}
 COMMAND = "python traces/make_figures.py"
 
 
@@ -58,9 +62,8 @@ TRACES = [
     ("fig3-23-relaxation", "3 (right)", "the polygons, 23 relaxation samples, box filter (23 passes)",
      lambda p: AA.write_antialias(p, "polygons", samples=23, pattern="relaxation", filter="box", seed=SEED,
                                   size=SIZE)),
-    *[(f"fig6-checkerboard-{n}-{f}", f"6 ({'top' if f == 'box' else 'bottom'} row, {n})",
-       f"perspective checkerboard, {n} relaxation sample{'s' if n > 1 else ''}, "
-       + ("box filter" if f == "box" else "Gaussian filter (samples spread over 3x3 pixels, Gaussian weights)"),
+    *[(f"fig6-checkerboard-{n}-{f}", f"6 ({FIG6_ROW[f]}, {n})",
+       f"perspective checkerboard, {n} relaxation sample{'s' if n > 1 else ''}, {FIG6_WHAT[f]}",
        _fig6(n, f)) for f in FIG6_FILTERS for n in FIG6_COUNTS],
     ("fig7-motion-23", "7", "motion blur: a square moving a quarter window width, 23 frames",
      lambda p: MB.write_motion_blur(p, frames=23, size=SIZE, seed=SEED)),
@@ -122,7 +125,7 @@ def _summary_cell(summary: str) -> str:
     keep = []
     for line in summary.splitlines():
         s = line.strip()
-        if s.startswith(("geometry", "fragments", "accum ops")):
+        if s.startswith(("geometry", "fragments", "accum ops", "time")):
             keep.append(" ".join(s.split()))
     return "<br>".join(keep).replace("|", "\\|")
 

@@ -52,6 +52,14 @@ image moves by +p); lens = aperture * depth_of_field.concentric_disc(point) (len
 travel, aperture and light_size may be 0 (that quantity does not vary): with all three 0 and one
 sample (whose relaxation point is the pixel centre) the trace is exactly write_single_pass's image.
 
+Anisotropic reflection (section 5: "surface normals are distributed as images are accumulated",
+[Kajiya 85]), the option normal_spread (degrees; None, the default, leaves it out): the ground
+becomes glossy (soft_shadows.GLOSS, white specular light) and each pass draws it with its normal
+tilted about the y axis by normal_spread * t_k, t_k the equal steps (k + 1/2)/N - 1/2 in an order of
+their own (stream [seed, 4]). A tilt about y moves the specular highlight along x only, so the
+accumulated highlight is a streak along x, as a surface brushed along y reflects; its extent across
+(y) stays the single highlight's. normal_spread 0 is the glossy ground with an untilted normal.
+
 write_single_pass() is the same scene drawn once through window(), the occluder at time 0 and the
 light at its centre, with no accumulation: the plain one-pass render.
 """
@@ -127,10 +135,11 @@ def _projection(w: TraceWriter, pix, lens, focal: float) -> None:
     w.cmd("matrix_mode", "modelview")
 
 
-def _pass(w: TraceWriter, light, x: float, ground: dict, moving: dict, static: list) -> None:
-    """One pass: ground (stencil 1), every object's projected shadow (stencil equal 1, then zero), the
-    objects lit. The moving occluder is translated by x eye units along x (modelview)."""
-    SS.draw_receiver(w, light, ground)
+def _pass(w: TraceWriter, light, x: float, ground: dict, moving: dict, static: list, normal=None) -> None:
+    """One pass: ground (stencil 1; glossy with one tilted normal if normal is given), every object's
+    projected shadow (stencil equal 1, then zero), the objects lit. The moving occluder is translated by
+    x eye units along x (modelview)."""
+    SS.draw_receiver(w, light, ground, normal)
     # shadows: flattened from this light point onto the ground, each ground pixel darkened once
     w.cmd("disable", "lighting")
     w.cmd("disable", "depth_test")
@@ -176,7 +185,8 @@ def pass_samples(samples: int, seed: int, subpixel_pattern: str = "relaxation", 
 def write_all_at_once(path, samples: int = 66, seed: int = 0, size: int = 256, accum: str = "vgx",
                       travel: float = 0.2, aperture: float = 0.1, focal_distance: float = 6.0,
                       light_size: float = 1.0, lens: str = "disc", subpixel_pattern: str = "relaxation",
-                      lens_pattern: str = "relaxation", light_pattern: str = "relaxation") -> dict:
+                      lens_pattern: str = "relaxation", light_pattern: str = "relaxation",
+                      normal_spread: float | None = None) -> dict:
     """Write the all-at-once trace (see the module docstring); returns the header's meta.
 
     samples: passes (Figure 11: 66). seed: of every pattern (sub-pixel seed, lens seed + 1, light
@@ -185,6 +195,8 @@ def write_all_at_once(path, samples: int = 66, seed: int = 0, size: int = 256, a
     (square), eye units (0: pinhole). focal_distance: eye distance in focus (the occluder's 6).
     light_size: the square light's side, eye units (0: a point light). lens: disc or square.
     *_pattern: names of patterns.PATTERNS. accum: the preset whose format the weights suit.
+    normal_spread: degrees of the ground's normal tilts across the passes (anisotropic reflection;
+    None: off).
     """
     size = check_size(size)
     travel = float(travel) if isinstance(travel, numbers.Real) and not isinstance(travel, bool) \
@@ -207,6 +219,13 @@ def write_all_at_once(path, samples: int = 66, seed: int = 0, size: int = 256, a
     _check_lights(lights)
     weights, scale, rule = equal_weights(samples, cfg)
     ground, moving, static = scene_meshes()
+    normals = None
+    if normal_spread is not None:
+        spread = _spread("normal_spread", normal_spread)
+        if spread > 90.0:
+            raise GeneratorError(f"normal_spread must be at most 90 degrees, got {spread}")
+        tilts = np.radians(spread) * _ordered(shutter_times(samples, "regular"), seed, 4)
+        normals = np.column_stack([np.sin(tilts), np.zeros(samples), np.cos(tilts)])
 
     def pts(a):
         return [[float(v) for v in row] for row in a]
@@ -227,7 +246,8 @@ def write_all_at_once(path, samples: int = 66, seed: int = 0, size: int = 256, a
                                **{n: light_size * (z - SS.GROUND_Z) / (SS.LIGHT_CENTRE[2] - z)
                                   for n, _, _, z, _, _ in STATIC}},
             "weights": [float(x) for x in weights], "return_scale": scale, "weight_rule": rule,
-            "frustum": list(SS.FRUSTUM)}
+            "frustum": list(SS.FRUSTUM), "normal_spread": normal_spread,
+            "ground_normals": None if normals is None else pts(normals)}
     desc = (f"all at once: {samples} passes, each with its own sub-pixel offset, time, lens point and light "
             f"point (travel {travel}, aperture {aperture}, focal distance {focal_distance}, light {light_size}), "
             f"seed {seed}")
@@ -236,7 +256,7 @@ def write_all_at_once(path, samples: int = 66, seed: int = 0, size: int = 256, a
 
         def one_pass(k):
             _projection(w, pix[k], lensd[k], focal_distance)
-            _pass(w, lights[k], xs[k], ground, moving, static)
+            _pass(w, lights[k], xs[k], ground, moving, static, None if normals is None else normals[k])
 
         accumulate_passes(w, weights, scale, one_pass)
     return meta

@@ -22,14 +22,19 @@ so 128 frames of white at weight 1 fit, 129 overflow).
   LSB: each pass's operand c / n is rounded to whole LSBs (at n = 129 every c below 65 adds 0).
 - gaussian (section 3.4's first way): the pattern is spread over the filter's support (2 * radius
   pixels across, "distribute samples with an even density around each pixel center"), each sample
-  weighted by the Gaussian of its offset, and the weights are written as the hardware holds them:
-  multiples of 2**-weight_frac_bits whose sum is exactly 1 (nearest rounding, then the few LSBs the
-  rounding lost or gained given to or taken from the weights whose rounding moved them least
-  towards that side: largest remainder), RETURN with 1.
+  weighted by the Gaussian of its offset. The weights are scaled to sum to `fit`, the frames of full
+  white the buffer holds at weight 1 (vgx 128), and written as the hardware holds them: multiples of
+  2**-weight_frac_bits whose sum is exactly fit (nearest rounding, then the few LSBs the rounding
+  lost or gained given to or taken from the weights whose rounding moved them least towards that
+  side: largest remainder); RETURN with 1/fit. Weights summing to 1 would lose most of the colour's
+  bits on vgx, whose buffer keeps none below the colour LSB (each pass's c * w rounded to whole LSBs),
+  for the reason equal_weights gives.
 - importance (the second way): Gaussian-distributed samples (pattern "gaussian"), equal weights,
   treated as the box.
-- convolution (the third way) needs a 3x3 convolution of each pass on its way into the
-  accumulation buffer, an operation archsim's hardware model does not have yet: refused.
+- convolution (the third way): the pattern's offsets stay in the pixel; each pass is added through
+  accum_convolve with its 3x3 kernel (filters.convolution_kernels: the Gaussian at tap - offset,
+  normalised over all passes together), the 9 n weights scaled and made hardware-exact as the
+  Gaussian's, RETURN with 1/fit.
 
 write_point_sampled() is the same scene drawn once, with no accumulation (Figure 2).
 """
@@ -74,13 +79,17 @@ def frames_that_fit(cfg: AccumConfig) -> int:
 
 def accumulate_passes(w, weights, scale: float, draw_pass) -> None:
     """The multi-pass skeleton every technique shares (section 3.3): clear the accumulation buffer,
-    then for each pass k draw_pass(k) followed by accumulate with weights[k], then return with scale and
-    swap, displaying the one accumulated image."""
+    then for each pass k draw_pass(k) followed by accumulate with weights[k] (a number; or 9 numbers,
+    a 3x3 kernel for accum_convolve), then return with scale and swap, displaying the one accumulated
+    image."""
     w.cmd("clear_accum", 0.0, 0.0, 0.0, 0.0)
     w.cmd("clear", ["accum"])
     for k, weight in enumerate(weights):
         draw_pass(k)
-        w.cmd("accum", "accumulate", float(weight))
+        if np.ndim(weight):
+            w.cmd("accum_convolve", [float(v) for v in np.ravel(weight)])
+        else:
+            w.cmd("accum", "accumulate", float(weight))
     w.cmd("accum", "return", float(scale))
     w.cmd("swap")
 
@@ -97,8 +106,9 @@ def equal_weights(n: int, cfg: AccumConfig) -> tuple[list[float], float, str]:
                                       f"weight 1 would overflow; the largest weight that fits)")
 
 
-def exact_sum_weights(weights, cfg: AccumConfig) -> np.ndarray:
-    """Weights as the hardware holds them (multiples of 2**-weight_frac_bits) that sum to exactly 1.
+def exact_sum_weights(weights, cfg: AccumConfig, total: int = 1) -> np.ndarray:
+    """Weights as the hardware holds them (multiples of 2**-weight_frac_bits) that sum to exactly
+    total (the weights given should sum to it).
 
     Nearest rounding first; the LSBs by which the sum misses 1 are then added to (or taken from) the
     weights whose exact value lies nearest above (below) their rounded code: largest remainder. Each
@@ -112,7 +122,7 @@ def exact_sum_weights(weights, cfg: AccumConfig) -> np.ndarray:
     q = F.quantise(w, bits, Rounding(cfg.rounding))
     raw = q.raw.copy()
     scaled = [Fraction(float(x)) * (1 << bits) for x in w]
-    missing = (1 << bits) - int(raw.sum())
+    missing = (total << bits) - int(raw.sum())
     if missing:
         remainder = np.array([float(s - r) for s, r in zip(scaled, raw.tolist())])  # in (-1, 1)
         order = np.argsort(-remainder if missing > 0 else remainder, kind="stable")
@@ -192,7 +202,7 @@ def write_antialias(path, scene="checkerboard", samples: int = 16, pattern: str 
 
     scene: "checkerboard", "polygons" or a scenes.Scene. samples: passes. pattern: a name of
     patterns.PATTERNS (default jittered; gaussian for the importance filter). filter: box, gaussian,
-    importance (convolution is refused). sigma, radius: the Gaussian's, pixels. accum: the
+    importance, convolution. sigma, radius: the Gaussian's, pixels. accum: the
     accumulation preset whose format the weights are chosen for (vgx). scene_options (e.g.
     {"squares": 64}) and pattern_options (e.g. {"iterations": 200}) go to scenes.make / patterns.make.
     """
@@ -201,29 +211,35 @@ def write_antialias(path, scene="checkerboard", samples: int = 16, pattern: str 
     size = check_size(size)
     sigma, radius = check_positive("sigma", sigma), check_positive("radius", radius)
     lookup({k: None for k in FILTER_NAMES}, "filter", filter)
-    if filter == "convolution":
-        raise GeneratorError("filter 'convolution' (section 3.4's third way: each pass convolved by a 3x3 "
-                             "kernel from its sub-pixel offset before it is added) needs a convolution "
-                             "operation in the accumulation path, which archsim's hardware model does not "
-                             "have yet; use filter 'gaussian' or 'importance'")
+    if filter == "convolution" and accum_config(accum).arithmetic != "fixed":
+        raise GeneratorError(f"filter 'convolution' needs accum_convolve, which the {accum!r} accumulation "
+                             "preset's arithmetic does not have; use a fixed preset such as vgx")
     if pattern is not None:
         lookup(P.PATTERNS, "pattern", pattern)
     cfg = accum_config(accum)
     sc = resolve_scene(scene, scene_options)
     pattern, points = sample_offsets(samples, pattern, filter, seed, sigma, radius, pattern_options)
+    fit = frames_that_fit(cfg)
     if filter == "gaussian":
-        weights = list(exact_sum_weights(F.gaussian_weights(points, sigma), cfg))
-        scale, rule = 1.0, (f"Gaussian weights as multiples of 2**-{cfg.weight_frac_bits} summing to "
-                            f"exactly 1, return 1")
+        weights = list(exact_sum_weights(F.gaussian_weights(points, sigma) * fit, cfg, fit))
+        scale, rule = 1.0 / fit, (f"Gaussian weights times {fit} as multiples of 2**-{cfg.weight_frac_bits} "
+                                  f"summing to exactly {fit}, return 1/{fit}")
+    elif filter == "convolution":
+        kernels = F.convolution_kernels(points, sigma)
+        flat = exact_sum_weights(kernels.ravel() * fit, cfg, fit)
+        weights = list(flat.reshape(len(points), 9))
+        scale, rule = 1.0 / fit, (f"3x3 Gaussian kernels (all passes together) times {fit} as multiples of "
+                                  f"2**-{cfg.weight_frac_bits} summing to exactly {fit}, return 1/{fit}")
     else:
         weights, scale, rule = equal_weights(samples, cfg)
     offsets = [[float(x), float(y)] for x, y in points]
     meta = {"technique": "antialias", "scene": sc.name, "scene_options": dict(scene_options or {}),
             "pattern": pattern, "pattern_options": dict(pattern_options or {}), "filter": filter,
             "samples": samples, "seed": seed, "size": size, "accum_preset": accum,
-            "sigma": sigma if filter in ("gaussian", "importance") else None,
+            "sigma": sigma if filter in ("gaussian", "importance", "convolution") else None,
             "radius": radius if filter in ("gaussian", "importance") else None,
-            "offsets": offsets, "weights": [float(x) for x in weights], "return_scale": scale,
+            "offsets": offsets, "weights": [np.ravel(x).tolist() if np.ndim(x) else float(x) for x in weights],
+            "return_scale": scale,
             "weight_rule": rule, "triangles_per_pass": sc.triangles}
     desc = (f"antialias: {sc.name}, {samples} {pattern} samples, {filter} filter, seed {seed} "
             f"({sc.triangles} triangles a pass)")

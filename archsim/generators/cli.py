@@ -30,7 +30,7 @@ _APPLIES = {
     "subpixel": ("depth-of-field",), "subpixel_pattern": ("depth-of-field", "all-at-once"),
     "lens_pattern": ("all-at-once",), "light_pattern": ("all-at-once",),
     "light_size": ("soft-shadows", "all-at-once"), "light_shape": ("soft-shadows",), "occluder": ("soft-shadows",),
-    "shadow": ("soft-shadows",),
+    "shadow": ("soft-shadows",), "normal_spread": ("all-at-once",),
 }
 
 
@@ -85,8 +85,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     a.add_argument("--filter", default=None, metavar="{box,gaussian,importance,convolution}",
                    help="box: equal weights (section 3.3); gaussian: even samples over the filter's support "
                         "weighted by the Gaussian (section 3.4, first way); importance: Gaussian-distributed "
-                        "samples weighted equally (second way); convolution (third way) is refused: it needs a "
-                        "3x3 convolution operation the hardware model does not have yet (default box)")
+                        "samples weighted equally (second way); convolution: each pass added through a 3x3 "
+                        "kernel computed from its sub-pixel offset (third way, accum_convolve) (default box)")
     a.add_argument("--sigma", default=None, help="the Gaussian's sigma, pixels (default 0.5)")
     a.add_argument("--radius", default=None,
                    help="the Gaussian's support radius, pixels: samples spread over 2 x radius (default 1.5)")
@@ -147,6 +147,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    metavar="{regular,relaxation,jittered,random,gaussian}",
                    help="pattern of the points on the area light, drawn with seed + 2 and put in an order of its "
                         "own (default relaxation)")
+    x.add_argument("--normal-spread", dest="normal_spread", default=None,
+                   help="anisotropic reflection (section 5): a glossy ground whose normal is tilted about the y "
+                        "axis by a different angle in each pass, spread over this many degrees, so the "
+                        "accumulated highlight streaks along x (default: off)")
     g.add_argument("--square", default=None,
                    help="motion-blur, moving-average: the moving square's size, window widths (default 0.25)")
     return g
@@ -154,7 +158,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 # option -> how its string is read
 _INTS = ("size", "seed", "samples", "squares", "iterations", "frames", "window", "steps")
-_FLOATS = ("sigma", "radius", "travel", "speed", "start", "square", "aperture", "focal_distance", "light_size")
+_FLOATS = ("sigma", "radius", "travel", "speed", "start", "square", "aperture", "focal_distance", "light_size",
+           "normal_spread")
 _CHOICES = {"scene": ("checkerboard", "polygons"), "pattern": ("regular", "relaxation", "jittered", "random", "gaussian"),
             "filter": ("box", "gaussian", "importance", "convolution"), "shutter": ("regular", "jittered"),
             "accum": ("vgx", "paper", "gl-mesa"), "lens": ("disc", "square"),

@@ -205,8 +205,16 @@ def _begin(w: TraceWriter, size: int) -> None:
     w.cmd("enable", "light0")
 
 
-def draw_receiver(w: TraceWriter, light, ground: dict) -> None:
-    """Start a pass lit by the point light: clear, then draw the ground lit, with stencil 1 wherever it is."""
+# a glossy ground, for all_at_once's normal spread: darker than the matte one so that the highlight
+# does not saturate on top of the diffuse light
+GLOSS = {"colour": (0.4, 0.4, 0.375), "specular": [0.5, 0.5, 0.5, 1.0], "shininess": 128.0}
+
+
+def draw_receiver(w: TraceWriter, light, ground: dict, normal=None) -> None:
+    """Start a pass lit by the point light: clear, then draw the ground lit, with stencil 1 wherever it is.
+
+    normal: None for the ground's own (+z) normals; else one normal for the whole ground and a glossy
+    material (GLOSS, with a white specular light), reset to no specular after the ground."""
     w.cmd("clear", ["color", "depth", "stencil"])
     w.cmd("light", 0, "position", [float(light[0]), float(light[1]), float(light[2]), 1.0])
     w.cmd("enable", "lighting")
@@ -215,8 +223,17 @@ def draw_receiver(w: TraceWriter, light, ground: dict) -> None:
     w.cmd("enable", "stencil_test")
     w.cmd("stencil_func", "always", 1, 0xFF)
     w.cmd("stencil_op", "keep", "keep", "replace")
-    _material(w, GROUND_COLOUR)
-    _draw(w, ground, lit=True)
+    if normal is None:
+        _material(w, GROUND_COLOUR)
+        _draw(w, ground, lit=True)
+        return
+    _material(w, GLOSS["colour"])
+    w.cmd("light", 0, "specular", [1.0, 1.0, 1.0, 1.0])
+    w.cmd("material", "front", "specular", GLOSS["specular"])
+    w.cmd("material", "front", "shininess", [GLOSS["shininess"]])
+    w.cmd("normal", *(float(v) for v in normal))
+    w.cmd("draw_elements", "triangles", ground["indices"], {"vertex": ground["vertex"]})
+    w.cmd("material", "front", "specular", [0.0, 0.0, 0.0, 1.0])
 
 
 def _pass(w: TraceWriter, light, ground: dict, occ: dict | None, shadow: str, stencil: bool) -> None:
