@@ -30,7 +30,7 @@ import numpy as np
 from archsim.config import AccumConfig
 from archsim.fixedpoint import FixedFormat, Overflow, Rounding, fit_code, round_div, round_fraction
 from archsim.framebuffer import Box
-from archsim.jit import kernel
+from archsim.jit import kernel, prange
 from archsim.stats import MemoryTraffic, WorkRecord, counter
 
 COLOUR_LEVELS = np.arange(256, dtype=np.int64)
@@ -173,14 +173,15 @@ class MesaFloat32Arithmetic:
         return out.astype(np.uint8), False
 
 
-@kernel
+@kernel(parallel=True)
 def add_operands(memory, colour, table, add, lo, hi, bits, saturate):
     """memory = fit((memory if add else 0) + table[colour]) per component; returns the overflow count.
+    Rows are independent (a parallel loop); the overflow count is a sum.
 
     Headroom: |memory| < 2**32 and |table| <= 255 * 256 * one < 2**48, so the sum fits int64.
     """
     over = 0
-    for y in range(colour.shape[0]):
+    for y in prange(colour.shape[0]):
         for x in range(colour.shape[1]):
             for c in range(4):
                 v = table[colour[y, x, c]]
@@ -193,7 +194,7 @@ def add_operands(memory, colour, table, add, lo, hi, bits, saturate):
     return over
 
 
-@kernel
+@kernel(parallel=True)
 def convolve_operands(memory, padded, tables, lo, hi, bits, saturate):
     """memory += sum over the 9 taps t of tables[t][padded[y + j, x + i]] per component, then fit;
     returns the overflow count. padded is the read colour with a one-pixel border; tap t = 3 j + i.
@@ -201,7 +202,7 @@ def convolve_operands(memory, padded, tables, lo, hi, bits, saturate):
     Headroom: each table entry is below 2**48 in magnitude (add_operands), so 9 of them plus |memory|
     < 2**32 stay below 2**52."""
     over = 0
-    for y in range(memory.shape[0]):
+    for y in prange(memory.shape[0]):
         for x in range(memory.shape[1]):
             for c in range(4):
                 v = memory[y, x, c]

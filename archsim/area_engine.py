@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from archsim import jit
+from archsim.jit import prange
 from archsim.config import RasterConfig
 from archsim.fixedpoint import ROUNDING_CODE, Rounding, round_scaled_div_code
 from archsim.poly_engine import Setup, check_matches
@@ -128,7 +129,7 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
     return out_row[:ns], out_line[:ns], out_lo[:ns], out_hi[:ns], total
 
 
-@jit.kernel
+@jit.kernel(parallel=True)
 def start_values(row, sx, sy, S, cx, cy, v0, area2, nx, ny, G, code):
     """Every span's parameters at its start pixel's centre, exactly, with G fraction bits.
 
@@ -139,7 +140,7 @@ def start_values(row, sx, sy, S, cx, cy, v0, area2, nx, ny, G, code):
     ns = row.shape[0]
     P = v0.shape[1]
     out = np.empty((ns, P), np.int64)
-    for k in range(ns):
+    for k in prange(ns):  # spans are independent
         t = row[k]
         X2 = (2 * sx[k] + 1) * S - 2 * cx[t]
         Y2 = (2 * sy[k] + 1) * S - 2 * cy[t]

@@ -19,6 +19,11 @@ import functools
 import os
 
 _enabled = os.environ.get("ARCHSIM_JIT", "1") != "0"
+
+# A parallel kernel's outer loop is `for i in prange(n)`. Outside numba prange is range; numba itself
+# is imported only when the first kernel compiles (it takes half a second), and then the kernel
+# module's `prange` is rebound to numba.prange, which numba parallelises and plain Python runs as range.
+prange = range
 _helpers: list = []
 _registered: set = set()
 
@@ -39,8 +44,9 @@ def _register_helpers() -> None:
 
 
 class Kernel:
-    def __init__(self, fn):
+    def __init__(self, fn, parallel: bool = False):
         self.py = fn
+        self.parallel = parallel
         self._jit = None
         functools.update_wrapper(self, fn)
 
@@ -50,15 +56,22 @@ class Kernel:
             import numba
 
             _register_helpers()
-            self._jit = numba.njit(cache=True, nogil=True)(self.py)
+            if self.parallel:
+                self.py.__globals__["prange"] = numba.prange
+            self._jit = numba.njit(cache=True, nogil=True, parallel=self.parallel)(self.py)
         return self._jit
 
     def __call__(self, *args):
         return (self.jit if _enabled else self.py)(*args)
 
 
-def kernel(fn) -> Kernel:
-    return Kernel(fn)
+def kernel(fn=None, *, parallel: bool = False):
+    """@kernel, or @kernel(parallel=True) for a kernel whose outer loop is a prange over independent
+    iterations (each writes only its own outputs; sums are prange reductions), run on every core.
+    Unjitted, prange is range, so the plain-Python run is the same loop in order."""
+    if fn is None:
+        return lambda f: Kernel(f, parallel)
+    return Kernel(fn, parallel)
 
 
 def enabled() -> bool:

@@ -67,6 +67,7 @@ import numpy as np
 
 from archsim.config import RasterConfig
 from archsim import jit
+from archsim.jit import prange
 from archsim.fixedpoint import ROUNDING_CODE, Rounding, round_scaled_div_code
 from archsim.stats import WorkRecord, counter
 
@@ -125,7 +126,7 @@ class Setup:
         return int(self.v.shape[2])
 
 
-@jit.kernel
+@jit.kernel(parallel=True)
 def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, x, y, v, a, b, c, bias, area2, nx, ny,
                     slope_q, pmin, pmax):
     """Set up the triangles `keep` (non-zero area) of X, Y, V into the output arrays (see Setup).
@@ -148,7 +149,7 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, x, y, v, a, b, c, 
             for p in range(P):
                 if V[t, i, p] < 0 or V[t, i, p] >= PARAM_LIMIT:
                     return 3, t
-    for k in range(keep.shape[0]):
+    for k in prange(keep.shape[0]):  # triangles are independent
         t = keep[k]
         signed = (X[t, 1] - X[t, 0]) * (Y[t, 2] - Y[t, 0]) - (X[t, 2] - X[t, 0]) * (Y[t, 1] - Y[t, 0])
         for i in range(3):  # counter-clockwise: swap corners 1 and 2 of clockwise triangles

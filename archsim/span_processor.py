@@ -24,6 +24,7 @@ import numpy as np
 from archsim.area_engine import Spans
 from archsim.config import RasterConfig
 from archsim import jit
+from archsim.jit import prange
 from archsim.fixedpoint import ROUNDING_CODE, Rounding, round_shift_code
 from archsim.poly_engine import Setup, check_matches
 from archsim.stats import WorkRecord, counter
@@ -67,31 +68,31 @@ class Fragments:
         return int(self.x.shape[0])
 
 
-@jit.kernel
-def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, code, vertical, n_sp):
+@jit.kernel(parallel=True)
+def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, code, vertical):
     """Every span's fragments in stepping order: value_k = R((start_q + k slope_q) / 2**G), clamped.
 
-    Headroom: k |slope_q| < 2**41 (poly_engine HEADROOM, last item), so start + k slope stays in int64.
-    Returns x, y, the span of each fragment, the values, fragments per span processor (x mod n_sp)
-    and the number of clamped values.
+    Spans are independent (each writes its own fragments, from its offset: a parallel loop); the
+    clamp count is a sum. Headroom: k |slope_q| < 2**41 (poly_engine HEADROOM, last item), so
+    start + k slope stays in int64. Returns x, y, the span of each fragment, the values and the
+    number of clamped values.
     """
     ns = length.shape[0]
     P = start_q.shape[1]
+    first = np.empty(ns, np.int64)
     nf = 0
     for s in range(ns):
+        first[s] = nf
         nf += length[s]
     x = np.empty(nf, np.int64)
     y = np.empty(nf, np.int64)
     sid = np.empty(nf, np.int64)
     values = np.empty((nf, P), np.int64)
-    per_sp = np.zeros(n_sp, np.int64)
     clamps = 0
-    i = 0
-    for s in range(ns):
+    for s in prange(ns):
         t = row[s]
+        i = first[s]
         for k in range(length[s]):
-            px = sx[s] if vertical else sx[s] + k
-            py = sy[s] - k if vertical else sy[s]
             for p in range(P):
                 v = round_shift_code(start_q[s, p] + k * slope_q[t, p], G, code)
                 if v < pmin[t, p]:
@@ -101,12 +102,11 @@ def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, code, ve
                     v = pmax[t, p]
                     clamps += 1
                 values[i, p] = v
-            x[i] = px
-            y[i] = py
+            x[i] = sx[s] if vertical else sx[s] + k
+            y[i] = sy[s] - k if vertical else sy[s]
             sid[i] = s
-            per_sp[px % n_sp] += 1
             i += 1
-    return x, y, sid, values, per_sp, clamps
+    return x, y, sid, values, clamps
 
 
 def iterate(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int) -> Fragments:
@@ -121,10 +121,11 @@ def iterate(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     G = setup.iter_frac_bits
     rounding = Rounding(setup.iter_rounding)
 
-    x, y, sid, values, fragments_per_sp, clamps = iterate_spans(
+    x, y, sid, values, clamps = iterate_spans(
         spans.x, spans.y, spans.length, spans.row, spans.start_q, setup.slope_q, setup.pmin, setup.pmax, G,
-        ROUNDING_CODE[rounding], spans.span_direction == "vertical", n_sp)
+        ROUNDING_CODE[rounding], spans.span_direction == "vertical")
     nf = x.shape[0]
+    fragments_per_sp = np.bincount(x % n_sp, minlength=n_sp).astype(np.int64)
     spans_per_sp = np.bincount(spans.x % n_sp, minlength=n_sp).astype(np.int64)
     work = SpanWork(spans=spans.n, fragments=nf, parameter_clamps=clamps)
     return Fragments(x=x, y=y, tri=spans.tri[sid], values=values, spans_per_sp=spans_per_sp,

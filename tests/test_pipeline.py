@@ -151,7 +151,7 @@ def test_plain_python_and_numba_give_identical_images_and_work(tmp_path):
         else:
             with jit.disabled():
                 stats = machine.run(lambda i, rgba: frames.append(rgba.copy()))
-        results.append((frames, stats.totals()))
+        results.append((frames, {**stats.totals(), **stats.timing_totals}))
     (fa, ta), (fb, tb) = results
     assert all(np.array_equal(a, b) for a, b in zip(fa, fb)) and ta == tb
     assert fa[-1].any()  # something was drawn
