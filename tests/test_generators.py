@@ -133,7 +133,7 @@ def hw(v: float) -> Fraction:
     return Fraction(round_fraction(Fraction(v) * 2**FRAC, Rounding.NEAREST_AWAY), 2**FRAC)
 
 
-@pytest.mark.parametrize("n", [1, 3, 16, 23, 128, 129, 200])
+@pytest.mark.parametrize("n", [1, 3, 16, 23, 128, 129, 200, 256, 1000])
 def test_box_weights_in_the_trace_sum_to_one_within_the_format(n, tmp_path):
     path = tmp_path / "t.jsonl"
     AA.write_antialias(path, "polygons", samples=n, pattern="random", size=16)
@@ -141,10 +141,15 @@ def test_box_weights_in_the_trace_sum_to_one_within_the_format(n, tmp_path):
     assert len(weights) == n
     if n <= 128:  # section 3.3: weight 1, return 1/n (n frames of white fit in signed 16 bits)
         assert weights == [1.0] * n and scale == 1.0 / n
-    else:  # the largest weight that fits, 128/n, and return 1/128
-        assert weights == [128 / n] * n and scale == 1.0 / 128
-    total = sum(map(hw, weights)) * hw(scale)
-    assert abs(total - 1) <= Fraction(n, 2 ** (FRAC + 1))  # half an LSB of the format per pass
+        total = sum(map(hw, weights)) * hw(scale)
+        assert abs(total - 1) <= Fraction(n, 2 ** (FRAC + 1))  # half an LSB of the format per pass
+    else:  # the largest weight near 128/n whose n rounded white operands fit, and white returns white
+        (w,) = set(weights)
+        assert hw(w) == Fraction(w) and 0.99 * 128 / n <= w <= 128 / n
+        white = n * AA.white_operand(AA.accum_config("vgx"), w)
+        above = w + 2**-FRAC  # the next weight up is beyond 128/n or overflows
+        assert white <= 32767 and (above > 128 / n or n * AA.white_operand(AA.accum_config("vgx"), above) > 32767)
+        assert round(white * hw(scale)) == 255
 
 
 @pytest.mark.parametrize("n", [4, 16, 23])
@@ -168,8 +173,11 @@ def test_convolution_kernels_in_the_trace_are_hardware_exact_and_sum_to_one(n, t
     kernels = [c["kernel"] for c in read_trace(path).commands if c.name == "accum_convolve"]
     (scale,) = accum_values(path, "return")
     assert len(kernels) == n and not accum_values(path, "accumulate") and all(len(k) == 9 for k in kernels)
-    assert scale == 1.0 / 128 and all(hw(w) == Fraction(w) for k in kernels for w in k)
-    assert sum(Fraction(w) for k in kernels for w in k) * Fraction(scale) == 1
+    # the weights total the frames of white that fit, less the 9 n roundings' worst case (1 LSB each)
+    total = AA.safe_total(AA.accum_config("vgx"), 9 * n)
+    assert total == min(128, (32767 - 9 * n) // 255) and scale == 1.0 / total
+    assert all(hw(w) == Fraction(w) for k in kernels for w in k)
+    assert sum(Fraction(w) for k in kernels for w in k) == total  # exactly; RETURN then scales by 1/total
     assert meta["weights"] == [list(k) for k in kernels]
     # each pass's kernel is the Gaussian at (tap - offset): its largest tap is the one nearest the offset
     for k, (dx, dy) in zip(kernels, meta["offsets"]):

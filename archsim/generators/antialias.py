@@ -23,7 +23,8 @@ so 128 frames of white at weight 1 fit, 129 overflow).
 - gaussian (section 3.4's first way): the pattern is spread over the filter's support (2 * radius
   pixels across, "distribute samples with an even density around each pixel center"), each sample
   weighted by the Gaussian of its offset. The weights are scaled to sum to `fit`, the frames of full
-  white the buffer holds at weight 1 (vgx 128), and written as the hardware holds them: multiples of
+  white the buffer holds at weight 1 (vgx 128) less what the roundings could add (safe_total), and
+  written as the hardware holds them: multiples of
   2**-weight_frac_bits whose sum is exactly fit (nearest rounding, then the few LSBs the rounding
   lost or gained given to or taken from the weights whose rounding moved them least towards that
   side: largest remainder); RETURN with 1/fit. Weights summing to 1 would lose most of the colour's
@@ -46,8 +47,9 @@ from pathlib import Path
 
 import numpy as np
 
+from archsim.accumulation_buffer import FixedArithmetic
 from archsim.config import ACCUM_PRESETS, AccumConfig
-from archsim.fixedpoint import FixedFormat, Overflow, Rounding
+from archsim.fixedpoint import Rounding
 from archsim.generators import GeneratorError, check_int, check_positive, lookup
 from archsim.generators import filters as F
 from archsim.generators import patterns as P
@@ -70,10 +72,8 @@ def accum_config(preset: str = "vgx") -> AccumConfig:
 def frames_that_fit(cfg: AccumConfig) -> int:
     """How many frames of full white at weight 1 the buffer holds without overflow (vgx: 128)."""
     if cfg.arithmetic == "fixed":
-        frac = cfg.colour_frac_bits if cfg.input_scale == "shift" else 0
-        fmt = FixedFormat(cfg.bits, frac, cfg.signed, Rounding(cfg.rounding), Overflow(cfg.overflow))
-        one = (255 << cfg.colour_frac_bits) if cfg.input_scale == "shift" else fmt.hi
-        return fmt.hi // one
+        one, hi = _white(cfg)
+        return hi // one
     return 1  # mesa-float32: RGBA_SNORM16 holds one frame of white at weight 1
 
 
@@ -94,16 +94,56 @@ def accumulate_passes(w, weights, scale: float, draw_pass) -> None:
     w.cmd("swap")
 
 
+def _white(cfg: AccumConfig) -> tuple[int, int]:
+    """(raw value of full white at weight 1, largest raw value) of a fixed-point buffer."""
+    arith = FixedArithmetic(cfg)
+    return arith.one, arith.fmt.hi
+
+
+def white_operand(cfg: AccumConfig, w: float) -> int:
+    """The raw amount ACCUMULATE adds for a full-white component at weight w (the buffer's own rounding)."""
+    return int(FixedArithmetic(cfg).operand_table(w)[0][255])
+
+
 def equal_weights(n: int, cfg: AccumConfig) -> tuple[list[float], float, str]:
     """(per-pass weights, return scale, the rule used) for n equally weighted passes."""
     fit = frames_that_fit(cfg)
     if n <= fit:
         return [1.0] * n, 1.0 / n, f"weight 1, return 1/{n} (n <= {fit} frames of white fit the buffer)"
-    # n > fit: the largest weight that cannot overflow, fit / n, and RETURN 1 / fit. Not 1/n and return
-    # 1: with no fraction bits below the colour LSB (vgx) every operand c * w is rounded to whole LSBs,
-    # so w = 1/n would lose every colour below n / 2 (c = 50 at n = 129 adds 0 each pass).
-    return [fit / n] * n, 1.0 / fit, (f"weight {fit}/{n}, return 1/{fit} (n > {fit} frames of white at "
-                                      f"weight 1 would overflow; the largest weight that fits)")
+    if cfg.arithmetic != "fixed":
+        return [fit / n] * n, 1.0 / fit, f"weight {fit}/{n}, return 1/{fit}"
+    # n > fit: the largest weight w <= fit / n whose n rounded white operands still fit (fit / n itself
+    # can round up: at n = 256 on vgx, 255 * 0.5 = 127.5 rounds to 128 and 256 * 128 overflows), and
+    # RETURN with one / (n * white operand), so that full white returns as full white. Not 1/n and
+    # return 1: with no fraction bits below the colour LSB (vgx) every operand c * w is rounded to
+    # whole LSBs, so w = 1/n would lose every colour below n / 2 (c = 50 at n = 129 adds 0 each pass).
+    one, hi = _white(cfg)
+    lsb = 1 << cfg.weight_frac_bits
+    raw = int(Fraction(fit, n) * lsb)  # rounded down
+    while raw > 0 and n * white_operand(cfg, raw / lsb) > hi:
+        raw -= 1
+    if raw == 0:
+        raise GeneratorError(f"{n} passes of full white cannot fit the {cfg.bits}-bit accumulation buffer")
+    w = raw / lsb  # exact: a multiple of 2**-weight_frac_bits
+    white = n * white_operand(cfg, w)
+    return [w] * n, one / white, (f"weight {raw}/2**{cfg.weight_frac_bits} (about {fit}/{n}: n > {fit} frames "
+                                  f"of white at weight 1 would overflow), return {one}/{white}")
+
+
+def safe_total(cfg: AccumConfig, products: int) -> int:
+    """The largest whole total weight T <= frames_that_fit for which `products` rounded products of
+    full white with weights summing to T cannot overflow: each rounding adds at most one raw LSB, so
+    T * one + products <= the largest raw value (vgx, 64 passes: 128 for the Gaussian's 64 weights,
+    126 for the convolution's 576)."""
+    fit = frames_that_fit(cfg)
+    if cfg.arithmetic != "fixed":
+        return fit
+    one, hi = _white(cfg)
+    total = min(fit, (hi - products) // one)
+    if total < 1:
+        raise GeneratorError(f"{products} weighted products of full white cannot fit the {cfg.bits}-bit "
+                             f"accumulation buffer")
+    return total
 
 
 def exact_sum_weights(weights, cfg: AccumConfig, total: int = 1) -> np.ndarray:
@@ -219,12 +259,13 @@ def write_antialias(path, scene="checkerboard", samples: int = 16, pattern: str 
     cfg = accum_config(accum)
     sc = resolve_scene(scene, scene_options)
     pattern, points = sample_offsets(samples, pattern, filter, seed, sigma, radius, pattern_options)
-    fit = frames_that_fit(cfg)
     if filter == "gaussian":
+        fit = safe_total(cfg, len(points))
         weights = list(exact_sum_weights(F.gaussian_weights(points, sigma) * fit, cfg, fit))
         scale, rule = 1.0 / fit, (f"Gaussian weights times {fit} as multiples of 2**-{cfg.weight_frac_bits} "
                                   f"summing to exactly {fit}, return 1/{fit}")
     elif filter == "convolution":
+        fit = safe_total(cfg, 9 * len(points))
         kernels = F.convolution_kernels(points, sigma)
         flat = exact_sum_weights(kernels.ravel() * fit, cfg, fit)
         weights = list(flat.reshape(len(points), 9))

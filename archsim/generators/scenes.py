@@ -12,6 +12,9 @@ vertex's colour is the polygon's whatever the provoking rule).
 - polygons(): Figures 2 and 3's "point sampled polygons" (reconstruction, see its docstring).
 - motion_square(): Figure 7's stand-in for motion blur: a static bar and a square that the generators
   move along x with a translation (motion.py).
+- edge(angle, offset): one straight edge across the window, white on one side and black on the
+  other: the random edges of the error-slope study (how fast the antialiasing error falls with the
+  number of samples, archsim.analysis.reference).
 
 make(name, **options) builds a scene of SCENES by name; unknown names and options are errors.
 """
@@ -19,6 +22,7 @@ make(name, **options) builds a scene of SCENES by name; unknown names and option
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,7 +92,7 @@ def checkerboard(squares: int = 128, eye_height: float = 1.0) -> Scene:
 
     Flat colours: the white squares are drawn as quads (two triangles each) on a black clear colour,
     which supplies the black squares and the sky; half the triangles of drawing both.
-    Default 128 squares: about 16,600 white squares, 33,000 triangles a pass.
+    Default 128 squares: 8,512 white squares, 17,024 triangles a pass.
     """
     squares = check_int("squares", squares, 1, 4096)
     h = check_positive("eye_height", eye_height)
@@ -170,9 +174,51 @@ def window_width_at(scene: Scene, depth: float) -> float:
     return (right - left) * depth / near
 
 
-SCENES = {"checkerboard": checkerboard, "polygons": polygons}
+EDGE_DEPTH = 2.0  # eye distance of the edge scene's quad
+EDGE_REACH = 8.0  # half-size of the edge scene's quad, in screen fractions: far beyond the window (+-1)
+
+
+def _finite(what: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise GeneratorError(f"{what} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def edge(angle: float = 30.0, offset: float = 0.0) -> Scene:
+    """One straight edge across the window: a flat white quad over exactly one side of a line.
+
+    The line runs at `angle` degrees from the window's x axis (counter-clockwise, y up) through the
+    window centre shifted by `offset` window widths along its normal n = (-sin angle, cos angle); the
+    white side is the one n points to (left of the direction (cos angle, sin angle)), the other side
+    is the black clear colour. In window pixels of a size x size window the white region is
+    {p : n . (p - (size/2, size/2)) >= offset * size}.
+
+    The quad is a square EDGE_REACH screen fractions across on each side of the line (the window
+    spans +-1), placed as polygons() places its vertices: screen fractions (u, v) at eye distance
+    EDGE_DEPTH, (u d, v d, -d), under the frustum +-1 at near 1, so that screen placement is exact
+    (no perspective distortion: every vertex has the same depth). The clipper cuts it to the window,
+    so only the line itself is ever an edge. Depth test off. Two triangles (the quad's fan), whose
+    shared diagonal is no edge: both are white.
+    """
+    angle, offset = _finite("angle", angle), _finite("offset", offset)
+    a = math.radians(angle)
+    t = (math.cos(a), math.sin(a))  # along the line
+    n = (-t[1], t[0])  # its normal, towards the white side
+    c, r, d = 2.0 * offset, EDGE_REACH, EDGE_DEPTH  # the window is 2 screen fractions across
+    base = (c * n[0], c * n[1])  # the line's point nearest the window centre
+    corners = [(base[0] + s * r * t[0] + h * n[0], base[1] + s * r * t[1] + h * n[1])
+               for s, h in ((-1.0, 0.0), (1.0, 0.0), (1.0, r), (-1.0, r))]  # counter-clockwise
+    b = _Builder()
+    b.polygon([(u * d, v * d, -d) for u, v in corners], WHITE)
+    return b.scene("edge", (-1.0, 1.0, -1.0, 1.0, 1.0, 10.0), clear_color=(0.0, 0.0, 0.0, 1.0),
+                   depth_test=False, description=f"a straight edge at {angle} degrees, offset {offset} "
+                   "window widths from the centre: white on one side, black on the other")
+
+
+SCENES = {"checkerboard": checkerboard, "polygons": polygons, "edge": edge}
 
 
 def make(name: str, **options) -> Scene:
-    """SCENES[name](**options): the antialiasing scenes by name (checkerboard takes squares, eye_height)."""
+    """SCENES[name](**options): the antialiasing scenes by name (checkerboard takes squares, eye_height;
+    edge takes angle, offset)."""
     return call_with_options("scene", name, lookup(SCENES, "scene", name), (), options)
