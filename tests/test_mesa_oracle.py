@@ -240,8 +240,9 @@ RULES = {  # owned iff ...; counter-clockwise corners, A = y_i - y_{i+1}, B = x_
 }
 
 
-def model_coverage(tri, bits: int, rule: str, snap: str) -> np.ndarray:
-    """Point-sampled coverage of one triangle, exact in integers.
+def model_coverage(tri, bits: int, rule: str, snap: str, near: list | None = None) -> np.ndarray:
+    """Point-sampled coverage of one triangle, exact in integers. near: if a list, the mask of samples
+    strictly off but within one subpixel unit (1/2**bits pixel) of an edge is appended to it.
 
     snap="llvmpipe": X = rne((x - 0.5f) * 2**bits) in float32, samples at px * 2**bits (lp_setup_tri.c);
     snap="archsim": X = rne(x * 2**bits) (geometry_engine.to_window), samples at px * 2**bits + 2**bits / 2."""
@@ -255,17 +256,23 @@ def model_coverage(tri, bits: int, rule: str, snap: str) -> np.ndarray:
         off = s // 2
     area = (X[1] - X[0]) * (Y[2] - Y[0]) - (X[2] - X[0]) * (Y[1] - Y[0])
     if area == 0:
+        if near is not None:
+            near.append(np.zeros((H, W), bool))
         return np.zeros((H, W), bool)
     if area < 0:
         X, Y = X[[0, 2, 1]], Y[[0, 2, 1]]
     py, px = np.mgrid[0:H, 0:W]
     sx, sy = px * s + off, py * s + off
     cov = np.ones((H, W), bool)
+    close = np.zeros((H, W), bool)
     for i in range(3):
         j = (i + 1) % 3
         A, B = int(Y[i] - Y[j]), int(X[j] - X[i])
         e = A * (sx - X[i]) + B * (sy - Y[i])
         cov &= (e >= 0) if RULES[rule](A, B) else (e > 0)
+        close |= (e != 0) & (e * e < A * A + B * B)  # |distance| < 1 subpixel unit, not on the edge
+    if near is not None:
+        near.append(close)
     return cov
 
 
@@ -287,10 +294,26 @@ grid_triangle = st.tuples(*[st.tuples(grid_coord, grid_coord)] * 3)
 @settings(max_examples=60)
 @given(tris=st.lists(triangle, min_size=1, max_size=12))
 def test_llvmpipe_coverage_rule(tris):
-    """The findings above, as a test: llvmpipe == 8 subpixel bits, left-then-bottom tie rule."""
+    """The findings above, as a test: llvmpipe == 8 subpixel bits, left-then-bottom tie rule, at every
+    sample exactly on an edge and every sample at least one subpixel unit off it. Closer than that
+    (but not on it) llvmpipe's own edge arithmetic may decide otherwise for large triangles: found by
+    hypothesis on 2026-12-13, the triangle (0, 0), (12, 3.9277327), (64, 39.652344) in a 64-pixel
+    window, whose edge passes 0.11 subpixel units (1/2300 pixel) inside the sample (56, 34), which
+    llvmpipe leaves out. Exact integer edges (archsim's) include it."""
     got = covered(mo.render_with_mesa(coverage_trace(tris)))
     for k, t in enumerate(tris):
-        assert np.array_equal(got[k], model_coverage(t, 8, "left-bottom", "llvmpipe")), t
+        near = []
+        want = model_coverage(t, 8, "left-bottom", "llvmpipe", near)
+        assert np.array_equal(got[k] & ~near[0], want & ~near[0]), t
+
+
+def test_llvmpipe_differs_within_a_subpixel_unit_of_a_long_edge():
+    """The counterexample above, pinned: the one sample llvmpipe and the exact rule disagree on."""
+    t = ((0.0, 0.0), (12.0, 3.9277327060699463), (64.0, 39.65234375))
+    got = covered(mo.render_with_mesa(coverage_trace([t])))[0]
+    near = []
+    want = model_coverage(t, 8, "left-bottom", "llvmpipe", near)
+    assert [tuple(p) for p in np.argwhere(got != want)] == [(34, 56)] and near[0][34, 56]
 
 
 @settings(max_examples=30)
