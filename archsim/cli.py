@@ -4,6 +4,8 @@
     archsim config CONFIG [--set ...]          print the fully resolved config
     archsim docs [--check]                     regenerate (or check) configs/README.md, traces/README.md
     archsim generate TECHNIQUE [options] -o TRACE   write a trace of one of the paper's techniques
+    archsim sweep SWEEP.toml -o DIR [--scheduler ADDRESS] [--workers N] [--no-progress]
+                                               run a grid of configs x technique options, resumable
 
 Errors in the user's input are printed as one line, `archsim: error: ...`, with exit status 2.
 """
@@ -12,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 from pathlib import Path
 
 from archsim import __version__
@@ -60,6 +63,38 @@ def build_parser() -> argparse.ArgumentParser:
     from archsim.generators.cli import add_parser as add_generate_parser
 
     add_generate_parser(sub)
+
+    from archsim.analysis.sweep import help_text as sweep_help
+
+    s = sub.add_parser("sweep", help="run every point of a sweep (configs x overrides x technique options); "
+                                     "resumable, on local processes or a Dask cluster",
+                       description=textwrap.fill(
+                           "Run every point of SWEEP.toml (a machine config with its overrides, and a "
+                           "technique's trace generated with one set of options) and write each point's "
+                           "frames, stats and result into DIR/points/<key>/. Points already finished in DIR "
+                           "are not run again, so an interrupted sweep resumes where it stopped. A point that "
+                           "fails is recorded in its error.txt; the others go on and the exit status is 1.",
+                           100) + "\n\n" + sweep_help(),
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    s.add_argument("sweep", metavar="SWEEP.toml", help="the sweep file (format below), e.g. configs/sweeps/tiny.toml")
+    s.add_argument("-o", "--out", required=True, metavar="DIR",
+                   help="results folder: created, or resumed if it holds the results of an archsim sweep")
+    s.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the points on the Dask distributed cluster of this scheduler, e.g. "
+                        "tcp://10.0.0.1:8786 (needs dask[distributed]; archsim installed on the workers)")
+    s.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local processes running points (default: the number of CPUs; not with --scheduler)")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    rp = sub.add_parser("report", help="one HTML page (and a Markdown version) of a sweep's results, with plots",
+                        description="Read the results of `archsim sweep` in DIR (finished points only) and write "
+                                    "OUT/index.html (self-contained: the plots are embedded), OUT/report.md and "
+                                    "the plots as PNGs: frame time against samples by unit, architectures "
+                                    "compared, error against samples with fitted slopes, speed against error "
+                                    "(Pareto), utilization and bandwidth, image strips beside the reference and "
+                                    "the error map, and a table of every point.")
+    rp.add_argument("dir", metavar="DIR", help="a sweep's results folder")
+    rp.add_argument("-o", "--out", default=None, metavar="OUT", help="report folder (default: DIR/report)")
     return p
 
 
@@ -86,6 +121,16 @@ def main(argv: list[str] | None = None) -> int:
             from archsim.generators.cli import run as generate, summary
 
             print(summary(generate(args, unknown), args.out))
+        elif args.command == "sweep":
+            from archsim.analysis.sweep import main as sweep
+
+            return sweep(args)
+        elif args.command == "report":
+            from archsim.analysis.reference import reference_of
+            from archsim.analysis.report import report
+
+            out = report(args.dir, args.out, references=lambda p: reference_of(p.technique, p.options))
+            print(f"archsim report: {out / 'index.html'} and {out / 'report.md'}")
         elif args.command == "docs":
             from archsim.docs import write_docs
 

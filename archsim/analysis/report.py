@@ -1,0 +1,435 @@
+"""`archsim report DIR`: one page on a finished (or part-finished) sweep, in HTML and in Markdown.
+
+Reads what archsim sweep wrote (DIR/sweep.json, DIR/points/<key>/result.json and frames) and makes,
+with matplotlib:
+- frame time and frames/s against samples per pixel, per config and scene: bars of the busy time of
+  each unit group (geometry engine; setup = vertex reorganizer + poly engine; spans = area engine +
+  the busiest span processor; the busiest image engine; and the time the accumulation ops add to the
+  end of the work), with the frame time drawn over them. The groups run concurrently in the
+  pipeline, so their bars may add up to more than the frame: where they do, that is the overlap;
+- error against samples per pattern and filter on log-log axes, with each series' fitted slope beside
+  the theoretical one (about -0.5 for random samples, -0.75 for jittered and relaxed ones at edges:
+  the edge-pixel RMSE is what the theory is about, so that is what is fitted);
+- speed against error: every point, frame time against RMSE, with the Pareto front;
+- utilization of every unit and bandwidth per memory, for the largest sample count of each config;
+- image strips: the same scene at each sample count beside its reference and the error map.
+Every figure's caption names the config and the trace (technique and options) that made it.
+index.html embeds its images (one self-contained file); report.md links the PNGs beside it.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from archsim.errors import OutputError
+from archsim.outputs import atomic_write, read_png, write_text
+
+THEORY = {"random": -0.5, "gaussian": -0.5, "jittered": -0.75, "relaxation": -0.75, "regular": -0.5}
+THEORY_NOTE = ("theory at edges: random (and Gaussian-distributed) samples -0.5; jittered and relaxation "
+               "-0.75 (Mitchell's stratification bound); a regular grid's worst case -0.5 (one row of a "
+               "sqrt(n) grid flips)")
+GROUPS = ("geometry", "setup", "spans", "image engines", "accumulation")
+
+
+@dataclass
+class Point:
+    key: str
+    config: str
+    overrides: list
+    technique: str
+    options: dict
+    timing: dict
+    totals: dict
+    error: dict | None
+    frames: list[Path]
+    meta: dict
+
+    @property
+    def samples(self) -> int:
+        for k in ("samples", "frames", "window"):
+            if k in self.options:
+                return int(self.options[k])
+        return int(self.meta.get("samples", 1))
+
+    @property
+    def seconds(self) -> float:
+        """Modelled seconds per displayed frame."""
+        n = max(1, len(self.frames))
+        return self.timing["timing.seconds"] / n
+
+    def label(self, *leave_out: str) -> str:
+        opts = {k: v for k, v in self.options.items() if k not in leave_out}
+        parts = [f"{k}={v}" for k, v in sorted(opts.items())]
+        parts += [f"--set {o}" for o in self.overrides]
+        return ", ".join(parts)
+
+    def busy_seconds(self) -> dict[str, float]:
+        """Busy seconds per unit group (see the module docstring), per displayed frame."""
+        t, n = self.timing, max(1, len(self.frames))
+        clock = t["timing.cycles"] / t["timing.seconds"] if t["timing.seconds"] else 1.0
+
+        def busy(prefix):
+            vals = [v for k, v in t.items() if k.startswith(prefix) and k.endswith(".busy_cycles")]
+            return max(vals) if vals else 0
+
+        cycles = {"geometry": busy("geometry_engine."),
+                  "setup": busy("vertex_reorganizer.") + busy("poly_engine."),
+                  "spans": busy("area_engine.") + busy("span_processor["),
+                  "image engines": busy("image_engine["),
+                  "accumulation": t.get("timing.accum_cycles", 0)}
+        return {g: c / clock / n for g, c in cycles.items()}
+
+
+def load(folder: Path) -> tuple[dict, list[Point]]:
+    """The sweep's spec and its finished points (those with a result.json), in sweep order."""
+    folder = Path(folder)
+    spec_path = folder / "sweep.json"
+    if not spec_path.exists():
+        raise OutputError(f"{folder}: not an archsim sweep folder (no sweep.json; run `archsim sweep` first)")
+    spec = json.loads(spec_path.read_text())
+    points = []
+    for entry in spec.get("points", []):
+        key = entry["key"] if isinstance(entry, dict) else entry
+        res = folder / "points" / key / "result.json"
+        if not res.exists():
+            continue
+        r = json.loads(res.read_text())
+        p = r["point"]
+        points.append(Point(key=r["key"], config=p["config"], overrides=list(p.get("overrides", [])),
+                            technique=p["technique"], options=dict(p.get("options", {})), timing=r["timing"],
+                            totals=r["totals"], error=r.get("error"), meta=r.get("trace", {}).get("meta", {}),
+                            frames=[res.parent / f for f in r.get("frames", [])]))
+    return spec, points
+
+
+# ---------------------------------------------------------------------------------------- figures
+
+def _figure(width=8.0, height=4.5):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=90)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _series(points: list[Point], *by: str) -> dict[tuple, list[Point]]:
+    """Points grouped by config, technique, overrides and every option except those in `by` (the
+    ones that vary along a series), each group sorted by samples."""
+    out: dict[tuple, list[Point]] = {}
+    for p in points:
+        key = (p.config, p.technique, tuple(p.overrides)) + tuple(
+            (k, json.dumps(v, sort_keys=True)) for k, v in sorted(p.options.items()) if k not in by)
+        out.setdefault(key, []).append(p)
+    for v in out.values():
+        v.sort(key=lambda p: p.samples)
+    return out
+
+
+def _caption_of(ps: list[Point]) -> str:
+    p = ps[0]
+    return f"config {p.config}; trace: {p.technique} {p.label('samples')}".rstrip()
+
+
+def throughput_figures(points: list[Point]):
+    """(fig, caption) per series over samples: busy time per unit group, frame time and frames/s."""
+    out = []
+    for ps in _series(points, "samples").values():
+        if len(ps) < 2:
+            continue
+        fig = _figure()
+        ax = fig.add_subplot(1, 1, 1)
+        x = np.arange(len(ps))
+        width = 0.8 / len(GROUPS)
+        for g, name in enumerate(GROUPS):
+            ax.bar(x + (g - (len(GROUPS) - 1) / 2) * width, [1e3 * p.busy_seconds()[name] for p in ps], width,
+                   label="accumulation ops (time added)" if name == "accumulation" else f"{name} busy")
+        ax.plot(x, [1e3 * p.seconds for p in ps], "k-o", label="frame time")
+        ax.set_xticks(x, [str(p.samples) for p in ps])
+        ax.set_xlabel("samples per pixel (passes)")
+        ax.set_ylabel("modelled ms per frame")
+        fps = ax.twinx()
+        fps.plot(x, [1 / p.seconds if p.seconds else 0 for p in ps], "r--s", label="frames/s")
+        fps.set_ylabel("frames/s", color="tab:red")
+        fps.set_yscale("log")
+        ax.legend(loc="upper left", fontsize=8)
+        ax.set_title(f"Frame time against samples: {Path(ps[0].config).name}", fontsize=10)
+        fig.tight_layout()
+        out.append((fig, "Frame time (line) and the busy time of each unit group (bars; they overlap in the "
+                    f"pipeline) against samples. {_caption_of(ps)}"))
+    return out
+
+
+def comparison_figures(points: list[Point]):
+    """Where the sweep has several configs: frame time against samples, one line per config, per
+    trace (e.g. hardware against software accumulation: vgx against vgx-base)."""
+    configs = sorted({p.config for p in points})
+    if len(configs) < 2:
+        return []
+    traces: dict[tuple, dict[str, list[Point]]] = {}
+    for p in points:
+        key = (p.technique, tuple(p.overrides), json.dumps({k: v for k, v in p.options.items() if k != "samples"},
+                                                           sort_keys=True))
+        traces.setdefault(key, {}).setdefault(p.config, []).append(p)
+    out = []
+    for (technique, _, opts), by_config in traces.items():
+        if sum(len(v) > 1 for v in by_config.values()) < 2:
+            continue
+        fig = _figure(7, 4)
+        ax = fig.add_subplot(1, 1, 1)
+        for config, ps in sorted(by_config.items()):
+            ps.sort(key=lambda p: p.samples)
+            ax.plot([p.samples for p in ps], [1e3 * p.seconds for p in ps], "-o", label=Path(config).name)
+        ax.set_xscale("log", base=2)
+        ax.set_yscale("log")
+        ax.set_xlabel("samples per pixel (passes)")
+        ax.set_ylabel("modelled ms per frame")
+        ax.legend(fontsize=8)
+        ax.set_title("Frame time against samples, per architecture", fontsize=10)
+        fig.tight_layout()
+        ratios = []
+        for config, ps in sorted(by_config.items()):
+            ratios.append(f"{Path(config).name} {1e3 * ps[-1].seconds:.1f} ms at {ps[-1].samples}")
+        out.append((fig, f"Frame time against samples for each config ({'; '.join(ratios)}). configs "
+                    f"{', '.join(sorted(by_config))}; trace: {technique} {opts}"))
+    return out
+
+
+def fit_slope(samples, errors) -> float | None:
+    """Least-squares slope of log(error) against log(samples), over the points with error > 0."""
+    pts = [(math.log(s), math.log(e)) for s, e in zip(samples, errors) if e and e > 0 and s > 0]
+    if len(pts) < 2:
+        return None
+    x, y = np.array(pts).T
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def error_figures(points: list[Point]):
+    """One log-log plot per config and scene: edge RMSE against samples per pattern and filter."""
+    with_err = [p for p in points if p.error and p.error.get("edge_rmse") is not None]
+    out = []
+    groups: dict[tuple, list[Point]] = {}
+    for p in with_err:
+        scene = json.dumps({k: v for k, v in p.options.items() if k not in ("samples", "pattern", "filter", "seed")},
+                           sort_keys=True)
+        groups.setdefault((p.config, p.technique, tuple(p.overrides), scene), []).append(p)
+    slopes = []
+    for (config, technique, overrides, scene), ps in groups.items():
+        fig = _figure()
+        ax = fig.add_subplot(1, 1, 1)
+        for key, series in _series(ps, "samples").items():
+            if len(series) < 2:
+                continue
+            s = [p.samples for p in series]
+            e = [p.error["edge_rmse"] for p in series]
+            pattern, filt = series[0].options.get("pattern", "jittered"), series[0].options.get("filter", "box")
+            slope = fit_slope(s, e)
+            theory = THEORY.get(pattern)
+            slopes.append({"config": config, "pattern": pattern, "filter": filt, "slope": slope, "theory": theory,
+                           "samples": s, "edge_rmse": e})
+            ax.loglog(s, e, "-o", label=f"{pattern}, {filt}: slope {slope:.2f}"
+                      + (f" (theory {theory})" if theory is not None else ""))
+        ax.set_xlabel("samples per pixel")
+        ax.set_ylabel("edge-pixel RMSE (8-bit levels)")
+        ax.legend(fontsize=7)
+        ax.set_title(f"Error against samples: {Path(config).name}", fontsize=10)
+        fig.tight_layout()
+        out.append((fig, f"Edge-pixel RMSE against samples, log-log, per pattern and filter ({THEORY_NOTE}). "
+                    f"config {config}; trace: {technique} {scene}"))
+    return out, slopes
+
+
+def pareto_front(xs, ys) -> list[int]:
+    """Indices of the points no other point beats in both (smaller is better), by x."""
+    order = sorted(range(len(xs)), key=lambda i: (xs[i], ys[i]))
+    front, best = [], math.inf
+    for i in order:
+        if ys[i] < best:
+            front.append(i)
+            best = ys[i]
+    return front
+
+
+def pareto_figure(points: list[Point]):
+    with_err = [p for p in points if p.error and p.error.get("rmse") is not None]
+    if not with_err:
+        return []
+    fig = _figure()
+    ax = fig.add_subplot(1, 1, 1)
+    xs = [1e3 * p.seconds for p in with_err]
+    ys = [p.error["rmse"] for p in with_err]
+    kinds = sorted({(Path(p.config).name, p.options.get("pattern", ""), p.options.get("filter", "")) for p in with_err})
+    for kind in kinds:
+        sel = [i for i, p in enumerate(with_err)
+               if (Path(p.config).name, p.options.get("pattern", ""), p.options.get("filter", "")) == kind]
+        ax.scatter([xs[i] for i in sel], [ys[i] for i in sel], s=18, label=" ".join(k for k in kind if k))
+    front = pareto_front(xs, ys)
+    ax.plot([xs[i] for i in front], [ys[i] for i in front], "k--", lw=1, label="Pareto front")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("modelled ms per frame")
+    ax.set_ylabel("RMSE (8-bit levels)")
+    ax.legend(fontsize=6, ncol=2)
+    ax.set_title("Speed against error", fontsize=10)
+    fig.tight_layout()
+    configs = ", ".join(sorted({p.config for p in with_err}))
+    return [(fig, f"Every point's frame time against its RMSE; the dashed line joins the points no other point "
+             f"beats in both. configs {configs}; traces: {with_err[0].technique} over the sweep's options")]
+
+
+def utilization_figures(points: list[Point]):
+    """Per config: the point with the most samples: every unit's utilization and each memory's bandwidth."""
+    out = []
+    by_config: dict[str, Point] = {}
+    for p in points:
+        if p.config not in by_config or p.samples > by_config[p.config].samples:
+            by_config[p.config] = p
+    for config, p in by_config.items():
+        util = {k[:-len(".utilization")]: v for k, v in p.timing.items() if k.endswith(".utilization")}
+        bw = {k.split(".")[1]: v for k, v in p.timing.items() if k.startswith("memory.") and k.endswith(".bandwidth")}
+        fig = _figure(10, 4)
+        ax = fig.add_subplot(1, 2, 1)
+        ax.bar(range(len(util)), [100 * v for v in util.values()])
+        ax.set_xticks(range(len(util)), [n.replace("_engine", "").replace("span_processor", "sp")
+                                         .replace("image", "ie").replace("vertex_reorganizer", "vr")
+                                         for n in util], rotation=90, fontsize=6)
+        ax.set_ylabel("utilization %")
+        ax.set_ylim(0, 100)
+        ax.set_title(f"Busy share per unit (bottleneck {p.timing.get('timing.bottleneck', '')})", fontsize=9)
+        ax2 = fig.add_subplot(1, 2, 2)
+        ax2.bar(list(bw), [v / 1e6 for v in bw.values()])
+        ax2.set_ylabel("MB/s")
+        ax2.set_title("Bandwidth per memory", fontsize=9)
+        fig.tight_layout()
+        out.append((fig, f"Utilization of every unit and bandwidth per memory at {p.samples} samples. config "
+                    f"{config}; trace: {p.technique} {p.label()}"))
+    return out
+
+
+def strip_figures(folder: Path, points: list[Point], references) -> list:
+    """Per series (the first config's), its frames at every sample count, the reference and the error map."""
+    out = []
+    done_configs = set()
+    for ps in _series(points, "samples").values():
+        if len(ps) < 2 or not ps[0].frames:
+            continue
+        ref = references(ps[0]) if references else None
+        n = len(ps) + (2 if ref is not None else 0)
+        fig = _figure(2.0 * n, 2.4)
+        images = [(f"{p.samples} sample{'s' if p.samples > 1 else ''}", read_png(p.frames[-1])) for p in ps]
+        panels = list(images)
+        if ref is not None:
+            from archsim.analysis.metrics import error_map
+
+            last = images[-1][1]
+            panels.append(("reference", np.clip(np.rint(ref.image * 255), 0, 255).astype(np.uint8)))
+            panels.append((f"|error| at {ps[-1].samples}", error_map(last, ref)))
+        for i, (title, img) in enumerate(panels):
+            ax = fig.add_subplot(1, n, i + 1)
+            if img.ndim == 2:
+                ax.imshow(img[::-1], cmap="magma", vmin=0, vmax=max(1.0, float(img.max())))
+            else:
+                ax.imshow(img[::-1, :, :3])
+            ax.set_title(title, fontsize=8)
+            ax.set_xticks([])
+            ax.set_yticks([])
+        fig.tight_layout()
+        out.append((fig, f"The same scene at each sample count{', its reference and the error map' if ref is not None else ''}. "
+                    f"{_caption_of(ps)}"))
+        done_configs.add(ps[0].config)
+    return out
+
+
+# ---------------------------------------------------------------------------------------- the page
+
+def _png_bytes(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return buf.getvalue()
+
+
+def _table(points: list[Point]) -> tuple[list[str], list[list[str]]]:
+    head = ["point", "config", "trace options", "samples", "ms/frame", "frames/s", "bottleneck", "accum share",
+            "RMSE", "edge RMSE", "PSNR dB"]
+    rows = []
+    for p in points:
+        e = p.error or {}
+        fmt = lambda v, f="{:.3f}": "" if v is None else f.format(v)  # noqa: E731
+        rows.append([p.key[:10], Path(p.config).name, p.label("samples"), str(p.samples), f"{1e3 * p.seconds:.3f}",
+                     f"{1 / p.seconds:.2f}" if p.seconds else "", p.timing.get("timing.bottleneck", ""),
+                     f"{100 * p.timing.get('timing.accum_share', 0):.1f}%", fmt(e.get("rmse")),
+                     fmt(e.get("edge_rmse")), fmt(e.get("psnr"), "{:.2f}")])
+    return head, rows
+
+
+def report(folder, out=None, references=None) -> Path:
+    """Write OUT (default DIR/report)/index.html, report.md and the PNGs; returns OUT.
+
+    references: a function Point -> Reference or None (the ground truth of its scene), for the error
+    maps of the image strips; None leaves them out."""
+    folder = Path(folder)
+    spec, points = load(folder)
+    if not points:
+        raise OutputError(f"{folder}: no finished points to report on")
+    out = Path(out) if out is not None else folder / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    sections = [("Frame time against samples", throughput_figures(points)),
+                ("Architectures compared", comparison_figures(points))]
+    err_figs, slopes = error_figures(points)
+    sections += [("Error against samples", err_figs), ("Speed against error", pareto_figure(points)),
+                 ("Utilization and bandwidth", utilization_figures(points)),
+                 ("Images", strip_figures(folder, points, references))]
+    name = spec.get("name", folder.name)
+    title = f"archsim sweep report: {name}"
+    md = [f"# {title}", "", spec.get("description", ""), "",
+          f"{len(points)} of {len(spec.get('points', []))} points finished. Made by `archsim report {folder}`.", ""]
+    body = [f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(spec.get('description', ''))}</p>",
+            f"<p>{len(points)} of {len(spec.get('points', []))} points finished.</p>"]
+    n = 0
+    for heading, figs in sections:
+        if not figs:
+            continue
+        md += [f"## {heading}", ""]
+        body.append(f"<h2>{html.escape(heading)}</h2>")
+        for fig, caption in figs:
+            n += 1
+            png = _png_bytes(fig)
+            fname = f"figure-{n:02d}.png"
+            atomic_write(out / fname, lambda f, b=png: f.write(b))
+            md += [f"![{caption}]({fname})", "", f"*Figure {n}.* {caption}", ""]
+            body.append(f'<figure><img alt="figure {n}" src="data:image/png;base64,{base64.b64encode(png).decode()}">'
+                        f"<figcaption>Figure {n}. {html.escape(caption)}</figcaption></figure>")
+    if slopes:
+        md += ["## Fitted error slopes", "", "| config | pattern | filter | samples | slope | theory |",
+               "|---|---|---|---|---|---|"]
+        body.append("<h2>Fitted error slopes</h2><table><tr><th>config</th><th>pattern</th><th>filter</th>"
+                    "<th>samples</th><th>slope</th><th>theory</th></tr>")
+        for s in slopes:
+            cells = [Path(s["config"]).name, s["pattern"], s["filter"], ", ".join(map(str, s["samples"])),
+                     "" if s["slope"] is None else f"{s['slope']:.3f}", "" if s["theory"] is None else str(s["theory"])]
+            md.append("| " + " | ".join(cells) + " |")
+            body.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
+        body.append("</table>")
+        md.append("")
+    head, rows = _table(points)
+    md += ["## Points", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    md += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows]
+    body.append("<h2>Points</h2><table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>")
+    body += ["<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows]
+    body.append("</table>")
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}img{max-width:100%}"
+             "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:2px 6px}"
+             "figcaption{font-size:13px;color:#333;margin-bottom:1.5em}")
+    page = (f"<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
+            f"<style>{style}</style></head><body>" + "\n".join(body) + "</body></html>\n")
+    write_text(out / "index.html", page)
+    write_text(out / "report.md", "\n".join(md) + "\n")
+    return out

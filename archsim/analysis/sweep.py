@@ -1,0 +1,915 @@
+"""`archsim sweep SWEEP.toml -o DIR`: run a grid of (machine config, technique options) points.
+
+Every point is one machine config (with its overrides) running one generated trace; its results go in
+DIR/points/<key>/, where key is a hash of everything the point's results depend on, so a sweep that
+is interrupted, extended or re-run computes only the points it has not finished. The points run on
+local processes (concurrent.futures) or, with --scheduler ADDRESS, on a Dask distributed cluster;
+either way the worker (run_point) is pure, it takes the point and returns its files, and this
+process writes them, so remote workers need no shared disk. archsim (and its dependencies) must be
+installed on the cluster's workers.
+
+The sweep file
+==============
+
+A TOML file:
+
+    name = "aa-tiny"                  # optional (default: the file's name); shown in sweep.json, reports
+    description = "..."               # optional
+    configs = ["../vgx.toml"]         # machine configs, paths relative to this file (at least one)
+    technique = "antialias"           # an `archsim generate` technique: antialias, motion-blur,
+                                      # moving-average, depth-of-field, soft-shadows, all-at-once
+
+    [overrides]                       # optional: config keys -> lists of values, crossed, as --set
+    "accum.bits" = [16, 24]           # (accum.bits = [...] or an [overrides.accum] table work too)
+
+    [options]                         # optional: generator options that every point uses
+    scene = "polygons"
+    size = 32
+
+    [grid]                            # optional: generator options -> lists of values, crossed
+    samples = [1, 4, 16, 64]
+
+    [[parts]]                         # optional: sub-grids that are not crossed with each other;
+    filter = ["box", "gaussian"]      # the points are the union over the parts of
+    pattern = ["jittered", "relaxation"]  # configs x overrides x [grid] x the part's own grid
+    [[parts]]                         # (filter importance draws its samples from the Gaussian:
+    filter = ["importance"]           # its part gives no pattern, so the generator uses gaussian)
+
+    [[exclude]]                       # optional: drop every point that matches all keys given; a
+    pattern = "relaxation"            # value or a list of values (any of them); keys are generator
+    samples = [1]                     # options, "section.key" overrides, or config (as in configs)
+
+Generator options are the flags of `archsim generate TECHNIQUE --help` without the leading dashes,
+"-" written "_" (focal_distance, light_size, subpixel_pattern; subpixel = false is --no-subpixel), as
+TOML values of the option's type. A key may be in one of [options], [grid] and the parts only.
+
+Checked before anything runs (one line naming file:line and the dotted key, exit status 2): the
+file's structure and value types; every config file, every override on its own and every
+combination of overrides with every config (loaded as `archsim run --set` would); the technique;
+every option's name (it must apply to the technique) and every value (its type and choices, as
+`archsim generate` reads it); duplicate values and duplicate points; exclude entries that match no
+point. What only the generator itself can refuse (a combination of options, such as filter
+"importance" with a pattern other than gaussian, or squares without scene "checkerboard") is found
+when that point runs: the point fails, its error goes to DIR/points/<key>/error.txt, the other
+points go on, and the sweep exits non-zero naming the failed points. Give such combinations their
+own [[parts]] or drop them with [[exclude]].
+
+The results folder
+==================
+
+DIR/sweep.json (written first, on every run): the sweep's name, description, file and spec, and
+every point: {"key", "config", "overrides", "technique", "options"}, in sweep order.
+DIR/points/<key>/: frame-NNNN.png, stats.json (as `archsim run` writes it), config.resolved.toml
+(the machine as run), and result.json, written last: {"key", "point": {"config", "overrides",
+"technique", "options"}, "trace": {"description", "meta"}, "frames": [names], "timing":
+<the timing totals>, "totals": <the work totals>, "error": <evaluate(point, frames)>}. Each file is
+written atomically; a point folder without result.json is unfinished and is redone, and a point
+whose result.json holds its key is never recomputed. A point that failed has error.txt instead.
+
+The key (point_key) is the first 16 hex digits of the sha256 of the canonical JSON of the resolved
+config TOML (after the overrides: editing a config file changes the keys of its points, editing
+only its comments does not), the overrides, the technique, the options and archsim's version.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import re
+import sys
+import tomllib
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from archsim import __version__
+from archsim.errors import ArchsimError, OutputError
+
+SWEEP_FORMAT = "archsim-sweep"
+SWEEP_VERSION = 1
+KEY_DIGITS = 16
+_TOP_KEYS = ("name", "description", "configs", "technique", "overrides", "options", "grid", "parts", "exclude")
+
+
+class SweepError(ArchsimError):
+    """A sweep file is wrong, or the sweep cannot run; the message names file:line and the key."""
+
+
+def help_text() -> str:
+    """The sweep file and results folder sections of this docstring (archsim sweep --help)."""
+    doc = __doc__ or ""
+    return doc[doc.index("The sweep file"):].rstrip() + "\n"
+
+
+# ------------------------------------------------------------------------------------------- points
+
+
+@dataclass(frozen=True)
+class Point:
+    """One point of a sweep: everything run_point needs, with no reference to any file."""
+
+    key: str
+    config: str  # the config's path as written in the sweep file
+    config_toml: str  # the config fully resolved after the overrides (to_toml): the machine as run
+    overrides: tuple[str, ...]  # "section.key=value", as --set, in the sweep file's order
+    technique: str
+    options: dict  # generator option -> value, as `archsim generate` reads it
+
+    def spec(self) -> dict:
+        """What result.json and sweep.json record of the point."""
+        return {"config": self.config, "overrides": list(self.overrides), "technique": self.technique,
+                "options": dict(self.options)}
+
+
+def point_key(config_toml: str, overrides, technique: str, options: dict, version: str = __version__) -> str:
+    """The point's folder name: a hash of the canonical JSON of everything its results depend on."""
+    doc = {"archsim": version, "config": config_toml, "overrides": sorted(overrides), "technique": technique,
+           "options": options}
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:KEY_DIGITS]
+
+
+@dataclass
+class Sweep:
+    path: Path
+    name: str
+    description: str
+    technique: str
+    spec: dict
+    points: list[Point]
+
+    def to_json(self) -> str:
+        doc = {"format": SWEEP_FORMAT, "version": SWEEP_VERSION, "archsim": __version__, "name": self.name,
+               "description": self.description, "file": str(self.path), "technique": self.technique,
+               "spec": self.spec, "points": [{"key": p.key, **p.spec()} for p in self.points]}
+        return json.dumps(doc, indent=1, default=_json_default) + "\n"
+
+
+def evaluate(point: Point, frames_rgba: list) -> dict | None:
+    """result.json's "error": the last displayed frame against its technique's ground truth
+    (reference.reference_of: the antialias technique's exact or 64x64-sampled float64 image through
+    the filter its weights estimate), as metrics.errors gives it, with the reference's method, sample
+    count and key; None for techniques with no reference here, or a point that displayed nothing.
+
+    run_point calls it once per point, in the worker, with the displayed frames (RGBA uint8 arrays,
+    row 0 at the bottom, as the machine produced them). References are computed once per process."""
+    from archsim.analysis.metrics import errors
+    from archsim.analysis.reference import reference_of
+
+    ref = reference_of(point.technique, point.options)
+    if ref is None or not frames_rgba:
+        return None
+    return {**errors(frames_rgba[-1], ref), "reference": {"method": ref.method, "samples": ref.samples,
+                                                         "key": ref.key}}
+
+
+# ------------------------------------------------------------------------------------- the sweep file
+
+
+_ARRAY_TABLE = re.compile(r"^\s*\[\[\s*([^\[\]#]+?)\s*\]\]\s*(#.*)?$")
+_TABLE = re.compile(r"^\s*\[\s*([^\[\]#]+?)\s*\]\s*(#.*)?$")
+_BARE_OR_QUOTED = r"""(?:"[^"]*"|'[^']*'|[A-Za-z0-9_-]+)"""
+_KEY_LINE = re.compile(rf"^\s*({_BARE_OR_QUOTED}(?:\s*\.\s*{_BARE_OR_QUOTED})*)\s*=")
+_PART = re.compile(r"""\s*("[^"]*"|'[^']*'|[A-Za-z0-9_-]+)\s*""")
+
+
+def _dotted(text: str) -> str:
+    """A TOML key (bare, quoted or dotted) as one dotted string: "accum.bits" and accum.bits alike."""
+    return ".".join(m.group(1).strip("\"'") for m in _PART.finditer(text) if m.group(1))
+
+
+def _locate(text: str, shown: str) -> dict[str, str]:
+    """Dotted key -> 'file:line' for the sweep file ([table]s, [[array]]s as name[i], key lines)."""
+    out: dict[str, str] = {}
+    counts: dict[str, int] = {}
+    prefix = ""
+    for n, line in enumerate(text.splitlines(), 1):
+        m = _ARRAY_TABLE.match(line)
+        if m:
+            name = _dotted(m.group(1))
+            i = counts[name] = counts.get(name, -1) + 1
+            prefix = f"{name}[{i}]"
+            out.setdefault(name, f"{shown}:{n}")
+            out[prefix] = f"{shown}:{n}"
+            continue
+        m = _TABLE.match(line)
+        if m:
+            prefix = _dotted(m.group(1))
+            out.setdefault(prefix, f"{shown}:{n}")
+            continue
+        m = _KEY_LINE.match(line)
+        if m:
+            key = _dotted(m.group(1))
+            out.setdefault(f"{prefix}.{key}" if prefix else key, f"{shown}:{n}")
+    return out
+
+
+class _Where:
+    def __init__(self, shown: str, locations: dict[str, str]):
+        self.shown, self.locations = shown, locations
+
+    def __call__(self, dotted: str) -> str:
+        """'file:line: dotted' for the key, or for the nearest enclosing key that has a line."""
+        probe = dotted
+        while probe:
+            if probe in self.locations:
+                return f"{self.locations[probe]}: {dotted}"
+            shorter = re.sub(r"(\[\d+\]|\.[^.\[\]]*)$", "", probe)
+            probe = shorter if shorter != probe else ""
+        return f"{self.shown}: {dotted}"
+
+
+def _display(path: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
+def _describe(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    return f"a {type(value).__name__}"
+
+
+def _is_scalar(value) -> bool:
+    return isinstance(value, (str, int, float, bool))
+
+
+def _did_you_mean(name: str, known) -> str:
+    from archsim.generators import _did_you_mean as hint
+
+    return hint(name, known)
+
+
+def _same(a, b) -> bool:
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+def _toml_literal(value) -> str:
+    from archsim.config import _toml_value
+
+    return _toml_value(value)
+
+
+def _cli_text(key: str, value) -> str:
+    """A checked option value as the `archsim generate` flag's text (read back exactly)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _option_names() -> tuple[dict, tuple[str, ...]]:
+    from archsim.generators.cli import _APPLIES
+
+    return _APPLIES, (*_APPLIES, "size", "accum")
+
+
+def _check_option(technique: str, key: str, value, where: str):
+    """One generator option value, converted as `archsim generate` reads it; SweepError if wrong."""
+    from archsim.generators import GeneratorError
+    from archsim.generators.cli import _value
+
+    applies, known = _option_names()
+    if key not in known:
+        mine = sorted(k for k in known if k not in applies or technique in applies[k])
+        raise SweepError(f"{where}: unknown generator option '{key}'{_did_you_mean(key, mine)}; "
+                         f"the options of {technique}: {', '.join(mine)}")
+    if key in applies and technique not in applies[key]:
+        raise SweepError(f"{where}: option '{key}' does not apply to {technique} "
+                         f"(only to {', '.join(applies[key])})")
+    if not _is_scalar(value):
+        raise SweepError(f"{where}: expected a string, number or boolean, got {_describe(value)}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise SweepError(f"{where}: expected a finite number, got {value}")
+    if key == "subpixel" and not isinstance(value, bool):
+        raise SweepError(f"{where}: expected true or false, got {_describe(value)}")
+    try:
+        converted = _value(key, _cli_text(key, value))
+    except GeneratorError as e:
+        raise SweepError(f"{where}: {str(e).removeprefix('generate: ')}") from None
+    if isinstance(value, str) and not isinstance(converted, str):
+        raise SweepError(f"{where}: expected a number, not the string {_describe(value)}")
+    return converted
+
+
+def _read(path: Path) -> tuple[dict, str]:
+    shown = _display(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SweepError(f"{shown}: no such sweep file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise SweepError(f"{shown}: cannot read the sweep file: {e}") from None
+    try:
+        return tomllib.loads(text), text
+    except tomllib.TOMLDecodeError as e:
+        msg = str(e)
+        m = re.search(r"\(at line (\d+), column \d+\)", msg)
+        line = f":{m.group(1)}" if m else ""
+        raise SweepError(f"{shown}{line}: not valid TOML: {msg}") from None
+
+
+def _list_of_values(value, where, what: str = "a non-empty list of values") -> list:
+    if not isinstance(value, list) or not value:
+        raise SweepError(f"{where}: expected {what}, got {_describe(value)}")
+    for v in value:
+        if not _is_scalar(v):
+            raise SweepError(f"{where}: expected {what} (strings, numbers or booleans), got {_describe(v)} in it")
+    return value
+
+
+def _table(data: dict, key: str, where: _Where) -> dict:
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise SweepError(f"{where(key)}: expected a [{key}] table, got {_describe(value)}")
+    return value
+
+
+def _array_of_tables(data: dict, key: str, where: _Where) -> list[dict]:
+    value = data.get(key, [])
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise SweepError(f"{where(key)}: expected tables ([[{key}]] or {key} = [{{...}}, ...]), "
+                         f"got {_describe(value)}")
+    return value
+
+
+def _grid(technique: str, table: dict, name: str, where: _Where) -> dict[str, list]:
+    """A table of option -> list of values, every value checked and converted, no duplicates."""
+    out = {}
+    for key, values in table.items():
+        dotted = f"{name}.{key}"
+        _list_of_values(values, where(dotted), "a non-empty list of values (a fixed option goes in [options])")
+        converted = []
+        for i, v in enumerate(values):
+            c = _check_option(technique, key, v, where(dotted) + f"[{i}]")
+            if any(_same(c, d) for d in converted):
+                raise SweepError(f"{where(dotted)}: the value {_describe(v)} is listed twice")
+            converted.append(c)
+        out[key] = converted
+    return out
+
+
+def _flatten_overrides(table: dict, where: _Where) -> dict[str, list]:
+    out = {}
+    for key, value in table.items():
+        if isinstance(value, dict):
+            for sub, v in value.items():
+                if isinstance(v, dict):
+                    raise SweepError(f"{where(f'overrides.{key}.{sub}')}: expected a list of values for the "
+                                     f"config key {key}.{sub}, got a table")
+                out[f"{key}.{sub}"] = v
+        else:
+            out[key] = value
+    for dotted, values in out.items():
+        w = where(f"overrides.{dotted}")
+        if dotted.count(".") != 1 or not all(dotted.split(".")):
+            raise SweepError(f"{w}: expected a config key \"section.key\", e.g. \"accum.bits\" = [16, 24]")
+        _list_of_values(values, w, "a non-empty list of values, one per point, e.g. [16, 24]")
+        for i, v in enumerate(values):
+            if any(_same(v, u) for u in values[:i]):
+                raise SweepError(f"{w}: the value {_describe(v)} is listed twice")
+    return out
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Read and check a sweep file and expand its points; SweepError (one line) if anything is wrong."""
+    from archsim.config import load_config, to_toml
+    from archsim.errors import ConfigError
+    from archsim.generators import GeneratorError, lookup
+    from archsim.generators.cli import TECHNIQUES
+
+    path = Path(path)
+    data, text = _read(path)
+    shown = _display(path)
+    where = _Where(shown, _locate(text, shown))
+    for key in data:
+        if key not in _TOP_KEYS:
+            raise SweepError(f"{where(key)}: unknown key{_did_you_mean(key, _TOP_KEYS)}; "
+                             f"expected {', '.join(_TOP_KEYS)}")
+    name = data.get("name", path.stem)
+    description = data.get("description", "")
+    for key, value in (("name", name), ("description", description)):
+        if not isinstance(value, str):
+            raise SweepError(f"{where(key)}: expected a string, got {_describe(value)}")
+    if "configs" not in data:
+        raise SweepError(f"{shown}: configs: missing; expected configs = [\"path/to/config.toml\", ...] "
+                         f"(paths relative to the sweep file)")
+    configs = data["configs"]
+    if (not isinstance(configs, list) or not configs or not all(isinstance(c, str) and c for c in configs)):
+        raise SweepError(f"{where('configs')}: expected a non-empty list of config paths (strings), "
+                         f"got {_describe(configs)}")
+    for i, c in enumerate(configs):
+        if c in configs[:i]:
+            raise SweepError(f"{where('configs')}: the config {c!r} is listed twice")
+    if "technique" not in data:
+        raise SweepError(f"{shown}: technique: missing; expected one of {', '.join(TECHNIQUES)}")
+    technique = data["technique"]
+    if not isinstance(technique, str):
+        raise SweepError(f"{where('technique')}: expected one of {', '.join(TECHNIQUES)}, "
+                         f"got {_describe(technique)}")
+    try:
+        lookup({t: None for t in TECHNIQUES}, "technique", technique)
+    except GeneratorError as e:
+        raise SweepError(f"{where('technique')}: {e}") from None
+
+    # generator options: fixed, crossed, and the parts
+    fixed = {k: _check_option(technique, k, v, where(f"options.{k}"))
+             for k, v in _table(data, "options", where).items()}
+    grid = _grid(technique, _table(data, "grid", where), "grid", where)
+    for key in grid:
+        if key in fixed:
+            raise SweepError(f"{where(f'grid.{key}')}: '{key}' is also in [options]; give it in one place")
+    raw_parts = _array_of_tables(data, "parts", where)
+    parts = []
+    for i, part in enumerate(raw_parts):
+        if not part:
+            raise SweepError(f"{where(f'parts[{i}]')}: an empty part; give it options -> lists of values")
+        p = _grid(technique, part, f"parts[{i}]", where)
+        for key in p:
+            if key in fixed or key in grid:
+                other = "[options]" if key in fixed else "[grid]"
+                raise SweepError(f"{where(f'parts[{i}].{key}')}: '{key}' is also in {other}; "
+                                 f"give it in one place")
+        parts.append(p)
+    parts = parts or [{}]
+
+    # config overrides
+    overrides = _flatten_overrides(_table(data, "overrides", where), where)
+    override_keys = list(overrides)
+
+    # every candidate point, in sweep order
+    def product(table: dict) -> list[dict]:
+        keys = list(table)
+        return [dict(zip(keys, combo)) for combo in itertools.product(*(table[k] for k in keys))]
+
+    candidates = []  # (config, overrides {key: value}, options, part index)
+    for config in configs:
+        for ov in product(overrides):
+            for index, part in enumerate(parts):
+                for values in product({**grid, **part}):
+                    candidates.append((config, ov, {**fixed, **values}, index))
+
+    # exclude
+    option_keys = set(fixed) | set(grid) | {k for p in parts for k in p}
+    excludes = []
+    for i, entry in enumerate(_array_of_tables(data, "exclude", where)):
+        if not entry:
+            raise SweepError(f"{where(f'exclude[{i}]')}: an empty exclude entry would drop every point")
+        flat = {}
+        for key, value in entry.items():
+            if isinstance(value, dict):  # "accum.bits" written as a dotted key
+                for sub, v in value.items():
+                    flat[f"{key}.{sub}"] = v
+            else:
+                flat[key] = value
+        checked = {}
+        for key, value in flat.items():
+            w = where(f"exclude[{i}].{key}")
+            values = value if isinstance(value, list) else [value]
+            _list_of_values(values, w, "a value or a non-empty list of values")
+            if key == "config":
+                checked[key] = values
+            elif key in override_keys:
+                checked[key] = values
+            elif key in option_keys:
+                checked[key] = [_check_option(technique, key, v, w) for v in values]
+            else:
+                known = ["config", *override_keys, *sorted(option_keys)]
+                raise SweepError(f"{w}: '{key}' is not a key of this sweep{_did_you_mean(key, known)}; "
+                                 f"expected one of {', '.join(known)}")
+        excludes.append((i, checked))
+
+    def matches(candidate, key, values) -> bool:
+        config, ov, options, _ = candidate
+        if key == "config":
+            value = config
+        elif key in ov:
+            value = ov[key]
+        elif key in options:
+            value = options[key]
+        else:  # a point without the option (another part) never matches it
+            return False
+        return any(_same(value, v) for v in values)
+
+    kept = []
+    used = set()
+    for cand in candidates:
+        hit = [i for i, rule in excludes if all(matches(cand, k, vs) for k, vs in rule.items())]
+        used.update(hit)
+        if not hit:
+            kept.append(cand)
+    for i, _ in excludes:
+        if i not in used:
+            raise SweepError(f"{where(f'exclude[{i}]')}: matches no point of the sweep")
+    if not kept:
+        raise SweepError(f"{shown}: the sweep has no points (every point is excluded)")
+
+    # configs: each on its own, each override on its own, then every combination in use
+    paths = {}
+    for i, config in enumerate(configs):
+        p = path.parent / config
+        try:
+            load_config(p)
+        except ConfigError as e:
+            raise SweepError(f"{where('configs')}[{i}] ({config}): {e}") from None
+        paths[config] = p
+    for key, values in overrides.items():
+        for v in values:
+            text_ = f"{key}={_toml_literal(v)}"
+            try:
+                load_config(paths[configs[0]], [text_])
+            except ConfigError as e:
+                raise SweepError(f"{where(f'overrides.{key}')}: {e}") from None
+    resolved: dict[tuple, str] = {}
+    points: list[Point] = []
+    seen: dict[str, tuple[Point, int]] = {}
+    for config, ov, options, index in kept:
+        sets = tuple(f"{k}={_toml_literal(v)}" for k, v in ov.items())
+        if (config, sets) not in resolved:
+            try:
+                resolved[config, sets] = to_toml(load_config(paths[config], sets))
+            except ConfigError as e:
+                raise SweepError(f"{where('overrides')}: config {config} with "
+                                 f"{' '.join('--set ' + s for s in sets)}: {e}") from None
+        key = point_key(resolved[config, sets], sets, technique, options)
+        point = Point(key, config, resolved[config, sets], sets, technique, options)
+        if key in seen:
+            first, first_index = seen[key]
+            if first.config != config:
+                at, why = where("configs"), f"configs {first.config!r} and {config!r} resolve to the same machine"
+            else:
+                at, why = where(f"parts[{index}]"), f"both parts[{first_index}] and parts[{index}] give it"
+            raise SweepError(f"{at}: the point {json.dumps(point.spec(), sort_keys=True)} appears twice ({why})")
+        seen[key] = (point, index)
+        points.append(point)
+    return Sweep(path, name, description, technique, data, points)
+
+
+
+# ------------------------------------------------------------------------------------------ worker
+
+_GENERATE_DEFAULTS = None
+
+
+def _generate(technique: str, options: dict, out: Path) -> dict:
+    """Write the technique's trace through `archsim generate`'s own option mapping; returns its meta."""
+    global _GENERATE_DEFAULTS
+    import argparse
+
+    from archsim.generators.cli import add_parser, run
+
+    if _GENERATE_DEFAULTS is None:
+        parser = argparse.ArgumentParser()
+        add_parser(parser.add_subparsers(dest="command"))
+        _GENERATE_DEFAULTS = vars(parser.parse_args(["generate"]))
+    args = argparse.Namespace(**_GENERATE_DEFAULTS)
+    args.technique, args.out = technique, str(out)
+    for key, value in options.items():
+        setattr(args, key, _cli_text(key, value))
+    return run(args)
+
+
+def run_point(point: Point) -> dict:
+    """Generate the point's trace in a temporary folder, run the machine, and return the results.
+
+    Pure: reads and writes nothing outside its temporary folder. Returns {"key", "files": [(name,
+    bytes), ...], "result": dict} with the files in the order they are to be written (result.json
+    goes last, by the caller), or {"key", "error": text} if the generator, the config or the trace
+    refused the point (first line: the one-line message).
+    """
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="archsim-point-") as tmp:
+        tmp = Path(tmp)
+        try:
+            return _run_point_in(point, tmp)
+        except ArchsimError as e:
+            return {"key": point.key, "error": str(e).replace(str(tmp) + os.sep, "") + "\n"}
+        except Exception as e:  # a bug in archsim: keep the sweep going, keep the traceback
+            return {"key": point.key, "error": f"internal error: {type(e).__name__}: {e}\n\n"
+                                               + traceback.format_exc()}
+
+
+def _run_point_in(point: Point, tmp: Path) -> dict:
+    from archsim.config import load_config
+    from archsim.machine import Machine
+    from archsim.outputs import write_png
+    from archsim.trace import read_trace
+
+    trace_path = tmp / "trace.jsonl"
+    _generate(point.technique, point.options, trace_path)
+    (tmp / "config.toml").write_text(point.config_toml, encoding="utf-8")
+    cfg = load_config(tmp / "config.toml")
+    trace = read_trace(trace_path)
+    machine = Machine(cfg, trace)
+    names, frames = [], []
+    shots = tmp / "frames"
+    shots.mkdir()
+
+    def on_frame(index, rgba):
+        name = f"frame-{index:04d}.png"
+        write_png(shots / name, rgba)
+        names.append(name)
+        frames.append(rgba.copy())
+
+    stats = machine.run(on_frame)
+    for frame, name in zip(stats.frames, names):
+        frame["image"] = name
+    run_info = {"archsim": __version__, "config": point.config, "overrides": list(point.overrides),
+                "machine": cfg.machine.name, "trace": f"{point.technique} (generated for sweep point {point.key})",
+                "window": list(trace.window), "commands": len(trace.commands), "sweep_point": point.key}
+    header = (f"archsim {__version__}: resolved config of {point.config}"
+              + "".join(f"\n--set {o}" for o in point.overrides))
+    files = [(name, (shots / name).read_bytes()) for name in names]
+    files.append(("config.resolved.toml", (f"# {header.replace(chr(10), chr(10) + '# ')}\n"
+                                           + point.config_toml).encode("utf-8")))
+    files.append(("stats.json", stats.to_json(run_info).encode("utf-8")))
+    result = {"key": point.key, "point": point.spec(),
+              "trace": {"description": trace.description, "meta": trace.meta},
+              "frames": names, "timing": stats.timing_totals, "totals": stats.totals(),
+              "error": evaluate(point, frames)}
+    return {"key": point.key, "files": files, "result": result}
+
+
+# ----------------------------------------------------------------------------------- the results
+
+
+def _json_default(o):
+    if hasattr(o, "item") and callable(o.item):  # numpy scalars
+        return o.item()
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+def point_folder(out: Path, key: str) -> Path:
+    return Path(out) / "points" / key
+
+
+def is_finished(out: Path, key: str) -> bool:
+    """The point's result.json is there and holds its key (so it is never recomputed)."""
+    try:
+        return json.loads((point_folder(out, key) / "result.json").read_text(encoding="utf-8")).get("key") == key
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def write_point(out: Path, outcome: dict) -> None:
+    """Write what run_point returned into DIR/points/<key>/: every file atomically, result.json last."""
+    from archsim.outputs import atomic_write, write_text
+
+    folder = point_folder(out, outcome["key"])
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        if "error" in outcome:
+            write_text(folder / "error.txt", outcome["error"])
+            return
+        (folder / "error.txt").unlink(missing_ok=True)
+        for name, data in outcome["files"]:
+            atomic_write(folder / name, lambda f, data=data: f.write(data))
+        write_text(folder / "result.json", json.dumps(outcome["result"], indent=1, default=_json_default) + "\n")
+    except OSError as e:
+        raise OutputError(f"{folder}: cannot write the point's results: {e.strerror or e}") from None
+
+
+def _prepare(out: Path, sweep: Sweep) -> None:
+    from archsim.outputs import write_text
+
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: output path exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / "sweep.json").exists():
+        raise OutputError(f"{out}: output folder is not empty and holds no archsim sweep; "
+                          f"choose a new or empty folder")
+    try:
+        (out / "points").mkdir(parents=True, exist_ok=True)
+        write_text(out / "sweep.json", sweep.to_json())
+    except OSError as e:
+        raise OutputError(f"{out}: cannot write the sweep folder: {e.strerror or e}") from None
+
+
+# --------------------------------------------------------------------------------------- execution
+
+
+@dataclass
+class SweepSummary:
+    name: str
+    out: Path
+    total: int
+    done_before: int
+    computed: int = 0
+    failed: list[tuple[str, str]] = field(default_factory=list)  # (key, first line of its error)
+    interrupted: bool = False
+
+    @property
+    def done(self) -> int:
+        return self.done_before + self.computed
+
+    def line(self) -> str:
+        return (f"sweep {self.name}: {self.done} of {self.total} points done in {self.out} "
+                f"({self.computed} computed now, {self.done_before} already done"
+                + (f", {len(self.failed)} failed" if self.failed else "") + ")")
+
+    def failure_line(self) -> str:
+        keys = ", ".join(k for k, _ in self.failed)
+        return (f"sweep {self.name}: {len(self.failed)} of {self.total} points failed: {keys} "
+                f"(first: {self.failed[0][1]}); see {self.out}/points/<key>/error.txt")
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    def __init__(self, summary: SweepSummary):
+        super().__init__(summary.line())
+        self.summary = summary
+
+
+def _failure(point: Point, exc: BaseException) -> dict:
+    return {"key": point.key, "error": f"the worker failed: {type(exc).__name__}: {exc}\n"}
+
+
+def _process_context():
+    """The processes' start method: not fork, which is unsafe once this process has used OpenMP
+    threads (numba, BLAS) and aborts the child; forkserver where there is one (started once, then
+    cheap), else spawn. Either way the worker must be importable by name (run_point is)."""
+    import multiprocessing
+
+    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    ctx = multiprocessing.get_context(method)
+    if method == "forkserver":
+        ctx.set_forkserver_preload(["archsim.analysis.sweep"])
+    return ctx
+
+
+def _init_process() -> None:
+    """In each local process: Ctrl-C (sent to the whole process group) is the parent's to handle;
+    it stops the processes with SIGTERM, on which a process runs its exit finalizers (numba's
+    threading layer registers a semaphore with multiprocessing's resource tracker, which would
+    otherwise warn of it as leaked) and exits."""
+    import signal
+
+    def stop(signum, frame):
+        try:
+            from multiprocessing import util
+
+            util._exit_function()
+        finally:
+            os._exit(128 + signum)
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, stop)
+
+
+def _run_local(pending: list[Point], workers: int, worker, on_done) -> None:
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    executor = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=_process_context(),
+                                   initializer=_init_process)
+    try:
+        futures = {executor.submit(worker, p): p for p in pending}
+        for f in as_completed(futures):
+            point = futures.pop(f)
+            try:
+                outcome = f.result()
+            except KeyboardInterrupt:
+                raise
+            except BaseException as e:  # the worker process died, or the worker raised
+                outcome = _failure(point, e)
+            on_done(point, outcome)
+    except BaseException:
+        # Stop the points still running (their results would be dropped anyway) before shutdown,
+        # which forgets the processes; without this the interpreter's exit waits for every point
+        # already handed to a process. _processes is private, hence the care.
+        for proc in list((getattr(executor, "_processes", None) or {}).values()):
+            proc.terminate()
+        executor.shutdown(wait=True, cancel_futures=True)  # quick once the processes are gone
+        raise
+    executor.shutdown()
+
+
+def _dask_client(address: str):
+    """A dask.distributed Client of the scheduler at address; SweepError if there is none."""
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise SweepError("--scheduler: running on a Dask cluster needs dask.distributed "
+                         "(pip install 'dask[distributed]'); without --scheduler the sweep runs locally") from None
+    try:
+        return Client(address)
+    except (OSError, TimeoutError, ValueError, TypeError) as e:
+        raise SweepError(f"--scheduler {address}: cannot connect to the Dask scheduler: {e}") from None
+
+
+def _run_dask(pending: list[Point], client, worker, on_done) -> None:
+    from dask.distributed import as_completed
+
+    futures = []
+    try:
+        futures = [client.submit(worker, p, key=f"archsim-sweep-point-{p.key}", pure=False) for p in pending]
+        by_key = {f.key: p for f, p in zip(futures, pending)}
+        for f in as_completed(futures):
+            point = by_key[f.key]
+            try:
+                outcome = f.result()
+            except KeyboardInterrupt:
+                raise
+            except BaseException as e:  # the worker raised, or died
+                outcome = _failure(point, e)
+            on_done(point, outcome)
+            f.release()
+    except BaseException:
+        try:
+            client.cancel(futures)
+        except Exception:
+            pass
+        raise
+
+
+def run_sweep(sweep: Sweep | str | Path, out: str | Path, *, scheduler: str | None = None,
+              workers: int | None = None, progress: bool = True, worker=None) -> SweepSummary:
+    """Run every unfinished point of the sweep into out; returns what was done.
+
+    scheduler: a Dask scheduler address (then the cluster runs the points), else local processes,
+    `workers` of them (default os.cpu_count()). worker: the function that runs a point (run_point;
+    tests pass a wrapper; it must be picklable). Failed points are in the summary, not raised; an
+    interruption raises SweepInterrupted after the finished points are written.
+    """
+    if not isinstance(sweep, Sweep):
+        sweep = load_sweep(sweep)
+    if workers is not None and scheduler is not None:
+        raise SweepError("--workers applies to local runs; with --scheduler the cluster's workers run the points")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if workers < 1:
+        raise SweepError(f"--workers: expected a number of processes >= 1, got {workers}")
+    worker = worker or run_point
+    out = Path(out)
+    client = _dask_client(scheduler) if scheduler is not None else None
+    try:
+        return _run(sweep, out, client, workers, progress, worker)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _run(sweep: Sweep, out: Path, client, workers: int, progress: bool, worker) -> SweepSummary:
+    _prepare(out, sweep)
+    pending = [p for p in sweep.points if not is_finished(out, p.key)]
+    summary = SweepSummary(sweep.name, out, len(sweep.points), len(sweep.points) - len(pending))
+    from tqdm import tqdm
+
+    bar = tqdm(total=summary.total, initial=summary.done_before, desc=sweep.name, unit="point",
+               disable=not progress, file=sys.stderr, dynamic_ncols=True)
+
+    def on_done(point: Point, outcome: dict) -> None:
+        write_point(out, outcome)
+        if "error" in outcome:
+            summary.failed.append((point.key, outcome["error"].splitlines()[0] if outcome["error"] else "?"))
+            bar.set_postfix_str(f"{len(summary.failed)} failed")
+        else:
+            summary.computed += 1
+        bar.update(1)
+
+    try:
+        if pending:
+            if client is not None:
+                _run_dask(pending, client, worker, on_done)
+            else:
+                _run_local(pending, workers, worker, on_done)
+    except KeyboardInterrupt:
+        summary.interrupted = True
+        raise SweepInterrupted(summary) from None
+    finally:
+        bar.close()
+    order = {p.key: i for i, p in enumerate(sweep.points)}
+    summary.failed.sort(key=lambda f: order[f[0]])
+    return summary
+
+
+def main(args) -> int:
+    """`archsim sweep` (archsim/cli.py parses the arguments; ArchsimErrors go back to it)."""
+    try:
+        summary = run_sweep(args.sweep, args.out, scheduler=args.scheduler, workers=args.workers,
+                            progress=not args.no_progress)
+    except SweepInterrupted as e:
+        s = e.summary
+        print(f"archsim: interrupted; {s.done} of {s.total} points done in {s.out} "
+              f"(run the same command again to resume)", file=sys.stderr)
+        return 130
+    if summary.failed:
+        print(summary.line())
+        print(f"archsim: error: {summary.failure_line()}", file=sys.stderr)
+        return 1
+    print(summary.line())
+    return 0

@@ -1,0 +1,97 @@
+"""archsim report (archsim/analysis/report.py): a tiny two-config sweep reported in HTML and Markdown with
+every plot, and the fits and fronts the plots rest on."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import pytest
+from hypothesis import given, strategies as st
+
+from archsim.analysis.report import fit_slope, load, pareto_front
+from archsim.analysis.sweep import run_sweep
+from archsim.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+SECTIONS = ("Frame time against samples", "Architectures compared", "Error against samples",
+            "Speed against error", "Utilization and bandwidth", "Images", "Fitted error slopes", "Points")
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("report")
+    spec = folder / "two.toml"
+    configs = [str(ROOT / "configs" / c) for c in ("vgx.toml", "vgx-base.toml")]
+    spec.write_text(f'name = "two"\ndescription = "polygons at 24x24 on two machines"\nconfigs = {configs!r}\n'
+                    'technique = "antialias"\n[options]\nscene = "polygons"\nsize = 24\n'
+                    '[grid]\nsamples = [1, 4, 16]\npattern = ["regular", "jittered"]\n'.replace("'", '"'))
+    summary = run_sweep(spec, folder / "out", workers=2, progress=False)
+    assert not summary.failed
+    return folder / "out"
+
+
+def test_report_has_every_plot_in_html_and_markdown(swept, tmp_path, capsys):
+    assert main(["report", str(swept), "-o", str(tmp_path / "r")]) == 0
+    page = (tmp_path / "r" / "index.html").read_text()
+    md = (tmp_path / "r" / "report.md").read_text()
+    for heading in SECTIONS:
+        assert f"<h2>{heading}</h2>" in page and f"## {heading}" in md, heading
+    figures = re.findall(r"!\[[^\]]*\]\((figure-\d+\.png)\)", md)
+    # per config and pattern: frame time and strips (2 x 2 each); one comparison per pattern; one error
+    # plot per config; the Pareto plot; one utilization plot per config
+    assert len(figures) == 4 + 4 + 2 + 2 + 1 + 2
+    assert page.count('<img alt="figure') == len(figures) and page.count("data:image/png;base64,") == len(figures)
+    for f in figures:
+        assert (tmp_path / "r" / f).stat().st_size > 1000
+    # every caption names its config and trace
+    captions = re.findall(r"\*Figure \d+\.\* (.*)", md)
+    assert len(captions) == len(figures) and all("config" in c and "antialias" in c for c in captions)
+    assert "archsim report" in capsys.readouterr().out
+
+
+def test_report_points_table_and_slopes(swept, tmp_path):
+    _, points = load(swept)
+    assert len(points) == 12 and all(p.error and p.error["rmse"] > 0 for p in points)
+    assert {p.config for p in points} == {str(ROOT / "configs" / c) for c in ("vgx.toml", "vgx-base.toml")}
+    # software accumulation (vgx-base) is slower at every sample count, by more as passes grow
+    by = {(Path(p.config).name, p.options["pattern"], p.samples): p.seconds for p in points}
+    ratios = [by[("vgx-base.toml", "jittered", n)] / by[("vgx.toml", "jittered", n)] for n in (1, 4, 16)]
+    assert all(r > 1 for r in ratios)
+    main(["report", str(swept), "-o", str(tmp_path / "r")])
+    md = (tmp_path / "r" / "report.md").read_text()
+    rows = [line for line in md.splitlines() if line.startswith("| ") and "vgx" in line and "toml |" in line]
+    assert len([r for r in rows if re.match(r"\| [0-9a-f]{10} \|", r)]) == 12
+
+
+def test_report_of_a_folder_that_is_not_a_sweep_is_one_line(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not an archsim sweep folder" in err[0]
+
+
+@given(st.floats(-2.0, -0.1), st.floats(0.1, 100.0))
+def test_fit_slope_recovers_a_power_law(slope, scale):
+    n = [1, 4, 16, 64, 256]
+    assert fit_slope(n, [scale * x ** slope for x in n]) == pytest.approx(slope, abs=1e-9)
+
+
+def test_fit_slope_needs_two_positive_errors():
+    assert fit_slope([1, 4], [0.0, 1.0]) is None and fit_slope([4], [1.0]) is None
+
+
+@given(st.lists(st.tuples(st.floats(0.1, 100), st.floats(0.1, 100)), min_size=1, max_size=30))
+def test_pareto_front_is_exactly_the_undominated_points(pts):
+    xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+    front = set(pareto_front(xs, ys))
+
+    def dominated(i):
+        return any((xs[j] <= xs[i] and ys[j] <= ys[i]) and (xs[j] < xs[i] or ys[j] < ys[i]) for j in range(len(pts)))
+
+    for i in range(len(pts)):
+        if dominated(i):
+            assert i not in front
+    # every undominated value pair is represented once (duplicates of one pair count once)
+    assert {(xs[i], ys[i]) for i in front} == {(xs[i], ys[i]) for i in range(len(pts)) if not dominated(i)}
+    assert not math.isnan(sum(xs))
