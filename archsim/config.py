@@ -158,8 +158,8 @@ class AccumConfig:
             want = {"bits": 16, "signed": True, "input_scale": "unorm", "rounding": "truncate", "overflow": "wrap"}
             for key, value in want.items():
                 if getattr(self, key) != value:
-                    out.append((key, f"must be {_toml_value(value)} with arithmetic = \"mesa-float32\" "
-                                f"(Mesa's RGBA_SNORM16 buffer), got {_toml_value(getattr(self, key))}"))
+                    out.append((key, f"must be {toml_value(value)} with arithmetic = \"mesa-float32\" "
+                                f"(Mesa's RGBA_SNORM16 buffer), got {toml_value(getattr(self, key))}"))
         return out
 
 
@@ -505,7 +505,7 @@ def parse_override(text: str) -> tuple[str, str, object]:
     return parts[0], parts[1], value
 
 
-def _did_you_mean(name: str, options) -> str:
+def did_you_mean(name: str, options) -> str:
     close = difflib.get_close_matches(name, list(options), n=1, cutoff=0.5)
     return f" (did you mean '{close[0]}'?)" if close else ""
 
@@ -517,28 +517,28 @@ def _check_value(dotted: str, where: str, value, ftype: type, meta: dict):
     if ftype is float and isinstance(value, int) and not isinstance(value, bool):
         value, ok = float(value), True
     if not ok:
-        raise ConfigError(f"{where}: {dotted}: expected {tname}, got {_toml_value(value)}")
+        raise ConfigError(f"{where}: {dotted}: expected {tname}, got {toml_value(value)}")
     if ftype is float and value != value:
         raise ConfigError(f"{where}: {dotted}: expected a number, got nan")
     if meta["choices"] is not None and value not in meta["choices"]:
-        choices = ", ".join(_toml_value(c) for c in meta["choices"])
+        choices = ", ".join(toml_value(c) for c in meta["choices"])
         textual = isinstance(value, str) and all(isinstance(c, str) for c in meta["choices"])
-        hint = _did_you_mean(value, meta["choices"]) if textual else ""
-        raise ConfigError(f"{where}: {dotted}: expected one of {choices}, got {_toml_value(value)}{hint}")
+        hint = did_you_mean(value, meta["choices"]) if textual else ""
+        raise ConfigError(f"{where}: {dotted}: expected one of {choices}, got {toml_value(value)}{hint}")
     lo, hi = meta["min"], meta["max"]
     if (lo is not None and value < lo) or (hi is not None and value > hi):
         unit = "" if meta["unit"] == "-" else f" {meta['unit']}"
         raise ConfigError(f"{where}: {dotted}: expected a value {_range_text(lo, hi)}{unit}, "
-                          f"got {_toml_value(value)}")
+                          f"got {toml_value(value)}")
     return value
 
 
 def _range_text(lo, hi) -> str:
     if hi is None:
-        return f">= {_toml_value(lo)}"
+        return f">= {toml_value(lo)}"
     if lo is None:
-        return f"<= {_toml_value(hi)}"
-    return f"in [{_toml_value(lo)}, {_toml_value(hi)}]"
+        return f"<= {toml_value(hi)}"
+    return f"in [{toml_value(lo)}, {toml_value(hi)}]"
 
 
 def _build_section(name: str, cls, raw: dict, sources: _Sources, origin: str):
@@ -546,7 +546,7 @@ def _build_section(name: str, cls, raw: dict, sources: _Sources, origin: str):
     for key in raw:
         if key not in fields:
             where = sources.of(f"{name}.{key}", origin)
-            raise ConfigError(f"{where}: unknown key {name}.{key}{_did_you_mean(key, fields)}")
+            raise ConfigError(f"{where}: unknown key {name}.{key}{did_you_mean(key, fields)}")
     values = {f.name: f.default for f, _ in fields.values()}
     presets = SECTION_PRESETS.get(name)
     if presets is not None:
@@ -588,7 +588,7 @@ def build_config(raw: dict, sources: _Sources | None = None, origin: str = "conf
     for key, value in raw.items():
         if key not in known:
             raise ConfigError(f"{sources.of(key, origin)}: unknown section or key '{key}'"
-                              f"{_did_you_mean(key, list(known) + list(TOP_LEVEL_KEYS))}")
+                              f"{did_you_mean(key, list(known) + list(TOP_LEVEL_KEYS))}")
         if not isinstance(value, dict):
             raise ConfigError(f"{sources.of(key, origin)}: {key}: expected a [{key}] table")
     config = Config(**{name: _build_section(name, cls, raw.get(name, {}), sources, origin)
@@ -614,7 +614,7 @@ def config_from_dict(raw: dict) -> Config:
 # ---------------------------------------------------------------------------------------- writing
 
 
-def _toml_value(v) -> str:
+def toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
@@ -633,7 +633,7 @@ def to_toml(config: Config, header: str = "") -> str:
         for f, _ in section_fields(cls):
             unit = f.metadata["unit"]
             lines.append(f"# {f.metadata['doc']}" + (f" [{unit}]" if unit != "-" else ""))
-            lines.append(f"{f.name} = {_toml_value(getattr(section, f.name))}")
+            lines.append(f"{f.name} = {toml_value(getattr(section, f.name))}")
     return "\n".join(lines).lstrip("\n") + "\n"
 
 
@@ -659,19 +659,19 @@ def reference_markdown() -> str:
         for f, t in section_fields(cls):
             m = f.metadata
             if m["choices"]:
-                allowed = ", ".join(f"`{_toml_value(c)}`" for c in m["choices"])
+                allowed = ", ".join(f"`{toml_value(c)}`" for c in m["choices"])
             elif m["min"] is not None or m["max"] is not None:
-                allowed = (f"{_toml_value(m['min'])} .. {_toml_value(m['max'])}"
+                allowed = (f"{toml_value(m['min'])} .. {toml_value(m['max'])}"
                            if m["min"] is not None and m["max"] is not None else _range_text(m["min"], m["max"]))
             else:
                 allowed = "any"
-            out.append(f"| `{f.name}` | {t.__name__} | {m['unit']} | `{_toml_value(f.default)}` | {allowed} | "
+            out.append(f"| `{f.name}` | {t.__name__} | {m['unit']} | `{toml_value(f.default)}` | {allowed} | "
                        f"{m['doc']} |")
         notes = SECTION_PRESET_NOTES.get(name)
         if notes:
             out += ["", f"Presets of [{name}], each value with its source:"]
             for preset, values in notes.items():
                 out += ["", f"`preset = \"{preset}\"`", "", "| key | value | source |", "|---|---|---|"]
-                out += [f"| `{k}` | `{_toml_value(v)}` | {note} |" for k, (v, note) in values.items()]
+                out += [f"| `{k}` | `{toml_value(v)}` | {note} |" for k, (v, note) in values.items()]
         out.append("")
     return "\n".join(out)

@@ -370,7 +370,7 @@ def test_metrics_are_the_formulas_on_random_images(seed, level):
 # ------------------------------------------------------------------------------ the error slope
 
 
-SLOPE_SAMPLES = (1, 4, 16, 64, 128)
+SLOPE_SAMPLES = (1, 4, 16, 64, 256)
 SLOPE_EDGES = 4
 SLOPE_SIZE = 64
 
@@ -399,17 +399,15 @@ def pooled_slope(rms: np.ndarray) -> float:
 
 
 def test_the_error_falls_as_n_to_the_minus_three_quarters(slope_errors):
-    """The error slope of jittered antialiasing: edge rmse against n = 1, 4, 16, 64, 128 on 4 random
+    """The error slope of jittered antialiasing: edge rmse against n = 1, 4, 16, 64, 256 on 4 random
     straight edges (64 x 64, box filter, seeds fixed), fitted in log-log, must lie in [-0.92, -0.60].
 
     Theory (reference.py's docstring): an edge crosses about k of the k x k strata, each a Bernoulli
     error of 1/n, so the rms error is proportional to sqrt(k) / n = n**-0.75. This test renders
     with a fine sub-pixel grid (geometry.subpixel_bits = 8), so that it sees the sampling alone.
-    Measured (scratch runs, 4 edges a set, the fixture's set and 5 others): pooled slopes -0.716
-    (this set), -0.713 to -0.791 (all six); single edges -0.65 to -0.86. The band is -0.75 +- 0.16.
-
-    n = 256 is left out: the vgx generator's weight for it, 128/256, makes white's operand
-    round(127.5) = 128 and 256 of them overflow the 16-bit sum (see the xfail below).
+    Measured: the pooled slope of this set is -0.706 (pooled rms 71.4, 30.5, 10.6, 3.71, 1.53
+    levels); with n up to 128 (scratch runs, 4 edges a set, this set and 5 others) -0.713 to -0.791,
+    single edges -0.65 to -0.86. The band is -0.75 +- 0.16.
     """
     slope = pooled_slope(slope_errors[8])
     assert -0.92 <= slope <= -0.60, (slope, slope_errors[8])
@@ -419,12 +417,14 @@ def test_the_vgx_sub_pixel_grid_flattens_the_error_slope(slope_errors):
     """The same edges on configs/vgx.toml as it is: vertices snapped to the VGX's 8 x 8 sub-pixel grid
     (pstech/20). Each pass snaps the shifted edge's ends by up to 1/16 pixel, a pseudo-random
     function of the pass's offset that is not stratified, so past n of about 16 the error falls
-    only as fast as random sampling's n**-0.5 near the edge. Measured (scratch runs, as above):
-    pooled slopes -0.523 (this set), -0.523 to -0.600 (all six), single edges -0.45 to -0.64; other
+    only as fast as random sampling's n**-0.5 near the edge. Measured: this set's pooled slope with
+    n up to 256 is -0.472 (pooled rms 73.7, 29.5, 11.7, 6.84, 5.81 levels: past 64 samples the 8 x 8
+    grid's 64 distinct offsets leave little to gain); with n up to 128 (scratch runs, as above)
+    -0.523 to -0.600 (all six), single edges -0.45 to -0.64; other
     sets of edges with 4, 5, 6 and 8 sub-pixel bits: -0.67, -0.73, -0.75, -0.75. The vgx error equals
-    the fine grid's at n = 1 (ratio 0.97 to 1.05) and is 2.3 to 2.8 times it at n = 128. Asserted:
+    the fine grid's at n = 1 (ratio 0.97 to 1.05) and is 2.3 to 2.8 times it at n = 128 (3.8 at 256). Asserted:
     the slope lies in [-0.66, -0.44] and at least 0.1 flatter than with the fine grid, and the
-    errors agree at n = 1 within 25% but not at n = 128 (vgx at least 1.5 times larger)."""
+    errors agree at n = 1 within 25% but not at n = 256 (vgx at least 1.5 times larger)."""
     vgx, fine = pooled_slope(slope_errors[3]), pooled_slope(slope_errors[8])
     assert -0.66 <= vgx <= -0.44 and vgx >= fine + 0.1, (vgx, fine)
     pooled = {b: np.sqrt((slope_errors[b] ** 2).mean(axis=0)) for b in (3, 8)}

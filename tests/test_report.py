@@ -39,9 +39,9 @@ def test_report_has_every_plot_in_html_and_markdown(swept, tmp_path, capsys):
     for heading in SECTIONS:
         assert f"<h2>{heading}</h2>" in page and f"## {heading}" in md, heading
     figures = re.findall(r"!\[[^\]]*\]\((figure-\d+\.png)\)", md)
-    # per config and pattern: frame time and strips (2 x 2 each); one comparison per pattern; one error
-    # plot per config; the Pareto plot; one utilization plot per config
-    assert len(figures) == 4 + 4 + 2 + 2 + 1 + 2
+    # per config: frame time and strips of one pattern (jittered); one comparison per pattern; one
+    # error plot per config; one Pareto plot (one scene); one utilization plot per config
+    assert len(figures) == 2 + 2 + 2 + 2 + 1 + 2
     assert page.count('<img alt="figure') == len(figures) and page.count("data:image/png;base64,") == len(figures)
     for f in figures:
         assert (tmp_path / "r" / f).stat().st_size > 1000

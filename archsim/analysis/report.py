@@ -134,6 +134,26 @@ def _series(points: list[Point], *by: str) -> dict[tuple, list[Point]]:
     return out
 
 
+def one_pattern(points: list[Point], preferred: str = "jittered") -> list[Point]:
+    """The points of one sample pattern per config, trace and filter (the preferred one where the sweep
+    has it): the timing hardly depends on where the samples lie, and one image strip per filter is
+    enough to see it; the error plots and the table keep every pattern."""
+    groups: dict[tuple, set] = {}
+    for p in points:
+        key = (p.config, p.technique, tuple(p.overrides),
+               json.dumps({k: v for k, v in p.options.items() if k not in ("samples", "pattern")}, sort_keys=True))
+        groups.setdefault(key, set()).add(p.options.get("pattern"))
+    keep = []
+    for p in points:
+        key = (p.config, p.technique, tuple(p.overrides),
+               json.dumps({k: v for k, v in p.options.items() if k not in ("samples", "pattern")}, sort_keys=True))
+        have = groups[key]
+        chosen = preferred if preferred in have else sorted(have, key=str)[0]
+        if p.options.get("pattern") == chosen:
+            keep.append(p)
+    return keep
+
+
 def _caption_of(ps: list[Point]) -> str:
     p = ps[0]
     return f"config {p.config}; trace: {p.technique} {p.label('samples')}".rstrip()
@@ -233,18 +253,23 @@ def error_figures(points: list[Point]):
             pattern, filt = series[0].options.get("pattern", "jittered"), series[0].options.get("filter", "box")
             slope = fit_slope(s, e)
             theory = THEORY.get(pattern)
-            slopes.append({"config": config, "pattern": pattern, "filter": filt, "slope": slope, "theory": theory,
-                           "samples": s, "edge_rmse": e})
+            slopes.append({"config": config, "trace": f"{technique} {_brief(scene)}", "pattern": pattern,
+                           "filter": filt, "slope": slope, "theory": theory, "samples": s, "edge_rmse": e})
             ax.loglog(s, e, "-o", label=f"{pattern}, {filt}: slope {slope:.2f}"
                       + (f" (theory {theory})" if theory is not None else ""))
         ax.set_xlabel("samples per pixel")
         ax.set_ylabel("edge-pixel RMSE (8-bit levels)")
         ax.legend(fontsize=7)
-        ax.set_title(f"Error against samples: {Path(config).name}", fontsize=10)
+        ax.set_title(f"Error against samples: {Path(config).name}, {_brief(scene)}", fontsize=9)
         fig.tight_layout()
         out.append((fig, f"Edge-pixel RMSE against samples, log-log, per pattern and filter ({THEORY_NOTE}). "
-                    f"config {config}; trace: {technique} {scene}"))
+                    f"config {config}; trace: {technique} {_brief(scene)}"))
     return out, slopes
+
+
+def _brief(options_json: str) -> str:
+    """A JSON object of options as k=v text."""
+    return ", ".join(f"{k}={v}" for k, v in sorted(json.loads(options_json).items()))
 
 
 def pareto_front(xs, ys) -> list[int]:
@@ -258,31 +283,42 @@ def pareto_front(xs, ys) -> list[int]:
     return front
 
 
-def pareto_figure(points: list[Point]):
+def pareto_figures(points: list[Point]):
+    """Per trace (technique and the options other than samples, pattern, filter and seed): every
+    point's frame time against its RMSE, with the Pareto front."""
     with_err = [p for p in points if p.error and p.error.get("rmse") is not None]
-    if not with_err:
-        return []
-    fig = _figure()
-    ax = fig.add_subplot(1, 1, 1)
-    xs = [1e3 * p.seconds for p in with_err]
-    ys = [p.error["rmse"] for p in with_err]
-    kinds = sorted({(Path(p.config).name, p.options.get("pattern", ""), p.options.get("filter", "")) for p in with_err})
-    for kind in kinds:
-        sel = [i for i, p in enumerate(with_err)
-               if (Path(p.config).name, p.options.get("pattern", ""), p.options.get("filter", "")) == kind]
-        ax.scatter([xs[i] for i in sel], [ys[i] for i in sel], s=18, label=" ".join(k for k in kind if k))
-    front = pareto_front(xs, ys)
-    ax.plot([xs[i] for i in front], [ys[i] for i in front], "k--", lw=1, label="Pareto front")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("modelled ms per frame")
-    ax.set_ylabel("RMSE (8-bit levels)")
-    ax.legend(fontsize=6, ncol=2)
-    ax.set_title("Speed against error", fontsize=10)
-    fig.tight_layout()
-    configs = ", ".join(sorted({p.config for p in with_err}))
-    return [(fig, f"Every point's frame time against its RMSE; the dashed line joins the points no other point "
-             f"beats in both. configs {configs}; traces: {with_err[0].technique} over the sweep's options")]
+    traces: dict[tuple, list[Point]] = {}
+    for p in with_err:
+        rest = json.dumps({k: v for k, v in p.options.items() if k not in ("samples", "pattern", "filter", "seed")},
+                          sort_keys=True)
+        traces.setdefault((p.technique, rest), []).append(p)
+    out = []
+    for (technique, rest), ps in traces.items():
+        fig = _figure()
+        ax = fig.add_subplot(1, 1, 1)
+        xs = [1e3 * p.seconds for p in ps]
+        ys = [p.error["rmse"] for p in ps]
+        kind = lambda p: (Path(p.config).name, p.options.get("pattern", ""), p.options.get("filter", ""))  # noqa: E731
+        for k in sorted({kind(p) for p in ps}):
+            sel = [i for i, p in enumerate(ps) if kind(p) == k]
+            ax.scatter([xs[i] for i in sel], [ys[i] for i in sel], s=18, label=" ".join(v for v in k if v))
+        front = pareto_front(xs, ys)
+        ax.plot([xs[i] for i in front], [ys[i] for i in front], "k--", lw=1, label="Pareto front")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("modelled ms per frame")
+        ax.set_ylabel("RMSE (8-bit levels)")
+        ax.legend(fontsize=6, ncol=2)
+        ax.set_title(f"Speed against error: {_brief(rest)}", fontsize=10)
+        fig.tight_layout()
+        best = ", ".join(f"{ps[i].options.get('pattern', '')}/{ps[i].options.get('filter', '')}@{ps[i].samples}"
+                         for i in front)
+        configs = ", ".join(sorted({p.config for p in ps}))
+        out.append((fig, f"Every point's frame time against its RMSE (each against the reference of its own "
+                    f"filter: the box, or the Gaussian the other three estimate); the dashed line joins the "
+                    f"points no other point beats in both ({best}). configs {configs}; trace: {technique} {_brief(rest)} over "
+                    f"the sweep's patterns, filters and samples"))
+    return out
 
 
 def utilization_figures(points: list[Point]):
@@ -381,16 +417,22 @@ def report(folder, out=None, references=None) -> Path:
         raise OutputError(f"{folder}: no finished points to report on")
     out = Path(out) if out is not None else folder / "report"
     out.mkdir(parents=True, exist_ok=True)
-    sections = [("Frame time against samples", throughput_figures(points)),
+    shown = one_pattern(points)
+    sections = [("Frame time against samples", throughput_figures(shown)),
                 ("Architectures compared", comparison_figures(points))]
     err_figs, slopes = error_figures(points)
-    sections += [("Error against samples", err_figs), ("Speed against error", pareto_figure(points)),
+    sections += [("Error against samples", err_figs), ("Speed against error", pareto_figures(points)),
                  ("Utilization and bandwidth", utilization_figures(points)),
-                 ("Images", strip_figures(folder, points, references))]
+                 ("Images", strip_figures(folder, shown, references))]
     name = spec.get("name", folder.name)
     title = f"archsim sweep report: {name}"
+    made = spec.get("file")
+    if made and Path(made).is_absolute() and Path(made).is_relative_to(Path.cwd()):
+        made = str(Path(made).relative_to(Path.cwd()))
+    made = (f"Made by `archsim sweep {made} -o DIR && archsim report DIR`." if made
+            else "Made by `archsim report DIR`.")
     md = [f"# {title}", "", spec.get("description", ""), "",
-          f"{len(points)} of {len(spec.get('points', []))} points finished. Made by `archsim report {folder}`.", ""]
+          f"{len(points)} of {len(spec.get('points', []))} points finished. {made}", ""]
     body = [f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(spec.get('description', ''))}</p>",
             f"<p>{len(points)} of {len(spec.get('points', []))} points finished.</p>"]
     n = 0
@@ -408,12 +450,12 @@ def report(folder, out=None, references=None) -> Path:
             body.append(f'<figure><img alt="figure {n}" src="data:image/png;base64,{base64.b64encode(png).decode()}">'
                         f"<figcaption>Figure {n}. {html.escape(caption)}</figcaption></figure>")
     if slopes:
-        md += ["## Fitted error slopes", "", "| config | pattern | filter | samples | slope | theory |",
-               "|---|---|---|---|---|---|"]
-        body.append("<h2>Fitted error slopes</h2><table><tr><th>config</th><th>pattern</th><th>filter</th>"
-                    "<th>samples</th><th>slope</th><th>theory</th></tr>")
+        md += ["## Fitted error slopes", "", f"Edge-pixel RMSE against samples, least squares in log-log; {THEORY_NOTE}.",
+               "", "| config | trace | pattern | filter | samples | slope | theory |", "|---|---|---|---|---|---|---|"]
+        body.append(f"<h2>Fitted error slopes</h2><p>{html.escape(THEORY_NOTE)}</p><table><tr><th>config</th>"
+                    "<th>trace</th><th>pattern</th><th>filter</th><th>samples</th><th>slope</th><th>theory</th></tr>")
         for s in slopes:
-            cells = [Path(s["config"]).name, s["pattern"], s["filter"], ", ".join(map(str, s["samples"])),
+            cells = [Path(s["config"]).name, s["trace"], s["pattern"], s["filter"], ", ".join(map(str, s["samples"])),
                      "" if s["slope"] is None else f"{s['slope']:.3f}", "" if s["theory"] is None else str(s["theory"])]
             md.append("| " + " | ".join(cells) + " |")
             body.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")

@@ -86,6 +86,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from archsim import __version__
+from archsim.config import did_you_mean, toml_value
 from archsim.errors import ArchsimError, OutputError
 
 SWEEP_FORMAT = "archsim-sweep"
@@ -247,20 +248,12 @@ def _is_scalar(value) -> bool:
     return isinstance(value, (str, int, float, bool))
 
 
-def _did_you_mean(name: str, known) -> str:
-    from archsim.generators import _did_you_mean as hint
-
-    return hint(name, known)
-
-
 def _same(a, b) -> bool:
     return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
 def _toml_literal(value) -> str:
-    from archsim.config import _toml_value
-
-    return _toml_value(value)
+    return toml_value(value)
 
 
 def _cli_text(key: str, value) -> str:
@@ -273,20 +266,20 @@ def _cli_text(key: str, value) -> str:
 
 
 def _option_names() -> tuple[dict, tuple[str, ...]]:
-    from archsim.generators.cli import _APPLIES
+    from archsim.generators.cli import APPLIES
 
-    return _APPLIES, (*_APPLIES, "size", "accum")
+    return APPLIES, (*APPLIES, "size", "accum")
 
 
 def _check_option(technique: str, key: str, value, where: str):
     """One generator option value, converted as `archsim generate` reads it; SweepError if wrong."""
     from archsim.generators import GeneratorError
-    from archsim.generators.cli import _value
+    from archsim.generators.cli import option_value
 
     applies, known = _option_names()
     if key not in known:
         mine = sorted(k for k in known if k not in applies or technique in applies[k])
-        raise SweepError(f"{where}: unknown generator option '{key}'{_did_you_mean(key, mine)}; "
+        raise SweepError(f"{where}: unknown generator option '{key}'{did_you_mean(key, mine)}; "
                          f"the options of {technique}: {', '.join(mine)}")
     if key in applies and technique not in applies[key]:
         raise SweepError(f"{where}: option '{key}' does not apply to {technique} "
@@ -298,7 +291,7 @@ def _check_option(technique: str, key: str, value, where: str):
     if key == "subpixel" and not isinstance(value, bool):
         raise SweepError(f"{where}: expected true or false, got {_describe(value)}")
     try:
-        converted = _value(key, _cli_text(key, value))
+        converted = option_value(key, _cli_text(key, value))
     except GeneratorError as e:
         raise SweepError(f"{where}: {str(e).removeprefix('generate: ')}") from None
     if isinstance(value, str) and not isinstance(converted, str):
@@ -398,7 +391,7 @@ def load_sweep(path: str | Path) -> Sweep:
     where = _Where(shown, _locate(text, shown))
     for key in data:
         if key not in _TOP_KEYS:
-            raise SweepError(f"{where(key)}: unknown key{_did_you_mean(key, _TOP_KEYS)}; "
+            raise SweepError(f"{where(key)}: unknown key{did_you_mean(key, _TOP_KEYS)}; "
                              f"expected {', '.join(_TOP_KEYS)}")
     name = data.get("name", path.stem)
     description = data.get("description", "")
@@ -489,7 +482,7 @@ def load_sweep(path: str | Path) -> Sweep:
                 checked[key] = [_check_option(technique, key, v, w) for v in values]
             else:
                 known = ["config", *override_keys, *sorted(option_keys)]
-                raise SweepError(f"{w}: '{key}' is not a key of this sweep{_did_you_mean(key, known)}; "
+                raise SweepError(f"{w}: '{key}' is not a key of this sweep{did_you_mean(key, known)}; "
                                  f"expected one of {', '.join(known)}")
         excludes.append((i, checked))
 

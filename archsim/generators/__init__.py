@@ -19,13 +19,13 @@ one mechanism, shared.
 
 from __future__ import annotations
 
-import difflib
 import inspect
 import math
 import numbers
 
 import numpy as np
 
+from archsim.config import did_you_mean  # noqa: F401 - the one "did you mean" hint, also for generators
 from archsim.errors import ArchsimError
 
 
@@ -37,15 +37,10 @@ class GeneratorError(ArchsimError, ValueError):
     """
 
 
-def _did_you_mean(name: str, known) -> str:
-    close = difflib.get_close_matches(name, list(known), n=1, cutoff=0.5)
-    return f" (did you mean '{close[0]}'?)" if close else ""
-
-
 def lookup(registry: dict, kind: str, name: str):
     """registry[name], or a GeneratorError naming the unknown `kind` and the known names."""
     if name not in registry:
-        raise GeneratorError(f"unknown {kind} {name!r}{_did_you_mean(str(name), registry)}; "
+        raise GeneratorError(f"unknown {kind} {name!r}{did_you_mean(str(name), registry)}; "
                              f"known: {', '.join(sorted(registry))}")
     return registry[name]
 
@@ -61,7 +56,7 @@ def call_with_options(kind: str, name: str, fn, args: tuple, options: dict):
     allowed = [p.name for p in params if p.kind in named]
     unknown = [key for key in options if key not in allowed]
     if unknown:
-        hint = _did_you_mean(unknown[0], allowed) if len(unknown) == 1 else ""
+        hint = did_you_mean(unknown[0], allowed) if len(unknown) == 1 else ""
         raise GeneratorError(f"{kind} {name!r} has no option{'s' if len(unknown) > 1 else ''} "
                              f"{', '.join(repr(k) for k in unknown)}{hint}; "
                              f"its options: {', '.join(allowed) if allowed else 'none'}")

@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import argparse
 
-from archsim.generators import GeneratorError, _did_you_mean, lookup
+from archsim.generators import GeneratorError, did_you_mean, lookup
 
 TECHNIQUES = ("antialias", "motion-blur", "moving-average", "depth-of-field", "soft-shadows", "all-at-once")
 
 # option -> techniques it applies to (a given option that does not apply is an error, not ignored)
-_APPLIES = {
+APPLIES = {
     "scene": ("antialias",), "samples": ("antialias", "depth-of-field", "soft-shadows", "all-at-once"),
     "pattern": ("antialias", "depth-of-field", "soft-shadows"), "filter": ("antialias",),
     "sigma": ("antialias",), "radius": ("antialias",), "squares": ("antialias",), "iterations": ("antialias", "depth-of-field", "soft-shadows"),
@@ -175,7 +175,7 @@ def _flag(key: str) -> str:
     return "--no-subpixel" if key == "subpixel" else "--" + key.replace("_", "-")
 
 
-def _value(key: str, text: str):
+def option_value(key: str, text: str):
     opt = _flag(key)
     if key == "subpixel":
         return text == "true"
@@ -195,8 +195,8 @@ def _value(key: str, text: str):
 
 
 def _given(args) -> dict:
-    keys = (*_APPLIES, "size", "accum")
-    return {k: _value(k, getattr(args, k)) for k in keys if getattr(args, k, None) is not None}
+    keys = (*APPLIES, "size", "accum")
+    return {k: option_value(k, getattr(args, k)) for k in keys if getattr(args, k, None) is not None}
 
 
 def run(args, unknown=()) -> dict:
@@ -210,17 +210,17 @@ def run(args, unknown=()) -> dict:
         raise GeneratorError(f"generate: give a TECHNIQUE: {', '.join(TECHNIQUES)}")
     lookup({t: None for t in TECHNIQUES}, "technique", technique)
     if unknown:
-        known = sorted(_flag(k) for k in (*_APPLIES, "size", "accum", "out"))
+        known = sorted(_flag(k) for k in (*APPLIES, "size", "accum", "out"))
         first = str(unknown[0])
-        hint = _did_you_mean(first, known) if first.startswith("--") else ""
+        hint = did_you_mean(first, known) if first.startswith("--") else ""
         raise GeneratorError(f"generate {technique}: unrecognized argument{'s' if len(unknown) > 1 else ''} "
                              f"{' '.join(map(str, unknown))}{hint}")
     if not args.out:
         raise GeneratorError(f"generate {technique}: give the trace to write with -o TRACE")
     given = _given(args)
-    wrong = [k for k in given if k in _APPLIES and technique not in _APPLIES[k]]
+    wrong = [k for k in given if k in APPLIES and technique not in APPLIES[k]]
     if wrong:
-        owners = sorted({t for k in wrong for t in _APPLIES[k]})
+        owners = sorted({t for k in wrong for t in APPLIES[k]})
         raise GeneratorError(f"generate {technique}: {', '.join(_flag(k) for k in wrong)} "
                              f"{'does' if len(wrong) == 1 else 'do'} not apply (only to {', '.join(owners)})")
     common = {k: given[k] for k in ("size", "accum") if k in given}
