@@ -2,8 +2,9 @@
 
 Renders a 512x512 scene of about 10,000 small lit Gouraud triangles (a wavy mesh in perspective, two
 lights, z-buffered), 64 times with sub-pixel jitter (subpixmap), adding every pass with weight 1 and
-returning with scale 1/64 (section 3.3 of the paper), then swaps: the workload of the raster issue. Reports host seconds per pass and
-fragments per second, measured after one warm-up run (numba compiles its kernels once and caches them).
+returning with scale 1/64 (section 3.3 of the paper), then swaps: the workload of the raster issue. Reports host
+seconds per pass and fragments per second of the functional models alone (`archsim run --no-timing`) and with the
+timing model, the two in turns in one run after a warm-up of each (numba compiles its kernels once and caches them).
 Mesa's software OpenGL renders this kind of workload at about 7-10 ms a pass (llvmpipe) and 30-130 ms
 (softpipe) on this class of machine; the side-by-side comparison with Mesa is a separate script.
 """
@@ -82,8 +83,8 @@ def write_bench_trace(path: Path, passes: int = 64, triangles: int = 10_000, siz
     return len(idx) // 3
 
 
-def run_once(trace, config) -> tuple[float, dict]:
-    machine = Machine(config, trace)
+def run_once(trace, config, timing: bool = True) -> tuple[float, dict]:
+    machine = Machine(config, trace, timing=timing)
     t0 = time.perf_counter()
     stats = machine.run(lambda i, rgba: None)
     return time.perf_counter() - t0, stats.totals()
@@ -101,17 +102,22 @@ def main(argv=None) -> int:
         path = Path(tmp) / "bench.jsonl"
         ntri = write_bench_trace(path, args.passes, args.triangles)
         trace = read_trace(path)
-        run_once(trace, config)  # warm-up: numba compiles (or loads its cache)
-        times = []
-        for _ in range(args.repeat):
-            seconds, totals = run_once(trace, config)
-            times.append(seconds)
-    best = min(times)
+        for timing in (False, True):
+            run_once(trace, config, timing)  # warm-up: numba compiles (or loads its cache)
+        times = {False: [], True: []}
+        for _ in range(args.repeat):  # the two modes in turns, so that a slow spell hits both
+            for timing in (False, True):
+                seconds, totals = run_once(trace, config, timing)
+                times[timing].append(seconds)
+    best = {k: min(v) for k, v in times.items()}
     frags = sum(v for k, v in totals.items() if k.startswith("image_engine[") and k.endswith(".fragments"))
     print(f"archsim bench: {ntri} triangles, {args.passes} passes, 512x512, config {args.config}")
-    print(f"  host time      {best:.3f} s best of {args.repeat} ({', '.join(f'{t:.3f}' for t in times)})")
-    print(f"  per pass       {1000 * best / args.passes:.2f} ms")
-    print(f"  fragments      {frags} ({frags // args.passes} per pass), {frags / best / 1e6:.2f} M fragments/s")
+    for timing, name in ((False, "functional"), (True, "with timing")):
+        print(f"  {name:<12} {best[timing]:.3f} s best of {args.repeat} "
+              f"({', '.join(f'{t:.3f}' for t in times[timing])}), {1000 * best[timing] / args.passes:.2f} ms per pass, "
+              f"{frags / best[timing] / 1e6:.2f} M fragments/s")
+    print(f"  fragments    {frags} ({frags // args.passes} per pass); the timing model costs "
+          f"{best[True] / best[False]:.2f}x the functional models' time")
     return 0
 
 

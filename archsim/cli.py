@@ -47,6 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("trace", help="command trace (JSON Lines, format v1), e.g. traces/accum-demo.jsonl")
     r.add_argument("-o", "--out", required=True, metavar="DIR",
                    help="results folder: created, or replaced if it holds earlier archsim results")
+    r.add_argument("--no-timing", action="store_true",
+                   help="run the units' functional models only: the same frames and work records, no cycles "
+                        "(faster; stats.json then has no timing figures)")
     _add_set(r)
 
     c = sub.add_parser("config", help="print the fully resolved config (after inherits, presets and --set)",
@@ -110,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "run":
             from archsim.run import run
 
-            summary = run(args.config, args.trace, args.out, args.overrides)
+            summary = run(args.config, args.trace, args.out, args.overrides, timing=not args.no_timing)
             print(summary)
         elif args.command == "config":
             from archsim.config import load_config, to_toml

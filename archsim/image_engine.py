@@ -18,6 +18,7 @@ of every fragment that passed, once per draw buffer.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -174,9 +175,21 @@ def engine_of(x: np.ndarray, y: np.ndarray, n_sp: int, n_ie: int, interleave: st
     return (x % n_sp) * n_ie + local
 
 
+COUNTERS = tuple(f.name for f in dataclasses.fields(ImageEngineWork))
+
+
+def add_counts(works: list[ImageEngineWork], counts: np.ndarray) -> None:
+    """Add an (engines, COUNTERS) array of counts into the engines' work records."""
+    for work, row in zip(works, counts.tolist()):
+        for key, v in zip(COUNTERS, row):
+            setattr(work, key, getattr(work, key) + v)
+
+
 def process(xs, ys, zs, rgba, state: FragmentState, framebuffer, draw_buffers: tuple[str, ...],
-            engine: np.ndarray, works: list[ImageEngineWork]) -> FragmentOutcomes:
-    """Run the fragments of one draw call through the image engines into the framebuffer."""
+            engine: np.ndarray, counts: np.ndarray) -> FragmentOutcomes:
+    """Run the fragments of one draw call through the image engines into the framebuffer; the work
+    is added to counts, an (engines, COUNTERS) int64 array (add_counts puts it into work records: the
+    caller does that once per frame, not once per draw call)."""
     n = xs.shape[0]
     result = np.zeros(n, np.int8)
     stencil_max = (1 << framebuffer.cfg.stencil_bits) - 1
@@ -196,16 +209,15 @@ def process(xs, ys, zs, rgba, state: FragmentState, framebuffer, draw_buffers: t
                           BLEND_CODE[state.blend_src], BLEND_CODE[state.blend_dst], mask)
     # Work and traffic per engine, from one count of (engine, outcome) pairs per draw call: the outcome
     # (0 passed, 1 stencil failed, 2 depth failed) decides every counter, as the stencil ops are fixed.
-    n_eng = len(works)
+    n_eng = counts.shape[0]
     table = np.bincount(engine * 3 + result, minlength=3 * n_eng).reshape(n_eng, 3)
     per_outcome = outcome_work(state, len(draw_buffers))
-    counts = {key: table @ inc for key, inc in per_outcome.items()}
-    for i, work in enumerate(works):
-        for key, arr in counts.items():
-            setattr(work, key, getattr(work, key) + int(arr[i]))
+    increments = table @ np.stack([per_outcome[key] for key in COUNTERS], axis=1)  # (engines, COUNTERS)
+    counts += increments
+    totals = dict(zip(COUNTERS, increments.sum(axis=0).tolist()))
     traffic = framebuffer.traffic
     for key, (memory, direction, size) in _ACCESS_BYTES.items():
-        nbytes = (framebuffer.depth_bytes if size == "depth" else size) * int(counts[key].sum())
+        nbytes = (framebuffer.depth_bytes if size == "depth" else size) * totals[key]
         (traffic.read if direction == "read" else traffic.write)(memory, nbytes)
     return FragmentOutcomes(result=result, bytes=outcome_bytes(per_outcome, framebuffer.depth_bytes),
                             blends=per_outcome["blended"])

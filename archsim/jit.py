@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import types
 
 _enabled = os.environ.get("ARCHSIM_JIT", "1") != "0"
 
@@ -43,26 +44,54 @@ def _register_helpers() -> None:
             _registered.add(fn)
 
 
+# A parallel kernel whose first argument has fewer elements than this runs its serial build: a
+# parallel launch costs tens of microseconds, more than a small draw call's whole loop.
+PARALLEL_MIN = 4096
+
+
 class Kernel:
     def __init__(self, fn, parallel: bool = False):
         self.py = fn
         self.parallel = parallel
         self._jit = None
+        self._jit_parallel = None
         functools.update_wrapper(self, fn)
+
+    def _compile(self, parallel: bool):
+        import numba
+
+        _register_helpers()
+        fn = self.py
+        if self.parallel:
+            fn.__globals__["prange"] = numba.prange
+        if self.parallel and not parallel:
+            # the serial build of a parallel kernel: the same code under its own name, so that numba's
+            # on-disk cache (named by the function's qualified name) keeps the two builds apart
+            fn = types.FunctionType(fn.__code__, fn.__globals__, f"{fn.__name__}_serial", fn.__defaults__,
+                                    fn.__closure__)
+            fn.__qualname__ = f"{self.py.__qualname__}_serial"
+            fn.__module__ = self.py.__module__
+        return numba.njit(cache=True, nogil=True, parallel=parallel)(fn)
 
     @property
     def jit(self):
+        """The serial build (every kernel has one)."""
         if self._jit is None:
-            import numba
-
-            _register_helpers()
-            if self.parallel:
-                self.py.__globals__["prange"] = numba.prange
-            self._jit = numba.njit(cache=True, nogil=True, parallel=self.parallel)(self.py)
+            self._jit = self._compile(False)
         return self._jit
 
+    @property
+    def jit_parallel(self):
+        if self._jit_parallel is None:
+            self._jit_parallel = self._compile(True)
+        return self._jit_parallel
+
     def __call__(self, *args):
-        return (self.jit if _enabled else self.py)(*args)
+        if not _enabled:
+            return self.py(*args)
+        if self.parallel and getattr(args[0], "size", 0) >= PARALLEL_MIN:
+            return self.jit_parallel(*args)
+        return self.jit(*args)
 
 
 def kernel(fn=None, *, parallel: bool = False):

@@ -30,7 +30,7 @@ from archsim.fixedpoint import Rounding, round_fraction
 from archsim.framebuffer import COLOUR_BYTES, Box, Framebuffer
 from archsim.poly_engine import COORD_LIMIT
 from archsim.stats import MemoryTraffic, StatsCollector
-from archsim.timing.pipeline import DrawItems, PipelineTiming
+from archsim.timing.pipeline import DrawItems, NoTiming, PipelineTiming
 from archsim.trace import Command, Trace
 
 # Per-fragment operations that this version does not apply to draw_pixels rectangles.
@@ -84,7 +84,7 @@ class DrawState:
 
 
 class Machine:
-    def __init__(self, config: Config, trace: Trace):
+    def __init__(self, config: Config, trace: Trace, timing: bool = True):
         self.config, self.trace = config, trace
         width, height = trace.window
         fb = config.framebuffer
@@ -108,6 +108,8 @@ class Machine:
         self.span_totals = span_processor.SpanWork()
         self.span_work = [span_processor.SpanProcessorWork() for _ in range(self.n_sp)]
         self.engine_work = [image_engine.ImageEngineWork() for _ in range(self.n_sp * self.n_ie)]
+        # the engines' counts of the draw calls since the records were last brought up to date
+        self.engine_counts = np.zeros((self.n_sp * self.n_ie, len(image_engine.COUNTERS)), np.int64)
         records = {"framebuffer": self.framebuffer.work}
         if self.accum is not None:
             records["accumulation_buffer"] = self.accum.work
@@ -119,7 +121,13 @@ class Machine:
             records.update({f"image_engine[{i}]": w for i, w in enumerate(self.engine_work)})
         records.update({f"memory.{name}": rec for name, rec in self.traffic.buffers.items()})
         self.stats = StatsCollector(records)
-        self.timing = PipelineTiming(config, self.traffic)
+        self.timing = PipelineTiming(config, self.traffic) if timing else NoTiming()
+
+    def _update_engine_work(self) -> None:
+        """Bring the image engines' work records up to date (their counts gather per draw call in an
+        array; the records are read at frame ends and at the end of the run)."""
+        image_engine.add_counts(self.engine_work, self.engine_counts)
+        self.engine_counts[:] = 0
 
     def _precheck(self) -> None:
         """Refuse, before anything runs, what this machine cannot execute."""
@@ -161,11 +169,13 @@ class Machine:
             if not inside and cmd.name not in TIMED_COMMANDS:
                 self.timing.command()
             if cmd.name == "swap":
+                self._update_engine_work()
                 index = len(self.stats.frames)
                 self.stats.end_frame({"frame": index, "line": cmd.line})
                 on_frame(index, self.framebuffer.colour["front"])
         if self.state.primitive is not None:
             raise TraceError(f"{self.trace.path}: the trace ends inside begin/end (no end command)")
+        self._update_engine_work()
         self.timing.finish(self.trace.commands[-1].line if self.trace.commands else 1)
         frames, totals = self.timing.report()
         self.stats.add_timing(frames, totals, self.timing.schema(), self.timing.clock_khz / 1000)
@@ -500,7 +510,7 @@ class Machine:
         engine = image_engine.engine_of(frags.x, frags.y, self.n_sp, self.n_ie, ras.image_engine_interleave)
         items.outcomes = image_engine.process(frags.x, frags.y, frags.values[:, 0], frags.values[:, 1:], st.fragment,
                                               self.framebuffer, self.framebuffer.targets(st.draw_buffer), engine,
-                                              self.engine_work)
+                                              self.engine_counts)
         items.span_triangle, items.span_length, items.engine = spans.tri, spans.length, engine
 
     # --- framebuffer

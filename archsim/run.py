@@ -11,11 +11,12 @@ from archsim.outputs import ResultDir, write_png, write_text
 from archsim.trace import read_trace
 
 
-def run(config_path: str, trace_path: str, out: str, overrides=()) -> str:
-    """Run the trace, write DIR/frame-NNNN.png, stats.json and config.resolved.toml; return a summary."""
+def run(config_path: str, trace_path: str, out: str, overrides=(), timing: bool = True) -> str:
+    """Run the trace, write DIR/frame-NNNN.png, stats.json and config.resolved.toml; return a summary.
+    timing False: the functional models only (no cycles in the stats)."""
     cfg = load_config(config_path, overrides)
     trace = read_trace(trace_path)
-    machine = Machine(cfg, trace)
+    machine = Machine(cfg, trace, timing=timing)
     results = ResultDir(out)
     try:
         frames = []

@@ -91,8 +91,9 @@ class StatsCollector:
         if len(frames) != len(self.frames):  # pragma: no cover - both count the swaps
             raise AssertionError(f"timing has {len(frames)} frames, the work records {len(self.frames)}")
         for frame, (figures, passes) in zip(self.frames, frames):
-            frame["timing"] = figures
-            frame["passes"] = passes
+            if figures:  # none when the machine ran without its timing model
+                frame["timing"] = figures
+                frame["passes"] = passes
         self.timing_totals, self.timing_schema, self.clock_mhz = totals, schema, clock_mhz
 
     def totals(self) -> dict[str, int]:
@@ -117,6 +118,7 @@ class StatsCollector:
         return out
 
     def to_json(self, run: dict) -> str:
-        doc = {"format": STATS_FORMAT, "version": STATS_VERSION, "run": {**run, "model_clock_mhz": self.clock_mhz},
+        timing = {"model_clock_mhz": self.clock_mhz} if self.timing_totals else {"timing": "off"}
+        doc = {"format": STATS_FORMAT, "version": STATS_VERSION, "run": {**run, **timing},
                "schema": self.schema(), "totals": {**self.totals(), **self.timing_totals}, "frames": self.frames}
         return json.dumps(doc, indent=1) + "\n"

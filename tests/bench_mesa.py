@@ -36,11 +36,13 @@ from archsim.machine import Machine  # noqa: E402
 from archsim.outputs import write_text  # noqa: E402
 from archsim.trace import read_trace  # noqa: E402
 
-ENGINES = ("archsim", "llvmpipe", "softpipe")
+# archsim: the functional models (images and work records: what Mesa computes); archsim+timing: the
+# same with the cycle-level timing model as well (what archsim is for; Mesa has nothing like it)
+ENGINES = ("archsim", "archsim+timing", "llvmpipe", "softpipe")
 
 
-def time_archsim(trace, config) -> float:
-    machine = Machine(config, trace)
+def time_archsim(trace, config, timing: bool) -> float:
+    machine = Machine(config, trace, timing=timing)
     start = time.perf_counter()
     machine.run(lambda i, rgba: None)
     return time.perf_counter() - start
@@ -77,7 +79,10 @@ def main(argv=None) -> int:
             runs = {e: [] for e in ENGINES}
             for r in range(args.rounds + 1):  # round 0 warms up
                 for engine in ENGINES:
-                    seconds = time_archsim(trace, config) if engine == "archsim" else mo.time_with_mesa(trace, engine)[1]
+                    if engine.startswith("archsim"):
+                        seconds = time_archsim(trace, config, timing=engine == "archsim+timing")
+                    else:
+                        seconds = mo.time_with_mesa(trace, engine)[1]
                     if r:
                         runs[engine].append(seconds)
                 print(f"{title}: round {r} done", file=sys.stderr)
@@ -89,7 +94,9 @@ def main(argv=None) -> int:
              f"Machine: {machine_line()}. Mesa: {info['GL_VERSION']} ({info['GL_RENDERER']}), and softpipe. "
              f"archsim config: configs/vgx.toml.", "",
              "Best of the timed rounds (engines in turns, after a warm-up run of each); per pass is the time "
-             "divided by the trace's accumulation passes; the ratio is the engine's time over archsim's.", "",
+             "divided by the trace's accumulation passes; the ratio is the engine's time over archsim's. "
+             "archsim is the functional models alone (`archsim run --no-timing`: the images and work records, "
+             "what Mesa computes); archsim+timing adds the cycle-level timing model.", "",
              "| workload | engine | seconds | per pass (ms) | vs archsim | all rounds (s) |",
              "|---|---|---|---|---|---|"]
     for title, passes, best, runs in rows:

@@ -7,7 +7,7 @@ from hypothesis import given, strategies as st
 from archsim import jit
 from archsim.config import config_from_dict
 from archsim.framebuffer import Framebuffer
-from archsim.image_engine import FragmentState, ImageEngineWork, engine_of, process
+from archsim.image_engine import COUNTERS, FragmentState, ImageEngineWork, add_counts, engine_of, process
 from archsim.stats import MemoryTraffic
 from archsim.trace import BLEND_FACTORS, COMPARE, STENCIL_OPS
 
@@ -89,7 +89,9 @@ def run(frags, state, fb):
     zs = np.array([f[2] for f in frags], np.int64)
     rgba = np.array([f[3] for f in frags], np.int64)
     works = [ImageEngineWork() for _ in range(20)]
-    process(xs, ys, zs, rgba, state, fb, ("back",), engine_of(xs, ys, 5, 4, "row-mod"), works)
+    counts = np.zeros((20, len(COUNTERS)), np.int64)
+    process(xs, ys, zs, rgba, state, fb, ("back",), engine_of(xs, ys, 5, 4, "row-mod"), counts)
+    add_counts(works, counts)
     return works
 
 

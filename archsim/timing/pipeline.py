@@ -464,3 +464,42 @@ def _assemble(levels: list[_Level]):
     parent = np.concatenate([np.where(lv.parent < 0, -1, lv.parent + (offsets[i - 1] if i else 0))
                              for i, lv in enumerate(levels)]).astype(np.int64)
     return unit, service, parent
+
+
+class NoTiming:
+    """The machine without its timing model (`archsim run --no-timing`, gem5's atomic mode): the units'
+    functional models run as always and their work records are kept, but no item reaches a timing
+    network, and stats.json has no timing figures. For images and work counts when cycles are not
+    wanted, and for measuring what the functional models cost on their own (archsim.bench)."""
+
+    clock_khz = 0
+
+    def __init__(self):
+        self.frames = 0
+
+    def command(self) -> None:
+        pass
+
+    def draw(self, d: DrawItems) -> None:
+        pass
+
+    def clear(self, box, colour_planes: bool, accum: bool) -> None:
+        pass
+
+    def accum_op(self, op: str, box, moved: dict, line: int) -> None:
+        pass
+
+    def pixel_write(self, box, nbytes: int) -> None:
+        pass
+
+    def end_frame(self, line: int) -> None:
+        self.frames += 1
+
+    def finish(self, line: int) -> None:
+        pass
+
+    def report(self) -> tuple[list[tuple[dict, list[dict]]], dict]:
+        return [({}, []) for _ in range(self.frames)], {}
+
+    def schema(self) -> dict:
+        return {}
