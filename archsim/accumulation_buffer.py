@@ -3,7 +3,8 @@
 What is modeled: the operations of the paper's section 3.2 (clear, add with weight, return with
 scale) and those of IRIX acbuf(3G) and OpenGL 1.x glAccum (clear-accumulate, load, add, mult), on
 every pixel of a box of the window. On the VGX they run in the image engines on the MultiBuffer
-option's memory (pstech/17); the timing of that is a later layer, this is the functional model.
+option's memory (pstech/17), and archsim/timing/pipeline.py times them there (or on the host, for the
+base VGX's software accumulation); this is the functional model.
 
 Two datapaths, chosen by accum.arithmetic:
 - "fixed": integers only. An 8-bit colour c enters as c * one / 255, where `one` is the raw value of

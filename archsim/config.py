@@ -168,16 +168,22 @@ class AccumConfig:
 # item of each kind, Ramulator's habit of timing as data). archsim/timing/pipeline.py turns the units'
 # work items into service times with these tables; no cost lives in code.
 
-def _clock_problems(clock_mhz: float) -> list[tuple[str, str]]:
-    khz = clock_mhz * 1000
-    if abs(khz - round(khz)) > 1e-6:
-        return [("clock_mhz", f"must be a whole number of kHz (the model clock is the least common multiple "
-                 f"of the unit clocks), got {clock_mhz}")]
-    return []
+@dataclass(frozen=True)
+class ClockedConfig:
+    """What every timed unit has: its clock (each section restates it with its own default)."""
+
+    clock_mhz: float = param(10.0, "MHz", "clock", min=1.0, max=10000.0)
+
+    def problems(self) -> list[tuple[str, str]]:
+        khz = self.clock_mhz * 1000
+        if abs(khz - round(khz)) > 1e-6:
+            return [("clock_mhz", f"must be a whole number of kHz (the model clock is the least common "
+                     f"multiple of the unit clocks), got {self.clock_mhz}")]
+        return []
 
 
 @dataclass(frozen=True)
-class HostConfig:
+class HostConfig(ClockedConfig):
     """Timing of the host: pixel reads into host memory and software accumulation (base VGX).
 
     A pixel read (software accumulation reading the colour buffer back) waits until the pipeline has
@@ -200,12 +206,9 @@ class HostConfig:
                                            min=0.0)
     convolve_cycles_per_pixel: float = param(60.0, "cycles", "software accum_convolve (3x3), per pixel", min=0.0)
 
-    def problems(self):
-        return _clock_problems(self.clock_mhz)
-
 
 @dataclass(frozen=True)
-class GeometryEngineConfig:
+class GeometryEngineConfig(ClockedConfig):
     """Timing of the Geometry Engine: the pipeline's first unit, fed by the host from cycle 0.
 
     One server at the vertex rate of its 4 SIMD datapaths (pstech/11: up to 4 vertices at once), so
@@ -224,12 +227,9 @@ class GeometryEngineConfig:
                                 min=0.0)
     command_cycles: float = param(4.0, "cycles", "per command that is not vertex data", min=0.0)
 
-    def problems(self):
-        return _clock_problems(self.clock_mhz)
-
 
 @dataclass(frozen=True)
-class VertexReorganizerConfig:
+class VertexReorganizerConfig(ClockedConfig):
     """Timing of the Vertex Reorganizer: one item per vertex; emits the triangles a vertex completes."""
 
     clock_mhz: float = param(16.0, "MHz", "clock", min=1.0, max=10000.0)
@@ -237,12 +237,9 @@ class VertexReorganizerConfig:
     vertex_cycles: float = param(4.0, "cycles", "per vertex: grouping, sorting by x, culling", min=0.0)
     command_cycles: float = param(1.0, "cycles", "per command passed on", min=0.0)
 
-    def problems(self):
-        return _clock_problems(self.clock_mhz)
-
 
 @dataclass(frozen=True)
-class PolyEngineConfig:
+class PolyEngineConfig(ClockedConfig):
     """Timing of the Poly Engine: one item per triangle set up (edge and parameter equations)."""
 
     clock_mhz: float = param(16.0, "MHz", "clock", min=1.0, max=10000.0)
@@ -250,12 +247,9 @@ class PolyEngineConfig:
     triangle_cycles: float = param(12.0, "cycles", "per triangle set up", min=0.0)
     command_cycles: float = param(1.0, "cycles", "per command passed on", min=0.0)
 
-    def problems(self):
-        return _clock_problems(self.clock_mhz)
-
 
 @dataclass(frozen=True)
-class AreaEngineConfig:
+class AreaEngineConfig(ClockedConfig):
     """Timing of the Area Engine: one item per span (column) a triangle covers."""
 
     clock_mhz: float = param(10.0, "MHz", "clock", min=1.0, max=10000.0)
@@ -263,12 +257,9 @@ class AreaEngineConfig:
     span_cycles: float = param(2.0, "cycles", "per span: step both edges, exact start values", min=0.0)
     command_cycles: float = param(1.0, "cycles", "per command passed to one span processor", min=0.0)
 
-    def problems(self):
-        return _clock_problems(self.clock_mhz)
-
 
 @dataclass(frozen=True)
-class SpanProcessorConfig:
+class SpanProcessorConfig(ClockedConfig):
     """Timing of each Span Processor: one item per fragment; the first of a span also pays the span's setup."""
 
     clock_mhz: float = param(10.0, "MHz", "clock", min=1.0, max=10000.0)
@@ -277,12 +268,9 @@ class SpanProcessorConfig:
     fragment_cycles: float = param(1.0, "cycles", "per fragment iterated", min=0.0)
     command_cycles: float = param(1.0, "cycles", "per command passed to one image engine", min=0.0)
 
-    def problems(self):
-        return _clock_problems(self.clock_mhz)
-
 
 @dataclass(frozen=True)
-class ImageEngineConfig:
+class ImageEngineConfig(ClockedConfig):
     """Timing of each Image Engine: fragments, pixel writes, clears and accumulation ops on its pixels.
 
     An item's cycles are its operation's cycles (the table below) plus its memory bytes over
@@ -313,9 +301,6 @@ class ImageEngineConfig:
     return_cycles: float = param(2.0, "cycles", "RETURN, per pixel, before memory", min=0.0)
     convolve_cycles: float = param(18.0, "cycles", "accum_convolve (9 taps), per pixel, before memory", min=0.0)
     command_cycles: float = param(1.0, "cycles", "per command (every clear and op costs at least this)", min=0.0)
-
-    def problems(self):
-        return _clock_problems(self.clock_mhz)
 
 
 TIMED_UNITS = ("host", "geometry_engine", "vertex_reorganizer", "poly_engine", "area_engine", "span_processor",

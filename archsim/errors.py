@@ -24,3 +24,14 @@ class FixedPointError(ArchsimError):
 
 class OutputError(ArchsimError):
     """The results folder cannot be written."""
+
+
+def read_user_file(path, shown: str, kind: str, error: type[ArchsimError]) -> str:
+    """The text of a file the user named (a trace, a sweep), or one line: `shown: no such KIND file`,
+    or why it cannot be read (permissions, not UTF-8)."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(f"{shown}: no such {kind} file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise error(f"{shown}: cannot read the {kind} file: {e}") from None

@@ -1,10 +1,11 @@
 """Work records and stats.json.
 
 Each unit counts its work in a WorkRecord: a dataclass of integer counters, each declared with a
-unit and a one-line description (counter()). The timing model (a later layer) will turn these
-records into cycles; nothing else passes between a unit's function and its timing. Stats are named
-hierarchically, `unit.counter` (e.g. `accumulation_buffer.accumulate_pixels`), and stats.json
-carries every name's unit and description beside the values, per frame and in total.
+unit and a one-line description (counter()). Stats are named hierarchically, `unit.counter` (e.g.
+`accumulation_buffer.accumulate_pixels`), and stats.json carries every name's unit and description
+beside the values, per frame and in total. The timing model (archsim/timing/) turns the units' work,
+item by item, into cycles; its figures (cycles, busy, stalled and starved cycles per unit, bandwidth)
+join the counters, per pass, per frame and in total, with their units and descriptions too.
 """
 
 from __future__ import annotations

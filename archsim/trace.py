@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from archsim.errors import TraceError
+from archsim.errors import TraceError, read_user_file
 from archsim.outputs import atomic_write
 
 FORMAT = "archsim-trace"
@@ -473,12 +473,7 @@ def read_trace(path: str | Path) -> Trace:
     """Read and check a whole trace; any problem is a TraceError naming file:line:command."""
     path = Path(path)
     shown = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise TraceError(f"{shown}: no such trace file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise TraceError(f"{shown}: cannot read trace: {e}") from None
+    text = read_user_file(path, shown, "trace", TraceError)
     lines = text.split("\n")
     if not lines[0].strip():
         raise TraceError(f"{shown}:1: header: the trace is empty; expected a header line")

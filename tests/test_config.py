@@ -84,6 +84,8 @@ def test_unknown_section_suggests_the_closest(tmp_path):
     ("[accum]\ncolour_frac_bits = 8\n", r"accum.colour_frac_bits: must leave room for 8-bit colour in 16 signed"),
     ("[accum]\npreset = \"gl-mesa\"\noverflow = \"saturate\"\n",
      r"c.toml:3: accum.overflow: must be \"wrap\" with arithmetic = \"mesa-float32\""),
+    ("[image_engine]\nclock_mhz = 10.0001\n", r"c.toml:2: image_engine.clock_mhz: must be a whole number of kHz"),
+    ("[span_processor]\nfragment_cycles = -1\n", r"span_processor.fragment_cycles: expected a value >= 0.0 cycles"),
 ])
 def test_type_range_and_choice_errors_name_the_field(tmp_path, text, match):
     with pytest.raises(ConfigError, match=match):

@@ -87,7 +87,7 @@ from pathlib import Path
 
 from archsim import __version__
 from archsim.config import did_you_mean, toml_value
-from archsim.errors import ArchsimError, OutputError
+from archsim.errors import ArchsimError, OutputError, read_user_file
 
 SWEEP_FORMAT = "archsim-sweep"
 SWEEP_VERSION = 1
@@ -301,12 +301,7 @@ def _check_option(technique: str, key: str, value, where: str):
 
 def _read(path: Path) -> tuple[dict, str]:
     shown = _display(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SweepError(f"{shown}: no such sweep file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise SweepError(f"{shown}: cannot read the sweep file: {e}") from None
+    text = read_user_file(path, shown, "sweep", SweepError)
     try:
         return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as e:
