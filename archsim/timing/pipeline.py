@@ -139,7 +139,6 @@ class PipelineTiming:
         self.recorded: list | None = None  # set to [] to keep every chunk's items (for the stepped reference)
         self.pending = 0  # state commands not yet issued
         self.host_free = 0  # the host's work is done by this cycle
-        self.host_busy = 0
         self.segments: list[Segment] = []
         U = len(self.unit_names)
         self.open = Segment("end", 0, busy=np.zeros(U, np.int64), stalled=np.zeros(U, np.int64))
@@ -347,7 +346,6 @@ class PipelineTiming:
         num = box.pixels * (h.q[f"{op}_cycles_per_pixel"] + (h.q["read_cycles_per_pixel"] if reads else 0))
         busy = int(h.ticks(num)) if box.pixels else 0
         self.host_free = start + busy
-        self.host_busy += busy
         U = len(self.unit_names)
         self._attribute(np.array([U - 1]), np.array([start]), np.array([start + busy]), np.array([start + busy]))
 
