@@ -298,14 +298,13 @@ class PipelineTiming:
         with pixels, span processor items for their engines with pixels, and the engines' items."""
         vr, pe, ae, sp, ie = (self.costs[k] for k in ("vertex_reorganizer", "poly_engine", "area_engine",
                                                       "span_processor", "image_engine"))
-        R, n_eng = engine_pixels.shape
+        R = engine_pixels.shape[0]
         r_idx = np.arange(R)
         eng_r, eng_e = np.nonzero(engine_pixels)  # row-major: rows in order, engines in order
         sp_of = eng_e // self.n_ie
         key = eng_r * self.n_sp + sp_of
-        ae_keys, ae_first = np.unique(key, return_index=True)  # (row, span processor) pairs with pixels
-        ae_row = ae_keys // self.n_sp
-        ae_parent = ae_row
+        ae_keys = np.unique(key)  # the (row, span processor) pairs with pixels, in order
+        ae_parent = ae_keys // self.n_sp  # each pair's row
         sp_parent = np.searchsorted(ae_keys, key)
         cmd = lambda c: c.ticks(c.q["command_cycles"])  # noqa: E731
         pix = engine_pixels[eng_r, eng_e]
