@@ -65,6 +65,14 @@ class Point:
         n = max(1, len(self.frames))
         return self.timing["timing.seconds"] / n
 
+    def rest(self, *leave_out: str) -> str:
+        """The options but those named, as canonical JSON (a grouping key)."""
+        return json.dumps({k: v for k, v in self.options.items() if k not in leave_out}, sort_keys=True)
+
+    def series_key(self, *leave_out: str) -> tuple:
+        """Config, technique, overrides and the options but those named: the points of one series."""
+        return (self.config, self.technique, tuple(self.overrides), self.rest(*leave_out))
+
     def label(self, *leave_out: str) -> str:
         opts = {k: v for k, v in self.options.items() if k not in leave_out}
         parts = [f"{k}={v}" for k, v in sorted(opts.items())]
@@ -126,9 +134,7 @@ def _series(points: list[Point], *by: str) -> dict[tuple, list[Point]]:
     ones that vary along a series), each group sorted by samples."""
     out: dict[tuple, list[Point]] = {}
     for p in points:
-        key = (p.config, p.technique, tuple(p.overrides)) + tuple(
-            (k, json.dumps(v, sort_keys=True)) for k, v in sorted(p.options.items()) if k not in by)
-        out.setdefault(key, []).append(p)
+        out.setdefault(p.series_key(*by), []).append(p)
     for v in out.values():
         v.sort(key=lambda p: p.samples)
     return out
@@ -140,14 +146,10 @@ def one_pattern(points: list[Point], preferred: str = "jittered") -> list[Point]
     enough to see it; the error plots and the table keep every pattern."""
     groups: dict[tuple, set] = {}
     for p in points:
-        key = (p.config, p.technique, tuple(p.overrides),
-               json.dumps({k: v for k, v in p.options.items() if k not in ("samples", "pattern")}, sort_keys=True))
-        groups.setdefault(key, set()).add(p.options.get("pattern"))
+        groups.setdefault(p.series_key("samples", "pattern"), set()).add(p.options.get("pattern"))
     keep = []
     for p in points:
-        key = (p.config, p.technique, tuple(p.overrides),
-               json.dumps({k: v for k, v in p.options.items() if k not in ("samples", "pattern")}, sort_keys=True))
-        have = groups[key]
+        have = groups[p.series_key("samples", "pattern")]
         chosen = preferred if preferred in have else sorted(have, key=str)[0]
         if p.options.get("pattern") == chosen:
             keep.append(p)
@@ -196,8 +198,7 @@ def comparison_figures(points: list[Point]):
         return []
     traces: dict[tuple, dict[str, list[Point]]] = {}
     for p in points:
-        key = (p.technique, tuple(p.overrides), json.dumps({k: v for k, v in p.options.items() if k != "samples"},
-                                                           sort_keys=True))
+        key = (p.technique, tuple(p.overrides), p.rest("samples"))
         traces.setdefault(key, {}).setdefault(p.config, []).append(p)
     out = []
     for (technique, _, opts), by_config in traces.items():
@@ -238,8 +239,7 @@ def error_figures(points: list[Point]):
     out = []
     groups: dict[tuple, list[Point]] = {}
     for p in with_err:
-        scene = json.dumps({k: v for k, v in p.options.items() if k not in ("samples", "pattern", "filter", "seed")},
-                           sort_keys=True)
+        scene = p.rest("samples", "pattern", "filter", "seed")
         groups.setdefault((p.config, p.technique, tuple(p.overrides), scene), []).append(p)
     slopes = []
     for (config, technique, overrides, scene), ps in groups.items():
@@ -289,8 +289,7 @@ def pareto_figures(points: list[Point]):
     with_err = [p for p in points if p.error and p.error.get("rmse") is not None]
     traces: dict[tuple, list[Point]] = {}
     for p in with_err:
-        rest = json.dumps({k: v for k, v in p.options.items() if k not in ("samples", "pattern", "filter", "seed")},
-                          sort_keys=True)
+        rest = p.rest("samples", "pattern", "filter", "seed")
         traces.setdefault((p.technique, rest), []).append(p)
     out = []
     for (technique, rest), ps in traces.items():
@@ -350,10 +349,9 @@ def utilization_figures(points: list[Point]):
     return out
 
 
-def strip_figures(folder: Path, points: list[Point], references) -> list:
-    """Per series (the first config's), its frames at every sample count, the reference and the error map."""
+def strip_figures(points: list[Point], references) -> list:
+    """Per series, its frames at every sample count, the reference and the error map."""
     out = []
-    done_configs = set()
     for ps in _series(points, "samples").values():
         if len(ps) < 2 or not ps[0].frames:
             continue
@@ -380,7 +378,6 @@ def strip_figures(folder: Path, points: list[Point], references) -> list:
         fig.tight_layout()
         out.append((fig, f"The same scene at each sample count{', its reference and the error map' if ref is not None else ''}. "
                     f"{_caption_of(ps)}"))
-        done_configs.add(ps[0].config)
     return out
 
 
@@ -423,7 +420,7 @@ def report(folder, out=None, references=None) -> Path:
     err_figs, slopes = error_figures(points)
     sections += [("Error against samples", err_figs), ("Speed against error", pareto_figures(points)),
                  ("Utilization and bandwidth", utilization_figures(points)),
-                 ("Images", strip_figures(folder, shown, references))]
+                 ("Images", strip_figures(shown, references))]
     name = spec.get("name", folder.name)
     title = f"archsim sweep report: {name}"
     made = spec.get("file")
