@@ -22,30 +22,34 @@ from __future__ import annotations
 import numpy as np
 
 from archsim.jit import kernel
-from archsim.timing.fast import link, solve
+from archsim.timing.fast import FIRST, LAST, LINK_FIELDS, POSITION, check_size, link, solve
 from archsim.timing.network import Network, Timing
 
 
 @kernel
-def _chunk_kernel(item_unit, service, parent, fifo_depth, ready, last_leave, release):
+def _chunk_kernel(item_unit, service, parent, fifo_depth, S, last_leave, release, T, stack):
     """One chunk with the carried state (module docstring): floors from last_leave (U,) and release
     (U, max depth; each FIFO's last fifo_depth releases, oldest first), the longest paths, then the
-    state updated in place for the next chunk. Returns S, L, settled, and busy and stalled per unit."""
+    state updated in place for the next chunk. S comes in holding the ready floors and leaves holding
+    the starts; T and stack are workspace of at least N rows and 2N. Returns L, settled, and busy and
+    stalled per unit."""
     N = item_unit.shape[0]
     U = fifo_depth.shape[0]
-    prev_u, next_u, first_child, last_child, later, position = link(item_unit, parent, fifo_depth)
-    S = ready.copy()
+    link(item_unit, parent, fifo_depth, T)
     L = np.zeros(N, np.int64)
+    seen = np.zeros(U, np.bool_)
     for j in range(N):
         u = item_unit[j]
-        if prev_u[j] < 0 and last_leave[u] > S[j]:  # the unit's first item in this chunk
-            S[j] = last_leave[u]
-        k = position[j]
+        if not seen[u]:  # the unit's first item in this chunk
+            seen[u] = True
+            if last_leave[u] > S[j]:
+                S[j] = last_leave[u]
+        k = T[j, POSITION]
         if k >= 0:
-            v = item_unit[first_child[j]]
+            v = item_unit[T[j, FIRST]]
             if k < fifo_depth[v]:  # blocked by the token fifo_depth places earlier: a carried one
                 L[j] = release[v, k]
-    settled = solve(service, parent, S, L, prev_u, next_u, first_child, last_child, later)
+    settled = solve(service, T, S, L, stack)
     busy = np.zeros(U, np.int64)
     stalled = np.zeros(U, np.int64)
     tokens = np.zeros(U, np.int64)
@@ -53,10 +57,9 @@ def _chunk_kernel(item_unit, service, parent, fifo_depth, ready, last_leave, rel
         u = item_unit[j]
         busy[u] += service[j]
         stalled[u] += L[j] - S[j] - service[j]
-        if next_u[j] < 0:
-            last_leave[u] = L[j]  # leaves increase along a unit's order: the last is the largest
-        if position[j] >= 0:
-            tokens[item_unit[first_child[j]]] += 1
+        last_leave[u] = L[j]  # leaves increase along a unit's order: the last is the largest
+        if T[j, POSITION] >= 0:
+            tokens[item_unit[T[j, FIRST]]] += 1
     # each FIFO's last fifo_depth releases: the old ones shift left by the chunk's tokens, the
     # chunk's last tokens fill the right
     for v in range(U):
@@ -66,13 +69,13 @@ def _chunk_kernel(item_unit, service, parent, fifo_depth, ready, last_leave, rel
             for i in range(d - n):
                 release[v, i] = release[v, i + n]
     for j in range(N):
-        k = position[j]
+        k = T[j, POSITION]
         if k >= 0:
-            v = item_unit[first_child[j]]
+            v = item_unit[T[j, FIRST]]
             slot = k - (tokens[v] - fifo_depth[v])
             if slot >= 0:
-                release[v, slot] = S[last_child[j]]
-    return S, L, settled, busy, stalled
+                release[v, slot] = S[T[j, LAST]]
+    return L, settled, busy, stalled
 
 
 class ChunkedTiming:
@@ -91,6 +94,10 @@ class ChunkedTiming:
         self._drain = 0
         self._busy = np.zeros(U, np.int64)
         self._stalled = np.zeros(U, np.int64)
+        # the solver's workspace, kept from chunk to chunk (grown, never shrunk): fresh pages for every
+        # draw call would cost more than the solve's own memory traffic
+        self._links = np.empty((0, LINK_FIELDS), np.int32)
+        self._stack = np.empty(0, np.int32)
 
     @property
     def drain_cycle(self) -> int:
@@ -125,9 +132,13 @@ class ChunkedTiming:
         svc = np.ascontiguousarray(service, np.int64)
         par = np.ascontiguousarray(parent, np.int64)
         N = iu.shape[0]
-        floor_s = np.zeros(N, np.int64) if ready is None else np.array(ready, np.int64).reshape(N)
-        S, L, settled, busy, stalled = _chunk_kernel(iu, svc, par, self.fifo_depth, floor_s, self._last_leave,
-                                                     self._release)
+        check_size(N)
+        if self._links.shape[0] < N:
+            self._links = np.empty((max(N, 2 * self._links.shape[0]), LINK_FIELDS), np.int32)
+            self._stack = np.empty(2 * self._links.shape[0], np.int32)
+        S = np.zeros(N, np.int64) if ready is None else np.array(ready, np.int64).reshape(N)
+        L, settled, busy, stalled = _chunk_kernel(iu, svc, par, self.fifo_depth, S, self._last_leave,
+                                                  self._release, self._links, self._stack)
         if settled != 2 * N:  # pragma: no cover - the graph is acyclic for every valid chunk
             raise RuntimeError("timing chunk has a dependency cycle (is it valid? see Network.validate)")
         if N:

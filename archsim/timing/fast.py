@@ -21,72 +21,69 @@ from archsim.jit import helper, kernel
 from archsim.timing.network import Network, Timing, unit_totals
 
 
+# The link table: one int32 row per item, its fields side by side, so that settling a node touches one or
+# two cache lines rather than one line in each of a dozen arrays (the solve follows links all over the chunk).
+NEXT, FIRST, LAST, LATER, PARENT, IN_S, IN_L, POSITION = range(8)
+LINK_FIELDS = 8
+MAX_ITEMS = 1 << 30  # node ids (2 per item) are int32
+
+
 @helper
-def link(item_unit, parent, fifo_depth):
-    """Per item, in one pass each (no sorting; the model's order rules make array order every unit's
-    order): the previous item of its unit, its first and last child, the token fifo_depth places later
-    in the FIFO its children are in (whose leave waits for this token's release), the item after it in
-    its unit, and its position among the tokens of that FIFO (-1 for an item without children)."""
+def link(item_unit, parent, fifo_depth, T):
+    """Fill the link table T (N, LINK_FIELDS) in one pass, with no sorting (the model's order rules make
+    array order every unit's order): per item, the next item of its unit, its first and last child, the
+    token fifo_depth places later in the FIFO its children are in (whose leave waits for this token's
+    release), its parent, the in-degrees of its start and leave nodes, and its position among the tokens
+    of that FIFO (-1 for an item without children). Tokens are numbered as their first children arrive,
+    which is the tokens' order: a unit's items come in their parents' order."""
     N = item_unit.shape[0]
     U = fifo_depth.shape[0]
-    prev_u = np.full(N, -1, np.int64)
-    next_u = np.full(N, -1, np.int64)
     last_seen = np.full(U, -1, np.int64)
-    for i in range(N):
-        u = item_unit[i]
-        if last_seen[u] >= 0:
-            prev_u[i] = last_seen[u]
-            next_u[last_seen[u]] = i
-        last_seen[u] = i
-    first_child = np.full(N, -1, np.int64)
-    last_child = np.full(N, -1, np.int64)
-    for i in range(N):  # children come in index order: the first seen is the first, the last seen the last
-        p = parent[i]
-        if p >= 0:
-            if first_child[p] < 0:
-                first_child[p] = i
-            last_child[p] = i
-    # tokens enter each FIFO in their unit's order, which is array order; a ring of the last
-    # fifo_depth tokens per FIFO finds the token each new one is fifo_depth places after
+    # a ring of the last fifo_depth tokens per FIFO finds the token each new one is fifo_depth places after
     ring_start = np.zeros(U + 1, np.int64)
     for v in range(U):
         ring_start[v + 1] = ring_start[v] + fifo_depth[v]
     ring = np.full(ring_start[U], -1, np.int64)
     count = np.zeros(U, np.int64)
-    later = np.full(N, -1, np.int64)
-    position = np.full(N, -1, np.int64)
-    for k in range(N):
-        c = first_child[k]
-        if c < 0:
-            continue
-        v = item_unit[c]
-        d = fifo_depth[v]
-        slot = ring_start[v] + count[v] % d
-        if count[v] >= d:
-            later[ring[slot]] = k
-        ring[slot] = k
-        position[k] = count[v]
-        count[v] += 1
-    return prev_u, next_u, first_child, last_child, later, position
+    for i in range(N):
+        T[i, NEXT] = -1
+        T[i, FIRST] = -1
+        T[i, LAST] = -1
+        T[i, LATER] = -1
+        T[i, POSITION] = -1
+        T[i, IN_L] = 1  # every leave waits for its own start
+        u = item_unit[i]
+        p = parent[i]
+        T[i, PARENT] = p
+        in_s = 0
+        if last_seen[u] >= 0:
+            T[last_seen[u], NEXT] = i
+            in_s += 1
+        last_seen[u] = i
+        if p >= 0:
+            in_s += 1
+            if T[p, FIRST] < 0:  # p's first child: p's token enters u's FIFO
+                T[p, FIRST] = i
+                slot = ring_start[u] + count[u] % fifo_depth[u]
+                if count[u] >= fifo_depth[u]:
+                    T[ring[slot], LATER] = p
+                    T[p, IN_L] += 1
+                ring[slot] = p
+                T[p, POSITION] = count[u]
+                count[u] += 1
+            T[p, LAST] = i
+        T[i, IN_S] = in_s
 
 
 @helper
-def solve(service, parent, S, L, prev_u, next_u, first_child, last_child, later):
+def solve(service, T, S, L, stack):
     """Longest paths by Kahn's algorithm over the S (start) and L (leave) nodes, in place: S and L come
-    in holding the floors; returns the number of nodes settled (2 per item unless there is a cycle)."""
+    in holding the floors, T from link (its in-degrees are used up); stack is int32 workspace of 2N.
+    Returns the number of nodes settled (2 per item unless there is a cycle)."""
     N = service.shape[0]
-    indeg_s = np.zeros(N, np.int64)
-    indeg_l = np.ones(N, np.int64)  # every leave waits for its own start
-    for j in range(N):
-        # written with ifs: numpy booleans add as a logical or in plain Python
-        indeg_s[j] = (1 if parent[j] >= 0 else 0) + (1 if prev_u[j] >= 0 else 0)
-    for k in range(N):
-        if later[k] >= 0:
-            indeg_l[later[k]] += 1
-    stack = np.empty(2 * N, np.int64)  # node ids: j for S(j), N + j for L(j)
     top = 0
-    for j in range(N):
-        if indeg_s[j] == 0:
+    for j in range(N):  # node ids: j for S(j), N + j for L(j)
+        if T[j, IN_S] == 0:
             stack[top] = j
             top += 1
     settled = 0
@@ -99,49 +96,58 @@ def solve(service, parent, S, L, prev_u, next_u, first_child, last_child, later)
             f = S[j] + service[j]
             if f > L[j]:
                 L[j] = f
-            indeg_l[j] -= 1
-            if indeg_l[j] == 0:
+            T[j, IN_L] -= 1
+            if T[j, IN_L] == 0:
                 stack[top] = N + j
                 top += 1
-            p = parent[j]
-            if p >= 0 and last_child[p] == j and later[p] >= 0:  # starting p's last child releases p's token
-                m = later[p]
+            p = T[j, PARENT]
+            if p >= 0 and T[p, LAST] == j and T[p, LATER] >= 0:  # starting p's last child releases p's token
+                m = T[p, LATER]
                 if S[j] > L[m]:
                     L[m] = S[j]
-                indeg_l[m] -= 1
-                if indeg_l[m] == 0:
+                T[m, IN_L] -= 1
+                if T[m, IN_L] == 0:
                     stack[top] = N + m
                     top += 1
         else:  # L(j) is final
             j = node - N
-            n = next_u[j]
+            n = T[j, NEXT]
             if n >= 0:
                 if L[j] > S[n]:
                     S[n] = L[j]
-                indeg_s[n] -= 1
-                if indeg_s[n] == 0:
+                T[n, IN_S] -= 1
+                if T[n, IN_S] == 0:
                     stack[top] = n
                     top += 1
-            c = first_child[j]
+            c = T[j, FIRST]
+            last = T[j, LAST]
             while c >= 0:
                 if L[j] > S[c]:
                     S[c] = L[j]
-                indeg_s[c] -= 1
-                if indeg_s[c] == 0:
+                T[c, IN_S] -= 1
+                if T[c, IN_S] == 0:
                     stack[top] = c
                     top += 1
-                c = -1 if c == last_child[j] else next_u[c]
+                c = -1 if c == last else T[c, NEXT]
     return settled
 
 
 @kernel
 def _simulate_kernel(item_unit, service, parent, fifo_depth, ready, hold):
     """A whole network: its links, then its longest paths; returns (S, L, settled)."""
-    prev_u, next_u, first_child, last_child, later, _ = link(item_unit, parent, fifo_depth)
+    N = item_unit.shape[0]
+    T = np.empty((N, LINK_FIELDS), np.int32)
+    link(item_unit, parent, fifo_depth, T)
     S = ready.copy()
     L = hold.copy()
-    settled = solve(service, parent, S, L, prev_u, next_u, first_child, last_child, later)
+    settled = solve(service, T, S, L, np.empty(2 * N, np.int32))
     return S, L, settled
+
+
+def check_size(n_items: int) -> None:
+    if n_items >= MAX_ITEMS:
+        raise ValueError(f"timing: {n_items} items in one network; the solver's int32 links hold fewer than "
+                         f"{MAX_ITEMS}")
 
 
 def kernel_args(net: Network):
@@ -156,6 +162,7 @@ def simulate(net: Network) -> Timing:
     The network must be valid (Network.validate, which the builder of a network calls once; it is not
     repeated here because it walks the items in Python)."""
     N = net.n_items
+    check_size(N)
     args = kernel_args(net)
     service = args[1]
     S, L, settled = _simulate_kernel(*args)
