@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from archsim.jit import kernel
+from archsim.jit import helper, kernel
 from archsim.stats import WorkRecord, counter
 from archsim.trace import BLEND_FACTORS, COMPARE, STENCIL_OPS
 
@@ -65,114 +65,137 @@ class FragmentState:
     colour_mask: tuple[bool, bool, bool, bool] = (True, True, True, True)
 
 
+@helper
+def test_fragment(x, y, z, depth, stencil, depth_test, depth_func, depth_write, stencil_test, stencil_func,
+                  stencil_ref, stencil_mask, op_fail, op_zfail, op_zpass, stencil_writemask, stencil_max):
+    """One fragment's stencil and depth tests with their updates; returns 0 passed, 1 stencil failed,
+    2 depth failed. Comparisons and ops are numbered as trace.COMPARE and trace.STENCIL_OPS."""
+    sfail = False
+    if stencil_test:
+        sv = np.int64(stencil[y, x])
+        a = stencil_ref & stencil_mask
+        b = sv & stencil_mask
+        f = stencil_func
+        ok = (f == 7 or (f == 1 and a < b) or (f == 2 and a == b) or (f == 3 and a <= b)
+              or (f == 4 and a > b) or (f == 5 and a != b) or (f == 6 and a >= b))
+        sfail = not ok
+    dfail = False
+    if not sfail and depth_test:
+        d = np.int64(depth[y, x])
+        f = depth_func
+        ok = (f == 7 or (f == 1 and z < d) or (f == 2 and z == d) or (f == 3 and z <= d)
+              or (f == 4 and z > d) or (f == 5 and z != d) or (f == 6 and z >= d))
+        dfail = not ok
+    if stencil_test:
+        op = op_fail if sfail else (op_zfail if dfail else op_zpass)
+        if op != 0:
+            sv = np.int64(stencil[y, x])
+            if op == 1:
+                nv = 0
+            elif op == 2:
+                nv = stencil_ref
+            elif op == 3:
+                nv = sv + 1 if sv < stencil_max else stencil_max
+            elif op == 4:
+                nv = sv - 1 if sv > 0 else 0
+            else:
+                nv = ~sv & stencil_max
+            stencil[y, x] = (sv & ~stencil_writemask) | (nv & stencil_writemask & stencil_max)
+    if sfail:
+        return 1
+    if dfail:
+        return 2
+    if depth_test and depth_write:
+        depth[y, x] = z
+    return 0
+
+
+@helper
+def write_colour(colour, x, y, s, d, fs, fd, blend, src_factor, dst_factor, mask):
+    """Write the source colour s (4,) of a passing fragment at (x, y), blended if asked, through the
+    mask; d, fs, fd are (4,) int64 scratch. s is used up (it ends holding the blended colour)."""
+    for c in range(4):
+        d[c] = colour[y, x, c]
+    if blend:
+        for which in range(2):
+            code = src_factor if which == 0 else dst_factor
+            f = fs if which == 0 else fd
+            for c in range(4):
+                if code == 0:
+                    v = 0
+                elif code == 1:
+                    v = 255
+                elif code == 2:
+                    v = s[c]
+                elif code == 3:
+                    v = 255 - s[c]
+                elif code == 4:
+                    v = d[c]
+                elif code == 5:
+                    v = 255 - d[c]
+                elif code == 6:
+                    v = s[3]
+                elif code == 7:
+                    v = 255 - s[3]
+                elif code == 8:
+                    v = d[3]
+                elif code == 9:
+                    v = 255 - d[3]
+                else:  # src_alpha_saturate: (f, f, f, 1) with f = min(As, 1 - Ad)
+                    v = 255 if c == 3 else min(s[3], 255 - d[3])
+                f[c] = v
+        for c in range(4):
+            # (s Fs + d Fd) / 255, rounded to nearest (no ties: 255 is odd), clamped to 255.
+            v = (s[c] * fs[c] + d[c] * fd[c] + 127) // 255
+            s[c] = v if v < 255 else 255
+    for c in range(4):
+        if mask[c]:
+            colour[y, x, c] = s[c]
+
+
 @kernel
 def depth_stencil_kernel(xs, ys, zs, depth, stencil, depth_test, depth_func, depth_write, stencil_test,
                          stencil_func, stencil_ref, stencil_mask, op_fail, op_zfail, op_zpass, stencil_writemask,
                          stencil_max, result):
     """Tests every fragment in order; result[i] = 0 passed, 1 stencil failed, 2 depth failed."""
-    n = xs.shape[0]
-    for i in range(n):
-        x = xs[i]
-        y = ys[i]
-        z = zs[i]
-        sfail = False
-        if stencil_test:
-            sv = np.int64(stencil[y, x])
-            a = stencil_ref & stencil_mask
-            b = sv & stencil_mask
-            f = stencil_func
-            ok = (f == 7 or (f == 1 and a < b) or (f == 2 and a == b) or (f == 3 and a <= b)
-                  or (f == 4 and a > b) or (f == 5 and a != b) or (f == 6 and a >= b))
-            sfail = not ok
-        dfail = False
-        if not sfail and depth_test:
-            d = np.int64(depth[y, x])
-            f = depth_func
-            ok = (f == 7 or (f == 1 and z < d) or (f == 2 and z == d) or (f == 3 and z <= d)
-                  or (f == 4 and z > d) or (f == 5 and z != d) or (f == 6 and z >= d))
-            dfail = not ok
-        if stencil_test:
-            op = op_fail if sfail else (op_zfail if dfail else op_zpass)
-            if op != 0:
-                sv = np.int64(stencil[y, x])
-                if op == 1:
-                    nv = 0
-                elif op == 2:
-                    nv = stencil_ref
-                elif op == 3:
-                    nv = sv + 1 if sv < stencil_max else stencil_max
-                elif op == 4:
-                    nv = sv - 1 if sv > 0 else 0
-                else:
-                    nv = ~sv & stencil_max
-                stencil[y, x] = (sv & ~stencil_writemask) | (nv & stencil_writemask & stencil_max)
-        if sfail:
-            result[i] = 1
-        elif dfail:
-            result[i] = 2
-        else:
-            result[i] = 0
-            if depth_test and depth_write:
-                depth[y, x] = z
+    for i in range(xs.shape[0]):
+        result[i] = test_fragment(xs[i], ys[i], zs[i], depth, stencil, depth_test, depth_func, depth_write,
+                                  stencil_test, stencil_func, stencil_ref, stencil_mask, op_fail, op_zfail, op_zpass,
+                                  stencil_writemask, stencil_max)
 
 
 @kernel
 def colour_kernel(xs, ys, rgba, passed, colour, blend, src_factor, dst_factor, mask):
     """Writes the colour of every passing fragment in order, blended if asked, through the mask."""
-    n = xs.shape[0]
     s = np.zeros(4, np.int64)
     d = np.zeros(4, np.int64)
     fs = np.zeros(4, np.int64)
     fd = np.zeros(4, np.int64)
-    for i in range(n):
-        if not passed[i]:
-            continue
-        x = xs[i]
-        y = ys[i]
-        for c in range(4):
-            s[c] = rgba[i, c]
-            d[c] = colour[y, x, c]
-        if blend:
-            for which in range(2):
-                code = src_factor if which == 0 else dst_factor
-                f = fs if which == 0 else fd
-                for c in range(4):
-                    if code == 0:
-                        v = 0
-                    elif code == 1:
-                        v = 255
-                    elif code == 2:
-                        v = s[c]
-                    elif code == 3:
-                        v = 255 - s[c]
-                    elif code == 4:
-                        v = d[c]
-                    elif code == 5:
-                        v = 255 - d[c]
-                    elif code == 6:
-                        v = s[3]
-                    elif code == 7:
-                        v = 255 - s[3]
-                    elif code == 8:
-                        v = d[3]
-                    elif code == 9:
-                        v = 255 - d[3]
-                    else:  # src_alpha_saturate: (f, f, f, 1) with f = min(As, 1 - Ad)
-                        v = 255 if c == 3 else min(s[3], 255 - d[3])
-                    f[c] = v
+    for i in range(xs.shape[0]):
+        if passed[i]:
             for c in range(4):
-                # (s Fs + d Fd) / 255, rounded to nearest (no ties: 255 is odd), clamped to 255.
-                v = (s[c] * fs[c] + d[c] * fd[c] + 127) // 255
-                s[c] = v if v < 255 else 255
-        for c in range(4):
-            if mask[c]:
-                colour[y, x, c] = s[c]
+                s[c] = rgba[i, c]
+            write_colour(colour, xs[i], ys[i], s, d, fs, fd, blend, src_factor, dst_factor, mask)
+
+
+@helper
+def engine_code(x, y, n_sp, n_ie, row_mod):
+    """Global image engine number of pixel (x, y): span processor x mod n_sp, then its engine, y mod
+    n_ie (row_mod) or (x div n_sp) mod n_ie. Operators only: scalars or int64 arrays."""
+    local = (y % n_ie) * row_mod + ((x // n_sp) % n_ie) * (1 - row_mod)
+    return (x % n_sp) * n_ie + local
 
 
 def engine_of(x: np.ndarray, y: np.ndarray, n_sp: int, n_ie: int, interleave: str) -> np.ndarray:
     """Global image engine number of each pixel: span processor x mod n_sp, then its engine."""
-    local = y % n_ie if interleave == "row-mod" else (x // n_sp) % n_ie
-    return (x % n_sp) * n_ie + local
+    return engine_code(x, y, n_sp, n_ie, int(interleave == "row-mod"))
+
+
+def engine_tables(width: int, height: int, n_sp: int, n_ie: int, interleave: str) -> tuple[np.ndarray, np.ndarray]:
+    """(column part (width,), row part (height,)) of engine_of: engine_of(x, y) = column[x] + row[y],
+    since engine_code is a sum of a term in x and a term in y."""
+    xs, ys = np.arange(width, dtype=np.int64), np.arange(height, dtype=np.int64)
+    return engine_of(xs, np.zeros_like(xs), n_sp, n_ie, interleave), engine_of(np.zeros_like(ys), ys, n_sp, n_ie, interleave)
 
 
 COUNTERS = tuple(f.name for f in dataclasses.fields(ImageEngineWork))
@@ -185,33 +208,46 @@ def add_counts(works: list[ImageEngineWork], counts: np.ndarray) -> None:
             setattr(work, key, getattr(work, key) + v)
 
 
+def test_args(state: FragmentState, framebuffer) -> tuple:
+    """test_fragment's arguments after (x, y, z) for this state: the buffers it tests (a dummy for a
+    test that is off) and the state's codes."""
+    ops = [STENCIL_OP_CODE[o] for o in state.stencil_ops]
+    depth = framebuffer.depth if state.depth_test else np.zeros((1, 1), np.uint32)
+    stencil = framebuffer.stencil if state.stencil_test else np.zeros((1, 1), np.uint8)
+    return (depth, stencil, state.depth_test, COMPARE_CODE[state.depth_func], state.depth_write, state.stencil_test,
+            COMPARE_CODE[state.stencil_func], state.stencil_ref, state.stencil_mask, ops[0], ops[1], ops[2],
+            state.stencil_writemask, (1 << framebuffer.cfg.stencil_bits) - 1)
+
+
+def colour_args(state: FragmentState) -> tuple:
+    """(writes colour, then write_colour's arguments after the scratch: blend, factors, mask) for this state."""
+    return (any(state.colour_mask), state.blend, BLEND_CODE[state.blend_src], BLEND_CODE[state.blend_dst],
+            np.array(state.colour_mask, np.bool_))
+
+
 def process(xs, ys, zs, rgba, state: FragmentState, framebuffer, draw_buffers: tuple[str, ...],
             engine: np.ndarray, counts: np.ndarray) -> FragmentOutcomes:
     """Run the fragments of one draw call through the image engines into the framebuffer; the work
     is added to counts, an (engines, COUNTERS) int64 array (add_counts puts it into work records: the
     caller does that once per frame, not once per draw call)."""
-    n = xs.shape[0]
-    result = np.zeros(n, np.int8)
-    stencil_max = (1 << framebuffer.cfg.stencil_bits) - 1
-    ops = [STENCIL_OP_CODE[o] for o in state.stencil_ops]
-    depth = framebuffer.depth if state.depth_test else np.zeros((1, 1), np.uint32)
-    stencil = framebuffer.stencil if state.stencil_test else np.zeros((1, 1), np.uint8)
-    depth_stencil_kernel(xs, ys, zs, depth, stencil, state.depth_test, COMPARE_CODE[state.depth_func],
-                         state.depth_write, state.stencil_test, COMPARE_CODE[state.stencil_func],
-                         state.stencil_ref, state.stencil_mask, ops[0], ops[1], ops[2],
-                         state.stencil_writemask, stencil_max, result)
+    result = np.zeros(xs.shape[0], np.int8)
+    depth_stencil_kernel(xs, ys, zs, *test_args(state, framebuffer), result)
     passed = result == 0
-    writes_colour = any(state.colour_mask)
-    if writes_colour:
-        mask = np.array(state.colour_mask, np.bool_)
+    if any(state.colour_mask):
         for name in draw_buffers:
-            colour_kernel(xs, ys, rgba, passed, framebuffer.colour[name], state.blend,
-                          BLEND_CODE[state.blend_src], BLEND_CODE[state.blend_dst], mask)
-    # Work and traffic per engine, from one count of (engine, outcome) pairs per draw call: the outcome
-    # (0 passed, 1 stencil failed, 2 depth failed) decides every counter, as the stencil ops are fixed.
+            colour_kernel(xs, ys, rgba, passed, framebuffer.colour[name], *colour_args(state)[1:])
     n_eng = counts.shape[0]
     table = np.bincount(engine * 3 + result, minlength=3 * n_eng).reshape(n_eng, 3)
-    per_outcome = outcome_work(state, len(draw_buffers))
+    return account(table, result, state, len(draw_buffers), framebuffer, counts)
+
+
+def account(table: np.ndarray, result: np.ndarray, state: FragmentState, n_targets: int, framebuffer,
+            counts: np.ndarray) -> FragmentOutcomes:
+    """The work and traffic of one draw call's fragments from table, the (engines, 3) count of their
+    (engine, outcome) pairs: the outcome (0 passed, 1 stencil failed, 2 depth failed) decides every
+    counter, as the stencil ops are fixed for the draw call. Adds to counts; result is each fragment's
+    outcome, for the timing model."""
+    per_outcome = outcome_work(state, n_targets)
     increments = table @ np.stack([per_outcome[key] for key in COUNTERS], axis=1)  # (engines, COUNTERS)
     counts += increments
     totals = dict(zip(COUNTERS, increments.sum(axis=0).tolist()))

@@ -30,7 +30,9 @@ _registered: set = set()
 
 
 def helper(fn):
-    """Mark fn callable from kernels (numba's register_jitable, applied before the first compile)."""
+    """Mark fn callable from kernels (numba's register_jitable, applied before the first compile).
+    Helpers are inlined into their kernels at numba's IR level: in a per-fragment loop the calls cost
+    more than LLVM's own inlining saves (the span processors' fused kernel runs 10-25% faster so)."""
     _helpers.append(fn)
     return fn
 
@@ -40,7 +42,7 @@ def _register_helpers() -> None:
 
     for fn in _helpers:
         if fn not in _registered:
-            register_jitable(fn)
+            register_jitable(inline="always")(fn)
             _registered.add(fn)
 
 
@@ -101,6 +103,15 @@ def kernel(fn=None, *, parallel: bool = False):
     if fn is None:
         return lambda f: Kernel(f, parallel)
     return Kernel(fn, parallel)
+
+
+def threads() -> int:
+    """How many threads a parallel kernel runs on (1 when kernels run as plain Python)."""
+    if not _enabled:
+        return 1
+    import numba
+
+    return numba.get_num_threads()
 
 
 def enabled() -> bool:

@@ -503,15 +503,13 @@ class Machine:
         self.poly_work.add(setup.work)
         spans = area_engine.spans(setup, self._box(), ras, sb)
         self.area_work.add(spans.work)
-        frags = span_processor.iterate(spans, setup, ras, self.n_sp)
-        self.span_totals.add(frags.work)
+        fed = span_processor.iterate_and_write(spans, setup, ras, self.n_sp, st.fragment, self.framebuffer,
+                                               self.framebuffer.targets(st.draw_buffer), self.engine_counts)
+        self.span_totals.add(fed.work)
         for i, work in enumerate(self.span_work):
-            work.add_counts(frags.spans_per_sp[i], frags.fragments_per_sp[i])
-        engine = image_engine.engine_of(frags.x, frags.y, self.n_sp, self.n_ie, ras.image_engine_interleave)
-        items.outcomes = image_engine.process(frags.x, frags.y, frags.values[:, 0], frags.values[:, 1:], st.fragment,
-                                              self.framebuffer, self.framebuffer.targets(st.draw_buffer), engine,
-                                              self.engine_counts)
-        items.span_triangle, items.span_length, items.engine = spans.tri, spans.length, engine
+            work.add_counts(fed.spans_per_sp[i], fed.fragments_per_sp[i])
+        items.outcomes = fed.outcomes
+        items.span_triangle, items.span_length, items.engine = spans.tri, spans.length, fed.engine
 
     # --- framebuffer
     def _do_clear_color(self, cmd):
