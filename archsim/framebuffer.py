@@ -89,8 +89,13 @@ class Framebuffer:
 
     def clear_colour(self, draw_buffer: str, box: Box, rgba: np.ndarray, mask: tuple[bool, bool, bool, bool]):
         """Set the colour of every pixel in box of the draw buffer(s), through the write mask."""
+        rgba = np.asarray(rgba, np.uint8).reshape(4)
         for name in self.targets(draw_buffer):
-            self._write(name, box, np.broadcast_to(rgba, (box.y1 - box.y0, box.x1 - box.x0, 4)), mask)
+            if all(mask) and box.pixels:  # every plane: one 32-bit store per pixel (a fill, not a broadcast copy)
+                self.colour[name][box.slices].view(np.uint32)[...] = rgba.view(np.uint32)[0]
+                self.traffic.write("colour", box.pixels * COLOUR_BYTES)
+            else:
+                self._write(name, box, np.broadcast_to(rgba, (box.y1 - box.y0, box.x1 - box.x0, 4)), mask)
             self.work.colour_clear_pixels += box.pixels if any(mask) else 0
 
     def clear_depth(self, box: Box, depth: float) -> None:

@@ -718,13 +718,15 @@ def clip_triangles(clip, attrs, tris):
     m = tris.shape[0]
     if m and (tris.min() < 0 or tris.max() >= n):
         raise ValueError("clip_triangles: a triangle indexes a vertex that does not exist")
+    # per vertex: the six plane bits, then bit 6 for an invalid coordinate and bit 7 for w <= 0, so
+    # that one gather per corner decides every triangle
     codes = outcodes(clip)
-    good_vertex = np.all(np.abs(clip) < F32(MAX_COORD), axis=1)  # False for NaN and infinities too
+    codes |= (~np.all(np.abs(clip) < F32(MAX_COORD), axis=1)).astype(np.uint8) << np.uint8(6)  # NaN, inf too
+    codes |= (~(clip[:, 3] > _ZERO)).astype(np.uint8) << np.uint8(7)
     c0, c1, c2 = codes[tris[:, 0]], codes[tris[:, 1]], codes[tris[:, 2]]
-    valid = good_vertex[tris].all(axis=1)
-    positive = (clip[tris, 3] > _ZERO).all(axis=1)
-    accept = ((c0 | c1 | c2) == 0) & positive & valid
-    reject = ((c0 & c1 & c2) != 0) | ~valid
+    valid = ((c0 | c1 | c2) & np.uint8(64)) == 0
+    accept = (c0 | c1 | c2) == 0
+    reject = ((c0 & c1 & c2 & np.uint8(63)) != 0) | ~valid
     split = ~(accept | reject)
     sel = np.flatnonzero(split).astype(np.int64)
     if len(sel):
@@ -735,8 +737,13 @@ def clip_triangles(clip, attrs, tris):
         count = np.empty(0, np.int64)
     per_tri = accept.astype(np.int64)
     per_tri[sel] = count
-    start = np.cumsum(per_tri) - per_tri  # first output row of each input triangle
     total = int(per_tri.sum())
+    if total == m and not len(sel):  # every triangle trivially accepted: passed on as they are
+        src = np.arange(m, dtype=np.int64)
+        counts = {"trivially_accepted": m, "trivially_rejected": 0, "clipped": 0, "triangles_out": m,
+                  "vertices_new": 0, "invalid": 0, "split": sel}
+        return clip, attrs, tris, src, counts
+    start = np.cumsum(per_tri) - per_tri  # first output row of each input triangle
     tris2 = np.empty((total, 3), np.int64)
     tris2[start[accept]] = tris[accept]
     if len(new_t):

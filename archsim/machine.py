@@ -53,6 +53,17 @@ def _unorm8(v: float) -> int:
     return round_fraction(Fraction(min(max(v, 0.0), 1.0)) * 255, Rounding.NEAREST_EVEN)
 
 
+def _compact(refs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices that refs (indices >= 0) use, ascending, and the map from an old index to its place
+    among them (-1 for an unused one): np.unique's answer by one scatter, not a sort."""
+    mark = np.zeros(int(refs.max()) + 1, np.bool_)
+    mark[refs] = True
+    used = np.flatnonzero(mark)
+    remap = np.full(mark.size, -1, np.int64)
+    remap[used] = np.arange(used.size)
+    return used, remap
+
+
 @dataclass
 class DrawState:
     """What the commands have set; OpenGL 1.1's initial values."""
@@ -431,8 +442,8 @@ class Machine:
             return items
         if indices is not None:
             tris, provoking = indices[tris], indices[provoking]
-        used, remap = np.unique(tris, return_inverse=True)
-        tris, provoking = remap.reshape(tris.shape), np.searchsorted(used, provoking)
+        used, remap = _compact(tris)
+        tris, provoking = remap[tris], remap[provoking]
         pos, col, nrm = pos[used], col[used], nrm[used]
         pos32, col32, nrm32 = (np.ascontiguousarray(a, dtype=np.float32) for a in (pos, col, nrm))
         modelview, projection = st.stacks["modelview"][-1], st.stacks["projection"][-1]
@@ -471,26 +482,30 @@ class Machine:
             return items
         if counts["clipped"] or counts["trivially_rejected"]:
             # Only the vertices that surviving triangles use go on (clipping keeps rejected ones in place).
-            used, remap = np.unique(tris2, return_inverse=True)
-            clip2, attrs2, tris2 = clip2[used], attrs2[used], remap.reshape(tris2.shape)
+            used, remap = _compact(tris2)
+            clip2, attrs2, tris2 = clip2[used], attrs2[used], remap[tris2]
         X, Y, Z = ge.to_window(clip2, st.viewport, st.depth_range, geo.subpixel_bits,
                                self.config.framebuffer.depth_bits)
         TX, TY = X[tris2], Y[tris2]
         keep, front_facing = vr.cull(vr.signed_area2(TX, TY), st.front_face, "cull_face" in st.enabled, st.cull_face)
-        rw.culled += int(np.count_nonzero(~keep))
+        culled = int(np.count_nonzero(~keep))
+        rw.culled += culled
+        if culled:
+            tris2, src, front_facing, TX, TY = tris2[keep], src[keep], front_facing[keep], TX[keep], TY[keep]
+        # corner values (z r g b a) of the triangles that go on
+        V = np.empty(tris2.shape + (5,), np.int64)
+        V[:, :, 0] = Z[tris2]
         if flat:
-            corner = ge.colour_to_unorm8(flat_front)[src][:, None, :].repeat(3, axis=1)
+            V[:, :, 1:] = ge.colour_to_unorm8(flat_front)[src][:, None, :]
             if two_side:
-                back_corner = ge.colour_to_unorm8(flat_back)[src][:, None, :].repeat(3, axis=1)
+                back_corner = ge.colour_to_unorm8(flat_back)[src][:, None, :]
         else:
-            corner = ge.colour_to_unorm8(attrs2[:, :4])[tris2]
+            V[:, :, 1:] = ge.colour_to_unorm8(attrs2[:, :4])[tris2]
             if two_side:
                 back_corner = ge.colour_to_unorm8(attrs2[:, 4:])[tris2]
         if two_side:
-            corner = np.where(front_facing[:, None, None], corner, back_corner)
-        V = np.concatenate([Z[tris2][:, :, None], corner], axis=2)
-        TX, TY, V = TX[keep], TY[keep], V[keep]
-        items.triangle_vertex = last[src[keep]]
+            V[:, :, 1:] = np.where(front_facing[:, None, None], V[:, :, 1:], back_corner)
+        items.triangle_vertex = last[src]
         if len(TX):
             self._rasterize(TX, TY, V, items)
         return items
