@@ -161,9 +161,9 @@ class PipelineTiming:
         g = ge.q
         ge_num = np.full(n, g["vertex_cycles"] + d.lights * g["light_cycles"], np.int64)
         ge_num += d.clipped_at_vertex * g["clip_cycles"]
-        levels = [_Level.source(np.zeros(n, np.int64), ge.ticks(ge_num)),
-                  _Level(np.ones(n, np.int64), np.full(n, vr.ticks(vr.q["vertex_cycles"])), np.arange(n)),
-                  _Level(np.full(m, 2), np.full(m, pe.ticks(pe.q["triangle_cycles"])), d.triangle_vertex)]
+        levels = [_Level.source(0, ge.ticks(ge_num)),
+                  _Level(n, 1, int(vr.ticks(vr.q["vertex_cycles"])), np.arange(n)),
+                  _Level(m, 2, int(pe.ticks(pe.q["triangle_cycles"])), d.triangle_vertex)]
         ns = d.span_length.shape[0]
         nf = d.engine.shape[0]
         span_sp = np.empty(0, np.int64)
@@ -171,14 +171,14 @@ class PipelineTiming:
             first = np.cumsum(d.span_length) - d.span_length  # each span's first fragment
             span_of = np.repeat(np.arange(ns), d.span_length)
             span_sp = d.engine[first] // self.n_ie
-        levels.append(_Level(np.full(ns, 3), np.full(ns, ae.ticks(ae.q["span_cycles"])), d.span_triangle))
+        levels.append(_Level(ns, 3, int(ae.ticks(ae.q["span_cycles"])), d.span_triangle))
         if nf:
             sp_num = np.full(nf, sp.q["fragment_cycles"], np.int64)
             sp_num[first] += sp.q["span_cycles"]
-            levels.append(_Level(self.sp0 + span_sp[span_of], sp.ticks(sp_num), span_of))
+            levels.append(_Level(nf, self.sp0 + span_sp[span_of], sp.ticks(sp_num), span_of))
             o = d.outcomes
             per = (ie.q["fragment_cycles"] + o.blends * ie.q["blend_cycles"] + o.bytes * ie.q["byte"])
-            levels.append(_Level(self.ie0 + d.engine, ie.ticks(per[o.result]), np.arange(nf)))
+            levels.append(_Level(nf, self.ie0 + d.engine, ie.ticks(per)[o.result], np.arange(nf)))
         self._run(levels)
 
     def clear(self, box, colour_planes: bool, accum: bool) -> None:
@@ -311,25 +311,26 @@ class PipelineTiming:
         per_pixel = Fraction(per_pixel)
         num = (pix * per_pixel.numerator + per_pixel.denominator - 1) // per_pixel.denominator  # ceil
         ie_ticks = ie.ticks(num + ie.q["command_cycles"])
-        levels = [_Level.source(np.zeros(R, np.int64), ge_ticks),
-                  _Level(np.ones(R, np.int64), np.full(R, cmd(vr)), r_idx),
-                  _Level(np.full(R, 2), np.full(R, cmd(pe)), r_idx),
-                  _Level(np.full(ae_keys.size, 3), np.full(ae_keys.size, cmd(ae)), ae_parent),
-                  _Level(self.sp0 + sp_of, np.full(eng_e.size, cmd(sp)), sp_parent),
-                  _Level(self.ie0 + eng_e, ie_ticks, np.arange(eng_e.size))]
+        levels = [_Level.source(0, ge_ticks),
+                  _Level(R, 1, int(cmd(vr)), r_idx),
+                  _Level(R, 2, int(cmd(pe)), r_idx),
+                  _Level(ae_keys.size, 3, int(cmd(ae)), ae_parent),
+                  _Level(eng_e.size, self.sp0 + sp_of, int(cmd(sp)), sp_parent),
+                  _Level(eng_e.size, self.ie0 + eng_e, ie_ticks, np.arange(eng_e.size))]
         self._run(levels)
 
     def _run(self, levels: list) -> None:
         """Solve one chunk: the pending state commands first, then the levels (GE, VR, PE, AE, SP, IE)."""
         ge = self.costs["geometry_engine"]
         if self.pending:
-            head = _Level.source(np.zeros(1, np.int64), np.array([ge.ticks(self.pending * ge.q["command_cycles"])]))
+            head = _Level.source(0, np.array([ge.ticks(self.pending * ge.q["command_cycles"])]))
             levels = [head.join(levels[0])] + levels[1:] if levels else [head]
             if len(levels) > 1:
                 levels[1] = levels[1].shifted(1)
             self.pending = 0
         unit, service, parent = _assemble(levels)
-        ready = np.where(parent < 0, self.host_free, 0).astype(np.int64)
+        ready = np.zeros(unit.size, np.int64)
+        ready[:levels[0].n] = self.host_free  # the source level's items: the host issues them
         t = self.chunks.run(unit, service, parent, ready=ready)
         if self.recorded is not None:
             self.recorded.append((unit, service, parent, ready))
@@ -434,32 +435,44 @@ class PipelineTiming:
 
 @dataclass
 class _Level:
-    """One unit level's items of a chunk: unit, service ticks, parent (index into the level above)."""
+    """One unit level's items of a chunk: n items, their unit and service ticks (each an int for all
+    of them, or an (n,) array) and parent (index into the level above; None for source items)."""
 
-    unit: np.ndarray
-    service: np.ndarray
-    parent: np.ndarray
+    n: int
+    unit: int | np.ndarray
+    service: int | np.ndarray
+    parent: np.ndarray | None
 
     @classmethod
     def source(cls, unit, service):
-        return cls(np.asarray(unit, np.int64), np.asarray(service, np.int64), np.full(len(unit), -1, np.int64))
+        service = np.asarray(service, np.int64)
+        return cls(len(service), unit, service, None)
 
     def join(self, other: _Level) -> _Level:
-        return _Level(*(np.concatenate([a, b]).astype(np.int64) for a, b in
-                        ((self.unit, other.unit), (self.service, other.service), (self.parent, other.parent))))
+        """Two source levels one after the other."""
+        unit = np.concatenate([np.broadcast_to(lv.unit, lv.n) for lv in (self, other)])
+        service = np.concatenate([np.broadcast_to(lv.service, lv.n) for lv in (self, other)])
+        return _Level(self.n + other.n, unit, service, None)
 
     def shifted(self, k: int) -> _Level:
-        return _Level(self.unit, self.service, self.parent + k)
+        return _Level(self.n, self.unit, self.service, self.parent + k)
 
 
 def _assemble(levels: list[_Level]):
-    """The chunk's item arrays, level after level, parents as global indices."""
-    sizes = [len(lv.unit) for lv in levels]
-    offsets = np.concatenate([[0], np.cumsum(sizes)])
-    unit = np.concatenate([lv.unit for lv in levels]).astype(np.int64)
-    service = np.concatenate([lv.service for lv in levels]).astype(np.int64)
-    parent = np.concatenate([np.where(lv.parent < 0, -1, lv.parent + (offsets[i - 1] if i else 0))
-                             for i, lv in enumerate(levels)]).astype(np.int64)
+    """The chunk's item arrays, level after level, parents as global indices: each level written
+    into its slice, with no temporaries."""
+    N = sum(lv.n for lv in levels)
+    unit, service, parent = (np.empty(N, np.int64) for _ in range(3))
+    start = above = 0
+    for lv in levels:
+        end = start + lv.n
+        unit[start:end] = lv.unit
+        service[start:end] = lv.service
+        if lv.parent is None:
+            parent[start:end] = -1
+        else:
+            np.add(lv.parent, above, out=parent[start:end])
+        above, start = start, end
     return unit, service, parent
 
 
