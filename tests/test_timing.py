@@ -24,6 +24,7 @@ inside fast.py fails them.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib
 import importlib.util
@@ -775,3 +776,106 @@ def test_chunks_ready_and_drain():
     t4 = ct.run([], [], [])
     assert t4.total_cycles == ct.drain_cycle == 22 and t4.start.shape == (0,)
     assert ct.busy.tolist() == [5, 11] and ct.stalled.tolist() == [0, 0] and ct.starved.tolist() == [17, 11]
+
+
+# ---------------------------------------------------------------------------- preorder and the sweep
+
+def preorder_of(net: Network) -> np.ndarray:
+    """Item indices in preorder (each item followed by its subtree, children and roots in array order),
+    by a plain depth-first walk."""
+    children: dict[int, list[int]] = {}
+    for j, p in enumerate(net.parent.tolist()):
+        children.setdefault(p, []).append(j)
+    order: list[int] = []
+    stack = list(reversed(children.get(-1, [])))
+    while stack:
+        j = stack.pop()
+        order.append(j)
+        stack.extend(reversed(children.get(j, [])))
+    return np.array(order, np.int64)
+
+
+def permuted(net: Network, order: np.ndarray) -> Network:
+    """net with its items in the given order (order[k] = the old index of new item k)."""
+    new_of = np.empty(net.n_items, np.int64)
+    new_of[order] = np.arange(net.n_items)
+    parent = net.parent[order]
+    return with_(net, item_unit=net.item_unit[order], service=net.service[order],
+                 parent=np.where(parent < 0, -1, new_of[np.maximum(parent, 0)]),
+                 ready=None if net.ready is None else net.ready[order],
+                 hold=None if net.hold is None else net.hold[order])
+
+
+def sweep_solves(net: Network):
+    """fast.sweep run as plain Python on net: (whether the order was topological, S, L)."""
+    fast = importlib.import_module("archsim.timing.fast")
+    T = np.empty((net.n_items, fast.LINK_FIELDS), np.int32)
+    fast.link(net.item_unit, net.parent, net.fifo_depth, T)
+    S, L = net.ready_floor().copy(), net.hold_floor().copy()
+    ok = fast.sweep(net.item_unit, net.service, T, S, L, np.empty(net.n_units, np.int64))
+    return ok, S, L
+
+
+@settings(max_examples=300)
+@given(networks())
+def test_a_network_in_preorder_is_solved_by_one_sweep(net):
+    """Rewritten in preorder a valid network stays valid, the sweep accepts its order, and its start
+    and leave cycles are the stepped model's (item by item, in the new order)."""
+    fast_simulate()
+    net2 = permuted(net, preorder_of(net))
+    note(describe(net2))
+    net2.validate()
+    ok, S, L = sweep_solves(net2)
+    assert ok
+    stepped = simulate_stepped(net2)
+    assert S.tolist() == stepped.start.tolist() and L.tolist() == stepped.leave.tolist()
+    assert fast_simulate()(net2).same_as(stepped)
+
+
+def test_the_sweep_refuses_an_order_with_a_fifo_edge_backwards():
+    # A -> B with depth 1, level order a0 a1 b0 b1: a1's leave waits for b0's start, which comes later
+    net = make_net([-1, 0], [1, 1], [(0, 1, -1), (0, 1, -1), (1, 5, 0), (1, 1, 1)])
+    assert not sweep_solves(net)[0]
+    t = fast_simulate()(net)  # solved by Kahn's algorithm instead
+    assert t.same_as(simulate_stepped(net)) and t.leave.tolist() == [1, 2, 6, 7]
+    assert sweep_solves(permuted(net, preorder_of(net)))[0]
+
+
+@st.composite
+def level_chunks(draw):
+    """Levels as the pipeline builds them: each level's items with nondecreasing parents in the level
+    above (some items childless), as (level sizes, parent per level with level-local indices)."""
+    sizes, parents = [draw(st.integers(1, 6))], [None]
+    for _ in range(draw(st.integers(0, 4))):
+        above = sizes[-1]
+        counts = [draw(st.integers(0, 3)) for _ in range(above)]
+        sizes.append(sum(counts))
+        parents.append(np.repeat(np.arange(above), counts))
+        if sizes[-1] == 0:
+            break
+    return sizes, parents
+
+
+@given(level_chunks(), st.booleans())
+def test_preorder_merges_the_levels_into_a_depth_first_order(case, plain):
+    chunks = importlib.import_module("archsim.timing.chunks")
+    sizes, parents = case
+    start = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    N = int(start[-1])
+    parent = np.full(N, -1, np.int64)
+    for k in range(1, len(sizes)):
+        parent[start[k]:start[k + 1]] = parents[k] + start[k - 1]
+    unit = np.repeat(np.arange(len(sizes)), sizes).astype(np.int64)
+    service = np.arange(N, dtype=np.int64) + 100  # names the items
+    out = [np.empty(N, np.int64) for _ in range(3)]
+    with jit.disabled() if plain else contextlib.nullcontext():
+        assert chunks.preorder(start, unit, service, parent, *out)
+    net = make_net([-1] + list(range(len(sizes) - 1)), [1] * len(sizes), zip(unit, service, parent))
+    order = preorder_of(net)
+    want = permuted(net, order)
+    assert out[0].tolist() == want.item_unit.tolist() and out[1].tolist() == want.service.tolist()
+    assert out[2].tolist() == want.parent.tolist()
+    if len(sizes) > 1 and sizes[1] > 1 and len(set(parents[1].tolist())) > 1:  # out of order: refused
+        bad = parent.copy()
+        bad[start[1]:start[2]] = bad[start[1]:start[2]][::-1]
+        assert not chunks.preorder(start, unit, service, bad, *out)

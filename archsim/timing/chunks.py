@@ -21,35 +21,86 @@ from __future__ import annotations
 
 import numpy as np
 
-from archsim.jit import kernel
-from archsim.timing.fast import FIRST, LAST, LINK_FIELDS, POSITION, check_size, link, solve
+from archsim.jit import helper, kernel
+from archsim.timing.fast import FIRST, LAST, LINK_FIELDS, POSITION, check_size, link, solve, sweep
 from archsim.timing.network import Network, Timing
 
 
 @kernel
-def _chunk_kernel(item_unit, service, parent, fifo_depth, S, last_leave, release, T, stack):
-    """One chunk with the carried state (module docstring): floors from last_leave (U,) and release
-    (U, max depth; each FIFO's last fifo_depth releases, oldest first), the longest paths, then the
-    state updated in place for the next chunk. S comes in holding the ready floors and leaves holding
-    the starts; T and stack are workspace of at least N rows and 2N. Returns L, settled, and busy and
-    stalled per unit."""
-    N = item_unit.shape[0]
-    U = fifo_depth.shape[0]
-    link(item_unit, parent, fifo_depth, T)
-    L = np.zeros(N, np.int64)
-    seen = np.zeros(U, np.bool_)
-    for j in range(N):
+def preorder(level_start, unit, service, parent, out_unit, out_service, out_parent):
+    """A chunk given level after level (level k's items at level_start[k]:level_start[k + 1], the
+    first level's parents -1, every other item's parent a global index into the level above, each
+    level's parents nondecreasing) rewritten in preorder: every item followed by its subtree, children
+    in their order. Each level is read front to back by one cursor and the output written front to
+    back, so this is a merge of the levels, O(N). The chunk stays valid (a unit's items keep their
+    order), and every edge of its timing graph points forward, so fast.sweep solves it in one pass.
+    Returns False (outputs unfinished) if a level's parents are not nondecreasing."""
+    K = level_start.shape[0] - 1
+    cursor = level_start[:K].copy()
+    path = np.empty(K, np.int64)  # output positions of the items on the current path, by level
+    here = np.empty(K, np.int64)  # their level-order indices
+    out = 0
+    depth = -1
+    while True:
+        # the next item: a child of the deepest item on the path that has one left, else a new root
+        while depth >= 0:
+            c = cursor[depth + 1] if depth + 1 < K else -1
+            if c >= 0 and c < level_start[depth + 2] and parent[c] == here[depth]:
+                break
+            depth -= 1
+        if depth < 0:
+            if cursor[0] == level_start[1]:
+                break
+            c = cursor[0]
+        cursor[depth + 1] += 1
+        depth += 1
+        out_unit[out] = unit[c]
+        out_service[out] = service[c]
+        out_parent[out] = -1 if depth == 0 else path[depth - 1]
+        path[depth] = out
+        here[depth] = c
+        out += 1
+    return out == unit.shape[0]
+
+
+@helper
+def _floors(item_unit, fifo_depth, T, last_leave, release, S, L):
+    """The carried state as floors (module docstring): S holds the ready floors and gets the units'
+    last leaves; L gets the carried releases (0 elsewhere)."""
+    seen = np.zeros(fifo_depth.shape[0], np.bool_)
+    for j in range(item_unit.shape[0]):
         u = item_unit[j]
         if not seen[u]:  # the unit's first item in this chunk
             seen[u] = True
             if last_leave[u] > S[j]:
                 S[j] = last_leave[u]
+        L[j] = 0
         k = T[j, POSITION]
         if k >= 0:
             v = item_unit[T[j, FIRST]]
             if k < fifo_depth[v]:  # blocked by the token fifo_depth places earlier: a carried one
                 L[j] = release[v, k]
-    settled = solve(service, T, S, L, stack)
+
+
+@kernel
+def _chunk_kernel(item_unit, service, parent, fifo_depth, ready, last_leave, release, T, stack):
+    """One chunk with the carried state (module docstring): floors from last_leave (U,) and release
+    (U, max depth; each FIFO's last fifo_depth releases, oldest first), the longest paths (fast.sweep
+    for a chunk in preorder, fast.solve otherwise), then the state updated in place for the next
+    chunk. T and stack are workspace of at least N rows and 2N. Returns S, L, settled, and busy and
+    stalled per unit."""
+    N = item_unit.shape[0]
+    U = fifo_depth.shape[0]
+    link(item_unit, parent, fifo_depth, T)
+    S = ready.copy()
+    L = np.empty(N, np.int64)
+    _floors(item_unit, fifo_depth, T, last_leave, release, S, L)
+    if sweep(item_unit, service, T, S, L, np.empty(U, np.int64)):
+        settled = 2 * N
+    else:
+        S[:] = ready
+        _floors(item_unit, fifo_depth, T, last_leave, release, S, L)
+        settled = solve(service, T, S, L, stack)
     busy = np.zeros(U, np.int64)
     stalled = np.zeros(U, np.int64)
     tokens = np.zeros(U, np.int64)
@@ -75,7 +126,7 @@ def _chunk_kernel(item_unit, service, parent, fifo_depth, S, last_leave, release
             slot = k - (tokens[v] - fifo_depth[v])
             if slot >= 0:
                 release[v, slot] = S[T[j, LAST]]
-    return L, settled, busy, stalled
+    return S, L, settled, busy, stalled
 
 
 class ChunkedTiming:
@@ -136,8 +187,8 @@ class ChunkedTiming:
         if self._links.shape[0] < N:
             self._links = np.empty((max(N, 2 * self._links.shape[0]), LINK_FIELDS), np.int32)
             self._stack = np.empty(2 * self._links.shape[0], np.int32)
-        S = np.zeros(N, np.int64) if ready is None else np.array(ready, np.int64).reshape(N)
-        L, settled, busy, stalled = _chunk_kernel(iu, svc, par, self.fifo_depth, S, self._last_leave,
+        floor_s = np.zeros(N, np.int64) if ready is None else np.asarray(ready, np.int64).reshape(N)
+        S, L, settled, busy, stalled = _chunk_kernel(iu, svc, par, self.fifo_depth, floor_s, self._last_leave,
                                                   self._release, self._links, self._stack)
         if settled != 2 * N:  # pragma: no cover - the graph is acyclic for every valid chunk
             raise RuntimeError("timing chunk has a dependency cycle (is it valid? see Network.validate)")

@@ -7,10 +7,12 @@ model), so the cycles are the longest paths of a directed acyclic graph with two
 The floors ready and hold are constants: they are the values S and L start from, before any edge.
 Items without children are no tokens: they take no FIFO position, so no leave waits on them.
 The graph is acyclic because every edge points from an earlier item (in its unit's order, or a parent,
-or a token strictly earlier in the same FIFO) or from the item's own start. It is solved by Kahn's
-algorithm in one numba kernel: each node is settled once, after all its predecessors, so the cost is
-O(items), whatever the cycle counts are (they only appear as values). The stepped reference
-(stepped.py) must agree exactly; tests/test_timing.py holds them to it.
+or a token strictly earlier in the same FIFO) or from the item's own start. When the array order is
+itself topological (a network in preorder, as the pipeline's chunks are: chunks.preorder) one pass in
+array order solves it (sweep); otherwise Kahn's algorithm does (solve): each node is settled once,
+after all its predecessors. Either way the cost is O(items), whatever the cycle counts are (they only
+appear as values). The stepped reference (stepped.py) must agree exactly; tests/test_timing.py holds
+them to it.
 """
 
 from __future__ import annotations
@@ -132,12 +134,54 @@ def solve(service, T, S, L, stack):
     return settled
 
 
+@helper
+def sweep(item_unit, service, T, S, L, last_item):
+    """The longest paths in one pass in array order, when that order is topological; returns whether
+    it was (if not, S and L are spoilt and the caller solves from the floors again).
+
+    A start waits for the leaves of its parent and of its unit's previous item, which come earlier in
+    the array of every valid network; a token's leave waits for the start of the last child of the
+    token fifo_depth places earlier in its FIFO, which comes earlier only in some orders. In preorder
+    (every item followed by its whole subtree: chunks.preorder) it always does, since that token and
+    its subtree come before this token. The pass pushes each such start to the leave it holds back
+    and stops at the first one that would go backwards. S and L come in holding the floors;
+    last_item is (U,) int64 workspace."""
+    N = service.shape[0]
+    for u in range(last_item.shape[0]):
+        last_item[u] = -1
+    for j in range(N):
+        u = item_unit[j]
+        s = S[j]
+        p = T[j, PARENT]
+        if p >= 0 and L[p] > s:
+            s = L[p]
+        q = last_item[u]
+        if q >= 0 and L[q] > s:
+            s = L[q]
+        S[j] = s
+        if s + service[j] > L[j]:
+            L[j] = s + service[j]
+        last_item[u] = j
+        if p >= 0 and T[p, LAST] == j and T[p, LATER] >= 0:  # starting p's last child releases p's token
+            m = T[p, LATER]
+            if m <= j:
+                return False
+            if s > L[m]:
+                L[m] = s
+    return True
+
+
 @kernel
 def _simulate_kernel(item_unit, service, parent, fifo_depth, ready, hold):
-    """A whole network: its links, then its longest paths; returns (S, L, settled)."""
+    """A whole network: its links, then its longest paths (sweep when the array order is topological,
+    else solve); returns (S, L, settled)."""
     N = item_unit.shape[0]
     T = np.empty((N, LINK_FIELDS), np.int32)
     link(item_unit, parent, fifo_depth, T)
+    S = ready.copy()
+    L = hold.copy()
+    if sweep(item_unit, service, T, S, L, np.empty(fifo_depth.shape[0], np.int64)):
+        return S, L, 2 * N
     S = ready.copy()
     L = hold.copy()
     settled = solve(service, T, S, L, np.empty(2 * N, np.int32))

@@ -35,8 +35,9 @@ unit's ticks per cycle, rounded up to a whole tick (costs are read as exact deci
 is 4/5 exactly), and at least one tick. The model clock ("cycles" in every figure) is the least common
 multiple of the unit clocks, so every unit cycle is a whole number of model cycles.
 
-Each draw call or operation is one chunk, solved exactly by chunks.ChunkedTiming with the FIFO and
-unit state carried over, so memory stays proportional to a draw call while the pipeline overlaps
+Each draw call or operation is one chunk, its items in preorder (each followed by its subtree: a
+vertex, its reorganizer item, its triangles, each with its spans, each with its fragments), solved
+exactly by chunks.ChunkedTiming in one pass with the FIFO and unit state carried over, so memory stays proportional to a draw call while the pipeline overlaps
 draw calls, passes and frames as the hardware does.
 
 Segments: a pass ends with each accumulation op that takes the colour buffer in (accumulate, load,
@@ -58,7 +59,7 @@ import numpy as np
 
 from archsim.config import Config
 from archsim.image_engine import FragmentOutcomes, engine_pixel_counts
-from archsim.timing.chunks import ChunkedTiming
+from archsim.timing.chunks import ChunkedTiming, preorder
 from archsim.timing.network import Network
 
 # The accumulation ops that take the colour buffer in: they end a pass, and in software they read pixels back.
@@ -329,8 +330,7 @@ class PipelineTiming:
                 levels[1] = levels[1].shifted(1)
             self.pending = 0
         unit, service, parent = _assemble(levels)
-        ready = np.zeros(unit.size, np.int64)
-        ready[:levels[0].n] = self.host_free  # the source level's items: the host issues them
+        ready = np.where(parent < 0, self.host_free, 0)  # the source items: the host issues them
         t = self.chunks.run(unit, service, parent, ready=ready)
         if self.recorded is not None:
             self.recorded.append((unit, service, parent, ready))
@@ -459,21 +459,24 @@ class _Level:
 
 
 def _assemble(levels: list[_Level]):
-    """The chunk's item arrays, level after level, parents as global indices: each level written
-    into its slice, with no temporaries."""
+    """The chunk's item arrays in preorder (chunks.preorder: each item followed by its subtree, so
+    that the chunk's timing is one sweep), parents as global indices."""
     N = sum(lv.n for lv in levels)
     unit, service, parent = (np.empty(N, np.int64) for _ in range(3))
-    start = above = 0
-    for lv in levels:
-        end = start + lv.n
+    level_start = np.zeros(len(levels) + 1, np.int64)
+    for k, lv in enumerate(levels):  # level after level, each into its slice
+        start = level_start[k]
+        end = level_start[k + 1] = start + lv.n
         unit[start:end] = lv.unit
         service[start:end] = lv.service
         if lv.parent is None:
             parent[start:end] = -1
         else:
-            np.add(lv.parent, above, out=parent[start:end])
-        above, start = start, end
-    return unit, service, parent
+            np.add(lv.parent, level_start[k - 1], out=parent[start:end])
+    out = tuple(np.empty(N, np.int64) for _ in range(3))
+    if not preorder(level_start, unit, service, parent, *out):  # pragma: no cover - the levels' order rule
+        raise RuntimeError("timing chunk: a level's parents are not in order")
+    return out
 
 
 class NoTiming:
