@@ -807,12 +807,12 @@ def permuted(net: Network, order: np.ndarray) -> Network:
 
 
 def sweep_solves(net: Network):
-    """fast.sweep run as plain Python on net: (whether the order was topological, S, L)."""
+    """fast.sweep run as plain Python on net: (whether it took the order for preorder, S, L)."""
     fast = importlib.import_module("archsim.timing.fast")
-    T = np.empty((net.n_items, fast.LINK_FIELDS), np.int32)
-    fast.link(net.item_unit, net.parent, net.fifo_depth, T)
-    S, L = net.ready_floor().copy(), net.hold_floor().copy()
-    ok = fast.sweep(net.item_unit, net.service, T, S, L, np.empty(net.n_units, np.int64))
+    S, L, U = net.ready_floor().copy(), net.hold_floor().copy(), net.n_units
+    ok = fast.sweep(net.item_unit, net.service, net.parent, net.fifo_depth, S, L, np.zeros(U, np.int64),
+                    np.zeros((U, int(net.fifo_depth.max())), np.int64), np.zeros(U, np.int64),
+                    np.empty(net.n_items, np.int64), np.empty(U + 1, np.int64))
     return ok, S, L
 
 
@@ -832,7 +832,7 @@ def test_a_network_in_preorder_is_solved_by_one_sweep(net):
     assert fast_simulate()(net2).same_as(stepped)
 
 
-def test_the_sweep_refuses_an_order_with_a_fifo_edge_backwards():
+def test_the_sweep_refuses_an_order_that_is_not_preorder():
     # A -> B with depth 1, level order a0 a1 b0 b1: a1's leave waits for b0's start, which comes later
     net = make_net([-1, 0], [1, 1], [(0, 1, -1), (0, 1, -1), (1, 5, 0), (1, 1, 1)])
     assert not sweep_solves(net)[0]
@@ -879,3 +879,22 @@ def test_preorder_merges_the_levels_into_a_depth_first_order(case, plain):
         bad = parent.copy()
         bad[start[1]:start[2]] = bad[start[1]:start[2]][::-1]
         assert not chunks.preorder(start, unit, service, bad, *out)
+
+
+@settings(max_examples=300)
+@given(chunked_networks())
+def test_chunks_in_preorder_give_the_whole_networks_timing(case):
+    """The same with every chunk rewritten in preorder, as the pipeline sends them: the chunks are
+    solved by the sweep, carrying the state from chunk to chunk, and agree with the stepped model."""
+    net, bounds = case
+    order = np.concatenate([a + preorder_of(chunk_of(net, a, b)) for a, b in bounds]).astype(np.int64)
+    net2 = permuted(net, order)
+    note(describe(net2) + f"\nchunks: {bounds}")
+    net2.validate()
+    ct, parts = run_chunks(net2, bounds)
+    for a, b in bounds:
+        assert sweep_solves(chunk_of(net2, a, b))[0]
+    chunked = Timing(start=np.concatenate([t.start for t in parts]), finish=np.concatenate([t.finish for t in parts]),
+                     leave=np.concatenate([t.leave for t in parts]), total_cycles=ct.drain_cycle, busy=ct.busy,
+                     stalled=ct.stalled, starved=ct.starved)
+    assert_same(chunked, simulate_stepped(net2), net2, what=("chunked in preorder", "whole stepped"))

@@ -83,49 +83,56 @@ def _floors(item_unit, fifo_depth, T, last_leave, release, S, L):
 
 
 @kernel
-def _chunk_kernel(item_unit, service, parent, fifo_depth, ready, last_leave, release, T, stack):
+def _chunk_kernel(item_unit, service, parent, fifo_depth, ready, last_leave, release, T, stack, slot):
     """One chunk with the carried state (module docstring): floors from last_leave (U,) and release
     (U, max depth; each FIFO's last fifo_depth releases, oldest first), the longest paths (fast.sweep
-    for a chunk in preorder, fast.solve otherwise), then the state updated in place for the next
-    chunk. T and stack are workspace of at least N rows and 2N. Returns S, L, settled, and busy and
-    stalled per unit."""
+    for a chunk in preorder, else fast.link and fast.solve), then the state updated in place for the
+    next chunk. T, stack and slot are workspace of at least N rows, 2N and N. Returns S, L, settled,
+    and busy and stalled per unit."""
     N = item_unit.shape[0]
     U = fifo_depth.shape[0]
-    link(item_unit, parent, fifo_depth, T)
     S = ready.copy()
-    L = np.empty(N, np.int64)
-    _floors(item_unit, fifo_depth, T, last_leave, release, S, L)
-    if sweep(item_unit, service, T, S, L, np.empty(U, np.int64)):
+    L = np.zeros(N, np.int64)
+    leaves = last_leave.copy()
+    ring = release.copy()  # the carried token k (oldest first) is position k - depth: slot k
+    tokens = np.zeros(U, np.int64)
+    if sweep(item_unit, service, parent, fifo_depth, S, L, leaves, ring, tokens, slot, np.empty(U + 1, np.int64)):
         settled = 2 * N
+        last_leave[:] = leaves
+        for v in range(U):  # oldest first: the i-th of the last fifo_depth positions, tokens - depth + i
+            for i in range(fifo_depth[v]):
+                release[v, i] = ring[v, (tokens[v] + i) % fifo_depth[v]]
     else:
+        link(item_unit, parent, fifo_depth, T)
         S[:] = ready
         _floors(item_unit, fifo_depth, T, last_leave, release, S, L)
         settled = solve(service, T, S, L, stack)
+        tokens[:] = 0
+        for j in range(N):
+            last_leave[item_unit[j]] = L[j]  # leaves increase along a unit's order: the last is the largest
+            if T[j, POSITION] >= 0:
+                tokens[item_unit[T[j, FIRST]]] += 1
+        # each FIFO's last fifo_depth releases: the old ones shift left by the chunk's tokens, the
+        # chunk's last tokens fill the right
+        for v in range(U):
+            d = fifo_depth[v]
+            n = tokens[v]
+            if 0 < n < d:
+                for i in range(d - n):
+                    release[v, i] = release[v, i + n]
+        for j in range(N):
+            k = T[j, POSITION]
+            if k >= 0:
+                v = item_unit[T[j, FIRST]]
+                k -= tokens[v] - fifo_depth[v]
+                if k >= 0:
+                    release[v, k] = S[T[j, LAST]]
     busy = np.zeros(U, np.int64)
     stalled = np.zeros(U, np.int64)
-    tokens = np.zeros(U, np.int64)
     for j in range(N):
         u = item_unit[j]
         busy[u] += service[j]
         stalled[u] += L[j] - S[j] - service[j]
-        last_leave[u] = L[j]  # leaves increase along a unit's order: the last is the largest
-        if T[j, POSITION] >= 0:
-            tokens[item_unit[T[j, FIRST]]] += 1
-    # each FIFO's last fifo_depth releases: the old ones shift left by the chunk's tokens, the
-    # chunk's last tokens fill the right
-    for v in range(U):
-        d = fifo_depth[v]
-        n = tokens[v]
-        if 0 < n < d:
-            for i in range(d - n):
-                release[v, i] = release[v, i + n]
-    for j in range(N):
-        k = T[j, POSITION]
-        if k >= 0:
-            v = item_unit[T[j, FIRST]]
-            slot = k - (tokens[v] - fifo_depth[v])
-            if slot >= 0:
-                release[v, slot] = S[T[j, LAST]]
     return S, L, settled, busy, stalled
 
 
@@ -149,6 +156,7 @@ class ChunkedTiming:
         # draw call would cost more than the solve's own memory traffic
         self._links = np.empty((0, LINK_FIELDS), np.int32)
         self._stack = np.empty(0, np.int32)
+        self._slot = np.empty(0, np.int64)
 
     @property
     def drain_cycle(self) -> int:
@@ -187,9 +195,10 @@ class ChunkedTiming:
         if self._links.shape[0] < N:
             self._links = np.empty((max(N, 2 * self._links.shape[0]), LINK_FIELDS), np.int32)
             self._stack = np.empty(2 * self._links.shape[0], np.int32)
+            self._slot = np.empty(self._links.shape[0], np.int64)
         floor_s = np.zeros(N, np.int64) if ready is None else np.asarray(ready, np.int64).reshape(N)
         S, L, settled, busy, stalled = _chunk_kernel(iu, svc, par, self.fifo_depth, floor_s, self._last_leave,
-                                                  self._release, self._links, self._stack)
+                                                  self._release, self._links, self._stack, self._slot)
         if settled != 2 * N:  # pragma: no cover - the graph is acyclic for every valid chunk
             raise RuntimeError("timing chunk has a dependency cycle (is it valid? see Network.validate)")
         if N:

@@ -9,8 +9,8 @@ Items without children are no tokens: they take no FIFO position, so no leave wa
 The graph is acyclic because every edge points from an earlier item (in its unit's order, or a parent,
 or a token strictly earlier in the same FIFO) or from the item's own start. When the array order is
 itself topological (a network in preorder, as the pipeline's chunks are: chunks.preorder) one pass in
-array order solves it (sweep); otherwise Kahn's algorithm does (solve): each node is settled once,
-after all its predecessors. Either way the cost is O(items), whatever the cycle counts are (they only
+array order solves it (sweep), links and all; otherwise Kahn's algorithm does (link, then solve):
+each node is settled once, after all its predecessors. Either way the cost is O(items), whatever the cycle counts are (they only
 appear as values). The stepped reference (stepped.py) must agree exactly; tests/test_timing.py holds
 them to it.
 """
@@ -135,53 +135,74 @@ def solve(service, T, S, L, stack):
 
 
 @helper
-def sweep(item_unit, service, T, S, L, last_item):
-    """The longest paths in one pass in array order, when that order is topological; returns whether
-    it was (if not, S and L are spoilt and the caller solves from the floors again).
+def sweep(item_unit, service, parent, fifo_depth, S, L, last_leave, ring, count, slot, path):
+    """The longest paths in one pass, for a network in preorder (every item followed by its subtree,
+    children in order: chunks.preorder); returns False, with the outputs unfinished, at the first item
+    that shows the order is not preorder.
 
-    A start waits for the leaves of its parent and of its unit's previous item, which come earlier in
-    the array of every valid network; a token's leave waits for the start of the last child of the
-    token fifo_depth places earlier in its FIFO, which comes earlier only in some orders. In preorder
-    (every item followed by its whole subtree: chunks.preorder) it always does, since that token and
-    its subtree come before this token. The pass pushes each such start to the leave it holds back
-    and stops at the first one that would go backwards. S and L come in holding the floors;
-    last_item is (U,) int64 workspace."""
-    N = service.shape[0]
-    for u in range(last_item.shape[0]):
-        last_item[u] = -1
+    In preorder every edge points forward: a start waits for the leaves of its parent and of its
+    unit's previous item, both earlier; a token's leave waits for the start of the last child of the
+    token fifo_depth places earlier in its FIFO, and that token and its subtree come before this one.
+    An item is a token exactly when the next item is its child (its first child follows it). A
+    token's release is the largest start among its children (starts grow along a unit's order, so
+    it is the last child's), gathered as they come into ring[v, its position mod depth], where the
+    token fifo_depth places later reads it. The order is checked as it goes: each item's parent must
+    be on the current path of ancestors.
+
+    S and L come in holding the ready and hold floors and leave holding the starts and leaves.
+    last_leave (U,): each unit's last leave so far (0 for none), updated; ring (U, >= max depth): per
+    FIFO the releases of its last fifo_depth tokens, the token at position k in slot k mod depth
+    (0 for none), updated; count (U,): tokens so far per FIFO, updated (positions continue from it).
+    slot (N,) and path (U + 1,) are int64 workspace."""
+    N = item_unit.shape[0]
+    top = 0  # path[:top]: the current item's ancestors, root first
     for j in range(N):
+        p = parent[j]
+        while top > 0 and path[top - 1] != p:
+            top -= 1
+        if p >= 0 and top == 0:
+            return False
         u = item_unit[j]
         s = S[j]
-        p = T[j, PARENT]
         if p >= 0 and L[p] > s:
             s = L[p]
-        q = last_item[u]
-        if q >= 0 and L[q] > s:
-            s = L[q]
+        if last_leave[u] > s:
+            s = last_leave[u]
         S[j] = s
-        if s + service[j] > L[j]:
-            L[j] = s + service[j]
-        last_item[u] = j
-        if p >= 0 and T[p, LAST] == j and T[p, LATER] >= 0:  # starting p's last child releases p's token
-            m = T[p, LATER]
-            if m <= j:
-                return False
-            if s > L[m]:
-                L[m] = s
+        leave = s + service[j]
+        if L[j] > leave:
+            leave = L[j]
+        if j + 1 < N and parent[j + 1] == j:  # a token: it enters the FIFO of its children's unit
+            v = item_unit[j + 1]
+            k = count[v] % fifo_depth[v]
+            if ring[v, k] > leave:  # the token fifo_depth places earlier must have been released
+                leave = ring[v, k]
+            ring[v, k] = 0
+            slot[j] = k
+            count[v] += 1
+        L[j] = leave
+        last_leave[u] = leave
+        if p >= 0 and s > ring[u, slot[p]]:  # p's token is released when its last child starts
+            ring[u, slot[p]] = s
+        path[top] = j
+        top += 1
     return True
 
 
 @kernel
 def _simulate_kernel(item_unit, service, parent, fifo_depth, ready, hold):
-    """A whole network: its links, then its longest paths (sweep when the array order is topological,
-    else solve); returns (S, L, settled)."""
+    """A whole network's longest paths: sweep for a network in preorder, else its links and solve;
+    returns (S, L, settled)."""
     N = item_unit.shape[0]
-    T = np.empty((N, LINK_FIELDS), np.int32)
-    link(item_unit, parent, fifo_depth, T)
+    U = fifo_depth.shape[0]
     S = ready.copy()
     L = hold.copy()
-    if sweep(item_unit, service, T, S, L, np.empty(fifo_depth.shape[0], np.int64)):
+    if sweep(item_unit, service, parent, fifo_depth, S, L, np.zeros(U, np.int64),
+             np.zeros((U, max(1, fifo_depth.max())), np.int64), np.zeros(U, np.int64), np.empty(N, np.int64),
+             np.empty(U + 1, np.int64)):
         return S, L, 2 * N
+    T = np.empty((N, LINK_FIELDS), np.int32)
+    link(item_unit, parent, fifo_depth, T)
     S = ready.copy()
     L = hold.copy()
     settled = solve(service, T, S, L, np.empty(2 * N, np.int32))
