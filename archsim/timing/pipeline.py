@@ -58,6 +58,7 @@ from fractions import Fraction
 import numpy as np
 
 from archsim.config import Config
+from archsim.jit import kernel
 from archsim.image_engine import FragmentOutcomes, engine_pixel_counts
 from archsim.timing.chunks import ChunkedTiming, preorder
 from archsim.timing.network import Network
@@ -162,25 +163,22 @@ class PipelineTiming:
         g = ge.q
         ge_num = np.full(n, g["vertex_cycles"] + d.lights * g["light_cycles"], np.int64)
         ge_num += d.clipped_at_vertex * g["clip_cycles"]
-        levels = [_Level.source(0, ge.ticks(ge_num)),
-                  _Level(n, 1, int(vr.ticks(vr.q["vertex_cycles"])), np.arange(n)),
-                  _Level(m, 2, int(pe.ticks(pe.q["triangle_cycles"])), d.triangle_vertex)]
-        ns = d.span_length.shape[0]
-        nf = d.engine.shape[0]
-        span_sp = np.empty(0, np.int64)
-        if ns:
-            first = np.cumsum(d.span_length) - d.span_length  # each span's first fragment
-            span_of = np.repeat(np.arange(ns), d.span_length)
-            span_sp = d.engine[first] // self.n_ie
-        levels.append(_Level(ns, 3, int(ae.ticks(ae.q["span_cycles"])), d.span_triangle))
-        if nf:
-            sp_num = np.full(nf, sp.q["fragment_cycles"], np.int64)
-            sp_num[first] += sp.q["span_cycles"]
-            levels.append(_Level(nf, self.sp0 + span_sp[span_of], sp.ticks(sp_num), span_of))
-            o = d.outcomes
-            per = (ie.q["fragment_cycles"] + o.blends * ie.q["blend_cycles"] + o.bytes * ie.q["byte"])
-            levels.append(_Level(nf, self.ie0 + d.engine, ie.ticks(per)[o.result], np.arange(nf)))
-        self._run(levels)
+        ns, nf = d.span_length.shape[0], d.engine.shape[0]
+        head = self._take_pending()
+        N = (head > 0) + 2 * n + m + ns + 2 * nf
+        unit, service, parent, ready = (np.empty(N, np.int64) for _ in range(4))
+        o = d.outcomes
+        per = (ie.q["fragment_cycles"] + o.blends * ie.q["blend_cycles"] + o.bytes * ie.q["byte"]
+               if o is not None else np.zeros(3, np.int64))
+        sp_ticks = sp.ticks([sp.q["fragment_cycles"], sp.q["fragment_cycles"] + sp.q["span_cycles"]])
+        done = _draw_chunk(ge.ticks(ge_num), head, self.host_free, int(vr.ticks(vr.q["vertex_cycles"])),
+                           d.triangle_vertex, int(pe.ticks(pe.q["triangle_cycles"])), d.span_triangle, d.span_length,
+                           int(ae.ticks(ae.q["span_cycles"])), self.sp0, self.n_ie, int(sp_ticks[0]), int(sp_ticks[1]),
+                           self.ie0, d.engine, ie.ticks(per), o.result if o is not None else np.zeros(0, np.int8),
+                           unit, service, parent, ready)
+        if done != N:  # pragma: no cover - DrawItems' order rules (nondecreasing triangle_vertex, span_triangle)
+            raise RuntimeError("timing: a draw call's triangles or spans are out of order")
+        self._solve(unit, service, parent, ready)
 
     def clear(self, box, colour_planes: bool, accum: bool) -> None:
         """A clear of colour, z and/or stencil (colour_planes: the fast clear) and/or the accumulation buffer."""
@@ -320,17 +318,28 @@ class PipelineTiming:
                   _Level(eng_e.size, self.ie0 + eng_e, ie_ticks, np.arange(eng_e.size))]
         self._run(levels)
 
+    def _take_pending(self) -> int:
+        """The geometry engine's ticks for the state commands not yet issued (0 for none); they go first in
+        the next chunk, as one childless item."""
+        if not self.pending:
+            return 0
+        ge = self.costs["geometry_engine"]
+        ticks = int(ge.ticks(self.pending * ge.q["command_cycles"]))
+        self.pending = 0
+        return ticks
+
     def _run(self, levels: list) -> None:
         """Solve one chunk: the pending state commands first, then the levels (GE, VR, PE, AE, SP, IE)."""
-        ge = self.costs["geometry_engine"]
-        if self.pending:
-            head = _Level.source(0, np.array([ge.ticks(self.pending * ge.q["command_cycles"])]))
-            levels = [head.join(levels[0])] + levels[1:] if levels else [head]
+        head = self._take_pending()
+        if head:
+            first = _Level.source(0, np.array([head]))
+            levels = [first.join(levels[0])] + levels[1:] if levels else [first]
             if len(levels) > 1:
                 levels[1] = levels[1].shifted(1)
-            self.pending = 0
         unit, service, parent = _assemble(levels)
-        ready = np.where(parent < 0, self.host_free, 0)  # the source items: the host issues them
+        self._solve(unit, service, parent, np.where(parent < 0, self.host_free, 0))  # the host issues the sources
+
+    def _solve(self, unit, service, parent, ready) -> None:
         t = self.chunks.run(unit, service, parent, ready=ready)
         if self.recorded is not None:
             self.recorded.append((unit, service, parent, ready))
@@ -477,6 +486,48 @@ def _assemble(levels: list[_Level]):
     if not preorder(level_start, unit, service, parent, *out):  # pragma: no cover - the levels' order rule
         raise RuntimeError("timing chunk: a level's parents are not in order")
     return out
+
+
+@kernel
+def _draw_chunk(ge_service, head, host_free, vr_service, triangle_vertex, pe_service, span_triangle, span_length,
+                ae_service, sp0, n_ie, sp_service, sp_first_service, ie0, engine, ie_service, result,
+                unit, service, parent, ready):
+    """A draw call's items straight into preorder (the module docstring's items; chunks.preorder's
+    order): the pending commands' item if head > 0 (its geometry engine ticks), then per vertex its
+    geometry engine item, its reorganizer item, and per triangle it completes the poly engine item,
+    per span of that the area engine item, per fragment of that its span processor and image engine
+    items. The sources (the head and the vertices) are ready at host_free. Every index is read in
+    order (triangle_vertex and span_triangle are nondecreasing); returns the number of items written,
+    short if they are not."""
+    o = 0
+    if head > 0:
+        unit[0], service[0], parent[0], ready[0] = 0, head, -1, host_free
+        o = 1
+    m, ns = triangle_vertex.shape[0], span_triangle.shape[0]
+    t = s = f = 0
+    for j in range(ge_service.shape[0]):
+        unit[o], service[o], parent[o], ready[o] = 0, ge_service[j], -1, host_free
+        unit[o + 1], service[o + 1], parent[o + 1], ready[o + 1] = 1, vr_service, o, 0
+        v = o + 1
+        o += 2
+        while t < m and triangle_vertex[t] == j:
+            unit[o], service[o], parent[o], ready[o] = 2, pe_service, v, 0
+            tri = o
+            o += 1
+            while s < ns and span_triangle[s] == t:
+                unit[o], service[o], parent[o], ready[o] = 3, ae_service, tri, 0
+                span = o
+                o += 1
+                sp = sp0 + engine[f] // n_ie  # a span's fragments are all in its first column's processor
+                for k in range(span_length[s]):
+                    unit[o], parent[o], ready[o] = sp, span, 0
+                    service[o] = sp_first_service if k == 0 else sp_service  # the first also sets the span up
+                    unit[o + 1], service[o + 1], parent[o + 1], ready[o + 1] = ie0 + engine[f], ie_service[result[f]], o, 0
+                    o += 2
+                    f += 1
+                s += 1
+            t += 1
+    return o
 
 
 class NoTiming:
