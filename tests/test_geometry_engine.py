@@ -633,7 +633,9 @@ def check_clipping(V, extra_attrs=2):
     B = attrs2[tris2][..., :3].astype(np.float64)
     E = attrs2[tris2][..., 3:].astype(np.float64)
     Vs = V64[src]
-    scale = np.abs(P).max(axis=(1, 2))[:, None, None]
+    # the coordinates the interpolations worked on: the piece's and its source triangle's (a small
+    # piece of a large triangle crossing w = 0 carries errors of the large one's size)
+    scale = np.maximum(np.abs(P).max(axis=(1, 2)), np.abs(Vs).max(axis=(1, 2)))[:, None, None]
     # inside the clip volume: a vertex made on one plane lies on it exactly; later planes move it by
     # interpolation errors of a few u of the polygon's coordinates (measured at most 2.5u)
     assert np.all(np.abs(P[..., :3]) - P[..., 3:4] <= 8 * U * scale)
