@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from archsim import jit
-from archsim.jit import prange
+from archsim.jit import helper, prange
 from archsim.config import RasterConfig
 from archsim.fixedpoint import ROUNDING_CODE, Rounding, round_scaled_div_code
 from archsim.poly_engine import Setup, check_matches
@@ -54,7 +54,8 @@ class Spans:
     x: np.ndarray  # (ns,) start pixel
     y: np.ndarray  # (ns,)
     length: np.ndarray  # (ns,) pixels, >= 1
-    start_q: np.ndarray  # (ns, P) parameter values at the start pixel's centre, iter_frac_bits below the LSB
+    start_q: np.ndarray | None  # (ns, P) parameter values at the start pixel's centre, iter_frac_bits below
+    # the LSB (None when spans() was asked for none)
     span_direction: str
     work: AreaWork = field(default_factory=AreaWork)
 
@@ -129,26 +130,38 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
     return out_row[:ns], out_line[:ns], out_lo[:ns], out_hi[:ns], total
 
 
-@jit.kernel(parallel=True)
-def start_values(row, sx, sy, S, cx, cy, v0, area2, nx, ny, G, code):
-    """Every span's parameters at its start pixel's centre, exactly, with G fraction bits.
+@helper
+def start_value(t, p, sx, sy, S, cx, cy, v0, area2, nx, ny, G, code):
+    """Parameter p of triangle t at the centre of pixel (sx, sy), exactly, with G fraction bits.
 
     The value at (X, Y) is p0 + (Nx (X - x0) + Ny (Y - y0)) / area2; in doubled coordinates (the centre
     is (2 sx + 1) S / 2) that is (2 p0 area2 + Nx X2 + Ny Y2) / (2 area2), a numerator below 2**62
     (poly_engine HEADROOM), rounded by fixedpoint.round_scaled_div_code without forming it times 2**G.
     """
+    X2 = (2 * sx + 1) * S - 2 * cx[t]
+    Y2 = (2 * sy + 1) * S - 2 * cy[t]
+    num = 2 * v0[t, p] * area2[t] + nx[t, p] * X2 + ny[t, p] * Y2
+    return round_scaled_div_code(num, 2 * area2[t], G, code)
+
+
+@jit.kernel(parallel=True)
+def start_values(row, sx, sy, S, cx, cy, v0, area2, nx, ny, G, code):
+    """Every span's parameters at its start pixel's centre (start_value)."""
     ns = row.shape[0]
     P = v0.shape[1]
     out = np.empty((ns, P), np.int64)
     for k in prange(ns):  # spans are independent
-        t = row[k]
-        X2 = (2 * sx[k] + 1) * S - 2 * cx[t]
-        Y2 = (2 * sy[k] + 1) * S - 2 * cy[t]
-        a2 = area2[t]
         for p in range(P):
-            num = 2 * v0[t, p] * a2 + nx[t, p] * X2 + ny[t, p] * Y2
-            out[k, p] = round_scaled_div_code(num, 2 * a2, G, code)
+            out[k, p] = start_value(row[k], p, sx[k], sy[k], S, cx, cy, v0, area2, nx, ny, G, code)
     return out
+
+
+def start_operands(setup: Setup) -> tuple:
+    """start_value's per-triangle arguments after (t, p, sx, sy): S, corner 0's x, y and values, area2,
+    nx, ny, G and the rounding code."""
+    return (1 << setup.subpixel_bits, setup.x[:, 0].copy(), setup.y[:, 0].copy(),
+            np.ascontiguousarray(setup.v[:, 0, :]), setup.area2, setup.nx, setup.ny, setup.iter_frac_bits,
+            ROUNDING_CODE[Rounding(setup.iter_rounding)])
 
 
 def _box(box) -> tuple[int, int, int, int]:
@@ -161,8 +174,10 @@ def _box(box) -> tuple[int, int, int, int]:
     return tuple(int(b) for b in vals)
 
 
-def spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int) -> Spans:
-    """Walk every set-up triangle over the clip box (half-open pixels) and emit its spans."""
+def spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int, with_start: bool = True) -> Spans:
+    """Walk every set-up triangle over the clip box (half-open pixels) and emit its spans, with their
+    start values unless with_start is False (span_processor.iterate_and_write computes them itself,
+    as it consumes them, with the same start_value)."""
     check_matches(setup, cfg_raster, "area engine")
     if subpixel_bits != setup.subpixel_bits:
         raise ValueError(f"area engine: subpixel_bits {subpixel_bits} differs from the setup's "
@@ -181,9 +196,8 @@ def spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int) -> Sp
     else:
         sx, sy = lo, line  # the left pixel
 
-    start_q = start_values(row, np.asarray(sx, np.int64), np.asarray(sy, np.int64), S, setup.x[:, 0].copy(),
-                           setup.y[:, 0].copy(), np.ascontiguousarray(setup.v[:, 0, :]), setup.area2, setup.nx,
-                           setup.ny, setup.iter_frac_bits, ROUNDING_CODE[Rounding(setup.iter_rounding)])
+    sx, sy = np.asarray(sx, np.int64), np.asarray(sy, np.int64)
+    start_q = start_values(row, sx, sy, *start_operands(setup)) if with_start else None
 
     work = AreaWork(triangles=setup.n, spans=int(row.shape[0]), fragments=int(length.sum()))
     if vertical:

@@ -19,6 +19,7 @@ of every fragment that passed, once per draw buffer.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -191,9 +192,11 @@ def engine_of(x: np.ndarray, y: np.ndarray, n_sp: int, n_ie: int, interleave: st
     return engine_code(x, y, n_sp, n_ie, int(interleave == "row-mod"))
 
 
+@functools.lru_cache(maxsize=16)
 def engine_tables(width: int, height: int, n_sp: int, n_ie: int, interleave: str) -> tuple[np.ndarray, np.ndarray]:
     """(column part (width,), row part (height,)) of engine_of: engine_of(x, y) = column[x] + row[y],
-    since engine_code is a sum of a term in x and a term in y."""
+    since engine_code is a sum of a term in x and a term in y. Cached (a window's tables serve every
+    draw call), so the arrays are shared: read them only."""
     xs, ys = np.arange(width, dtype=np.int64), np.arange(height, dtype=np.int64)
     return engine_of(xs, np.zeros_like(xs), n_sp, n_ie, interleave), engine_of(np.zeros_like(ys), ys, n_sp, n_ie, interleave)
 
@@ -247,16 +250,24 @@ def account(table: np.ndarray, result: np.ndarray, state: FragmentState, n_targe
     (engine, outcome) pairs: the outcome (0 passed, 1 stencil failed, 2 depth failed) decides every
     counter, as the stencil ops are fixed for the draw call. Adds to counts; result is each fragment's
     outcome, for the timing model."""
-    per_outcome = outcome_work(state, n_targets)
-    increments = table @ np.stack([per_outcome[key] for key in COUNTERS], axis=1)  # (engines, COUNTERS)
+    matrix, nbytes, blends = _outcome_tables(state, n_targets, framebuffer.depth_bytes)
+    increments = table @ matrix  # (engines, COUNTERS)
     counts += increments
     totals = dict(zip(COUNTERS, increments.sum(axis=0).tolist()))
     traffic = framebuffer.traffic
     for key, (memory, direction, size) in _ACCESS_BYTES.items():
-        nbytes = (framebuffer.depth_bytes if size == "depth" else size) * totals[key]
-        (traffic.read if direction == "read" else traffic.write)(memory, nbytes)
-    return FragmentOutcomes(result=result, bytes=outcome_bytes(per_outcome, framebuffer.depth_bytes),
-                            blends=per_outcome["blended"])
+        moved = (framebuffer.depth_bytes if size == "depth" else size) * totals[key]
+        (traffic.read if direction == "read" else traffic.write)(memory, moved)
+    return FragmentOutcomes(result=result, bytes=nbytes, blends=blends)
+
+
+@functools.lru_cache(maxsize=64)
+def _outcome_tables(state: FragmentState, n_targets: int, depth_bytes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """outcome_work as a (3, COUNTERS) matrix, with outcome_bytes and the blends per outcome: cached
+    per state (a frame has a handful), so the arrays are shared: read them only."""
+    per_outcome = outcome_work(state, n_targets)
+    return (np.stack([per_outcome[key] for key in COUNTERS], axis=1), outcome_bytes(per_outcome, depth_bytes),
+            per_outcome["blended"])
 
 
 # Which counter is a memory access, and its memory, direction and bytes ("depth": framebuffer.depth_bytes).

@@ -46,8 +46,9 @@ def _register_helpers() -> None:
             _registered.add(fn)
 
 
-# A parallel kernel whose first argument has fewer elements than this runs its serial build: a
-# parallel launch costs tens of microseconds, more than a small draw call's whole loop.
+# A parallel kernel whose first argument has fewer elements than this runs its serial build (unless
+# its caller judges the work otherwise, Kernel.run): a parallel launch costs tens of microseconds,
+# more than a small draw call's whole loop.
 PARALLEL_MIN = 4096
 
 
@@ -89,9 +90,14 @@ class Kernel:
         return self._jit_parallel
 
     def __call__(self, *args):
+        return self.run(self.parallel and getattr(args[0], "size", 0) >= PARALLEL_MIN, *args)
+
+    def run(self, parallel: bool, *args):
+        """Call the kernel's parallel build if `parallel` (a kernel whose work is not the size of its
+        first argument says so itself), else its serial build."""
         if not _enabled:
             return self.py(*args)
-        if self.parallel and getattr(args[0], "size", 0) >= PARALLEL_MIN:
+        if parallel and self.parallel:
             return self.jit_parallel(*args)
         return self.jit(*args)
 

@@ -516,7 +516,7 @@ class Machine:
         st, ras, sb = self.state, self.config.raster, self.config.geometry.subpixel_bits
         setup = poly_engine.setup(X, Y, V, ras, sb)
         self.poly_work.add(setup.work)
-        spans = area_engine.spans(setup, self._box(), ras, sb)
+        spans = area_engine.spans(setup, self._box(), ras, sb, with_start=False)
         self.area_work.add(spans.work)
         fed = span_processor.iterate_and_write(spans, setup, ras, self.n_sp, st.fragment, self.framebuffer,
                                                self.framebuffer.targets(st.draw_buffer), self.engine_counts)

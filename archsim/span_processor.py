@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from archsim import image_engine
-from archsim.area_engine import Spans
+from archsim.area_engine import Spans, start_operands, start_value
 from archsim.config import RasterConfig
 from archsim import jit
 from archsim.jit import helper, prange
@@ -142,11 +142,12 @@ def iterate(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
 
 
 @jit.kernel(parallel=True)
-def iterate_to_engines(length, sx, sy, row, start_q, slope_q, pmin, pmax, G, code, vertical, groups, engine_x,
-                       engine_y, depth, stencil, depth_test, depth_func, depth_write, stencil_test, stencil_func,
+def iterate_to_engines(length, sx, sy, row, S, cx, cy, v0, area2, nx, ny, slope_q, pmin, pmax, G, code, vertical,
+                       groups, engine_x, engine_y, depth, stencil, depth_test, depth_func, depth_write, stencil_test, stencil_func,
                        stencil_ref, stencil_mask, op_fail, op_zfail, op_zpass, stencil_writemask, stencil_max,
                        colour0, colour1, n_targets, blend, src_factor, dst_factor, mask, engine, result, table):
-    """Every span iterated as iterate_spans does, each fragment handed straight to its image engine
+    """Every span iterated as iterate_spans does, from the Area Engine's start values (area_engine.start_value
+    with its operands S ... ny, computed here where they are consumed), each fragment handed straight to its image engine
     (image_engine.test_fragment, then write_colour into the n_targets colour buffers), as the
     hardware's span processors feed their engines: no list of fragments is kept.
 
@@ -159,17 +160,19 @@ def iterate_to_engines(length, sx, sy, row, start_q, slope_q, pmin, pmax, G, cod
     engine_y[y] (image_engine.engine_code is a sum of a column's part and a row's part), two lookups
     in place of three integer divisions per fragment."""
     ns = length.shape[0]
-    P = start_q.shape[1]
+    P = v0.shape[1]
     first = np.empty(ns, np.int64)
     nf = 0
     for s in range(ns):
         first[s] = nf
         nf += length[s]
     clamps = 0
+    all_starts = np.empty((groups, P), np.int64)
     scratch = np.empty((groups, 4, 4), np.int64)  # per group: source, destination and the two factors
     all_values = np.empty((groups, P), np.int64)
     for g in prange(groups):
         values = all_values[g]
+        start = all_starts[g]
         src, dst, fs, fd = scratch[g, 0], scratch[g, 1], scratch[g, 2], scratch[g, 3]
         for s in range(ns):
             if vertical:  # the whole span is in column sx: this group's, or not
@@ -179,9 +182,12 @@ def iterate_to_engines(length, sx, sy, row, start_q, slope_q, pmin, pmax, G, cod
                 k0 = (g - sx[s]) % groups
                 step = groups
             t = row[s]
+            if k0 < length[s]:
+                for p in range(P):
+                    start[p] = start_value(t, p, sx[s], sy[s], S, cx, cy, v0, area2, nx, ny, G, code)
             for k in range(k0, length[s], step):
                 for p in range(P):
-                    v, clamped = span_value(start_q[s, p], slope_q[t, p], k, pmin[t, p], pmax[t, p], G, code)
+                    v, clamped = span_value(start[p], slope_q[t, p], k, pmin[t, p], pmax[t, p], G, code)
                     values[p] = v
                     clamps += clamped
                 x = sx[s] if vertical else sx[s] + k
@@ -217,7 +223,8 @@ class EngineFeed:
 def iterate_and_write(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int,
                       state: image_engine.FragmentState, framebuffer, draw_buffers: tuple[str, ...],
                       counts: np.ndarray, groups: int | None = None) -> EngineFeed:
-    """The span processors iterate every span (as iterate does) and hand each fragment to its image
+    """The span processors iterate every span (as iterate does; the spans need no start values, see
+    area_engine.spans) and hand each fragment to its image
     engine, which tests and writes it (as image_engine.process does), in one pass with no fragment
     list; the engines' work is added to counts (engines, COUNTERS). groups: how many column sets
     run side by side (default: one per thread for a large draw call); it never changes a result."""
@@ -229,16 +236,17 @@ def iterate_and_write(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_sp
     n_eng = n_sp * n_ie
     if counts.shape[0] != n_eng:
         raise ValueError(f"counts has {counts.shape[0]} rows for {n_eng} image engines")
-    if groups is None:
-        groups = jit.threads() if spans.n >= jit.PARALLEL_MIN else 1
     nf = int(spans.length.sum())
+    if groups is None:  # the work is the fragments
+        groups = jit.threads() if nf >= jit.PARALLEL_MIN else 1
     engine, result = np.empty(nf, np.int64), np.empty(nf, np.int8)
     table = np.zeros((groups, n_eng, 3), np.int64)
     writes, *colour = image_engine.colour_args(state)
     targets = [framebuffer.colour[name] for name in draw_buffers] if writes else []
     buffers = (targets + targets + [np.zeros((1, 1, 4), np.uint8)] * 2)[:2]
-    clamps = iterate_to_engines(
-        spans.length, spans.x, spans.y, spans.row, spans.start_q, setup.slope_q, setup.pmin, setup.pmax,
+    clamps = iterate_to_engines.run(
+        groups > 1,
+        spans.length, spans.x, spans.y, spans.row, *start_operands(setup)[:-2], setup.slope_q, setup.pmin, setup.pmax,
         setup.iter_frac_bits, ROUNDING_CODE[Rounding(setup.iter_rounding)], spans.span_direction == "vertical",
         groups, *image_engine.engine_tables(framebuffer.width, framebuffer.height, n_sp, n_ie,
                                             cfg_raster.image_engine_interleave),

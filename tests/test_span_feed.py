@@ -92,7 +92,7 @@ def test_one_pass_equals_the_units_one_after_the_other(scene, state, direction, 
 
 
 def test_a_large_draw_call_runs_the_parallel_build_alike():
-    """Enough spans for the parallel build (jit.PARALLEL_MIN): one column group per thread, and more."""
+    """Enough fragments for the parallel build (jit.PARALLEL_MIN): one column group per thread, and more."""
     rng = np.random.default_rng(5)
     m = 3000
     cx, cy = rng.integers(0, W * 8, m), rng.integers(0, H * 8, m)
@@ -103,7 +103,7 @@ def test_a_large_draw_call_runs_the_parallel_build_alike():
                           stencil_ops=("keep", "incr", "invert"), blend=True, blend_src="src_alpha",
                           blend_dst="one_minus_src_alpha")
     s = setup(X, Y, V, RasterConfig(), 3)
-    assert spans(s, (0, 0, W, H), RasterConfig(), 3).n >= jit.PARALLEL_MIN
+    assert spans(s, (0, 0, W, H), RasterConfig(), 3).length.sum() >= jit.PARALLEL_MIN
     assert both_ways(X, Y, V, RasterConfig(), state, ("back",), 3, groups_list=(None, 2, 5)) > 0
 
 
