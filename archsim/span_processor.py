@@ -141,6 +141,12 @@ def iterate(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
                      fragments_per_sp=fragments_per_sp, work=work)
 
 
+# Fragments from which iterate_and_write splits a draw call over the threads: below it waking them costs
+# more than the split saves (Figure 11's 4,000-fragment draw calls took 0.28 ms split in two against
+# 0.15 ms in one, on 2 cores).
+FEED_PARALLEL_MIN = 16384
+
+
 @jit.kernel(parallel=True)
 def iterate_to_engines(length, sx, sy, row, S, cx, cy, v0, area2, nx, ny, slope_q, pmin, pmax, G, code, vertical,
                        groups, engine_x, engine_y, depth, stencil, depth_test, depth_func, depth_write, stencil_test, stencil_func,
@@ -238,7 +244,7 @@ def iterate_and_write(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_sp
         raise ValueError(f"counts has {counts.shape[0]} rows for {n_eng} image engines")
     nf = int(spans.length.sum())
     if groups is None:  # the work is the fragments
-        groups = jit.threads() if nf >= jit.PARALLEL_MIN else 1
+        groups = jit.threads() if nf >= FEED_PARALLEL_MIN else 1
     engine, result = np.empty(nf, np.int64), np.empty(nf, np.int8)
     table = np.zeros((groups, n_eng, 3), np.int64)
     writes, *colour = image_engine.colour_args(state)

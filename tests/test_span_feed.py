@@ -13,7 +13,7 @@ from archsim.config import RasterConfig, config_from_dict
 from archsim.framebuffer import Framebuffer
 from archsim.image_engine import COUNTERS, FragmentState, engine_of, process
 from archsim.poly_engine import setup
-from archsim.span_processor import iterate, iterate_and_write
+from archsim.span_processor import FEED_PARALLEL_MIN, iterate, iterate_and_write
 from archsim.stats import MemoryTraffic
 from archsim.trace import BLEND_FACTORS, COMPARE, STENCIL_OPS
 
@@ -92,9 +92,9 @@ def test_one_pass_equals_the_units_one_after_the_other(scene, state, direction, 
 
 
 def test_a_large_draw_call_runs_the_parallel_build_alike():
-    """Enough fragments for the parallel build (jit.PARALLEL_MIN): one column group per thread, and more."""
+    """Enough fragments for the parallel build (FEED_PARALLEL_MIN): one column group per thread, and more."""
     rng = np.random.default_rng(5)
-    m = 3000
+    m = 12000
     cx, cy = rng.integers(0, W * 8, m), rng.integers(0, H * 8, m)
     X = cx[:, None] + rng.integers(-40, 41, (m, 3))
     Y = cy[:, None] + rng.integers(-40, 41, (m, 3))
@@ -103,7 +103,7 @@ def test_a_large_draw_call_runs_the_parallel_build_alike():
                           stencil_ops=("keep", "incr", "invert"), blend=True, blend_src="src_alpha",
                           blend_dst="one_minus_src_alpha")
     s = setup(X, Y, V, RasterConfig(), 3)
-    assert spans(s, (0, 0, W, H), RasterConfig(), 3).length.sum() >= jit.PARALLEL_MIN
+    assert spans(s, (0, 0, W, H), RasterConfig(), 3).length.sum() >= FEED_PARALLEL_MIN
     assert both_ways(X, Y, V, RasterConfig(), state, ("back",), 3, groups_list=(None, 2, 5)) > 0
 
 
