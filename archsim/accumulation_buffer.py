@@ -78,6 +78,7 @@ class FixedArithmetic:
         frac = cfg.colour_frac_bits if cfg.input_scale == "shift" else 0
         self.fmt = FixedFormat(cfg.bits, frac, cfg.signed, self.rounding, Overflow(cfg.overflow))
         self.one = (255 << cfg.colour_frac_bits) if cfg.input_scale == "shift" else self.fmt.hi
+        self._tables: dict[float, tuple[np.ndarray, bool]] = {}
 
     def weight(self, w: float) -> tuple[int, bool]:
         """The weight in weight_frac_bits fixed point (rounded), after clamping to the configured range."""
@@ -85,7 +86,13 @@ class FixedArithmetic:
         return round_fraction(Fraction(wc) * (1 << self.cfg.weight_frac_bits), self.rounding), wc != w
 
     def operand_table(self, w: float) -> tuple[np.ndarray, bool]:
-        """Raw operand for every colour byte 0..255 at weight w, before the overflow rule."""
+        """Raw operand for every colour byte 0..255 at weight w, before the overflow rule (kept per
+        weight: a run uses a few, once per pass each; the table is shared, read it only)."""
+        if w not in self._tables:
+            self._tables[w] = self._operand_table(w)
+        return self._tables[w]
+
+    def _operand_table(self, w: float) -> tuple[np.ndarray, bool]:
         wi, clamped = self.weight(w)
         den = 255 << self.cfg.weight_frac_bits
         # Python ints (an object array): c * W * one reaches 2**68 for 32-bit buffers, past int64.
@@ -227,7 +234,10 @@ class AccumulationBuffer:
         self.cfg = cfg
         self.arith = ARITHMETIC[cfg.arithmetic](cfg)
         self.fmt: FixedFormat = self.arith.fmt
-        self.memory = np.zeros((height, width, 4), dtype=np.int64)
+        # int32 storage when every raw value fits (all presets but unsigned 32-bit): half the memory
+        # traffic of ACCUMULATE; values are read out as int64 (_read) before any arithmetic on them
+        fits32 = self.fmt.lo >= -(1 << 31) and self.fmt.hi < (1 << 31)
+        self.memory = np.zeros((height, width, 4), dtype=np.int32 if fits32 else np.int64)
         self.bytes_per_pixel = 4 * cfg.bits // 8
         self.traffic = traffic
         self.work = AccumulationWork()
@@ -240,7 +250,7 @@ class AccumulationBuffer:
 
     def _read(self, box: Box) -> np.ndarray:
         self.traffic.read("accum", box.pixels * self.bytes_per_pixel)
-        return self.memory[box.slices]
+        return self.memory[box.slices].astype(np.int64)
 
     def _count(self, op: str, box: Box, clamped: bool = False) -> None:
         setattr(self.work, f"{op}_ops", getattr(self.work, f"{op}_ops") + 1)
