@@ -663,6 +663,8 @@ def check_clipping(V, extra_attrs=2):
         poly = sh_clip_reference(rows, CLIP_PLANES)
         if poly and min(p[3] for p in poly) <= 64 * U * np.abs(V64[i]).max():
             continue  # reaches the eye (w = 0) inside the volume: no screen area, the clipper may drop it
+        if any(max(abs(plane(v)) for v in V64[i]) <= 64 * U * np.abs(V64[i]).max() for plane in CLIP_PLANES):
+            continue  # lies in a clip plane to float32's precision: which side it is on is not defined
         want = polygon_area([p[4:6] for p in poly])
         assert abs(got[i] - want) <= 64 * U, (i, got[i], want)
     return clip2, attrs2, tris2, src, counts
