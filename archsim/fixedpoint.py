@@ -143,7 +143,7 @@ def round_scaled_float(x: np.ndarray, frac: int, rounding: Rounding) -> np.ndarr
     rounded integer. Values outside that range, NaN or infinities are an error.
     """
     s = np.ldexp(np.asarray(x, dtype=np.float64), frac)
-    if not np.all(np.isfinite(s)) or np.any(np.abs(s) >= 2.0**53):
+    if not np.max(np.abs(s), initial=0.0) < 2.0**53:  # NaN propagates through max and fails the compare
         raise FixedPointError(f"value cannot be rounded exactly into a format with {frac} fraction bits")
     fl = np.floor(s)
     d = s - fl  # exact, 0 <= d < 1

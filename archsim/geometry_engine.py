@@ -798,10 +798,11 @@ def to_window(clip, viewport, depth_range, subpixel_bits: int, depth_bits: int):
     if not 0 <= depth_bits <= 29:
         raise ValueError(f"to_window: depth_bits must be in [0, 29] for exact snapping, got {depth_bits}")
     xw, yw, zw = window_coordinates(clip, viewport, depth_range)
-    X = round_scaled_float(xw.astype(np.float64), subpixel_bits, Rounding.NEAREST_EVEN)
-    Y = round_scaled_float(yw.astype(np.float64), subpixel_bits, Rounding.NEAREST_EVEN)
     zmax = (1 << depth_bits) - 1
-    Z = round_scaled_float(zw.astype(np.float64) * float(zmax), 0, Rounding.NEAREST_EVEN)
+    # one rounding of the three, each scaled exactly first (a power of two; z's integer, see above)
+    grid = float(1 << subpixel_bits)
+    scaled = np.stack([xw.astype(np.float64) * grid, yw.astype(np.float64) * grid, zw.astype(np.float64) * float(zmax)])
+    X, Y, Z = round_scaled_float(scaled, 0, Rounding.NEAREST_EVEN)
     return X, Y, np.clip(Z, 0, zmax)
 
 

@@ -198,7 +198,8 @@ def engine_tables(width: int, height: int, n_sp: int, n_ie: int, interleave: str
     since engine_code is a sum of a term in x and a term in y. Cached (a window's tables serve every
     draw call), so the arrays are shared: read them only."""
     xs, ys = np.arange(width, dtype=np.int64), np.arange(height, dtype=np.int64)
-    return engine_of(xs, np.zeros_like(xs), n_sp, n_ie, interleave), engine_of(np.zeros_like(ys), ys, n_sp, n_ie, interleave)
+    return (engine_of(xs, np.zeros_like(xs), n_sp, n_ie, interleave),
+            engine_of(np.zeros_like(ys), ys, n_sp, n_ie, interleave))
 
 
 COUNTERS = tuple(f.name for f in dataclasses.fields(ImageEngineWork))
@@ -262,7 +263,7 @@ def account(table: np.ndarray, result: np.ndarray, state: FragmentState, n_targe
 
 
 @functools.lru_cache(maxsize=64)
-def _outcome_tables(state: FragmentState, n_targets: int, depth_bytes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _outcome_tables(state: FragmentState, n_targets: int, depth_bytes: int) -> tuple[np.ndarray, ...]:
     """outcome_work as a (3, COUNTERS) matrix, with outcome_bytes and the blends per outcome: cached
     per state (a frame has a handful), so the arrays are shared: read them only."""
     per_outcome = outcome_work(state, n_targets)

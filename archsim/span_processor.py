@@ -149,13 +149,15 @@ FEED_PARALLEL_MIN = 16384
 
 @jit.kernel(parallel=True)
 def iterate_to_engines(length, sx, sy, row, S, cx, cy, v0, area2, nx, ny, slope_q, pmin, pmax, G, code, vertical,
-                       groups, engine_x, engine_y, depth, stencil, depth_test, depth_func, depth_write, stencil_test, stencil_func,
-                       stencil_ref, stencil_mask, op_fail, op_zfail, op_zpass, stencil_writemask, stencil_max,
-                       colour0, colour1, n_targets, blend, src_factor, dst_factor, mask, engine, result, table):
-    """Every span iterated as iterate_spans does, from the Area Engine's start values (area_engine.start_value
-    with its operands S ... ny, computed here where they are consumed), each fragment handed straight to its image engine
-    (image_engine.test_fragment, then write_colour into the n_targets colour buffers), as the
-    hardware's span processors feed their engines: no list of fragments is kept.
+                       groups, engine_x, engine_y, depth, stencil, depth_test, depth_func, depth_write, stencil_test,
+                       stencil_func, stencil_ref, stencil_mask, op_fail, op_zfail, op_zpass, stencil_writemask,
+                       stencil_max, colour0, colour1, n_targets, blend, src_factor, dst_factor, mask, engine, result,
+                       table):
+    """Every span iterated as iterate_spans does, from the Area Engine's start values
+    (area_engine.start_value with its operands S ... ny, computed here where they are consumed), each
+    fragment handed straight to its image engine (image_engine.test_fragment, then write_colour into
+    the n_targets colour buffers), as the hardware's span processors feed their engines: no list of
+    fragments is kept.
 
     Fragments of one pixel must meet the engines in order, and pixels of different columns mod
     `groups` are disjoint, so the pixels are split into `groups` sets by column (x mod groups) and each

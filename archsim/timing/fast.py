@@ -10,9 +10,9 @@ The graph is acyclic because every edge points from an earlier item (in its unit
 or a token strictly earlier in the same FIFO) or from the item's own start. When the array order is
 itself topological (a network in preorder, as the pipeline's chunks are: chunks.preorder) one pass in
 array order solves it (sweep), links and all; otherwise Kahn's algorithm does (link, then solve):
-each node is settled once, after all its predecessors. Either way the cost is O(items), whatever the cycle counts are (they only
-appear as values). The stepped reference (stepped.py) must agree exactly; tests/test_timing.py holds
-them to it.
+each node is settled once, after all its predecessors. Either way the cost is O(items), whatever the
+cycle counts are (they only appear as values). The stepped reference (stepped.py) must agree exactly;
+tests/test_timing.py holds them to it.
 """
 
 from __future__ import annotations

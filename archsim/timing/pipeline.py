@@ -37,8 +37,9 @@ multiple of the unit clocks, so every unit cycle is a whole number of model cycl
 
 Each draw call or operation is one chunk, its items in preorder (each followed by its subtree: a
 vertex, its reorganizer item, its triangles, each with its spans, each with its fragments), solved
-exactly by chunks.ChunkedTiming in one pass with the FIFO and unit state carried over, so memory stays proportional to a draw call while the pipeline overlaps
-draw calls, passes and frames as the hardware does.
+exactly by chunks.ChunkedTiming in one pass with the FIFO and unit state carried over, so memory
+stays proportional to a draw call while the pipeline overlaps draw calls, passes and frames as the
+hardware does.
 
 Segments: a pass ends with each accumulation op that takes the colour buffer in (accumulate, load,
 clear_accumulate); a frame ends with each swap. A segment's interval runs from the end of the
@@ -518,11 +519,14 @@ def _draw_chunk(ge_service, head, host_free, vr_service, triangle_vertex, pe_ser
                 unit[o], service[o], parent[o], ready[o] = 3, ae_service, tri, 0
                 span = o
                 o += 1
-                sp = sp0 + engine[f] // n_ie  # a span's fragments are all in its first column's processor
+                # a span's fragments all go to its first pixel's span processor (its column's, for vertical
+                # spans): an item's children are in one unit
+                sp = sp0 + engine[f] // n_ie
                 for k in range(span_length[s]):
                     unit[o], parent[o], ready[o] = sp, span, 0
                     service[o] = sp_first_service if k == 0 else sp_service  # the first also sets the span up
-                    unit[o + 1], service[o + 1], parent[o + 1], ready[o + 1] = ie0 + engine[f], ie_service[result[f]], o, 0
+                    unit[o + 1], service[o + 1] = ie0 + engine[f], ie_service[result[f]]
+                    parent[o + 1], ready[o + 1] = o, 0
                     o += 2
                     f += 1
                 s += 1
