@@ -44,9 +44,8 @@ HEADROOM (int64; each bound is checked per draw call by _check_bounds, vectorise
   - area2 = dx1 dy2 - dx2 dy1:        0 < area2 <= W*H < 2**34 (a triangle has at most half the area
                                       of its bounding box); the denominator 2*area2 < 2**35
   - Nx, Ny = d1 dy2 - d2 dy1:         |N| < 2 * 2**24 * 2**17 = 2**42
-  - slope numerator S*N:              < 2**(42+s); its floor quotient q by area2 is < 2**(42+s), and
-                                      q * 2**G < 2**(42+s+G) <= 2**62 because s + G <= 20; the
-                                      remainder term r * 2**G < 2**35 * 2**16 = 2**51
+  - slope numerator S*N:              < 2**(42+s), so S*N * 2**G < 2**(42+s+G) <= 2**62 because
+                                      s + G <= 20: the slope is one rounded division of that by area2
   - value at a covered sample, times 2*area2 (the Area Engine's start values):
         2*p0*area2 + Nx*(X2 - 2x0) + Ny*(Y2 - 2y0)
     a covered sample lies in the triangle's bounding box, so |X2 - 2x0|, |Y2 - 2y0| < 2**18, and
@@ -56,7 +55,8 @@ HEADROOM (int64; each bound is checked per draw call by _check_bounds, vectorise
     (length - 1) * |exact per-pixel slope| <= pmax - pmin < 2**24, and k*|slope_q| <= 2**(24+G) + k
     < 2**41; |start_q| < 2**40 + 1. (A single-pixel span never multiplies its slope, which can be as
     large as 2**62 on a sliver.)
-fixedpoint.round_scaled_div_code never forms num * 2**G, which is what keeps the last three inside int64.
+The start values' numerator times 2**G would not fit: fixedpoint.round_scaled_div_code rounds them
+without forming it, which is what keeps them inside int64.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ import numpy as np
 from archsim.config import RasterConfig
 from archsim import jit
 from archsim.jit import prange
-from archsim.fixedpoint import ROUNDING_CODE, Rounding, round_scaled_div_code
+from archsim.fixedpoint import ROUNDING_CODE, Rounding, round_div_code
 from archsim.stats import WorkRecord, counter
 
 COORD_LIMIT = 1 << 17  # |x|, |y| and every triangle's extent, in subpixel units (see HEADROOM)
@@ -184,7 +184,8 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, x, y, v, a, b, c, 
             ny[k, p] = d2 * dx1 - d1 * dx2
             # per-pixel slope along the span: vertical spans step y by -1 pixel, horizontal ones x by +1
             step = -S * ny[k, p] if vertical else S * nx[k, p]
-            slope_q[k, p] = round_scaled_div_code(step, area2[k], G, code)
+            # |step| 2**G < 2**(42 + s + G) <= 2**62 (HEADROOM): the scaled numerator fits, one division
+            slope_q[k, p] = round_div_code(step * (1 << G), area2[k], code)
             pmin[k, p] = min(v[k, 0, p], v[k, 1, p], v[k, 2, p])
             pmax[k, p] = max(v[k, 0, p], v[k, 1, p], v[k, 2, p])
     return 0, -1
