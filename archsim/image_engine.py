@@ -12,8 +12,11 @@ factors are integers 0..255 standing for 0..1 (an estimate of the image engines'
 exact rational, correctly rounded; a denominator of 255 has no ties).
 
 Fragments are processed strictly in order (a pixel written twice in one draw call sees its first
-write), in two numba kernels: the stencil and depth tests with their updates, then the colour write
-of every fragment that passed, once per draw buffer.
+write). The operations on one fragment are two helpers, test_fragment (the stencil and depth tests
+with their updates) and write_colour; the machine runs them straight from the span processors'
+iteration (span_processor.iterate_and_write, no list of fragments), and process runs them on a list
+of fragments, in two kernels (the tests, then the colour writes of the fragments that passed, once
+per draw buffer), for the unit on its own.
 """
 
 from __future__ import annotations

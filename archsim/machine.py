@@ -425,7 +425,7 @@ class Machine:
         the work records count it so; the simulator transforms and lights each distinct array vertex
         once, which gives the same values, since the Geometry Engine's arithmetic is per vertex. Returns
         the draw call's work item by item, for the timing model."""
-        st, geo, ras = self.state, self.config.geometry, self.config.raster
+        st, geo = self.state, self.config.geometry
         gw, rw = self.geometry_work, self.reorganizer_work
         n = len(pos) if indices is None else len(indices)
         rw.primitives += 1

@@ -13,6 +13,10 @@ Error bound (nearest roundings; directed ones double it): start and slope are ea
 plane value at that pixel's centre, before the output rounding. Since the exact value of a covered
 sample lies in [pmin, pmax], a span shorter than 2**G pixels never needs the clamp with a nearest
 rounding (the error stays below half an LSB); clamps count where slope precision ran out.
+
+iterate gives a draw call's fragments as a list (the unit on its own); iterate_and_write, what the
+machine runs, hands each fragment to its image engine as it is iterated, in one parallel kernel, and
+keeps only each fragment's engine and outcome (for the timing model) and the work counts.
 """
 
 from __future__ import annotations
