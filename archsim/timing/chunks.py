@@ -13,8 +13,10 @@ through two kinds of state, carried here exactly:
   (k = 0, 1, ...) with k < fifo_depth(v) has, as its blocker in the whole network, the token
   fifo_depth(v) places earlier, which is the carried token k; it leaves no earlier than that token's
   release (a hold floor). Fewer tokens so far count as releases at cycle 0, which constrain nothing.
-Each chunk is then one Network with those floors, solved by fast.simulate, and the concatenated chunk
-timings are exactly the timing of the whole network (tests/test_timing.py holds them to it).
+Each chunk is then one Network with those floors, solved as fast.simulate solves a network (one
+fast.sweep when the chunk is in preorder, as the pipeline builds its chunks, with the carried state
+read and updated as it goes; Kahn's algorithm otherwise), and the concatenated chunk timings are
+exactly the timing of the whole network (tests/test_timing.py holds them to it).
 """
 
 from __future__ import annotations
