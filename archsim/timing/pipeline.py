@@ -92,7 +92,7 @@ class DrawItems:
     vertices: int  # vertices sent (every index of draw_elements)
     lights: int  # lights evaluated per vertex (0 unlit)
     clipped_at_vertex: np.ndarray  # (vertices,) clipped triangles completed at each vertex
-    triangle_vertex: np.ndarray  # (m,) the vertex (position sent) completing each triangle set up
+    triangle_vertex: np.ndarray  # (m,) the vertex (position sent) completing each triangle set up, nondecreasing
     span_triangle: np.ndarray  # (ns,) each span's triangle (index into triangle_vertex), nondecreasing
     span_length: np.ndarray  # (ns,) fragments per span
     engine: np.ndarray  # (nf,) each fragment's image engine (span processor = engine // engines per sp)
