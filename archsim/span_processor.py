@@ -75,6 +75,17 @@ class Fragments:
 
 
 @helper
+def span_offsets(length):
+    """Each span's first fragment index in span order, and the number of fragments."""
+    first = np.empty(length.shape[0], np.int64)
+    nf = 0
+    for s in range(length.shape[0]):
+        first[s] = nf
+        nf += length[s]
+    return first, nf
+
+
+@helper
 def span_value(start, slope, k, lo, hi, G, code):
     """The k-th pixel's value of a span: R((start + k slope) / 2**G), clamped to [lo, hi]; returns
     (value, 1 if it was clamped else 0). Headroom: k |slope| < 2**41 (poly_engine HEADROOM, last item),
@@ -97,11 +108,7 @@ def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, code, ve
     """
     ns = length.shape[0]
     P = start_q.shape[1]
-    first = np.empty(ns, np.int64)
-    nf = 0
-    for s in range(ns):
-        first[s] = nf
-        nf += length[s]
+    first, nf = span_offsets(length)
     x = np.empty(nf, np.int64)
     y = np.empty(nf, np.int64)
     sid = np.empty(nf, np.int64)
@@ -173,11 +180,7 @@ def iterate_to_engines(length, sx, sy, row, S, cx, cy, v0, area2, nx, ny, slope_
     in place of three integer divisions per fragment."""
     ns = length.shape[0]
     P = v0.shape[1]
-    first = np.empty(ns, np.int64)
-    nf = 0
-    for s in range(ns):
-        first[s] = nf
-        nf += length[s]
+    first, nf = span_offsets(length)
     clamps = 0
     all_starts = np.empty((groups, P), np.int64)
     scratch = np.empty((groups, 4, 4), np.int64)  # per group: source, destination and the two factors

@@ -15,17 +15,10 @@ from archsim.image_engine import COUNTERS, FragmentState, engine_of, process
 from archsim.poly_engine import setup
 from archsim.span_processor import FEED_PARALLEL_MIN, iterate, iterate_and_write
 from archsim.stats import MemoryTraffic
-from archsim.trace import BLEND_FACTORS, COMPARE, STENCIL_OPS
+from tests.test_image_engine import states  # every OpenGL 1.1 fragment state
 
 W, H = 13, 11
 N_SP, N_IE = 5, 4
-
-states = st.builds(
-    FragmentState, depth_test=st.booleans(), depth_func=st.sampled_from(COMPARE), depth_write=st.booleans(),
-    stencil_test=st.booleans(), stencil_func=st.sampled_from(COMPARE), stencil_ref=st.integers(0, 255),
-    stencil_mask=st.integers(0, 255), stencil_ops=st.tuples(*[st.sampled_from(STENCIL_OPS)] * 3),
-    stencil_writemask=st.integers(0, 255), blend=st.booleans(), blend_src=st.sampled_from(BLEND_FACTORS),
-    blend_dst=st.sampled_from(BLEND_FACTORS), colour_mask=st.tuples(*[st.booleans()] * 4))
 
 
 @st.composite
