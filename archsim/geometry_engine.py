@@ -41,8 +41,9 @@ Everything else is +, -, *, / and sqrt, which IEEE 754 makes identical everywher
 The window transform rounds window x and y to the subpixel grid and z to depth_bits, ties to even,
 exactly (see to_window). Colours leave as 8-bit unsigned normalised values (colour_to_unorm8).
 
-Python work is per draw call: everything is vectorised over vertices and triangles, and the few
-triangles that need splitting are clipped by one numba kernel (archsim.jit) over all of them.
+Python work is per draw call: everything is vectorised over vertices and triangles; the matrix
+transforms are a numba kernel over the vertices (float32 scalars in the documented order), and the
+few triangles that need splitting are clipped by one numba kernel (archsim.jit) over all of them.
 """
 
 from __future__ import annotations
@@ -260,11 +261,23 @@ def transform(m, v) -> np.ndarray:
     v = np.asarray(v, dtype=F32)
     if v.ndim != 2 or v.shape[1] != 4:
         raise ValueError(f"transform: expected (n, 4) vertices, got shape {v.shape}")
-    x, y, z, w = v[:, 0], v[:, 1], v[:, 2], v[:, 3]
     out = np.empty_like(v)
-    for i in range(4):
-        out[:, i] = ((m[i, 0] * x + m[i, 1] * y) + m[i, 2] * z) + m[i, 3] * w
+    _rows_times(np.ascontiguousarray(m), np.ascontiguousarray(v), out)
     return out
+
+
+@kernel
+def _rows_times(m, v, out):
+    """out[k, i] = the dot product of row i of m with v[k], in float32, left to right:
+    ((m[i,0] v[k,0] + m[i,1] v[k,1]) + m[i,2] v[k,2]) (+ m[i,3] v[k,3]); one vertex at a time
+    (a per-vertex loop of scalars, not 28 whole-array numpy operations per matrix)."""
+    J = v.shape[1]
+    for k in range(v.shape[0]):
+        for i in range(m.shape[0]):
+            acc = m[i, 0] * v[k, 0]
+            for j in range(1, J):
+                acc = acc + m[i, j] * v[k, j]
+            out[k, i] = acc
 
 
 def normal_matrix(modelview) -> np.ndarray:
@@ -296,8 +309,7 @@ def transform_normals(nm, normals) -> np.ndarray:
     if v.ndim != 2 or v.shape[1] != 3:
         raise ValueError(f"transform_normals: expected (n, 3) normals, got shape {v.shape}")
     out = np.empty_like(v)
-    for i in range(3):
-        out[:, i] = (nm[i, 0] * v[:, 0] + nm[i, 1] * v[:, 1]) + nm[i, 2] * v[:, 2]
+    _rows_times(np.ascontiguousarray(nm), np.ascontiguousarray(v), out)
     return out
 
 

@@ -883,3 +883,17 @@ def test_geometry_work_record():
                                            np.array([[0, 1, 2], [0, 1, 2]]))
     work.count_clip(counts)
     assert (work.triangles_in, work.clipped, work.triangles_out, work.clip_vertices_new) == (2, 2, 4, 4)
+
+
+@given(arrays(F32, (4, 4), elements=st.floats(-1e6, 1e6, width=32)),
+       arrays(F32, (7, 4), elements=st.one_of(special, st.floats(-1e6, 1e6, width=32))))
+def test_transforms_follow_the_documented_order_bit_for_bit(m, v):
+    """transform and transform_normals are dot products left to right in float32, exactly as numpy's
+    float32 operations on whole columns give them (and so on every machine)."""
+    with np.errstate(all="ignore"):
+        want = np.stack([((m[i, 0] * v[:, 0] + m[i, 1] * v[:, 1]) + m[i, 2] * v[:, 2]) + m[i, 3] * v[:, 3]
+                         for i in range(4)], axis=1)
+        want_n = np.stack([(m[i, 0] * v[:, 0] + m[i, 1] * v[:, 1]) + m[i, 2] * v[:, 2] for i in range(3)], axis=1)
+        got, got_n = ge.transform(m, v), ge.transform_normals(m[:3, :3], v[:, :3])
+    assert got.dtype == F32 and np.array_equal(got, want, equal_nan=True)
+    assert got_n.dtype == F32 and np.array_equal(got_n, want_n, equal_nan=True)
