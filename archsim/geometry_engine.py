@@ -786,18 +786,29 @@ def window_coordinates(clip, viewport, depth_range):
     c = np.asarray(clip, dtype=F32)
     if c.ndim != 2 or c.shape[1] != 4:
         raise ValueError(f"window_coordinates: expected (n, 4) clip coordinates, got shape {c.shape}")
-    w = c[:, 3]
-    if not np.all(np.isfinite(c)) or np.any(w == 0):
-        raise ValueError("window_coordinates: vertices must be finite with w != 0 (clip them first)")
     vx, vy, vw, vh = (int(v) for v in viewport)
     near, far = F32(depth_range[0]), F32(depth_range[1])
     hx, hy = F32(vw) / _TWO, F32(vh) / _TWO
     cx, cy = F32(vx) + hx, F32(vy) + hy
     hz, cz = (far - near) / _TWO, (near + far) / _TWO
-    xw = (c[:, 0] / w) * hx + cx
-    yw = (c[:, 1] / w) * hy + cy
-    zw = (c[:, 2] / w) * hz + cz
-    return xw, yw, zw
+    out = np.empty((3, c.shape[0]), F32)
+    if not _window_kernel(np.ascontiguousarray(c), np.array([hx, hy, hz]), np.array([cx, cy, cz]), out):
+        raise ValueError("window_coordinates: vertices must be finite with w != 0 (clip them first)")
+    return out[0], out[1], out[2]
+
+
+@kernel
+def _window_kernel(c, half, centre, out):
+    """out[a, k] = (c[k, a] / c[k, 3]) * half[a] + centre[a] in float32 (a = x, y, z); False if a
+    vertex is not finite or has w == 0 (nothing is then promised of out)."""
+    for k in range(c.shape[0]):
+        w = c[k, 3]
+        if w == 0 or not (math.isfinite(c[k, 0]) and math.isfinite(c[k, 1]) and math.isfinite(c[k, 2])
+                          and math.isfinite(w)):
+            return False
+        for a in range(3):
+            out[a, k] = (c[k, a] / w) * half[a] + centre[a]
+    return True
 
 
 def to_window(clip, viewport, depth_range, subpixel_bits: int, depth_bits: int):
@@ -809,12 +820,11 @@ def to_window(clip, viewport, depth_range, subpixel_bits: int, depth_bits: int):
     """
     if not 0 <= depth_bits <= 29:
         raise ValueError(f"to_window: depth_bits must be in [0, 29] for exact snapping, got {depth_bits}")
-    xw, yw, zw = window_coordinates(clip, viewport, depth_range)
+    xyz = np.stack(window_coordinates(clip, viewport, depth_range))  # (3, n) float32, views of one array
     zmax = (1 << depth_bits) - 1
     # one rounding of the three, each scaled exactly first (a power of two; z's integer, see above)
-    grid = float(1 << subpixel_bits)
-    scaled = np.stack([xw.astype(np.float64) * grid, yw.astype(np.float64) * grid, zw.astype(np.float64) * float(zmax)])
-    X, Y, Z = round_scaled_float(scaled, 0, Rounding.NEAREST_EVEN)
+    scale = np.array([[1 << subpixel_bits], [1 << subpixel_bits], [zmax]], np.float64)
+    X, Y, Z = round_scaled_float(xyz.astype(np.float64) * scale, 0, Rounding.NEAREST_EVEN)
     return X, Y, np.clip(Z, 0, zmax)
 
 

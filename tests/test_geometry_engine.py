@@ -897,3 +897,19 @@ def test_transforms_follow_the_documented_order_bit_for_bit(m, v):
         got, got_n = ge.transform(m, v), ge.transform_normals(m[:3, :3], v[:, :3])
     assert got.dtype == F32 and np.array_equal(got, want, equal_nan=True)
     assert got_n.dtype == F32 and np.array_equal(got_n, want_n, equal_nan=True)
+
+
+@given(arrays(F32, (9, 4), elements=st.floats(-1e6, 1e6, width=32)), st.integers(-50, 50), st.integers(1, 600),
+       st.floats(0, 1), st.floats(0, 1))
+def test_window_coordinates_follow_the_documented_order_bit_for_bit(c, x0, size, near, far):
+    c[:, 3] = np.where(c[:, 3] == 0, F32(1), c[:, 3])
+    hx, cx = F32(size) / F32(2), F32(x0) + F32(size) / F32(2)
+    hz, cz = (F32(far) - F32(near)) / F32(2), (F32(near) + F32(far)) / F32(2)
+    with np.errstate(all="ignore"):
+        want = [(c[:, 0] / c[:, 3]) * hx + cx, (c[:, 1] / c[:, 3]) * hx + cx, (c[:, 2] / c[:, 3]) * hz + cz]
+        got = ge.window_coordinates(c, (x0, x0, size, size), (near, far))
+    for g, w in zip(got, want):
+        assert g.dtype == F32 and np.array_equal(g, w, equal_nan=True)
+    c[4, 3] = F32(0)
+    with pytest.raises(ValueError, match="w != 0"):
+        ge.window_coordinates(c, (x0, x0, size, size), (near, far))
