@@ -1,5 +1,5 @@
 import sys
 
-from archsim.cli import main
+from archsim.tools.cli import main
 
 sys.exit(main())

@@ -21,17 +21,17 @@ from typing import Callable
 
 import numpy as np
 
-from archsim import area_engine, geometry_engine as ge, image_engine, poly_engine, span_processor
-from archsim import vertex_reorganizer as vr
-from archsim.accumulation_buffer import AccumulationBuffer
-from archsim.config import Config
-from archsim.errors import TraceError
-from archsim.fixedpoint import Rounding, round_fraction
-from archsim.framebuffer import COLOUR_BYTES, Box, Framebuffer
-from archsim.poly_engine import COORD_LIMIT
-from archsim.stats import MemoryTraffic, StatsCollector
+from archsim.units import area_engine, geometry_engine as ge, image_engine, poly_engine, span_processor
+from archsim.units import vertex_reorganizer as vr
+from archsim.memory.accumulation_buffer import AccumulationBuffer
+from archsim.core.config import Config
+from archsim.core.errors import TraceError
+from archsim.core.fixedpoint import Rounding, round_fraction
+from archsim.memory.framebuffer import COLOUR_BYTES, Box, Framebuffer
+from archsim.units.poly_engine import COORD_LIMIT
+from archsim.core.stats import MemoryTraffic, StatsCollector
 from archsim.timing.pipeline import DrawItems, NoTiming, PipelineTiming
-from archsim.trace import Command, Trace
+from archsim.core.trace import Command, Trace
 
 # Per-fragment operations that this version does not apply to draw_pixels rectangles.
 FRAGMENT_CAPS = ("depth_test", "stencil_test", "blend")
@@ -202,7 +202,7 @@ class Machine:
         if max(cmd["width"], cmd["height"]) > limit:
             raise TraceError(f"{self._where(cmd)}: viewports are limited to {limit} pixels with "
                              f"geometry.subpixel_bits = {self.config.geometry.subpixel_bits} (the raster "
-                             f"arithmetic's headroom, archsim/poly_engine.py)")
+                             f"arithmetic's headroom, archsim/units/poly_engine.py)")
         if not all(-MAX_VIEWPORT <= v <= MAX_VIEWPORT for v in (cmd["x"], cmd["y"])):
             raise TraceError(f"{self._where(cmd)}: viewport origin must lie within +-{MAX_VIEWPORT} pixels")
         self.state.viewport = (cmd["x"], cmd["y"], cmd["width"], cmd["height"])

@@ -17,11 +17,11 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def main(argv=None) -> int:
-    from archsim import calibration
+    from archsim.tools import calibration
     from archsim.analysis.reference import reference_of
     from archsim.analysis.report import report
     from archsim.analysis.sweep import run_sweep
-    from archsim.outputs import write_text
+    from archsim.core.outputs import write_text
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--only", nargs="*", default=None, help="sweep names to make (default: all, and the calibration)")

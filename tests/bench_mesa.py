@@ -2,7 +2,7 @@
 
     .venv/bin/python tests/bench_mesa.py [--rounds 3] [-o reports/mesa-speed.md]
 
-Workloads: the raster issue's benchmark (archsim.bench: about 10,000 lit Gouraud z-buffered triangles,
+Workloads: the raster issue's benchmark (archsim.tools.bench: about 10,000 lit Gouraud z-buffered triangles,
 64 jittered passes accumulated, 512x512), the shipped lit-mesh trace and the paper's Figure 11 scene
 (traces/fig11-all-at-once-66.jsonl: motion, depth of field, soft shadows with stencil, 66 passes). The engines run in turns
 (archsim, llvmpipe, softpipe, archsim, ...) so that a slow spell of the machine hits all of them; each
@@ -30,11 +30,11 @@ import mesa_oracle as mo  # noqa: E402
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
-from archsim.bench import write_bench_trace  # noqa: E402
-from archsim.config import load_config  # noqa: E402
+from archsim.tools.bench import write_bench_trace  # noqa: E402
+from archsim.core.config import load_config  # noqa: E402
 from archsim.machine import Machine  # noqa: E402
-from archsim.outputs import write_text  # noqa: E402
-from archsim.trace import read_trace  # noqa: E402
+from archsim.core.outputs import write_text  # noqa: E402
+from archsim.core.trace import read_trace  # noqa: E402
 
 # archsim: the functional models (images and work records: what Mesa computes); archsim+timing: the
 # same with the cycle-level timing model as well (what archsim is for; Mesa has nothing like it)
@@ -69,7 +69,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         bench = Path(tmp) / "bench.jsonl"
         write_bench_trace(bench, passes=64, triangles=10_000, size=512)
-        workloads = [("10,000 lit triangles, 64 passes, 512x512 (archsim.bench)", read_trace(bench), 64),
+        workloads = [("10,000 lit triangles, 64 passes, 512x512 (archsim.tools.bench)", read_trace(bench), 64),
                      ("lit-mesh (traces/lit-mesh.jsonl), 16 passes, 256x256",
                       read_trace(ROOT / "traces" / "lit-mesh.jsonl"), 16),
                      ("Figure 11 (traces/fig11-all-at-once-66.jsonl), 66 passes, 256x256",

@@ -25,7 +25,7 @@ The translation:
   column-major), push/pop_matrix, translate, rotate, scale, ortho, frustum: the GL call of the same
   name (Mesa builds those matrices itself, so they may differ from archsim's in the last bit).
 - window, subpixmap, genwindow (the paper's appendices): glLoadMatrixf of the float32 matrix that
-  archsim.geometry_engine builds (window_matrix, subpixmap_matrix, genwindow_matrix, with the
+  archsim.units.geometry_engine builds (window_matrix, subpixmap_matrix, genwindow_matrix, with the
   viewport size in force), so both renderers see the same matrix.
 - begin/end/vertex/color/normal/material: immediate mode (glBegin, glVertex4f, ...).
   draw_arrays/draw_elements: client vertex arrays (float32; indices GL_UNSIGNED_INT); afterwards the
@@ -239,17 +239,17 @@ class _Translator:
         self.gl(cmd, "glFrustum", *self._box(cmd))
 
     def _do_window(self, cmd):
-        from archsim import geometry_engine as ge
+        from archsim.units import geometry_engine as ge
         self.gl(cmd, "glLoadMatrixf", _column_major(ge.window_matrix(*self._box(cmd))))
 
     def _do_subpixmap(self, cmd):
-        from archsim import geometry_engine as ge
+        from archsim.units import geometry_engine as ge
         _, _, w, h = self.viewport
         m = ge.subpixmap_matrix(*self._box(cmd), cmd["pixdx"], cmd["pixdy"], w, h)
         self.gl(cmd, "glLoadMatrixf", _column_major(m))
 
     def _do_genwindow(self, cmd):
-        from archsim import geometry_engine as ge
+        from archsim.units import geometry_engine as ge
         _, _, w, h = self.viewport
         m = ge.genwindow_matrix(*self._box(cmd), cmd["pixdx"], cmd["pixdy"], cmd["lensdx"], cmd["lensdy"],
                                 cmd["focalplane"], w, h)
@@ -480,7 +480,7 @@ def _close_workers():
 
 
 def render_with_mesa(trace, driver: str = "llvmpipe", with_depth: bool = False):
-    """Replay `trace` (an archsim.trace.Trace) through OSMesa with `driver`; the frames at each swap.
+    """Replay `trace` (an archsim.core.trace.Trace) through OSMesa with `driver`; the frames at each swap.
 
     Returns a list of uint8 (H, W, 4) arrays, row 0 at the bottom (with_depth: (frames, depths),
     depths uint32 (H, W) of 24-bit z). Raises MesaAdapterError naming the command and its line for
@@ -507,7 +507,7 @@ def time_with_mesa(trace, driver: str = "llvmpipe") -> tuple[list, float]:
 def make_trace(window, commands, path: str = "<generated>"):
     """An archsim Trace from [name, arg, ...] lists, each checked as read_trace checks a line (numpy
     arrays may stand for inline arrays); command k gets line k + 2, as if line 1 were the header."""
-    from archsim.trace import Trace, _ArrayStore, check_command
+    from archsim.core.trace import Trace, _ArrayStore, check_command
     store = _ArrayStore(None, path)
     cmds = [check_command(c[0], list(c[1:]), k + 2, path, store) for k, c in enumerate(commands)]
     return Trace(path=path, window=tuple(window), commands=cmds)

@@ -11,11 +11,11 @@ import pytest
 from hypothesis import assume, given, strategies as st
 from hypothesis.extra.numpy import arrays
 
-from archsim.accumulation_buffer import AccumulationBuffer
-from archsim.config import ACCUM_PRESETS, config_from_dict
-from archsim.fixedpoint import Rounding, round_fraction
-from archsim.framebuffer import Box
-from archsim.stats import MemoryTraffic
+from archsim.memory.accumulation_buffer import AccumulationBuffer
+from archsim.core.config import ACCUM_PRESETS, config_from_dict
+from archsim.core.fixedpoint import Rounding, round_fraction
+from archsim.memory.framebuffer import Box
+from archsim.core.stats import MemoryTraffic
 
 PRESETS = list(ACCUM_PRESETS)
 FIXED_PRESETS = [p for p in PRESETS if ACCUM_PRESETS[p]["arithmetic"] == "fixed"]

@@ -42,10 +42,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from archsim.accumulation_buffer import AccumulationBuffer
-from archsim.config import config_from_dict
-from archsim.framebuffer import Box, Framebuffer
-from archsim.stats import MemoryTraffic
+from archsim.memory.accumulation_buffer import AccumulationBuffer
+from archsim.core.config import config_from_dict
+from archsim.memory.framebuffer import Box, Framebuffer
+from archsim.core.stats import MemoryTraffic
 
 FIXTURE = Path(__file__).parent / "data" / "mesa_accum_vectors.npz"
 GROUPS = ("a", "b", "b2", "c", "d", "e", "f", "g")

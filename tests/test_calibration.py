@@ -1,11 +1,11 @@
-"""The shipped configs reproduce the published rates (archsim/calibration.py), and frame time is linear
+"""The shipped configs reproduce the published rates (archsim/tools/calibration.py), and frame time is linear
 in the number of accumulation passes. Each check prints its deviation (pytest -s shows them)."""
 
 from __future__ import annotations
 
 import pytest
 
-from archsim import calibration
+from archsim.tools import calibration
 
 
 @pytest.mark.parametrize("check", calibration.CHECKS, ids=lambda c: c.name)

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from archsim.cli import main
-from archsim.config import load_config
-from archsim.outputs import read_png
-from archsim.trace import TraceWriter
+from archsim.tools.cli import main
+from archsim.core.config import load_config
+from archsim.core.outputs import read_png
+from archsim.core.trace import TraceWriter
 
 ROOT = Path(__file__).resolve().parent.parent
 VGX = str(ROOT / "configs" / "vgx.toml")

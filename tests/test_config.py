@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 from hypothesis import given, strategies as st
 
-from archsim.config import (ACCUM_PRESETS, Config, config_from_dict, load_config, parse_override, section_fields,
+from archsim.core.config import (ACCUM_PRESETS, Config, config_from_dict, load_config, parse_override, section_fields,
                             sections, to_toml)
-from archsim.errors import ConfigError
+from archsim.core.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 VGX = ROOT / "configs" / "vgx.toml"
@@ -170,7 +170,7 @@ def test_default_config_is_the_dataclass_defaults_plus_the_default_preset():
 
 
 def test_every_preset_value_cites_a_source_or_says_estimate():
-    from archsim.config import ACCUM_PRESET_NOTES, AccumConfig
+    from archsim.core.config import ACCUM_PRESET_NOTES, AccumConfig
 
     settable = {f.name for f, _ in section_fields(AccumConfig)} - {"implementation", "preset"}
     for name, notes in ACCUM_PRESET_NOTES.items():

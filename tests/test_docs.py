@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from archsim.docs import documents
+from archsim.tools.docs import documents
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from archsim.config import load_config
+from archsim.core.config import load_config
 from archsim.machine import Machine
-from archsim.outputs import read_png
-from archsim.trace import read_trace
+from archsim.core.outputs import read_png
+from archsim.core.trace import read_trace
 
 ROOT = Path(__file__).resolve().parent.parent
 TRACES = ROOT / "traces"

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from archsim.accumulation_buffer import FixedArithmetic
-from archsim.config import ACCUM_PRESETS, config_from_dict
-from archsim.errors import ArchsimError
-from archsim.fixedpoint import Rounding
+from archsim.memory.accumulation_buffer import FixedArithmetic
+from archsim.core.config import ACCUM_PRESETS, config_from_dict
+from archsim.core.errors import ArchsimError
+from archsim.core.fixedpoint import Rounding
 from archsim.generators import filters as F
 from archsim.generators import patterns as P
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from archsim.errors import FixedPointError
-from archsim.fixedpoint import (Fixed, FixedFormat, Overflow, Rounding, round_div, round_fraction, round_scaled_div,
+from archsim.core.errors import FixedPointError
+from archsim.core.fixedpoint import (Fixed, FixedFormat, Overflow, Rounding, round_div, round_fraction, round_scaled_div,
                                 round_scaled_float)
 
 
@@ -144,8 +144,8 @@ def test_round_scaled_div_is_the_exact_rounding(num, den, shift, mode):
 
 
 def test_rounding_helpers_compile_into_kernels():
-    from archsim.fixedpoint import ROUNDING_CODE, round_div_code, round_scaled_div_code
-    from archsim.jit import kernel
+    from archsim.core.fixedpoint import ROUNDING_CODE, round_div_code, round_scaled_div_code
+    from archsim.core.jit import kernel
 
     @kernel
     def both(nums, den, shift, code, out):
@@ -163,7 +163,7 @@ def test_rounding_helpers_compile_into_kernels():
 
 @given(st.integers(-(2**60), 2**60), st.integers(0, 30), modes)
 def test_round_shift_equals_round_div_by_the_power_of_two(num, shift, mode):
-    from archsim.fixedpoint import ROUNDING_CODE, round_shift_code
+    from archsim.core.fixedpoint import ROUNDING_CODE, round_shift_code
 
     want = reference_round(Fraction(num, 2**shift), mode)
     assert round_shift_code(num, shift, ROUNDING_CODE[mode]) == want

@@ -7,16 +7,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from archsim.config import ACCUM_PRESETS, load_config
-from archsim.errors import ArchsimError
-from archsim.fixedpoint import Rounding, round_fraction
+from archsim.core.config import ACCUM_PRESETS, load_config
+from archsim.core.errors import ArchsimError
+from archsim.core.fixedpoint import Rounding, round_fraction
 from archsim.generators import GeneratorError
 from archsim.generators import antialias as AA
 from archsim.generators import cli as GC
 from archsim.generators import motion as M
 from archsim.generators import scenes as S
 from archsim.machine import Machine
-from archsim.trace import TraceWriter, read_trace
+from archsim.core.trace import TraceWriter, read_trace
 
 ROOT = Path(__file__).resolve().parent.parent
 VGX = load_config(ROOT / "configs" / "vgx.toml")

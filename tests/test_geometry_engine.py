@@ -23,8 +23,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 
-from archsim import geometry_engine as ge, jit
-from archsim.fixedpoint import Rounding, round_fraction
+from archsim.units import geometry_engine as ge
+from archsim.core import jit
+from archsim.core.fixedpoint import Rounding, round_fraction
 
 F32 = np.float32
 U = 2.0**-24  # float32 unit roundoff

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from archsim import jit
-from archsim.config import config_from_dict
-from archsim.framebuffer import Framebuffer
-from archsim.image_engine import COUNTERS, FragmentState, ImageEngineWork, add_counts, engine_of, process
-from archsim.stats import MemoryTraffic
-from archsim.trace import BLEND_FACTORS, COMPARE, STENCIL_OPS
+from archsim.core import jit
+from archsim.core.config import config_from_dict
+from archsim.memory.framebuffer import Framebuffer
+from archsim.units.image_engine import COUNTERS, FragmentState, ImageEngineWork, add_counts, engine_of, process
+from archsim.core.stats import MemoryTraffic
+from archsim.core.trace import BLEND_FACTORS, COMPARE, STENCIL_OPS
 
 W, H = 4, 3
 

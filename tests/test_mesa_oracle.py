@@ -89,8 +89,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import mesa_oracle as mo
-from archsim.config import load_config
-from archsim.trace import Command, Trace
+from archsim.core.config import load_config
+from archsim.core.trace import Command, Trace
 
 
 def f32(lo, hi):
@@ -611,7 +611,7 @@ def test_figure_traces_render_in_mesa_as_in_archsim(path):
     end of 2026-12-13, at most 1.2 % of pixels differ by more than 2 levels (soft shadows, where
     llvmpipe's perspective-correct colour and float plane setup differ from archsim's) and the mean
     difference is below 0.3; the checkerboards and the motion blur are identical or nearly."""
-    from archsim.trace import read_trace
+    from archsim.core.trace import read_trace
 
     t = read_trace(path)
     a = np.array(mo.render_with_archsim(GL_MESA_CONFIG, t))[-1].astype(int)

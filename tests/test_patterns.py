@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from archsim.errors import ArchsimError
+from archsim.core.errors import ArchsimError
 from archsim.generators import GeneratorError
 from archsim.generators import patterns as P
 from archsim.generators.filters import RADIUS

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from archsim import jit
-from archsim.bench import write_bench_trace
-from archsim.config import load_config
-from archsim.errors import TraceError
+from archsim.core import jit
+from archsim.tools.bench import write_bench_trace
+from archsim.core.config import load_config
+from archsim.core.errors import TraceError
 from archsim.machine import Machine
-from archsim.trace import TraceWriter, read_trace
+from archsim.core.trace import TraceWriter, read_trace
 from tests.test_cli import VGX
 
 CONFIG = load_config(VGX)

@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from archsim import jit
-from archsim.area_engine import Spans, edge_walk, spans
-from archsim.config import ROUNDINGS, RasterConfig
-from archsim.fixedpoint import Rounding, round_fraction
-from archsim.poly_engine import setup
-from archsim.span_processor import iterate
+from archsim.core import jit
+from archsim.units.area_engine import Spans, edge_walk, spans
+from archsim.core.config import ROUNDINGS, RasterConfig
+from archsim.core.fixedpoint import Rounding, round_fraction
+from archsim.units.poly_engine import setup
+from archsim.units.span_processor import iterate
 
 P = 5  # z, r, g, b, a
 TIES = ("bottom-left", "top-left", "left-bottom")

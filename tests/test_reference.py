@@ -19,15 +19,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from archsim import jit
+from archsim.core import jit
 from archsim.analysis import metrics as M
 from archsim.analysis import reference as R
-from archsim.config import load_config
+from archsim.core.config import load_config
 from archsim.generators import GeneratorError
 from archsim.generators import antialias as AA
 from archsim.generators import scenes as S
 from archsim.machine import Machine
-from archsim.trace import read_trace
+from archsim.core.trace import read_trace
 
 VGX = "configs/vgx.toml"
 DEPTH = 2.0  # eye distance of the test scenes' polygons (frustum +-1 at near 1: exact screen placement)

@@ -12,7 +12,7 @@ from hypothesis import given, strategies as st
 
 from archsim.analysis.report import fit_slope, load, pareto_front
 from archsim.analysis.sweep import run_sweep
-from archsim.cli import main
+from archsim.tools.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 SECTIONS = ("Frame time against samples", "Architectures compared", "Error against samples",

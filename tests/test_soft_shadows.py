@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from archsim.cli import main
-from archsim.config import load_config
+from archsim.tools.cli import main
+from archsim.core.config import load_config
 from archsim.generators import GeneratorError
 from archsim.generators import soft_shadows as S
 from archsim.machine import Machine
-from archsim.trace import read_trace
+from archsim.core.trace import read_trace
 
 ROOT = Path(__file__).resolve().parent.parent
 VGX = load_config(ROOT / "configs" / "vgx.toml")

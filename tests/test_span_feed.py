@@ -7,14 +7,14 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from archsim import jit
-from archsim.area_engine import spans
-from archsim.config import RasterConfig, config_from_dict
-from archsim.framebuffer import Framebuffer
-from archsim.image_engine import COUNTERS, FragmentState, engine_of, process
-from archsim.poly_engine import setup
-from archsim.span_processor import FEED_PARALLEL_MIN, iterate, iterate_and_write
-from archsim.stats import MemoryTraffic
+from archsim.core import jit
+from archsim.units.area_engine import spans
+from archsim.core.config import RasterConfig, config_from_dict
+from archsim.memory.framebuffer import Framebuffer
+from archsim.units.image_engine import COUNTERS, FragmentState, engine_of, process
+from archsim.units.poly_engine import setup
+from archsim.units.span_processor import FEED_PARALLEL_MIN, iterate, iterate_and_write
+from archsim.core.stats import MemoryTraffic
 from tests.test_image_engine import states  # every OpenGL 1.1 fragment state
 
 W, H = 13, 11

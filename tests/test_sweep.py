@@ -14,8 +14,8 @@ import pytest
 
 from archsim.analysis import sweep as S
 from archsim.analysis.sweep import SweepInterrupted, evaluate, load_sweep, point_key, run_point, run_sweep
-from archsim.cli import main
-from archsim.outputs import read_png
+from archsim.tools.cli import main
+from archsim.core.outputs import read_png
 
 ROOT = Path(__file__).resolve().parent.parent
 VGX = ROOT / "configs" / "vgx.toml"

@@ -34,7 +34,7 @@ import numpy as np
 import pytest
 from hypothesis import given, note, settings, strategies as st
 
-from archsim import jit
+from archsim.core import jit
 from archsim.timing.network import Network, Timing
 from archsim.timing.stepped import simulate_stepped
 

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from archsim.config import load_config
+from archsim.core.config import load_config
 from archsim.machine import Machine
-from archsim.trace import TraceWriter, read_trace
+from archsim.core.trace import TraceWriter, read_trace
 
 ROOT = Path(__file__).resolve().parent.parent
 VGX = ROOT / "configs" / "vgx.toml"

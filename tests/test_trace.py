@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from archsim.errors import TraceError
-from archsim.trace import COMMANDS, TraceWriter, read_trace
+from archsim.core.errors import TraceError
+from archsim.core.trace import COMMANDS, TraceWriter, read_trace
 
 
 def sample_args(spec, optional=True):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from archsim.vertex_reorganizer import assemble, cull, signed_area2
+from archsim.units.vertex_reorganizer import assemble, cull, signed_area2
 
 # OpenGL 1.1 section 2.6.1 and table 2.2, written out for small counts (0-based vertex numbers).
 EXPECTED = {

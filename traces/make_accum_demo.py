@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from archsim.trace import TraceWriter
+from archsim.core.trace import TraceWriter
 
 SIZE = 256
 

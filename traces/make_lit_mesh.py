@@ -9,7 +9,7 @@ Deterministic (the jitter's seed is fixed).
 
 from pathlib import Path
 
-from archsim.bench import write_bench_trace
+from archsim.tools.bench import write_bench_trace
 
 
 def main(path: Path = Path(__file__).with_name("lit-mesh.jsonl")) -> None:

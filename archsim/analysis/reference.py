@@ -50,7 +50,7 @@ both archsim's image and the reference alike, so the ratio holds.)
 Conventions. Images are (size, size, 3) float64 in [0, 1], row 0 the BOTTOM row (y up), x to the
 right: pixel [j, i] is the window square [i, i + 1] x [j, j + 1] with its centre at (i + 0.5,
 j + 0.5), where archsim's rasteriser samples. That is the order of archsim's framebuffer arrays and
-of the frames Machine.run hands to on_frame (archsim.framebuffer: rows bottom to top, as OpenGL
+of the frames Machine.run hands to on_frame (archsim.memory.framebuffer: rows bottom to top, as OpenGL
 numbers them); outputs.write_png flips the rows to write a PNG top row first, so compare against
 arrays, or flip a read_png image back (read_png already does). Colours are the scene's float64
 colours clamped to [0, 1], not rounded to 8 bits: the rounding archsim does is part of its error.
@@ -60,7 +60,7 @@ Gaussian any part of its support, partly covered or covered by more than one col
 antialiasing has work to do. Reference.key is a stable hash of the inputs (the scene's arrays, the
 size and the filter's parameters, and the method's), for caching by others.
 
-Every kernel is an archsim.jit kernel, float64 throughout. exact()'s cost grows with what is drawn
+Every kernel is an archsim.core.jit kernel, float64 throughout. exact()'s cost grows with what is drawn
 (each triangle visits the cells of its own bounding box), not with the screen; sampled() also
 makes its per_axis**2 samples in every pixel (about 1.5 s for 256 x 256 pixels at 64 x 64).
 """
@@ -77,7 +77,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from archsim.generators.filters import RADIUS, SIGMA
-from archsim.jit import helper, kernel
+from archsim.core.jit import helper, kernel
 
 REFERENCE_VERSION = "1"  # part of every key: change it when a method's results change
 AREA_TOL = 1e-9  # pixel areas below this are no coverage, above 1 - this full coverage

@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from archsim.errors import OutputError
-from archsim.outputs import atomic_write, read_png, write_text
+from archsim.core.errors import OutputError
+from archsim.core.outputs import atomic_write, read_png, write_text
 
 THEORY = {"random": -0.5, "gaussian": -0.5, "jittered": -0.75, "relaxation": -0.75, "regular": -0.5}
 THEORY_NOTE = ("theory at edges: random (and Gaussian-distributed) samples -0.5; jittered and relaxation "

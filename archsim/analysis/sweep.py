@@ -86,8 +86,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from archsim import __version__
-from archsim.config import did_you_mean, toml_value
-from archsim.errors import ArchsimError, OutputError, read_user_file
+from archsim.core.config import did_you_mean, toml_value
+from archsim.core.errors import ArchsimError, OutputError, read_user_file
 
 SWEEP_FORMAT = "archsim-sweep"
 SWEEP_VERSION = 1
@@ -375,8 +375,8 @@ def _flatten_overrides(table: dict, where: _Where) -> dict[str, list]:
 
 def load_sweep(path: str | Path) -> Sweep:
     """Read and check a sweep file and expand its points; SweepError (one line) if anything is wrong."""
-    from archsim.config import load_config, to_toml
-    from archsim.errors import ConfigError
+    from archsim.core.config import load_config, to_toml
+    from archsim.core.errors import ConfigError
     from archsim.generators import GeneratorError, lookup
     from archsim.generators.cli import TECHNIQUES
 
@@ -593,10 +593,10 @@ def run_point(point: Point) -> dict:
 
 
 def _run_point_in(point: Point, tmp: Path) -> dict:
-    from archsim.config import load_config
+    from archsim.core.config import load_config
     from archsim.machine import Machine
-    from archsim.outputs import write_png
-    from archsim.trace import read_trace
+    from archsim.core.outputs import write_png
+    from archsim.core.trace import read_trace
 
     trace_path = tmp / "trace.jsonl"
     _generate(point.technique, point.options, trace_path)
@@ -658,7 +658,7 @@ def is_finished(out: Path, key: str) -> bool:
 
 def write_point(out: Path, outcome: dict) -> None:
     """Write what run_point returned into DIR/points/<key>/: every file atomically, result.json last."""
-    from archsim.outputs import atomic_write, write_text
+    from archsim.core.outputs import atomic_write, write_text
 
     folder = point_folder(out, outcome["key"])
     try:
@@ -675,7 +675,7 @@ def write_point(out: Path, outcome: dict) -> None:
 
 
 def _prepare(out: Path, sweep: Sweep) -> None:
-    from archsim.outputs import write_text
+    from archsim.core.outputs import write_text
 
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out}: output path exists and is not a folder")
@@ -886,7 +886,7 @@ def _run(sweep: Sweep, out: Path, client, workers: int, progress: bool, worker) 
 
 
 def main(args) -> int:
-    """`archsim sweep` (archsim/cli.py parses the arguments; ArchsimErrors go back to it)."""
+    """`archsim sweep` (archsim/tools/cli.py parses the arguments; ArchsimErrors go back to it)."""
     try:
         summary = run_sweep(args.sweep, args.out, scheduler=args.scheduler, workers=args.workers,
                             progress=not args.no_progress)

@@ -2,7 +2,7 @@
 
 The hardware model knows nothing of techniques. Antialiasing, motion blur, depth of field and soft
 shadows are what a host program does with matrices, geometry, stencil state and accumulation ops,
-and that is all a generator writes: a trace in the format of archsim.trace, which the machine runs
+and that is all a generator writes: a trace in the format of archsim.core.trace, which the machine runs
 as the VGX ran the paper's programs. The numerics every generator shares are plain functions in
 these modules (they write no traces):
 
@@ -25,8 +25,8 @@ import numbers
 
 import numpy as np
 
-from archsim.config import did_you_mean  # noqa: F401 - the one "did you mean" hint, also for generators
-from archsim.errors import ArchsimError
+from archsim.core.config import did_you_mean  # noqa: F401 - the one "did you mean" hint, also for generators
+from archsim.core.errors import ArchsimError
 
 
 class GeneratorError(ArchsimError, ValueError):

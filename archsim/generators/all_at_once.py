@@ -78,7 +78,7 @@ from archsim.generators import soft_shadows as SS
 from archsim.generators.antialias import accum_config, accumulate_passes, check_size, equal_weights
 from archsim.generators.depth_of_field import LENS_SHAPES, circle_of_confusion, concentric_disc
 from archsim.generators.motion import shutter_times
-from archsim.trace import TraceWriter
+from archsim.core.trace import TraceWriter
 
 MOVING_Z = SS.OCCLUDER_Z  # -6: the moving occluder's plane
 # (name, centre x, centre y, z, half width, colour) of the static objects

@@ -47,14 +47,14 @@ from pathlib import Path
 
 import numpy as np
 
-from archsim.accumulation_buffer import FixedArithmetic
-from archsim.config import ACCUM_PRESETS, AccumConfig
-from archsim.fixedpoint import Rounding
+from archsim.memory.accumulation_buffer import FixedArithmetic
+from archsim.core.config import ACCUM_PRESETS, AccumConfig
+from archsim.core.fixedpoint import Rounding
 from archsim.generators import GeneratorError, check_int, check_positive, lookup
 from archsim.generators import filters as F
 from archsim.generators import patterns as P
 from archsim.generators import scenes as S
-from archsim.trace import TraceWriter
+from archsim.core.trace import TraceWriter
 
 FILTER_NAMES = ("box", "gaussian", "importance", "convolution")
 MAX_SIZE = 1024  # the VGX framebuffer's height; the window is size x size
@@ -64,7 +64,7 @@ MAX_SIZE = 1024  # the VGX framebuffer's height; the window is size x size
 
 
 def accum_config(preset: str = "vgx") -> AccumConfig:
-    """The accumulation buffer of a named preset (archsim.config.ACCUM_PRESETS)."""
+    """The accumulation buffer of a named preset (archsim.core.config.ACCUM_PRESETS)."""
     values = lookup(ACCUM_PRESETS, "accumulation preset", preset)
     return AccumConfig(preset=preset, **values)
 

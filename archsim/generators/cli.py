@@ -1,6 +1,6 @@
 """`archsim generate TECHNIQUE [options] -o TRACE`: the trace generators on the command line.
 
-archsim/cli.py calls add_parser(subparsers) in build_parser and run(args) in main; run raises
+archsim/tools/cli.py calls add_parser(subparsers) in build_parser and run(args) in main; run raises
 GeneratorError (an ArchsimError) for bad options, which archsim's main prints as one line with exit
 status 2. The Python API is antialias.write_antialias, motion.write_motion_blur,
 motion.write_moving_average, depth_of_field.write_depth_of_field, soft_shadows.write_soft_shadows and

@@ -58,7 +58,7 @@ from archsim.generators import GeneratorError, check_int, check_points, check_po
 from archsim.generators import patterns as P
 from archsim.generators import scenes as S
 from archsim.generators.antialias import accum_config, accumulate_passes, begin_trace, check_size, draw, equal_weights
-from archsim.trace import TraceWriter
+from archsim.core.trace import TraceWriter
 
 LENS_SHAPES = ("disc", "square")
 FRUSTUM = (-1.0, 1.0, -1.0, 1.0, 1.0, 50.0)

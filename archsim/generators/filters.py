@@ -19,7 +19,7 @@ the third way's 3x3 kernel over offsets in the pixel, so the three ways filter w
 truncated to the same 3 x 3 pixel square. Unlike pbrt, the value at the radius is not subtracted.
 
 quantise() gives the weights as the accumulation hardware holds them (weight_frac_bits fixed point,
-archsim.accumulation_buffer), so a generator can say how far from 1 their sum really is.
+archsim.memory.accumulation_buffer), so a generator can say how far from 1 their sum really is.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from archsim.fixedpoint import Rounding, round_fraction
+from archsim.core.fixedpoint import Rounding, round_fraction
 from archsim.generators import GeneratorError, call_with_options, check_int, check_points, check_positive, lookup
 
 SIGMA = 0.5  # pixels: pbrt-v4's GaussianFilter default (the paper gives none)
@@ -124,7 +124,7 @@ class Quantised(NamedTuple):
 def quantise(weights, frac_bits: int, rounding: Rounding = Rounding.NEAREST_AWAY) -> Quantised:
     """The weights as ACCUMULATE holds them: round(w * 2**frac_bits), with the hardware's rounding.
 
-    The same conversion as archsim.accumulation_buffer's FixedArithmetic.weight (the float64 weight
+    The same conversion as archsim.memory.accumulation_buffer's FixedArithmetic.weight (the float64 weight
     as an exact Fraction, scaled and rounded once; the vgx preset: 16 bits, nearest with ties away
     from zero), without its clamp to [-256, 256], which no normalised weight reaches. Each weight
     moves by at most half a unit in the last place, so n weights' sum moves by at most n *

@@ -37,7 +37,7 @@ import numpy as np
 from archsim.generators import GeneratorError, check_int, check_positive
 from archsim.generators import scenes as S
 from archsim.generators.antialias import accum_config, accumulate_passes, begin_trace, check_size, draw, equal_weights
-from archsim.trace import TraceWriter
+from archsim.core.trace import TraceWriter
 
 SHUTTERS = ("regular", "jittered")
 

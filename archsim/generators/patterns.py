@@ -41,7 +41,7 @@ import numpy as np
 
 from archsim.generators import GeneratorError, call_with_options, check_int, check_points, check_positive, lookup
 from archsim.generators.filters import RADIUS, SIGMA
-from archsim.outputs import atomic_write
+from archsim.core.outputs import atomic_write
 
 # The relaxation's step schedule (see relaxation()), tuned on the Figure 4 counts, 8 seeds each: with
 # these every count and seed reaches a minimum distance of at least 0.88 of hexagonal_spacing, except

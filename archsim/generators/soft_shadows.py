@@ -78,7 +78,7 @@ from archsim.generators import GeneratorError, check_int, check_positive, lookup
 from archsim.generators import patterns as P
 from archsim.generators.antialias import accum_config, accumulate_passes, check_size, equal_weights
 from archsim.generators.depth_of_field import concentric_disc
-from archsim.trace import TraceWriter
+from archsim.core.trace import TraceWriter
 
 LIGHT_SHAPES = ("square", "disc")
 OCCLUDERS = ("square", "quads", "none")

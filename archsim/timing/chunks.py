@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from archsim.jit import helper, kernel
+from archsim.core.jit import helper, kernel
 from archsim.timing.fast import FIRST, LAST, LINK_FIELDS, POSITION, check_size, link, solve, sweep
 from archsim.timing.network import Network, Timing
 

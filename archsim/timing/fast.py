@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from archsim.jit import helper, kernel
+from archsim.core.jit import helper, kernel
 from archsim.timing.network import Network, Timing, unit_totals
 
 

@@ -58,9 +58,9 @@ from fractions import Fraction
 
 import numpy as np
 
-from archsim.config import Config
-from archsim.jit import kernel
-from archsim.image_engine import FragmentOutcomes, engine_pixel_counts
+from archsim.core.config import Config
+from archsim.core.jit import kernel
+from archsim.units.image_engine import FragmentOutcomes, engine_pixel_counts
 from archsim.timing.chunks import ChunkedTiming, preorder
 from archsim.timing.network import Network
 
@@ -538,7 +538,7 @@ class NoTiming:
     """The machine without its timing model (`archsim run --no-timing`, gem5's atomic mode): the units'
     functional models run as always and their work records are kept, but no item reaches a timing
     network, and stats.json has no timing figures. For images and work counts when cycles are not
-    wanted, and for measuring what the functional models cost on their own (archsim.bench)."""
+    wanted, and for measuring what the functional models cost on their own (archsim.tools.bench)."""
 
     clock_khz = 0
 

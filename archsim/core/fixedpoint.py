@@ -22,8 +22,8 @@ from fractions import Fraction
 
 import numpy as np
 
-from archsim.errors import FixedPointError
-from archsim.jit import helper
+from archsim.core.errors import FixedPointError
+from archsim.core.jit import helper
 
 MAX_BITS = 62  # see the module docstring: a + b of two 62-bit values fits int64
 

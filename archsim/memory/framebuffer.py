@@ -18,9 +18,9 @@ from fractions import Fraction
 
 import numpy as np
 
-from archsim.config import FramebufferConfig
-from archsim.fixedpoint import Rounding, round_fraction
-from archsim.stats import MemoryTraffic, WorkRecord, counter
+from archsim.core.config import FramebufferConfig
+from archsim.core.fixedpoint import Rounding, round_fraction
+from archsim.core.stats import MemoryTraffic, WorkRecord, counter
 
 COLOUR_BYTES = 4
 

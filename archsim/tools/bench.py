@@ -1,4 +1,4 @@
-"""The raster benchmark: python -m archsim.bench [--passes N] [--triangles N] [--repeat N]
+"""The raster benchmark: python -m archsim.tools.bench [--passes N] [--triangles N] [--repeat N]
 
 Renders a 512x512 scene of about 10,000 small lit Gouraud triangles (a wavy mesh in perspective, two
 lights, z-buffered), 64 times with sub-pixel jitter (subpixmap), adding every pass with weight 1 and
@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from archsim.config import load_config
+from archsim.core.config import load_config
 from archsim.machine import Machine
-from archsim.trace import TraceWriter, read_trace
+from archsim.core.trace import TraceWriter, read_trace
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -91,7 +91,7 @@ def run_once(trace, config, timing: bool = True) -> tuple[float, dict]:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m archsim.bench", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m archsim.tools.bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--passes", type=int, default=64, help="accumulation passes (default 64)")
     p.add_argument("--triangles", type=int, default=10_000, help="triangles in the scene (default 10000)")
     p.add_argument("--repeat", type=int, default=3, help="timed runs after the warm-up; the best is reported")

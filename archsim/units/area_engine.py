@@ -20,12 +20,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archsim import jit
-from archsim.jit import helper, prange
-from archsim.config import RasterConfig
-from archsim.fixedpoint import ROUNDING_CODE, Rounding, round_scaled_div_code
-from archsim.poly_engine import Setup, check_matches
-from archsim.stats import WorkRecord, counter
+from archsim.core import jit
+from archsim.core.jit import helper, prange
+from archsim.core.config import RasterConfig
+from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_scaled_div_code
+from archsim.units.poly_engine import Setup, check_matches
+from archsim.core.stats import WorkRecord, counter
 
 
 @dataclass

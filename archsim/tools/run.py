@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from archsim import __version__
-from archsim.config import load_config, to_toml
+from archsim.core.config import load_config, to_toml
 from archsim.machine import Machine
-from archsim.outputs import ResultDir, write_png, write_text
-from archsim.trace import read_trace
+from archsim.core.outputs import ResultDir, write_png, write_text
+from archsim.core.trace import read_trace
 
 
 def run(config_path: str, trace_path: str, out: str, overrides=(), timing: bool = True) -> str:

@@ -1,6 +1,6 @@
 """Calibration: the shipped configs against the published rates, and frame time against passes.
 
-    python -m archsim.calibration [-o reports/calibration.md]
+    python -m archsim.tools.calibration [-o reports/calibration.md]
 
 Each check runs one calibration trace (traces/make_calibration.py says what each draws) on one
 config and turns the modelled time into the rate the source quotes; tests/test_calibration.py
@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from archsim.config import load_config
+from archsim.core.config import load_config
 from archsim.machine import Machine
-from archsim.outputs import write_text
-from archsim.trace import read_trace
+from archsim.core.outputs import write_text
+from archsim.core.trace import read_trace
 
 ROOT = Path(__file__).resolve().parent.parent
 FULL_SCREEN = 1280 * 1024
@@ -91,8 +91,8 @@ class PassFit:
 
 
 def passes_study(config: str, passes=(1, 2, 4, 8, 16), triangles: int = 2000, size: int = 256) -> PassFit:
-    """Frame time of the bench scene (archsim/bench.py) with each number of passes, and its line fit."""
-    from archsim.bench import write_bench_trace
+    """Frame time of the bench scene (archsim/tools/bench.py) with each number of passes, and its line fit."""
+    from archsim.tools.bench import write_bench_trace
 
     seconds = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -108,7 +108,7 @@ def passes_study(config: str, passes=(1, 2, 4, 8, 16), triangles: int = 2000, si
 
 def report() -> str:
     lines = ["# Calibration of the shipped configs", "",
-             "Made by `python -m archsim.calibration -o reports/calibration.md`; checked by "
+             "Made by `python -m archsim.tools.calibration -o reports/calibration.md`; checked by "
              "tests/test_calibration.py. The traces are made by `python traces/make_calibration.py`, which "
              "says what each draws (the meshes: 10-pixel triangles in strips of 254).", "",
              "| figure | config | trace | modelled | published | deviation | source |", "|---|---|---|---|---|---|---|"]
@@ -117,7 +117,7 @@ def report() -> str:
         lines.append(f"| {c.name} | {c.config} | {c.trace} | {got:,.0f} {c.unit} | {c.target:,.0f} | "
                      f"{100 * (got / c.target - 1):+.2f}% | {c.source} |")
     lines += ["", "## Frame time against accumulation passes", "",
-              "The raster benchmark's scene (archsim/bench.py) with 2,000 triangles at 256x256, jittered and "
+              "The raster benchmark's scene (archsim/tools/bench.py) with 2,000 triangles at 256x256, jittered and "
               "accumulated; a least-squares line through the frame times.", "",
               "| config | passes | frame ms | per pass ms | fixed ms | largest residual ms |", "|---|---|---|---|---|---|"]
     for config in ("vgx.toml", "vgx-base.toml"):
@@ -128,7 +128,7 @@ def report() -> str:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m archsim.calibration", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m archsim.tools.calibration", description=__doc__.split("\n\n")[0])
     p.add_argument("-o", "--output", help="write the Markdown report here (default: print it)")
     args = p.parse_args(argv)
     text = report()

@@ -25,15 +25,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archsim import image_engine
-from archsim.area_engine import Spans, start_operands, start_value
-from archsim.config import RasterConfig
-from archsim import jit
-from archsim.jit import helper, prange
-from archsim.fixedpoint import ROUNDING_CODE, Rounding, round_shift_code
-from archsim.image_engine import test_fragment, write_colour
-from archsim.poly_engine import Setup, check_matches
-from archsim.stats import WorkRecord, counter
+from archsim.units import image_engine
+from archsim.units.area_engine import Spans, start_operands, start_value
+from archsim.core.config import RasterConfig
+from archsim.core import jit
+from archsim.core.jit import helper, prange
+from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_shift_code
+from archsim.units.image_engine import test_fragment, write_colour
+from archsim.units.poly_engine import Setup, check_matches
+from archsim.core.stats import WorkRecord, counter
 
 
 @dataclass

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from archsim.jit import helper, kernel
-from archsim.stats import WorkRecord, counter
-from archsim.trace import BLEND_FACTORS, COMPARE, STENCIL_OPS
+from archsim.core.jit import helper, kernel
+from archsim.core.stats import WorkRecord, counter
+from archsim.core.trace import BLEND_FACTORS, COMPARE, STENCIL_OPS
 
 COMPARE_CODE = {name: i for i, name in enumerate(COMPARE)}
 STENCIL_OP_CODE = {name: i for i, name in enumerate(STENCIL_OPS)}

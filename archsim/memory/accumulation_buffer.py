@@ -28,11 +28,11 @@ from fractions import Fraction
 
 import numpy as np
 
-from archsim.config import AccumConfig
-from archsim.fixedpoint import FixedFormat, Overflow, Rounding, fit_code, round_div, round_fraction
-from archsim.framebuffer import Box
-from archsim.jit import kernel, prange
-from archsim.stats import MemoryTraffic, WorkRecord, counter
+from archsim.core.config import AccumConfig
+from archsim.core.fixedpoint import FixedFormat, Overflow, Rounding, fit_code, round_div, round_fraction
+from archsim.memory.framebuffer import Box
+from archsim.core.jit import kernel, prange
+from archsim.core.stats import MemoryTraffic, WorkRecord, counter
 
 COLOUR_LEVELS = np.arange(256, dtype=np.int64)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from archsim.errors import OutputError
+from archsim.core.errors import OutputError
 
 RESULT_MARKER = "stats.json"  # a folder holding this file is an archsim result and may be replaced
 

@@ -65,11 +65,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archsim.config import RasterConfig
-from archsim import jit
-from archsim.jit import prange
-from archsim.fixedpoint import ROUNDING_CODE, Rounding, round_div_code
-from archsim.stats import WorkRecord, counter
+from archsim.core.config import RasterConfig
+from archsim.core import jit
+from archsim.core.jit import prange
+from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code
+from archsim.core.stats import WorkRecord, counter
 
 COORD_LIMIT = 1 << 17  # |x|, |y| and every triangle's extent, in subpixel units (see HEADROOM)
 PARAM_LIMIT = 1 << 24  # parameters are in [0, 2**24)

@@ -18,7 +18,7 @@ import textwrap
 from pathlib import Path
 
 from archsim import __version__
-from archsim.errors import ArchsimError
+from archsim.core.errors import ArchsimError
 
 EXIT_USAGE = 2
 
@@ -111,12 +111,12 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     try:
         if args.command == "run":
-            from archsim.run import run
+            from archsim.tools.run import run
 
             summary = run(args.config, args.trace, args.out, args.overrides, timing=not args.no_timing)
             print(summary)
         elif args.command == "config":
-            from archsim.config import load_config, to_toml
+            from archsim.core.config import load_config, to_toml
 
             cfg = load_config(args.config, args.overrides)
             sys.stdout.write(to_toml(cfg, f"resolved from {args.config}"))
@@ -135,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
             out = report(args.dir, args.out, references=lambda p: reference_of(p.technique, p.options))
             print(f"archsim report: {out / 'index.html'} and {out / 'report.md'}")
         elif args.command == "docs":
-            from archsim.docs import write_docs
+            from archsim.tools.docs import write_docs
 
             stale = write_docs(Path(args.root), check=args.check)
             if args.check and stale:

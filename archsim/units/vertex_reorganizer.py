@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from archsim.stats import WorkRecord, counter
+from archsim.core.stats import WorkRecord, counter
 
 
 @dataclass

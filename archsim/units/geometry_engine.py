@@ -43,7 +43,7 @@ exactly (see to_window). Colours leave as 8-bit unsigned normalised values (colo
 
 Python work is per draw call: everything is vectorised over vertices and triangles; the matrix
 transforms are a numba kernel over the vertices (float32 scalars in the documented order), and the
-few triangles that need splitting are clipped by one numba kernel (archsim.jit) over all of them.
+few triangles that need splitting are clipped by one numba kernel (archsim.core.jit) over all of them.
 """
 
 from __future__ import annotations
@@ -53,9 +53,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from archsim.fixedpoint import Rounding, round_scaled_float
-from archsim.jit import kernel
-from archsim.stats import WorkRecord, counter
+from archsim.core.fixedpoint import Rounding, round_scaled_float
+from archsim.core.jit import kernel
+from archsim.core.stats import WorkRecord, counter
 
 F32 = np.float32
 _ZERO = F32(0.0)

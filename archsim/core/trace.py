@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from archsim.errors import TraceError, read_user_file
-from archsim.outputs import atomic_write
+from archsim.core.errors import TraceError, read_user_file
+from archsim.core.outputs import atomic_write
 
 FORMAT = "archsim-trace"
 VERSION = 1

@@ -1,0 +1,1 @@
+"""The framebuffer memories: colour, z and stencil (framebuffer) and the accumulation buffer."""

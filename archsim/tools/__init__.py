@@ -1,0 +1,1 @@
+"""The command-line tools: archsim's CLI, run, docs, the raster benchmark and the calibration."""
