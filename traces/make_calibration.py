@@ -1,6 +1,6 @@
 """Make the calibration traces: python traces/make_calibration.py
 
-The workloads behind the published VGX rates (archsim/tools/calibration.py measures them, tests/test_calibration.py
+The workloads behind the published VGX rates (archsim/tools/calibration.py measures them, tests/tools/test_calibration.py
 checks them):
 - calib-mesh-lit.jsonl: 103,632 lit (one infinite light), Gouraud-shaded, z-buffered meshed triangles:
   triangle strips of 254 triangles (256 vertices, so 1.008 vertices per triangle), each triangle a

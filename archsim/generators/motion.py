@@ -10,7 +10,7 @@ Exactness (vgx preset): at weight 1 a colour byte c enters the buffer as exactly
 static image sum to exactly N c; RETURN with 1/N holds S = round(2**16 / N) (16 fraction bits) and
 writes round(N c S / 2**16) = round(c + N c e / 2**16) with |e| = |S - 2**16 / N| <= 1/2, and
 N c |e| / 2**16 <= 128 * 255 / 2 / 65536 < 1/4 for N <= 128: the result is c, bit for bit. So a scene
-that does not move is unchanged by motion blur for every N <= 128 (tests/test_generators.py). With
+that does not move is unchanged by motion blur for every N <= 128 (tests/generators/test_generators.py). With
 N > 128 the weight is 128/N (antialias.equal_weights), each pass's operand round(c W / 2**16) is
 rounded to whole LSBs, and exactness is no longer guaranteed (the motion scene still comes back
 exact at N = 129) (weight 1/N and RETURN

@@ -136,7 +136,7 @@ class MesaFloat32Arithmetic:
     and pack of src/util/u_math.h; the same in llvmpipe and softpipe, since the operations run in core
     Mesa on a malloc'd renderbuffer. Every float operation is float32 in C's order (SSE, no FMA).
     Checked against OSMesa readbacks (llvmpipe and softpipe gave the same bytes): every byte of 677
-    recorded reads is reproduced (tests/test_accumulation_mesa.py replays them). Mesa clamps neither
+    recorded reads is reproduced (tests/memory/test_accumulation_mesa.py replays them). Mesa clamps neither
     weights nor scales, so neither does this.
     """
 

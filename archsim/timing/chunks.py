@@ -16,7 +16,7 @@ through two kinds of state, carried here exactly:
 Each chunk is then one Network with those floors, solved as fast.simulate solves a network (one
 fast.sweep when the chunk is in preorder, as the pipeline builds its chunks, with the carried state
 read and updated as it goes; Kahn's algorithm otherwise), and the concatenated chunk timings are
-exactly the timing of the whole network (tests/test_timing.py holds them to it).
+exactly the timing of the whole network (tests/timing/test_timing.py holds them to it).
 """
 
 from __future__ import annotations

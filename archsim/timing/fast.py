@@ -12,7 +12,7 @@ itself topological (a network in preorder, as the pipeline's chunks are: chunks.
 array order solves it (sweep), links and all; otherwise Kahn's algorithm does (link, then solve):
 each node is settled once, after all its predecessors. Either way the cost is O(items), whatever the
 cycle counts are (they only appear as values). The stepped reference (stepped.py) must agree exactly;
-tests/test_timing.py holds them to it.
+tests/timing/test_timing.py holds them to it.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 This is deliberately the most literal reading of the model, written to be obviously correct rather
 than fast (plain Python loops, cost proportional to cycles x units). fast.py must agree with it
-exactly; tests/test_timing.py holds the two to that.
+exactly; tests/timing/test_timing.py holds the two to that.
 
 State, per unit u:
 - server[u]: the item in u's server, or -1 when the server is empty; the item's finish cycle is

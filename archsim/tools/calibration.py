@@ -3,7 +3,7 @@
     python -m archsim.tools.calibration [-o reports/calibration.md]
 
 Each check runs one calibration trace (traces/make_calibration.py says what each draws) on one
-config and turns the modelled time into the rate the source quotes; tests/test_calibration.py
+config and turns the modelled time into the rate the source quotes; tests/tools/test_calibration.py
 requires each within its tolerance and prints the deviation, as Ramulator's throughput checks do.
 The passes study renders the same scene with 1 to 16 accumulation passes and fits frame time =
 fixed + passes * per_pass, on the hardware (vgx) and software (vgx-base) accumulation buffer.
@@ -109,7 +109,7 @@ def passes_study(config: str, passes=(1, 2, 4, 8, 16), triangles: int = 2000, si
 def report() -> str:
     lines = ["# Calibration of the shipped configs", "",
              "Made by `python -m archsim.tools.calibration -o reports/calibration.md`; checked by "
-             "tests/test_calibration.py. The traces are made by `python traces/make_calibration.py`, which "
+             "tests/tools/test_calibration.py. The traces are made by `python traces/make_calibration.py`, which "
              "says what each draws (the meshes: 10-pixel triangles in strips of 254).", "",
              "| figure | config | trace | modelled | published | deviation | source |", "|---|---|---|---|---|---|---|"]
     for c in CHECKS:

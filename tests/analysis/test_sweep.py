@@ -17,7 +17,7 @@ from archsim.analysis.sweep import SweepInterrupted, evaluate, load_sweep, point
 from archsim.tools.cli import main
 from archsim.core.outputs import read_png
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 VGX = ROOT / "configs" / "vgx.toml"
 TINY = ROOT / "configs" / "sweeps" / "tiny.toml"
 

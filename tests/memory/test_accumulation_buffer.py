@@ -285,7 +285,7 @@ def test_a_truncating_format_cannot_average_with_weight_one_over_n():
 
 @pytest.mark.parametrize("n", [1, 2, 3, 5, 7, 10, 23, 64])
 def test_mesa_mean_with_weight_one_over_n_is_exact_to_64_frames(n):
-    # Recorded from Mesa 22.3.6 (tests/test_accumulation_mesa.py replays the recordings): N passes of
+    # Recorded from Mesa 22.3.6 (tests/memory/test_accumulation_mesa.py replays the recordings): N passes of
     # ACCUM 1/N then RETURN 1.0 give every byte back for N <= 64, and not at N = 100.
     acc = unit("gl-mesa", h=16, w=16)
     box = Box(0, 0, 16, 16)

@@ -1,6 +1,6 @@
 """archsim's "gl-mesa" accumulation buffer against readbacks of the real Mesa, byte for byte.
 
-The fixture tests/data/mesa_accum_vectors.npz holds recordings of Mesa 22.3.6 (Debian bookworm's
+The fixture tests/memory/data/mesa_accum_vectors.npz holds recordings of Mesa 22.3.6 (Debian bookworm's
 libosmesa6 22.3.6-1+deb12u2), made on 2026-12-13 by a probe script outside this repository. The probe
 created an OSMesa context (OSMesaCreateContextExt, RGBA, no depth or stencil, 16 accumulation bits
 per component) on a 256 x 2 RGBA8 (GL_UNSIGNED_BYTE) buffer, then ran each experiment -- a short list

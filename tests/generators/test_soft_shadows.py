@@ -15,7 +15,7 @@ from archsim.generators import soft_shadows as S
 from archsim.machine import Machine
 from archsim.core.trace import read_trace
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 VGX = load_config(ROOT / "configs" / "vgx.toml")
 LIGHT = (1.9, 0.15, -1.0)  # a single point light near the area light's centre
 

@@ -7,7 +7,7 @@ import pytest
 
 from archsim.tools.docs import documents
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_generated_references_match_the_code():

@@ -11,7 +11,7 @@ from archsim.core.config import (ACCUM_PRESETS, Config, config_from_dict, load_c
                             sections, to_toml)
 from archsim.core.errors import ConfigError
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 VGX = ROOT / "configs" / "vgx.toml"
 
 

@@ -9,7 +9,7 @@ from archsim.core.config import load_config
 from archsim.core.errors import TraceError
 from archsim.machine import Machine
 from archsim.core.trace import TraceWriter, read_trace
-from tests.test_cli import VGX
+from tests.tools.test_cli import VGX
 
 CONFIG = load_config(VGX)
 

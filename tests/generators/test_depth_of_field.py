@@ -13,7 +13,7 @@ from archsim.generators import depth_of_field as D
 from archsim.machine import Machine
 from archsim.core.trace import read_trace
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 VGX = load_config(ROOT / "configs" / "vgx.toml")
 SIZE = 64
 

@@ -13,7 +13,7 @@ from archsim.core.config import load_config
 from archsim.core.outputs import read_png
 from archsim.core.trace import TraceWriter
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 VGX = str(ROOT / "configs" / "vgx.toml")
 DEMO = str(ROOT / "traces" / "accum-demo.jsonl")
 

@@ -15,7 +15,7 @@ from archsim.units.image_engine import COUNTERS, FragmentState, engine_of, proce
 from archsim.units.poly_engine import setup
 from archsim.units.span_processor import FEED_PARALLEL_MIN, iterate, iterate_and_write
 from archsim.core.stats import MemoryTraffic
-from tests.test_image_engine import states  # every OpenGL 1.1 fragment state
+from tests.units.test_image_engine import states  # every OpenGL 1.1 fragment state
 
 W, H = 13, 11
 N_SP, N_IE = 5, 4

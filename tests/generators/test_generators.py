@@ -18,7 +18,7 @@ from archsim.generators import scenes as S
 from archsim.machine import Machine
 from archsim.core.trace import TraceWriter, read_trace
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 VGX = load_config(ROOT / "configs" / "vgx.toml")
 FRAC = ACCUM_PRESETS["vgx"]["weight_frac_bits"]
 SMALL = {"squares": 24}  # a checkerboard that is quick at 32-64 pixels

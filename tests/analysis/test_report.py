@@ -14,7 +14,7 @@ from archsim.analysis.report import fit_slope, load, pareto_front
 from archsim.analysis.sweep import run_sweep
 from archsim.tools.cli import main
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 SECTIONS = ("Frame time against samples", "Architectures compared", "Error against samples",
             "Speed against error", "Utilization and bandwidth", "Images", "Fitted error slopes", "Points")
 

@@ -15,7 +15,7 @@ from archsim.core.config import load_config
 from archsim.machine import Machine
 from archsim.core.trace import TraceWriter, read_trace
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 VGX = ROOT / "configs" / "vgx.toml"
 FIFOS = ("vertex_reorganizer", "poly_engine", "area_engine", "span_processor", "image_engine")
 
