@@ -1,0 +1,89 @@
+"""Byte-identical results across a change: every shipped trace on every shipped config, hashed.
+
+    python tests/golden.py save DIR       run them all and write DIR/golden.json
+    python tests/golden.py compare DIR    run them all again and list every file that differs
+
+For a change that must not change behaviour (a redesign, a speed-up): save on the commit before it,
+compare on the commit after. Each run goes through `archsim run` in-process, so a run that fails
+records its one-line error, which must stay the same too. Recorded per run: the SHA-256 of every
+file written (each frame's PNG, stats.json, config.resolved.toml) and the summary printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import hashlib
+import io
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIGS = ("vgx", "vgx-base", "gt", "gl-mesa")
+
+
+def cases() -> list[tuple[str, str, tuple[str, ...]]]:
+    """(name, config, extra arguments) for every run: each trace on each config with timing, and on
+    vgx with the functional models only."""
+    traces = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "traces").glob("*.jsonl"))
+    out = [(f"{c}/{Path(t).stem}", f"configs/{c}.toml", (t,)) for t in traces for c in CONFIGS]
+    out += [(f"vgx-no-timing/{Path(t).stem}", "configs/vgx.toml", (t, "--no-timing")) for t in traces]
+    return out
+
+
+def run_one(config: str, args: tuple[str, ...], scratch: Path) -> dict:
+    from archsim.tools.cli import main
+
+    out_dir = scratch / "out"
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        status = main(["run", config, args[0], "-o", str(out_dir), *args[1:]])
+    result = {"status": status, "stdout": stdout.getvalue().replace(str(out_dir), "OUT"),
+              "stderr": stderr.getvalue()}
+    if out_dir.is_dir():
+        result["files"] = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(out_dir.iterdir())}
+    return result
+
+
+def run_all(only: str | None) -> dict:
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, config, args in cases():
+            if only and only not in name:
+                continue
+            results[name] = run_one(config, args, Path(tmp))
+            print(f"{name}: {results[name]['status']}", file=sys.stderr, flush=True)
+    return results
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("action", choices=("save", "compare"))
+    p.add_argument("dir", type=Path)
+    p.add_argument("--only", default=None, help="only the runs whose name contains this")
+    a = p.parse_args()
+    import os
+
+    os.chdir(ROOT)
+    results = run_all(a.only)
+    if a.action == "save":
+        a.dir.mkdir(parents=True, exist_ok=True)
+        (a.dir / "golden.json").write_text(json.dumps(results, indent=1, sort_keys=True))
+        print(f"saved {len(results)} runs to {a.dir / 'golden.json'}")
+        return 0
+    golden = json.loads((a.dir / "golden.json").read_text())
+    differ = [name for name in results if results[name] != golden.get(name)]
+    for name in differ:
+        g, r = golden.get(name, {}), results[name]
+        parts = [k for k in ("status", "stdout", "stderr") if g.get(k) != r.get(k)]
+        gf, rf = g.get("files", {}), r.get("files", {})
+        parts += [f for f in sorted(set(gf) | set(rf)) if gf.get(f) != rf.get(f)]
+        print(f"DIFFERS {name}: {', '.join(parts)}")
+    print(f"{len(results) - len(differ)} of {len(results)} runs identical")
+    return 1 if differ else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
