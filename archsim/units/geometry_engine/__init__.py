@@ -1,0 +1,252 @@
+"""The Geometry Engine: transform, lighting, clipping and the window transform with snapping.
+
+What is modeled (pstech/11, pstech/13): the VGX Geometry Engine is 4 identical 32-bit floating-point
+datapaths under one microsequencer, up to 4 vertices at once. Per vertex it applies a 4x4 matrix
+transform, a 3x3 normal transform, lighting with up to 8 lights, clipping to the 6 planes of the view
+volume with trivial accept/reject, and outputs 8-bit R, G, B, A. Vertices leave it on an 8x8 subpixel
+grid (pstech/20: 3 fraction bits in x and y; `geometry.subpixel_bits` in the config). The microcode's
+operation order was never published, so this model fixes its own, documented below, and every result
+is bit-reproducible: the SIMD width only matters to the timing model, not to the values.
+
+Lighting is OpenGL 1.x's fixed-function lighting, exactly as the GL 1.x specification (section 2.13.1)
+defines it; the matrix helpers are glTranslate/glRotate/glScale/glOrtho/glFrustum and the paper's
+appendix functions window, subpixmap (appendix A) and genwindow (appendix B).
+
+Conventions. Matrices are float32 4x4 arrays M acting on column vectors (clip = M v); OpenGL's
+column-major 16 numbers m are M = np.array(m, float32).reshape(4, 4).T, and the paper's IRIS GL
+matrix[i][j] (row vectors) is M[j][i]. Vertices are (n, 4) float32 (x, y, z, w); normals (n, 3).
+
+Arithmetic: float32, one rounding per operation, in a fixed order. No BLAS (no @, dot, matmul,
+einsum) and no fused multiply-add anywhere on the data path: numpy's float32 ufuncs round every add,
+multiply, divide and sqrt to float32 (IEEE, correctly rounded, never fused), and the clipping kernel
+uses float32 scalars only (numba does not contract a*b + c into an FMA without fastmath). Orders:
+- dot4(a, b) = ((a0*b0 + a1*b1) + a2*b2) + a3*b3; dot3(a, b) = (a0*b0 + a1*b1) + a2*b2.
+- mat_mul: C[i, j] = dot4(A[i, :], B[:, j]).  transform: out_i = dot4(M[i, :], v).
+- normalize(v) = (v0 / s, v1 / s, v2 / s) with s = sqrt(dot3(v, v)): a true division per component,
+  no reciprocal; a zero vector stays zero.
+- normal_matrix: the cofactor matrix of the upper-left 3x3 A (each cofactor one difference of two
+  products, e.g. C00 = a11*a22 - a12*a21), det = dot3(A[0, :], C[0, :]), N = C / det (a division per
+  entry); N is the inverse transpose of A. det == 0 gives zeros.
+- lighting, window transform and clipping: see light_vertices, window_coordinates and clip_triangles.
+
+Which operations use libm (the only ones that could differ between machines):
+- rotate_matrix: cos and sin of the angle (math.cos / math.sin, double, rounded to float32).
+- light set-up: cos of the spot cutoff (math.cos, double, rounded to float32), once per light.
+- the shininess and spot exponents: x**e is evaluated in float64 (numpy's pow: libm or its own SIMD
+  code, within 1 ulp of float64) and rounded once to float32. The float32 result is the correctly
+  rounded one, and can differ between machines only when x**e lies within a float64 ulp of the
+  midpoint between two float32 values.
+Everything else is +, -, *, / and sqrt, which IEEE 754 makes identical everywhere.
+
+The window transform rounds window x and y to the subpixel grid and z to depth_bits, ties to even,
+exactly (see to_window). Colours leave as 8-bit unsigned normalised values (colour_to_unorm8).
+
+The package, in the order a draw call's vertices meet it: transform (the matrices, vertex and
+normal transforms), lighting, clipping, window (window coordinates, snapping, 8-bit colours). Its
+entry, process, takes one draw call's vertex batch as the host sends it and a frozen snapshot of the
+GL state it reads (GeometryState) and returns the batch it hands the Vertex Reorganizer (WindowBatch)
+and its work record (GeometryWork). The clipper needs the primitive's triangles, so the Geometry
+Engine groups the vertices as the reorganizer will (vertex_reorganizer.assemble) and hands the
+grouping on with the vertices.
+
+Python work is per draw call: everything is vectorised over vertices and triangles; the matrix
+transforms are a numba kernel over the vertices (float32 scalars in the documented order), and the
+few triangles that need splitting are clipped by one numba kernel (archsim.core.jit) over all of them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from archsim.core.stats import WorkRecord, counter
+from archsim.units.geometry_engine.clipping import MAX_COORD, clip_triangles, outcodes
+from archsim.units.geometry_engine.lighting import (FLT_MAX, Light, LightModel, Material, eye_light_position,
+                                                    eye_spot_direction, light_vertices)
+from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwindow_matrix, identity, mat_mul,
+                                                     normal_matrix, normalize, ortho_matrix, rotate_matrix,
+                                                     scale_matrix, subpixmap_matrix, transform, transform_normals,
+                                                     translate_matrix, window_matrix)
+from archsim.units.geometry_engine.window import colour_to_unorm8, to_window, window_coordinates
+from archsim.units.vertex_reorganizer import assemble
+
+__all__ = ["FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
+           "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_unorm8", "eye_light_position",
+           "eye_spot_direction", "frustum_matrix", "genwindow_matrix", "identity", "light_vertices", "mat_mul",
+           "normal_matrix", "normalize", "ortho_matrix", "outcodes", "process", "rotate_matrix", "scale_matrix",
+           "subpixmap_matrix", "to_window", "transform", "transform_normals", "translate_matrix", "window_coordinates",
+           "window_matrix"]
+
+
+@dataclass
+class GeometryWork(WorkRecord):
+    """What the Geometry Engine did in a run: vertices, lights evaluated, triangles through the clipper."""
+
+    vertices: int = counter("vertices", "vertices transformed to clip coordinates")
+    lit_vertices: int = counter("vertices", "vertices lit (lighting enabled)")
+    light_evaluations: int = counter("vertex-lights", "lighting-equation terms evaluated: lit vertices times "
+                                     "enabled lights")
+    triangles_in: int = counter("triangles", "triangles entering the clipper")
+    trivially_accepted: int = counter("triangles", "triangles with all 3 vertices inside all 6 planes")
+    trivially_rejected: int = counter("triangles", "triangles with all 3 vertices outside one plane")
+    clipped: int = counter("triangles", "triangles that needed splitting (neither trivially accepted nor rejected)")
+    triangles_out: int = counter("triangles", "triangles leaving the clipper (accepted plus clipped pieces)")
+    clip_vertices_new: int = counter("vertices", "vertices made by clipping (edge-plane intersections kept)")
+
+    def count_clip(self, counts: dict) -> None:
+        """Add the counts dict of one clip_triangles call."""
+        self.triangles_in += counts["trivially_accepted"] + counts["trivially_rejected"] + counts["clipped"]
+        self.trivially_accepted += counts["trivially_accepted"]
+        self.trivially_rejected += counts["trivially_rejected"]
+        self.clipped += counts["clipped"]
+        self.triangles_out += counts["triangles_out"]
+        self.clip_vertices_new += counts["vertices_new"]
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """The lighting state of one draw call: the enabled lights in order, the model, both materials."""
+
+    lights: tuple[Light, ...]
+    model: LightModel
+    front: Material
+    back: Material
+    normalize: bool  # GL_NORMALIZE
+
+
+@dataclass(frozen=True)
+class GeometryState:
+    """What the Geometry Engine reads of the GL state in one draw call, frozen when the call is made.
+    The matrices are the decoder's float32 (4, 4) arrays, which it replaces and never writes in place."""
+
+    modelview: np.ndarray
+    projection: np.ndarray
+    lighting: Lighting | None  # None: unlit, the vertex colours pass (clamped to [0, 1])
+    flat: bool  # flat shading: each triangle takes its provoking vertex's colour
+    viewport: tuple[int, int, int, int]
+    depth_range: tuple[float, float]
+    subpixel_bits: int
+    depth_bits: int
+
+
+@dataclass
+class VertexBatch:
+    """One draw call's vertices as the host sends them: float64 arrays (the trace's numbers), and
+    the indices of draw_elements (every index is a vertex sent) or None (the arrays in order)."""
+
+    primitive: str
+    position: np.ndarray  # (k, 4)
+    colour: np.ndarray  # (k, 4)
+    normal: np.ndarray  # (k, 3)
+    indices: np.ndarray | None = None
+
+    @property
+    def sent(self) -> int:
+        return len(self.position) if self.indices is None else len(self.indices)
+
+
+@dataclass
+class WindowBatch:
+    """What the Geometry Engine hands the Vertex Reorganizer for one draw call: the clipped triangles
+    over snapped window vertices, their 8-bit colours, and what the reorganizer and the timing model
+    count. Colours are per vertex (smooth shading) or per primitive triangle (flat), front and, with
+    two-sided lighting, back."""
+
+    sent: int  # vertices sent
+    flat: bool  # colours per primitive triangle (flat shading) rather than per vertex
+    ignored: int  # vertices of an incomplete primitive (OpenGL ignores them)
+    assembled: int  # triangles the primitive makes, before clipping
+    lights: int  # lights evaluated per vertex (0 unlit)
+    clipped_at_vertex: np.ndarray  # (sent,) clipped triangles completed at each vertex sent
+    last: np.ndarray  # (assembled,) the vertex sent that completes each primitive triangle
+    triangles: np.ndarray  # (t, 3) int64 indices into X, Y, Z
+    source: np.ndarray  # (t,) the primitive triangle each comes from, nondecreasing
+    X: np.ndarray | None = None  # (v,) int64 snapped window x, y and z of the vertices the triangles use
+    Y: np.ndarray | None = None
+    Z: np.ndarray | None = None
+    front: np.ndarray | None = None  # (v, 4) or, flat, (assembled, 4) int64 8-bit colours
+    back: np.ndarray | None = None  # the same for back faces (two-sided lighting only)
+
+
+_NONE = np.zeros(0, np.int64)
+
+
+def _compact(refs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices that refs (indices >= 0) use, ascending, and the map from an old index to its place
+    among them (-1 for an unused one): np.unique's answer by one scatter, not a sort."""
+    mark = np.zeros(int(refs.max()) + 1, np.bool_)
+    mark[refs] = True
+    used = np.flatnonzero(mark)
+    remap = np.full(mark.size, -1, np.int64)
+    remap[used] = np.arange(used.size)
+    return used, remap
+
+
+def _light(eye: np.ndarray, colours: np.ndarray, normals: np.ndarray, state: GeometryState, work: GeometryWork):
+    """Front and back (or None) float32 colours of the vertices: lit, or the vertex colours clamped."""
+    lit = state.lighting
+    if lit is None:
+        return np.clip(colours, F32(0), F32(1)), None
+    nrm = transform_normals(normal_matrix(state.modelview), normals)
+    if lit.normalize:
+        nrm = normalize(nrm)
+    front, back = light_vertices(eye, nrm, lit.lights, lit.model, lit.front, lit.back)
+    work.lit_vertices += len(eye)
+    work.light_evaluations += len(eye) * len(lit.lights)
+    return front, back
+
+
+def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, GeometryWork]:
+    """One draw call through the Geometry Engine: transform, lighting, clipping, window transform.
+
+    Every vertex sent (every index of draw_elements) is one vertex through the Geometry Engine, and the
+    work counts it so; the model transforms and lights each distinct array vertex once, which gives the
+    same values, since the arithmetic is per vertex. Vertices enter as float32 (rounded to nearest, as a
+    host's float32 vertex arrays are). ValueError (the decoder adds the trace line) for a vertex that
+    transforms to non-finite coordinates."""
+    n = batch.sent
+    work = GeometryWork()
+    tris, provoking, ignored = assemble(batch.primitive, n)
+    last = tris.max(axis=1) if len(tris) else _NONE  # a triangle leaves the reorganizer at its last vertex
+    lit = state.lighting
+    out = WindowBatch(sent=n, flat=state.flat, ignored=ignored, assembled=len(tris), lights=len(lit.lights) if lit else 0,
+                      clipped_at_vertex=np.zeros(n, np.int64), last=last, triangles=np.zeros((0, 3), np.int64),
+                      source=_NONE)
+    if len(tris) == 0:
+        return out, work
+    if batch.indices is not None:
+        tris, provoking = batch.indices[tris], batch.indices[provoking]
+    used, remap = _compact(tris)
+    tris, provoking = remap[tris], remap[provoking]
+    pos32, col32, nrm32 = (np.ascontiguousarray(a[used], dtype=np.float32)
+                           for a in (batch.position, batch.colour, batch.normal))
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below
+        eye = transform(state.modelview, pos32)
+        clip = transform(state.projection, eye)
+    if not np.all(np.isfinite(clip)):
+        bad = int(used[np.argmax(~np.all(np.isfinite(clip), axis=1))])
+        raise ValueError(f"vertex {bad} transforms to non-finite coordinates (NaN or overflow of float32)")
+    work.vertices += n
+    front, back = _light(eye, col32, nrm32, state, work)
+    if state.flat:
+        # The provoking vertex's colour for the whole triangle: after clipping, the pieces of a
+        # triangle take the colour of their source triangle's provoking vertex.
+        out.front = colour_to_unorm8(front[provoking])
+        out.back = colour_to_unorm8(back[provoking]) if back is not None else None
+    attrs = front if back is None else np.concatenate([front, back], axis=1)
+    clip2, attrs2, tris2, src, counts = clip_triangles(clip, np.ascontiguousarray(attrs), tris)
+    work.count_clip(counts)
+    out.clipped_at_vertex = np.bincount(last[counts["split"]], minlength=n).astype(np.int64)
+    if len(tris2) == 0:
+        return out, work
+    if counts["clipped"] or counts["trivially_rejected"]:
+        # Only the vertices that surviving triangles use go on (clipping keeps rejected ones in place).
+        used, remap = _compact(tris2)
+        clip2, attrs2, tris2 = clip2[used], attrs2[used], remap[tris2]
+    out.X, out.Y, out.Z = to_window(clip2, state.viewport, state.depth_range, state.subpixel_bits, state.depth_bits)
+    out.triangles, out.source = tris2, src
+    if not state.flat:
+        out.front = colour_to_unorm8(attrs2[:, :4])
+        out.back = colour_to_unorm8(attrs2[:, 4:]) if back is not None else None
+    return out, work

@@ -1,0 +1,73 @@
+"""The Geometry Engine's window transform and snapping: window coordinates in float32, x and y rounded
+to the subpixel grid and z to the depth buffer's bits, colours to 8 bits, every rounding exact."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from archsim.core.fixedpoint import Rounding, round_scaled_float
+from archsim.core.jit import kernel
+from archsim.units.geometry_engine.lighting import _clamp01
+from archsim.units.geometry_engine.transform import F32, _TWO
+
+
+def window_coordinates(clip, viewport, depth_range):
+    """Window coordinates (xw, yw, zw), float32 (n,) each, of clip coordinates (n, 4).
+
+    Order: xd = x / w, yd = y / w, zd = z / w (float32 divisions); per draw hx = f32(vw) / 2,
+    cx = f32(vx) + hx (likewise hy, cy), hz = (f32(far) - f32(near)) / 2, cz = (f32(near) + f32(far)) / 2;
+    per vertex xw = xd * hx + cx, yw = yd * hy + cy, zw = zd * hz + cz (product, then sum).
+    """
+    c = np.asarray(clip, dtype=F32)
+    if c.ndim != 2 or c.shape[1] != 4:
+        raise ValueError(f"window_coordinates: expected (n, 4) clip coordinates, got shape {c.shape}")
+    vx, vy, vw, vh = (int(v) for v in viewport)
+    near, far = F32(depth_range[0]), F32(depth_range[1])
+    hx, hy = F32(vw) / _TWO, F32(vh) / _TWO
+    cx, cy = F32(vx) + hx, F32(vy) + hy
+    hz, cz = (far - near) / _TWO, (near + far) / _TWO
+    out = np.empty((3, c.shape[0]), F32)
+    if not _window_kernel(np.ascontiguousarray(c), np.array([hx, hy, hz]), np.array([cx, cy, cz]), out):
+        raise ValueError("window_coordinates: vertices must be finite with w != 0 (clip them first)")
+    return out[0], out[1], out[2]
+
+
+@kernel
+def _window_kernel(c, half, centre, out):
+    """out[a, k] = (c[k, a] / c[k, 3]) * half[a] + centre[a] in float32 (a = x, y, z); False if a
+    vertex is not finite or has w == 0 (nothing is then promised of out)."""
+    for k in range(c.shape[0]):
+        w = c[k, 3]
+        if w == 0 or not (math.isfinite(c[k, 0]) and math.isfinite(c[k, 1]) and math.isfinite(c[k, 2])
+                          and math.isfinite(w)):
+            return False
+        for a in range(3):
+            out[a, k] = (c[k, a] / w) * half[a] + centre[a]
+    return True
+
+
+def to_window(clip, viewport, depth_range, subpixel_bits: int, depth_bits: int):
+    """Snapped window coordinates (X, Y, Z), int64 (n,) each.
+
+    X = round-half-even(xw * 2**subpixel_bits), Y likewise: exact (float64 of a float32 times a power
+    of two is exact). Z = round-half-even(zw * (2**depth_bits - 1)), exact too (a 24-bit float32
+    mantissa times an integer below 2**29 fits float64's 53 bits), clamped to [0, 2**depth_bits - 1].
+    """
+    if not 0 <= depth_bits <= 29:
+        raise ValueError(f"to_window: depth_bits must be in [0, 29] for exact snapping, got {depth_bits}")
+    xyz = np.stack(window_coordinates(clip, viewport, depth_range))  # (3, n) float32, views of one array
+    zmax = (1 << depth_bits) - 1
+    # one rounding of the three, each scaled exactly first (a power of two; z's integer, see above)
+    scale = np.array([[1 << subpixel_bits], [1 << subpixel_bits], [zmax]], np.float64)
+    X, Y, Z = round_scaled_float(xyz.astype(np.float64) * scale, 0, Rounding.NEAREST_EVEN)
+    return X, Y, np.clip(Z, 0, zmax)
+
+
+def colour_to_unorm8(rgba) -> np.ndarray:
+    """float32 colours (n, 4) to 8-bit unsigned normalised, int64: clamp to [0, 1] (NaN -> 0), then
+    round-half-even(c * 255), exact (float64 holds the 32-bit product). A float32 can never lie exactly
+    on a tie ((2k + 1) / 510 is not a binary fraction), so this is round-to-nearest."""
+    c = _clamp01(np.asarray(rgba, dtype=F32))
+    return round_scaled_float(c.astype(np.float64) * 255.0, 0, Rounding.NEAREST_EVEN)
