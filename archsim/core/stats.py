@@ -14,6 +14,10 @@ import dataclasses
 import json
 from dataclasses import dataclass
 
+import numpy as np
+
+from archsim.core.records import MEMORIES, NO_TRAFFIC, Traffic
+
 STATS_FORMAT = "archsim-stats"
 STATS_VERSION = 2
 
@@ -53,14 +57,15 @@ class BufferTraffic(WorkRecord):
     bytes_written: int = counter("bytes", "bytes written to this memory")
 
 
-MEMORIES = ("colour", "depth", "stencil", "accum")
-
-
 class MemoryTraffic:
-    """The traffic of every framebuffer memory, shared by the units that touch them."""
+    """The traffic counters of every framebuffer memory, shared by the memories that move the bytes
+    (the framebuffer's colour, z and stencil, the accumulation buffer): the run's totals, per memory,
+    and take(), the bytes moved since the last take, which the machine calls once per command to put
+    the command's traffic into its work record."""
 
     def __init__(self):
         self.buffers = {name: BufferTraffic() for name in MEMORIES}
+        self._taken = np.zeros((len(MEMORIES), 2), np.int64)
 
     def read(self, memory: str, nbytes: int) -> None:
         self.buffers[memory].bytes_read += int(nbytes)
@@ -68,12 +73,11 @@ class MemoryTraffic:
     def write(self, memory: str, nbytes: int) -> None:
         self.buffers[memory].bytes_written += int(nbytes)
 
-    def snapshot(self) -> dict[str, int]:
-        """Bytes moved so far per memory (read and written together)."""
-        return {name: b.bytes_read + b.bytes_written for name, b in self.buffers.items()}
-
-    def moved_since(self, snapshot: dict[str, int]) -> dict[str, int]:
-        return {name: moved - snapshot[name] for name, moved in self.snapshot().items()}
+    def take(self) -> Traffic:
+        """What was read and written per memory since the last take (or since the start)."""
+        now = np.array([(b.bytes_read, b.bytes_written) for b in self.buffers.values()], np.int64)
+        moved, self._taken = now - self._taken, now
+        return Traffic(moved) if moved.any() else NO_TRAFFIC
 
 
 class StatsCollector:

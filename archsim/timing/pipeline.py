@@ -30,129 +30,123 @@ in Python):
   does the op in its memory; nothing after it is issued before the host is done. RETURN computes on
   the host and then writes its pixels down the pipeline.
 
-Service times: an item's cost in cycles of its unit's clock, from the unit's config table, times the
+Service times: an item's cost in cycles of its unit's clock, from the unit's cost table (topology.py), times the
 unit's ticks per cycle, rounded up to a whole tick (costs are read as exact decimals, so 0.8 cycles
 is 4/5 exactly), and at least one tick. The model clock ("cycles" in every figure) is the least common
 multiple of the unit clocks, so every unit cycle is a whole number of model cycles.
 
-Each draw call or operation is one chunk, its items in preorder (each followed by its subtree: a
-vertex, its reorganizer item, its triangles, each with its spans, each with its fragments), solved
-exactly by chunks.ChunkedTiming in one pass with the FIFO and unit state carried over, so memory
-stays proportional to a draw call while the pipeline overlaps draw calls, passes and frames as the
-hardware does.
-
-Segments: a pass ends with each accumulation op that takes the colour buffer in (accumulate, load,
-clear_accumulate); a frame ends with each swap. A segment's interval runs from the end of the
-previous one to the cycle at which all the work issued so far is done (the pipeline drained and the
-host idle). Busy and stalled cycles are attributed to the interval in which they happen (an item
-straddling a boundary is split), so per segment busy + stalled + starved = the segment's cycles for
-every unit, exactly.
+The network's units, their FIFOs and cost tables are data (topology.py). The machine hands every
+command's work record (archsim/core/records.py) to consume(), the model's one entry point. Each draw
+call or operation is one chunk of items in preorder (items.py), solved exactly by
+chunks.ChunkedTiming in one pass with the FIFO and unit state carried over, so memory stays
+proportional to a draw call while the pipeline overlaps draw calls, passes and frames as the hardware
+does. The cycles and the traffic are accounted per pass and per frame in segments.py.
 """
 
 from __future__ import annotations
 
-import math
-from bisect import bisect_right
-from dataclasses import dataclass, field
 from fractions import Fraction
+from functools import singledispatchmethod
 
 import numpy as np
 
 from archsim.core.config import Config
-from archsim.core.jit import kernel
-from archsim.units.image_engine import FragmentOutcomes, engine_pixel_counts
-from archsim.timing.chunks import ChunkedTiming, preorder
+from archsim.core.records import AccumOp, Clear, DrawItems, Owners, PixelWrite, StateChange, Swap
+from archsim.timing.chunks import ChunkedTiming
+from archsim.timing.items import Level, assemble, draw_chunk
 from archsim.timing.network import Network
+from archsim.timing.segments import Ledger
+from archsim.timing.topology import layout
 
 # The accumulation ops that take the colour buffer in: they end a pass, and in software they read pixels back.
 READS_COLOUR = ("accumulate", "load", "clear_accumulate", "convolve")
 
 
-class UnitCosts:
-    """One unit's cost table as exact integers: cycles of the unit's clock -> model ticks."""
-
-    def __init__(self, section, ticks_per_cycle: int, extra: dict[str, Fraction] | None = None):
-        values = {f: Fraction(str(getattr(section, f))) for f in section.__dataclass_fields__
-                  if f not in ("clock_mhz", "fifo_depth") and isinstance(getattr(section, f), float)}
-        values.update(extra or {})
-        scaled = {k: v * ticks_per_cycle for k, v in values.items()}
-        self.denominator = math.lcm(*(v.denominator for v in scaled.values()))
-        self.q = {k: int(v * self.denominator) for k, v in scaled.items()}  # cost in 1/denominator ticks
-
-    def ticks(self, num) -> np.ndarray:
-        """Service ticks of items whose cost is num / denominator ticks: rounded up, at least 1."""
-        num = np.asarray(num, np.int64)
-        return np.maximum(1, -((-num) // self.denominator))
-
-
-@dataclass
-class DrawItems:
-    """One draw call's work, item by item, as the functional units did it."""
-
-    vertices: int  # vertices sent (every index of draw_elements)
-    lights: int  # lights evaluated per vertex (0 unlit)
-    clipped_at_vertex: np.ndarray  # (vertices,) clipped triangles completed at each vertex
-    triangle_vertex: np.ndarray  # (m,) the vertex (position sent) completing each triangle set up, nondecreasing
-    span_triangle: np.ndarray  # (ns,) each span's triangle (index into triangle_vertex), nondecreasing
-    span_length: np.ndarray  # (ns,) fragments per span
-    engine: np.ndarray  # (nf,) each fragment's image engine (span processor = engine // engines per sp)
-    outcomes: FragmentOutcomes | None  # None when nothing was rasterised
-
-
-@dataclass
-class Segment:
-    kind: str  # "pass", "frame" (the rest of a frame after its passes) or "end" (after the last swap)
-    line: int  # the trace line that ended it
-    end: int = 0  # model cycle at which it ended
-    busy: np.ndarray = None
-    stalled: np.ndarray = None
-    accum: int = 0  # cycles the accumulation ops added to the run's end
-    traffic: dict = field(default_factory=dict)  # bytes per memory name, read and written
-
-
 class PipelineTiming:
-    def __init__(self, config: Config, traffic=None):
-        self.config, self.traffic = config, traffic
-        ras = config.raster
-        self.n_sp, self.n_ie = ras.span_processors, ras.image_engines_per_span_processor
-        n_eng = self.n_sp * self.n_ie
-        self.sp0, self.ie0 = 4, 4 + self.n_sp
-        names = (["geometry_engine", "vertex_reorganizer", "poly_engine", "area_engine"]
-                 + [f"span_processor[{i}]" for i in range(self.n_sp)] + [f"image_engine[{j}]" for j in range(n_eng)])
-        parent_unit = np.array([-1, 0, 1, 2] + [3] * self.n_sp + [self.sp0 + j // self.n_ie for j in range(n_eng)],
-                               np.int64)
-        depth = np.array([1, config.vertex_reorganizer.fifo_depth, config.poly_engine.fifo_depth,
-                          config.area_engine.fifo_depth] + [config.span_processor.fifo_depth] * self.n_sp
-                         + [config.image_engine.fifo_depth] * n_eng, np.int64)
-        self.unit_names = tuple(names) + ("host",)
-        self.chunks = ChunkedTiming(tuple(names), parent_unit, depth)
-        sections = {k: getattr(config, k) for k in ("host", "geometry_engine", "vertex_reorganizer", "poly_engine",
-                                                    "area_engine", "span_processor", "image_engine")}
-        khz = {k: int(round(s.clock_mhz * 1000)) for k, s in sections.items()}
-        self.clock_khz = math.lcm(*khz.values())
-        tpc = {k: self.clock_khz // v for k, v in khz.items()}
-        ie = config.image_engine
-        self.costs = {k: UnitCosts(s, tpc[k]) for k, s in sections.items() if k != "image_engine"}
-        per_byte = 1 / Fraction(str(ie.memory_bytes_per_cycle))
-        self.costs["image_engine"] = UnitCosts(ie, tpc["image_engine"], {
-            "byte": per_byte, "fast_clear_pixel": 1 / Fraction(str(ie.fast_clear_pixels_per_cycle)),
-            "accum_clear_pixel": 1 / Fraction(str(ie.accum_clear_pixels_per_cycle))})
+    def __init__(self, config: Config):
+        self.layout = lay = layout(config)
+        self.unit_names, self.clock_khz, self.costs = lay.unit_names, lay.clock_khz, lay.costs
+        self.n_ie = config.raster.image_engines_per_span_processor
+        self.sp0, self.ie0 = lay.first["span_processor"], lay.first["image_engine"]
+        self.ids = np.array([lay.first[n] for n in ("geometry_engine", "vertex_reorganizer", "poly_engine",
+                                                   "area_engine", "span_processor", "image_engine")], np.int64)
+        self.chunks = ChunkedTiming(lay.network_names, lay.parent_unit, lay.fifo_depth)
         self.software = config.accum.implementation == "software"
-        self.interleave = ras.image_engine_interleave
+        self.ledger = Ledger(self.unit_names, self.clock_khz, self.software)
         self.recorded: list | None = None  # set to [] to keep every chunk's items (for the stepped reference)
         self.pending = 0  # state commands not yet issued
         self.host_free = 0  # the host's work is done by this cycle
-        self.segments: list[Segment] = []
-        U = len(self.unit_names)
-        self.open = Segment("end", 0, busy=np.zeros(U, np.int64), stalled=np.zeros(U, np.int64))
-        self._traffic_mark = self._traffic_now()
 
-    # ------------------------------------------------------------------------------ what the machine calls
     @property
     def end(self) -> int:
         """The cycle at which all the work issued so far is done."""
         return max(self.chunks.drain_cycle, self.host_free)
 
+    # ------------------------------------------------------------------------- the work records
+    def consume(self, record) -> None:
+        """One command's work record: its traffic is accounted, its items timed."""
+        self.ledger.add_traffic(record.traffic)
+        self._consume(record)
+
+    @singledispatchmethod
+    def _consume(self, record) -> None:  # pragma: no cover - every record type has its method below
+        raise TypeError(f"timing: no rule for a {type(record).__name__} record")
+
+    @_consume.register
+    def _(self, record: StateChange) -> None:
+        self.command()
+
+    @_consume.register
+    def _(self, d: DrawItems) -> None:
+        self.draw(d)
+
+    @_consume.register
+    def _(self, record: Clear) -> None:
+        """A clear of colour, z and/or stencil (planes: the fast clear) and/or the accumulation buffer."""
+        ie = self.costs["image_engine"]
+        per_pixel = ie.q["fast_clear_pixel"] if record.planes else 0
+        accum = record.accum
+        if accum and self.software:
+            self._host_op("clear", record.owners, reads=False)
+            accum = False
+        per_pixel += ie.q["accum_clear_pixel"] if accum else 0
+        if per_pixel:
+            self._engine_op(record.owners, per_pixel)
+        else:
+            self.command()
+
+    @_consume.register
+    def _(self, record: AccumOp) -> None:
+        """An accumulation op on the box, costed by the bytes the memories moved for it."""
+        op, owners = record.op, record.owners
+        before = self.end
+        if self.software:
+            self._host_op(op, owners, reads=op in READS_COLOUR)
+            if op == "return":
+                self._pixel_write(owners, record.traffic.moved("colour"))
+        elif owners.pixels:
+            ie = self.costs["image_engine"]
+            # a clear of the accumulation buffer is a block write: its rate, not its bytes, sets its time
+            kind, nbytes = ("accum_clear_pixel", 0) if op == "clear" else (op, record.traffic.total())
+            self._engine_op(owners, ie.q[kind], nbytes)
+        else:
+            self.command()
+        self.flush()
+        self.ledger.open.accum += self.end - before
+        if op in READS_COLOUR:
+            self.ledger.close("pass", record.line, self.end)
+
+    @_consume.register
+    def _(self, record: PixelWrite) -> None:
+        self._pixel_write(record.owners, record.traffic.total())
+
+    @_consume.register
+    def _(self, record: Swap) -> None:
+        self.command()  # the swap
+        self.flush()
+        self.ledger.close("frame", record.line, self.end)
+
+    # ------------------------------------------------------------------------- items
     def command(self) -> None:
         """A state command: it costs the geometry engine command_cycles, issued with the next chunk."""
         self.pending += 1
@@ -162,75 +156,34 @@ class PipelineTiming:
                                                           "area_engine", "span_processor", "image_engine"))
         n, m = d.vertices, d.triangle_vertex.shape[0]
         g = ge.q
-        ge_num = np.full(n, g["vertex_cycles"] + d.lights * g["light_cycles"], np.int64)
-        ge_num += d.clipped_at_vertex * g["clip_cycles"]
+        ge_num = np.full(n, g["vertex"] + d.lights * g["light"], np.int64)
+        ge_num += d.clipped_at_vertex * g["clip"]
         ns, nf = d.span_length.shape[0], d.engine.shape[0]
         head = self._take_pending()
         N = (head > 0) + 2 * n + m + ns + 2 * nf
         unit, service, parent, ready = (np.empty(N, np.int64) for _ in range(4))
         o = d.outcomes
-        per = (ie.q["fragment_cycles"] + o.blends * ie.q["blend_cycles"] + o.bytes * ie.q["byte"]
+        per = (ie.q["fragment"] + o.blends * ie.q["blend"] + o.bytes * ie.q["byte"]
                if o is not None else np.zeros(3, np.int64))
-        sp_ticks = sp.ticks([sp.q["fragment_cycles"], sp.q["fragment_cycles"] + sp.q["span_cycles"]])
-        done = _draw_chunk(ge.ticks(ge_num), head, self.host_free, int(vr.ticks(vr.q["vertex_cycles"])),
-                           d.triangle_vertex, int(pe.ticks(pe.q["triangle_cycles"])), d.span_triangle, d.span_length,
-                           int(ae.ticks(ae.q["span_cycles"])), self.sp0, self.n_ie, int(sp_ticks[0]), int(sp_ticks[1]),
-                           self.ie0, d.engine, ie.ticks(per), o.result if o is not None else np.zeros(0, np.int8),
-                           unit, service, parent, ready)
+        sp_ticks = sp.ticks([sp.q["fragment"], sp.q["fragment"] + sp.q["span"]])
+        done = draw_chunk(self.ids, ge.ticks(ge_num), head, self.host_free, int(vr.ticks(vr.q["vertex"])),
+                          d.triangle_vertex, int(pe.ticks(pe.q["triangle"])), d.span_triangle, d.span_length,
+                          int(ae.ticks(ae.q["span"])), self.n_ie, int(sp_ticks[0]), int(sp_ticks[1]), d.engine,
+                          ie.ticks(per), o.result if o is not None else np.zeros(0, np.int8),
+                          unit, service, parent, ready)
         if done != N:  # pragma: no cover - DrawItems' order rules (nondecreasing triangle_vertex, span_triangle)
             raise RuntimeError("timing: a draw call's triangles or spans are out of order")
         self._solve(unit, service, parent, ready)
 
-    def clear(self, box, colour_planes: bool, accum: bool) -> None:
-        """A clear of colour, z and/or stencil (colour_planes: the fast clear) and/or the accumulation buffer."""
-        ie = self.costs["image_engine"]
-        per_pixel = (ie.q["fast_clear_pixel"] if colour_planes else 0)
-        if accum and self.software:
-            self._host_op("clear", box, reads=False)
-            accum = False
-        per_pixel += ie.q["accum_clear_pixel"] if accum else 0
-        if per_pixel:
-            self._engine_op(box, per_pixel)
-        else:
-            self.command()
-
-    def accum_op(self, op: str, box, moved: dict[str, int], line: int) -> None:
-        """An accumulation op on the box; moved is the bytes per memory the functional model counted for it."""
-        before = self.end
-        if self.software:
-            self._host_op(op, box, reads=op in READS_COLOUR)
-            if op == "return":
-                self.pixel_write(box, moved.get("colour", 0))
-        elif box.pixels:
-            ie = self.costs["image_engine"]
-            # a clear of the accumulation buffer is a block write: its rate, not its bytes, sets its time
-            key, nbytes = ("accum_clear_pixel", 0) if op == "clear" else (f"{op}_cycles", sum(moved.values()))
-            self._engine_op(box, ie.q[key], nbytes)
-        else:
-            self.command()
-        self.flush()
-        self.open.accum += self.end - before
-        if op in READS_COLOUR:
-            self._close("pass", line)
-
-    def pixel_write(self, box, nbytes: int) -> None:
+    def _pixel_write(self, owners: Owners, nbytes: int) -> None:
         """Pixels from the host written into the box (draw_pixels, software RETURN), row by row."""
-        if box.pixels == 0:
+        if owners.pixels == 0:
             self.command()
             return
         ge, ie = self.costs["geometry_engine"], self.costs["image_engine"]
-        rows = box.y1 - box.y0
-        width = box.x1 - box.x0
-        per_pixel = ie.q["pixel_write_cycles"] + Fraction(nbytes, box.pixels) * ie.q["byte"]
-        counts = engine_pixel_counts(box.x0, box.y0, box.x1, box.y1, self.n_sp, self.n_ie, self.interleave)
-        row_counts = counts[(box.y0 + np.arange(rows)) % self.n_ie]  # (rows, engines)
-        row_ge = np.full(rows, ge.ticks(ge.q["pixel_cycles"] * width), np.int64)
-        self._broadcast(row_counts, row_ge, per_pixel)
-
-    def end_frame(self, line: int) -> None:
-        self.command()  # the swap
-        self.flush()
-        self._close("frame", line)
+        per_pixel = ie.q["pixel_write"] + Fraction(nbytes, owners.pixels) * ie.q["byte"]
+        row_ge = np.full(owners.rows, ge.ticks(ge.q["pixel"] * owners.width), np.int64)
+        self._broadcast(owners.per_row(), row_ge, per_pixel)
 
     def flush(self) -> None:
         """Issue the state commands still pending (at the end of a frame or run, or before a host op)."""
@@ -240,57 +193,24 @@ class PipelineTiming:
     def finish(self, line: int) -> None:
         """The end of the trace: what came after the last swap becomes a segment of its own."""
         self.flush()
-        if not self.segments or self.end > self.segments[-1].end:
-            self._close("end", line)
+        if not self.ledger.segments or self.end > self.ledger.last_end:
+            self.ledger.close("end", line, self.end)
 
     def report(self) -> tuple[list[tuple[dict, list[dict]]], dict]:
         """Per frame (its figures, its passes' figures) and the whole run's figures."""
-        frames, passes, start, frame_start, frame_segs = [], [], 0, 0, []
-        for seg in self.segments:
-            frame_segs.append(seg)
-            if seg.kind == "pass":
-                passes.append({"line": seg.line, "stats": self.figures([seg], start)})
-            elif seg.kind == "frame":
-                frames.append((self.figures(frame_segs, frame_start), passes))
-                passes, frame_start, frame_segs = [], seg.end, []
-            start = seg.end
-        return frames, self.figures(self.segments, 0)
+        return self.ledger.report()
 
     def schema(self) -> dict[str, dict[str, str]]:
-        """Unit and description of every name figures() writes."""
-        clock = f"cycles of the {self.clock_khz / 1000:g} MHz model clock (the least common multiple of the unit clocks)"
-        out = {"timing.cycles": {"unit": "cycles", "desc": f"from the interval's start until its work is done; {clock}"},
-               "timing.seconds": {"unit": "s", "desc": "modelled time of the interval"},
-               "timing.accum_cycles": {"unit": "cycles", "desc": "cycles the accumulation ops added to the end of "
-                                       "the work (each op: the end after it minus the end before it)"},
-               "timing.accum_share": {"unit": "-", "desc": "accum_cycles / cycles"},
-               "timing.bottleneck": {"unit": "-", "desc": "the pipeline unit with the most busy cycles"}}
-        for name in self.unit_names:
-            if name == "host" and not self.software:
-                continue
-            out[f"{name}.busy_cycles"] = {"unit": "cycles", "desc": "cycles serving an item"}
-            out[f"{name}.stalled_cycles"] = {"unit": "cycles", "desc": "cycles holding a finished item that the "
-                                             "full FIFO downstream would not take"}
-            out[f"{name}.starved_cycles"] = {"unit": "cycles", "desc": "cycles with no item to serve"}
-            out[f"{name}.utilization"] = {"unit": "-", "desc": "busy_cycles / timing.cycles"}
-        if self.traffic is not None:
-            for name in self.traffic.buffers:
-                out[f"memory.{name}.bytes_moved"] = {"unit": "bytes", "desc": "bytes read and written in the "
-                                                     "interval"}
-                out[f"memory.{name}.bandwidth"] = {"unit": "bytes/s", "desc": "bytes read and written per "
-                                                   "modelled second"}
-        return out
+        return self.ledger.schema()
 
-    # ------------------------------------------------------------------------------------- the network
-    def _engine_op(self, box, per_pixel, nbytes: int = 0) -> None:
+    # ------------------------------------------------------------------------- the network
+    def _engine_op(self, owners: Owners, per_pixel, nbytes: int = 0) -> None:
         """A command every image engine with pixels in the box executes on its pixels."""
         ie = self.costs["image_engine"]
-        counts = engine_pixel_counts(box.x0, box.y0, box.x1, box.y1, self.n_sp, self.n_ie, self.interleave)
-        residues = np.bincount((box.y0 + np.arange(box.y1 - box.y0)) % self.n_ie, minlength=self.n_ie)
-        pixels = residues @ counts  # (engines,)
-        per_pixel = per_pixel + (Fraction(nbytes, box.pixels) * ie.q["byte"] if box.pixels else 0)
+        pixels = owners.per_engine()
+        per_pixel = per_pixel + (Fraction(nbytes, owners.pixels) * ie.q["byte"] if owners.pixels else 0)
         ge = self.costs["geometry_engine"]
-        self._broadcast(pixels[None, :], np.array([ge.ticks(ge.q["command_cycles"])]), per_pixel)
+        self._broadcast(pixels[None, :], np.array([ge.ticks(ge.q["command"])]), per_pixel)
 
     def _broadcast(self, engine_pixels: np.ndarray, ge_ticks: np.ndarray, per_pixel) -> None:
         """Items (r, engines) of pixels for the image engines, one command per row r: a geometry engine
@@ -301,22 +221,24 @@ class PipelineTiming:
         R = engine_pixels.shape[0]
         r_idx = np.arange(R)
         eng_r, eng_e = np.nonzero(engine_pixels)  # row-major: rows in order, engines in order
+        n_sp = self.layout.count["span_processor"]
         sp_of = eng_e // self.n_ie
-        key = eng_r * self.n_sp + sp_of
+        key = eng_r * n_sp + sp_of
         ae_keys = np.unique(key)  # the (row, span processor) pairs with pixels, in order
-        ae_parent = ae_keys // self.n_sp  # each pair's row
+        ae_parent = ae_keys // n_sp  # each pair's row
         sp_parent = np.searchsorted(ae_keys, key)
-        cmd = lambda c: c.ticks(c.q["command_cycles"])  # noqa: E731
+        cmd = lambda c: c.ticks(c.q["command"])  # noqa: E731
         pix = engine_pixels[eng_r, eng_e]
         per_pixel = Fraction(per_pixel)
         num = (pix * per_pixel.numerator + per_pixel.denominator - 1) // per_pixel.denominator  # ceil
-        ie_ticks = ie.ticks(num + ie.q["command_cycles"])
-        levels = [_Level.source(0, ge_ticks),
-                  _Level(R, 1, int(cmd(vr)), r_idx),
-                  _Level(R, 2, int(cmd(pe)), r_idx),
-                  _Level(ae_keys.size, 3, int(cmd(ae)), ae_parent),
-                  _Level(eng_e.size, self.sp0 + sp_of, int(cmd(sp)), sp_parent),
-                  _Level(eng_e.size, self.ie0 + eng_e, ie_ticks, np.arange(eng_e.size))]
+        ie_ticks = ie.ticks(num + ie.q["command"])
+        ids = self.ids
+        levels = [Level.source(ids[0], ge_ticks),
+                  Level(R, ids[1], int(cmd(vr)), r_idx),
+                  Level(R, ids[2], int(cmd(pe)), r_idx),
+                  Level(ae_keys.size, ids[3], int(cmd(ae)), ae_parent),
+                  Level(eng_e.size, self.sp0 + sp_of, int(cmd(sp)), sp_parent),
+                  Level(eng_e.size, self.ie0 + eng_e, ie_ticks, np.arange(eng_e.size))]
         self._run(levels)
 
     def _take_pending(self) -> int:
@@ -325,7 +247,7 @@ class PipelineTiming:
         if not self.pending:
             return 0
         ge = self.costs["geometry_engine"]
-        ticks = int(ge.ticks(self.pending * ge.q["command_cycles"]))
+        ticks = int(ge.ticks(self.pending * ge.q["command"]))
         self.pending = 0
         return ticks
 
@@ -333,11 +255,11 @@ class PipelineTiming:
         """Solve one chunk: the pending state commands first, then the levels (GE, VR, PE, AE, SP, IE)."""
         head = self._take_pending()
         if head:
-            first = _Level.source(0, np.array([head]))
+            first = Level.source(self.ids[0], np.array([head]))
             levels = [first.join(levels[0])] + levels[1:] if levels else [first]
             if len(levels) > 1:
                 levels[1] = levels[1].shifted(1)
-        unit, service, parent = _assemble(levels)
+        unit, service, parent = assemble(levels)
         self._solve(unit, service, parent, np.where(parent < 0, self.host_free, 0))  # the host issues the sources
 
     def _solve(self, unit, service, parent, ready) -> None:
@@ -345,19 +267,19 @@ class PipelineTiming:
         if self.recorded is not None:
             self.recorded.append((unit, service, parent, ready))
         host = np.zeros(1, np.int64)  # the host takes no part in the network
-        self._attribute(unit, t.start, t.finish, t.leave, np.concatenate([t.busy, host]),
-                        np.concatenate([t.stalled, host]))
+        self.ledger.attribute(unit, t.start, t.finish, t.leave, np.concatenate([t.busy, host]),
+                              np.concatenate([t.stalled, host]))
 
-    def _host_op(self, op: str, box, reads: bool) -> None:
+    def _host_op(self, op: str, owners: Owners, reads: bool) -> None:
         """Software accumulation: the host's share of an op on the box's pixels."""
         self.flush()
         h = self.costs["host"]
         start = max(self.chunks.drain_cycle, self.host_free) if reads else self.host_free
-        num = box.pixels * (h.q[f"{op}_cycles_per_pixel"] + (h.q["read_cycles_per_pixel"] if reads else 0))
-        busy = int(h.ticks(num)) if box.pixels else 0
+        num = owners.pixels * (h.q[op] + (h.q["read"] if reads else 0))
+        busy = int(h.ticks(num)) if owners.pixels else 0
         self.host_free = start + busy
-        U = len(self.unit_names)
-        self._attribute(np.array([U - 1]), np.array([start]), np.array([start + busy]), np.array([start + busy]))
+        self.ledger.attribute(np.array([self.layout.host]), np.array([start]), np.array([start + busy]),
+                              np.array([start + busy]))
 
     def recorded_network(self) -> Network:
         """Every chunk recorded so far as one network (the chunks' items in order, parents made global):
@@ -369,169 +291,6 @@ class PipelineTiming:
         ch = self.chunks
         return Network(ch.unit_names, ch.parent_unit, ch.fifo_depth, cat(0), cat(1), parent.astype(np.int64),
                        ready=cat(3))
-
-    # ------------------------------------------------------------------------------------- accounting
-    def _traffic_now(self) -> dict:
-        if self.traffic is None:
-            return {}
-        return {f"{name}.{k}": getattr(rec, k) for name, rec in self.traffic.buffers.items()
-                for k in ("bytes_read", "bytes_written")}
-
-    def _attribute(self, unit, S, F, L, busy=None, stalled=None) -> None:
-        """Add busy [S, F) and stalled [F, L) cycles per unit to the segments whose intervals they fall in
-        (busy, stalled: the per-unit sums over all the items, if the caller has them)."""
-        U = len(self.unit_names)
-        if unit.size == 0:
-            return
-        if busy is None:
-            busy = np.bincount(unit, F - S, minlength=U).astype(np.int64)
-            stalled = np.bincount(unit, L - F, minlength=U).astype(np.int64)
-        ends = [s.end for s in self.segments]
-        k0 = bisect_right(ends, int(S.min()))
-        if k0 < len(ends):  # some items began before the last boundary: split those at the boundaries
-            early = np.flatnonzero(S < ends[-1])
-            unit, S, F, L = unit[early], S[early], F[early], L[early]
-        done_b = np.zeros(U, np.int64)
-        done_s = np.zeros(U, np.int64)
-        for k in range(k0, len(self.segments)):
-            b = ends[k]
-            upto_b = np.bincount(unit, np.clip(b - S, 0, F - S), minlength=U).astype(np.int64)
-            upto_s = np.bincount(unit, np.clip(b - F, 0, L - F), minlength=U).astype(np.int64)
-            self.segments[k].busy += upto_b - done_b
-            self.segments[k].stalled += upto_s - done_s
-            done_b, done_s = upto_b, upto_s
-        self.open.busy += busy[:U] - done_b
-        self.open.stalled += stalled[:U] - done_s
-
-    def _close(self, kind: str, line: int) -> None:
-        seg = self.open
-        seg.kind, seg.line = kind, line
-        seg.end = max(self.end, self.segments[-1].end if self.segments else 0)
-        now = self._traffic_now()
-        seg.traffic = {k: v - self._traffic_mark.get(k, 0) for k, v in now.items()}
-        self._traffic_mark = now
-        self.segments.append(seg)
-        U = len(self.unit_names)
-        self.open = Segment("end", 0, busy=np.zeros(U, np.int64), stalled=np.zeros(U, np.int64))
-
-    # ------------------------------------------------------------------------------------- figures
-    def figures(self, segs: list[Segment], start: int) -> dict:
-        """Timing stats of consecutive segments taken together (a pass, a frame, the run)."""
-        end = segs[-1].end if segs else start
-        cycles = end - start
-        busy = sum((s.busy for s in segs), np.zeros(len(self.unit_names), np.int64))
-        stalled = sum((s.stalled for s in segs), np.zeros(len(self.unit_names), np.int64))
-        seconds = cycles / (self.clock_khz * 1e3)
-        out = {"timing.cycles": int(cycles), "timing.seconds": seconds,
-               "timing.accum_cycles": int(sum(s.accum for s in segs)),
-               "timing.accum_share": (sum(s.accum for s in segs) / cycles) if cycles else 0.0}
-        net = len(self.unit_names) - 1
-        out["timing.bottleneck"] = self.unit_names[int(np.argmax(busy[:net]))] if cycles else ""
-        for u, name in enumerate(self.unit_names):
-            if name == "host" and not self.software:
-                continue
-            out[f"{name}.busy_cycles"] = int(busy[u])
-            out[f"{name}.stalled_cycles"] = int(stalled[u])
-            out[f"{name}.starved_cycles"] = int(cycles - busy[u] - stalled[u])
-            out[f"{name}.utilization"] = float(busy[u] / cycles) if cycles else 0.0
-        if self.traffic is not None:
-            for name in self.traffic.buffers:
-                moved = sum(s.traffic.get(f"{name}.bytes_read", 0) + s.traffic.get(f"{name}.bytes_written", 0)
-                            for s in segs)
-                out[f"memory.{name}.bytes_moved"] = int(moved)
-                out[f"memory.{name}.bandwidth"] = moved / seconds if seconds else 0.0
-        return out
-
-
-@dataclass
-class _Level:
-    """One unit level's items of a chunk: n items, their unit and service ticks (each an int for all
-    of them, or an (n,) array) and parent (index into the level above; None for source items)."""
-
-    n: int
-    unit: int | np.ndarray
-    service: int | np.ndarray
-    parent: np.ndarray | None
-
-    @classmethod
-    def source(cls, unit, service):
-        service = np.asarray(service, np.int64)
-        return cls(len(service), unit, service, None)
-
-    def join(self, other: _Level) -> _Level:
-        """Two source levels one after the other."""
-        unit = np.concatenate([np.broadcast_to(lv.unit, lv.n) for lv in (self, other)])
-        service = np.concatenate([np.broadcast_to(lv.service, lv.n) for lv in (self, other)])
-        return _Level(self.n + other.n, unit, service, None)
-
-    def shifted(self, k: int) -> _Level:
-        return _Level(self.n, self.unit, self.service, self.parent + k)
-
-
-def _assemble(levels: list[_Level]):
-    """The chunk's item arrays in preorder (chunks.preorder: each item followed by its subtree, so
-    that the chunk's timing is one sweep), parents as global indices."""
-    N = sum(lv.n for lv in levels)
-    unit, service, parent = (np.empty(N, np.int64) for _ in range(3))
-    level_start = np.zeros(len(levels) + 1, np.int64)
-    for k, lv in enumerate(levels):  # level after level, each into its slice
-        start = level_start[k]
-        end = level_start[k + 1] = start + lv.n
-        unit[start:end] = lv.unit
-        service[start:end] = lv.service
-        if lv.parent is None:
-            parent[start:end] = -1
-        else:
-            np.add(lv.parent, level_start[k - 1], out=parent[start:end])
-    out = tuple(np.empty(N, np.int64) for _ in range(3))
-    if not preorder(level_start, unit, service, parent, *out):  # pragma: no cover - the levels' order rule
-        raise RuntimeError("timing chunk: a level's parents are not in order")
-    return out
-
-
-@kernel
-def _draw_chunk(ge_service, head, host_free, vr_service, triangle_vertex, pe_service, span_triangle, span_length,
-                ae_service, sp0, n_ie, sp_service, sp_first_service, ie0, engine, ie_service, result,
-                unit, service, parent, ready):
-    """A draw call's items straight into preorder (the module docstring's items; chunks.preorder's
-    order): the pending commands' item if head > 0 (its geometry engine ticks), then per vertex its
-    geometry engine item, its reorganizer item, and per triangle it completes the poly engine item,
-    per span of that the area engine item, per fragment of that its span processor and image engine
-    items. The sources (the head and the vertices) are ready at host_free. Every index is read in
-    order (triangle_vertex and span_triangle are nondecreasing); returns the number of items written,
-    short if they are not."""
-    o = 0
-    if head > 0:
-        unit[0], service[0], parent[0], ready[0] = 0, head, -1, host_free
-        o = 1
-    m, ns = triangle_vertex.shape[0], span_triangle.shape[0]
-    t = s = f = 0
-    for j in range(ge_service.shape[0]):
-        unit[o], service[o], parent[o], ready[o] = 0, ge_service[j], -1, host_free
-        unit[o + 1], service[o + 1], parent[o + 1], ready[o + 1] = 1, vr_service, o, 0
-        v = o + 1
-        o += 2
-        while t < m and triangle_vertex[t] == j:
-            unit[o], service[o], parent[o], ready[o] = 2, pe_service, v, 0
-            tri = o
-            o += 1
-            while s < ns and span_triangle[s] == t:
-                unit[o], service[o], parent[o], ready[o] = 3, ae_service, tri, 0
-                span = o
-                o += 1
-                # a span's fragments all go to its first pixel's span processor (its column's, for vertical
-                # spans): an item's children are in one unit
-                sp = sp0 + engine[f] // n_ie
-                for k in range(span_length[s]):
-                    unit[o], parent[o], ready[o] = sp, span, 0
-                    service[o] = sp_first_service if k == 0 else sp_service  # the first also sets the span up
-                    unit[o + 1], service[o + 1] = ie0 + engine[f], ie_service[result[f]]
-                    parent[o + 1], ready[o + 1] = o, 0
-                    o += 2
-                    f += 1
-                s += 1
-            t += 1
-    return o
 
 
 class NoTiming:
@@ -545,23 +304,9 @@ class NoTiming:
     def __init__(self):
         self.frames = 0
 
-    def command(self) -> None:
-        pass
-
-    def draw(self, d: DrawItems) -> None:
-        pass
-
-    def clear(self, box, colour_planes: bool, accum: bool) -> None:
-        pass
-
-    def accum_op(self, op: str, box, moved: dict, line: int) -> None:
-        pass
-
-    def pixel_write(self, box, nbytes: int) -> None:
-        pass
-
-    def end_frame(self, line: int) -> None:
-        self.frames += 1
+    def consume(self, record) -> None:
+        if isinstance(record, Swap):
+            self.frames += 1
 
     def finish(self, line: int) -> None:
         pass

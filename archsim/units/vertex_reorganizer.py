@@ -17,15 +17,24 @@ Vertex order and the provoking vertex (whose colour a flat-shaded triangle takes
 OpenGL ignores the vertices of an incomplete primitive (a triangle list of 7 vertices draws 2
 triangles); so does this unit, and it counts them. Face culling uses the sign of the triangle's
 doubled area in snapped window coordinates, an exact integer.
+
+process takes the Geometry Engine's batch of one draw call (its clipped triangles over snapped
+vertices) and a frozen snapshot of the state the reorganizer reads, culls, picks each corner's colour
+(the vertex's or, flat shaded, the provoking vertex's; front or back by the triangle's facing), and
+returns the triangles the Poly Engine sets up, with its work record.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from archsim.core.stats import WorkRecord, counter
+
+if TYPE_CHECKING:
+    from archsim.units.geometry_engine import WindowBatch
 
 
 @dataclass
@@ -85,3 +94,49 @@ def cull(area2: np.ndarray, front_face: str, cull_enabled: bool, cull_face: str)
     if cull_face == "front_and_back":
         return np.zeros(area2.shape, bool), front
     return (~front if cull_face == "front" else front), front
+
+
+@dataclass(frozen=True)
+class ReorganizerState:
+    """What the reorganizer reads of the GL state in one draw call."""
+
+    front_face: str = "ccw"
+    cull: bool = False  # GL_CULL_FACE
+    cull_face: str = "back"
+
+
+@dataclass
+class Triangles:
+    """Triangles for the Poly Engine: snapped corners, corner values and where each left the reorganizer."""
+
+    X: np.ndarray  # (m, 3) int64 subpixel units
+    Y: np.ndarray  # (m, 3)
+    V: np.ndarray  # (m, 3, 5) int64 corner values: z, r, g, b, a
+    vertex: np.ndarray  # (m,) the vertex sent that completes each (nondecreasing), for the timing model
+
+    @property
+    def n(self) -> int:
+        return int(self.X.shape[0])
+
+
+def process(batch: WindowBatch, state: ReorganizerState) -> tuple[Triangles, ReorganizerWork]:
+    """One draw call's triangles through the reorganizer: counted, culled, corner values chosen."""
+    work = ReorganizerWork(primitives=1, vertices=batch.sent, vertices_ignored=batch.ignored,
+                           triangles=batch.assembled)
+    tris, src = batch.triangles, batch.source
+    if len(tris) == 0:
+        empty = np.zeros((0, 3), np.int64)
+        return Triangles(empty, empty, np.zeros((0, 3, 5), np.int64), np.zeros(0, np.int64)), work
+    TX, TY = batch.X[tris], batch.Y[tris]
+    keep, front_facing = cull(signed_area2(TX, TY), state.front_face, state.cull, state.cull_face)
+    work.culled = int(np.count_nonzero(~keep))
+    if work.culled:
+        tris, src, front_facing, TX, TY = tris[keep], src[keep], front_facing[keep], TX[keep], TY[keep]
+    V = np.empty(tris.shape + (5,), np.int64)
+    V[:, :, 0] = batch.Z[tris]
+    # flat: the provoking vertex's colour, per primitive triangle; smooth: each corner's own
+    corner = (lambda c: c[src][:, None, :]) if batch.flat else (lambda c: c[tris])  # noqa: E731
+    V[:, :, 1:] = corner(batch.front)
+    if batch.back is not None:
+        V[:, :, 1:] = np.where(front_facing[:, None, None], V[:, :, 1:], corner(batch.back))
+    return Triangles(TX, TY, V, batch.last[src]), work

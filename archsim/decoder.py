@@ -1,0 +1,390 @@
+"""The command decoder: the GL state that a trace's commands set, and the table of its setters.
+
+This is the host interface of the VGX as a GL library sees it: it keeps what the state commands set
+(matrices and their stacks, the current colour and normal, lights and materials, the per-fragment
+state, viewport, scissor, masks, clear values, draw and read buffer) and the vertices between begin
+and end, and freezes what one draw call reads into a snapshot (DrawSnapshot) for the units. SETTERS
+is the table of the state commands: each reads its command's arguments (already checked against
+the trace format, archsim/core/trace.py) and changes the state; a value the GL refuses is a
+ValueError, which the machine reports with the command's trace line. Matrix arithmetic is the
+Geometry Engine's (float32, archsim/units/geometry_engine/transform.py), as on the VGX, where the
+host sends matrix commands to the Geometry Engine.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+import numpy as np
+
+from archsim.core.config import Config
+from archsim.core.trace import Command
+from archsim.memory.framebuffer import Box, Framebuffer
+from archsim.units import geometry_engine as ge
+from archsim.units.image_engine import FragmentState
+from archsim.units.poly_engine import COORD_LIMIT
+from archsim.units.vertex_reorganizer import ReorganizerState
+
+MATRIX_STACK_DEPTH = 32  # Mesa's depth for both stacks (OpenGL's minimum is 32 and 2)
+MAX_VIEWPORT = 8192  # pixels; with COORD_LIMIT, what the raster arithmetic's headroom is proven for
+# The commands allowed between begin and end (OpenGL 1.1 section 2.6.3, the subset the trace has).
+BETWEEN_BEGIN_END = ("vertex", "color", "normal", "material", "end")
+
+
+@dataclass
+class GLState:
+    """What the commands have set; OpenGL 1.1's initial values."""
+
+    viewport: tuple[int, int, int, int]
+    scissor: tuple[int, int, int, int]
+    draw_buffer: str
+    read_buffer: str
+    enabled: set = field(default_factory=set)
+    colour_mask: tuple = (True, True, True, True)
+    clear_colour: tuple = (0.0, 0.0, 0.0, 0.0)
+    clear_depth: float = 1.0
+    clear_stencil: int = 0
+    clear_accum: tuple = (0.0, 0.0, 0.0, 0.0)
+    depth_range: tuple = (0.0, 1.0)
+    fragment: FragmentState = field(default_factory=FragmentState)
+    shade_model: str = "smooth"
+    cull_face: str = "back"
+    front_face: str = "ccw"
+    matrix_mode: str = "modelview"
+    stacks: dict = field(default_factory=lambda: {"modelview": [ge.identity()], "projection": [ge.identity()]})
+    colour: tuple = (1.0, 1.0, 1.0, 1.0)
+    normal: tuple = (0.0, 0.0, 1.0)
+    lights: list = field(default_factory=lambda: [ge.Light.default(i) for i in range(8)])
+    light_model: ge.LightModel = field(default_factory=ge.LightModel)
+    materials: dict = field(default_factory=lambda: {"front": ge.Material(), "back": ge.Material()})
+    primitive: str | None = None  # inside begin/end
+    vertices: list = field(default_factory=list)  # (position, colour, normal) between begin and end
+
+
+@dataclass(frozen=True)
+class DrawSnapshot:
+    """The state one draw call reads, frozen when it is made: per unit, and the scissor box and the
+    colour buffers it draws into."""
+
+    geometry: ge.GeometryState
+    reorganizer: ReorganizerState
+    fragment: FragmentState
+    box: Box
+    draw_buffers: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Setter:
+    apply: Callable[[Decoder, Command], None]
+    vertex_data: bool  # begin and vertex: part of the next draw call, not a command of their own
+
+
+SETTERS: dict[str, Setter] = {}
+
+
+def setter(*names: str, vertex_data: bool = False):
+    def register(fn):
+        for name in names:
+            SETTERS[name] = Setter(fn, vertex_data)
+        return fn
+    return register
+
+
+class Decoder:
+    """The GL state of one window and its setters."""
+
+    def __init__(self, config: Config, window: Box):
+        self.config, self.window = config, window
+        back = "back" if config.framebuffer.double_buffered else "front"
+        w, h = window.x1, window.y1
+        self.state = GLState(viewport=(0, 0, w, h), scissor=(0, 0, w, h), draw_buffer=back, read_buffer=back)
+        self._snapshot: DrawSnapshot | None = None
+
+    @property
+    def inside(self) -> bool:
+        """Between begin and end."""
+        return self.state.primitive is not None
+
+    def set(self, cmd: Command) -> bool:
+        """Apply a state command; False if it is part of the next draw call rather than a command of
+        its own (begin, vertex, and what is set between begin and end)."""
+        s = SETTERS[cmd.name]
+        inside = self.inside
+        s.apply(self, cmd)
+        self._snapshot = None
+        return not (s.vertex_data or inside)
+
+    def box(self) -> Box:
+        """The window, cut to the scissor box when the scissor test is on."""
+        if "scissor_test" not in self.state.enabled:
+            return self.window
+        x, y, w, h = self.state.scissor
+        return Box(x, y, x + w, y + h).clip(self.window)
+
+    def snapshot(self) -> DrawSnapshot:
+        """What a draw call reads of the state (kept until the state next changes)."""
+        if self._snapshot is None:
+            st, cfg = self.state, self.config
+            lighting = None
+            if "lighting" in st.enabled:
+                lighting = ge.Lighting(tuple(light for light in st.lights if light.enabled), st.light_model,
+                                       st.materials["front"], st.materials["back"], "normalize" in st.enabled)
+            geometry = ge.GeometryState(st.stacks["modelview"][-1], st.stacks["projection"][-1], lighting,
+                                        st.shade_model == "flat", st.viewport, st.depth_range,
+                                        cfg.geometry.subpixel_bits, cfg.framebuffer.depth_bits)
+            self._snapshot = DrawSnapshot(geometry, ReorganizerState(st.front_face, "cull_face" in st.enabled,
+                                                                     st.cull_face),
+                                          st.fragment, self.box(), Framebuffer.targets(st.draw_buffer))
+        return self._snapshot
+
+    def end_primitive(self) -> ge.VertexBatch:
+        """The vertices between begin and end as one batch (end)."""
+        st = self.state
+        prim, verts = st.primitive, st.vertices
+        st.primitive, st.vertices = None, []
+        n = len(verts)
+        pos = np.array([v[0] for v in verts], np.float64).reshape(n, 4)
+        col = np.array([v[1] for v in verts], np.float64).reshape(n, 4)
+        nrm = np.array([v[2] for v in verts], np.float64).reshape(n, 3)
+        return ge.VertexBatch(prim, pos, col, nrm)
+
+    def array_batch(self, cmd: Command) -> ge.VertexBatch:
+        """The vertex arrays of draw_arrays or draw_elements as one batch; a missing colour or normal
+        array takes the current colour or normal, 2 and 3 coordinates get z = 0 and w = 1."""
+        arrays = cmd["arrays"]
+        pos = arrays["vertex"]
+        n = len(pos)
+        if pos.shape[1] < 4:
+            pad = np.zeros((n, 4 - pos.shape[1]))
+            pad[:, -1] = 1.0  # z = 0, w = 1 as glVertex2/3 give
+            pos = np.concatenate([pos, pad], axis=1)
+        col = arrays.get("color")
+        if col is None:
+            col = np.broadcast_to(np.array(self.state.colour), (n, 4))
+        elif col.shape[1] == 3:
+            col = np.concatenate([col, np.ones((n, 1))], axis=1)
+        nrm = arrays.get("normal")
+        if nrm is None:
+            nrm = np.broadcast_to(np.array(self.state.normal), (n, 3))
+        return ge.VertexBatch(cmd["primitive"], pos, col, nrm, cmd.args.get("indices"))
+
+    # --- matrices (the Geometry Engine's matrix arithmetic, float32)
+    def stack(self) -> list:
+        return self.state.stacks[self.state.matrix_mode]
+
+    def load(self, m: np.ndarray) -> None:
+        self.stack()[-1] = m
+
+    def mult(self, m: np.ndarray) -> None:
+        with np.errstate(over="ignore", invalid="ignore"):  # a non-finite matrix is reported when it is used
+            self.stack()[-1] = ge.mat_mul(self.stack()[-1], m)
+
+    def set_fragment(self, **changes) -> None:
+        self.state.fragment = replace(self.state.fragment, **changes)
+
+
+# ------------------------------------------------------------------------------------------- viewport, masks
+
+@setter("viewport")
+def _viewport(d: Decoder, cmd):
+    fb = d.config.framebuffer
+    if cmd["width"] > fb.width or cmd["height"] > fb.height:
+        raise ValueError(f"a {cmd['width']}x{cmd['height']} viewport is larger than the "
+                         f"{fb.width}x{fb.height} framebuffer (framebuffer.width/height)")
+    limit = min(MAX_VIEWPORT, (COORD_LIMIT >> d.config.geometry.subpixel_bits) - 1)
+    if max(cmd["width"], cmd["height"]) > limit:
+        raise ValueError(f"viewports are limited to {limit} pixels with geometry.subpixel_bits = "
+                         f"{d.config.geometry.subpixel_bits} (the raster arithmetic's headroom, "
+                         f"archsim/units/poly_engine.py)")
+    if not all(-MAX_VIEWPORT <= v <= MAX_VIEWPORT for v in (cmd["x"], cmd["y"])):
+        raise ValueError(f"viewport origin must lie within +-{MAX_VIEWPORT} pixels")
+    d.state.viewport = (cmd["x"], cmd["y"], cmd["width"], cmd["height"])
+
+
+def _assign(name: str, attribute: str, *keys: str):
+    """A setter that stores its arguments (one, or a tuple of several) in a GLState attribute."""
+    def apply(d: Decoder, cmd):
+        setattr(d.state, attribute, cmd[keys[0]] if len(keys) == 1 else tuple(cmd[k] for k in keys))
+    setter(name)(apply)
+
+
+_assign("scissor", "scissor", "x", "y", "width", "height")
+_assign("depth_range", "depth_range", "near", "far")
+_assign("cull_face", "cull_face", "face")
+_assign("front_face", "front_face", "winding")
+_assign("shade_model", "shade_model", "mode")
+_assign("matrix_mode", "matrix_mode", "mode")
+_assign("clear_color", "clear_colour", "r", "g", "b", "a")
+_assign("clear_depth", "clear_depth", "depth")
+_assign("clear_stencil", "clear_stencil", "value")
+_assign("clear_accum", "clear_accum", "r", "g", "b", "a")
+_assign("draw_buffer", "draw_buffer", "buffer")
+_assign("read_buffer", "read_buffer", "buffer")
+_assign("color", "colour", "r", "g", "b", "a")
+_assign("normal", "normal", "x", "y", "z")
+
+# caps that are also per-fragment state
+_FRAGMENT_CAPS = ("depth_test", "stencil_test", "blend")
+
+
+@setter("enable", "disable")
+def _enable(d: Decoder, cmd):
+    cap, on = cmd["cap"], cmd.name == "enable"
+    (d.state.enabled.add if on else d.state.enabled.discard)(cap)
+    if cap in _FRAGMENT_CAPS:
+        d.set_fragment(**{cap: on})
+    elif cap.startswith("light") and cap != "lighting":
+        i = int(cap[5:])
+        d.state.lights[i] = replace(d.state.lights[i], enabled=on)
+
+
+@setter("color_mask")
+def _colour_mask(d: Decoder, cmd):
+    d.state.colour_mask = (cmd["r"], cmd["g"], cmd["b"], cmd["a"])
+    d.set_fragment(colour_mask=d.state.colour_mask)
+
+
+def _fragment(name: str, **fields: str):
+    """A setter of FragmentState fields (field=argument, or field=(arguments...) for a tuple)."""
+    def apply(d: Decoder, cmd):
+        d.set_fragment(**{f: (tuple(cmd[a] for a in arg) if isinstance(arg, tuple) else cmd[arg])
+                          for f, arg in fields.items()})
+    setter(name)(apply)
+
+
+_fragment("depth_func", depth_func="func")
+_fragment("depth_mask", depth_write="write")
+_fragment("stencil_func", stencil_func="func", stencil_ref="ref", stencil_mask="mask")
+_fragment("stencil_op", stencil_ops=("fail", "zfail", "zpass"))
+_fragment("stencil_mask", stencil_writemask="mask")
+_fragment("blend_func", blend_src="src", blend_dst="dst")
+
+
+# ------------------------------------------------------------------------------------------- matrices
+
+@setter("load_identity")
+def _load_identity(d: Decoder, cmd):
+    d.load(ge.identity())
+
+
+@setter("load_matrix", "mult_matrix")
+def _matrix(d: Decoder, cmd):
+    m = np.array(cmd["m"], np.float32).reshape(4, 4).T.copy()  # OpenGL's column-major 16 numbers
+    (d.load if cmd.name == "load_matrix" else d.mult)(m)
+
+
+@setter("push_matrix")
+def _push(d: Decoder, cmd):
+    stack = d.stack()
+    if len(stack) >= MATRIX_STACK_DEPTH:
+        raise ValueError(f"the {d.state.matrix_mode} stack is full ({MATRIX_STACK_DEPTH} matrices)")
+    stack.append(stack[-1].copy())
+
+
+@setter("pop_matrix")
+def _pop(d: Decoder, cmd):
+    stack = d.stack()
+    if len(stack) == 1:
+        raise ValueError(f"the {d.state.matrix_mode} stack holds one matrix; nothing to pop")
+    stack.pop()
+
+
+@setter("translate")
+def _translate(d: Decoder, cmd):
+    d.mult(ge.translate_matrix(cmd["x"], cmd["y"], cmd["z"]))
+
+
+@setter("rotate")
+def _rotate(d: Decoder, cmd):
+    d.mult(ge.rotate_matrix(cmd["angle"], cmd["x"], cmd["y"], cmd["z"]))
+
+
+@setter("scale")
+def _scale(d: Decoder, cmd):
+    d.mult(ge.scale_matrix(cmd["x"], cmd["y"], cmd["z"]))
+
+
+def _box_args(cmd) -> tuple:
+    return (cmd["left"], cmd["right"], cmd["bottom"], cmd["top"], cmd["near"], cmd["far"])
+
+
+@setter("ortho")
+def _ortho(d: Decoder, cmd):
+    d.mult(ge.ortho_matrix(*_box_args(cmd)))
+
+
+@setter("frustum")
+def _frustum(d: Decoder, cmd):
+    d.mult(ge.frustum_matrix(*_box_args(cmd)))
+
+
+@setter("window")
+def _window(d: Decoder, cmd):
+    d.load(ge.window_matrix(*_box_args(cmd)))
+
+
+@setter("subpixmap")
+def _subpixmap(d: Decoder, cmd):
+    _, _, w, h = d.state.viewport
+    d.load(ge.subpixmap_matrix(*_box_args(cmd), cmd["pixdx"], cmd["pixdy"], w, h))
+
+
+@setter("genwindow")
+def _genwindow(d: Decoder, cmd):
+    _, _, w, h = d.state.viewport
+    d.load(ge.genwindow_matrix(*_box_args(cmd), cmd["pixdx"], cmd["pixdy"], cmd["lensdx"], cmd["lensdy"],
+                               cmd["focalplane"], w, h))
+
+
+# ------------------------------------------------------------------------------------------- lighting
+
+@setter("light")
+def _light(d: Decoder, cmd):
+    i, param, values = cmd["index"], cmd["param"], cmd["values"]
+    modelview = d.state.stacks["modelview"][-1]
+    if param == "position":
+        value = ge.eye_light_position(values, modelview)
+    elif param == "spot_direction":
+        value = ge.eye_spot_direction(values, modelview)
+    elif len(values) == 1:
+        value = values[0]
+    else:
+        value = tuple(values)
+    if param == "spot_cutoff" and not (0.0 <= value <= 90.0 or value == 180.0):
+        raise ValueError(f"spot_cutoff must be in [0, 90] or 180, got {value}")
+    if param == "spot_exponent" and not 0.0 <= value <= 128.0:
+        raise ValueError(f"spot_exponent must be in [0, 128], got {value}")
+    d.state.lights[i] = replace(d.state.lights[i], **{param: value})
+
+
+@setter("light_model")
+def _light_model(d: Decoder, cmd):
+    param, values = cmd["param"], cmd["values"]
+    value = tuple(values) if param == "ambient" else bool(values[0])
+    d.state.light_model = replace(d.state.light_model, **{param: value})
+
+
+@setter("material")
+def _material(d: Decoder, cmd):
+    face, param, values = cmd["face"], cmd["param"], cmd["values"]
+    if param == "shininess" and not 0.0 <= values[0] <= 128.0:
+        raise ValueError(f"shininess must be in [0, 128], got {values[0]}")
+    params = ("ambient", "diffuse") if param == "ambient_and_diffuse" else (param,)
+    for side in ("front", "back") if face == "front_and_back" else (face,):
+        changes = {p: (values[0] if p == "shininess" else tuple(values)) for p in params}
+        d.state.materials[side] = replace(d.state.materials[side], **changes)
+
+
+# ------------------------------------------------------------------------------------------- begin/end
+
+@setter("begin", vertex_data=True)
+def _begin(d: Decoder, cmd):
+    d.state.primitive, d.state.vertices = cmd["primitive"], []
+
+
+@setter("vertex", vertex_data=True)
+def _vertex(d: Decoder, cmd):
+    if d.state.primitive is None:
+        raise ValueError("a vertex outside begin/end")
+    d.state.vertices.append(((cmd["x"], cmd["y"], cmd["z"], cmd["w"]), d.state.colour, d.state.normal))

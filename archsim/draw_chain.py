@@ -1,0 +1,128 @@
+"""The draw chain: one draw call's batch through the units, stage by stage.
+
+A draw call's vertices go down the VGX in its order (architecture.md): the Geometry Engine
+(transform, lighting, clipping, window transform and snapping), the Vertex Reorganizer (triangles,
+face culling, corner values), the Poly Engine (setup), the Area Engine (spans), and the fragment path
+(the Span Processors iterating the spans and handing each fragment to its Image Engine). Each stage
+takes the batch the one before it made and returns the batch it hands on and its unit's work record;
+the chain ends early when a stage has nothing left to hand on (every triangle culled, say). As
+softpipe builds its quad pipeline from the state, the chain is built from the draw call's state
+snapshot (decoder.DrawSnapshot), each stage bound to what its unit reads of it, and kept while the
+state stays the same.
+
+The chain's product is the draw call's work record for the timing model (records.DrawItems), made
+of what the stages' batches say item by item; the units' work records add up in `work`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import partial
+from typing import Callable
+
+import numpy as np
+
+from archsim.core.config import Config
+from archsim.core.records import DrawItems
+from archsim.core.stats import WorkRecord
+from archsim.decoder import DrawSnapshot
+from archsim.memory.framebuffer import Framebuffer
+from archsim.units import area_engine, geometry_engine as ge, image_engine, poly_engine, span_processor
+from archsim.units import vertex_reorganizer as vr
+
+
+@dataclass(frozen=True)
+class Stage:
+    unit: str  # whose work record the stage's work adds to
+    run: Callable  # batch -> (batch, work record)
+
+
+def _setup(tris: vr.Triangles, raster, subpixel_bits: int):
+    setup = poly_engine.setup(tris.X, tris.Y, tris.V, raster, subpixel_bits)
+    return setup, setup.work
+
+
+@dataclass
+class Raster:
+    """The Area Engine's output: the set-up triangles and their spans."""
+
+    setup: poly_engine.Setup
+    spans: area_engine.Spans
+
+    @property
+    def n(self) -> int:
+        return self.spans.n
+
+
+def _spans(setup: poly_engine.Setup, box, raster, subpixel_bits: int):
+    spans = area_engine.spans(setup, box, raster, subpixel_bits, with_start=False)
+    return Raster(setup, spans), spans.work
+
+
+class DrawChain:
+    """The draw chain of one machine: its stages for a state, and the units' work records."""
+
+    def __init__(self, config: Config, framebuffer: Framebuffer):
+        self.config, self.framebuffer = config, framebuffer
+        raster = config.raster
+        self.n_sp, self.n_ie = raster.span_processors, raster.image_engines_per_span_processor
+        self.work: dict[str, WorkRecord] = {
+            "geometry_engine": ge.GeometryWork(), "vertex_reorganizer": vr.ReorganizerWork(),
+            "poly_engine": poly_engine.PolyWork(), "area_engine": area_engine.AreaWork(),
+            "span_processors": span_processor.SpanWork()}
+        self.span_work = [span_processor.SpanProcessorWork() for _ in range(self.n_sp)]
+        self.engine_work = [image_engine.ImageEngineWork() for _ in range(self.n_sp * self.n_ie)]
+        # the engines' counts of the draw calls since the records were last brought up to date
+        self.engine_counts = np.zeros((self.n_sp * self.n_ie, len(image_engine.COUNTERS)), np.int64)
+        self._built: tuple[DrawSnapshot | None, list[Stage]] = (None, [])
+
+    def records(self) -> dict[str, WorkRecord]:
+        """Every unit's work record by its stats name."""
+        out = dict(self.work)
+        out.update({f"span_processor[{i}]": w for i, w in enumerate(self.span_work)})
+        out.update({f"image_engine[{i}]": w for i, w in enumerate(self.engine_work)})
+        return out
+
+    def update_engine_work(self) -> None:
+        """Bring the image engines' work records up to date (their counts gather per draw call in an
+        array; the records are read at frame ends and at the end of the run)."""
+        image_engine.add_counts(self.engine_work, self.engine_counts)
+        self.engine_counts[:] = 0
+
+    def stages(self, snap: DrawSnapshot) -> list[Stage]:
+        """The chain for this state, built once per state."""
+        if self._built[0] is not snap:
+            raster, sb = self.config.raster, self.config.geometry.subpixel_bits
+            self._built = (snap, [
+                Stage("geometry_engine", partial(ge.process, state=snap.geometry)),
+                Stage("vertex_reorganizer", partial(vr.process, state=snap.reorganizer)),
+                Stage("poly_engine", partial(_setup, raster=raster, subpixel_bits=sb)),
+                Stage("area_engine", partial(_spans, box=snap.box, raster=raster, subpixel_bits=sb)),
+                Stage("span_processors", partial(self._fragments, snap=snap))])
+        return self._built[1]
+
+    def _fragments(self, raster: Raster, snap: DrawSnapshot):
+        fed = span_processor.iterate_and_write(raster.spans, raster.setup, self.config.raster, self.n_sp,
+                                               snap.fragment, self.framebuffer, snap.draw_buffers,
+                                               self.engine_counts)
+        for i, work in enumerate(self.span_work):
+            work.add_counts(fed.spans_per_sp[i], fed.fragments_per_sp[i])
+        return fed, fed.work
+
+    def draw(self, batch: ge.VertexBatch, snap: DrawSnapshot) -> DrawItems:
+        """Run one draw call down the chain; its work record for the timing model."""
+        out = {}
+        for stage in self.stages(snap):
+            batch, work = stage.run(batch)
+            self.work[stage.unit].add(work)
+            out[stage.unit] = batch
+            if getattr(batch, "n", 1) == 0:
+                break
+        window, none = out["geometry_engine"], np.zeros(0, np.int64)
+        tris, raster, fed = (out.get(k) for k in ("vertex_reorganizer", "area_engine", "span_processors"))
+        return DrawItems(vertices=window.sent, lights=window.lights, clipped_at_vertex=window.clipped_at_vertex,
+                         triangle_vertex=tris.vertex if tris is not None else none,
+                         span_triangle=raster.spans.tri if raster is not None else none,
+                         span_length=raster.spans.length if raster is not None else none,
+                         engine=fed.engine if fed is not None else none,
+                         outcomes=fed.outcomes if fed is not None else None)

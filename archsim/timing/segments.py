@@ -1,0 +1,148 @@
+"""The timing model's accounts: busy and stalled cycles and traffic per segment, and the figures of stats.json.
+
+Segments: a pass ends with each accumulation op that takes the colour buffer in (accumulate, load,
+clear_accumulate, convolve); a frame ends with each swap. A segment's interval runs from the end of
+the previous one to the cycle at which all the work issued so far is done (the pipeline drained and
+the host idle). Busy and stalled cycles are attributed to the interval in which they happen (an item
+straddling a boundary is split), so per segment busy + stalled + starved = the segment's cycles for
+every unit, exactly. Traffic is the sum of the work records' bytes (records.Traffic) of the commands
+consumed in the segment.
+"""
+
+from __future__ import annotations
+
+from bisect import bisect_right
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from archsim.core.records import MEMORIES, Traffic
+
+
+@dataclass
+class Segment:
+    kind: str  # "pass", "frame" (the rest of a frame after its passes) or "end" (after the last swap)
+    line: int  # the trace line that ended it
+    busy: np.ndarray
+    stalled: np.ndarray
+    end: int = 0  # model cycle at which it ended
+    accum: int = 0  # cycles the accumulation ops added to the run's end
+    traffic: np.ndarray = field(default_factory=lambda: np.zeros((len(MEMORIES), 2), np.int64))
+
+
+class Ledger:
+    """The segments of a run and the open one, with the units' cycles and the traffic attributed to them."""
+
+    def __init__(self, unit_names: tuple[str, ...], clock_khz: int, software: bool):
+        self.unit_names, self.clock_khz, self.software = unit_names, clock_khz, software
+        self.segments: list[Segment] = []
+        self.open = self._new()
+
+    def _new(self) -> Segment:
+        U = len(self.unit_names)
+        return Segment("end", 0, busy=np.zeros(U, np.int64), stalled=np.zeros(U, np.int64))
+
+    def add_traffic(self, traffic: Traffic) -> None:
+        self.open.traffic += traffic.bytes
+
+    @property
+    def last_end(self) -> int:
+        return self.segments[-1].end if self.segments else 0
+
+    def attribute(self, unit, S, F, L, busy=None, stalled=None) -> None:
+        """Add busy [S, F) and stalled [F, L) cycles per unit to the segments whose intervals they fall in
+        (busy, stalled: the per-unit sums over all the items, if the caller has them)."""
+        U = len(self.unit_names)
+        if unit.size == 0:
+            return
+        if busy is None:
+            busy = np.bincount(unit, F - S, minlength=U).astype(np.int64)
+            stalled = np.bincount(unit, L - F, minlength=U).astype(np.int64)
+        ends = [s.end for s in self.segments]
+        k0 = bisect_right(ends, int(S.min()))
+        if k0 < len(ends):  # some items began before the last boundary: split those at the boundaries
+            early = np.flatnonzero(S < ends[-1])
+            unit, S, F, L = unit[early], S[early], F[early], L[early]
+        done_b = np.zeros(U, np.int64)
+        done_s = np.zeros(U, np.int64)
+        for k in range(k0, len(self.segments)):
+            b = ends[k]
+            upto_b = np.bincount(unit, np.clip(b - S, 0, F - S), minlength=U).astype(np.int64)
+            upto_s = np.bincount(unit, np.clip(b - F, 0, L - F), minlength=U).astype(np.int64)
+            self.segments[k].busy += upto_b - done_b
+            self.segments[k].stalled += upto_s - done_s
+            done_b, done_s = upto_b, upto_s
+        self.open.busy += busy[:U] - done_b
+        self.open.stalled += stalled[:U] - done_s
+
+    def close(self, kind: str, line: int, end: int) -> None:
+        """End the open segment at cycle end (no earlier than the last one's end)."""
+        seg = self.open
+        seg.kind, seg.line, seg.end = kind, line, max(end, self.last_end)
+        self.segments.append(seg)
+        self.open = self._new()
+
+    # ------------------------------------------------------------------------------------- figures
+    def report(self) -> tuple[list[tuple[dict, list[dict]]], dict]:
+        """Per frame (its figures, its passes' figures) and the whole run's figures."""
+        frames, passes, start, frame_start, frame_segs = [], [], 0, 0, []
+        for seg in self.segments:
+            frame_segs.append(seg)
+            if seg.kind == "pass":
+                passes.append({"line": seg.line, "stats": self.figures([seg], start)})
+            elif seg.kind == "frame":
+                frames.append((self.figures(frame_segs, frame_start), passes))
+                passes, frame_start, frame_segs = [], seg.end, []
+            start = seg.end
+        return frames, self.figures(self.segments, 0)
+
+    def _shown(self) -> list[tuple[int, str]]:
+        """The units whose figures are written: the host only when it does software accumulation."""
+        return [(u, n) for u, n in enumerate(self.unit_names) if n != "host" or self.software]
+
+    def figures(self, segs: list[Segment], start: int) -> dict:
+        """Timing stats of consecutive segments taken together (a pass, a frame, the run)."""
+        end = segs[-1].end if segs else start
+        cycles = end - start
+        U = len(self.unit_names)
+        busy = sum((s.busy for s in segs), np.zeros(U, np.int64))
+        stalled = sum((s.stalled for s in segs), np.zeros(U, np.int64))
+        seconds = cycles / (self.clock_khz * 1e3)
+        accum = sum(s.accum for s in segs)
+        out = {"timing.cycles": int(cycles), "timing.seconds": seconds, "timing.accum_cycles": int(accum),
+               "timing.accum_share": (accum / cycles) if cycles else 0.0}
+        net = U - 1
+        out["timing.bottleneck"] = self.unit_names[int(np.argmax(busy[:net]))] if cycles else ""
+        for u, name in self._shown():
+            out[f"{name}.busy_cycles"] = int(busy[u])
+            out[f"{name}.stalled_cycles"] = int(stalled[u])
+            out[f"{name}.starved_cycles"] = int(cycles - busy[u] - stalled[u])
+            out[f"{name}.utilization"] = float(busy[u] / cycles) if cycles else 0.0
+        traffic = sum((s.traffic for s in segs), np.zeros((len(MEMORIES), 2), np.int64))
+        for m, name in enumerate(MEMORIES):
+            moved = int(traffic[m].sum())
+            out[f"memory.{name}.bytes_moved"] = moved
+            out[f"memory.{name}.bandwidth"] = moved / seconds if seconds else 0.0
+        return out
+
+    def schema(self) -> dict[str, dict[str, str]]:
+        """Unit and description of every name figures() writes."""
+        clock = f"cycles of the {self.clock_khz / 1000:g} MHz model clock (the least common multiple of the unit clocks)"
+        out = {"timing.cycles": {"unit": "cycles", "desc": f"from the interval's start until its work is done; {clock}"},
+               "timing.seconds": {"unit": "s", "desc": "modelled time of the interval"},
+               "timing.accum_cycles": {"unit": "cycles", "desc": "cycles the accumulation ops added to the end of "
+                                       "the work (each op: the end after it minus the end before it)"},
+               "timing.accum_share": {"unit": "-", "desc": "accum_cycles / cycles"},
+               "timing.bottleneck": {"unit": "-", "desc": "the pipeline unit with the most busy cycles"}}
+        for _, name in self._shown():
+            out[f"{name}.busy_cycles"] = {"unit": "cycles", "desc": "cycles serving an item"}
+            out[f"{name}.stalled_cycles"] = {"unit": "cycles", "desc": "cycles holding a finished item that the "
+                                             "full FIFO downstream would not take"}
+            out[f"{name}.starved_cycles"] = {"unit": "cycles", "desc": "cycles with no item to serve"}
+            out[f"{name}.utilization"] = {"unit": "-", "desc": "busy_cycles / timing.cycles"}
+        for name in MEMORIES:
+            out[f"memory.{name}.bytes_moved"] = {"unit": "bytes", "desc": "bytes read and written in the "
+                                                 "interval"}
+            out[f"memory.{name}.bandwidth"] = {"unit": "bytes/s", "desc": "bytes read and written per "
+                                               "modelled second"}
+        return out
