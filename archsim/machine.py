@@ -37,6 +37,9 @@ from archsim.units.interleave import owners
 # Per-fragment operations that this version does not apply to draw_pixels rectangles.
 FRAGMENT_CAPS = ("depth_test", "stencil_test", "blend")
 DRAW_COMMANDS = ("begin", "vertex", "draw_arrays", "draw_elements")
+# The commands a unit executes (every other command is the decoder's, decoder.SETTERS): its method here.
+ACTIONS = {"end": "_end", "draw_arrays": "_draw_arrays", "draw_elements": "_draw_arrays", "clear": "_clear",
+           "draw_pixels": "_draw_pixels", "swap": "_swap", "accum": "_accum", "accum_convolve": "_accum_convolve"}
 
 
 def uses_accumulation(cmd: Command) -> bool:
@@ -71,10 +74,7 @@ class Machine:
         records.update({f"memory.{name}": rec for name, rec in self.traffic.buffers.items()})
         self.stats = StatsCollector(records)
         self.timing = PipelineTiming(config) if timing else NoTiming()
-        self._actions: dict[str, Callable[[Command], Record | None]] = {
-            "end": self._end, "draw_arrays": self._draw_arrays, "draw_elements": self._draw_arrays,
-            "clear": self._clear, "draw_pixels": self._draw_pixels, "swap": self._swap, "accum": self._accum,
-            "accum_convolve": self._accum_convolve}
+        self._actions: dict[str, Callable[[Command], Record]] = {name: getattr(self, m) for name, m in ACTIONS.items()}
 
     def _precheck(self) -> None:
         """Refuse, before anything runs, what this machine cannot execute."""

@@ -914,3 +914,47 @@ def test_window_coordinates_follow_the_documented_order_bit_for_bit(c, x0, size,
     c[4, 3] = F32(0)
     with pytest.raises(ValueError, match="w != 0"):
         ge.window_coordinates(c, (x0, x0, size, size), (near, far))
+
+
+# ------------------------------------------------------------------------------- the unit's entry
+
+
+def _state(lighting=None, flat=False, viewport=(0, 0, 64, 64)):
+    return ge.GeometryState(ge.identity(), ge.identity(), lighting, flat, viewport, (0.0, 1.0), 3, 24)
+
+
+@given(st.lists(st.integers(0, 5), min_size=0, max_size=40), st.integers(0, 3), st.booleans())
+def test_process_counts_every_vertex_sent_and_every_light_evaluated(indices, n_lights, flat):
+    """Every index of draw_elements is a vertex through the Geometry Engine (the model lights each
+    distinct vertex once, which gives the same values): the work counts vertices sent."""
+    r = rng_for(len(indices) * 7 + n_lights)
+    pos = np.concatenate([r.uniform(-0.9, 0.9, (6, 2)), np.zeros((6, 1)), np.ones((6, 1))], axis=1)
+    lights = tuple(ge.Light(enabled=True, diffuse=(1.0, 1.0, 1.0, 1.0)) for _ in range(n_lights))
+    lighting = ge.Lighting(lights, ge.LightModel(), ge.Material(), ge.Material(), False) if n_lights else None
+    batch = ge.VertexBatch("triangles", pos, r.uniform(0, 1, (6, 4)), np.tile([0.0, 0.0, 1.0], (6, 1)),
+                           np.array(indices, np.int64))
+    out, work = ge.process(batch, _state(lighting, flat))
+    m = len(indices) // 3
+    assert (out.sent, out.assembled, out.ignored, out.lights) == (len(indices), m, len(indices) - 3 * m, n_lights)
+    sent = len(indices) if m else 0  # a draw call with no triangle reaches no vertex of the Geometry Engine
+    assert work.vertices == sent
+    assert (work.lit_vertices, work.light_evaluations) == ((sent, sent * n_lights) if n_lights else (0, 0))
+    assert work.triangles_in == m == work.trivially_accepted == work.triangles_out  # all inside the volume
+    assert out.last.tolist() == [3 * k + 2 for k in range(m)]
+
+
+@pytest.mark.parametrize("flat", [False, True])
+def test_process_hands_on_the_snapped_window_vertices_and_their_8_bit_colours(flat):
+    r = rng_for(11)
+    pos = np.concatenate([r.uniform(-0.9, 0.9, (9, 3)), np.ones((9, 1))], axis=1)
+    col = r.uniform(0, 1, (9, 4))
+    out, _ = ge.process(ge.VertexBatch("triangle_strip", pos, col, np.tile([0.0, 0.0, 1.0], (9, 1))),
+                        _state(flat=flat))
+    p32 = f32(pos)
+    X, Y, Z = ge.to_window(ge.transform(ge.identity(), ge.transform(ge.identity(), p32)), (0, 0, 64, 64),
+                           (0.0, 1.0), 3, 24)
+    assert np.array_equal(out.X, X) and np.array_equal(out.Y, Y) and np.array_equal(out.Z, Z)
+    c8 = ge.colour_to_unorm8(np.clip(f32(col), F32(0), F32(1)))
+    # strip triangle k's provoking vertex is k + 2 (OpenGL 1.1 table 2.2)
+    assert np.array_equal(out.front, c8[np.arange(7) + 2] if flat else c8)
+    assert out.back is None and out.triangles.shape == (7, 3) and out.source.tolist() == list(range(7))

@@ -183,8 +183,10 @@ def _compact(refs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return used, remap
 
 
-def _light(eye: np.ndarray, colours: np.ndarray, normals: np.ndarray, state: GeometryState, work: GeometryWork):
-    """Front and back (or None) float32 colours of the vertices: lit, or the vertex colours clamped."""
+def _light(eye: np.ndarray, colours: np.ndarray, normals: np.ndarray, state: GeometryState, work: GeometryWork,
+           sent: int):
+    """Front and back (or None) float32 colours of the vertices: lit, or the vertex colours clamped. The
+    work counts every vertex sent (`sent`), as process says."""
     lit = state.lighting
     if lit is None:
         return np.clip(colours, F32(0), F32(1)), None
@@ -192,8 +194,8 @@ def _light(eye: np.ndarray, colours: np.ndarray, normals: np.ndarray, state: Geo
     if lit.normalize:
         nrm = normalize(nrm)
     front, back = light_vertices(eye, nrm, lit.lights, lit.model, lit.front, lit.back)
-    work.lit_vertices += len(eye)
-    work.light_evaluations += len(eye) * len(lit.lights)
+    work.lit_vertices += sent
+    work.light_evaluations += sent * len(lit.lights)
     return front, back
 
 
@@ -228,7 +230,7 @@ def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, Geom
         bad = int(used[np.argmax(~np.all(np.isfinite(clip), axis=1))])
         raise ValueError(f"vertex {bad} transforms to non-finite coordinates (NaN or overflow of float32)")
     work.vertices += n
-    front, back = _light(eye, col32, nrm32, state, work)
+    front, back = _light(eye, col32, nrm32, state, work, n)
     if state.flat:
         # The provoking vertex's colour for the whole triangle: after clipping, the pieces of a
         # triangle take the colour of their source triangle's provoking vertex.

@@ -1,0 +1,127 @@
+"""The command decoder and the run loop: every command is a setter or a unit's action, and every command
+outside begin/end hands exactly one work record to the timing model, of the kind its command is."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from archsim.core.config import load_config
+from archsim.core.errors import TraceError
+from archsim.core.records import AccumOp, Clear, DrawItems, PixelWrite, StateChange, Swap
+from archsim.core.stats import MemoryTraffic
+from archsim.core.trace import COMMANDS, TraceWriter, read_trace
+from archsim.decoder import SETTERS
+from archsim.machine import ACTIONS, Machine
+from hypothesis import given, strategies as st
+from tests.tools.test_cli import VGX
+
+
+class Recorder:
+    """A timing model that keeps the records it is handed."""
+
+    clock_khz = 0
+
+    def __init__(self):
+        self.records = []
+
+    def consume(self, record):
+        self.records.append(record)
+
+    def finish(self, line):
+        pass
+
+    def report(self):
+        return [({}, []) for r in self.records if isinstance(r, Swap)], {}
+
+    def schema(self):
+        return {}
+
+
+def test_every_command_is_a_setter_or_an_action_of_one_unit():
+    assert set(SETTERS) | set(ACTIONS) == set(COMMANDS)
+    assert not set(SETTERS) & set(ACTIONS)
+
+
+def _recorded(tmp_path, build):
+    path = tmp_path / "t.jsonl"
+    with TraceWriter(path, (8, 8)) as w:
+        build(w)
+    machine = Machine(load_config(VGX), read_trace(path))
+    machine.timing = Recorder()
+    machine.run(lambda i, rgba: None)
+    return machine, machine.timing.records
+
+
+def test_each_command_outside_begin_end_gives_one_record_of_its_kind(tmp_path):
+    def build(w):
+        w.cmd("viewport", 0, 0, 8, 8)  # state
+        w.cmd("clear", ["color", "depth"])
+        w.cmd("color", 1.0, 0.0, 0.0)  # state
+        w.cmd("begin", "triangles")  # vertex data: none of its own
+        for x, y in ((-1, -1), (1, -1), (-1, 1)):
+            w.cmd("vertex", float(x), float(y))
+        w.cmd("color", 0.0, 1.0, 0.0)  # inside begin/end: vertex data
+        w.cmd("end")
+        w.cmd("draw_arrays", "triangles", {"vertex": np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0]], float)})
+        w.cmd("accum", "load", 1.0)
+        w.cmd("accum", "return", 1.0)
+        w.cmd("draw_pixels", 2, 2, np.full((2, 3, 4), 7, np.uint8))
+        w.cmd("swap")
+
+    machine, records = _recorded(tmp_path, build)
+    kinds = [type(r) for r in records]
+    assert kinds == [StateChange, Clear, StateChange, DrawItems, DrawItems, AccumOp, AccumOp, PixelWrite, Swap]
+    draw = records[3]
+    assert draw.vertices == 3 and draw.triangle_vertex.tolist() == [2]
+    # each record carries the bytes its own command moved, and together they are the run's traffic
+    assert records[-2].traffic.moved("colour") == 6 * 4  # 2 x 3 pixels of RGBA written
+    assert records[0].traffic.total() == 0
+    totals = sum(r.traffic.bytes for r in records)
+    assert totals.tolist() == [[b.bytes_read, b.bytes_written] for b in machine.traffic.buffers.values()]
+    # the owners of a box: every pixel of the 8x8 window once, for the clear
+    assert records[1].owners.pixels == 64 and records[1].owners.per_engine().sum() == 64
+
+
+def test_a_draw_call_reads_a_snapshot_kept_until_the_state_changes(tmp_path):
+    tri = np.array([[-1, -1, 0], [1, -1, 0], [-1, 1, 0]], float)
+
+    def build(w):
+        w.cmd("draw_arrays", "triangles", {"vertex": tri})
+        w.cmd("draw_arrays", "triangles", {"vertex": tri})
+        w.cmd("translate", 0.5, 0.0, 0.0)
+        w.cmd("draw_arrays", "triangles", {"vertex": tri})
+
+    seen = []
+    path = tmp_path / "t.jsonl"
+    with TraceWriter(path, (8, 8)) as w:
+        build(w)
+    machine = Machine(load_config(VGX), read_trace(path))
+    draw = machine.chain.draw
+    machine.chain.draw = lambda batch, snap: (seen.append(snap), draw(batch, snap))[1]
+    machine.run(lambda i, rgba: None)
+    assert seen[0] is seen[1] and seen[2] is not seen[1]
+    assert not np.array_equal(seen[2].geometry.modelview, seen[1].geometry.modelview)
+
+
+def test_a_refused_value_names_the_trace_line_and_command(tmp_path):
+    path = tmp_path / "t.jsonl"
+    with TraceWriter(path, (8, 8)) as w:
+        w.cmd("pop_matrix")
+    with pytest.raises(TraceError, match=r"t\.jsonl:2: pop_matrix: the modelview stack holds one matrix"):
+        Machine(load_config(VGX), read_trace(path)).run(lambda i, rgba: None)
+
+
+@given(st.lists(st.tuples(st.sampled_from(["colour", "depth", "stencil", "accum"]), st.booleans(),
+                          st.integers(0, 10**12)), max_size=30), st.integers(0, 30))
+def test_traffic_taken_command_by_command_adds_up_to_the_totals(moves, cut):
+    traffic = MemoryTraffic()
+    taken = []
+    for i, (memory, write, n) in enumerate(moves):
+        (traffic.write if write else traffic.read)(memory, n)
+        if i == cut:
+            taken.append(traffic.take())
+    taken.append(traffic.take())
+    assert traffic.take().total() == 0  # nothing since the last take
+    total = sum(t.bytes for t in taken)
+    assert total.tolist() == [[b.bytes_read, b.bytes_written] for b in traffic.buffers.values()]
