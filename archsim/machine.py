@@ -2,9 +2,9 @@
 
 The run loop hands each command to the command decoder (decoder.py: the GL state and its setters) or
 to the unit that executes it: a draw call goes down the draw chain (draw_chain.py: Geometry Engine,
-Vertex Reorganizer, Poly Engine, Area Engine, Span Processors, Image Engines), clears and pixel writes
-to the framebuffer (memory/framebuffer.py), accumulation ops to the accumulation buffer
-(memory/accumulation_buffer.py). Every command gives one work record (core/records.py), which carries
+Vertex Reorganizer, Poly Engine, Area Engine, Span Processors, Image Engines), clears, pixel writes
+and accumulation ops to the box operations on the framebuffer and accumulation memories
+(memory/operations.py). Every command gives one work record (core/records.py), which carries
 the bytes its command moved per memory, and the loop hands it to the timing model: `timing.consume`
 is the one place where the functional models and the timing model meet. The machine allocates only
 what the trace needs: the window's framebuffer, z and stencil once used, and accumulation memory only
@@ -16,26 +16,22 @@ is numpy or a numba kernel inside the units.
 
 from __future__ import annotations
 
-from fractions import Fraction
 from typing import Callable
 
 import numpy as np
 
 from archsim.core.config import Config
 from archsim.core.errors import TraceError
-from archsim.core.fixedpoint import Rounding, round_fraction
-from archsim.core.records import AccumOp, Clear, PixelWrite, Record, StateChange, Swap
+from archsim.core.records import Record, StateChange, Swap
 from archsim.core.stats import MemoryTraffic, StatsCollector
 from archsim.core.trace import Command, Trace
 from archsim.decoder import BETWEEN_BEGIN_END, SETTERS, Decoder
 from archsim.draw_chain import DrawChain
 from archsim.memory.accumulation_buffer import AccumulationBuffer
-from archsim.memory.framebuffer import COLOUR_BYTES, Box, Framebuffer
+from archsim.memory.framebuffer import Framebuffer
+from archsim.memory.operations import BoxOperations
 from archsim.timing.pipeline import NoTiming, PipelineTiming
-from archsim.units.interleave import owners
 
-# Per-fragment operations that this version does not apply to draw_pixels rectangles.
-FRAGMENT_CAPS = ("depth_test", "stencil_test", "blend")
 DRAW_COMMANDS = ("begin", "vertex", "draw_arrays", "draw_elements")
 # The commands a unit executes (every other command is the decoder's, decoder.SETTERS): its method here.
 ACTIONS = {"end": "_end", "draw_arrays": "_draw_arrays", "draw_elements": "_draw_arrays", "clear": "_clear",
@@ -44,11 +40,6 @@ ACTIONS = {"end": "_end", "draw_arrays": "_draw_arrays", "draw_elements": "_draw
 
 def uses_accumulation(cmd: Command) -> bool:
     return cmd.name in ("accum", "clear_accum", "accum_convolve") or (cmd.name == "clear" and "accum" in cmd["buffers"])
-
-
-def _unorm8(v: float) -> int:
-    """A colour component in 0..1 (clamped) as 8 bits: round(v * 255), ties to even."""
-    return round_fraction(Fraction(min(max(v, 0.0), 1.0)) * 255, Rounding.NEAREST_EVEN)
 
 
 class Machine:
@@ -66,6 +57,7 @@ class Machine:
                       if any(uses_accumulation(c) for c in trace.commands) else None)
         self.decoder = Decoder(config, self.framebuffer.window)
         self.chain = DrawChain(config, self.framebuffer)
+        self.ops = BoxOperations(config.raster, self.framebuffer, self.accum)
         records = {"framebuffer": self.framebuffer.work}
         if self.accum is not None:
             records["accumulation_buffer"] = self.accum.work
@@ -128,11 +120,6 @@ class Machine:
         except ValueError as e:  # a unit or the GL refused its input (e.g. a degenerate frustum)
             raise TraceError(f"{self._where(cmd)}: {e}") from None
 
-    def _owners(self, box):
-        raster = self.config.raster
-        return owners(box, raster.span_processors, raster.image_engines_per_span_processor,
-                      raster.image_engine_interleave)
-
     # --- draw calls
     def _end(self, cmd):
         if not self.decoder.inside:
@@ -142,75 +129,19 @@ class Machine:
     def _draw_arrays(self, cmd):
         return self.chain.draw(self.decoder.array_batch(cmd), self.decoder.snapshot())
 
-    # --- framebuffer
+    # --- box operations (the framebuffer's and the accumulation buffer's memories)
     def _clear(self, cmd):
-        box, fb, st = self.decoder.box(), self.framebuffer, self.decoder.state
-        planes = False  # colour, z or stencil: the image engines' fast clear
-        if "color" in cmd["buffers"]:
-            rgba = np.array([_unorm8(v) for v in st.clear_colour], np.uint8)
-            fb.clear_colour(st.draw_buffer, box, rgba, st.colour_mask)
-            planes = True
-        if "depth" in cmd["buffers"] and st.fragment.depth_write:  # glDepthMask(false) also stops clears
-            fb.clear_depth(box, st.clear_depth)
-            planes = True
-        if "stencil" in cmd["buffers"]:
-            fb.clear_stencil(box, st.clear_stencil, st.fragment.stencil_writemask)
-            planes = True
-        if "accum" in cmd["buffers"]:
-            self.accum.clear(box, st.clear_accum)
-        return Clear(self._owners(box), planes and box.pixels > 0, "accum" in cmd["buffers"] and box.pixels > 0)
+        return self.ops.clear(self.decoder.state, self.decoder.box(), cmd["buffers"])
 
     def _draw_pixels(self, cmd):
-        st = self.decoder.state
-        on = [cap for cap in FRAGMENT_CAPS if cap in st.enabled]
-        if on:
-            raise ValueError(f"{on[0]} is enabled, and this version does not apply per-fragment operations "
-                             f"to pixel rectangles")
-        img = cmd["image"]
-        if img.shape[2] == 3:
-            img = np.concatenate([img, np.full(img.shape[:2] + (1,), 255, np.uint8)], axis=2)
-        x, y = cmd["x"], cmd["y"]
-        target = Box(x, y, x + img.shape[1], y + img.shape[0])
-        box = target.clip(self.decoder.box())
-        if box.pixels:
-            part = img[box.y0 - y:box.y1 - y, box.x0 - x:box.x1 - x]
-            self.framebuffer.write_pixels(st.draw_buffer, box, part, st.colour_mask, "draw_pixels_pixels")
-        return PixelWrite(self._owners(box))
+        return self.ops.draw_pixels(self.decoder.state, self.decoder.box(), cmd["x"], cmd["y"], cmd["image"])
+
+    def _accum(self, cmd):
+        return self.ops.accum(self.decoder.state, self.decoder.box(), cmd["op"], cmd["value"], cmd.line)
+
+    def _accum_convolve(self, cmd):
+        return self.ops.accum_convolve(self.decoder.state, self.decoder.box(), cmd["kernel"], cmd.line)
 
     def _swap(self, cmd):
         self.framebuffer.swap()
         return Swap(cmd.line)
-
-    # --- accumulation
-    def _accum(self, cmd):
-        op, value, box, st = cmd["op"], cmd["value"], self.decoder.box(), self.decoder.state
-        acc = self.accum
-        if box.pixels == 0:
-            pass
-        elif op == "clear":
-            acc.clear(box, (value,) * 4)
-        elif op in ("accumulate", "load", "clear_accumulate"):
-            colour = self.framebuffer.read_pixels(st.read_buffer, box)
-            getattr(acc, op)(box, colour, value)
-        elif op == "add":
-            acc.add(box, value)
-        elif op == "mult":
-            acc.mult(box, value)
-        elif op == "return":
-            out = acc.return_(box, value)
-            self.framebuffer.write_pixels(st.draw_buffer, box, out, st.colour_mask, "return_pixels")
-        else:  # pragma: no cover - trace.ACCUM_OPS and this dispatch must agree
-            raise AssertionError(op)
-        return AccumOp(op, self._owners(box), cmd.line)
-
-    def _accum_convolve(self, cmd):
-        box, fb = self.decoder.box(), self.framebuffer
-        if box.pixels:
-            # the box and a one-pixel border, each border pixel outside the window replaced by the
-            # nearest window pixel (a replicated border)
-            ys = np.clip(np.arange(box.y0 - 1, box.y1 + 1), 0, fb.height - 1)
-            xs = np.clip(np.arange(box.x0 - 1, box.x1 + 1), 0, fb.width - 1)
-            colour = fb.colour[self.decoder.state.read_buffer][np.ix_(ys, xs)]
-            fb.traffic.read("colour", 9 * box.pixels * COLOUR_BYTES)  # each pixel's 3x3 neighbourhood
-            self.accum.accumulate_convolved(box, colour, cmd["kernel"])
-        return AccumOp("convolve", self._owners(box), cmd.line)

@@ -303,9 +303,6 @@ class ImageEngineConfig(ClockedConfig):
     command_cycles: float = param(1.0, "cycles", "per command (every clear and op costs at least this)", min=0.0)
 
 
-TIMED_UNITS = ("host", "geometry_engine", "vertex_reorganizer", "poly_engine", "area_engine", "span_processor",
-               "image_engine")
-
 
 # Presets of [accum]: every value with its source, or "estimate" and why. The generated reference
 # (configs/README.md) prints these notes beside the values.
