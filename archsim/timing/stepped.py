@@ -40,21 +40,10 @@ import numpy as np
 from archsim.timing.network import Network, Timing, unit_totals
 
 
-def simulate_stepped(net: Network, max_cycles: int = 1_000_000) -> Timing:
-    """Step the network cycle by cycle; every item's start/finish/leave and every unit's busy,
-    stalled and starved cycles. Raises RuntimeError if items are still in flight after max_cycles
-    (a deadlock, which for a valid network would be a bug in the model)."""
-    net.validate()
-    U, N = net.n_units, net.n_items
-    parent_unit = [int(x) for x in net.parent_unit]
-    depth = [int(x) for x in net.fifo_depth]
-    item_unit = [int(x) for x in net.item_unit]
-    service = [int(x) for x in net.service]
-    parent = [int(x) for x in net.parent]
-    ready = [int(x) for x in net.ready_floor()]
-    hold = [int(x) for x in net.hold_floor()]
-
-    # Each unit processes its items in array order.
+def _structure(U: int, parent_unit: list, item_unit: list, parent: list):
+    """The network's static structure: each unit's items in processing (array) order, which units are
+    sinks, and each item's last child and its children's unit (-1 for none)."""
+    N = len(item_unit)
     order: list[list[int]] = [[] for _ in range(U)]
     for i in range(N):
         order[item_unit[i]].append(i)
@@ -70,6 +59,24 @@ def simulate_stepped(net: Network, max_cycles: int = 1_000_000) -> Timing:
         if p >= 0:
             last_child[p] = max(last_child[p], i)
             child_unit[p] = item_unit[i]
+    return order, is_sink, last_child, child_unit
+
+
+def simulate_stepped(net: Network, max_cycles: int = 1_000_000) -> Timing:
+    """Step the network cycle by cycle; every item's start/finish/leave and every unit's busy,
+    stalled and starved cycles. Raises RuntimeError if items are still in flight after max_cycles
+    (a deadlock, which for a valid network would be a bug in the model)."""
+    net.validate()
+    U, N = net.n_units, net.n_items
+    parent_unit = [int(x) for x in net.parent_unit]
+    depth = [int(x) for x in net.fifo_depth]
+    item_unit = [int(x) for x in net.item_unit]
+    service = [int(x) for x in net.service]
+    parent = [int(x) for x in net.parent]
+    ready = [int(x) for x in net.ready_floor()]
+    hold = [int(x) for x in net.hold_floor()]
+
+    order, is_sink, last_child, child_unit = _structure(U, parent_unit, item_unit, parent)
 
     server = [-1] * U
     nxt = [0] * U

@@ -135,6 +135,39 @@ def _clamp01(c: np.ndarray) -> np.ndarray:
     return np.where(c >= _ONE, _ONE, np.where(c > _ZERO, c, _ZERO)).astype(F32)
 
 
+def _light_direction(lt: Light, V: list, finite: np.ndarray, n: int):
+    """One light's unit direction L (three (n,) float32 arrays) from the vertices V and its factor
+    att * spot, in light_vertices' order (errors ignored there: a zero attenuation gives inf or NaN,
+    which the clamp handles)."""
+    P = np.asarray(lt.position, F32)
+    if lt.local:
+        Pp = [P[i] / P[3] for i in range(3)]
+        d = [np.where(finite, Pp[i] - V[i], -V[i]) for i in range(3)]
+        dist2 = (d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]
+        dist = np.sqrt(dist2)
+        L = [np.divide(d[i], dist, out=np.zeros(n, F32), where=dist > 0) for i in range(3)]
+        k0, k1, k2 = F32(lt.constant_attenuation), F32(lt.linear_attenuation), F32(lt.quadratic_attenuation)
+        att = _ONE / ((k0 + k1 * dist) + k2 * dist2)
+        if not finite.all():
+            far = (_ONE / k0) if (k1 == 0 and k2 == 0) else _ZERO
+            att = np.where(finite, att, far).astype(F32)
+    else:
+        Linf = _normalize3(P[0], P[1], P[2])
+        L = [np.broadcast_to(Linf[i], (n,)) for i in range(3)]
+        if not finite.all():
+            Lv = _normalize3(P[0] - V[0], P[1] - V[1], P[2] - V[2])
+            L = [np.where(finite, L[i], Lv[i]) for i in range(3)]
+        att = np.ones(n, F32)
+    if lt.spot_cutoff == 180.0:
+        return L, att
+    s = _normalize3(*np.asarray(lt.spot_direction, F32))
+    c = _dot3((-L[0], -L[1], -L[2]), s)
+    c = np.maximum(c, _ZERO)
+    cos_cut = F32(math.cos(lt.spot_cutoff * (math.pi / 180.0)))
+    spot = np.where(c >= cos_cut, _pow(c, lt.spot_exponent), _ZERO).astype(F32)
+    return L, att * spot
+
+
 def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Material, back: Material):
     """OpenGL 1.x lighting (GL 1.x spec 2.13.1) of n vertices: (front_rgba (n, 4), back_rgba (n, 4) or None).
 
@@ -189,34 +222,7 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
         if model.local_viewer:
             E = _normalize3(-V[0], -V[1], -V[2])
         for lt in lights:
-            P = np.asarray(lt.position, F32)
-            if lt.local:
-                Pp = [P[i] / P[3] for i in range(3)]
-                d = [np.where(finite, Pp[i] - V[i], -V[i]) for i in range(3)]
-                dist2 = (d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]
-                dist = np.sqrt(dist2)
-                L = [np.divide(d[i], dist, out=np.zeros(n, F32), where=dist > 0) for i in range(3)]
-                k0, k1, k2 = F32(lt.constant_attenuation), F32(lt.linear_attenuation), F32(lt.quadratic_attenuation)
-                att = _ONE / ((k0 + k1 * dist) + k2 * dist2)
-                if not finite.all():
-                    far = (_ONE / k0) if (k1 == 0 and k2 == 0) else _ZERO
-                    att = np.where(finite, att, far).astype(F32)
-            else:
-                Linf = _normalize3(P[0], P[1], P[2])
-                L = [np.broadcast_to(Linf[i], (n,)) for i in range(3)]
-                if not finite.all():
-                    Lv = _normalize3(P[0] - V[0], P[1] - V[1], P[2] - V[2])
-                    L = [np.where(finite, L[i], Lv[i]) for i in range(3)]
-                att = np.ones(n, F32)
-            if lt.spot_cutoff != 180.0:
-                s = _normalize3(*np.asarray(lt.spot_direction, F32))
-                c = _dot3((-L[0], -L[1], -L[2]), s)
-                c = np.maximum(c, _ZERO)
-                cos_cut = F32(math.cos(lt.spot_cutoff * (math.pi / 180.0)))
-                spot = np.where(c >= cos_cut, _pow(c, lt.spot_exponent), _ZERO).astype(F32)
-                scale = att * spot
-            else:
-                scale = att
+            L, scale = _light_direction(lt, V, finite, n)
             nl = _dot3(n3, L)
             if model.local_viewer:
                 h = _normalize3(L[0] + E[0], L[1] + E[1], L[2] + E[2])

@@ -182,10 +182,15 @@ def genwindow_matrix(l: float, r: float, b: float, t: float, n: float, f: float,
 
 def transform(m, v) -> np.ndarray:
     """M v for (n, 4) float32 vertices: out[:, i] = ((m[i,0]*x + m[i,1]*y) + m[i,2]*z) + m[i,3]*w."""
-    m = _as_matrix(m, "transform")
+    return _apply(_as_matrix(m, "transform"), v, "transform", "vertices")
+
+
+def _apply(m: np.ndarray, v, what: str, items: str) -> np.ndarray:
+    """m (k, k) float32 times each of the (n, k) rows of v, checked (_rows_times' order)."""
+    k = m.shape[0]
     v = np.asarray(v, dtype=F32)
-    if v.ndim != 2 or v.shape[1] != 4:
-        raise ValueError(f"transform: expected (n, 4) vertices, got shape {v.shape}")
+    if v.ndim != 2 or v.shape[1] != k:
+        raise ValueError(f"{what}: expected (n, {k}) {items}, got shape {v.shape}")
     out = np.empty_like(v)
     _rows_times(np.ascontiguousarray(m), np.ascontiguousarray(v), out)
     return out
@@ -230,12 +235,7 @@ def transform_normals(nm, normals) -> np.ndarray:
     nm = np.asarray(nm, dtype=F32)
     if nm.shape != (3, 3):
         raise ValueError(f"transform_normals: expected a 3x3 matrix, got shape {nm.shape}")
-    v = np.asarray(normals, dtype=F32)
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise ValueError(f"transform_normals: expected (n, 3) normals, got shape {v.shape}")
-    out = np.empty_like(v)
-    _rows_times(np.ascontiguousarray(nm), np.ascontiguousarray(v), out)
-    return out
+    return _apply(nm, normals, "transform_normals", "normals")
 
 
 def _dot3(a, b):
