@@ -149,3 +149,21 @@ def layout(config: Config, topology: tuple[UnitSpec, ...] = TOPOLOGY) -> Layout:
     out.costs = {s.name: UnitCosts(cost_values(s, getattr(config, s.name)), clock_khz // khz[s.name])
                  for s in topology}
     return out
+
+
+def reference_markdown() -> str:
+    """The network as configs/README.md shows it: each unit, its upstream, replicas, FIFO and costs."""
+    out = ["## The timing network", "",
+           "Generated from `archsim/timing/topology.py`, where the network is declared as data. Each timed unit",
+           "is a server with its own clock; the units of the network are joined by input FIFOs of the given",
+           "depth (blocking after service); the host issues the first unit's items and, with",
+           "`accum.implementation = \"software\"`, does the accumulation ops itself. An item's cost is its",
+           "kind's config field, in cycles of the unit's clock (a rate field: items per cycle).", "",
+           "| unit | upstream | how many | FIFO | item kind: cost field |", "|---|---|---|---|---|"]
+    for s in TOPOLOGY:
+        where = s.upstream or ("(issues the sources)" if not s.in_network else "host")
+        many = f"`{s.replicas}` per upstream unit" if s.replicas else "1"
+        fifo = f"`{s.name}.{s.fifo}`" if s.fifo else "-"
+        costs = ", ".join(f"{k}: `{c.key}`{' (rate)' if c.rate else ''}" for k, c in s.costs.items())
+        out.append(f"| `{s.name}` | {where} | {many} | {fifo} | {costs} |")
+    return "\n".join(out) + "\n"

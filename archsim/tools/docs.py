@@ -1,6 +1,7 @@
 """Reference documents generated from the code's declarations (never hand-copied).
 
-configs/README.md comes from the config field declarations (archsim/core/config.py), traces/README.md from
+configs/README.md comes from the config field declarations (archsim/core/config.py) and the timing
+network's (archsim/timing/topology.py), traces/README.md from
 the trace command declarations (archsim/core/trace.py). `archsim docs` writes them; the test suite checks
 that the checked-in files are what the code generates.
 """
@@ -74,7 +75,9 @@ enabled (per-fragment operations on pixel rectangles are not modeled yet).
 
 
 def documents() -> dict[str, str]:
-    return {"configs/README.md": config.reference_markdown(),
+    from archsim.timing import topology
+
+    return {"configs/README.md": config.reference_markdown() + "\n" + topology.reference_markdown(),
             "traces/README.md": TRACES_INTRO + "\n" + trace.reference_markdown()}
 
 
