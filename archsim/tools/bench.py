@@ -22,7 +22,7 @@ from archsim.core.config import load_config
 from archsim.machine import Machine
 from archsim.core.trace import TraceWriter, read_trace
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def wavy_mesh(triangles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -23,7 +23,7 @@ from archsim.machine import Machine
 from archsim.core.outputs import write_text
 from archsim.core.trace import read_trace
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 FULL_SCREEN = 1280 * 1024
 
 
