@@ -69,7 +69,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import inspect
 import json
 import math
 from dataclasses import dataclass
@@ -733,14 +732,8 @@ def reference_of(technique: str, options: dict) -> Reference | None:
     convolution). Computed once per process for the same arguments (a sweep's points share a few)."""
     if technique != "antialias":
         return None
-    from archsim.generators.antialias import write_antialias
+    from archsim.generators.antialias import AntialiasOptions, with_option
 
-    # the generator's own defaults for what the options leave out (its signature is their one source)
-    opts = {k: p.default for k, p in inspect.signature(write_antialias).parameters.items()
-            if p.default is not inspect.Parameter.empty}
-    opts.update(options)
-    scene_opts = dict(opts.get("scene_options") or {})
-    if "squares" in opts:  # `archsim generate --squares`, a checkerboard option
-        scene_opts["squares"] = opts["squares"]
-    return _cached(opts["scene"], json.dumps(scene_opts, sort_keys=True), int(opts["size"]), FILTER_OF[opts["filter"]],
-                   float(opts["sigma"]), float(opts["radius"]))
+    o = AntialiasOptions(**options)  # the declared defaults for what the options leave out
+    scene_opts = with_option({}, "squares", o.squares)
+    return _cached(o.scene, json.dumps(scene_opts, sort_keys=True), o.size, FILTER_OF[o.filter], o.sigma, o.radius)

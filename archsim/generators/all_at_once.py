@@ -66,17 +66,17 @@ light at its centre, with no accumulation: the plain one-pass render.
 
 from __future__ import annotations
 
-import math
-import numbers
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from archsim.generators import GeneratorError, check_int, check_positive, lookup
+from archsim.generators import GeneratorError, check_int, lookup
+from archsim.generators import options as O
 from archsim.generators import patterns as P
 from archsim.generators import soft_shadows as SS
-from archsim.generators.antialias import accum_config, accumulate_passes, check_size, equal_weights
-from archsim.generators.depth_of_field import LENS_SHAPES, circle_of_confusion, concentric_disc
+from archsim.generators.antialias import accum_config, check_size, equal_weights, write_passes
+from archsim.generators.depth_of_field import circle_of_confusion, concentric_disc, lens_option
 from archsim.generators.motion import shutter_times
 from archsim.core.trace import TraceWriter
 
@@ -87,11 +87,31 @@ STATIC = (("near", 0.9, -0.9, -4.0, 0.25, (0.25, 0.45, 1.0)),
 DEPTHS = {"near": 4.0, "occluder": -MOVING_Z, "far": 8.5, "ground": -SS.GROUND_Z}
 
 
-def _spread(what: str, value) -> float:
-    """value as a finite float >= 0 (0: the quantity does not vary)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) or value < 0:
-        raise GeneratorError(f"{what} must be a finite number >= 0, got {value!r}")
-    return float(value)
+def _pattern_of(what: str, seed: str):
+    return O.pattern("relaxation", f"pattern of the {what}, drawn with {seed} and put in an order of its own")
+
+
+@dataclass(frozen=True)
+class AllAtOnceOptions(O.Common):
+    """The options of write_all_at_once and `archsim generate all-at-once`."""
+
+    samples: int = O.passes(66, "passes, each with its own sub-pixel offset, time, lens point and light point "
+                            "(Figure 11: 66)")
+    seed: int = O.seed("seed of the sub-pixel pattern; the lens pattern's is seed + 1, the light's seed + 2")
+    travel: float = O.option(0.2, "window widths", "how far the occluder moves while the shutter is open, "
+                             "window widths at its depth; 0: static")
+    aperture: float = O.option(0.1, "eye units", "lens radius (disc) or half width (square); 0: a pinhole", min=0)
+    focal_distance: float = O.option(6.0, "eye units", "eye distance of the plane in focus; objects stand at 4, "
+                                     "6 (the moving occluder), 8.5 and the ground at 10", above=0)
+    light_size: float = O.option(1.0, "eye units", "the square light's side; 0: a point light", min=0)
+    lens: str = lens_option()
+    subpixel_pattern: str = _pattern_of("sub-pixel offsets", "seed")
+    lens_pattern: str = _pattern_of("lens points", "seed + 1")
+    light_pattern: str = _pattern_of("points on the area light", "seed + 2")
+    normal_spread: float | None = O.option(None, "degrees", "anisotropic reflection (section 5): a glossy ground "
+                                           "whose normal is tilted about the y axis by a different angle in each "
+                                           "pass, spread over this many degrees, so the accumulated highlight "
+                                           "streaks along x; not given: a matte ground", min=0, max=90)
 
 
 def _window_width_at(depth: float) -> float:
@@ -167,11 +187,10 @@ def _pass(w: TraceWriter, light, x: float, ground: dict, moving: dict, static: l
     w.cmd("pop_matrix")
 
 
-def pass_samples(samples: int, seed: int, subpixel_pattern: str = "relaxation", lens_pattern: str = "relaxation",
-                 light_pattern: str = "relaxation") -> dict:
+def pass_samples(samples: int, seed: int, subpixel_pattern: str, lens_pattern: str, light_pattern: str) -> dict:
     """The per-pass unit samples: {"subpixel", "lens", "light": (n, 2) in [-0.5, 0.5)^2, "times": (n,)}
     (module docstring: own pattern, own seed, own order for each)."""
-    samples = check_int("samples", samples, 1, 4096)
+    samples = check_int("samples", samples, 1, O.MAX_PASSES)
     seed = check_int("seed", seed, 0)
     out = {}
     for k, (what, name) in enumerate((("subpixel", subpixel_pattern), ("lens", lens_pattern),
@@ -182,87 +201,71 @@ def pass_samples(samples: int, seed: int, subpixel_pattern: str = "relaxation", 
     return out
 
 
-def write_all_at_once(path, samples: int = 66, seed: int = 0, size: int = 256, accum: str = "vgx",
-                      travel: float = 0.2, aperture: float = 0.1, focal_distance: float = 6.0,
-                      light_size: float = 1.0, lens: str = "disc", subpixel_pattern: str = "relaxation",
-                      lens_pattern: str = "relaxation", light_pattern: str = "relaxation",
-                      normal_spread: float | None = None) -> dict:
+def write_all_at_once(path, **options) -> dict:
     """Write the all-at-once trace (see the module docstring); returns the header's meta.
 
-    samples: passes (Figure 11: 66). seed: of every pattern (sub-pixel seed, lens seed + 1, light
-    seed + 2, each then in its own order). travel: how far the occluder moves while the shutter is
-    open, window widths at its depth (0: static). aperture: lens radius (disc) or half width
-    (square), eye units (0: pinhole). focal_distance: eye distance in focus (the occluder's 6).
-    light_size: the square light's side, eye units (0: a point light). lens: disc or square.
-    *_pattern: names of patterns.PATTERNS. accum: the preset whose format the weights suit.
-    normal_spread: degrees of the ground's normal tilts across the passes (anisotropic reflection;
-    None: off).
+    options: AllAtOnceOptions by name (samples, seed, travel, aperture, focal_distance, light_size,
+    lens, subpixel_pattern, lens_pattern, light_pattern, normal_spread, size, accum), whose
+    declarations give each one's default and range.
     """
-    size = check_size(size)
-    travel = float(travel) if isinstance(travel, numbers.Real) and not isinstance(travel, bool) \
-        and math.isfinite(travel) else None
-    if travel is None:
-        raise GeneratorError("travel must be a finite number")
-    aperture = _spread("aperture", aperture)
-    light_size = _spread("light_size", light_size)
-    focal_distance = check_positive("focal_distance", focal_distance)
-    lookup({k: None for k in LENS_SHAPES}, "lens shape", lens)
-    cfg = accum_config(accum)
-    s = pass_samples(samples, seed, subpixel_pattern, lens_pattern, light_pattern)
-    samples = len(s["times"])
+    o = AllAtOnceOptions(**options)
+    samples, seed, aperture, light_size = o.samples, o.seed, o.aperture, o.light_size
+    cfg = accum_config(o.accum)
+    s = pass_samples(samples, seed, o.subpixel_pattern, o.lens_pattern, o.light_pattern)
     pix = s["subpixel"]
-    lensd = aperture * (concentric_disc(s["lens"]) if lens == "disc" else 2.0 * s["lens"])
+    lensd = aperture * (concentric_disc(s["lens"]) if o.lens == "disc" else 2.0 * s["lens"])
     cx, cy, cz = SS.LIGHT_CENTRE
     lights = np.column_stack([cx + light_size * s["light"][:, 0], cy + light_size * s["light"][:, 1],
                               np.full(samples, cz)])
-    xs = s["times"] * travel * _window_width_at(-MOVING_Z)
+    xs = s["times"] * o.travel * _window_width_at(-MOVING_Z)
     _check_lights(lights)
     weights, scale, rule = equal_weights(samples, cfg)
     ground, moving, static = scene_meshes()
     normals = None
-    if normal_spread is not None:
-        spread = _spread("normal_spread", normal_spread)
-        if spread > 90.0:
-            raise GeneratorError(f"normal_spread must be at most 90 degrees, got {spread}")
-        tilts = np.radians(spread) * _ordered(shutter_times(samples, "regular"), seed, 4)
+    if o.normal_spread is not None:
+        tilts = np.radians(o.normal_spread) * _ordered(shutter_times(samples, "regular"), seed, 4)
         normals = np.column_stack([np.sin(tilts), np.zeros(samples), np.cos(tilts)])
 
     def pts(a):
         return [[float(v) for v in row] for row in a]
 
-    meta = {"technique": "all-at-once", "samples": samples, "seed": seed, "size": size, "accum_preset": accum,
-            "travel": travel, "aperture": aperture, "focal_distance": focal_distance, "light_size": light_size,
-            "lens": lens, "subpixel_pattern": subpixel_pattern, "lens_pattern": lens_pattern,
-            "light_pattern": light_pattern,
+    meta = {"technique": "all-at-once", "samples": samples, "seed": seed, "size": o.size, "accum_preset": o.accum,
+            "travel": o.travel, "aperture": aperture, "focal_distance": o.focal_distance, "light_size": light_size,
+            "lens": o.lens, "subpixel_pattern": o.subpixel_pattern, "lens_pattern": o.lens_pattern,
+            "light_pattern": o.light_pattern,
             "seeds": {"subpixel": seed, "lens": seed + 1, "light": seed + 2},
             "order_streams": {"subpixel": [seed, 1], "lens": [seed, 2], "light": [seed, 3]},
             "subpixel_unit": pts(s["subpixel"]), "lens_unit": pts(s["lens"]), "light_unit": pts(s["light"]),
             "times": [float(t) for t in s["times"]],
             "subpixel_offsets": pts(pix), "lens_offsets": pts(lensd), "light_positions": pts(lights),
             "occluder_x": [float(x) for x in xs], "depths": dict(DEPTHS),
-            "circle_of_confusion_px": {k: circle_of_confusion(SS.FRUSTUM, size, d, focal_distance, aperture)
+            "circle_of_confusion_px": {k: circle_of_confusion(SS.FRUSTUM, o.size, d, o.focal_distance, aperture)
                                        if aperture > 0 else 0.0 for k, d in DEPTHS.items()},
             "penumbra_width": {"occluder": light_size * (MOVING_Z - SS.GROUND_Z) / (SS.LIGHT_CENTRE[2] - MOVING_Z),
                                **{n: light_size * (z - SS.GROUND_Z) / (SS.LIGHT_CENTRE[2] - z)
                                   for n, _, _, z, _, _ in STATIC}},
             "weights": [float(x) for x in weights], "return_scale": scale, "weight_rule": rule,
-            "frustum": list(SS.FRUSTUM), "normal_spread": normal_spread,
+            "frustum": list(SS.FRUSTUM), "normal_spread": o.normal_spread,
             "ground_normals": None if normals is None else pts(normals)}
     desc = (f"all at once: {samples} passes, each with its own sub-pixel offset, time, lens point and light "
-            f"point (travel {travel}, aperture {aperture}, focal distance {focal_distance}, light {light_size}), "
+            f"point (travel {o.travel}, aperture {aperture}, focal distance {o.focal_distance}, light {light_size}), "
             f"seed {seed}")
-    with TraceWriter(Path(path), (size, size), description=desc, meta=meta) as w:
-        _begin(w, size)
 
-        def one_pass(k):
-            _projection(w, pix[k], lensd[k], focal_distance)
-            _pass(w, lights[k], xs[k], ground, moving, static, None if normals is None else normals[k])
+    def one_pass(w, k):
+        _projection(w, pix[k], lensd[k], o.focal_distance)
+        _pass(w, lights[k], xs[k], ground, moving, static, None if normals is None else normals[k])
 
-        accumulate_passes(w, weights, scale, one_pass)
-    return meta
+    return write_passes(path, o.size, desc, meta, lambda w: _begin(w, o.size), weights, scale, one_pass)
 
 
-def write_single_pass(path, size: int = 256) -> dict:
+def summary(meta: dict) -> str:
+    """What an all-at-once trace holds, for `archsim generate`'s one line."""
+    return (f"{meta['samples']} passes, each with its own sub-pixel offset, time (travel {meta['travel']}), "
+            f"lens point (aperture {meta['aperture']}, focal distance {meta['focal_distance']}) and light "
+            f"point (light {meta['light_size']})")
+
+
+def write_single_pass(path, size: int = O.Common.size) -> dict:
     """The scene drawn once through window(): occluder at time 0, light at its centre, no accumulation."""
     size = check_size(size)
     ground, moving, static = scene_meshes()

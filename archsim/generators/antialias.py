@@ -42,6 +42,7 @@ write_point_sampled() is the same scene drawn once, with no accumulation (Figure
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
@@ -50,14 +51,41 @@ import numpy as np
 from archsim.memory.accumulation_buffer import FixedArithmetic
 from archsim.core.config import ACCUM_PRESETS, AccumConfig
 from archsim.core.fixedpoint import Rounding
-from archsim.generators import GeneratorError, check_int, check_positive, lookup
+from archsim.generators import GeneratorError, lookup
 from archsim.generators import filters as F
+from archsim.generators import options as O
 from archsim.generators import patterns as P
 from archsim.generators import scenes as S
 from archsim.core.trace import TraceWriter
 
 FILTER_NAMES = ("box", "gaussian", "importance", "convolution")
-MAX_SIZE = 1024  # the VGX framebuffer's height; the window is size x size
+DEFAULT_PATTERN = "jittered"  # the sub-pixel pattern when none is given (gaussian for the importance filter)
+
+
+@dataclass(frozen=True)
+class AntialiasOptions(O.Common):
+    """The options of write_antialias and `archsim generate antialias`."""
+
+    scene: str = O.option("checkerboard", "-", "checkerboard: Figure 6's infinite perspective checkerboard; "
+                          "polygons: Figures 2 and 3's overlapping polygons with slivers",
+                          choices=("checkerboard", "polygons"))
+    samples: int = O.passes(16, "passes (samples per pixel)")
+    pattern: str | None = O.pattern(None, "sub-pixel sample pattern: regular grid, relaxation (Figure 4), "
+                                    "jittered (stratified), uniform random, gaussian-distributed; not given: "
+                                    f"{DEFAULT_PATTERN}, or gaussian for filter importance")
+    filter: str = O.option("box", "-", "box: equal weights (section 3.3); gaussian: even samples over the "
+                           "filter's support weighted by the Gaussian (section 3.4, first way); importance: "
+                           "Gaussian-distributed samples weighted equally (second way); convolution: each pass "
+                           "added through a 3x3 kernel computed from its sub-pixel offset (third way, "
+                           "accum_convolve)", choices=FILTER_NAMES)
+    sigma: float = O.option(F.SIGMA, "pixels", "the Gaussian's sigma", above=0)
+    radius: float = O.option(F.RADIUS, "pixels", "the Gaussian's support radius: samples spread over 2 x radius",
+                             above=0)
+    squares: int | None = O.option(None, "squares", "checkerboard: squares from the viewer to the far edge; not "
+                                   f"given: {S.CHECKERBOARD_SQUARES}, the far edge about a pixel below the "
+                                   "horizon at 256 pixels", min=1, max=S.MAX_SQUARES, when=("scene", "checkerboard"))
+    iterations: int | None = O.iterations("the relaxation pattern")
+    seed: int = O.seed("seed of the random sample pattern")
 
 
 # ------------------------------------------------------------------------------ accumulation format
@@ -77,13 +105,14 @@ def frames_that_fit(cfg: AccumConfig) -> int:
     return 1  # mesa-float32: RGBA_SNORM16 holds one frame of white at weight 1
 
 
-def accumulate_passes(w, weights, scale: float, draw_pass) -> None:
+def accumulate_passes(w, weights, scale: float, draw_pass, clear: bool = True) -> None:
     """The multi-pass skeleton every technique shares (section 3.3): clear the accumulation buffer,
     then for each pass k draw_pass(k) followed by accumulate with weights[k] (a number; or 9 numbers,
     a 3x3 kernel for accum_convolve), then return with scale and swap, displaying the one accumulated
-    image."""
-    w.cmd("clear_accum", 0.0, 0.0, 0.0, 0.0)
-    w.cmd("clear", ["accum"])
+    image. clear=False adds the passes to what the buffer holds (the moving average's steps)."""
+    if clear:
+        w.cmd("clear_accum", 0.0, 0.0, 0.0, 0.0)
+        w.cmd("clear", ["accum"])
     for k, weight in enumerate(weights):
         draw_pass(k)
         if np.ndim(weight):
@@ -92,6 +121,15 @@ def accumulate_passes(w, weights, scale: float, draw_pass) -> None:
             w.cmd("accum", "accumulate", float(weight))
     w.cmd("accum", "return", float(scale))
     w.cmd("swap")
+
+
+def write_passes(path, size: int, description: str, meta: dict, begin, weights, scale: float, draw_pass) -> dict:
+    """The trace of one accumulated image, as every technique but the moving average writes it: begin(w)
+    sets the state the passes share, then accumulate_passes with draw_pass(w, k); returns meta."""
+    with TraceWriter(Path(path), (size, size), description=description, meta=meta) as w:
+        begin(w)
+        accumulate_passes(w, weights, scale, lambda k: draw_pass(w, k))
+    return meta
 
 
 def _white(cfg: AccumConfig) -> tuple[int, int]:
@@ -186,7 +224,13 @@ def resolve_scene(scene, scene_options: dict | None) -> S.Scene:
 
 
 def check_size(size) -> int:
-    return check_int("size", size, 8, MAX_SIZE)
+    """A window size as every technique's options declare it (options.Common)."""
+    return O.check_value(O.declarations(O.Common)["size"], size)
+
+
+def with_option(options: dict | None, key: str, value) -> dict:
+    """options (for scenes.make or patterns.make) with key = value added, unless value is None (not given)."""
+    return dict(options or {}) if value is None else {**(options or {}), key: value}
 
 
 def begin_trace(w: TraceWriter, scene: S.Scene, size: int) -> None:
@@ -227,76 +271,72 @@ def sample_offsets(samples: int, pattern: str | None, filter: str, seed: int, si
         pattern = "gaussian"
         options.setdefault("sigma", sigma)
         options.setdefault("radius", radius)
-    pattern = pattern or "jittered"
+    pattern = pattern or DEFAULT_PATTERN
     points = P.make(pattern, samples, seed, **options)
     if filter == "gaussian" and pattern != "gaussian":
         points = points * (2.0 * radius)  # evenly over the support, the 2 radius x 2 radius square
     return pattern, points
 
 
-def write_antialias(path, scene="checkerboard", samples: int = 16, pattern: str | None = None,
-                    filter: str = "box", seed: int = 0, size: int = 256, sigma: float = F.SIGMA,
-                    radius: float = F.RADIUS, accum: str = "vgx", scene_options: dict | None = None,
-                    pattern_options: dict | None = None) -> dict:
+def write_antialias(path, scene: str | S.Scene | None = None, *, scene_options: dict | None = None,
+                    pattern_options: dict | None = None, **options) -> dict:
     """Write an antialiasing trace (see the module docstring); returns the header's meta.
 
-    scene: "checkerboard", "polygons" or a scenes.Scene. samples: passes. pattern: a name of
-    patterns.PATTERNS (default jittered; gaussian for the importance filter). filter: box, gaussian,
-    importance, convolution. sigma, radius: the Gaussian's, pixels. accum: the
-    accumulation preset whose format the weights are chosen for (vgx). scene_options (e.g.
-    {"squares": 64}) and pattern_options (e.g. {"iterations": 200}) go to scenes.make / patterns.make.
+    options: AntialiasOptions by name (samples, pattern, filter, sigma, radius, squares, iterations,
+    seed, size, accum), whose declarations give each one's default and range. scene: a scene by name
+    (default the options' checkerboard; from Python any name of scenes.SCENES) or a scenes.Scene.
+    scene_options (e.g. {"eye_height": 2.0}) and pattern_options (e.g. {"nx": 3, "ny": 3}) go to
+    scenes.make / patterns.make, with squares and iterations when those are given.
     """
-    samples = check_int("samples", samples, 1, 4096)
-    seed = check_int("seed", seed, 0)
-    size = check_size(size)
-    sigma, radius = check_positive("sigma", sigma), check_positive("radius", radius)
-    lookup({k: None for k in FILTER_NAMES}, "filter", filter)
-    if filter == "convolution" and accum_config(accum).arithmetic != "fixed":
-        raise GeneratorError(f"filter 'convolution' needs accum_convolve, which the {accum!r} accumulation "
+    o = AntialiasOptions(**options)
+    cfg = accum_config(o.accum)
+    if o.filter == "convolution" and cfg.arithmetic != "fixed":
+        raise GeneratorError(f"filter 'convolution' needs accum_convolve, which the {o.accum!r} accumulation "
                              "preset's arithmetic does not have; use a fixed preset such as vgx")
-    if pattern is not None:
-        lookup(P.PATTERNS, "pattern", pattern)
-    cfg = accum_config(accum)
-    sc = resolve_scene(scene, scene_options)
-    pattern, points = sample_offsets(samples, pattern, filter, seed, sigma, radius, pattern_options)
-    if filter == "gaussian":
+    scene_options = with_option(scene_options, "squares", o.squares)
+    pattern_options = with_option(pattern_options, "iterations", o.iterations)
+    sc = resolve_scene(o.scene if scene is None else scene, scene_options)
+    pattern, points = sample_offsets(o.samples, o.pattern, o.filter, o.seed, o.sigma, o.radius, pattern_options)
+    if o.filter == "gaussian":
         fit = safe_total(cfg, len(points))
-        weights = list(exact_sum_weights(F.gaussian_weights(points, sigma) * fit, cfg, fit))
+        weights = list(exact_sum_weights(F.gaussian_weights(points, o.sigma) * fit, cfg, fit))
         scale, rule = 1.0 / fit, (f"Gaussian weights times {fit} as multiples of 2**-{cfg.weight_frac_bits} "
                                   f"summing to exactly {fit}, return 1/{fit}")
-    elif filter == "convolution":
+    elif o.filter == "convolution":
         fit = safe_total(cfg, 9 * len(points))
-        kernels = F.convolution_kernels(points, sigma)
+        kernels = F.convolution_kernels(points, o.sigma)
         flat = exact_sum_weights(kernels.ravel() * fit, cfg, fit)
         weights = list(flat.reshape(len(points), 9))
         scale, rule = 1.0 / fit, (f"3x3 Gaussian kernels (all passes together) times {fit} as multiples of "
                                   f"2**-{cfg.weight_frac_bits} summing to exactly {fit}, return 1/{fit}")
     else:
-        weights, scale, rule = equal_weights(samples, cfg)
+        weights, scale, rule = equal_weights(o.samples, cfg)
     offsets = [[float(x), float(y)] for x, y in points]
-    meta = {"technique": "antialias", "scene": sc.name, "scene_options": dict(scene_options or {}),
-            "pattern": pattern, "pattern_options": dict(pattern_options or {}), "filter": filter,
-            "samples": samples, "seed": seed, "size": size, "accum_preset": accum,
-            "sigma": sigma if filter in ("gaussian", "importance", "convolution") else None,
-            "radius": radius if filter in ("gaussian", "importance") else None,
+    meta = {"technique": "antialias", "scene": sc.name, "scene_options": scene_options,
+            "pattern": pattern, "pattern_options": pattern_options, "filter": o.filter,
+            "samples": o.samples, "seed": o.seed, "size": o.size, "accum_preset": o.accum,
+            "sigma": o.sigma if o.filter in ("gaussian", "importance", "convolution") else None,
+            "radius": o.radius if o.filter in ("gaussian", "importance") else None,
             "offsets": offsets, "weights": [np.ravel(x).tolist() if np.ndim(x) else float(x) for x in weights],
             "return_scale": scale,
             "weight_rule": rule, "triangles_per_pass": sc.triangles}
-    desc = (f"antialias: {sc.name}, {samples} {pattern} samples, {filter} filter, seed {seed} "
+    desc = (f"antialias: {sc.name}, {o.samples} {pattern} samples, {o.filter} filter, seed {o.seed} "
             f"({sc.triangles} triangles a pass)")
-    with TraceWriter(Path(path), (size, size), description=desc, meta=meta) as w:
-        begin_trace(w, sc, size)
 
-        def one_pass(k):
-            subpixel(w, sc, *offsets[k])
-            w.cmd("clear", ["color", "depth"])
-            draw(w, sc)
+    def one_pass(w, k):
+        subpixel(w, sc, *offsets[k])
+        w.cmd("clear", ["color", "depth"])
+        draw(w, sc)
 
-        accumulate_passes(w, weights, scale, one_pass)
-    return meta
+    return write_passes(path, o.size, desc, meta, lambda w: begin_trace(w, sc, o.size), weights, scale, one_pass)
 
 
-def write_point_sampled(path, scene="polygons", size: int = 256, offset=(0.0, 0.0),
+def summary(meta: dict) -> str:
+    """What an antialias trace holds, for `archsim generate`'s one line."""
+    return f"{meta['scene']}, {meta['samples']} {meta['pattern']} samples, {meta['filter']} filter"
+
+
+def write_point_sampled(path, scene="polygons", size: int = O.Common.size, offset=(0.0, 0.0),
                         scene_options: dict | None = None) -> dict:
     """The scene drawn once (Figure 2), through subpixmap with `offset`, no accumulation; returns meta."""
     size = check_size(size)

@@ -50,17 +50,44 @@ single lens sample at offset 0 must equal.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from archsim.generators import GeneratorError, check_int, check_points, check_positive, lookup
+from archsim.generators import options as O
 from archsim.generators import patterns as P
 from archsim.generators import scenes as S
-from archsim.generators.antialias import accum_config, accumulate_passes, begin_trace, check_size, draw, equal_weights
+from archsim.generators.antialias import (accum_config, begin_trace, check_size, draw, equal_weights,
+                                          with_option, write_passes)
 from archsim.core.trace import TraceWriter
 
 LENS_SHAPES = ("disc", "square")
+
+
+def lens_option():
+    return O.option("disc", "-", "aperture shape: disc (the pattern mapped onto it concentrically) or square",
+                    choices=LENS_SHAPES)
+
+
+@dataclass(frozen=True)
+class DepthOfFieldOptions(O.Common):
+    """The options of write_depth_of_field and `archsim generate depth-of-field`."""
+
+    samples: int = O.passes(23, "lens samples, one pass each (Figure 9: 23)")
+    pattern: str = O.pattern("relaxation", "the lens pattern (Figure 8: relaxation)")
+    aperture: float = O.option(0.15, "eye units", "lens radius (disc) or half width (square); the nearest "
+                               "square (distance 2) blurs over 2 x aperture x (1/2 - 1/focal distance) x size/2 "
+                               "pixels", above=0)
+    focal_distance: float = O.option(5.0, "eye units", "eye distance of the plane in focus; the squares stand "
+                                     "at 2, 3, 5, 8, 13", above=0)
+    lens: str = lens_option()
+    subpixel: bool = O.option(True, "-", "also jitter each pass by a sub-pixel offset from subpixel_pattern; "
+                              "off (--no-subpixel): every pass at the pixel centre")
+    subpixel_pattern: str = O.pattern("jittered", "pattern of each pass's sub-pixel offset, drawn with seed + 1")
+    iterations: int | None = O.iterations("the lens pattern")
+    seed: int = O.seed("seed of the lens pattern (the sub-pixel pattern's is seed + 1)")
 FRUSTUM = (-1.0, 1.0, -1.0, 1.0, 1.0, 50.0)
 # (eye distance, screen u of the centre, colour) of the upright squares, left to right
 SQUARES = ((2.0, -0.72, (1.0, 0.2, 0.15)), (3.0, -0.36, (1.0, 0.6, 0.1)), (5.0, 0.0, (0.2, 0.85, 0.25)),
@@ -89,8 +116,8 @@ def concentric_disc(points) -> np.ndarray:
     return out
 
 
-def lens_offsets(samples: int, pattern: str = "relaxation", aperture: float = 0.15, seed: int = 0,
-                 lens: str = "disc", pattern_options: dict | None = None) -> np.ndarray:
+def lens_offsets(samples: int, pattern: str, aperture: float, seed: int, lens: str,
+                 pattern_options: dict | None = None) -> np.ndarray:
     """(n, 2) lens offsets in eye units: the pattern mapped onto the aperture (module docstring)."""
     aperture = check_positive("aperture", aperture)
     lookup({k: None for k in LENS_SHAPES}, "lens shape", lens)
@@ -159,70 +186,59 @@ def _lens_pass(w: TraceWriter, scene: S.Scene, pix, lensd, focal: float) -> None
     w.cmd("matrix_mode", "modelview")
 
 
-def write_depth_of_field(path, samples: int = 23, pattern: str = "relaxation", aperture: float = 0.15,
-                         focal_distance: float = 5.0, size: int = 256, seed: int = 0, accum: str = "vgx",
-                         subpixel: bool = True, subpixel_pattern: str = "jittered", lens: str = "disc",
-                         scene: S.Scene | None = None, offsets=None, pattern_options: dict | None = None) -> dict:
+def write_depth_of_field(path, *, scene: S.Scene | None = None, offsets=None, pattern_options: dict | None = None,
+                         **options) -> dict:
     """Write a depth-of-field trace (see the module docstring); returns the header's meta.
 
-    samples: passes (lens samples; Figure 9: 23). pattern: the lens pattern, a name of
-    patterns.PATTERNS (relaxation, Figure 8). aperture: the lens radius (disc) or half width
-    (square), eye units. focal_distance: eye distance of the plane in focus. subpixel: also jitter
-    each pass by a sub-pixel offset from `subpixel_pattern` (seed + 1). lens: disc or square.
-    scene: a scenes.Scene (default dof_scene()). offsets: explicit (n, 2) lens offsets in eye units
-    instead of the pattern (then samples, pattern and aperture are not used for them; n passes).
-    accum: the preset whose format the weights suit. pattern_options go to patterns.make.
+    options: DepthOfFieldOptions by name (samples, pattern, aperture, focal_distance, lens, subpixel,
+    subpixel_pattern, iterations, seed, size, accum), whose declarations give each one's default and
+    range. scene: a scenes.Scene (default dof_scene()). offsets: explicit (n, 2) lens offsets in eye
+    units instead of the pattern (then samples, pattern and aperture are not used for them; n
+    passes). pattern_options go to patterns.make, with iterations when it is given.
     """
-    seed = check_int("seed", seed, 0)
-    size = check_size(size)
-    focal_distance = check_positive("focal_distance", focal_distance)
-    aperture = check_positive("aperture", aperture)
-    lookup({k: None for k in LENS_SHAPES}, "lens shape", lens)
-    if not isinstance(subpixel, bool):
-        raise GeneratorError(f"subpixel must be true or false, got {subpixel!r}")
+    o = DepthOfFieldOptions(**options)
+    pattern_options = with_option(pattern_options, "iterations", o.iterations)
     sc = dof_scene() if scene is None else scene
     if not isinstance(sc, S.Scene):
         raise GeneratorError("scene must be a scenes.Scene (or None for the depth-of-field scene)")
     if offsets is None:
-        samples = check_int("samples", samples, 1, 4096)
-        lookup(P.PATTERNS, "pattern", pattern)
-        lensd = lens_offsets(samples, pattern, aperture, seed, lens, pattern_options)
-        source = pattern
+        samples = o.samples
+        lensd = lens_offsets(samples, o.pattern, o.aperture, o.seed, o.lens, pattern_options)
+        source = o.pattern
     else:
         lensd = check_points(offsets, "offsets")
-        samples = check_int("samples", len(lensd), 1, 4096)
+        samples = check_int("samples", len(lensd), 1, O.MAX_PASSES)
         source = "given"
-    if subpixel:
-        lookup(P.PATTERNS, "subpixel pattern", subpixel_pattern)
-        pix = P.make(subpixel_pattern, samples, seed + 1)
-    else:
-        pix = np.zeros((samples, 2))
-    weights, scale, rule = equal_weights(samples, accum_config(accum))
-    coc = {f"{d:g}": circle_of_confusion(sc.frustum, size, d, focal_distance, aperture) for d, _, _ in SQUARES} \
-        if scene is None else {}
+    pix = P.make(o.subpixel_pattern, samples, o.seed + 1) if o.subpixel else np.zeros((samples, 2))
+    weights, scale, rule = equal_weights(samples, accum_config(o.accum))
+    coc = {f"{d:g}": circle_of_confusion(sc.frustum, o.size, d, o.focal_distance, o.aperture)
+           for d, _, _ in SQUARES} if scene is None else {}
     meta = {"technique": "depth-of-field", "scene": sc.name, "samples": samples, "pattern": source,
-            "pattern_options": dict(pattern_options or {}), "lens": lens, "aperture": aperture,
-            "focal_distance": focal_distance, "seed": seed, "size": size, "accum_preset": accum,
-            "subpixel": subpixel, "subpixel_pattern": subpixel_pattern if subpixel else None,
+            "pattern_options": pattern_options, "lens": o.lens, "aperture": o.aperture,
+            "focal_distance": o.focal_distance, "seed": o.seed, "size": o.size, "accum_preset": o.accum,
+            "subpixel": o.subpixel, "subpixel_pattern": o.subpixel_pattern if o.subpixel else None,
             "lens_offsets": [[float(x), float(y)] for x, y in lensd],
             "subpixel_offsets": [[float(x), float(y)] for x, y in pix],
             "weights": [float(x) for x in weights], "return_scale": scale, "weight_rule": rule,
             "circle_of_confusion_px": coc, "triangles_per_pass": sc.triangles}
-    desc = (f"depth of field: {sc.name}, {samples} {source} lens samples, aperture {aperture}, focal distance "
-            f"{focal_distance}, seed {seed}")
-    with TraceWriter(Path(path), (size, size), description=desc, meta=meta) as w:
-        begin_trace(w, sc, size)
+    desc = (f"depth of field: {sc.name}, {samples} {source} lens samples, aperture {o.aperture}, focal distance "
+            f"{o.focal_distance}, seed {o.seed}")
 
-        def one_pass(k):
-            _lens_pass(w, sc, pix[k], lensd[k], focal_distance)
-            w.cmd("clear", ["color", "depth"])
-            draw(w, sc)
+    def one_pass(w, k):
+        _lens_pass(w, sc, pix[k], lensd[k], o.focal_distance)
+        w.cmd("clear", ["color", "depth"])
+        draw(w, sc)
 
-        accumulate_passes(w, weights, scale, one_pass)
-    return meta
+    return write_passes(path, o.size, desc, meta, lambda w: begin_trace(w, sc, o.size), weights, scale, one_pass)
 
 
-def write_pinhole(path, scene: S.Scene | None = None, size: int = 256) -> dict:
+def summary(meta: dict) -> str:
+    """What a depth-of-field trace holds, for `archsim generate`'s one line."""
+    return (f"{meta['samples']} {meta['pattern']} lens samples, aperture {meta['aperture']}, "
+            f"focal distance {meta['focal_distance']}")
+
+
+def write_pinhole(path, scene: S.Scene | None = None, size: int = O.Common.size) -> dict:
     """The scene drawn once through window() (no lens, no accumulation); returns the meta."""
     size = check_size(size)
     sc = dof_scene() if scene is None else scene

@@ -30,29 +30,51 @@ traces): clear colour and depth, draw the static part, draw the moving part tran
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from archsim.generators import GeneratorError, check_int, check_positive
+from archsim.generators import GeneratorError, check_int
+from archsim.generators import options as O
 from archsim.generators import scenes as S
-from archsim.generators.antialias import accum_config, accumulate_passes, begin_trace, check_size, draw, equal_weights
+from archsim.generators.antialias import (accum_config, accumulate_passes, begin_trace, draw,
+                                          equal_weights, write_passes)
 from archsim.core.trace import TraceWriter
 
 SHUTTERS = ("regular", "jittered")
 
 
-def _finite(what: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise GeneratorError(f"{what} must be a number, got {value!r}") from None
-    if not np.isfinite(v) or isinstance(value, bool):
-        raise GeneratorError(f"{what} must be a finite number, got {value!r}")
-    return v
+def _square(doc: str = "the moving square's size"):
+    return O.option(0.25, "window widths", doc, above=0)
 
 
-def motion_parts(square: float = 0.25) -> tuple[S.Scene, S.Scene]:
+@dataclass(frozen=True)
+class MotionBlurOptions(O.Common):
+    """The options of write_motion_blur and `archsim generate motion-blur`."""
+
+    frames: int = O.passes(23, "passes accumulated over the shutter (Figure 7: 23)")
+    travel: float = O.option(0.25, "window widths", "distance the square moves while the shutter is open; "
+                             "0: static")
+    square: float = _square()
+    shutter: str = O.option("regular", "-", "pass times: regular, evenly spaced; jittered, one random time in "
+                            "each of the frames' equal slices", choices=SHUTTERS)
+    seed: int = O.seed("seed of the shutter jitter")
+
+
+@dataclass(frozen=True)
+class MovingAverageOptions(O.Common):
+    """The options of write_moving_average and `archsim generate moving-average`."""
+
+    window: int = O.passes(8, "N, frames in the moving box average")
+    steps: int = O.option(4, "steps", "K, advances of the window after the first N frames; K + 1 images are "
+                          "displayed", min=0, max=O.MAX_PASSES)
+    speed: float = O.option(0.02, "window widths", "how far the square moves per frame")
+    start: float = O.option(-0.25, "window widths", "x of the square in frame 0")
+    square: float = _square()
+
+
+def motion_parts(square: float) -> tuple[S.Scene, S.Scene]:
     """(static, moving) parts of the motion scene (scenes.motion_square)."""
     return S.motion_square(square)
 
@@ -73,10 +95,10 @@ def draw_frame(w: TraceWriter, parts, x: float) -> None:
     w.cmd("pop_matrix")
 
 
-def shutter_times(frames: int, shutter: str = "regular", seed: int = 0) -> np.ndarray:
+def shutter_times(frames: int, shutter: str, seed: int = 0) -> np.ndarray:
     """Times in the shutter interval [-1/2, 1/2): regular, (k + 1/2) / N - 1/2; jittered, one uniform
     time in each of the N equal sub-intervals (numpy's default Generator seeded with seed)."""
-    frames = check_int("frames", frames, 1, 4096)
+    frames = check_int("frames", frames, 1, O.MAX_PASSES)
     if shutter not in SHUTTERS:
         raise GeneratorError(f"unknown shutter sampling {shutter!r}; known: {', '.join(SHUTTERS)}")
     k = np.arange(frames, dtype=np.float64)
@@ -84,32 +106,24 @@ def shutter_times(frames: int, shutter: str = "regular", seed: int = 0) -> np.nd
     return (k + u) / frames - 0.5
 
 
-def write_motion_blur(path, frames: int = 23, travel: float = 0.25, size: int = 256, square: float = 0.25,
-                      shutter: str = "regular", seed: int = 0, accum: str = "vgx") -> dict:
+def write_motion_blur(path, **options) -> dict:
     """Write a motion-blur trace (see the module docstring); returns the header's meta.
 
-    frames: passes accumulated (Figure 7: 23). travel: how far the square moves while the shutter
-    is open, in window widths (0: a static scene). square: the square's size, window widths.
-    shutter: regular or jittered times; seed: the jitter's. accum: the preset the weights suit.
+    options: MotionBlurOptions by name (frames, travel, square, shutter, seed, size, accum), whose
+    declarations give each one's default and range.
     """
-    frames = check_int("frames", frames, 1, 4096)
-    seed = check_int("seed", seed, 0)
-    size = check_size(size)
-    travel = _finite("travel", travel)
-    check_positive("square", square)
-    cfg = accum_config(accum)
-    parts = motion_parts(square)
-    times = shutter_times(frames, shutter, seed)
-    xs = times * travel * eye_units_per_window(parts)
-    weights, scale, rule = equal_weights(frames, cfg)
-    meta = {"technique": "motion-blur", "frames": frames, "travel": travel, "square": square, "size": size,
-            "shutter": shutter, "seed": seed, "accum_preset": accum, "times": [float(t) for t in times],
+    o = MotionBlurOptions(**options)
+    cfg = accum_config(o.accum)
+    parts = motion_parts(o.square)
+    times = shutter_times(o.frames, o.shutter, o.seed)
+    xs = times * o.travel * eye_units_per_window(parts)
+    weights, scale, rule = equal_weights(o.frames, cfg)
+    meta = {"technique": "motion-blur", "frames": o.frames, "travel": o.travel, "square": o.square, "size": o.size,
+            "shutter": o.shutter, "seed": o.seed, "accum_preset": o.accum, "times": [float(t) for t in times],
             "offsets_x": [float(x) for x in xs], "weights": weights, "return_scale": scale, "weight_rule": rule}
-    desc = f"motion blur: a square moving {travel} window widths, {frames} {shutter} passes accumulated"
-    with TraceWriter(Path(path), (size, size), description=desc, meta=meta) as w:
-        begin_trace(w, parts[1], size)
-        accumulate_passes(w, weights, scale, lambda k: draw_frame(w, parts, xs[k]))
-    return meta
+    desc = f"motion blur: a square moving {o.travel} window widths, {o.frames} {o.shutter} passes accumulated"
+    return write_passes(path, o.size, desc, meta, lambda w: begin_trace(w, parts[1], o.size), weights, scale,
+                        lambda w, k: draw_frame(w, parts, xs[k]))
 
 
 def frame_position(i: int, speed: float, parts) -> float:
@@ -117,76 +131,64 @@ def frame_position(i: int, speed: float, parts) -> float:
     return i * speed * eye_units_per_window(parts)
 
 
-def write_moving_average(path, window: int = 8, steps: int = 4, speed: float = 0.02, size: int = 256,
-                         square: float = 0.25, start: float = -0.25, accum: str = "vgx") -> dict:
+def write_moving_average(path, **options) -> dict:
     """Write section 4.1's moving box average; returns the header's meta.
 
-    window: N, the frames averaged. steps: K, how many times the window advances by one frame after
-    the first N frames (K + 1 displayed images). speed: window widths the square moves per frame;
-    start: its x in frame 0, window widths. Frame i is draw_frame at x = start + i * speed window
-    widths; after step s the buffer holds frames s .. s + N - 1.
+    options: MovingAverageOptions by name (window, steps, speed, start, square, size, accum), whose
+    declarations give each one's default and range. window: N, the frames averaged. steps: K, how
+    many times the window advances by one frame after the first N frames (K + 1 displayed images).
+    Frame i is draw_frame at x = start + i * speed window widths; after step s the buffer holds
+    frames s .. s + N - 1.
     """
-    window = check_int("window", window, 1, 4096)
-    steps = check_int("steps", steps, 0, 4096)
-    size = check_size(size)
-    speed, start = _finite("speed", speed), _finite("start", start)
-    check_positive("square", square)
-    cfg = accum_config(accum)
-    parts = motion_parts(square)
-    weights, scale, rule = equal_weights(window, cfg)
+    o = MovingAverageOptions(**options)
+    window = o.window
+    parts = motion_parts(o.square)
+    weights, scale, rule = equal_weights(window, accum_config(o.accum))
     weight = weights[0]
     width = eye_units_per_window(parts)
 
     def x_of(i):
-        return start * width + frame_position(i, speed, parts)
+        return o.start * width + frame_position(i, o.speed, parts)
 
-    schedule = []  # (frame, weight) in drawing order
-    meta = {"technique": "moving-average", "window": window, "steps": steps, "speed": speed, "start": start,
-            "square": square, "size": size, "accum_preset": accum, "weight": weight, "return_scale": scale,
-            "weight_rule": rule, "displayed": steps + 1}
-    desc = f"moving box average: window {window} frames, {steps} steps, one image per two frames drawn"
-    with TraceWriter(Path(path), (size, size), description=desc, meta=meta) as w:
-        begin_trace(w, parts[1], size)
-        w.cmd("clear_accum", 0.0, 0.0, 0.0, 0.0)
-        w.cmd("clear", ["accum"])
-        for i in range(window):
-            draw_frame(w, parts, x_of(i))
-            w.cmd("accum", "accumulate", weight)
-            schedule.append([i, weight])
-        w.cmd("accum", "return", scale)
-        w.cmd("swap")
-        for s in range(1, steps + 1):
-            oldest, newest = s - 1, s - 1 + window  # oldest: drawn window - 1 frames before frame s + window - 2
-            draw_frame(w, parts, x_of(oldest))
-            w.cmd("accum", "accumulate", -weight)
-            draw_frame(w, parts, x_of(newest))
-            w.cmd("accum", "accumulate", weight)
-            schedule += [[oldest, -weight], [newest, weight]]
-            w.cmd("accum", "return", scale)
-            w.cmd("swap")
-        meta["schedule"] = schedule
-        w.meta = dict(meta)
+    # (frame, weight) in drawing order, one list per displayed image: the first N frames at +weight;
+    # then per step the oldest frame of the window (drawn window - 1 frames before the newest) at
+    # -weight and the next one at +weight, added to what the buffer holds
+    images = [[(i, weight) for i in range(window)]]
+    images += [[(s - 1, -weight), (s - 1 + window, weight)] for s in range(1, o.steps + 1)]
+    meta = {"technique": "moving-average", "window": window, "steps": o.steps, "speed": o.speed, "start": o.start,
+            "square": o.square, "size": o.size, "accum_preset": o.accum, "weight": weight, "return_scale": scale,
+            "weight_rule": rule, "displayed": o.steps + 1,
+            "schedule": [[i, wt] for image in images for i, wt in image]}
+    desc = f"moving box average: window {window} frames, {o.steps} steps, one image per two frames drawn"
+    with TraceWriter(Path(path), (o.size, o.size), description=desc, meta=meta) as w:
+        begin_trace(w, parts[1], o.size)
+        for n, image in enumerate(images):
+            accumulate_passes(w, [wt for _, wt in image], scale,
+                              lambda k, image=image: draw_frame(w, parts, x_of(image[k][0])), clear=n == 0)
     return meta
 
 
-def write_window_sum(path, first: int, window: int, speed: float = 0.02, size: int = 256, square: float = 0.25,
-                     start: float = -0.25, accum: str = "vgx") -> dict:
+def write_window_sum(path, first: int, **options) -> dict:
     """A fresh accumulation of frames first .. first + window - 1 of write_moving_average's sequence
-    (same frames, same weight and return), returned and swapped: the reference the moving average
-    must equal bit for bit after `first` steps."""
-    first, window = check_int("first", first, 0), check_int("window", window, 1, 4096)
-    size = check_size(size)
-    parts = motion_parts(square)
-    weights, scale, _ = equal_weights(window, accum_config(accum))
+    with these options (MovingAverageOptions; steps is not used): the same frames, weight and return,
+    returned and swapped: the reference the moving average must equal bit for bit after `first` steps."""
+    first, o = check_int("first", first, 0), MovingAverageOptions(**options)
+    parts = motion_parts(o.square)
+    weights, scale, _ = equal_weights(o.window, accum_config(o.accum))
     width = eye_units_per_window(parts)
-    meta = {"technique": "window-sum", "first": first, "window": window}
-    with TraceWriter(Path(path), (size, size), description="fresh sum of a window of frames", meta=meta) as w:
-        begin_trace(w, parts[1], size)
-        w.cmd("clear_accum", 0.0, 0.0, 0.0, 0.0)
-        w.cmd("clear", ["accum"])
-        for i in range(first, first + window):
-            draw_frame(w, parts, start * width + frame_position(i, speed, parts))
-            w.cmd("accum", "accumulate", weights[0])
-        w.cmd("accum", "return", scale)
-        w.cmd("swap")
+    meta = {"technique": "window-sum", "first": first, "window": o.window}
+    with TraceWriter(Path(path), (o.size, o.size), description="fresh sum of a window of frames", meta=meta) as w:
+        begin_trace(w, parts[1], o.size)
+        accumulate_passes(w, weights, scale,
+                          lambda k: draw_frame(w, parts, o.start * width + frame_position(first + k, o.speed, parts)))
     return meta
+
+
+def blur_summary(meta: dict) -> str:
+    """What a motion-blur trace holds, for `archsim generate`'s one line."""
+    return f"{meta['frames']} passes, travel {meta['travel']}"
+
+
+def average_summary(meta: dict) -> str:
+    """What a moving-average trace holds, for `archsim generate`'s one line."""
+    return f"window {meta['window']}, {meta['steps']} steps, {meta['displayed']} images"

@@ -77,7 +77,11 @@ class _Builder:
                      np.array(self.i, np.int32), tuple(float(f) for f in frustum), **kw)
 
 
-def checkerboard(squares: int = 128, eye_height: float = 1.0) -> Scene:
+CHECKERBOARD_SQUARES = 128  # the default depth: the far edge about a pixel below the horizon at 256 pixels
+MAX_SQUARES = 4096
+
+
+def checkerboard(squares: int = CHECKERBOARD_SQUARES, eye_height: float = 1.0) -> Scene:
     """Figure 6's infinite perspective checkerboard, as a finite board that reaches the horizon.
 
     The eye is `eye_height` above a ground plane of unit squares and looks level along -z. The
@@ -94,7 +98,7 @@ def checkerboard(squares: int = 128, eye_height: float = 1.0) -> Scene:
     which supplies the black squares and the sky; half the triangles of drawing both.
     Default 128 squares: 8,512 white squares, 17,024 triangles a pass.
     """
-    squares = check_int("squares", squares, 1, 4096)
+    squares = check_int("squares", squares, 1, MAX_SQUARES)
     h = check_positive("eye_height", eye_height)
     b = _Builder()
     z0 = h  # the bottom of the frustum (y = -1 at near 1) meets the ground at distance h

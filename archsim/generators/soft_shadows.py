@@ -70,19 +70,40 @@ stencil=False (for the tests only) draws the projected shadow without the stenci
 
 from __future__ import annotations
 
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
-from archsim.generators import GeneratorError, check_int, check_positive, lookup
+from archsim.generators import GeneratorError, check_positive, lookup
+from archsim.generators import options as O
 from archsim.generators import patterns as P
-from archsim.generators.antialias import accum_config, accumulate_passes, check_size, equal_weights
+from archsim.generators.antialias import accum_config, equal_weights, with_option, write_passes
 from archsim.generators.depth_of_field import concentric_disc
 from archsim.core.trace import TraceWriter
 
 LIGHT_SHAPES = ("square", "disc")
 OCCLUDERS = ("square", "quads", "none")
 SHADOW_MODES = ("ambient", "blend")
+
+
+@dataclass(frozen=True)
+class SoftShadowsOptions(O.Common):
+    """The options of write_soft_shadows and `archsim generate soft-shadows`."""
+
+    samples: int = O.passes(23, "point lights on the area light, one pass each (Figure 10: 23)")
+    pattern: str = O.pattern("relaxation", "the pattern of the points on the light")
+    light_size: float = O.option(1.0, "eye units", "the area light's side (square) or diameter (disc); it lies 5 "
+                                 "units above the occluder, which is 4 above the ground, so the penumbra is 4/5 x "
+                                 "light size wide", above=0)
+    light_shape: str = O.option("square", "-", "the area light: a square (the pattern scaled to it) or a disc "
+                                "(the pattern mapped onto it concentrically)", choices=LIGHT_SHAPES)
+    occluder: str = O.option("square", "-", "square: one square; quads: a cross of overlapping quads (the stencil "
+                             "keeps their overlapping shadows from darkening a pixel twice); none: the lit ground "
+                             "alone", choices=OCCLUDERS)
+    shadow: str = O.option("ambient", "-", "how a shadowed ground pixel is drawn: ambient, the ground's "
+                           "ambient-only colour; blend, the stored colour darkened by a blend", choices=SHADOW_MODES)
+    iterations: int | None = O.iterations("the light's pattern")
+    seed: int = O.seed("seed of the light's pattern")
 FRUSTUM = (-0.4, 0.4, -0.4, 0.4, 1.0, 30.0)
 GROUND_Z = -10.0  # the receiver plane z = GROUND_Z
 GROUND_HALF = 3.6  # the ground square's half width
@@ -163,8 +184,8 @@ def occluder_quads(occluder: str = "square") -> list:
     return []
 
 
-def light_samples(samples: int = 23, pattern: str = "relaxation", light_size: float = 1.0, seed: int = 0,
-                  light_shape: str = "square", pattern_options: dict | None = None) -> np.ndarray:
+def light_samples(samples: int, pattern: str, light_size: float, seed: int, light_shape: str,
+                  pattern_options: dict | None = None) -> np.ndarray:
     """(n, 3) point-light positions on the area light, eye coordinates (module docstring)."""
     light_size = check_positive("light_size", light_size)
     lookup({k: None for k in LIGHT_SHAPES}, "light shape", light_shape)
@@ -272,60 +293,54 @@ def _pass(w: TraceWriter, light, ground: dict, occ: dict | None, shadow: str, st
     _draw(w, occ, lit=True)
 
 
-def write_soft_shadows(path, samples: int = 23, pattern: str = "relaxation", light_size: float = 1.0,
-                       size: int = 256, seed: int = 0, accum: str = "vgx", light_shape: str = "square",
-                       occluder: str = "square", shadow: str = "ambient", stencil: bool = True,
-                       light_positions=None, pattern_options: dict | None = None) -> dict:
+def write_soft_shadows(path, *, stencil: bool = True, light_positions=None, pattern_options: dict | None = None,
+                       **options) -> dict:
     """Write a soft-shadow trace (see the module docstring); returns the header's meta.
 
-    samples: passes (point lights on the area light; Figure 10: 23). pattern: a name of
-    patterns.PATTERNS (relaxation). light_size: the light's side (square) or diameter (disc), eye
-    units; the penumbra on the ground is light_size * 4/5 wide. light_shape: square or disc.
-    occluder: square, quads (overlapping quads) or none. shadow: ambient (the ground's ambient-only
-    colour) or blend (the stored colour times BLEND_DARKEN). stencil: False draws the projected
-    shadow without the stencil test (to show what the test prevents). light_positions: explicit
-    (n, 3) eye-space light positions instead of the pattern (n passes). accum: the preset whose
-    format the weights suit. pattern_options go to patterns.make.
+    options: SoftShadowsOptions by name (samples, pattern, light_size, light_shape, occluder, shadow,
+    iterations, seed, size, accum), whose declarations give each one's default and range. stencil:
+    False draws the projected shadow without the stencil test (to show what the test prevents).
+    light_positions: explicit (n, 3) eye-space light positions instead of the pattern (n passes).
+    pattern_options go to patterns.make, with iterations when it is given.
     """
-    seed = check_int("seed", seed, 0)
-    size = check_size(size)
-    light_size = check_positive("light_size", light_size)
-    lookup({k: None for k in LIGHT_SHAPES}, "light shape", light_shape)
-    lookup({k: None for k in OCCLUDERS}, "occluder", occluder)
-    lookup({k: None for k in SHADOW_MODES}, "shadow mode", shadow)
+    o = SoftShadowsOptions(**options)
+    pattern_options = with_option(pattern_options, "iterations", o.iterations)
     if not isinstance(stencil, bool):
         raise GeneratorError(f"stencil must be true or false, got {stencil!r}")
     if light_positions is None:
-        samples = check_int("samples", samples, 1, 4096)
-        lights = light_samples(samples, pattern, light_size, seed, light_shape, pattern_options)
+        samples = o.samples
+        lights = light_samples(samples, o.pattern, o.light_size, o.seed, o.light_shape, pattern_options)
     else:
         lights = np.asarray(light_positions, np.float64)
         if lights.ndim != 2 or lights.shape[1] != 3 or len(lights) < 1 or not np.all(np.isfinite(lights)):
             raise GeneratorError("light_positions must be a finite (n, 3) array with n >= 1")
         samples = len(lights)
     p = np.asarray(GROUND_PLANE)
-    quads = occluder_quads(occluder)
+    quads = occluder_quads(o.occluder)
     for L in lights:
         pl = float(p @ np.append(L, 1.0))
         if not all(pl > float(p @ np.append(v, 1.0)) > 0.0 for q in quads for v in q):
             raise GeneratorError(f"light position {tuple(float(c) for c in L)} must lie beyond the occluder "
                                  f"from the ground plane (P.L > P.X > 0)")
-    cfg = accum_config(accum)
-    weights, scale, rule = equal_weights(samples, cfg)
+    weights, scale, rule = equal_weights(samples, accum_config(o.accum))
     ground = ground_mesh()
     occ = _mesh(quads, OCCLUDER_COLOUR) if quads else None
-    meta = {"technique": "soft-shadows", "samples": samples, "pattern": pattern if light_positions is None else None,
-            "pattern_options": dict(pattern_options or {}), "seed": seed, "size": size, "accum_preset": accum,
-            "light_size": light_size, "light_shape": light_shape, "light_centre": list(LIGHT_CENTRE),
-            "occluder": occluder, "shadow": shadow, "stencil": stencil,
+    meta = {"technique": "soft-shadows", "samples": samples, "pattern": o.pattern if light_positions is None else None,
+            "pattern_options": pattern_options, "seed": o.seed, "size": o.size, "accum_preset": o.accum,
+            "light_size": o.light_size, "light_shape": o.light_shape, "light_centre": list(LIGHT_CENTRE),
+            "occluder": o.occluder, "shadow": o.shadow, "stencil": stencil,
             "light_positions": [[float(c) for c in L] for L in lights],
             "ground_plane": list(GROUND_PLANE), "occluder_z": OCCLUDER_Z, "frustum": list(FRUSTUM),
-            "penumbra_width": penumbra_width(light_size), "weights": [float(x) for x in weights],
+            "penumbra_width": penumbra_width(o.light_size), "weights": [float(x) for x in weights],
             "return_scale": scale, "weight_rule": rule,
             "method": "planar projected shadows, stencil equal 1 then zero (each ground pixel darkened once)"}
-    desc = (f"soft shadows: {samples} point lights on a {light_size} {light_shape} light, {occluder} occluder, "
-            f"planar projected shadows with the stencil, seed {seed}")
-    with TraceWriter(Path(path), (size, size), description=desc, meta=meta) as w:
-        _begin(w, size)
-        accumulate_passes(w, weights, scale, lambda k: _pass(w, lights[k], ground, occ, shadow, stencil))
-    return meta
+    desc = (f"soft shadows: {samples} point lights on a {o.light_size} {o.light_shape} light, {o.occluder} occluder, "
+            f"planar projected shadows with the stencil, seed {o.seed}")
+    return write_passes(path, o.size, desc, meta, lambda w: _begin(w, o.size), weights, scale,
+                        lambda w, k: _pass(w, lights[k], ground, occ, o.shadow, stencil))
+
+
+def summary(meta: dict) -> str:
+    """What a soft-shadow trace holds, for `archsim generate`'s one line."""
+    return (f"{meta['samples']} point lights on a {meta['light_size']} {meta['light_shape']} light, "
+            f"{meta['occluder']} occluder, penumbra {meta['penumbra_width']:.3g} eye units")

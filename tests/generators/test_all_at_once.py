@@ -72,7 +72,7 @@ def test_each_quantity_has_its_own_independent_pattern(tmp_path):
 
 
 def test_a_jittered_pattern_is_reordered_so_it_does_not_follow_time():
-    s = A.pass_samples(16, 0, subpixel_pattern="jittered")
+    s = A.pass_samples(16, 0, "jittered", "relaxation", "relaxation")
     assert abs(np.corrcoef(s["subpixel"][:, 1], s["times"])[0, 1]) < 0.8
 
 

@@ -52,7 +52,7 @@ def test_trace_reads_runs_and_is_deterministic(tmp_path):
 
 
 def test_the_default_is_figure_9s_23_relaxation_samples():
-    offsets = D.lens_offsets(23, "relaxation", 0.15, 0)
+    offsets = D.lens_offsets(23, "relaxation", 0.15, 0, "disc")
     assert offsets.shape == (23, 2) and np.all(np.hypot(*offsets.T) <= 0.15 + 1e-12)
 
 

@@ -255,12 +255,12 @@ def test_the_convolution_filter_is_refused_for_mesa_arithmetic(tmp_path):
 
 
 @pytest.mark.parametrize("call,match", [
-    (lambda p: AA.write_antialias(p, filter="tent"), "unknown filter 'tent'"),
-    (lambda p: AA.write_antialias(p, pattern="poisson"), "unknown pattern 'poisson'"),
+    (lambda p: AA.write_antialias(p, filter="tent"), "unknown filter value 'tent'"),
+    (lambda p: AA.write_antialias(p, pattern="poisson"), "unknown pattern value 'poisson'"),
     (lambda p: AA.write_antialias(p, scene="teapot"), "unknown scene 'teapot'"),
     (lambda p: AA.write_antialias(p, scene_options={"sqaures": 4}), "no option 'sqaures'"),
     (lambda p: AA.write_antialias(p, samples=0), "samples"),
-    (lambda p: AA.write_antialias(p, accum="ibm"), "unknown accumulation preset"),
+    (lambda p: AA.write_antialias(p, accum="ibm"), "unknown accum value 'ibm'"),
     (lambda p: AA.write_antialias(p, filter="importance", pattern="regular"), "importance"),
     (lambda p: M.write_motion_blur(p, shutter="open"), "shutter"),
     (lambda p: M.write_motion_blur(p, travel=float("nan")), "travel"),
