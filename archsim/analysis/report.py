@@ -250,7 +250,7 @@ def error_figures(points: list[Point]):
                 continue
             s = [p.samples for p in series]
             e = [p.error["edge_rmse"] for p in series]
-            pattern, filt = series[0].options.get("pattern", "jittered"), series[0].options.get("filter", "box")
+            pattern, filt = series[0].meta["pattern"], series[0].meta["filter"]  # as the trace used them
             slope = fit_slope(s, e)
             theory = THEORY.get(pattern)
             slopes.append({"config": config, "trace": f"{technique} {_brief(scene)}", "pattern": pattern,

@@ -39,15 +39,16 @@ A TOML file:
     pattern = "relaxation"            # value or a list of values (any of them); keys are generator
     samples = [1]                     # options, "section.key" overrides, or config (as in configs)
 
-Generator options are the flags of `archsim generate TECHNIQUE --help` without the leading dashes,
-"-" written "_" (focal_distance, light_size, subpixel_pattern; subpixel = false is --no-subpixel), as
-TOML values of the option's type. A key may be in one of [options], [grid] and the parts only.
+Generator options are the technique's options by name (traces/README.md lists every technique's, with
+their types, defaults and allowed values; `archsim generate TECHNIQUE --help` gives them as flags:
+focal_distance is --focal-distance, subpixel = false is --no-subpixel), as TOML values of the option's
+type. A key may be in one of [options], [grid] and the parts only.
 
 Checked before anything runs (one line naming file:line and the dotted key, exit status 2): the
 file's structure and value types; every config file, every override on its own and every
 combination of overrides with every config (loaded as `archsim run --set` would); the technique;
-every option's name (it must apply to the technique) and every value (its type and choices, as
-`archsim generate` reads it); duplicate values and duplicate points; exclude entries that match no
+every option's name (it must apply to the technique) and every value (its type, choices and range,
+as the technique declares them); duplicate values and duplicate points; exclude entries that match no
 point. What only the generator itself can refuse (a combination of options, such as filter
 "importance" with a pattern other than gaussian, or squares without scene "checkerboard") is found
 when that point runs: the point fails, its error goes to DIR/points/<key>/error.txt, the other
@@ -76,7 +77,6 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import math
 import os
 import re
 import sys
@@ -256,47 +256,28 @@ def _toml_literal(value) -> str:
     return toml_value(value)
 
 
-def _cli_text(key: str, value) -> str:
-    """A checked option value as the `archsim generate` flag's text (read back exactly)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
-def _option_names() -> tuple[dict, tuple[str, ...]]:
-    from archsim.generators.cli import APPLIES
-
-    return APPLIES, (*APPLIES, "size", "accum")
-
-
 def _check_option(technique: str, key: str, value, where: str):
-    """One generator option value, converted as `archsim generate` reads it; SweepError if wrong."""
+    """One generator option value checked against the technique's declaration of it (type, choices,
+    range: archsim/generators/options.py) and returned as the declared type; SweepError if wrong."""
     from archsim.generators import GeneratorError
-    from archsim.generators.cli import option_value
+    from archsim.generators.options import check_value
+    from archsim.generators.techniques import TECHNIQUES, owners
 
-    applies, known = _option_names()
-    if key not in known:
-        mine = sorted(k for k in known if k not in applies or technique in applies[k])
-        raise SweepError(f"{where}: unknown generator option '{key}'{did_you_mean(key, mine)}; "
-                         f"the options of {technique}: {', '.join(mine)}")
-    if key in applies and technique not in applies[key]:
-        raise SweepError(f"{where}: option '{key}' does not apply to {technique} "
-                         f"(only to {', '.join(applies[key])})")
+    mine = TECHNIQUES[technique].declarations()
+    if key not in mine:
+        others = owners(key)
+        if not others:
+            raise SweepError(f"{where}: unknown generator option '{key}'{did_you_mean(key, mine)}; "
+                             f"the options of {technique}: {', '.join(sorted(mine))}")
+        raise SweepError(f"{where}: option '{key}' does not apply to {technique} (only to {', '.join(others)})")
     if not _is_scalar(value):
         raise SweepError(f"{where}: expected a string, number or boolean, got {_describe(value)}")
-    if isinstance(value, float) and not math.isfinite(value):
-        raise SweepError(f"{where}: expected a finite number, got {value}")
-    if key == "subpixel" and not isinstance(value, bool):
-        raise SweepError(f"{where}: expected true or false, got {_describe(value)}")
-    try:
-        converted = option_value(key, _cli_text(key, value))
-    except GeneratorError as e:
-        raise SweepError(f"{where}: {str(e).removeprefix('generate: ')}") from None
-    if isinstance(value, str) and not isinstance(converted, str):
+    if isinstance(value, str) and mine[key].type in (int, float):
         raise SweepError(f"{where}: expected a number, not the string {_describe(value)}")
-    return converted
+    try:
+        return check_value(mine[key], value)
+    except GeneratorError as e:
+        raise SweepError(f"{where}: {e}") from None
 
 
 def _read(path: Path) -> tuple[dict, str]:
@@ -378,7 +359,7 @@ def load_sweep(path: str | Path) -> Sweep:
     from archsim.core.config import load_config, to_toml
     from archsim.core.errors import ConfigError
     from archsim.generators import GeneratorError, lookup
-    from archsim.generators.cli import TECHNIQUES
+    from archsim.generators.techniques import TECHNIQUES
 
     path = Path(path)
     data, text = _read(path)
@@ -550,25 +531,12 @@ def load_sweep(path: str | Path) -> Sweep:
 
 # ------------------------------------------------------------------------------------------ worker
 
-_GENERATE_DEFAULTS = None
-
 
 def _generate(technique: str, options: dict, out: Path) -> dict:
-    """Write the technique's trace through `archsim generate`'s own option mapping; returns its meta."""
-    global _GENERATE_DEFAULTS
-    import argparse
+    """Write the technique's trace with these options through the registry; returns its meta."""
+    from archsim.generators.techniques import TECHNIQUES
 
-    from archsim.generators.cli import add_parser, run
-
-    if _GENERATE_DEFAULTS is None:
-        parser = argparse.ArgumentParser()
-        add_parser(parser.add_subparsers(dest="command"))
-        _GENERATE_DEFAULTS = vars(parser.parse_args(["generate"]))
-    args = argparse.Namespace(**_GENERATE_DEFAULTS)
-    args.technique, args.out = technique, str(out)
-    for key, value in options.items():
-        setattr(args, key, _cli_text(key, value))
-    return run(args)
+    return TECHNIQUES[technique].write_checked(out, options)
 
 
 def run_point(point: Point) -> dict:

@@ -15,6 +15,11 @@ these modules (they write no traces):
 Both keep a registry of names and a make() that builds one by name; a parameter a function does not
 take is an error that names it (pbrt's habit), never silently ignored. The helpers below are that
 one mechanism, shared.
+
+Each technique's options are declared once, as a frozen dataclass in its module (options.py says
+how), and the techniques are registered in techniques.py: `archsim generate`'s flags and help (cli.py),
+the sweep's checks (archsim/analysis/sweep.py) and the options reference in traces/README.md are
+read from there. Every technique writes its passes through one skeleton, antialias.accumulate_passes.
 """
 
 from __future__ import annotations

@@ -93,7 +93,7 @@ def tiny_run(tmp_path_factory):
     (BASE + "[grid]\nsamples = []\n", ":9: grid.samples", "expected a non-empty list"),
     (BASE + "[grid]\nsampels = [1, 4]\n", ":9: grid.sampels", "did you mean 'samples'"),
     (BASE + "[grid]\nframes = [1, 4]\n", ":9: grid.frames", "does not apply to antialias (only to motion-blur)"),
-    (BASE + "[grid]\nsamples = [1, 4.5]\n", ":9: grid.samples[1]", "--samples must be an integer"),
+    (BASE + "[grid]\nsamples = [1, 4.5]\n", ":9: grid.samples[1]", "samples must be an integer in 1..4096, got 4.5"),
     (BASE + "[grid]\nsamples = [1, \"4\"]\n", ":9: grid.samples[1]", "expected a number, not the string"),
     (BASE + "[grid]\npattern = [\"regular\", \"jitterd\"]\n", ":9: grid.pattern[1]", "did you mean 'jittered'"),
     (BASE + "[grid]\nsamples = [1, 4, 1]\n", ":9: grid.samples", "the value 1 is listed twice"),
