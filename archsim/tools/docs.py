@@ -1,8 +1,9 @@
 """Reference documents generated from the code's declarations (never hand-copied).
 
 configs/README.md comes from the config field declarations (archsim/core/config.py), traces/README.md from
-the trace command declarations (archsim/core/trace.py). `archsim docs` writes them; the test suite checks
-that the checked-in files are what the code generates.
+the trace command declarations (archsim/core/trace.py) and every technique's option declarations (the
+registry, archsim/generators/techniques.py). `archsim docs` writes them; `archsim docs --check` and the
+test suite check that the checked-in files are what the code generates.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from pathlib import Path
 
 from archsim.core import config, trace
 from archsim.core.outputs import write_text
+from archsim.generators import techniques
 
 TRACES_INTRO = f"""# Traces
 
@@ -67,15 +69,16 @@ enabled (per-fragment operations on pixel rectangles are not modeled yet).
   relaxation patterns (read with `archsim.generators.patterns.load`); made by
   `python traces/make_figures.py`, which also renders them on `configs/vgx.toml` into
   `reports/figures/` (see its README.md).
-- Any technique at any size: `archsim generate TECHNIQUE [options] -o TRACE` (`--help` lists them).
+- Any technique at any size: `archsim generate TECHNIQUE [options] -o TRACE` (its options: the next
+  section).
 
-## Commands
 """
 
 
 def documents() -> dict[str, str]:
     return {"configs/README.md": config.reference_markdown(),
-            "traces/README.md": TRACES_INTRO + "\n" + trace.reference_markdown()}
+            "traces/README.md": TRACES_INTRO + techniques.reference_markdown() + "\n## Commands\n\n"
+            + trace.reference_markdown()}
 
 
 def write_docs(root: Path, check: bool = False) -> list[Path]:
