@@ -65,7 +65,7 @@ def pattern(default: str | None, doc: str):
     return option(default, "-", doc, choices=tuple(PATTERNS))
 
 
-def iterations(of: str = "the relaxation"):
+def iterations(of: str):
     """The relaxation's steps, given only with pattern relaxation (patterns.relaxation)."""
     return option(None, "steps", f"relaxation steps of {of}; not given: {ITERATIONS}", min=0,
                   when=("pattern", "relaxation"))
@@ -78,7 +78,8 @@ class Common:
     size: int = option(256, "pixels", "window width and height", min=8, max=MAX_SIZE)
     accum: str = option("vgx", "-", "accumulation-buffer preset whose format the weights are chosen for: "
                         "weight 1 and return 1/N while N frames of white fit (vgx: N <= 128), else the "
-                        "largest weight that fits (vgx: about 128/N) and return 1/128",
+                        "largest weight that fits (vgx: about 128/N) and the return scale that gives full "
+                        "white back",
                         choices=tuple(ACCUM_PRESETS))
 
     def __post_init__(self):

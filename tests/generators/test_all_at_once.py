@@ -89,7 +89,13 @@ def test_cli_generates_and_bad_option_is_one_line(tmp_path, capsys):
     assert "all-at-once" in capsys.readouterr().out
     meta = read_trace(out).meta
     assert meta["technique"] == "all-at-once" and meta["samples"] == 4
-    for args in (["--sampels", "4"], ["--filter", "box"], ["--aperture", "wide"]):
+    # --normal-spread reaches the writer (the command line once dropped it): the glossy, tilted ground
+    assert cli_main(["generate", "all-at-once", "--samples", "4", "--size", "32", "--normal-spread", "10",
+                     "-o", str(out)]) == 0
+    meta = read_trace(out).meta
+    assert meta["normal_spread"] == 10.0 and len(meta["ground_normals"]) == 4
+    capsys.readouterr()
+    for args in (["--sampels", "4"], ["--filter", "box"], ["--aperture", "wide"], ["--normal-spread", "100"]):
         try:
             code = cli_main(["generate", "all-at-once", *args, "-o", str(tmp_path / "bad.jsonl")])
         except SystemExit as e:
