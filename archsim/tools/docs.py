@@ -2,8 +2,9 @@
 
 configs/README.md comes from the config field declarations (archsim/core/config.py) and the timing
 network's (archsim/timing/topology.py), traces/README.md from
-the trace command declarations (archsim/core/trace.py). `archsim docs` writes them; the test suite checks
-that the checked-in files are what the code generates.
+the trace command declarations (archsim/core/trace.py) and every technique's option declarations (the
+registry, archsim/generators/techniques.py). `archsim docs` writes them; `archsim docs --check` and the
+test suite check that the checked-in files are what the code generates.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from pathlib import Path
 
 from archsim.core import config, trace
 from archsim.core.outputs import write_text
+from archsim.generators import techniques
 
 TRACES_INTRO = f"""# Traces
 
@@ -68,9 +70,9 @@ enabled (per-fragment operations on pixel rectangles are not modeled yet).
   relaxation patterns (read with `archsim.generators.patterns.load`); made by
   `python traces/make_figures.py`, which also renders them on `configs/vgx.toml` into
   `reports/figures/` (see its README.md).
-- Any technique at any size: `archsim generate TECHNIQUE [options] -o TRACE` (`--help` lists them).
+- Any technique at any size: `archsim generate TECHNIQUE [options] -o TRACE` (its options: the next
+  section).
 
-## Commands
 """
 
 
@@ -78,7 +80,8 @@ def documents() -> dict[str, str]:
     from archsim.timing import topology
 
     return {"configs/README.md": config.reference_markdown() + "\n" + topology.reference_markdown(),
-            "traces/README.md": TRACES_INTRO + "\n" + trace.reference_markdown()}
+            "traces/README.md": TRACES_INTRO + techniques.reference_markdown() + "\n## Commands\n\n"
+            + trace.reference_markdown()}
 
 
 def write_docs(root: Path, check: bool = False) -> list[Path]:

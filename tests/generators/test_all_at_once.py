@@ -72,7 +72,7 @@ def test_each_quantity_has_its_own_independent_pattern(tmp_path):
 
 
 def test_a_jittered_pattern_is_reordered_so_it_does_not_follow_time():
-    s = A.pass_samples(16, 0, subpixel_pattern="jittered")
+    s = A.pass_samples(16, 0, "jittered", "relaxation", "relaxation")
     assert abs(np.corrcoef(s["subpixel"][:, 1], s["times"])[0, 1]) < 0.8
 
 
@@ -89,7 +89,13 @@ def test_cli_generates_and_bad_option_is_one_line(tmp_path, capsys):
     assert "all-at-once" in capsys.readouterr().out
     meta = read_trace(out).meta
     assert meta["technique"] == "all-at-once" and meta["samples"] == 4
-    for args in (["--sampels", "4"], ["--filter", "box"], ["--aperture", "wide"]):
+    # --normal-spread reaches the writer (the command line once dropped it): the glossy, tilted ground
+    assert cli_main(["generate", "all-at-once", "--samples", "4", "--size", "32", "--normal-spread", "10",
+                     "-o", str(out)]) == 0
+    meta = read_trace(out).meta
+    assert meta["normal_spread"] == 10.0 and len(meta["ground_normals"]) == 4
+    capsys.readouterr()
+    for args in (["--sampels", "4"], ["--filter", "box"], ["--aperture", "wide"], ["--normal-spread", "100"]):
         try:
             code = cli_main(["generate", "all-at-once", *args, "-o", str(tmp_path / "bad.jsonl")])
         except SystemExit as e:
