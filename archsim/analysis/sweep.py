@@ -356,15 +356,36 @@ def _flatten_overrides(table: dict, where: _Where) -> dict[str, list]:
 
 def load_sweep(path: str | Path) -> Sweep:
     """Read and check a sweep file and expand its points; SweepError (one line) if anything is wrong."""
-    from archsim.core.config import load_config, to_toml
-    from archsim.core.errors import ConfigError
-    from archsim.generators import GeneratorError, lookup
-    from archsim.generators.techniques import TECHNIQUES
-
     path = Path(path)
     data, text = _read(path)
     shown = _display(path)
     where = _Where(shown, _locate(text, shown))
+    name, description, configs, technique = _header(data, path, shown, where)
+    fixed, grid, parts = _option_tables(data, technique, where)
+    overrides = _flatten_overrides(_table(data, "overrides", where), where)
+
+    def product(table: dict) -> list[dict]:
+        keys = list(table)
+        return [dict(zip(keys, combo)) for combo in itertools.product(*(table[k] for k in keys))]
+
+    candidates = []  # every candidate point, in sweep order: (config, overrides {key: value}, options, part index)
+    for config in configs:
+        for ov in product(overrides):
+            for index, part in enumerate(parts):
+                for values in product({**grid, **part}):
+                    candidates.append((config, ov, {**fixed, **values}, index))
+    option_keys = set(fixed) | set(grid) | {k for p in parts for k in p}
+    excludes = _excludes(data, technique, list(overrides), option_keys, where)
+    kept = _apply_excludes(candidates, excludes, shown, where)
+    points = _points(kept, path, configs, overrides, technique, where)
+    return Sweep(path, name, description, technique, data, points)
+
+
+def _header(data: dict, path: Path, shown: str, where: _Where) -> tuple[str, str, list[str], str]:
+    """The sweep's top-level keys checked: its name, description, configs and technique."""
+    from archsim.generators import GeneratorError, lookup
+    from archsim.generators.techniques import TECHNIQUES
+
     for key in data:
         if key not in _TOP_KEYS:
             raise SweepError(f"{where(key)}: unknown key{did_you_mean(key, _TOP_KEYS)}; "
@@ -394,17 +415,20 @@ def load_sweep(path: str | Path) -> Sweep:
         lookup({t: None for t in TECHNIQUES}, "technique", technique)
     except GeneratorError as e:
         raise SweepError(f"{where('technique')}: {e}") from None
+    return name, description, configs, technique
 
-    # generator options: fixed, crossed, and the parts
+
+def _option_tables(data: dict, technique: str, where: _Where) -> tuple[dict, dict, list[dict]]:
+    """The generator options: fixed ([options]), crossed ([grid]) and the parts ([[parts]]), each
+    option in one place only."""
     fixed = {k: _check_option(technique, k, v, where(f"options.{k}"))
              for k, v in _table(data, "options", where).items()}
     grid = _grid(technique, _table(data, "grid", where), "grid", where)
     for key in grid:
         if key in fixed:
             raise SweepError(f"{where(f'grid.{key}')}: '{key}' is also in [options]; give it in one place")
-    raw_parts = _array_of_tables(data, "parts", where)
     parts = []
-    for i, part in enumerate(raw_parts):
+    for i, part in enumerate(_array_of_tables(data, "parts", where)):
         if not part:
             raise SweepError(f"{where(f'parts[{i}]')}: an empty part; give it options -> lists of values")
         p = _grid(technique, part, f"parts[{i}]", where)
@@ -414,26 +438,11 @@ def load_sweep(path: str | Path) -> Sweep:
                 raise SweepError(f"{where(f'parts[{i}].{key}')}: '{key}' is also in {other}; "
                                  f"give it in one place")
         parts.append(p)
-    parts = parts or [{}]
+    return fixed, grid, parts or [{}]
 
-    # config overrides
-    overrides = _flatten_overrides(_table(data, "overrides", where), where)
-    override_keys = list(overrides)
 
-    # every candidate point, in sweep order
-    def product(table: dict) -> list[dict]:
-        keys = list(table)
-        return [dict(zip(keys, combo)) for combo in itertools.product(*(table[k] for k in keys))]
-
-    candidates = []  # (config, overrides {key: value}, options, part index)
-    for config in configs:
-        for ov in product(overrides):
-            for index, part in enumerate(parts):
-                for values in product({**grid, **part}):
-                    candidates.append((config, ov, {**fixed, **values}, index))
-
-    # exclude
-    option_keys = set(fixed) | set(grid) | {k for p in parts for k in p}
+def _excludes(data: dict, technique: str, override_keys: list[str], option_keys: set, where: _Where) -> list:
+    """The [[exclude]] entries checked: (index, {key: values}) with option values converted."""
     excludes = []
     for i, entry in enumerate(_array_of_tables(data, "exclude", where)):
         if not entry:
@@ -450,9 +459,7 @@ def load_sweep(path: str | Path) -> Sweep:
             w = where(f"exclude[{i}].{key}")
             values = value if isinstance(value, list) else [value]
             _list_of_values(values, w, "a value or a non-empty list of values")
-            if key == "config":
-                checked[key] = values
-            elif key in override_keys:
+            if key == "config" or key in override_keys:
                 checked[key] = values
             elif key in option_keys:
                 checked[key] = [_check_option(technique, key, v, w) for v in values]
@@ -461,7 +468,11 @@ def load_sweep(path: str | Path) -> Sweep:
                 raise SweepError(f"{w}: '{key}' is not a key of this sweep{did_you_mean(key, known)}; "
                                  f"expected one of {', '.join(known)}")
         excludes.append((i, checked))
+    return excludes
 
+
+def _apply_excludes(candidates: list, excludes: list, shown: str, where: _Where) -> list:
+    """The candidates no exclude entry matches; every entry must match some point."""
     def matches(candidate, key, values) -> bool:
         config, ov, options, _ = candidate
         if key == "config":
@@ -486,8 +497,16 @@ def load_sweep(path: str | Path) -> Sweep:
             raise SweepError(f"{where(f'exclude[{i}]')}: matches no point of the sweep")
     if not kept:
         raise SweepError(f"{shown}: the sweep has no points (every point is excluded)")
+    return kept
 
-    # configs: each on its own, each override on its own, then every combination in use
+
+def _points(kept: list, path: Path, configs: list[str], overrides: dict, technique: str,
+            where: _Where) -> list[Point]:
+    """The points: the configs checked each on its own, each override on its own, then every
+    combination in use resolved; two candidates that are the same point are an error."""
+    from archsim.core.config import load_config, to_toml
+    from archsim.core.errors import ConfigError
+
     paths = {}
     for i, config in enumerate(configs):
         p = path.parent / config
@@ -498,9 +517,8 @@ def load_sweep(path: str | Path) -> Sweep:
         paths[config] = p
     for key, values in overrides.items():
         for v in values:
-            text_ = f"{key}={_toml_literal(v)}"
             try:
-                load_config(paths[configs[0]], [text_])
+                load_config(paths[configs[0]], [f"{key}={_toml_literal(v)}"])
             except ConfigError as e:
                 raise SweepError(f"{where(f'overrides.{key}')}: {e}") from None
     resolved: dict[tuple, str] = {}
@@ -525,8 +543,7 @@ def load_sweep(path: str | Path) -> Sweep:
             raise SweepError(f"{at}: the point {json.dumps(point.spec(), sort_keys=True)} appears twice ({why})")
         seen[key] = (point, index)
         points.append(point)
-    return Sweep(path, name, description, technique, data, points)
-
+    return points
 
 
 # ------------------------------------------------------------------------------------------ worker
