@@ -19,12 +19,41 @@ import functools
 import os
 import types
 
+import numpy as np
+
 _enabled = os.environ.get("ARCHSIM_JIT", "1") != "0"
 
-# A parallel kernel's outer loop is `for i in prange(n)`. Outside numba prange is range; numba itself
-# is imported only when the first kernel compiles (it takes half a second), and then the kernel
-# module's `prange` is rebound to numba.prange, which numba parallelises and plain Python runs as range.
-prange = range
+
+# Two names a kernel imports from here stand for numba's own when it is compiled; plain Python runs
+# these definitions. Numba is imported only when the first kernel compiles (it takes half a second),
+# and each build compiles a copy of the kernel whose globals bind them to numba's (_compile): the
+# kernel's module is left alone. (A helper is compiled from its own globals: it takes what the
+# stand-ins give, and calls neither.)
+def prange(*args):
+    """A parallel kernel's outer loop, `for i in prange(n)`: numba.prange, which a parallel build runs
+    on every core and a serial build as range; plain Python runs it as range."""
+    return range(*args)
+
+
+def fixed_tuple(array, n: int) -> tuple:
+    """The first n elements of a 1-D array as a tuple (n a constant: numba's to_fixed_tuple, which
+    does not check n against the array's size). A kernel unpacks a small array of codes so at its top:
+    its helpers then read the codes as values held in registers, where reading the array in a
+    per-fragment loop costs a load each time (7% of the fragment path)."""
+    return tuple(array[:n].tolist())
+
+
+def _numba_globals(fn) -> dict:
+    """fn's globals with the stand-ins above bound to numba's own, under whatever names fn imported them."""
+    from numba import prange as numba_prange
+    from numba.np.unsafe.ndarray import to_fixed_tuple
+
+    standins = ((prange, numba_prange), (fixed_tuple, to_fixed_tuple))
+    bound = {name: numba_fn for name, value in fn.__globals__.items() for standin, numba_fn in standins
+             if value is standin}
+    return {**fn.__globals__, **bound}
+
+
 _helpers: list = []
 _registered: set = set()
 
@@ -46,16 +75,30 @@ def _register_helpers() -> None:
             _registered.add(fn)
 
 
-# A parallel kernel whose first argument has fewer elements than this runs its serial build (unless
-# its caller judges the work otherwise, Kernel.run): a parallel launch costs tens of microseconds,
-# more than a small draw call's whole loop.
+# A parallel kernel whose work (see Kernel) is below this runs its serial build, unless it names its
+# own threshold: a parallel launch costs tens of microseconds, more than a small draw call's whole loop.
 PARALLEL_MIN = 4096
 
 
+def _work_count(value) -> int:
+    """The work an argument measures: an array's element count, or an integer's value."""
+    return value.size if isinstance(value, np.ndarray) else int(value)
+
+
 class Kernel:
-    def __init__(self, fn, parallel: bool = False):
+    """A kernel and its builds. A parallel kernel names the argument that measures its work (work: an
+    array, by its element count, or an integer) and the work from which a call runs the parallel
+    build (min_work); a caller that judges the work otherwise chooses the build itself (run)."""
+
+    def __init__(self, fn, parallel: bool = False, work: str | None = None, min_work: int = PARALLEL_MIN):
         self.py = fn
         self.parallel = parallel
+        params = fn.__code__.co_varnames[:fn.__code__.co_argcount]
+        self.work = params[0] if work is None else work  # the default: the first argument
+        if parallel and self.work not in params:
+            raise TypeError(f"{fn.__qualname__}: work={self.work!r} is not one of its arguments {params}")
+        self._work_index = params.index(self.work) if parallel else None
+        self.min_work = min_work
         self._jit = None
         self._jit_parallel = None
         functools.update_wrapper(self, fn)
@@ -65,16 +108,14 @@ class Kernel:
 
         _register_helpers()
         fn = self.py
-        if self.parallel:
-            fn.__globals__["prange"] = numba.prange
-        if self.parallel and not parallel:
-            # the serial build of a parallel kernel: the same code under its own name, so that numba's
-            # on-disk cache (named by the function's qualified name) keeps the two builds apart
-            fn = types.FunctionType(fn.__code__, fn.__globals__, f"{fn.__name__}_serial", fn.__defaults__,
-                                    fn.__closure__)
-            fn.__qualname__ = f"{self.py.__qualname__}_serial"
-            fn.__module__ = self.py.__module__
-        return numba.njit(cache=True, nogil=True, parallel=parallel)(fn)
+        # the serial build of a parallel kernel: the same code under its own name, so that numba's
+        # on-disk cache (named by the function's qualified name) keeps the two builds apart
+        suffix = "_serial" if self.parallel and not parallel else ""
+        build = types.FunctionType(fn.__code__, _numba_globals(fn), fn.__name__ + suffix,
+                                   fn.__defaults__, fn.__closure__)
+        build.__qualname__ = fn.__qualname__ + suffix
+        build.__module__ = fn.__module__
+        return numba.njit(cache=True, nogil=True, parallel=parallel)(build)
 
     @property
     def jit(self):
@@ -90,11 +131,12 @@ class Kernel:
         return self._jit_parallel
 
     def __call__(self, *args):
-        return self.run(self.parallel and getattr(args[0], "size", 0) >= PARALLEL_MIN, *args)
+        parallel = self.parallel and _work_count(args[self._work_index]) >= self.min_work
+        return self.run(parallel, *args)
 
     def run(self, parallel: bool, *args):
-        """Call the kernel's parallel build if `parallel` (a kernel whose work is not the size of its
-        first argument says so itself), else its serial build."""
+        """Call the kernel's parallel build if `parallel`, else its serial build (or the plain Python
+        function, with the kernels disabled)."""
         if not _enabled:
             return self.py(*args)
         if parallel and self.parallel:
@@ -102,13 +144,14 @@ class Kernel:
         return self.jit(*args)
 
 
-def kernel(fn=None, *, parallel: bool = False):
-    """@kernel, or @kernel(parallel=True) for a kernel whose outer loop is a prange over independent
-    iterations (each writes only its own outputs; sums are prange reductions), run on every core.
-    Unjitted, prange is range, so the plain-Python run is the same loop in order."""
+def kernel(fn=None, *, parallel: bool = False, work: str | None = None, min_work: int = PARALLEL_MIN):
+    """@kernel, or @kernel(parallel=True, work="name") for a kernel whose outer loop is a prange over
+    independent iterations (each writes only its own outputs; sums are prange reductions), run on
+    every core when its argument `name` holds at least min_work elements (or is an integer at least
+    min_work). Unjitted, prange is range, so the plain-Python run is the same loop in order."""
     if fn is None:
-        return lambda f: Kernel(f, parallel)
-    return Kernel(fn, parallel)
+        return lambda f: Kernel(f, parallel, work, min_work)
+    return Kernel(fn, parallel, work, min_work)
 
 
 def threads() -> int:
