@@ -518,8 +518,10 @@ class Machine:
         self.poly_work.add(setup.work)
         spans = area_engine.spans(setup, self._box(), ras, sb, with_start=False)
         self.area_work.add(spans.work)
-        fed = span_processor.iterate_and_write(spans, setup, ras, self.n_sp, st.fragment, self.framebuffer,
-                                               self.framebuffer.targets(st.draw_buffer), self.engine_counts)
+        from archsim.units import fragment_path  # the span processors feeding the image engines, fused
+
+        fed = fragment_path.process(spans, setup, ras, self.n_sp, st.fragment, self.framebuffer,
+                                    self.framebuffer.targets(st.draw_buffer), self.engine_counts)
         self.span_totals.add(fed.work)
         for i, work in enumerate(self.span_work):
             work.add_counts(fed.spans_per_sp[i], fed.fragments_per_sp[i])

@@ -24,7 +24,7 @@ from archsim.core import jit
 from archsim.core.jit import helper, prange
 from archsim.core.config import RasterConfig
 from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_scaled_div_code
-from archsim.units.poly_engine import Setup, check_matches
+from archsim.units.poly_engine import PLANE_NX, PLANE_NY, PLANE_V0, TRI_AREA2, TRI_X0, TRI_Y0, Setup, check_matches
 from archsim.core.stats import WorkRecord, counter
 
 
@@ -131,37 +131,31 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
 
 
 @helper
-def start_value(t, p, sx, sy, S, cx, cy, v0, area2, nx, ny, G, code):
-    """Parameter p of triangle t at the centre of pixel (sx, sy), exactly, with G fraction bits.
+def start_value(t, p, sx, sy, S, triangles, planes, G, code):
+    """Parameter p of triangle t at the centre of pixel (sx, sy), exactly, with G fraction bits, from
+    the setup's packed triangles and planes (poly_engine TRI_*, PLANE_*).
 
     The value at (X, Y) is p0 + (Nx (X - x0) + Ny (Y - y0)) / area2; in doubled coordinates (the centre
     is (2 sx + 1) S / 2) that is (2 p0 area2 + Nx X2 + Ny Y2) / (2 area2), a numerator below 2**62
     (poly_engine HEADROOM), rounded by fixedpoint.round_scaled_div_code without forming it times 2**G.
     """
-    X2 = (2 * sx + 1) * S - 2 * cx[t]
-    Y2 = (2 * sy + 1) * S - 2 * cy[t]
-    num = 2 * v0[t, p] * area2[t] + nx[t, p] * X2 + ny[t, p] * Y2
-    return round_scaled_div_code(num, 2 * area2[t], G, code)
+    X2 = (2 * sx + 1) * S - 2 * triangles[TRI_X0, t]
+    Y2 = (2 * sy + 1) * S - 2 * triangles[TRI_Y0, t]
+    area2 = triangles[TRI_AREA2, t]
+    num = 2 * planes[PLANE_V0, t, p] * area2 + planes[PLANE_NX, t, p] * X2 + planes[PLANE_NY, t, p] * Y2
+    return round_scaled_div_code(num, 2 * area2, G, code)
 
 
-@jit.kernel(parallel=True)
-def start_values(row, sx, sy, S, cx, cy, v0, area2, nx, ny, G, code):
+@jit.kernel(parallel=True, work="row")
+def start_values(row, sx, sy, S, triangles, planes, G, code):
     """Every span's parameters at its start pixel's centre (start_value)."""
     ns = row.shape[0]
-    P = v0.shape[1]
+    P = planes.shape[2]
     out = np.empty((ns, P), np.int64)
     for k in prange(ns):  # spans are independent
         for p in range(P):
-            out[k, p] = start_value(row[k], p, sx[k], sy[k], S, cx, cy, v0, area2, nx, ny, G, code)
+            out[k, p] = start_value(row[k], p, sx[k], sy[k], S, triangles, planes, G, code)
     return out
-
-
-def start_operands(setup: Setup) -> tuple:
-    """start_value's per-triangle arguments after (t, p, sx, sy): S, corner 0's x, y and values, area2,
-    nx, ny, G and the rounding code."""
-    return (1 << setup.subpixel_bits, setup.x[:, 0].copy(), setup.y[:, 0].copy(),
-            np.ascontiguousarray(setup.v[:, 0, :]), setup.area2, setup.nx, setup.ny, setup.iter_frac_bits,
-            ROUNDING_CODE[Rounding(setup.iter_rounding)])
 
 
 def _box(box) -> tuple[int, int, int, int]:
@@ -176,7 +170,7 @@ def _box(box) -> tuple[int, int, int, int]:
 
 def spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int, with_start: bool = True) -> Spans:
     """Walk every set-up triangle over the clip box (half-open pixels) and emit its spans, with their
-    start values unless with_start is False (span_processor.iterate_and_write computes them itself,
+    start values unless with_start is False (fragment_path.process computes them itself,
     as it consumes them, with the same start_value)."""
     check_matches(setup, cfg_raster, "area engine")
     if subpixel_bits != setup.subpixel_bits:
@@ -197,7 +191,10 @@ def spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int, with_
         sx, sy = lo, line  # the left pixel
 
     sx, sy = np.asarray(sx, np.int64), np.asarray(sy, np.int64)
-    start_q = start_values(row, sx, sy, *start_operands(setup)) if with_start else None
+    start_q = None
+    if with_start:
+        start_q = start_values(row, sx, sy, S, setup.triangles, setup.planes, setup.iter_frac_bits,
+                               ROUNDING_CODE[Rounding(setup.iter_rounding)])
 
     work = AreaWork(triangles=setup.n, spans=int(row.shape[0]), fragments=int(length.sum()))
     if vertical:

@@ -13,10 +13,11 @@ exact rational, correctly rounded; a denominator of 255 has no ties).
 
 Fragments are processed strictly in order (a pixel written twice in one draw call sees its first
 write). The operations on one fragment are two helpers, test_fragment (the stencil and depth tests
-with their updates) and write_colour; the machine runs them straight from the span processors'
-iteration (span_processor.iterate_and_write, no list of fragments), and process runs them on a list
-of fragments, in two kernels (the tests, then the colour writes of the fragments that passed, once
-per draw buffer), for the unit on its own.
+with their updates) and write_colour, which read the draw call's state from one int64 array of codes
+(state_codes; its layout is the STATE_* constants below). The machine runs them straight from the
+span processors' iteration (fragment_path, no list of fragments); process runs them on a list of
+fragments, in two kernels (the tests, then the colour writes of the fragments that passed, once per
+draw buffer): the unit on its own, the readable model of what the fused path does.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from archsim.core.jit import helper, kernel
+from archsim.core.jit import fixed_tuple, helper, kernel
 from archsim.core.stats import WorkRecord, counter
 from archsim.core.trace import BLEND_FACTORS, COMPARE, STENCIL_OPS
 
@@ -69,60 +70,103 @@ class FragmentState:
     colour_mask: tuple[bool, bool, bool, bool] = (True, True, True, True)
 
 
+# The fragment state as the kernels take it: one int64 array (STATE_CODES entries, packed by
+# state_codes). Flags are 0 or 1; comparisons are numbered as trace.COMPARE, stencil operations as
+# trace.STENCIL_OPS, blend factors as trace.BLEND_FACTORS; STATE_STENCIL_MAX is 2**stencil_bits - 1;
+# STATE_COLOUR_MASK + c (c = 0..3: red, green, blue, alpha) is component c's write enable.
+(STATE_DEPTH_TEST, STATE_DEPTH_FUNC, STATE_DEPTH_WRITE, STATE_STENCIL_TEST, STATE_STENCIL_FUNC, STATE_STENCIL_REF,
+ STATE_STENCIL_MASK, STATE_STENCIL_FAIL, STATE_STENCIL_ZFAIL, STATE_STENCIL_ZPASS, STATE_STENCIL_WRITEMASK,
+ STATE_STENCIL_MAX, STATE_BLEND, STATE_BLEND_SRC, STATE_BLEND_DST, STATE_COLOUR_MASK) = range(16)
+STATE_CODES = STATE_COLOUR_MASK + 4
+
+
+def state_codes(state: FragmentState, stencil_bits: int) -> np.ndarray:
+    """The state's codes (STATE_* layout) for a framebuffer of stencil_bits stencil planes."""
+    codes = np.zeros(STATE_CODES, np.int64)
+    codes[STATE_DEPTH_TEST] = state.depth_test
+    codes[STATE_DEPTH_FUNC] = COMPARE_CODE[state.depth_func]
+    codes[STATE_DEPTH_WRITE] = state.depth_write
+    codes[STATE_STENCIL_TEST] = state.stencil_test
+    codes[STATE_STENCIL_FUNC] = COMPARE_CODE[state.stencil_func]
+    codes[STATE_STENCIL_REF] = state.stencil_ref
+    codes[STATE_STENCIL_MASK] = state.stencil_mask
+    codes[STATE_STENCIL_FAIL], codes[STATE_STENCIL_ZFAIL], codes[STATE_STENCIL_ZPASS] = (
+        STENCIL_OP_CODE[op] for op in state.stencil_ops)
+    codes[STATE_STENCIL_WRITEMASK] = state.stencil_writemask
+    codes[STATE_STENCIL_MAX] = (1 << stencil_bits) - 1
+    codes[STATE_BLEND] = state.blend
+    codes[STATE_BLEND_SRC] = BLEND_CODE[state.blend_src]
+    codes[STATE_BLEND_DST] = BLEND_CODE[state.blend_dst]
+    codes[STATE_COLOUR_MASK:STATE_COLOUR_MASK + 4] = state.colour_mask
+    return codes
+
+
+def tested_buffers(state: FragmentState, framebuffer) -> tuple[np.ndarray, np.ndarray]:
+    """The depth and stencil buffers test_fragment works on under this state (a dummy for a test
+    that is off: it is never read)."""
+    depth = framebuffer.depth if state.depth_test else np.zeros((1, 1), np.uint32)
+    stencil = framebuffer.stencil if state.stencil_test else np.zeros((1, 1), np.uint8)
+    return depth, stencil
+
+
 @helper
-def test_fragment(x, y, z, depth, stencil, depth_test, depth_func, depth_write, stencil_test, stencil_func,
-                  stencil_ref, stencil_mask, op_fail, op_zfail, op_zpass, stencil_writemask, stencil_max):
-    """One fragment's stencil and depth tests with their updates; returns 0 passed, 1 stencil failed,
-    2 depth failed. Comparisons and ops are numbered as trace.COMPARE and trace.STENCIL_OPS."""
+def test_fragment(x, y, z, depth, stencil, state):
+    """One fragment's stencil and depth tests with their updates under the state's codes (STATE_*, an
+    array or its fixed_tuple); returns 0 passed, 1 stencil failed, 2 depth failed."""
+    stencil_test = state[STATE_STENCIL_TEST]
+    depth_test = state[STATE_DEPTH_TEST]
     sfail = False
     if stencil_test:
         sv = np.int64(stencil[y, x])
-        a = stencil_ref & stencil_mask
-        b = sv & stencil_mask
-        f = stencil_func
+        a = state[STATE_STENCIL_REF] & state[STATE_STENCIL_MASK]
+        b = sv & state[STATE_STENCIL_MASK]
+        f = state[STATE_STENCIL_FUNC]
         ok = (f == 7 or (f == 1 and a < b) or (f == 2 and a == b) or (f == 3 and a <= b)
               or (f == 4 and a > b) or (f == 5 and a != b) or (f == 6 and a >= b))
         sfail = not ok
     dfail = False
     if not sfail and depth_test:
         d = np.int64(depth[y, x])
-        f = depth_func
+        f = state[STATE_DEPTH_FUNC]
         ok = (f == 7 or (f == 1 and z < d) or (f == 2 and z == d) or (f == 3 and z <= d)
               or (f == 4 and z > d) or (f == 5 and z != d) or (f == 6 and z >= d))
         dfail = not ok
     if stencil_test:
-        op = op_fail if sfail else (op_zfail if dfail else op_zpass)
+        op = state[STATE_STENCIL_FAIL if sfail else STATE_STENCIL_ZFAIL if dfail else STATE_STENCIL_ZPASS]
         if op != 0:
+            stencil_max = state[STATE_STENCIL_MAX]
             sv = np.int64(stencil[y, x])
             if op == 1:
                 nv = 0
             elif op == 2:
-                nv = stencil_ref
+                nv = state[STATE_STENCIL_REF]
             elif op == 3:
                 nv = sv + 1 if sv < stencil_max else stencil_max
             elif op == 4:
                 nv = sv - 1 if sv > 0 else 0
             else:
                 nv = ~sv & stencil_max
-            stencil[y, x] = (sv & ~stencil_writemask) | (nv & stencil_writemask & stencil_max)
+            writemask = state[STATE_STENCIL_WRITEMASK]
+            stencil[y, x] = (sv & ~writemask) | (nv & writemask & stencil_max)
     if sfail:
         return 1
     if dfail:
         return 2
-    if depth_test and depth_write:
+    if depth_test and state[STATE_DEPTH_WRITE]:
         depth[y, x] = z
     return 0
 
 
 @helper
-def write_colour(colour, x, y, s, d, fs, fd, blend, src_factor, dst_factor, mask):
-    """Write the source colour s (4,) of a passing fragment at (x, y), blended if asked, through the
-    mask; d, fs, fd are (4,) int64 scratch. s is used up (it ends holding the blended colour)."""
+def write_colour(colour, x, y, s, d, fs, fd, state):
+    """Write the source colour s (4,) of a passing fragment at (x, y), blended if the state's codes
+    (STATE_*) ask, through their colour mask; d, fs, fd are (4,) int64 scratch. s is used up (it ends
+    holding the blended colour)."""
     for c in range(4):
         d[c] = colour[y, x, c]
-    if blend:
+    if state[STATE_BLEND]:
         for which in range(2):
-            code = src_factor if which == 0 else dst_factor
+            code = state[STATE_BLEND_SRC] if which == 0 else state[STATE_BLEND_DST]
             f = fs if which == 0 else fd
             for c in range(4):
                 if code == 0:
@@ -153,24 +197,24 @@ def write_colour(colour, x, y, s, d, fs, fd, blend, src_factor, dst_factor, mask
             v = (s[c] * fs[c] + d[c] * fd[c] + 127) // 255
             s[c] = v if v < 255 else 255
     for c in range(4):
-        if mask[c]:
+        if state[STATE_COLOUR_MASK + c]:
             colour[y, x, c] = s[c]
 
 
 @kernel
-def depth_stencil_kernel(xs, ys, zs, depth, stencil, depth_test, depth_func, depth_write, stencil_test,
-                         stencil_func, stencil_ref, stencil_mask, op_fail, op_zfail, op_zpass, stencil_writemask,
-                         stencil_max, result):
-    """Tests every fragment in order; result[i] = 0 passed, 1 stencil failed, 2 depth failed."""
+def depth_stencil_kernel(xs, ys, zs, depth, stencil, codes, result):
+    """Tests every fragment in order under the state's codes; result[i] = 0 passed, 1 stencil failed,
+    2 depth failed."""
+    state = fixed_tuple(codes, STATE_CODES)
     for i in range(xs.shape[0]):
-        result[i] = test_fragment(xs[i], ys[i], zs[i], depth, stencil, depth_test, depth_func, depth_write,
-                                  stencil_test, stencil_func, stencil_ref, stencil_mask, op_fail, op_zfail, op_zpass,
-                                  stencil_writemask, stencil_max)
+        result[i] = test_fragment(xs[i], ys[i], zs[i], depth, stencil, state)
 
 
 @kernel
-def colour_kernel(xs, ys, rgba, passed, colour, blend, src_factor, dst_factor, mask):
-    """Writes the colour of every passing fragment in order, blended if asked, through the mask."""
+def colour_kernel(xs, ys, rgba, passed, colour, codes):
+    """Writes the colour of every passing fragment in order, blended if the state's codes ask, through
+    their mask."""
+    state = fixed_tuple(codes, STATE_CODES)
     s = np.zeros(4, np.int64)
     d = np.zeros(4, np.int64)
     fs = np.zeros(4, np.int64)
@@ -179,7 +223,7 @@ def colour_kernel(xs, ys, rgba, passed, colour, blend, src_factor, dst_factor, m
         if passed[i]:
             for c in range(4):
                 s[c] = rgba[i, c]
-            write_colour(colour, xs[i], ys[i], s, d, fs, fd, blend, src_factor, dst_factor, mask)
+            write_colour(colour, xs[i], ys[i], s, d, fs, fd, state)
 
 
 @helper
@@ -215,34 +259,18 @@ def add_counts(works: list[ImageEngineWork], counts: np.ndarray) -> None:
             setattr(work, key, getattr(work, key) + v)
 
 
-def test_args(state: FragmentState, framebuffer) -> tuple:
-    """test_fragment's arguments after (x, y, z) for this state: the buffers it tests (a dummy for a
-    test that is off) and the state's codes."""
-    ops = [STENCIL_OP_CODE[o] for o in state.stencil_ops]
-    depth = framebuffer.depth if state.depth_test else np.zeros((1, 1), np.uint32)
-    stencil = framebuffer.stencil if state.stencil_test else np.zeros((1, 1), np.uint8)
-    return (depth, stencil, state.depth_test, COMPARE_CODE[state.depth_func], state.depth_write, state.stencil_test,
-            COMPARE_CODE[state.stencil_func], state.stencil_ref, state.stencil_mask, ops[0], ops[1], ops[2],
-            state.stencil_writemask, (1 << framebuffer.cfg.stencil_bits) - 1)
-
-
-def colour_args(state: FragmentState) -> tuple:
-    """(writes colour, then write_colour's arguments after the scratch: blend, factors, mask) for this state."""
-    return (any(state.colour_mask), state.blend, BLEND_CODE[state.blend_src], BLEND_CODE[state.blend_dst],
-            np.array(state.colour_mask, np.bool_))
-
-
 def process(xs, ys, zs, rgba, state: FragmentState, framebuffer, draw_buffers: tuple[str, ...],
             engine: np.ndarray, counts: np.ndarray) -> FragmentOutcomes:
     """Run the fragments of one draw call through the image engines into the framebuffer; the work
     is added to counts, an (engines, COUNTERS) int64 array (add_counts puts it into work records: the
     caller does that once per frame, not once per draw call)."""
     result = np.zeros(xs.shape[0], np.int8)
-    depth_stencil_kernel(xs, ys, zs, *test_args(state, framebuffer), result)
+    codes = state_codes(state, framebuffer.cfg.stencil_bits)
+    depth_stencil_kernel(xs, ys, zs, *tested_buffers(state, framebuffer), codes, result)
     passed = result == 0
     if any(state.colour_mask):
         for name in draw_buffers:
-            colour_kernel(xs, ys, rgba, passed, framebuffer.colour[name], *colour_args(state)[1:])
+            colour_kernel(xs, ys, rgba, passed, framebuffer.colour[name], codes)
     n_eng = counts.shape[0]
     table = np.bincount(engine * 3 + result, minlength=3 * n_eng).reshape(n_eng, 3)
     return account(table, result, state, len(draw_buffers), framebuffer, counts)

@@ -89,11 +89,24 @@ class PolyWork(WorkRecord):
     triangles_set_up: int = counter("triangles", "triangles whose edge and plane equations were set up")
 
 
+# What the later stages read per triangle, packed into two int64 arrays so that a kernel takes them as
+# two arguments (area_engine.start_value, fragment_path): Setup.triangles (TRIANGLE_ROWS, n), rows
+# TRI_X0, TRI_Y0 (corner 0, subpixel units) and TRI_AREA2 (the doubled area); Setup.planes
+# (PLANE_ROWS, n, P), per parameter PLANE_V0 (its value at corner 0), PLANE_NX, PLANE_NY (the plane's
+# numerators), PLANE_SLOPE (the per-pixel step along a span), PLANE_MIN, PLANE_MAX (the corner range).
+TRI_X0, TRI_Y0, TRI_AREA2 = range(3)
+TRIANGLE_ROWS = 3
+PLANE_V0, PLANE_NX, PLANE_NY, PLANE_SLOPE, PLANE_MIN, PLANE_MAX = range(6)
+PLANE_ROWS = 6
+
+
 @dataclass
 class Setup:
     """Set-up triangles, struct of arrays (n = triangles set up, P = parameters); every array int64.
 
-    Corners are oriented counter-clockwise; edge i runs from corner i to corner i+1 (mod 3).
+    Corners are oriented counter-clockwise; edge i runs from corner i to corner i+1 (mod 3). The
+    per-triangle results are rows of triangles and planes (the TRI_* and PLANE_* layout), read by name
+    through the properties below (views, not copies).
     """
 
     tri: np.ndarray  # (n,)  index of the triangle in the draw call's input (zero-area ones are absent)
@@ -104,12 +117,8 @@ class Setup:
     b: np.ndarray  # (n, 3)  edge coefficient B_i = x_{i+1} - x_i
     c: np.ndarray  # (n, 3)  edge constant C_i = x_i y_{i+1} - x_{i+1} y_i
     bias: np.ndarray  # (n, 3) 0 if edge i owns the samples on it, else 1: inside iff 2*E_i(sample) >= bias_i
-    area2: np.ndarray  # (n,)  doubled area, > 0
-    nx: np.ndarray  # (n, P) dp/dx = nx / area2 (per subpixel unit)
-    ny: np.ndarray  # (n, P) dp/dy = ny / area2
-    slope_q: np.ndarray  # (n, P) per-pixel step along the span direction, iter_frac_bits below the LSB
-    pmin: np.ndarray  # (n, P) smallest corner value
-    pmax: np.ndarray  # (n, P) largest corner value
+    triangles: np.ndarray  # (TRIANGLE_ROWS, n) corner 0 and area2
+    planes: np.ndarray  # (PLANE_ROWS, n, P) corner 0's values, nx, ny, slope_q, pmin, pmax
     subpixel_bits: int
     tie_rule: str
     span_direction: str
@@ -125,17 +134,50 @@ class Setup:
     def n_params(self) -> int:
         return int(self.v.shape[2])
 
+    @property
+    def area2(self) -> np.ndarray:
+        """(n,) doubled area, > 0."""
+        return self.triangles[TRI_AREA2]
 
-@jit.kernel(parallel=True)
-def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, x, y, v, a, b, c, bias, area2, nx, ny,
-                    slope_q, pmin, pmax):
-    """Set up the triangles `keep` (non-zero area) of X, Y, V into the output arrays (see Setup).
+    @property
+    def nx(self) -> np.ndarray:
+        """(n, P) dp/dx = nx / area2 (per subpixel unit)."""
+        return self.planes[PLANE_NX]
+
+    @property
+    def ny(self) -> np.ndarray:
+        """(n, P) dp/dy = ny / area2."""
+        return self.planes[PLANE_NY]
+
+    @property
+    def slope_q(self) -> np.ndarray:
+        """(n, P) per-pixel step along the span direction, iter_frac_bits below the LSB."""
+        return self.planes[PLANE_SLOPE]
+
+    @property
+    def pmin(self) -> np.ndarray:
+        """(n, P) smallest corner value."""
+        return self.planes[PLANE_MIN]
+
+    @property
+    def pmax(self) -> np.ndarray:
+        """(n, P) largest corner value."""
+        return self.planes[PLANE_MAX]
+
+
+@jit.kernel(parallel=True, work="X")
+def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, x, y, v, a, b, c, bias, triangles, planes):
+    """Set up the triangles `keep` (non-zero area) of X, Y, V into the output arrays (see Setup; the
+    packed ones by their rows, TRI_* and PLANE_*).
 
     First checks the HEADROOM bounds of every triangle; returns (status, triangle): (0, -1) when all
     hold, else the first bound broken (1: |x| or |y|, 2: extent, 3: a parameter) and where, before
     any arithmetic that the bound protects.
     """
     P = V.shape[2]
+    area2 = triangles[TRI_AREA2]
+    nx, ny, slope_q = planes[PLANE_NX], planes[PLANE_NY], planes[PLANE_SLOPE]
+    pmin, pmax = planes[PLANE_MIN], planes[PLANE_MAX]
     for t in range(X.shape[0]):
         x0 = min(X[t, 0], X[t, 1], X[t, 2])
         x1 = max(X[t, 0], X[t, 1], X[t, 2])
@@ -158,6 +200,10 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, x, y, v, a, b, c, 
             y[k, i] = Y[t, src]
             for p in range(P):
                 v[k, i, p] = V[t, src, p]
+        triangles[TRI_X0, k] = x[k, 0]
+        triangles[TRI_Y0, k] = y[k, 0]
+        for p in range(P):
+            planes[PLANE_V0, k, p] = v[k, 0, p]
         area2[k] = signed if signed > 0 else -signed
         for i in range(3):
             j = (i + 1) % 3
@@ -246,17 +292,16 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int) -> Setup:
     n, P = keep.shape[0], V.shape[2]
     x, y, a, b, c, bias = (np.empty((n, 3), np.int64) for _ in range(6))
     v = np.empty((n, 3, P), np.int64)
-    nx, ny, slope_q, pmin, pmax = (np.empty((n, P), np.int64) for _ in range(5))
-    area2 = np.empty(n, np.int64)
+    triangles = np.empty((TRIANGLE_ROWS, n), np.int64)
+    planes = np.empty((PLANE_ROWS, n, P), np.int64)
     status, bad = setup_triangles(X, Y, V, keep, TIE_RULES.index(cfg_raster.tie_rule),
                                   cfg_raster.span_direction == "vertical", S, G, ROUNDING_CODE[rounding],
-                                  x, y, v, a, b, c, bias, area2, nx, ny, slope_q, pmin, pmax)
+                                  x, y, v, a, b, c, bias, triangles, planes)
     if status:
         _raise_bound(status, bad, X, Y, V)
     work = PolyWork(triangles_in=m, zero_area=m - n, triangles_set_up=n)
-    return Setup(tri=keep.astype(np.int64), x=x, y=y, v=v, a=a, b=b, c=c, bias=bias, area2=area2,
-                 nx=nx, ny=ny, slope_q=slope_q, pmin=pmin, pmax=pmax,
-                 subpixel_bits=int(subpixel_bits), tie_rule=cfg_raster.tie_rule,
+    return Setup(tri=keep.astype(np.int64), x=x, y=y, v=v, a=a, b=b, c=c, bias=bias, triangles=triangles,
+                 planes=planes, subpixel_bits=int(subpixel_bits), tie_rule=cfg_raster.tie_rule,
                  span_direction=cfg_raster.span_direction, iter_frac_bits=G, iter_rounding=rounding.value,
                  work=work)
 

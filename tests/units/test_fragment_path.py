@@ -1,5 +1,5 @@
-"""The span processors feeding the image engines in one pass (span_processor.iterate_and_write) against
-the two units run one after the other (span_processor.iterate, then image_engine.process): the same
+"""The span processors feeding the image engines in one pass (fragment_path.process) against the two
+units run one after the other (span_processor.iterate, then image_engine.process): the same
 framebuffer, work, traffic, engines and outcomes, for every number of column groups."""
 
 from __future__ import annotations
@@ -13,7 +13,8 @@ from archsim.core.config import RasterConfig, config_from_dict
 from archsim.memory.framebuffer import Framebuffer
 from archsim.units.image_engine import COUNTERS, FragmentState, engine_of, process
 from archsim.units.poly_engine import setup
-from archsim.units.span_processor import FEED_PARALLEL_MIN, iterate, iterate_and_write
+from archsim.units.fragment_path import FEED_PARALLEL_MIN, process as fused
+from archsim.units.span_processor import iterate
 from archsim.core.stats import MemoryTraffic
 from tests.units.test_image_engine import states  # every OpenGL 1.1 fragment state
 
@@ -60,7 +61,7 @@ def both_ways(X, Y, V, cfg: RasterConfig, state, targets, seed, groups_list):
     for groups in groups_list:
         fb = framebuffer(seed)
         counts = np.zeros_like(ref_counts)
-        fed = iterate_and_write(sp, s, cfg, N_SP, state, fb, targets, counts, groups=groups)
+        fed = fused(sp, s, cfg, N_SP, state, fb, targets, counts, groups=groups)
         for name in fb.colour:
             assert np.array_equal(fb.colour[name], ref_fb.colour[name]), (groups, name)
         assert np.array_equal(fb.depth, ref_fb.depth) and np.array_equal(fb.stencil, ref_fb.stencil), groups
