@@ -1,11 +1,24 @@
-"""The span processors feeding the image engines in one pass (fragment_path.process) against the two
-units run one after the other (span_processor.iterate, then image_engine.process): the same
-framebuffer, work, traffic, engines and outcomes, for every number of column groups."""
+"""The fragment path, the span processors feeding the image engines: one spec run against both models.
+
+FragmentPathSpec is written once against the interface both models share (draw: spans in, the
+framebuffer written, each fragment's engine and outcome and the work out) and subclassed for the
+unfused chain (span_processor.iterate, then image_engine.process: the readable models) and for the
+fused path (fragment_path.process, in one column group and in several), as PyMTL3 reuses a test
+across levels. Its expectations come from the definitions: the fragments are the spans iterated as
+span_processor defines it (raster_definitions.iterated), the framebuffer is OpenGL 1.1's per-fragment
+operations applied to them in span order (test_image_engine.reference), a pixel belongs to the image
+engine RasterConfig's interleave names, and the work and traffic follow from each fragment's outcome.
+
+The tests after the spec hold the fused path to the unfused chain directly: the same framebuffer,
+work, traffic, engines and outcomes, for every number of column groups, in numba and plain Python.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from archsim.core import jit
 from archsim.units.area_engine import spans
@@ -14,12 +27,18 @@ from archsim.memory.framebuffer import Framebuffer
 from archsim.units.image_engine import COUNTERS, FragmentState, engine_of, process
 from archsim.units.poly_engine import setup
 from archsim.units.fragment_path import FEED_PARALLEL_MIN, process as fused
-from archsim.units.span_processor import iterate
+from archsim.units.span_processor import SpanWork, iterate
 from archsim.core.stats import MemoryTraffic
-from tests.units.test_image_engine import states  # every OpenGL 1.1 fragment state
+from tests.units.raster_definitions import iterated
+from tests.units.test_image_engine import reference, states  # states: every OpenGL 1.1 fragment state
 
 W, H = 13, 11
 N_SP, N_IE = 5, 4
+DRAW_BUFFERS = st.sampled_from([("back",), ("front", "back")])
+# The spec's properties run on each subclass's instance: hypothesis warns that one test function meets
+# several executors, because a failing example saved by one is replayed on the others, which is what a
+# spec shared by two models wants.
+SPEC = settings(max_examples=60, suppress_health_check=[HealthCheck.differing_executors])
 
 
 @st.composite
@@ -48,6 +67,152 @@ def framebuffer(seed: int) -> Framebuffer:
 
 def traffic(fb: Framebuffer) -> dict:
     return {name: (b.bytes_read, b.bytes_written) for name, b in fb.traffic.buffers.items()}
+
+
+@dataclass
+class Drawn:
+    """What a fragment path reports of one draw call (the spec reads these and the framebuffer)."""
+
+    engine: np.ndarray  # (nf,) each fragment's image engine, fragments in span order
+    outcome: np.ndarray  # (nf,) 0 passed, 1 stencil failed, 2 depth failed
+    work: SpanWork
+    spans_per_sp: np.ndarray
+    fragments_per_sp: np.ndarray
+
+
+def engine_by_definition(x: int, y: int, interleave: str) -> int:
+    """RasterConfig: span processor x mod 5 owns the pixel, and of its 4 engines row-mod picks y mod 4,
+    column-mod (x div 5) mod 4; engines are numbered span processor first."""
+    local = y % N_IE if interleave == "row-mod" else (x // N_SP) % N_IE
+    return (x % N_SP) * N_IE + local
+
+
+def work_by_definition(state: FragmentState, outcome: int, n_targets: int) -> dict:
+    """What one fragment of this outcome adds to each counter (ImageEngineWork's docstrings): every
+    fragment is received; the depth test reads z unless the stencil test failed first; a fragment
+    that passes writes z if depth writes are on, and its colour into each draw buffer unless every
+    component is masked, reading the stored colour when it blends; the stencil test reads the stencil
+    value, and the operation for the outcome (fail, zfail, zpass) writes it unless it is keep."""
+    writes = n_targets if any(state.colour_mask) else 0
+    op = state.stencil_ops[{1: 0, 2: 1, 0: 2}[outcome]]
+    return {"fragments": 1, "passed": int(outcome == 0), "stencil_fail": int(outcome == 1),
+            "depth_fail": int(outcome == 2), "blended": writes * (outcome == 0) * state.blend,
+            "colour_writes": writes * (outcome == 0), "depth_reads": int(state.depth_test and outcome != 1),
+            "depth_writes": int(state.depth_test and state.depth_write and outcome == 0),
+            "stencil_reads": int(state.stencil_test), "stencil_writes": int(state.stencil_test and op != "keep")}
+
+
+class FragmentPathSpec:
+    """The fragment path's spec; a subclass says how to draw (the unfused chain, or the fused path)."""
+
+    def draw(self, sp, s, cfg: RasterConfig, state, fb, targets, counts) -> Drawn:
+        raise NotImplementedError
+
+    def run(self, scene, state, cfg, targets, seed):
+        """Draw a scene on a framebuffer of random contents; returns (fragments by definition, the
+        reference framebuffer contents, their outcomes, what the path drew, its framebuffer, counts)."""
+        s = setup(*scene, cfg, 3)
+        sp = spans(s, (0, 0, W, H), cfg, 3)
+        fb = framebuffer(seed)
+        frags, clamps = iterated(sp, s, cfg)
+        ops = [(x, y, values[0], values[1:]) for x, y, _, values in frags]
+        want = {name: reference(ops, state, fb.colour[name], fb.depth, fb.stencil) for name in targets}
+        counts = np.zeros((N_SP * N_IE, len(COUNTERS)), np.int64)
+        drawn = self.draw(sp, s, cfg, state, fb, targets, counts)
+        return frags, clamps, want, drawn, fb, counts
+
+    @SPEC
+    @given(scenes(), states, st.sampled_from(["vertical", "horizontal"]), st.sampled_from(["row-mod", "column-mod"]),
+           DRAW_BUFFERS, st.integers(0, 1000))
+    def test_fragments_meet_opengl_in_span_order(self, scene, state, direction, interleave, targets, seed):
+        cfg = RasterConfig(span_direction=direction, image_engine_interleave=interleave)
+        before = framebuffer(seed)
+        frags, clamps, want, drawn, fb, counts = self.run(scene, state, cfg, targets, seed)
+        for name in fb.colour:  # the draw buffers as OpenGL writes them, the others untouched
+            assert np.array_equal(fb.colour[name], want[name][0] if name in targets else before.colour[name])
+        colour, depth, stencil, outcomes = want[targets[0]]
+        assert np.array_equal(fb.depth, depth) and np.array_equal(fb.stencil, stencil)
+        assert drawn.outcome.tolist() == outcomes
+        assert drawn.engine.tolist() == [engine_by_definition(x, y, interleave) for x, y, _, _ in frags]
+        n_sp = [x % N_SP for x, _, _, _ in frags]
+        assert drawn.fragments_per_sp.tolist() == [n_sp.count(i) for i in range(N_SP)]
+
+    @SPEC
+    @given(scenes(), states, st.sampled_from(["row-mod", "column-mod"]), DRAW_BUFFERS, st.integers(0, 1000))
+    def test_work_and_traffic_follow_the_outcomes(self, scene, state, interleave, targets, seed):
+        cfg = RasterConfig(image_engine_interleave=interleave)
+        frags, clamps, want, drawn, fb, counts = self.run(scene, state, cfg, targets, seed)
+        expected = np.zeros_like(counts)
+        for (x, y, _, _), outcome in zip(frags, want[targets[0]][3]):
+            per = work_by_definition(state, outcome, len(targets))
+            expected[engine_by_definition(x, y, interleave)] += [per[key] for key in COUNTERS]
+        assert np.array_equal(counts, expected)
+        total = dict(zip(COUNTERS, expected.sum(axis=0).tolist()))
+        z_bytes = (config_from_dict({}).framebuffer.depth_bits + 7) // 8  # a 24-bit z value is 3 bytes
+        assert traffic(fb) == {"colour": (4 * total["blended"], 4 * total["colour_writes"]),  # RGBA8
+                               "depth": (z_bytes * total["depth_reads"], z_bytes * total["depth_writes"]),
+                               "stencil": (total["stencil_reads"], total["stencil_writes"]),  # 8 planes
+                               "accum": (0, 0)}
+        spans_at = [int(x) % N_SP for x in spans(setup(*scene, cfg, 3), (0, 0, W, H), cfg, 3).x]
+        assert drawn.work == SpanWork(spans=len(spans_at), fragments=len(frags), parameter_clamps=clamps)
+        assert drawn.spans_per_sp.tolist() == [spans_at.count(i) for i in range(N_SP)]
+
+    def test_a_pixel_drawn_twice_in_one_call_sees_its_first_write(self):
+        """The same triangle twice, z test less: the second copy fails wherever the first one passed."""
+        X, Y = np.array([[0, 96, 0]] * 2), np.array([[0, 0, 80]] * 2)
+        V = np.array([[[10, 200, 100, 50, 255]] * 3] * 2)
+        state = FragmentState(depth_test=True, depth_func="less")
+        fb = framebuffer(0)
+        fb.depth[...] = 0xFFFFFF
+        s = setup(X, Y, V, RasterConfig(), 3)
+        counts = np.zeros((N_SP * N_IE, len(COUNTERS)), np.int64)
+        drawn = self.draw(spans(s, (0, 0, W, H), RasterConfig(), 3), s, RasterConfig(), state, fb, ("back",), counts)
+        half = drawn.outcome.shape[0] // 2
+        assert half > 20 and drawn.outcome[:half].tolist() == [0] * half and drawn.outcome[half:].tolist() == [2] * half
+        written = fb.depth != 0xFFFFFF
+        assert int(written.sum()) == half and np.all(fb.depth[written] == 10)
+        assert np.all(fb.colour["back"][written] == [200, 100, 50, 255])
+
+    def test_masked_colour_writes_nothing_and_moves_no_colour(self):
+        X, Y, V = np.array([[0, 96, 0]]), np.array([[0, 0, 80]]), np.full((1, 3, 5), 100)
+        state = FragmentState(blend=True, blend_src="src_alpha", blend_dst="one", colour_mask=(False,) * 4)
+        fb = framebuffer(1)
+        before = {name: c.copy() for name, c in fb.colour.items()}
+        s = setup(X, Y, V, RasterConfig(), 3)
+        counts = np.zeros((N_SP * N_IE, len(COUNTERS)), np.int64)
+        drawn = self.draw(spans(s, (0, 0, W, H), RasterConfig(), 3), s, RasterConfig(), state, fb, ("front", "back"),
+                          counts)
+        assert drawn.outcome.shape[0] > 20 and np.all(drawn.outcome == 0)
+        assert all(np.array_equal(fb.colour[name], before[name]) for name in fb.colour)
+        assert traffic(fb)["colour"] == (0, 0)
+        column = dict(zip(COUNTERS, counts.sum(axis=0).tolist()))
+        assert column["passed"] == drawn.outcome.shape[0] and column["colour_writes"] == column["blended"] == 0
+
+
+class TestUnfusedChain(FragmentPathSpec):
+    """The span processors' fragment list, then the image engines' two kernels (the readable models)."""
+
+    def draw(self, sp, s, cfg, state, fb, targets, counts):
+        fr = iterate(sp, s, cfg, N_SP)
+        engine = engine_of(fr.x, fr.y, N_SP, N_IE, cfg.image_engine_interleave)
+        out = process(fr.x, fr.y, fr.values[:, 0], fr.values[:, 1:], state, fb, targets, engine, counts)
+        return Drawn(engine, out.result, fr.work, fr.spans_per_sp, fr.fragments_per_sp)
+
+
+class TestFusedPath(FragmentPathSpec):
+    """fragment_path.process as the machine calls it (one column group for a small draw call)."""
+
+    groups = None
+
+    def draw(self, sp, s, cfg, state, fb, targets, counts):
+        fed = fused(sp, s, cfg, N_SP, state, fb, targets, counts, groups=self.groups)
+        return Drawn(fed.engine, fed.outcomes.result, fed.work, fed.spans_per_sp, fed.fragments_per_sp)
+
+
+class TestFusedPathInColumnGroups(TestFusedPath):
+    """The fused path split into 3 column groups: its parallel build."""
+
+    groups = 3
 
 
 def both_ways(X, Y, V, cfg: RasterConfig, state, targets, seed, groups_list):

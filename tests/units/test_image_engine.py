@@ -1,7 +1,6 @@
 """The Image Engines: stencil, depth, blend and masks, checked fragment by fragment against OpenGL 1.1."""
 
 import numpy as np
-import pytest
 from hypothesis import given, strategies as st
 
 from archsim.core import jit
@@ -33,8 +32,10 @@ def factor(name, s, d, c):
 
 
 def reference(frags, state, colour, depth, stencil):
-    """One fragment at a time, straight from OpenGL 1.1 section 4.1."""
+    """One fragment at a time, straight from OpenGL 1.1 section 4.1: the colour, depth and stencil
+    buffers after them, and each fragment's outcome (0 passed, 1 stencil failed, 2 depth failed)."""
     colour, depth, stencil = colour.copy(), depth.copy(), stencil.copy()
+    outcomes = []
     for x, y, z, rgba in frags:
         s_ok = True
         if state.stencil_test:
@@ -48,6 +49,7 @@ def reference(frags, state, colour, depth, stencil):
             v = int(stencil[y, x])
             new = stencil_op(op, v, state.stencil_ref)
             stencil[y, x] = (v & ~state.stencil_writemask) | (new & state.stencil_writemask)
+        outcomes.append(0 if s_ok and d_ok else 1 if not s_ok else 2)
         if not (s_ok and d_ok):
             continue
         if state.depth_test and state.depth_write:
@@ -60,7 +62,7 @@ def reference(frags, state, colour, depth, stencil):
         for c in range(4):
             if state.colour_mask[c]:
                 colour[y, x, c] = out[c]
-    return colour, depth, stencil
+    return colour, depth, stencil, outcomes
 
 
 states = st.builds(
