@@ -100,13 +100,18 @@ PLANE_V0, PLANE_NX, PLANE_NY, PLANE_SLOPE, PLANE_MIN, PLANE_MAX = range(6)
 PLANE_ROWS = 6
 
 
+def _row(block: str, index: int, doc: str) -> property:
+    """A read-only attribute that is row `index` of the array attribute `block`."""
+    return property(lambda self: getattr(self, block)[index], doc=doc)
+
+
 @dataclass
 class Setup:
     """Set-up triangles, struct of arrays (n = triangles set up, P = parameters); every array int64.
 
     Corners are oriented counter-clockwise; edge i runs from corner i to corner i+1 (mod 3). The
     per-triangle results are rows of triangles and planes (the TRI_* and PLANE_* layout), read by name
-    through the properties below (views, not copies).
+    through the attributes below the fields.
     """
 
     tri: np.ndarray  # (n,)  index of the triangle in the draw call's input (zero-area ones are absent)
@@ -134,35 +139,13 @@ class Setup:
     def n_params(self) -> int:
         return int(self.v.shape[2])
 
-    @property
-    def area2(self) -> np.ndarray:
-        """(n,) doubled area, > 0."""
-        return self.triangles[TRI_AREA2]
-
-    @property
-    def nx(self) -> np.ndarray:
-        """(n, P) dp/dx = nx / area2 (per subpixel unit)."""
-        return self.planes[PLANE_NX]
-
-    @property
-    def ny(self) -> np.ndarray:
-        """(n, P) dp/dy = ny / area2."""
-        return self.planes[PLANE_NY]
-
-    @property
-    def slope_q(self) -> np.ndarray:
-        """(n, P) per-pixel step along the span direction, iter_frac_bits below the LSB."""
-        return self.planes[PLANE_SLOPE]
-
-    @property
-    def pmin(self) -> np.ndarray:
-        """(n, P) smallest corner value."""
-        return self.planes[PLANE_MIN]
-
-    @property
-    def pmax(self) -> np.ndarray:
-        """(n, P) largest corner value."""
-        return self.planes[PLANE_MAX]
+    # the packed rows by name: views, not copies
+    area2 = _row("triangles", TRI_AREA2, "(n,) doubled area, > 0")
+    nx = _row("planes", PLANE_NX, "(n, P) dp/dx = nx / area2 (per subpixel unit)")
+    ny = _row("planes", PLANE_NY, "(n, P) dp/dy = ny / area2")
+    slope_q = _row("planes", PLANE_SLOPE, "(n, P) per-pixel step along a span, iter_frac_bits below the LSB")
+    pmin = _row("planes", PLANE_MIN, "(n, P) smallest corner value")
+    pmax = _row("planes", PLANE_MAX, "(n, P) largest corner value")
 
 
 @jit.kernel(parallel=True, work="X")

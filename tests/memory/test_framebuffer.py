@@ -53,6 +53,22 @@ def inside(box: Box, x: int, y: int) -> bool:
     return box.x0 <= x < box.x1 and box.y0 <= y < box.y1
 
 
+def check_colour_write(fb: Framebuffer, before: dict, draw_buffer: str, box: Box, mask, source) -> int:
+    """Every component of every colour buffer: source(x, y, c) where a draw buffer's pixel inside the
+    box has component c enabled, else what it held before; and 4 bytes written per pixel of each draw
+    buffer unless every component is masked. Returns the pixels written."""
+    written = ("front", "back") if draw_buffer == "front_and_back" else (draw_buffer,)
+    for name in fb.colour:
+        for y in range(H):
+            for x in range(W):
+                for c in range(4):
+                    hit = name in written and inside(box, x, y) and mask[c]
+                    assert fb.colour[name][y, x, c] == (source(x, y, c) if hit else before[name][y, x, c])
+    pixels = box.pixels * len(written) if any(mask) else 0
+    assert moved(fb) == ({"colour": (0, 4 * pixels)} if pixels else {})
+    return pixels
+
+
 @given(boxes(), boxes())
 def test_a_box_clipped_to_another_is_their_intersection(a, b):
     clipped = a.clip(b)
@@ -68,15 +84,7 @@ def test_a_colour_clear_writes_the_masked_components_inside_the_box(box, rgba, m
     before = {name: c.copy() for name, c in fb.colour.items()}
     box = box.clip(fb.window)  # the machine clears its scissor box clipped to the window
     fb.clear_colour(draw_buffer, box, np.array(rgba, np.uint8), mask)
-    written = ("front", "back") if draw_buffer == "front_and_back" else (draw_buffer,)
-    for name in fb.colour:
-        for y in range(H):
-            for x in range(W):
-                for c in range(4):
-                    hit = name in written and inside(box, x, y) and mask[c]
-                    assert fb.colour[name][y, x, c] == (rgba[c] if hit else before[name][y, x, c])
-    pixels = box.pixels * len(written) if any(mask) else 0
-    assert moved(fb) == ({"colour": (0, 4 * pixels)} if pixels else {})
+    pixels = check_colour_write(fb, before, draw_buffer, box, mask, lambda x, y, c: rgba[c])
     assert fb.work.colour_clear_pixels == pixels
 
 
@@ -131,16 +139,7 @@ def test_draw_pixels_writes_its_image_into_the_box_through_the_mask(x0, dx, y0, 
     before = {name: c.copy() for name, c in fb.colour.items()}
     image = np.random.default_rng(seed + 1).integers(0, 256, (box.y1 - box.y0, box.x1 - box.x0, 4)).astype(np.uint8)
     fb.write_pixels(draw_buffer, box, image, mask, "draw_pixels_pixels")
-    written = ("front", "back") if draw_buffer == "front_and_back" else (draw_buffer,)
-    for name in fb.colour:
-        for y in range(H):
-            for x in range(W):
-                for c in range(4):
-                    hit = name in written and inside(box, x, y) and mask[c]
-                    want = image[y - y0, x - x0, c] if hit else before[name][y, x, c]
-                    assert fb.colour[name][y, x, c] == want
-    pixels = box.pixels * len(written) if any(mask) else 0
-    assert moved(fb) == ({"colour": (0, 4 * pixels)} if pixels else {})
+    pixels = check_colour_write(fb, before, draw_buffer, box, mask, lambda x, y, c: image[y - y0, x - x0, c])
     assert fb.work.draw_pixels_pixels == pixels
 
 

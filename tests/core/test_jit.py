@@ -1,0 +1,72 @@
+"""The kernels' runtime (archsim.core.jit): numba stays unimported until a kernel compiles, a build binds
+the stand-ins (prange, fixed_tuple) to numba's own without touching the kernel's module, and a parallel
+kernel's build is chosen by the work its named argument measures."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from archsim.core import jit
+from archsim.core.jit import Kernel, fixed_tuple, prange
+
+
+def test_importing_the_kernels_does_not_import_numba():
+    code = "import sys, archsim.core.jit, archsim.units.fragment_path; print('numba' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_the_stand_ins_run_as_plain_python():
+    assert list(prange(2, 9, 3)) == [2, 5, 8]
+    assert fixed_tuple(np.array([4, 5, 6, 7], np.int64), 3) == (4, 5, 6)
+
+
+def _sum_of_firsts(codes, rows):
+    state = fixed_tuple(codes, 3)
+    total = 0
+    for i in prange(rows.shape[0]):
+        total += rows[i] * state[0] + state[2]
+    return total
+
+
+def test_a_build_binds_the_stand_ins_and_leaves_the_module_alone():
+    k = Kernel(_sum_of_firsts, parallel=True, work="rows")
+    codes, rows = np.array([2, 0, 1], np.int64), np.arange(10, dtype=np.int64)
+    want = sum(2 * r + 1 for r in range(10))
+    with jit.disabled():
+        assert k(codes, rows) == want
+    if jit.enabled():
+        assert k.run(False, codes, rows) == k.run(True, codes, rows) == want
+    assert globals()["prange"] is jit.prange and globals()["fixed_tuple"] is jit.fixed_tuple
+
+
+def _label_builds(kernel: Kernel) -> Kernel:
+    """The kernel with stand-in builds that say which one ran."""
+    kernel._jit, kernel._jit_parallel = (lambda *a: "serial"), (lambda *a: "parallel")
+    return kernel
+
+
+def _scaled(n, values, out):
+    return n
+
+
+@pytest.mark.skipif(not jit.enabled(), reason="with the kernels disabled every call runs the plain function")
+def test_a_parallel_kernel_chooses_its_build_by_its_named_work():
+    by_array = _label_builds(Kernel(_scaled, parallel=True, work="values", min_work=100))
+    assert by_array(10**6, np.zeros(99), None) == "serial"  # 99 elements, whatever n says
+    assert by_array(0, np.zeros((10, 10)), None) == "parallel"  # 100 elements
+    by_count = _label_builds(Kernel(_scaled, parallel=True, work="n", min_work=2))
+    assert by_count(1, np.zeros(10**5), None) == "serial" and by_count(2, np.zeros(1), None) == "parallel"
+    assert by_count.run(False, 2, np.zeros(1), None) == "serial"  # a caller may choose itself
+    serial = _label_builds(Kernel(_scaled))
+    assert serial(10**9, np.zeros(10**5), None) == "serial" and serial.run(True, 0, None, None) == "serial"
+
+
+def test_the_work_must_be_one_of_the_arguments():
+    with pytest.raises(TypeError, match="work='count'"):
+        Kernel(_scaled, parallel=True, work="count")
+    assert Kernel(_scaled, parallel=True).work == "n"  # undeclared: the first argument
