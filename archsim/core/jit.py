@@ -6,7 +6,9 @@
 A kernel call runs the numba-compiled function (nopython, cache=True: compiled once per machine and
 kept in __pycache__). Inside `with jit.disabled():` (or with ARCHSIM_JIT=0 in the environment) the
 same Python function runs as plain Python, so the tests can require both to give identical images
-and work records. Kernels use numpy and math only and call no other kernel; they may call helpers (@helper): plain
+and work records. A parallel kernel, @kernel(parallel=True, work="name"), names the argument whose
+size decides between its parallel and serial builds. Kernels use numpy and math only, and prange and
+fixed_tuple from here, and call no other kernel; they may call helpers (@helper): plain
 functions written with operators only, so that one body serves Python ints, int64 numpy arrays and
 numba scalars. Numba compiles a helper into the kernels that call it; everywhere else it is plain
 Python, so the unjitted kernels run exactly the code that numba compiles.
