@@ -27,7 +27,7 @@ from archsim.core.records import DrawItems
 from archsim.core.stats import WorkRecord
 from archsim.decoder import DrawSnapshot
 from archsim.memory.framebuffer import Framebuffer
-from archsim.units import area_engine, geometry_engine as ge, image_engine, poly_engine, span_processor
+from archsim.units import area_engine, fragment_path, geometry_engine as ge, image_engine, poly_engine, span_processor
 from archsim.units import vertex_reorganizer as vr
 
 
@@ -102,9 +102,8 @@ class DrawChain:
         return self._built[1]
 
     def _fragments(self, raster: Raster, snap: DrawSnapshot):
-        fed = span_processor.iterate_and_write(raster.spans, raster.setup, self.config.raster, self.n_sp,
-                                               snap.fragment, self.framebuffer, snap.draw_buffers,
-                                               self.engine_counts)
+        fed = fragment_path.process(raster.spans, raster.setup, self.config.raster, self.n_sp, snap.fragment,
+                                    self.framebuffer, snap.draw_buffers, self.engine_counts)
         for i, work in enumerate(self.span_work):
             work.add_counts(fed.spans_per_sp[i], fed.fragments_per_sp[i])
         return fed, fed.work

@@ -16,7 +16,7 @@ from archsim.generators import cli as GC
 from archsim.generators import motion as M
 from archsim.generators import scenes as S
 from archsim.machine import Machine
-from archsim.core.trace import TraceWriter, read_trace
+from archsim.core.trace import read_trace
 
 ROOT = Path(__file__).resolve().parents[2]
 VGX = load_config(ROOT / "configs" / "vgx.toml")

@@ -6,7 +6,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from archsim.tools.cli import main
 from archsim.core.config import load_config
