@@ -181,7 +181,7 @@ class MesaFloat32Arithmetic:
         return out.astype(np.uint8), False
 
 
-@kernel(parallel=True)
+@kernel(parallel=True, work="memory")
 def add_operands(memory, colour, table, add, lo, hi, bits, saturate):
     """memory = fit((memory if add else 0) + table[colour]) per component; returns the overflow count.
     Rows are independent (a parallel loop); the overflow count is a sum.
@@ -202,7 +202,7 @@ def add_operands(memory, colour, table, add, lo, hi, bits, saturate):
     return over
 
 
-@kernel(parallel=True)
+@kernel(parallel=True, work="memory")
 def convolve_operands(memory, padded, tables, lo, hi, bits, saturate):
     """memory += sum over the 9 taps t of tables[t][padded[y + j, x + i]] per component, then fit;
     returns the overflow count. padded is the read colour with a one-pixel border; tap t = 3 j + i.

@@ -33,7 +33,7 @@ from archsim.core import jit
 from archsim.core.config import RasterConfig
 from archsim.core.fixedpoint import ROUNDING_CODE, Rounding
 from archsim.core.jit import fixed_tuple, prange
-from archsim.units import image_engine
+from archsim.units import image_engine, interleave
 from archsim.units.area_engine import Spans, start_value
 from archsim.units.image_engine import STATE_CODES, test_fragment, write_colour
 from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, PLANE_SLOPE, Setup
@@ -73,7 +73,7 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, raster, codes, engin
     every number of groups. Writes each fragment's engine and outcome (0 passed, 1 stencil failed, 2
     depth failed) at its index in span order, and per group the (engine, outcome) counts into table
     (groups, engines, 3); returns the number of clamped values. A pixel's engine is engine_x[x] +
-    engine_y[y] (image_engine.engine_code is a sum of a column's part and a row's part), two lookups
+    engine_y[y] (interleave.engine_code is a sum of a column's part and a row's part), two lookups
     in place of three integer divisions per fragment."""
     state = fixed_tuple(codes, STATE_CODES)
     S, G, code = raster[RASTER_S], raster[RASTER_G], raster[RASTER_ROUNDING]
@@ -153,8 +153,8 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     table = np.zeros((groups, n_eng, 3), np.int64)
     targets = [framebuffer.colour[name] for name in draw_buffers] if any(state.colour_mask) else []
     buffers = (targets + targets + [np.zeros((1, 1, 4), np.uint8)] * 2)[:2]  # a dummy for a buffer not written
-    engine_x, engine_y = image_engine.engine_tables(framebuffer.width, framebuffer.height, n_sp, n_ie,
-                                                    cfg_raster.image_engine_interleave)
+    engine_x, engine_y = interleave.engine_tables(framebuffer.width, framebuffer.height, n_sp, n_ie,
+                                                  cfg_raster.image_engine_interleave)
     codes = image_engine.state_codes(state, framebuffer.cfg.stencil_bits)
     depth, stencil = image_engine.tested_buffers(state, framebuffer)
     clamps = fragment_kernel(spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes,

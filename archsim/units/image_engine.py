@@ -5,7 +5,7 @@ What is modeled (pstech/13; OpenGL 1.1 chapter 4): the VGX's 20 image engines (4
 planes, OpenGL 1.1 section 4.1.4), depth test with every OpenGL comparison as an integer compare of
 24-bit z (section 4.1.5; integer compares, as Mesa's softpipe does, because float round trips cause
 z-fighting), blending with the OpenGL 1.1 factors (section 4.1.6), and the colour, depth and stencil
-write masks. Which engine owns a pixel is the config's interleave (unpublished for the VGX).
+write masks. Which engine owns a pixel is the config's interleave (unpublished for the VGX; units/interleave.py).
 
 Blending on 8-bit components: result = clamp((s * Fs + d * Fd) / 255) rounded to nearest, where the
 factors are integers 0..255 standing for 0..1 (an estimate of the image engines' arithmetic: the
@@ -226,29 +226,6 @@ def colour_kernel(xs, ys, rgba, passed, colour, codes):
             write_colour(colour, xs[i], ys[i], s, d, fs, fd, state)
 
 
-@helper
-def engine_code(x, y, n_sp, n_ie, row_mod):
-    """Global image engine number of pixel (x, y): span processor x mod n_sp, then its engine, y mod
-    n_ie (row_mod) or (x div n_sp) mod n_ie. Operators only: scalars or int64 arrays."""
-    local = (y % n_ie) * row_mod + ((x // n_sp) % n_ie) * (1 - row_mod)
-    return (x % n_sp) * n_ie + local
-
-
-def engine_of(x: np.ndarray, y: np.ndarray, n_sp: int, n_ie: int, interleave: str) -> np.ndarray:
-    """Global image engine number of each pixel: span processor x mod n_sp, then its engine."""
-    return engine_code(x, y, n_sp, n_ie, int(interleave == "row-mod"))
-
-
-@functools.lru_cache(maxsize=16)
-def engine_tables(width: int, height: int, n_sp: int, n_ie: int, interleave: str) -> tuple[np.ndarray, np.ndarray]:
-    """(column part (width,), row part (height,)) of engine_of: engine_of(x, y) = column[x] + row[y],
-    since engine_code is a sum of a term in x and a term in y. Cached (a window's tables serve every
-    draw call), so the arrays are shared: read them only."""
-    xs, ys = np.arange(width, dtype=np.int64), np.arange(height, dtype=np.int64)
-    return (engine_of(xs, np.zeros_like(xs), n_sp, n_ie, interleave),
-            engine_of(np.zeros_like(ys), ys, n_sp, n_ie, interleave))
-
-
 COUNTERS = tuple(f.name for f in dataclasses.fields(ImageEngineWork))
 
 
@@ -343,15 +320,3 @@ class FragmentOutcomes:
     result: np.ndarray  # (nf,) int8: 0 passed, 1 stencil failed, 2 depth failed
     bytes: np.ndarray  # (3,) memory bytes of one fragment of each outcome
     blends: np.ndarray  # (3,) blended colour writes of one fragment of each outcome
-
-
-def engine_pixel_counts(x0: int, y0: int, x1: int, y1: int, n_sp: int, n_ie: int, interleave: str) -> np.ndarray:
-    """Pixels of the box [x0, x1) x [y0, y1) that each image engine owns: (n_residues, n_sp * n_ie) counts
-    for the rows of each residue y mod n_ie (row r of the box has residue (y0 + r) mod n_ie, stored at
-    index (y0 + r) mod n_ie), from the box's columns, so the cost is O(width * n_ie), not O(area)."""
-    n_eng = n_sp * n_ie
-    xs = np.arange(x0, x1, dtype=np.int64)
-    out = np.zeros((n_ie, n_eng), np.int64)
-    for k in range(n_ie):
-        out[k] = np.bincount(engine_of(xs, np.full_like(xs, k), n_sp, n_ie, interleave), minlength=n_eng)
-    return out

@@ -9,8 +9,47 @@ carry (records.Owners), so the timing model never recomputes who owns what.
 
 from __future__ import annotations
 
+import functools
+
+import numpy as np
+
+from archsim.core.jit import helper
 from archsim.core.records import Owners
-from archsim.units.image_engine import engine_pixel_counts
+
+
+@helper
+def engine_code(x, y, n_sp, n_ie, row_mod):
+    """Global image engine number of pixel (x, y): span processor x mod n_sp, then its engine, y mod
+    n_ie (row_mod) or (x div n_sp) mod n_ie. Operators only: scalars or int64 arrays."""
+    local = (y % n_ie) * row_mod + ((x // n_sp) % n_ie) * (1 - row_mod)
+    return (x % n_sp) * n_ie + local
+
+
+def engine_of(x: np.ndarray, y: np.ndarray, n_sp: int, n_ie: int, interleave: str) -> np.ndarray:
+    """Global image engine number of each pixel: span processor x mod n_sp, then its engine."""
+    return engine_code(x, y, n_sp, n_ie, int(interleave == "row-mod"))
+
+
+@functools.lru_cache(maxsize=16)
+def engine_tables(width: int, height: int, n_sp: int, n_ie: int, interleave: str) -> tuple[np.ndarray, np.ndarray]:
+    """(column part (width,), row part (height,)) of engine_of: engine_of(x, y) = column[x] + row[y],
+    since engine_code is a sum of a term in x and a term in y. Cached (a window's tables serve every
+    draw call), so the arrays are shared: read them only."""
+    xs, ys = np.arange(width, dtype=np.int64), np.arange(height, dtype=np.int64)
+    return (engine_of(xs, np.zeros_like(xs), n_sp, n_ie, interleave),
+            engine_of(np.zeros_like(ys), ys, n_sp, n_ie, interleave))
+
+
+def engine_pixel_counts(x0: int, y0: int, x1: int, y1: int, n_sp: int, n_ie: int, interleave: str) -> np.ndarray:
+    """Pixels of the box [x0, x1) x [y0, y1) that each image engine owns: (n_residues, n_sp * n_ie) counts
+    for the rows of each residue y mod n_ie (row r of the box has residue (y0 + r) mod n_ie, stored at
+    index (y0 + r) mod n_ie), from the box's columns, so the cost is O(width * n_ie), not O(area)."""
+    n_eng = n_sp * n_ie
+    xs = np.arange(x0, x1, dtype=np.int64)
+    out = np.zeros((n_ie, n_eng), np.int64)
+    for k in range(n_ie):
+        out[k] = np.bincount(engine_of(xs, np.full_like(xs, k), n_sp, n_ie, interleave), minlength=n_eng)
+    return out
 
 
 def owners(box, n_sp: int, n_ie: int, interleave: str) -> Owners:

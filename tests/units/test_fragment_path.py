@@ -24,7 +24,8 @@ from archsim.core import jit
 from archsim.units.area_engine import spans
 from archsim.core.config import RasterConfig, config_from_dict
 from archsim.memory.framebuffer import Framebuffer
-from archsim.units.image_engine import COUNTERS, FragmentState, engine_of, process
+from archsim.units.image_engine import COUNTERS, FragmentState, process
+from archsim.units.interleave import engine_of
 from archsim.units.poly_engine import setup
 from archsim.units.fragment_path import FEED_PARALLEL_MIN, process as fused
 from archsim.units.span_processor import SpanWork, iterate

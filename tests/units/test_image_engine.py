@@ -6,7 +6,8 @@ from hypothesis import given, strategies as st
 from archsim.core import jit
 from archsim.core.config import config_from_dict
 from archsim.memory.framebuffer import Framebuffer
-from archsim.units.image_engine import COUNTERS, FragmentState, ImageEngineWork, add_counts, engine_of, process
+from archsim.units.image_engine import COUNTERS, FragmentState, ImageEngineWork, add_counts, process
+from archsim.units.interleave import engine_of
 from archsim.core.stats import MemoryTraffic
 from archsim.core.trace import BLEND_FACTORS, COMPARE, STENCIL_OPS
 

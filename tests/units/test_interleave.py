@@ -7,7 +7,7 @@ import numpy as np
 from hypothesis import given, strategies as st
 
 from archsim.memory.framebuffer import Box
-from archsim.units.image_engine import engine_of
+from archsim.units.interleave import engine_of
 from archsim.units.interleave import owners
 
 INTERLEAVES = ("row-mod", "column-mod")
