@@ -31,6 +31,7 @@ from archsim.memory.accumulation_buffer import AccumulationBuffer
 from archsim.memory.framebuffer import Framebuffer
 from archsim.memory.operations import BoxOperations
 from archsim.timing.pipeline import NoTiming, PipelineTiming
+from archsim.timing.segments import DRAW_COLUMNS
 
 DRAW_COMMANDS = ("begin", "vertex", "draw_arrays", "draw_elements")
 # The commands a unit executes (every other command is the decoder's, decoder.SETTERS): its method here.
@@ -93,7 +94,7 @@ class Machine:
         for cmd in self.trace.commands:
             record = self._execute(cmd)
             if record is not None:
-                record.traffic = self.traffic.take()
+                record.traffic, record.line = self.traffic.take(), cmd.line
                 self.timing.consume(record)
             if cmd.name == "swap":
                 self.chain.update_engine_work()
@@ -105,7 +106,7 @@ class Machine:
         self.chain.update_engine_work()
         self.timing.finish(self.trace.commands[-1].line if self.trace.commands else 1)
         frames, totals = self.timing.report()
-        self.stats.add_timing(frames, totals, self.timing.schema(), self.timing.clock_khz / 1000)
+        self.stats.add_timing(frames, totals, self.timing.schema(), self.timing.clock_khz / 1000, DRAW_COLUMNS)
         return self.stats
 
     def _execute(self, cmd: Command) -> Record | None:
@@ -137,11 +138,11 @@ class Machine:
         return self.ops.draw_pixels(self.decoder.state, self.decoder.box(), cmd["x"], cmd["y"], cmd["image"])
 
     def _accum(self, cmd):
-        return self.ops.accum(self.decoder.state, self.decoder.box(), cmd["op"], cmd["value"], cmd.line)
+        return self.ops.accum(self.decoder.state, self.decoder.box(), cmd["op"], cmd["value"])
 
     def _accum_convolve(self, cmd):
-        return self.ops.accum_convolve(self.decoder.state, self.decoder.box(), cmd["kernel"], cmd.line)
+        return self.ops.accum_convolve(self.decoder.state, self.decoder.box(), cmd["kernel"])
 
     def _swap(self, cmd):
         self.framebuffer.swap()
-        return Swap(cmd.line)
+        return Swap()

@@ -32,7 +32,7 @@ class Recorder:
         pass
 
     def report(self):
-        return [({}, []) for r in self.records if isinstance(r, Swap)], {}
+        return [({}, [], []) for r in self.records if isinstance(r, Swap)], {}
 
     def schema(self):
         return {}

@@ -14,7 +14,7 @@ tables, and it never reads pixels, the GL state or the memories.
 - Swap: the end of a frame.
 
 Every record carries the bytes its command moved per memory (Traffic), as the memories counted them,
-and the operations on boxes carry which image engine owns how many of the box's pixels (Owners,
+and its command's trace line; the operations on boxes carry which image engine owns how many of the box's pixels (Owners,
 from archsim/units/interleave.py, the one model of the pixel interleave).
 """
 
@@ -86,7 +86,10 @@ class Owners:
 
 @dataclass
 class Record:
+    """What every record carries, set by the run loop: the bytes its command moved, its trace line."""
+
     traffic: Traffic = field(default=NO_TRAFFIC, kw_only=True)
+    line: int = field(default=0, kw_only=True)
 
 
 @dataclass
@@ -125,7 +128,6 @@ class AccumOp(Record):
 
     op: str
     owners: Owners
-    line: int  # the trace line (a pass ends at an op that takes the colour buffer in)
 
 
 @dataclass
@@ -138,5 +140,3 @@ class PixelWrite(Record):
 @dataclass
 class Swap(Record):
     """The buffers swapped: a frame ends."""
-
-    line: int

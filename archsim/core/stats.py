@@ -5,7 +5,9 @@ unit and a one-line description (counter()). Stats are named hierarchically, `un
 `accumulation_buffer.accumulate_pixels`), and stats.json carries every name's unit and description
 beside the values, per frame and in total. The timing model (archsim/timing/) turns the units' work,
 item by item, into cycles; its figures (cycles, busy, stalled and starved cycles per unit, bandwidth)
-join the counters, per pass, per frame and in total, with their units and descriptions too.
+join the counters, per pass, per frame and in total, with their units and descriptions too; each
+frame also has its draw calls as a table (`draw_calls`: columns and rows, timing/segments.py's
+DRAW_COLUMNS), what each cost.
 """
 
 from __future__ import annotations
@@ -91,14 +93,17 @@ class StatsCollector:
         self.timing_schema: dict = {}
         self.clock_mhz = 0.0
 
-    def add_timing(self, frames: list[tuple[dict, list[dict]]], totals: dict, schema: dict, clock_mhz: float) -> None:
-        """The timing model's figures: per frame (with its passes) and for the whole run."""
+    def add_timing(self, frames: list[tuple[dict, list[dict], list]], totals: dict, schema: dict,
+                   clock_mhz: float, draw_columns: tuple[str, ...] = ()) -> None:
+        """The timing model's figures: per frame (with its passes and its draw calls' rows, whose
+        columns are draw_columns) and for the whole run."""
         if len(frames) != len(self.frames):  # pragma: no cover - both count the swaps
             raise AssertionError(f"timing has {len(frames)} frames, the work records {len(self.frames)}")
-        for frame, (figures, passes) in zip(self.frames, frames):
+        for frame, (figures, passes, draws) in zip(self.frames, frames):
             if figures:  # none when the machine ran without its timing model
                 frame["timing"] = figures
                 frame["passes"] = passes
+                frame["draw_calls"] = {"columns": list(draw_columns), "rows": draws}
         self.timing_totals, self.timing_schema, self.clock_mhz = totals, schema, clock_mhz
 
     def totals(self) -> dict[str, int]:

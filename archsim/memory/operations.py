@@ -77,7 +77,7 @@ class BoxOperations:
             self.framebuffer.write_pixels(st.draw_buffer, box, part, st.colour_mask, "draw_pixels_pixels")
         return PixelWrite(self.owners(box))
 
-    def accum(self, st: GLState, box: Box, op: str, value: float, line: int) -> AccumOp:
+    def accum(self, st: GLState, box: Box, op: str, value: float) -> AccumOp:
         """One accumulation op (trace.ACCUM_OPS) with its weight, constant or scale."""
         acc, fb = self.accumulation, self.framebuffer
         if box.pixels == 0:
@@ -94,9 +94,9 @@ class BoxOperations:
             fb.write_pixels(st.draw_buffer, box, acc.return_(box, value), st.colour_mask, "return_pixels")
         else:  # pragma: no cover - trace.ACCUM_OPS and this dispatch must agree
             raise AssertionError(op)
-        return AccumOp(op, self.owners(box), line)
+        return AccumOp(op, self.owners(box))
 
-    def accum_convolve(self, st: GLState, box: Box, kernel, line: int) -> AccumOp:
+    def accum_convolve(self, st: GLState, box: Box, kernel) -> AccumOp:
         """ACCUMULATE of the read buffer convolved by a 3x3 kernel (accumulation_buffer.accumulate_convolved)."""
         fb = self.framebuffer
         if box.pixels:
@@ -107,4 +107,4 @@ class BoxOperations:
             colour = fb.colour[st.read_buffer][np.ix_(ys, xs)]
             fb.traffic.read("colour", 9 * box.pixels * COLOUR_BYTES)  # each pixel's 3x3 neighbourhood
             self.accumulation.accumulate_convolved(box, colour, kernel)
-        return AccumOp("convolve", self.owners(box), line)
+        return AccumOp("convolve", self.owners(box))

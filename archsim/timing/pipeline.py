@@ -76,6 +76,7 @@ class PipelineTiming:
         self.recorded: list | None = None  # set to [] to keep every chunk's items (for the stepped reference)
         self.pending = 0  # state commands not yet issued
         self.host_free = 0  # the host's work is done by this cycle
+        self._chunk_busy = np.zeros(len(lay.network_names), np.int64)  # the last chunk's busy cycles per unit
 
     @property
     def end(self) -> int:
@@ -84,9 +85,16 @@ class PipelineTiming:
 
     # ------------------------------------------------------------------------- the work records
     def consume(self, record) -> None:
-        """One command's work record: its traffic is accounted, its items timed."""
+        """One command's work record: its traffic is accounted, its items timed. A draw call's cost is
+        the cycles it adds to the end of the work issued so far (the pipeline overlaps it with what came
+        before; state commands before it are issued with it), with its busiest unit."""
         self.ledger.add_traffic(record.traffic)
+        before = self.end
         self._consume(record)
+        if isinstance(record, DrawItems):
+            busiest = int(np.argmax(self._chunk_busy))
+            self.ledger.open.draws.append((record.line, self.end - before, self.unit_names[busiest],
+                                           int(self._chunk_busy[busiest])))
 
     @singledispatchmethod
     def _consume(self, record) -> None:  # pragma: no cover - every record type has its method below
@@ -196,8 +204,8 @@ class PipelineTiming:
         if not self.ledger.segments or self.end > self.ledger.last_end:
             self.ledger.close("end", line, self.end)
 
-    def report(self) -> tuple[list[tuple[dict, list[dict]]], dict]:
-        """Per frame (its figures, its passes' figures) and the whole run's figures."""
+    def report(self) -> tuple[list[tuple[dict, list[dict], list]], dict]:
+        """Per frame (its figures, its passes' figures, its draw calls) and the whole run's figures."""
         return self.ledger.report()
 
     def schema(self) -> dict[str, dict[str, str]]:
@@ -264,6 +272,7 @@ class PipelineTiming:
 
     def _solve(self, unit, service, parent, ready) -> None:
         t = self.chunks.run(unit, service, parent, ready=ready)
+        self._chunk_busy = t.busy
         if self.recorded is not None:
             self.recorded.append((unit, service, parent, ready))
         host = np.zeros(1, np.int64)  # the host takes no part in the network
@@ -311,8 +320,8 @@ class NoTiming:
     def finish(self, line: int) -> None:
         pass
 
-    def report(self) -> tuple[list[tuple[dict, list[dict]]], dict]:
-        return [({}, []) for _ in range(self.frames)], {}
+    def report(self) -> tuple[list[tuple[dict, list[dict], list]], dict]:
+        return [({}, [], []) for _ in range(self.frames)], {}
 
     def schema(self) -> dict:
         return {}

@@ -18,6 +18,11 @@ import numpy as np
 
 from archsim.core.records import MEMORIES, Traffic
 
+# A draw call's row in stats.json (each frame's "draw_calls"): its trace line, the model cycles it added
+# to the end of the work issued before it, the unit that was busiest with its items and that unit's
+# busy cycles.
+DRAW_COLUMNS = ("line", "cycles", "busiest_unit", "busiest_busy_cycles")
+
 
 @dataclass
 class Segment:
@@ -28,6 +33,7 @@ class Segment:
     end: int = 0  # model cycle at which it ended
     accum: int = 0  # cycles the accumulation ops added to the run's end
     traffic: np.ndarray = field(default_factory=lambda: np.zeros((len(MEMORIES), 2), np.int64))
+    draws: list = field(default_factory=list)  # per draw call: (line, cycles added, busiest unit, its busy)
 
 
 class Ledger:
@@ -83,15 +89,17 @@ class Ledger:
         self.open = self._new()
 
     # ------------------------------------------------------------------------------------- figures
-    def report(self) -> tuple[list[tuple[dict, list[dict]]], dict]:
-        """Per frame (its figures, its passes' figures) and the whole run's figures."""
+    def report(self) -> tuple[list[tuple[dict, list[dict], list]], dict]:
+        """Per frame (its figures, its passes' figures, its draw calls' rows: DRAW_COLUMNS) and the whole
+        run's figures."""
         frames, passes, start, frame_start, frame_segs = [], [], 0, 0, []
         for seg in self.segments:
             frame_segs.append(seg)
             if seg.kind == "pass":
                 passes.append({"line": seg.line, "stats": self.figures([seg], start)})
             elif seg.kind == "frame":
-                frames.append((self.figures(frame_segs, frame_start), passes))
+                draws = [list(d) for s in frame_segs for d in s.draws]
+                frames.append((self.figures(frame_segs, frame_start), passes, draws))
                 passes, frame_start, frame_segs = [], seg.end, []
             start = seg.end
         return frames, self.figures(self.segments, 0)

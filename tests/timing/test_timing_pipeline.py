@@ -14,6 +14,7 @@ import pytest
 from archsim.core.config import load_config
 from archsim.machine import Machine
 from archsim.core.trace import TraceWriter, read_trace
+from archsim.timing.topology import layout
 
 ROOT = Path(__file__).resolve().parents[2]
 VGX = ROOT / "configs" / "vgx.toml"
@@ -217,3 +218,30 @@ def test_random_traces_chunked_timing_equals_the_stepped_reference(tmp_path, cmd
             assert t[f"{name}.starved_cycles"] == ref.starved[u], name
     if accum == "hardware":
         assert t["timing.cycles"] == ref.total_cycles
+
+
+def test_each_draw_call_is_charged_the_cycles_it_adds_with_its_busiest_unit(tmp_path):
+    """A frame's draw calls, in trace order, each with the cycles it added to the end of the work before
+    it: together they are the frame's cycles but for the swap's own command, and a draw call whose
+    triangles cover the window costs more than one that covers a pixel, on the units that do its pixels."""
+    small = np.array([[-1.0, -1.0, 0.0], [-0.9, -1.0, 0.0], [-1.0, -0.9, 0.0]])
+    big = np.array([[-1.0, -1.0, 0.0], [3.0, -1.0, 0.0], [-1.0, 3.0, 0.0]])
+    path = tmp_path / "t.jsonl"
+    with TraceWriter(path, (64, 64)) as w:
+        w.cmd("draw_arrays", "triangles", {"vertex": small})
+        w.cmd("draw_arrays", "triangles", {"vertex": big})
+        w.cmd("draw_arrays", "triangles", {"vertex": small})
+        w.cmd("swap")
+    stats, _ = run(load_config(VGX), path)
+    frame = stats.frames[0]
+    table = frame["draw_calls"]
+    assert table["columns"] == ["line", "cycles", "busiest_unit", "busiest_busy_cycles"]
+    rows = table["rows"]
+    assert [r[0] for r in rows] == [2, 3, 4]
+    cycles = [r[1] for r in rows]
+    assert all(c >= 0 for c in cycles) and cycles[1] > 10 * max(cycles[0], cycles[2], 1)
+    assert rows[1][2].startswith("image_engine[") or rows[1][2].startswith("span_processor[")
+    assert sum(cycles) <= frame["timing"]["timing.cycles"]
+    swap = layout(load_config(VGX)).costs["geometry_engine"].ticks(
+        layout(load_config(VGX)).costs["geometry_engine"].q["command"])  # the swap's geometry engine ticks
+    assert frame["timing"]["timing.cycles"] - sum(cycles) <= swap
