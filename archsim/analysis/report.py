@@ -3,9 +3,9 @@
 Reads what archsim sweep wrote (DIR/sweep.json, DIR/points/<key>/result.json and frames) and makes,
 with matplotlib:
 - frame time and frames/s against samples per pixel, per config and scene: bars of the busy time of
-  each unit group (geometry engine; setup = vertex reorganizer + poly engine; spans = area engine +
-  the busiest span processor; the busiest image engine; and the time the accumulation ops add to the
-  end of the work), with the frame time drawn over them. The groups run concurrently in the
+  each unit group (the host; geometry engine; setup = vertex reorganizer + poly engine; spans = area
+  engine + the busiest span processor; the busiest image engine; and the time the accumulation ops add
+  to the end of the work), with the frame time drawn over them. The groups run concurrently in the
   pipeline, so their bars may add up to more than the frame: where they do, that is the overlap;
 - error against samples per pattern and filter on log-log axes, with each series' fitted slope beside
   the theoretical one (about -0.5 for random samples, -0.75 for jittered and relaxed ones at edges:
@@ -36,7 +36,7 @@ THEORY = {"random": -0.5, "gaussian": -0.5, "jittered": -0.75, "relaxation": -0.
 THEORY_NOTE = ("theory at edges: random (and Gaussian-distributed) samples -0.5; jittered and relaxation "
                "-0.75 (Mitchell's stratification bound); a regular grid's worst case -0.5 (one row of a "
                "sqrt(n) grid flips)")
-GROUPS = ("geometry", "setup", "spans", "image engines", "accumulation")
+GROUPS = ("host", "geometry", "setup", "spans", "image engines", "accumulation")
 
 
 @dataclass
@@ -80,20 +80,21 @@ class Point:
         return ", ".join(parts)
 
     def busy_seconds(self) -> dict[str, float]:
-        """Busy seconds per unit group (see the module docstring), per displayed frame."""
+        """Busy seconds per unit group (see the module docstring), per displayed frame: each unit's busy
+        share of the run times the run's seconds (every unit counts in its own clock)."""
         t, n = self.timing, max(1, len(self.frames))
-        clock = t["timing.cycles"] / t["timing.seconds"] if t["timing.seconds"] else 1.0
+        seconds = t["timing.seconds"]
 
         def busy(prefix):
-            vals = [v for k, v in t.items() if k.startswith(prefix) and k.endswith(".busy_cycles")]
-            return max(vals) if vals else 0
+            vals = [v for k, v in t.items() if k.startswith(prefix) and k.endswith(".utilization")]
+            return max(vals) * seconds if vals else 0.0
 
-        cycles = {"geometry": busy("geometry_engine."),
+        groups = {"host": busy("host."), "geometry": busy("geometry_engine."),
                   "setup": busy("vertex_reorganizer.") + busy("poly_engine."),
                   "spans": busy("area_engine.") + busy("span_processor["),
                   "image engines": busy("image_engine["),
-                  "accumulation": t.get("timing.accum_cycles", 0)}
-        return {g: c / clock / n for g, c in cycles.items()}
+                  "accumulation": t.get("timing.accum_seconds", 0.0)}
+        return {g: s / n for g, s in groups.items()}
 
 
 def load(folder: Path) -> tuple[dict, list[Point]]:

@@ -170,46 +170,95 @@ class AccumConfig:
 
 @dataclass(frozen=True)
 class ClockedConfig:
-    """What every timed unit has: its clock (each section restates it with its own default)."""
+    """What every timed unit has: its clock and the latency of a clock-domain crossing into it (each
+    section restates the clock with its own default)."""
 
     clock_mhz: float = param(10.0, "MHz", "clock", min=1.0, max=10000.0)
+    crossing_cycles: int = param(2, "cycles", "cycles of this unit's clock before an item from a unit with "
+                                 "another clock can start here (a synchroniser on the FIFO between clock "
+                                 "domains; not used when the upstream unit has the same clock)", min=0, max=64)
 
     def problems(self) -> list[tuple[str, str]]:
         khz = self.clock_mhz * 1000
         if abs(khz - round(khz)) > 1e-6:
-            return [("clock_mhz", f"must be a whole number of kHz (the model clock is the least common "
+            return [("clock_mhz", f"must be a whole number of kHz (the common time base is the least common "
                      f"multiple of the unit clocks), got {self.clock_mhz}")]
         return []
 
 
 @dataclass(frozen=True)
 class HostConfig(ClockedConfig):
-    """Timing of the host: pixel reads into host memory and software accumulation (base VGX).
+    """Timing of the host: the bus that carries commands, vertices and pixels to the Geometry Engine,
+    pixel reads, and software accumulation (the base VGX).
 
-    A pixel read (software accumulation reading the colour buffer back) waits until the pipeline has
-    drained, as glReadPixels does, and then moves pixels at read_cycles_per_pixel; the host then does
-    the accumulation op in its own memory at the op's cycles per pixel, and the next command leaves the
-    host only after that. RETURN's pixels go back down the pipeline as a pixel write (the Geometry
-    Engine's pixel path). Every figure is in cycles of the host clock.
+    The host is the timing network's first unit: every command, vertex and pixel row goes down the
+    pipeline as a host item that moves its bytes over the bus at bus_bytes_per_cycle. A pixel read
+    (software accumulation reading the colour buffer back) waits until the pipeline has drained, as
+    glReadPixels does, and moves its pixels at read_cycles_per_pixel. A software accumulation op costs,
+    per pixel, its instructions (loads, stores, multiplies and other ALU instructions, each at its
+    latency below) plus its bytes of host memory (the accumulation buffer lives there) over
+    memory_bytes_per_cycle; the instruction counts are those of a lookup-table implementation (one
+    256-entry table of weighted colours per op, as archsim's own fixed-point datapath builds: no
+    multiply per component), for the 4 components of a pixel. Nothing after an op leaves the host
+    before it is done; RETURN's pixels then go down the pipeline as a pixel write. Every figure is in
+    cycles of the host clock.
     """
 
     clock_mhz: float = param(33.0, "MHz", "host CPU clock", min=1.0, max=10000.0)
+    bus_bytes_per_cycle: float = param(4.0, "bytes", "bytes the host writes to the graphics pipeline per host cycle",
+                                       min=0.001)
+    command_bytes: int = param(8, "bytes", "bytes of a command that is not vertex data (a token and its arguments)",
+                               min=1)
+    vertex_bytes: int = param(16, "bytes", "bytes of a vertex: a token and x, y, z", min=1)
+    normal_bytes: int = param(12, "bytes", "bytes of a vertex's normal, sent with each vertex of a lit draw call",
+                              min=0)
+    pixel_bytes: int = param(4, "bytes", "bytes of a pixel the host sends (RGBA8: draw_pixels, software RETURN)",
+                             min=1)
     read_cycles_per_pixel: float = param(1.65, "cycles", "framebuffer-to-host pixel read, per pixel", min=0.0)
-    clear_cycles_per_pixel: float = param(2.0, "cycles", "software accumulation CLEAR, per pixel", min=0.0)
-    accumulate_cycles_per_pixel: float = param(16.0, "cycles", "software ACCUMULATE, per pixel", min=0.0)
-    clear_accumulate_cycles_per_pixel: float = param(14.0, "cycles", "software CLEAR_ACCUMULATE, per pixel",
-                                                     min=0.0)
-    load_cycles_per_pixel: float = param(14.0, "cycles", "software LOAD, per pixel", min=0.0)
-    add_cycles_per_pixel: float = param(10.0, "cycles", "software ADD, per pixel", min=0.0)
-    mult_cycles_per_pixel: float = param(14.0, "cycles", "software MULT, per pixel", min=0.0)
-    return_cycles_per_pixel: float = param(14.0, "cycles", "software RETURN, per pixel, before the pixel write",
-                                           min=0.0)
-    convolve_cycles_per_pixel: float = param(60.0, "cycles", "software accum_convolve (3x3), per pixel", min=0.0)
+    memory_bytes_per_cycle: float = param(2.0, "bytes", "host memory bandwidth for software accumulation, bytes per "
+                                          "host cycle", min=0.001)
+    load_cycles: float = param(1.0, "cycles", "a load instruction (the delay slot filled)", min=0.0)
+    store_cycles: float = param(1.0, "cycles", "a store instruction", min=0.0)
+    multiply_cycles: float = param(12.0, "cycles", "an integer multiply, to its result", min=0.0)
+    alu_cycles: float = param(1.0, "cycles", "any other instruction (shifts, masks, adds, compares, branches)",
+                              min=0.0)
+    clear_loads: int = param(0, "instructions", "software CLEAR: loads per pixel", min=0)
+    clear_stores: int = param(2, "instructions", "software CLEAR: stores per pixel", min=0)
+    clear_multiplies: int = param(0, "instructions", "software CLEAR: multiplies per pixel", min=0)
+    clear_alu: int = param(2, "instructions", "software CLEAR: alu per pixel", min=0)
+    accumulate_loads: int = param(9, "instructions", "software ACCUMULATE: loads per pixel", min=0)
+    accumulate_stores: int = param(4, "instructions", "software ACCUMULATE: stores per pixel", min=0)
+    accumulate_multiplies: int = param(0, "instructions", "software ACCUMULATE: multiplies per pixel", min=0)
+    accumulate_alu: int = param(18, "instructions", "software ACCUMULATE: alu per pixel", min=0)
+    clear_accumulate_loads: int = param(5, "instructions", "software CLEAR_ACCUMULATE: loads per pixel", min=0)
+    clear_accumulate_stores: int = param(4, "instructions", "software CLEAR_ACCUMULATE: stores per pixel", min=0)
+    clear_accumulate_multiplies: int = param(0, "instructions", "software CLEAR_ACCUMULATE: multiplies per pixel", min=0)
+    clear_accumulate_alu: int = param(14, "instructions", "software CLEAR_ACCUMULATE: alu per pixel", min=0)
+    load_loads: int = param(5, "instructions", "software LOAD: loads per pixel", min=0)
+    load_stores: int = param(4, "instructions", "software LOAD: stores per pixel", min=0)
+    load_multiplies: int = param(0, "instructions", "software LOAD: multiplies per pixel", min=0)
+    load_alu: int = param(14, "instructions", "software LOAD: alu per pixel", min=0)
+    add_loads: int = param(4, "instructions", "software ADD: loads per pixel", min=0)
+    add_stores: int = param(4, "instructions", "software ADD: stores per pixel", min=0)
+    add_multiplies: int = param(0, "instructions", "software ADD: multiplies per pixel", min=0)
+    add_alu: int = param(6, "instructions", "software ADD: alu per pixel", min=0)
+    mult_loads: int = param(4, "instructions", "software MULT: loads per pixel", min=0)
+    mult_stores: int = param(4, "instructions", "software MULT: stores per pixel", min=0)
+    mult_multiplies: int = param(4, "instructions", "software MULT: multiplies per pixel", min=0)
+    mult_alu: int = param(6, "instructions", "software MULT: alu per pixel", min=0)
+    return_loads: int = param(4, "instructions", "software RETURN (before its pixels are sent): loads per pixel", min=0)
+    return_stores: int = param(1, "instructions", "software RETURN (before its pixels are sent): stores per pixel", min=0)
+    return_multiplies: int = param(4, "instructions", "software RETURN (before its pixels are sent): multiplies per pixel", min=0)
+    return_alu: int = param(24, "instructions", "software RETURN (before its pixels are sent): alu per pixel", min=0)
+    convolve_loads: int = param(49, "instructions", "software accum_convolve (3x3): loads per pixel", min=0)
+    convolve_stores: int = param(4, "instructions", "software accum_convolve (3x3): stores per pixel", min=0)
+    convolve_multiplies: int = param(0, "instructions", "software accum_convolve (3x3): multiplies per pixel", min=0)
+    convolve_alu: int = param(120, "instructions", "software accum_convolve (3x3): alu per pixel", min=0)
 
 
 @dataclass(frozen=True)
 class GeometryEngineConfig(ClockedConfig):
-    """Timing of the Geometry Engine: the pipeline's first unit, fed by the host from cycle 0.
+    """Timing of the Geometry Engine: fed by the host over the bus, through its input FIFO.
 
     One server at the vertex rate of its 4 SIMD datapaths (pstech/11: up to 4 vertices at once), so
     a cost here is the datapaths' time for a group divided by the group's vertices. A vertex costs
@@ -220,6 +269,8 @@ class GeometryEngineConfig(ClockedConfig):
     """
 
     clock_mhz: float = param(16.0, "MHz", "clock", min=1.0, max=10000.0)
+    fifo_depth: int = param(64, "items", "input FIFO from the host, in vertices, commands or pixel rows", min=1,
+                            max=4096)
     vertex_cycles: float = param(16.0, "cycles", "per vertex: transform, window transform, snapping", min=0.0)
     light_cycles: float = param(5.0, "cycles", "per light evaluated for one lit vertex", min=0.0)
     clip_cycles: float = param(48.0, "cycles", "per triangle that is clipped (split against the planes)", min=0.0)
@@ -273,19 +324,26 @@ class SpanProcessorConfig(ClockedConfig):
 class ImageEngineConfig(ClockedConfig):
     """Timing of each Image Engine: fragments, pixel writes, clears and accumulation ops on its pixels.
 
-    An item's cycles are its operation's cycles (the table below) plus its memory bytes over
-    memory_bytes_per_cycle (the engine waits for its memory; page and bank effects are not modelled).
-    A fragment's bytes are the ones the functional model counts for its outcome: stencil read and
-    write, z read and write, colour read (blending) and write, per draw buffer. Clears of colour, z
-    and stencil use the fast clear (VRAM block writes) at fast_clear_pixels_per_cycle; an
-    accumulation op costs its cycles per pixel plus its bytes (colour read 4, accumulation read or
-    write 8 per pixel).
+    An item's cycles are its operation's cycles (the table below) plus the time of its accesses to
+    the engine's memory: each read or write of a pixel's colour, z, stencil or accumulation value at
+    that buffer's access cost, and a read-modify-write turnaround for every buffer the item both reads
+    and writes (the engine waits for its memory; page and bank effects are not modelled). A fragment's
+    accesses are the ones the functional model counts for its outcome: stencil read and write, z read
+    and write, colour read (blending) and write, per draw buffer. Clears of colour, z and stencil use
+    the fast clear (VRAM block writes) at fast_clear_pixels_per_cycle and the accumulation buffer's
+    clear accum_clear_pixels_per_cycle; an accumulation op costs its cycles per pixel plus its accesses
+    (ACCUMULATE: a colour read, an accumulation read and write). The item's sum is rounded up once to
+    whole cycles.
     """
 
     clock_mhz: float = param(10.0, "MHz", "clock", min=1.0, max=10000.0)
     fifo_depth: int = param(8, "items", "input FIFO, in fragments or commands", min=1, max=4096)
-    memory_bytes_per_cycle: float = param(4.0, "bytes", "framebuffer and accumulation memory bytes per cycle",
-                                          min=0.001)
+    colour_access_cycles: float = param(1.0, "cycles", "one read or write of a pixel's colour (32 bits)", min=0.0)
+    depth_access_cycles: float = param(0.75, "cycles", "one read or write of a pixel's z", min=0.0)
+    stencil_access_cycles: float = param(0.25, "cycles", "one read or write of a pixel's stencil", min=0.0)
+    accum_access_cycles: float = param(2.0, "cycles", "one read or write of a pixel's accumulation value", min=0.0)
+    rmw_turnaround_cycles: float = param(0.0, "cycles", "extra per buffer an item reads and then writes (the "
+                                         "memory's turnaround from read to write)", min=0.0)
     fragment_cycles: float = param(1.0, "cycles", "per fragment received, before its memory accesses", min=0.0)
     blend_cycles: float = param(2.0, "cycles", "extra per blended colour write", min=0.0)
     pixel_write_cycles: float = param(1.0, "cycles", "per pixel of a pixel write, before its memory access",

@@ -128,6 +128,8 @@ class AccumOp(Record):
 
     op: str
     owners: Owners
+    # convolve: reads_from[e, e'] when engine e reads pixels engine e' owns (a pixel's neighbours)
+    reads_from: np.ndarray | None = None
 
 
 @dataclass

@@ -21,7 +21,7 @@ from archsim.core.fixedpoint import Rounding, round_fraction
 from archsim.core.records import AccumOp, Clear, Owners, PixelWrite
 from archsim.memory.accumulation_buffer import AccumulationBuffer
 from archsim.memory.framebuffer import COLOUR_BYTES, Box, Framebuffer
-from archsim.units.interleave import owners
+from archsim.units.interleave import neighbour_owners, owners
 
 if TYPE_CHECKING:
     from archsim.decoder import GLState
@@ -107,4 +107,7 @@ class BoxOperations:
             colour = fb.colour[st.read_buffer][np.ix_(ys, xs)]
             fb.traffic.read("colour", 9 * box.pixels * COLOUR_BYTES)  # each pixel's 3x3 neighbourhood
             self.accumulation.accumulate_convolved(box, colour, kernel)
-        return AccumOp("convolve", self.owners(box))
+        r = self.raster
+        reads = neighbour_owners(box, fb.window, r.span_processors, r.image_engines_per_span_processor,
+                                 r.image_engine_interleave)
+        return AccumOp("convolve", self.owners(box), reads_from=reads)

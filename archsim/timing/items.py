@@ -1,7 +1,8 @@
 """A chunk's items, as the timing network's arrays (network.py's model) in preorder.
 
 Each draw call or operation is one chunk, its items in preorder (each followed by its subtree: a
-vertex, its reorganizer item, its triangles, each with its spans, each with its fragments), so that
+vertex's host item, its geometry engine item, its reorganizer item, its triangles, each with its
+spans, each with its fragments), so that
 fast.sweep solves it in one pass (chunks.ChunkedTiming). A draw call's items are written straight into
 preorder by one kernel (draw_chunk); operations on boxes of pixels are given level after level
 (Level: one unit level's items) and merged into preorder (assemble, chunks.preorder).
@@ -19,74 +20,81 @@ from archsim.timing.chunks import preorder
 
 @dataclass
 class Level:
-    """One unit level's items of a chunk: n items, their unit and service ticks (each an int for all
-    of them, or an (n,) array) and parent (index into the level above; None for source items)."""
+    """One unit level's items of a chunk: n items, their unit, service ticks and ready floors (each an
+    int for all of them, or an (n,) array) and parent (index into the level above; None for source
+    items)."""
 
     n: int
     unit: int | np.ndarray
     service: int | np.ndarray
     parent: np.ndarray | None
+    ready: int | np.ndarray = 0
 
     @classmethod
     def source(cls, unit, service):
         service = np.asarray(service, np.int64)
         return cls(len(service), unit, service, None)
 
-    def join(self, other: Level) -> Level:
-        """Two source levels one after the other."""
-        unit = np.concatenate([np.broadcast_to(lv.unit, lv.n) for lv in (self, other)])
-        service = np.concatenate([np.broadcast_to(lv.service, lv.n) for lv in (self, other)])
-        return Level(self.n + other.n, unit, service, None)
-
-    def shifted(self, k: int) -> Level:
-        return Level(self.n, self.unit, self.service, self.parent + k)
+    def after(self, unit: int, service: int, parent: int | None) -> Level:
+        """The level with one item before its own (parent None for a source level), its own items'
+        parents shifted past the item at the front of the level above."""
+        cat = lambda a, b: np.concatenate([[a], np.broadcast_to(b, self.n)])  # noqa: E731
+        parents = None if parent is None else np.concatenate([[parent], self.parent + 1])
+        return Level(self.n + 1, cat(unit, self.unit), cat(service, self.service), parents, cat(0, self.ready))
 
 
 def assemble(levels: list[Level]):
     """The chunk's item arrays in preorder (chunks.preorder: each item followed by its subtree, so
-    that the chunk's timing is one sweep), parents as global indices."""
+    that the chunk's timing is one sweep), parents as global indices: (unit, service, parent, ready)."""
     N = sum(lv.n for lv in levels)
-    unit, service, parent = (np.empty(N, np.int64) for _ in range(3))
+    unit, service, parent, ready = (np.empty(N, np.int64) for _ in range(4))
     level_start = np.zeros(len(levels) + 1, np.int64)
     for k, lv in enumerate(levels):  # level after level, each into its slice
         start = level_start[k]
         end = level_start[k + 1] = start + lv.n
         unit[start:end] = lv.unit
         service[start:end] = lv.service
+        ready[start:end] = lv.ready
         if lv.parent is None:
             parent[start:end] = -1
         else:
             np.add(lv.parent, level_start[k - 1], out=parent[start:end])
     out = tuple(np.empty(N, np.int64) for _ in range(3))
-    if not preorder(level_start, unit, service, parent, *out):  # pragma: no cover - the levels' order rule
-        raise RuntimeError("timing chunk: a level's parents are not in order")
-    return out
+    ready_out = np.empty(N, np.int64)
+    # the same permutation twice (preorder depends on the units and parents only): once for the
+    # services, once for the ready floors
+    if not (preorder(level_start, unit, service, parent, *out)
+            and preorder(level_start, unit, ready, parent, out[0].copy(), ready_out, out[2].copy())):
+        raise RuntimeError("timing chunk: a level's parents are not in order")  # pragma: no cover
+    return (*out, ready_out)
 
 
 @kernel
-def draw_chunk(ids, ge_service, head, host_free, vr_service, triangle_vertex, pe_service, span_triangle, span_length,
-               ae_service, n_ie, sp_service, sp_first_service, engine, ie_service, result, unit, service, parent,
-               ready):
+def draw_chunk(ids, head, vertex_service, ge_service, vr_service, triangle_vertex, pe_service, span_triangle,
+               span_length, ae_service, n_ie, sp_service, sp_first_service, engine, ie_service, result, unit,
+               service, parent, ready):
     """A draw call's items straight into preorder (the module docstring's items; chunks.preorder's
-    order): the pending commands' item if head > 0 (its geometry engine ticks), then per vertex its
-    geometry engine item, its reorganizer item, and per triangle it completes the poly engine item,
-    per span of that the area engine item, per fragment of that its span processor and image engine
-    items. The sources (the head and the vertices) are ready at host_free. Every index is read in
-    order (triangle_vertex and span_triangle are nondecreasing); returns the number of items written,
-    short if they are not. ids: the unit ids of the geometry engine, reorganizer, poly engine, area
-    engine and the first span processor and image engine (topology.Layout)."""
-    ge, vr, pe, ae, sp0, ie0 = ids[0], ids[1], ids[2], ids[3], ids[4], ids[5]
+    order): if head[0] > 0 the pending commands' host item (head[0] ticks) and its geometry engine
+    item (head[1]), then per vertex its host item (vertex_service), its geometry engine item, its
+    reorganizer item, and per triangle it completes the poly engine item, per span of that the area
+    engine item, per fragment of that its span processor and image engine items. Every index is read
+    in order (triangle_vertex and span_triangle are nondecreasing); returns the number of items
+    written, short if they are not. ids: the unit ids of the host, geometry engine, reorganizer, poly
+    engine, area engine and the first span processor and image engine (topology.Layout)."""
+    host, ge, vr, pe, ae, sp0, ie0 = ids[0], ids[1], ids[2], ids[3], ids[4], ids[5], ids[6]
     o = 0
-    if head > 0:
-        unit[0], service[0], parent[0], ready[0] = ge, head, -1, host_free
-        o = 1
+    if head[0] > 0:
+        unit[0], service[0], parent[0], ready[0] = host, head[0], -1, 0
+        unit[1], service[1], parent[1], ready[1] = ge, head[1], 0, 0
+        o = 2
     m, ns = triangle_vertex.shape[0], span_triangle.shape[0]
     t = s = f = 0
     for j in range(ge_service.shape[0]):
-        unit[o], service[o], parent[o], ready[o] = ge, ge_service[j], -1, host_free
-        unit[o + 1], service[o + 1], parent[o + 1], ready[o + 1] = vr, vr_service, o, 0
-        v = o + 1
-        o += 2
+        unit[o], service[o], parent[o], ready[o] = host, vertex_service, -1, 0
+        unit[o + 1], service[o + 1], parent[o + 1], ready[o + 1] = ge, ge_service[j], o, 0
+        unit[o + 2], service[o + 2], parent[o + 2], ready[o + 2] = vr, vr_service, o + 1, 0
+        v = o + 2
+        o += 3
         while t < m and triangle_vertex[t] == j:
             unit[o], service[o], parent[o], ready[o] = pe, pe_service, v, 0
             tri = o

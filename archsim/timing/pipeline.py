@@ -1,39 +1,42 @@
 """The VGX's timing: the functional units' work items run through one FIFO-coupled network.
 
-The network (network.py's model: one server per unit, input FIFOs of the configured depth counted in
-items of the upstream unit, blocking after service), upstream to downstream:
+The network (network.py's model: one server per unit, each starting and handing on items on its own
+clock edges, input FIFOs of the configured depth counted in items of the upstream unit, blocking
+after service, a synchroniser's latency where a FIFO crosses clock domains), upstream to downstream:
 
-    geometry_engine -> vertex_reorganizer -> poly_engine -> area_engine -> span_processor[i]  (i < 5)
-                                                                        -> image_engine[4 i + k]  (k < 4)
-
-The host supplies the Geometry Engine's items (it is the source unit: no FIFO; the host is never the
-bottleneck of command issue, but its own work, software accumulation, delays what it issues next).
+    host -> geometry_engine -> vertex_reorganizer -> poly_engine -> area_engine -> span_processor[i]  (i < 10)
+                                                                                -> image_engine[4 i + k]  (k < 4)
 
 What an item is, per unit (each built with numpy from the functional model's work, never per pixel
 in Python):
-- draw call: one geometry_engine item per vertex sent; one vertex_reorganizer item per vertex, whose
-  children are the triangles it completes (a triangle leaves the reorganizer when its last vertex
-  arrives; clipping may make several, culling none); one poly_engine item per triangle set up, whose
-  children are its spans; one area_engine item per span, whose children are its fragments, all in
-  span_processor[x mod 5]; one span_processor item per fragment (the first of a span also pays the
+- draw call: one host item per vertex sent (its bytes over the bus: a vertex, and its normal when the
+  draw call is lit), whose child is its geometry_engine item; one vertex_reorganizer item per vertex,
+  whose children are the triangles it completes (a triangle leaves the reorganizer when its last
+  vertex arrives; clipping may make several, culling none); one poly_engine item per triangle set up,
+  whose children are its spans; one area_engine item per span, whose children are its fragments, all
+  in span_processor[x mod n]; one span_processor item per fragment (the first of a span also pays the
   span's setup), whose child is the fragment's image_engine item, costed by its outcome (the tests
-  passed or failed, the bytes it moved, blending).
-- a command that reaches the image engines (clears, accumulation ops): one item each at the geometry
-  engine, reorganizer and poly engine, then one area_engine item per span processor with work, one
-  span_processor item per image engine with work, and that engine's item doing its pixels.
-- a pixel write (draw_pixels, software RETURN): the same, one row of the box at a time, the geometry
-  engine's item moving the row's pixels through its pixel path; rows pipeline behind each other.
-- state commands (matrices, enables, ...): command_cycles each at the geometry engine, gathered into
-  one childless item ahead of the next draw call or operation.
-- software accumulation (accum.implementation = "software", the base VGX): an op that reads the colour
-  buffer waits until the pipeline has drained (as glReadPixels does), the host reads the pixels and
-  does the op in its memory; nothing after it is issued before the host is done. RETURN computes on
-  the host and then writes its pixels down the pipeline.
+  passed or failed, its memory accesses, blending).
+- a command that reaches the image engines (clears, accumulation ops): one item each at the host (a
+  command's bytes), geometry engine, reorganizer and poly engine, then one area_engine item per span
+  processor with work, one span_processor item per image engine with work, and that engine's item
+  doing its pixels. accum_convolve reads its pixels' neighbours, which other engines own: each
+  engine's item starts only when every engine whose pixels it reads has finished what came before.
+- a pixel write (draw_pixels, software RETURN): the same, one row of the box at a time, the host's item
+  sending the row's pixels and the geometry engine's moving them through its pixel path; rows
+  pipeline behind each other.
+- state commands (matrices, enables, ...): gathered into one host item (their bytes) and one childless
+  geometry engine item (command_cycles each) ahead of the next draw call or operation.
+- software accumulation (accum.implementation = "software", the base VGX): a host item per op, doing
+  the op on the host's copy of the accumulation buffer; one that reads the colour buffer waits until
+  the pipeline has drained (as glReadPixels does). The host does one thing at a time, so nothing after
+  an op is sent before it is done. RETURN computes on the host and then writes its pixels down the
+  pipeline.
 
-Service times: an item's cost in cycles of its unit's clock, from the unit's cost table (topology.py), times the
-unit's ticks per cycle, rounded up to a whole tick (costs are read as exact decimals, so 0.8 cycles
-is 4/5 exactly), and at least one tick. The model clock ("cycles" in every figure) is the least common
-multiple of the unit clocks, so every unit cycle is a whole number of model cycles.
+Service times: an item's cost in cycles of its unit's clock, from the unit's cost table (topology.py),
+read as exact decimals (0.8 cycles is 4/5) and summed, rounded up once to whole cycles (at least one),
+each cycle the unit's period in ticks of the common time base (the least common multiple of the unit
+clocks).
 
 The network's units, their FIFOs and cost tables are data (topology.py). The machine hands every
 command's work record (archsim/core/records.py) to consume(), the model's one entry point. Each draw
@@ -51,7 +54,7 @@ from functools import singledispatchmethod
 import numpy as np
 
 from archsim.core.config import Config
-from archsim.core.records import AccumOp, Clear, DrawItems, Owners, PixelWrite, StateChange, Swap
+from archsim.core.records import MEMORIES, AccumOp, Clear, DrawItems, Owners, PixelWrite, StateChange, Swap, Traffic
 from archsim.timing.chunks import ChunkedTiming
 from archsim.timing.items import Level, assemble, draw_chunk
 from archsim.timing.network import Network
@@ -60,6 +63,8 @@ from archsim.timing.topology import layout
 
 # The accumulation ops that take the colour buffer in: they end a pass, and in software they read pixels back.
 READS_COLOUR = ("accumulate", "load", "clear_accumulate", "convolve")
+UNITS = ("host", "geometry_engine", "vertex_reorganizer", "poly_engine", "area_engine", "span_processor",
+         "image_engine")
 
 
 class PipelineTiming:
@@ -68,25 +73,23 @@ class PipelineTiming:
         self.unit_names, self.clock_khz, self.costs = lay.unit_names, lay.clock_khz, lay.costs
         self.n_ie = config.raster.image_engines_per_span_processor
         self.sp0, self.ie0 = lay.first["span_processor"], lay.first["image_engine"]
-        self.ids = np.array([lay.first[n] for n in ("geometry_engine", "vertex_reorganizer", "poly_engine",
-                                                   "area_engine", "span_processor", "image_engine")], np.int64)
-        self.chunks = ChunkedTiming(lay.network_names, lay.parent_unit, lay.fifo_depth)
+        self.ids = np.array([lay.first[n] for n in UNITS], np.int64)
+        self.chunks = ChunkedTiming(lay.unit_names, lay.parent_unit, lay.fifo_depth)
         self.software = config.accum.implementation == "software"
-        self.ledger = Ledger(self.unit_names, self.clock_khz, self.software)
+        self.ledger = Ledger(self.unit_names, self.clock_khz, lay.period)
         self.recorded: list | None = None  # set to [] to keep every chunk's items (for the stepped reference)
         self.pending = 0  # state commands not yet issued
-        self.host_free = 0  # the host's work is done by this cycle
-        self._chunk_busy = np.zeros(len(lay.network_names), np.int64)  # the last chunk's busy cycles per unit
+        self._chunk_busy = np.zeros(len(lay.unit_names), np.int64)  # the last chunk's busy ticks per unit
 
     @property
     def end(self) -> int:
-        """The cycle at which all the work issued so far is done."""
-        return max(self.chunks.drain_cycle, self.host_free)
+        """The tick at which all the work issued so far is done."""
+        return self.chunks.drain_cycle
 
     # ------------------------------------------------------------------------- the work records
     def consume(self, record) -> None:
         """One command's work record: its traffic is accounted, its items timed. A draw call's cost is
-        the cycles it adds to the end of the work issued so far (the pipeline overlaps it with what came
+        the ticks it adds to the end of the work issued so far (the pipeline overlaps it with what came
         before; state commands before it are issued with it), with its busiest unit."""
         self.ledger.add_traffic(record.traffic)
         before = self.end
@@ -94,7 +97,7 @@ class PipelineTiming:
         if isinstance(record, DrawItems):
             busiest = int(np.argmax(self._chunk_busy))
             self.ledger.open.draws.append((record.line, self.end - before, self.unit_names[busiest],
-                                           int(self._chunk_busy[busiest])))
+                                           self.ledger.in_cycles(busiest, int(self._chunk_busy[busiest]))))
 
     @singledispatchmethod
     def _consume(self, record) -> None:  # pragma: no cover - every record type has its method below
@@ -115,7 +118,7 @@ class PipelineTiming:
         per_pixel = ie.q["fast_clear_pixel"] if record.planes else 0
         accum = record.accum
         if accum and self.software:
-            self._host_op("clear", record.owners, reads=False)
+            self._host_op("clear", record.owners, record.traffic, reads=False)
             accum = False
         per_pixel += ie.q["accum_clear_pixel"] if accum else 0
         if per_pixel:
@@ -125,18 +128,19 @@ class PipelineTiming:
 
     @_consume.register
     def _(self, record: AccumOp) -> None:
-        """An accumulation op on the box, costed by the bytes the memories moved for it."""
+        """An accumulation op on the box, costed by its memory accesses (the bytes the memories moved)."""
         op, owners = record.op, record.owners
         before = self.end
         if self.software:
-            self._host_op(op, owners, reads=op in READS_COLOUR)
+            self._host_op(op, owners, record.traffic, reads=op in READS_COLOUR)
             if op == "return":
-                self._pixel_write(owners, record.traffic.moved("colour"))
+                self._pixel_write(owners, record.traffic)
         elif owners.pixels:
             ie = self.costs["image_engine"]
-            # a clear of the accumulation buffer is a block write: its rate, not its bytes, sets its time
-            kind, nbytes = ("accum_clear_pixel", 0) if op == "clear" else (op, record.traffic.total())
-            self._engine_op(owners, ie.q[kind], nbytes)
+            if op == "clear":  # a block write: its rate, not its accesses, sets its time
+                self._engine_op(owners, ie.q["accum_clear_pixel"])
+            else:
+                self._engine_op(owners, ie.q[op], record.traffic, waits=record.reads_from)
         else:
             self.command()
         self.flush()
@@ -146,7 +150,7 @@ class PipelineTiming:
 
     @_consume.register
     def _(self, record: PixelWrite) -> None:
-        self._pixel_write(record.owners, record.traffic.total())
+        self._pixel_write(record.owners, record.traffic)
 
     @_consume.register
     def _(self, record: Swap) -> None:
@@ -156,25 +160,25 @@ class PipelineTiming:
 
     # ------------------------------------------------------------------------- items
     def command(self) -> None:
-        """A state command: it costs the geometry engine command_cycles, issued with the next chunk."""
+        """A state command: it costs the host its bytes and the geometry engine command_cycles, issued
+        with the next chunk."""
         self.pending += 1
 
     def draw(self, d: DrawItems) -> None:
-        ge, vr, pe, ae, sp, ie = (self.costs[k] for k in ("geometry_engine", "vertex_reorganizer", "poly_engine",
-                                                          "area_engine", "span_processor", "image_engine"))
+        host, ge, vr, pe, ae, sp, ie = (self.costs[k] for k in UNITS)
         n, m = d.vertices, d.triangle_vertex.shape[0]
         g = ge.q
         ge_num = np.full(n, g["vertex"] + d.lights * g["light"], np.int64)
         ge_num += d.clipped_at_vertex * g["clip"]
         ns, nf = d.span_length.shape[0], d.engine.shape[0]
         head = self._take_pending()
-        N = (head > 0) + 2 * n + m + ns + 2 * nf
+        N = 2 * (head[0] > 0) + 3 * n + m + ns + 2 * nf
         unit, service, parent, ready = (np.empty(N, np.int64) for _ in range(4))
         o = d.outcomes
-        per = (ie.q["fragment"] + o.blends * ie.q["blend"] + o.bytes * ie.q["byte"]
-               if o is not None else np.zeros(3, np.int64))
+        per = (self._fragment_costs(o) if o is not None else np.zeros(3, np.int64))
         sp_ticks = sp.ticks([sp.q["fragment"], sp.q["fragment"] + sp.q["span"]])
-        done = draw_chunk(self.ids, ge.ticks(ge_num), head, self.host_free, int(vr.ticks(vr.q["vertex"])),
+        vertex = host.q["vertex"] + (host.q["normal"] if d.lights else 0)
+        done = draw_chunk(self.ids, head, int(host.ticks(vertex)), ge.ticks(ge_num), int(vr.ticks(vr.q["vertex"])),
                           d.triangle_vertex, int(pe.ticks(pe.q["triangle"])), d.span_triangle, d.span_length,
                           int(ae.ticks(ae.q["span"])), self.n_ie, int(sp_ticks[0]), int(sp_ticks[1]), d.engine,
                           ie.ticks(per), o.result if o is not None else np.zeros(0, np.int8),
@@ -183,15 +187,43 @@ class PipelineTiming:
             raise RuntimeError("timing: a draw call's triangles or spans are out of order")
         self._solve(unit, service, parent, ready)
 
-    def _pixel_write(self, owners: Owners, nbytes: int) -> None:
-        """Pixels from the host written into the box (draw_pixels, software RETURN), row by row."""
+    def _fragment_costs(self, o) -> np.ndarray:
+        """(3,) a fragment's cost per outcome, in 1/denominator image engine cycles: its cycles, its
+        blends, and its memory accesses (each buffer read and written, a turnaround per buffer both
+        read and written)."""
+        ie = self.costs["image_engine"].q
+        access = np.array([ie[f"{m}_access"] for m in MEMORIES], np.int64)
+        reads, writes = o.accesses[:, :, 0], o.accesses[:, :, 1]
+        return (ie["fragment"] + o.blends * ie["blend"] + (reads + writes) @ access
+                + np.minimum(reads, writes).sum(axis=1) * ie["rmw"])
+
+    def _memory_cost(self, traffic: Traffic, memories=MEMORIES) -> Fraction:
+        """The image engines' cost of a box operation's accesses to the memories, in 1/denominator
+        cycles, summed over its pixels: the bytes per memory as accesses of that memory, and a
+        turnaround for every access a read was followed by a write of."""
+        ie, per = self.costs["image_engine"].q, self.layout.bytes_per_access
+        total = Fraction(0)
+        for k, m in enumerate(MEMORIES):
+            if m not in memories:
+                continue
+            read, written = (int(b) for b in traffic.bytes[k])
+            total += Fraction(read + written, per[m]) * ie[f"{m}_access"]
+            total += Fraction(min(read, written), per[m]) * ie["rmw"]
+        return total
+
+    def _pixel_write(self, owners: Owners, traffic: Traffic) -> None:
+        """Pixels from the host written into the box (draw_pixels, software RETURN), row by row: the host
+        sends each row over its bus, the geometry engine moves it through its pixel path, and each
+        engine writes its pixels of it (the colour bytes the command wrote, as colour accesses)."""
         if owners.pixels == 0:
             self.command()
             return
-        ge, ie = self.costs["geometry_engine"], self.costs["image_engine"]
-        per_pixel = ie.q["pixel_write"] + Fraction(nbytes, owners.pixels) * ie.q["byte"]
-        row_ge = np.full(owners.rows, ge.ticks(ge.q["pixel"] * owners.width), np.int64)
-        self._broadcast(owners.per_row(), row_ge, per_pixel)
+        host, ge, ie = self.costs["host"], self.costs["geometry_engine"], self.costs["image_engine"]
+        per_pixel = ie.q["pixel_write"] + self._memory_cost(traffic, ("colour",)) / owners.pixels
+        rows = owners.rows
+        row_host = np.full(rows, host.ticks(host.q["pixel"] * owners.width), np.int64)
+        row_ge = np.full(rows, ge.ticks(ge.q["pixel"] * owners.width), np.int64)
+        self._broadcast(owners.per_row(), row_host, row_ge, per_pixel)
 
     def flush(self) -> None:
         """Issue the state commands still pending (at the end of a frame or run, or before a host op)."""
@@ -212,20 +244,28 @@ class PipelineTiming:
         return self.ledger.schema()
 
     # ------------------------------------------------------------------------- the network
-    def _engine_op(self, owners: Owners, per_pixel, nbytes: int = 0) -> None:
-        """A command every image engine with pixels in the box executes on its pixels."""
-        ie = self.costs["image_engine"]
+    def _engine_op(self, owners: Owners, per_pixel, traffic: Traffic | None = None, waits=None) -> None:
+        """A command every image engine with pixels in the box executes on its pixels: per_pixel (in
+        1/denominator cycles) and its memory accesses, shared among the pixels. waits (engines, engines)
+        bool: engine e's item waits for every engine e' with waits[e, e'] to finish what came before."""
+        host, ge = self.costs["host"], self.costs["geometry_engine"]
         pixels = owners.per_engine()
-        per_pixel = per_pixel + (Fraction(nbytes, owners.pixels) * ie.q["byte"] if owners.pixels else 0)
-        ge = self.costs["geometry_engine"]
-        self._broadcast(pixels[None, :], np.array([ge.ticks(ge.q["command"])]), per_pixel)
+        if traffic is not None and owners.pixels:
+            per_pixel = per_pixel + self._memory_cost(traffic) / owners.pixels
+        ready = None
+        if waits is not None:
+            ie_leave = self.chunks.last_leave[self.ie0:self.ie0 + len(pixels)]
+            ready = np.where(waits, ie_leave[None, :], 0).max(axis=1)
+        self._broadcast(pixels[None, :], np.array([host.ticks(host.q["command"])]),
+                        np.array([ge.ticks(ge.q["command"])]), per_pixel, ready)
 
-    def _broadcast(self, engine_pixels: np.ndarray, ge_ticks: np.ndarray, per_pixel) -> None:
-        """Items (r, engines) of pixels for the image engines, one command per row r: a geometry engine
-        item (ge_ticks[r]), reorganizer and poly engine items, area engine items for the span processors
-        with pixels, span processor items for their engines with pixels, and the engines' items."""
-        vr, pe, ae, sp, ie = (self.costs[k] for k in ("vertex_reorganizer", "poly_engine", "area_engine",
-                                                      "span_processor", "image_engine"))
+    def _broadcast(self, engine_pixels: np.ndarray, host_ticks: np.ndarray, ge_ticks: np.ndarray, per_pixel,
+                   engine_ready: np.ndarray | None = None) -> None:
+        """Items (r, engines) of pixels for the image engines, one command per row r: a host item
+        (host_ticks[r]), a geometry engine item (ge_ticks[r]), reorganizer and poly engine items, area
+        engine items for the span processors with pixels, span processor items for their engines with
+        pixels, and the engines' items (each ready no earlier than engine_ready[engine], if given)."""
+        vr, pe, ae, sp, ie = (self.costs[k] for k in UNITS[2:])
         R = engine_pixels.shape[0]
         r_idx = np.arange(R)
         eng_r, eng_e = np.nonzero(engine_pixels)  # row-major: rows in order, engines in order
@@ -241,54 +281,57 @@ class PipelineTiming:
         num = (pix * per_pixel.numerator + per_pixel.denominator - 1) // per_pixel.denominator  # ceil
         ie_ticks = ie.ticks(num + ie.q["command"])
         ids = self.ids
-        levels = [Level.source(ids[0], ge_ticks),
-                  Level(R, ids[1], int(cmd(vr)), r_idx),
-                  Level(R, ids[2], int(cmd(pe)), r_idx),
-                  Level(ae_keys.size, ids[3], int(cmd(ae)), ae_parent),
+        levels = [Level.source(ids[0], host_ticks),
+                  Level(R, ids[1], ge_ticks, r_idx),
+                  Level(R, ids[2], int(cmd(vr)), r_idx),
+                  Level(R, ids[3], int(cmd(pe)), r_idx),
+                  Level(ae_keys.size, ids[4], int(cmd(ae)), ae_parent),
                   Level(eng_e.size, self.sp0 + sp_of, int(cmd(sp)), sp_parent),
-                  Level(eng_e.size, self.ie0 + eng_e, ie_ticks, np.arange(eng_e.size))]
+                  Level(eng_e.size, self.ie0 + eng_e, ie_ticks, np.arange(eng_e.size),
+                        0 if engine_ready is None else engine_ready[eng_e])]
         self._run(levels)
 
-    def _take_pending(self) -> int:
-        """The geometry engine's ticks for the state commands not yet issued (0 for none); they go first in
-        the next chunk, as one childless item."""
+    def _take_pending(self) -> np.ndarray:
+        """The host's and the geometry engine's ticks for the state commands not yet issued ([0, 0] for
+        none); they go first in the next chunk, as one host item and its childless geometry engine item."""
         if not self.pending:
-            return 0
-        ge = self.costs["geometry_engine"]
-        ticks = int(ge.ticks(self.pending * ge.q["command"]))
+            return np.zeros(2, np.int64)
+        host, ge = self.costs["host"], self.costs["geometry_engine"]
+        out = np.array([host.ticks(self.pending * host.q["command"]), ge.ticks(self.pending * ge.q["command"])],
+                       np.int64)
         self.pending = 0
-        return ticks
+        return out
 
     def _run(self, levels: list) -> None:
-        """Solve one chunk: the pending state commands first, then the levels (GE, VR, PE, AE, SP, IE)."""
+        """Solve one chunk: the pending state commands first, then the levels (host, GE, VR, PE, AE, SP, IE)."""
         head = self._take_pending()
-        if head:
-            first = Level.source(self.ids[0], np.array([head]))
-            levels = [first.join(levels[0])] + levels[1:] if levels else [first]
-            if len(levels) > 1:
-                levels[1] = levels[1].shifted(1)
-        unit, service, parent = assemble(levels)
-        self._solve(unit, service, parent, np.where(parent < 0, self.host_free, 0))  # the host issues the sources
+        if head[0]:
+            if levels:
+                levels = [levels[0].after(self.ids[0], head[0], None), levels[1].after(self.ids[1], head[1], 0),
+                          *(lv if k > 0 else Level(lv.n, lv.unit, lv.service, lv.parent + 1, lv.ready)
+                            for k, lv in enumerate(levels[2:]))]
+            else:
+                levels = [Level.source(self.ids[0], head[:1]), Level(1, self.ids[1], head[1:], np.zeros(1, np.int64))]
+        self._solve(*assemble(levels))
 
     def _solve(self, unit, service, parent, ready) -> None:
         t = self.chunks.run(unit, service, parent, ready=ready)
         self._chunk_busy = t.busy
         if self.recorded is not None:
             self.recorded.append((unit, service, parent, ready))
-        host = np.zeros(1, np.int64)  # the host takes no part in the network
-        self.ledger.attribute(unit, t.start, t.finish, t.leave, np.concatenate([t.busy, host]),
-                              np.concatenate([t.stalled, host]))
+        self.ledger.attribute(unit, t.start, t.finish, t.leave, t.busy, t.stalled)
 
-    def _host_op(self, op: str, owners: Owners, reads: bool) -> None:
-        """Software accumulation: the host's share of an op on the box's pixels."""
+    def _host_op(self, op: str, owners: Owners, traffic: Traffic, reads: bool) -> None:
+        """Software accumulation: the host does the op on its copy of the buffer's pixels (its program
+        per pixel and the bytes of host memory the op moves), after reading the colour buffer back if
+        the op takes it in, which waits for the pipeline to drain."""
+        if owners.pixels == 0:
+            return
         self.flush()
         h = self.costs["host"]
-        start = max(self.chunks.drain_cycle, self.host_free) if reads else self.host_free
-        num = owners.pixels * (h.q[op] + (h.q["read"] if reads else 0))
-        busy = int(h.ticks(num)) if owners.pixels else 0
-        self.host_free = start + busy
-        self.ledger.attribute(np.array([self.layout.host]), np.array([start]), np.array([start + busy]),
-                              np.array([start + busy]))
+        num = owners.pixels * (h.q[op] + (h.q["read"] if reads else 0)) + traffic.moved("accum") * h.q["byte"]
+        ready = np.array([self.end if reads else 0], np.int64)
+        self._solve(self.ids[:1].copy(), np.array([h.ticks(num)], np.int64), np.array([-1], np.int64), ready)
 
     def recorded_network(self) -> Network:
         """Every chunk recorded so far as one network (the chunks' items in order, parents made global):

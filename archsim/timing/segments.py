@@ -18,10 +18,10 @@ import numpy as np
 
 from archsim.core.records import MEMORIES, Traffic
 
-# A draw call's row in stats.json (each frame's "draw_calls"): its trace line, the model cycles it added
-# to the end of the work issued before it, the unit that was busiest with its items and that unit's
-# busy cycles.
-DRAW_COLUMNS = ("line", "cycles", "busiest_unit", "busiest_busy_cycles")
+# A draw call's row in stats.json (each frame's "draw_calls"): its trace line, the ticks of the common
+# time base it added to the end of the work issued before it, the unit that was busiest with its items
+# and that unit's busy cycles (of its own clock).
+DRAW_COLUMNS = ("line", "ticks", "busiest_unit", "busiest_busy_cycles")
 
 
 @dataclass
@@ -37,12 +37,17 @@ class Segment:
 
 
 class Ledger:
-    """The segments of a run and the open one, with the units' cycles and the traffic attributed to them."""
+    """The segments of a run and the open one, with the units' ticks and the traffic attributed to them."""
 
-    def __init__(self, unit_names: tuple[str, ...], clock_khz: int, software: bool):
-        self.unit_names, self.clock_khz, self.software = unit_names, clock_khz, software
+    def __init__(self, unit_names: tuple[str, ...], clock_khz: int, period: np.ndarray):
+        self.unit_names, self.clock_khz, self.period = unit_names, clock_khz, period
         self.segments: list[Segment] = []
         self.open = self._new()
+
+    def in_cycles(self, u: int, ticks: int) -> int | float:
+        """Ticks of the common time base as cycles of unit u's own clock (an int when whole)."""
+        whole, rest = divmod(int(ticks), int(self.period[u]))
+        return whole if rest == 0 else ticks / int(self.period[u])
 
     def _new(self) -> Segment:
         U = len(self.unit_names)
@@ -104,28 +109,28 @@ class Ledger:
             start = seg.end
         return frames, self.figures(self.segments, 0)
 
-    def _shown(self) -> list[tuple[int, str]]:
-        """The units whose figures are written: the host only when it does software accumulation."""
-        return [(u, n) for u, n in enumerate(self.unit_names) if n != "host" or self.software]
-
     def figures(self, segs: list[Segment], start: int) -> dict:
-        """Timing stats of consecutive segments taken together (a pass, a frame, the run)."""
+        """Timing stats of consecutive segments taken together (a pass, a frame, the run): the interval
+        in ticks of the common time base and in seconds, and per unit its states in its own cycles."""
         end = segs[-1].end if segs else start
-        cycles = end - start
+        ticks = end - start
         U = len(self.unit_names)
         busy = sum((s.busy for s in segs), np.zeros(U, np.int64))
         stalled = sum((s.stalled for s in segs), np.zeros(U, np.int64))
-        seconds = cycles / (self.clock_khz * 1e3)
+        seconds = ticks / (self.clock_khz * 1e3)
         accum = sum(s.accum for s in segs)
-        out = {"timing.cycles": int(cycles), "timing.seconds": seconds, "timing.accum_cycles": int(accum),
-               "timing.accum_share": (accum / cycles) if cycles else 0.0}
-        net = U - 1
-        out["timing.bottleneck"] = self.unit_names[int(np.argmax(busy[:net]))] if cycles else ""
-        for u, name in self._shown():
-            out[f"{name}.busy_cycles"] = int(busy[u])
-            out[f"{name}.stalled_cycles"] = int(stalled[u])
-            out[f"{name}.starved_cycles"] = int(cycles - busy[u] - stalled[u])
-            out[f"{name}.utilization"] = float(busy[u] / cycles) if cycles else 0.0
+        out = {"timing.ticks": int(ticks), "timing.seconds": seconds,
+               "timing.accum_seconds": accum / (self.clock_khz * 1e3),
+               "timing.accum_share": (accum / ticks) if ticks else 0.0}
+        share = busy / ticks if ticks else np.zeros(U)
+        top = int(np.argmax(share))
+        out["timing.bottleneck"] = self.unit_names[top] if ticks else ""
+        out["timing.bottleneck_busy_share"] = float(share[top]) if ticks else 0.0
+        for u, name in enumerate(self.unit_names):
+            out[f"{name}.busy_cycles"] = self.in_cycles(u, busy[u])
+            out[f"{name}.stalled_cycles"] = self.in_cycles(u, stalled[u])
+            out[f"{name}.starved_cycles"] = self.in_cycles(u, ticks - busy[u] - stalled[u])
+            out[f"{name}.utilization"] = float(share[u])
         traffic = sum((s.traffic for s in segs), np.zeros((len(MEMORIES), 2), np.int64))
         for m, name in enumerate(MEMORIES):
             moved = int(traffic[m].sum())
@@ -135,19 +140,23 @@ class Ledger:
 
     def schema(self) -> dict[str, dict[str, str]]:
         """Unit and description of every name figures() writes."""
-        clock = f"cycles of the {self.clock_khz / 1000:g} MHz model clock (the least common multiple of the unit clocks)"
-        out = {"timing.cycles": {"unit": "cycles", "desc": f"from the interval's start until its work is done; {clock}"},
+        base = f"the common time base ({self.clock_khz / 1000:g} MHz, the least common multiple of the unit clocks)"
+        out = {"timing.ticks": {"unit": "ticks", "desc": f"from the interval's start until its work is done, in "
+                                f"ticks of {base}"},
                "timing.seconds": {"unit": "s", "desc": "modelled time of the interval"},
-               "timing.accum_cycles": {"unit": "cycles", "desc": "cycles the accumulation ops added to the end of "
-                                       "the work (each op: the end after it minus the end before it)"},
-               "timing.accum_share": {"unit": "-", "desc": "accum_cycles / cycles"},
-               "timing.bottleneck": {"unit": "-", "desc": "the pipeline unit with the most busy cycles"}}
-        for _, name in self._shown():
-            out[f"{name}.busy_cycles"] = {"unit": "cycles", "desc": "cycles serving an item"}
-            out[f"{name}.stalled_cycles"] = {"unit": "cycles", "desc": "cycles holding a finished item that the "
-                                             "full FIFO downstream would not take"}
-            out[f"{name}.starved_cycles"] = {"unit": "cycles", "desc": "cycles with no item to serve"}
-            out[f"{name}.utilization"] = {"unit": "-", "desc": "busy_cycles / timing.cycles"}
+               "timing.accum_seconds": {"unit": "s", "desc": "time the accumulation ops added to the end of the "
+                                        "work (each op: the end after it minus the end before it)"},
+               "timing.accum_share": {"unit": "-", "desc": "accum_seconds / seconds"},
+               "timing.bottleneck": {"unit": "-", "desc": "the unit busy for the largest share of the interval "
+                                     "(the host included)"},
+               "timing.bottleneck_busy_share": {"unit": "-", "desc": "the bottleneck's busy time / the interval"}}
+        for u, name in enumerate(self.unit_names):
+            clock = f"cycles of this unit's {self.clock_khz / int(self.period[u]) / 1000:g} MHz clock"
+            out[f"{name}.busy_cycles"] = {"unit": "cycles", "desc": f"serving an item; {clock}"}
+            out[f"{name}.stalled_cycles"] = {"unit": "cycles", "desc": "holding a finished item that the full FIFO "
+                                             f"downstream would not take; {clock}"}
+            out[f"{name}.starved_cycles"] = {"unit": "cycles", "desc": f"with no item to serve; {clock}"}
+            out[f"{name}.utilization"] = {"unit": "-", "desc": "busy time / the interval"}
         for name in MEMORIES:
             out[f"memory.{name}.bytes_moved"] = {"unit": "bytes", "desc": "bytes read and written in the "
                                                  "interval"}

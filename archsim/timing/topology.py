@@ -2,14 +2,16 @@
 
 TOPOLOGY lists the timed units, upstream to downstream, each with its upstream unit, its replica
 count (a config field: how many there are behind each upstream unit), the config field of its input
-FIFO's depth, and its cost table: one entry per item kind the unit serves, naming the config field
-that holds the item's cost in cycles of the unit's clock (or, for a rate, items per cycle: its cost is
-the reciprocal). The host is a timed unit outside the network: it issues the network's source items
-and does software accumulation (accum.implementation = "software").
+FIFO's depth, and its cost table: one entry per item kind the unit serves, saying how the item's cost
+in cycles of the unit's clock follows from the unit's config fields (a field; a rate, items per
+cycle; bytes over bytes per cycle; a host program's instructions times their cycles). The host is the
+network's source: it sends every command, vertex and pixel row over its bus, and does software
+accumulation (accum.implementation = "software") between them.
 
 Everything else is derived (Layout): the network's unit ids and names (`span_processor[3]`), the
-parent-unit and FIFO-depth arrays, the stats names, the model clock (the least common multiple of
-the unit clocks) and each unit's costs as exact integers of model ticks. A cost table that names a
+parent-unit and FIFO-depth arrays, the stats names, the common time base (the least common multiple
+of the unit clocks), each unit's clock period and clock-crossing latency in its ticks, and each
+unit's costs as exact integers of its own cycles. A cost table that names a
 field its config section does not have, or a section with a cost field that no item kind uses, is a
 ConfigError naming the key: every number of a timed section is a cost of something, exactly once.
 """
@@ -28,33 +30,74 @@ from archsim.core.errors import ConfigError
 
 @dataclass(frozen=True)
 class Cost:
-    """A cost table entry: the config field of the unit's section, cycles per item (or items per cycle)."""
+    """A cost table entry: an item kind's cost in cycles of its unit's clock, from the unit's config
+    section: a sum of products of fields (terms; the empty product is 1), divided by the field `per`
+    if one is given (a rate: items per cycle, or bytes over bytes per cycle)."""
 
-    key: str
-    rate: bool = False
+    terms: tuple[tuple[str, ...], ...]
+    per: str | None = None
+
+    @classmethod
+    def cycles(cls, key: str) -> Cost:
+        return cls(((key,),))
+
+    @classmethod
+    def rate(cls, key: str) -> Cost:
+        """One item at `key` items per cycle."""
+        return cls(((),), key)
+
+    @classmethod
+    def over(cls, amount: str, per: str) -> Cost:
+        """`amount` (bytes, say) at `per` of them per cycle."""
+        return cls(((amount,),), per)
+
+    @classmethod
+    def program(cls, op: str) -> Cost:
+        """A host program per pixel: its loads, stores, multiplies and other instructions, each count
+        times its instruction's cycles."""
+        return cls(tuple((f"{op}_{count}", f"{latency}_cycles") for count, latency in
+                         (("loads", "load"), ("stores", "store"), ("multiplies", "multiply"), ("alu", "alu"))))
+
+    def keys(self) -> set[str]:
+        return {k for term in self.terms for k in term} | ({self.per} if self.per else set())
+
+    def value(self, section) -> Fraction:
+        """The cost read from the section, exactly (decimal values as written: 0.8 cycles is 4/5)."""
+        field_value = lambda k: Fraction(str(getattr(section, k)))  # noqa: E731
+        total = sum((math.prod((field_value(k) for k in term), start=Fraction(1)) for term in self.terms),
+                    Fraction(0))
+        return total / field_value(self.per) if self.per else total
 
 
 @dataclass(frozen=True)
 class UnitSpec:
     name: str  # the unit's config section and stats name
-    upstream: str | None  # None: a source, fed by the host
-    costs: dict[str, Cost]  # item kind -> its cost's config field
+    upstream: str | None  # None: the source, the host
+    costs: dict[str, Cost]  # item kind -> its cost
     replicas: str | None = None  # "section.field": how many behind each upstream unit (None: one)
     fifo: str | None = None  # field of the unit's section: its input FIFO's depth in items (None: a source)
-    in_network: bool = True  # False: the host, timed outside the network
 
 
 def _cycles(*kinds: str, **renamed: str) -> dict[str, Cost]:
     """Cost entries whose fields are `<kind>_cycles`, and renamed ones (kind=field)."""
-    return {**{k: Cost(f"{k}_cycles") for k in kinds}, **{k: Cost(v) for k, v in renamed.items()}}
+    return {**{k: Cost.cycles(f"{k}_cycles") for k in kinds}, **{k: Cost.cycles(v) for k, v in renamed.items()}}
 
 
 ACCUM_OPS = ("clear", "accumulate", "clear_accumulate", "load", "add", "mult", "return", "convolve")
+# The framebuffer memories an item can access, in records.MEMORIES order; an image engine access is one
+# pixel's value (the accumulation buffer's per 64 bits: 4 components of 16 bits).
+ACCESS = {"colour": "colour_access_cycles", "depth": "depth_access_cycles", "stencil": "stencil_access_cycles",
+          "accum": "accum_access_cycles"}
 
 TOPOLOGY: tuple[UnitSpec, ...] = (
-    UnitSpec("host", None, {"read": Cost("read_cycles_per_pixel"),
-                            **{op: Cost(f"{op}_cycles_per_pixel") for op in ACCUM_OPS}}, in_network=False),
-    UnitSpec("geometry_engine", None, _cycles("vertex", "light", "clip", "pixel", "command")),
+    UnitSpec("host", None, {"command": Cost.over("command_bytes", "bus_bytes_per_cycle"),
+                            "vertex": Cost.over("vertex_bytes", "bus_bytes_per_cycle"),
+                            "normal": Cost.over("normal_bytes", "bus_bytes_per_cycle"),
+                            "pixel": Cost.over("pixel_bytes", "bus_bytes_per_cycle"),
+                            "read": Cost.cycles("read_cycles_per_pixel"),
+                            "byte": Cost.rate("memory_bytes_per_cycle"),
+                            **{op: Cost.program(op) for op in ACCUM_OPS}}),
+    UnitSpec("geometry_engine", "host", _cycles("vertex", "light", "clip", "pixel", "command"), fifo="fifo_depth"),
     UnitSpec("vertex_reorganizer", "geometry_engine", _cycles("vertex", "command"), fifo="fifo_depth"),
     UnitSpec("poly_engine", "vertex_reorganizer", _cycles("triangle", "command"), fifo="fifo_depth"),
     UnitSpec("area_engine", "poly_engine", _cycles("span", "command"), fifo="fifo_depth"),
@@ -62,26 +105,32 @@ TOPOLOGY: tuple[UnitSpec, ...] = (
              replicas="raster.span_processors", fifo="fifo_depth"),
     UnitSpec("image_engine", "span_processor",
              {**_cycles("fragment", "blend", "pixel_write", "command",
-                        *(op for op in ACCUM_OPS if op != "clear")),
-              "byte": Cost("memory_bytes_per_cycle", rate=True),
-              "fast_clear_pixel": Cost("fast_clear_pixels_per_cycle", rate=True),
-              "accum_clear_pixel": Cost("accum_clear_pixels_per_cycle", rate=True)},
+                        *(op for op in ACCUM_OPS if op != "clear"), rmw="rmw_turnaround_cycles"),
+              **{f"{m}_access": Cost.cycles(key) for m, key in ACCESS.items()},
+              "fast_clear_pixel": Cost.rate("fast_clear_pixels_per_cycle"),
+              "accum_clear_pixel": Cost.rate("accum_clear_pixels_per_cycle")},
              replicas="raster.image_engines_per_span_processor", fifo="fifo_depth"),
 )
 
 
 class UnitCosts:
-    """One unit's cost table as exact integers: q[kind] is the item's cost in 1/denominator model ticks."""
+    """One unit's cost table as exact integers: q[kind] is the item's cost in 1/denominator cycles of
+    the unit's clock; an item's service is its cost rounded up once to whole cycles (at least one),
+    each period ticks of the common time base."""
 
-    def __init__(self, values: dict[str, Fraction], ticks_per_cycle: int):
-        scaled = {k: v * ticks_per_cycle for k, v in values.items()}
-        self.denominator = math.lcm(*(v.denominator for v in scaled.values()))
-        self.q = {k: int(v * self.denominator) for k, v in scaled.items()}
+    def __init__(self, values: dict[str, Fraction], period: int):
+        self.period = period
+        self.denominator = math.lcm(*(v.denominator for v in values.values()))
+        self.q = {k: int(v * self.denominator) for k, v in values.items()}
 
-    def ticks(self, num) -> np.ndarray:
-        """Service ticks of items whose cost is num / denominator ticks: rounded up, at least 1."""
+    def cycles(self, num) -> np.ndarray:
+        """Whole cycles of items whose cost is num / denominator cycles: rounded up, at least 1."""
         num = np.asarray(num, np.int64)
         return np.maximum(1, -((-num) // self.denominator))
+
+    def ticks(self, num) -> np.ndarray:
+        """Service ticks of items whose cost is num / denominator cycles (cycles() of them)."""
+        return self.cycles(num) * self.period
 
 
 def _config_field(config: Config, dotted: str):
@@ -94,76 +143,93 @@ def cost_values(spec: UnitSpec, section) -> dict[str, Fraction]:
     missing or unknown entry is a ConfigError naming the key."""
     names = {f.name for f in fields(section)}
     for kind, cost in spec.costs.items():
-        if cost.key not in names:
-            raise ConfigError(f"{spec.name}.{cost.key}: the timing topology's cost of {kind!r} items names a "
+        for key in sorted(cost.keys() - names):
+            raise ConfigError(f"{spec.name}.{key}: the timing topology's cost of {kind!r} items names a "
                               f"field the [{spec.name}] section does not have")
-    used = {cost.key for cost in spec.costs.values()} | {"clock_mhz", spec.fifo}
+    used = set().union(*(cost.keys() for cost in spec.costs.values())) | {"clock_mhz", "crossing_cycles", spec.fifo}
     for name in sorted(names - used):
         raise ConfigError(f"{spec.name}.{name}: a field of a timed section that is not the cost of any item "
                           f"kind of the timing topology (archsim/timing/topology.py)")
-    out = {}
-    for kind, cost in spec.costs.items():
-        value = Fraction(str(getattr(section, cost.key)))
-        out[kind] = 1 / value if cost.rate else value
-    return out
+    return {kind: cost.value(section) for kind, cost in spec.costs.items()}
 
 
 @dataclass
 class Layout:
-    """The topology laid out for one config: unit ids, names, parent and FIFO arrays, clocks, costs."""
+    """The topology laid out for one config: unit ids, names, parent and FIFO arrays, the common time
+    base, each unit's clock period and crossing latency in its ticks, and the costs."""
 
-    unit_names: tuple[str, ...]  # the network's units, then "host"
-    parent_unit: np.ndarray  # (network units,) int64, -1 for a source
-    fifo_depth: np.ndarray  # (network units,) int64 (1 for a source, which has no FIFO)
+    unit_names: tuple[str, ...]  # the network's units, the host first
+    parent_unit: np.ndarray  # (units,) int64, -1 for the source
+    fifo_depth: np.ndarray  # (units,) int64 (1 for the source, which has no FIFO)
+    period: np.ndarray  # (units,) int64: ticks of the common time base per cycle of the unit's clock
+    latency: np.ndarray  # (units,) int64: ticks before an item from another clock domain can start
     first: dict[str, int]  # spec name -> id of its first replica
     count: dict[str, int]  # spec name -> number of replicas
-    clock_khz: int  # the model clock: the least common multiple of the unit clocks
+    clock_khz: int  # the common time base: the least common multiple of the unit clocks
+    unit_mhz: tuple[float, ...]  # (units,) each unit's own clock
+    bytes_per_access: dict[str, int]  # per framebuffer memory: the bytes of one image engine access
     costs: dict[str, UnitCosts] = field(default_factory=dict)
 
-    @property
-    def network_names(self) -> tuple[str, ...]:
-        return self.unit_names[:-1]
 
-    @property
-    def host(self) -> int:
-        return len(self.unit_names) - 1
+# The common time base's limit: with ticks of at most 100 GHz, int64 holds 2.9 years of modelled time.
+MAX_TIME_BASE_KHZ = 100_000_000
 
 
 def layout(config: Config, topology: tuple[UnitSpec, ...] = TOPOLOGY) -> Layout:
     """Lay the topology out for the config (replica counts, FIFO depths, clocks and costs from it)."""
-    names, parents, depths, first, count = [], [], [], {}, {}
-    for spec in (s for s in topology if s.in_network):
+    khz = {s.name: int(round(getattr(config, s.name).clock_mhz * 1000)) for s in topology}
+    clock_khz = math.lcm(*khz.values())
+    if clock_khz > MAX_TIME_BASE_KHZ:
+        clocks = ", ".join(f"{name}.clock_mhz = {k / 1000:g}" for name, k in khz.items())
+        raise ConfigError(f"{topology[0].name}.clock_mhz: the unit clocks' least common multiple, the timing "
+                          f"model's common time base, would be {clock_khz / 1000:.4g} MHz, above "
+                          f"{MAX_TIME_BASE_KHZ / 1000:g} MHz; choose clocks with a larger common divisor ({clocks})")
+    names, parents, depths, periods, latencies, mhz, first, count = [], [], [], [], [], [], {}, {}
+    for spec in topology:
         section = getattr(config, spec.name)
         per_parent = _config_field(config, spec.replicas) if spec.replicas else 1
         up = [-1] if spec.upstream is None else range(first[spec.upstream],
                                                       first[spec.upstream] + count[spec.upstream])
         first[spec.name], count[spec.name] = len(names), len(up) * per_parent
+        period = clock_khz // khz[spec.name]
+        crossing = spec.upstream is not None and khz[spec.upstream] != khz[spec.name]
         for k in range(count[spec.name]):
             names.append(f"{spec.name}[{k}]" if spec.replicas else spec.name)
             parents.append(up[k // per_parent])
             depths.append(getattr(section, spec.fifo) if spec.fifo else 1)
-    khz = {s.name: int(round(getattr(config, s.name).clock_mhz * 1000)) for s in topology}
-    clock_khz = math.lcm(*khz.values())
-    out = Layout(tuple(names) + tuple(s.name for s in topology if not s.in_network),
-                 np.array(parents, np.int64), np.array(depths, np.int64), first, count, clock_khz)
+            periods.append(period)
+            latencies.append(section.crossing_cycles * period if crossing else 0)
+            mhz.append(section.clock_mhz)
+    fb, accum = config.framebuffer, config.accum
+    out = Layout(tuple(names), np.array(parents, np.int64), np.array(depths, np.int64), np.array(periods, np.int64),
+                 np.array(latencies, np.int64), first, count, clock_khz, tuple(mhz),
+                 {"colour": 4, "depth": (fb.depth_bits + 7) // 8, "stencil": 1, "accum": 8})
+    del accum  # the accumulation access is per 64 bits whatever accum.bits is (ACCESS)
     out.costs = {s.name: UnitCosts(cost_values(s, getattr(config, s.name)), clock_khz // khz[s.name])
                  for s in topology}
     return out
+
+
+def _cost_text(cost: Cost) -> str:
+    body = " + ".join(" x ".join(f"`{k}`" for k in term) or "1" for term in cost.terms)
+    return f"{body} / `{cost.per}`" if cost.per else body
 
 
 def reference_markdown() -> str:
     """The network as configs/README.md shows it: each unit, its upstream, replicas, FIFO and costs."""
     out = ["## The timing network", "",
            "Generated from `archsim/timing/topology.py`, where the network is declared as data. Each timed unit",
-           "is a server with its own clock; the units of the network are joined by input FIFOs of the given",
-           "depth (blocking after service); the host issues the first unit's items and, with",
-           "`accum.implementation = \"software\"`, does the accumulation ops itself. An item's cost is its",
-           "kind's config field, in cycles of the unit's clock (a rate field: items per cycle).", "",
-           "| unit | upstream | how many | FIFO | item kind: cost field |", "|---|---|---|---|---|"]
+           "is a server with its own clock, starting and handing on items on its own clock edges; the units",
+           "are joined by input FIFOs of the given depth (blocking after service), and an item crossing into",
+           "a unit with another clock waits that unit's `crossing_cycles` first. The host is the source: it",
+           "sends every command, vertex and pixel row over its bus and does software accumulation. An item",
+           "kind's cost is read from the unit's section, in cycles of the unit's clock; an item's cycles are",
+           "the sum of its costs rounded up once to whole cycles, at least one. Times are kept in ticks of a",
+           "common time base, the least common multiple of the unit clocks.", "",
+           "| unit | upstream | how many | FIFO | item kind: cost |", "|---|---|---|---|---|"]
     for s in TOPOLOGY:
-        where = s.upstream or ("(issues the sources)" if not s.in_network else "host")
         many = f"`{s.replicas}` per upstream unit" if s.replicas else "1"
         fifo = f"`{s.name}.{s.fifo}`" if s.fifo else "-"
-        costs = ", ".join(f"{k}: `{c.key}`{' (rate)' if c.rate else ''}" for k, c in s.costs.items())
-        out.append(f"| `{s.name}` | {where} | {many} | {fifo} | {costs} |")
+        costs = ", ".join(f"{k}: {_cost_text(c)}" for k, c in s.costs.items())
+        out.append(f"| `{s.name}` | {s.upstream or '(the source)'} | {many} | {fifo} | {costs} |")
     return "\n".join(out) + "\n"

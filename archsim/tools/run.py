@@ -97,7 +97,7 @@ def timing_summary(stats) -> list[str]:
     if not t:
         return []
     frames = [f["timing"] for f in stats.frames]
-    line = f"  time        {_ms(t['timing.seconds'])} modelled at {stats.clock_mhz:g} MHz"
+    line = f"  time        {_ms(t['timing.seconds'])}"
     if frames:
         per = sum(f["timing.seconds"] for f in frames) / len(frames)
         line += f"; {_ms(per)} per frame ({1 / per:.1f} frames/s)" if per else ""
@@ -112,5 +112,7 @@ def timing_summary(stats) -> list[str]:
             groups.setdefault(key.split("[")[0].split(".")[0], []).append(value)
     shown = ", ".join(f"{name.replace('_', ' ')} {100 * max(v):.0f}%" if len(v) == 1 else
                       f"{name.replace('_', ' ')}s {100 * min(v):.0f}-{100 * max(v):.0f}%" for name, v in groups.items())
-    lines.append(f"  busy        {shown}; bottleneck {t['timing.bottleneck']}")
+    lines.append(f"  busy        {shown}")
+    lines.append(f"  bottleneck  {t['timing.bottleneck']} (busy {100 * t['timing.bottleneck_busy_share']:.0f}% "
+                 f"of the time); each unit counts its own clock's cycles in stats.json")
     return lines

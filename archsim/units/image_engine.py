@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from archsim.core.records import MEMORIES
 from archsim.core.jit import fixed_tuple, helper, kernel
 from archsim.core.stats import WorkRecord, counter
 from archsim.core.trace import BLEND_FACTORS, COMPARE, STENCIL_OPS
@@ -259,7 +260,7 @@ def account(table: np.ndarray, result: np.ndarray, state: FragmentState, n_targe
     (engine, outcome) pairs: the outcome (0 passed, 1 stencil failed, 2 depth failed) decides every
     counter, as the stencil ops are fixed for the draw call. Adds to counts; result is each fragment's
     outcome, for the timing model."""
-    matrix, nbytes, blends = _outcome_tables(state, n_targets, framebuffer.depth_bytes)
+    matrix, accesses, blends = _outcome_tables(state, n_targets)
     increments = table @ matrix  # (engines, COUNTERS)
     counts += increments
     totals = dict(zip(COUNTERS, increments.sum(axis=0).tolist()))
@@ -267,15 +268,15 @@ def account(table: np.ndarray, result: np.ndarray, state: FragmentState, n_targe
     for key, (memory, direction, size) in _ACCESS_BYTES.items():
         moved = (framebuffer.depth_bytes if size == "depth" else size) * totals[key]
         (traffic.read if direction == "read" else traffic.write)(memory, moved)
-    return FragmentOutcomes(result=result, bytes=nbytes, blends=blends)
+    return FragmentOutcomes(result=result, accesses=accesses, blends=blends)
 
 
 @functools.lru_cache(maxsize=64)
-def _outcome_tables(state: FragmentState, n_targets: int, depth_bytes: int) -> tuple[np.ndarray, ...]:
-    """outcome_work as a (3, COUNTERS) matrix, with outcome_bytes and the blends per outcome: cached
+def _outcome_tables(state: FragmentState, n_targets: int) -> tuple[np.ndarray, ...]:
+    """outcome_work as a (3, COUNTERS) matrix, with outcome_accesses and the blends per outcome: cached
     per state (a frame has a handful), so the arrays are shared: read them only."""
     per_outcome = outcome_work(state, n_targets)
-    return (np.stack([per_outcome[key] for key in COUNTERS], axis=1), outcome_bytes(per_outcome, depth_bytes),
+    return (np.stack([per_outcome[key] for key in COUNTERS], axis=1), outcome_accesses(per_outcome),
             per_outcome["blended"])
 
 
@@ -305,12 +306,13 @@ def outcome_work(state: FragmentState, n_targets: int) -> dict[str, np.ndarray]:
     return work
 
 
-def outcome_bytes(per_outcome: dict[str, np.ndarray], depth_bytes: int) -> np.ndarray:
-    """Memory bytes one fragment of each outcome moves (all buffers, reads and writes): (3,) int64."""
-    total = np.zeros(3, np.int64)
-    for key, (_, _, size) in _ACCESS_BYTES.items():
-        total += per_outcome[key] * (depth_bytes if size == "depth" else size)
-    return total
+def outcome_accesses(per_outcome: dict[str, np.ndarray]) -> np.ndarray:
+    """Memory accesses of one fragment of each outcome: (3 outcomes, records.MEMORIES, 2) int64, the
+    reads and the writes of each buffer's value for its pixel."""
+    out = np.zeros((3, len(MEMORIES), 2), np.int64)
+    for key, (memory, direction, _) in _ACCESS_BYTES.items():
+        out[:, MEMORIES.index(memory), 0 if direction == "read" else 1] += per_outcome[key]
+    return out
 
 
 @dataclass
@@ -318,5 +320,5 @@ class FragmentOutcomes:
     """What the image engines did with each fragment of a draw call, for the timing model."""
 
     result: np.ndarray  # (nf,) int8: 0 passed, 1 stencil failed, 2 depth failed
-    bytes: np.ndarray  # (3,) memory bytes of one fragment of each outcome
+    accesses: np.ndarray  # (3, memories, 2) reads and writes of each memory by one fragment of each outcome
     blends: np.ndarray  # (3,) blended colour writes of one fragment of each outcome

@@ -56,3 +56,20 @@ def owners(box, n_sp: int, n_ie: int, interleave: str) -> Owners:
     """Which engine owns how many pixels of the box (a framebuffer.Box; empty boxes own none)."""
     return Owners(box.x0, box.y0, box.x1, box.y1,
                   engine_pixel_counts(box.x0, box.y0, box.x1, box.y1, n_sp, n_ie, interleave))
+
+
+def neighbour_owners(box, window, n_sp: int, n_ie: int, interleave: str) -> np.ndarray:
+    """(engines, engines) bool: [e, e'] when a pixel of the box that engine e owns has a neighbour (its
+    3x3 neighbourhood, clamped to the window as accum_convolve's replicated border is) that engine e'
+    owns: the engines whose pixels e reads. Nine lookups per pixel of the box."""
+    n_eng = n_sp * n_ie
+    ys, xs = np.mgrid[box.y0:box.y1, box.x0:box.x1]
+    row_mod = int(interleave == "row-mod")
+    own = engine_code(xs, ys, n_sp, n_ie, row_mod).ravel()
+    out = np.zeros((n_eng, n_eng), np.bool_)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            nx = np.clip(xs + dx, window.x0, window.x1 - 1)
+            ny = np.clip(ys + dy, window.y0, window.y1 - 1)
+            out[own, engine_code(nx, ny, n_sp, n_ie, row_mod).ravel()] = True
+    return out

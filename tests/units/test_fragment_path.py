@@ -234,7 +234,7 @@ def both_ways(X, Y, V, cfg: RasterConfig, state, targets, seed, groups_list):
         assert np.array_equal(counts, ref_counts), groups
         assert traffic(fb) == traffic(ref_fb)
         assert np.array_equal(fed.engine, engine) and np.array_equal(fed.outcomes.result, ref_out.result)
-        assert np.array_equal(fed.outcomes.bytes, ref_out.bytes) and np.array_equal(fed.outcomes.blends,
+        assert np.array_equal(fed.outcomes.accesses, ref_out.accesses) and np.array_equal(fed.outcomes.blends,
                                                                                     ref_out.blends)
         assert fed.work == fr.work
         assert np.array_equal(fed.spans_per_sp, fr.spans_per_sp)

@@ -1,0 +1,36 @@
+"""The sensitivity study (archsim/tools/sensitivity.py): replaying a run's work records through the timing
+model gives exactly the run's timing, and the estimates it moves are config keys marked estimate."""
+
+from pathlib import Path
+
+from archsim.core.config import load_config
+from archsim.core.trace import read_trace
+from archsim.machine import Machine
+from archsim.tools.sensitivity import estimated_keys, recorded, replay
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_replayed_records_time_exactly_as_the_run_did():
+    cfg = load_config(ROOT / "configs" / "vgx-base.toml")
+    path = ROOT / "traces" / "fig3-3x3.jsonl"
+    stats = Machine(cfg, read_trace(path)).run(lambda i, rgba: None)
+    records, line, work = recorded(cfg, path)
+    frames, totals = replay(records, line, cfg)
+    assert totals == stats.timing_totals
+    assert [f for f, _, _ in frames] == [f["timing"] for f in stats.frames]
+    assert work == stats.totals()
+    # and another config's costs change the timing, not the work
+    faster = load_config(ROOT / "configs" / "vgx-base.toml", ["host.clock_mhz=66.0"])
+    assert replay(records, line, faster)[1]["timing.seconds"] < totals["timing.seconds"]
+
+
+def test_the_estimates_are_keys_of_the_timed_sections_marked_estimate():
+    keys = estimated_keys()
+    cfg = load_config(ROOT / "configs" / "vgx.toml")
+    assert "host.accumulate_alu" in keys and "geometry_engine.vertex_cycles" in keys
+    assert "host.load_cycles" not in keys  # sourced (Kane & Heinrich), not an estimate
+    assert "raster.span_processors" not in keys  # not a timed section
+    for key in keys:
+        section, name = key.split(".")
+        assert hasattr(getattr(cfg, section), name), key
