@@ -1,9 +1,12 @@
 """The fast timing model: the recurrences of network.py solved exactly, in time proportional to items.
 
-Every start(j) and leave(j) is the maximum of a few earlier quantities plus constants (network.py's
-model), so the cycles are the longest paths of a directed acyclic graph with two nodes per item:
-    S(j) <- ready(j), L(parent(j)), L(previous item of the unit)                       (start)
+Every start(j) and leave(j) is the clock edge at or after the maximum of a few earlier quantities plus
+constants (network.py's model), so the ticks are the longest paths of a directed acyclic graph with two
+nodes per item, each node's value rounded up to its unit's clock edge once all its inputs are in:
+    S(j) <- ready(j), L(parent(j)) + latency(u), L(previous item of u)                  (start)
     L(j) <- hold(j), S(j) + service(j), S(last child of the token fifo_depth before j)  (leave)
+Rounding commutes with the maximum (edge(max(a, b)) = max(edge(a), edge(b)), edge being a monotone
+ceiling), so rounding each node once, when it is settled, is exact.
 The floors ready and hold are constants: they are the values S and L start from, before any edge.
 Items without children are no tokens: they take no FIFO position, so no leave waits on them.
 The graph is acyclic because every edge points from an earlier item (in its unit's order, or a parent,
@@ -11,7 +14,7 @@ or a token strictly earlier in the same FIFO) or from the item's own start. When
 itself topological (a network in preorder, as the pipeline's chunks are: chunks.preorder) one pass in
 array order solves it (sweep), links and all; otherwise Kahn's algorithm does (link, then solve):
 each node is settled once, after all its predecessors. Either way the cost is O(items), whatever the
-cycle counts are (they only appear as values). The stepped reference (stepped.py) must agree exactly;
+tick counts are (they only appear as values). The stepped reference (stepped.py) must agree exactly;
 tests/timing/test_timing.py holds them to it.
 """
 
@@ -20,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from archsim.core.jit import helper, kernel
-from archsim.timing.network import Network, Timing, unit_totals
+from archsim.timing.network import Network, Timing, edge, timing_of
 
 
 # The link table: one int32 row per item, its fields side by side, so that settling a node touches one or
@@ -78,9 +81,11 @@ def link(item_unit, parent, fifo_depth, T):
 
 
 @helper
-def solve(service, T, S, L, stack):
+def solve(item_unit, service, period, latency, T, S, L, stack):
     """Longest paths by Kahn's algorithm over the S (start) and L (leave) nodes, in place: S and L come
     in holding the floors, T from link (its in-degrees are used up); stack is int32 workspace of 2N.
+    period and latency are per unit (network.py): a node is rounded up to its unit's clock edge when it
+    is settled, and a leave reaches its children's starts latency(their unit) later.
     Returns the number of nodes settled (2 per item unless there is a cycle)."""
     N = service.shape[0]
     top = 0
@@ -93,8 +98,9 @@ def solve(service, T, S, L, stack):
         top -= 1
         node = stack[top]
         settled += 1
-        if node < N:  # S(j) is final
+        if node < N:  # S(j) is final once on its unit's clock edge
             j = node
+            S[j] = edge(S[j], period[item_unit[j]])
             f = S[j] + service[j]
             if f > L[j]:
                 L[j] = f
@@ -111,8 +117,9 @@ def solve(service, T, S, L, stack):
                 if T[m, IN_L] == 0:
                     stack[top] = N + m
                     top += 1
-        else:  # L(j) is final
+        else:  # L(j) is final once on its unit's clock edge
             j = node - N
+            L[j] = edge(L[j], period[item_unit[j]])
             n = T[j, NEXT]
             if n >= 0:
                 if L[j] > S[n]:
@@ -123,9 +130,10 @@ def solve(service, T, S, L, stack):
                     top += 1
             c = T[j, FIRST]
             last = T[j, LAST]
+            arrive = L[j] + latency[item_unit[c]] if c >= 0 else 0  # the token's crossing into the children's FIFO
             while c >= 0:
-                if L[j] > S[c]:
-                    S[c] = L[j]
+                if arrive > S[c]:
+                    S[c] = arrive
                 T[c, IN_S] -= 1
                 if T[c, IN_S] == 0:
                     stack[top] = c
@@ -135,7 +143,7 @@ def solve(service, T, S, L, stack):
 
 
 @helper
-def sweep(item_unit, service, parent, fifo_depth, S, L, last_leave, ring, count, slot, path):
+def sweep(item_unit, service, parent, fifo_depth, period, latency, S, L, last_leave, ring, count, slot, path):
     """The longest paths in one pass, for a network in preorder (every item followed by its subtree,
     children in order: chunks.preorder); returns False, with the outputs unfinished, at the first item
     that shows the order is not preorder.
@@ -146,8 +154,9 @@ def sweep(item_unit, service, parent, fifo_depth, S, L, last_leave, ring, count,
     An item is a token exactly when the next item is its child (its first child follows it). A
     token's release is the largest start among its children (starts grow along a unit's order, so
     it is the last child's), gathered as they come into ring[v, its position mod depth], where the
-    token fifo_depth places later reads it. The order is checked as it goes: each item's parent must
-    be on the current path of ancestors.
+    token fifo_depth places later reads it. Each start and leave is rounded up to its unit's clock edge
+    (period) as soon as its inputs are in, a parent's leave reaching its child latency(child's unit)
+    later. The order is checked as it goes: each item's parent must be on the current path of ancestors.
 
     S and L come in holding the ready and hold floors and leave holding the starts and leaves.
     last_leave (U,): each unit's last leave so far (0 for none), updated; ring (U, >= max depth): per
@@ -164,10 +173,11 @@ def sweep(item_unit, service, parent, fifo_depth, S, L, last_leave, ring, count,
             return False
         u = item_unit[j]
         s = S[j]
-        if p >= 0 and L[p] > s:
-            s = L[p]
+        if p >= 0 and L[p] + latency[u] > s:
+            s = L[p] + latency[u]
         if last_leave[u] > s:
             s = last_leave[u]
+        s = edge(s, period[u])
         S[j] = s
         leave = s + service[j]
         if L[j] > leave:
@@ -180,6 +190,7 @@ def sweep(item_unit, service, parent, fifo_depth, S, L, last_leave, ring, count,
             ring[v, k] = 0
             slot[j] = k
             count[v] += 1
+        leave = edge(leave, period[u])
         L[j] = leave
         last_leave[u] = leave
         if p >= 0 and s > ring[u, slot[p]]:  # p's token is released when its last child starts
@@ -190,14 +201,14 @@ def sweep(item_unit, service, parent, fifo_depth, S, L, last_leave, ring, count,
 
 
 @kernel
-def _simulate_kernel(item_unit, service, parent, fifo_depth, ready, hold):
+def _simulate_kernel(item_unit, service, parent, fifo_depth, period, latency, ready, hold):
     """A whole network's longest paths: sweep for a network in preorder, else its links and solve;
     returns (S, L, settled)."""
     N = item_unit.shape[0]
     U = fifo_depth.shape[0]
     S = ready.copy()
     L = hold.copy()
-    if sweep(item_unit, service, parent, fifo_depth, S, L, np.zeros(U, np.int64),
+    if sweep(item_unit, service, parent, fifo_depth, period, latency, S, L, np.zeros(U, np.int64),
              np.zeros((U, max(1, fifo_depth.max())), np.int64), np.zeros(U, np.int64), np.empty(N, np.int64),
              np.empty(U + 1, np.int64)):
         return S, L, 2 * N
@@ -205,7 +216,7 @@ def _simulate_kernel(item_unit, service, parent, fifo_depth, ready, hold):
     link(item_unit, parent, fifo_depth, T)
     S = ready.copy()
     L = hold.copy()
-    settled = solve(service, T, S, L, np.empty(2 * N, np.int32))
+    settled = solve(item_unit, service, period, latency, T, S, L, np.empty(2 * N, np.int32))
     return S, L, settled
 
 
@@ -218,21 +229,18 @@ def check_size(n_items: int) -> None:
 def kernel_args(net: Network):
     """_simulate_kernel's arguments for net."""
     return (np.asarray(net.item_unit, np.int64), np.asarray(net.service, np.int64), np.asarray(net.parent, np.int64),
-            np.asarray(net.fifo_depth, np.int64), net.ready_floor(), net.hold_floor())
+            np.asarray(net.fifo_depth, np.int64), net.periods(), net.latencies(), net.ready_floor(), net.hold_floor())
 
 
 def simulate(net: Network) -> Timing:
-    """Every item's start, finish and leave cycle, and every unit's busy, stalled and starved cycles.
+    """Every item's start, finish and leave tick, and every unit's busy, stalled, starved and idle ticks
+    (network.timing_of).
 
     The network must be valid (Network.validate, which the builder of a network calls once; it is not
     repeated here because it walks the items in Python)."""
     N = net.n_items
     check_size(N)
-    args = kernel_args(net)
-    service = args[1]
-    S, L, settled = _simulate_kernel(*args)
+    S, L, settled = _simulate_kernel(*kernel_args(net))
     if settled != 2 * N:  # pragma: no cover - the graph is acyclic for every valid network
         raise RuntimeError("timing network has a dependency cycle (is it valid? see Network.validate)")
-    finish = S + service
-    total, busy, stalled, starved = unit_totals(net, finish, L)
-    return Timing(start=S, finish=finish, leave=L, total_cycles=total, busy=busy, stalled=stalled, starved=starved)
+    return timing_of(net, S, L)

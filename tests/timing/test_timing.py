@@ -2,18 +2,21 @@
 against the model's defining properties (archsim/timing/network.py's docstring).
 
 - Random valid networks (a forest of 1-8 units, FIFO depths 1-4, up to 60 items with 0-4 children each,
-  services of 1-6 cycles, and now and then ready/hold floors) must give exactly the same Timing in both
-  models; the stepped model must also satisfy the docstring's recurrence, evaluated literally here
-  (_recurrence) as a third opinion, and the fast model must agree with its kernel run as plain Python
-  too (jit.disabled()).
-- Tight gates (the Ramulator habit): hand-made networks with every cycle written out (childless items
-  and floors among them), and on random networks every start/leave equals the earliest cycle its
-  constraints allow, never one earlier or later.
+  services of 1-6 ticks, now and then ready/hold floors, and mostly clock periods of 1-4 ticks and
+  latencies of 0-3 per unit) must give exactly the same Timing in both models, idle ticks, gap starts
+  and issue ticks included; the stepped model must also satisfy the docstring's recurrence, evaluated
+  literally here (_recurrence) as a third opinion, its busy/stalled/starved/idle must be the
+  docstring's sums (check_totals, which adds them up to the total), and the fast model must agree with
+  its kernel run as plain Python too (jit.disabled()).
+- Tight gates (the Ramulator habit): hand-made networks with every tick written out (childless items,
+  floors, clock edges, latencies, idle against starved among them), and on random networks every
+  start/leave equals the earliest clock edge its constraints allow, never one earlier or later.
 - Closed forms: a stream of identical items runs at the slowest unit's rate; a lone item's latency is the
   sum of the services on its path.
 - FIFO depths change timing only: each unit's start order is fixed, and deeper FIFOs never delay anything.
-- The fast model's cost grows with the items, not the cycles: scaling every service by 1000 scales every
-  cycle by 1000 exactly (the model is max-plus) and leaves the fast model's run time alone.
+- The fast model's cost grows with the items, not the ticks: scaling every service, floor, period and
+  latency by 1000 scales every tick by 1000 exactly (the model is max-plus, and a ceiling to a
+  multiple of k * P is k times the ceiling to a multiple of P) and leaves the fast model's work alone.
 - validate() rejects each broken rule with a message.
 - Chunks (chunks.py): a random network cut into 1-4 chunks between source items' subtrees, solved chunk
   by chunk with the carried state, gives exactly the whole network's timing; hand-made carries too.
@@ -61,9 +64,10 @@ def _floor(values, n):
     return None if values is None else np.array(values, np.int64).reshape(n)
 
 
-def make_net(parent_unit, depth, items, names=None, ready=None, hold=None) -> Network:
+def make_net(parent_unit, depth, items, names=None, ready=None, hold=None, period=None, latency=None) -> Network:
     """A Network from per-unit lists and items given as (unit, service, parent item) in array order,
-    with optional per-item ready/hold floors (lists, or None for all zeros)."""
+    with optional per-item ready/hold floors (lists, or None for all zeros) and per-unit clock periods
+    and latencies (lists, or None for all 1 / all 0)."""
     items = list(items)
     net = Network(
         unit_names=tuple(names or (chr(ord("A") + u) for u in range(len(parent_unit)))),
@@ -74,15 +78,18 @@ def make_net(parent_unit, depth, items, names=None, ready=None, hold=None) -> Ne
         parent=np.array([i[2] for i in items], np.int64).reshape(len(items)),
         ready=_floor(ready, len(items)),
         hold=_floor(hold, len(items)),
+        period=_floor(period, len(parent_unit)),
+        latency=_floor(latency, len(parent_unit)),
     )
     return net
 
 
 def with_(net: Network, **changes) -> Network:
-    """net with some fields replaced (ready=None / hold=None drop a floor)."""
+    """net with some fields replaced (ready=None / hold=None drop a floor, period=None / latency=None the
+    clocks)."""
     fields = dict(unit_names=net.unit_names, parent_unit=net.parent_unit, fifo_depth=net.fifo_depth,
                   item_unit=net.item_unit, service=net.service, parent=net.parent, ready=net.ready,
-                  hold=net.hold)
+                  hold=net.hold, period=net.period, latency=net.latency)
     fields.update({k: v if k == "unit_names" or v is None else np.asarray(v, np.int64) for k, v in changes.items()})
     return Network(**fields)
 
@@ -90,16 +97,18 @@ def with_(net: Network, **changes) -> Network:
 def describe(net: Network) -> str:
     """The network as text that can be pasted back into make_net()."""
     items = [(int(u), int(s), int(p)) for u, s, p in zip(net.item_unit, net.service, net.parent)]
-    floors = "".join(f",\n         {k}={np.asarray(v).tolist()}" for k, v in (("ready", net.ready), ("hold", net.hold))
-                     if v is not None)
+    floors = "".join(f",\n         {k}={np.asarray(v).tolist()}"
+                     for k, v in (("ready", net.ready), ("hold", net.hold), ("period", net.period),
+                                  ("latency", net.latency)) if v is not None)
     return (f"make_net(parent_unit={net.parent_unit.tolist()}, depth={net.fifo_depth.tolist()},\n"
             f"         items={items}{floors})")
 
 
 def describe_timing(t: Timing) -> str:
     return (f"total={t.total_cycles} busy={t.busy.tolist()} stalled={t.stalled.tolist()} "
-            f"starved={t.starved.tolist()}\n start={t.start.tolist()}\n finish={t.finish.tolist()}\n"
-            f" leave={t.leave.tolist()}")
+            f"starved={t.starved.tolist()} idle={t.idle.tolist()}\n start={t.start.tolist()}\n"
+            f" finish={t.finish.tolist()}\n leave={t.leave.tolist()}\n gap_start={t.gap_start.tolist()}\n"
+            f" issued={t.issued.tolist()}")
 
 
 def links(net: Network):
@@ -129,18 +138,37 @@ def links(net: Network):
     return prev, last_child, blocker
 
 
+def roots(net: Network) -> list[int]:
+    """Per item its source ancestor (itself for a source item), by walking up its parents."""
+    par = net.parent.tolist()
+    out = []
+    for j in range(net.n_items):
+        while par[j] >= 0:
+            j = par[j]
+        out.append(j)
+    return out
+
+
+def next_edge(t: int, period: int) -> int:
+    """The least multiple of period that is >= t (network.py's edge, written independently)."""
+    return -(-t // period) * period
+
+
 def _recurrence(net: Network) -> tuple[list[int], list[int]]:
     """start and leave from network.py's recurrence, read literally and iterated to its fixed point
     from below (Jacobi iteration; it converges in at most 2N+1 rounds because the dependencies are
     acyclic, and failing to converge would show a cycle)."""
     N = net.n_items
-    svc, par = net.service.tolist(), net.parent.tolist()
+    svc, par, iu = net.service.tolist(), net.parent.tolist(), net.item_unit.tolist()
     ready, hold = net.ready_floor().tolist(), net.hold_floor().tolist()
+    P, lat = net.periods().tolist(), net.latencies().tolist()
     prev, last_child, blocker = links(net)
     S, L = [0] * N, [0] * N
     for _ in range(2 * N + 2):
-        S2 = [max(L[par[j]] if par[j] >= 0 else 0, L[prev[j]] if prev[j] >= 0 else 0, ready[j]) for j in range(N)]
-        L2 = [max(S2[j] + svc[j], S[last_child[blocker[j]]] if blocker[j] >= 0 else 0, hold[j]) for j in range(N)]
+        S2 = [next_edge(max(L[par[j]] + lat[iu[j]] if par[j] >= 0 else 0, L[prev[j]] if prev[j] >= 0 else 0,
+                            ready[j]), P[iu[j]]) for j in range(N)]
+        L2 = [next_edge(max(S2[j] + svc[j], S[last_child[blocker[j]]] if blocker[j] >= 0 else 0, hold[j]), P[iu[j]])
+              for j in range(N)]
         if S2 == S and L2 == L:
             return S, L
         S, L = S2, L2
@@ -153,22 +181,43 @@ def assert_same(a: Timing, b: Timing, net: Network, what=("fast", "stepped")) ->
                              f"{what[0]}: {describe_timing(a)}\n{what[1]}: {describe_timing(b)}")
 
 
+def idle_parts(net: Network, t: Timing) -> tuple[list[int], list[int], list[int]]:
+    """Per item, from network.py's definitions read literally: the start of its gap (its unit's previous
+    leave, 0 for the first), its issue tick (its root's leave) and the idle ticks of its gap."""
+    prev = links(net)[0]
+    gap_start = [int(t.leave[prev[j]]) if prev[j] >= 0 else 0 for j in range(net.n_items)]
+    issued = [int(t.leave[r]) for r in roots(net)]
+    idle = [len(range(g, min(i, int(s)))) for g, i, s in zip(gap_start, issued, t.start)]
+    return gap_start, issued, idle
+
+
 def check_totals(net: Network, t: Timing) -> None:
-    """Busy/stalled/starved are network.py's per-unit sums, and they add up to the total."""
+    """Busy/stalled/idle/starved are network.py's per-unit sums, and the four add up to the total for
+    every unit; every start and leave is on its unit's clock edge."""
     U = net.n_units
     assert t.total_cycles == (int(t.leave.max()) if net.n_items else 0)
     np.testing.assert_array_equal(t.finish, t.start + net.service)
-    busy, stalled = np.zeros(U, np.int64), np.zeros(U, np.int64)
+    P = net.periods()[net.item_unit]
+    assert (t.start % P == 0).all() and (t.leave % P == 0).all()
+    gap_start, issued, idle_of = idle_parts(net, t)
+    assert t.gap_start.tolist() == gap_start and t.issued.tolist() == issued
+    busy, stalled, idle = np.zeros(U, np.int64), np.zeros(U, np.int64), np.zeros(U, np.int64)
+    last_leave = np.zeros(U, np.int64)
     for j in range(net.n_items):
-        busy[net.item_unit[j]] += net.service[j]
-        stalled[net.item_unit[j]] += t.leave[j] - t.finish[j]
+        u = net.item_unit[j]
+        busy[u] += net.service[j]
+        stalled[u] += t.leave[j] - t.finish[j]
+        idle[u] += idle_of[j]
+        last_leave[u] = t.leave[j]
+    idle += t.total_cycles - last_leave  # the tail, and all of it for a unit without items
     np.testing.assert_array_equal(t.busy, busy)
     np.testing.assert_array_equal(t.stalled, stalled)
-    np.testing.assert_array_equal(t.busy + t.stalled + t.starved, np.full(U, t.total_cycles))
+    np.testing.assert_array_equal(t.idle, idle)
+    np.testing.assert_array_equal(t.busy + t.stalled + t.starved + t.idle, np.full(U, t.total_cycles))
     assert (t.starved >= 0).all() and (t.stalled >= 0).all()
 
 
-def expect(t: Timing, start, finish, leave, total, busy, stalled, starved) -> None:
+def expect(t: Timing, start, finish, leave, total, busy, stalled, starved, idle, gap_start=None, issued=None) -> None:
     assert t.start.tolist() == start
     assert t.finish.tolist() == finish
     assert t.leave.tolist() == leave
@@ -176,6 +225,11 @@ def expect(t: Timing, start, finish, leave, total, busy, stalled, starved) -> No
     assert t.busy.tolist() == busy
     assert t.stalled.tolist() == stalled
     assert t.starved.tolist() == starved
+    assert t.idle.tolist() == idle
+    if gap_start is not None:
+        assert t.gap_start.tolist() == gap_start
+    if issued is not None:
+        assert t.issued.tolist() == issued
 
 
 # ------------------------------------------------------------------------------------- random networks
@@ -258,10 +312,21 @@ def floors(draw, n):
 
 
 @st.composite
+def clocks(draw, U):
+    """(period, latency) for U units: each None a third of the time (all 1 / all 0: one clock, no
+    crossings), else a period of 1-4 ticks and a latency of 0-3 ticks per unit (drawn for sources too:
+    the models must ignore a source's latency)."""
+    period = None if draw(st.integers(0, 2)) == 0 else [draw(st.integers(1, 4)) for _ in range(U)]
+    latency = None if draw(st.integers(0, 2)) == 0 else [draw(st.integers(0, 3)) for _ in range(U)]
+    return period, latency
+
+
+@st.composite
 def networks(draw, max_items=MAX_ITEMS, depths=st.integers(1, 4), with_floors=True):
-    """A random valid network. Each unit draws its own largest service (1-6) and its items draw theirs
-    up to it, so that some units are steadily slower than others and back-pressure is common. Some
-    networks have childless items in units with downstream units, some ready and hold floors."""
+    """A random valid network. Each unit draws its own largest service (1-6 ticks) and its items draw
+    theirs up to it, so that some units are steadily slower than others and back-pressure is common.
+    Some networks have childless items in units with downstream units, some ready and hold floors, most
+    clock periods and latencies (clocks)."""
     parent_unit = draw(forests())
     U = len(parent_unit)
     depth = [draw(depths) for _ in range(U)]  # drawn for sources too: the models must ignore those
@@ -271,7 +336,8 @@ def networks(draw, max_items=MAX_ITEMS, depths=st.integers(1, 4), with_floors=Tr
     items = _draw_items(draw, rnd, parent_unit, slowest, max_items, childless)
     ready = draw(floors(len(items))) if with_floors else None
     hold = draw(floors(len(items))) if with_floors else None
-    net = make_net(parent_unit, depth, items, ready=ready, hold=hold)
+    period, latency = draw(clocks(U))
+    net = make_net(parent_unit, depth, items, ready=ready, hold=hold, period=period, latency=latency)
     net.validate()
     return net
 
@@ -289,7 +355,7 @@ def chunked_networks(draw, max_items=MAX_ITEMS):
     """(net, bounds): a random valid network built chunk by chunk, 1-4 chunks with [a, b) item ranges
     bounds. Each chunk is a valid network of its own (drawn like networks(), childless items included)
     placed after all earlier chunks' items in the arrays, hence in every unit's order; every source
-    item draws a ready floor now and then (the host supplying it late)."""
+    item draws a ready floor now and then (the host supplying it late); the units draw clocks."""
     parent_unit = draw(forests())
     U = len(parent_unit)
     depth = [draw(st.integers(1, 4)) for _ in range(U)]
@@ -304,7 +370,8 @@ def chunked_networks(draw, max_items=MAX_ITEMS):
             items.append((u, svc, p + a if p >= 0 else -1))
             ready.append(draw(st.integers(1, 60)) if p < 0 and draw(st.integers(0, 3)) == 0 else 0)
         bounds.append((a, len(items)))
-    net = make_net(parent_unit, depth, items, ready=ready)
+    period, latency = draw(clocks(U))
+    net = make_net(parent_unit, depth, items, ready=ready, period=period, latency=latency)
     for a, b in bounds:
         chunk_of(net, a, b).validate()
     return net, bounds
@@ -350,7 +417,7 @@ def test_empty_network(model):
     net = make_net([-1, 0], [1, 2], [])
     t = simulator(model)(net)
     assert t.total_cycles == 0
-    assert t.busy.tolist() == t.stalled.tolist() == t.starved.tolist() == [0, 0]
+    assert t.busy.tolist() == t.stalled.tolist() == t.starved.tolist() == t.idle.tolist() == [0, 0]
     assert t.start.shape == t.finish.shape == t.leave.shape == (0,)
 
 
@@ -373,9 +440,11 @@ def test_gate_two_unit_chain_depth_1(model):
     t = simulator(model)(two_chain(1))
     # a0 leaves at 1 and b0 starts at 1, popping a0's token; a1 leaves the moment it finishes (2): the
     # FIFO is empty. a2 finishes at 3 but a1's token fills the FIFO until b1 starts at 6, when b0
-    # leaves: a2 leaves at 6 exactly, not at 5.
+    # leaves: a2 leaves at 6 exactly, not at 5. A is idle once drained (6..16); B is idle until a0, the
+    # root of b0, leaves (0..1), and then never starved: B is the bottleneck.
     expect(t, start=[0, 1, 2, 1, 6, 11], finish=[1, 2, 3, 6, 11, 16], leave=[1, 2, 6, 6, 11, 16],
-           total=16, busy=[3, 15], stalled=[3, 0], starved=[10, 1])
+           total=16, busy=[3, 15], stalled=[3, 0], starved=[0, 0], idle=[10, 1],
+           gap_start=[0, 1, 2, 0, 6, 11], issued=[1, 2, 6, 1, 2, 6])
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -383,7 +452,7 @@ def test_gate_two_unit_chain_depth_2(model):
     t = simulator(model)(two_chain(2))
     # two tokens fit: a2's token has room at its finish (3), so it leaves at 3; B's timing is unchanged
     expect(t, start=[0, 1, 2, 1, 6, 11], finish=[1, 2, 3, 6, 11, 16], leave=[1, 2, 3, 6, 11, 16],
-           total=16, busy=[3, 15], stalled=[0, 0], starved=[13, 1])
+           total=16, busy=[3, 15], stalled=[0, 0], starved=[0, 0], idle=[13, 1])
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -393,33 +462,36 @@ def test_gate_token_released_by_the_last_child(model):
     net = make_net([-1, 0], [1, 1], [(0, 1, -1), (0, 1, -1), (1, 2, 0), (1, 2, 0), (1, 2, 0), (1, 2, 1)])
     t = simulator(model)(net)
     expect(t, start=[0, 1, 1, 3, 5, 7], finish=[1, 2, 3, 5, 7, 9], leave=[1, 5, 3, 5, 7, 9],
-           total=9, busy=[2, 8], stalled=[3, 0], starved=[4, 1])
+           total=9, busy=[2, 8], stalled=[3, 0], starved=[0, 0], idle=[4, 1])
 
 
 @pytest.mark.parametrize("model", MODELS)
 def test_gate_back_pressure_propagates(model):
     # A (1) -> B (1) -> C (10), depth 1 each, 5 items: C's back-pressure blocks B (b2 waits for b1's
     # token, released when c1 starts at 12), and then A (a4 waits for a3's token, released at 12).
+    # C is idle until a0 leaves (0..1) and starved while b0, issued, is in B (1..2); A and B idle once
+    # drained (12..52, 32..52), and B before a0 leaves (0..1).
     items = [(0, 1, -1)] * 5 + [(1, 1, k) for k in range(5)] + [(2, 10, 5 + k) for k in range(5)]
     t = simulator(model)(make_net([-1, 0, 1], [1, 1, 1], items))
     expect(t,
            start=[0, 1, 2, 3, 4] + [1, 2, 3, 12, 22] + [2, 12, 22, 32, 42],
            finish=[1, 2, 3, 4, 5] + [2, 3, 4, 13, 23] + [12, 22, 32, 42, 52],
            leave=[1, 2, 3, 4, 12] + [2, 3, 12, 22, 32] + [12, 22, 32, 42, 52],
-           total=52, busy=[5, 5, 50], stalled=[7, 26, 0], starved=[40, 21, 2])
+           total=52, busy=[5, 5, 50], stalled=[7, 26, 0], starved=[0, 0, 1], idle=[40, 21, 1])
 
 
 @pytest.mark.parametrize("model", MODELS)
 def test_gate_fifo_depth_changes_the_total(model):
     # A: 1, 1, 1, 6 cycles -> B: 6, 1, 1, 1. With depth 1, a2 waits for b1 to start (7) and a3, the
-    # long one, starts only then; with depth 2 a2 leaves at once and a3 overlaps B's long b0.
+    # long one, starts only then; with depth 2 a2 leaves at once and a3 overlaps B's long b0. b3 waits
+    # for a3, which is still in its source unit: B is idle then (9..13 with depth 1), not starved.
     items = [(0, 1, -1), (0, 1, -1), (0, 1, -1), (0, 6, -1), (1, 6, 0), (1, 1, 1), (1, 1, 2), (1, 1, 3)]
     t1 = simulator(model)(make_net([-1, 0], [1, 1], items))
     expect(t1, start=[0, 1, 2, 7, 1, 7, 8, 13], finish=[1, 2, 3, 13, 7, 8, 9, 14],
-           leave=[1, 2, 7, 13, 7, 8, 9, 14], total=14, busy=[9, 9], stalled=[4, 0], starved=[1, 5])
+           leave=[1, 2, 7, 13, 7, 8, 9, 14], total=14, busy=[9, 9], stalled=[4, 0], starved=[0, 0], idle=[1, 5])
     t2 = simulator(model)(make_net([-1, 0], [1, 2], items))
     expect(t2, start=[0, 1, 2, 3, 1, 7, 8, 9], finish=[1, 2, 3, 9, 7, 8, 9, 10],
-           leave=[1, 2, 3, 9, 7, 8, 9, 10], total=10, busy=[9, 9], stalled=[0, 0], starved=[1, 1])
+           leave=[1, 2, 3, 9, 7, 8, 9, 10], total=10, busy=[9, 9], stalled=[0, 0], starved=[0, 0], idle=[1, 1])
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -431,19 +503,20 @@ def test_gate_childless_item_takes_no_fifo_slot(model):
     net = make_net([-1, 0], [1, 1], [(0, 1, -1)] * 4 + [(1, 5, 0), (1, 5, 2), (1, 5, 3)])
     t = simulator(model)(net)
     expect(t, start=[0, 1, 2, 3, 1, 6, 11], finish=[1, 2, 3, 4, 6, 11, 16], leave=[1, 2, 3, 6, 6, 11, 16],
-           total=16, busy=[4, 15], stalled=[2, 0], starved=[10, 1])
+           total=16, busy=[4, 15], stalled=[2, 0], starved=[0, 0], idle=[10, 1])
 
 
 @pytest.mark.parametrize("model", MODELS)
 def test_gate_ready_and_hold_floors(model):
     # A (1) -> B (2), depth 1, two items each. a0 is held until 3 (stalled 1..3), so b0 starts at 3;
-    # a1 may not start before 5 (A starved 3..5); b1 starts when a1 leaves (6); b1, a sink item, is
-    # held until 10 (stalled 8..10). b0's ready floor 2 and a1's hold floor 6 are already met: no effect.
+    # a1 may not start before 5 (A idle 3..5: the host has not supplied it); b1 starts when a1 leaves
+    # (6); b1, a sink item, is held until 10 (stalled 8..10). b0's ready floor 2 and a1's hold floor 6
+    # are already met: no effect. B is idle until each of its items' roots leaves (0..3, 5..6).
     net = make_net([-1, 0], [1, 1], [(0, 1, -1), (0, 1, -1), (1, 2, 0), (1, 2, 1)],
                    ready=[0, 5, 2, 0], hold=[3, 6, 0, 10])
     t = simulator(model)(net)
     expect(t, start=[0, 5, 3, 6], finish=[1, 6, 5, 8], leave=[3, 6, 5, 10],
-           total=10, busy=[2, 4], stalled=[2, 2], starved=[6, 4])
+           total=10, busy=[2, 4], stalled=[2, 2], starved=[0, 0], idle=[6, 4])
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -453,31 +526,96 @@ def test_gate_floors_on_a_childless_item(model):
     net = make_net([-1, 0], [1, 1], [(0, 1, -1), (0, 1, -1), (1, 2, 1)], ready=[2, 0, 0], hold=[7, 0, 0])
     t = simulator(model)(net)
     expect(t, start=[2, 7, 8], finish=[3, 8, 10], leave=[7, 8, 10], total=10, busy=[2, 2], stalled=[4, 0],
-           starved=[4, 8])
+           starved=[0, 0], idle=[4, 8])
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_gate_a_child_starts_at_its_units_next_clock_edge(model):
+    # A (period 1) -> B (period 3): a0 takes s ticks and leaves at s; b0 (1 tick) starts at B's first
+    # edge at or after s: at s itself when s is a multiple of 3, else at the next one, never earlier or
+    # later. It finishes a tick later and leaves at B's next edge (stalled 2). B is idle until a0 leaves
+    # and starved from then until its edge.
+    first_edge = {1: 3, 2: 3, 3: 3, 4: 6, 5: 6, 6: 6, 7: 9}
+    for s, e in first_edge.items():
+        net = make_net([-1, 0], [1, 1], [(0, s, -1), (1, 1, 0)], period=[1, 3])
+        t = simulator(model)(net)
+        expect(t, start=[0, e], finish=[s, e + 1], leave=[s, e + 3], total=e + 3, busy=[s, 1], stalled=[0, 2],
+               starved=[0, e - s], idle=[e + 3 - s, s], gap_start=[0, 0], issued=[s, s])
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_gate_units_start_and_hand_on_only_on_their_own_edges(model):
+    # A (period 2) -> B (period 3), depth 1. a0 (3 ticks) finishes at 3 and leaves at A's edge 4; b0
+    # (2) starts at B's edge 6 and leaves at 9. a1 (1) starts at 4, finishes at 5 and waits for a0's
+    # token's release (b0's start, 6). b1 starts when b0 leaves (9). a2 (1) runs 6..7; its blocker, a1's
+    # token, is released when b1 starts at 9, between A's edges: a2 leaves at 10. b2 (4) starts at 12
+    # (b1 left at 12), finishes at 16 and leaves at 18.
+    net = make_net([-1, 0], [1, 1], [(0, 3, -1), (0, 1, -1), (0, 1, -1), (1, 2, 0), (1, 1, 1), (1, 4, 2)],
+                   period=[2, 3])
+    t = simulator(model)(net)
+    expect(t, start=[0, 4, 6, 6, 9, 12], finish=[3, 5, 7, 8, 10, 16], leave=[4, 6, 10, 9, 12, 18], total=18,
+           busy=[5, 7], stalled=[5, 5], starved=[0, 2], idle=[8, 4],
+           gap_start=[0, 4, 6, 0, 9, 12], issued=[4, 6, 10, 4, 6, 10])
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_gate_a_latency_delays_exactly_that_much(model):
+    # A -> B, depth 1, one clock; B's latency L (A's, 5, is a source's: ignored). a0 (2) leaves at 2 and
+    # b0 may start L ticks later; a0's token holds B's FIFO slot from 2 until b0 starts, so a1 (2..3)
+    # leaves at max(3, 2 + L); b1 starts at max(a1's leave + L, b0's leave). B starved while the
+    # token crosses.
+    # L: start, leave, A's stalled and idle (its drained tail), B's starved (b0's L ticks and, for L = 3,
+    # b1's wait from b0's leave at 6 until a1's token has crossed at 8)
+    cases = {0: ([0, 2, 2, 3], [2, 3, 3, 4], 0, 1, 0),
+             1: ([0, 2, 3, 4], [2, 3, 4, 5], 0, 2, 1),
+             3: ([0, 2, 5, 8], [2, 5, 6, 9], 2, 4, 5)}
+    for L, (start, leave, stalled_a, idle_a, starved_b) in cases.items():
+        net = make_net([-1, 0], [1, 1], [(0, 2, -1), (0, 1, -1), (1, 1, 0), (1, 1, 1)], latency=[5, L])
+        t = simulator(model)(net)
+        assert t.start[2] == t.leave[0] + L
+        expect(t, start=start, finish=[2, 3, start[2] + 1, start[3] + 1], leave=leave, total=leave[3],
+               busy=[3, 2], stalled=[stalled_a, 0], starved=[0, starved_b], idle=[idle_a, 2],
+               gap_start=[0, 2, 0, leave[2]], issued=[2, leave[1], 2, leave[1]])
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_gate_idle_until_the_work_is_issued_then_starved(model):
+    # A -> B -> C, and D under A with no items; depth 1, one clock. The host supplies a0 (2 ticks) at 5
+    # and a1 (1) at 20. Until a root leaves A its work is not in the network: A, B and C are idle
+    # (A 0..5 and 7..20, B 0..7 and 10..21, C 0..7 and 11..21). Once it has left, C is starved while
+    # the work is in B (7..10, 21..24). Drained tails are idle (A 21..25, B 24..25); D is idle throughout.
+    net = make_net([-1, 0, 1, 0], [1, 1, 1, 1],
+                   [(0, 2, -1), (0, 1, -1), (1, 3, 0), (1, 3, 1), (2, 1, 2), (2, 1, 3)], ready=[5, 20, 0, 0, 0, 0])
+    t = simulator(model)(net)
+    expect(t, start=[5, 20, 7, 21, 10, 24], finish=[7, 21, 10, 24, 11, 25], leave=[7, 21, 10, 24, 11, 25],
+           total=25, busy=[3, 6, 2, 0], stalled=[0, 0, 0, 0], starved=[0, 0, 6, 0], idle=[22, 19, 17, 25],
+           gap_start=[0, 7, 0, 10, 0, 11], issued=[7, 21, 7, 21, 7, 21])
 
 
 @pytest.mark.parametrize("model", MODELS)
 @settings(max_examples=200)
 @given(net=networks())
 def test_gates_are_tight(model, net):
-    """Every start is the earliest cycle its parent, its predecessor and its ready floor allow, and
-    every leave the earliest cycle at which the item has finished, its hold floor has passed and its
-    token (if it has children) fits downstream: never a cycle earlier (too loose) or later (too
-    strict). leave == finish exactly when the FIFO has room then and the hold floor is no later."""
+    """Every start is the first clock edge of its unit at or after the tick its parent's token has
+    crossed (leave + latency), its predecessor has left and its ready floor allows, and every leave the
+    first edge at which the item has finished, its hold floor has passed and its token (if it has
+    children) fits downstream: never a tick earlier (too loose) or later (too strict). leave == finish
+    exactly when the FIFO has room then, the hold floor is no later and finish is an edge."""
     t = simulator(model)(net)
     note(describe(net))
     prev, last_child, blocker = links(net)
     ready_f, hold_f = net.ready_floor(), net.hold_floor()
+    P, lat = net.periods(), net.latencies()
     for j in range(net.n_items):
-        p = int(net.parent[j])
-        ready = max(t.leave[p] if p >= 0 else 0, t.leave[prev[j]] if prev[j] >= 0 else 0, ready_f[j])
-        assert t.start[j] == ready, f"item {j} starts at {t.start[j]}, may start at {ready}"
+        p, u = int(net.parent[j]), int(net.item_unit[j])
+        ready = max(t.leave[p] + lat[u] if p >= 0 else 0, t.leave[prev[j]] if prev[j] >= 0 else 0, ready_f[j])
+        assert t.start[j] == next_edge(ready, P[u]), f"item {j} starts at {t.start[j]}, may start at {ready}"
         room_at = t.start[last_child[blocker[j]]] if blocker[j] >= 0 else 0  # when its token fits
         may_leave = max(room_at, hold_f[j])
-        assert t.leave[j] == max(t.finish[j], may_leave), f"item {j} leaves at {t.leave[j]}"
-        assert (t.leave[j] == t.finish[j]) == (may_leave <= t.finish[j])
+        assert t.leave[j] == next_edge(max(t.finish[j], may_leave), P[u]), f"item {j} leaves at {t.leave[j]}"
+        assert (t.leave[j] == t.finish[j]) == (may_leave <= t.finish[j] and t.finish[j] % P[u] == 0)
         if last_child[j] == -1:  # a childless item is never blocked by a FIFO: it has no token
-            assert blocker[j] == -1 and t.leave[j] == max(t.finish[j], hold_f[j])
+            assert blocker[j] == -1 and t.leave[j] == next_edge(max(t.finish[j], hold_f[j]), P[u])
 
 
 # -------------------------------------------------------------------------------------- closed forms
@@ -504,7 +642,11 @@ def test_stream_runs_at_the_slowest_units_rate(model, services, n, data):
     assert out[0] == sum(services)
     assert (np.diff(out) == s_max).all()
     b = services.index(s_max)  # the first slowest unit: busy from its first start to its last finish
-    assert t.starved[b] == sum(services) - s_max and t.stalled[b] == 0
+    assert t.stalled[b] == 0
+    # before its first item: idle until a0 leaves the source unit, then starved while the first item is
+    # in the units between; after its last item: drained, idle
+    assert t.idle[b] == (services[0] if b > 0 else 0) + sum(services[b + 1:])
+    assert t.starved[b] == sum(services[1:b])
 
 
 def test_stream_closed_form_by_hand():
@@ -519,20 +661,27 @@ def test_stream_closed_form_by_hand():
 @pytest.mark.parametrize("model", MODELS)
 @settings(max_examples=60)
 @given(parent_unit=forests(), data=st.data())
-def test_lone_item_latency_is_the_sum_of_services(model, parent_unit, data):
-    # one source item and one descendant per unit on a path from a source down to a sink
+def test_lone_item_latency_is_the_sum_of_services_and_latencies(model, parent_unit, data):
+    # one source item and one descendant per unit on a path from a source down to a sink, one clock
     U = len(parent_unit)
     path = [data.draw(st.sampled_from([u for u in range(U) if parent_unit[u] < 0]))]
     while down := [v for v in range(U) if parent_unit[v] == path[-1]]:
         path.append(data.draw(st.sampled_from(down)))
     services = [data.draw(st.integers(1, 1000)) for _ in path]
     depths = [data.draw(st.integers(1, 4)) for _ in range(U)]
+    latency = [data.draw(st.integers(0, 3)) for _ in range(U)]
+    crossing = [0] + [latency[u] for u in path[1:]]  # a source's latency is no crossing
     items = [(u, s, k - 1) for k, (u, s) in enumerate(zip(path, services))]
-    t = simulator(model)(make_net(parent_unit, depths, items))
-    assert t.total_cycles == sum(services)
-    assert t.leave.tolist() == np.cumsum(services).tolist()
-    assert (t.leave == t.finish).all()  # nothing waits for anything
+    t = simulator(model)(make_net(parent_unit, depths, items, latency=latency))
+    leave = np.cumsum(np.add(services, crossing)).tolist()
+    assert t.total_cycles == sum(services) + sum(crossing)
+    assert t.leave.tolist() == leave
+    assert (t.leave == t.finish).all()  # nothing waits for anything but the crossings
     assert t.stalled.tolist() == [0] * U
+    # a unit on the path is idle until the source item leaves (at services[0]), then starved until its
+    # item starts (its parent's leave and crossing)
+    starts = [0] + [leave[k - 1] + crossing[k] for k in range(1, len(path))]
+    assert [int(t.starved[u]) for u in path] == [0] + [s - services[0] for s in starts[1:]]
 
 
 # ------------------------------------------------------------------------------------------ FIFO depths
@@ -560,14 +709,15 @@ def test_deeper_fifos_change_timing_only_and_never_delay(model, net, data):
 # ---------------------------------------------------------------------- cost grows with work, not cycles
 
 def scaled(net: Network, k: int) -> Network:
-    """Every constant of the model times k: the services and the floors."""
+    """Every constant of the model times k: the services, the floors, the periods and the latencies."""
     return with_(net, service=net.service * k, ready=None if net.ready is None else net.ready * k,
-                 hold=None if net.hold is None else net.hold * k)
+                 hold=None if net.hold is None else net.hold * k, period=None if net.period is None else net.period * k,
+                 latency=None if net.latency is None else net.latency * k)
 
 
 def assert_scaled(a: Timing, b: Timing, k: int) -> None:
-    """b is a with every cycle multiplied by k."""
-    for f in ("start", "finish", "leave", "busy", "stalled", "starved"):
+    """b is a with every tick multiplied by k."""
+    for f in ("start", "finish", "leave", "busy", "stalled", "starved", "idle", "gap_start", "issued"):
         np.testing.assert_array_equal(getattr(b, f), getattr(a, f) * k, err_msg=f)
     assert b.total_cycles == a.total_cycles * k
 
@@ -589,14 +739,14 @@ def test_stepped_scales_exactly_with_services(net, k):
 
 def test_fast_work_does_not_grow_with_the_cycles():
     """The fast model's work is counted, not timed (speed belongs to benchmarks): its kernel settles
-    exactly two nodes (start, leave) per item, whether the services are 1..6 cycles or 1000 times that."""
+    exactly two nodes (start, leave) per item, whether the services are 1..6 ticks or 1000 times that."""
     from archsim.timing.fast import _simulate_kernel, kernel_args
 
     simulate = fast_simulate()
     rng = np.random.default_rng(4)
     n, m = 500, 4
     items = [(u, int(rng.integers(1, 7)), -1 if u == 0 else (u - 1) * n + k) for u in range(m) for k in range(n)]
-    net = make_net([-1, 0, 1, 2], [1, 2, 3, 4], items)
+    net = make_net([-1, 0, 1, 2], [1, 2, 3, 4], items, period=[1, 2, 3, 4], latency=[0, 1, 2, 3])
     big = scaled(net, 1000)
     assert_scaled(simulate(net), simulate(big), 1000)
     for x in (net, big):
@@ -625,6 +775,11 @@ def test_childless_items_are_valid():
     parent_unit, depth, items = valid_fork()
     make_net(parent_unit, depth, items[:6]).validate()
     make_net(parent_unit, depth, [A0, A1, (2, 3, 1)]).validate()
+
+
+def test_clocks_are_valid():
+    make_net(*valid_fork(), period=[1, 2, 3, 4], latency=[7, 0, 3, 1]).validate()  # a source's latency is unused
+    dataclasses.replace(make_net(*valid_fork()), period=np.ones(4, np.int32)).validate()
 
 
 def test_floors_are_valid():
@@ -667,10 +822,15 @@ BROKEN = {
     "missing-unit": (broken(parent_unit=[-1, 0, 0, 7]), "unit D: bad parent unit 7"),
     "ready-shape": (with_(make_net(*valid_fork()), ready=[0, 0, 0]), "ready needs one entry per item"),
     "ready-negative": (make_net(*valid_fork(), ready=[0, 0, 0, 0, -2, 0, 0]),
-                       "item 4: ready floor must be >= 0 cycles, got -2"),
+                       "item 4: ready floor must be >= 0 ticks, got -2"),
     "hold-float": (dataclasses.replace(make_net(*valid_fork()), hold=np.zeros(7)), "hold must be integers"),
     "hold-negative": (make_net(*valid_fork(), hold=[0, -1, 0, 0, 0, 0, 0]),
-                      "item 1: hold floor must be >= 0 cycles, got -1"),
+                      "item 1: hold floor must be >= 0 ticks, got -1"),
+    "period-shape": (with_(make_net(*valid_fork()), period=[1, 1]), "period needs one entry per unit"),
+    "period-0": (make_net(*valid_fork(), period=[1, 0, 2, 2]), "unit B: period must be >= 1 tick, got 0"),
+    "period-float": (dataclasses.replace(make_net(*valid_fork()), period=np.ones(4)), "period must be integers"),
+    "latency-negative": (make_net(*valid_fork(), latency=[0, 0, -1, 0]), "unit C: latency must be >= 0 ticks, got -1"),
+    "latency-shape": (with_(make_net(*valid_fork()), latency=[[0, 0, 0, 0]]), "latency needs one entry per unit"),
 }
 
 
@@ -696,12 +856,20 @@ def chunked_timing():
 
 def run_chunks(net: Network, bounds):
     """net solved chunk by chunk; returns the ChunkedTiming and the chunks' Timings."""
-    ct = chunked_timing()(net.unit_names, net.parent_unit, net.fifo_depth)
+    ct = chunked_timing()(net.unit_names, net.parent_unit, net.fifo_depth, net.period, net.latency)
     parts = []
     for a, b in bounds:
         c = chunk_of(net, a, b)
         parts.append(ct.run(c.item_unit, c.service, c.parent, c.ready))
     return ct, parts
+
+
+def joined(ct, parts) -> Timing:
+    """The chunks' Timings as one: their items' ticks in order, and the ChunkedTiming's accounting."""
+    cat = lambda f: np.concatenate([getattr(t, f) for t in parts])  # noqa: E731
+    return Timing(start=cat("start"), finish=cat("finish"), leave=cat("leave"), total_cycles=ct.drain_cycle,
+                  busy=ct.busy, stalled=ct.stalled, starved=ct.starved, idle=ct.idle, gap_start=cat("gap_start"),
+                  issued=cat("issued"))
 
 
 @settings(max_examples=300)
@@ -714,19 +882,25 @@ def test_chunks_give_the_whole_networks_timing(case):
     net.validate()  # the concatenation of valid chunks in this order is a valid network
     whole, stepped = fast_simulate()(net), simulate_stepped(net)
     ct, parts = run_chunks(net, bounds)
+    idle_of = idle_parts(net, whole)[2]
+    U = net.n_units
     for (a, b), t in zip(bounds, parts):
-        # each chunk's Timing: its items' busy and stalled, over [0, the largest leave so far)
+        # each chunk's Timing: its items' busy and stalled and their gaps' idle ticks, over [0, the
+        # largest leave so far)
         assert t.total_cycles == int(whole.leave[:b].max(initial=0))
         c = chunk_of(net, a, b)
-        np.testing.assert_array_equal(t.busy, np.bincount(c.item_unit, c.service, net.n_units).astype(np.int64))
-        stalled = np.bincount(c.item_unit, whole.leave[a:b] - whole.finish[a:b], net.n_units).astype(np.int64)
+        np.testing.assert_array_equal(t.busy, np.bincount(c.item_unit, c.service, U).astype(np.int64))
+        stalled = np.bincount(c.item_unit, whole.leave[a:b] - whole.finish[a:b], U).astype(np.int64)
         np.testing.assert_array_equal(t.stalled, stalled)
-        np.testing.assert_array_equal(t.busy + t.stalled + t.starved, np.full(net.n_units, t.total_cycles))
+        np.testing.assert_array_equal(t.idle, np.bincount(c.item_unit, idle_of[a:b], U).astype(np.int64))
+        np.testing.assert_array_equal(t.busy + t.stalled + t.starved + t.idle, np.full(U, t.total_cycles))
         assert (t.starved >= 0).all()
     assert ct.drain_cycle == whole.total_cycles
-    chunked = Timing(start=np.concatenate([t.start for t in parts]), finish=np.concatenate([t.finish for t in parts]),
-                     leave=np.concatenate([t.leave for t in parts]), total_cycles=ct.drain_cycle, busy=ct.busy,
-                     stalled=ct.stalled, starved=ct.starved)
+    last = np.zeros(U, np.int64)  # each unit's last leave, where its tail begins
+    for j in range(net.n_items):
+        last[net.item_unit[j]] = whole.leave[j]
+    np.testing.assert_array_equal(ct.last_leave, last)
+    chunked = joined(ct, parts)
     assert_same(chunked, whole, net, what=("chunked", "whole fast"))
     assert_same(chunked, stepped, net, what=("chunked", "whole stepped"))
 
@@ -737,20 +911,24 @@ def carried_chain(depth: int, second_chunk):
     t1 = ct.run([0, 0, 1, 1], [1, 1, 10, 1], [-1, -1, 0, 1])
     # b0 starts at 1 (popping a0's token) and runs to 11; a1 leaves at 2 into the empty FIFO, and its
     # token is released late, when b1 starts at 11
+    # (per chunk, starved is what the chunk's items leave unaccounted: A's 10 drained ticks are another
+    # chunk's business; B is idle until a0 leaves)
     expect(t1, start=[0, 1, 1, 11], finish=[1, 2, 11, 12], leave=[1, 2, 11, 12], total=12, busy=[2, 11],
-           stalled=[0, 0], starved=[10, 1])
+           stalled=[0, 0], starved=[10, 0], idle=[0, 1])
     units, service, parent = second_chunk
     return ct, ct.run(units, service, parent)
 
 
 def test_chunks_carry_a_fifo_hold():
     # depth 1: a1's token from chunk 1 fills B's FIFO until 11, so chunk 2's a2 (finished at 3) is held
-    # until 11; b2 starts when b1 leaves (12), B's carried last leave
+    # until 11; b2 starts when b1 leaves (12), B's carried last leave, where b2's gap starts
     ct, t2 = carried_chain(1, ([0, 1], [1, 1], [-1, 0]))
     expect(t2, start=[2, 12], finish=[3, 13], leave=[11, 13], total=13, busy=[1, 1], stalled=[8, 0],
-           starved=[4, 12])
-    assert ct.drain_cycle == 13
-    assert ct.busy.tolist() == [3, 12] and ct.stalled.tolist() == [8, 0] and ct.starved.tolist() == [2, 1]
+           starved=[4, 12], idle=[0, 0], gap_start=[2, 12], issued=[11, 11])
+    assert ct.drain_cycle == 13 and ct.last_leave.tolist() == [11, 13]
+    # over the run: A drained 11..13, B idle until a0 left (0..1); neither starved
+    assert ct.busy.tolist() == [3, 12] and ct.stalled.tolist() == [8, 0]
+    assert ct.starved.tolist() == [0, 0] and ct.idle.tolist() == [2, 1]
     # the same network in one piece
     whole = fast_simulate()(make_net([-1, 0], [1, 1], [(0, 1, -1), (0, 1, -1), (1, 10, 0), (1, 1, 1),
                                                        (0, 1, -1), (1, 1, 4)]))
@@ -761,21 +939,49 @@ def test_chunks_carry_only_the_last_depth_tokens():
     # depth 2: a2's blocker is a0's token (two places earlier), released at 1: a2 leaves at its finish
     ct, t2 = carried_chain(2, ([0, 1], [1, 1], [-1, 0]))
     expect(t2, start=[2, 12], finish=[3, 13], leave=[3, 13], total=13, busy=[1, 1], stalled=[0, 0],
-           starved=[12, 12])
-    assert ct.starved.tolist() == [10, 1]
+           starved=[12, 12], idle=[0, 0])
+    assert ct.starved.tolist() == [0, 0] and ct.idle.tolist() == [10, 1]
 
 
 def test_chunks_ready_and_drain():
     # chunk 2, a single childless item of A, leaves at 3 without a token (the full FIFO does not hold
-    # it): the drain stays at chunk 1's 12. Chunk 3, released by the host at 20, runs 20..22; an empty
-    # chunk changes nothing.
+    # it): the drain stays at chunk 1's 12. Chunk 3, released by the host at 20, runs 20..22: A is idle
+    # from its last leave (3) until then; an empty chunk changes nothing.
     ct, t2 = carried_chain(1, ([0], [1], [-1]))
-    expect(t2, start=[2], finish=[3], leave=[3], total=12, busy=[1, 0], stalled=[0, 0], starved=[11, 12])
+    expect(t2, start=[2], finish=[3], leave=[3], total=12, busy=[1, 0], stalled=[0, 0], starved=[11, 12],
+           idle=[0, 0])
+    assert ct.last_leave.tolist() == [3, 12] and ct.idle.tolist() == [9, 1]  # A's tail 3..12, B's wait 0..1
     t3 = ct.run([0], [2], [-1], ready=[20])
-    expect(t3, start=[20], finish=[22], leave=[22], total=22, busy=[2, 0], stalled=[0, 0], starved=[20, 22])
+    expect(t3, start=[20], finish=[22], leave=[22], total=22, busy=[2, 0], stalled=[0, 0], starved=[3, 22],
+           idle=[17, 0], gap_start=[3], issued=[22])
     t4 = ct.run([], [], [])
-    assert t4.total_cycles == ct.drain_cycle == 22 and t4.start.shape == (0,)
-    assert ct.busy.tolist() == [5, 11] and ct.stalled.tolist() == [0, 0] and ct.starved.tolist() == [17, 11]
+    assert t4.total_cycles == ct.drain_cycle == 22 and t4.start.shape == t4.gap_start.shape == (0,)
+    assert t4.idle.tolist() == [0, 0]
+    assert ct.busy.tolist() == [5, 11] and ct.stalled.tolist() == [0, 0]
+    assert ct.starved.tolist() == [0, 0] and ct.idle.tolist() == [17, 11] and ct.last_leave.tolist() == [22, 12]
+
+
+def test_chunks_carry_the_clocks():
+    # A (period 2) -> B (period 3, latency 1), depth 1. Chunk 1: a0 (3) leaves at A's edge 4, b0 (2)
+    # may start at 5 and does at B's edge 6, leaving at 9. Chunk 2: a1 (1), supplied at 5, starts at A's
+    # edge 6 (its gap, idle, from the carried 4), finishes at 7 (a0's token was released at 6) and
+    # leaves at 8; b1 may start at 9 (crossing) and B's carried leave, 9, an edge: 9..10, leaves at 12.
+    ct = chunked_timing()(("A", "B"), [-1, 0], [1, 1], period=[2, 3], latency=[0, 1])
+    t1 = ct.run([0, 1], [3, 2], [-1, 0])
+    expect(t1, start=[0, 6], finish=[3, 8], leave=[4, 9], total=9, busy=[3, 2], stalled=[1, 1], starved=[5, 2],
+           idle=[0, 4], gap_start=[0, 0], issued=[4, 4])
+    assert ct.last_leave.tolist() == [4, 9]
+    t2 = ct.run([0, 1], [1, 1], [-1, 0], ready=[5, 0])
+    expect(t2, start=[6, 9], finish=[7, 10], leave=[8, 12], total=12, busy=[1, 1], stalled=[1, 2], starved=[8, 9],
+           idle=[2, 0], gap_start=[4, 9], issued=[8, 8])
+    assert ct.last_leave.tolist() == [8, 12]
+    # over the run: A idle 4..6 and drained 8..12; B idle 0..4, starved 4..6 (the crossing and its edge)
+    assert ct.busy.tolist() == [4, 3] and ct.stalled.tolist() == [2, 3]
+    assert ct.idle.tolist() == [6, 4] and ct.starved.tolist() == [0, 2]
+    whole = make_net([-1, 0], [1, 1], [(0, 3, -1), (1, 2, 0), (0, 1, -1), (1, 1, 2)], ready=[0, 0, 5, 0],
+                     period=[2, 3], latency=[0, 1])
+    assert fast_simulate()(whole).leave.tolist() == [4, 9, 8, 12]
+    assert simulate_stepped(whole).same_as(joined(ct, [t1, t2]))
 
 
 # ---------------------------------------------------------------------------- preorder and the sweep
@@ -810,8 +1016,8 @@ def sweep_solves(net: Network):
     """fast.sweep run as plain Python on net: (whether it took the order for preorder, S, L)."""
     fast = importlib.import_module("archsim.timing.fast")
     S, L, U = net.ready_floor().copy(), net.hold_floor().copy(), net.n_units
-    ok = fast.sweep(net.item_unit, net.service, net.parent, net.fifo_depth, S, L, np.zeros(U, np.int64),
-                    np.zeros((U, int(net.fifo_depth.max())), np.int64), np.zeros(U, np.int64),
+    ok = fast.sweep(net.item_unit, net.service, net.parent, net.fifo_depth, net.periods(), net.latencies(), S, L,
+                    np.zeros(U, np.int64), np.zeros((U, int(net.fifo_depth.max())), np.int64), np.zeros(U, np.int64),
                     np.empty(net.n_items, np.int64), np.empty(U + 1, np.int64))
     return ok, S, L
 
@@ -894,7 +1100,4 @@ def test_chunks_in_preorder_give_the_whole_networks_timing(case):
     ct, parts = run_chunks(net2, bounds)
     for a, b in bounds:
         assert sweep_solves(chunk_of(net2, a, b))[0]
-    chunked = Timing(start=np.concatenate([t.start for t in parts]), finish=np.concatenate([t.finish for t in parts]),
-                     leave=np.concatenate([t.leave for t in parts]), total_cycles=ct.drain_cycle, busy=ct.busy,
-                     stalled=ct.stalled, starved=ct.starved)
-    assert_same(chunked, simulate_stepped(net2), net2, what=("chunked in preorder", "whole stepped"))
+    assert_same(joined(ct, parts), simulate_stepped(net2), net2, what=("chunked in preorder", "whole stepped"))
