@@ -74,7 +74,8 @@ class PipelineTiming:
         self.n_ie = config.raster.image_engines_per_span_processor
         self.sp0, self.ie0 = lay.first["span_processor"], lay.first["image_engine"]
         self.ids = np.array([lay.first[n] for n in UNITS], np.int64)
-        self.chunks = ChunkedTiming(lay.unit_names, lay.parent_unit, lay.fifo_depth)
+        self.chunks = ChunkedTiming(lay.unit_names, lay.parent_unit, lay.fifo_depth, period=lay.period,
+                                    latency=lay.latency)
         self.software = config.accum.implementation == "software"
         self.ledger = Ledger(self.unit_names, self.clock_khz, lay.period)
         self.recorded: list | None = None  # set to [] to keep every chunk's items (for the stepped reference)
@@ -231,8 +232,10 @@ class PipelineTiming:
             self._run([])
 
     def finish(self, line: int) -> None:
-        """The end of the trace: what came after the last swap becomes a segment of its own."""
+        """The end of the trace: every unit idle after its last item, and what came after the last swap
+        a segment of its own."""
         self.flush()
+        self.ledger.idle_tails(self.chunks.last_leave, self.end)
         if not self.ledger.segments or self.end > self.ledger.last_end:
             self.ledger.close("end", line, self.end)
 
@@ -319,7 +322,7 @@ class PipelineTiming:
         self._chunk_busy = t.busy
         if self.recorded is not None:
             self.recorded.append((unit, service, parent, ready))
-        self.ledger.attribute(unit, t.start, t.finish, t.leave, t.busy, t.stalled)
+        self.ledger.attribute(unit, t.start, t.finish, t.leave, t.busy, t.stalled, t.gap_start, t.issued)
 
     def _host_op(self, op: str, owners: Owners, traffic: Traffic, reads: bool) -> None:
         """Software accumulation: the host does the op on its copy of the buffer's pixels (its program
@@ -342,7 +345,7 @@ class PipelineTiming:
         parent = np.concatenate([np.where(c[2] < 0, -1, c[2] + off) for c, off in zip(self.recorded, offsets)])
         ch = self.chunks
         return Network(ch.unit_names, ch.parent_unit, ch.fifo_depth, cat(0), cat(1), parent.astype(np.int64),
-                       ready=cat(3))
+                       ready=cat(3), period=ch.period, latency=ch.latency)
 
 
 class NoTiming:

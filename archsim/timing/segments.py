@@ -4,8 +4,10 @@ Segments: a pass ends with each accumulation op that takes the colour buffer in 
 clear_accumulate, convolve); a frame ends with each swap. A segment's interval runs from the end of
 the previous one to the cycle at which all the work issued so far is done (the pipeline drained and
 the host idle). Busy and stalled cycles are attributed to the interval in which they happen (an item
-straddling a boundary is split), so per segment busy + stalled + starved = the segment's cycles for
-every unit, exactly. Traffic is the sum of the work records' bytes (records.Traffic) of the commands
+straddling a boundary is split), so per segment busy + stalled + starved + idle = the segment's
+ticks for every unit, exactly. A unit is idle when it has nothing to do: its next item has not left
+the host yet (the host is busy or waiting for a drain, or the trace is over), and starved when its
+next item is on its way but has not reached it (a slower unit upstream). Traffic is the sum of the work records' bytes (records.Traffic) of the commands
 consumed in the segment.
 """
 
@@ -28,9 +30,10 @@ DRAW_COLUMNS = ("line", "ticks", "busiest_unit", "busiest_busy_cycles")
 class Segment:
     kind: str  # "pass", "frame" (the rest of a frame after its passes) or "end" (after the last swap)
     line: int  # the trace line that ended it
-    busy: np.ndarray
+    busy: np.ndarray  # (units,) ticks of each state
     stalled: np.ndarray
-    end: int = 0  # model cycle at which it ended
+    idle: np.ndarray
+    end: int = 0  # model tick at which it ended
     accum: int = 0  # cycles the accumulation ops added to the run's end
     traffic: np.ndarray = field(default_factory=lambda: np.zeros((len(MEMORIES), 2), np.int64))
     draws: list = field(default_factory=list)  # per draw call: (line, cycles added, busiest unit, its busy)
@@ -51,7 +54,7 @@ class Ledger:
 
     def _new(self) -> Segment:
         U = len(self.unit_names)
-        return Segment("end", 0, busy=np.zeros(U, np.int64), stalled=np.zeros(U, np.int64))
+        return Segment("end", 0, busy=np.zeros(U, np.int64), stalled=np.zeros(U, np.int64), idle=np.zeros(U, np.int64))
 
     def add_traffic(self, traffic: Traffic) -> None:
         self.open.traffic += traffic.bytes
@@ -60,31 +63,40 @@ class Ledger:
     def last_end(self) -> int:
         return self.segments[-1].end if self.segments else 0
 
-    def attribute(self, unit, S, F, L, busy=None, stalled=None) -> None:
-        """Add busy [S, F) and stalled [F, L) cycles per unit to the segments whose intervals they fall in
-        (busy, stalled: the per-unit sums over all the items, if the caller has them)."""
-        U = len(self.unit_names)
+    def attribute(self, unit, S, F, L, busy=None, stalled=None, gap=None, issued=None) -> None:
+        """Add each item's busy [S, F) and stalled [F, L) ticks, and, given the leave of its unit's
+        previous item (gap) and its issue time (issued: when its root left the host), the idle part of
+        the gap before it, [gap, min(issued, S)), to the segments whose intervals they fall in (busy,
+        stalled: the per-unit sums over all the items, if the caller has them)."""
         if unit.size == 0:
             return
-        if busy is None:
-            busy = np.bincount(unit, F - S, minlength=U).astype(np.int64)
-            stalled = np.bincount(unit, L - F, minlength=U).astype(np.int64)
+        self._spread("busy", unit, S, F, busy)
+        self._spread("stalled", unit, F, L, stalled)
+        if gap is not None:
+            self._spread("idle", unit, gap, np.maximum(gap, np.minimum(issued, S)))
+
+    def idle_tails(self, last_leave: np.ndarray, end: int) -> None:
+        """Every unit idle from its last item's leave to the end of the run (nothing left to do)."""
+        units = np.arange(len(self.unit_names))
+        self._spread("idle", units, last_leave, np.maximum(last_leave, end))
+
+    def _spread(self, state: str, unit, lo, hi, total=None) -> None:
+        """Add the ticks [lo, hi) of each item's unit to the segments' `state`, split at the segments'
+        ends (an interval that began before the last end is cut there)."""
+        U = len(self.unit_names)
+        if total is None:
+            total = np.bincount(unit, hi - lo, minlength=U).astype(np.int64)
         ends = [s.end for s in self.segments]
-        k0 = bisect_right(ends, int(S.min()))
-        if k0 < len(ends):  # some items began before the last boundary: split those at the boundaries
-            early = np.flatnonzero(S < ends[-1])
-            unit, S, F, L = unit[early], S[early], F[early], L[early]
-        done_b = np.zeros(U, np.int64)
-        done_s = np.zeros(U, np.int64)
-        for k in range(k0, len(self.segments)):
-            b = ends[k]
-            upto_b = np.bincount(unit, np.clip(b - S, 0, F - S), minlength=U).astype(np.int64)
-            upto_s = np.bincount(unit, np.clip(b - F, 0, L - F), minlength=U).astype(np.int64)
-            self.segments[k].busy += upto_b - done_b
-            self.segments[k].stalled += upto_s - done_s
-            done_b, done_s = upto_b, upto_s
-        self.open.busy += busy[:U] - done_b
-        self.open.stalled += stalled[:U] - done_s
+        k0 = bisect_right(ends, int(lo.min()))
+        done = np.zeros(U, np.int64)
+        if k0 < len(ends):  # some intervals began before the last boundary: split those at the boundaries
+            early = np.flatnonzero(lo < ends[-1])
+            u, a, b = unit[early], lo[early], hi[early]
+            for k in range(k0, len(self.segments)):
+                upto = np.bincount(u, np.clip(ends[k] - a, 0, b - a), minlength=U).astype(np.int64)
+                getattr(self.segments[k], state)[:] += upto - done
+                done = upto
+        getattr(self.open, state)[:] += total[:U] - done
 
     def close(self, kind: str, line: int, end: int) -> None:
         """End the open segment at cycle end (no earlier than the last one's end)."""
@@ -117,6 +129,7 @@ class Ledger:
         U = len(self.unit_names)
         busy = sum((s.busy for s in segs), np.zeros(U, np.int64))
         stalled = sum((s.stalled for s in segs), np.zeros(U, np.int64))
+        idle = sum((s.idle for s in segs), np.zeros(U, np.int64))
         seconds = ticks / (self.clock_khz * 1e3)
         accum = sum(s.accum for s in segs)
         out = {"timing.ticks": int(ticks), "timing.seconds": seconds,
@@ -129,7 +142,8 @@ class Ledger:
         for u, name in enumerate(self.unit_names):
             out[f"{name}.busy_cycles"] = self.in_cycles(u, busy[u])
             out[f"{name}.stalled_cycles"] = self.in_cycles(u, stalled[u])
-            out[f"{name}.starved_cycles"] = self.in_cycles(u, ticks - busy[u] - stalled[u])
+            out[f"{name}.starved_cycles"] = self.in_cycles(u, ticks - busy[u] - stalled[u] - idle[u])
+            out[f"{name}.idle_cycles"] = self.in_cycles(u, idle[u])
             out[f"{name}.utilization"] = float(share[u])
         traffic = sum((s.traffic for s in segs), np.zeros((len(MEMORIES), 2), np.int64))
         for m, name in enumerate(MEMORIES):
@@ -155,7 +169,10 @@ class Ledger:
             out[f"{name}.busy_cycles"] = {"unit": "cycles", "desc": f"serving an item; {clock}"}
             out[f"{name}.stalled_cycles"] = {"unit": "cycles", "desc": "holding a finished item that the full FIFO "
                                              f"downstream would not take; {clock}"}
-            out[f"{name}.starved_cycles"] = {"unit": "cycles", "desc": f"with no item to serve; {clock}"}
+            out[f"{name}.starved_cycles"] = {"unit": "cycles", "desc": "with no item to serve while its next item "
+                                             f"is on its way down the pipeline (a slower unit upstream); {clock}"}
+            out[f"{name}.idle_cycles"] = {"unit": "cycles", "desc": "with nothing to do: its next item not yet sent "
+                                          f"by the host (the host busy or waiting, or the work done); {clock}"}
             out[f"{name}.utilization"] = {"unit": "-", "desc": "busy time / the interval"}
         for name in MEMORIES:
             out[f"memory.{name}.bytes_moved"] = {"unit": "bytes", "desc": "bytes read and written in the "

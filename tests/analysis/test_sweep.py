@@ -259,7 +259,7 @@ def test_tiny_sweep_writes_every_point_as_archsim_run_would(tiny_run, tmp_path):
         assert r["point"] == point.spec() and r["frames"] == ["frame-0000.png"] and r["error"]["rmse"] > 0
         stats = json.loads((folder / "stats.json").read_text())
         assert stats["totals"] == {**r["totals"], **r["timing"]}
-        assert r["timing"]["timing.cycles"] > 0 and "timing.bottleneck" in r["timing"]
+        assert r["timing"]["timing.ticks"] > 0 and "timing.bottleneck" in r["timing"]
         assert r["totals"]["accumulation_buffer.accumulate_ops"] == point.options["samples"]
     # one point against `archsim generate` + `archsim run` of the same trace: the same frame and stats
     point = sweep.points[3]

@@ -37,34 +37,52 @@ def one_pixel_trace(path: Path) -> Path:
     return path
 
 
-def test_a_lone_triangle_takes_the_sum_of_its_services(tmp_path):
+def test_a_lone_triangle_takes_its_services_on_each_units_clock_edges(tmp_path):
+    """One triangle covering one pixel, by hand: the host sends its 3 vertices over the bus, each waits
+    for the geometry engine's next clock edge after the clock crossing, and its pixel's items then go
+    down one unit after another, each starting on its own unit's edge (a crossing's latency where the
+    clock changes) and taking whole cycles of its clock."""
     cfg = load_config(VGX)
     stats, _ = run(cfg, one_pixel_trace(tmp_path / "t.jsonl"))
     t = stats.timing_totals
     assert stats.totals()["image_engine[0].fragments"] == 1
-    clocks = [getattr(cfg, k).clock_mhz for k in ("host", "geometry_engine", "vertex_reorganizer", "poly_engine",
-                                                  "area_engine", "span_processor", "image_engine")]
-    tick_mhz = math.lcm(*(int(c * 1000) for c in clocks)) / 1000
-    assert stats.clock_mhz == tick_mhz
-
-    def ticks(section, cycles):
-        return round(cycles * tick_mhz / getattr(cfg, section).clock_mhz)
-
-    ge = ticks("geometry_engine", cfg.geometry_engine.vertex_cycles)
-    # the third vertex leaves the geometry engine after 3 vertex times, then one item per unit on the
-    # pixel's path: reorganizer (the vertex), poly engine (the triangle), area engine (its one span),
-    # span processor (the span's setup and its fragment), image engine (a colour write of 4 bytes)
-    ie = cfg.image_engine
-    expected = (3 * ge + ticks("vertex_reorganizer", cfg.vertex_reorganizer.vertex_cycles)
-                + ticks("poly_engine", cfg.poly_engine.triangle_cycles)
-                + ticks("area_engine", cfg.area_engine.span_cycles)
-                + ticks("span_processor", cfg.span_processor.span_cycles + cfg.span_processor.fragment_cycles)
-                + ticks("image_engine", ie.fragment_cycles + 4 / ie.memory_bytes_per_cycle))
-    assert t["timing.cycles"] == expected
-    assert t["image_engine[0].busy_cycles"] == ticks("image_engine", ie.fragment_cycles + 4 / ie.memory_bytes_per_cycle)
+    names = ("host", "geometry_engine", "vertex_reorganizer", "poly_engine", "area_engine", "span_processor",
+             "image_engine")
+    khz = {k: round(getattr(cfg, k).clock_mhz * 1000) for k in names}
+    base = math.lcm(*khz.values())
+    assert stats.clock_mhz == base / 1000  # the common time base
+    period = {k: base // v for k, v in khz.items()}
+    edge = lambda tick, unit: -(-tick // period[unit]) * period[unit]  # noqa: E731 - the unit's next clock edge
+    cycles = lambda unit, c: math.ceil(c) * period[unit]  # noqa: E731 - whole cycles of the unit's clock
+    cross = lambda unit, up: getattr(cfg, unit).crossing_cycles * period[unit] if khz[unit] != khz[up] else 0  # noqa: E731
+    host = cfg.host
+    send = cycles("host", host.vertex_bytes / host.bus_bytes_per_cycle)
+    g = cycles("geometry_engine", cfg.geometry_engine.vertex_cycles)
+    free = 0  # the geometry engine's last leave
+    for k in range(3):  # the host sends vertex k from k * send; the geometry engine takes it at its edge
+        start = edge(max((k + 1) * send + cross("geometry_engine", "host"), free), "geometry_engine")
+        free = start + g
+    tick = free
+    for unit, up, c in (("vertex_reorganizer", "geometry_engine", cfg.vertex_reorganizer.vertex_cycles),
+                        ("poly_engine", "vertex_reorganizer", cfg.poly_engine.triangle_cycles),
+                        ("area_engine", "poly_engine", cfg.area_engine.span_cycles),
+                        ("span_processor", "area_engine", cfg.span_processor.span_cycles
+                         + cfg.span_processor.fragment_cycles),
+                        # the image engine: the fragment and its colour write (no depth test)
+                        ("image_engine", "span_processor", cfg.image_engine.fragment_cycles
+                         + cfg.image_engine.colour_access_cycles)):
+        tick = edge(tick + cross(unit, up), unit) + cycles(unit, c)
+    assert t["timing.ticks"] == tick
+    assert t["timing.seconds"] == pytest.approx(tick / (base * 1e3))
+    assert t["image_engine[0].busy_cycles"] == math.ceil(cfg.image_engine.fragment_cycles
+                                                         + cfg.image_engine.colour_access_cycles)
     # the swap is a command: the geometry engine's fourth item, done long before the pixel is
-    assert t["geometry_engine.busy_cycles"] == 3 * ge + ticks("geometry_engine", cfg.geometry_engine.command_cycles)
-    assert t["timing.seconds"] == pytest.approx(expected / (tick_mhz * 1e6))
+    assert t["geometry_engine.busy_cycles"] == 3 * cfg.geometry_engine.vertex_cycles + cfg.geometry_engine.command_cycles
+    assert t["host.busy_cycles"] == 3 * send // period["host"] + math.ceil(host.command_bytes / host.bus_bytes_per_cycle)
+    # in its own cycles every unit's four states add up to the run
+    for unit in ("host", "geometry_engine", "image_engine[3]"):
+        parts = [t[f"{unit}.{s}_cycles"] for s in ("busy", "stalled", "starved", "idle")]
+        assert sum(parts) * period[unit.split("[")[0]] == pytest.approx(tick)
 
 
 def sliver_trace(path: Path, column: int) -> Path:
@@ -111,29 +129,36 @@ def test_fifo_depths_change_timing_only():
     for d, (stats, frames) in results.items():
         assert len(frames) == len(base_frames) and all(np.array_equal(a, b) for a, b in zip(frames, base_frames))
         assert stats.totals() == base_work  # every work record and byte count
-        cycles[d] = stats.timing_totals["timing.cycles"]
+        cycles[d] = stats.timing_totals["timing.ticks"]
     # deeper FIFOs never delay anything, and depth 1 does cost cycles here
     assert cycles[64] <= cycles[8] <= cycles[2] <= cycles[1]
     assert cycles[1] > cycles[64]
 
 
-def test_every_pass_and_frame_accounts_for_every_cycle():
+STATES = ("busy", "stalled", "starved", "idle")
+
+
+def test_every_pass_and_frame_accounts_for_every_tick():
     cfg = load_config(VGX)
     stats, _ = run(cfg, ROOT / "traces" / "accum-demo.jsonl")
     totals = stats.timing_totals
+    lay = layout(cfg)
+    period = dict(zip(lay.unit_names, lay.period.tolist()))
     units = [k[:-len(".busy_cycles")] for k in totals if k.endswith(".busy_cycles")]
-    frame_cycles = 0
+    assert set(units) == set(lay.unit_names)
+    frame_ticks = 0
     for frame in stats.frames:
         intervals = [p["stats"] for p in frame["passes"]] + [frame["timing"]]
         for figs in intervals:
-            for u in units:
-                parts = (figs[f"{u}.busy_cycles"], figs[f"{u}.stalled_cycles"], figs[f"{u}.starved_cycles"])
-                assert min(parts) >= 0 and sum(parts) == figs["timing.cycles"], (u, parts)
-        frame_cycles += frame["timing"]["timing.cycles"]
-    assert frame_cycles == totals["timing.cycles"]  # the demo ends with a swap
-    for u in units:  # attribution to intervals conserves the busy and stalled cycles
-        assert sum(f["timing"][f"{u}.busy_cycles"] for f in stats.frames) == totals[f"{u}.busy_cycles"]
-        assert sum(f["timing"][f"{u}.stalled_cycles"] for f in stats.frames) == totals[f"{u}.stalled_cycles"]
+            for u in units:  # the four states in the unit's own cycles add up to the interval
+                parts = [figs[f"{u}.{s}_cycles"] for s in STATES]
+                assert min(parts) >= -1e-9 and sum(parts) * period[u] == pytest.approx(figs["timing.ticks"]), (u, parts)
+        frame_ticks += frame["timing"]["timing.ticks"]
+    assert frame_ticks == totals["timing.ticks"]  # the demo ends with a swap
+    for u in units:  # attribution to intervals conserves every state
+        for s in STATES:
+            assert sum(f["timing"][f"{u}.{s}_cycles"] for f in stats.frames) == pytest.approx(
+                totals[f"{u}.{s}_cycles"], abs=1e-6), (u, s)
     # one pass per ACCUMULATE
     assert sum(len(f["passes"]) for f in stats.frames) == stats.totals()["accumulation_buffer.accumulate_ops"]
 
@@ -144,9 +169,10 @@ def test_software_accumulation_gives_the_same_images_more_slowly():
     sw, sw_frames = run(load_config(ROOT / "configs" / "vgx-base.toml"), trace)
     assert all(np.array_equal(a, b) for a, b in zip(hw_frames, sw_frames))
     h, s = hw.timing_totals, sw.timing_totals
-    assert s["timing.cycles"] > h["timing.cycles"]
+    assert s["timing.seconds"] > h["timing.seconds"]
     assert s["timing.accum_share"] > h["timing.accum_share"] > 0
-    assert s["host.busy_cycles"] > 0 and "host.busy_cycles" not in h
+    assert s["host.busy_cycles"] > 10 * h["host.busy_cycles"] > 0  # the host accumulates, not just sends
+    assert s["timing.bottleneck"] == "host"
     # software accumulation moves no accumulation bytes through the image engines' memory timing,
     # but the functional traffic (now host memory) is the same
     assert sw.totals()["memory.accum.bytes_read"] == hw.totals()["memory.accum.bytes_read"]
@@ -210,14 +236,11 @@ def test_random_traces_chunked_timing_equals_the_stepped_reference(tmp_path, cmd
     net.validate()
     ref = simulate_stepped(net, max_cycles=2_000_000)
     t = stats.timing_totals
-    assert machine.timing.chunks.drain_cycle == ref.total_cycles
-    for u, name in enumerate(net.unit_names):
-        assert t[f"{name}.busy_cycles"] == ref.busy[u], name
-        assert t[f"{name}.stalled_cycles"] == ref.stalled[u], name
-        if accum == "hardware":  # the run ends when the network drains (no host work after it)
-            assert t[f"{name}.starved_cycles"] == ref.starved[u], name
-    if accum == "hardware":
-        assert t["timing.cycles"] == ref.total_cycles
+    assert machine.timing.chunks.drain_cycle == ref.total_cycles == t["timing.ticks"]
+    for u, name in enumerate(net.unit_names):  # every state of every unit, in its own cycles
+        p = int(net.period[u])
+        for state in STATES:
+            assert t[f"{name}.{state}_cycles"] * p == pytest.approx(getattr(ref, state)[u], abs=1e-6), (name, state)
 
 
 def test_each_draw_call_is_charged_the_cycles_it_adds_with_its_busiest_unit(tmp_path):
@@ -235,13 +258,69 @@ def test_each_draw_call_is_charged_the_cycles_it_adds_with_its_busiest_unit(tmp_
     stats, _ = run(load_config(VGX), path)
     frame = stats.frames[0]
     table = frame["draw_calls"]
-    assert table["columns"] == ["line", "cycles", "busiest_unit", "busiest_busy_cycles"]
+    assert table["columns"] == ["line", "ticks", "busiest_unit", "busiest_busy_cycles"]
     rows = table["rows"]
     assert [r[0] for r in rows] == [2, 3, 4]
     cycles = [r[1] for r in rows]
-    assert all(c >= 0 for c in cycles) and cycles[1] > 10 * max(cycles[0], cycles[2], 1)
+    # the first pays the empty pipeline's latency; the small one after the big one hides behind it
+    assert all(c >= 0 for c in cycles) and cycles[1] > 5 * cycles[0] and cycles[1] > 10 * max(cycles[2], 1)
     assert rows[1][2].startswith("image_engine[") or rows[1][2].startswith("span_processor[")
-    assert sum(cycles) <= frame["timing"]["timing.cycles"]
-    swap = layout(load_config(VGX)).costs["geometry_engine"].ticks(
-        layout(load_config(VGX)).costs["geometry_engine"].q["command"])  # the swap's geometry engine ticks
-    assert frame["timing"]["timing.cycles"] - sum(cycles) <= swap
+    assert sum(cycles) <= frame["timing"]["timing.ticks"]
+    lay = layout(load_config(VGX))
+    host, ge = lay.costs["host"], lay.costs["geometry_engine"]
+    swap = (host.ticks(host.q["command"]) + lay.latency[lay.first["geometry_engine"]] + ge.period
+            + ge.ticks(ge.q["command"]))  # the swap's trip: sent, crossed to the next edge, executed
+    assert frame["timing"]["timing.ticks"] - sum(cycles) <= swap
+
+
+def _bottleneck(tmp_path, config, build, window):
+    path = tmp_path / "b.jsonl"
+    with TraceWriter(path, window) as w:
+        build(w)
+        w.cmd("swap")
+    stats, _ = run(load_config(ROOT / "configs" / config), path)
+    return stats.timing_totals["timing.bottleneck"]
+
+
+def test_the_bottleneck_names_the_host_the_geometry_engine_or_the_image_engines(tmp_path):
+    # a mesh of small lit triangles on the VGX: the geometry engine (the calibration's own workload)
+    stats, _ = run(load_config(VGX), ROOT / "traces" / "calib-mesh-lit.jsonl")
+    assert stats.timing_totals["timing.bottleneck"] == "geometry_engine"
+    # a multi-pass trace with software accumulation: the host
+    stats, _ = run(load_config(ROOT / "configs" / "vgx-base.toml"), ROOT / "traces" / "fig3-3x3.jsonl")
+    assert stats.timing_totals["timing.bottleneck"] == "host"
+    # full-window accumulation ops on the VGX's accumulation hardware: an image engine
+    busiest = _bottleneck(tmp_path, "vgx.toml", lambda w: [w.cmd("accum", "accumulate", 0.25) for _ in range(8)],
+                          (640, 512))
+    assert busiest.startswith("image_engine[")
+
+
+def test_a_convolution_waits_for_the_pixels_it_reads(tmp_path):
+    """Column 10 (span processor 0's, with 10 of them) is written by a long draw call just before an
+    accum_convolve: span processor 1's engines, whose pixels at column 11 read column 10, start their
+    convolution only after span processor 0's engines have written it."""
+    ndc = lambda v: v / 16 - 1  # noqa: E731 - window pixels of the 32-wide window
+    sliver = np.array([[ndc(x), ndc(y), 0.0] for x, y in ((10.1, 0.0), (10.9, 0.0), (10.9, 8.0), (10.1, 8.0))])
+    path = tmp_path / "c.jsonl"
+    with TraceWriter(path, (32, 8)) as w:
+        for _ in range(30):
+            w.cmd("draw_arrays", "quads", {"vertex": sliver})
+        w.cmd("accum_convolve", [0.0, 0.0, 0.0, 0.5, 0.5, 0.0, 0.0, 0.0, 0.0])
+        w.cmd("swap")
+    machine = Machine(load_config(VGX), read_trace(path))
+    machine.timing.recorded = []
+    machine.run(lambda i, rgba: None)
+    from archsim.timing.fast import simulate
+
+    net = machine.timing.recorded_network()
+    timing = simulate(net)
+    lay, n_ie = machine.timing.layout, 4
+    ie0 = lay.first["image_engine"]
+    sp0_engines = set(range(ie0, ie0 + n_ie))
+    sp1_engines = set(range(ie0 + n_ie, ie0 + 2 * n_ie))
+    last = len(machine.timing.recorded[-1][0])  # the convolve is the last chunk but the swap's
+    conv = machine.timing.recorded[-2]
+    first_conv = net.n_items - last - len(conv[0])
+    written = max(timing.leave[j] for j in range(first_conv) if net.item_unit[j] in sp0_engines)
+    conv_sp1 = [timing.start[j] for j in range(first_conv, first_conv + len(conv[0])) if net.item_unit[j] in sp1_engines]
+    assert conv_sp1 and min(conv_sp1) >= written

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from archsim.tools.cli import main
 from archsim.core.config import load_config
@@ -46,14 +47,15 @@ def test_quickstart_run_writes_frames_stats_and_resolved_config(tmp_path):
     # timing: every name has a schema entry; frames and passes add up to the run
     for name in stats["totals"]:
         assert name in stats["schema"], name
-    assert stats["totals"]["timing.cycles"] == sum(f["timing"]["timing.cycles"] for f in stats["frames"])
+    assert stats["totals"]["timing.ticks"] == sum(f["timing"]["timing.ticks"] for f in stats["frames"])
     assert [len(f["passes"]) for f in stats["frames"]] == [16, 2]
     for frame in stats["frames"]:
         t = frame["timing"]
-        assert sum(p["stats"]["timing.cycles"] for p in frame["passes"]) <= t["timing.cycles"]
-        for unit in ("geometry_engine", "image_engine[7]"):
-            assert (t[f"{unit}.busy_cycles"] + t[f"{unit}.stalled_cycles"] + t[f"{unit}.starved_cycles"]
-                    == t["timing.cycles"])
+        assert sum(p["stats"]["timing.ticks"] for p in frame["passes"]) <= t["timing.ticks"]
+        cfg = load_config(VGX)
+        for unit, section in (("geometry_engine", cfg.geometry_engine), ("image_engine[7]", cfg.image_engine)):
+            parts = sum(t[f"{unit}.{s}_cycles"] for s in ("busy", "stalled", "starved", "idle"))
+            assert parts == pytest.approx(t["timing.seconds"] * section.clock_mhz * 1e6)  # its own clock's cycles
     assert "time " in r.stdout and "bottleneck" in r.stdout
     assert load_config(out / "config.resolved.toml") == load_config(VGX)
 
