@@ -58,6 +58,8 @@ class GLState:
     lights: list = field(default_factory=lambda: [ge.Light.default(i) for i in range(8)])
     light_model: ge.LightModel = field(default_factory=ge.LightModel)
     materials: dict = field(default_factory=lambda: {"front": ge.Material(), "back": ge.Material()})
+    colour_material: tuple = ("front_and_back", "ambient_and_diffuse")  # glColorMaterial's face and mode
+    raster: tuple[int, int] | None = (0, 0)  # the raster position's window pixel; None: invalid
     primitive: str | None = None  # inside begin/end
     vertices: list = field(default_factory=list)  # (position, colour, normal) between begin and end
 
@@ -129,7 +131,8 @@ class Decoder:
             lighting = None
             if "lighting" in st.enabled:
                 lighting = ge.Lighting(tuple(light for light in st.lights if light.enabled), st.light_model,
-                                       st.materials["front"], st.materials["back"], "normalize" in st.enabled)
+                                       st.materials["front"], st.materials["back"], "normalize" in st.enabled,
+                                       st.colour_material if "color_material" in st.enabled else None)
             geometry = ge.GeometryState(st.stacks["modelview"][-1], st.stacks["projection"][-1], lighting,
                                         st.shade_model == "flat", st.viewport, st.depth_range,
                                         cfg.geometry.subpixel_bits, cfg.framebuffer.depth_bits)
@@ -168,6 +171,13 @@ class Decoder:
         if nrm is None:
             nrm = np.broadcast_to(np.array(self.state.normal), (n, 3))
         return ge.VertexBatch(cmd["primitive"], pos, col, nrm, cmd.args.get("indices"))
+
+    def raster_target(self) -> tuple[Box, int, int]:
+        """Where draw_raster_pixels writes: the box its pixels are cut to (empty when the raster
+        position is invalid) and the image's lower left corner."""
+        if self.state.raster is None:
+            return Box(0, 0, 0, 0), 0, 0
+        return self.box(), *self.state.raster
 
     # --- matrices (the Geometry Engine's matrix arithmetic, float32)
     def stack(self) -> list:
@@ -221,18 +231,25 @@ _assign("clear_stencil", "clear_stencil", "value")
 _assign("clear_accum", "clear_accum", "r", "g", "b", "a")
 _assign("draw_buffer", "draw_buffer", "buffer")
 _assign("read_buffer", "read_buffer", "buffer")
-_assign("color", "colour", "r", "g", "b", "a")
 _assign("normal", "normal", "x", "y", "z")
 
 # caps that are also per-fragment state
 _FRAGMENT_CAPS = ("depth_test", "stencil_test", "blend")
 
 
+@setter("color")
+def _colour(d: Decoder, cmd):
+    d.state.colour = (cmd["r"], cmd["g"], cmd["b"], cmd["a"])
+    _track_colour(d)
+
+
 @setter("enable", "disable")
 def _enable(d: Decoder, cmd):
     cap, on = cmd["cap"], cmd.name == "enable"
     (d.state.enabled.add if on else d.state.enabled.discard)(cap)
-    if cap in _FRAGMENT_CAPS:
+    if cap == "color_material":
+        _track_colour(d)
+    elif cap in _FRAGMENT_CAPS:
         d.set_fragment(**{cap: on})
     elif cap.startswith("light") and cap != "lighting":
         i = int(cap[5:])
@@ -365,15 +382,38 @@ def _light_model(d: Decoder, cmd):
     d.state.light_model = replace(d.state.light_model, **{param: value})
 
 
-@setter("material")
-def _material(d: Decoder, cmd):
-    face, param, values = cmd["face"], cmd["param"], cmd["values"]
-    if param == "shininess" and not 0.0 <= values[0] <= 128.0:
-        raise ValueError(f"shininess must be in [0, 128], got {values[0]}")
+def set_material(d: Decoder, face: str, param: str, values: tuple) -> None:
+    """Set a material parameter (trace.MATERIAL_PARAMS) of one face or both."""
     params = ("ambient", "diffuse") if param == "ambient_and_diffuse" else (param,)
     for side in ("front", "back") if face == "front_and_back" else (face,):
         changes = {p: (values[0] if p == "shininess" else tuple(values)) for p in params}
         d.state.materials[side] = replace(d.state.materials[side], **changes)
+
+
+@setter("material")
+def _material(d: Decoder, cmd):
+    if cmd["param"] == "shininess" and not 0.0 <= cmd["values"][0] <= 128.0:
+        raise ValueError(f"shininess must be in [0, 128], got {cmd['values'][0]}")
+    set_material(d, cmd["face"], cmd["param"], cmd["values"])
+
+
+def _track_colour(d: Decoder) -> None:
+    """With color_material enabled the material parameters it names take the current colour (GL 1.1
+    section 2.13.3): when the colour is set and when color_material is enabled."""
+    if "color_material" in d.state.enabled:
+        set_material(d, *d.state.colour_material, d.state.colour)
+
+
+@setter("color_material")
+def _colour_material(d: Decoder, cmd):
+    d.state.colour_material = (cmd["face"], cmd["mode"])
+    _track_colour(d)
+
+
+@setter("raster_pos")
+def _raster_pos(d: Decoder, cmd):
+    d.state.raster = ge.raster_position((cmd["x"], cmd["y"], cmd["z"], cmd["w"]), d.state.stacks["modelview"][-1],
+                                        d.state.stacks["projection"][-1], d.state.viewport, d.state.depth_range)
 
 
 # ------------------------------------------------------------------------------------------- begin/end

@@ -36,7 +36,7 @@ from archsim.timing.segments import DRAW_COLUMNS
 DRAW_COMMANDS = ("begin", "vertex", "draw_arrays", "draw_elements")
 # The commands a unit executes (every other command is the decoder's, decoder.SETTERS): its method here.
 ACTIONS = {"end": "_end", "draw_arrays": "_draw_arrays", "draw_elements": "_draw_arrays", "clear": "_clear",
-           "draw_pixels": "_draw_pixels", "swap": "_swap", "accum": "_accum", "accum_convolve": "_accum_convolve"}
+           "draw_pixels": "_draw_pixels", "draw_raster_pixels": "_draw_raster_pixels", "swap": "_swap", "accum": "_accum", "accum_convolve": "_accum_convolve"}
 
 
 def uses_accumulation(cmd: Command) -> bool:
@@ -136,6 +136,9 @@ class Machine:
 
     def _draw_pixels(self, cmd):
         return self.ops.draw_pixels(self.decoder.state, self.decoder.box(), cmd["x"], cmd["y"], cmd["image"])
+
+    def _draw_raster_pixels(self, cmd):
+        return self.ops.draw_pixels(self.decoder.state, *self.decoder.raster_target(), cmd["image"])
 
     def _accum(self, cmd):
         return self.ops.accum(self.decoder.state, self.decoder.box(), cmd["op"], cmd["value"])

@@ -22,6 +22,10 @@ class FixedPointError(ArchsimError):
     """Fixed-point values of different formats were mixed, or a value cannot be represented."""
 
 
+class CaptureError(ArchsimError):
+    """An apitrace capture cannot be read (damaged, not a capture) or imported (--strict)."""
+
+
 class OutputError(ArchsimError):
     """The results folder cannot be written."""
 

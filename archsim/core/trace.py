@@ -32,7 +32,7 @@ VERSION = 1
 
 PRIMITIVES = ("triangles", "triangle_strip", "triangle_fan", "quads", "quad_strip", "polygon")
 CAPS = ("depth_test", "stencil_test", "blend", "cull_face", "lighting", "normalize", "scissor_test",
-        *(f"light{i}" for i in range(8)))
+        *(f"light{i}" for i in range(8)), "color_material")
 COMPARE = ("never", "less", "equal", "lequal", "greater", "notequal", "gequal", "always")
 STENCIL_OPS = ("keep", "zero", "replace", "incr", "decr", "invert")
 BLEND_FACTORS = ("zero", "one", "src_color", "one_minus_src_color", "dst_color", "one_minus_dst_color",
@@ -44,6 +44,7 @@ LIGHT_PARAMS = {"ambient": 4, "diffuse": 4, "specular": 4, "position": 4, "spot_
                 "spot_exponent": 1, "spot_cutoff": 1, "constant_attenuation": 1, "linear_attenuation": 1,
                 "quadratic_attenuation": 1}
 LIGHT_MODEL_PARAMS = {"ambient": 4, "local_viewer": 1, "two_side": 1}
+COLOR_MATERIAL_MODES = ("emission", "ambient", "diffuse", "specular", "ambient_and_diffuse")
 MATERIAL_PARAMS = {"ambient": 4, "diffuse": 4, "specular": 4, "emission": 4, "shininess": 1,
                    "ambient_and_diffuse": 4}
 
@@ -171,6 +172,12 @@ _SPECS = [
                 + ", ".join(f"{k} {n}" for k, n in MATERIAL_PARAMS.items()) + " values.",
                 (_e("face", FACES, "which faces"), _e("param", MATERIAL_PARAMS, "parameter"),
                  Arg("values", "floats", "the parameter's values")), table=MATERIAL_PARAMS),
+    CommandSpec("color_material", "lighting", "Which material parameters follow the current colour while "
+                "color_material is enabled (glColorMaterial; initially front_and_back, ambient_and_diffuse): each "
+                "vertex is lit with its own colour as those parameters, and the current colour is copied into "
+                "them whenever it is set and when color_material is enabled.",
+                (_e("face", FACES, "which faces' materials"),
+                 _e("mode", COLOR_MATERIAL_MODES, "which parameters"))),
     # --- per-fragment state
     CommandSpec("enable", "state", "Enable a capability (glEnable).", (_e("cap", CAPS, "capability"),)),
     CommandSpec("disable", "state", "Disable a capability (glDisable).", (_e("cap", CAPS, "capability"),)),
@@ -213,6 +220,16 @@ _SPECS = [
                 "pixel (x, y), through the colour write mask (glWindowPos + glDrawPixels).",
                 (_i("x", "window x of the image's left column"), _i("y", "window y of the image's bottom row"),
                  Arg("image", "image", "uint8 array, rows bottom to top, height x width x 3 or 4"))),
+    CommandSpec("raster_pos", "framebuffer", "Set the current raster position (glRasterPos): the object point "
+                "(x, y, z, w) through the modelview and projection matrices and the viewport, in the Geometry "
+                "Engine's float32, to the nearest window pixel (ties to even); a point outside the view volume "
+                "makes the raster position invalid. Initially pixel (0, 0), valid.",
+                (_f("x", "object x"), _f("y", "object y"), _f("z", "object z", optional=True, default=0.0),
+                 _f("w", "object w", optional=True, default=1.0))),
+    CommandSpec("draw_raster_pixels", "framebuffer", "Write an RGBA image with its lower left corner at the "
+                "current raster position, through the colour write mask (glDrawPixels after glRasterPos); "
+                "nothing when the raster position is invalid.",
+                (Arg("image", "image", "uint8 array, rows bottom to top, height x width x 3 or 4"),)),
     CommandSpec("accum", "accumulation", "An accumulation-buffer operation on the pixels of the scissor box "
                 "(the whole window without scissor_test): clear (all components to value), accumulate "
                 "(add the read buffer times weight value), clear_accumulate (clear to zero, then accumulate), "

@@ -3,6 +3,8 @@
     archsim run CONFIG TRACE -o DIR [--set section.key=value ...]
     archsim config CONFIG [--set ...]          print the fully resolved config
     archsim docs [--check]                     regenerate (or check) configs/README.md, traces/README.md
+    archsim import CAPTURE.trace -o TRACE.jsonl [--frames A:B] [--strict]
+                                               an apitrace capture of a GL 1.x program as a trace
     archsim generate TECHNIQUE [options] -o TRACE   write a trace of one of the paper's techniques
     archsim sweep SWEEP.toml -o DIR [--scheduler ADDRESS] [--workers N] [--no-progress]
                                                run a grid of configs x technique options, resumable
@@ -67,6 +69,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_generate_parser(sub)
 
+    im = sub.add_parser("import", help="an apitrace capture of an OpenGL 1.x program as an archsim trace",
+                        description="Read CAPTURE (apitrace's binary format, snappy or gzip, versions 0 to 6) and "
+                                    "write TRACE (JSON Lines and its .npz): the GL 1.x calls archsim models as trace "
+                                    "commands, display lists expanded. Calls without effect on the image (queries, "
+                                    "glFlush, glReadPixels, ...) are skipped; calls that would change it but are not "
+                                    "modelled (textures, fog, lines, buffer objects, ...) are left out and listed "
+                                    "with their counts and first call number. Nothing is written if the import fails.")
+    im.add_argument("capture", metavar="CAPTURE.trace", help="an apitrace capture (apitrace trace -o CAPTURE.trace PROGRAM)")
+    im.add_argument("-o", "--out", required=True, metavar="TRACE.jsonl", help="the trace to write (and TRACE.npz)")
+    im.add_argument("--frames", default=None, metavar="A:B",
+                    help="keep frames A to B-1 (from 0; a frame ends with a swap); earlier frames keep their state "
+                         "changes but not their drawing; A or B may be left out")
+    im.add_argument("--strict", action="store_true", help="refuse the capture at the first unmodelled call")
+
     from archsim.analysis.sweep import help_text as sweep_help
 
     s = sub.add_parser("sweep", help="run every point of a sweep (configs x overrides x technique options); "
@@ -115,6 +131,11 @@ def main(argv: list[str] | None = None) -> int:
 
             summary = run(args.config, args.trace, args.out, args.overrides, timing=not args.no_timing)
             print(summary)
+        elif args.command == "import":
+            from archsim.capture.importer import import_capture, parse_frames
+
+            summary = import_capture(args.capture, args.out, parse_frames(args.frames), args.strict)
+            print("\n".join(summary.lines(args.capture, args.out)))
         elif args.command == "config":
             from archsim.core.config import load_config, to_toml
 

@@ -68,13 +68,13 @@ from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwin
                                                      normal_matrix, normalize, ortho_matrix, rotate_matrix,
                                                      scale_matrix, subpixmap_matrix, transform, transform_normals,
                                                      translate_matrix, window_matrix)
-from archsim.units.geometry_engine.window import colour_to_unorm8, to_window, window_coordinates
+from archsim.units.geometry_engine.window import colour_to_unorm8, raster_position, to_window, window_coordinates
 from archsim.units.vertex_reorganizer import assemble
 
 __all__ = ["FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
            "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_unorm8", "eye_light_position",
            "eye_spot_direction", "frustum_matrix", "genwindow_matrix", "identity", "light_vertices", "mat_mul",
-           "normal_matrix", "normalize", "ortho_matrix", "outcodes", "process", "rotate_matrix", "scale_matrix",
+           "normal_matrix", "normalize", "ortho_matrix", "outcodes", "process", "raster_position", "rotate_matrix", "scale_matrix",
            "subpixmap_matrix", "to_window", "transform", "transform_normals", "translate_matrix", "window_coordinates",
            "window_matrix"]
 
@@ -113,6 +113,7 @@ class Lighting:
     front: Material
     back: Material
     normalize: bool  # GL_NORMALIZE
+    colour_material: tuple[str, str] | None = None  # glColorMaterial's (face, mode) while enabled, else None
 
 
 @dataclass(frozen=True)
@@ -193,7 +194,8 @@ def _light(eye: np.ndarray, colours: np.ndarray, normals: np.ndarray, state: Geo
     nrm = transform_normals(normal_matrix(state.modelview), normals)
     if lit.normalize:
         nrm = normalize(nrm)
-    front, back = light_vertices(eye, nrm, lit.lights, lit.model, lit.front, lit.back)
+    front, back = light_vertices(eye, nrm, lit.lights, lit.model, lit.front, lit.back,
+                                 (*lit.colour_material, colours) if lit.colour_material else None)
     work.lit_vertices += sent
     work.light_evaluations += sent * len(lit.lights)
     return front, back

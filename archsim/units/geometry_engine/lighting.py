@@ -168,7 +168,13 @@ def _light_direction(lt: Light, V: list, finite: np.ndarray, n: int):
     return L, att * spot
 
 
-def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Material, back: Material):
+def _rows(a: np.ndarray) -> np.ndarray:
+    """A per-draw (3,) product as one row, or per-vertex (n, 3) products (colour material) as they are."""
+    return a if a.ndim == 2 else a[None, :]
+
+
+def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Material, back: Material,
+                   colour_material=None):
     """OpenGL 1.x lighting (GL 1.x spec 2.13.1) of n vertices: (front_rgba (n, 4), back_rgba (n, 4) or None).
 
     eye_pos (n, 4) are eye coordinates, eye_normals (n, 3) transformed (and, with GL_NORMALIZE,
@@ -199,6 +205,10 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
       + (att*spot) * term_last, lights in list order.
     - back: the same with the back material, nl -> -nl and nh -> -nh (bit-identical to dot products
       with the negated normal, since negation is exact).
+
+    colour_material: None, or (face, mode, colours) of glColorMaterial: the material parameters that
+    mode names (trace.COLOR_MATERIAL_MODES) of that face are each vertex's own colour (colours, (n, 4)
+    float32) instead of the material's; the products above are then per vertex, in the same order.
     """
     e = np.asarray(eye_pos, dtype=F32)
     nrm = np.asarray(eye_normals, dtype=F32)
@@ -211,8 +221,14 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
     # Per draw: the products of material and light colours, the scene colour.
     mats = [{k: np.asarray(getattr(m, k), F32) for k in ("ambient", "diffuse", "specular", "emission")}
             for m in faces]
+    if colour_material is not None:
+        face, mode, per_vertex = colour_material
+        params = ("ambient", "diffuse") if mode == "ambient_and_diffuse" else (mode,)
+        for side, mt in zip(("front", "back"), mats):
+            if face in (side, "front_and_back"):
+                mt.update({p: np.asarray(per_vertex, F32) for p in params})
     model_ambient = np.asarray(model.ambient, F32)
-    colours = [np.broadcast_to(mt["emission"][:3] + mt["ambient"][:3] * model_ambient[:3], (n, 3)).copy()
+    colours = [np.broadcast_to(mt["emission"][..., :3] + mt["ambient"][..., :3] * model_ambient[:3], (n, 3)).copy()
                for mt in mats]
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         w = e[:, 3]
@@ -232,18 +248,18 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
             amb, dif, spc = (np.asarray(getattr(lt, k), F32) for k in ("ambient", "diffuse", "specular"))
             for face, (mt, col) in enumerate(zip(mats, colours)):
                 fnl, fnh = (nl, nh) if face == 0 else (-nl, -nh)
-                A = mt["ambient"][:3] * amb[:3]
-                D = mt["diffuse"][:3] * dif[:3]
-                S = mt["specular"][:3] * spc[:3]
+                A = _rows(mt["ambient"][..., :3] * amb[:3])
+                D = _rows(mt["diffuse"][..., :3] * dif[:3])
+                S = _rows(mt["specular"][..., :3] * spc[:3])
                 shin = (front if face == 0 else back).shininess
                 spec = np.where(fnl > _ZERO, _pow(np.maximum(fnh, _ZERO), shin), _ZERO).astype(F32)
                 diff = np.maximum(fnl, _ZERO)
-                term = (A[None, :] + diff[:, None] * D[None, :]) + spec[:, None] * S[None, :]
+                term = (A + diff[:, None] * D) + spec[:, None] * S
                 col += scale[:, None] * term
     out = []
     for mt, col in zip(mats, colours):
         rgba = np.empty((n, 4), F32)
         rgba[:, :3] = _clamp01(col)
-        rgba[:, 3] = _clamp01(mt["diffuse"][3:4])[0]
+        rgba[:, 3] = _clamp01(mt["diffuse"][..., 3])
         out.append(rgba)
     return out[0], (out[1] if model.two_side else None)

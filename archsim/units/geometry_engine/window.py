@@ -10,7 +10,7 @@ import numpy as np
 from archsim.core.fixedpoint import Rounding, round_scaled_float
 from archsim.core.jit import kernel
 from archsim.units.geometry_engine.lighting import _clamp01
-from archsim.units.geometry_engine.transform import F32, _TWO
+from archsim.units.geometry_engine.transform import F32, _TWO, transform
 
 
 def window_coordinates(clip, viewport, depth_range):
@@ -71,3 +71,19 @@ def colour_to_unorm8(rgba) -> np.ndarray:
     on a tie ((2k + 1) / 510 is not a binary fraction), so this is round-to-nearest."""
     c = _clamp01(np.asarray(rgba, dtype=F32))
     return round_scaled_float(c.astype(np.float64) * 255.0, 0, Rounding.NEAREST_EVEN)
+
+
+def raster_position(point, modelview, projection, viewport, depth_range) -> tuple[int, int] | None:
+    """glRasterPos: the window pixel of an object point (x, y, z, w), or None (an invalid raster
+    position) when it lies outside the view volume (-w <= x, y, z <= w in clip coordinates, GL 1.1
+    section 2.12). The point goes through the vertex transforms and window_coordinates as a vertex
+    does; its window x and y are rounded to the nearest pixel, ties to even (round_scaled_float)."""
+    v = np.asarray([point], dtype=F32)
+    with np.errstate(over="ignore", invalid="ignore"):
+        clip = transform(projection, transform(modelview, v))
+    x, y, z, w = (float(c) for c in clip[0])
+    if not all(math.isfinite(c) for c in (x, y, z, w)) or not all(-w <= c <= w for c in (x, y, z)):
+        return None
+    xw, yw, _ = window_coordinates(clip, viewport, depth_range)
+    X, Y = round_scaled_float(np.array([xw[0], yw[0]], np.float64), 0, Rounding.NEAREST_EVEN)
+    return int(X), int(Y)

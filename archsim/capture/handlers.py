@@ -1,0 +1,480 @@
+"""The GL 1.x calls archsim models, each as the trace commands it becomes (importer.py says how they are used).
+
+One function per entry point, or per family of suffix forms (glVertex2s ... glVertex4dv: the
+pattern's groups are the count and the type letter). Numbers go into the trace as GL keeps them:
+vertex and raster positions, matrices and light positions unchanged (the machine rounds them to
+float32 as the GL does), integer colours and normals normalised as gl.normalised says. GL's own
+clamps of arguments are applied where the trace format would refuse the unclamped value (the depth
+range and clear depth to [0, 1], the stencil reference and masks to the 8 stencil planes).
+"""
+
+from __future__ import annotations
+
+from archsim.capture import gl
+from archsim.capture.apitrace import Call, Pointer
+from archsim.core import trace
+from archsim.capture.importer import ClientArray, Importer, _components, _Unmodelled, family, handles
+
+# ------------------------------------------------------------------------------------ window and viewport
+
+
+@handles("glViewport")
+def _viewport(imp: Importer, call: Call):
+    x, y, w, h = call.args[:4]
+    if imp.window is None:
+        imp.window = (x + w, y + h)
+    if w > 0 and h > 0:
+        imp.emit("viewport", x, y, w, h)
+
+
+@handles("glScissor")
+def _scissor(imp: Importer, call: Call):
+    x, y, w, h = call.args[:4]
+    if w >= 0 and h >= 0:
+        imp.emit("scissor", x, y, w, h)
+
+
+@handles("glDepthRange", "glDepthRangef")
+def _depth_range(imp: Importer, call: Call):
+    imp.emit("depth_range", *(min(max(float(v), 0.0), 1.0) for v in call.args[:2]))
+
+
+# ------------------------------------------------------------------------------------ matrices
+
+
+@handles("glMatrixMode")
+def _matrix_mode(imp: Importer, call: Call):
+    mode = call.args[0]
+    imp.matrix_ignored = mode not in gl.MATRIX_MODES
+    if imp.matrix_ignored:
+        imp.unmodelled(f"glMatrixMode({gl.enum_name(mode, {0x1702: 'GL_TEXTURE', 0x1800: 'GL_COLOR'})})")
+    else:
+        imp.emit("matrix_mode", gl.MATRIX_MODES[mode])
+
+
+def _matrix(imp: Importer, name: str, *args) -> None:
+    """A matrix command, unless the matrix mode is one archsim does not model (its ops change nothing here)."""
+    if not imp.matrix_ignored:
+        imp.emit(name, *args)
+
+
+@handles("glLoadIdentity")
+def _load_identity(imp, call):
+    _matrix(imp, "load_identity")
+
+
+@handles("glPushMatrix")
+def _push(imp, call):
+    _matrix(imp, "push_matrix")
+
+
+@handles("glPopMatrix")
+def _pop(imp, call):
+    _matrix(imp, "pop_matrix")
+
+
+@family(r"gl(Load|Mult)(Transpose)?Matrix(?:f|d)(?:ARB)?")
+def _load_matrix(imp, call, op, transpose):
+    m = [float(v) for v in call.args[0]]
+    if transpose:
+        m = [m[4 * c + r] for r in range(4) for c in range(4)]
+    _matrix(imp, "load_matrix" if op == "Load" else "mult_matrix", m)
+
+
+@family(r"gl(Translate|Scale)(?:f|d)")
+def _translate(imp, call, op):
+    _matrix(imp, op.lower(), *(float(v) for v in call.args[:3]))
+
+
+@family(r"glRotate(?:f|d)")
+def _rotate(imp, call):
+    _matrix(imp, "rotate", *(float(v) for v in call.args[:4]))
+
+
+@handles("glFrustum", "glOrtho")
+def _projection(imp, call):
+    _matrix(imp, call.name[2:].lower(), *(float(v) for v in call.args[:6]))
+
+
+# ------------------------------------------------------------------------------------ immediate mode
+
+
+@handles("glBegin")
+def _begin(imp, call):
+    mode = call.args[0]
+    imp.skip_primitive = mode not in gl.PRIMITIVES
+    if imp.skip_primitive:
+        imp.unmodelled(f"glBegin({gl.enum_name(mode, gl.UNDRAWN_PRIMITIVES)})")
+    else:
+        imp.emit("begin", gl.PRIMITIVES[mode])
+
+
+@handles("glEnd")
+def _end(imp, call):
+    if not imp.skip_primitive:
+        imp.emit("end")
+    imp.skip_primitive = False
+
+
+@family(r"glVertex([234])(s|i|f|d)v?")
+def _vertex(imp, call, count, kind):
+    if not imp.skip_primitive:
+        imp.emit("vertex", *(float(v) for v in _components(call, int(count))))
+
+
+@family(r"glColor([34])(b|s|i|f|d|ub|us|ui)v?")
+def _colour(imp, call, count, kind):
+    imp.emit("color", *gl.normalised(_components(call, int(count)), kind).tolist())
+
+
+@family(r"glNormal3(b|s|i|f|d)v?")
+def _normal(imp, call, kind):
+    imp.emit("normal", *gl.normalised(_components(call, 3), kind).tolist())
+
+
+@family(r"gl(?:Multi)?TexCoord\w*")
+def _tex_coord(imp, call):
+    """Texture coordinates change nothing while no texture is enabled (and texturing is unmodelled)."""
+    if imp.textures:
+        imp.unmodelled()
+    else:
+        imp.skip()
+
+
+@family(r"glRasterPos([234])(s|i|f|d)v?")
+def _raster_pos(imp, call, count, kind):
+    imp.emit("raster_pos", *(float(v) for v in _components(call, int(count))))
+
+
+# ------------------------------------------------------------------------------------ client arrays
+
+
+@handles("glEnableClientState", "glDisableClientState")
+def _client_state(imp, call):
+    key = gl.CLIENT_ARRAYS.get(call.args[0])
+    if key is None:
+        raise _Unmodelled(f"{call.name}({gl.enum_name(call.args[0])})")
+    (imp.enabled_arrays.add if call.name == "glEnableClientState" else imp.enabled_arrays.discard)(key)
+
+
+def _pointer(imp: Importer, key: str, size: int, kind: int, stride: int, pointer) -> None:
+    if gl.ARRAY_BUFFER_BINDINGS[0] in imp.buffers_bound or not isinstance(pointer, (bytes, type(None))):
+        imp.arrays[key] = ClientArray(size, gl.TYPES.get(kind, "f"), stride, None)
+    else:
+        imp.arrays[key] = ClientArray(size, gl.TYPES[kind], stride, pointer or b"")
+
+
+@handles("glVertexPointer", "glColorPointer")
+def _vertex_pointer(imp, call):
+    size, kind, stride, pointer = call.args[:4]
+    _pointer(imp, "vertex" if call.name == "glVertexPointer" else "color", size, kind, stride, pointer)
+
+
+@handles("glNormalPointer")
+def _normal_pointer(imp, call):
+    kind, stride, pointer = call.args[:3]
+    _pointer(imp, "normal", 3, kind, stride, pointer)
+
+
+@handles("glTexCoordPointer")
+def _tex_pointer(imp, call):
+    imp.skip()  # texture coordinates are read only with a texture enabled, which is unmodelled
+
+
+@handles("glBindBuffer", "glBindBufferARB")
+def _bind_buffer(imp, call):
+    target, buffer = call.args[:2]
+    (imp.buffers_bound.add if buffer else imp.buffers_bound.discard)(target)
+    if buffer:
+        imp.unmodelled(f"glBindBuffer({gl.enum_name(target, {0x8892: 'GL_ARRAY_BUFFER'})})")
+
+
+def _primitive(imp: Importer, mode: int) -> str:
+    if mode not in gl.PRIMITIVES:
+        raise _Unmodelled(f"{imp.call.name}({gl.enum_name(mode, gl.UNDRAWN_PRIMITIVES)})")
+    return gl.PRIMITIVES[mode]
+
+
+@handles("glDrawArrays", "glDrawArraysEXT")
+def _draw_arrays(imp, call):
+    mode, first, count = call.args[:3]
+    primitive = _primitive(imp, mode)
+    if count <= 0:
+        return
+    arrays = {k: v[first:first + count] for k, v in imp.array_data(first + count).items()}
+    imp.emit("draw_arrays", primitive, arrays)
+
+
+def _draw_indexed(imp: Importer, mode: int, count: int, kind: int, indices) -> None:
+    primitive = _primitive(imp, mode)
+    if count <= 0:
+        return
+    if not isinstance(indices, bytes) or gl.ARRAY_BUFFER_BINDINGS[1] in imp.buffers_bound:
+        raise _Unmodelled(f"{imp.call.name} (indices in a buffer object)")
+    idx = gl.array_rows(indices, 1, gl.TYPES[kind], 0, count)[:, 0].astype("int64")
+    imp.emit("draw_elements", primitive, idx, imp.array_data(int(idx.max()) + 1))
+
+
+@handles("glDrawElements")
+def _draw_elements(imp, call):
+    _draw_indexed(imp, *call.args[:4])
+
+
+@handles("glDrawRangeElements", "glDrawRangeElementsEXT")
+def _draw_range_elements(imp, call):
+    mode, _, _, count, kind, indices = call.args[:6]
+    _draw_indexed(imp, mode, count, kind, indices)
+
+
+@handles("glArrayElement", "glArrayElementEXT")
+def _array_element(imp, call):
+    """One vertex of the enabled arrays inside begin/end: its colour and normal, then the vertex."""
+    i = call.args[0]
+    data = imp.array_data(i + 1)
+    for key, command in (("color", "color"), ("normal", "normal")):
+        if key in data:
+            imp.emit(command, *data[key][i].tolist())
+    if not imp.skip_primitive:
+        imp.emit("vertex", *data["vertex"][i].tolist())
+
+
+# ------------------------------------------------------------------------------------ per-fragment state
+
+
+@handles("glEnable", "glDisable")
+def _enable(imp, call):
+    cap, on = call.args[0], call.name == "glEnable"
+    if cap in gl.CAPS:
+        imp.emit("enable" if on else "disable", gl.CAPS[cap])
+    elif cap in gl.NO_EFFECT_CAPS:
+        imp.skip()
+    elif on:
+        (imp.textures if cap in gl.TEXTURE_CAPS else imp.other_caps).add(cap)
+        imp.unmodelled(f"glEnable({gl.enum_name(cap, gl.OTHER_CAPS)})")
+    else:  # back to what archsim models (the enable is in the summary), or a cap that was never enabled
+        imp.textures.discard(cap)
+        imp.other_caps.discard(cap)
+        imp.skip()
+
+
+@handles("glDepthFunc")
+def _depth_func(imp, call):
+    imp.emit("depth_func", gl.COMPARE[call.args[0]])
+
+
+@handles("glDepthMask")
+def _depth_mask(imp, call):
+    imp.emit("depth_mask", bool(call.args[0]))
+
+
+@handles("glStencilFunc")
+def _stencil_func(imp, call):
+    func, ref, mask = call.args[:3]
+    imp.emit("stencil_func", gl.COMPARE[func], min(max(int(ref), 0), 255), int(mask) & 0xFF)
+
+
+@handles("glStencilOp")
+def _stencil_op(imp, call):
+    imp.emit("stencil_op", *(gl.STENCIL_OPS[v] for v in call.args[:3]))
+
+
+@handles("glStencilMask")
+def _stencil_mask(imp, call):
+    imp.emit("stencil_mask", int(call.args[0]) & 0xFF)
+
+
+@handles("glBlendFunc")
+def _blend_func(imp, call):
+    imp.emit("blend_func", *(gl.BLEND_FACTORS[v] for v in call.args[:2]))
+
+
+@handles("glColorMask")
+def _colour_mask(imp, call):
+    imp.emit("color_mask", *(bool(v) for v in call.args[:4]))
+
+
+@handles("glShadeModel")
+def _shade_model(imp, call):
+    imp.emit("shade_model", gl.SHADE_MODELS[call.args[0]])
+
+
+@handles("glCullFace")
+def _cull_face(imp, call):
+    imp.emit("cull_face", gl.FACES[call.args[0]])
+
+
+@handles("glFrontFace")
+def _front_face(imp, call):
+    imp.emit("front_face", gl.WINDINGS[call.args[0]])
+
+
+# ------------------------------------------------------------------------------------ lighting
+
+
+def _values(call: Call, index: int, kind: str, colour: bool) -> list[float]:
+    """The parameter values of a glLight/glMaterial/glLightModel call (scalar or v form); integer
+    colours normalised (GL 1.1 section 2.13.2), other integers taken as they are."""
+    value = call.args[index]
+    values = value if isinstance(value, list) else [value]
+    if kind == "i" and colour:
+        return gl.normalised(values, "i").tolist()
+    return [float(v) for v in values]
+
+
+@family(r"glLight(f|i)v?")
+def _light(imp, call, kind):
+    light, pname = call.args[:2]
+    if not 0x4000 <= light < 0x4008:
+        raise _Unmodelled(f"{call.name}({gl.enum_name(light)})")
+    param = gl.LIGHT_PARAMS[pname]
+    values = _values(call, 2, kind, param in gl.COLOUR_PARAMS)
+    imp.emit("light", light - 0x4000, param, values[:trace.LIGHT_PARAMS[param]])
+
+
+@family(r"glLightModel(f|i)v?")
+def _light_model(imp, call, kind):
+    pname = call.args[0]
+    if pname == gl.LIGHT_MODEL_COLOR_CONTROL:
+        if _values(call, 1, kind, False)[0] != gl.SINGLE_COLOR:
+            raise _Unmodelled(f"{call.name}(GL_LIGHT_MODEL_COLOR_CONTROL, GL_SEPARATE_SPECULAR_COLOR)")
+        return
+    param = gl.LIGHT_MODEL_PARAMS[pname]
+    values = _values(call, 1, kind, param == "ambient")
+    imp.emit("light_model", param, values[:trace.LIGHT_MODEL_PARAMS[param]])
+
+
+@family(r"glMaterial(f|i)v?")
+def _material(imp, call, kind):
+    face, pname = call.args[:2]
+    param = gl.MATERIAL_PARAMS[pname]
+    values = _values(call, 2, kind, param in gl.COLOUR_PARAMS)
+    imp.emit("material", gl.FACES[face], param, values[:trace.MATERIAL_PARAMS[param]])
+
+
+@handles("glColorMaterial")
+def _colour_material(imp, call):
+    face, mode = call.args[:2]
+    imp.emit("color_material", gl.FACES[face], gl.COLOR_MATERIAL_MODES[mode])
+
+
+# ------------------------------------------------------------------------------------ framebuffer
+
+
+@handles("glClear")
+def _clear(imp, call):
+    mask = call.args[0]
+    buffers = [name for bit, name in gl.CLEAR_BITS if mask & bit]
+    if buffers:
+        imp.emit("clear", buffers)
+
+
+@handles("glClearColor", "glClearAccum")
+def _clear_colour(imp, call):
+    imp.emit("clear_color" if call.name == "glClearColor" else "clear_accum", *(float(v) for v in call.args[:4]))
+
+
+@handles("glClearDepth", "glClearDepthf")
+def _clear_depth(imp, call):
+    imp.emit("clear_depth", min(max(float(call.args[0]), 0.0), 1.0))
+
+
+@handles("glClearStencil")
+def _clear_stencil(imp, call):
+    imp.emit("clear_stencil", int(call.args[0]) & 0xFF)
+
+
+@handles("glAccum")
+def _accum(imp, call):
+    op, value = call.args[:2]
+    imp.emit("accum", gl.ACCUM_OPS[op], float(value))
+
+
+@handles("glDrawBuffer", "glReadBuffer")
+def _buffer(imp, call):
+    buffer = gl.BUFFERS.get(call.args[0])
+    if buffer is None:
+        raise _Unmodelled(f"{call.name}({gl.enum_name(call.args[0], {0: 'GL_NONE'})})")
+    if call.name == "glReadBuffer" and buffer == "front_and_back":
+        raise _Unmodelled(f"{call.name}(GL_FRONT_AND_BACK)")
+    imp.emit("draw_buffer" if call.name == "glDrawBuffer" else "read_buffer", buffer)
+
+
+@handles("glPixelStorei", "glPixelStoref")
+def _pixel_store(imp, call):
+    pname, value = call.args[:2]
+    if pname in gl.UNPACK:
+        imp.unpack[gl.UNPACK[pname]] = int(value)
+    elif pname in gl.PACK:
+        imp.skip()  # glReadPixels' layout
+    else:
+        raise _Unmodelled(f"glPixelStore({gl.enum_name(pname)})")
+
+
+@handles("glDrawPixels")
+def _draw_pixels(imp, call):
+    width, height, fmt, kind, pixels = call.args[:5]
+    if fmt not in gl.PIXEL_FORMATS or kind != gl.UNSIGNED_BYTE:
+        raise _Unmodelled(f"glDrawPixels (format {gl.enum_name(fmt)}, type {gl.enum_name(kind)})")
+    if not isinstance(pixels, bytes) or gl.PIXEL_UNPACK_BUFFER in imp.buffers_bound:
+        raise _Unmodelled("glDrawPixels (pixels in a buffer object)")
+    if width > 0 and height > 0:
+        imp.emit("draw_raster_pixels", gl.pixel_rows(pixels, width, height, gl.PIXEL_FORMATS[fmt], imp.unpack))
+
+
+# ------------------------------------------------------------------------------------ display lists
+
+
+@handles("glNewList")
+def _new_list(imp, call):
+    number, mode = call.args[:2]
+    if imp.compiling is None:
+        imp.compiling = (number, mode, [])
+
+
+@handles("glEndList")
+def _end_list(imp, call):
+    if imp.compiling is not None:
+        number, _, entries = imp.compiling
+        imp.lists[number] = entries
+        imp.compiling = None
+
+
+def _call_lists(imp: Importer, numbers) -> None:
+    if imp.compiling is not None:
+        imp.compiling[2].extend(("call", n) for n in numbers)
+        if imp.compiling[1] == gl.COMPILE:
+            return
+    for n in numbers:
+        imp.call_list(n)
+
+
+@handles("glCallList")
+def _call_list(imp, call):
+    _call_lists(imp, [call.args[0]])
+
+
+@handles("glCallLists")
+def _call_lists_call(imp, call):
+    n, kind, lists = call.args[:3]
+    if isinstance(lists, bytes):
+        lists = gl.array_rows(lists, 1, gl.TYPES[kind], 0, n)[:, 0].tolist()
+    elif isinstance(lists, Pointer) or lists is None:
+        raise _Unmodelled("glCallLists (list names not recorded)")
+    _call_lists(imp, [imp.list_base + int(v) for v in lists[:n]])
+
+
+@handles("glListBase")
+def _list_base(imp, call):
+    imp.list_base = int(call.args[0])
+
+
+@handles("glDeleteLists")
+def _delete_lists(imp, call):
+    first, count = call.args[:2]
+    for n in range(first, first + count):
+        imp.lists.pop(n, None)
+
+
+@handles("glGenLists", "glIsList")
+def _list_queries(imp, call):
+    imp.skip()
