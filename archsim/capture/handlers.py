@@ -228,14 +228,9 @@ def _draw_range_elements(imp, call):
 
 @handles("glArrayElement", "glArrayElementEXT")
 def _array_element(imp, call):
-    """One vertex of the enabled arrays inside begin/end: its colour and normal, then the vertex."""
-    i = call.args[0]
-    data = imp.array_data(i + 1)
-    for key, command in (("color", "color"), ("normal", "normal")):
-        if key in data:
-            imp.emit(command, *data[key][i].tolist())
-    if not imp.skip_primitive:
-        imp.emit("vertex", *data["vertex"][i].tolist())
+    """apitrace does not record the user memory glArrayElement reads (it warns "user arrays with
+    glArrayElement not supported"), so the capture does not hold the vertex."""
+    raise _Unmodelled("glArrayElement (apitrace records no user arrays for it)")
 
 
 # ------------------------------------------------------------------------------------ per-fragment state

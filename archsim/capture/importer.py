@@ -68,8 +68,10 @@ class Summary:
         if self.unmodelled:
             lines.append(f"  unmodelled  {sum(c for c, _ in self.unmodelled.values())} calls that would change "
                          f"the image are not in the trace (--strict refuses them):")
+            width = max(len(name) for name in self.unmodelled)
+            lines.append(f"    {'call':<{width}}  {'count':>7}  first call")
             for name, (count, first) in sorted(self.unmodelled.items(), key=lambda kv: kv[1][1]):
-                lines.append(f"    {name:<36} {count:>7} call{'s' if count != 1 else ' '}, first call {first}")
+                lines.append(f"    {name:<{width}}  {count:>7}  {first}")
         return lines
 
 
@@ -163,7 +165,7 @@ class Importer:
             if isinstance(e, KeyError) and e.args and isinstance(e.args[0], int):
                 self.unmodelled(f"{call.name}({gl.enum_name(e.args[0])})")
                 return
-            self.fail(f"its arguments {_brief(call.args)} do not fit the call ({e})")
+            self.fail(f"cannot be imported: {e} (its arguments: {_brief(call.args)})")
 
     def call_list(self, number: int) -> None:
         """Execute display list `number` (a list not defined is nothing, as in GL)."""
