@@ -581,6 +581,7 @@ def _run_point_in(point: Point, tmp: Path) -> dict:
     from archsim.core.config import load_config
     from archsim.machine import Machine
     from archsim.core.outputs import write_png
+    from archsim.core.stats import to_text
     from archsim.core.trace import read_trace
 
     trace_path = tmp / "trace.jsonl"
@@ -610,6 +611,7 @@ def _run_point_in(point: Point, tmp: Path) -> dict:
     files = [(name, (shots / name).read_bytes()) for name in names]
     files.append(("config.resolved.toml", (f"# {header.replace(chr(10), chr(10) + '# ')}\n"
                                            + point.config_toml).encode("utf-8")))
+    files.append(("stats.txt", to_text(stats.document(run_info)).encode("utf-8")))
     files.append(("stats.json", stats.to_json(run_info).encode("utf-8")))
     result = {"key": point.key, "point": point.spec(),
               "trace": {"description": trace.description, "meta": trace.meta},

@@ -127,8 +127,43 @@ class StatsCollector:
         out.update(self.timing_schema)
         return out
 
-    def to_json(self, run: dict) -> str:
+    def document(self, run: dict) -> dict:
+        """stats.json as a dict: the run, the schema, the totals and the frames."""
         timing = {"model_clock_mhz": self.clock_mhz} if self.timing_totals else {"timing": "off"}
-        doc = {"format": STATS_FORMAT, "version": STATS_VERSION, "run": {**run, **timing},
-               "schema": self.schema(), "totals": {**self.totals(), **self.timing_totals}, "frames": self.frames}
-        return json.dumps(doc, indent=1) + "\n"
+        return {"format": STATS_FORMAT, "version": STATS_VERSION, "run": {**run, **timing},
+                "schema": self.schema(), "totals": {**self.totals(), **self.timing_totals}, "frames": self.frames}
+
+    def to_json(self, run: dict) -> str:
+        return json.dumps(self.document(run), indent=1) + "\n"
+
+
+def figures(doc: dict) -> dict[str, object]:
+    """Every figure of a stats.json document under one flat name: the totals by their own names, then
+    frame[i].NAME for each frame's work and timing, and frame[i].pass[j].NAME for its passes."""
+    out = dict(doc.get("totals", {}))
+    for i, frame in enumerate(doc.get("frames", [])):
+        for part in ("stats", "timing"):
+            out.update({f"frame[{i}].{k}": v for k, v in frame.get(part, {}).items()})
+        for j, p in enumerate(frame.get("passes", [])):
+            out.update({f"frame[{i}].pass[{j}].{k}": v for k, v in p["stats"].items()})
+    return out
+
+
+def _base_name(name: str) -> str:
+    """The schema's name of a flat figure name (frame[0].pass[2].x -> x)."""
+    return name.rsplit("].", 1)[-1] if name.startswith("frame[") else name
+
+
+def to_text(doc: dict) -> str:
+    """stats.txt: one `name value unit # description` line per figure (gem5's stats.txt layout)."""
+    schema = doc.get("schema", {})
+    run = doc.get("run", {})
+    lines = [f"# archsim stats of {run.get('trace', '?')} on {run.get('machine', '?')} ({run.get('config', '?')})",
+             "# name value unit # description (stats.json holds the same figures)"]
+    flat = figures(doc)
+    width = max((len(k) for k in flat), default=0)
+    for name, value in flat.items():
+        entry = schema.get(_base_name(name), {"unit": "-", "desc": ""})
+        shown = f"{value:.6g}" if isinstance(value, float) else str(value if value != "" else "-")
+        lines.append(f"{name:<{width}} {shown:>14} {entry['unit']:<10} # {entry['desc']}")
+    return "\n".join(lines) + "\n"

@@ -6,6 +6,7 @@
     archsim import CAPTURE.trace -o TRACE.jsonl [--frames A:B] [--strict]
                                                an apitrace capture of a GL 1.x program as a trace
     archsim generate TECHNIQUE [options] -o TRACE   write a trace of one of the paper's techniques
+    archsim stats diff A B                     every figure that differs between two runs' stats, with B/A
     archsim sweep SWEEP.toml -o DIR [--scheduler ADDRESS] [--workers N] [--no-progress]
                                                run a grid of configs x technique options, resumable
 
@@ -83,6 +84,14 @@ def build_parser() -> argparse.ArgumentParser:
                          "changes but not their drawing; A or B may be left out")
     im.add_argument("--strict", action="store_true", help="refuse the capture at the first unmodelled call")
 
+    st_ = sub.add_parser("stats", help="compare two runs' stats (archsim stats diff A B)",
+                         description="archsim stats diff A B: every figure that differs between two runs' "
+                                     "stats.json (files or the results folders holding them), with B/A.")
+    st_sub = st_.add_subparsers(dest="stats_command", metavar="diff", required=True)
+    sd = st_sub.add_parser("diff", help="every figure that differs between A and B, with the ratio B/A")
+    sd.add_argument("a", metavar="A", help="stats.json, or a results folder holding one")
+    sd.add_argument("b", metavar="B", help="stats.json, or a results folder holding one")
+
     from archsim.analysis.sweep import help_text as sweep_help
 
     s = sub.add_parser("sweep", help="run every point of a sweep (configs x overrides x technique options); "
@@ -136,6 +145,10 @@ def main(argv: list[str] | None = None) -> int:
 
             summary = import_capture(args.capture, args.out, parse_frames(args.frames), args.strict)
             print("\n".join(summary.lines(args.capture, args.out)))
+        elif args.command == "stats":
+            from archsim.tools.stats import diff_text
+
+            print(diff_text(args.a, args.b))
         elif args.command == "config":
             from archsim.core.config import load_config, to_toml
 

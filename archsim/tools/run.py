@@ -8,6 +8,7 @@ from archsim import __version__
 from archsim.core.config import load_config, to_toml
 from archsim.machine import Machine
 from archsim.core.outputs import ResultDir, write_png, write_text
+from archsim.core.stats import to_text
 from archsim.core.trace import read_trace
 
 
@@ -33,6 +34,7 @@ def run(config_path: str, trace_path: str, out: str, overrides=(), timing: bool 
                     "machine": cfg.machine.name, "trace": str(trace_path), "window": list(trace.window),
                     "commands": len(trace.commands)}
         write_text(results.path("stats.json"), stats.to_json(run_info))
+        write_text(results.path("stats.txt"), to_text(stats.document(run_info)))
         header = (f"archsim {__version__}: resolved config of {config_path}"
                   + "".join(f"\n--set {o}" for o in overrides))
         write_text(results.path("config.resolved.toml"), to_toml(cfg, header))
@@ -83,7 +85,7 @@ def summary(cfg, trace, stats, out: Path, frames: list[str]) -> str:
         if r or wr:
             lines.append(f"  {mem:<10}  {_bytes(r):>10}  {_bytes(wr):>10}")
     lines += timing_summary(stats)
-    lines.append(f"  stats       {out}/stats.json, config {out}/config.resolved.toml")
+    lines.append(f"  stats       {out}/stats.json (and stats.txt), config {out}/config.resolved.toml")
     return "\n".join(lines)
 
 
