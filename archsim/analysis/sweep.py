@@ -17,7 +17,10 @@ A TOML file:
     description = "..."               # optional
     configs = ["../vgx.toml"]         # machine configs, paths relative to this file (at least one)
     technique = "antialias"           # an `archsim generate` technique: antialias, motion-blur,
-                                      # moving-average, depth-of-field, soft-shadows, all-at-once
+                                      # moving-average, depth-of-field, soft-shadows, all-at-once;
+                                      # or, instead of a technique, traces of your own:
+    # trace = "../../traces/lit-mesh.jsonl"   # one trace (path relative to this file), or a grid:
+    # [grid]                                  # trace = ["a.jsonl", "b.jsonl"] (with no other option)
 
     [overrides]                       # optional: config keys -> lists of values, crossed, as --set
     "accum.bits" = [16, 24]           # (accum.bits = [...] or an [overrides.accum] table work too)
@@ -39,6 +42,12 @@ A TOML file:
     pattern = "relaxation"            # value or a list of values (any of them); keys are generator
     samples = [1]                     # options, "section.key" overrides, or config (as in configs)
 
+A sweep of traces (trace = "path", or trace = [...] in [grid]) crosses each trace (an `archsim import`
+of a capture, a generated or hand-written trace: any trace `archsim run` takes) with the configs and
+overrides; it has no generator options and no parts, and [[exclude]] entries may name a trace. Each
+trace (and its .npz) is read and checked before anything runs, and its point is keyed by the sha256
+of the files' contents, so renaming or moving a trace keeps its points and editing it makes new ones.
+
 Generator options are the technique's options by name (traces/README.md lists every technique's, with
 their types, defaults and allowed values; `archsim generate TECHNIQUE --help` gives them as flags:
 focal_distance is --focal-distance, subpixel = false is --no-subpixel), as TOML values of the option's
@@ -59,7 +68,8 @@ The results folder
 ==================
 
 DIR/sweep.json (written first, on every run): the sweep's name, description, file and spec, and
-every point: {"key", "config", "overrides", "technique", "options"}, in sweep order.
+every point: {"key", "config", "overrides", "technique", "options"}, in sweep order (for a trace:
+technique "trace", options {"trace": path as written} and "trace_sha256").
 DIR/points/<key>/: frame-NNNN.png, stats.json (as `archsim run` writes it), config.resolved.toml
 (the machine as run), and result.json, written last: {"key", "point": {"config", "overrides",
 "technique", "options"}, "trace": {"description", "meta"}, "frames": [names], "timing":
@@ -69,7 +79,8 @@ whose result.json holds its key is never recomputed. A point that failed has err
 
 The key (point_key) is the first 16 hex digits of the sha256 of the canonical JSON of the resolved
 config TOML (after the overrides: editing a config file changes the keys of its points, editing
-only its comments does not), the overrides, the technique, the options and archsim's version.
+only its comments does not), the overrides, the technique, the options (a trace's: the sha256 of its
+contents) and archsim's version.
 """
 
 from __future__ import annotations
@@ -92,7 +103,9 @@ from archsim.core.errors import ArchsimError, OutputError, read_user_file
 SWEEP_FORMAT = "archsim-sweep"
 SWEEP_VERSION = 1
 KEY_DIGITS = 16
-_TOP_KEYS = ("name", "description", "configs", "technique", "overrides", "options", "grid", "parts", "exclude")
+_TOP_KEYS = ("name", "description", "configs", "technique", "trace", "overrides", "options", "grid", "parts",
+             "exclude")
+TRACE = "trace"  # the technique of a sweep over given traces (trace = "path", or [grid] trace = [...])
 
 
 class SweepError(ArchsimError):
@@ -116,13 +129,15 @@ class Point:
     config: str  # the config's path as written in the sweep file
     config_toml: str  # the config fully resolved after the overrides (to_toml): the machine as run
     overrides: tuple[str, ...]  # "section.key=value", as --set, in the sweep file's order
-    technique: str
-    options: dict  # generator option -> value, as `archsim generate` reads it
+    technique: str  # a technique of the registry, or TRACE
+    options: dict  # generator option -> value, as `archsim generate` reads it; {"trace": path} for TRACE
+    trace_files: tuple = ()  # TRACE: the trace's files, (name, bytes): the .jsonl first, then its .npz
+    trace_sha256: str = ""  # TRACE: the hash of those files' contents, which keys the point
 
     def spec(self) -> dict:
         """What result.json and sweep.json record of the point."""
         return {"config": self.config, "overrides": list(self.overrides), "technique": self.technique,
-                "options": dict(self.options)}
+                "options": dict(self.options), **({"trace_sha256": self.trace_sha256} if self.trace_files else {})}
 
 
 def point_key(config_toml: str, overrides, technique: str, options: dict, version: str = __version__) -> str:
@@ -263,6 +278,12 @@ def _check_option(technique: str, key: str, value, where: str):
     from archsim.generators.options import check_value
     from archsim.generators.techniques import TECHNIQUES, owners
 
+    if technique == TRACE:
+        if key != "trace":
+            raise SweepError(f"{where}: a sweep of traces has no generator options; '{key}' applies to a technique")
+        if not isinstance(value, str) or not value:
+            raise SweepError(f"{where}: expected the path of a trace (a string), got {_describe(value)}")
+        return value
     mine = TECHNIQUES[technique].declarations()
     if key not in mine:
         others = owners(key)
@@ -361,7 +382,12 @@ def load_sweep(path: str | Path) -> Sweep:
     shown = _display(path)
     where = _Where(shown, _locate(text, shown))
     name, description, configs, technique = _header(data, path, shown, where)
+    if technique == TRACE and "trace" in data:
+        data = {**data, "options": {**_table(data, "options", where), "trace": data["trace"]}}
     fixed, grid, parts = _option_tables(data, technique, where)
+    if technique == TRACE and len(parts) > 1:
+        raise SweepError(f"{where('parts')}: a sweep of traces has no parts; list the traces in [grid] trace")
+    traces = _load_traces(path, fixed, grid, where) if technique == TRACE else {}
     overrides = _flatten_overrides(_table(data, "overrides", where), where)
 
     def product(table: dict) -> list[dict]:
@@ -377,7 +403,7 @@ def load_sweep(path: str | Path) -> Sweep:
     option_keys = set(fixed) | set(grid) | {k for p in parts for k in p}
     excludes = _excludes(data, technique, list(overrides), option_keys, where)
     kept = _apply_excludes(candidates, excludes, shown, where)
-    points = _points(kept, path, configs, overrides, technique, where)
+    points = _points(kept, path, configs, overrides, technique, where, traces)
     return Sweep(path, name, description, technique, data, points)
 
 
@@ -405,8 +431,14 @@ def _header(data: dict, path: Path, shown: str, where: _Where) -> tuple[str, str
     for i, c in enumerate(configs):
         if c in configs[:i]:
             raise SweepError(f"{where('configs')}: the config {c!r} is listed twice")
+    if "technique" in data and ("trace" in data or "trace" in _table(data, "grid", where)):
+        raise SweepError(f"{where('technique')}: give either a technique (generated traces) or trace (given "
+                         f"traces), not both")
+    if "trace" in data or "trace" in _table(data, "grid", where):
+        return name, description, configs, TRACE
     if "technique" not in data:
-        raise SweepError(f"{shown}: technique: missing; expected one of {', '.join(TECHNIQUES)}")
+        raise SweepError(f"{shown}: technique: missing; expected one of {', '.join(TECHNIQUES)}, or "
+                         f"trace = \"path\" (or a [grid] of traces)")
     technique = data["technique"]
     if not isinstance(technique, str):
         raise SweepError(f"{where('technique')}: expected one of {', '.join(TECHNIQUES)}, "
@@ -500,8 +532,33 @@ def _apply_excludes(candidates: list, excludes: list, shown: str, where: _Where)
     return kept
 
 
+def _load_traces(path: Path, fixed: dict, grid: dict, where: _Where) -> dict[str, tuple[tuple, str]]:
+    """Each trace of a sweep of traces, read and checked now: path as written -> (its files, the sha256
+    of their contents)."""
+    from archsim.core.errors import TraceError
+    from archsim.core.trace import read_trace
+
+    written = [fixed["trace"]] if "trace" in fixed else grid["trace"]
+    dotted = "trace" if "trace" in fixed else "grid.trace"
+    out = {}
+    for i, rel in enumerate(written):
+        file = path.parent / rel
+        try:
+            trace = read_trace(file)
+            names = [file.name] + ([trace.arrays_file] if trace.arrays_file else [])
+            files = tuple((n, (file.parent / n).read_bytes()) for n in names)
+        except (TraceError, OSError) as e:
+            at = where(dotted) + (f"[{i}]" if dotted == "grid.trace" else "")
+            raise SweepError(f"{at} ({rel}): {e}") from None
+        digest = hashlib.sha256()
+        for n, data in files:
+            digest.update(n.rsplit(".", 1)[-1].encode() + b"\0" + data)
+        out[rel] = (files, digest.hexdigest())
+    return out
+
+
 def _points(kept: list, path: Path, configs: list[str], overrides: dict, technique: str,
-            where: _Where) -> list[Point]:
+            where: _Where, traces: dict) -> list[Point]:
     """The points: the configs checked each on its own, each override on its own, then every
     combination in use resolved; two candidates that are the same point are an error."""
     from archsim.core.config import load_config, to_toml
@@ -532,8 +589,9 @@ def _points(kept: list, path: Path, configs: list[str], overrides: dict, techniq
             except ConfigError as e:
                 raise SweepError(f"{where('overrides')}: config {config} with "
                                  f"{' '.join('--set ' + s for s in sets)}: {e}") from None
-        key = point_key(resolved[config, sets], sets, technique, options)
-        point = Point(key, config, resolved[config, sets], sets, technique, options)
+        files, sha = traces.get(options.get("trace"), ((), "")) if technique == TRACE else ((), "")
+        key = point_key(resolved[config, sets], sets, technique, {"trace_sha256": sha} if sha else options)
+        point = Point(key, config, resolved[config, sets], sets, technique, options, files, sha)
         if key in seen:
             first, first_index = seen[key]
             if first.config != config:
@@ -584,8 +642,13 @@ def _run_point_in(point: Point, tmp: Path) -> dict:
     from archsim.core.stats import to_text
     from archsim.core.trace import read_trace
 
-    trace_path = tmp / "trace.jsonl"
-    _generate(point.technique, point.options, trace_path)
+    if point.trace_files:
+        for name, data in point.trace_files:
+            (tmp / name).write_bytes(data)
+        trace_path = tmp / point.trace_files[0][0]
+    else:
+        trace_path = tmp / "trace.jsonl"
+        _generate(point.technique, point.options, trace_path)
     (tmp / "config.toml").write_text(point.config_toml, encoding="utf-8")
     cfg = load_config(tmp / "config.toml")
     trace = read_trace(trace_path)
@@ -604,7 +667,9 @@ def _run_point_in(point: Point, tmp: Path) -> dict:
     for frame, name in zip(stats.frames, names):
         frame["image"] = name
     run_info = {"archsim": __version__, "config": point.config, "overrides": list(point.overrides),
-                "machine": cfg.machine.name, "trace": f"{point.technique} (generated for sweep point {point.key})",
+                "machine": cfg.machine.name,
+                "trace": point.options["trace"] if point.trace_files else
+                f"{point.technique} (generated for sweep point {point.key})",
                 "window": list(trace.window), "commands": len(trace.commands), "sweep_point": point.key}
     header = (f"archsim {__version__}: resolved config of {point.config}"
               + "".join(f"\n--set {o}" for o in point.overrides))
