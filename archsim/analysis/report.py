@@ -408,62 +408,85 @@ def report(folder, out=None, references=None) -> Path:
 
     references: a function Point -> Reference or None (the ground truth of its scene), for the error
     maps of the image strips; None leaves them out."""
+    from archsim.analysis.run_report import run_sections
+    from archsim.tools.stats import load_stats
+
     folder = Path(folder)
     spec, points = load(folder)
     if not points:
         raise OutputError(f"{folder}: no finished points to report on")
     out = Path(out) if out is not None else folder / "report"
-    out.mkdir(parents=True, exist_ok=True)
     shown = one_pattern(points)
-    sections = [("Frame time against samples", throughput_figures(shown)),
-                ("Architectures compared", comparison_figures(points))]
+    blocks = [("figures", "Frame time against samples", throughput_figures(shown)),
+              ("figures", "Architectures compared", comparison_figures(points))]
     err_figs, slopes = error_figures(points)
-    sections += [("Error against samples", err_figs), ("Speed against error", pareto_figures(points)),
-                 ("Utilization and bandwidth", utilization_figures(points)),
-                 ("Images", strip_figures(shown, references))]
+    blocks += [("figures", "Error against samples", err_figs), ("figures", "Speed against error", pareto_figures(points)),
+               ("figures", "Utilization and bandwidth", utilization_figures(points)),
+               ("figures", "Images", strip_figures(shown, references))]
+    if slopes:
+        rows = [[Path(s["config"]).name, s["trace"], s["pattern"], s["filter"], ", ".join(map(str, s["samples"])),
+                 "" if s["slope"] is None else f"{s['slope']:.3f}", "" if s["theory"] is None else str(s["theory"])]
+                for s in slopes]
+        blocks.append(("table", "Fitted error slopes", ["config", "trace", "pattern", "filter", "samples", "slope",
+                                                       "theory"], rows,
+                       f"Edge-pixel RMSE against samples, least squares in log-log; {THEORY_NOTE}."))
+    head, rows = _table(points)
+    blocks.append(("table", "Points", head, rows, ""))
+    for p in points:  # each point as `archsim report` shows one run
+        label = f"point {p.key[:10]} ({Path(p.config).name}; {p.technique} {p.label()})"
+        figs, tables = run_sections(load_stats(p.frames[0].parent if p.frames else folder / "points" / p.key),
+                                    folder, label)
+        blocks += [("figures", f"{heading}: {label}", f) for heading, f in figs]
+        blocks += [("table", heading, h, r, "") for heading, h, r in tables]
     name = spec.get("name", folder.name)
-    title = f"archsim sweep report: {name}"
     made = spec.get("file")
     if made and Path(made).is_absolute() and Path(made).is_relative_to(Path.cwd()):
         made = str(Path(made).relative_to(Path.cwd()))
     made = (f"Made by `archsim sweep {made} -o DIR && archsim report DIR`." if made
             else "Made by `archsim report DIR`.")
-    md = [f"# {title}", "", spec.get("description", ""), "",
-          f"{len(points)} of {len(spec.get('points', []))} points finished. {made}", ""]
-    body = [f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(spec.get('description', ''))}</p>",
-            f"<p>{len(points)} of {len(spec.get('points', []))} points finished.</p>"]
+    intro = (spec.get("description", "") + "\n\n" if spec.get("description") else "") + \
+        f"{len(points)} of {len(spec.get('points', []))} points finished. {made}"
+    return write_page(out, f"archsim sweep report: {name}", intro, blocks)
+
+
+def write_page(out: Path, title: str, intro: str, blocks: list, tables: list = ()) -> Path:
+    """OUT/index.html (self-contained: the plots embedded), OUT/report.md and the plots as PNGs, from
+    blocks in order: ("figures", heading, [(fig, caption)]) and ("table", heading, head, rows, note);
+    `tables` (heading, head, rows) go after them."""
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"{out}: cannot write the report folder: {e.strerror or e}") from None
+    blocks = list(blocks) + [("table", h, head, rows, "") for h, head, rows in tables]
+    md = [f"# {title}", "", intro, ""]
+    body = [f"<h1>{html.escape(title)}</h1>"] + [f"<p>{html.escape(par)}</p>" for par in intro.split("\n\n")]
     n = 0
-    for heading, figs in sections:
-        if not figs:
+    for block in blocks:
+        if block[0] == "figures":
+            _, heading, figs = block
+            if not figs:
+                continue
+            md += [f"## {heading}", ""]
+            body.append(f"<h2>{html.escape(heading)}</h2>")
+            for fig, caption in figs:
+                n += 1
+                png = _png_bytes(fig)
+                fname = f"figure-{n:02d}.png"
+                atomic_write(out / fname, lambda f, b=png: f.write(b))
+                md += [f"![{caption}]({fname})", "", f"*Figure {n}.* {caption}", ""]
+                body.append(f'<figure><img alt="figure {n}" src="data:image/png;base64,'
+                            f'{base64.b64encode(png).decode()}"><figcaption>Figure {n}. {html.escape(caption)}'
+                            f"</figcaption></figure>")
             continue
-        md += [f"## {heading}", ""]
-        body.append(f"<h2>{html.escape(heading)}</h2>")
-        for fig, caption in figs:
-            n += 1
-            png = _png_bytes(fig)
-            fname = f"figure-{n:02d}.png"
-            atomic_write(out / fname, lambda f, b=png: f.write(b))
-            md += [f"![{caption}]({fname})", "", f"*Figure {n}.* {caption}", ""]
-            body.append(f'<figure><img alt="figure {n}" src="data:image/png;base64,{base64.b64encode(png).decode()}">'
-                        f"<figcaption>Figure {n}. {html.escape(caption)}</figcaption></figure>")
-    if slopes:
-        md += ["## Fitted error slopes", "", f"Edge-pixel RMSE against samples, least squares in log-log; {THEORY_NOTE}.",
-               "", "| config | trace | pattern | filter | samples | slope | theory |", "|---|---|---|---|---|---|---|"]
-        body.append(f"<h2>Fitted error slopes</h2><p>{html.escape(THEORY_NOTE)}</p><table><tr><th>config</th>"
-                    "<th>trace</th><th>pattern</th><th>filter</th><th>samples</th><th>slope</th><th>theory</th></tr>")
-        for s in slopes:
-            cells = [Path(s["config"]).name, s["trace"], s["pattern"], s["filter"], ", ".join(map(str, s["samples"])),
-                     "" if s["slope"] is None else f"{s['slope']:.3f}", "" if s["theory"] is None else str(s["theory"])]
-            md.append("| " + " | ".join(cells) + " |")
-            body.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
+        _, heading, head, rows, note = block
+        md += [f"## {heading}", ""] + ([note, ""] if note else [])
+        md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        md += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows] + [""]
+        body.append(f"<h2>{html.escape(heading)}</h2>" + (f"<p>{html.escape(note)}</p>" if note else "")
+                    + "<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>")
+        body += ["<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows]
         body.append("</table>")
-        md.append("")
-    head, rows = _table(points)
-    md += ["## Points", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    md += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows]
-    body.append("<h2>Points</h2><table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>")
-    body += ["<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows]
-    body.append("</table>")
     style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}img{max-width:100%}"
              "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:2px 6px}"
              "figcaption{font-size:13px;color:#333;margin-bottom:1.5em}")

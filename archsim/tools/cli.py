@@ -114,14 +114,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local processes running points (default: the number of CPUs; not with --scheduler)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    rp = sub.add_parser("report", help="one HTML page (and a Markdown version) of a sweep's results, with plots",
-                        description="Read the results of `archsim sweep` in DIR (finished points only) and write "
+    rp = sub.add_parser("report", help="one HTML page (and a Markdown version) of a sweep's or a run's results, "
+                                       "with plots",
+                        description="On a run's folder (archsim run -o DIR): where the cycles go per pass and unit "
+                                    "(a stacked timeline of each unit's states), the costliest draw calls with their "
+                                    "trace lines, and bandwidth per memory. On a sweep's: read the results of "
+                                    "`archsim sweep` in DIR (finished points only) and write "
                                     "OUT/index.html (self-contained: the plots are embedded), OUT/report.md and "
                                     "the plots as PNGs: frame time against samples by unit, architectures "
                                     "compared, error against samples with fitted slopes, speed against error "
                                     "(Pareto), utilization and bandwidth, image strips beside the reference and "
-                                    "the error map, and a table of every point.")
-    rp.add_argument("dir", metavar="DIR", help="a sweep's results folder")
+                                    "the error map, a table of every point, and each point as a run's report shows it.")
+    rp.add_argument("dir", metavar="DIR", help="a sweep's or a run's results folder")
     rp.add_argument("-o", "--out", default=None, metavar="OUT", help="report folder (default: DIR/report)")
     return p
 
@@ -166,7 +170,12 @@ def main(argv: list[str] | None = None) -> int:
             from archsim.analysis.reference import reference_of
             from archsim.analysis.report import report
 
-            out = report(args.dir, args.out, references=lambda p: reference_of(p.technique, p.options))
+            if not (Path(args.dir) / "sweep.json").exists() and (Path(args.dir) / "stats.json").exists():
+                from archsim.analysis.run_report import run_report
+
+                out = run_report(args.dir, args.out)
+            else:
+                out = report(args.dir, args.out, references=lambda p: reference_of(p.technique, p.options))
             print(f"archsim report: {out / 'index.html'} and {out / 'report.md'}")
         elif args.command == "docs":
             from archsim.tools.docs import write_docs

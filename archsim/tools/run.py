@@ -79,6 +79,9 @@ def summary(cfg, trace, stats, out: Path, frames: list[str]) -> str:
         clamped = totals["accumulation_buffer.values_clamped"]
         if clamped:
             lines.append(f"  clamped     {clamped} weights or scales clamped to the configured range")
+        notice = precision_notice(cfg, trace)
+        if notice:
+            lines.append(f"  notice      {notice}")
     lines.append(f"  {'memory':<10}  {'read':>10}  {'written':>10}")
     for mem in ("colour", "depth", "stencil", "accum"):
         r, wr = totals[f"memory.{mem}.bytes_read"], totals[f"memory.{mem}.bytes_written"]
@@ -116,3 +119,21 @@ def timing_summary(stats) -> list[str]:
                       f"{name.replace('_', ' ')}s {100 * min(v):.0f}-{100 * max(v):.0f}%" for name, v in groups.items())
     lines.append(f"  busy        {shown}; bottleneck {t['timing.bottleneck']}")
     return lines
+
+
+def precision_notice(cfg, trace) -> str | None:
+    """One line when the trace accumulates at weights below 1 (the 1/n idiom), which rounds every pass
+    to the accumulation buffer's step; None otherwise. traces/README.md explains the idiom."""
+    from archsim.core.stats import MemoryTraffic
+    from archsim.memory.accumulation_buffer import AccumulationBuffer
+
+    weights = [c["value"] for c in trace.commands
+               if c.name == "accum" and c["op"] in ("accumulate", "load", "clear_accumulate") and 0 < abs(c["value"]) < 1]
+    if not weights:
+        return None
+    acc = AccumulationBuffer(cfg.accum, 1, 1, MemoryTraffic())
+    one = getattr(acc.arith, "one", acc.fmt.hi)  # full white, raw (Mesa's SNORM16: its largest value)
+    fits = acc.fmt.hi // one
+    return (f"{len(weights)} accumulation ops at weights below 1 (first {weights[0]:g}) round each pass to the "
+            f"accumulation buffer's step (1/{one} of full white on {cfg.accum.preset}); accumulating at weight 1 "
+            f"and returning 1/n keeps every bit while the n passes fit ({fits} of full white here; traces/README.md)")

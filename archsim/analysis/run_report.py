@@ -1,0 +1,201 @@
+"""`archsim report RUN_DIR`: where one run's cycles go, from its stats.json (and the sweep report's per point).
+
+Figures, each from figures stats.json already holds (core/stats.py, timing/segments.py):
+- a timeline per unit: the run's passes (each accumulation op that takes the colour buffer in ends
+  one; the rest of a frame after its passes is a segment of its own) laid end to end in modelled
+  time, each one's bar split into the unit's states: every `<unit>.<state>_cycles` name the schema
+  has (busy, stalled, starved today; a state the timing model adds shows up as it is). Replicated
+  units (span processors, image engines) are summed and shown as a share of all their cycles;
+- the draw calls that cost most: each frame's draw_calls rows (the cycles a draw call added to the
+  end of the work before it, timing/segments.py DRAW_COLUMNS), the costliest of the run with their
+  trace lines, and the trace's command at that line when the trace file is at hand;
+- bandwidth per memory: the run's bytes moved per memory over its modelled time.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from archsim.core.errors import OutputError
+
+TOP_DRAWS = 10
+_STATE = re.compile(r"^(?P<unit>[a-z_]+)(?:\[\d+\])?\.(?P<state>[a-z_]+)_cycles$")
+
+
+def unit_states(schema: dict) -> tuple[list[str], list[str]]:
+    """The unit kinds (span_processor for span_processor[0..n]) and the per-unit states of a schema: a
+    state is any X with `<unit>.X_cycles`, for the units that have busy_cycles."""
+    kinds, states = [], []
+    found = [m for m in map(_STATE.match, schema) if m]
+    units = {m["unit"] for m in found if m["state"] == "busy"}
+    for m in found:
+        if m["unit"] in units:
+            if m["unit"] not in kinds:
+                kinds.append(m["unit"])
+            if m["state"] not in states:
+                states.append(m["state"])
+    return kinds, states
+
+
+def state_cycles(figures: dict, kind: str, state: str) -> int:
+    """The cycles of every replica of one unit kind in one state."""
+    pattern = re.compile(rf"^{kind}(\[\d+\])?\.{state}_cycles$")
+    return sum(v for k, v in figures.items() if pattern.match(k))
+
+
+def segments(doc: dict) -> list[tuple[str, dict]]:
+    """(label, timing figures) of each pass and of the rest of each frame after its passes, in order."""
+    out = []
+    for f, frame in enumerate(doc.get("frames", [])):
+        timing = frame.get("timing")
+        if not timing:
+            continue
+        rest = dict(timing)
+        for p, entry in enumerate(frame.get("passes", [])):
+            out.append((f"frame {f} pass {p}", entry["stats"]))
+            for k, v in entry["stats"].items():
+                if isinstance(v, (int, float)) and k.endswith("_cycles") or k == "timing.cycles":
+                    rest[k] = rest.get(k, 0) - v
+        if rest.get("timing.cycles", 0) > 0:
+            out.append((f"frame {f} end", rest))
+    return out
+
+
+def timeline_figure(doc: dict, title: str):
+    """One row per unit kind: each segment a bar as wide as its modelled time, split by the unit's states."""
+    from archsim.analysis.report import _figure
+
+    kinds, states = unit_states(doc.get("schema", {}))
+    segs = segments(doc)
+    if not segs or not kinds:
+        return None
+    clock_hz = doc["run"].get("model_clock_mhz", 1.0) * 1e6
+    widths = np.array([s["timing.cycles"] / clock_hz * 1e3 for _, s in segs])
+    starts = np.concatenate([[0.0], np.cumsum(widths)[:-1]])
+    fig = _figure(10, 1.0 + 0.75 * len(kinds))
+    colours = {"busy": "tab:green", "stalled": "tab:red", "starved": "tab:gray"}
+    axes = fig.subplots(len(kinds), 1, sharex=True, squeeze=False)[:, 0]
+    for ax, kind in zip(axes, kinds):
+        bottom = np.zeros(len(segs))
+        for state in states:
+            share = np.array([state_cycles(s, kind, state) / max(1, replicas(s, kind) * s["timing.cycles"])
+                              for _, s in segs])
+            ax.bar(starts, 100 * share, widths, bottom=100 * bottom, align="edge", label=state,
+                   color=colours.get(state), edgecolor="white", linewidth=0.5)
+            bottom += share
+        ax.set_ylim(0, 100)
+        ax.set_yticks([0, 50, 100])
+        ax.set_ylabel(kind.replace("_", " "), rotation=0, ha="right", va="center", fontsize=8)
+    axes[0].set_title(title, fontsize=10)
+    axes[0].legend(loc="lower left", bbox_to_anchor=(1.0, 0.0), fontsize=8, title="% of cycles")
+    axes[-1].set_xlabel("modelled time (ms); each bar one pass (or a frame's rest after its passes)")
+    fig.tight_layout()
+    return fig
+
+
+def replicas(figures: dict, kind: str) -> int:
+    pattern = re.compile(rf"^{kind}(\[\d+\])?\.busy_cycles$")
+    return sum(1 for k in figures if pattern.match(k))
+
+
+def costliest_draws(doc: dict, n: int = TOP_DRAWS, trace_lines: list[str] | None = None) -> list[list[str]]:
+    """Rows of the n draw calls that added the most cycles: frame, trace line, command, cycles, share of
+    the run, ms, busiest unit."""
+    rows = []
+    for f, frame in enumerate(doc.get("frames", [])):
+        table = frame.get("draw_calls")
+        if table:
+            cols = table["columns"]
+            rows += [(f, dict(zip(cols, r))) for r in table["rows"]]
+    total = doc.get("totals", {}).get("timing.cycles", 0) or 1
+    clock_hz = doc["run"].get("model_clock_mhz", 1.0) * 1e6
+    out = []
+    for f, r in sorted(rows, key=lambda fr: -fr[1]["cycles"])[:n]:
+        line = r["line"]
+        command = describe_draw(trace_lines, line) if trace_lines and 0 < line <= len(trace_lines) else ""
+        out.append([str(f), str(line), command, str(r["cycles"]), f"{100 * r['cycles'] / total:.1f}%",
+                    f"{r['cycles'] / clock_hz * 1e3:.4f}", str(r.get("busiest_unit", ""))])
+    return out
+
+
+def describe_draw(trace_lines: list[str], line: int) -> str:
+    """A draw call as the trace has it: its command, or for an end the begin it closes and its vertices."""
+    text = trace_lines[line - 1]
+    if not text.startswith('["end"'):
+        return text[:60]
+    begin = line - 1
+    while begin > 1 and not trace_lines[begin - 1].startswith('["begin"'):
+        begin -= 1
+    vertices = sum(t.startswith('["vertex"') for t in trace_lines[begin:line - 1])
+    return f"{trace_lines[begin - 1][:40]} ... end ({vertices} vertices, lines {begin}-{line})"
+
+
+DRAW_HEAD = ["frame", "trace line", "command", "cycles added", "share of run", "ms", "busiest unit"]
+
+
+def bandwidth_figure(doc: dict, title: str):
+    from archsim.analysis.report import _figure
+
+    totals = doc.get("totals", {})
+    bw = {k.split(".")[1]: v for k, v in totals.items() if k.startswith("memory.") and k.endswith(".bandwidth")}
+    if not bw:
+        return None
+    fig = _figure(6, 3.2)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.bar(list(bw), [v / 1e6 for v in bw.values()], color="tab:blue")
+    ax.set_ylabel("bandwidth (MB/s of modelled time)")
+    ax.set_xlabel("memory")
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def read_trace_lines(doc: dict, folder: Path) -> list[str] | None:
+    """The run's trace as text lines, if the path stats.json names is still there."""
+    path = Path(doc.get("run", {}).get("trace", ""))
+    for candidate in (path, folder / path):
+        if candidate.is_file():
+            return candidate.read_text(encoding="utf-8", errors="replace").splitlines()
+    return None
+
+
+def run_sections(doc: dict, folder: Path, label: str) -> tuple[list, list]:
+    """(figure sections, tables) of one run: [(heading, [(fig, caption)])] and [(heading, head, rows)]."""
+    run = doc.get("run", {})
+    what = f"config {run.get('config', '?')}; trace {run.get('trace', '?')}"
+    t = doc.get("totals", {})
+    timeline = timeline_figure(doc, f"Where the cycles go, per pass and unit: {label}")
+    bandwidth = bandwidth_figure(doc, f"Bandwidth per memory: {label}")
+    figs = []
+    if timeline is not None:
+        figs.append(("Where the cycles go", [(timeline, f"Each unit's share of its cycles in each state, pass by pass "
+                     f"(bars as wide as the pass's modelled time; {t.get('timing.seconds', 0) * 1e3:.3f} ms in all, "
+                     f"bottleneck {t.get('timing.bottleneck', '')}). Replicated units are summed over their "
+                     f"replicas. {what}")]))
+    if bandwidth is not None:
+        figs.append(("Bandwidth per memory", [(bandwidth, f"Bytes moved per memory over the modelled time. {what}")]))
+    rows = costliest_draws(doc, trace_lines=read_trace_lines(doc, folder))
+    tables = [(f"Costliest draw calls: {label}", DRAW_HEAD, rows)] if rows else []
+    return figs, tables
+
+
+def run_report(folder, out=None) -> Path:
+    """Write OUT (default RUN_DIR/report)/index.html, report.md and the PNGs of one run; returns OUT."""
+    from archsim.analysis.report import write_page
+    from archsim.tools.stats import load_stats
+
+    folder = Path(folder)
+    doc = load_stats(folder)
+    if not doc.get("totals", {}).get("timing.cycles"):
+        raise OutputError(f"{folder}: the run has no timing figures (run without --no-timing to report on it)")
+    out = Path(out) if out is not None else folder / "report"
+    label = Path(doc.get("run", {}).get("trace", folder.name)).name
+    figs, tables = run_sections(doc, folder, label)
+    run = doc.get("run", {})
+    intro = (f"{run.get('trace', '?')} on {run.get('machine', '?')} ({run.get('config', '?')}), "
+             f"{len(doc.get('frames', []))} frames. Made by `archsim report {folder}`.")
+    blocks = [("figures", heading, f) for heading, f in figs]
+    return write_page(out, f"archsim run report: {label}", intro, blocks, tables)
