@@ -120,37 +120,33 @@ class _Stream:
     def fail(self, what: str):
         raise CaptureError(f"{self.shown}: damaged capture at byte {self.pos} of the uncompressed stream: {what}")
 
+    # Reads index the bytes directly; reading past the end raises IndexError, which parse() turns
+    # into one CaptureError (one check for the whole stream instead of one per byte).
     def byte(self) -> int:
         pos = self.pos
-        if pos >= len(self.data):
-            self.fail("it ends in the middle of a call")
         self.pos = pos + 1
         return self.data[pos]
 
     def uint(self) -> int:
         data, pos = self.data, self.pos
-        try:
+        c = data[pos]
+        if c < 0x80:  # the common one-byte case, without the loop
+            self.pos = pos + 1
+            return c
+        value, shift = 0, 0
+        while True:
             c = data[pos]
-            if c < 0x80:  # the common one-byte case, without the loop
-                self.pos = pos + 1
-                return c
-            value, shift = 0, 0
-            while True:
-                c = data[pos]
-                pos += 1
-                value |= (c & 0x7F) << shift
-                shift += 7
-                if c < 0x80:
-                    self.pos = pos
-                    return value
-        except IndexError:
-            self.pos = len(data)
-            self.fail("it ends in the middle of a number")
+            pos += 1
+            value |= (c & 0x7F) << shift
+            shift += 7
+            if c < 0x80:
+                self.pos = pos
+                return value
 
     def raw(self, n: int) -> bytes:
         pos = self.pos
         if pos + n > len(self.data):
-            self.fail(f"it ends inside a {n}-byte field")
+            raise IndexError(n)
         self.pos = pos + n
         return self.data[pos:pos + n]
 
@@ -180,7 +176,11 @@ class _Stream:
         if kind == 4:
             return self.uint()
         if kind == 5:
-            return _F32.unpack(self.raw(4))[0]
+            pos = self.pos
+            self.pos = pos + 4
+            if self.pos > len(self.data):
+                raise IndexError(4)
+            return _F32.unpack_from(self.data, pos)[0]
         if kind == 0:
             return None
         if kind == 1:
@@ -247,17 +247,23 @@ class _Stream:
                     self.fail(f"unknown backtrace detail {detail}")
 
     def details(self, call: Call) -> None:
+        data, args, value = self.data, call.args, self.value
         while True:
-            detail = self.byte()
+            detail = data[self.pos]
+            self.pos += 1
             if detail == 0:
                 return
             if detail == 1:
                 index = self.uint()
-                value = self.value()
-                args = call.args
-                if index >= len(args):
-                    args.extend([None] * (index + 1 - len(args)))
-                args[index] = value
+                if index == len(args):  # arguments come in order: append
+                    args.append(value())
+                    continue
+                v = value()
+                if index > len(args):
+                    args.extend([None] * (index - len(args)))
+                    args.append(v)
+                else:
+                    args[index] = v
             elif detail == 2:
                 call.ret = self.value()
             elif detail == 3:
@@ -275,20 +281,33 @@ def parse(data: bytes, shown: str = "capture") -> Capture:
     s = _Stream(data, shown)
     if not data:
         raise CaptureError(f"{shown}: an empty apitrace capture (no version number)")
-    s.version = s.uint()
-    if s.version > MAX_VERSION:
-        raise CaptureError(f"{shown}: apitrace format version {s.version}; archsim reads versions 0 to {MAX_VERSION}")
-    capture = Capture(s.version, s.version)
-    if s.version >= 6:
-        capture.semantic_version = s.uint()
-        while name := s.string():
-            capture.properties[name] = s.string()
+    try:
+        s.version = s.uint()
+        if s.version > MAX_VERSION:
+            raise CaptureError(f"{shown}: apitrace format version {s.version}; archsim reads versions 0 to "
+                               f"{MAX_VERSION}")
+        capture = Capture(s.version, s.version)
+        if s.version >= 6:
+            capture.semantic_version = s.uint()
+            while name := s.string():
+                capture.properties[name] = s.string()
+        _events(s, capture)
+    except IndexError:
+        s.pos = len(data)
+        s.fail("it ends in the middle of a call")
+    return capture
+
+
+def _events(s: _Stream, capture: Capture) -> None:
     calls, open_calls = capture.calls, {}
+    data = s.data
     end = len(data)
+    threads = s.version >= 4
     while s.pos < end:
-        event = s.byte()
+        event = data[s.pos]
+        s.pos += 1
         if event == 0:
-            if s.version >= 4:
+            if threads:
                 s.uint()  # the thread
             name, _ = s.function()
             call = Call(len(calls), name, [])
@@ -303,7 +322,6 @@ def parse(data: bytes, shown: str = "capture") -> Capture:
             s.details(call)
         else:
             s.fail(f"unknown event {event} (expected 0, enter, or 1, leave)")
-    return capture
 
 
 def read_capture(path: str | Path) -> Capture:

@@ -527,6 +527,9 @@ def _json_ready(value):
     return value
 
 
+_LINE_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)  # made once: one per line is slow
+
+
 class TraceWriter:
     """Writes a trace (and its .npz) that read_trace accepts; generators use it.
 
@@ -569,8 +572,7 @@ class TraceWriter:
     def cmd(self, name: str, *args) -> None:
         line = len(self._lines) + 2
         check_command(name, [_json_ready(a) for a in args], line, str(self.path), self._store)
-        self._lines.append(json.dumps([name, *[self._encode(a) for a in args]], separators=(",", ":"),
-                                      allow_nan=False))
+        self._lines.append(_LINE_ENCODER.encode([name, *[self._encode(a) for a in args]]))
 
     def close(self) -> None:
         header = {"format": FORMAT, "version": VERSION, "window": list(self.window)}

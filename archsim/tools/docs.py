@@ -46,6 +46,99 @@ Every error names `file:line: command:` and what was expected, e.g.
 Write traces with `archsim.core.trace.TraceWriter`, which checks every command as the reader does and
 writes the trace and its `.npz` atomically.
 
+## A complete minimal trace
+
+One frame: a red triangle on a grey background in a 64x64 window, in window coordinates.
+
+```
+{{"format": "archsim-trace", "version": 1, "window": [64, 64]}}
+["matrix_mode", "projection"]
+["ortho", 0, 64, 0, 64, -1, 1]
+["matrix_mode", "modelview"]
+["clear_color", 0.5, 0.5, 0.5, 1]
+["clear", ["color"]]
+["color", 1, 0, 0]
+["begin", "triangles"]
+["vertex", 8, 8]
+["vertex", 56, 8]
+["vertex", 32, 56]
+["end"]
+["swap"]
+```
+
+`archsim run configs/vgx.toml TRACE -o DIR` writes `DIR/frame-0000.png` from it.
+
+## A complete TraceWriter example
+
+The same scene antialiased with 4 jittered passes, its vertices in the `.npz`:
+
+```python
+import numpy as np
+from archsim.core.trace import TraceWriter
+
+offsets = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)]  # pixels
+triangle = np.array([[8, 8], [56, 8], [32, 56]], float)
+with TraceWriter("aa.jsonl", (64, 64), description="a triangle, 4 jittered passes") as t:
+    t.cmd("clear_color", 0.5, 0.5, 0.5, 1)
+    t.cmd("clear_accum", 0, 0, 0, 0)
+    t.cmd("clear", ["accum"])
+    t.cmd("color", 1, 0, 0)
+    for dx, dy in offsets:
+        t.cmd("matrix_mode", "projection")
+        t.cmd("load_identity")
+        t.cmd("ortho", -dx, 64 - dx, -dy, 64 - dy, -1, 1)
+        t.cmd("matrix_mode", "modelview")
+        t.cmd("clear", ["color"])
+        t.cmd("draw_arrays", "triangles", {{"vertex": triangle}})  # the array goes to aa.npz, once
+        t.cmd("accum", "accumulate", 1.0)  # weight 1: every bit kept (see below)
+    t.cmd("accum", "return", 1 / len(offsets))
+    t.cmd("swap")
+```
+
+Every `cmd` is checked as the reader checks it (a wrong argument raises a TraceError naming the line);
+the files are written when the `with` block ends without an error.
+
+## The state at the start of a trace
+
+OpenGL 1.1's initial state (its section 6.2 tables), as `archsim/decoder.py`'s `GLState` holds it:
+viewport and scissor box the whole window, scissor test off; both matrices the identity, matrix mode
+modelview; colour (1, 1, 1, 1), normal (0, 0, 1); every capability disabled (depth and stencil test,
+blend, culling, lighting, normalize, color_material, the lights); depth function less, depth writes
+on, depth range 0..1; stencil function always with reference 0 and mask 255, stencil ops keep, all
+stencil planes writable; blend one, zero; colour mask all true; smooth shading; cull the back faces,
+counter-clockwise front faces; clear colour and clear accumulation (0, 0, 0, 0), clear depth 1,
+clear stencil 0; draw and read buffer the back buffer (the front on a single-buffered config);
+lights and materials as OpenGL defines them (light 0 white diffuse and specular, the others black;
+material ambient 0.2, diffuse 0.8; light model ambient 0.2); color_material front_and_back,
+ambient_and_diffuse; the raster position window pixel (0, 0).
+
+## Accumulation weights: 1/n or 1
+
+The paper's passes are accumulated with weights that sum to 1, and the obvious way is `accum
+accumulate 1/n` in each of n passes. Every ACCUMULATE rounds its product to the accumulation
+buffer's step, so at weight 1/n every pass loses the bits of colour x 1/n below that step: on the
+vgx preset (signed 16 bits whose unit is one colour level: full white is 255) a colour of 1 level
+at weight 1/8 adds 0.125 levels, which rounds to 0. Accumulating at weight 1 adds whole colour
+values, exactly, and one `accum return 1/n` at the end rounds once: every bit is kept as long as the
+sum of the n passes fits the format (128 passes of full white on vgx, 257 on paper, 1 on gl-mesa,
+whose SNORM16 buffer holds one frame of full white; the accumulation buffer's module docstring
+states each boundary). `archsim run` prints one notice when a trace accumulates at weights below 1.
+
+## Traces from OpenGL programs: archsim import
+
+`archsim import CAPTURE.trace -o TRACE.jsonl` reads an apitrace capture (`apitrace trace -o
+CAPTURE.trace ./program`; apitrace's binary format read directly, snappy or gzip, format versions 0
+to 6) and writes the GL 1.x calls archsim models as this format's commands: immediate mode in every
+suffix form, client arrays (apitrace records the user memory a draw call reads), matrices, viewport
+and scissor, clears, the per-fragment state, lighting with glColorMaterial, glRasterPos and
+glDrawPixels, accumulation, display lists (expanded where they are called) and swaps. The window is
+the size of the first glViewport. Calls without effect on the image (queries, glFlush, glReadPixels,
+window-system calls) are skipped; calls that would change it but are not modelled (textures, fog,
+lines and points, buffer objects, glArrayElement, whose arrays apitrace does not record) are left out
+and listed with their counts and first call number, and `--strict` refuses the capture at the first.
+`--frames A:B` keeps frames A to B-1 (earlier frames leave their state, not their pixels).
+`tests/capture/` has the test programs, the script that captures them and their Mesa images.
+
 ## What this version executes
 
 Every command. Geometry goes through the raster pipeline (geometry engine to image engines, see
@@ -72,6 +165,8 @@ enabled (per-fragment operations on pixel rectangles are not modeled yet).
   `reports/figures/` (see its README.md).
 - Any technique at any size: `archsim generate TECHNIQUE [options] -o TRACE` (its options: the next
   section).
+- `reports/captures/*.jsonl`: four captured test programs (`tests/capture/`) imported with `archsim
+  import`; `reports/sweeps/captures.toml` sweeps two of them over vgx and vgx-base.
 
 """
 
