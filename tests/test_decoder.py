@@ -125,3 +125,40 @@ def test_traffic_taken_command_by_command_adds_up_to_the_totals(moves, cut):
     assert traffic.take().total() == 0  # nothing since the last take
     total = sum(t.bytes for t in taken)
     assert total.tolist() == [[b.bytes_read, b.bytes_written] for b in traffic.buffers.values()]
+
+
+def test_raster_pixels_land_at_the_raster_position_and_not_when_it_is_invalid(tmp_path):
+    img = np.arange(2 * 3 * 3, dtype=np.uint8).reshape(2, 3, 3) * 10
+    path = tmp_path / "r.jsonl"
+    with TraceWriter(path, (16, 8)) as t:
+        t.cmd("matrix_mode", "projection")
+        t.cmd("ortho", 0, 16, 0, 8, -1, 1)
+        t.cmd("raster_pos", 5, 2)
+        t.cmd("draw_raster_pixels", img)
+        t.cmd("swap")
+        t.cmd("clear", ["color"])
+        t.cmd("raster_pos", 20, 2)  # outside the view volume: invalid
+        t.cmd("draw_raster_pixels", img)
+        t.cmd("swap")
+    frames = []
+    Machine(load_config(VGX), read_trace(path), timing=False).run(lambda i, rgba: frames.append(rgba.copy()))
+    want = np.zeros((8, 16, 4), np.uint8)
+    want[2:4, 5:8, :3], want[2:4, 5:8, 3] = img, 255
+    assert np.array_equal(frames[0], want)
+    assert not frames[1].any()
+
+
+def test_colour_material_follows_the_current_colour_and_stays_after_disable(tmp_path):
+    path = tmp_path / "c.jsonl"
+    with TraceWriter(path, (8, 8)) as t:
+        t.cmd("color_material", "front", "diffuse")
+        t.cmd("color", 0.25, 0.5, 0.75, 1.0)
+        t.cmd("enable", "color_material")
+        t.cmd("color", 1.0, 0.0, 0.5, 1.0)
+        t.cmd("disable", "color_material")
+        t.cmd("color", 0.0, 0.0, 0.0, 1.0)
+    m = Machine(load_config(VGX), read_trace(path), timing=False)
+    m.run(lambda i, rgba: None)
+    st_ = m.decoder.state
+    assert st_.materials["front"].diffuse == (1.0, 0.0, 0.5, 1.0)
+    assert st_.materials["back"] == type(st_.materials["back"])()  # the back face untouched

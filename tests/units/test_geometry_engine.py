@@ -958,3 +958,46 @@ def test_process_hands_on_the_snapped_window_vertices_and_their_8_bit_colours(fl
     # strip triangle k's provoking vertex is k + 2 (OpenGL 1.1 table 2.2)
     assert np.array_equal(out.front, c8[np.arange(7) + 2] if flat else c8)
     assert out.back is None and out.triangles.shape == (7, 3) and out.source.tolist() == list(range(7))
+
+
+# ------------------------------------------------------------------------------------ colour material, raster position
+
+unit_f = st.floats(0.0, 1.0, width=32)
+
+
+@settings(max_examples=40)
+@given(face=st.sampled_from(["front", "back", "front_and_back"]),
+       mode=st.sampled_from(["emission", "ambient", "diffuse", "specular", "ambient_and_diffuse"]),
+       colours=st.lists(st.tuples(unit_f, unit_f, unit_f, unit_f), min_size=1, max_size=5), two_side=st.booleans(),
+       seed=st.integers(0, 100))
+def test_colour_material_lights_each_vertex_as_its_own_material(face, mode, colours, two_side, seed):
+    """Lighting n vertices with colour material equals lighting each alone with the material's parameters
+    set to its colour, bit for bit (the same products, per vertex)."""
+    rng = np.random.default_rng(seed)
+    n = len(colours)
+    eye = np.c_[rng.uniform(-1, 1, (n, 3)), np.ones(n)].astype(np.float32)
+    normals = rng.normal(size=(n, 3)).astype(np.float32)
+    lights = (ge.Light.default(0), ge.Light(1, enabled=True, position=(1.0, 2.0, 1.0, 1.0), linear_attenuation=0.5))
+    model = ge.LightModel(two_side=two_side)
+    front, back = ge.Material(specular=(0.5, 0.5, 0.5, 1.0), shininess=10.0), ge.Material(diffuse=(0.1, 0.9, 0.3, 0.5))
+    c = np.array(colours, np.float32)
+    got = ge.light_vertices(eye, normals, lights, model, front, back, (face, mode, c))
+    params = ("ambient", "diffuse") if mode == "ambient_and_diffuse" else (mode,)
+    for k in range(n):
+        m = {"front": front, "back": back}
+        for side in ("front", "back"):
+            if face in (side, "front_and_back"):
+                m[side] = ge.Material(**{**m[side].__dict__, **{p: tuple(map(float, c[k])) for p in params}})
+        one = ge.light_vertices(eye[k:k + 1], normals[k:k + 1], lights, model, m["front"], m["back"])
+        assert np.array_equal(got[0][k], one[0][0])
+        assert (got[1] is None) == (one[1] is None) and (got[1] is None or np.array_equal(got[1][k], one[1][0]))
+
+
+def test_raster_position_is_the_vertex_transform_rounded_and_invalid_outside_the_volume():
+    proj = ge.ortho_matrix(0, 64, 0, 64, -1, 1)
+    assert ge.raster_position((10.0, 20.0, 0.0, 1.0), ge.identity(), proj, (0, 0, 64, 64), (0.0, 1.0)) == (10, 20)
+    assert ge.raster_position((10.5, 21.5, 0, 1), ge.identity(), proj, (0, 0, 64, 64), (0.0, 1.0)) == (10, 22)  # ties to even
+    assert ge.raster_position((10.0, 20.0, 0.0, 1.0), ge.translate_matrix(4, 0, 0), proj, (8, 0, 64, 64),
+                              (0.0, 1.0)) == (22, 20)
+    assert ge.raster_position((65.0, 20.0, 0.0, 1.0), ge.identity(), proj, (0, 0, 64, 64), (0.0, 1.0)) is None
+    assert ge.raster_position((10.0, 20.0, 2.0, 1.0), ge.identity(), proj, (0, 0, 64, 64), (0.0, 1.0)) is None
