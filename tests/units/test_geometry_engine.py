@@ -977,7 +977,10 @@ def test_colour_material_lights_each_vertex_as_its_own_material(face, mode, colo
     n = len(colours)
     eye = np.c_[rng.uniform(-1, 1, (n, 3)), np.ones(n)].astype(np.float32)
     normals = rng.normal(size=(n, 3)).astype(np.float32)
-    lights = (ge.Light.default(0), ge.Light(1, enabled=True, position=(1.0, 2.0, 1.0, 1.0), linear_attenuation=0.5))
+    from dataclasses import replace
+
+    lights = (replace(ge.Light.default(0), enabled=True),
+              ge.Light(enabled=True, diffuse=(0.5, 0.5, 0.5, 1.0), position=(1.0, 2.0, 1.0, 1.0), linear_attenuation=0.5))
     model = ge.LightModel(two_side=two_side)
     front, back = ge.Material(specular=(0.5, 0.5, 0.5, 1.0), shininess=10.0), ge.Material(diffuse=(0.1, 0.9, 0.3, 0.5))
     c = np.array(colours, np.float32)
@@ -987,7 +990,7 @@ def test_colour_material_lights_each_vertex_as_its_own_material(face, mode, colo
         m = {"front": front, "back": back}
         for side in ("front", "back"):
             if face in (side, "front_and_back"):
-                m[side] = ge.Material(**{**m[side].__dict__, **{p: tuple(map(float, c[k])) for p in params}})
+                m[side] = replace(m[side], **{p: tuple(map(float, c[k])) for p in params})
         one = ge.light_vertices(eye[k:k + 1], normals[k:k + 1], lights, model, m["front"], m["back"])
         assert np.array_equal(got[0][k], one[0][0])
         assert (got[1] is None) == (one[1] is None) and (got[1] is None or np.array_equal(got[1][k], one[1][0]))
