@@ -34,7 +34,7 @@ def test_quickstart_run_writes_frames_stats_and_resolved_config(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "frames      2 written" in r.stdout and "accum" in r.stdout
     assert sorted(p.name for p in out.iterdir()) == ["config.resolved.toml", "frame-0000.png", "frame-0001.png",
-                                                      "stats.json"]
+                                                      "stats.json", "stats.txt"]
     stats = json.loads((out / "stats.json").read_text())
     assert (stats["format"], stats["version"]) == ("archsim-stats", 2)
     assert stats["totals"]["accumulation_buffer.accumulate_ops"] == 18
@@ -95,7 +95,8 @@ def test_rerun_replaces_earlier_results(tmp_path):
     assert main(["run", VGX, DEMO, "-o", str(out)]) == 0
     one = make_trace(tmp_path / "one.jsonl", build=lambda w: w.cmd("swap"))
     assert main(["run", VGX, one, "-o", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["config.resolved.toml", "frame-0000.png", "stats.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["config.resolved.toml", "frame-0000.png", "stats.json",
+                                                      "stats.txt"]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging left behind
 
 
@@ -276,3 +277,14 @@ def test_generate_bad_options_are_one_line_errors(tmp_path):
     assert not (tmp_path / "t.jsonl").exists()
     r = run_cli("run", VGX, DEMO, "-o", str(tmp_path / "x"), "--bogus")
     assert r.returncode == 2 and "unrecognized arguments: --bogus" in r.stderr
+
+
+def test_import_of_a_damaged_capture_is_one_line_and_writes_nothing(tmp_path):
+    capture = Path(__file__).resolve().parents[1] / "capture" / "data" / "lighting.trace"
+    (tmp_path / "cut.trace").write_bytes(capture.read_bytes()[:5000])
+    r = run_cli("import", str(tmp_path / "cut.trace"), "-o", str(tmp_path / "t.jsonl"))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert r.stderr.startswith(f"archsim: error: {tmp_path / 'cut.trace'}: damaged snappy container")
+    assert not (tmp_path / "t.jsonl").exists()
+    r = run_cli("import", str(capture), "-o", str(tmp_path / "t.jsonl"), "--frames", "0:1")
+    assert r.returncode == 0 and "1 frame, 64x64 window" in r.stdout and (tmp_path / "t.jsonl").exists()
