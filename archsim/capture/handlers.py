@@ -12,8 +12,15 @@ from __future__ import annotations
 
 from archsim.capture import gl
 from archsim.capture.apitrace import Call, Pointer
+from archsim.capture.importer import (
+    ClientArray,
+    Importer,
+    _components,
+    _Unmodelled,
+    family,
+    handles,
+)
 from archsim.core import trace
-from archsim.capture.importer import ClientArray, Importer, _components, _Unmodelled, family, handles
 
 # ------------------------------------------------------------------------------------ window and viewport
 
@@ -42,14 +49,21 @@ def _depth_range(imp: Importer, call: Call):
 # ------------------------------------------------------------------------------------ matrices
 
 
+def _enum_command(imp: Importer, call: Call, command: str, table: dict, names: dict) -> bool:
+    """`command` with the call's first argument, a GL enum, as table maps it; an enum the table lacks is
+    unmodelled (named from names) and False is returned."""
+    value = call.args[0]
+    if value not in table:
+        imp.unmodelled(f"{call.name}({gl.enum_name(value, names)})")
+        return False
+    imp.emit(command, table[value])
+    return True
+
+
 @handles("glMatrixMode")
 def _matrix_mode(imp: Importer, call: Call):
-    mode = call.args[0]
-    imp.matrix_ignored = mode not in gl.MATRIX_MODES
-    if imp.matrix_ignored:
-        imp.unmodelled(f"glMatrixMode({gl.enum_name(mode, {0x1702: 'GL_TEXTURE', 0x1800: 'GL_COLOR'})})")
-    else:
-        imp.emit("matrix_mode", gl.MATRIX_MODES[mode])
+    imp.matrix_ignored = not _enum_command(imp, call, "matrix_mode", gl.MATRIX_MODES,
+                                           {0x1702: "GL_TEXTURE", 0x1800: "GL_COLOR"})
 
 
 def _matrix(imp: Importer, name: str, *args) -> None:
@@ -101,12 +115,7 @@ def _projection(imp, call):
 
 @handles("glBegin")
 def _begin(imp, call):
-    mode = call.args[0]
-    imp.skip_primitive = mode not in gl.PRIMITIVES
-    if imp.skip_primitive:
-        imp.unmodelled(f"glBegin({gl.enum_name(mode, gl.UNDRAWN_PRIMITIVES)})")
-    else:
-        imp.emit("begin", gl.PRIMITIVES[mode])
+    imp.skip_primitive = not _enum_command(imp, call, "begin", gl.PRIMITIVES, gl.UNDRAWN_PRIMITIVES)
 
 
 @handles("glEnd")

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from apitrace_writer import F32, Bitmask, Enum, Repr, Writer, WString
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from apitrace_writer import F32, Bitmask, Enum, Repr, WString, Writer
 from archsim.capture.apitrace import Pointer, decompress, parse, read_capture
 from archsim.core.errors import CaptureError
 

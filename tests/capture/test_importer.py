@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from apitrace_writer import F32, Bitmask, Enum, Writer
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from apitrace_writer import F32, Bitmask, Enum, Writer
 from archsim.capture import gl
 from archsim.capture.importer import import_capture, parse_frames
 from archsim.core.errors import CaptureError
