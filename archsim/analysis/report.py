@@ -79,6 +79,12 @@ class Point:
         parts += [f"--set {o}" for o in self.overrides]
         return ", ".join(parts)
 
+    def trace_text(self, *leave_out: str) -> str:
+        """What the point ran: the technique and its options, or the given trace's path."""
+        if self.technique == "trace":
+            return self.options["trace"]
+        return f"{self.technique} {self.label(*leave_out)}".rstrip()
+
     def busy_seconds(self) -> dict[str, float]:
         """Busy seconds per unit group (see the module docstring), per displayed frame."""
         t, n = self.timing, max(1, len(self.frames))
@@ -158,7 +164,7 @@ def one_pattern(points: list[Point], preferred: str = "jittered") -> list[Point]
 
 def _caption_of(ps: list[Point]) -> str:
     p = ps[0]
-    return f"config {p.config}; trace: {p.technique} {p.label('samples')}".rstrip()
+    return f"config {p.config}; trace: {p.trace_text('samples')}"
 
 
 def throughput_figures(points: list[Point]):
@@ -222,6 +228,34 @@ def comparison_figures(points: list[Point]):
         out.append((fig, f"Frame time against samples for each config ({'; '.join(ratios)}). configs "
                     f"{', '.join(sorted(by_config))}; trace: {technique} {opts}"))
     return out
+
+
+def trace_figures(points: list[Point]):
+    """A sweep of given traces: each trace's modelled time per frame on each config, side by side."""
+    given = [p for p in points if p.technique == "trace"]
+    traces = sorted({p.options["trace"] for p in given})
+    configs = sorted({p.config for p in given})
+    if not given:
+        return []
+    fig = _figure(7, 4)
+    ax = fig.add_subplot(1, 1, 1)
+    width = 0.8 / len(configs)
+    seconds = {(p.options["trace"], p.config): p.seconds for p in given if not p.overrides}
+    x = np.arange(len(traces))
+    for i, config in enumerate(configs):
+        ax.bar(x + (i - (len(configs) - 1) / 2) * width, [1e3 * seconds.get((t, config), 0) for t in traces], width,
+               label=Path(config).name)
+    ax.set_xticks(x, [Path(t).stem for t in traces])
+    ax.set_xlabel("trace")
+    ax.set_ylabel("modelled ms per frame")
+    ax.set_yscale("log")
+    ax.legend(fontsize=8, title="config")
+    ax.set_title("Frame time of each trace, per architecture", fontsize=10)
+    fig.tight_layout()
+    each = "; ".join(f"{Path(t).stem}: " + ", ".join(f"{1e3 * seconds[t, c]:.3f} ms on {Path(c).name}"
+                                                     for c in configs if (t, c) in seconds) for t in traces)
+    return [(fig, f"Modelled time per displayed frame of each given trace on each config, without overrides "
+             f"({each}). configs {', '.join(configs)}; traces {', '.join(traces)}")]
 
 
 def fit_slope(samples, errors) -> float | None:
@@ -321,13 +355,15 @@ def pareto_figures(points: list[Point]):
 
 
 def utilization_figures(points: list[Point]):
-    """Per config: the point with the most samples: every unit's utilization and each memory's bandwidth."""
+    """Per config (and given trace): the point with the most samples: every unit's utilization and each
+    memory's bandwidth."""
     out = []
-    by_config: dict[str, Point] = {}
+    by_config: dict[tuple, Point] = {}
     for p in points:
-        if p.config not in by_config or p.samples > by_config[p.config].samples:
-            by_config[p.config] = p
-    for config, p in by_config.items():
+        key = (p.config, p.options.get("trace") if p.technique == "trace" else None)
+        if key not in by_config or p.samples > by_config[key].samples:
+            by_config[key] = p
+    for (config, _), p in by_config.items():
         util = {k[:-len(".utilization")]: v for k, v in p.timing.items() if k.endswith(".utilization")}
         bw = {k.split(".")[1]: v for k, v in p.timing.items() if k.startswith("memory.") and k.endswith(".bandwidth")}
         fig = _figure(10, 4)
@@ -344,8 +380,9 @@ def utilization_figures(points: list[Point]):
         ax2.set_ylabel("MB/s")
         ax2.set_title("Bandwidth per memory", fontsize=9)
         fig.tight_layout()
-        out.append((fig, f"Utilization of every unit and bandwidth per memory at {p.samples} samples. config "
-                    f"{config}; trace: {p.technique} {p.label()}"))
+        at = "" if p.technique == "trace" else f" at {p.samples} samples"
+        out.append((fig, f"Utilization of every unit and bandwidth per memory{at}. config "
+                    f"{config}; trace: {p.trace_text()}"))
     return out
 
 
@@ -408,7 +445,7 @@ def report(folder, out=None, references=None) -> Path:
 
     references: a function Point -> Reference or None (the ground truth of its scene), for the error
     maps of the image strips; None leaves them out."""
-    from archsim.analysis.run_report import run_sections
+    from archsim.analysis.run_report import bandwidth_row, run_sections
     from archsim.tools.stats import load_stats
 
     folder = Path(folder)
@@ -417,8 +454,9 @@ def report(folder, out=None, references=None) -> Path:
         raise OutputError(f"{folder}: no finished points to report on")
     out = Path(out) if out is not None else folder / "report"
     shown = one_pattern(points)
+    trace_base = Path(spec["file"]).parent if spec.get("file") else folder  # given traces' paths start there
     blocks = [("figures", "Frame time against samples", throughput_figures(shown)),
-              ("figures", "Architectures compared", comparison_figures(points))]
+              ("figures", "Architectures compared", comparison_figures(points) + trace_figures(points))]
     err_figs, slopes = error_figures(points)
     blocks += [("figures", "Error against samples", err_figs), ("figures", "Speed against error", pareto_figures(points)),
                ("figures", "Utilization and bandwidth", utilization_figures(points)),
@@ -432,12 +470,18 @@ def report(folder, out=None, references=None) -> Path:
                        f"Edge-pixel RMSE against samples, least squares in log-log; {THEORY_NOTE}."))
     head, rows = _table(points)
     blocks.append(("table", "Points", head, rows, ""))
-    for p in points:  # each point as `archsim report` shows one run
-        label = f"point {p.key[:10]} ({Path(p.config).name}; {p.technique} {p.label()})"
-        figs, tables = run_sections(load_stats(p.frames[0].parent if p.frames else folder / "points" / p.key),
-                                    folder, label)
+    bandwidth = []
+    for p in points:  # each point as `archsim report` shows one run (bandwidth: one table of them all)
+        label = f"point {p.key[:10]} ({Path(p.config).name}; {p.trace_text()})"
+        doc = load_stats(folder / "points" / p.key)
+        figs, tables = run_sections(doc, trace_base, label, bandwidth_plot=False)
         blocks += [("figures", f"{heading}: {label}", f) for heading, f in figs]
         blocks += [("table", heading, h, r, "") for heading, h, r in tables]
+        memories, row = bandwidth_row(doc)
+        bandwidth.append([p.key[:10], Path(p.config).name, p.trace_text(), *row])
+    if bandwidth:
+        blocks.append(("table", "Bandwidth per memory, per point", ["point", "config", "trace",
+                                                                    *(f"{m} MB/s" for m in memories)], bandwidth, ""))
     name = spec.get("name", folder.name)
     made = spec.get("file")
     if made and Path(made).is_absolute() and Path(made).is_relative_to(Path.cwd()):

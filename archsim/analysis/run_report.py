@@ -139,10 +139,10 @@ DRAW_HEAD = ["frame", "trace line", "command", "cycles added", "share of run", "
 def bandwidth_figure(doc: dict, title: str):
     from archsim.analysis.report import _figure
 
-    totals = doc.get("totals", {})
-    bw = {k.split(".")[1]: v for k, v in totals.items() if k.startswith("memory.") and k.endswith(".bandwidth")}
-    if not bw:
+    names, values = bandwidth_row(doc)
+    if not names:
         return None
+    bw = dict(zip(names, (float(v) * 1e6 for v in values)))
     fig = _figure(6, 3.2)
     ax = fig.add_subplot(1, 1, 1)
     ax.bar(list(bw), [v / 1e6 for v in bw.values()], color="tab:blue")
@@ -154,7 +154,8 @@ def bandwidth_figure(doc: dict, title: str):
 
 
 def read_trace_lines(doc: dict, folder: Path) -> list[str] | None:
-    """The run's trace as text lines, if the path stats.json names is still there."""
+    """The run's trace as text lines, if the path stats.json names is still there (as it is, or from
+    `folder`)."""
     path = Path(doc.get("run", {}).get("trace", ""))
     for candidate in (path, folder / path):
         if candidate.is_file():
@@ -162,13 +163,22 @@ def read_trace_lines(doc: dict, folder: Path) -> list[str] | None:
     return None
 
 
-def run_sections(doc: dict, folder: Path, label: str) -> tuple[list, list]:
-    """(figure sections, tables) of one run: [(heading, [(fig, caption)])] and [(heading, head, rows)]."""
+def bandwidth_row(doc: dict) -> tuple[list[str], list[str]]:
+    """(memory names, MB/s of each) of a run: the sweep report's table of every point's bandwidth."""
+    totals = doc.get("totals", {})
+    bw = {k.split(".")[1]: v for k, v in totals.items() if k.startswith("memory.") and k.endswith(".bandwidth")}
+    return list(bw), [f"{v / 1e6:.1f}" for v in bw.values()]
+
+
+def run_sections(doc: dict, folder: Path, label: str, bandwidth_plot: bool = True) -> tuple[list, list]:
+    """(figure sections, tables) of one run: [(heading, [(fig, caption)])] and [(heading, head, rows)];
+    a relative trace path in stats.json is looked up from `folder` too. bandwidth_plot False leaves the
+    bandwidth figure out (the sweep report tabulates every point's instead)."""
     run = doc.get("run", {})
     what = f"config {run.get('config', '?')}; trace {run.get('trace', '?')}"
     t = doc.get("totals", {})
     timeline = timeline_figure(doc, f"Where the cycles go, per pass and unit: {label}")
-    bandwidth = bandwidth_figure(doc, f"Bandwidth per memory: {label}")
+    bandwidth = bandwidth_figure(doc, f"Bandwidth per memory: {label}") if bandwidth_plot else None
     figs = []
     if timeline is not None:
         figs.append(("Where the cycles go", [(timeline, f"Each unit's share of its cycles in each state, pass by pass "
@@ -195,7 +205,10 @@ def run_report(folder, out=None) -> Path:
     label = Path(doc.get("run", {}).get("trace", folder.name)).name
     figs, tables = run_sections(doc, folder, label)
     run = doc.get("run", {})
-    intro = (f"{run.get('trace', '?')} on {run.get('machine', '?')} ({run.get('config', '?')}), "
-             f"{len(doc.get('frames', []))} frames. Made by `archsim report {folder}`.")
+    frames = len(doc.get("frames", []))
+    sets = "".join(f" --set {o}" for o in run.get("overrides", []))
+    intro = (f"{run.get('trace', '?')} on {run.get('machine', '?')} ({run.get('config', '?')}), {frames} "
+             f"frame{'s' if frames != 1 else ''}. Made by `archsim run {run.get('config', 'CONFIG')} "
+             f"{run.get('trace', 'TRACE')}{sets} -o DIR && archsim report DIR`.")
     blocks = [("figures", heading, f) for heading, f in figs]
     return write_page(out, f"archsim run report: {label}", intro, blocks, tables)

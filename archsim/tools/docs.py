@@ -165,8 +165,9 @@ enabled (per-fragment operations on pixel rectangles are not modeled yet).
   `reports/figures/` (see its README.md).
 - Any technique at any size: `archsim generate TECHNIQUE [options] -o TRACE` (its options: the next
   section).
-- `reports/captures/*.jsonl`: four captured test programs (`tests/capture/`) imported with `archsim
-  import`; `reports/sweeps/captures.toml` sweeps two of them over vgx and vgx-base.
+- `captured/*.jsonl` (+ `.npz`): the four test programs of `tests/capture/` (antialiasing, depth of
+  field, motion blur, lighting) as `archsim import` makes them from their captures (made again by
+  `python reports/make_reports.py`); `reports/sweeps/captures.toml` sweeps two over vgx and vgx-base.
 
 """
 

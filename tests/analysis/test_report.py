@@ -40,8 +40,10 @@ def test_report_has_every_plot_in_html_and_markdown(swept, tmp_path, capsys):
         assert f"<h2>{heading}</h2>" in page and f"## {heading}" in md, heading
     figures = re.findall(r"!\[[^\]]*\]\((figure-\d+\.png)\)", md)
     # per config: frame time and strips of one pattern (jittered); one comparison per pattern; one
-    # error plot per config; one Pareto plot (one scene); one utilization plot per config
-    assert len(figures) == 2 + 2 + 2 + 2 + 1 + 2
+    # error plot per config; one Pareto plot (one scene); one utilization plot per config; and each of
+    # the 12 points' timeline
+    assert len(figures) == 2 + 2 + 2 + 2 + 1 + 2 + 12
+    assert md.count("## Costliest draw calls: point") == 12 and "## Bandwidth per memory, per point" in md
     assert page.count('<img alt="figure') == len(figures) and page.count("data:image/png;base64,") == len(figures)
     for f in figures:
         assert (tmp_path / "r" / f).stat().st_size > 1000
@@ -61,7 +63,8 @@ def test_report_points_table_and_slopes(swept, tmp_path):
     assert all(r > 1 for r in ratios)
     main(["report", str(swept), "-o", str(tmp_path / "r")])
     md = (tmp_path / "r" / "report.md").read_text()
-    rows = [line for line in md.splitlines() if line.startswith("| ") and "vgx" in line and "toml |" in line]
+    table = md.split("## Points\n", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in table.splitlines() if line.startswith("| ") and "vgx" in line and "toml |" in line]
     assert len([r for r in rows if re.match(r"\| [0-9a-f]{10} \|", r)]) == 12
 
 

@@ -15,7 +15,7 @@ from archsim.analysis.sweep import SweepError, load_sweep, run_sweep
 from archsim.tools.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
-TRACE = ROOT / "reports" / "captures" / "antialias.jsonl"
+TRACE = ROOT / "traces" / "captured" / "antialias.jsonl"
 
 
 @pytest.fixture(scope="module")
@@ -74,8 +74,8 @@ def test_timeline_reads_every_state_the_schema_lists(runs):
 def test_a_sweep_of_two_traces_on_two_configs_is_keyed_by_content(tmp_path):
     for name in ("antialias", "motion_blur"):
         for ext in (".jsonl", ".npz"):
-            if (ROOT / "reports" / "captures" / f"{name}{ext}").exists():
-                shutil.copy(ROOT / "reports" / "captures" / f"{name}{ext}", tmp_path)
+            if (ROOT / "traces" / "captured" / f"{name}{ext}").exists():
+                shutil.copy(ROOT / "traces" / "captured" / f"{name}{ext}", tmp_path)
     configs = [str(ROOT / "configs" / c) for c in ("vgx.toml", "vgx-base.toml")]
     spec = tmp_path / "s.toml"
     spec.write_text(f'configs = {json.dumps(configs)}\n[grid]\ntrace = ["antialias.jsonl", "motion_blur.jsonl"]\n')
@@ -91,7 +91,7 @@ def test_a_sweep_of_two_traces_on_two_configs_is_keyed_by_content(tmp_path):
     assert not summary.failed and summary.computed == 4
     assert main(["report", str(tmp_path / "out"), "-o", str(tmp_path / "r")]) == 0
     md = (tmp_path / "r" / "report.md").read_text()
-    assert md.count("## Where the cycles go: point") == 4
+    assert md.count("## Where the cycles go: point") == 4 and "## Bandwidth per memory, per point" in md
 
 
 @pytest.mark.parametrize("text, message", [
