@@ -20,7 +20,9 @@ trace_file_snappy.cpp for what the document leaves out):
   0x0c a struct (signature, one value per member), 0x0d an opaque pointer (uint), 0x0e a
   human/machine pair of values, 0x0f a wide string (count, uints). A signature (function, enum,
   bitmask, struct) is written in full the first time its id appears and by id alone afterwards.
-  uints are little-endian base-128, 7 bits a byte, high bit set while more bytes follow.
+  uints are little-endian base-128, 7 bits a byte, high bit set while more bytes follow. Before
+  version 3 an enum's signature holds one name and its value and no value follows it (so
+  trace_parser.cpp reads it, where FORMAT.markdown's grammar says `0x09 string value`).
 
 Read values as Python values: None, bool, int, float, str, bytes (a blob), list (an array), dict (a
 struct, member name -> value), Pointer (an opaque pointer: an address, never data) and, for enums and

@@ -41,7 +41,7 @@ def string(s: str | bytes) -> bytes:
 
 
 class Writer:
-    """Calls in, the bytes of an uncompressed stream out (version 5 or 6)."""
+    """Calls in, the bytes of an uncompressed stream out (versions 1 to 6)."""
 
     def __init__(self, version: int = 6, properties: dict | None = None):
         self.version = version
@@ -64,6 +64,8 @@ class Writer:
             return b"\x02"
         if isinstance(v, Enum):
             self.sigs += 1
+            if self.version < 3:  # one name and value per signature, and no value after it (trace_parser.cpp)
+                return b"\x09" + uint(self.sigs) + string(f"E{int(v)}") + self.value(int(v))
             return b"\x09" + uint(self.sigs) + uint(1) + string(f"E{int(v)}") + self.value(int(v)) + self.value(int(v))
         if isinstance(v, Bitmask):
             self.sigs += 1
@@ -102,7 +104,7 @@ class Writer:
         self.out += b"\x00" + (uint(0) if self.version >= 4 else b"") + sig
         for i, a in enumerate(args):
             self.out += b"\x01" + uint(i) + self.value(a)
-        self.out += b"\x00"
+        self.out += (b"\x03" + uint(0) if self.version < 4 else b"") + b"\x00"  # the thread, before version 4
         no = self.calls
         self.calls += 1
         self.out += b"\x01" + uint(no)

@@ -1,5 +1,5 @@
 """apitrace's binary format (archsim/capture/apitrace.py): random values written by a writer made from
-FORMAT.markdown (apitrace_writer.py) read back as written, in versions 5 and 6, snappy and gzip; damaged
+FORMAT.markdown (apitrace_writer.py) read back as written, in versions 1 to 6, snappy and gzip; damaged
 input is one CaptureError; the checked-in captures (made by make_captures.py) parse."""
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ calls = st.lists(st.tuples(st.sampled_from(["glA", "glB", "glXSwapBuffers"]), st
 
 
 @settings(max_examples=150)
-@given(version=st.sampled_from([4, 5, 6]), calls=calls, container=st.sampled_from(["snappy", "gzip"]),
+@given(version=st.integers(1, 6), calls=calls, container=st.sampled_from(["snappy", "gzip"]),
        chunk=st.integers(1, 64))
 def test_values_and_calls_read_back_as_written(version, calls, container, chunk):
     w = Writer(version)

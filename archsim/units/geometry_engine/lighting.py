@@ -173,6 +173,20 @@ def _rows(a: np.ndarray) -> np.ndarray:
     return a if a.ndim == 2 else a[None, :]
 
 
+def _material_colours(faces: list[Material], colour_material) -> list[dict]:
+    """Each face's ambient, diffuse, specular and emission as float32 (4,) arrays, or (n, 4) per vertex
+    for the parameters colour material replaces (light_vertices says how)."""
+    mats = [{k: np.asarray(getattr(m, k), F32) for k in ("ambient", "diffuse", "specular", "emission")}
+            for m in faces]
+    if colour_material is not None:
+        face, mode, per_vertex = colour_material
+        params = ("ambient", "diffuse") if mode == "ambient_and_diffuse" else (mode,)
+        for side, mt in zip(("front", "back"), mats):
+            if face in (side, "front_and_back"):
+                mt.update({p: np.asarray(per_vertex, F32) for p in params})
+    return mats
+
+
 def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Material, back: Material,
                    colour_material=None):
     """OpenGL 1.x lighting (GL 1.x spec 2.13.1) of n vertices: (front_rgba (n, 4), back_rgba (n, 4) or None).
@@ -219,14 +233,7 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
     faces = [front, back] if model.two_side else [front]
     n = e.shape[0]
     # Per draw: the products of material and light colours, the scene colour.
-    mats = [{k: np.asarray(getattr(m, k), F32) for k in ("ambient", "diffuse", "specular", "emission")}
-            for m in faces]
-    if colour_material is not None:
-        face, mode, per_vertex = colour_material
-        params = ("ambient", "diffuse") if mode == "ambient_and_diffuse" else (mode,)
-        for side, mt in zip(("front", "back"), mats):
-            if face in (side, "front_and_back"):
-                mt.update({p: np.asarray(per_vertex, F32) for p in params})
+    mats = _material_colours(faces, colour_material)
     model_ambient = np.asarray(model.ambient, F32)
     colours = [np.broadcast_to(mt["emission"][..., :3] + mt["ambient"][..., :3] * model_ambient[:3], (n, 3)).copy()
                for mt in mats]
