@@ -42,16 +42,16 @@ A TOML file:
     pattern = "relaxation"            # value or a list of values (any of them); keys are generator
     samples = [1]                     # options, "section.key" overrides, or config (as in configs)
 
+Generator options are the technique's options by name (traces/README.md lists every technique's, with
+their types, defaults and allowed values; `archsim generate TECHNIQUE --help` gives them as flags:
+focal_distance is --focal-distance, subpixel = false is --no-subpixel), as TOML values of the option's
+type. A key may be in one of [options], [grid] and the parts only.
+
 A sweep of traces (trace = "path", or trace = [...] in [grid]) crosses each trace (an `archsim import`
 of a capture, a generated or hand-written trace: any trace `archsim run` takes) with the configs and
 overrides; it has no generator options and no parts, and [[exclude]] entries may name a trace. Each
 trace (and its .npz) is read and checked before anything runs, and its point is keyed by the sha256
 of the files' contents, so renaming or moving a trace keeps its points and editing it makes new ones.
-
-Generator options are the technique's options by name (traces/README.md lists every technique's, with
-their types, defaults and allowed values; `archsim generate TECHNIQUE --help` gives them as flags:
-focal_distance is --focal-distance, subpixel = false is --no-subpixel), as TOML values of the option's
-type. A key may be in one of [options], [grid] and the parts only.
 
 Checked before anything runs (one line naming file:line and the dotted key, exit status 2): the
 file's structure and value types; every config file, every override on its own and every

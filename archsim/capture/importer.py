@@ -5,8 +5,9 @@ Every call of the capture (apitrace.py reads them) is one of three kinds:
   of suffix forms) that TraceWriter checks as it writes them;
 - skipped: no effect on the image (queries, glFlush/glFinish, glReadPixels, window-system calls but
   the swap, and texture coordinates while no texture is enabled);
-- unmodelled: would change the image but archsim does not model it (textures, fog, lines and points,
-  buffer objects, ...). Each is counted, with its first call number, in the summary; --strict makes
+- unmodelled: can change the image but archsim does not model it (textures, fog, lines and points,
+  buffer objects, ...; state that only an unmodelled capability reads, such as glTexImage2D's, is
+  listed too, beside the glEnable that would make it count). Each is counted, with its first call number, in the summary; --strict makes
   the first one an error.
 
 What the importer keeps of GL's state is only what the translation needs: the client arrays (apitrace
@@ -66,7 +67,7 @@ class Summary:
             lines.append(f"  skipped     {sum(self.skipped.values())} calls without effect on the image ("
                          + ", ".join(f"{n} {c}" for n, c in top[:6]) + (", ..." if len(top) > 6 else "") + ")")
         if self.unmodelled:
-            lines.append(f"  unmodelled  {sum(c for c, _ in self.unmodelled.values())} calls that would change "
+            lines.append(f"  unmodelled  {sum(c for c, _ in self.unmodelled.values())} calls that can change "
                          f"the image are not in the trace (--strict refuses them):")
             width = max(len(name) for name in self.unmodelled)
             lines.append(f"    {'call':<{width}}  {'count':>7}  first call")

@@ -230,7 +230,7 @@ def test_run_point_is_pure_and_returns_the_files(tmp_path, monkeypatch):
     outcome = run_point(point)
     assert list(tmp_path.iterdir()) == []  # wrote nothing where it ran
     names = [name for name, _ in outcome["files"]]
-    assert names == ["frame-0000.png", "config.resolved.toml", "stats.json"]
+    assert names == ["frame-0000.png", "config.resolved.toml", "stats.txt", "stats.json"]
     assert outcome["files"][0][1].startswith(b"\x89PNG")
     r = outcome["result"]
     assert r["key"] == point.key and r["point"] == point.spec()
@@ -253,7 +253,7 @@ def test_tiny_sweep_writes_every_point_as_archsim_run_would(tiny_run, tmp_path):
     for point in sweep.points:
         folder = tiny_run / "points" / point.key
         assert sorted(f.name for f in folder.iterdir()) == ["config.resolved.toml", "frame-0000.png", "result.json",
-                                                            "stats.json"]
+                                                            "stats.json", "stats.txt"]
         r = results[point.key]
         assert set(r) == {"key", "point", "trace", "frames", "timing", "totals", "error"}
         assert r["point"] == point.spec() and r["frames"] == ["frame-0000.png"] and r["error"]["rmse"] > 0
@@ -364,7 +364,7 @@ def test_dask_cluster_gives_the_same_results_bit_for_bit(tiny_run, tmp_path):
         assert main(["sweep", str(TINY), "-o", str(out), "--scheduler", cluster.scheduler_address,
                      "--no-progress"]) == 0
     local, remote = files_of(tiny_run), files_of(out)
-    assert sorted(remote) == sorted(local) and len(remote) == 4 * 4
+    assert sorted(remote) == sorted(local) and len(remote) == 4 * 5
     for name in local:
         assert remote[name] == local[name], name  # PNG bytes, stats.json, result.json, resolved config
     assert json.loads((out / "sweep.json").read_text())["points"] == \
