@@ -63,12 +63,13 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         capture = Path(tmp) / "bench.trace"
         capture.write_bytes(make_capture(calls))
+        size = capture.stat().st_size
         t0 = time.perf_counter()
         read_capture(capture)
         t1 = time.perf_counter()
         summary = import_capture(capture, Path(tmp) / "bench.jsonl")
         t2 = time.perf_counter()
-    print(f"{summary.calls} calls ({capture.stat().st_size if capture.exists() else 0} bytes): read {t1 - t0:.2f} s; "
+    print(f"{summary.calls} calls ({size} bytes): read {t1 - t0:.2f} s; "
           f"import and write {summary.commands} commands, {summary.frames} frames: {t2 - t1:.2f} s "
           f"(goal: under 10 s)")
     return 0
