@@ -79,6 +79,12 @@ class Point:
         parts += [f"--set {o}" for o in self.overrides]
         return ", ".join(parts)
 
+    def trace_text(self, *leave_out: str) -> str:
+        """What the point ran: the technique and its options, or the given trace's path."""
+        if self.technique == "trace":
+            return self.options["trace"]
+        return f"{self.technique} {self.label(*leave_out)}".rstrip()
+
     def busy_seconds(self) -> dict[str, float]:
         """Busy seconds per unit group (see the module docstring), per displayed frame: each unit's busy
         share of the run times the run's seconds (every unit counts in its own clock)."""
@@ -159,7 +165,7 @@ def one_pattern(points: list[Point], preferred: str = "jittered") -> list[Point]
 
 def _caption_of(ps: list[Point]) -> str:
     p = ps[0]
-    return f"config {p.config}; trace: {p.technique} {p.label('samples')}".rstrip()
+    return f"config {p.config}; trace: {p.trace_text('samples')}"
 
 
 def throughput_figures(points: list[Point]):
@@ -223,6 +229,34 @@ def comparison_figures(points: list[Point]):
         out.append((fig, f"Frame time against samples for each config ({'; '.join(ratios)}). configs "
                     f"{', '.join(sorted(by_config))}; trace: {technique} {opts}"))
     return out
+
+
+def trace_figures(points: list[Point]):
+    """A sweep of given traces: each trace's modelled time per frame on each config, side by side."""
+    given = [p for p in points if p.technique == "trace"]
+    traces = sorted({p.options["trace"] for p in given})
+    configs = sorted({p.config for p in given})
+    if not given:
+        return []
+    fig = _figure(7, 4)
+    ax = fig.add_subplot(1, 1, 1)
+    width = 0.8 / len(configs)
+    seconds = {(p.options["trace"], p.config): p.seconds for p in given if not p.overrides}
+    x = np.arange(len(traces))
+    for i, config in enumerate(configs):
+        ax.bar(x + (i - (len(configs) - 1) / 2) * width, [1e3 * seconds.get((t, config), 0) for t in traces], width,
+               label=Path(config).name)
+    ax.set_xticks(x, [Path(t).stem for t in traces])
+    ax.set_xlabel("trace")
+    ax.set_ylabel("modelled ms per frame")
+    ax.set_yscale("log")
+    ax.legend(fontsize=8, title="config")
+    ax.set_title("Frame time of each trace, per architecture", fontsize=10)
+    fig.tight_layout()
+    each = "; ".join(f"{Path(t).stem}: " + ", ".join(f"{1e3 * seconds[t, c]:.3f} ms on {Path(c).name}"
+                                                     for c in configs if (t, c) in seconds) for t in traces)
+    return [(fig, f"Modelled time per displayed frame of each given trace on each config, without overrides "
+             f"({each}). configs {', '.join(configs)}; traces {', '.join(traces)}")]
 
 
 def fit_slope(samples, errors) -> float | None:
@@ -322,13 +356,15 @@ def pareto_figures(points: list[Point]):
 
 
 def utilization_figures(points: list[Point]):
-    """Per config: the point with the most samples: every unit's utilization and each memory's bandwidth."""
+    """Per config (and given trace): the point with the most samples: every unit's utilization and each
+    memory's bandwidth."""
     out = []
-    by_config: dict[str, Point] = {}
+    by_config: dict[tuple, Point] = {}
     for p in points:
-        if p.config not in by_config or p.samples > by_config[p.config].samples:
-            by_config[p.config] = p
-    for config, p in by_config.items():
+        key = (p.config, p.options.get("trace") if p.technique == "trace" else None)
+        if key not in by_config or p.samples > by_config[key].samples:
+            by_config[key] = p
+    for (config, _), p in by_config.items():
         util = {k[:-len(".utilization")]: v for k, v in p.timing.items() if k.endswith(".utilization")}
         bw = {k.split(".")[1]: v for k, v in p.timing.items() if k.startswith("memory.") and k.endswith(".bandwidth")}
         fig = _figure(10, 4)
@@ -345,8 +381,9 @@ def utilization_figures(points: list[Point]):
         ax2.set_ylabel("MB/s")
         ax2.set_title("Bandwidth per memory", fontsize=9)
         fig.tight_layout()
-        out.append((fig, f"Utilization of every unit and bandwidth per memory at {p.samples} samples. config "
-                    f"{config}; trace: {p.technique} {p.label()}"))
+        at = "" if p.technique == "trace" else f" at {p.samples} samples"
+        out.append((fig, f"Utilization of every unit and bandwidth per memory{at}. config "
+                    f"{config}; trace: {p.trace_text()}"))
     return out
 
 
@@ -409,62 +446,92 @@ def report(folder, out=None, references=None) -> Path:
 
     references: a function Point -> Reference or None (the ground truth of its scene), for the error
     maps of the image strips; None leaves them out."""
+    from archsim.analysis.run_report import bandwidth_row, run_sections
+    from archsim.tools.stats import load_stats
+
     folder = Path(folder)
     spec, points = load(folder)
     if not points:
         raise OutputError(f"{folder}: no finished points to report on")
     out = Path(out) if out is not None else folder / "report"
-    out.mkdir(parents=True, exist_ok=True)
     shown = one_pattern(points)
-    sections = [("Frame time against samples", throughput_figures(shown)),
-                ("Architectures compared", comparison_figures(points))]
+    trace_base = Path(spec["file"]).parent if spec.get("file") else folder  # given traces' paths start there
+    blocks = [("figures", "Frame time against samples", throughput_figures(shown)),
+              ("figures", "Architectures compared", comparison_figures(points) + trace_figures(points))]
     err_figs, slopes = error_figures(points)
-    sections += [("Error against samples", err_figs), ("Speed against error", pareto_figures(points)),
-                 ("Utilization and bandwidth", utilization_figures(points)),
-                 ("Images", strip_figures(shown, references))]
+    blocks += [("figures", "Error against samples", err_figs), ("figures", "Speed against error", pareto_figures(points)),
+               ("figures", "Utilization and bandwidth", utilization_figures(points)),
+               ("figures", "Images", strip_figures(shown, references))]
+    if slopes:
+        rows = [[Path(s["config"]).name, s["trace"], s["pattern"], s["filter"], ", ".join(map(str, s["samples"])),
+                 "" if s["slope"] is None else f"{s['slope']:.3f}", "" if s["theory"] is None else str(s["theory"])]
+                for s in slopes]
+        blocks.append(("table", "Fitted error slopes", ["config", "trace", "pattern", "filter", "samples", "slope",
+                                                       "theory"], rows,
+                       f"Edge-pixel RMSE against samples, least squares in log-log; {THEORY_NOTE}."))
+    head, rows = _table(points)
+    blocks.append(("table", "Points", head, rows, ""))
+    bandwidth = []
+    for p in points:  # each point as `archsim report` shows one run (bandwidth: one table of them all)
+        label = f"point {p.key[:10]} ({Path(p.config).name}; {p.trace_text()})"
+        doc = load_stats(folder / "points" / p.key)
+        figs, tables = run_sections(doc, trace_base, label, bandwidth_plot=False)
+        blocks += [("figures", f"{heading}: {label}", f) for heading, f in figs]
+        blocks += [("table", heading, h, r, "") for heading, h, r in tables]
+        memories, row = bandwidth_row(doc)
+        bandwidth.append([p.key[:10], Path(p.config).name, p.trace_text(), *row])
+    if bandwidth:
+        blocks.append(("table", "Bandwidth per memory, per point", ["point", "config", "trace",
+                                                                    *(f"{m} MB/s" for m in memories)], bandwidth, ""))
     name = spec.get("name", folder.name)
-    title = f"archsim sweep report: {name}"
     made = spec.get("file")
     if made and Path(made).is_absolute() and Path(made).is_relative_to(Path.cwd()):
         made = str(Path(made).relative_to(Path.cwd()))
     made = (f"Made by `archsim sweep {made} -o DIR && archsim report DIR`." if made
             else "Made by `archsim report DIR`.")
-    md = [f"# {title}", "", spec.get("description", ""), "",
-          f"{len(points)} of {len(spec.get('points', []))} points finished. {made}", ""]
-    body = [f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(spec.get('description', ''))}</p>",
-            f"<p>{len(points)} of {len(spec.get('points', []))} points finished.</p>"]
+    intro = (spec.get("description", "") + "\n\n" if spec.get("description") else "") + \
+        f"{len(points)} of {len(spec.get('points', []))} points finished. {made}"
+    return write_page(out, f"archsim sweep report: {name}", intro, blocks)
+
+
+def write_page(out: Path, title: str, intro: str, blocks: list, tables: list = ()) -> Path:
+    """OUT/index.html (self-contained: the plots embedded), OUT/report.md and the plots as PNGs, from
+    blocks in order: ("figures", heading, [(fig, caption)]) and ("table", heading, head, rows, note);
+    `tables` (heading, head, rows) go after them."""
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"{out}: cannot write the report folder: {e.strerror or e}") from None
+    blocks = list(blocks) + [("table", h, head, rows, "") for h, head, rows in tables]
+    md = [f"# {title}", "", intro, ""]
+    body = [f"<h1>{html.escape(title)}</h1>"] + [f"<p>{html.escape(par)}</p>" for par in intro.split("\n\n")]
     n = 0
-    for heading, figs in sections:
-        if not figs:
+    for block in blocks:
+        if block[0] == "figures":
+            _, heading, figs = block
+            if not figs:
+                continue
+            md += [f"## {heading}", ""]
+            body.append(f"<h2>{html.escape(heading)}</h2>")
+            for fig, caption in figs:
+                n += 1
+                png = _png_bytes(fig)
+                fname = f"figure-{n:02d}.png"
+                atomic_write(out / fname, lambda f, b=png: f.write(b))
+                md += [f"![{caption}]({fname})", "", f"*Figure {n}.* {caption}", ""]
+                body.append(f'<figure><img alt="figure {n}" src="data:image/png;base64,'
+                            f'{base64.b64encode(png).decode()}"><figcaption>Figure {n}. {html.escape(caption)}'
+                            f"</figcaption></figure>")
             continue
-        md += [f"## {heading}", ""]
-        body.append(f"<h2>{html.escape(heading)}</h2>")
-        for fig, caption in figs:
-            n += 1
-            png = _png_bytes(fig)
-            fname = f"figure-{n:02d}.png"
-            atomic_write(out / fname, lambda f, b=png: f.write(b))
-            md += [f"![{caption}]({fname})", "", f"*Figure {n}.* {caption}", ""]
-            body.append(f'<figure><img alt="figure {n}" src="data:image/png;base64,{base64.b64encode(png).decode()}">'
-                        f"<figcaption>Figure {n}. {html.escape(caption)}</figcaption></figure>")
-    if slopes:
-        md += ["## Fitted error slopes", "", f"Edge-pixel RMSE against samples, least squares in log-log; {THEORY_NOTE}.",
-               "", "| config | trace | pattern | filter | samples | slope | theory |", "|---|---|---|---|---|---|---|"]
-        body.append(f"<h2>Fitted error slopes</h2><p>{html.escape(THEORY_NOTE)}</p><table><tr><th>config</th>"
-                    "<th>trace</th><th>pattern</th><th>filter</th><th>samples</th><th>slope</th><th>theory</th></tr>")
-        for s in slopes:
-            cells = [Path(s["config"]).name, s["trace"], s["pattern"], s["filter"], ", ".join(map(str, s["samples"])),
-                     "" if s["slope"] is None else f"{s['slope']:.3f}", "" if s["theory"] is None else str(s["theory"])]
-            md.append("| " + " | ".join(cells) + " |")
-            body.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
+        _, heading, head, rows, note = block
+        md += [f"## {heading}", ""] + ([note, ""] if note else [])
+        md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        md += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows] + [""]
+        body.append(f"<h2>{html.escape(heading)}</h2>" + (f"<p>{html.escape(note)}</p>" if note else "")
+                    + "<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>")
+        body += ["<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows]
         body.append("</table>")
-        md.append("")
-    head, rows = _table(points)
-    md += ["## Points", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    md += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows]
-    body.append("<h2>Points</h2><table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>")
-    body += ["<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows]
-    body.append("</table>")
     style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}img{max-width:100%}"
              "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:2px 6px}"
              "figcaption{font-size:13px;color:#333;margin-bottom:1.5em}")

@@ -3,7 +3,10 @@
     archsim run CONFIG TRACE -o DIR [--set section.key=value ...]
     archsim config CONFIG [--set ...]          print the fully resolved config
     archsim docs [--check]                     regenerate (or check) configs/README.md, traces/README.md
+    archsim import CAPTURE.trace -o TRACE.jsonl [--frames A:B] [--strict]
+                                               an apitrace capture of a GL 1.x program as a trace
     archsim generate TECHNIQUE [options] -o TRACE   write a trace of one of the paper's techniques
+    archsim stats diff A B                     every figure that differs between two runs' stats, with B/A
     archsim sweep SWEEP.toml -o DIR [--scheduler ADDRESS] [--workers N] [--no-progress]
                                                run a grid of configs x technique options, resumable
 
@@ -67,6 +70,28 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_generate_parser(sub)
 
+    im = sub.add_parser("import", help="an apitrace capture of an OpenGL 1.x program as an archsim trace",
+                        description="Read CAPTURE (apitrace's binary format, snappy or gzip, versions 0 to 6) and "
+                                    "write TRACE (JSON Lines and its .npz): the GL 1.x calls archsim models as trace "
+                                    "commands, display lists expanded. Calls without effect on the image (queries, "
+                                    "glFlush, glReadPixels, ...) are skipped; calls that would change it but are not "
+                                    "modelled (textures, fog, lines, buffer objects, ...) are left out and listed "
+                                    "with their counts and first call number. Nothing is written if the import fails.")
+    im.add_argument("capture", metavar="CAPTURE.trace", help="an apitrace capture (apitrace trace -o CAPTURE.trace PROGRAM)")
+    im.add_argument("-o", "--out", required=True, metavar="TRACE.jsonl", help="the trace to write (and TRACE.npz)")
+    im.add_argument("--frames", default=None, metavar="A:B",
+                    help="keep frames A to B-1 (from 0; a frame ends with a swap); earlier frames keep their state "
+                         "changes but not their drawing; A or B may be left out")
+    im.add_argument("--strict", action="store_true", help="refuse the capture at the first unmodelled call")
+
+    st_ = sub.add_parser("stats", help="compare two runs' stats (archsim stats diff A B)",
+                         description="archsim stats diff A B: every figure that differs between two runs' "
+                                     "stats.json (files or the results folders holding them), with B/A.")
+    st_sub = st_.add_subparsers(dest="stats_command", metavar="diff", required=True)
+    sd = st_sub.add_parser("diff", help="every figure that differs between A and B, with the ratio B/A")
+    sd.add_argument("a", metavar="A", help="stats.json, or a results folder holding one")
+    sd.add_argument("b", metavar="B", help="stats.json, or a results folder holding one")
+
     from archsim.analysis.sweep import help_text as sweep_help
 
     s = sub.add_parser("sweep", help="run every point of a sweep (configs x overrides x technique options); "
@@ -89,14 +114,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local processes running points (default: the number of CPUs; not with --scheduler)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    rp = sub.add_parser("report", help="one HTML page (and a Markdown version) of a sweep's results, with plots",
-                        description="Read the results of `archsim sweep` in DIR (finished points only) and write "
+    rp = sub.add_parser("report", help="one HTML page (and a Markdown version) of a sweep's or a run's results, "
+                                       "with plots",
+                        description="On a run's folder (archsim run -o DIR): where the cycles go per pass and unit "
+                                    "(a stacked timeline of each unit's states), the costliest draw calls with their "
+                                    "trace lines, and bandwidth per memory. On a sweep's: read the results of "
+                                    "`archsim sweep` in DIR (finished points only) and write "
                                     "OUT/index.html (self-contained: the plots are embedded), OUT/report.md and "
                                     "the plots as PNGs: frame time against samples by unit, architectures "
                                     "compared, error against samples with fitted slopes, speed against error "
                                     "(Pareto), utilization and bandwidth, image strips beside the reference and "
-                                    "the error map, and a table of every point.")
-    rp.add_argument("dir", metavar="DIR", help="a sweep's results folder")
+                                    "the error map, a table of every point, and each point as a run's report shows it.")
+    rp.add_argument("dir", metavar="DIR", help="a sweep's or a run's results folder")
     rp.add_argument("-o", "--out", default=None, metavar="OUT", help="report folder (default: DIR/report)")
     return p
 
@@ -115,6 +144,15 @@ def main(argv: list[str] | None = None) -> int:
 
             summary = run(args.config, args.trace, args.out, args.overrides, timing=not args.no_timing)
             print(summary)
+        elif args.command == "import":
+            from archsim.capture.importer import import_capture, parse_frames
+
+            summary = import_capture(args.capture, args.out, parse_frames(args.frames), args.strict)
+            print("\n".join(summary.lines(args.capture, args.out)))
+        elif args.command == "stats":
+            from archsim.tools.stats import diff_text
+
+            print(diff_text(args.a, args.b))
         elif args.command == "config":
             from archsim.core.config import load_config, to_toml
 
@@ -132,7 +170,12 @@ def main(argv: list[str] | None = None) -> int:
             from archsim.analysis.reference import reference_of
             from archsim.analysis.report import report
 
-            out = report(args.dir, args.out, references=lambda p: reference_of(p.technique, p.options))
+            if not (Path(args.dir) / "sweep.json").exists() and (Path(args.dir) / "stats.json").exists():
+                from archsim.analysis.run_report import run_report
+
+                out = run_report(args.dir, args.out)
+            else:
+                out = report(args.dir, args.out, references=lambda p: reference_of(p.technique, p.options))
             print(f"archsim report: {out / 'index.html'} and {out / 'report.md'}")
         elif args.command == "docs":
             from archsim.tools.docs import write_docs

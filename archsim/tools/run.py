@@ -8,6 +8,7 @@ from archsim import __version__
 from archsim.core.config import load_config, to_toml
 from archsim.machine import Machine
 from archsim.core.outputs import ResultDir, write_png, write_text
+from archsim.core.stats import to_text
 from archsim.core.trace import read_trace
 
 
@@ -33,6 +34,7 @@ def run(config_path: str, trace_path: str, out: str, overrides=(), timing: bool 
                     "machine": cfg.machine.name, "trace": str(trace_path), "window": list(trace.window),
                     "commands": len(trace.commands)}
         write_text(results.path("stats.json"), stats.to_json(run_info))
+        write_text(results.path("stats.txt"), to_text(stats.document(run_info)))
         header = (f"archsim {__version__}: resolved config of {config_path}"
                   + "".join(f"\n--set {o}" for o in overrides))
         write_text(results.path("config.resolved.toml"), to_toml(cfg, header))
@@ -77,13 +79,16 @@ def summary(cfg, trace, stats, out: Path, frames: list[str]) -> str:
         clamped = totals["accumulation_buffer.values_clamped"]
         if clamped:
             lines.append(f"  clamped     {clamped} weights or scales clamped to the configured range")
+        notice = precision_notice(cfg, trace)
+        if notice:
+            lines.append(f"  notice      {notice}")
     lines.append(f"  {'memory':<10}  {'read':>10}  {'written':>10}")
     for mem in ("colour", "depth", "stencil", "accum"):
         r, wr = totals[f"memory.{mem}.bytes_read"], totals[f"memory.{mem}.bytes_written"]
         if r or wr:
             lines.append(f"  {mem:<10}  {_bytes(r):>10}  {_bytes(wr):>10}")
     lines += timing_summary(stats)
-    lines.append(f"  stats       {out}/stats.json, config {out}/config.resolved.toml")
+    lines.append(f"  stats       {out}/stats.json (and stats.txt), config {out}/config.resolved.toml")
     return "\n".join(lines)
 
 
@@ -116,3 +121,21 @@ def timing_summary(stats) -> list[str]:
     lines.append(f"  bottleneck  {t['timing.bottleneck']} (busy {100 * t['timing.bottleneck_busy_share']:.0f}% "
                  f"of the time); each unit counts its own clock's cycles in stats.json")
     return lines
+
+
+def precision_notice(cfg, trace) -> str | None:
+    """One line when the trace accumulates at weights below 1 (the 1/n idiom), which rounds every pass
+    to the accumulation buffer's step; None otherwise. traces/README.md explains the idiom."""
+    from archsim.core.stats import MemoryTraffic
+    from archsim.memory.accumulation_buffer import AccumulationBuffer
+
+    weights = [c["value"] for c in trace.commands
+               if c.name == "accum" and c["op"] in ("accumulate", "load", "clear_accumulate") and 0 < abs(c["value"]) < 1]
+    if not weights:
+        return None
+    acc = AccumulationBuffer(cfg.accum, 1, 1, MemoryTraffic())
+    one = getattr(acc.arith, "one", acc.fmt.hi)  # full white, raw (Mesa's SNORM16: its largest value)
+    fits = acc.fmt.hi // one
+    return (f"{len(weights)} accumulation ops at weights below 1 (first {weights[0]:g}) round each pass to the "
+            f"accumulation buffer's step (1/{one} of full white on {cfg.accum.preset}); accumulating at weight 1 "
+            f"and returning 1/n keeps every bit while the n passes fit ({fits} of full white here; traces/README.md)")
