@@ -4,10 +4,11 @@ Figures, each from figures stats.json already holds (core/stats.py, timing/segme
 - a timeline per unit: the run's passes (each accumulation op that takes the colour buffer in ends
   one; the rest of a frame after its passes is a segment of its own) laid end to end in modelled
   time, each one's bar split into the unit's states: every `<unit>.<state>_cycles` name the schema
-  has (busy, stalled, starved today; a state the timing model adds shows up as it is). Replicated
-  units (span processors, image engines) are summed and shown as a share of all their cycles;
-- the draw calls that cost most: each frame's draw_calls rows (the cycles a draw call added to the
-  end of the work before it, timing/segments.py DRAW_COLUMNS), the costliest of the run with their
+  has (busy, stalled, starved and idle; a state the timing model adds shows up as it is), each a
+  share of the unit's cycles (its own clock's) in the interval. Replicated units (span processors,
+  image engines) are summed;
+- the draw calls that cost most: each frame's draw_calls rows (the ticks of the common time base a
+  draw call added to the end of the work before it, timing/segments.py DRAW_COLUMNS), the costliest of the run with their
   trace lines, and the trace's command at that line when the trace file is at hand;
 - bandwidth per memory: the run's bytes moved per memory over its modelled time.
 """
@@ -57,9 +58,9 @@ def segments(doc: dict) -> list[tuple[str, dict]]:
         for p, entry in enumerate(frame.get("passes", [])):
             out.append((f"frame {f} pass {p}", entry["stats"]))
             for k, v in entry["stats"].items():
-                if isinstance(v, (int, float)) and k.endswith("_cycles") or k == "timing.cycles":
+                if isinstance(v, (int, float)) and k.endswith("_cycles") or k in ("timing.ticks", "timing.seconds"):
                     rest[k] = rest.get(k, 0) - v
-        if rest.get("timing.cycles", 0) > 0:
+        if rest.get("timing.ticks", 0) > 0:
             out.append((f"frame {f} end", rest))
     return out
 
@@ -72,16 +73,16 @@ def timeline_figure(doc: dict, title: str):
     segs = segments(doc)
     if not segs or not kinds:
         return None
-    clock_hz = doc["run"].get("model_clock_mhz", 1.0) * 1e6
-    widths = np.array([s["timing.cycles"] / clock_hz * 1e3 for _, s in segs])
+    widths = np.array([s["timing.seconds"] * 1e3 for _, s in segs])
     starts = np.concatenate([[0.0], np.cumsum(widths)[:-1]])
     fig = _figure(10, 1.0 + 0.75 * len(kinds))
-    colours = {"busy": "tab:green", "stalled": "tab:red", "starved": "tab:gray"}
+    colours = {"busy": "tab:green", "stalled": "tab:red", "starved": "tab:orange", "idle": "tab:gray"}
     axes = fig.subplots(len(kinds), 1, sharex=True, squeeze=False)[:, 0]
     for ax, kind in zip(axes, kinds):
         bottom = np.zeros(len(segs))
         for state in states:
-            share = np.array([state_cycles(s, kind, state) / max(1, replicas(s, kind) * s["timing.cycles"])
+            # a unit's states add up to the interval in its own clock's cycles: the share of each
+            share = np.array([state_cycles(s, kind, state) / max(1e-12, sum(state_cycles(s, kind, x) for x in states))
                               for _, s in segs])
             ax.bar(starts, 100 * share, widths, bottom=100 * bottom, align="edge", label=state,
                    color=colours.get(state), edgecolor="white", linewidth=0.5)
@@ -110,14 +111,14 @@ def costliest_draws(doc: dict, n: int = TOP_DRAWS, trace_lines: list[str] | None
         if table:
             cols = table["columns"]
             rows += [(f, dict(zip(cols, r))) for r in table["rows"]]
-    total = doc.get("totals", {}).get("timing.cycles", 0) or 1
-    clock_hz = doc["run"].get("model_clock_mhz", 1.0) * 1e6
+    total = doc.get("totals", {}).get("timing.ticks", 0) or 1
+    ticks_hz = doc["run"].get("time_base_mhz", 1.0) * 1e6
     out = []
-    for f, r in sorted(rows, key=lambda fr: -fr[1]["cycles"])[:n]:
+    for f, r in sorted(rows, key=lambda fr: -fr[1]["ticks"])[:n]:
         line = r["line"]
         command = describe_draw(trace_lines, line) if trace_lines and 0 < line <= len(trace_lines) else ""
-        out.append([str(f), str(line), command, str(r["cycles"]), f"{100 * r['cycles'] / total:.1f}%",
-                    f"{r['cycles'] / clock_hz * 1e3:.4f}", str(r.get("busiest_unit", ""))])
+        out.append([str(f), str(line), command, str(r["ticks"]), f"{100 * r['ticks'] / total:.1f}%",
+                    f"{r['ticks'] / ticks_hz * 1e3:.4f}", str(r.get("busiest_unit", ""))])
     return out
 
 
@@ -133,7 +134,7 @@ def describe_draw(trace_lines: list[str], line: int) -> str:
     return f"{trace_lines[begin - 1][:40]} ... end ({vertices} vertices, lines {begin}-{line})"
 
 
-DRAW_HEAD = ["frame", "trace line", "command", "cycles added", "share of run", "ms", "busiest unit"]
+DRAW_HEAD = ["frame", "trace line", "command", "ticks added", "share of run", "ms", "busiest unit"]
 
 
 def bandwidth_figure(doc: dict, title: str):
@@ -199,7 +200,7 @@ def run_report(folder, out=None) -> Path:
 
     folder = Path(folder)
     doc = load_stats(folder)
-    if not doc.get("totals", {}).get("timing.cycles"):
+    if not doc.get("totals", {}).get("timing.ticks"):
         raise OutputError(f"{folder}: the run has no timing figures (run without --no-timing to report on it)")
     out = Path(out) if out is not None else folder / "report"
     label = Path(doc.get("run", {}).get("trace", folder.name)).name

@@ -129,7 +129,7 @@ class StatsCollector:
 
     def document(self, run: dict) -> dict:
         """stats.json as a dict: the run, the schema, the totals and the frames."""
-        timing = {"model_clock_mhz": self.clock_mhz} if self.timing_totals else {"timing": "off"}
+        timing = {"time_base_mhz": self.clock_mhz} if self.timing_totals else {"timing": "off"}
         return {"format": STATS_FORMAT, "version": STATS_VERSION, "run": {**run, **timing},
                 "schema": self.schema(), "totals": {**self.totals(), **self.timing_totals}, "frames": self.frames}
 

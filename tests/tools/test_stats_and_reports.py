@@ -31,17 +31,17 @@ def test_stats_txt_has_one_line_per_figure_with_unit_and_description(runs):
     lines = [line for line in (runs / "vgx" / "stats.txt").read_text().splitlines() if not line.startswith("#")]
     names = [line.split()[0] for line in lines]
     assert len(names) == len(set(names)) and set(doc["totals"]) <= set(names)
-    line = next(line for line in lines if line.startswith("timing.cycles "))
-    assert re.fullmatch(rf"timing\.cycles +{doc['totals']['timing.cycles']} cycles +# .+", line)
+    line = next(line for line in lines if line.startswith("timing.ticks "))
+    assert re.fullmatch(rf"timing\.ticks +{doc['totals']['timing.ticks']} ticks +# .+", line)
     assert any(n.startswith("frame[0].pass[7].") for n in names)  # 8 passes
 
 
 def test_stats_diff_lists_what_differs_with_the_ratio(runs, capsys):
     assert main(["stats", "diff", str(runs / "vgx"), str(runs / "vgx-base" / "stats.json")]) == 0
     out = capsys.readouterr().out.splitlines()
-    a = json.loads((runs / "vgx" / "stats.json").read_text())["totals"]["timing.cycles"]
-    b = json.loads((runs / "vgx-base" / "stats.json").read_text())["totals"]["timing.cycles"]
-    row = next(line for line in out if line.startswith("timing.cycles "))
+    a = json.loads((runs / "vgx" / "stats.json").read_text())["totals"]["timing.ticks"]
+    b = json.loads((runs / "vgx-base" / "stats.json").read_text())["totals"]["timing.ticks"]
+    row = next(line for line in out if line.startswith("timing.ticks "))
     assert row.split()[1:4] == [str(a), str(b), f"{b / a:.4g}"]
     assert main(["stats", "diff", str(runs / "vgx"), str(runs / "vgx")]) == 0
     assert "have the same figures" in capsys.readouterr().out
@@ -64,11 +64,11 @@ def test_run_report_has_the_timeline_the_costliest_draws_and_bandwidth(runs, tmp
 def test_timeline_reads_every_state_the_schema_lists(runs):
     doc = json.loads((runs / "vgx" / "stats.json").read_text())
     kinds, states = unit_states(doc["schema"])
-    assert states == ["busy", "stalled", "starved"] and "span_processor" in kinds
-    schema = {**doc["schema"], "geometry_engine.waiting_cycles": {"unit": "cycles", "desc": "a fourth state"}}
-    assert unit_states(schema)[1] == ["busy", "stalled", "starved", "waiting"]
+    assert states == ["busy", "stalled", "starved", "idle"] and "span_processor" in kinds and "host" in kinds
+    schema = {**doc["schema"], "geometry_engine.waiting_cycles": {"unit": "cycles", "desc": "a fifth state"}}
+    assert unit_states(schema)[1] == ["busy", "stalled", "starved", "idle", "waiting"]
     segs = segments(doc)
-    assert sum(s["timing.cycles"] for _, s in segs) == doc["totals"]["timing.cycles"]
+    assert sum(s["timing.ticks"] for _, s in segs) == doc["totals"]["timing.ticks"]
 
 
 def test_a_sweep_of_two_traces_on_two_configs_is_keyed_by_content(tmp_path):
