@@ -15,13 +15,15 @@ The timing model never changes an image or a work count (its only input is the u
 so each workload's functional models run once and their records are replayed through the timing
 model for every setting: the study costs a timing run per setting, not a simulation.
 
-Writes OUT/README.md (the table, each figure's range, the method), and one tornado plot per headline
-figure (the parameters that move it most, the change at x0.5 and x2 as bars).
+Writes OUT/README.md (the table, each figure's range, the method), one tornado plot per headline
+figure (the parameters that move it most, the change at x0.5 and x2 as bars) and OUT/results.json
+(every figure of every setting; --replot redraws the report from it).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import sys
 from dataclasses import dataclass, fields
@@ -163,31 +165,47 @@ def tornado(name: str, baseline: dict, moved: dict, path: Path, top: int = 15) -
     ax.set_yticks(range(len(rows)), rows, fontsize=8)
     ax.axvline(0, color="black", linewidth=0.8)
     ax.set_xlabel(f"change of {name} (%)")
-    ax.set_title(f"{name}: baseline {baseline[name]:.4g}; the {len(rows)} estimates that move it most", fontsize=10)
+    ax.set_title(f"{name}\n(baseline {_shown(name, baseline[name])}; the {len(rows)} estimates that move it most)",
+                 fontsize=10)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
+def _shown(name: str, value: float) -> str:
+    """A headline figure with its unit: a rate, a time per pass in ms, or a ratio."""
+    if name.endswith("triangles/s"):
+        return f"{value:,.0f}/s"
+    if "per pass" in name:
+        return f"{1e3 * value:.3f} ms"
+    return f"{value:.1f}x"
+
+
+def _slug(name: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")
+
+
 def report(baseline: dict, moved: dict, out: Path) -> None:
+    """OUT/README.md with the ranges, the tornado plots and every estimate's effect; OUT/results.json."""
     out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "results.json", json.dumps({"baseline": baseline, "moved": {
+        k: {str(f): v for f, v in fv.items()} for k, fv in moved.items()}}, indent=1) + "\n")
     lines = ["# Sensitivity of the headline figures to the timing estimates", "",
              "Made by `python -m archsim.tools.sensitivity -o reports/sensitivity` (its docstring says how). "
-             f"Each of the {len(moved)} keys of configs/vgx.toml's timed sections marked `estimate` is moved "
-             "to half and to twice its value, one at a time; every figure is recomputed.", "",
+             f"Each of the {len(moved)} keys of configs/vgx.toml's timed sections marked `estimate` (and not 0) "
+             "is moved to half and to twice its value, one at a time; every figure is recomputed.", "",
              "## Ranges", "", "| figure | baseline | lowest | highest | moved most by |", "|---|---|---|---|---|"]
     for name in baseline:
         values = [(moved[k][f][name], k, f) for k in moved for f in FACTORS]
         lo, hi = min(values), max(values)
         most = max(moved, key=lambda k: max(abs(_change(baseline[name], moved[k][f][name])) for f in FACTORS))
-        lines.append(f"| {name} | {baseline[name]:.4g} | {lo[0]:.4g} ({lo[1]} x{lo[2]:g}) | "
-                     f"{hi[0]:.4g} ({hi[1]} x{hi[2]:g}) | {most} |")
-        slug = re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")
-        tornado(name, baseline, moved, out / f"{slug}.png")
-        lines.append("")
-        lines.append(f"![{name}]({slug}.png)")
-        lines.append("")
+        lines.append(f"| {name} | {_shown(name, baseline[name])} | {_shown(name, lo[0])} (`{lo[1]}` x{lo[2]:g}) | "
+                     f"{_shown(name, hi[0])} (`{hi[1]}` x{hi[2]:g}) | `{most}` |")
+    lines += ["", "## The estimates that move each figure most", ""]
+    for name in baseline:
+        tornado(name, baseline, moved, out / f"{_slug(name)}.png")
+        lines += [f"![{name}]({_slug(name)}.png)", ""]
     lines += ["## Every estimate", "", "Change of each figure, in %, at x0.5 / x2.", "",
               "| parameter | " + " | ".join(baseline) + " |", "|---" * (len(baseline) + 1) + "|"]
     for k in moved:
@@ -196,15 +214,25 @@ def report(baseline: dict, moved: dict, out: Path) -> None:
     write_text(out / "README.md", "\n".join(lines) + "\n")
 
 
+def from_results(out: Path) -> tuple[dict, dict]:
+    """The baseline and moved figures of an earlier study, from OUT/results.json."""
+    doc = json.loads((out / "results.json").read_text())
+    return doc["baseline"], {k: {float(f): v for f, v in fv.items()} for k, fv in doc["moved"].items()}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m archsim.tools.sensitivity", description=__doc__.split("\n\n")[0])
     p.add_argument("-o", "--out", default="reports/sensitivity", help="report folder (default: reports/sensitivity)")
     p.add_argument("--only", nargs="*", default=None, metavar="PARAM", help="only these section.key parameters")
+    p.add_argument("--replot", action="store_true", help="redraw the report from OUT/results.json, running nothing")
     args = p.parse_args(argv)
-    keys = args.only or estimated_keys()
-    print(f"sensitivity: {len(keys)} estimates x {len(FACTORS)} settings on {len(WORKLOADS)} workloads",
-          file=sys.stderr)
-    baseline, moved = study(keys)
+    if args.replot:
+        baseline, moved = from_results(Path(args.out))
+    else:
+        keys = args.only or estimated_keys()
+        print(f"sensitivity: {len(keys)} estimates x {len(FACTORS)} settings on {len(WORKLOADS)} workloads",
+              file=sys.stderr)
+        baseline, moved = study(keys)
     report(baseline, moved, Path(args.out))
     print(f"sensitivity: {Path(args.out) / 'README.md'}")
     return 0
