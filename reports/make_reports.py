@@ -4,8 +4,10 @@ Imports the test captures (tests/capture/data/*.trace, made by tests/capture/mak
 reports/captures/ (archsim import), runs every sweep of reports/sweeps/ (archsim sweep, resumable:
 results under --results, default out/sweeps/) and writes its report into reports/<name>/
 (index.html, report.md, the PNGs), writes the one-run reports of RUNS into reports/<name>/, then
-the calibration of the configs against the paper's figures (reports/calibration.md). Rerunning
-computes only what changed. The same by hand, for one sweep and one run:
+the calibration of the configs against the paper's figures (reports/calibration.md, with its size
+study's plot), and, with --only sensitivity, the sensitivity study (reports/sensitivity/, about 15
+minutes). The throughput reports end with the hardware-against-software headline and the range the
+sensitivity study gives it. Rerunning computes only what changed. The same by hand, for one sweep and one run:
     archsim sweep reports/sweeps/NAME.toml -o out/sweeps/NAME && archsim report out/sweeps/NAME -o reports/NAME
     archsim run CONFIG TRACE -o out/runs/NAME && archsim report out/runs/NAME -o reports/NAME
 """
@@ -38,6 +40,34 @@ def run_reports(results: Path, only) -> None:
             print(f"{name}: {run_report(results / name, ROOT / 'reports' / name) / 'report.md'}")
 
 
+def headline(results: Path, report_md: Path) -> None:
+    """Append to a throughput report how much the hardware accumulation buys at each pass count (the
+    base VGX's frame time over the VGX's), with the range the sensitivity study finds for Figure 11."""
+    import json
+
+    from archsim.analysis.report import load
+    from archsim.core.outputs import write_text
+
+    _, points = load(results)
+    by = {(Path(p.config).stem, p.samples): p.seconds for p in points}
+    counts = sorted({s for _, s in by})
+    ratios = [(s, by[("vgx-base", s)] / by[("vgx", s)]) for s in counts if ("vgx", s) in by and ("vgx-base", s) in by]
+    if not ratios:
+        return
+    lines = ["", "## Hardware against software accumulation", "",
+             "The base VGX's frame time over the VGX's (software accumulation on the host against the MultiBuffer's "
+             "image engines): " + ", ".join(f"{r:.1f}x at {s} passes" for s, r in ratios) + "."]
+    sens = ROOT / "reports" / "sensitivity" / "results.json"
+    if sens.exists():
+        doc = json.loads(sens.read_text())
+        name = "hardware accumulation speed-up, Figure 11"
+        values = [v[name] for fv in doc["moved"].values() for v in fv.values()]
+        lines.append(f"On Figure 11 (66 passes) the sensitivity study (reports/sensitivity/) finds {doc['baseline'][name]:.1f}x, "
+                     f"between {min(values):.1f}x and {max(values):.1f}x when any one timing estimate is halved or "
+                     "doubled: the ratio rests on estimates, above all the host's clock and instruction counts.")
+    write_text(report_md, report_md.read_text() + "\n".join(lines) + "\n")
+
+
 def main(argv=None) -> int:
     from archsim.tools import calibration
     from archsim.analysis.reference import reference_of
@@ -59,10 +89,16 @@ def main(argv=None) -> int:
             print(f"{spec.stem}: {len(summary.failed)} points failed (see {results}/points/*/error.txt)", file=sys.stderr)
             return 1
         out = report(results, ROOT / "reports" / spec.stem, references=lambda pt: reference_of(pt.technique, pt.options))
+        if spec.stem.startswith("throughput-"):
+            headline(results, out / "report.md")
         print(f"{spec.stem}: {out / 'report.md'}")
     run_reports(Path(args.results).parent / "runs", args.only)
+    if args.only is not None and "sensitivity" in args.only:
+        from archsim.tools import sensitivity
+
+        sensitivity.main(["-o", str(ROOT / "reports" / "sensitivity")])
     if args.only is None:
-        text = calibration.report()
+        text = calibration.report(ROOT / "reports" / "calibration-size.png")
         write_text(ROOT / "reports" / "calibration.md", text)
         print(f"calibration: {ROOT / 'reports' / 'calibration.md'}")
     return 0

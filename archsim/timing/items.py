@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from archsim.core.jit import kernel
-from archsim.timing.chunks import preorder
+from archsim.timing.chunks import ChunkedTiming, preorder
+from archsim.timing.network import Network
 
 
 @dataclass
@@ -116,3 +117,14 @@ def draw_chunk(ids, head, vertex_service, ge_service, vr_service, triangle_verte
                 s += 1
             t += 1
     return o
+
+
+def network_of(recorded: list, chunks: ChunkedTiming) -> Network:
+    """Chunks' items (unit, service, parent, ready per chunk, in the order solved) as one network of the
+    chunked timing's units, parents made global: the network whose exact timing the chunks computed."""
+    sizes = [len(c[0]) for c in recorded]
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    cat = lambda i: np.concatenate([c[i] for c in recorded]).astype(np.int64)  # noqa: E731
+    parent = np.concatenate([np.where(c[2] < 0, -1, c[2] + off) for c, off in zip(recorded, offsets)])
+    return Network(chunks.unit_names, chunks.parent_unit, chunks.fifo_depth, cat(0), cat(1), parent.astype(np.int64),
+                   ready=cat(3), period=chunks.period, latency=chunks.latency)

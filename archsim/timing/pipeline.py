@@ -54,9 +54,9 @@ from functools import singledispatchmethod
 import numpy as np
 
 from archsim.core.config import Config
-from archsim.core.records import MEMORIES, AccumOp, Clear, DrawItems, Owners, PixelWrite, StateChange, Swap, Traffic
+from archsim.core.records import AccumOp, Clear, DrawItems, Owners, PixelWrite, StateChange, Swap, Traffic
 from archsim.timing.chunks import ChunkedTiming
-from archsim.timing.items import Level, assemble, draw_chunk
+from archsim.timing.items import Level, assemble, draw_chunk, network_of
 from archsim.timing.network import Network
 from archsim.timing.segments import Ledger
 from archsim.timing.topology import layout
@@ -176,7 +176,7 @@ class PipelineTiming:
         N = 2 * (head[0] > 0) + 3 * n + m + ns + 2 * nf
         unit, service, parent, ready = (np.empty(N, np.int64) for _ in range(4))
         o = d.outcomes
-        per = (self._fragment_costs(o) if o is not None else np.zeros(3, np.int64))
+        per = (self.layout.fragment_costs(o) if o is not None else np.zeros(3, np.int64))
         sp_ticks = sp.ticks([sp.q["fragment"], sp.q["fragment"] + sp.q["span"]])
         vertex = host.q["vertex"] + (host.q["normal"] if d.lights else 0)
         done = draw_chunk(self.ids, head, int(host.ticks(vertex)), ge.ticks(ge_num), int(vr.ticks(vr.q["vertex"])),
@@ -188,30 +188,6 @@ class PipelineTiming:
             raise RuntimeError("timing: a draw call's triangles or spans are out of order")
         self._solve(unit, service, parent, ready)
 
-    def _fragment_costs(self, o) -> np.ndarray:
-        """(3,) a fragment's cost per outcome, in 1/denominator image engine cycles: its cycles, its
-        blends, and its memory accesses (each buffer read and written, a turnaround per buffer both
-        read and written)."""
-        ie = self.costs["image_engine"].q
-        access = np.array([ie[f"{m}_access"] for m in MEMORIES], np.int64)
-        reads, writes = o.accesses[:, :, 0], o.accesses[:, :, 1]
-        return (ie["fragment"] + o.blends * ie["blend"] + (reads + writes) @ access
-                + np.minimum(reads, writes).sum(axis=1) * ie["rmw"])
-
-    def _memory_cost(self, traffic: Traffic, memories=MEMORIES) -> Fraction:
-        """The image engines' cost of a box operation's accesses to the memories, in 1/denominator
-        cycles, summed over its pixels: the bytes per memory as accesses of that memory, and a
-        turnaround for every access a read was followed by a write of."""
-        ie, per = self.costs["image_engine"].q, self.layout.bytes_per_access
-        total = Fraction(0)
-        for k, m in enumerate(MEMORIES):
-            if m not in memories:
-                continue
-            read, written = (int(b) for b in traffic.bytes[k])
-            total += Fraction(read + written, per[m]) * ie[f"{m}_access"]
-            total += Fraction(min(read, written), per[m]) * ie["rmw"]
-        return total
-
     def _pixel_write(self, owners: Owners, traffic: Traffic) -> None:
         """Pixels from the host written into the box (draw_pixels, software RETURN), row by row: the host
         sends each row over its bus, the geometry engine moves it through its pixel path, and each
@@ -220,7 +196,7 @@ class PipelineTiming:
             self.command()
             return
         host, ge, ie = self.costs["host"], self.costs["geometry_engine"], self.costs["image_engine"]
-        per_pixel = ie.q["pixel_write"] + self._memory_cost(traffic, ("colour",)) / owners.pixels
+        per_pixel = ie.q["pixel_write"] + self.layout.memory_cost(traffic, ("colour",)) / owners.pixels
         rows = owners.rows
         row_host = np.full(rows, host.ticks(host.q["pixel"] * owners.width), np.int64)
         row_ge = np.full(rows, ge.ticks(ge.q["pixel"] * owners.width), np.int64)
@@ -254,7 +230,7 @@ class PipelineTiming:
         host, ge = self.costs["host"], self.costs["geometry_engine"]
         pixels = owners.per_engine()
         if traffic is not None and owners.pixels:
-            per_pixel = per_pixel + self._memory_cost(traffic) / owners.pixels
+            per_pixel = per_pixel + self.layout.memory_cost(traffic) / owners.pixels
         ready = None
         if waits is not None:
             ie_leave = self.chunks.last_leave[self.ie0:self.ie0 + len(pixels)]
@@ -337,15 +313,8 @@ class PipelineTiming:
         self._solve(self.ids[:1].copy(), np.array([h.ticks(num)], np.int64), np.array([-1], np.int64), ready)
 
     def recorded_network(self) -> Network:
-        """Every chunk recorded so far as one network (the chunks' items in order, parents made global):
-        the network whose exact timing the chunks computed, for the stepped reference to check."""
-        sizes = [len(c[0]) for c in self.recorded]
-        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        cat = lambda i: np.concatenate([c[i] for c in self.recorded]).astype(np.int64)  # noqa: E731
-        parent = np.concatenate([np.where(c[2] < 0, -1, c[2] + off) for c, off in zip(self.recorded, offsets)])
-        ch = self.chunks
-        return Network(ch.unit_names, ch.parent_unit, ch.fifo_depth, cat(0), cat(1), parent.astype(np.int64),
-                       ready=cat(3), period=ch.period, latency=ch.latency)
+        """Every chunk recorded so far as one network (items.network_of), for the stepped reference."""
+        return network_of(self.recorded, self.chunks)
 
 
 class NoTiming:

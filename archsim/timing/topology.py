@@ -26,6 +26,7 @@ import numpy as np
 
 from archsim.core.config import Config
 from archsim.core.errors import ConfigError
+from archsim.core.records import MEMORIES, Traffic
 
 
 @dataclass(frozen=True)
@@ -169,6 +170,30 @@ class Layout:
     unit_mhz: tuple[float, ...]  # (units,) each unit's own clock
     bytes_per_access: dict[str, int]  # per framebuffer memory: the bytes of one image engine access
     costs: dict[str, UnitCosts] = field(default_factory=dict)
+
+    def fragment_costs(self, o) -> np.ndarray:
+        """(3,) a fragment's cost per outcome, in 1/denominator image engine cycles: its cycles, its
+        blends, and its memory accesses (each buffer read and written, a turnaround per buffer both
+        read and written)."""
+        ie = self.costs["image_engine"].q
+        access = np.array([ie[f"{m}_access"] for m in MEMORIES], np.int64)
+        reads, writes = o.accesses[:, :, 0], o.accesses[:, :, 1]
+        return (ie["fragment"] + o.blends * ie["blend"] + (reads + writes) @ access
+                + np.minimum(reads, writes).sum(axis=1) * ie["rmw"])
+
+    def memory_cost(self, traffic: Traffic, memories=MEMORIES) -> Fraction:
+        """The image engines' cost of a box operation's accesses to the memories, in 1/denominator
+        cycles, summed over its pixels: the bytes per memory as accesses of that memory, and a
+        turnaround for every access a read was followed by a write of."""
+        ie, per = self.costs["image_engine"].q, self.bytes_per_access
+        total = Fraction(0)
+        for k, m in enumerate(MEMORIES):
+            if m not in memories:
+                continue
+            read, written = (int(b) for b in traffic.bytes[k])
+            total += Fraction(read + written, per[m]) * ie[f"{m}_access"]
+            total += Fraction(min(read, written), per[m]) * ie["rmw"]
+        return total
 
 
 # The common time base's limit: with ticks of at most 100 GHz, int64 holds 2.9 years of modelled time.

@@ -41,6 +41,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"archsim {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
+    _add_run_commands(sub)
+    from archsim.generators.cli import add_parser as add_generate_parser
+
+    add_generate_parser(sub)
+    _add_workload_commands(sub)
+    return p
+
+
+def _add_run_commands(sub) -> None:
+    """run, config and docs."""
     r = sub.add_parser("run", help="run a trace on a machine config; write frames, stats and the resolved config",
                        description="Run TRACE on the machine described by CONFIG. Writes DIR/frame-NNNN.png for "
                                    "every swap, DIR/stats.json (work per unit, bytes per memory, per frame and in "
@@ -66,10 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--root", default=".", help="project folder holding configs/ and traces/ (default: .)")
     d.add_argument("--check", action="store_true", help="only check that the files are up to date (exit 1 if not)")
 
-    from archsim.generators.cli import add_parser as add_generate_parser
 
-    add_generate_parser(sub)
-
+def _add_workload_commands(sub) -> None:
+    """import, stats, sweep and report."""
     im = sub.add_parser("import", help="an apitrace capture of an OpenGL 1.x program as an archsim trace",
                         description="Read CAPTURE (apitrace's binary format, snappy or gzip, versions 0 to 6) and "
                                     "write TRACE (JSON Lines and its .npz): the GL 1.x calls archsim models as trace "
@@ -127,7 +136,6 @@ def build_parser() -> argparse.ArgumentParser:
                                     "the error map, a table of every point, and each point as a run's report shows it.")
     rp.add_argument("dir", metavar="DIR", help="a sweep's or a run's results folder")
     rp.add_argument("-o", "--out", default=None, metavar="OUT", help="report folder (default: DIR/report)")
-    return p
 
 
 def main(argv: list[str] | None = None) -> int:
