@@ -34,3 +34,19 @@ def test_the_estimates_are_keys_of_the_timed_sections_marked_estimate():
     for key in keys:
         section, name = key.split(".")
         assert hasattr(getattr(cfg, section), name), key
+
+
+def test_the_readme_headline_is_the_studys_recorded_result():
+    """README.md states the hardware/software speed-up and its range as reports/sensitivity/results.json
+    has them (rerun the study, then update the README, when the timing model changes)."""
+    import json
+
+    doc = json.loads((ROOT / "reports" / "sensitivity" / "results.json").read_text())
+    name = "hardware accumulation speed-up, Figure 11"
+    values = [figures[name] for by_factor in doc["moved"].values() for figures in by_factor.values()]
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert f"**{doc['baseline'][name]:.1f}x**" in readme
+    assert f"**{min(values):.1f}x to {max(values):.1f}x**" in readme
+    base = doc["baseline"]
+    assert f"{base['Figure 11 per pass, vgx'] * 1e3:.2f} ms" in readme
+    assert f"{base['Figure 11 per pass, vgx-base'] * 1e3:.1f} ms" in readme
