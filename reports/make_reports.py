@@ -62,7 +62,7 @@ def headline(results: Path, report_md: Path) -> None:
         doc = json.loads(sens.read_text())
         name = "hardware accumulation speed-up, Figure 11"
         values = [v[name] for fv in doc["moved"].values() for v in fv.values()]
-        lines.append(f"On Figure 11 (66 passes) the sensitivity study (reports/sensitivity/) finds {doc['baseline'][name]:.1f}x, "
+        lines.append(f"Per pass on Figure 11 the sensitivity study (reports/sensitivity/) finds {doc['baseline'][name]:.1f}x, "
                      f"between {min(values):.1f}x and {max(values):.1f}x when any one timing estimate is halved or "
                      "doubled: the ratio rests on estimates, above all the host's clock and instruction counts.")
     write_text(report_md, report_md.read_text() + "\n".join(lines) + "\n")
