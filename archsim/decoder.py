@@ -135,7 +135,8 @@ class Decoder:
                                        st.colour_material if "color_material" in st.enabled else None)
             geometry = ge.GeometryState(st.stacks["modelview"][-1], st.stacks["projection"][-1], lighting,
                                         st.shade_model == "flat", st.viewport, st.depth_range,
-                                        cfg.geometry.subpixel_bits, cfg.framebuffer.depth_bits)
+                                        cfg.geometry.subpixel_bits, cfg.framebuffer.depth_bits,
+                                        cfg.geometry.colour_frac_bits)
             self._snapshot = DrawSnapshot(geometry, ReorganizerState(st.front_face, "cull_face" in st.enabled,
                                                                      st.cull_face),
                                           st.fragment, self.box(), Framebuffer.targets(st.draw_buffer))

@@ -38,7 +38,7 @@ class Stage:
 
 
 def _setup(tris: vr.Triangles, raster, subpixel_bits: int):
-    setup = poly_engine.setup(tris.X, tris.Y, tris.V, raster, subpixel_bits)
+    setup = poly_engine.setup(tris.X, tris.Y, tris.V, raster, subpixel_bits, tris.frac_bits)
     return setup, setup.work
 
 

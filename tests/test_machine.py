@@ -201,3 +201,41 @@ def test_accum_convolve_reads_replicated_neighbours_at_the_window_edge(tmp_path)
     assert totals["accumulation_buffer.convolve_ops"] == 1 and totals["accumulation_buffer.convolve_pixels"] == 12
     out, _, _ = render(tmp_path, build(below), window=(4, 3), name="b.jsonl")
     assert np.array_equal(out, image[[0, 0, 1]])
+
+
+@pytest.mark.parametrize("frac", [0, 12])
+def test_smooth_colour_is_the_plane_through_the_corner_colours_rounded_once(tmp_path, frac):
+    """geometry.colour_frac_bits: corner colours leave the Geometry Engine rounded to 8 + frac bits,
+    and each pixel's colour is their exact plane rounded once (nearest-up). A triangle on the subpixel
+    grid, inside the window (no clipping), its colours off the 8-bit steps: with frac bits, every
+    pixel whose exact colour lies farther than 2**-6 of a step from a rounding tie is the exact plane
+    rounded; with none, the corners are rounded first and many pixels are not."""
+    corners = ((1.0, 1.5), (30.25, 4.0), (6.5, 29.75))
+    colours = ((0.1234, 0.9, 0.333), (0.71, 0.05, 0.5555), (0.42, 0.61, 0.07))
+
+    def build(w):
+        ortho_pixels(w)
+        w.cmd("shade_model", "smooth")
+        w.cmd("begin", "triangles")
+        for (x, y), c in zip(corners, colours):
+            w.cmd("color", *c)
+            w.cmd("vertex", x, y)
+        w.cmd("end")
+
+    img, _, _ = render(tmp_path, build, overrides=[f"geometry.colour_frac_bits={frac}"])
+    (x0, y0), (x1, y1), (x2, y2) = corners
+    y, x = np.mgrid[0:32, 0:32] + 0.5
+    area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+    l1 = ((x - x0) * (y2 - y0) - (x2 - x0) * (y - y0)) / area
+    l2 = ((x1 - x0) * (y - y0) - (x - x0) * (y1 - y0)) / area
+    inside = (l1 > 0) & (l2 > 0) & (l1 + l2 < 1)
+    c = np.array(colours, np.float32).astype(np.float64)
+    exact = ((1 - l1 - l2)[..., None] * c[0] + l1[..., None] * c[1] + l2[..., None] * c[2]) * 255
+    clear = np.abs(exact - np.floor(exact) - 0.5) > 2**-6  # not within 2**-6 of a tie
+    want = np.floor(exact + 0.5)
+    got = img[..., :3].astype(np.float64)
+    assert inside.sum() > 300 and np.all(np.abs(got - exact)[inside] < 1)
+    if frac:
+        assert not np.any((got != want) & clear & inside[..., None])
+    else:
+        assert np.count_nonzero((got != want) & clear & inside[..., None]) > 50

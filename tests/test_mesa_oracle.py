@@ -67,6 +67,12 @@ softpipe: colour <= 1 too, z <= 562 LSB. With the vgx config (3 bits, vertical s
 up to 50 and z by up to 2.9e6 LSB, and 1.2 % of the covered pixels differ: 3-bit snapping moves the
 vertices, so the planes differ.
 
+With configs/gl-mesa.toml (8 subpixel bits, the corner colours carried with 12 bits below the 8-bit
+LSB: geometry.colour_frac_bits), 200 random smooth triangles with float vertices that clip differ on
+1.14 % of covered pixels (51.7 % with 8-bit corner colours; by more than 1 only on slivers); inside the window on the 1/256 grid
+0.015 % (the rest is each renderer's plane: llvmpipe's from the float vertices, archsim's from the
+snapped corners).
+
 Colour under a PERSPECTIVE projection is not compared: Mesa interpolates colours perspective-correctly,
 archsim (like the VGX) linearly in window space; a 30-triangle scene at z_eye -2.5..-3.5 gives
 differences of 2..7 on many interior pixels.
@@ -582,7 +588,11 @@ def test_gl_mesa_config_gouraud_colour_within_one_and_z_within_tolerance(tris):
     """Coverage is exact with this config, so every covered pixel is compared. Vertices on the 1/256 grid:
     llvmpipe sets up its planes from the unsnapped float vertices and archsim from the snapped ones, so
     off the grid z also differs by the plane's change under a 1/512-pixel vertex move (measured: 3239
-    LSB on a one-pixel triangle whose z changes by 1/4 per pixel); on the grid only float32 is left."""
+    LSB on a one-pixel triangle whose z changes by 1/4 per pixel); on the grid only float32 is left.
+    Colour: with geometry.colour_frac_bits = 12 both renderers round nearly the same plane value once,
+    so they differ only where it lies within float32's error of a rounding tie (measured on 200 such
+    triangles: 0.015 % of covered pixels; before the fraction bits 52 %): at most one pixel per
+    triangle, plus 0.5 % of its pixels."""
     trace = gouraud_trace(tris)
     a, az = (np.array(v) for v in mo.render_with_archsim(GL_MESA_CONFIG, trace, with_depth=True))
     m, mz = (np.array(v) for v in mo.render_with_mesa(trace, with_depth=True))
@@ -593,8 +603,37 @@ def test_gl_mesa_config_gouraud_colour_within_one_and_z_within_tolerance(tris):
             continue
         dc = np.abs(a[k].astype(int) - m[k].astype(int))[ca]
         assert dc.max() <= 1, (t, c, int(dc.max()))
+        assert np.count_nonzero(dc.max(axis=1)) <= 1 + 0.005 * ca.sum(), (t, c, int(np.count_nonzero(dc.max(axis=1))))
         dz = np.abs(az[k].astype(np.int64) - mz[k].astype(np.int64))[ca]
         assert dz.max() <= Z_TOLERANCE * (1 + z_condition(t, z)), (t, z, int(dz.max()), z_condition(t, z))
+
+
+def test_gl_mesa_config_gouraud_colour_of_float_triangles_that_clip():
+    """200 random smooth triangles (seeded) with float32 vertices up to 8 pixels outside the 64x64
+    window, random float colours: coverage identical, at most 1.5 % of covered pixels differ (measured
+    1.14 %; 51.7 % before geometry.colour_frac_bits) and at most 0.02 % by more than 1 (measured: 1 of
+    about 60,000, by 5, on a sliver whose steep colour plane turns the snap into levels). What is left is the
+    plane: llvmpipe sets its colour planes up from the float vertices (and clips in float), archsim
+    from the snapped corners, so a vertex moved by up to 1/512 pixel, or a corner the clipper makes
+    and snaps, tilts the plane (the same triangles inside the window and on the 1/256 grid: 0.015 %)."""
+    rng = np.random.default_rng(1)
+    cmds = [["matrix_mode", "projection"], ["ortho", 0, W, 0, H, -1, 1], ["matrix_mode", "modelview"],
+            ["shade_model", "smooth"], ["enable", "depth_test"], ["depth_func", "always"]]
+    for _ in range(200):
+        xy = rng.uniform(-8, W + 8, (3, 2)).astype(np.float32)
+        colour = rng.uniform(0, 1, (3, 4)).astype(np.float32)
+        cmds += [["clear", ["color", "depth"]], ["begin", "triangles"]]
+        for k in range(3):
+            cmds += [["color", *map(float, colour[k])], ["vertex", float(xy[k, 0]), float(xy[k, 1]), 0.0]]
+        cmds += [["end"], ["swap"]]
+    trace = mo.make_trace((W, H), cmds)
+    a, az = (np.array(v) for v in mo.render_with_archsim(GL_MESA_CONFIG, trace, with_depth=True))
+    m, mz = (np.array(v) for v in mo.render_with_mesa(trace, with_depth=True))
+    covered = mz != ZMAX
+    assert np.array_equal(az != ZMAX, covered) and covered.sum() > 50_000
+    d = np.abs(a.astype(int) - m.astype(int)).max(axis=-1)[covered]
+    assert np.count_nonzero(d) <= 0.015 * d.size and np.count_nonzero(d > 1) <= 0.0002 * d.size, \
+        (np.count_nonzero(d) / d.size, np.count_nonzero(d > 1), d.max())
 
 
 # ------------------------------------------------------------------- the technique traces, against Mesa

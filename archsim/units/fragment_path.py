@@ -19,6 +19,8 @@ producer and the kernel share:
   raster      (RASTER_CODES,) int64, below (pack_raster): RASTER_S the subpixels per pixel, RASTER_G
               iter_frac_bits, RASTER_ROUNDING iter_rounding's fixedpoint.ROUNDING_CODE,
               RASTER_VERTICAL 1 for vertical spans, RASTER_TARGETS the colour buffers written (0..2)
+  frac        Setup.frac_bits, (P,) int64: each parameter's bits below its output LSB (span_value
+              rounds parameter p by G + frac[p])
   codes       (image_engine.STATE_CODES,) int64: the fragment state, image_engine's STATE_* layout
               (image_engine.state_codes)
 """
@@ -60,7 +62,7 @@ def pack_raster(setup: Setup, n_targets: int) -> np.ndarray:
 
 
 @jit.kernel(parallel=True, work="groups", min_work=2)
-def fragment_kernel(sx, sy, length, row, triangles, planes, raster, codes, engine_x, engine_y, depth, stencil,
+def fragment_kernel(sx, sy, length, row, triangles, planes, raster, frac, codes, engine_x, engine_y, depth, stencil,
                     colour0, colour1, groups, engine, result, table):
     """Every span iterated as span_processor.iterate_spans does, from the Area Engine's start values
     (area_engine.start_value, computed here where they are consumed), each fragment handed straight to
@@ -103,7 +105,7 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, raster, codes, engin
                     start[p] = start_value(t, p, sx[s], sy[s], S, triangles, planes, G, code)
             for k in range(k0, length[s], step):
                 for p in range(P):
-                    v, clamped = span_value(start[p], slope_q[t, p], k, pmin[t, p], pmax[t, p], G, code)
+                    v, clamped = span_value(start[p], slope_q[t, p], k, pmin[t, p], pmax[t, p], G + frac[p], code)
                     values[p] = v
                     clamps += clamped
                 x = sx[s] if vertical else sx[s] + k
@@ -158,7 +160,7 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     codes = image_engine.state_codes(state, framebuffer.cfg.stencil_bits)
     depth, stencil = image_engine.tested_buffers(state, framebuffer)
     clamps = fragment_kernel(spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes,
-                             pack_raster(setup, len(targets)), codes, engine_x, engine_y, depth, stencil, *buffers,
+                             pack_raster(setup, len(targets)), setup.frac_bits, codes, engine_x, engine_y, depth, stencil, *buffers,
                              groups, engine, result, table)
     per_engine = table.sum(axis=0)
     outcomes = image_engine.account(per_engine, result, state, len(draw_buffers), framebuffer, counts)

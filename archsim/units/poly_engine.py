@@ -55,6 +55,10 @@ HEADROOM (int64; each bound is checked per draw call by _check_bounds, vectorise
     (length - 1) * |exact per-pixel slope| <= pmax - pmin < 2**24, and k*|slope_q| <= 2**(24+G) + k
     < 2**41; |start_q| < 2**40 + 1. (A single-pixel span never multiplies its slope, which can be as
     large as 2**62 on a sliver.)
+  - fraction bits below a parameter's output LSB (colours carry geometry.colour_frac_bits <= 16 of
+    them: 255 * 2**16 < 2**24) change none of the above, which bounds the values themselves; the
+    iterated value is rounded once, by G + F bits (span_processor.span_value), and its clamp range is
+    the corner range rounded by F (setup_triangles).
 The start values' numerator times 2**G would not fit: fixedpoint.round_scaled_div_code rounds them
 without forming it, which is what keeps them inside int64.
 """
@@ -68,7 +72,7 @@ import numpy as np
 from archsim.core.config import RasterConfig
 from archsim.core import jit
 from archsim.core.jit import prange
-from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code
+from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code, round_shift_code
 from archsim.core.stats import WorkRecord, counter
 
 COORD_LIMIT = 1 << 17  # |x|, |y| and every triangle's extent, in subpixel units (see HEADROOM)
@@ -76,6 +80,7 @@ PARAM_LIMIT = 1 << 24  # parameters are in [0, 2**24)
 MAX_SUBPIXEL_BITS = 8
 MAX_SUBPIXEL_PLUS_ITER_BITS = 20  # s + G, the slope's headroom (see HEADROOM)
 MAX_ITER_FRAC_BITS = 16
+MAX_PARAM_FRAC_BITS = 16  # a parameter's bits below its output LSB (its value stays below PARAM_LIMIT)
 TIE_RULES = ("bottom-left", "top-left", "left-bottom")  # their order is the kernel's tie code
 SPAN_DIRECTIONS = ("vertical", "horizontal")
 
@@ -93,7 +98,8 @@ class PolyWork(WorkRecord):
 # two arguments (area_engine.start_value, fragment_path): Setup.triangles (TRIANGLE_ROWS, n), rows
 # TRI_X0, TRI_Y0 (corner 0, subpixel units) and TRI_AREA2 (the doubled area); Setup.planes
 # (PLANE_ROWS, n, P), per parameter PLANE_V0 (its value at corner 0), PLANE_NX, PLANE_NY (the plane's
-# numerators), PLANE_SLOPE (the per-pixel step along a span), PLANE_MIN, PLANE_MAX (the corner range).
+# numerators), PLANE_SLOPE (the per-pixel step along a span), PLANE_MIN, PLANE_MAX (the corner range
+# in output units: rounded by the parameter's fraction bits, the clamp of its iterated value).
 TRI_X0, TRI_Y0, TRI_AREA2 = range(3)
 TRIANGLE_ROWS = 3
 PLANE_V0, PLANE_NX, PLANE_NY, PLANE_SLOPE, PLANE_MIN, PLANE_MAX = range(6)
@@ -129,6 +135,7 @@ class Setup:
     span_direction: str
     iter_frac_bits: int
     iter_rounding: str
+    frac_bits: np.ndarray  # (P,) int64: each parameter's bits below its output LSB (colours: geometry.colour_frac_bits)
     work: PolyWork = field(default_factory=PolyWork)
 
     @property
@@ -144,14 +151,17 @@ class Setup:
     nx = _row("planes", PLANE_NX, "(n, P) dp/dx = nx / area2 (per subpixel unit)")
     ny = _row("planes", PLANE_NY, "(n, P) dp/dy = ny / area2")
     slope_q = _row("planes", PLANE_SLOPE, "(n, P) per-pixel step along a span, iter_frac_bits below the LSB")
-    pmin = _row("planes", PLANE_MIN, "(n, P) smallest corner value")
-    pmax = _row("planes", PLANE_MAX, "(n, P) largest corner value")
+    pmin = _row("planes", PLANE_MIN, "(n, P) smallest corner value, in output units (rounded by frac_bits)")
+    pmax = _row("planes", PLANE_MAX, "(n, P) largest corner value, in output units")
 
 
 @jit.kernel(parallel=True, work="X")
-def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, x, y, v, a, b, c, bias, triangles, planes):
+def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, x, y, v, a, b, c, bias, triangles, planes):
     """Set up the triangles `keep` (non-zero area) of X, Y, V into the output arrays (see Setup; the
-    packed ones by their rows, TRI_* and PLANE_*).
+    packed ones by their rows, TRI_* and PLANE_*). Parameter p carries frac[p] bits below its output
+    LSB; its corner range is kept in output units, R(value / 2**frac[p]) with the output rounding
+    `code`: the exact plane value at a covered sample lies between the corner values, and R is
+    monotone, so the rounded value of a covered sample lies in that range (the clamp).
 
     First checks the HEADROOM bounds of every triangle; returns (status, triangle): (0, -1) when all
     hold, else the first bound broken (1: |x| or |y|, 2: extent, 3: a parameter) and where, before
@@ -215,8 +225,8 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, x, y, v, a, b, c, 
             step = -S * ny[k, p] if vertical else S * nx[k, p]
             # |step| 2**G < 2**(42 + s + G) <= 2**62 (HEADROOM): the scaled numerator fits, one division
             slope_q[k, p] = round_div_code(step * (1 << G), area2[k], code)
-            pmin[k, p] = min(v[k, 0, p], v[k, 1, p], v[k, 2, p])
-            pmax[k, p] = max(v[k, 0, p], v[k, 1, p], v[k, 2, p])
+            pmin[k, p] = round_shift_code(min(v[k, 0, p], v[k, 1, p], v[k, 2, p]), frac[p], code)
+            pmax[k, p] = round_shift_code(max(v[k, 0, p], v[k, 1, p], v[k, 2, p]), frac[p], code)
     return 0, -1
 
 
@@ -257,14 +267,18 @@ def _int_array(a, name: str) -> np.ndarray:
     return a.astype(np.int64, copy=False)
 
 
-def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int) -> Setup:
-    """Set up m triangles: X, Y int64 (m, 3) subpixel corners, V int64 (m, 3, P) corner parameters."""
+def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None) -> Setup:
+    """Set up m triangles: X, Y int64 (m, 3) subpixel corners, V int64 (m, 3, P) corner parameters,
+    parameter p with frac_bits[p] bits below its output LSB (default none)."""
     X, Y, V = _int_array(X, "X"), _int_array(Y, "Y"), _int_array(V, "V")
     if X.ndim != 2 or X.shape[1] != 3 or Y.shape != X.shape:
         raise ValueError(f"X and Y must have shape (m, 3), got {X.shape} and {Y.shape}")
     if V.ndim != 3 or V.shape[:2] != X.shape:
         raise ValueError(f"V must have shape (m, 3, P) with m = {X.shape[0]}, got {V.shape}")
     _check_bounds(X, Y, V, subpixel_bits, cfg_raster)
+    frac = np.zeros(V.shape[2], np.int64) if frac_bits is None else np.asarray(frac_bits, np.int64)
+    if frac.shape != (V.shape[2],) or frac.min(initial=0) < 0 or frac.max(initial=0) > MAX_PARAM_FRAC_BITS:
+        raise ValueError(f"frac_bits must be {V.shape[2]} integers in 0..{MAX_PARAM_FRAC_BITS}, not {frac_bits!r}")
     rounding = Rounding(cfg_raster.iter_rounding)
     G = cfg_raster.iter_frac_bits
     S = 1 << subpixel_bits
@@ -278,7 +292,7 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int) -> Setup:
     triangles = np.empty((TRIANGLE_ROWS, n), np.int64)
     planes = np.empty((PLANE_ROWS, n, P), np.int64)
     status, bad = setup_triangles(X, Y, V, keep, TIE_RULES.index(cfg_raster.tie_rule),
-                                  cfg_raster.span_direction == "vertical", S, G, ROUNDING_CODE[rounding],
+                                  cfg_raster.span_direction == "vertical", S, G, ROUNDING_CODE[rounding], frac,
                                   x, y, v, a, b, c, bias, triangles, planes)
     if status:
         _raise_bound(status, bad, X, Y, V)
@@ -286,7 +300,7 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int) -> Setup:
     return Setup(tri=keep.astype(np.int64), x=x, y=y, v=v, a=a, b=b, c=c, bias=bias, triangles=triangles,
                  planes=planes, subpixel_bits=int(subpixel_bits), tie_rule=cfg_raster.tie_rule,
                  span_direction=cfg_raster.span_direction, iter_frac_bits=G, iter_rounding=rounding.value,
-                 work=work)
+                 frac_bits=frac, work=work)
 
 
 def check_matches(setup_: Setup, cfg_raster: RasterConfig, who: str) -> None:

@@ -5,7 +5,8 @@ x mod 5 == i (pstech/13) and iterates each vertical span from its top pixel down
 report 9). A span's parameters start at the Area Engine's exact start value and add the Poly
 Engine's per-pixel slope once per pixel, both with iter_frac_bits below the parameter LSB; the
 output is the running value rounded to an integer by iter_rounding, clamped to the triangle's corner
-range. Integer addition is exact, so the k-th pixel's value is start + k*slope, which the kernel
+range. A parameter that carries F bits of its own below its output LSB (colours: the Geometry
+Engine's geometry.colour_frac_bits) is rounded once, by G + F bits, to its output (8-bit colour). Integer addition is exact, so the k-th pixel's value is start + k*slope, which the kernel
 computes directly (bit-identical to stepping).
 
 Error bound (nearest roundings; directed ones double it): start and slope are each within
@@ -88,7 +89,7 @@ def span_value(start, slope, k, lo, hi, G, code):
     """The k-th pixel's value of a span: R((start + k slope) / 2**G), clamped to [lo, hi]; returns
     (value, 1 if it was clamped else 0). Headroom: k |slope| < 2**41 (poly_engine HEADROOM, last item),
     so start + k slope stays in int64."""
-    v = round_shift_code(start + k * slope, G, code)
+    v = round_shift_code(start + k * slope, G, code)  # G: iter_frac_bits plus the parameter's own
     if v < lo:
         return lo, 1
     if v > hi:
@@ -97,8 +98,9 @@ def span_value(start, slope, k, lo, hi, G, code):
 
 
 @jit.kernel(parallel=True, work="length")
-def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, code, vertical):
-    """Every span's fragments in stepping order: value_k = R((start_q + k slope_q) / 2**G), clamped.
+def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, frac, code, vertical):
+    """Every span's fragments in stepping order: value_k = R((start_q + k slope_q) / 2**(G + frac[p])),
+    clamped.
 
     Spans are independent (each writes its own fragments, from its offset: a parallel loop); the
     clamp count is a sum. Returns x, y, the span of each fragment, the values and the number of
@@ -117,7 +119,7 @@ def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, code, ve
         i = first[s]
         for k in range(length[s]):
             for p in range(P):
-                v, clamped = span_value(start_q[s, p], slope_q[t, p], k, pmin[t, p], pmax[t, p], G, code)
+                v, clamped = span_value(start_q[s, p], slope_q[t, p], k, pmin[t, p], pmax[t, p], G + frac[p], code)
                 values[i, p] = v
                 clamps += clamped
             x[i] = sx[s] if vertical else sx[s] + k
@@ -144,14 +146,14 @@ def spans_per_processor(spans: Spans, n_sp: int) -> np.ndarray:
 
 
 def iterate(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int) -> Fragments:
-    """Iterate every span: value_k = R((start_q + k*slope_q) / 2**G), clamped to [pmin, pmax]."""
+    """Iterate every span: value_k = R((start_q + k*slope_q) / 2**(G + frac_bits)), clamped to [pmin, pmax]."""
     n_sp = check_spans(spans, setup, cfg_raster, n_span_processors)
     G = setup.iter_frac_bits
     rounding = Rounding(setup.iter_rounding)
 
     x, y, sid, values, clamps = iterate_spans(
         spans.x, spans.y, spans.length, spans.row, spans.start_q, setup.slope_q, setup.pmin, setup.pmax, G,
-        ROUNDING_CODE[rounding], spans.span_direction == "vertical")
+        setup.frac_bits, ROUNDING_CODE[rounding], spans.span_direction == "vertical")
     nf = x.shape[0]
     fragments_per_sp = np.bincount(x % n_sp, minlength=n_sp).astype(np.int64)
     spans_per_sp = spans_per_processor(spans, n_sp)

@@ -113,6 +113,7 @@ class Triangles:
     Y: np.ndarray  # (m, 3)
     V: np.ndarray  # (m, 3, 5) int64 corner values: z, r, g, b, a
     vertex: np.ndarray  # (m,) the vertex sent that completes each (nondecreasing), for the timing model
+    frac_bits: np.ndarray  # (5,) int64: each value's bits below its output LSB (z none, colours the batch's)
 
     @property
     def n(self) -> int:
@@ -124,9 +125,10 @@ def process(batch: WindowBatch, state: ReorganizerState) -> tuple[Triangles, Reo
     work = ReorganizerWork(primitives=1, vertices=batch.sent, vertices_ignored=batch.ignored,
                            triangles=batch.assembled)
     tris, src = batch.triangles, batch.source
+    frac = np.array([0] + [batch.colour_frac_bits] * 4, np.int64)
     if len(tris) == 0:
         empty = np.zeros((0, 3), np.int64)
-        return Triangles(empty, empty, np.zeros((0, 3, 5), np.int64), np.zeros(0, np.int64)), work
+        return Triangles(empty, empty, np.zeros((0, 3, 5), np.int64), np.zeros(0, np.int64), frac), work
     TX, TY = batch.X[tris], batch.Y[tris]
     keep, front_facing = cull(signed_area2(TX, TY), state.front_face, state.cull, state.cull_face)
     work.culled = int(np.count_nonzero(~keep))
@@ -139,4 +141,4 @@ def process(batch: WindowBatch, state: ReorganizerState) -> tuple[Triangles, Reo
     V[:, :, 1:] = corner(batch.front)
     if batch.back is not None:
         V[:, :, 1:] = np.where(front_facing[:, None, None], V[:, :, 1:], corner(batch.back))
-    return Triangles(TX, TY, V, batch.last[src]), work
+    return Triangles(TX, TY, V, batch.last[src], frac), work

@@ -41,8 +41,8 @@ def raster(tie="bottom-left", direction="vertical", G=12, rounding="nearest-up")
     return RasterConfig(span_direction=direction, tie_rule=tie, iter_frac_bits=G, iter_rounding=rounding)
 
 
-def rasterize(X, Y, V, cfg, sb, box, n_sp=5):
-    s = setup(np.asarray(X, np.int64), np.asarray(Y, np.int64), np.asarray(V, np.int64), cfg, sb)
+def rasterize(X, Y, V, cfg, sb, box, n_sp=5, frac=None):
+    s = setup(np.asarray(X, np.int64), np.asarray(Y, np.int64), np.asarray(V, np.int64), cfg, sb, frac)
     sp = spans(s, box, cfg, sb)
     return s, sp, iterate(sp, s, cfg, n_sp)
 
@@ -269,7 +269,9 @@ def check_values(sb, X, Y, V, cfg, s, sp, fr, sample=None):
 
     Bound: start_q and slope_q are each within e = Rounding.max_error (1/2 for the nearest roundings,
     1 for the directed ones) of exact, in units of 2**-G, so the running value at step k is within
-    (k + 1) * e * 2**-G of the exact plane value at that pixel's centre. sample: the fragments to check.
+    (k + 1) * e * 2**-G of the exact plane value at that pixel's centre. A parameter with F = frac_bits
+    bits below its output LSB is rounded once to its output, R(running / 2**F): the bound in output
+    units is divided by 2**F. sample: the fragments to check.
     """
     S, G, R = 1 << sb, cfg.iter_frac_bits, Rounding(cfg.iter_rounding)
     e = R.max_error
@@ -293,14 +295,17 @@ def check_values(sb, X, Y, V, cfg, s, sp, fr, sample=None):
             running = Fraction(int(sp.start_q[sid[j], p]) + int(k[j]) * int(s.slope_q[r, p]), 2**G)
             bound = (int(k[j]) + 1) * e / 2**G
             assert abs(running - exact) <= bound
+            F = 2 ** int(s.frac_bits[p])
+            running, exact, bound = running / F, exact / F, bound / F  # in output units
             unclamped = round_fraction(running, R)
             # the output equals the exactly rounded plane value to within the bound (R is monotone)
             assert round_fraction(exact - bound, R) <= unclamped <= round_fraction(exact + bound, R)
             # before clamping: the exact value lies in [pmin, pmax] (the centre is inside the triangle), so
-            # an error below half an LSB (nearest roundings) cannot leave the range, below one LSB (any
-            # rounding) cannot leave it by more than one
+            # an error below half an LSB (nearest roundings) cannot leave the range when its ends are
+            # integers (no fraction bits: with them the range is the rounded corner values, which an
+            # exact value just inside can round past), below one LSB (any rounding) not by more than one
             lo, hi = int(s.pmin[r, p]), int(s.pmax[r, p])
-            if bound < Fraction(1, 2) and e == Fraction(1, 2):
+            if bound < Fraction(1, 2) and e == Fraction(1, 2) and F == 1:
                 assert lo <= unclamped <= hi
             if bound < 1:
                 assert lo - 1 <= unclamped <= hi + 1
@@ -316,8 +321,8 @@ def take(sp: Spans, idx) -> Spans:
 
 def iterated(sp: Spans, s, cfg: RasterConfig) -> tuple[list, int]:
     """The span processors' fragments by their definition: in span order, each span in stepping order
-    (down a column, or right along a row), the k-th pixel taking R((start_q + k slope_q) / 2**G)
-    clamped to its triangle's corner range. Returns [(x, y, tri, values)] and how many values the
+    (down a column, or right along a row), the k-th pixel taking R((start_q + k slope_q) / 2**(G + F))
+    (F: the parameter's frac_bits) clamped to its triangle's corner range (in output units). Returns [(x, y, tri, values)] and how many values the
     clamp changed."""
     G, R = cfg.iter_frac_bits, Rounding(cfg.iter_rounding)
     out, clamps = [], 0
@@ -328,7 +333,8 @@ def iterated(sp: Spans, s, cfg: RasterConfig) -> tuple[list, int]:
                 (int(sp.x[j]) + k, int(sp.y[j]))
             values = []
             for p in range(s.n_params):
-                v = round_fraction(Fraction(int(sp.start_q[j, p]) + k * int(s.slope_q[r, p]), 2**G), R)
+                v = round_fraction(Fraction(int(sp.start_q[j, p]) + k * int(s.slope_q[r, p]),
+                                            2**(G + int(s.frac_bits[p]))), R)
                 lo, hi = int(s.pmin[r, p]), int(s.pmax[r, p])
                 clamps += not lo <= v <= hi
                 values.append(min(max(v, lo), hi))

@@ -859,7 +859,7 @@ def test_colour_to_unorm8():
     assert ge.colour_to_unorm8(levels.reshape(64, 4)).ravel().tolist() == list(range(256))
     below, above = [], []
     for k in range(255):
-        mid = Fraction(2 * k + 1, 510)  # never a float32, so no exact tie exists
+        mid = Fraction(2 * k + 1, 510)  # a float32 only at k = 127 (1/2, a tie: to even, 128)
         lo = F32(float(mid))
         lo = lo if Fraction(float(lo)) < mid else np.nextafter(lo, F32(0))
         below.append(lo)
@@ -869,6 +869,22 @@ def test_colour_to_unorm8():
     assert got_lo.tolist() == list(range(255)) and got_hi.tolist() == list(range(1, 256))
     clamped = ge.colour_to_unorm8(f32([[-1, 2, np.nan, np.inf], [-np.inf, 1, 0, 0.5]]))
     assert clamped.tolist() == [[0, 255, 0, 255], [0, 255, 0, 128]] and clamped.dtype == np.int64
+
+
+@given(c=st.floats(-0.5, 1.5, width=32), frac=st.integers(0, 16))
+def test_colour_to_fixed_is_the_colour_rounded_once_to_its_format(c, frac):
+    """geometry.colour_frac_bits: c clamped to [0, 1], times 255 * 2**frac, rounded to the nearest
+    integer, ties to even (exact rationals here); within the Poly Engine's parameter bound."""
+    got = int(ge.colour_to_fixed(f32([[c, 0, 0, 0]]), frac)[0, 0])
+    exact = min(max(Fraction(float(F32(c))), Fraction(0)), Fraction(1)) * 255 * 2**frac
+    lo = exact.numerator // exact.denominator
+    up = exact - lo > Fraction(1, 2) or (exact - lo == Fraction(1, 2) and lo % 2 == 1)
+    assert got == lo + up < 2**24
+
+
+def test_colour_to_fixed_refuses_more_than_16_fraction_bits():
+    with pytest.raises(ValueError, match="frac_bits"):
+        ge.colour_to_fixed(f32([[0.5, 0, 0, 0]]), 17)
 
 
 # ----------------------------------------------------------------------------------- work record

@@ -23,11 +23,15 @@ from tests.units.raster_definitions import (DIRECTIONS, LIMIT, P, TIES, cross, d
 
 
 @settings(max_examples=80)
-@given(small_triangles(max_pixels=16), ties, directions, st.integers(0, 16), roundings)
-def test_setup_follows_the_definitions(tri, tie, direction, G, rounding):
+@given(small_triangles(max_pixels=16), ties, directions, st.integers(0, 16), roundings,
+       st.lists(st.integers(0, 16), min_size=P, max_size=P))
+def test_setup_follows_the_definitions(tri, tie, direction, G, rounding, frac):
+    """... and parameter p, carrying frac[p] bits below its output LSB, keeps its corner range in
+    output units: the corner values rounded by frac[p] bits with the output rounding."""
     sb, X, Y, V = tri
     S, G = 1 << sb, min(G, 20 - sb)  # the slopes' headroom: subpixel_bits + iter_frac_bits <= 20
-    s = setup(X, Y, V, raster(tie, direction, G, rounding), sb)
+    s = setup(X, Y, V, raster(tie, direction, G, rounding), sb, frac)
+    assert s.frac_bits.tolist() == frac
     areas = [cross(*zip(X[t].tolist(), Y[t].tolist())) for t in range(len(X))]
     assert s.tri.tolist() == [t for t, area in enumerate(areas) if area != 0]  # zero-area ones dropped
     step = (0, -S) if direction == "vertical" else (S, 0)  # one pixel along the span
@@ -53,7 +57,8 @@ def test_setup_follows_the_definitions(tri, tie, direction, G, rounding):
             assert Fraction(int(s.ny[r, p]), int(s.area2[r])) == exact_dy
             exact_step = plane_value(X[t], Y[t], values, step) - plane_value(X[t], Y[t], values, (0, 0))
             assert s.slope_q[r, p] == round_fraction(exact_step * 2**G, Rounding(rounding))
-            assert (s.pmin[r, p], s.pmax[r, p]) == (values.min(), values.max())
+            out = [round_fraction(Fraction(int(value), 2**frac[p]), Rounding(rounding)) for value in values]
+            assert (s.pmin[r, p], s.pmax[r, p]) == (min(out), max(out))
 
 
 def test_the_packed_rows_are_the_named_quantities():
@@ -72,6 +77,13 @@ def test_the_packed_rows_are_the_named_quantities():
     for row, name in ((PLANE_NX, "nx"), (PLANE_NY, "ny"), (PLANE_SLOPE, "slope_q"), (PLANE_MIN, "pmin"),
                       (PLANE_MAX, "pmax")):
         assert np.shares_memory(getattr(s, name), s.planes[row]), name
+
+
+def test_fraction_bits_are_checked():
+    X, Y, V = np.array([[0, 40, 8]]), np.array([[0, 8, 32]]), np.zeros((1, 3, P), np.int64)
+    for bad in ([0] * (P - 1), [0, 17, 0, 0, 0], [-1, 0, 0, 0, 0]):
+        with pytest.raises(ValueError, match="frac_bits"):
+            setup(X, Y, V, raster(), 3, bad)
 
 
 def test_zero_area_triangles_write_nothing():

@@ -32,13 +32,14 @@ def made_up_spans(draw):
     sb, X, Y, V = draw(small_triangles(max_pixels=12))
     G = draw(st.integers(0, min(16, 20 - sb)))
     cfg = raster(draw(ties), draw(directions), G, draw(roundings))
-    s = setup(X, Y, V, cfg, sb)
+    s = setup(X, Y, V, cfg, sb, draw(st.lists(st.integers(0, 16), min_size=P, max_size=P)))
     assume(s.n > 0)
     ns = draw(st.integers(0, 8))
     row = np.array([draw(st.integers(0, s.n - 1)) for _ in range(ns)], np.int64)
     length = np.array([draw(st.integers(1, 24)) for _ in range(ns)], np.int64)
     assume(all((n - 1) * int(abs(s.slope_q[r]).max()) < 2**40 for r, n in zip(row, length)))
-    start_q = np.array([[draw(st.integers(int(s.pmin[r, p] - 4) << G, int(s.pmax[r, p] + 4) << G)) for p in range(P)]
+    start_q = np.array([[draw(st.integers(int(s.pmin[r, p] - 4) << (G + int(s.frac_bits[p])),
+                                          int(s.pmax[r, p] + 4) << (G + int(s.frac_bits[p])))) for p in range(P)]
                         for r in row], np.int64).reshape(ns, P)
     xy = st.integers(-20, 20)
     sp = Spans(tri=s.tri[row], row=row, x=np.array([draw(xy) for _ in range(ns)], np.int64),
@@ -71,14 +72,16 @@ def test_iterate_refuses_a_setup_of_another_config_or_no_span_processors():
 
 
 @settings(max_examples=60)
-@given(small_triangles(max_pixels=12), ties, directions, st.integers(0, 16), roundings)
+@given(small_triangles(max_pixels=12), ties, directions, st.integers(0, 16), roundings,
+       st.lists(st.integers(0, 16), min_size=P, max_size=P))
 def test_values_are_the_exact_plane_within_the_error_bound_and_within_the_corner_range(
-        tri, tie, direction, G, rounding):
+        tri, tie, direction, G, rounding, frac):
+    """frac: each parameter's bits below its output LSB (colours with geometry.colour_frac_bits)."""
     sb, X, Y, V = tri
     G = min(G, 20 - sb)  # the slopes' headroom: subpixel_bits + iter_frac_bits <= 20
     cfg = raster(tie, direction, G, rounding)
     box = bounding_box(X, Y, 1 << sb)
-    s, sp, fr = rasterize(X, Y, V, cfg, sb, box)
+    s, sp, fr = rasterize(X, Y, V, cfg, sb, box, frac=frac)
     check_values(sb, X, Y, V, cfg, s, sp, fr)
     # Before clamping: the running value is within (k+1) * e * 2**-G of an exact value that lies in the
     # corner range [pmin, pmax] (a covered centre is inside the triangle). With a nearest rounding,
@@ -86,7 +89,9 @@ def test_values_are_the_exact_plane_within_the_error_bound_and_within_the_corner
     # value is already in range and the clamp never acts: iter_frac_bits = 12 needs no clamp on spans
     # up to 4095 pixels (the VGX's 1024-pixel columns need 11 bits; an 8192-pixel span 14). Directed
     # roundings can step one LSB outside (floor of pmin - tiny), so they need the clamp.
-    if sp.n and rounding in NEAREST and int(sp.length.max()) < 2**G:
+    # (With fraction bits the range's ends are rounded corner values, which a value within the bound can
+    # round past: the clamp then acts, as check_values allows.)
+    if sp.n and rounding in NEAREST and int(sp.length.max()) < 2**G and not any(frac):
         assert fr.work.parameter_clamps == 0
 
 

@@ -39,7 +39,8 @@ Which operations use libm (the only ones that could differ between machines):
 Everything else is +, -, *, / and sqrt, which IEEE 754 makes identical everywhere.
 
 The window transform rounds window x and y to the subpixel grid and z to depth_bits, ties to even,
-exactly (see to_window). Colours leave as 8-bit unsigned normalised values (colour_to_unorm8).
+exactly (see to_window). Colours leave as unsigned fixed point, 8-bit normalised with geometry.colour_frac_bits below the LSB
+(colour_to_fixed).
 
 The package, in the order a draw call's vertices meet it: transform (the matrices, vertex and
 normal transforms), lighting, clipping, window (window coordinates, snapping, 8-bit colours). Its
@@ -68,11 +69,11 @@ from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwin
                                                      normal_matrix, normalize, ortho_matrix, rotate_matrix,
                                                      scale_matrix, subpixmap_matrix, transform, transform_normals,
                                                      translate_matrix, window_matrix)
-from archsim.units.geometry_engine.window import colour_to_unorm8, raster_position, to_window, window_coordinates
+from archsim.units.geometry_engine.window import colour_to_fixed, colour_to_unorm8, raster_position, to_window, window_coordinates
 from archsim.units.vertex_reorganizer import assemble
 
 __all__ = ["FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
-           "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_unorm8", "eye_light_position",
+           "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_fixed", "colour_to_unorm8", "eye_light_position",
            "eye_spot_direction", "frustum_matrix", "genwindow_matrix", "identity", "light_vertices", "mat_mul",
            "normal_matrix", "normalize", "ortho_matrix", "outcodes", "process", "raster_position", "rotate_matrix", "scale_matrix",
            "subpixmap_matrix", "to_window", "transform", "transform_normals", "translate_matrix", "window_coordinates",
@@ -129,6 +130,7 @@ class GeometryState:
     depth_range: tuple[float, float]
     subpixel_bits: int
     depth_bits: int
+    colour_frac_bits: int = 0  # geometry.colour_frac_bits: the colours' bits below the 8-bit LSB
 
 
 @dataclass
@@ -150,7 +152,7 @@ class VertexBatch:
 @dataclass
 class WindowBatch:
     """What the Geometry Engine hands the Vertex Reorganizer for one draw call: the clipped triangles
-    over snapped window vertices, their 8-bit colours, and what the reorganizer and the timing model
+    over snapped window vertices, their colours (8-bit with colour_frac_bits below the LSB), and what the reorganizer and the timing model
     count. Colours are per vertex (smooth shading) or per primitive triangle (flat), front and, with
     two-sided lighting, back."""
 
@@ -166,7 +168,8 @@ class WindowBatch:
     X: np.ndarray | None = None  # (v,) int64 snapped window x, y and z of the vertices the triangles use
     Y: np.ndarray | None = None
     Z: np.ndarray | None = None
-    front: np.ndarray | None = None  # (v, 4) or, flat, (assembled, 4) int64 8-bit colours
+    colour_frac_bits: int = 0  # the colours' bits below the 8-bit LSB (colour_to_fixed)
+    front: np.ndarray | None = None  # (v, 4) or, flat, (assembled, 4) int64 colours (colour_to_fixed)
     back: np.ndarray | None = None  # the same for back faces (two-sided lighting only)
 
 
@@ -216,7 +219,7 @@ def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, Geom
     lit = state.lighting
     out = WindowBatch(sent=n, flat=state.flat, ignored=ignored, assembled=len(tris), lights=len(lit.lights) if lit else 0,
                       clipped_at_vertex=np.zeros(n, np.int64), last=last, triangles=np.zeros((0, 3), np.int64),
-                      source=_NONE)
+                      source=_NONE, colour_frac_bits=state.colour_frac_bits)
     if len(tris) == 0:
         return out, work
     if batch.indices is not None:
@@ -236,8 +239,8 @@ def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, Geom
     if state.flat:
         # The provoking vertex's colour for the whole triangle: after clipping, the pieces of a
         # triangle take the colour of their source triangle's provoking vertex.
-        out.front = colour_to_unorm8(front[provoking])
-        out.back = colour_to_unorm8(back[provoking]) if back is not None else None
+        out.front = colour_to_fixed(front[provoking], state.colour_frac_bits)
+        out.back = colour_to_fixed(back[provoking], state.colour_frac_bits) if back is not None else None
     attrs = front if back is None else np.concatenate([front, back], axis=1)
     clip2, attrs2, tris2, src, counts = clip_triangles(clip, np.ascontiguousarray(attrs), tris)
     work.count_clip(counts)
@@ -251,6 +254,6 @@ def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, Geom
     out.X, out.Y, out.Z = to_window(clip2, state.viewport, state.depth_range, state.subpixel_bits, state.depth_bits)
     out.triangles, out.source = tris2, src
     if not state.flat:
-        out.front = colour_to_unorm8(attrs2[:, :4])
-        out.back = colour_to_unorm8(attrs2[:, 4:]) if back is not None else None
+        out.front = colour_to_fixed(attrs2[:, :4], state.colour_frac_bits)
+        out.back = colour_to_fixed(attrs2[:, 4:], state.colour_frac_bits) if back is not None else None
     return out, work

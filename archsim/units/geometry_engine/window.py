@@ -65,12 +65,22 @@ def to_window(clip, viewport, depth_range, subpixel_bits: int, depth_bits: int):
     return X, Y, np.clip(Z, 0, zmax)
 
 
-def colour_to_unorm8(rgba) -> np.ndarray:
-    """float32 colours (n, 4) to 8-bit unsigned normalised, int64: clamp to [0, 1] (NaN -> 0), then
-    round-half-even(c * 255), exact (float64 holds the 32-bit product). A float32 can never lie exactly
-    on a tie ((2k + 1) / 510 is not a binary fraction), so this is round-to-nearest."""
+def colour_to_fixed(rgba, frac_bits: int = 0) -> np.ndarray:
+    """float32 colours (n, 4) to unsigned fixed point with frac_bits below the 8-bit LSB, int64 (the
+    colour format the Geometry Engine hands to setup, geometry.colour_frac_bits): clamp to [0, 1]
+    (NaN -> 0), then round-half-even(c * 255 * 2**frac_bits), exact: float64 holds the product of a
+    24-bit mantissa and 255 * 2**frac_bits. Ties are the colours j / 2**(frac_bits + 1), j odd (0.5
+    at frac_bits = 0); they round to even. The result is at most 255 * 2**16 < 2**24, the Poly
+    Engine's parameter bound, for frac_bits <= 16."""
+    if not 0 <= frac_bits <= 16:
+        raise ValueError(f"colour_to_fixed: frac_bits must be in [0, 16], got {frac_bits}")
     c = _clamp01(np.asarray(rgba, dtype=F32))
-    return round_scaled_float(c.astype(np.float64) * 255.0, 0, Rounding.NEAREST_EVEN)
+    return round_scaled_float(c.astype(np.float64) * float(255 << frac_bits), 0, Rounding.NEAREST_EVEN)
+
+
+def colour_to_unorm8(rgba) -> np.ndarray:
+    """float32 colours (n, 4) to 8-bit unsigned normalised, int64: colour_to_fixed with no fraction bits."""
+    return colour_to_fixed(rgba, 0)
 
 
 def raster_position(point, modelview, projection, viewport, depth_range) -> tuple[int, int] | None:
