@@ -197,20 +197,40 @@ class Decoder:
 
 # ------------------------------------------------------------------------------------------- viewport, masks
 
+def viewport_problem(config: Config, x: int, y: int, width: int, height: int) -> str | None:
+    """Why this machine cannot render through the viewport (x, y, width, height), or None.
+
+    A viewport larger than the framebuffer is legal (GL draws what falls in the window) and a zero
+    size draws nothing; what is refused is the raster arithmetic's headroom (poly_engine HEADROOM):
+    clipped vertices lie in the viewport's rectangle, which must stay inside |x|, |y| < 2**17
+    subpixel units, its sides below that, and within MAX_VIEWPORT pixels."""
+    s = config.geometry.subpixel_bits
+    limit = COORD_LIMIT >> s  # pixels
+    if max(width, height) >= min(limit, MAX_VIEWPORT + 1):
+        return (f"a {width}x{height} viewport is larger than this config's raster arithmetic allows: "
+                f"{min(limit - 1, MAX_VIEWPORT)} pixels with geometry.subpixel_bits = {s} "
+                f"(archsim/units/poly_engine.py HEADROOM)")
+    if not all(-MAX_VIEWPORT <= v <= MAX_VIEWPORT for v in (x, y)) or not (
+            -limit < x and x + width < limit and -limit < y and y + height < limit):
+        return (f"the viewport ({x}, {y}, {width}, {height}) reaches past +-{limit} pixels, the raster "
+                f"arithmetic's range with geometry.subpixel_bits = {s} (archsim/units/poly_engine.py HEADROOM)")
+    return None
+
+
 @setter("viewport")
 def _viewport(d: Decoder, cmd):
-    fb = d.config.framebuffer
-    if cmd["width"] > fb.width or cmd["height"] > fb.height:
-        raise ValueError(f"a {cmd['width']}x{cmd['height']} viewport is larger than the "
-                         f"{fb.width}x{fb.height} framebuffer (framebuffer.width/height)")
-    limit = min(MAX_VIEWPORT, (COORD_LIMIT >> d.config.geometry.subpixel_bits) - 1)
-    if max(cmd["width"], cmd["height"]) > limit:
-        raise ValueError(f"viewports are limited to {limit} pixels with geometry.subpixel_bits = "
-                         f"{d.config.geometry.subpixel_bits} (the raster arithmetic's headroom, "
-                         f"archsim/units/poly_engine.py)")
-    if not all(-MAX_VIEWPORT <= v <= MAX_VIEWPORT for v in (cmd["x"], cmd["y"])):
-        raise ValueError(f"viewport origin must lie within +-{MAX_VIEWPORT} pixels")
+    problem = viewport_problem(d.config, cmd["x"], cmd["y"], cmd["width"], cmd["height"])
+    if problem:  # Machine checks every viewport before the run (this is for a decoder on its own)
+        raise ValueError(problem)
     d.state.viewport = (cmd["x"], cmd["y"], cmd["width"], cmd["height"])
+
+
+def _clamped01(name: str, attribute: str, *keys: str):
+    """A setter that stores its arguments clamped to [0, 1], as glDepthRange and glClearDepth do."""
+    def apply(d: Decoder, cmd):
+        values = tuple(min(max(float(cmd[k]), 0.0), 1.0) for k in keys)
+        setattr(d.state, attribute, values[0] if len(keys) == 1 else values)
+    setter(name)(apply)
 
 
 def _assign(name: str, attribute: str, *keys: str):
@@ -221,13 +241,13 @@ def _assign(name: str, attribute: str, *keys: str):
 
 
 _assign("scissor", "scissor", "x", "y", "width", "height")
-_assign("depth_range", "depth_range", "near", "far")
+_clamped01("depth_range", "depth_range", "near", "far")
 _assign("cull_face", "cull_face", "face")
 _assign("front_face", "front_face", "winding")
 _assign("shade_model", "shade_model", "mode")
 _assign("matrix_mode", "matrix_mode", "mode")
 _assign("clear_color", "clear_colour", "r", "g", "b", "a")
-_assign("clear_depth", "clear_depth", "depth")
+_clamped01("clear_depth", "clear_depth", "depth")
 _assign("clear_stencil", "clear_stencil", "value")
 _assign("clear_accum", "clear_accum", "r", "g", "b", "a")
 _assign("draw_buffer", "draw_buffer", "buffer")

@@ -25,7 +25,7 @@ from archsim.core.errors import TraceError
 from archsim.core.records import Record, StateChange, Swap
 from archsim.core.stats import MemoryTraffic, StatsCollector
 from archsim.core.trace import Command, Trace
-from archsim.decoder import BETWEEN_BEGIN_END, SETTERS, Decoder
+from archsim.decoder import BETWEEN_BEGIN_END, SETTERS, Decoder, viewport_problem
 from archsim.draw_chain import DrawChain
 from archsim.memory.accumulation_buffer import AccumulationBuffer
 from archsim.memory.framebuffer import Framebuffer
@@ -71,8 +71,16 @@ class Machine:
 
     def _precheck(self) -> None:
         """Refuse, before anything runs, what this machine cannot execute."""
+        default = viewport_problem(self.config, 0, 0, *self.trace.window)  # the window's, until a viewport command
         for cmd in self.trace.commands:
             where = self._where(cmd)
+            if cmd.name == "viewport":
+                default = None
+                problem = viewport_problem(self.config, cmd["x"], cmd["y"], cmd["width"], cmd["height"])
+                if problem:
+                    raise TraceError(f"{where}: {problem}")
+            if default and (cmd.name in DRAW_COMMANDS or cmd.name == "raster_pos"):
+                raise TraceError(f"{where}: the window's default viewport: {default}")
             if uses_accumulation(cmd) and self.config.accum.implementation == "none":
                 raise TraceError(f"{where}: the config has no accumulation buffer "
                                  f"(accum.implementation = \"none\")")

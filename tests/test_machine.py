@@ -111,8 +111,9 @@ def test_bad_geometry_is_a_one_line_error_naming_the_line(tmp_path):
 
     with pytest.raises(TraceError, match=r"t.jsonl:9: end: vertex 0 transforms to non-finite coordinates"):
         render(tmp_path, overflow)
-    with pytest.raises(TraceError, match=r"viewport is larger than the 1280x1024 framebuffer"):
-        render(tmp_path, lambda w: w.cmd("viewport", 0, 0, 2000, 10))
+    with pytest.raises(TraceError, match=r"t.jsonl:3: viewport: a 9000x10 viewport is larger than this config's "
+                                         r"raster arithmetic allows: 8192 pixels"):
+        render(tmp_path, lambda w: w.cmd("viewport", 0, 0, 9000, 10))
     with pytest.raises(TraceError, match=r"t.jsonl:3: enable: light5: the config's geometry engine evaluates 4 "
                                          r"lights \(geometry.max_lights\)"):
         render(tmp_path, lambda w: w.cmd("enable", "light5"), overrides=["geometry.max_lights=4"])
@@ -174,13 +175,56 @@ def test_span_direction_and_tie_rule_change_grouping_not_coverage(tmp_path):
 
 
 def test_viewport_limit_follows_the_subpixel_bits(tmp_path):
-    with pytest.raises(TraceError, match=r"viewports are limited to 511 pixels with geometry.subpixel_bits = 8"):
-        render(tmp_path, lambda w: w.cmd("viewport", 0, 0, 600, 10), window=(640, 16),
+    """The raster arithmetic's range (2**17 subpixel units: 511 pixels with 8 subpixel bits) limits the
+    viewport; every viewport, the window's default one included, is checked before the run starts."""
+    with pytest.raises(TraceError, match=r"t.jsonl:4: viewport: a 600x10 viewport is larger than this config's "
+                                         r"raster arithmetic allows: 511 pixels with geometry.subpixel_bits = 8"):
+        render(tmp_path, lambda w: (w.cmd("swap"), w.cmd("viewport", 0, 0, 600, 10)), window=(16, 16),
+               overrides=["geometry.subpixel_bits=8"])
+    path = tmp_path / "default.jsonl"
+    with TraceWriter(path, (512, 16)) as w:  # no viewport command: the draw uses the window's
+        w.cmd("swap")
+        triangle_at(((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)))(w)
+    with pytest.raises(TraceError, match=r"default.jsonl:3: begin: the window's default viewport: a 512x16 viewport"):
+        Machine(load_config(VGX, ["geometry.subpixel_bits=8"]), read_trace(path))  # before the run
+    with pytest.raises(TraceError, match=r"reaches past \+-512 pixels"):
+        render(tmp_path, lambda w: w.cmd("viewport", 300, 0, 300, 10), window=(16, 16),
                overrides=["geometry.subpixel_bits=8"])
     img, _, _ = render(tmp_path, lambda w: (ortho_pixels(w), w.cmd("begin", "triangles"),
                                              *[w.cmd("vertex", x, y) for x, y in ((0.0, 0.0), (32.0, 0.0), (0.0, 32.0))],
                                              w.cmd("end")), overrides=["geometry.subpixel_bits=8"])
     assert img[..., 0].any()
+
+
+def triangle_at(corners, z=0.0):
+    def build(w):
+        w.cmd("begin", "triangles")
+        for x, y in corners:
+            w.cmd("vertex", x, y, z)
+        w.cmd("end")
+    return build
+
+
+def test_gl_accepts_large_and_empty_viewports_and_clamps_depth_values(tmp_path):
+    """OpenGL 1.1: a viewport may be larger than the window (what falls outside is not drawn) or empty
+    (nothing is drawn); glDepthRange and glClearDepth clamp their values to [0, 1]."""
+    tri = triangle_at(((2.0, 2.0), (20.0, 2.0), (2.0, 20.0)))
+    small, _, _ = render(tmp_path, lambda w: (ortho_pixels(w), w.cmd("color", 1.0, 0.0, 0.0), tri(w)))
+    large, _, _ = render(tmp_path, lambda w: (w.cmd("viewport", -32, -32, 96, 96), ortho_pixels(w, 96),
+                                               w.cmd("translate", 32.0, 32.0, 0.0), w.cmd("color", 1.0, 0.0, 0.0),
+                                               tri(w)))
+    assert small[..., 0].any() and np.array_equal(small, large)
+    empty, totals, _ = render(tmp_path, lambda w: (w.cmd("viewport", 4, 4, 0, 0), ortho_pixels(w), tri(w)))
+    assert not empty.any() and totals["poly_engine.triangles_set_up"] == 0
+
+    def depth(build):
+        _, _, machine = render(tmp_path, lambda w: (ortho_pixels(w), w.cmd("enable", "depth_test"), build(w),
+                                                     w.cmd("clear", ["depth"]), tri(w)))
+        return machine.framebuffer.depth.copy()
+
+    clamped = depth(lambda w: (w.cmd("depth_range", -0.5, 1.5), w.cmd("clear_depth", 2.0)))
+    plain = depth(lambda w: (w.cmd("depth_range", 0.0, 1.0), w.cmd("clear_depth", 1.0)))
+    assert np.array_equal(clamped, plain) and (plain == (1 << 24) - 1).any() and (plain < (1 << 24) - 1).any()
 
 
 def test_accum_convolve_reads_replicated_neighbours_at_the_window_edge(tmp_path):

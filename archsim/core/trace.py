@@ -104,15 +104,14 @@ _ARRAYS_DOC = ('object of vertex arrays: "vertex" (n x 2..4, required), "color" 
 _SPECS = [
     # --- window and viewport
     CommandSpec("viewport", "viewport", "Map normalised device x, y to window pixels (glViewport).",
-                (_i("x", "left pixel"), _i("y", "bottom pixel"), _i("width", "pixels", min=1),
-                 _i("height", "pixels", min=1))),
+                (_i("x", "left pixel"), _i("y", "bottom pixel"), _i("width", "pixels (0 draws nothing)", min=0),
+                 _i("height", "pixels (0 draws nothing)", min=0))),
     CommandSpec("scissor", "viewport", "The scissor box; with scissor_test enabled, clears, draws and "
                 "accumulation ops touch only pixels inside it (glScissor).",
                 (_i("x", "left pixel"), _i("y", "bottom pixel"), _i("width", "pixels", min=0),
                  _i("height", "pixels", min=0))),
-    CommandSpec("depth_range", "viewport", "Map normalised device z to window z (glDepthRange).",
-                (_f("near", "window z of the near plane", min=0.0, max=1.0),
-                 _f("far", "window z of the far plane", min=0.0, max=1.0))),
+    CommandSpec("depth_range", "viewport", "Map normalised device z to window z (glDepthRange; both clamped to 0..1).",
+                (_f("near", "window z of the near plane"), _f("far", "window z of the far plane"))),
     # --- matrices
     CommandSpec("matrix_mode", "matrix", "Select the matrix stack that later matrix commands change.",
                 (_e("mode", ("modelview", "projection"), "which stack"),)),
@@ -203,8 +202,8 @@ _SPECS = [
     # --- framebuffer
     CommandSpec("clear_color", "framebuffer", "Colour that clear writes (glClearColor; clamped to 0..1).",
                 (_f("r", "red"), _f("g", "green"), _f("b", "blue"), _f("a", "alpha"))),
-    CommandSpec("clear_depth", "framebuffer", "Depth that clear writes (glClearDepth).",
-                (_f("depth", "window z", min=0.0, max=1.0),)),
+    CommandSpec("clear_depth", "framebuffer", "Depth that clear writes (glClearDepth; clamped to 0..1).",
+                (_f("depth", "window z"),)),
     CommandSpec("clear_stencil", "framebuffer", "Stencil value that clear writes (glClearStencil).",
                 (_i("value", "stencil value", min=0, max=255),)),
     CommandSpec("clear_accum", "framebuffer", "Value that clearing the accumulation buffer writes "

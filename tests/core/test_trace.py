@@ -128,7 +128,7 @@ def read_text(tmp_path, text, name="t.jsonl"):
     (HEADER + '\n\n["viewport", 0, 0, 8]\n', r"t.jsonl:3: viewport: expected 4 arguments \(x y width height\), got 3"),
     (HEADER + '\n["vertex"]\n', r"t.jsonl:2: vertex: expected 2 to 4 arguments \(x y \[z\] \[w\]\), got 0"),
     (HEADER + '\n["viewport", 0, 0, 8.0, 8]\n', r"t.jsonl:2: viewport: argument 3 \(width\): expected an integer, got 8.0"),
-    (HEADER + '\n["viewport", 0, 0, 0, 8]\n', r"argument 3 \(width\): expected a value >= 1, got 0"),
+    (HEADER + '\n["viewport", 0, 0, -1, 8]\n', r"argument 3 \(width\): expected a value >= 0, got -1"),
     (HEADER + '\n["clear_depth", NaN]\n', r"t.jsonl:2: not valid JSON: NaN is not a number archsim accepts"),
     (HEADER + '\n["clear_depth", Infinity]\n', r"t.jsonl:2: not valid JSON: Infinity is not a number"),
     (HEADER + '\n["clear_depth", 1e999]\n', r"t.jsonl:2: clear_depth: argument 1 \(depth\): expected a finite number"),
