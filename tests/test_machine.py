@@ -111,8 +111,9 @@ def test_bad_geometry_is_a_one_line_error_naming_the_line(tmp_path):
 
     with pytest.raises(TraceError, match=r"t.jsonl:9: end: vertex 0 transforms to non-finite coordinates"):
         render(tmp_path, overflow)
-    with pytest.raises(TraceError, match=r"viewport is larger than the 1280x1024 framebuffer"):
-        render(tmp_path, lambda w: w.cmd("viewport", 0, 0, 2000, 10))
+    with pytest.raises(TraceError, match=r"t.jsonl:3: viewport: a 9000x10 viewport is larger than this config's "
+                                         r"raster arithmetic allows: 8192 pixels"):
+        render(tmp_path, lambda w: w.cmd("viewport", 0, 0, 9000, 10))
     with pytest.raises(TraceError, match=r"t.jsonl:3: enable: light5: the config's geometry engine evaluates 4 "
                                          r"lights \(geometry.max_lights\)"):
         render(tmp_path, lambda w: w.cmd("enable", "light5"), overrides=["geometry.max_lights=4"])
@@ -174,13 +175,56 @@ def test_span_direction_and_tie_rule_change_grouping_not_coverage(tmp_path):
 
 
 def test_viewport_limit_follows_the_subpixel_bits(tmp_path):
-    with pytest.raises(TraceError, match=r"viewports are limited to 511 pixels with geometry.subpixel_bits = 8"):
-        render(tmp_path, lambda w: w.cmd("viewport", 0, 0, 600, 10), window=(640, 16),
+    """The raster arithmetic's range (2**17 subpixel units: 511 pixels with 8 subpixel bits) limits the
+    viewport; every viewport, the window's default one included, is checked before the run starts."""
+    with pytest.raises(TraceError, match=r"t.jsonl:4: viewport: a 600x10 viewport is larger than this config's "
+                                         r"raster arithmetic allows: 511 pixels with geometry.subpixel_bits = 8"):
+        render(tmp_path, lambda w: (w.cmd("swap"), w.cmd("viewport", 0, 0, 600, 10)), window=(16, 16),
+               overrides=["geometry.subpixel_bits=8"])
+    path = tmp_path / "default.jsonl"
+    with TraceWriter(path, (512, 16)) as w:  # no viewport command: the draw uses the window's
+        w.cmd("swap")
+        triangle_at(((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)))(w)
+    with pytest.raises(TraceError, match=r"default.jsonl:3: begin: the window's default viewport: a 512x16 viewport"):
+        Machine(load_config(VGX, ["geometry.subpixel_bits=8"]), read_trace(path))  # before the run
+    with pytest.raises(TraceError, match=r"reaches past \+-512 pixels"):
+        render(tmp_path, lambda w: w.cmd("viewport", 300, 0, 300, 10), window=(16, 16),
                overrides=["geometry.subpixel_bits=8"])
     img, _, _ = render(tmp_path, lambda w: (ortho_pixels(w), w.cmd("begin", "triangles"),
                                              *[w.cmd("vertex", x, y) for x, y in ((0.0, 0.0), (32.0, 0.0), (0.0, 32.0))],
                                              w.cmd("end")), overrides=["geometry.subpixel_bits=8"])
     assert img[..., 0].any()
+
+
+def triangle_at(corners, z=0.0):
+    def build(w):
+        w.cmd("begin", "triangles")
+        for x, y in corners:
+            w.cmd("vertex", x, y, z)
+        w.cmd("end")
+    return build
+
+
+def test_gl_accepts_large_and_empty_viewports_and_clamps_depth_values(tmp_path):
+    """OpenGL 1.1: a viewport may be larger than the window (what falls outside is not drawn) or empty
+    (nothing is drawn); glDepthRange and glClearDepth clamp their values to [0, 1]."""
+    tri = triangle_at(((2.0, 2.0), (20.0, 2.0), (2.0, 20.0)))
+    small, _, _ = render(tmp_path, lambda w: (ortho_pixels(w), w.cmd("color", 1.0, 0.0, 0.0), tri(w)))
+    large, _, _ = render(tmp_path, lambda w: (w.cmd("viewport", -32, -32, 96, 96), ortho_pixels(w, 96),
+                                               w.cmd("translate", 32.0, 32.0, 0.0), w.cmd("color", 1.0, 0.0, 0.0),
+                                               tri(w)))
+    assert small[..., 0].any() and np.array_equal(small, large)
+    empty, totals, _ = render(tmp_path, lambda w: (w.cmd("viewport", 4, 4, 0, 0), ortho_pixels(w), tri(w)))
+    assert not empty.any() and totals["poly_engine.triangles_set_up"] == 0
+
+    def depth(build):
+        _, _, machine = render(tmp_path, lambda w: (ortho_pixels(w), w.cmd("enable", "depth_test"), build(w),
+                                                     w.cmd("clear", ["depth"]), tri(w)))
+        return machine.framebuffer.depth.copy()
+
+    clamped = depth(lambda w: (w.cmd("depth_range", -0.5, 1.5), w.cmd("clear_depth", 2.0)))
+    plain = depth(lambda w: (w.cmd("depth_range", 0.0, 1.0), w.cmd("clear_depth", 1.0)))
+    assert np.array_equal(clamped, plain) and (plain == (1 << 24) - 1).any() and (plain < (1 << 24) - 1).any()
 
 
 def test_accum_convolve_reads_replicated_neighbours_at_the_window_edge(tmp_path):
@@ -201,3 +245,41 @@ def test_accum_convolve_reads_replicated_neighbours_at_the_window_edge(tmp_path)
     assert totals["accumulation_buffer.convolve_ops"] == 1 and totals["accumulation_buffer.convolve_pixels"] == 12
     out, _, _ = render(tmp_path, build(below), window=(4, 3), name="b.jsonl")
     assert np.array_equal(out, image[[0, 0, 1]])
+
+
+@pytest.mark.parametrize("frac", [0, 12])
+def test_smooth_colour_is_the_plane_through_the_corner_colours_rounded_once(tmp_path, frac):
+    """geometry.colour_frac_bits: corner colours leave the Geometry Engine rounded to 8 + frac bits,
+    and each pixel's colour is their exact plane rounded once (nearest-up). A triangle on the subpixel
+    grid, inside the window (no clipping), its colours off the 8-bit steps: with frac bits, every
+    pixel whose exact colour lies farther than 2**-6 of a step from a rounding tie is the exact plane
+    rounded; with none, the corners are rounded first and many pixels are not."""
+    corners = ((1.0, 1.5), (30.25, 4.0), (6.5, 29.75))
+    colours = ((0.1234, 0.9, 0.333), (0.71, 0.05, 0.5555), (0.42, 0.61, 0.07))
+
+    def build(w):
+        ortho_pixels(w)
+        w.cmd("shade_model", "smooth")
+        w.cmd("begin", "triangles")
+        for (x, y), c in zip(corners, colours):
+            w.cmd("color", *c)
+            w.cmd("vertex", x, y)
+        w.cmd("end")
+
+    img, _, _ = render(tmp_path, build, overrides=[f"geometry.colour_frac_bits={frac}"])
+    (x0, y0), (x1, y1), (x2, y2) = corners
+    y, x = np.mgrid[0:32, 0:32] + 0.5
+    area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+    l1 = ((x - x0) * (y2 - y0) - (x2 - x0) * (y - y0)) / area
+    l2 = ((x1 - x0) * (y - y0) - (x - x0) * (y1 - y0)) / area
+    inside = (l1 > 0) & (l2 > 0) & (l1 + l2 < 1)
+    c = np.array(colours, np.float32).astype(np.float64)
+    exact = ((1 - l1 - l2)[..., None] * c[0] + l1[..., None] * c[1] + l2[..., None] * c[2]) * 255
+    clear = np.abs(exact - np.floor(exact) - 0.5) > 2**-6  # not within 2**-6 of a tie
+    want = np.floor(exact + 0.5)
+    got = img[..., :3].astype(np.float64)
+    assert inside.sum() > 300 and np.all(np.abs(got - exact)[inside] < 1)
+    if frac:
+        assert not np.any((got != want) & clear & inside[..., None])
+    else:
+        assert np.count_nonzero((got != want) & clear & inside[..., None]) > 50
