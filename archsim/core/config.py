@@ -690,7 +690,10 @@ def reference_markdown() -> str:
            "another config first (its path relative to this file); the file's own keys override it. A",
            "section with presets takes `preset = \"name\"`: the preset's values replace the defaults and",
            "the file's keys override the preset. `archsim run ... --set section.key=value` overrides last.",
-           "Each run writes the fully resolved config to `config.resolved.toml` beside its results.", ""]
+           "Each run writes the fully resolved config to `config.resolved.toml` beside its results.", "",
+           "The sources cited here and in the shipped configs (pstech/N, the paper's sections, IRIX man",
+           "pages, Mesa's files) are listed in [SOURCES.md](SOURCES.md), with what is not published and",
+           "so is marked `estimate`.", ""]
     for name, cls in sections().items():
         doc = (cls.__doc__ or "").strip().split("\n\n")
         out += [f"## [{name}]", "", doc[0].strip(), ""]

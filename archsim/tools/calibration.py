@@ -51,18 +51,18 @@ CHECKS = (
     Check("flat-shaded z-buffered meshed triangles", "vgx.toml", "calib-mesh-flat.jsonl", 1_000_000, "triangles/s",
           "paper section 2.1", "poly_engine.triangles_set_up"),
     Check("fast clear, 5 span processors", "vgx-base.toml", "calib-clear.jsonl", 800e6, "pixels/s",
-          "pstech (vgx-facts.md)", f"pixels:{16 * FULL_SCREEN}"),
+          "pstech (configs/SOURCES.md)", f"pixels:{16 * FULL_SCREEN}"),
     Check("fast clear, 10 span processors (MultiBuffer)", "vgx.toml", "calib-clear.jsonl", 1.6e9, "pixels/s",
-          "pstech (vgx-facts.md)", f"pixels:{16 * FULL_SCREEN}"),
-    Check("pixel write (draw_pixels)", "vgx.toml", "calib-pixels.jsonl", 20e6, "pixels/s", "pstech (vgx-facts.md)",
+          "pstech (configs/SOURCES.md)", f"pixels:{16 * FULL_SCREEN}"),
+    Check("pixel write (draw_pixels)", "vgx.toml", "calib-pixels.jsonl", 20e6, "pixels/s", "pstech (configs/SOURCES.md)",
           f"pixels:{FULL_SCREEN}"),
     # the read alone: the host's accumulation arithmetic set to zero, its busy time is the readback
     Check("pixel read (software accumulation's readback)", "vgx-base.toml", "calib-readback.jsonl", 20e6,
-          "pixels/s", "pstech (vgx-facts.md)", f"pixels:{4 * FULL_SCREEN}", per="host",
+          "pixels/s", "pstech (configs/SOURCES.md)", f"pixels:{4 * FULL_SCREEN}", per="host",
           overrides=("host.accumulate_loads=0", "host.accumulate_stores=0", "host.accumulate_alu=0",
                      "host.memory_bytes_per_cycle=1e9")),
     Check("GT/GTX lit 4-sided polygons", "gt.toml", "calib-quads-lit.jsonl", 100_000, "polygons/s",
-          "Akeley & Jermoluk 1988 (vgx-facts.md)", "poly_engine.triangles_set_up", scale=0.5),
+          "Akeley & Jermoluk 1988 (configs/SOURCES.md)", "poly_engine.triangles_set_up", scale=0.5),
 )
 
 

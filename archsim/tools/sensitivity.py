@@ -2,7 +2,7 @@
 
     python -m archsim.tools.sensitivity [-o reports/sensitivity] [--only PARAM ...]
 
-No clock or cycle count of the VGX is published (vgx-facts.md), so nearly every timing figure in
+No clock or cycle count of the VGX is published (configs/SOURCES.md), so nearly every timing figure in
 configs/vgx.toml is an estimate, and the config says so in the key's comment. This study moves each of
 those keys of the timed sections (the timing topology's units: archsim/timing/topology.py), one at a
 time, to half and to twice its value, and reports how the headline figures change:

@@ -175,7 +175,7 @@ def test_exact_overflow_boundary_for_full_white(preset, overflow, w):
 
 
 def test_overflow_boundaries_of_the_presets():
-    # The tension in vgx-facts.md, made exact: at weight 1 the VGX's signed 16 bits hold 128 frames
+    # The tension configs/SOURCES.md notes, made exact: at weight 1 the VGX's signed 16 bits hold 128 frames
     # of full white, the paper's unsigned 16 bits hold 257 (so its "256 samples" fit), and Mesa's
     # normalised SNORM16 buffer holds one.
     for preset, expected in (("vgx", 128), ("paper", 257), ("gl-mesa", 1)):
