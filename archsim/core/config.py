@@ -168,6 +168,12 @@ class AccumConfig:
 # item of each kind, Ramulator's habit of timing as data). archsim/timing/pipeline.py turns the units'
 # work items into service times with these tables; no cost lives in code.
 
+# Every figure of a timed section's cost table (cycles, bytes, instructions, rates) is at most this, so
+# that an item's cost in exact fractions of a cycle, times the pixels of an operation, stays in the
+# timing model's int64 ticks.
+MAX_COST = 10_000
+
+
 @dataclass(frozen=True)
 class ClockedConfig:
     """What every timed unit has: its clock and the latency of a clock-domain crossing into it (each
@@ -183,6 +189,10 @@ class ClockedConfig:
         if abs(khz - round(khz)) > 1e-6:
             return [("clock_mhz", f"must be a whole number of kHz (the common time base is the least common "
                      f"multiple of the unit clocks), got {self.clock_mhz}")]
+        for f in dataclasses.fields(self):
+            if f.name not in ("clock_mhz", "crossing_cycles", "fifo_depth") and getattr(self, f.name) > MAX_COST:
+                return [(f.name, f"must be at most MAX_COST = {MAX_COST:g} (every figure of a cost table: "
+                         f"cycles, bytes or instructions), got {toml_value(getattr(self, f.name))}")]
         return []
 
 
@@ -466,48 +476,78 @@ class _Sources:
         return self.where.get(dotted, fallback)
 
 
-_HEADER = re.compile(r"^\s*\[\s*([A-Za-z0-9_.-]+)\s*\]\s*(#.*)?$")
-_KEY = re.compile(r"^\s*([A-Za-z0-9_-]+)\s*=")
+_BARE_OR_QUOTED = r'(?:[A-Za-z0-9_-]+|"(?:[^"\\]|\\.)*"|\'[^\']*\')'
+_DOTTED = rf"{_BARE_OR_QUOTED}(?:\s*\.\s*{_BARE_OR_QUOTED})*"
+_HEADER = re.compile(rf"^\s*\[\[?\s*({_DOTTED})\s*\]\]?\s*(#.*)?$")  # [table] and [[array of tables]]
+_KEY = re.compile(rf"^\s*({_DOTTED})\s*=")
+_PART = re.compile(_BARE_OR_QUOTED)
+
+
+def _key_path(dotted: str) -> list[str]:
+    return [p.strip("\"'") for p in _PART.findall(dotted)]
 
 
 def _locate_keys(text: str, path: str) -> dict[str, str]:
-    """dotted key -> 'path:line' for the simple TOML this project writes (tables of scalars)."""
-    out, table = {}, ""
+    """dotted key -> 'path:line' of the line that sets it: [table] and [[array]] headers, bare, quoted
+    and dotted keys (a.b = 1 also locates a); a key inside an inline table is located by the nearest
+    enclosing key that is (_Sources.of looks its ancestors up)."""
+    out, table = {}, []
     for n, line in enumerate(text.splitlines(), 1):
         h = _HEADER.match(line)
         if h:
-            table = h.group(1)
-            out.setdefault(table, f"{path}:{n}")
+            table = _key_path(h.group(1))
+            for k in range(1, len(table) + 1):
+                out.setdefault(".".join(table[:k]), f"{path}:{n}")
             continue
         k = _KEY.match(line)
         if k:
-            out[f"{table}.{k.group(1)}" if table else k.group(1)] = f"{path}:{n}"
+            full = table + _key_path(k.group(1))
+            for j in range(len(table) + 1, len(full)):
+                out.setdefault(".".join(full[:j]), f"{path}:{n}")
+            out[".".join(full)] = f"{path}:{n}"
     return out
 
 
-def _read_toml(path: Path, sources: _Sources, chain: tuple[Path, ...] = ()) -> dict:
+def _toml_error(e: tomllib.TOMLDecodeError, shown: str, text: str) -> ConfigError:
+    """A TOML syntax error as file:line:column: what is wrong."""
+    msg = str(e)
+    m = re.search(r"\s*\(at line (\d+), column (\d+)\)$", msg)
+    if m:
+        return ConfigError(f"{shown}:{m.group(1)}:{m.group(2)}: not valid TOML: {msg[:m.start()]}")
+    m = re.search(r"\s*\(at end of document\)$", msg)
+    if m:
+        return ConfigError(f"{shown}:{max(1, len(text.splitlines()))}: not valid TOML: {msg[:m.start()]} "
+                           f"(at the end of the file)")
+    return ConfigError(f"{shown}:1: not valid TOML: {msg}")  # pragma: no cover - tomllib always says where
+
+
+def _read_toml(path: Path, sources: _Sources, chain: tuple[Path, ...] = (), where: str = "") -> dict:
+    """One config file and its inherits chain; `where` is the file:line of the inherits naming it."""
     path = path.resolve()
+    shown = _display_path(path)
     if path in chain:
-        raise ConfigError(f"{path}: inherits itself through {' -> '.join(str(p) for p in chain)}")
+        raise ConfigError(f"{where}: inherits: {shown} inherits itself through "
+                          f"{' -> '.join(_display_path(p) for p in chain + (path,))}")
+    into = f"{where}: inherits: " if where else f"{shown}: "
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        where = f"{chain[-1]}: inherits" if chain else "config"
-        raise ConfigError(f"{where}: no such config file: {path}") from None
+        raise ConfigError(f"{into}no such config file: {shown}") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{into}{shown} is a folder, not a config file") from None
     except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{path}: cannot read config: {e}") from None
+        raise ConfigError(f"{into}cannot read config {shown}: {e}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML: {e}") from None
-    shown = _display_path(path)
+        raise _toml_error(e, shown, text) from None
     locations = _locate_keys(text, shown)
     merged: dict = {}
     parent = data.pop("inherits", None)
     if parent is not None:
         if not isinstance(parent, str):
             raise ConfigError(f"{locations.get('inherits', shown)}: inherits: expected a file name (string)")
-        merged = _read_toml(path.parent / parent, sources, chain + (path,))
+        merged = _read_toml(path.parent / parent, sources, chain + (path,), locations.get("inherits", shown))
     for key, value in data.items():
         if isinstance(value, dict):
             merged.setdefault(key, {})
@@ -515,7 +555,7 @@ def _read_toml(path: Path, sources: _Sources, chain: tuple[Path, ...] = ()) -> d
                 merged[key] = {}
             merged[key].update(value)
             for sub in value:
-                sources.where[f"{key}.{sub}"] = locations.get(f"{key}.{sub}", shown)
+                sources.where[f"{key}.{sub}"] = locations.get(f"{key}.{sub}", locations.get(key, shown))
         else:
             merged[key] = value
         sources.where[key] = locations.get(key, shown)
@@ -558,8 +598,8 @@ def _check_value(dotted: str, where: str, value, ftype: type, meta: dict):
         value, ok = float(value), True
     if not ok:
         raise ConfigError(f"{where}: {dotted}: expected {tname}, got {toml_value(value)}")
-    if ftype is float and value != value:
-        raise ConfigError(f"{where}: {dotted}: expected a number, got nan")
+    if ftype is float and (value != value or value in (float("inf"), float("-inf"))):
+        raise ConfigError(f"{where}: {dotted}: expected a finite number, got {toml_value(value)}")
     if meta["choices"] is not None and value not in meta["choices"]:
         choices = ", ".join(toml_value(c) for c in meta["choices"])
         textual = isinstance(value, str) and all(isinstance(c, str) for c in meta["choices"])

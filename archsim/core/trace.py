@@ -18,7 +18,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
+import re
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,6 +32,22 @@ from archsim.core.outputs import atomic_write
 
 FORMAT = "archsim-trace"
 VERSION = 1
+
+# Limits of what a trace may hold; anything past one is a TraceError naming the line and the limit.
+MAX_MAGNITUDE = 1e30  # the largest |number| a command argument or a float array element may be (float32: 3.4e38)
+MAX_INTEGER = 2**31 - 1  # the largest |integer| argument (a pixel coordinate or size)
+MAX_NESTING = 64  # the deepest nesting of JSON arrays and objects on one line
+MAX_VERTICES = 2**24  # vertices in one draw call's arrays
+MAX_INDICES = 2**26  # indices of one draw_elements
+MAX_NPZ_MEMBER_BYTES = 2**28  # one array of the .npz, inflated (256 MiB: an RGBA8 image of the largest window)
+MAX_NPZ_TOTAL_BYTES = 2**30  # all arrays of the .npz together, inflated (1 GiB)
+LIMITS = {"MAX_MAGNITUDE": (MAX_MAGNITUDE, "the largest |number| of a command argument or float array element"),
+          "MAX_INTEGER": (MAX_INTEGER, "the largest |integer| argument"),
+          "MAX_NESTING": (MAX_NESTING, "the deepest nesting of JSON arrays and objects on one line"),
+          "MAX_VERTICES": (MAX_VERTICES, "vertices of one draw call's arrays"),
+          "MAX_INDICES": (MAX_INDICES, "indices of one draw_elements"),
+          "MAX_NPZ_MEMBER_BYTES": (MAX_NPZ_MEMBER_BYTES, "bytes of one .npz array, inflated"),
+          "MAX_NPZ_TOTAL_BYTES": (MAX_NPZ_TOTAL_BYTES, "bytes of all .npz arrays together, inflated")}
 
 PRIMITIVES = ("triangles", "triangle_strip", "triangle_fan", "quads", "quad_strip", "polygon")
 CAPS = ("depth_test", "stencil_test", "blend", "cull_face", "lighting", "normalize", "scissor_test",
@@ -280,8 +299,26 @@ def _reject_constant(name):
     raise ValueError(f"{name} is not a number archsim accepts")
 
 
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
+
+
+def _nesting(text: str) -> int:
+    """The deepest nesting of [ and { in a JSON text, strings left out (checked before parsing: the
+    parser recurses once per level)."""
+    code = np.frombuffer(_STRING.sub("", text).encode("utf-8", "replace"), np.uint8)
+    step = (code == ord("[")).astype(np.int64) + (code == ord("{")) - (code == ord("]")) - (code == ord("}"))
+    return int(np.cumsum(step).max(initial=0))
+
+
 def _json_loads(text: str):
-    return json.loads(text, parse_constant=_reject_constant)
+    """One line of JSON; ValueError (with why) for bad JSON, NaN or infinity, or nesting past MAX_NESTING."""
+    depth = _nesting(text)
+    if depth > MAX_NESTING:
+        raise ValueError(f"nested {depth} deep, more than the {MAX_NESTING} levels a trace line may have")
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except RecursionError:  # pragma: no cover - MAX_NESTING keeps the parser far from the recursion limit
+        raise ValueError(f"nested more than the {MAX_NESTING} levels a trace line may have") from None
 
 
 def _describe(value) -> str:
@@ -290,27 +327,71 @@ def _describe(value) -> str:
 
 
 class _ArrayStore:
-    """Resolves {"npz": name} references against the .npz beside a trace, loading without pickle."""
+    """Resolves {"npz": name} references against the .npz beside a trace.
+
+    The .npz is opened as a zip file and each member read as .npy without pickle, so a trace can never
+    execute code; sizes are checked before anything is inflated (MAX_NPZ_MEMBER_BYTES for one array,
+    MAX_NPZ_TOTAL_BYTES for all), and every way the file can be damaged is a TraceError naming it."""
+
+    # What reading a damaged zip or .npy raises (a bad CRC, bad deflate data, a truncated file, an
+    # unsupported zip version, a bad .npy header).
+    DAMAGED = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError, KeyError,
+               TypeError, IndexError)
 
     def __init__(self, path: Path | None, shown: str):
-        self.path, self.shown, self._npz = path, shown, None
+        self.path, self.shown, self._zip, self._members = path, shown, None, {}
+        self._cache: dict[str, np.ndarray] = {}
+
+    def _open(self, where: str) -> None:
+        try:
+            self._zip = zipfile.ZipFile(self.path)
+            infos = self._zip.infolist()
+        except FileNotFoundError:
+            raise TraceError(f"{where}: arrays file {self.shown} does not exist") from None
+        except IsADirectoryError:
+            raise TraceError(f"{where}: arrays file {self.shown} is a folder, not an .npz file") from None
+        except self.DAMAGED as e:
+            raise TraceError(f"{where}: arrays file {self.shown} is not a readable .npz: {e}") from None
+        total = sum(i.file_size for i in infos)
+        if total > MAX_NPZ_TOTAL_BYTES:
+            raise TraceError(f"{where}: arrays file {self.shown} inflates to {total} bytes, more than "
+                             f"MAX_NPZ_TOTAL_BYTES = {MAX_NPZ_TOTAL_BYTES}")
+        self._members = {i.filename[:-4] if i.filename.endswith(".npy") else i.filename: i for i in infos}
 
     def get(self, name: str, where: str):
         if self.path is None:
             raise TraceError(f"{where}: refers to npz array '{name}' but the header names no \"arrays\" file")
-        if self._npz is None:
-            try:
-                self._npz = np.load(self.path, allow_pickle=False)
-            except FileNotFoundError:
-                raise TraceError(f"{where}: arrays file {self.shown} does not exist") from None
-            except (OSError, ValueError, zipfile.BadZipFile) as e:
-                raise TraceError(f"{where}: arrays file {self.shown} is not a readable .npz: {e}") from None
-        if name not in self._npz.files:
+        if name in self._cache:
+            return self._cache[name]
+        if self._zip is None:
+            self._open(where)
+        info = self._members.get(name)
+        if info is None:
             raise TraceError(f"{where}: array '{name}' is not in {self.shown}")
+        bad = f"{where}: array '{name}' in {self.shown}"
+        if info.file_size > MAX_NPZ_MEMBER_BYTES:
+            raise TraceError(f"{bad} inflates to {info.file_size} bytes, more than MAX_NPZ_MEMBER_BYTES = "
+                             f"{MAX_NPZ_MEMBER_BYTES}")
+        fmt = np.lib.format
         try:
-            return self._npz[name]
-        except ValueError as e:  # an object array, which would need pickle
-            raise TraceError(f"{where}: array '{name}' in {self.shown} cannot be read without pickle: {e}") from None
+            with self._zip.open(info) as f:
+                version = fmt.read_magic(f)
+                read_header = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
+                shape, _, dtype = read_header(f)
+                if dtype.hasobject:
+                    raise TraceError(f"{bad} holds Python objects, which cannot be read without pickle")
+                nbytes = math.prod(shape) * dtype.itemsize
+                if nbytes > info.file_size:
+                    raise TraceError(f"{bad} claims shape {shape} of {dtype} ({nbytes} bytes) but holds "
+                                     f"{info.file_size} bytes")
+            with self._zip.open(info) as f:
+                arr = fmt.read_array(f, allow_pickle=False)
+        except TraceError:
+            raise
+        except self.DAMAGED as e:
+            raise TraceError(f"{bad} is not a readable .npy array: {e}") from None
+        self._cache[name] = arr
+        return arr
 
 
 def _array_value(value, where: str, store: _ArrayStore, numeric: str) -> np.ndarray:
@@ -335,6 +416,9 @@ def _array_value(value, where: str, store: _ArrayStore, numeric: str) -> np.ndar
         arr = arr.astype(np.float64)
         if not np.all(np.isfinite(arr)):
             raise TraceError(f"{where}: array holds NaN or infinite values")
+        if arr.size and np.abs(arr).max() > MAX_MAGNITUDE:
+            raise TraceError(f"{where}: array holds a value of magnitude {np.abs(arr).max():.3g}, more than "
+                             f"MAX_MAGNITUDE = {MAX_MAGNITUDE:g}")
     elif numeric == "uint8":
         if arr.dtype.kind not in "iu" or (arr.size and (arr.min() < 0 or arr.max() > 255)):
             raise TraceError(f"{where}: expected an array of integers 0..255 (uint8), got dtype {arr.dtype}"
@@ -343,6 +427,11 @@ def _array_value(value, where: str, store: _ArrayStore, numeric: str) -> np.ndar
     elif numeric == "index":
         if arr.dtype.kind not in "iu" or (arr.size and arr.min() < 0):
             raise TraceError(f"{where}: expected an array of non-negative integers, got dtype {arr.dtype}")
+        if arr.size and arr.max() >= MAX_VERTICES:  # checked before the cast: a uint64 past int64 would wrap
+            raise TraceError(f"{where}: index {arr.max()} is past the largest a draw call may have "
+                             f"(MAX_VERTICES = {MAX_VERTICES})")
+        if arr.size > MAX_INDICES:
+            raise TraceError(f"{where}: {arr.size} indices, more than MAX_INDICES = {MAX_INDICES}")
         arr = arr.astype(np.int64)
     return arr
 
@@ -365,6 +454,8 @@ def _check_arrays(value, where: str, store: _ArrayStore) -> dict:
             raise TraceError(f"{where}: {key}: expected shape (n, {lo}..{hi}), got {arr.shape}")
         if n is not None and arr.shape[0] != n:
             raise TraceError(f"{where}: {key}: has {arr.shape[0]} rows but vertex has {n}")
+        if arr.shape[0] > MAX_VERTICES:
+            raise TraceError(f"{where}: {key}: {arr.shape[0]} vertices, more than MAX_VERTICES = {MAX_VERTICES}")
         n = arr.shape[0]
         out[key] = arr
     return out
@@ -374,12 +465,18 @@ def _check_scalar(arg: Arg, value, where: str):
     if arg.kind == "int":
         if not isinstance(value, int) or isinstance(value, bool):
             raise TraceError(f"{where}: expected an integer, got {_describe(value)}")
+        if abs(value) > MAX_INTEGER:
+            raise TraceError(f"{where}: expected an integer of magnitude at most MAX_INTEGER = {MAX_INTEGER}, "
+                             f"got {_describe(value)}")
     elif arg.kind == "float":
         if not isinstance(value, (int, float)) or isinstance(value, bool):
             raise TraceError(f"{where}: expected a number, got {_describe(value)}")
-        value = float(value)
         if value != value or value in (float("inf"), float("-inf")):
             raise TraceError(f"{where}: expected a finite number, got {value}")
+        if abs(value) > MAX_MAGNITUDE:
+            raise TraceError(f"{where}: expected a number of magnitude at most MAX_MAGNITUDE = {MAX_MAGNITUDE:g}, "
+                             f"got {_describe(value)}")
+        value = float(value)
     elif arg.kind == "bool":
         if not isinstance(value, bool):
             raise TraceError(f"{where}: expected true or false, got {_describe(value)}")
@@ -426,9 +523,10 @@ def check_command(name, raw_args: list, line: int, where_file: str, store: _Arra
                     or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
                 raise TraceError(f"{where}: expected a list of {count} number{'s' if count > 1 else ''}, "
                                  f"got {_describe(value)}")
+            if not all(abs(v) <= MAX_MAGNITUDE and math.isfinite(v) for v in value):
+                raise TraceError(f"{where}: expected finite numbers of magnitude at most MAX_MAGNITUDE = "
+                                 f"{MAX_MAGNITUDE:g}, got {_describe(value)}")
             floats = tuple(float(v) for v in value)
-            if not all(np.isfinite(floats)):
-                raise TraceError(f"{where}: expected finite numbers, got {_describe(value)}")
             args[arg.name] = floats
         elif arg.kind == "enums":
             if (not isinstance(value, list) or not value or not all(v in arg.choices for v in value)
@@ -466,7 +564,7 @@ def _check_header(obj, shown: str):
                          f"\"window\": [w, h]}}, got {_describe(obj)}")
     if obj.get("format") != FORMAT:
         raise TraceError(f"{where}: \"format\" must be \"{FORMAT}\", got {_describe(obj.get('format'))}")
-    if obj.get("version") != VERSION:
+    if type(obj.get("version")) is not int or obj.get("version") != VERSION:  # true == 1 in Python
         raise TraceError(f"{where}: unsupported version {_describe(obj.get('version'))}; "
                          f"this archsim reads version {VERSION}")
     for key in obj:

@@ -114,15 +114,26 @@ TOPOLOGY: tuple[UnitSpec, ...] = (
 )
 
 
+# The largest denominator of a unit's exact cost table. Costs are exact decimals as written (0.8 cycles
+# is 4/5); their least common multiple is the table's denominator. Costs written with many digits (a
+# script's 16.000000000000004) would multiply into denominators past int64, so past this one each
+# cost is rounded to the nearest 1/MAX_COST_DENOMINATOR cycle instead.
+MAX_COST_DENOMINATOR = 10**6
+
+
 class UnitCosts:
     """One unit's cost table as exact integers: q[kind] is the item's cost in 1/denominator cycles of
     the unit's clock; an item's service is its cost rounded up once to whole cycles (at least one),
-    each period ticks of the common time base."""
+    each period ticks of the common time base. The denominator is at most MAX_COST_DENOMINATOR."""
 
     def __init__(self, values: dict[str, Fraction], period: int):
         self.period = period
         self.denominator = math.lcm(*(v.denominator for v in values.values()))
-        self.q = {k: int(v * self.denominator) for k, v in values.items()}
+        if self.denominator > MAX_COST_DENOMINATOR:
+            self.denominator = MAX_COST_DENOMINATOR
+            self.q = {k: round(v * self.denominator) for k, v in values.items()}
+        else:
+            self.q = {k: int(v * self.denominator) for k, v in values.items()}
 
     def cycles(self, num) -> np.ndarray:
         """Whole cycles of items whose cost is num / denominator cycles: rounded up, at least 1."""

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, strategies as st
 
 from archsim.core.errors import TraceError
-from archsim.core.trace import COMMANDS, TraceWriter, read_trace
+from archsim.core.trace import COMMANDS, MAX_MAGNITUDE, TraceWriter, read_trace
 
 
 def sample_args(spec, optional=True):
@@ -72,7 +72,7 @@ def test_every_command_round_trips_through_writer_and_reader(tmp_path, inline):
     assert (tmp_path / "all.npz").exists() == (inline == 0)
 
 
-@given(st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=4, max_size=4))
+@given(st.lists(st.floats(-MAX_MAGNITUDE, MAX_MAGNITUDE), min_size=4, max_size=4))
 def test_floats_round_trip_exactly(tmp_path_factory, values):
     path = tmp_path_factory.mktemp("f") / "f.jsonl"
     with TraceWriter(path, (8, 8)) as w:
