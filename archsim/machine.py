@@ -115,11 +115,17 @@ class Machine:
             raise TraceError(f"{self._where(cmd)}: not allowed between begin and end "
                              f"(only {', '.join(BETWEEN_BEGIN_END[:-1])} and end are)")
         try:
-            if cmd.name in SETTERS:
-                return StateChange() if self.decoder.set(cmd) else None
-            return self._actions[cmd.name](cmd)
+            # Floating-point overflow, invalid operations and division by zero are errors of the
+            # command, never warnings; the arithmetic that means to produce them says so (np.errstate).
+            with np.errstate(over="raise", invalid="raise", divide="raise"):
+                if cmd.name in SETTERS:
+                    return StateChange() if self.decoder.set(cmd) else None
+                return self._actions[cmd.name](cmd)
         except ValueError as e:  # a unit or the GL refused its input (e.g. a degenerate frustum)
             raise TraceError(f"{self._where(cmd)}: {e}") from None
+        except FloatingPointError as e:  # the float32 arithmetic overflowed on the command's values
+            raise TraceError(f"{self._where(cmd)}: the command's values overflow the geometry engine's float32 "
+                             f"arithmetic ({e}); use smaller coordinates, normals, axes or positions") from None
 
     # --- draw calls
     def _end(self, cmd):

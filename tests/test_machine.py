@@ -102,8 +102,8 @@ def test_clipping_a_huge_triangle_fills_the_window(tmp_path):
 
 def test_bad_geometry_is_a_one_line_error_naming_the_line(tmp_path):
     def overflow(w):
-        w.cmd("scale", 1e38, 1e38, 1.0)
-        w.cmd("scale", 1e38, 1e38, 1.0)
+        w.cmd("scale", 1e25, 1e25, 1.0)
+        w.cmd("scale", 1e25, 1e25, 1.0)
         w.cmd("begin", "triangles")
         for _ in range(3):
             w.cmd("vertex", 1.0, 1.0)

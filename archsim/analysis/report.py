@@ -103,25 +103,61 @@ class Point:
         return {g: s / n for g, s in groups.items()}
 
 
+def _read_json(path: Path, what: str) -> dict:
+    """A JSON object archsim wrote (sweep.json, result.json); ReportError naming the file if it is
+    unreadable, not JSON or not an object."""
+    from archsim.core.errors import ReportError, read_user_file
+
+    try:
+        doc = json.loads(read_user_file(path, str(path), what, ReportError))
+    except ValueError as e:
+        raise ReportError(f"{path}: not valid JSON ({e}); the {what} file is damaged") from None
+    if not isinstance(doc, dict):
+        raise ReportError(f"{path}: expected a JSON object, the {what} file is damaged")
+    return doc
+
+
+def _field(doc: dict, path: Path, key: str, kind: type, what: str):
+    value = doc.get(key)
+    if not isinstance(value, kind):
+        from archsim.core.errors import ReportError
+
+        raise ReportError(f"{path}: \"{key}\": expected {'an object' if kind is dict else 'a list' if kind is list else 'a string'}"
+                          f", got {json.dumps(value)[:40]}; the {what} file is damaged")
+    return value
+
+
 def load(folder: Path) -> tuple[dict, list[Point]]:
     """The sweep's spec and its finished points (those with a result.json), in sweep order."""
     folder = Path(folder)
     spec_path = folder / "sweep.json"
     if not spec_path.exists():
         raise OutputError(f"{folder}: not an archsim sweep folder (no sweep.json; run `archsim sweep` first)")
-    spec = json.loads(spec_path.read_text())
+    spec = _read_json(spec_path, "sweep")
     points = []
-    for entry in spec.get("points", []):
-        key = entry["key"] if isinstance(entry, dict) else entry
+    for i, entry in enumerate(_field(spec, spec_path, "points", list, "sweep")):
+        key = entry.get("key") if isinstance(entry, dict) else entry
+        if not isinstance(key, str) or not key or "/" in key or key.startswith("."):
+            from archsim.core.errors import ReportError
+
+            raise ReportError(f"{spec_path}: points[{i}]: expected a point's key, got {json.dumps(entry)[:40]}; "
+                              f"the sweep file is damaged")
         res = folder / "points" / key / "result.json"
         if not res.exists():
             continue
-        r = json.loads(res.read_text())
-        p = r["point"]
-        points.append(Point(key=r["key"], config=p["config"], overrides=list(p.get("overrides", [])),
-                            technique=p["technique"], options=dict(p.get("options", {})), timing=r["timing"],
-                            totals=r["totals"], error=r.get("error"), meta=r.get("trace", {}).get("meta", {}),
-                            frames=[res.parent / f for f in r.get("frames", [])]))
+        r = _read_json(res, "result")
+        p = _field(r, res, "point", dict, "result")
+        for name in ("config", "technique"):
+            _field(p, res, name, str, "result")
+        frames = r.get("frames", [])
+        if not isinstance(frames, list) or not all(isinstance(f, str) for f in frames):
+            frames = _field({}, res, "frames", list, "result")
+        points.append(Point(key=_field(r, res, "key", str, "result"), config=p["config"],
+                            overrides=list(p.get("overrides", [])), technique=p["technique"],
+                            options=dict(p.get("options", {})), timing=_field(r, res, "timing", dict, "result"),
+                            totals=_field(r, res, "totals", dict, "result"), error=r.get("error"),
+                            meta=r.get("trace", {}).get("meta", {}) if isinstance(r.get("trace"), dict) else {},
+                            frames=[res.parent / f for f in frames]))
     return spec, points
 
 
@@ -498,11 +534,19 @@ def write_page(out: Path, title: str, intro: str, blocks: list, tables: list = (
     """OUT/index.html (self-contained: the plots embedded), OUT/report.md and the plots as PNGs, from
     blocks in order: ("figures", heading, [(fig, caption)]) and ("table", heading, head, rows, note);
     `tables` (heading, head, rows) go after them."""
-    out = Path(out)
+    from archsim.core.outputs import ResultDir
+
+    final = ResultDir(out, marker="index.html", what="archsim report")
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise OutputError(f"{out}: cannot write the report folder: {e.strerror or e}") from None
+        _write_page_into(final.stage, title, intro, blocks, tables)
+        final.commit()
+    except BaseException:
+        final.discard()
+        raise
+    return Path(out)
+
+
+def _write_page_into(out: Path, title: str, intro: str, blocks: list, tables: list) -> None:
     blocks = list(blocks) + [("table", h, head, rows, "") for h, head, rows in tables]
     md = [f"# {title}", "", intro, ""]
     body = [f"<h1>{html.escape(title)}</h1>"] + [f"<p>{html.escape(par)}</p>" for par in intro.split("\n\n")]
@@ -539,4 +583,3 @@ def write_page(out: Path, title: str, intro: str, blocks: list, tables: list = (
             f"<style>{style}</style></head><body>" + "\n".join(body) + "</body></html>\n")
     write_text(out / "index.html", page)
     write_text(out / "report.md", "\n".join(md) + "\n")
-    return out

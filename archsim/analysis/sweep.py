@@ -93,6 +93,7 @@ import re
 import sys
 import tomllib
 import traceback
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -792,12 +793,39 @@ def _process_context():
     return ctx
 
 
-def _init_process() -> None:
+def _watch_parent(parent: int, stop) -> None:
+    """Call stop() when process `parent` (the sweep) has exited, even by SIGKILL: a worker's own
+    parent is the forkserver, and its queues never see end-of-file (the worker holds both ends), so
+    without this a worker would wait for work forever. Linux: a pidfd that becomes readable when
+    the process exits; elsewhere: polled once a second."""
+    import select
+
+    try:
+        fd = os.pidfd_open(parent)
+    except (AttributeError, OSError):
+        fd = None
+    while True:
+        if fd is not None:
+            select.select([fd], [], [])
+            break
+        try:
+            os.kill(parent, 0)
+        except ProcessLookupError:
+            break
+        except PermissionError:
+            pass
+        time.sleep(1.0)
+    stop()
+
+
+def _init_process(parent: int | None = None) -> None:
     """In each local process: Ctrl-C (sent to the whole process group) is the parent's to handle;
     it stops the processes with SIGTERM, on which a process runs its exit finalizers (numba's
     threading layer registers a semaphore with multiprocessing's resource tracker, which would
-    otherwise warn of it as leaked) and exits."""
+    otherwise warn of it as leaked) and exits. When the parent (the sweep) dies, the process exits
+    too (_watch_parent)."""
     import signal
+    import threading
 
     def stop(signum, frame):
         try:
@@ -809,13 +837,16 @@ def _init_process() -> None:
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, stop)
+    if parent is not None:
+        threading.Thread(target=_watch_parent, args=(parent, lambda: os._exit(128 + signal.SIGTERM)),
+                         daemon=True, name="archsim-parent-watch").start()
 
 
 def _run_local(pending: list[Point], workers: int, worker, on_done) -> None:
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     executor = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=_process_context(),
-                                   initializer=_init_process)
+                                   initializer=_init_process, initargs=(os.getpid(),))
     try:
         futures = {executor.submit(worker, p): p for p in pending}
         for f in as_completed(futures):
@@ -838,17 +869,23 @@ def _run_local(pending: list[Point], workers: int, worker, on_done) -> None:
     executor.shutdown()
 
 
-def _dask_client(address: str):
-    """A dask.distributed Client of the scheduler at address; SweepError if there is none."""
+SCHEDULER_TIMEOUT = 5.0  # seconds to wait for a Dask scheduler to answer (Dask's own default is 30)
+
+
+def _dask_client(address: str, timeout: float = SCHEDULER_TIMEOUT):
+    """A dask.distributed Client of the scheduler at address; SweepError if there is none within
+    timeout seconds."""
     try:
         from dask.distributed import Client
     except ImportError:
         raise SweepError("--scheduler: running on a Dask cluster needs dask.distributed "
                          "(pip install 'dask[distributed]'); without --scheduler the sweep runs locally") from None
     try:
-        return Client(address)
+        return Client(address, timeout=timeout)
     except (OSError, TimeoutError, ValueError, TypeError) as e:
-        raise SweepError(f"--scheduler {address}: cannot connect to the Dask scheduler: {e}") from None
+        why = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise SweepError(f"--scheduler {address}: cannot connect to the Dask scheduler within {timeout:g} s "
+                         f"(--scheduler-timeout): {why}") from None
 
 
 def _run_dask(pending: list[Point], client, worker, on_done) -> None:
@@ -877,7 +914,8 @@ def _run_dask(pending: list[Point], client, worker, on_done) -> None:
 
 
 def run_sweep(sweep: Sweep | str | Path, out: str | Path, *, scheduler: str | None = None,
-              workers: int | None = None, progress: bool = True, worker=None) -> SweepSummary:
+              workers: int | None = None, progress: bool = True, worker=None,
+              scheduler_timeout: float = SCHEDULER_TIMEOUT) -> SweepSummary:
     """Run every unfinished point of the sweep into out; returns what was done.
 
     scheduler: a Dask scheduler address (then the cluster runs the points), else local processes,
@@ -895,7 +933,9 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, *, scheduler: str | No
         raise SweepError(f"--workers: expected a number of processes >= 1, got {workers}")
     worker = worker or run_point
     out = Path(out)
-    client = _dask_client(scheduler) if scheduler is not None else None
+    if not 0 < scheduler_timeout <= 3600:
+        raise SweepError(f"--scheduler-timeout: expected seconds in (0, 3600], got {scheduler_timeout:g}")
+    client = _dask_client(scheduler, scheduler_timeout) if scheduler is not None else None
     try:
         return _run(sweep, out, client, workers, progress, worker)
     finally:
@@ -941,7 +981,8 @@ def main(args) -> int:
     """`archsim sweep` (archsim/tools/cli.py parses the arguments; ArchsimErrors go back to it)."""
     try:
         summary = run_sweep(args.sweep, args.out, scheduler=args.scheduler, workers=args.workers,
-                            progress=not args.no_progress)
+                            progress=not args.no_progress,
+                            scheduler_timeout=getattr(args, "scheduler_timeout", SCHEDULER_TIMEOUT))
     except SweepInterrupted as e:
         s = e.summary
         print(f"archsim: interrupted; {s.done} of {s.total} points done in {s.out} "

@@ -30,6 +30,10 @@ class OutputError(ArchsimError):
     """The results folder cannot be written."""
 
 
+class ReportError(ArchsimError):
+    """A results folder to report on is damaged: a sweep.json or result.json that is not what archsim wrote."""
+
+
 def read_user_file(path, shown: str, kind: str, error: type[ArchsimError]) -> str:
     """The text of a file the user named (a trace, a sweep), or one line: `shown: no such KIND file`,
     or why it cannot be read (permissions, not UTF-8)."""

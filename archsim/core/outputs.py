@@ -2,12 +2,17 @@
 
 A run writes into a staging folder beside its destination; only when the run has finished are the
 files moved into the destination folder, so a failed or interrupted run leaves no truncated file and
-no half-finished results folder.
+no half-finished results folder. A run killed outright (SIGKILL) cannot clean up after itself, so
+every staging folder and temporary file is named `.archsim-<kind>-<pid>-...` after the process that
+made it: the next run writing beside it removes those whose process is gone (or is a later process
+that reuses the id: it started after the folder was made).
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -25,19 +30,121 @@ def _umask() -> int:
     return mask
 
 
+_TEMP = re.compile(r"^\.archsim-(?:staging|old|tmp)-(\d+)-")
+
+
+def _temp_prefix(kind: str, dest: Path) -> str:
+    """The prefix of a temporary file or folder for dest: its kind, this process, a digest of dest's
+    name (so that any name, however long, gives a short temporary name)."""
+    digest = hashlib.sha1(dest.name.encode("utf-8", "surrogateescape")).hexdigest()[:8]
+    return f".archsim-{kind}-{os.getpid()}-{digest}-"
+
+
+def _process_started(pid: int) -> float | None:
+    """When process pid started (seconds since the epoch), None if there is no such process."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:  # someone else's process: alive
+        pass
+    try:  # Linux: field 22 of /proc/PID/stat is the start in clock ticks after boot
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            ticks = int(f.read().rsplit(b")", 1)[1].split()[19])
+        with open("/proc/stat", "rb") as f:
+            boot = next(int(line.split()[1]) for line in f if line.startswith(b"btime"))
+        return boot + ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, StopIteration):
+        return 0.0  # alive, start unknown: never taken for stale
+
+
+def remove_stale(folder: Path) -> None:
+    """Remove the temporary files and staging folders in folder left by archsim processes that are gone
+    (killed with SIGKILL, or by a power cut): their process id no longer runs, or runs a process that
+    started after the temporary was made."""
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return
+    for entry in entries:
+        m = _TEMP.match(entry.name)
+        if not m or int(m.group(1)) == os.getpid():
+            continue
+        started = _process_started(int(m.group(1)))
+        try:
+            made = entry.stat(follow_symlinks=False).st_mtime
+        except OSError:
+            continue
+        if started is None or started > made + 1.0:
+            if entry.is_dir(follow_symlinks=False):
+                shutil.rmtree(entry.path, ignore_errors=True)
+            else:
+                try:
+                    os.unlink(entry.path)
+                except OSError:
+                    pass
+
+
+def _why(e: OSError) -> str:
+    if isinstance(e, (FileExistsError, NotADirectoryError)) and e.filename is not None:
+        return f"{e.filename} is not a folder"
+    return e.strerror or str(e)
+
+
 def atomic_write(path: Path, write) -> None:
-    """Write a file under a temporary name in its folder, then rename it into place."""
+    """Write a file under a temporary name in its folder, then rename it into place; OutputError
+    naming the file if it cannot be written."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_temp_prefix("tmp", path), suffix=".tmp")
+    except OSError as e:
+        raise OutputError(f"{path}: cannot write the file: {_why(e)}") from None
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual permissions
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(e, OSError):
+            raise OutputError(f"{path}: cannot write the file: {_why(e)}") from None
         raise
+
+
+def write_together(files: list[tuple[Path, object]]) -> None:
+    """Write several files (path, write) that belong together (a trace and its .npz): each under a
+    temporary name first, then all renamed into place, so that a failure leaves none of them. The
+    folder is made if need be; OutputError naming the path that cannot be written."""
+    made: list[tuple[str, Path]] = []
+    try:
+        for path, _ in files:
+            try:
+                if Path(path).is_dir():
+                    raise OutputError(f"{path}: output path exists and is a folder")
+            except OSError as e:
+                raise OutputError(f"{path}: cannot write the file: {_why(e)}") from None
+        for path, write in files:
+            path = Path(path)
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                remove_stale(path.parent)
+                fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_temp_prefix("tmp", path), suffix=".tmp")
+            except OSError as e:
+                raise OutputError(f"{path}: cannot write the file: {_why(e)}") from None
+            made.append((tmp, path))
+            with os.fdopen(fd, "wb") as f:
+                write(f)
+            os.chmod(tmp, 0o666 & ~_umask())
+        for tmp, path in made:
+            try:
+                os.replace(tmp, path)
+            except OSError as e:
+                raise OutputError(f"{path}: cannot write the file: {_why(e)}") from None
+    finally:
+        for tmp, _ in made:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
 
 
 def write_text(path: Path, text: str) -> None:
@@ -67,21 +174,25 @@ def read_png(path: Path) -> np.ndarray:
 
 
 class ResultDir:
-    """Stage a run's results and move them into `dest` only when the run succeeds."""
+    """Stage a folder of results and move it into `dest` only when it is complete.
 
-    def __init__(self, dest: str | Path):
+    marker: a file whose presence says dest holds earlier results of the same kind, which may be
+    replaced (stats.json for a run, index.html for a report)."""
+
+    def __init__(self, dest: str | Path, marker: str = RESULT_MARKER, what: str = "archsim results"):
         self.dest = Path(dest)
-        if self.dest.exists() and not self.dest.is_dir():
-            raise OutputError(f"{self.dest}: output path exists and is not a folder")
-        if self.dest.is_dir() and any(self.dest.iterdir()) and not (self.dest / RESULT_MARKER).exists():
-            raise OutputError(f"{self.dest}: output folder is not empty and holds no archsim results; "
-                              f"choose a new or empty folder")
-        parent = self.dest.absolute().parent
         try:
+            if self.dest.exists() and not self.dest.is_dir():
+                raise OutputError(f"{self.dest}: output path exists and is not a folder")
+            if self.dest.is_dir() and any(self.dest.iterdir()) and not (self.dest / marker).exists():
+                raise OutputError(f"{self.dest}: output folder is not empty and holds no {what}; "
+                                  f"choose a new or empty folder")
+            parent = self.dest.absolute().parent
             parent.mkdir(parents=True, exist_ok=True)
-            self.stage = Path(tempfile.mkdtemp(dir=parent, prefix=f".{self.dest.name}.staging-"))
+            remove_stale(parent)
+            self.stage = Path(tempfile.mkdtemp(dir=parent, prefix=_temp_prefix("staging", self.dest)))
         except OSError as e:
-            raise OutputError(f"{self.dest}: cannot write the output folder: {e.strerror or e}") from None
+            raise OutputError(f"{self.dest}: cannot write the output folder: {_why(e)}") from None
 
     def path(self, name: str) -> Path:
         return self.stage / name
@@ -90,7 +201,7 @@ class ResultDir:
         """Replace dest by the staged results (the old results, if any, are removed)."""
         try:
             if self.dest.exists():
-                old = Path(tempfile.mkdtemp(dir=self.stage.parent, prefix=f".{self.dest.name}.old-"))
+                old = Path(tempfile.mkdtemp(dir=self.stage.parent, prefix=_temp_prefix("old", self.dest)))
                 os.replace(self.dest, old / "results")
                 os.replace(self.stage, self.dest)
                 shutil.rmtree(old, ignore_errors=True)
@@ -98,7 +209,8 @@ class ResultDir:
                 os.replace(self.stage, self.dest)
         except OSError as e:
             self.discard()
-            raise OutputError(f"{self.dest}: cannot write the output folder: {e.strerror or e}") from None
+            raise OutputError(f"{self.dest}: cannot write the output folder: {_why(e)}") from None
 
     def discard(self) -> None:
         shutil.rmtree(self.stage, ignore_errors=True)
+

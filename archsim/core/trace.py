@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from archsim.core.errors import TraceError, read_user_file
-from archsim.core.outputs import atomic_write
+from archsim.core.outputs import write_together
 
 FORMAT = "archsim-trace"
 VERSION = 1
@@ -681,10 +681,10 @@ class TraceWriter:
         if self.meta:
             header["meta"] = self.meta
         text = "\n".join([json.dumps(header, separators=(",", ":"))] + self._lines) + "\n"
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        files = [(self.path, lambda f: f.write(text.encode("utf-8")))]
         if self._arrays:
-            atomic_write(self.path.parent / self.arrays_name, lambda f: np.savez_compressed(f, **self._arrays))
-        atomic_write(self.path, lambda f: f.write(text.encode("utf-8")))
+            files.append((self.path.parent / self.arrays_name, lambda f: np.savez_compressed(f, **self._arrays)))
+        write_together(files)
 
     def __enter__(self):
         return self

@@ -10,12 +10,15 @@
     archsim sweep SWEEP.toml -o DIR [--scheduler ADDRESS] [--workers N] [--no-progress]
                                                run a grid of configs x technique options, resumable
 
-Errors in the user's input are printed as one line, `archsim: error: ...`, with exit status 2.
+Errors in the user's input are printed as one line, `archsim: error: ...`, with exit status 2 (the
+command line's own errors too: `archsim: error: archsim run: ...`). SIGTERM is handled as Ctrl-C is:
+whatever was staged is removed and the exit status is 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import textwrap
 from pathlib import Path
@@ -24,6 +27,23 @@ from archsim import __version__
 from archsim.core.errors import ArchsimError
 
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with its errors as archsim's one line (argparse prints the usage, then the error)."""
+
+    def error(self, message):
+        print(f"archsim: error: {self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is, so that it unwinds as Ctrl-C does."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
 
 
 def _add_set(p: argparse.ArgumentParser) -> None:
@@ -33,7 +53,7 @@ def _add_set(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="archsim",
         description="archsim: a cycle-level simulator of the SGI VGX framebuffer and its accumulation buffer "
                     "(Haeberli & Akeley, SIGGRAPH 1990). It runs command traces on a machine described by a "
@@ -119,6 +139,8 @@ def _add_workload_commands(sub) -> None:
     s.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run the points on the Dask distributed cluster of this scheduler, e.g. "
                         "tcp://10.0.0.1:8786 (needs dask[distributed]; archsim installed on the workers)")
+    s.add_argument("--scheduler-timeout", type=float, default=5.0, metavar="SECONDS",
+                   help="how long to wait for the Dask scheduler to answer before giving up (default: 5)")
     s.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local processes running points (default: the number of CPUs; not with --scheduler)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -140,12 +162,28 @@ def _add_workload_commands(sub) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args, unknown = parser.parse_known_args(argv)
-    if unknown and args.command != "generate":
-        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+    try:
+        args, unknown = parser.parse_known_args(argv)
+        if unknown and args.command != "generate":
+            parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+    except SystemExit as e:  # --help and --version exit 0, errors EXIT_USAGE
+        return e.code if isinstance(e.code, int) else EXIT_USAGE
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE
+    previous = signal.getsignal(signal.SIGTERM)
+    try:
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (main() called from a thread): leave SIGTERM alone
+        previous = None
+    try:
+        return _command(parser, args, unknown)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _command(parser, args, unknown) -> int:
     try:
         if args.command == "run":
             from archsim.tools.run import run
@@ -195,9 +233,10 @@ def main(argv: list[str] | None = None) -> int:
     except ArchsimError as e:
         print(f"archsim: error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("archsim: interrupted; nothing was written", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        what = "terminated" if isinstance(e, Terminated) else "interrupted"
+        print(f"archsim: {what}; nothing was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return 0
 
 

@@ -182,6 +182,10 @@ def documents() -> dict[str, str]:
 
 def write_docs(root: Path, check: bool = False) -> list[Path]:
     """Write (or with check, compare) the generated documents; returns those that were stale."""
+    from archsim.core.errors import OutputError
+
+    if not all((root / sub).is_dir() for sub in ("configs", "traces")):
+        raise OutputError(f"--root {root}: not an archsim project folder (expected its configs/ and traces/ folders)")
     stale = []
     for rel, text in documents().items():
         path = root / rel

@@ -30,6 +30,10 @@ def load_stats(path: str | Path) -> dict:
         raise StatsError(f"{path}: not valid JSON: {e}") from None
     if not isinstance(doc, dict) or doc.get("format") != STATS_FORMAT:
         raise StatsError(f"{path}: not an archsim stats.json (\"format\" is not \"{STATS_FORMAT}\")")
+    for key, kind in (("totals", dict), ("frames", list), ("run", dict), ("schema", dict)):
+        if not isinstance(doc.get(key, kind()), kind):
+            raise StatsError(f"{path}: \"{key}\": expected {'an object' if kind is dict else 'a list'}; "
+                             f"the stats file is damaged")
     return doc
 
 

@@ -247,6 +247,9 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
         for lt in lights:
             L, scale = _light_direction(lt, V, finite, n)
             nl = _dot3(n3, L)
+            if not np.all(np.isfinite(nl)):
+                raise ValueError("lighting: a normal or light direction overflows float32 (its dot product is "
+                                 "not finite); use smaller normals or enable normalize")
             if model.local_viewer:
                 h = _normalize3(L[0] + E[0], L[1] + E[1], L[2] + E[2])
             else:
@@ -263,6 +266,10 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
                 diff = np.maximum(fnl, _ZERO)
                 term = (A + diff[:, None] * D) + spec[:, None] * S
                 col += scale[:, None] * term
+    for col in colours:
+        if not np.all(np.isfinite(col)):
+            raise ValueError("lighting: a lit colour overflows float32 (not finite: a normal, light, material or "
+                             "attenuation too large or zero); use smaller normals or enable normalize")
     out = []
     for mt, col in zip(mats, colours):
         rgba = np.empty((n, 4), F32)
