@@ -308,10 +308,9 @@ def _read(path: Path) -> tuple[dict, str]:
     try:
         return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as e:
-        msg = str(e)
-        m = re.search(r"\(at line (\d+), column \d+\)", msg)
-        line = f":{m.group(1)}" if m else ""
-        raise SweepError(f"{shown}{line}: not valid TOML: {msg}") from None
+        from archsim.core.config import _toml_error
+
+        raise SweepError(str(_toml_error(e, shown, text))) from None
 
 
 def _list_of_values(value, where, what: str = "a non-empty list of values") -> list:

@@ -135,8 +135,7 @@ def test_missing_sweep_file_bad_workers_and_foreign_output_folder_are_one_line(t
 
 
 def test_help_documents_the_sweep_file_format(capsys):
-    with pytest.raises(SystemExit):
-        main(["sweep", "--help"])
+    assert main(["sweep", "--help"]) == 0
     text = capsys.readouterr().out
     for phrase in ("[overrides]", "[options]", "[grid]", "[[parts]]", "[[exclude]]", "--scheduler", "result.json",
                    "error.txt", "sha256"):

@@ -266,10 +266,10 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
                 diff = np.maximum(fnl, _ZERO)
                 term = (A + diff[:, None] * D) + spec[:, None] * S
                 col += scale[:, None] * term
-    for col in colours:
-        if not np.all(np.isfinite(col)):
-            raise ValueError("lighting: a lit colour overflows float32 (not finite: a normal, light, material or "
-                             "attenuation too large or zero); use smaller normals or enable normalize")
+    for col in colours:  # NaN (0 * inf of a zero attenuation) clamps to 0, see _clamp01; infinity is overflow
+        if np.any(np.isinf(col)):
+            raise ValueError("lighting: a lit colour overflows float32 (the lights' terms add up past its range: "
+                             "normals, light or material values too large); use smaller normals or enable normalize")
     out = []
     for mt, col in zip(mats, colours):
         rgba = np.empty((n, 4), F32)
