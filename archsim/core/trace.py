@@ -41,8 +41,8 @@ MAX_VERTICES = 2**24  # vertices in one draw call's arrays
 MAX_INDICES = 2**26  # indices of one draw_elements
 MAX_NPZ_MEMBER_BYTES = 2**28  # one array of the .npz, inflated (256 MiB: an RGBA8 image of the largest window)
 MAX_NPZ_TOTAL_BYTES = 2**30  # all arrays of the .npz together, inflated (1 GiB)
-LIMITS = {"MAX_MAGNITUDE": (MAX_MAGNITUDE, "the largest |number| of a command argument or float array element"),
-          "MAX_INTEGER": (MAX_INTEGER, "the largest |integer| argument"),
+LIMITS = {"MAX_MAGNITUDE": (MAX_MAGNITUDE, "the largest magnitude of a number argument or float array element"),
+          "MAX_INTEGER": (MAX_INTEGER, "the largest magnitude of an integer argument"),
           "MAX_NESTING": (MAX_NESTING, "the deepest nesting of JSON arrays and objects on one line"),
           "MAX_VERTICES": (MAX_VERTICES, "vertices of one draw call's arrays"),
           "MAX_INDICES": (MAX_INDICES, "indices of one draw_elements"),

@@ -24,7 +24,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from archsim.core.config import Config
+from archsim.core.config import MAX_COST, Config
 from archsim.core.errors import ConfigError
 from archsim.core.records import MEMORIES, Traffic
 
@@ -261,7 +261,10 @@ def reference_markdown() -> str:
            "sends every command, vertex and pixel row over its bus and does software accumulation. An item",
            "kind's cost is read from the unit's section, in cycles of the unit's clock; an item's cycles are",
            "the sum of its costs rounded up once to whole cycles, at least one. Times are kept in ticks of a",
-           "common time base, the least common multiple of the unit clocks.", "",
+           "common time base, the least common multiple of the unit clocks. Every figure of a cost table is",
+           f"finite and at most `MAX_COST` = {MAX_COST:,} (archsim/core/config.py); a table whose exact costs'",
+           f"denominators have a least common multiple above `MAX_COST_DENOMINATOR` = {MAX_COST_DENOMINATOR:,}",
+           "(costs written with many digits) has each cost rounded to the nearest 1/MAX_COST_DENOMINATOR cycle.", "",
            "| unit | upstream | how many | FIFO | item kind: cost |", "|---|---|---|---|---|"]
     for s in TOPOLOGY:
         many = f"`{s.replicas}` per upstream unit" if s.replicas else "1"

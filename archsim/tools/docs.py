@@ -15,6 +15,14 @@ from archsim.core import config, trace
 from archsim.core.outputs import write_text
 from archsim.generators import techniques
 
+def _limits_table() -> str:
+    rows = ["| limit | value | what |", "|---|---|---|"]
+    for name, (value, what) in trace.LIMITS.items():
+        shown = f"{value:g}" if isinstance(value, float) else f"{value:,}"
+        rows.append(f"| `{name}` | {shown} | {what} |")
+    return "\n".join(rows)
+
+
 TRACES_INTRO = f"""# Traces
 
 A trace is what the host sends the machine: a JSON Lines file, one JSON value per line.
@@ -39,6 +47,11 @@ order: `["viewport", 0, 0, 256, 256]`. Numbers are JSON numbers; NaN and infinit
 An array argument is either inline, `{{"data": [[...], ...]}}`, or a reference into the `.npz`,
 `{{"npz": "name"}}`. Images are rows bottom to top (OpenGL's order), height x width x 3 or 4, values
 0..255.
+
+Limits (constants in `archsim/core/trace.py`); past any of them the trace is refused with an error
+naming the line:
+
+{_limits_table()}
 
 Every error names `file:line: command:` and what was expected, e.g.
 `traces/x.jsonl:12: accum: argument 1 (op): expected one of clear, accumulate, ...`.
