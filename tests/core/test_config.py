@@ -189,3 +189,34 @@ def test_subpixel_and_iteration_bits_share_the_slope_headroom():
     with pytest.raises(ConfigError, match=r"--set raster.iter_frac_bits=13: geometry.subpixel_bits \+ "
                                           r"raster.iter_frac_bits must be at most 20 .* got 8 \+ 13"):
         load_config(VGX, ["geometry.subpixel_bits=8", "raster.iter_frac_bits=13"])
+
+
+def test_costs_written_with_17_significant_digits_load_and_lay_out(tmp_path):
+    # as a script computing them writes them: exact fractions whose denominators multiply past int64
+    from archsim.timing.topology import MAX_COST_DENOMINATOR, layout
+
+    p = tmp_path / "c.toml"
+    p.write_text(f'inherits = "{VGX}"\n[geometry_engine]\nvertex_cycles = 16.000000000000004\n'
+                 "light_cycles = 5.000000000000001\n[image_engine]\nfragment_cycles = 1.0000000000000002\n"
+                 "depth_access_cycles = 0.7500000000000001\n[host]\nbus_bytes_per_cycle = 4.000000000000001\n"
+                 "memory_bytes_per_cycle = 2.0000000000000004\n")
+    lay = layout(load_config(p))
+    for name, costs in lay.costs.items():
+        assert costs.denominator <= MAX_COST_DENOMINATOR, name
+        assert all(abs(q) < 2**62 for q in costs.q.values()), name
+    ge = lay.costs["geometry_engine"]
+    assert ge.q["vertex"] / ge.denominator == pytest.approx(16.0)
+
+
+@pytest.mark.parametrize("body, match", [
+    ("[geometry_engine]\nvertex_cycles = inf\n", r"c\.toml:3: geometry_engine\.vertex_cycles: expected a finite number"),
+    ("[image_engine]\nfragment_cycles = 1e300\n", r"c\.toml:3: image_engine\.fragment_cycles: must be at most MAX_COST"),
+    ("accum.bitz = 3\n", r"c\.toml:2: unknown key accum\.bitz"),
+    ("[[accum]]\nbits = 16\n", r"c\.toml:2: accum: expected a \[accum\] table"),
+    ("[accum]\nbits = = 3\n", r"c\.toml:3:8: not valid TOML: Invalid value"),
+])
+def test_values_and_toml_errors_name_the_line(tmp_path, body, match):
+    p = tmp_path / "c.toml"
+    p.write_text(f'inherits = "{VGX}"\n' + body)
+    with pytest.raises(ConfigError, match=match):
+        load_config(p)

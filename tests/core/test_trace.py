@@ -191,3 +191,44 @@ def test_inline_arrays_and_optional_arguments(tmp_path):
     assert (cmds[0]["z"], cmds[0]["w"], cmds[1]["a"]) == (0.0, 1.0, 1.0)
     assert cmds[2]["image"].dtype == np.uint8 and cmds[2]["image"].shape == (1, 1, 3)
     assert [c.line for c in cmds] == [2, 3, 4]
+
+
+@pytest.mark.parametrize("name, build, match", [
+    ("MAX_VERTICES", lambda w: w.cmd("draw_arrays", "triangles", {"vertex": np.zeros((6, 2))}),
+     r"t\.jsonl:2: draw_arrays: argument 2 \(arrays\): vertex: 6 vertices, more than MAX_VERTICES = 5"),
+    ("MAX_INDICES", lambda w: w.cmd("draw_elements", "triangles", np.zeros(6, np.int64), {"vertex": np.zeros((3, 2))}),
+     r"t\.jsonl:2: draw_elements: argument 2 \(indices\): 6 indices, more than MAX_INDICES = 5"),
+    ("MAX_NPZ_MEMBER_BYTES", lambda w: w.cmd("draw_pixels", 0, 0, np.zeros((2, 2, 3), np.uint8)),
+     r"t\.jsonl:2: draw_pixels: argument 3 \(image\): array 'a0' in .*t\.npz inflates to \d+ bytes, more than "
+     r"MAX_NPZ_MEMBER_BYTES = 5"),
+    ("MAX_NPZ_TOTAL_BYTES", lambda w: w.cmd("draw_pixels", 0, 0, np.zeros((2, 2, 3), np.uint8)),
+     r"t\.jsonl:2: draw_pixels: argument 3 \(image\): arrays file .*t\.npz inflates to \d+ bytes, more than "
+     r"MAX_NPZ_TOTAL_BYTES = 5"),
+])
+def test_every_size_limit_is_an_error_naming_the_line_and_the_limit(tmp_path, monkeypatch, name, build, match):
+    from archsim.core import trace
+
+    with TraceWriter(tmp_path / "t.jsonl", (8, 8)) as w:
+        build(w)
+    monkeypatch.setattr(trace, name, 5)
+    with pytest.raises(TraceError, match=match):
+        read_trace(tmp_path / "t.jsonl")
+
+
+def test_number_limits_and_nesting_name_the_line(tmp_path):
+    head = json.dumps({"format": "archsim-trace", "version": 1, "window": [8, 8]})
+    cases = [('["viewport", ' + "9" * 401 + ", 0, 8, 8]", r":2: viewport: argument 1 \(x\): expected an integer of magnitude"),
+             ('["load_matrix", [' + ", ".join(["1" + "0" * 400] * 16) + "]]", r":2: load_matrix: argument 1 \(m\): expected finite"),
+             ("[" * 200_000 + "]" * 200_000, r":2: not valid JSON: nested 200000 deep, more than the 64 levels"),
+             ('["swap"]', None)]
+    for line, match in cases:
+        path = tmp_path / "n.jsonl"
+        path.write_text(head + "\n" + line + "\n")
+        if match is None:
+            assert [c.name for c in read_trace(path).commands] == ["swap"]
+        else:
+            with pytest.raises(TraceError, match=match):
+                read_trace(path)
+    path.write_text(head.replace('"version": 1', '"version": true') + "\n")
+    with pytest.raises(TraceError, match="unsupported version true"):
+        read_trace(path)
