@@ -490,6 +490,9 @@ def report(folder, out=None, references=None) -> Path:
     if not points:
         raise OutputError(f"{folder}: no finished points to report on")
     out = Path(out) if out is not None else folder / "report"
+    from archsim.core.outputs import check_destination
+
+    check_destination(out, "index.html", "archsim report")
     shown = one_pattern(points)
     trace_base = Path(spec["file"]).parent if spec.get("file") else folder  # given traces' paths start there
     blocks = [("figures", "Frame time against samples", throughput_figures(shown)),

@@ -203,6 +203,9 @@ def run_report(folder, out=None) -> Path:
     if not doc.get("totals", {}).get("timing.ticks"):
         raise OutputError(f"{folder}: the run has no timing figures (run without --no-timing to report on it)")
     out = Path(out) if out is not None else folder / "report"
+    from archsim.core.outputs import check_destination
+
+    check_destination(out, "index.html", "archsim report")
     label = Path(doc.get("run", {}).get("trace", folder.name)).name
     figs, tables = run_sections(doc, folder, label)
     run = doc.get("run", {})

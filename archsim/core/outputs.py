@@ -173,6 +173,25 @@ def read_png(path: Path) -> np.ndarray:
     return np.ascontiguousarray(img[::-1, :, :3])
 
 
+def check_destination(dest: Path, marker: str = RESULT_MARKER, what: str = "archsim results") -> None:
+    """OutputError unless dest can become a results folder: it does not exist, or is an empty folder,
+    or holds earlier results (marker); and no part of its path is a file (checked before the work, so
+    that a long run is not lost to a bad -o)."""
+    dest = Path(dest)
+    try:
+        if dest.exists() and not dest.is_dir():
+            raise OutputError(f"{dest}: output path exists and is not a folder")
+        if dest.is_dir() and any(dest.iterdir()) and not (dest / marker).exists():
+            raise OutputError(f"{dest}: output folder is not empty and holds no {what}; choose a new or empty folder")
+        for up in dest.absolute().parents:
+            if up.exists():
+                if not up.is_dir():
+                    raise OutputError(f"{dest}: cannot write the output folder: {up} is not a folder")
+                break
+    except OSError as e:
+        raise OutputError(f"{dest}: cannot write the output folder: {_why(e)}") from None
+
+
 class ResultDir:
     """Stage a folder of results and move it into `dest` only when it is complete.
 
@@ -181,12 +200,8 @@ class ResultDir:
 
     def __init__(self, dest: str | Path, marker: str = RESULT_MARKER, what: str = "archsim results"):
         self.dest = Path(dest)
+        check_destination(self.dest, marker, what)
         try:
-            if self.dest.exists() and not self.dest.is_dir():
-                raise OutputError(f"{self.dest}: output path exists and is not a folder")
-            if self.dest.is_dir() and any(self.dest.iterdir()) and not (self.dest / marker).exists():
-                raise OutputError(f"{self.dest}: output folder is not empty and holds no {what}; "
-                                  f"choose a new or empty folder")
             parent = self.dest.absolute().parent
             parent.mkdir(parents=True, exist_ok=True)
             remove_stale(parent)

@@ -43,7 +43,13 @@ def _npz_folder(tmp: Path) -> None:
     (tmp / "t.npz" / "keep").write_text("x")
 
 
-MAKERS = {"npz_inflates": _npz_inflates, "npz_folder": _npz_folder}
+def _run_folder(tmp: Path) -> None:
+    """A finished run's results folder, to report on."""
+    assert main(["run", str(ROOT / "configs" / "vgx.toml"), str(ROOT / "traces" / "calib-clear.jsonl"),
+                 "-o", str(tmp / "run")]) == 0
+
+
+MAKERS = {"npz_inflates": _npz_inflates, "npz_folder": _npz_folder, "run_folder": _run_folder}
 
 
 def _snapshot(folder: Path) -> dict[str, tuple[int, int]]:

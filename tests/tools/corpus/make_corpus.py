@@ -427,6 +427,12 @@ def report_cases() -> None:
     rep("run-stats-totals-list", folder("run-stats-totals-list", {"stats.json": '{"format": "archsim-stats", "totals": []}'}),
         ["stats.json: \"totals\": expected an object"])
     rep("not-a-results-folder", "{corpus}/configs", ["configs: not an archsim sweep folder"])
+    # a good run's folder (made by the test) reported into bad places
+    for id_, out, expect in (("out-is-a-file", "{corpus}/README.md", ["README.md: output path exists and is not a folder"]),
+                             ("out-under-a-file", "{corpus}/README.md/report", ["README.md/report: cannot write the output folder", "README.md is not a folder"]),
+                             ("out-foreign-folder", "{corpus}/configs", ["configs: output folder is not empty and holds no archsim report"]),
+                             ("out-long-name", "{tmp}/{long}", ["cannot write the output folder: File name too long"])):
+        case(f"report-{id_}", ["report", "{tmp}/run", "-o", out], expect, make="run_folder")
     rep("missing-folder", "{corpus}/no-such", ["no-such: not an archsim sweep folder"])
 
 
