@@ -729,11 +729,9 @@ def write_point(out: Path, outcome: dict) -> None:
 def _prepare(out: Path, sweep: Sweep) -> None:
     from archsim.core.outputs import write_text
 
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"{out}: output path exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not (out / "sweep.json").exists():
-        raise OutputError(f"{out}: output folder is not empty and holds no archsim sweep; "
-                          f"choose a new or empty folder")
+    from archsim.core.outputs import check_destination
+
+    check_destination(out, "sweep.json", "archsim sweep")
     try:
         (out / "points").mkdir(parents=True, exist_ok=True)
         write_text(out / "sweep.json", sweep.to_json())

@@ -355,7 +355,8 @@ def sweep_cases() -> None:
     case("sweep-missing", ["sweep", "{corpus}/sweeps/no-such.toml", "-o", "{out}"], ["no-such.toml: no such sweep file"])
     case("sweep-out-is-file", ["sweep", "{root}/configs/sweeps/tiny.toml", "-o", "{corpus}/README.md"], ["README.md: output path exists and is not a folder"])
     case("sweep-out-foreign", ["sweep", "{root}/configs/sweeps/tiny.toml", "-o", "{corpus}/configs"], ["configs: output folder is not empty and holds no archsim sweep"])
-    case("sweep-out-under-file", ["sweep", "{root}/configs/sweeps/tiny.toml", "-o", "{corpus}/README.md/out"], ["README.md/out: cannot write the sweep folder"])
+    case("sweep-out-under-file", ["sweep", "{root}/configs/sweeps/tiny.toml", "-o", "{corpus}/README.md/out"], ["README.md/out: cannot write the output folder", "README.md is not a folder"])
+    case("sweep-out-long-name", ["sweep", "{root}/configs/sweeps/tiny.toml", "-o", "{tmp}/{long}"], ["cannot write the output folder: File name too long"])
 
 
 def generate_cases() -> None:
