@@ -3,9 +3,9 @@
 A run writes into a staging folder beside its destination; only when the run has finished are the
 files moved into the destination folder, so a failed or interrupted run leaves no truncated file and
 no half-finished results folder. A run killed outright (SIGKILL) cannot clean up after itself, so
-every staging folder and temporary file is named `.archsim-<kind>-<pid>-...` after the process that
-made it: the next run writing beside it removes those whose process is gone (or is a later process
-that reuses the id: it started after the folder was made).
+every staging folder and temporary file is named `.archsim-<kind>-<pid>-<host>-...` after the process
+and machine that made it: the next run on that machine writing beside it removes those whose process
+is gone (or is a later process that reuses the id: it started after the folder was made).
 """
 
 from __future__ import annotations
@@ -30,14 +30,17 @@ def _umask() -> int:
     return mask
 
 
-_TEMP = re.compile(r"^\.archsim-(?:staging|old|tmp)-(\d+)-")
+_TEMP = re.compile(r"^\.archsim-(?:staging|old|tmp)-(\d+)-([0-9a-f]{6})-")
+# The host's digest is in every temporary name: a folder shared between machines (NFS) holds other
+# machines' temporaries, whose process ids mean nothing here.
+_HOST = hashlib.sha1(os.uname().nodename.encode("utf-8", "surrogateescape")).hexdigest()[:6]
 
 
 def _temp_prefix(kind: str, dest: Path) -> str:
-    """The prefix of a temporary file or folder for dest: its kind, this process, a digest of dest's
-    name (so that any name, however long, gives a short temporary name)."""
+    """The prefix of a temporary file or folder for dest: its kind, this process and host, a digest of
+    dest's name (so that any name, however long, gives a short temporary name)."""
     digest = hashlib.sha1(dest.name.encode("utf-8", "surrogateescape")).hexdigest()[:8]
-    return f".archsim-{kind}-{os.getpid()}-{digest}-"
+    return f".archsim-{kind}-{os.getpid()}-{_HOST}-{digest}-"
 
 
 def _process_started(pid: int) -> float | None:
@@ -68,7 +71,7 @@ def remove_stale(folder: Path) -> None:
         return
     for entry in entries:
         m = _TEMP.match(entry.name)
-        if not m or int(m.group(1)) == os.getpid():
+        if not m or int(m.group(1)) == os.getpid() or m.group(2) != _HOST:
             continue
         started = _process_started(int(m.group(1)))
         try:

@@ -6,7 +6,7 @@ import os
 import pytest
 
 from archsim.core.errors import OutputError
-from archsim.core.outputs import ResultDir, atomic_write, remove_stale, write_together
+from archsim.core.outputs import _HOST, ResultDir, atomic_write, remove_stale, write_together
 
 
 def _dead_pid() -> int:
@@ -17,25 +17,27 @@ def _dead_pid() -> int:
 
 
 def test_stale_staging_of_a_dead_process_is_removed_by_the_next_run(tmp_path):
-    dead = tmp_path / f".archsim-staging-{_dead_pid()}-0123abcd-xyz"
+    dead = tmp_path / f".archsim-staging-{_dead_pid()}-{_HOST}-0123abcd-xyz"
     (dead / "frame-0000.png").parent.mkdir()
     (dead / "frame-0000.png").write_bytes(b"png")
-    tmp = tmp_path / f".archsim-tmp-{_dead_pid()}-0123abcd-xyz.tmp"
+    tmp = tmp_path / f".archsim-tmp-{_dead_pid()}-{_HOST}-0123abcd-xyz.tmp"
     tmp.write_bytes(b"half")
-    alive = tmp_path / f".archsim-staging-{os.getppid()}-0123abcd-xyz"  # our parent made it, and still runs
+    alive = tmp_path / f".archsim-staging-{os.getppid()}-{_HOST}-0123abcd-xyz"  # our parent made it, and still runs
     alive.mkdir()
     foreign = tmp_path / ".staging-not-ours"
     foreign.mkdir()
+    elsewhere = tmp_path / f".archsim-staging-{_dead_pid()}-ffffff-0123abcd-xyz"  # another machine's (NFS)
+    elsewhere.mkdir()
     results = ResultDir(tmp_path / "out")
     assert not dead.exists() and not tmp.exists()
-    assert alive.exists() and foreign.exists()
+    assert alive.exists() and foreign.exists() and elsewhere.exists()
     results.discard()
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([alive.name, foreign.name])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([alive.name, foreign.name, elsewhere.name])
 
 
 def test_staging_of_a_reused_process_id_is_removed(tmp_path):
     # pid 1 runs, but it started after this folder was (back-dated to 1970) made: a reused id
-    old = tmp_path / ".archsim-staging-1-0123abcd-xyz"
+    old = tmp_path / f".archsim-staging-1-{_HOST}-0123abcd-xyz"
     old.mkdir()
     os.utime(old, (0, 0))
     remove_stale(tmp_path)
