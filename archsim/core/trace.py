@@ -304,10 +304,18 @@ _STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
 
 def _nesting(text: str) -> int:
     """The deepest nesting of [ and { in a JSON text, strings left out (checked before parsing: the
-    parser recurses once per level)."""
+    parser recurses once per level); a line with few brackets gives their count, an upper bound."""
+    opening = text.count("[") + text.count("{")
+    if opening <= MAX_NESTING:
+        return opening
     code = np.frombuffer(_STRING.sub("", text).encode("utf-8", "replace"), np.uint8)
-    step = (code == ord("[")).astype(np.int64) + (code == ord("{")) - (code == ord("]")) - (code == ord("}"))
-    return int(np.cumsum(step).max(initial=0))
+    depth = deepest = 0
+    for start in range(0, len(code), 1 << 20):  # in chunks: a long inline array costs little memory
+        c = code[start:start + (1 << 20)]
+        run = np.cumsum((c == ord("[")).astype(np.int32) + (c == ord("{")) - (c == ord("]")) - (c == ord("}"))) + depth
+        if run.size:
+            deepest, depth = max(deepest, int(run.max())), int(run[-1])
+    return deepest
 
 
 def _json_loads(text: str):
@@ -341,6 +349,11 @@ class _ArrayStore:
     def __init__(self, path: Path | None, shown: str):
         self.path, self.shown, self._zip, self._members = path, shown, None, {}
         self._cache: dict[str, np.ndarray] = {}
+
+    def close(self) -> None:
+        if self._zip is not None:
+            self._zip.close()
+        self._zip, self._cache = None, {}
 
     def _open(self, where: str) -> None:
         try:
@@ -600,16 +613,19 @@ def read_trace(path: str | Path) -> Trace:
     arrays = header.get("arrays")
     store = _ArrayStore(path.parent / arrays if arrays else None, str(path.parent / arrays) if arrays else "")
     commands = []
-    for n, line in enumerate(lines[1:], 2):
-        if not line.strip():
-            continue
-        try:
-            obj = _json_loads(line)
-        except ValueError as e:
-            raise TraceError(f"{shown}:{n}: not valid JSON: {e}") from None
-        if not isinstance(obj, list) or not obj:
-            raise TraceError(f"{shown}:{n}: expected a command [\"name\", args...], got {_describe(obj)}")
-        commands.append(check_command(obj[0], obj[1:], n, shown, store))
+    try:
+        for n, line in enumerate(lines[1:], 2):
+            if not line.strip():
+                continue
+            try:
+                obj = _json_loads(line)
+            except ValueError as e:
+                raise TraceError(f"{shown}:{n}: not valid JSON: {e}") from None
+            if not isinstance(obj, list) or not obj:
+                raise TraceError(f"{shown}:{n}: expected a command [\"name\", args...], got {_describe(obj)}")
+            commands.append(check_command(obj[0], obj[1:], n, shown, store))
+    finally:
+        store.close()
     return Trace(shown, (header["window"][0], header["window"][1]), commands,
                  header.get("description", ""), header.get("meta", {}), arrays)
 
