@@ -168,9 +168,9 @@ class AccumConfig:
 # item of each kind, Ramulator's habit of timing as data). archsim/timing/pipeline.py turns the units'
 # work items into service times with these tables; no cost lives in code.
 
-# Every figure of a timed section's cost table (cycles, bytes, instructions, rates) is at most this, so
-# that an item's cost in exact fractions of a cycle, times the pixels of an operation, stays in the
-# timing model's int64 ticks.
+# Every figure of a timed section's cost table (cycles, bytes, instructions; not rates, `*_per_cycle`,
+# which divide) is at most this, so that an item's cost in exact fractions of a cycle stays far inside
+# the timing model's int64 ticks.
 MAX_COST = 10_000
 
 
@@ -190,7 +190,9 @@ class ClockedConfig:
             return [("clock_mhz", f"must be a whole number of kHz (the common time base is the least common "
                      f"multiple of the unit clocks), got {self.clock_mhz}")]
         for f in dataclasses.fields(self):
-            if f.name not in ("clock_mhz", "crossing_cycles", "fifo_depth") and getattr(self, f.name) > MAX_COST:
+            if f.name in ("clock_mhz", "crossing_cycles", "fifo_depth") or f.name.endswith("_per_cycle"):
+                continue  # not costs; a rate (items per cycle) divides, so a large one is a small cost
+            if getattr(self, f.name) > MAX_COST:
                 return [(f.name, f"must be at most MAX_COST = {MAX_COST:g} (every figure of a cost table: "
                          f"cycles, bytes or instructions), got {toml_value(getattr(self, f.name))}")]
         return []

@@ -262,7 +262,7 @@ def reference_markdown() -> str:
            "kind's cost is read from the unit's section, in cycles of the unit's clock; an item's cycles are",
            "the sum of its costs rounded up once to whole cycles, at least one. Times are kept in ticks of a",
            "common time base, the least common multiple of the unit clocks. Every figure of a cost table is",
-           f"finite and at most `MAX_COST` = {MAX_COST:,} (archsim/core/config.py); a table whose exact costs'",
+           f"finite and, except the rates (`*_per_cycle`), at most `MAX_COST` = {MAX_COST:,} (archsim/core/config.py); a table whose exact costs'",
            f"denominators have a least common multiple above `MAX_COST_DENOMINATOR` = {MAX_COST_DENOMINATOR:,}",
            "(costs written with many digits) has each cost rounded to the nearest 1/MAX_COST_DENOMINATOR cycle.", "",
            "| unit | upstream | how many | FIFO | item kind: cost |", "|---|---|---|---|---|"]

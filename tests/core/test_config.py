@@ -211,6 +211,7 @@ def test_costs_written_with_17_significant_digits_load_and_lay_out(tmp_path):
 @pytest.mark.parametrize("body, match", [
     ("[geometry_engine]\nvertex_cycles = inf\n", r"c\.toml:3: geometry_engine\.vertex_cycles: expected a finite number"),
     ("[image_engine]\nfragment_cycles = 1e300\n", r"c\.toml:3: image_engine\.fragment_cycles: must be at most MAX_COST"),
+    ("[host]\nbus_bytes_per_cycle = 1e300\n[geometry_engine]\nvertex_cycles = inf\n", r"c\.toml:5: geometry_engine\.vertex_cycles: expected a finite"),
     ("accum.bitz = 3\n", r"c\.toml:2: unknown key accum\.bitz"),
     ("[[accum]]\nbits = 16\n", r"c\.toml:2: accum: expected a \[accum\] table"),
     ("[accum]\nbits = = 3\n", r"c\.toml:3:8: not valid TOML: Invalid value"),
@@ -220,3 +221,12 @@ def test_values_and_toml_errors_name_the_line(tmp_path, body, match):
     p.write_text(f'inherits = "{VGX}"\n' + body)
     with pytest.raises(ConfigError, match=match):
         load_config(p)
+
+
+def test_a_huge_rate_is_a_tiny_cost_not_an_error(tmp_path):
+    from archsim.timing.topology import MAX_COST_DENOMINATOR, layout
+
+    p = tmp_path / "c.toml"
+    p.write_text(f'inherits = "{VGX}"\n[host]\nbus_bytes_per_cycle = 1e300\nmemory_bytes_per_cycle = 1e9\n')
+    host = layout(load_config(p)).costs["host"]
+    assert host.denominator <= MAX_COST_DENOMINATOR and host.q["vertex"] == 0 and host.cycles(host.q["vertex"]) == 1
