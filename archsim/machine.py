@@ -95,7 +95,10 @@ class Machine:
             record = self._execute(cmd)
             if record is not None:
                 record.traffic, record.line = self.traffic.take(), cmd.line
-                self.timing.consume(record)
+                try:
+                    self.timing.consume(record)
+                except ValueError as e:  # the timing model refused the command's items (MAX_TICKS)
+                    raise TraceError(f"{self._where(cmd)}: {e}") from None
             if cmd.name == "swap":
                 self.chain.update_engine_work()
                 index = len(self.stats.frames)
@@ -104,7 +107,11 @@ class Machine:
         if self.decoder.inside:
             raise TraceError(f"{self.trace.path}: the trace ends inside begin/end (no end command)")
         self.chain.update_engine_work()
-        self.timing.finish(self.trace.commands[-1].line if self.trace.commands else 1)
+        last = self.trace.commands[-1].line if self.trace.commands else 1
+        try:
+            self.timing.finish(last)
+        except ValueError as e:  # the state commands still pending overflow the timing (MAX_TICKS)
+            raise TraceError(f"{self.trace.path}:{last}: {e}") from None
         frames, totals = self.timing.report()
         self.stats.add_timing(frames, totals, self.timing.schema(), self.timing.clock_khz / 1000, DRAW_COLUMNS)
         return self.stats

@@ -59,7 +59,7 @@ from archsim.timing.chunks import ChunkedTiming
 from archsim.timing.items import Level, assemble, draw_chunk, network_of
 from archsim.timing.network import Network
 from archsim.timing.segments import Ledger
-from archsim.timing.topology import layout
+from archsim.timing.topology import MAX_TICKS, _overflow, layout
 
 # The accumulation ops that take the colour buffer in: they end a pass, and in software they read pixels back.
 READS_COLOUR = ("accumulate", "load", "clear_accumulate", "convolve")
@@ -257,6 +257,8 @@ class PipelineTiming:
         cmd = lambda c: c.ticks(c.q["command"])  # noqa: E731
         pix = engine_pixels[eng_r, eng_e]
         per_pixel = Fraction(per_pixel)
+        if pix.size and int(pix.max()) * per_pixel.numerator > MAX_TICKS:  # before int64 could wrap
+            raise ValueError(_overflow(int(pix.max()) * per_pixel.numerator // per_pixel.denominator))
         num = (pix * per_pixel.numerator + per_pixel.denominator - 1) // per_pixel.denominator  # ceil
         ie_ticks = ie.ticks(num + ie.q["command"])
         ids = self.ids
@@ -294,6 +296,9 @@ class PipelineTiming:
         self._solve(*assemble(levels))
 
     def _solve(self, unit, service, parent, ready) -> None:
+        total = float(service.sum(dtype=np.float64))  # every item one after another: a bound on the chunk
+        if total > MAX_TICKS - self.end:  # the run's time could wrap
+            raise ValueError(_overflow(int(self.end + total)))
         t = self.chunks.run(unit, service, parent, ready=ready)
         self._chunk_busy = t.busy
         if self.recorded is not None:

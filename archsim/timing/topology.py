@@ -137,12 +137,28 @@ class UnitCosts:
 
     def cycles(self, num) -> np.ndarray:
         """Whole cycles of items whose cost is num / denominator cycles: rounded up, at least 1."""
+        if np.ndim(num) == 0 and not 0 <= int(num) <= MAX_TICKS:
+            raise ValueError(_overflow(int(num)))
         num = np.asarray(num, np.int64)
         return np.maximum(1, -((-num) // self.denominator))
 
     def ticks(self, num) -> np.ndarray:
-        """Service ticks of items whose cost is num / denominator cycles (cycles() of them)."""
-        return self.cycles(num) * self.period
+        """Service ticks of items whose cost is num / denominator cycles (cycles() of them); ValueError
+        if they would leave MAX_TICKS."""
+        cycles = self.cycles(num)
+        if cycles.size and int(cycles.max()) > MAX_TICKS // self.period:
+            raise ValueError(_overflow(int(cycles.max()) * self.period))
+        return cycles * self.period
+
+
+# The largest number of ticks (of the common time base) any item or the whole run may take: int64 with
+# headroom for sums. An absurd cost on a large window is an error naming the command, not a wrapped time.
+MAX_TICKS = 2**60
+
+
+def _overflow(ticks: int) -> str:
+    return (f"its timing ({ticks:.3g} ticks) overflows the timing model's int64 time (MAX_TICKS = 2**60): "
+            f"the config's costs are too large for this many pixels")
 
 
 def _config_field(config: Config, dotted: str):

@@ -164,6 +164,11 @@ def traces() -> None:
                                         ["material", "front", "shininess", [128]],
                                         ["material", "front", "specular", [1, 1, 1, 1]],
                                         ["normal", 0, 0, 1e30], *TRI], ["13: end: lighting: a lit colour overflows float32"])
+    text("configs/absurd-costs.toml", 'inherits = "../../../../configs/vgx-base.toml"\n[host]\n'
+         "accumulate_loads = 10000\nload_cycles = 9999.000001\n")
+    run_trace("timing-overflow", [["viewport", 0, 0, 256, 256], ["clear", ["color"]], ["accum", "accumulate", 0.5]],
+              ["4: accum: its timing", "overflows the timing model's int64 time (MAX_TICKS = 2**60)"],
+              header={**H, "window": [256, 256]}, config="{corpus}/configs/absurd-costs.toml")
     run_trace("accum-on-gt", [["accum", "accumulate", 0.5]], ["2: accum: the config has no accumulation buffer"],
               config="{root}/configs/gt.toml")
     run_trace("light5-on-gl-mesa", [["enable", "light7"]], ["2: enable: light7"], config="{corpus}/configs/four-lights.toml")
