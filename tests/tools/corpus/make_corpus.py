@@ -90,7 +90,7 @@ def traces() -> None:
     run_trace("nested-200000", ["[" * 200000 + "]" * 200000], ["2: not valid JSON: nested 200000 deep"])
     run_trace("nested-65", ["[" * 65 + "]" * 65], ["2: not valid JSON: nested 65 deep"])
     run_trace("nested-unclosed", ["[" * 100000], ["2: not valid JSON"])
-    run_trace("not-utf8-line", [], ["cannot read the trace file"], header=None)
+    run_trace("not-utf8-line", [], ["cannot read the trace file"])  # its text, replaced by bytes:
     (HERE / "traces/not-utf8-line.jsonl").write_bytes(json.dumps(H).encode() + b'\n["swap"]\xff\xfe\n')
     # --- arguments
     big = "1" + "0" * 400
@@ -224,7 +224,7 @@ def npz_cases() -> None:
     npy = b"\x93NUMPY\x01\x00" + struct.pack("<H", len(hdr)) + hdr + b"\x00" * 16
     npz_case("claims-1tib", _zip({"a0.npy": npy}), ["claims shape (1048576, 1048576, 1)"])
     # a zip whose directory claims a member of 1 TiB inflated
-    z = bytearray(_zip({"a0.npy": np.lib.format.header_data_from_array_1_0(img) and _npy(img)}))
+    z = bytearray(_zip({"a0.npy": _npy(img)}))
     cd = z.find(b"PK\x01\x02")
     z[cd + 24:cd + 28] = struct.pack("<I", 0xFFFFFFFE)
     npz_case("directory-claims-4gib", bytes(z), ["inflates to 4294967294 bytes"])
@@ -269,8 +269,8 @@ def _npy(a: np.ndarray) -> bytes:
 def _zip(members: dict[str, bytes]) -> bytes:
     b = io.BytesIO()
     with zipfile.ZipFile(b, "w", zipfile.ZIP_DEFLATED) as z:
-        for name, data in members.items():
-            z.writestr(name, data)
+        for name, data in members.items():  # dated 1980: the same bytes every time the corpus is made
+            z.writestr(zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0)), data, zipfile.ZIP_DEFLATED)
     return b.getvalue()
 
 
