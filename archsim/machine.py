@@ -103,7 +103,10 @@ class Machine:
             record = self._execute(cmd)
             if record is not None:
                 record.traffic, record.line = self.traffic.take(), cmd.line
-                self.timing.consume(record)
+                try:
+                    self.timing.consume(record)
+                except ValueError as e:  # the timing model refused the command's items (MAX_TICKS)
+                    raise TraceError(f"{self._where(cmd)}: {e}") from None
             if cmd.name == "swap":
                 self.chain.update_engine_work()
                 index = len(self.stats.frames)
@@ -112,7 +115,11 @@ class Machine:
         if self.decoder.inside:
             raise TraceError(f"{self.trace.path}: the trace ends inside begin/end (no end command)")
         self.chain.update_engine_work()
-        self.timing.finish(self.trace.commands[-1].line if self.trace.commands else 1)
+        last = self.trace.commands[-1].line if self.trace.commands else 1
+        try:
+            self.timing.finish(last)
+        except ValueError as e:  # the state commands still pending overflow the timing (MAX_TICKS)
+            raise TraceError(f"{self.trace.path}:{last}: {e}") from None
         frames, totals = self.timing.report()
         self.stats.add_timing(frames, totals, self.timing.schema(), self.timing.clock_khz / 1000, DRAW_COLUMNS)
         return self.stats
@@ -123,11 +130,17 @@ class Machine:
             raise TraceError(f"{self._where(cmd)}: not allowed between begin and end "
                              f"(only {', '.join(BETWEEN_BEGIN_END[:-1])} and end are)")
         try:
-            if cmd.name in SETTERS:
-                return StateChange() if self.decoder.set(cmd) else None
-            return self._actions[cmd.name](cmd)
+            # Floating-point overflow, invalid operations and division by zero are errors of the
+            # command, never warnings; the arithmetic that means to produce them says so (np.errstate).
+            with np.errstate(over="raise", invalid="raise", divide="raise"):
+                if cmd.name in SETTERS:
+                    return StateChange() if self.decoder.set(cmd) else None
+                return self._actions[cmd.name](cmd)
         except ValueError as e:  # a unit or the GL refused its input (e.g. a degenerate frustum)
             raise TraceError(f"{self._where(cmd)}: {e}") from None
+        except FloatingPointError as e:  # the float32 arithmetic overflowed on the command's values
+            raise TraceError(f"{self._where(cmd)}: the command's values overflow the geometry engine's float32 "
+                             f"arithmetic ({e}); use smaller coordinates, normals, axes or positions") from None
 
     # --- draw calls
     def _end(self, cmd):

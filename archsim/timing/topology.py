@@ -24,7 +24,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from archsim.core.config import Config
+from archsim.core.config import MAX_COST, Config
 from archsim.core.errors import ConfigError
 from archsim.core.records import MEMORIES, Traffic
 
@@ -114,24 +114,51 @@ TOPOLOGY: tuple[UnitSpec, ...] = (
 )
 
 
+# The largest denominator of a unit's exact cost table. Costs are exact decimals as written (0.8 cycles
+# is 4/5); their least common multiple is the table's denominator. Costs written with many digits (a
+# script's 16.000000000000004) would multiply into denominators past int64, so past this one each
+# cost is rounded to the nearest 1/MAX_COST_DENOMINATOR cycle instead.
+MAX_COST_DENOMINATOR = 10**6
+
+
 class UnitCosts:
     """One unit's cost table as exact integers: q[kind] is the item's cost in 1/denominator cycles of
     the unit's clock; an item's service is its cost rounded up once to whole cycles (at least one),
-    each period ticks of the common time base."""
+    each period ticks of the common time base. The denominator is at most MAX_COST_DENOMINATOR."""
 
     def __init__(self, values: dict[str, Fraction], period: int):
         self.period = period
         self.denominator = math.lcm(*(v.denominator for v in values.values()))
-        self.q = {k: int(v * self.denominator) for k, v in values.items()}
+        if self.denominator > MAX_COST_DENOMINATOR:
+            self.denominator = MAX_COST_DENOMINATOR
+            self.q = {k: round(v * self.denominator) for k, v in values.items()}
+        else:
+            self.q = {k: int(v * self.denominator) for k, v in values.items()}
 
     def cycles(self, num) -> np.ndarray:
         """Whole cycles of items whose cost is num / denominator cycles: rounded up, at least 1."""
+        if np.ndim(num) == 0 and not 0 <= int(num) <= MAX_TICKS:
+            raise ValueError(_overflow(int(num)))
         num = np.asarray(num, np.int64)
         return np.maximum(1, -((-num) // self.denominator))
 
     def ticks(self, num) -> np.ndarray:
-        """Service ticks of items whose cost is num / denominator cycles (cycles() of them)."""
-        return self.cycles(num) * self.period
+        """Service ticks of items whose cost is num / denominator cycles (cycles() of them); ValueError
+        if they would leave MAX_TICKS."""
+        cycles = self.cycles(num)
+        if cycles.size and int(cycles.max()) > MAX_TICKS // self.period:
+            raise ValueError(_overflow(int(cycles.max()) * self.period))
+        return cycles * self.period
+
+
+# The largest number of ticks (of the common time base) any item or the whole run may take: int64 with
+# headroom for sums. An absurd cost on a large window is an error naming the command, not a wrapped time.
+MAX_TICKS = 2**60
+
+
+def _overflow(ticks: int) -> str:
+    return (f"its timing ({ticks:.3g} ticks) overflows the timing model's int64 time (MAX_TICKS = 2**60): "
+            f"the config's costs are too large for this many pixels")
 
 
 def _config_field(config: Config, dotted: str):
@@ -250,7 +277,10 @@ def reference_markdown() -> str:
            "sends every command, vertex and pixel row over its bus and does software accumulation. An item",
            "kind's cost is read from the unit's section, in cycles of the unit's clock; an item's cycles are",
            "the sum of its costs rounded up once to whole cycles, at least one. Times are kept in ticks of a",
-           "common time base, the least common multiple of the unit clocks.", "",
+           "common time base, the least common multiple of the unit clocks. Every figure of a cost table is",
+           f"finite and, except the rates (`*_per_cycle`), at most `MAX_COST` = {MAX_COST:,} (archsim/core/config.py); a table whose exact costs'",
+           f"denominators have a least common multiple above `MAX_COST_DENOMINATOR` = {MAX_COST_DENOMINATOR:,}",
+           "(costs written with many digits) has each cost rounded to the nearest 1/MAX_COST_DENOMINATOR cycle.", "",
            "| unit | upstream | how many | FIFO | item kind: cost |", "|---|---|---|---|---|"]
     for s in TOPOLOGY:
         many = f"`{s.replicas}` per upstream unit" if s.replicas else "1"
