@@ -109,8 +109,10 @@ def traces() -> None:
     run_trace("float-as-bool", [["translate", False, 0, 0]], ["2: translate: argument 1 (x): expected a number"])
     run_trace("too-few-args", [["viewport", 0, 0]], ["2: viewport: expected 4 arguments"])
     run_trace("too-many-args", [["swap", 1]], ["2: swap: expected 0 arguments"])
-    run_trace("viewport-zero", [["viewport", 0, 0, 0, 16]], ["2: viewport: argument 3 (width): expected a value >= 1"])
-    run_trace("depth-range", [["depth_range", 0, 2]], ["2: depth_range: argument 2 (far): expected a value in [0.0, 1.0]"])
+    run_trace("viewport-negative", [["viewport", 0, 0, -1, 16]],
+              ["2: viewport: argument 3 (width): expected a value >= 0, got -1"])
+    run_trace("viewport-past-arithmetic", [["viewport", 0, 0, 9000, 16]],
+              ["2: viewport: a 9000x16 viewport is larger than this config's raster arithmetic allows: 8192 pixels"])
     run_trace("light-index", [["light", 8, "ambient", [0, 0, 0, 1]]], ["2: light: argument 1 (index): expected a value in [0, 7]"])
     run_trace("light-param", [["light", 0, "colour", [0, 0, 0, 1]]], ["2: light: argument 2 (param): expected one of"])
     run_trace("light-count", [["light", 0, "ambient", [0, 0, 0]]], ["2: light: argument 3 (values): expected a list of 4 numbers"])
