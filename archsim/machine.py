@@ -99,19 +99,14 @@ class Machine:
 
     def run(self, on_frame: Callable[[int, np.ndarray], None]) -> StatsCollector:
         """Execute every command; on_frame(index, rgba) receives each displayed frame."""
-        for cmd in self.trace.commands:
-            record = self._execute(cmd)
-            if record is not None:
-                record.traffic, record.line = self.traffic.take(), cmd.line
-                try:
-                    self.timing.consume(record)
-                except ValueError as e:  # the timing model refused the command's items (MAX_TICKS)
-                    raise TraceError(f"{self._where(cmd)}: {e}") from None
-            if cmd.name == "swap":
-                self.chain.update_engine_work()
-                index = len(self.stats.frames)
-                self.stats.end_frame({"frame": index, "line": cmd.line})
-                on_frame(index, self.framebuffer.colour["front"])
+        # Floating-point overflow, invalid operations and division by zero are errors of the command
+        # (_execute names it), never warnings; the arithmetic that means to produce them says so
+        # (np.errstate). Set once for the commands: entering np.errstate costs several microseconds,
+        # a state command's whole budget.
+        self._caller_errstate = np.geterr()
+        with np.errstate(over="raise", invalid="raise", divide="raise"):
+            for cmd in self.trace.commands:
+                self._step(cmd, on_frame)
         if self.decoder.inside:
             raise TraceError(f"{self.trace.path}: the trace ends inside begin/end (no end command)")
         self.chain.update_engine_work()
@@ -124,18 +119,31 @@ class Machine:
         self.stats.add_timing(frames, totals, self.timing.schema(), self.timing.clock_khz / 1000, DRAW_COLUMNS)
         return self.stats
 
+    def _step(self, cmd: Command, on_frame) -> None:
+        """One command: executed, its record timed, and a displayed frame handed on."""
+        record = self._execute(cmd)
+        if record is not None:
+            record.traffic, record.line = self.traffic.take(), cmd.line
+            try:
+                self.timing.consume(record)
+            except (ValueError, FloatingPointError) as e:  # the timing model refused the items (MAX_TICKS)
+                raise TraceError(f"{self._where(cmd)}: {e}") from None
+        if cmd.name == "swap":
+            self.chain.update_engine_work()
+            index = len(self.stats.frames)
+            self.stats.end_frame({"frame": index, "line": cmd.line})
+            with np.errstate(**self._caller_errstate):  # the caller's frame handler, in the caller's mode
+                on_frame(index, self.framebuffer.colour["front"])
+
     def _execute(self, cmd: Command) -> Record | None:
         """One command: its work record, or None for vertex data (it goes with its draw call)."""
         if self.decoder.inside and cmd.name not in BETWEEN_BEGIN_END:
             raise TraceError(f"{self._where(cmd)}: not allowed between begin and end "
                              f"(only {', '.join(BETWEEN_BEGIN_END[:-1])} and end are)")
         try:
-            # Floating-point overflow, invalid operations and division by zero are errors of the
-            # command, never warnings; the arithmetic that means to produce them says so (np.errstate).
-            with np.errstate(over="raise", invalid="raise", divide="raise"):
-                if cmd.name in SETTERS:
-                    return StateChange() if self.decoder.set(cmd) else None
-                return self._actions[cmd.name](cmd)
+            if cmd.name in SETTERS:  # (floating-point errors raise here: see run)
+                return StateChange() if self.decoder.set(cmd) else None
+            return self._actions[cmd.name](cmd)
         except ValueError as e:  # a unit or the GL refused its input (e.g. a degenerate frustum)
             raise TraceError(f"{self._where(cmd)}: {e}") from None
         except FloatingPointError as e:  # the float32 arithmetic overflowed on the command's values
