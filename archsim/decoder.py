@@ -136,7 +136,8 @@ class Decoder:
             geometry = ge.GeometryState(st.stacks["modelview"][-1], st.stacks["projection"][-1], lighting,
                                         st.shade_model == "flat", st.viewport, st.depth_range,
                                         cfg.geometry.subpixel_bits, cfg.framebuffer.depth_bits,
-                                        cfg.geometry.colour_frac_bits)
+                                        cfg.geometry.colour_frac_bits, cfg.geometry.window_transform,
+                                        self.window.y1)
             self._snapshot = DrawSnapshot(geometry, ReorganizerState(st.front_face, "cull_face" in st.enabled,
                                                                      st.cull_face),
                                           st.fragment, self.box(), Framebuffer.targets(st.draw_buffer))

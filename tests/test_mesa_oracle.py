@@ -314,12 +314,19 @@ def test_llvmpipe_coverage_rule(tris):
 
 
 def test_llvmpipe_differs_within_a_subpixel_unit_of_a_long_edge():
-    """The counterexample above, pinned: the one sample llvmpipe and the exact rule disagree on."""
+    """The counterexample above, pinned: the one sample llvmpipe and the exact rule on a window
+    transform of multiply, then add disagree on. The cause is the window transform, not the edge
+    arithmetic: with llvmpipe's own (geometry.window_transform = "llvmpipe", configs/gl-mesa.toml:
+    1 / w, a fused multiply-add, y snapped measured down from the top) archsim covers exactly
+    llvmpipe's samples there."""
     t = ((0.0, 0.0), (12.0, 3.9277327060699463), (64.0, 39.65234375))
     got = covered(mo.render_with_mesa(coverage_trace([t])))[0]
     near = []
     want = model_coverage(t, 8, "left-bottom", "llvmpipe", near)
     assert [tuple(p) for p in np.argwhere(got != want)] == [(34, 56)] and near[0][34, 56]
+    plain = load_config(ROOT / "configs" / "gl-mesa.toml", ["geometry.window_transform=multiply-add"])
+    assert covered(mo.render_with_archsim(plain, coverage_trace([t])))[0][34, 56]  # as the exact rule
+    assert np.array_equal(covered(mo.render_with_archsim(GL_MESA_CONFIG, coverage_trace([t])))[0], got)
 
 
 @settings(max_examples=30)

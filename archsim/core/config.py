@@ -63,6 +63,11 @@ class GeometryConfig:
                             min=1, max=8)
     subpixel_bits: int = param(3, "bits", "fraction bits of snapped window x and y (3: an 8x8 subpixel grid); "
                                "viewports must stay below 2**17 / 2**bits pixels (512 with 8 bits)", min=0, max=8)
+    window_transform: str = param("multiply-add", "-", "window coordinates in float32 from clip coordinates: "
+                                  "multiply-add: xd = x / w, then xd * (w / 2) + centre (product, then sum), y up; "
+                                  "llvmpipe: Mesa llvmpipe's arithmetic, rw = 1 / w, xd = x * rw, one fused "
+                                  "multiply-add, y measured down from the window's top and turned up exactly after "
+                                  "snapping", choices=("multiply-add", "llvmpipe"))
     colour_frac_bits: int = param(0, "bits", "fraction bits below the 8-bit colour LSB of the colours the geometry "
                                   "engine hands to setup: a colour c in [0, 1] leaves as round(c * 255 * 2**bits), "
                                   "unsigned, and each fragment's colour is rounded to 8 bits once, at iteration",

@@ -359,7 +359,7 @@ def gl_lighting_reference(eye, normals, lights, model, mat, negate):
                 + spec[:, None] * sm[:3] * np.array(lt.specular[:3]))
         c += (att * spot)[:, None] * term
     rgba = np.concatenate([np.clip(c, 0, 1), np.full((len(e), 1), min(max(dm[3], 0), 1))], axis=1)
-    return rgba, ok
+    return rgba, ok, float(np.max(c))
 
 
 def random_scene(r, n_vertices=64):
@@ -395,14 +395,24 @@ def random_scene(r, n_vertices=64):
 @given(seeds)
 @settings(max_examples=150)
 def test_lighting_matches_the_gl_spec_in_float64(seed):
+    """... or, where a lit colour passes float32's range (non-unit normals raise n.h above 1, and n.h ** 128
+    past 3.4e38), refuses it as overflow (issue 17: never a silently infinite colour), which the float64
+    reference confirms: some unclamped colour of the scene lies beyond 1e37."""
     r = rng_for(seed)
     eye, normals, lights, model, front, back = random_scene(r)
-    got_f, got_b = ge.light_vertices(eye, normals, lights, model, front, back)
+    try:
+        got_f, got_b = ge.light_vertices(eye, normals, lights, model, front, back)
+    except ValueError as e:
+        assert "overflows float32" in str(e)
+        peaks = [gl_lighting_reference(eye, normals, lights, model, mat, neg)[2]
+                 for mat, neg in ((front, False), (back, True))]
+        assert max(peaks) > 1e37, peaks
+        return
     assert got_f.dtype == F32 and got_f.shape == (len(eye), 4)
     assert (got_b is None) == (not model.two_side)
     faces = [(got_f, front, False)] + ([(got_b, back, True)] if model.two_side else [])
     for got, mat, negate in faces:
-        want, ok = gl_lighting_reference(eye, normals, lights, model, mat, negate)
+        want, ok, _ = gl_lighting_reference(eye, normals, lights, model, mat, negate)
         # ~40 float32 operations per light, each within u; a power x**s turns a relative error e of x
         # into s*e, so the exponents (up to 128 + 40) scale the bound; colours are at most 1.
         # Measured over 1500 scenes: at most 1.6 of this unit, 600u = 3.6e-5 absolute.
@@ -880,6 +890,44 @@ def test_colour_to_fixed_is_the_colour_rounded_once_to_its_format(c, frac):
     lo = exact.numerator // exact.denominator
     up = exact - lo > Fraction(1, 2) or (exact - lo == Fraction(1, 2) and lo % 2 == 1)
     assert got == lo + up < 2**24
+
+
+def nearest_float32(exact: Fraction) -> np.float32:
+    """The float32 nearest to an exact rational, ties to the even mantissa."""
+    f = F32(float(exact))
+    candidates = [np.nextafter(f, F32(-np.inf)), f, np.nextafter(f, F32(np.inf))]
+    return min(candidates, key=lambda c: (abs(Fraction(float(c)) - exact), int(np.array(c).view(np.int32)) & 1))
+
+
+finite32 = st.floats(float(F32(-1e15)), float(F32(1e15)), width=32, allow_subnormal=False)
+
+
+@settings(max_examples=300)
+@given(a=finite32, b=finite32, c=finite32)
+def test_fma32_is_the_exact_product_and_sum_rounded_once(a, b, c):
+    exact = Fraction(float(a)) * Fraction(float(b)) + Fraction(float(c))
+    got = ge.fma32(f32([a]), f32([b]), f32([c]))[0]
+    assert got == nearest_float32(exact), (a, b, c)
+
+
+def test_fma32_differs_from_a_product_then_a_sum_where_the_product_rounds():
+    # (1 + 2**-12)**2 = 1 + 2**-11 + 2**-24: alone, the product rounds to 1 + 2**-11 in float32 (a tie
+    # at a step of 2**-23, to even), so adding -(1 + 2**-11) gives 0 unfused and 2**-24 fused
+    a, c = f32([1 + 2**-12]), f32([-(1 + 2**-11)])
+    assert (a * a + c)[0] == 0 and ge.fma32(a, a, c)[0] == F32(2**-24)
+
+
+@given(st.lists(st.tuples(*[st.integers(-64, 64).map(lambda v: v / 64)] * 3), min_size=1, max_size=8),
+       st.integers(0, 8), st.integers(1, 64), st.integers(1, 64))
+def test_the_llvmpipe_window_transform_is_the_multiply_add_one_where_both_are_exact(points, sb, vw, vh):
+    """Clip coordinates on a coarse dyadic grid with w = 1: every operation of both transforms is
+    exact, so llvmpipe's (1 / w, fused multiply-add, y down then turned up) and the multiply-add
+    one (x / w, product then sum, y up) snap every vertex alike."""
+    clip = f32([[x, y, z, 1.0] for x, y, z in points])
+    viewport, height = (3, 5, vw, vh), vh + 9
+    plain = ge.to_window(clip, viewport, (0.0, 1.0), sb, 24)
+    llvm = ge.to_window(clip, viewport, (0.0, 1.0), sb, 24, "llvmpipe", height)
+    assert all(np.array_equal(p, q) for p, q in zip(plain, llvm))
 
 
 def test_colour_to_fixed_refuses_more_than_16_fraction_bits():

@@ -69,7 +69,8 @@ from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwin
                                                      normal_matrix, normalize, ortho_matrix, rotate_matrix,
                                                      scale_matrix, subpixmap_matrix, transform, transform_normals,
                                                      translate_matrix, window_matrix)
-from archsim.units.geometry_engine.window import colour_to_fixed, colour_to_unorm8, raster_position, to_window, window_coordinates
+from archsim.units.geometry_engine.window import (colour_to_fixed, colour_to_unorm8, fma32, raster_position, to_window,
+                                                 window_coordinates, window_coordinates_llvmpipe)
 from archsim.units.vertex_reorganizer import assemble
 
 __all__ = ["FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
@@ -77,6 +78,7 @@ __all__ = ["FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "Li
            "eye_spot_direction", "frustum_matrix", "genwindow_matrix", "identity", "light_vertices", "mat_mul",
            "normal_matrix", "normalize", "ortho_matrix", "outcodes", "process", "raster_position", "rotate_matrix", "scale_matrix",
            "subpixmap_matrix", "to_window", "transform", "transform_normals", "translate_matrix", "window_coordinates",
+           "window_coordinates_llvmpipe", "fma32",
            "window_matrix"]
 
 
@@ -131,6 +133,8 @@ class GeometryState:
     subpixel_bits: int
     depth_bits: int
     colour_frac_bits: int = 0  # geometry.colour_frac_bits: the colours' bits below the 8-bit LSB
+    window_transform: str = "multiply-add"  # geometry.window_transform (window.WINDOW_TRANSFORMS)
+    window_height: int = 0  # the window's height in pixels (the llvmpipe transform measures y down from its top)
 
 
 @dataclass
@@ -251,7 +255,8 @@ def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, Geom
         # Only the vertices that surviving triangles use go on (clipping keeps rejected ones in place).
         used, remap = _compact(tris2)
         clip2, attrs2, tris2 = clip2[used], attrs2[used], remap[tris2]
-    out.X, out.Y, out.Z = to_window(clip2, state.viewport, state.depth_range, state.subpixel_bits, state.depth_bits)
+    out.X, out.Y, out.Z = to_window(clip2, state.viewport, state.depth_range, state.subpixel_bits, state.depth_bits,
+                                    state.window_transform, state.window_height)
     out.triangles, out.source = tris2, src
     if not state.flat:
         out.front = colour_to_fixed(attrs2[:, :4], state.colour_frac_bits)

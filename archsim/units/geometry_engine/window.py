@@ -48,20 +48,75 @@ def _window_kernel(c, half, centre, out):
     return True
 
 
-def to_window(clip, viewport, depth_range, subpixel_bits: int, depth_bits: int):
+def fma32(a, b, c) -> np.ndarray:
+    """float32 fused multiply-add, a * b + c rounded once to nearest-even float32 (arrays of float32).
+
+    The float64 product of two float32s is exact (48 bits); s = p + c in float64 is rounded, and
+    TwoSum gives its error e exactly, so the exact sum is s + e. Rounding s to float32 gives the
+    rounding of s + e unless s lies exactly on a midpoint between two float32s (then |s - m| = 0 <
+    |e| decides which side the exact sum is on; otherwise |s - m| >= one float64 step > |e|)."""
+    a, b, c = (np.asarray(v, F32) for v in (a, b, c))
+    p = a.astype(np.float64) * b.astype(np.float64)
+    c64 = c.astype(np.float64)
+    s = p + c64
+    bb = s - p
+    e = (p - (s - bb)) + (c64 - bb)
+    with np.errstate(over="ignore"):
+        r = s.astype(F32)
+        up, down = np.nextafter(r, F32(np.inf)), np.nextafter(r, F32(-np.inf))
+    r64 = r.astype(np.float64)
+    r = np.where((s == (r64 + up.astype(np.float64)) / 2) & (e > 0), up, r)
+    r = np.where((s == (r64 + down.astype(np.float64)) / 2) & (e < 0), down, r)
+    return r
+
+
+def window_coordinates_llvmpipe(clip, viewport, depth_range, height: int):
+    """Window coordinates as Mesa's llvmpipe computes them (its draw module's viewport transform,
+    draw_llvm.c generate_viewport, with the y-down viewport the state tracker gives a window-system
+    framebuffer): rw = 1 / w, then xd = x * rw and xw = fma(xd, vw / 2, vx + vw / 2), and in the
+    y-down frame y' = fma(yd, -vh / 2, height - vy - vh / 2), z likewise with (far - near) / 2 and
+    (near + far) / 2; everything float32, the fused multiply-add rounded once (fma32). Returns
+    (xw, y', zw), float32 (n,) each: y' is measured down from the window's top."""
+    c = np.asarray(clip, dtype=F32)
+    if c.ndim != 2 or c.shape[1] != 4:
+        raise ValueError(f"window_coordinates: expected (n, 4) clip coordinates, got shape {c.shape}")
+    if not (np.all(np.isfinite(c)) and np.all(c[:, 3] != 0)):
+        raise ValueError("window_coordinates: vertices must be finite with w != 0 (clip them first)")
+    vx, vy, vw, vh = (int(v) for v in viewport)
+    near, far = F32(depth_range[0]), F32(depth_range[1])
+    rw = F32(1) / c[:, 3]
+    hx, hy = F32(vw) / _TWO, F32(vh) / _TWO
+    half = np.array([hx, -hy, (far - near) / _TWO], F32)
+    centre = np.array([F32(vx) + hx, F32(height) - (F32(vy) + hy), (near + far) / _TWO], F32)
+    return tuple(fma32(c[:, a] * rw, half[a], centre[a]) for a in range(3))
+
+
+WINDOW_TRANSFORMS = ("multiply-add", "llvmpipe")
+
+
+def to_window(clip, viewport, depth_range, subpixel_bits: int, depth_bits: int,
+              transform: str = "multiply-add", height: int = 0):
     """Snapped window coordinates (X, Y, Z), int64 (n,) each.
 
     X = round-half-even(xw * 2**subpixel_bits), Y likewise: exact (float64 of a float32 times a power
     of two is exact). Z = round-half-even(zw * (2**depth_bits - 1)), exact too (a 24-bit float32
     mantissa times an integer below 2**29 fits float64's 53 bits), clamped to [0, 2**depth_bits - 1].
+    transform "multiply-add" is window_coordinates; "llvmpipe" is window_coordinates_llvmpipe, whose
+    y' is snapped in its y-down frame and turned up exactly, Y = height * 2**subpixel_bits - Y'
+    (round-half-even is symmetric, so this is snapping y' where llvmpipe snaps it).
     """
     if not 0 <= depth_bits <= 29:
         raise ValueError(f"to_window: depth_bits must be in [0, 29] for exact snapping, got {depth_bits}")
-    xyz = np.stack(window_coordinates(clip, viewport, depth_range))  # (3, n) float32, views of one array
+    if transform == "llvmpipe":
+        xyz = np.stack(window_coordinates_llvmpipe(clip, viewport, depth_range, height))
+    else:
+        xyz = np.stack(window_coordinates(clip, viewport, depth_range))  # (3, n) float32, views of one array
     zmax = (1 << depth_bits) - 1
     # one rounding of the three, each scaled exactly first (a power of two; z's integer, see above)
     scale = np.array([[1 << subpixel_bits], [1 << subpixel_bits], [zmax]], np.float64)
     X, Y, Z = round_scaled_float(xyz.astype(np.float64) * scale, 0, Rounding.NEAREST_EVEN)
+    if transform == "llvmpipe":
+        Y = (height << subpixel_bits) - Y
     return X, Y, np.clip(Z, 0, zmax)
 
 
