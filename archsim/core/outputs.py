@@ -7,6 +7,7 @@ no half-finished results folder.
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import tempfile
@@ -44,26 +45,48 @@ def write_text(path: Path, text: str) -> None:
     atomic_write(path, lambda f: f.write(text.encode("utf-8")))
 
 
+# The PNG chunks matplotlib's imsave wrote (archsim wrote its PNGs so until it used Pillow directly): an RGBA
+# image, opaque, 100 dpi, and its Software text. Writing the same chunks keeps every PNG byte for byte what
+# it was, without the second of importing matplotlib.
+_PNG_DPI = 100
+
+
+@functools.cache
+def _png_software() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return f"Matplotlib version{version('matplotlib')}, https://matplotlib.org/"
+    except PackageNotFoundError:
+        return "archsim"
+
+
 def write_png(path: Path, rgba: np.ndarray) -> None:
-    """An RGBA8 framebuffer image (row 0 at the bottom, as OpenGL stores it) as an RGB PNG.
+    """An RGBA8 framebuffer image (row 0 at the bottom, as OpenGL stores it) as a PNG.
 
-    The PNG shows what the display shows: the colour planes, top row first. Alpha is kept in the
-    framebuffer but not displayed, so it is not written.
+    The PNG shows what the display shows: the colour planes, top row first, fully opaque. Alpha is kept
+    in the framebuffer but not displayed, so it is not written (every pixel's alpha is 255).
     """
-    from matplotlib import image as mpimg  # imported here: only runs that write images pay for it
+    from PIL import Image, PngImagePlugin  # Pillow, matplotlib's own dependency: a tenth of its import time
 
-    rgb = np.ascontiguousarray(rgba[::-1, :, :3])
-    atomic_write(path, lambda f: mpimg.imsave(f, rgb, format="png"))
+    h, w = rgba.shape[:2]
+    out = np.empty((h, w, 4), np.uint8)
+    out[..., :3] = rgba[::-1, :, :3]
+    out[..., 3] = 255
+    image = Image.frombuffer("RGBA", (w, h), out, "raw", "RGBA", 0, 1)
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", _png_software())
+    atomic_write(path, lambda f: image.save(f, format="png", pnginfo=info, dpi=(_PNG_DPI, _PNG_DPI)))
 
 
 def read_png(path: Path) -> np.ndarray:
-    """A PNG written by write_png back to uint8 RGB rows bottom to top (for tests and reports)."""
-    from matplotlib import image as mpimg
+    """A PNG (as write_png writes them, or any 8-bit one) back to uint8 RGB rows bottom to top (for
+    tests and reports)."""
+    from PIL import Image
 
-    img = mpimg.imread(path, format="png")
-    if img.dtype != np.uint8:
-        img = np.round(img * 255).astype(np.uint8)
-    return np.ascontiguousarray(img[::-1, :, :3])
+    with Image.open(path) as img:
+        rgb = np.asarray(img.convert("RGB"))
+    return np.ascontiguousarray(rgb[::-1])
 
 
 class ResultDir:
