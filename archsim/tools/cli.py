@@ -32,7 +32,12 @@ def _add_set(p: argparse.ArgumentParser) -> None:
                         "the value is read as TOML (a bare word is a string); may be repeated")
 
 
-def build_parser() -> argparse.ArgumentParser:
+COMMANDS = ("run", "config", "docs", "generate", "import", "stats", "sweep", "report")
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """archsim's parser; given the subcommand about to run (`command`), only the parsers it needs: the
+    generate parser and the sweep parser's help import their modules (0.8 s), which `run` never uses."""
     p = argparse.ArgumentParser(
         prog="archsim",
         description="archsim: a cycle-level simulator of the SGI VGX framebuffer and its accumulation buffer "
@@ -42,10 +47,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     _add_run_commands(sub)
-    from archsim.generators.cli import add_parser as add_generate_parser
+    if command in (None, "generate"):
+        from archsim.generators.cli import add_parser as add_generate_parser
 
-    add_generate_parser(sub)
-    _add_workload_commands(sub)
+        add_generate_parser(sub)
+    _add_workload_commands(sub, sweep_help=command in (None, "sweep"))
     return p
 
 
@@ -77,8 +83,8 @@ def _add_run_commands(sub) -> None:
     d.add_argument("--check", action="store_true", help="only check that the files are up to date (exit 1 if not)")
 
 
-def _add_workload_commands(sub) -> None:
-    """import, stats, sweep and report."""
+def _add_workload_commands(sub, sweep_help: bool = True) -> None:
+    """import, stats, sweep (its description with the sweep file's format if sweep_help) and report."""
     im = sub.add_parser("import", help="an apitrace capture of an OpenGL 1.x program as an archsim trace",
                         description="Read CAPTURE (apitrace's binary format, snappy or gzip, versions 0 to 6) and "
                                     "write TRACE (JSON Lines and its .npz): the GL 1.x calls archsim models as trace "
@@ -101,8 +107,12 @@ def _add_workload_commands(sub) -> None:
     sd.add_argument("a", metavar="A", help="stats.json, or a results folder holding one")
     sd.add_argument("b", metavar="B", help="stats.json, or a results folder holding one")
 
-    from archsim.analysis.sweep import help_text as sweep_help
+    if sweep_help:
+        from archsim.analysis.sweep import help_text
 
+        sweep_format = "\n\n" + help_text()
+    else:
+        sweep_format = ""
     s = sub.add_parser("sweep", help="run every point of a sweep (configs x overrides x technique options); "
                                      "resumable, on local processes or a Dask cluster",
                        description=textwrap.fill(
@@ -111,7 +121,7 @@ def _add_workload_commands(sub) -> None:
                            "frames, stats and result into DIR/points/<key>/. Points already finished in DIR "
                            "are not run again, so an interrupted sweep resumes where it stopped. A point that "
                            "fails is recorded in its error.txt; the others go on and the exit status is 1.",
-                           100) + "\n\n" + sweep_help(),
+                           100) + sweep_format,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("sweep", metavar="SWEEP.toml", help="the sweep file (format below), e.g. configs/sweeps/tiny.toml")
     s.add_argument("-o", "--out", required=True, metavar="DIR",
@@ -139,7 +149,8 @@ def _add_workload_commands(sub) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
     args, unknown = parser.parse_known_args(argv)
     if unknown and args.command != "generate":
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
