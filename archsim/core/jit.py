@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import sys
 import types
 
 import numpy as np
@@ -77,6 +78,116 @@ def _register_helpers() -> None:
             _registered.add(fn)
 
 
+_builds: dict[int, str] = {}  # id of each build's numba dispatcher -> the build's name
+
+
+def _use_light_cache(dispatcher) -> None:
+    """Give the dispatcher numba's own on-disk cache minus its first-use set-up on a cache hit.
+
+    Numba's cache refreshes its target context before loading a compiled kernel: it imports and
+    registers every implementation numba has (and SciPy's BLAS, and any extension's entry points),
+    what type inference and lowering need, 1.3-2.6 s in a process, spent even when every kernel comes
+    from the cache. Loading machine code needs only numba's runtime (NRT: what compiled code calls to
+    allocate arrays), which is what this cache initialises; a kernel that does compile goes through
+    numba's compiler, which refreshes the context itself. Where numba's internals are not as expected
+    (another numba version) the dispatcher keeps numba's own cache."""
+    light = _light_cache_class()
+    if light is not None and type(getattr(dispatcher, "_cache", None)) is light.__base__:
+        dispatcher._cache = light(dispatcher.py_func)
+
+
+@functools.cache
+def _light_cache_class():
+    try:
+        from numba.core.caching import FunctionCache
+        from numba.core.runtime import rtsys
+    except ImportError:
+        return None
+    if not all(hasattr(FunctionCache, name) for name in ("_load_overload", "_guard_against_spurious_io_errors")):
+        return None
+
+    class LightCache(FunctionCache):
+        def load_overload(self, sig, target_context):
+            rtsys.initialize(target_context)
+            with self._guard_against_spurious_io_errors():
+                return self._load_overload(sig, target_context)
+
+    return LightCache
+
+
+NOTICE = ("archsim: compiling numba kernels for the first time (up to a minute; they are cached for later "
+          "runs, and `archsim warmup` compiles them all ahead)")
+
+
+class _CompileNotice:
+    """Listens to numba's compile events, which numba raises only when it compiles (a kernel loaded
+    from its cache raises none): the first compile of one of our builds prints NOTICE on stderr, once
+    per process; on a terminal each build's compile then shows its name and time so far on one line,
+    which it clears when done (tqdm)."""
+
+    def __init__(self):
+        self.said = False
+        self.depth = 0  # numba compiles a kernel's helpers and numpy functions inside its own compile
+        self.compiled = 0
+        self.bar = None
+        self.stop = None
+
+    def on_start(self, name: str) -> None:
+        self.depth += 1
+        if self.depth > 1:
+            return
+        if not self.said:
+            self.said = True
+            print(NOTICE, file=sys.stderr, flush=True)
+        self.compiled += 1
+        if sys.stderr.isatty():
+            self._show(name)
+
+    def on_end(self) -> None:
+        self.depth -= 1
+        if self.depth == 0 and self.bar is not None:
+            self.stop.set()
+            self.ticker.join()
+            self.bar.close()
+            self.bar = None
+
+    def _show(self, name: str) -> None:
+        import threading
+
+        from tqdm import tqdm
+
+        self.bar = tqdm(desc=f"  compiling {name} (kernel {self.compiled})", bar_format="{desc}: {elapsed}",
+                        leave=False, file=sys.stderr)
+        self.stop = threading.Event()
+
+        def tick(bar=self.bar, stop=self.stop):
+            while not stop.wait(0.5):
+                bar.refresh()
+
+        self.ticker = threading.Thread(target=tick, daemon=True)
+        self.ticker.start()
+
+
+_notice = _CompileNotice()
+
+
+@functools.cache
+def _listen_to_compiles() -> None:
+    from numba.core import event
+
+    class Listener(event.Listener):
+        def on_start(self, ev):
+            name = _builds.get(id(ev.data["dispatcher"]))
+            if name is not None:
+                _notice.on_start(name)
+
+        def on_end(self, ev):
+            if id(ev.data["dispatcher"]) in _builds:
+                _notice.on_end()
+
+    event.register("numba:compile", Listener())
+
+
 # A parallel kernel whose work (see Kernel) is below this runs its serial build, unless it names its
 # own threshold: a parallel launch costs tens of microseconds, more than a small draw call's whole loop.
 PARALLEL_MIN = 4096
@@ -117,7 +228,11 @@ class Kernel:
                                    fn.__defaults__, fn.__closure__)
         build.__qualname__ = fn.__qualname__ + suffix
         build.__module__ = fn.__module__
-        return numba.njit(cache=True, nogil=True, parallel=parallel)(build)
+        dispatcher = numba.njit(cache=True, nogil=True, parallel=parallel)(build)
+        _use_light_cache(dispatcher)
+        _builds[id(dispatcher)] = fn.__qualname__ + (" (parallel)" if parallel else "")
+        _listen_to_compiles()
+        return dispatcher
 
     @property
     def jit(self):
