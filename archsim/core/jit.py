@@ -75,7 +75,48 @@ def _register_helpers() -> None:
     for fn in _helpers:
         if fn not in _registered:
             register_jitable(inline="always")(fn)
+            if os.environ.get("ARCHSIM_TYPING_MEMO", "1") != "0":
+                _memoize_typing(fn)
             _registered.add(fn)
+
+
+def _memoize_typing(fn) -> None:
+    """Type each call of helper fn once per argument types, not once per look.
+
+    Numba types an inlined helper's call by running its front end and type inference on the helper
+    (and, inside, on each helper it calls) every time type inference looks at the call, which it
+    does on every pass over the kernel until the types settle: in the fragment kernel about ten times
+    per call site, most of its compile time. The typing depends only on the argument types, and
+    numba keeps one inlining record per argument types (the template's _inline_overloads) whatever
+    the number of looks, so the first answer serves every later look: the kernels are the same code,
+    only typed once (the fragment kernel's serial build: the same machine code, compiled in half the
+    time). ARCHSIM_TYPING_MEMO=0 in the environment types as numba does, to compare. Where numba's
+    registry is not as expected this does nothing."""
+    try:
+        from numba.core.typing.templates import builtin_registry
+    except ImportError:
+        return
+    for func, ty in getattr(builtin_registry, "globals", ()):
+        if func is fn:
+            for template in getattr(ty, "templates", ()):
+                if "generic" in vars(template) or hasattr(template, "_archsim_memo"):
+                    continue
+                template._archsim_memo = {}
+                template.generic = _memoized_generic(template.generic)
+
+
+def _memoized_generic(generic):
+    def memoized(self, args, kws):
+        key = (self.context, tuple(args), tuple(sorted(kws.items())) if kws else ())
+        memo = type(self)._archsim_memo
+        if key not in memo:
+            sig = generic(self, args, kws)
+            if sig is None:
+                return None
+            memo[key] = sig
+        return memo[key]
+
+    return memoized
 
 
 _builds: dict[int, str] = {}  # id of each build's numba dispatcher -> the build's name
@@ -278,6 +319,11 @@ def threads() -> int:
     import numba
 
     return numba.get_num_threads()
+
+
+def compiled() -> int:
+    """How many kernel builds numba has compiled in this process (not counting those loaded from its cache)."""
+    return _notice.compiled
 
 
 def enabled() -> bool:
