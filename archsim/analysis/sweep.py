@@ -809,6 +809,9 @@ def _init_process() -> None:
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, stop)
+    from archsim.core import jit
+
+    jit.show_compile_progress(False)  # the sweep's own bar is on the terminal; the compile notice stays
 
 
 def _run_local(pending: list[Point], workers: int, worker, on_done) -> None:
@@ -817,16 +820,20 @@ def _run_local(pending: list[Point], workers: int, worker, on_done) -> None:
     executor = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=_process_context(),
                                    initializer=_init_process)
     try:
-        futures = {executor.submit(worker, p): p for p in pending}
-        for f in as_completed(futures):
-            point = futures.pop(f)
-            try:
-                outcome = f.result()
-            except KeyboardInterrupt:
-                raise
-            except BaseException as e:  # the worker process died, or the worker raised
-                outcome = _failure(point, e)
-            on_done(point, outcome)
+        # The first point runs alone: on an empty numba cache it compiles the kernels that the points
+        # share, which the other processes then load from the cache rather than all compiling them at
+        # once (on 2 cores the tiny sweep took 259 s so); with the cache warm it costs one point's time.
+        for batch in (pending[:1], pending[1:]):
+            futures = {executor.submit(worker, p): p for p in batch}
+            for f in as_completed(futures):
+                point = futures.pop(f)
+                try:
+                    outcome = f.result()
+                except KeyboardInterrupt:
+                    raise
+                except BaseException as e:  # the worker process died, or the worker raised
+                    outcome = _failure(point, e)
+                on_done(point, outcome)
     except BaseException:
         # Stop the points still running (their results would be dropped anyway) before shutdown,
         # which forgets the processes; without this the interpreter's exit waits for every point

@@ -170,6 +170,7 @@ class _CompileNotice:
         self.said = False
         self.depth = 0  # numba compiles a kernel's helpers and numpy functions inside its own compile
         self.compiled = 0
+        self.progress = True  # show_compile_progress
         self.bar = None
         self.stop = None
 
@@ -181,7 +182,7 @@ class _CompileNotice:
             self.said = True
             print(NOTICE, file=sys.stderr, flush=True)
         self.compiled += 1
-        if sys.stderr.isatty():
+        if self.progress and sys.stderr.isatty():
             self._show(name)
 
     def on_end(self) -> None:
@@ -319,6 +320,11 @@ def threads() -> int:
     import numba
 
     return numba.get_num_threads()
+
+
+def show_compile_progress(show: bool) -> None:
+    """Whether a compile shows its progress line on a terminal (the one-line notice is always printed)."""
+    _notice.progress = show
 
 
 def compiled() -> int:
