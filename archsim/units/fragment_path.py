@@ -32,7 +32,7 @@ import numpy as np
 from archsim.core import jit
 from archsim.core.config import RasterConfig
 from archsim.core.fixedpoint import ROUNDING_CODE, Rounding
-from archsim.core.jit import fixed_tuple, prange
+from archsim.core.jit import fixed_tuple
 from archsim.units import image_engine, interleave
 from archsim.units.area_engine import Spans, start_value
 from archsim.units.image_engine import STATE_CODES, test_fragment, write_colour
@@ -59,9 +59,9 @@ def pack_raster(setup: Setup, n_targets: int) -> np.ndarray:
     return raster
 
 
-@jit.kernel(parallel=True, work="groups", min_work=2)
+@jit.kernel
 def fragment_kernel(sx, sy, length, row, triangles, planes, raster, codes, engine_x, engine_y, depth, stencil,
-                    colour0, colour1, groups, engine, result, table):
+                    colour0, colour1, groups, g_first, g_last, engine, result, table):
     """Every span iterated as span_processor.iterate_spans does, from the Area Engine's start values
     (area_engine.start_value, computed here where they are consumed), each fragment handed straight to
     its image engine (image_engine.test_fragment, then write_colour into the RASTER_TARGETS colour
@@ -69,8 +69,8 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, raster, codes, engin
 
     Fragments of one pixel must meet the engines in order, and pixels of different columns mod
     `groups` are disjoint, so the pixels are split into `groups` sets by column (x mod groups) and each
-    set is walked in span order by its own iteration of a parallel loop: the result is the same for
-    every number of groups. Writes each fragment's engine and outcome (0 passed, 1 stencil failed, 2
+    set is walked in span order, here sets g_first to g_last - 1 (process runs the sets on threads,
+    each call releasing the GIL): the result is the same for every number of groups. Writes each fragment's engine and outcome (0 passed, 1 stencil failed, 2
     depth failed) at its index in span order, and per group the (engine, outcome) counts into table
     (groups, engines, 3); returns the number of clamped values. A pixel's engine is engine_x[x] +
     engine_y[y] (interleave.engine_code is a sum of a column's part and a row's part), two lookups
@@ -86,7 +86,7 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, raster, codes, engin
     all_starts = np.empty((groups, P), np.int64)
     scratch = np.empty((groups, 4, 4), np.int64)  # per group: source, destination and the two factors
     all_values = np.empty((groups, P), np.int64)
-    for g in prange(groups):
+    for g in range(g_first, g_last):
         values = all_values[g]
         start = all_starts[g]
         src, dst, fs, fd = scratch[g, 0], scratch[g, 1], scratch[g, 2], scratch[g, 3]
@@ -120,6 +120,25 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, raster, codes, engin
                 result[i] = outcome
                 table[g, e, outcome] += 1
     return clamps
+
+
+_threads = None  # the pool that runs a large draw call's column groups side by side
+
+
+def _run_groups(args: tuple, groups: int, outputs: tuple) -> int:
+    """fragment_kernel over every column group: in one call, or one call per group on a pool of
+    jit.threads() threads (the kernel releases the GIL); returns the clamped values. One serial build
+    serves both, where a parallel build (numba's prange) took a second compile of the kernel, 60 s on
+    2 cores, and ran a group at half the serial build's speed."""
+    global _threads
+    if groups == 1 or not jit.enabled():
+        return fragment_kernel(*args, groups, 0, groups, *outputs)
+    if _threads is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _threads = ThreadPoolExecutor(max_workers=jit.threads(), thread_name_prefix="archsim-fragments")
+    calls = [_threads.submit(fragment_kernel, *args, groups, g, g + 1, *outputs) for g in range(groups)]
+    return sum(int(call.result()) for call in calls)
 
 
 @dataclass
@@ -157,9 +176,9 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
                                                   cfg_raster.image_engine_interleave)
     codes = image_engine.state_codes(state, framebuffer.cfg.stencil_bits)
     depth, stencil = image_engine.tested_buffers(state, framebuffer)
-    clamps = fragment_kernel(spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes,
-                             pack_raster(setup, len(targets)), codes, engine_x, engine_y, depth, stencil, *buffers,
-                             groups, engine, result, table)
+    clamps = _run_groups((spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes,
+                          pack_raster(setup, len(targets)), codes, engine_x, engine_y, depth, stencil, *buffers),
+                         groups, (engine, result, table))
     per_engine = table.sum(axis=0)
     outcomes = image_engine.account(per_engine, result, state, len(draw_buffers), framebuffer, counts)
     return PathResult(work=SpanWork(spans=spans.n, fragments=nf, parameter_clamps=int(clamps)),
