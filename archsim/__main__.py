@@ -1,5 +1,3 @@
-import sys
+from archsim.tools.cli import entry
 
-from archsim.tools.cli import main
-
-sys.exit(main())
+entry()

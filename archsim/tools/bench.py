@@ -7,11 +7,22 @@ seconds per pass and fragments per second of the functional models alone (`archs
 timing model, the two in turns in one run after a warm-up of each (numba compiles its kernels once and caches them).
 Mesa's software OpenGL renders this kind of workload at about 7-10 ms a pass (llvmpipe) and 30-130 ms
 (softpipe) on this class of machine; the side-by-side comparison with Mesa is a separate script.
+
+The start-up benchmark: python -m archsim.tools.bench --startup [--trace T] [--config C] [--repeat N] [--cold]
+times `archsim run CONFIG TRACE` as a user does, a new process each time, with numba's cache warm, and splits
+its time: the interpreter, the imports (archsim, numpy), numba's import, loading the kernels from numba's
+cache, the work, and the output (PNGs, stats). --cold runs it on an empty numba cache (a new folder given
+as NUMBA_CACHE_DIR, the project's own cache untouched): the first run's time, compiles included.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -90,13 +101,97 @@ def run_once(trace, config, timing: bool = True) -> tuple[float, dict]:
     return time.perf_counter() - t0, stats.totals()
 
 
+# Run in a new process by startup(): `archsim run` (archsim.tools.cli.main) with clocks around its parts. Kernel
+# loading is the time numba spends loading the kernels from its cache (its dispatchers' first calls), output
+# the time writing files; the work is the rest of the run.
+_STARTUP_DRIVER = r"""
+import json, sys, time
+t0 = time.perf_counter()
+from archsim.tools import cli, run as run_mod
+from archsim.core import outputs
+t_imports = time.perf_counter()
+import numba.core.dispatcher
+t_numba = time.perf_counter()
+spent = {"load": 0.0, "output": 0.0}
+def clocked(fn, key):
+    def wrapped(*a, **k):
+        t = time.perf_counter()
+        try:
+            return fn(*a, **k)
+        finally:
+            spent[key] += time.perf_counter() - t
+    return wrapped
+numba.core.dispatcher.Dispatcher._compile_for_args = clocked(numba.core.dispatcher.Dispatcher._compile_for_args, "load")
+run_mod.write_png = clocked(outputs.write_png, "output")
+run_mod.write_text = clocked(outputs.write_text, "output")
+from archsim.core import jit
+status = cli.main(sys.argv[1:])
+t_end = time.perf_counter()
+print(json.dumps({"status": status, "imports": t_imports - t0, "numba": t_numba - t_imports, "load": spent["load"],
+                  "output": spent["output"], "work": t_end - t_numba - spent["load"] - spent["output"],
+                  "in_process": t_end - t0, "compiled": jit.compiled()}))
+"""
+
+
+def _python(code_or_args: list[str], env=None) -> tuple[float, str]:
+    t = time.perf_counter()
+    done = subprocess.run([sys.executable, *code_or_args], capture_output=True, text=True, env=env, cwd=ROOT)
+    wall = time.perf_counter() - t
+    if done.returncode != 0:
+        raise SystemExit(f"bench: {' '.join(code_or_args[:3])} failed:\n{done.stderr}")
+    return wall, done.stdout
+
+
+def startup(config: str, trace: str, repeat: int, cold: bool) -> None:
+    """Time `archsim run CONFIG TRACE` in new processes; print the split (module docstring)."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
+    with tempfile.TemporaryDirectory() as tmp:
+        run_args = ["run", config, trace, "-o", str(Path(tmp) / "out")]
+        if cold:
+            walls, splits = [], []
+            for i in range(repeat):
+                cold_env = {**env, "NUMBA_CACHE_DIR": str(Path(tmp) / f"numba-cache-{i}")}
+                wall, out = _python(["-c", _STARTUP_DRIVER, *run_args], cold_env)
+                walls.append(wall)
+                splits.append(json.loads(out.strip().splitlines()[-1]))
+            print(f"archsim bench --startup --cold: archsim run {config} {trace}, an empty numba cache each time")
+            for wall, split in zip(walls, splits):
+                print(f"  {wall:7.1f} s wall, {split['compiled']} kernel builds compiled "
+                      f"({split['load']:.1f} s in numba's compile or load)")
+            return
+        _python(["-m", "archsim", *run_args], env)  # warm numba's cache (compiles what is missing)
+        rows: dict[str, list[float]] = {}
+        for _ in range(repeat):  # the bare interpreter, the command as a user runs it and the split, in turns
+            rows.setdefault("interpreter (python -c pass)", []).append(_python(["-c", "pass"], env)[0])
+            rows.setdefault("archsim run, wall", []).append(_python(["-m", "archsim", *run_args], env)[0])
+            wall, out = _python(["-c", _STARTUP_DRIVER, *run_args], env)
+            split = json.loads(out.strip().splitlines()[-1])
+            split["rest"] = wall - split["in_process"] - rows["interpreter (python -c pass)"][-1]
+            for key, name in (("imports", "imports (archsim, numpy)"), ("numba", "numba's import"),
+                              ("load", "kernels loaded from the cache"), ("work", "work"),
+                              ("output", "output (PNGs, stats)"), ("rest", "the rest (exit, site, ...)")):
+                rows.setdefault(name, []).append(split[key])
+    bytecode = "off (PYTHONDONTWRITEBYTECODE: every import compiles its source)" if sys.dont_write_bytecode else "on"
+    print(f"archsim bench --startup: archsim run {config} {trace}, numba's cache warm, {repeat} runs of each "
+          f"(median, min-max); Python's bytecode cache {bytecode}; {os.cpu_count()} CPUs, load average "
+          f"{os.getloadavg()[0]:.1f}")
+    for name, values in rows.items():
+        print(f"  {name:<32} {statistics.median(values):6.3f} s  ({min(values):.3f}-{max(values):.3f})")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m archsim.tools.bench", description=__doc__.split("\n\n")[0])
+    p.add_argument("--startup", action="store_true", help="the start-up benchmark instead (module docstring)")
+    p.add_argument("--trace", default="traces/fig2-point-sampled.jsonl", help="--startup: the trace (default: fig2)")
+    p.add_argument("--cold", action="store_true", help="--startup: on an empty numba cache (compiles included)")
     p.add_argument("--passes", type=int, default=64, help="accumulation passes (default 64)")
     p.add_argument("--triangles", type=int, default=10_000, help="triangles in the scene (default 10000)")
     p.add_argument("--repeat", type=int, default=3, help="timed runs after the warm-up; the best is reported")
     p.add_argument("--config", default=str(ROOT / "configs" / "vgx.toml"), help="machine config")
     args = p.parse_args(argv)
+    if args.startup:
+        startup(args.config, args.trace, args.repeat, args.cold)
+        return 0
     config = load_config(args.config)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.jsonl"

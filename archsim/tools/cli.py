@@ -3,6 +3,7 @@
     archsim run CONFIG TRACE -o DIR [--set section.key=value ...]
     archsim config CONFIG [--set ...]          print the fully resolved config
     archsim docs [--check]                     regenerate (or check) configs/README.md, traces/README.md
+    archsim warmup [CONFIG ...]                compile every numba kernel ahead of time (once per install)
     archsim import CAPTURE.trace -o TRACE.jsonl [--frames A:B] [--strict]
                                                an apitrace capture of a GL 1.x program as a trace
     archsim generate TECHNIQUE [options] -o TRACE   write a trace of one of the paper's techniques
@@ -32,7 +33,7 @@ def _add_set(p: argparse.ArgumentParser) -> None:
                         "the value is read as TOML (a bare word is a string); may be repeated")
 
 
-COMMANDS = ("run", "config", "docs", "generate", "import", "stats", "sweep", "report")
+COMMANDS = ("run", "config", "docs", "warmup", "generate", "import", "stats", "sweep", "report")
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -81,6 +82,16 @@ def _add_run_commands(sub) -> None:
                                    "reference (traces/README.md), generated from the declarations in the code.")
     d.add_argument("--root", default=".", help="project folder holding configs/ and traces/ (default: .)")
     d.add_argument("--check", action="store_true", help="only check that the files are up to date (exit 1 if not)")
+
+    w = sub.add_parser("warmup", help="compile every numba kernel ahead of time (once per install; about two "
+                                      "minutes), so that no run waits for a compile",
+                       description="Compile every numba kernel build that runs, sweeps and reports use, by running a "
+                                   "small workload made for it on each machine config (the project's configs/ when "
+                                   "present), and keep them in numba's cache (__pycache__ beside the sources). "
+                                   "Without it the first run compiles what it needs, and says so. A second warmup "
+                                   "takes seconds.")
+    w.add_argument("configs", nargs="*", metavar="CONFIG",
+                   help="machine configs to warm up for (default: configs/vgx.toml, vgx-base.toml, gl-mesa.toml)")
 
 
 def _add_workload_commands(sub, sweep_help: bool = True) -> None:
@@ -196,6 +207,10 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 out = report(args.dir, args.out, references=lambda p: reference_of(p.technique, p.options))
             print(f"archsim report: {out / 'index.html'} and {out / 'report.md'}")
+        elif args.command == "warmup":
+            from archsim.tools.warmup import warmup
+
+            warmup(args.configs or None, log=lambda line: print(line, flush=True))
         elif args.command == "docs":
             from archsim.tools.docs import write_docs
 
@@ -212,5 +227,22 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def entry() -> None:
+    """The `archsim` command (and python -m archsim): main, then a quick exit. The interpreter's own
+    exit tears down every module and object, numba's and LLVM's among them (0.2 s of a 1.3 s run);
+    here the exit handlers run and the output is flushed, and then the process ends."""
+    status = main()
+    import atexit
+    import os
+
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more can be said
+            pass
+    os._exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -1,0 +1,95 @@
+"""`archsim warmup`: compile archsim's numba kernels ahead of time, so that no later run waits for them.
+
+Numba compiles a kernel the first time it is called with a new signature and keeps the machine code
+in __pycache__ beside the source (cache=True); every later process loads it in milliseconds. A first
+run on an empty cache compiles what that run needs (the fragment path's builds are the bulk of it);
+warmup compiles every build the runs, sweeps and reports use, in one process, by running a small
+workload made for it: the run path on each machine config (the project's configs/ when they are
+there, else the built-in defaults), on a large window and a small one (the parallel and serial
+builds), and the ground truth of the antialias scenes (box and Gaussian filters, exact and sampled).
+A second warmup finds everything cached and takes seconds.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIGS = ("vgx.toml", "vgx-base.toml", "gl-mesa.toml")
+
+
+def _write_trace(path: Path, size: int, mesh: int, convolve: bool) -> None:
+    """A frame of a lit, z-buffered mesh (mesh triangles, some clipped by the near plane), a large
+    flat triangle and a small one, accumulated, loaded, added to, scaled, convolved (if `convolve`:
+    the fixed arithmetic has it, Mesa's has not) and returned."""
+    from archsim.core.trace import TraceWriter
+    from archsim.tools.bench import wavy_mesh
+
+    pos, nrm, idx = wavy_mesh(mesh)
+    big = np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]], np.float32)
+    small = np.array([[0.0, 0.0, 0.0], [0.02, 0.0, 0.0], [0.0, 0.02, 0.0]], np.float32)
+    with TraceWriter(path, (size, size), description="archsim warmup") as w:
+        w.cmd("viewport", 0, 0, size, size)
+        w.cmd("clear_accum", 0.0, 0.0, 0.0, 0.0)
+        w.cmd("clear", ["color", "depth", "accum"])
+        w.cmd("enable", "depth_test")
+        w.cmd("draw_arrays", "triangles", {"vertex": big})
+        w.cmd("draw_arrays", "triangles", {"vertex": small})
+        w.cmd("accum", "accumulate", 0.5)
+        w.cmd("matrix_mode", "projection")
+        w.cmd("frustum", -0.6, 0.6, -0.6, 0.6, 1.0, 10.0)
+        w.cmd("matrix_mode", "modelview")
+        w.cmd("light", 0, "position", [0.5, 1.0, 1.0, 0.0])
+        for cap in ("lighting", "light0"):
+            w.cmd("enable", cap)
+        w.cmd("shade_model", "smooth")
+        w.cmd("translate", 0.0, 0.0, -1.5)
+        w.cmd("rotate", -60.0, 1.0, 0.0, 0.0)
+        w.cmd("clear", ["color", "depth"])
+        w.cmd("draw_elements", "triangles", idx, {"vertex": pos, "normal": nrm})
+        w.cmd("accum", "accumulate", 0.5)
+        w.cmd("accum", "add", 0.1)
+        w.cmd("accum", "mult", 0.9)
+        if convolve:
+            w.cmd("accum_convolve", [0.0, 0.125, 0.0, 0.125, 0.5, 0.125, 0.0, 0.125, 0.0])
+        w.cmd("accum", "load", 1.0)
+        w.cmd("accum", "return", 1.0)
+        w.cmd("swap")
+
+
+def warmup(configs: list[str] | None = None, log=print) -> int:
+    """Compile (or load) every kernel build; log one line per step; return the builds numba compiled."""
+    from archsim.analysis.reference import reference_of
+    from archsim.core import jit
+    from archsim.core.config import build_config, load_config
+    from archsim.core.trace import read_trace
+    from archsim.machine import Machine
+
+    if configs is None:
+        found = [ROOT / "configs" / name for name in CONFIGS if (ROOT / "configs" / name).exists()]
+        machines = [(str(p), load_config(p)) for p in found] or [("the built-in defaults", build_config({}))]
+    else:
+        machines = [(c, load_config(c)) for c in configs]
+    before, t0 = jit.compiled(), time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        traces = {}
+        for convolve in (True, False):
+            for size, mesh in ((256, 3000), (16, 8)):  # parallel builds on the large window, serial on the small
+                path = Path(tmp) / f"warmup-{size}-{convolve}.jsonl"
+                _write_trace(path, size, mesh, convolve)
+                traces.setdefault(convolve, []).append(read_trace(path))
+        for name, cfg in machines:
+            for trace in traces[cfg.accum.arithmetic == "fixed"]:
+                Machine(cfg, trace).run(lambda index, rgba: None)
+            log(f"archsim warmup: {name}: the run path ready ({time.perf_counter() - t0:.0f} s)")
+    for scene in ("checkerboard", "polygons"):  # exact and sampled ground truth
+        for filter in ("box", "gaussian"):
+            reference_of("antialias", {"scene": scene, "size": 8, "filter": filter})
+    compiled = jit.compiled() - before
+    log(f"archsim warmup: the references ready; {compiled} kernel builds compiled, the rest were cached "
+        f"({time.perf_counter() - t0:.0f} s)")
+    return compiled
