@@ -20,6 +20,7 @@ import contextlib
 import functools
 import os
 import sys
+import time
 import types
 
 import numpy as np
@@ -170,6 +171,7 @@ class _CompileNotice:
         self.said = False
         self.depth = 0  # numba compiles a kernel's helpers and numpy functions inside its own compile
         self.compiled = 0
+        self.seconds = 0.0  # spent compiling our builds
         self.progress = True  # show_compile_progress
         self.bar = None
         self.stop = None
@@ -182,11 +184,14 @@ class _CompileNotice:
             self.said = True
             print(NOTICE, file=sys.stderr, flush=True)
         self.compiled += 1
+        self.started = time.perf_counter()
         if self.progress and sys.stderr.isatty():
             self._show(name)
 
     def on_end(self) -> None:
         self.depth -= 1
+        if self.depth == 0:
+            self.seconds += time.perf_counter() - self.started
         if self.depth == 0 and self.bar is not None:
             self.stop.set()
             self.ticker.join()
@@ -330,6 +335,11 @@ def show_compile_progress(show: bool) -> None:
 def compiled() -> int:
     """How many kernel builds numba has compiled in this process (not counting those loaded from its cache)."""
     return _notice.compiled
+
+
+def compile_seconds() -> float:
+    """The time numba has spent compiling kernel builds in this process."""
+    return _notice.seconds
 
 
 def enabled() -> bool:

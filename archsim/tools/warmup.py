@@ -90,6 +90,6 @@ def warmup(configs: list[str] | None = None, log=print) -> int:
         for filter in ("box", "gaussian"):
             reference_of("antialias", {"scene": scene, "size": 8, "filter": filter})
     compiled = jit.compiled() - before
-    log(f"archsim warmup: the references ready; {compiled} kernel builds compiled, the rest were cached "
-        f"({time.perf_counter() - t0:.0f} s)")
+    log(f"archsim warmup: the references ready; {compiled} kernel builds compiled "
+        f"({jit.compile_seconds():.0f} s of compiling), the rest were cached ({time.perf_counter() - t0:.0f} s)")
     return compiled
