@@ -211,7 +211,7 @@ class TestFusedPath(FragmentPathSpec):
 
 
 class TestFusedPathInColumnGroups(TestFusedPath):
-    """The fused path split into 3 column groups: its parallel build."""
+    """The fused path split into 3 column groups: each group a call of the kernel, on the pool's threads."""
 
     groups = 3
 
