@@ -102,8 +102,8 @@ def run_once(trace, config, timing: bool = True) -> tuple[float, dict]:
 
 
 # Run in a new process by startup(): `archsim run` (archsim.tools.cli.main) with clocks around its parts. Kernel
-# loading is the time numba spends loading the kernels from its cache (its dispatchers' first calls), output
-# the time writing files; the work is the rest of the run.
+# loading is the time numba spends loading the kernels from its cache (each build's load_overload), output the
+# time writing files; the work is the rest of the run.
 _STARTUP_DRIVER = r"""
 import json, sys, time
 t0 = time.perf_counter()
@@ -121,15 +121,17 @@ def clocked(fn, key):
         finally:
             spent[key] += time.perf_counter() - t
     return wrapped
-numba.core.dispatcher.Dispatcher._compile_for_args = clocked(numba.core.dispatcher.Dispatcher._compile_for_args, "load")
+from archsim.core import jit
+light = jit._light_cache_class()  # the cache archsim's kernels load from (numba's own if None)
+cache = light if light is not None else __import__("numba.core.caching").core.caching.FunctionCache
+cache.load_overload = clocked(cache.load_overload, "load")
 run_mod.write_png = clocked(outputs.write_png, "output")
 run_mod.write_text = clocked(outputs.write_text, "output")
-from archsim.core import jit
 status = cli.main(sys.argv[1:])
 t_end = time.perf_counter()
 print(json.dumps({"status": status, "imports": t_imports - t0, "numba": t_numba - t_imports, "load": spent["load"],
                   "output": spent["output"], "work": t_end - t_numba - spent["load"] - spent["output"],
-                  "in_process": t_end - t0, "compiled": jit.compiled()}))
+                  "in_process": t_end - t0, "compiled": jit.compiled(), "compile_seconds": jit.compile_seconds()}))
 """
 
 
@@ -156,8 +158,8 @@ def startup(config: str, trace: str, repeat: int, cold: bool) -> None:
                 splits.append(json.loads(out.strip().splitlines()[-1]))
             print(f"archsim bench --startup --cold: archsim run {config} {trace}, an empty numba cache each time")
             for wall, split in zip(walls, splits):
-                print(f"  {wall:7.1f} s wall, {split['compiled']} kernel builds compiled "
-                      f"({split['load']:.1f} s in numba's compile or load)")
+                print(f"  {wall:7.1f} s wall, {split['compiled']} kernel builds compiled in "
+                      f"{split['compile_seconds']:.1f} s")
             return
         _python(["-m", "archsim", *run_args], env)  # warm numba's cache (compiles what is missing)
         rows: dict[str, list[float]] = {}
