@@ -1,9 +1,11 @@
 """The kernels' runtime (archsim.core.jit): numba stays unimported until a kernel compiles, a build binds
-the stand-ins (prange, fixed_tuple) to numba's own without touching the kernel's module, and a parallel
-kernel's build is chosen by the work its named argument measures."""
+the stand-ins (prange, fixed_tuple) to numba's own without touching the kernel's module, a parallel
+kernel's build is chosen by the work its named argument measures, and a compile (never a cache load)
+says so once on stderr."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -70,3 +72,34 @@ def test_the_work_must_be_one_of_the_arguments():
     with pytest.raises(TypeError, match="work='count'"):
         Kernel(_scaled, parallel=True, work="count")
     assert Kernel(_scaled, parallel=True).work == "n"  # undeclared: the first argument
+
+
+KERNEL_MODULE = '''
+import numpy as np
+from archsim.core.jit import helper, kernel
+
+@helper
+def twice(x):
+    return 2 * x
+
+@kernel
+def total(a):
+    s = 0
+    for i in range(a.shape[0]):
+        s += twice(a[i])
+    return s
+'''
+
+
+def test_the_compile_notice_is_one_line_when_numba_compiles_and_none_when_it_loads(tmp_path):
+    (tmp_path / "notice_kernels.py").write_text(KERNEL_MODULE)
+    code = ("import numpy as np, notice_kernels as k; from archsim.core import jit; "
+            "print(k.total(np.arange(5)), k.total(np.arange(5.0)), jit.compiled())")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"),
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(tmp_path), os.environ.get("PYTHONPATH")]))}
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+            for _ in range(2)]
+    assert runs[0].stdout.split() == ["20", "20.0", "2"]  # two signatures compiled, one notice
+    assert runs[0].stderr.splitlines() == [jit.NOTICE]
+    assert runs[1].stdout.split() == ["20", "20.0", "0"]  # both loaded from numba's cache: nothing said
+    assert runs[1].stderr == ""
