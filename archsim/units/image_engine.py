@@ -244,6 +244,8 @@ def process(xs, ys, zs, rgba, state: FragmentState, framebuffer, draw_buffers: t
     caller does that once per frame, not once per draw call)."""
     result = np.zeros(xs.shape[0], np.int8)
     codes = state_codes(state, framebuffer.cfg.stencil_bits)
+    # contiguous arrays whatever the caller's views: one compiled signature of each kernel, not one per layout
+    xs, ys, zs, rgba = (np.ascontiguousarray(a) for a in (xs, ys, zs, rgba))
     depth_stencil_kernel(xs, ys, zs, *tested_buffers(state, framebuffer), codes, result)
     passed = result == 0
     if any(state.colour_mask):

@@ -254,7 +254,7 @@ def _int_array(a, name: str) -> np.ndarray:
     a = np.asarray(a)
     if a.size and not np.issubdtype(a.dtype, np.integer):
         raise ValueError(f"{name} must be an integer array (snapped fixed point), not {a.dtype}")
-    return a.astype(np.int64, copy=False)
+    return np.ascontiguousarray(a, dtype=np.int64)  # one layout: one compiled signature of setup_triangles
 
 
 def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int) -> Setup:
