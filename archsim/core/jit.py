@@ -19,6 +19,8 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import sys
+import time
 import types
 
 import numpy as np
@@ -74,7 +76,163 @@ def _register_helpers() -> None:
     for fn in _helpers:
         if fn not in _registered:
             register_jitable(inline="always")(fn)
+            if os.environ.get("ARCHSIM_TYPING_MEMO", "1") != "0":
+                _memoize_typing(fn)
             _registered.add(fn)
+
+
+def _memoize_typing(fn) -> None:
+    """Type each call of helper fn once per argument types, not once per look.
+
+    Numba types an inlined helper's call by running its front end and type inference on the helper
+    (and, inside, on each helper it calls) every time type inference looks at the call, which it
+    does on every pass over the kernel until the types settle: in the fragment kernel about ten times
+    per call site, most of its compile time. The typing depends only on the argument types, and
+    numba keeps one inlining record per argument types (the template's _inline_overloads) whatever
+    the number of looks, so the first answer serves every later look: the kernels are the same code,
+    only typed once (the fragment kernel's serial build: the same machine code, compiled in half the
+    time). ARCHSIM_TYPING_MEMO=0 in the environment types as numba does, to compare. Where numba's
+    registry is not as expected this does nothing."""
+    try:
+        from numba.core.typing.templates import builtin_registry
+    except ImportError:
+        return
+    for func, ty in getattr(builtin_registry, "globals", ()):
+        if func is fn:
+            for template in getattr(ty, "templates", ()):
+                if "generic" in vars(template) or hasattr(template, "_archsim_memo"):
+                    continue
+                template._archsim_memo = {}
+                template.generic = _memoized_generic(template.generic)
+
+
+def _memoized_generic(generic):
+    def memoized(self, args, kws):
+        key = (self.context, tuple(args), tuple(sorted(kws.items())) if kws else ())
+        memo = type(self)._archsim_memo
+        if key not in memo:
+            sig = generic(self, args, kws)
+            if sig is None:
+                return None
+            memo[key] = sig
+        return memo[key]
+
+    return memoized
+
+
+_builds: dict[int, str] = {}  # id of each build's numba dispatcher -> the build's name
+
+
+def _use_light_cache(dispatcher) -> None:
+    """Give the dispatcher numba's own on-disk cache minus its first-use set-up on a cache hit.
+
+    Numba's cache refreshes its target context before loading a compiled kernel: it imports and
+    registers every implementation numba has (and SciPy's BLAS, and any extension's entry points),
+    what type inference and lowering need, 1.3-2.6 s in a process, spent even when every kernel comes
+    from the cache. Loading machine code needs only numba's runtime (NRT: what compiled code calls to
+    allocate arrays), which is what this cache initialises; a kernel that does compile goes through
+    numba's compiler, which refreshes the context itself. Where numba's internals are not as expected
+    (another numba version) the dispatcher keeps numba's own cache."""
+    light = _light_cache_class()
+    if light is not None and type(getattr(dispatcher, "_cache", None)) is light.__base__:
+        dispatcher._cache = light(dispatcher.py_func)
+
+
+@functools.cache
+def _light_cache_class():
+    try:
+        from numba.core.caching import FunctionCache
+        from numba.core.runtime import rtsys
+    except ImportError:
+        return None
+    if not all(hasattr(FunctionCache, name) for name in ("_load_overload", "_guard_against_spurious_io_errors")):
+        return None
+
+    class LightCache(FunctionCache):
+        def load_overload(self, sig, target_context):
+            rtsys.initialize(target_context)
+            with self._guard_against_spurious_io_errors():
+                return self._load_overload(sig, target_context)
+
+    return LightCache
+
+
+NOTICE = ("archsim: compiling numba kernels for the first time (up to a minute; they are cached for later "
+          "runs, and `archsim warmup` compiles them all ahead)")
+
+
+class _CompileNotice:
+    """Listens to numba's compile events, which numba raises only when it compiles (a kernel loaded
+    from its cache raises none): the first compile of one of our builds prints NOTICE on stderr, once
+    per process; on a terminal each build's compile then shows its name and time so far on one line,
+    which it clears when done (tqdm)."""
+
+    def __init__(self):
+        self.said = False
+        self.depth = 0  # numba compiles a kernel's helpers and numpy functions inside its own compile
+        self.compiled = 0
+        self.seconds = 0.0  # spent compiling our builds
+        self.progress = True  # show_compile_progress
+        self.bar = None
+        self.stop = None
+
+    def on_start(self, name: str) -> None:
+        self.depth += 1
+        if self.depth > 1:
+            return
+        if not self.said:
+            self.said = True
+            print(NOTICE, file=sys.stderr, flush=True)
+        self.compiled += 1
+        self.started = time.perf_counter()
+        if self.progress and sys.stderr.isatty():
+            self._show(name)
+
+    def on_end(self) -> None:
+        self.depth -= 1
+        if self.depth == 0:
+            self.seconds += time.perf_counter() - self.started
+        if self.depth == 0 and self.bar is not None:
+            self.stop.set()
+            self.ticker.join()
+            self.bar.close()
+            self.bar = None
+
+    def _show(self, name: str) -> None:
+        import threading
+
+        from tqdm import tqdm
+
+        self.bar = tqdm(desc=f"  compiling {name} (kernel {self.compiled})", bar_format="{desc}: {elapsed}",
+                        leave=False, file=sys.stderr)
+        self.stop = threading.Event()
+
+        def tick(bar=self.bar, stop=self.stop):
+            while not stop.wait(0.5):
+                bar.refresh()
+
+        self.ticker = threading.Thread(target=tick, daemon=True)
+        self.ticker.start()
+
+
+_notice = _CompileNotice()
+
+
+@functools.cache
+def _listen_to_compiles() -> None:
+    from numba.core import event
+
+    class Listener(event.Listener):
+        def on_start(self, ev):
+            name = _builds.get(id(ev.data["dispatcher"]))
+            if name is not None:
+                _notice.on_start(name)
+
+        def on_end(self, ev):
+            if id(ev.data["dispatcher"]) in _builds:
+                _notice.on_end()
+
+    event.register("numba:compile", Listener())
 
 
 # A parallel kernel whose work (see Kernel) is below this runs its serial build, unless it names its
@@ -117,7 +275,11 @@ class Kernel:
                                    fn.__defaults__, fn.__closure__)
         build.__qualname__ = fn.__qualname__ + suffix
         build.__module__ = fn.__module__
-        return numba.njit(cache=True, nogil=True, parallel=parallel)(build)
+        dispatcher = numba.njit(cache=True, nogil=True, parallel=parallel)(build)
+        _use_light_cache(dispatcher)
+        _builds[id(dispatcher)] = fn.__qualname__ + (" (parallel)" if parallel else "")
+        _listen_to_compiles()
+        return dispatcher
 
     @property
     def jit(self):
@@ -163,6 +325,21 @@ def threads() -> int:
     import numba
 
     return numba.get_num_threads()
+
+
+def show_compile_progress(show: bool) -> None:
+    """Whether a compile shows its progress line on a terminal (the one-line notice is always printed)."""
+    _notice.progress = show
+
+
+def compiled() -> int:
+    """How many kernel builds numba has compiled in this process (not counting those loaded from its cache)."""
+    return _notice.compiled
+
+
+def compile_seconds() -> float:
+    """The time numba has spent compiling kernel builds in this process."""
+    return _notice.seconds
 
 
 def enabled() -> bool:

@@ -3,6 +3,7 @@
     archsim run CONFIG TRACE -o DIR [--set section.key=value ...]
     archsim config CONFIG [--set ...]          print the fully resolved config
     archsim docs [--check]                     regenerate (or check) configs/README.md, traces/README.md
+    archsim warmup [CONFIG ...]                compile every numba kernel ahead of time (once per install)
     archsim import CAPTURE.trace -o TRACE.jsonl [--frames A:B] [--strict]
                                                an apitrace capture of a GL 1.x program as a trace
     archsim generate TECHNIQUE [options] -o TRACE   write a trace of one of the paper's techniques
@@ -52,7 +53,12 @@ def _add_set(p: argparse.ArgumentParser) -> None:
                         "the value is read as TOML (a bare word is a string); may be repeated")
 
 
-def build_parser() -> argparse.ArgumentParser:
+COMMANDS = ("run", "config", "docs", "warmup", "generate", "import", "stats", "sweep", "report")
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """archsim's parser; given the subcommand about to run (`command`), only the parsers it needs: the
+    generate parser and the sweep parser's help import their modules (0.8 s), which `run` never uses."""
     p = Parser(
         prog="archsim",
         description="archsim: a cycle-level simulator of the SGI VGX framebuffer and its accumulation buffer "
@@ -62,10 +68,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     _add_run_commands(sub)
-    from archsim.generators.cli import add_parser as add_generate_parser
+    if command in (None, "generate"):
+        from archsim.generators.cli import add_parser as add_generate_parser
 
-    add_generate_parser(sub)
-    _add_workload_commands(sub)
+        add_generate_parser(sub)
+    _add_workload_commands(sub, sweep_help=command in (None, "sweep"))
     return p
 
 
@@ -96,9 +103,19 @@ def _add_run_commands(sub) -> None:
     d.add_argument("--root", default=".", help="project folder holding configs/ and traces/ (default: .)")
     d.add_argument("--check", action="store_true", help="only check that the files are up to date (exit 1 if not)")
 
+    w = sub.add_parser("warmup", help="compile every numba kernel ahead of time (once per install; about two "
+                                      "minutes), so that no run waits for a compile",
+                       description="Compile every numba kernel build that runs, sweeps and reports use, by running a "
+                                   "small workload made for it on each machine config (the project's configs/ when "
+                                   "present), and keep them in numba's cache (__pycache__ beside the sources). "
+                                   "Without it the first run compiles what it needs, and says so. A second warmup "
+                                   "takes seconds.")
+    w.add_argument("configs", nargs="*", metavar="CONFIG",
+                   help="machine configs to warm up for (default: configs/vgx.toml, vgx-base.toml, gl-mesa.toml)")
 
-def _add_workload_commands(sub) -> None:
-    """import, stats, sweep and report."""
+
+def _add_workload_commands(sub, sweep_help: bool = True) -> None:
+    """import, stats, sweep (its description with the sweep file's format if sweep_help) and report."""
     im = sub.add_parser("import", help="an apitrace capture of an OpenGL 1.x program as an archsim trace",
                         description="Read CAPTURE (apitrace's binary format, snappy or gzip, versions 0 to 6) and "
                                     "write TRACE (JSON Lines and its .npz): the GL 1.x calls archsim models as trace "
@@ -121,8 +138,12 @@ def _add_workload_commands(sub) -> None:
     sd.add_argument("a", metavar="A", help="stats.json, or a results folder holding one")
     sd.add_argument("b", metavar="B", help="stats.json, or a results folder holding one")
 
-    from archsim.analysis.sweep import help_text as sweep_help
+    if sweep_help:
+        from archsim.analysis.sweep import help_text
 
+        sweep_format = "\n\n" + help_text()
+    else:
+        sweep_format = ""
     s = sub.add_parser("sweep", help="run every point of a sweep (configs x overrides x technique options); "
                                      "resumable, on local processes or a Dask cluster",
                        description=textwrap.fill(
@@ -131,7 +152,7 @@ def _add_workload_commands(sub) -> None:
                            "frames, stats and result into DIR/points/<key>/. Points already finished in DIR "
                            "are not run again, so an interrupted sweep resumes where it stopped. A point that "
                            "fails is recorded in its error.txt; the others go on and the exit status is 1.",
-                           100) + "\n\n" + sweep_help(),
+                           100) + sweep_format,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("sweep", metavar="SWEEP.toml", help="the sweep file (format below), e.g. configs/sweeps/tiny.toml")
     s.add_argument("-o", "--out", required=True, metavar="DIR",
@@ -161,7 +182,8 @@ def _add_workload_commands(sub) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
     try:
         args, unknown = parser.parse_known_args(argv)
         if unknown and args.command != "generate":
@@ -223,6 +245,10 @@ def _command(parser, args, unknown) -> int:
             else:
                 out = report(args.dir, args.out, references=lambda p: reference_of(p.technique, p.options))
             print(f"archsim report: {out / 'index.html'} and {out / 'report.md'}")
+        elif args.command == "warmup":
+            from archsim.tools.warmup import warmup
+
+            warmup(args.configs or None, log=lambda line: print(line, flush=True))
         elif args.command == "docs":
             from archsim.tools.docs import write_docs
 
@@ -240,5 +266,22 @@ def _command(parser, args, unknown) -> int:
     return 0
 
 
+def entry() -> None:
+    """The `archsim` command (and python -m archsim): main, then a quick exit. The interpreter's own
+    exit tears down every module and object, numba's and LLVM's among them (0.2 s of a 1.3 s run);
+    here the exit handlers run and the output is flushed, and then the process ends."""
+    status = main()
+    import atexit
+    import os
+
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more can be said
+            pass
+    os._exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
