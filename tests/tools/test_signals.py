@@ -34,10 +34,18 @@ def _slow_trace(path: Path) -> str:
     return str(path)
 
 
+def _default_signals() -> None:
+    """In the child: SIGINT and SIGTERM as a terminal gives them. A suite started in the background by
+    a non-interactive shell inherits SIGINT ignored, which Python then leaves ignored (no
+    KeyboardInterrupt): archsim rightly respects that, but these tests are about the default."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _start(args, **kw) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     return subprocess.Popen([sys.executable, "-m", "archsim", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, **kw)
+                            stderr=subprocess.PIPE, text=True, env=env, preexec_fn=_default_signals, **kw)
 
 
 def _wait_for(predicate, seconds=120.0):
