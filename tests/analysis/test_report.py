@@ -32,10 +32,22 @@ def swept(tmp_path_factory):
     return folder / "out"
 
 
-def test_report_has_every_plot_in_html_and_markdown(swept, tmp_path, capsys):
-    assert main(["report", str(swept), "-o", str(tmp_path / "r")]) == 0
-    page = (tmp_path / "r" / "index.html").read_text()
-    md = (tmp_path / "r" / "report.md").read_text()
+@pytest.fixture(scope="module")
+def reported(swept, tmp_path_factory):
+    """The sweep's report, made once (21 plots: about 25 s) for the tests that read it; (folder, stdout)."""
+    import contextlib
+    import io
+
+    folder, out = tmp_path_factory.mktemp("reported") / "r", io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["report", str(swept), "-o", str(folder)]) == 0
+    return folder, out.getvalue()
+
+
+def test_report_has_every_plot_in_html_and_markdown(reported):
+    folder, stdout = reported
+    page = (folder / "index.html").read_text()
+    md = (folder / "report.md").read_text()
     for heading in SECTIONS:
         assert f"<h2>{heading}</h2>" in page and f"## {heading}" in md, heading
     figures = re.findall(r"!\[[^\]]*\]\((figure-\d+\.png)\)", md)
@@ -46,14 +58,14 @@ def test_report_has_every_plot_in_html_and_markdown(swept, tmp_path, capsys):
     assert md.count("## Costliest draw calls: point") == 12 and "## Bandwidth per memory, per point" in md
     assert page.count('<img alt="figure') == len(figures) and page.count("data:image/png;base64,") == len(figures)
     for f in figures:
-        assert (tmp_path / "r" / f).stat().st_size > 1000
+        assert (folder / f).stat().st_size > 1000
     # every caption names its config and trace
     captions = re.findall(r"\*Figure \d+\.\* (.*)", md)
     assert len(captions) == len(figures) and all("config" in c and "antialias" in c for c in captions)
-    assert "archsim report" in capsys.readouterr().out
+    assert "archsim report" in stdout
 
 
-def test_report_points_table_and_slopes(swept, tmp_path):
+def test_report_points_table_and_slopes(swept, reported):
     _, points = load(swept)
     assert len(points) == 12 and all(p.error and p.error["rmse"] > 0 for p in points)
     assert {p.config for p in points} == {str(ROOT / "configs" / c) for c in ("vgx.toml", "vgx-base.toml")}
@@ -61,8 +73,7 @@ def test_report_points_table_and_slopes(swept, tmp_path):
     by = {(Path(p.config).name, p.options["pattern"], p.samples): p.seconds for p in points}
     ratios = [by[("vgx-base.toml", "jittered", n)] / by[("vgx.toml", "jittered", n)] for n in (1, 4, 16)]
     assert all(r > 1 for r in ratios)
-    main(["report", str(swept), "-o", str(tmp_path / "r")])
-    md = (tmp_path / "r" / "report.md").read_text()
+    md = (reported[0] / "report.md").read_text()
     table = md.split("## Points\n", 1)[1].split("\n## ", 1)[0]
     rows = [line for line in table.splitlines() if line.startswith("| ") and "vgx" in line and "toml |" in line]
     assert len([r for r in rows if re.match(r"\| [0-9a-f]{10} \|", r)]) == 12
