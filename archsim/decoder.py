@@ -226,29 +226,23 @@ def _viewport(d: Decoder, cmd):
     d.state.viewport = (cmd["x"], cmd["y"], cmd["width"], cmd["height"])
 
 
-def _clamped01(name: str, attribute: str, *keys: str):
-    """A setter that stores its arguments clamped to [0, 1], as glDepthRange and glClearDepth do."""
+def _assign(name: str, attribute: str, *keys: str, clamp01: bool = False):
+    """A setter that stores its arguments (one, or a tuple of several) in a GLState attribute; clamp01:
+    each clamped to [0, 1] first, as glDepthRange and glClearDepth do."""
     def apply(d: Decoder, cmd):
-        values = tuple(min(max(float(cmd[k]), 0.0), 1.0) for k in keys)
+        values = tuple(min(max(float(cmd[k]), 0.0), 1.0) if clamp01 else cmd[k] for k in keys)
         setattr(d.state, attribute, values[0] if len(keys) == 1 else values)
     setter(name)(apply)
 
 
-def _assign(name: str, attribute: str, *keys: str):
-    """A setter that stores its arguments (one, or a tuple of several) in a GLState attribute."""
-    def apply(d: Decoder, cmd):
-        setattr(d.state, attribute, cmd[keys[0]] if len(keys) == 1 else tuple(cmd[k] for k in keys))
-    setter(name)(apply)
-
-
 _assign("scissor", "scissor", "x", "y", "width", "height")
-_clamped01("depth_range", "depth_range", "near", "far")
+_assign("depth_range", "depth_range", "near", "far", clamp01=True)
 _assign("cull_face", "cull_face", "face")
 _assign("front_face", "front_face", "winding")
 _assign("shade_model", "shade_model", "mode")
 _assign("matrix_mode", "matrix_mode", "mode")
 _assign("clear_color", "clear_colour", "r", "g", "b", "a")
-_clamped01("clear_depth", "clear_depth", "depth")
+_assign("clear_depth", "clear_depth", "depth", clamp01=True)
 _assign("clear_stencil", "clear_stencil", "value")
 _assign("clear_accum", "clear_accum", "r", "g", "b", "a")
 _assign("draw_buffer", "draw_buffer", "buffer")

@@ -103,10 +103,10 @@ class Machine:
         # (_execute names it), never warnings; the arithmetic that means to produce them says so
         # (np.errstate). Set once for the commands: entering np.errstate costs several microseconds,
         # a state command's whole budget.
-        self._caller_errstate = np.geterr()
+        caller = np.geterr()
         with np.errstate(over="raise", invalid="raise", divide="raise"):
             for cmd in self.trace.commands:
-                self._step(cmd, on_frame)
+                self._step(cmd, on_frame, caller)
         if self.decoder.inside:
             raise TraceError(f"{self.trace.path}: the trace ends inside begin/end (no end command)")
         self.chain.update_engine_work()
@@ -119,8 +119,9 @@ class Machine:
         self.stats.add_timing(frames, totals, self.timing.schema(), self.timing.clock_khz / 1000, DRAW_COLUMNS)
         return self.stats
 
-    def _step(self, cmd: Command, on_frame) -> None:
-        """One command: executed, its record timed, and a displayed frame handed on."""
+    def _step(self, cmd: Command, on_frame, caller: dict) -> None:
+        """One command: executed, its record timed, and a displayed frame handed on (to on_frame, in
+        the caller's floating-point error mode)."""
         record = self._execute(cmd)
         if record is not None:
             record.traffic, record.line = self.traffic.take(), cmd.line
@@ -132,7 +133,7 @@ class Machine:
             self.chain.update_engine_work()
             index = len(self.stats.frames)
             self.stats.end_frame({"frame": index, "line": cmd.line})
-            with np.errstate(**self._caller_errstate):  # the caller's frame handler, in the caller's mode
+            with np.errstate(**caller):
                 on_frame(index, self.framebuffer.colour["front"])
 
     def _execute(self, cmd: Command) -> Record | None:

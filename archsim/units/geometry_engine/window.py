@@ -13,6 +13,13 @@ from archsim.units.geometry_engine.lighting import _clamp01
 from archsim.units.geometry_engine.transform import F32, _TWO, transform
 
 
+def _clip_array(clip) -> np.ndarray:
+    c = np.asarray(clip, dtype=F32)
+    if c.ndim != 2 or c.shape[1] != 4:
+        raise ValueError(f"window_coordinates: expected (n, 4) clip coordinates, got shape {c.shape}")
+    return c
+
+
 def window_coordinates(clip, viewport, depth_range):
     """Window coordinates (xw, yw, zw), float32 (n,) each, of clip coordinates (n, 4).
 
@@ -20,9 +27,7 @@ def window_coordinates(clip, viewport, depth_range):
     cx = f32(vx) + hx (likewise hy, cy), hz = (f32(far) - f32(near)) / 2, cz = (f32(near) + f32(far)) / 2;
     per vertex xw = xd * hx + cx, yw = yd * hy + cy, zw = zd * hz + cz (product, then sum).
     """
-    c = np.asarray(clip, dtype=F32)
-    if c.ndim != 2 or c.shape[1] != 4:
-        raise ValueError(f"window_coordinates: expected (n, 4) clip coordinates, got shape {c.shape}")
+    c = _clip_array(clip)
     vx, vy, vw, vh = (int(v) for v in viewport)
     near, far = F32(depth_range[0]), F32(depth_range[1])
     hx, hy = F32(vw) / _TWO, F32(vh) / _TWO
@@ -77,9 +82,7 @@ def window_coordinates_llvmpipe(clip, viewport, depth_range, height: int):
     y-down frame y' = fma(yd, -vh / 2, height - vy - vh / 2), z likewise with (far - near) / 2 and
     (near + far) / 2; everything float32, the fused multiply-add rounded once (fma32). Returns
     (xw, y', zw), float32 (n,) each: y' is measured down from the window's top."""
-    c = np.asarray(clip, dtype=F32)
-    if c.ndim != 2 or c.shape[1] != 4:
-        raise ValueError(f"window_coordinates: expected (n, 4) clip coordinates, got shape {c.shape}")
+    c = _clip_array(clip)
     if not (np.all(np.isfinite(c)) and np.all(c[:, 3] != 0)):
         raise ValueError("window_coordinates: vertices must be finite with w != 0 (clip them first)")
     vx, vy, vw, vh = (int(v) for v in viewport)
