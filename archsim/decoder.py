@@ -23,11 +23,11 @@ from archsim.core.trace import Command
 from archsim.memory.framebuffer import Box, Framebuffer
 from archsim.units import geometry_engine as ge
 from archsim.units.image_engine import FragmentState
-from archsim.units.poly_engine import COORD_LIMIT
+from archsim.units.poly_engine import coord_limit
 from archsim.units.vertex_reorganizer import ReorganizerState
 
 MATRIX_STACK_DEPTH = 32  # Mesa's depth for both stacks (OpenGL's minimum is 32 and 2)
-MAX_VIEWPORT = 8192  # pixels; with COORD_LIMIT, what the raster arithmetic's headroom is proven for
+MAX_VIEWPORT = 8192  # pixels; with poly_engine.coord_limit, what the raster arithmetic's headroom is proven for
 # The commands allowed between begin and end (OpenGL 1.1 section 2.6.3, the subset the trace has).
 BETWEEN_BEGIN_END = ("vertex", "color", "normal", "material", "end")
 
@@ -137,7 +137,7 @@ class Decoder:
                                         st.shade_model == "flat", st.viewport, st.depth_range,
                                         cfg.geometry.subpixel_bits, cfg.framebuffer.depth_bits,
                                         cfg.geometry.colour_frac_bits, cfg.geometry.window_transform,
-                                        self.window.y1)
+                                        self.window.y1, cfg.raster.interpolation == "llvmpipe")
             self._snapshot = DrawSnapshot(geometry, ReorganizerState(st.front_face, "cull_face" in st.enabled,
                                                                      st.cull_face),
                                           st.fragment, self.box(), Framebuffer.targets(st.draw_buffer))
@@ -204,9 +204,10 @@ def viewport_problem(config: Config, x: int, y: int, width: int, height: int) ->
     A viewport larger than the framebuffer is legal (GL draws what falls in the window) and a zero
     size draws nothing; what is refused is the raster arithmetic's headroom (poly_engine HEADROOM):
     clipped vertices lie in the viewport's rectangle, which must stay inside |x|, |y| < 2**17
-    subpixel units, its sides below that, and within MAX_VIEWPORT pixels."""
+    subpixel units (2**20 with raster.interpolation "llvmpipe", which sets up no fixed-point plane),
+    its sides below that, and within MAX_VIEWPORT pixels."""
     s = config.geometry.subpixel_bits
-    limit = COORD_LIMIT >> s  # pixels
+    limit = coord_limit(config.raster) >> s  # pixels
     if max(width, height) >= min(limit, MAX_VIEWPORT + 1):
         return (f"a {width}x{height} viewport is larger than this config's raster arithmetic allows: "
                 f"{min(limit - 1, MAX_VIEWPORT)} pixels with geometry.subpixel_bits = {s} "

@@ -37,8 +37,9 @@ class Stage:
     run: Callable  # batch -> (batch, work record)
 
 
-def _setup(tris: vr.Triangles, raster, subpixel_bits: int):
-    setup = poly_engine.setup(tris.X, tris.Y, tris.V, raster, subpixel_bits, tris.frac_bits)
+def _setup(tris: vr.Triangles, raster, subpixel_bits: int, geometry: ge.GeometryState):
+    setup = poly_engine.setup(tris.X, tris.Y, tris.V, raster, subpixel_bits, tris.frac_bits, tris.F, tris.flat,
+                              geometry.window_height, geometry.depth_bits)
     return setup, setup.work
 
 
@@ -96,7 +97,7 @@ class DrawChain:
             self._built = (snap, [
                 Stage("geometry_engine", partial(ge.process, state=snap.geometry)),
                 Stage("vertex_reorganizer", partial(vr.process, state=snap.reorganizer)),
-                Stage("poly_engine", partial(_setup, raster=raster, subpixel_bits=sb)),
+                Stage("poly_engine", partial(_setup, raster=raster, subpixel_bits=sb, geometry=snap.geometry)),
                 Stage("area_engine", partial(_spans, box=snap.box, raster=raster, subpixel_bits=sb)),
                 Stage("span_processors", partial(self._fragments, snap=snap))])
         return self._built[1]

@@ -104,6 +104,15 @@ class RasterConfig:
                                  min=1, max=64)
     image_engines_per_span_processor: int = param(4, "units", "image engines behind each span processor",
                                                   min=1, max=16)
+    interpolation: str = param("fixed", "-", "how parameters are computed per fragment: fixed: the Span Processors' "
+                               "exact start value plus a fixed-point slope per pixel, iter_frac_bits below the LSB "
+                               "(the VGX's iterators); llvmpipe: Mesa llvmpipe's float32 plane equations set up "
+                               "from the unsnapped float window coordinates and evaluated at each pixel centre "
+                               "(needs geometry.window_transform = \"llvmpipe\")", choices=("fixed", "llvmpipe"))
+    perspective_correct: bool = param(False, "-", "colours are interpolated perspective-correctly (a/w and 1/w "
+                                      "interpolated, divided per fragment), as OpenGL implementations do; false: "
+                                      "linearly in window space, as the VGX's Gouraud iterators did. Needs "
+                                      "interpolation = \"llvmpipe\"")
     image_engine_interleave: str = param("row-mod", "-", "which of a span processor's engines owns pixel (x, y): "
                                          "row-mod: y mod engines; column-mod: (x div span_processors) mod engines",
                                          choices=("row-mod", "column-mod"))
@@ -690,6 +699,16 @@ def build_config(raw: dict, sources: _Sources | None = None, origin: str = "conf
 
 def _check_across_sections(config: Config, sources: _Sources, origin: str) -> None:
     """Checks that involve fields of two sections."""
+    raster = config.raster
+    if raster.interpolation == "llvmpipe" and config.geometry.window_transform != "llvmpipe":
+        where = sources.of("raster.interpolation", origin)
+        raise ConfigError(f"{where}: raster.interpolation = \"llvmpipe\" sets its planes in llvmpipe's y-down "
+                          f"window frame, so it needs geometry.window_transform = \"llvmpipe\", got "
+                          f"{config.geometry.window_transform!r}")
+    if raster.perspective_correct and raster.interpolation != "llvmpipe":
+        where = sources.of("raster.perspective_correct", origin)
+        raise ConfigError(f"{where}: raster.perspective_correct = true needs raster.interpolation = \"llvmpipe\" "
+                          "(the fixed-point iterators model the VGX's, which interpolate linearly in window space)")
     s, g = config.geometry.subpixel_bits, config.raster.iter_frac_bits
     if s + g > 20:
         where = sources.of("raster.iter_frac_bits", sources.of("geometry.subpixel_bits", origin))

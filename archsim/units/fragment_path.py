@@ -16,9 +16,13 @@ producer and the kernel share:
   planes      Setup.planes, (poly_engine.PLANE_ROWS, n, P) int64: rows PLANE_V0 (the value at corner
               0), PLANE_NX, PLANE_NY (the plane's numerators), PLANE_SLOPE (the per-pixel step along a
               span), PLANE_MIN, PLANE_MAX (the corner range, the clamp), written by poly_engine.setup
+  fplanes     Setup.fplanes, (poly_engine.FPLANE_ROWS, n, FATTRS) float32: llvmpipe's planes, which give
+              every parameter when RASTER_FLOATS is 1 (span_processor.llvmpipe_values)
   raster      (RASTER_CODES,) int64, below (pack_raster): RASTER_S the subpixels per pixel, RASTER_G
               iter_frac_bits, RASTER_ROUNDING iter_rounding's fixedpoint.ROUNDING_CODE,
-              RASTER_VERTICAL 1 for vertical spans, RASTER_TARGETS the colour buffers written (0..2)
+              RASTER_VERTICAL 1 for vertical spans, RASTER_TARGETS the colour buffers written (0..2),
+              RASTER_FLOATS 1 for raster.interpolation "llvmpipe", RASTER_PERSPECTIVE 1 for
+              perspective-correct colours, RASTER_HEIGHT the window's height, RASTER_ZMAX the largest z
   frac        Setup.frac_bits, (P,) int64: each parameter's bits below its output LSB (span_value
               rounds parameter p by G + frac[p])
   codes       (image_engine.STATE_CODES,) int64: the fragment state, image_engine's STATE_* layout
@@ -39,10 +43,12 @@ from archsim.units import image_engine, interleave
 from archsim.units.area_engine import Spans, start_value
 from archsim.units.image_engine import STATE_CODES, test_fragment, write_colour
 from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, PLANE_SLOPE, Setup
-from archsim.units.span_processor import SpanWork, check_spans, span_offsets, span_value, spans_per_processor
+from archsim.units.span_processor import (SpanWork, check_spans, llvmpipe_values, span_offsets, span_value,
+                                          spans_per_processor)
 
 RASTER_S, RASTER_G, RASTER_ROUNDING, RASTER_VERTICAL, RASTER_TARGETS = range(5)
-RASTER_CODES = 5
+RASTER_FLOATS, RASTER_PERSPECTIVE, RASTER_HEIGHT, RASTER_ZMAX = range(5, 9)
+RASTER_CODES = 9
 
 # Fragments from which process splits a draw call over the threads: below it waking them costs more
 # than the split saves (Figure 11's 4,000-fragment draw calls took 0.28 ms split in two against 0.15 ms
@@ -58,12 +64,16 @@ def pack_raster(setup: Setup, n_targets: int) -> np.ndarray:
     raster[RASTER_ROUNDING] = ROUNDING_CODE[Rounding(setup.iter_rounding)]
     raster[RASTER_VERTICAL] = setup.span_direction == "vertical"
     raster[RASTER_TARGETS] = n_targets
+    raster[RASTER_FLOATS] = setup.interpolation == "llvmpipe"
+    raster[RASTER_PERSPECTIVE] = setup.perspective
+    raster[RASTER_HEIGHT] = setup.window_height
+    raster[RASTER_ZMAX] = setup.depth_max
     return raster
 
 
 @jit.kernel
-def fragment_kernel(sx, sy, length, row, triangles, planes, raster, frac, codes, engine_x, engine_y, depth, stencil,
-                    colour0, colour1, groups, g_first, g_last, engine, result, table):
+def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, frac, codes, engine_x, engine_y, depth,
+                    stencil, colour0, colour1, groups, g_first, g_last, engine, result, table):
     """Every span iterated as span_processor.iterate_spans does, from the Area Engine's start values
     (area_engine.start_value, computed here where they are consumed), each fragment handed straight to
     its image engine (image_engine.test_fragment, then write_colour into the RASTER_TARGETS colour
@@ -80,14 +90,16 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, raster, frac, codes,
     state = fixed_tuple(codes, STATE_CODES)
     S, G, code = raster[RASTER_S], raster[RASTER_G], raster[RASTER_ROUNDING]
     vertical, n_targets = raster[RASTER_VERTICAL], raster[RASTER_TARGETS]
+    floats, perspective = raster[RASTER_FLOATS] != 0, raster[RASTER_PERSPECTIVE] != 0
+    height, zmax = raster[RASTER_HEIGHT], raster[RASTER_ZMAX]
     slope_q, pmin, pmax = planes[PLANE_SLOPE], planes[PLANE_MIN], planes[PLANE_MAX]
     ns = length.shape[0]
-    P = planes.shape[2]
+    P = planes.shape[2]  # fixed-point parameters (0 with floats)
     first, nf = span_offsets(length)
     clamps = 0
     all_starts = np.empty((groups, P), np.int64)
     scratch = np.empty((groups, 4, 4), np.int64)  # per group: source, destination and the two factors
-    all_values = np.empty((groups, P), np.int64)
+    all_values = np.empty((groups, max(P, 5)), np.int64)
     for g in range(g_first, g_last):
         values = all_values[g]
         start = all_starts[g]
@@ -110,6 +122,8 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, raster, frac, codes,
                     clamps += clamped
                 x = sx[s] if vertical else sx[s] + k
                 y = sy[s] - k if vertical else sy[s]
+                if floats:
+                    clamps += llvmpipe_values(fplanes, t, x, y, height, perspective, zmax, values)
                 outcome = test_fragment(x, y, values[0], depth, stencil, state)
                 if outcome == 0:
                     for target in range(n_targets):
@@ -178,7 +192,7 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
                                                   cfg_raster.image_engine_interleave)
     codes = image_engine.state_codes(state, framebuffer.cfg.stencil_bits)
     depth, stencil = image_engine.tested_buffers(state, framebuffer)
-    clamps = _run_groups((spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes,
+    clamps = _run_groups((spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes, setup.fplanes,
                           pack_raster(setup, len(targets)), setup.frac_bits, codes, engine_x, engine_y, depth, stencil, *buffers),
                          groups, (engine, result, table))
     per_engine = table.sum(axis=0)

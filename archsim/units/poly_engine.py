@@ -61,6 +61,12 @@ HEADROOM (int64; each bound is checked per draw call by _check_bounds, vectorise
     the corner range rounded by F (setup_triangles).
 The start values' numerator times 2**G would not fit: fixedpoint.round_scaled_div_code rounds them
 without forming it, which is what keeps them inside int64.
+
+HEADROOM without fixed-point planes (raster.interpolation "llvmpipe": P = 0, the parameters come
+from float32 planes, llvmpipe_planes): only the edge items bind, and they hold for |x|, |y| and
+every extent < 2**20 (COORD_LIMIT_EDGES; 4096 pixels at s = 8): |dx|, |dy|, |A|, |B| < 2**20;
+|C| < 2**41; 2E at a sample < 2 (2**40 + 2**40 + 2**41) = 2**43; the Area Engine's M: |B S| < 2**28,
+|A (X2 - 2x_i)| < 2**20 * 2**21, |2 B y_i| < 2**41, so |M| < 2**43; 2 |B| S < 2**29; area2 < 2**40.
 """
 
 from __future__ import annotations
@@ -76,6 +82,7 @@ from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code, rou
 from archsim.core.stats import WorkRecord, counter
 
 COORD_LIMIT = 1 << 17  # |x|, |y| and every triangle's extent, in subpixel units (see HEADROOM)
+COORD_LIMIT_EDGES = 1 << 20  # the same when no fixed-point plane is set up (raster.interpolation "llvmpipe")
 PARAM_LIMIT = 1 << 24  # parameters are in [0, 2**24)
 MAX_SUBPIXEL_BITS = 8
 MAX_SUBPIXEL_PLUS_ITER_BITS = 20  # s + G, the slope's headroom (see HEADROOM)
@@ -104,6 +111,20 @@ TRI_X0, TRI_Y0, TRI_AREA2 = range(3)
 TRIANGLE_ROWS = 3
 PLANE_V0, PLANE_NX, PLANE_NY, PLANE_SLOPE, PLANE_MIN, PLANE_MAX = range(6)
 PLANE_ROWS = 6
+# llvmpipe's float32 planes (raster.interpolation "llvmpipe"): Setup.fplanes (FPLANE_ROWS, n, FATTRS),
+# rows a0 (the value at the window origin's pixel centre), dadx, dady (per pixel, y down); attributes
+# z, r, g, b, a (colours premultiplied by 1/w when perspective-correct) and FATTR_W, 1/w itself.
+FPLANE_A0, FPLANE_DADX, FPLANE_DADY = range(3)
+FPLANE_ROWS = 3
+FATTR_W = 5
+FATTRS = 6
+INTERPOLATIONS = ("fixed", "llvmpipe")
+
+
+def coord_limit(cfg_raster: RasterConfig) -> int:
+    """|x|, |y| and every extent must stay below this, in subpixel units (HEADROOM): the fixed-point
+    planes' bound, or the edges' alone when parameters come from llvmpipe's float planes."""
+    return COORD_LIMIT_EDGES if cfg_raster.interpolation == "llvmpipe" else COORD_LIMIT
 
 
 def _row(block: str, index: int, doc: str) -> property:
@@ -137,6 +158,14 @@ class Setup:
     iter_rounding: str
     frac_bits: np.ndarray  # (P,) int64: each parameter's bits below its output LSB (colours: geometry.colour_frac_bits)
     work: PolyWork = field(default_factory=PolyWork)
+    # raster.interpolation "llvmpipe": the float32 planes (FPLANE_ROWS, n, FATTRS) that give every
+    # parameter (P is then 0), whether the colours' are perspective-correct, the window height (the
+    # planes' y is measured down from its top) and the depth buffer's largest value
+    interpolation: str = "fixed"
+    fplanes: np.ndarray = field(default_factory=lambda: np.zeros((FPLANE_ROWS, 0, FATTRS), np.float32))
+    perspective: bool = False
+    window_height: int = 0
+    depth_max: int = 0
 
     @property
     def n(self) -> int:
@@ -156,16 +185,16 @@ class Setup:
 
 
 @jit.kernel(parallel=True, work="X")
-def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, x, y, v, a, b, c, bias, triangles, planes):
+def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, limit, x, y, v, a, b, c, bias, triangles, planes):
     """Set up the triangles `keep` (non-zero area) of X, Y, V into the output arrays (see Setup; the
     packed ones by their rows, TRI_* and PLANE_*). Parameter p carries frac[p] bits below its output
     LSB; its corner range is kept in output units, R(value / 2**frac[p]) with the output rounding
     `code`: the exact plane value at a covered sample lies between the corner values, and R is
     monotone, so the rounded value of a covered sample lies in that range (the clamp).
 
-    First checks the HEADROOM bounds of every triangle; returns (status, triangle): (0, -1) when all
-    hold, else the first bound broken (1: |x| or |y|, 2: extent, 3: a parameter) and where, before
-    any arithmetic that the bound protects.
+    First checks the HEADROOM bounds of every triangle (coordinates and extents below `limit`);
+    returns (status, triangle): (0, -1) when all hold, else the first bound broken (1: |x| or |y|,
+    2: extent, 3: a parameter) and where, before any arithmetic that the bound protects.
     """
     P = V.shape[2]
     area2 = triangles[TRI_AREA2]
@@ -176,9 +205,9 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, x, y, v, a, 
         x1 = max(X[t, 0], X[t, 1], X[t, 2])
         y0 = min(Y[t, 0], Y[t, 1], Y[t, 2])
         y1 = max(Y[t, 0], Y[t, 1], Y[t, 2])
-        if x0 <= -COORD_LIMIT or y0 <= -COORD_LIMIT or x1 >= COORD_LIMIT or y1 >= COORD_LIMIT:
+        if x0 <= -limit or y0 <= -limit or x1 >= limit or y1 >= limit:
             return 1, t
-        if x1 - x0 >= COORD_LIMIT or y1 - y0 >= COORD_LIMIT:
+        if x1 - x0 >= limit or y1 - y0 >= limit:
             return 2, t
         for i in range(3):
             for p in range(P):
@@ -230,6 +259,53 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, x, y, v, a, 
     return 0, -1
 
 
+@jit.kernel(parallel=True, work="keep")
+def llvmpipe_planes(F, keep, swap, perspective, fplanes):
+    """llvmpipe's plane equations (lp_state_setup.c: init_args, calc_coef4) of the triangles keep of
+    F (m, 3, 8: x, y' down from the window's top, z, 1/w, r, g, b, a; float32) into fplanes (see
+    FPLANE_*), in float32 with one rounding per operation in llvmpipe's order and no fused operation.
+
+    llvmpipe sets a triangle up with its corners in the order (v0, v1, v2) when their area in its
+    y-down frame is positive, else (v1, v0, v2) (lp_setup_tri.c, last-vertex provoking): swap[k] is
+    true for the second. With the pixel centre offset of 0.5 (GL's half-pixel centres), per triangle
+        dxy01 = p0 - p1, dxy20 = p2 - p0, ooa = 1 / (dx01 dy20 - dy01 dx20)
+    and per attribute a (premultiplied by its corner's 1/w when perspective, as apply_perspective_corr)
+        da01 = a0 - a1, da20 = a2 - a0
+        dadx = da01 (dy20 ooa) - da20 (dy01 ooa),  dady = da20 (dx01 ooa) - da01 (dx20 ooa)
+        a0' = a0 - (dadx (x0 - 0.5) + dady (y0' - 0.5))
+    so that the value at pixel (px, py') is a0' + dadx px + dady py'. z and 1/w are never
+    premultiplied (the position is linear). The arithmetic may overflow or divide by zero (a sliver
+    whose float area is 0) as llvmpipe's does: the infinities and NaNs then reach the fragments, which
+    saturate them (span_processor.llvmpipe_values)."""
+    half = np.float32(0.5)
+    one = np.float32(1.0)
+    for k in prange(keep.shape[0]):  # triangles are independent
+        t = keep[k]
+        i0 = 1 if swap[k] else 0
+        i1 = 1 - i0
+        x0, y0 = F[t, i0, 0], F[t, i0, 1]
+        dx01 = x0 - F[t, i1, 0]
+        dy01 = y0 - F[t, i1, 1]
+        dx20 = F[t, 2, 0] - x0
+        dy20 = F[t, 2, 1] - y0
+        ooa = one / (dx01 * dy20 - dy01 * dx20)
+        dx20o, dy20o = dx20 * ooa, dy20 * ooa
+        dx01o, dy01o = dx01 * ooa, dy01 * ooa
+        x0c, y0c = x0 - half, y0 - half
+        for j in range(FATTRS):
+            col = 2 if j == 0 else (3 if j == FATTR_W else 3 + j)  # z, then r, g, b, a, then 1/w
+            a0, a1, a2 = F[t, i0, col], F[t, i1, col], F[t, 2, col]
+            if perspective and j != 0 and j != FATTR_W:
+                a0, a1, a2 = a0 * F[t, i0, 3], a1 * F[t, i1, 3], a2 * F[t, 2, 3]
+            da01 = a0 - a1
+            da20 = a2 - a0
+            dadx = da01 * dy20o - da20 * dy01o
+            dady = da20 * dx01o - da01 * dx20o
+            fplanes[FPLANE_A0, k, j] = a0 - (dadx * x0c + dady * y0c)
+            fplanes[FPLANE_DADX, k, j] = dadx
+            fplanes[FPLANE_DADY, k, j] = dady
+
+
 def _check_bounds(X, Y, V, subpixel_bits: int, cfg: RasterConfig) -> None:
     """The HEADROOM assumptions, checked once per draw call (vectorised)."""
     if not isinstance(subpixel_bits, (int, np.integer)) or not 0 <= subpixel_bits <= MAX_SUBPIXEL_BITS:
@@ -247,15 +323,16 @@ def _check_bounds(X, Y, V, subpixel_bits: int, cfg: RasterConfig) -> None:
     Rounding(cfg.iter_rounding)
 
 
-def _raise_bound(status: int, t: int, X, Y, V) -> None:
+def _raise_bound(status: int, t: int, X, Y, V, limit: int = COORD_LIMIT) -> None:
     """The message for a HEADROOM bound that setup_triangles found broken at triangle t."""
+    bits = limit.bit_length() - 1
     if status == 1:
-        raise ValueError(f"snapped window coordinates must satisfy |x|, |y| < 2**17 subpixel units "
+        raise ValueError(f"snapped window coordinates must satisfy |x|, |y| < 2**{bits} subpixel units "
                          f"(triangle {t}: x {X[t].tolist()}, y {Y[t].tolist()})")
     if status == 2:
         ext = max(int(np.ptp(X[t])), int(np.ptp(Y[t])))
-        raise ValueError(f"triangle {t} spans {ext} subpixel units; the limit is 2**17 - 1 "
-                         "(the geometry engine clips to viewports below 2**17 subpixel units)")
+        raise ValueError(f"triangle {t} spans {ext} subpixel units; the limit is 2**{bits} - 1 "
+                         f"(the geometry engine clips to viewports below 2**{bits} subpixel units)")
     raise ValueError(f"parameter values must lie in [0, 2**24), got [{int(V[t].min())}, {int(V[t].max())}] "
                      f"at triangle {t}")
 
@@ -267,12 +344,27 @@ def _int_array(a, name: str) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.int64)  # one layout: one compiled signature of setup_triangles
 
 
-def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None) -> Setup:
+def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None, F=None, flat: bool = False,
+          window_height: int = 0, depth_bits: int = 24) -> Setup:
     """Set up m triangles: X, Y int64 (m, 3) subpixel corners, V int64 (m, 3, P) corner parameters,
-    parameter p with frac_bits[p] bits below its output LSB (default none)."""
-    X, Y, V = _int_array(X, "X"), _int_array(Y, "Y"), _int_array(V, "V")
+    parameter p with frac_bits[p] bits below its output LSB (default none).
+
+    With cfg_raster.interpolation "llvmpipe" the parameters come from F instead, (m, 3, 8) float32
+    corners (vertex_reorganizer.Triangles.F), as llvmpipe_planes; V and frac_bits are then not used
+    (no fixed-point plane is set up), flat says the colours are the provoking vertex's (llvmpipe's
+    constant interpolation: never perspective-corrected), window_height is the window's height in
+    pixels and depth_bits the depth buffer's."""
+    X, Y = _int_array(X, "X"), _int_array(Y, "Y")
     if X.ndim != 2 or X.shape[1] != 3 or Y.shape != X.shape:
         raise ValueError(f"X and Y must have shape (m, 3), got {X.shape} and {Y.shape}")
+    floats = cfg_raster.interpolation == "llvmpipe"
+    if floats:
+        F = np.zeros((X.shape[0], 3, 8), np.float32) if F is None and X.shape[0] == 0 else F
+        if F is None or np.asarray(F).shape != X.shape + (8,):
+            raise ValueError(f"interpolation 'llvmpipe' needs F of shape {X.shape + (8,)} float32 corners")
+        F = np.ascontiguousarray(F, dtype=np.float32)
+        V, frac_bits = np.zeros(X.shape + (0,), np.int64), None
+    V = _int_array(V, "V")
     if V.ndim != 3 or V.shape[:2] != X.shape:
         raise ValueError(f"V must have shape (m, 3, P) with m = {X.shape[0]}, got {V.shape}")
     _check_bounds(X, Y, V, subpixel_bits, cfg_raster)
@@ -291,16 +383,26 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None)
     v = np.empty((n, 3, P), np.int64)
     triangles = np.empty((TRIANGLE_ROWS, n), np.int64)
     planes = np.empty((PLANE_ROWS, n, P), np.int64)
+    limit = coord_limit(cfg_raster)
     status, bad = setup_triangles(X, Y, V, keep, TIE_RULES.index(cfg_raster.tie_rule),
                                   cfg_raster.span_direction == "vertical", S, G, ROUNDING_CODE[rounding], frac,
-                                  x, y, v, a, b, c, bias, triangles, planes)
+                                  limit, x, y, v, a, b, c, bias, triangles, planes)
     if status:
-        _raise_bound(status, bad, X, Y, V)
+        _raise_bound(status, bad, X, Y, V, limit)
     work = PolyWork(triangles_in=m, zero_area=m - n, triangles_set_up=n)
-    return Setup(tri=keep.astype(np.int64), x=x, y=y, v=v, a=a, b=b, c=c, bias=bias, triangles=triangles,
-                 planes=planes, subpixel_bits=int(subpixel_bits), tie_rule=cfg_raster.tie_rule,
-                 span_direction=cfg_raster.span_direction, iter_frac_bits=G, iter_rounding=rounding.value,
-                 frac_bits=frac, work=work)
+    out = Setup(tri=keep.astype(np.int64), x=x, y=y, v=v, a=a, b=b, c=c, bias=bias, triangles=triangles,
+                planes=planes, subpixel_bits=int(subpixel_bits), tie_rule=cfg_raster.tie_rule,
+                span_direction=cfg_raster.span_direction, iter_frac_bits=G, iter_rounding=rounding.value,
+                frac_bits=frac, work=work)
+    if floats:
+        out.interpolation, out.window_height, out.depth_max = "llvmpipe", int(window_height), (1 << depth_bits) - 1
+        out.perspective = bool(cfg_raster.perspective_correct and not flat)
+        out.fplanes = np.empty((FPLANE_ROWS, n, FATTRS), np.float32)
+        # llvmpipe's area in its y-down frame has the opposite sign of signed2 (y up): positive there
+        # (signed2 < 0) keeps the corners' order, negative swaps corners 0 and 1
+        with np.errstate(all="ignore"):  # the float arithmetic is llvmpipe's, infinities and NaNs included
+            llvmpipe_planes(F, keep, signed2[keep] > 0, out.perspective, out.fplanes)
+    return out
 
 
 def check_matches(setup_: Setup, cfg_raster: RasterConfig, who: str) -> None:

@@ -31,7 +31,8 @@ from archsim.core.config import RasterConfig
 from archsim.core import jit
 from archsim.core.jit import helper, prange
 from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_shift_code
-from archsim.units.poly_engine import Setup, check_matches
+from archsim.core.floats import fma_f32
+from archsim.units.poly_engine import FATTR_W, FPLANE_A0, FPLANE_DADX, FPLANE_DADY, Setup, check_matches
 from archsim.core.stats import WorkRecord, counter
 
 
@@ -97,17 +98,73 @@ def span_value(start, slope, k, lo, hi, G, code):
     return v, 0
 
 
+@helper
+def llvmpipe_value(fplanes, t, j, fx, fy):
+    """Attribute j of triangle t at pixel (fx, fy) (float32, y down): a0 + dadx fx, then + dady fy,
+    each a fused multiply-add (llvmpipe's lp_build_fmuladd, fused by this machine's FMA unit)."""
+    return fma_f32(fplanes[FPLANE_DADY, t, j], fy, fma_f32(fplanes[FPLANE_DADX, t, j], fx, fplanes[FPLANE_A0, t, j]))
+
+
+@helper
+def unorm_f32(v, scale):
+    """A float32 value to an integer in [0, scale] as llvmpipe converts it: round-half-even of the
+    float32 product v * scale (lp_build_iround; for colours scale 255, then the packing saturates,
+    for depth scale 2**bits - 1 after clamping v to [0, 1]), NaN to 0. Returns (value, 1 if it
+    saturated else 0)."""
+    q = np.float64(np.float32(v * np.float32(scale)))
+    if not q == q:
+        return 0, 1
+    r = np.rint(q)  # nearest, ties to even: the SSE conversion in its default mode
+    if r < 0:
+        return 0, 1
+    if r > scale:
+        return scale, 1
+    return np.int64(r), 0
+
+
+@helper
+def llvmpipe_values(fplanes, t, x, y, height, perspective, zmax, values):
+    """values[0] = z in depth units, values[1:5] = r, g, b, a in 8 bits, of triangle t at pixel (x, y)
+    (y up) from its float32 planes, as llvmpipe's fragment shader and depth test compute them: the
+    pixel's row down from the top is height - 1 - y; z is clamped to [0, 1] (NaN to 0) and converted
+    by unorm_f32; a perspective-correct colour is its interpolated a/w times 1 / (interpolated 1/w), a
+    float32 division then a product (lp_build_rcp, lp_build_mul). Returns the number of values clamped."""
+    fx = np.float32(x)
+    fy = np.float32(height - 1 - y)
+    z = llvmpipe_value(fplanes, t, 0, fx, fy)
+    clamps = 0
+    if not z > 0:
+        clamps += z != 0
+        z = np.float32(0)
+    elif z > 1:
+        clamps += 1
+        z = np.float32(1)
+    values[0], _ = unorm_f32(z, zmax)
+    oow = np.float32(1)
+    if perspective:
+        oow = np.float32(1) / llvmpipe_value(fplanes, t, FATTR_W, fx, fy)
+    for c in range(4):
+        a = llvmpipe_value(fplanes, t, 1 + c, fx, fy)
+        if perspective:
+            a = a * oow
+        v, clamped = unorm_f32(a, 255)
+        values[1 + c] = v
+        clamps += clamped
+    return clamps
+
+
 @jit.kernel(parallel=True, work="length")
-def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, frac, code, vertical):
+def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, frac, code, vertical, fplanes, floats,
+                  height, perspective, zmax):
     """Every span's fragments in stepping order: value_k = R((start_q + k slope_q) / 2**(G + frac[p])),
-    clamped.
+    clamped; or, floats, llvmpipe_values from the triangles' float32 planes (five values).
 
     Spans are independent (each writes its own fragments, from its offset: a parallel loop); the
     clamp count is a sum. Returns x, y, the span of each fragment, the values and the number of
     clamped values.
     """
     ns = length.shape[0]
-    P = start_q.shape[1]
+    P = 5 if floats else start_q.shape[1]
     first, nf = span_offsets(length)
     x = np.empty(nf, np.int64)
     y = np.empty(nf, np.int64)
@@ -118,12 +175,14 @@ def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, frac, co
         t = row[s]
         i = first[s]
         for k in range(length[s]):
-            for p in range(P):
+            x[i] = sx[s] if vertical else sx[s] + k
+            y[i] = sy[s] - k if vertical else sy[s]
+            if floats:
+                clamps += llvmpipe_values(fplanes, t, x[i], y[i], height, perspective, zmax, values[i])
+            for p in range(0 if floats else P):
                 v, clamped = span_value(start_q[s, p], slope_q[t, p], k, pmin[t, p], pmax[t, p], G + frac[p], code)
                 values[i, p] = v
                 clamps += clamped
-            x[i] = sx[s] if vertical else sx[s] + k
-            y[i] = sy[s] - k if vertical else sy[s]
             sid[i] = s
             i += 1
     return x, y, sid, values, clamps
@@ -153,7 +212,8 @@ def iterate(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
 
     x, y, sid, values, clamps = iterate_spans(
         spans.x, spans.y, spans.length, spans.row, spans.start_q, setup.slope_q, setup.pmin, setup.pmax, G,
-        setup.frac_bits, ROUNDING_CODE[rounding], spans.span_direction == "vertical")
+        setup.frac_bits, ROUNDING_CODE[rounding], spans.span_direction == "vertical", setup.fplanes,
+        setup.interpolation == "llvmpipe", setup.window_height, setup.perspective, setup.depth_max)
     nf = x.shape[0]
     fragments_per_sp = np.bincount(x % n_sp, minlength=n_sp).astype(np.int64)
     spans_per_sp = spans_per_processor(spans, n_sp)

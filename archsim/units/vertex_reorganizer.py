@@ -114,6 +114,8 @@ class Triangles:
     V: np.ndarray  # (m, 3, 5) int64 corner values: z, r, g, b, a
     vertex: np.ndarray  # (m,) the vertex sent that completes each (nondecreasing), for the timing model
     frac_bits: np.ndarray  # (5,) int64: each value's bits below its output LSB (z none, colours the batch's)
+    F: np.ndarray | None = None  # (m, 3, 8) float32 corners x, y', z, 1/w, r, g, b, a (WindowBatch.position32)
+    flat: bool = False  # the colours are each triangle's provoking vertex's (flat shading)
 
     @property
     def n(self) -> int:
@@ -141,4 +143,11 @@ def process(batch: WindowBatch, state: ReorganizerState) -> tuple[Triangles, Reo
     V[:, :, 1:] = corner(batch.front)
     if batch.back is not None:
         V[:, :, 1:] = np.where(front_facing[:, None, None], V[:, :, 1:], corner(batch.back))
-    return Triangles(TX, TY, V, batch.last[src], frac), work
+    F = None
+    if batch.position32 is not None:  # the same corners and faces in float32, for llvmpipe's setup
+        F = np.empty(tris.shape + (8,), np.float32)
+        F[:, :, :4] = batch.position32[tris]
+        F[:, :, 4:] = corner(batch.front32)
+        if batch.back32 is not None:
+            F[:, :, 4:] = np.where(front_facing[:, None, None], F[:, :, 4:], corner(batch.back32))
+    return Triangles(TX, TY, V, batch.last[src], frac, F, batch.flat), work

@@ -922,9 +922,10 @@ def test_fma32_differs_from_a_product_then_a_sum_where_the_product_rounds():
 def test_the_llvmpipe_window_transform_is_the_multiply_add_one_where_both_are_exact(points, sb, vw, vh):
     """Clip coordinates on a coarse dyadic grid with w = 1: every operation of both transforms is
     exact, so llvmpipe's (1 / w, fused multiply-add, y down then turned up) and the multiply-add
-    one (x / w, product then sum, y up) snap every vertex alike."""
+    one (x / w, product then sum, y up) snap every vertex alike, for an even window height (a tie
+    rounds to even in y', and H - y' is even only when H is)."""
     clip = f32([[x, y, z, 1.0] for x, y, z in points])
-    viewport, height = (3, 5, vw, vh), vh + 9
+    viewport, height = (3, 5, vw, vh), vh + 10 - vh % 2
     plain = ge.to_window(clip, viewport, (0.0, 1.0), sb, 24)
     llvm = ge.to_window(clip, viewport, (0.0, 1.0), sb, 24, "llvmpipe", height)
     assert all(np.array_equal(p, q) for p, q in zip(plain, llvm))

@@ -69,8 +69,9 @@ from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwin
                                                      normal_matrix, normalize, ortho_matrix, rotate_matrix,
                                                      scale_matrix, subpixmap_matrix, transform, transform_normals,
                                                      translate_matrix, window_matrix)
-from archsim.units.geometry_engine.window import (colour_to_fixed, colour_to_unorm8, fma32, raster_position, to_window,
-                                                 window_coordinates, window_coordinates_llvmpipe)
+from archsim.units.geometry_engine.window import (colour_to_fixed, colour_to_unorm8, fma32, llvmpipe_positions,
+                                                 raster_position, to_window, window_coordinates,
+                                                 window_coordinates_llvmpipe)
 from archsim.units.vertex_reorganizer import assemble
 
 __all__ = ["FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
@@ -135,6 +136,7 @@ class GeometryState:
     colour_frac_bits: int = 0  # geometry.colour_frac_bits: the colours' bits below the 8-bit LSB
     window_transform: str = "multiply-add"  # geometry.window_transform (window.WINDOW_TRANSFORMS)
     window_height: int = 0  # the window's height in pixels (the llvmpipe transform measures y down from its top)
+    float_attributes: bool = False  # hand on the float32 positions and colours too (raster.interpolation "llvmpipe")
 
 
 @dataclass
@@ -175,6 +177,12 @@ class WindowBatch:
     colour_frac_bits: int = 0  # the colours' bits below the 8-bit LSB (colour_to_fixed)
     front: np.ndarray | None = None  # (v, 4) or, flat, (assembled, 4) int64 colours (colour_to_fixed)
     back: np.ndarray | None = None  # the same for back faces (two-sided lighting only)
+    # With GeometryState.float_attributes, what llvmpipe's setup reads: the float32 positions (v, 4),
+    # x, y' (down from the window's top), z and 1 / w (llvmpipe_positions), and the float32 colours,
+    # shaped as front and back, before any rounding to fixed point.
+    position32: np.ndarray | None = None
+    front32: np.ndarray | None = None
+    back32: np.ndarray | None = None
 
 
 _NONE = np.zeros(0, np.int64)
@@ -245,6 +253,8 @@ def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, Geom
         # triangle take the colour of their source triangle's provoking vertex.
         out.front = colour_to_fixed(front[provoking], state.colour_frac_bits)
         out.back = colour_to_fixed(back[provoking], state.colour_frac_bits) if back is not None else None
+        if state.float_attributes:
+            out.front32, out.back32 = front[provoking], back[provoking] if back is not None else None
     attrs = front if back is None else np.concatenate([front, back], axis=1)
     clip2, attrs2, tris2, src, counts = clip_triangles(clip, np.ascontiguousarray(attrs), tris)
     work.count_clip(counts)
@@ -255,10 +265,17 @@ def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, Geom
         # Only the vertices that surviving triangles use go on (clipping keeps rejected ones in place).
         used, remap = _compact(tris2)
         clip2, attrs2, tris2 = clip2[used], attrs2[used], remap[tris2]
+    xyz = None
+    if state.float_attributes:
+        out.position32 = llvmpipe_positions(clip2, state.viewport, state.depth_range, state.window_height).T.copy()
+        xyz = out.position32.T[:3]
     out.X, out.Y, out.Z = to_window(clip2, state.viewport, state.depth_range, state.subpixel_bits, state.depth_bits,
-                                    state.window_transform, state.window_height)
+                                    state.window_transform, state.window_height, xyz)
     out.triangles, out.source = tris2, src
     if not state.flat:
         out.front = colour_to_fixed(attrs2[:, :4], state.colour_frac_bits)
         out.back = colour_to_fixed(attrs2[:, 4:], state.colour_frac_bits) if back is not None else None
+        if state.float_attributes:
+            out.front32 = np.ascontiguousarray(attrs2[:, :4])
+            out.back32 = np.ascontiguousarray(attrs2[:, 4:]) if back is not None else None
     return out, work

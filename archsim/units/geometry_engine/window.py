@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from archsim.core.fixedpoint import Rounding, round_scaled_float
+from archsim.core.floats import fma32
 from archsim.core.jit import kernel
 from archsim.units.geometry_engine.lighting import _clamp01
 from archsim.units.geometry_engine.transform import F32, _TWO, transform
@@ -53,28 +54,6 @@ def _window_kernel(c, half, centre, out):
     return True
 
 
-def fma32(a, b, c) -> np.ndarray:
-    """float32 fused multiply-add, a * b + c rounded once to nearest-even float32 (arrays of float32).
-
-    The float64 product of two float32s is exact (48 bits); s = p + c in float64 is rounded, and
-    TwoSum gives its error e exactly, so the exact sum is s + e. Rounding s to float32 gives the
-    rounding of s + e unless s lies exactly on a midpoint between two float32s (then |s - m| = 0 <
-    |e| decides which side the exact sum is on; otherwise |s - m| >= one float64 step > |e|)."""
-    a, b, c = (np.asarray(v, F32) for v in (a, b, c))
-    p = a.astype(np.float64) * b.astype(np.float64)
-    c64 = c.astype(np.float64)
-    s = p + c64
-    bb = s - p
-    e = (p - (s - bb)) + (c64 - bb)
-    with np.errstate(over="ignore"):
-        r = s.astype(F32)
-        up, down = np.nextafter(r, F32(np.inf)), np.nextafter(r, F32(-np.inf))
-    r64 = r.astype(np.float64)
-    r = np.where((s == (r64 + up.astype(np.float64)) / 2) & (e > 0), up, r)
-    r = np.where((s == (r64 + down.astype(np.float64)) / 2) & (e < 0), down, r)
-    return r
-
-
 def window_coordinates_llvmpipe(clip, viewport, depth_range, height: int):
     """Window coordinates as Mesa's llvmpipe computes them (its draw module's viewport transform,
     draw_llvm.c generate_viewport, with the y-down viewport the state tracker gives a window-system
@@ -82,6 +61,12 @@ def window_coordinates_llvmpipe(clip, viewport, depth_range, height: int):
     y-down frame y' = fma(yd, -vh / 2, height - vy - vh / 2), z likewise with (far - near) / 2 and
     (near + far) / 2; everything float32, the fused multiply-add rounded once (fma32). Returns
     (xw, y', zw), float32 (n,) each: y' is measured down from the window's top."""
+    return tuple(llvmpipe_positions(clip, viewport, depth_range, height)[:3])
+
+
+def llvmpipe_positions(clip, viewport, depth_range, height: int) -> np.ndarray:
+    """(4, n) float32: the window coordinates of window_coordinates_llvmpipe and rw = 1 / w, the
+    position llvmpipe's draw module hands its triangle setup (its w component is 1 / w)."""
     c = _clip_array(clip)
     if not (np.all(np.isfinite(c)) and np.all(c[:, 3] != 0)):
         raise ValueError("window_coordinates: vertices must be finite with w != 0 (clip them first)")
@@ -91,14 +76,14 @@ def window_coordinates_llvmpipe(clip, viewport, depth_range, height: int):
     hx, hy = F32(vw) / _TWO, F32(vh) / _TWO
     half = np.array([hx, -hy, (far - near) / _TWO], F32)
     centre = np.array([F32(vx) + hx, F32(height) - (F32(vy) + hy), (near + far) / _TWO], F32)
-    return tuple(fma32(c[:, a] * rw, half[a], centre[a]) for a in range(3))
+    return np.stack([fma32(c[:, a] * rw, half[a], centre[a]) for a in range(3)] + [rw])
 
 
 WINDOW_TRANSFORMS = ("multiply-add", "llvmpipe")
 
 
 def to_window(clip, viewport, depth_range, subpixel_bits: int, depth_bits: int,
-              transform: str = "multiply-add", height: int = 0):
+              transform: str = "multiply-add", height: int = 0, xyz=None):
     """Snapped window coordinates (X, Y, Z), int64 (n,) each.
 
     X = round-half-even(xw * 2**subpixel_bits), Y likewise: exact (float64 of a float32 times a power
@@ -106,11 +91,15 @@ def to_window(clip, viewport, depth_range, subpixel_bits: int, depth_bits: int,
     mantissa times an integer below 2**29 fits float64's 53 bits), clamped to [0, 2**depth_bits - 1].
     transform "multiply-add" is window_coordinates; "llvmpipe" is window_coordinates_llvmpipe, whose
     y' is snapped in its y-down frame and turned up exactly, Y = height * 2**subpixel_bits - Y'
-    (round-half-even is symmetric, so this is snapping y' where llvmpipe snaps it).
+    (y' is snapped where llvmpipe snaps it; a tie then rounds to the even y', which is the even Y only
+    when height * 2**subpixel_bits is even). xyz: the (3, n)
+    float32 window coordinates of that transform when the caller has them already.
     """
     if not 0 <= depth_bits <= 29:
         raise ValueError(f"to_window: depth_bits must be in [0, 29] for exact snapping, got {depth_bits}")
-    if transform == "llvmpipe":
+    if xyz is not None:
+        xyz = np.asarray(xyz, F32)
+    elif transform == "llvmpipe":
         xyz = np.stack(window_coordinates_llvmpipe(clip, viewport, depth_range, height))
     else:
         xyz = np.stack(window_coordinates(clip, viewport, depth_range))  # (3, n) float32, views of one array
