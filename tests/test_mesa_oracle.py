@@ -324,7 +324,8 @@ def test_llvmpipe_differs_within_a_subpixel_unit_of_a_long_edge():
     near = []
     want = model_coverage(t, 8, "left-bottom", "llvmpipe", near)
     assert [tuple(p) for p in np.argwhere(got != want)] == [(34, 56)] and near[0][34, 56]
-    plain = load_config(ROOT / "configs" / "gl-mesa.toml", ["geometry.window_transform=multiply-add"])
+    plain = load_config(ROOT / "configs" / "gl-mesa.toml", ["geometry.window_transform=multiply-add", "raster.interpolation=fixed",
+                                                                "raster.perspective_correct=false"])
     assert covered(mo.render_with_archsim(plain, coverage_trace([t])))[0][34, 56]  # as the exact rule
     assert np.array_equal(covered(mo.render_with_archsim(GL_MESA_CONFIG, coverage_trace([t])))[0], got)
 
@@ -588,41 +589,104 @@ fine_coord = st.integers(0, W * 256).map(lambda v: v / 256)
 fine_triangle = st.tuples(*[st.tuples(fine_coord, fine_coord)] * 3)
 
 
+def _differences(trace):
+    """archsim (gl-mesa) against llvmpipe on a trace: per frame, the covered pixels (Mesa's z below
+    1.0), and whether coverage, colour and z agree there."""
+    a, az = (np.array(v) for v in mo.render_with_archsim(GL_MESA_CONFIG, trace, with_depth=True))
+    m, mz = (np.array(v) for v in mo.render_with_mesa(trace, with_depth=True))
+    covered = mz != ZMAX
+    return covered, np.abs(a.astype(int) - m.astype(int)).max(axis=-1), az.astype(np.int64) - mz, az != ZMAX
+
+
 @settings(max_examples=40)
 @given(tris=st.lists(st.tuples(fine_triangle, st.tuples(*[st.tuples(unit, unit, unit, unit)] * 3),
                                st.tuples(*[f32(-0.99, 0.99)] * 3)), min_size=1, max_size=12))
-def test_gl_mesa_config_gouraud_colour_within_one_and_z_within_tolerance(tris):
-    """Coverage is exact with this config, so every covered pixel is compared. Vertices on the 1/256 grid:
-    llvmpipe sets up its planes from the unsnapped float vertices and archsim from the snapped ones, so
-    off the grid z also differs by the plane's change under a 1/512-pixel vertex move (measured: 3239
-    LSB on a one-pixel triangle whose z changes by 1/4 per pixel); on the grid only float32 is left.
-    Colour: with geometry.colour_frac_bits = 12 both renderers round nearly the same plane value once,
-    so they differ only where it lies within float32's error of a rounding tie (measured on 200 such
-    triangles: 0.015 % of covered pixels; before the fraction bits 52 %): at most one pixel per
-    triangle, plus 0.5 % of its pixels."""
-    trace = gouraud_trace(tris)
-    a, az = (np.array(v) for v in mo.render_with_archsim(GL_MESA_CONFIG, trace, with_depth=True))
-    m, mz = (np.array(v) for v in mo.render_with_mesa(trace, with_depth=True))
-    for k, (t, c, z) in enumerate(tris):
-        ca, cm = az[k] != ZMAX, mz[k] != ZMAX
-        assert np.array_equal(ca, cm), t
-        if not ca.any():
-            continue
-        dc = np.abs(a[k].astype(int) - m[k].astype(int))[ca]
-        assert dc.max() <= 1, (t, c, int(dc.max()))
-        assert np.count_nonzero(dc.max(axis=1)) <= 1 + 0.005 * ca.sum(), (t, c, int(np.count_nonzero(dc.max(axis=1))))
-        dz = np.abs(az[k].astype(np.int64) - mz[k].astype(np.int64))[ca]
-        assert dz.max() <= Z_TOLERANCE * (1 + z_condition(t, z)), (t, z, int(dz.max()), z_condition(t, z))
+def test_gl_mesa_config_gouraud_colour_and_z_are_llvmpipes_inside_the_window(tris):
+    """Triangles inside the window (on the 1/256 grid, so nothing clips): with
+    raster.interpolation = "llvmpipe" archsim sets up llvmpipe's float32 planes from the same float
+    window coordinates, in its corner order, and evaluates them as it does (fused multiply-adds at
+    the pixel centre, float32 to 8 bits and to 24-bit z by round-half-even), so coverage, colour and
+    z are the same pixel for pixel (measured: 0 differing of 241,655 covered pixels on 800 random
+    float triangles; 1.2 % of colours and most z values differed with the fixed-point iterators)."""
+    covered, dc, dz, cov_a = _differences(gouraud_trace(tris))
+    assert np.array_equal(cov_a, covered)
+    assert not dc[covered].any() and not dz[covered].any(), (int(dc[covered].max()), int(np.abs(dz[covered]).max()))
+
+
+def perspective_trace(tris, cmds=()) -> Trace:
+    cmds = [["matrix_mode", "projection"], ["frustum", -1, 1, -1, 1, 1, 10], ["matrix_mode", "modelview"],
+            ["shade_model", "smooth"], ["enable", "depth_test"], *cmds]
+    for t, c in tris:
+        cmds += [["clear", ["color", "depth"]], ["begin", "triangles"]]
+        for k in range(3):
+            cmds += [["color", *map(float, c[k])], ["vertex", *map(float, t[k])]]
+        cmds += [["end"], ["swap"]]
+    return mo.make_trace((W, H), cmds)
+
+
+# a vertex inside the frustum (-1, 1, -1, 1, 1, 10): depth d in [1.2, 9], x and y within the view at d
+frustum_vertex = st.tuples(f32(-0.98, 0.98), f32(-0.98, 0.98), f32(1.2, 9.0)).map(
+    lambda v: (float(np.float32(v[0] * v[2])), float(np.float32(v[1] * v[2])), -v[2]))
+
+
+@settings(max_examples=30)
+@given(tris=st.lists(st.tuples(st.tuples(*[frustum_vertex] * 3), st.tuples(*[st.tuples(unit, unit, unit, unit)] * 3)),
+                     min_size=1, max_size=10))
+def test_gl_mesa_config_perspective_correct_colour_is_llvmpipes(tris):
+    """Perspective-correct colour (raster.perspective_correct, on in gl-mesa): corner colours times
+    1/w set up as planes with 1/w's own, and per fragment a/w times 1 / (1/w), in float32 as llvmpipe.
+    Inside the frustum nothing clips, and coverage, colour and z are llvmpipe's exactly (measured: 0
+    differing of 256,957 covered pixels on 800 random triangles; up to 30 levels off linearly)."""
+    covered, dc, dz, cov_a = _differences(perspective_trace(tris))
+    assert np.array_equal(cov_a, covered)
+    assert not dc[covered].any() and not dz[covered].any(), (int(dc[covered].max()), int(np.abs(dz[covered]).max()))
+
+
+@settings(max_examples=25)
+@given(plane=st.tuples(f32(-0.4, 0.4), f32(-0.4, 0.4), f32(2.0, 6.0)),
+       pieces=st.lists(st.tuples(*[st.tuples(f32(-0.9, 0.9), f32(-0.9, 0.9))] * 6), min_size=1, max_size=4),
+       func=st.sampled_from(["less", "lequal"]))
+def test_gl_mesa_config_coplanar_z_fighting_is_llvmpipes(plane, pieces, func):
+    """Two overlapping triangles on one plane in perspective, a green one drawn over a red one. Exact
+    depth would keep the red everywhere they overlap under LESS and show the green under LEQUAL; with
+    float32 z some overlap pixels show the other triangle (z-fighting). Each pair is drawn three
+    times (red alone, green alone, both) so the overlap is known; archsim's wrong-triangle pixels must
+    be within 1.2x of Mesa's (the issue's bound, plus one pixel), and with llvmpipe's z they are the
+    same pixels (measured: identical images)."""
+    ax, ay, d = plane  # the eye-space plane -z = d + ax x_n d + ay y_n d, x_n, y_n normalised
+
+    def on_plane(x, y):
+        z = d + ax * x * d + ay * y * d
+        return float(np.float32(x * z)), float(np.float32(y * z)), float(np.float32(-z))
+    red, green = (1.0, 0.0, 0.0, 1.0), (0.0, 1.0, 0.0, 1.0)
+    cmds = [["matrix_mode", "projection"], ["frustum", -1, 1, -1, 1, 1, 10], ["matrix_mode", "modelview"],
+            ["enable", "depth_test"], ["depth_func", func]]
+    for p in pieces:
+        first, second = [on_plane(*q) for q in p[:3]], [on_plane(*q) for q in p[3:]]
+        for drawn in ((first, red), (second, green), (first, red, second, green)):
+            cmds += [["clear", ["color", "depth"]]]
+            for verts, colour in zip(drawn[::2], drawn[1::2]):
+                cmds += [["color", *colour], ["begin", "triangles"], *[["vertex", *v] for v in verts], ["end"]]
+            cmds += [["swap"]]
+    trace = mo.make_trace((W, H), cmds)
+    a, m = np.array(mo.render_with_archsim(GL_MESA_CONFIG, trace)), np.array(mo.render_with_mesa(trace))
+    wrong = 1 if func == "less" else 0  # the channel of the triangle exact depth would hide
+    for k in range(len(pieces)):
+        alone_red, alone_green, both_a, both_m = m[3 * k, ..., 0] > 0, m[3 * k + 1, ..., 1] > 0, a[3 * k + 2], m[3 * k + 2]
+        assert np.array_equal(a[3 * k: 3 * k + 2], m[3 * k: 3 * k + 2])  # coverage is llvmpipe's
+        overlap = alone_red & alone_green
+        wrong_a = int(np.count_nonzero(overlap & (both_a[..., wrong] > 0)))
+        wrong_m = int(np.count_nonzero(overlap & (both_m[..., wrong] > 0)))
+        assert wrong_a <= 1.2 * wrong_m + 1 and wrong_m <= 1.2 * wrong_a + 1, (k, wrong_a, wrong_m, int(overlap.sum()))
 
 
 def test_gl_mesa_config_gouraud_colour_of_float_triangles_that_clip():
     """200 random smooth triangles (seeded) with float32 vertices up to 8 pixels outside the 64x64
-    window, random float colours: coverage identical, at most 1.5 % of covered pixels differ (measured
-    1.14 %; 51.7 % before geometry.colour_frac_bits) and at most 0.02 % by more than 1 (measured: 1 of
-    about 60,000, by 5, on a sliver whose steep colour plane turns the snap into levels). What is left is the
-    plane: llvmpipe sets its colour planes up from the float vertices (and clips in float), archsim
-    from the snapped corners, so a vertex moved by up to 1/512 pixel, or a corner the clipper makes
-    and snaps, tilts the plane (the same triangles inside the window and on the 1/256 grid: 0.015 %)."""
+    window, random float colours: coverage identical, at most 0.5 % of covered pixels differ in colour
+    and none by more than 1 (measured: 0.0045 %, 4 of 88,216; 1.14 % with the fixed-point iterators,
+    51.7 % before geometry.colour_frac_bits). Unclipped triangles are exact (above); what is left is
+    the clipper: llvmpipe's (draw_pipe_clip.c) makes its new corners in its own order and arithmetic,
+    which archsim's does not follow, so their planes differ in float32's last bits."""
     rng = np.random.default_rng(1)
     cmds = [["matrix_mode", "projection"], ["ortho", 0, W, 0, H, -1, 1], ["matrix_mode", "modelview"],
             ["shade_model", "smooth"], ["enable", "depth_test"], ["depth_func", "always"]]
@@ -633,14 +697,27 @@ def test_gl_mesa_config_gouraud_colour_of_float_triangles_that_clip():
         for k in range(3):
             cmds += [["color", *map(float, colour[k])], ["vertex", float(xy[k, 0]), float(xy[k, 1]), 0.0]]
         cmds += [["end"], ["swap"]]
-    trace = mo.make_trace((W, H), cmds)
-    a, az = (np.array(v) for v in mo.render_with_archsim(GL_MESA_CONFIG, trace, with_depth=True))
-    m, mz = (np.array(v) for v in mo.render_with_mesa(trace, with_depth=True))
-    covered = mz != ZMAX
-    assert np.array_equal(az != ZMAX, covered) and covered.sum() > 50_000
-    d = np.abs(a.astype(int) - m.astype(int)).max(axis=-1)[covered]
-    assert np.count_nonzero(d) <= 0.015 * d.size and np.count_nonzero(d > 1) <= 0.0002 * d.size, \
-        (np.count_nonzero(d) / d.size, np.count_nonzero(d > 1), d.max())
+    covered, dc, _, cov_a = _differences(mo.make_trace((W, H), cmds))
+    assert np.array_equal(cov_a, covered) and covered.sum() > 50_000
+    d = dc[covered]
+    assert np.count_nonzero(d) <= 0.005 * d.size and d.max() <= 1, (np.count_nonzero(d) / d.size, d.max())
+
+
+def test_gl_mesa_config_renders_a_2048_window_as_llvmpipe():
+    """A full 2048x2048 window (GL accepts it; the fixed-point planes' headroom stops at 511 pixels with
+    8 subpixel bits, the edges' alone at 4095): two smooth triangles covering it, pixel for pixel."""
+    n = 2048
+    cmds = [["matrix_mode", "projection"], ["ortho", 0, n, 0, n, -1, 1], ["matrix_mode", "modelview"],
+            ["shade_model", "smooth"], ["enable", "depth_test"], ["clear", ["color", "depth"]],
+            ["begin", "triangles"]]
+    for x, y, c in ((0, 0, (1, 0, 0, 1)), (n, 0, (0, 1, 0, 1)), (0, n, (0, 0, 1, 1)),
+                    (n, 0, (0, 1, 0, 1)), (n, n, (1, 1, 1, 1)), (0.5, n - 0.25, (0, 0, 1, 1))):
+        cmds += [["color", *map(float, c)], ["vertex", float(x), float(y), 0.25]]
+    cmds += [["end"], ["swap"]]
+    trace = mo.make_trace((n, n), cmds)
+    covered, dc, dz, cov_a = _differences(trace)
+    assert np.array_equal(cov_a, covered) and covered.sum() > 0.99 * n * n
+    assert not dc[covered].any() and not dz[covered].any()
 
 
 # ------------------------------------------------------------------- the technique traces, against Mesa

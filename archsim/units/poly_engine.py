@@ -265,9 +265,9 @@ def llvmpipe_planes(F, keep, swap, perspective, fplanes):
     F (m, 3, 8: x, y' down from the window's top, z, 1/w, r, g, b, a; float32) into fplanes (see
     FPLANE_*), in float32 with one rounding per operation in llvmpipe's order and no fused operation.
 
-    llvmpipe sets a triangle up with its corners in the order (v0, v1, v2) when their area in its
-    y-down frame is positive, else (v1, v0, v2) (lp_setup_tri.c, last-vertex provoking): swap[k] is
-    true for the second. With the pixel centre offset of 0.5 (GL's half-pixel centres), per triangle
+    llvmpipe sets a triangle up with its corners in the order (v0, v1, v2) when its area (as
+    calc_fixed_position computes it) is positive, else (v1, v0, v2) (lp_setup_tri.c triangle_both,
+    last-vertex provoking): swap[k] is true for the second. With the pixel centre offset of 0.5 (GL's half-pixel centres), per triangle
         dxy01 = p0 - p1, dxy20 = p2 - p0, ooa = 1 / (dx01 dy20 - dy01 dx20)
     and per attribute a (premultiplied by its corner's 1/w when perspective, as apply_perspective_corr)
         da01 = a0 - a1, da20 = a2 - a0
@@ -398,10 +398,10 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None,
         out.interpolation, out.window_height, out.depth_max = "llvmpipe", int(window_height), (1 << depth_bits) - 1
         out.perspective = bool(cfg_raster.perspective_correct and not flat)
         out.fplanes = np.empty((FPLANE_ROWS, n, FATTRS), np.float32)
-        # llvmpipe's area in its y-down frame has the opposite sign of signed2 (y up): positive there
-        # (signed2 < 0) keeps the corners' order, negative swaps corners 0 and 1
+        # llvmpipe's area, dx01 dy20 - dx20 dy01 in its y-down frame, has signed2's sign (two sign changes:
+        # its differences run from corner 1 to 0, and y is flipped): positive keeps the corners' order
         with np.errstate(all="ignore"):  # the float arithmetic is llvmpipe's, infinities and NaNs included
-            llvmpipe_planes(F, keep, signed2[keep] > 0, out.perspective, out.fplanes)
+            llvmpipe_planes(F, keep, signed2[keep] < 0, out.perspective, out.fplanes)
     return out
 
 
