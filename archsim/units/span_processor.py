@@ -15,6 +15,12 @@ plane value at that pixel's centre, before the output rounding. Since the exact 
 sample lies in [pmin, pmax], a span shorter than 2**G pixels never needs the clamp with a nearest
 rounding (the error stays below half an LSB); clamps count where slope precision ran out.
 
+With raster.interpolation "llvmpipe" (configs/gl-mesa.toml) the parameters come instead from
+llvmpipe's float32 planes (poly_engine.llvmpipe_planes), evaluated at each pixel centre as Mesa
+llvmpipe's fragment shader does (llvmpipe_values): a fused multiply-add per axis (lp_bld_interp.c),
+perspective-correct colours divided by the interpolated 1/w, float32 to 8 bits and to z by
+round-half-even (lp_bld_conv.c, lp_bld_depth.c). That is a model of Mesa, not of the VGX.
+
 iterate gives a draw call's fragments as a list: the unit on its own, the readable model. What the
 machine runs is fragment_path, which hands each fragment to its image engine as it is iterated, with
 the same helpers (span_offsets, span_value) and checks (check_spans).
@@ -42,7 +48,8 @@ class SpanWork(WorkRecord):
 
     spans: int = counter("spans", "spans iterated")
     fragments: int = counter("fragments", "pixels iterated (fragments handed to the image engines)")
-    parameter_clamps: int = counter("values", "iterated parameter values clamped to the triangle's corner range")
+    parameter_clamps: int = counter("values", "iterated parameter values clamped to the triangle's corner range "
+                                    "(llvmpipe interpolation: saturated to the output's range)")
 
 
 @dataclass
