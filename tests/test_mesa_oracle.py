@@ -89,6 +89,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -537,6 +539,55 @@ def test_gl_mesa_config_covers_exactly_llvmpipes_pixels(tris):
     a, m = covered(mo.render_with_archsim(GL_MESA_CONFIG, trace)), covered(mo.render_with_mesa(trace))
     for k, t in enumerate(tris):
         assert np.array_equal(a[k], m[k]), t
+
+
+wide_coord = f32(-4.0 * W, 5.0 * W)
+wide_triangle = st.tuples(*[st.tuples(wide_coord, wide_coord)] * 3)
+
+
+@settings(max_examples=40)
+@given(tris=st.lists(wide_triangle, min_size=1, max_size=12))
+def test_gl_mesa_config_covers_llvmpipes_pixels_with_corners_within_4x_the_window(tris):
+    """Corners up to four window widths outside it on every side (so most triangles clip, in float32
+    in both renderers): the same pixels (measured: 0 differing of 1.37 million covered, 1,500
+    triangles)."""
+    trace = coverage_trace(tris)
+    a, m = covered(mo.render_with_archsim(GL_MESA_CONFIG, trace)), covered(mo.render_with_mesa(trace))
+    for k, t in enumerate(tris):
+        assert np.array_equal(a[k], m[k]), t
+
+
+def exact_inside(tri, px: int, py: int) -> bool | None:
+    """Whether pixel (px, py)'s centre lies inside the triangle of float corners tri (pixel units),
+    in exact rationals; None when it lies exactly on an edge's line (the tie rule decides)."""
+    P = [(Fraction(float(x)), Fraction(float(y))) for x, y in tri]
+    sx, sy = Fraction(2 * px + 1, 2), Fraction(2 * py + 1, 2)
+    e = [(P[j][0] - P[i][0]) * (sy - P[i][1]) - (P[j][1] - P[i][1]) * (sx - P[i][0]) for i, j in ((0, 1), (1, 2), (2, 0))]
+    if any(v == 0 for v in e):
+        return None
+    return all(v > 0 for v in e) or all(v < 0 for v in e)
+
+
+far_corner = st.tuples(f32(0.0, W), f32(0.0, W), st.floats(0, 2 * np.pi), st.sampled_from([5e7, 1e12, 9e29]))  # trace numbers stay within 1e30
+
+
+@settings(max_examples=30)
+@given(near=st.tuples(f32(0.0, W), f32(0.0, W)), far=st.lists(far_corner, min_size=2, max_size=2),
+       n_far=st.integers(1, 2))
+def test_gl_mesa_config_far_corners_where_renderers_differ_archsim_is_exact(near, far, n_far):
+    """Corners 5e7, 1e12 or 9e29 pixels away: both renderers clip in float32, and wherever their
+    pixels differ the exact rational test of the pixel centre against the unclipped triangle must
+    side with archsim (llvmpipe's clipper was seen to lose such corners' edges; on this
+    implementation none differed in 400 seeded triangles)."""
+    tri = [near]
+    for x, y, angle, dist in far[:n_far]:
+        tri.append((float(np.float32(x + dist * np.cos(angle))), float(np.float32(y + dist * np.sin(angle)))))
+    tri += [(f[0], f[1]) for f in far[n_far:]]
+    trace = coverage_trace([tri])
+    a, m = covered(mo.render_with_archsim(GL_MESA_CONFIG, trace))[0], covered(mo.render_with_mesa(trace))[0]
+    for py, px in np.argwhere(a != m):
+        inside = exact_inside(tri, int(px), int(py))
+        assert inside is None or inside == a[py, px], (tri, int(px), int(py), bool(a[py, px]))
 
 
 def test_gl_mesa_config_difference_on_many_triangles_is_zero():
