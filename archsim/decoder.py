@@ -137,7 +137,8 @@ class Decoder:
                                         st.shade_model == "flat", st.viewport, st.depth_range,
                                         cfg.geometry.subpixel_bits, cfg.framebuffer.depth_bits,
                                         cfg.geometry.colour_frac_bits, cfg.geometry.window_transform,
-                                        self.window.y1, cfg.raster.interpolation == "llvmpipe")
+                                        self.window.y1, cfg.raster.interpolation == "llvmpipe",
+                                        cfg.geometry.clipping)
             self._snapshot = DrawSnapshot(geometry, ReorganizerState(st.front_face, "cull_face" in st.enabled,
                                                                      st.cull_face),
                                           st.fragment, self.box(), Framebuffer.targets(st.draw_buffer))

@@ -675,8 +675,9 @@ def perspective_trace(tris, cmds=()) -> Trace:
     return mo.make_trace((W, H), cmds)
 
 
-# a vertex inside the frustum (-1, 1, -1, 1, 1, 10): depth d in [1.2, 9], x and y within the view at d
-frustum_vertex = st.tuples(f32(-0.98, 0.98), f32(-0.98, 0.98), f32(1.2, 9.0)).map(
+# a vertex around the frustum (-1, 1, -1, 1, 1, 10): depth d in [0.3, 14] and x, y up to twice the
+# view's half-width at d, so triangles cross the near, far and side planes
+frustum_vertex = st.tuples(f32(-2.0, 2.0), f32(-2.0, 2.0), f32(0.3, 14.0)).map(
     lambda v: (float(np.float32(v[0] * v[2])), float(np.float32(v[1] * v[2])), -v[2]))
 
 
@@ -685,9 +686,11 @@ frustum_vertex = st.tuples(f32(-0.98, 0.98), f32(-0.98, 0.98), f32(1.2, 9.0)).ma
                      min_size=1, max_size=10))
 def test_gl_mesa_config_perspective_correct_colour_is_llvmpipes(tris):
     """Perspective-correct colour (raster.perspective_correct, on in gl-mesa): corner colours times
-    1/w set up as planes with 1/w's own, and per fragment a/w times 1 / (1/w), in float32 as llvmpipe.
-    Inside the frustum nothing clips, and coverage, colour and z are llvmpipe's exactly (measured: 0
-    differing of 256,957 covered pixels on 800 random triangles; up to 30 levels off linearly)."""
+    1/w set up as planes with 1/w's own, and per fragment a/w times 1 / (1/w), in float32 as llvmpipe;
+    triangles crossing the frustum's planes are clipped as llvmpipe's draw module clips them
+    (geometry.clipping). Coverage, colour and z are llvmpipe's exactly (measured: 0 differing of
+    256,957 covered pixels on 800 triangles inside the frustum and of 380,659 on 600 crossing it;
+    linear interpolation was up to 30 levels off)."""
     covered, dc, dz, cov_a = _differences(perspective_trace(tris))
     assert np.array_equal(cov_a, covered)
     assert not dc[covered].any() and not dz[covered].any(), (int(dc[covered].max()), int(np.abs(dz[covered]).max()))
@@ -733,11 +736,11 @@ def test_gl_mesa_config_coplanar_z_fighting_is_llvmpipes(plane, pieces, func):
 
 def test_gl_mesa_config_gouraud_colour_of_float_triangles_that_clip():
     """200 random smooth triangles (seeded) with float32 vertices up to 8 pixels outside the 64x64
-    window, random float colours: coverage identical, at most 0.5 % of covered pixels differ in colour
-    and none by more than 1 (measured: 0.0045 %, 4 of 88,216; 1.14 % with the fixed-point iterators,
-    51.7 % before geometry.colour_frac_bits). Unclipped triangles are exact (above); what is left is
-    the clipper: llvmpipe's (draw_pipe_clip.c) makes its new corners in its own order and arithmetic,
-    which archsim's does not follow, so their planes differ in float32's last bits."""
+    window, random float colours, so that most clip: with geometry.clipping = "llvmpipe" (its plane
+    order, its fan, its arithmetic for the corners it makes) coverage, colour and z are llvmpipe's
+    exactly (measured: 0 of 88,216 covered pixels; 4 differ by 1 with archsim's own clipper, 1.14 %
+    with the fixed-point iterators, 51.7 % before geometry.colour_frac_bits). The issue's bound is
+    0.5 % differing by at most 1."""
     rng = np.random.default_rng(1)
     cmds = [["matrix_mode", "projection"], ["ortho", 0, W, 0, H, -1, 1], ["matrix_mode", "modelview"],
             ["shade_model", "smooth"], ["enable", "depth_test"], ["depth_func", "always"]]
@@ -748,10 +751,9 @@ def test_gl_mesa_config_gouraud_colour_of_float_triangles_that_clip():
         for k in range(3):
             cmds += [["color", *map(float, colour[k])], ["vertex", float(xy[k, 0]), float(xy[k, 1]), 0.0]]
         cmds += [["end"], ["swap"]]
-    covered, dc, _, cov_a = _differences(mo.make_trace((W, H), cmds))
+    covered, dc, dz, cov_a = _differences(mo.make_trace((W, H), cmds))
     assert np.array_equal(cov_a, covered) and covered.sum() > 50_000
-    d = dc[covered]
-    assert np.count_nonzero(d) <= 0.005 * d.size and d.max() <= 1, (np.count_nonzero(d) / d.size, d.max())
+    assert not dc[covered].any() and not dz[covered].any(), (int(np.count_nonzero(dc[covered])), int(dc.max()))
 
 
 def test_gl_mesa_config_renders_a_2048_window_as_llvmpipe():

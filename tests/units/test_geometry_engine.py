@@ -608,8 +608,10 @@ special = st.sampled_from([0.0, 1.0, -1.0, 0.5, -0.5, 2.0, -2.0, 1e30, -1e30, 1e
 hypo_triangles = arrays(F32, (4, 3, 4), elements=st.one_of(special, st.floats(-4, 4, width=32)))
 
 
-def check_clipping(V, extra_attrs=2):
-    """Every clipping property on separate triangles V (m, 3, 4); returns the clipper's outputs."""
+def check_clipping(V, extra_attrs=2, clipper="archsim"):
+    """Every clipping property on separate triangles V (m, 3, 4); returns the clipper's outputs. They
+    hold for both clippers (geometry.clipping): llvmpipe's leaves the plane's coordinate as
+    interpolated, within the same few u of the plane."""
     m = len(V)
     clip = V.reshape(-1, 4)
     r = rng_for(m)
@@ -617,7 +619,7 @@ def check_clipping(V, extra_attrs=2):
     bary = np.tile(np.eye(3, dtype=F32), (m, 1))  # vertex i of each triangle carries e_i
     attrs = np.concatenate([bary, extra], axis=1)
     tris = np.arange(3 * m, dtype=np.int64).reshape(m, 3)
-    clip2, attrs2, tris2, src, counts = ge.clip_triangles(clip, attrs, tris)
+    clip2, attrs2, tris2, src, counts = ge.clip_triangles(clip, attrs, tris, clipper)
 
     # the input vertices come first, unchanged; the counts add up; output in input order
     n = len(clip)
@@ -681,10 +683,10 @@ def check_clipping(V, extra_attrs=2):
     return clip2, attrs2, tris2, src, counts
 
 
-@given(seeds, st.sampled_from(MODES))
+@given(seeds, st.sampled_from(MODES), st.sampled_from(ge.CLIPPERS))
 @settings(max_examples=80)
-def test_clipping_properties_on_random_batches(seed, mode):
-    check_clipping(triangle_batch(seed, mode, 60))
+def test_clipping_properties_on_random_batches(seed, mode, clipper):
+    check_clipping(triangle_batch(seed, mode, 60), clipper=clipper)
 
 
 @given(hypo_triangles)
@@ -732,6 +734,26 @@ def test_a_crossing_triangle_is_really_split():
     assert tris2.tolist() == [[0, 3, 4], [0, 4, 2]]
 
 
+def test_llvmpipes_clipper_emits_its_fan_with_the_first_vertex_last():
+    """The same triangle through llvmpipe's clipper (draw_pipe_clip.c emit_poly, last-vertex
+    provoking): the same quad, as the fan (v_i, v_i+1, v_0)."""
+    clip = f32([[0, 0, 0, 1], [2, 0, 0, 1], [0, 0.5, 0, 1]])
+    clip2, _, tris2, _, _ = ge.clip_triangles(clip, f32([[0], [1], [0]]), np.array([[0, 1, 2]]), "llvmpipe")
+    assert np.array_equal(clip2[3:], f32([[1, 0, 0, 1], [1, 0.25, 0, 1]]))
+    assert tris2.tolist() == [[3, 4, 0], [4, 2, 0]]
+
+
+def test_llvmpipes_clipper_cuts_at_a_corner_on_the_plane():
+    """A corner exactly on x = w with the next one outside: llvmpipe's clipper makes a vertex there
+    too (t = 0, a copy of the corner), so its fan has a piece with no area; archsim's makes none."""
+    clip = f32([[1, 0, 0, 1], [2, 0.5, 0, 1], [0, 0.5, 0, 1]])
+    _, _, tris_a, _, count_a = ge.clip_triangles(clip, np.zeros((3, 0), F32), np.array([[0, 1, 2]]))
+    clip_l, _, tris_l, _, count_l = ge.clip_triangles(clip, np.zeros((3, 0), F32), np.array([[0, 1, 2]]),
+                                                      "llvmpipe")
+    assert count_l["vertices_new"] == count_a["vertices_new"] + 1 and len(tris_l) == len(tris_a) + 1
+    assert np.array_equal(clip_l[3], clip[0])  # the copy of corner 0
+
+
 def test_triangles_through_the_eye_give_nothing():
     """A triangle with a vertex at the clip-space origin lies in a plane through the eye: no screen
     area. It is not trivially accepted (w > 0 is part of inside) and its pieces are dropped."""
@@ -772,14 +794,15 @@ def test_empty_and_bad_inputs():
         ge.clip_triangles(np.zeros((3, 4), F32), np.zeros((3, 1), F32), np.array([[0, 1, 3]]))
 
 
-def test_jitted_and_plain_clipping_agree():
+@pytest.mark.parametrize("clipper", ge.CLIPPERS)
+def test_jitted_and_plain_clipping_agree(clipper):
     V = np.concatenate([triangle_batch(s, mode, 40) for s, mode in enumerate(MODES)])
     clip = V.reshape(-1, 4)
     attrs = f32(rng_for(9).uniform(0, 1, (len(clip), 8)))
     tris = rng_for(10).integers(0, len(clip), (len(V) * 2, 3))  # shared vertices too
-    jitted = ge.clip_triangles(clip, attrs, tris)
+    jitted = ge.clip_triangles(clip, attrs, tris, clipper)
     with jit.disabled():
-        plain = ge.clip_triangles(clip, attrs, tris)
+        plain = ge.clip_triangles(clip, attrs, tris, clipper)
     assert np.array_equal(jitted[4].pop("split"), plain[4].pop("split"))
     assert jitted[4] == plain[4] and jitted[4]["clipped"] > 100
     for a, b in zip(jitted[:4], plain[:4]):

@@ -62,7 +62,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from archsim.core.stats import WorkRecord, counter
-from archsim.units.geometry_engine.clipping import MAX_COORD, clip_triangles, outcodes
+from archsim.units.geometry_engine.clipping import CLIPPERS, MAX_COORD, clip_triangles, outcodes
 from archsim.units.geometry_engine.lighting import (FLT_MAX, Light, LightModel, Material, eye_light_position,
                                                     eye_spot_direction, light_vertices)
 from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwindow_matrix, identity, mat_mul,
@@ -74,7 +74,7 @@ from archsim.units.geometry_engine.window import (colour_to_fixed, colour_to_uno
                                                  window_coordinates_llvmpipe)
 from archsim.units.vertex_reorganizer import assemble
 
-__all__ = ["FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
+__all__ = ["CLIPPERS", "FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
            "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_fixed", "colour_to_unorm8", "eye_light_position",
            "eye_spot_direction", "frustum_matrix", "genwindow_matrix", "identity", "light_vertices", "mat_mul",
            "normal_matrix", "normalize", "ortho_matrix", "outcodes", "process", "raster_position", "rotate_matrix", "scale_matrix",
@@ -137,6 +137,7 @@ class GeometryState:
     window_transform: str = "multiply-add"  # geometry.window_transform (window.WINDOW_TRANSFORMS)
     window_height: int = 0  # the window's height in pixels (the llvmpipe transform measures y down from its top)
     float_attributes: bool = False  # hand on the float32 positions and colours too (raster.interpolation "llvmpipe")
+    clipper: str = "archsim"  # geometry.clipping (clipping.CLIPPERS)
 
 
 @dataclass
@@ -256,7 +257,8 @@ def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, Geom
         if state.float_attributes:
             out.front32, out.back32 = front[provoking], back[provoking] if back is not None else None
     attrs = front if back is None else np.concatenate([front, back], axis=1)
-    clip2, attrs2, tris2, src, counts = clip_triangles(clip, np.ascontiguousarray(attrs), tris)
+    clip2, attrs2, tris2, src, counts = clip_triangles(clip, np.ascontiguousarray(attrs), tris, state.clipper)
+    made = np.arange(len(clip2)) >= len(clip)  # the vertices the clipper made
     work.count_clip(counts)
     out.clipped_at_vertex = np.bincount(last[counts["split"]], minlength=n).astype(np.int64)
     if len(tris2) == 0:
@@ -264,10 +266,11 @@ def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, Geom
     if counts["clipped"] or counts["trivially_rejected"]:
         # Only the vertices that surviving triangles use go on (clipping keeps rejected ones in place).
         used, remap = _compact(tris2)
-        clip2, attrs2, tris2 = clip2[used], attrs2[used], remap[tris2]
+        clip2, attrs2, tris2, made = clip2[used], attrs2[used], remap[tris2], made[used]
     xyz = None
     if state.float_attributes:
-        out.position32 = llvmpipe_positions(clip2, state.viewport, state.depth_range, state.window_height).T.copy()
+        out.position32 = llvmpipe_positions(clip2, state.viewport, state.depth_range, state.window_height,
+                                            made if state.clipper == "llvmpipe" else None).T.copy()
         xyz = out.position32.T[:3]
     out.X, out.Y, out.Z = to_window(clip2, state.viewport, state.depth_range, state.subpixel_bits, state.depth_bits,
                                     state.window_transform, state.window_height, xyz)

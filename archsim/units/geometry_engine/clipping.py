@@ -8,14 +8,19 @@ import numpy as np
 from archsim.core.jit import kernel
 from archsim.units.geometry_engine.transform import F32, _ZERO
 
-# Planes, in clipping order: -w <= x, x <= w, -w <= y, y <= w, -w <= z, z <= w. Plane p's distance is
+# Planes by outcode bit: -w <= x, x <= w, -w <= y, y <= w, -w <= z, z <= w. Plane p's distance is
 # d = w + c (p even) or w - c (p odd) with c coordinate p // 2; inside is d >= 0.
+# The order each clipper takes them in (geometry.clipping): archsim's is the bits' order; llvmpipe's
+# is its draw module's plane table (draw_context.c: x <= w, -w <= x, y <= w, -w <= y, -w <= z, z <= w).
+CLIPPERS = ("archsim", "llvmpipe")
+_PLANE_ORDER = {"archsim": np.array([0, 1, 2, 3, 4, 5], np.int64), "llvmpipe": np.array([1, 0, 3, 2, 4, 5], np.int64)}
 MAX_COORD = 2.0**126  # |coordinates| below this never overflow float32 in the clipper's differences
 
 
 @kernel
-def _clip_kernel(clip, attrs, tris, sel, n_in):
-    """Sutherland-Hodgman clipping of the triangles tris[sel] against the 6 planes (see clip_triangles).
+def _clip_kernel(clip, attrs, tris, sel, n_in, order, llvm, masks):
+    """Sutherland-Hodgman clipping of the triangles tris[sel] against the 6 planes in `order` (see
+    clip_triangles; llvm: llvmpipe's variant, only the planes in masks[j], the triangle's outcodes).
 
     Returns (new_vertices (v, 4 + k) float32: clip position then attributes, new_tris (t, 3) int64
     indexing the input vertices or n_in + a row of new_vertices, count (len(sel),) triangles per
@@ -45,7 +50,10 @@ def _clip_kernel(clip, attrs, tris, sel, n_in):
                 poly[c, 4 + q] = attrs[vi, q]
             pidx[c] = vi
         npoly = 3
-        for p in range(6):
+        for step in range(6):
+            p = order[step]
+            if llvm and not (masks[j] >> p) & 1:
+                continue  # llvmpipe clips against the planes some corner is outside only
             axis = p // 2
             for i in range(npoly):
                 if p % 2 == 0:
@@ -66,10 +74,10 @@ def _clip_kernel(clip, attrs, tris, sel, n_in):
                         nxt[nout, q] = poly[i, q]
                     nidx[nout] = pidx[i]
                     nout += 1
-                    if d1 < zero and d0 > zero:
+                    if d1 < zero and (d0 > zero or llvm):  # llvmpipe also cuts at a corner on the plane
                         a = i
                         b = i2
-                elif d1 > zero:
+                elif d1 > zero or (llvm and d1 >= zero):
                     a = i2
                     b = i
                 if a >= 0:
@@ -82,7 +90,9 @@ def _clip_kernel(clip, attrs, tris, sel, n_in):
                     t = da / (da - dist[b])
                     for q in range(nv):
                         nxt[nout, q] = poly[a, q] + t * (poly[b, q] - poly[a, q])
-                    if p % 2 == 0:
+                    if llvm:
+                        pass  # llvmpipe keeps the interpolated coordinate as it is
+                    elif p % 2 == 0:
                         nxt[nout, axis] = -nxt[nout, 3]
                     else:
                         nxt[nout, axis] = nxt[nout, 3]
@@ -112,9 +122,14 @@ def _clip_kernel(clip, attrs, tris, sel, n_in):
                 pidx[i] = n_in + n_new
                 n_new += 1
         for i in range(1, npoly - 1):
-            new_t[n_tri, 0] = pidx[0]
-            new_t[n_tri, 1] = pidx[i]
-            new_t[n_tri, 2] = pidx[i + 1]
+            if llvm:  # draw_pipe_clip.c emit_poly: (v[i], v[i+1], v[0]), the provoking vertex last
+                new_t[n_tri, 0] = pidx[i]
+                new_t[n_tri, 1] = pidx[i + 1]
+                new_t[n_tri, 2] = pidx[0]
+            else:
+                new_t[n_tri, 0] = pidx[0]
+                new_t[n_tri, 1] = pidx[i]
+                new_t[n_tri, 2] = pidx[i + 1]
             n_tri += 1
             count[j] += 1
     return new_v[:n_new].copy(), new_t[:n_tri].copy(), count
@@ -131,7 +146,7 @@ def outcodes(clip) -> np.ndarray:
     return codes
 
 
-def clip_triangles(clip, attrs, tris):
+def clip_triangles(clip, attrs, tris, clipper: str = "archsim"):
     """Clip triangles to the view volume -w <= x, y, z <= w: (clip2, attrs2, tris2, src, counts).
 
     clip (n, 4) float32 clip coordinates, attrs (n, k) float32 attributes (e.g. front and back RGBA),
@@ -156,7 +171,15 @@ def clip_triangles(clip, attrs, tris):
       1e30 away). The convex result is a fan (v0, vi, vi+1) from its first vertex, keeping the
       winding. A result with fewer than 3 vertices, or with a vertex at w <= 0 (possible only when the
       triangle's plane passes through the eye, so it has no area on the screen), gives no triangles.
+    - clipper "llvmpipe" is Mesa's draw module (draw_pipe_clip.c do_clip_tri, emit_poly), which
+      differs in four ways: planes in its order (x <= w first), only those some corner is outside; an
+      edge from a corner exactly on the plane to one outside is cut too (a repeated vertex, whose
+      triangles have no area); the plane's coordinate is left as interpolated; and the fan is
+      (v_i, v_i+1, v_0), the provoking vertex last. Its rule for t and for the end interpolated from
+      (the nearer one, the inside one on a tie) is the one above.
     """
+    if clipper not in CLIPPERS:
+        raise ValueError(f"clip_triangles: unknown clipper {clipper!r}; expected one of {CLIPPERS}")
     clip = np.ascontiguousarray(clip, dtype=F32)
     n = clip.shape[0]
     if clip.ndim != 2 or clip.shape[1] != 4:
@@ -180,7 +203,9 @@ def clip_triangles(clip, attrs, tris):
     split = ~(accept | reject)
     sel = np.flatnonzero(split).astype(np.int64)
     if len(sel):
-        new_v, new_t, count = _clip_kernel(clip, attrs, tris, sel, np.int64(n))
+        masks = (c0 | c1 | c2)[sel].astype(np.int64)
+        new_v, new_t, count = _clip_kernel(clip, attrs, tris, sel, np.int64(n), _PLANE_ORDER[clipper],
+                                           clipper == "llvmpipe", masks)
     else:
         new_v = np.empty((0, 4 + attrs.shape[1]), F32)
         new_t = np.empty((0, 3), np.int64)

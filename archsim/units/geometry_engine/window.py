@@ -64,9 +64,13 @@ def window_coordinates_llvmpipe(clip, viewport, depth_range, height: int):
     return tuple(llvmpipe_positions(clip, viewport, depth_range, height)[:3])
 
 
-def llvmpipe_positions(clip, viewport, depth_range, height: int) -> np.ndarray:
+def llvmpipe_positions(clip, viewport, depth_range, height: int, clipped=None) -> np.ndarray:
     """(4, n) float32: the window coordinates of window_coordinates_llvmpipe and rw = 1 / w, the
-    position llvmpipe's draw module hands its triangle setup (its w component is 1 / w)."""
+    position llvmpipe's draw module hands its triangle setup (its w component is 1 / w).
+
+    clipped: (n,) bool, the vertices llvmpipe's clipper made. It computes their positions in C
+    instead (draw_pipe_clip.c interp): oow = 1 / w, then x * oow * scale + translate, a product, a
+    product and a sum, each rounded (Mesa's x86-64 build has no fused multiply-add)."""
     c = _clip_array(clip)
     if not (np.all(np.isfinite(c)) and np.all(c[:, 3] != 0)):
         raise ValueError("window_coordinates: vertices must be finite with w != 0 (clip them first)")
@@ -76,7 +80,11 @@ def llvmpipe_positions(clip, viewport, depth_range, height: int) -> np.ndarray:
     hx, hy = F32(vw) / _TWO, F32(vh) / _TWO
     half = np.array([hx, -hy, (far - near) / _TWO], F32)
     centre = np.array([F32(vx) + hx, F32(height) - (F32(vy) + hy), (near + far) / _TWO], F32)
-    return np.stack([fma32(c[:, a] * rw, half[a], centre[a]) for a in range(3)] + [rw])
+    out = np.stack([fma32(c[:, a] * rw, half[a], centre[a]) for a in range(3)] + [rw])
+    if clipped is not None and np.any(clipped):
+        with np.errstate(over="ignore"):
+            out[:3, clipped] = (c[clipped, :3] * rw[clipped, None] * half + centre).T
+    return out
 
 
 WINDOW_TRANSFORMS = ("multiply-add", "llvmpipe")
