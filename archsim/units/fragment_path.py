@@ -192,9 +192,12 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
                                                   cfg_raster.image_engine_interleave)
     codes = image_engine.state_codes(state, framebuffer.cfg.stencil_bits)
     depth, stencil = image_engine.tested_buffers(state, framebuffer)
-    clamps = _run_groups((spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes, setup.fplanes,
-                          pack_raster(setup, len(targets)), setup.frac_bits, codes, engine_x, engine_y, depth, stencil, *buffers),
-                         groups, (engine, result, table))
+    # (llvmpipe interpolation's float32 may overflow and make NaNs, as llvmpipe's does; the kernel
+    # saturates them. The plain-Python run must not raise on them; the fixed path has no floats.)
+    with np.errstate(all="ignore"):
+        clamps = _run_groups((spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes, setup.fplanes,
+                              pack_raster(setup, len(targets)), setup.frac_bits, codes, engine_x, engine_y, depth,
+                              stencil, *buffers), groups, (engine, result, table))
     per_engine = table.sum(axis=0)
     outcomes = image_engine.account(per_engine, result, state, len(draw_buffers), framebuffer, counts)
     return PathResult(work=SpanWork(spans=spans.n, fragments=nf, parameter_clamps=int(clamps)),

@@ -217,10 +217,11 @@ def iterate(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     G = setup.iter_frac_bits
     rounding = Rounding(setup.iter_rounding)
 
-    x, y, sid, values, clamps = iterate_spans(
-        spans.x, spans.y, spans.length, spans.row, spans.start_q, setup.slope_q, setup.pmin, setup.pmax, G,
-        setup.frac_bits, ROUNDING_CODE[rounding], spans.span_direction == "vertical", setup.fplanes,
-        setup.interpolation == "llvmpipe", setup.window_height, setup.perspective, setup.depth_max)
+    with np.errstate(all="ignore"):  # llvmpipe interpolation's float32 overflows as llvmpipe's (fragment_path)
+        x, y, sid, values, clamps = iterate_spans(
+            spans.x, spans.y, spans.length, spans.row, spans.start_q, setup.slope_q, setup.pmin, setup.pmax, G,
+            setup.frac_bits, ROUNDING_CODE[rounding], spans.span_direction == "vertical", setup.fplanes,
+            setup.interpolation == "llvmpipe", setup.window_height, setup.perspective, setup.depth_max)
     nf = x.shape[0]
     fragments_per_sp = np.bincount(x % n_sp, minlength=n_sp).astype(np.int64)
     spans_per_sp = spans_per_processor(spans, n_sp)

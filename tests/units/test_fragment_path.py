@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from archsim.core import jit
@@ -216,8 +217,8 @@ class TestFusedPathInColumnGroups(TestFusedPath):
     groups = 3
 
 
-def both_ways(X, Y, V, cfg: RasterConfig, state, targets, seed, groups_list):
-    s = setup(X, Y, V, cfg, 3)
+def both_ways(X, Y, V, cfg: RasterConfig, state, targets, seed, groups_list, F=None):
+    s = setup(X, Y, V, cfg, 3, F=F, window_height=H)
     sp = spans(s, (0, 0, W, H), cfg, 3)
     ref_fb = framebuffer(seed)
     fr = iterate(sp, s, cfg, N_SP)
@@ -265,6 +266,38 @@ def test_a_large_draw_call_runs_the_parallel_build_alike():
     s = setup(X, Y, V, RasterConfig(), 3)
     assert spans(s, (0, 0, W, H), RasterConfig(), 3).length.sum() >= FEED_PARALLEL_MIN
     assert both_ways(X, Y, V, RasterConfig(), state, ("back",), 3, groups_list=(None, 2, 5)) > 0
+
+
+def llvmpipe_floats(rng, X, Y):
+    """Float corners for raster.interpolation "llvmpipe": the snapped corners (3 subpixel bits) moved
+    by less than half a subpixel, y measured down from the top, z, 1/w in (0.1, 1], colours in [0, 1]."""
+    m = X.shape[0]
+    F = np.empty((m, 3, 8), np.float32)
+    F[..., 0] = X / 8 + rng.uniform(-1 / 16, 1 / 16, X.shape)
+    F[..., 1] = H - (Y / 8 + rng.uniform(-1 / 16, 1 / 16, Y.shape))
+    F[..., 2] = rng.uniform(-0.05, 1.05, X.shape)  # a little outside [0, 1]: the clamp acts
+    F[..., 3] = rng.uniform(0.1, 1.0, X.shape)
+    F[..., 4:] = rng.uniform(-0.02, 1.02, (m, 3, 4))  # and the colours saturate
+    return F
+
+
+@pytest.mark.parametrize("perspective", [False, True])
+def test_llvmpipe_interpolation_one_pass_equals_the_units_and_plain_python(perspective):
+    """raster.interpolation "llvmpipe": the fused path and the readable chain evaluate the same float32
+    planes (span_processor.llvmpipe_values), jitted and in plain Python, with saturation counted."""
+    rng = np.random.default_rng(13)
+    m = 30
+    X, Y = rng.integers(-16, (W + 2) * 8, (m, 3)), rng.integers(-16, (H + 2) * 8, (m, 3))
+    F = llvmpipe_floats(rng, X, Y)
+    cfg = RasterConfig(span_direction="horizontal", interpolation="llvmpipe", perspective_correct=perspective)
+    state = FragmentState(depth_test=True, depth_func="lequal", blend=True, blend_src="dst_color")
+    assert both_ways(X, Y, np.zeros((m, 3, 0), np.int64), cfg, state, ("back",), 2, (1, 3), F) > 0
+    with jit.disabled():
+        both_ways(X, Y, np.zeros((m, 3, 0), np.int64), cfg, state, ("back",), 2, (1, 3), F)
+    s = setup(X, Y, None, cfg, 3, F=F, window_height=H)
+    fr = iterate(spans(s, (0, 0, W, H), cfg, 3), s, cfg, N_SP)
+    assert fr.values.shape[1] == 5 and fr.work.parameter_clamps > 0
+    assert fr.values[:, 1:].min() >= 0 and fr.values[:, 1:].max() <= 255 and fr.values[:, 0].max() <= 2**24 - 1
 
 
 def test_plain_python_and_numba_agree():

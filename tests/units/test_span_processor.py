@@ -10,6 +10,7 @@ it needs no Area Engine.
 from __future__ import annotations
 
 from collections import Counter
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from hypothesis import assume, given, settings, strategies as st
 from archsim.core.fixedpoint import Rounding, round_fraction
 from archsim.units.area_engine import Spans, spans
 from archsim.units.poly_engine import setup
-from archsim.units.span_processor import iterate
+from archsim.units.span_processor import iterate, unorm_f32
 from tests.units.raster_definitions import (DIRECTIONS, NEAREST, P, ZMAX, bounding_box, centre, check_values,
                                             directions, iterated, plane_value, raster, rasterize, roundings,
                                             small_triangles, ties, zero_values)
@@ -207,3 +208,18 @@ def test_coplanar_triangles_agree_where_they_overlap(direction):
         R = Rounding("nearest-up")
         lo, hi = round_fraction(e1 - max(b1, b2), R), round_fraction(e1 + max(b1, b2), R)
         assert lo <= z1 <= hi and lo <= z2 <= hi and hi - lo <= 1
+
+
+@settings(max_examples=300)
+@given(v=st.one_of(st.floats(width=32), st.floats(-2.0, 2.0, width=32)), scale=st.sampled_from([255, 2**16 - 1, 2**24 - 1]))
+def test_llvmpipe_conversion_is_the_float32_product_rounded_half_even_and_saturated(v, scale):
+    """unorm_f32: f32(v * scale), then round-half-even, then saturated to [0, scale]; NaN gives 0."""
+    with np.errstate(over="ignore", invalid="ignore"):  # inf and NaN are cases here
+        got, saturated = unorm_f32(np.float32(v), scale)
+        product = np.float32(np.float32(v) * np.float32(scale))
+    if np.isnan(product):
+        assert (got, saturated) == (0, 1)
+        return
+    exact = round_fraction(Fraction(float(product)), Rounding.NEAREST_EVEN) if np.isfinite(product) else (
+        scale + 1 if product > 0 else -1)
+    assert got == min(max(exact, 0), scale) and saturated == int(not 0 <= exact <= scale), (v, scale, got, exact)
