@@ -64,7 +64,7 @@ without forming it, which is what keeps them inside int64.
 
 HEADROOM without fixed-point planes (raster.interpolation "llvmpipe": P = 0, the parameters come
 from float32 planes, llvmpipe_planes): only the edge items bind, and they hold for |x|, |y| and
-every extent < 2**20 (COORD_LIMIT_EDGES; 4096 pixels at s = 8): |dx|, |dy|, |A|, |B| < 2**20;
+every extent < 2**20 (COORD_LIMIT_EDGES; below 4096 pixels at s = 8): |dx|, |dy|, |A|, |B| < 2**20;
 |C| < 2**41; 2E at a sample < 2 (2**40 + 2**40 + 2**41) = 2**43; the Area Engine's M: |B S| < 2**28,
 |A (X2 - 2x_i)| < 2**20 * 2**21, |2 B y_i| < 2**41, so |M| < 2**43; 2 |B| S < 2**29; area2 < 2**40.
 """
@@ -118,7 +118,6 @@ FPLANE_A0, FPLANE_DADX, FPLANE_DADY = range(3)
 FPLANE_ROWS = 3
 FATTR_W = 5
 FATTRS = 6
-INTERPOLATIONS = ("fixed", "llvmpipe")
 
 
 def coord_limit(cfg_raster: RasterConfig) -> int:
@@ -267,7 +266,8 @@ def llvmpipe_planes(F, keep, swap, perspective, fplanes):
 
     llvmpipe sets a triangle up with its corners in the order (v0, v1, v2) when its area (as
     calc_fixed_position computes it) is positive, else (v1, v0, v2) (lp_setup_tri.c triangle_both,
-    last-vertex provoking): swap[k] is true for the second. With the pixel centre offset of 0.5 (GL's half-pixel centres), per triangle
+    last-vertex provoking): swap[k] is true for the second. With the pixel centre offset of 0.5
+    (GL's half-pixel centres), per triangle
         dxy01 = p0 - p1, dxy20 = p2 - p0, ooa = 1 / (dx01 dy20 - dy01 dx20)
     and per attribute a (premultiplied by its corner's 1/w when perspective, as apply_perspective_corr)
         da01 = a0 - a1, da20 = a2 - a0
@@ -408,8 +408,9 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None,
 def check_matches(setup_: Setup, cfg_raster: RasterConfig, who: str) -> None:
     """A later stage must run with the raster config the triangles were set up with."""
     got = (cfg_raster.tie_rule, cfg_raster.span_direction, cfg_raster.iter_frac_bits,
-           Rounding(cfg_raster.iter_rounding).value)
-    want = (setup_.tie_rule, setup_.span_direction, setup_.iter_frac_bits, setup_.iter_rounding)
+           Rounding(cfg_raster.iter_rounding).value, cfg_raster.interpolation)
+    want = (setup_.tie_rule, setup_.span_direction, setup_.iter_frac_bits, setup_.iter_rounding, setup_.interpolation)
     if got != want:
-        raise ValueError(f"{who}: raster config (tie_rule, span_direction, iter_frac_bits, iter_rounding) "
+        raise ValueError(f"{who}: raster config (tie_rule, span_direction, iter_frac_bits, iter_rounding, "
+                         f"interpolation) "
                          f"= {got} differs from the one the triangles were set up with, {want}")
