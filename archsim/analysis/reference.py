@@ -727,11 +727,20 @@ def _cached(scene_name: str, scene_options: str, size: int, filter: str, sigma: 
 
 def reference_of(technique: str, options: dict) -> Reference | None:
     """The ground truth of an `archsim generate` technique with these options, or None where there is
-    none here: the antialias technique's scene (checkerboard, polygons, edge) at its size, through the
+    none: the antialias technique's scene (checkerboard, polygons, edge) at its size, through the
     ideal filter its weights estimate (box, or the Gaussian of sigma for gaussian, importance and
-    convolution). Computed once per process for the same arguments (a sweep's points share a few)."""
+    convolution); for motion blur, the moving average, depth of field, soft shadows and all at once
+    the integral over what they vary (archsim.analysis.integrals, with its stated error bound).
+    Computed once per process for the same arguments (a sweep's points share a few)."""
     if technique != "antialias":
-        return None
+        from archsim.analysis import integrals
+
+        if technique not in integrals.TECHNIQUES:
+            return None
+        try:
+            return integrals.reference_for(technique, options)
+        except ValueError:  # a variant it does not integrate (all-at-once's glossy ground)
+            return None
     from archsim.generators.antialias import AntialiasOptions, with_option
 
     o = AntialiasOptions(**options)  # the declared defaults for what the options leave out

@@ -168,8 +168,10 @@ class Sweep:
 def evaluate(point: Point, frames_rgba: list) -> dict | None:
     """result.json's "error": the last displayed frame against its technique's ground truth
     (reference.reference_of: the antialias technique's exact or 64x64-sampled float64 image through
-    the filter its weights estimate), as metrics.errors gives it, with the reference's method, sample
-    count and key; None for techniques with no reference here, or a point that displayed nothing.
+    the filter its weights estimate; the other techniques' integrals over time, lens and light,
+    archsim.analysis.integrals), as metrics.errors gives it, with the reference's method, sample
+    count and key (and error_bound, the integral's own rms error); None for a point with no
+    reference (all-at-once with a glossy ground) or that displayed nothing.
 
     run_point calls it once per point, in the worker, with the displayed frames (RGBA uint8 arrays,
     row 0 at the bottom, as the machine produced them). References are computed once per process."""
@@ -179,8 +181,10 @@ def evaluate(point: Point, frames_rgba: list) -> dict | None:
     ref = reference_of(point.technique, point.options)
     if ref is None or not frames_rgba:
         return None
-    return {**errors(frames_rgba[-1], ref), "reference": {"method": ref.method, "samples": ref.samples,
-                                                         "key": ref.key}}
+    about = {"method": ref.method, "samples": ref.samples, "key": ref.key}
+    if getattr(ref, "error_bound", None) is not None:
+        about["error_bound"] = ref.error_bound  # integrals: the reference's own rms error, 8-bit levels
+    return {**errors(frames_rgba[-1], ref), "reference": about}
 
 
 # ------------------------------------------------------------------------------------- the sweep file
