@@ -172,6 +172,15 @@ def _figure(width=8.0, height=4.5):
     return fig
 
 
+def plain_log_axis(axis) -> None:
+    """Plain numbers (1, 4, 16, 0.5) as a log axis's major tick labels, no minor labels: matplotlib's
+    default 10^k labels leave most log axes of a few decades with one or two labels."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
 def _series(points: list[Point], *by: str) -> dict[tuple, list[Point]]:
     """Points grouped by config, technique, overrides and every option except those in `by` (the
     ones that vary along a series), each group sorted by samples."""

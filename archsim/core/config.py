@@ -129,7 +129,7 @@ class AccumConfig:
         "host timing; none: the machine has no accumulation buffer and accumulation ops are errors",
         choices=("hardware", "software", "none"))
     preset: str = param("vgx", "-", "named set of the values below that the file's own keys then override",
-                        choices=("vgx", "paper", "gl-mesa"))
+                        choices=("vgx", "paper", "gl-mesa", "re-12", "re-24"))
     arithmetic: str = param("fixed", "-",
                             "fixed: integer datapath as described above; mesa-float32: Mesa's float32 code, "
                             "step for step (requires bits 16, signed, unorm, truncate, wrap)",
@@ -436,6 +436,14 @@ ACCUM_PRESET_NOTES: dict[str, dict[str, tuple[object, str]]] = {
         "overflow": ("wrap", "source: accum.c adds into GLshort, which wraps"),
     },
 }
+# Two widths in the spirit of SGI's next machine, RealityEngine (Akeley, SIGGRAPH 1993), whose colour and
+# accumulation components were wider than the VGX's; its accumulation format is not in this project's
+# sources, so these are the VGX's conventions at 12 and 24 bits per component: estimates throughout,
+# for the precision study (reports/precision/) and for `accum.preset` in configs.
+_RE = "estimate: in the spirit of RealityEngine (Akeley 1993), its format not published here; as the VGX"
+for _name, _bits in (("re-12", 12), ("re-24", 24)):
+    ACCUM_PRESET_NOTES[_name] = {key: (value, _RE) for key, (value, _) in ACCUM_PRESET_NOTES["vgx"].items()}
+    ACCUM_PRESET_NOTES[_name]["bits"] = (_bits, f"estimate: {_bits} bits per component, the width this preset studies")
 ACCUM_PRESETS: dict[str, dict[str, object]] = {
     name: {key: value for key, (value, _) in notes.items()} for name, notes in ACCUM_PRESET_NOTES.items()}
 
