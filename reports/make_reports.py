@@ -6,7 +6,8 @@ results under --results, default out/sweeps/) and writes its report into reports
 (index.html, report.md, the PNGs), writes the one-run reports of RUNS into reports/<name>/, then
 the calibration of the configs against the paper's figures (reports/calibration.md, with its size
 study's plot), and, with --only sensitivity, the sensitivity study (reports/sensitivity/, about 15
-minutes). The throughput reports end with the hardware-against-software headline and the range the
+minutes), and the precision study of the accumulation formats (reports/precision/, about 2 minutes;
+--only precision makes it alone). The throughput reports end with the hardware-against-software headline and the range the
 sensitivity study gives it. Rerunning computes only what changed. The same by hand, for one sweep and one run:
     archsim sweep reports/sweeps/NAME.toml -o out/sweeps/NAME && archsim report out/sweeps/NAME -o reports/NAME
     archsim run CONFIG TRACE -o out/runs/NAME && archsim report out/runs/NAME -o reports/NAME
@@ -93,6 +94,10 @@ def main(argv=None) -> int:
             headline(results, out / "report.md")
         print(f"{spec.stem}: {out / 'report.md'}")
     run_reports(Path(args.results).parent / "runs", args.only)
+    if args.only is None or "precision" in args.only:
+        from archsim.analysis import precision
+
+        print(f"precision: {precision.write(ROOT / 'reports' / 'precision') / 'report.md'}")
     if args.only is not None and "sensitivity" in args.only:
         from archsim.tools import sensitivity
 

@@ -32,6 +32,7 @@ import numpy as np
 from archsim.core.errors import OutputError
 from archsim.core.outputs import atomic_write, read_png, write_text
 
+VARIED = ("pattern", "filter", "shutter", "subpixel_pattern", "lens_pattern", "light_pattern", "seed")  # options a Pareto plot compares
 THEORY = {"random": -0.5, "gaussian": -0.5, "jittered": -0.75, "relaxation": -0.75, "regular": -0.5}
 THEORY_NOTE = ("theory at edges: random (and Gaussian-distributed) samples -0.5; jittered and relaxation "
                "-0.75 (Mitchell's stratification bound); a regular grid's worst case -0.5 (one row of a "
@@ -66,15 +67,17 @@ class Point:
         return self.timing["timing.seconds"] / n
 
     def rest(self, *leave_out: str) -> str:
-        """The options but those named, as canonical JSON (a grouping key)."""
-        return json.dumps({k: v for k, v in self.options.items() if k not in leave_out}, sort_keys=True)
+        """The options but those named, as canonical JSON (a grouping key); leaving out "samples" leaves
+        out every technique's pass count (frames for motion blur, window for the moving average)."""
+        leave = set(leave_out) | ({"frames", "window"} if "samples" in leave_out else set())
+        return json.dumps({k: v for k, v in self.options.items() if k not in leave}, sort_keys=True)
 
     def series_key(self, *leave_out: str) -> tuple:
         """Config, technique, overrides and the options but those named: the points of one series."""
         return (self.config, self.technique, tuple(self.overrides), self.rest(*leave_out))
 
     def label(self, *leave_out: str) -> str:
-        opts = {k: v for k, v in self.options.items() if k not in leave_out}
+        opts = json.loads(self.rest(*leave_out))
         parts = [f"{k}={v}" for k, v in sorted(opts.items())]
         parts += [f"--set {o}" for o in self.overrides]
         return ", ".join(parts)
@@ -181,6 +184,20 @@ def plain_log_axis(axis) -> None:
     axis.set_minor_formatter(NullFormatter())
 
 
+COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:gray",
+           "tab:olive", "tab:cyan")
+MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "*", "h", "p", "d")
+LINES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)))
+
+
+def series_style(i: int) -> dict:
+    """Line and marker keywords of the i-th series of a plot: colour, marker and line style each from
+    its own cycle (10, 13 and 5 long: no two of the first 130 series look alike, and series that share
+    a colour differ in marker and line)."""
+    return {"color": COLOURS[i % len(COLOURS)], "marker": MARKERS[i % len(MARKERS)],
+            "linestyle": LINES[(i // len(COLOURS)) % len(LINES)] if i >= len(COLOURS) else LINES[i % len(LINES)]}
+
+
 def _series(points: list[Point], *by: str) -> dict[tuple, list[Point]]:
     """Points grouped by config, technique, overrides and every option except those in `by` (the
     ones that vary along a series), each group sorted by samples."""
@@ -234,6 +251,7 @@ def throughput_figures(points: list[Point]):
         fps.plot(x, [1 / p.seconds if p.seconds else 0 for p in ps], "r--s", label="frames/s")
         fps.set_ylabel("frames/s", color="tab:red")
         fps.set_yscale("log")
+        plain_log_axis(fps.yaxis)
         ax.legend(loc="upper left", fontsize=8)
         ax.set_title(f"Frame time against samples: {Path(ps[0].config).name}", fontsize=10)
         fig.tight_layout()
@@ -258,11 +276,13 @@ def comparison_figures(points: list[Point]):
             continue
         fig = _figure(7, 4)
         ax = fig.add_subplot(1, 1, 1)
-        for config, ps in sorted(by_config.items()):
+        for i, (config, ps) in enumerate(sorted(by_config.items())):
             ps.sort(key=lambda p: p.samples)
-            ax.plot([p.samples for p in ps], [1e3 * p.seconds for p in ps], "-o", label=Path(config).name)
+            ax.plot([p.samples for p in ps], [1e3 * p.seconds for p in ps], label=Path(config).name, **series_style(i))
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
+        plain_log_axis(ax.xaxis)
+        plain_log_axis(ax.yaxis)
         ax.set_xlabel("samples per pixel (passes)")
         ax.set_ylabel("modelled ms per frame")
         ax.legend(fontsize=8)
@@ -295,6 +315,7 @@ def trace_figures(points: list[Point]):
     ax.set_xlabel("trace")
     ax.set_ylabel("modelled ms per frame")
     ax.set_yscale("log")
+    plain_log_axis(ax.yaxis)
     ax.legend(fontsize=8, title="config")
     ax.set_title("Frame time of each trace, per architecture", fontsize=10)
     fig.tight_layout()
@@ -304,13 +325,59 @@ def trace_figures(points: list[Point]):
              f"({each}). configs {', '.join(configs)}; traces {', '.join(traces)}")]
 
 
-def fit_slope(samples, errors) -> float | None:
-    """Least-squares slope of log(error) against log(samples), over the points with error > 0."""
+MIN_FIT_POINTS = 4  # a slope through fewer points says little (and through 2, nothing about its spread)
+# two-sided 95% points of Student's t for 1..30 degrees of freedom (then 1.96)
+_T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+
+
+@dataclass(frozen=True)
+class SlopeFit:
+    slope: float
+    ci95: float  # half-width of the slope's 95% confidence interval (Student's t, n - 2 degrees of freedom)
+    points: int
+
+    def text(self) -> str:
+        return f"{self.slope:.2f} ± {self.ci95:.2f}"
+
+    def agrees(self, theory: float) -> bool:
+        return abs(self.slope - theory) <= self.ci95
+
+
+def fit_slope(samples, errors) -> SlopeFit | None:
+    """Least-squares slope of log(error) against log(samples) over the points with error > 0, with its
+    95% confidence interval; None with fewer than MIN_FIT_POINTS such points."""
     pts = [(math.log(s), math.log(e)) for s, e in zip(samples, errors) if e and e > 0 and s > 0]
-    if len(pts) < 2:
+    if len(pts) < MIN_FIT_POINTS:
         return None
     x, y = np.array(pts).T
-    return float(np.polyfit(x, y, 1)[0])
+    slope, icpt = np.polyfit(x, y, 1)
+    resid = y - (slope * x + icpt)
+    dof = len(x) - 2
+    se = math.sqrt(float(resid @ resid) / dof / float(((x - x.mean()) ** 2).sum()))
+    t = _T95[dof - 1] if dof <= len(_T95) else 1.96
+    return SlopeFit(float(slope), t * se, len(x))
+
+
+def why_not(fit: SlopeFit | None, theory: float | None, config_path: str) -> str:
+    """Why a fit disagrees with its theory, where this machine says why: a slope flatter than theory on a
+    machine that snaps vertices to a sub-pixel grid (the sample offsets that grid can tell apart run out:
+    past grid**2 samples a pixel more samples no longer move the edges); else that it disagrees."""
+    if fit is None or theory is None or fit.agrees(theory):
+        return ""
+    if fit.slope > theory:
+        try:
+            from archsim.core.config import load_config
+
+            bits = load_config(config_path).geometry.subpixel_bits
+        except Exception:  # a config that no longer loads: say only that it disagrees
+            bits = None
+        if bits is not None:
+            grid = 1 << bits
+            return (f"flatter than theory: the machine snaps vertices to a 1/{grid}-pixel grid "
+                    f"(geometry.subpixel_bits = {bits}), so an edge can sit in only {grid} places per pixel on each "
+                    f"axis and the error stops falling as samples approach {grid * grid}")
+    return "steeper than theory" if fit.slope < theory else "flatter than theory"
 
 
 def error_figures(points: list[Point]):
@@ -319,31 +386,44 @@ def error_figures(points: list[Point]):
     out = []
     groups: dict[tuple, list[Point]] = {}
     for p in with_err:
-        scene = p.rest("samples", "pattern", "filter", "seed")
+        scene = p.rest("samples", *VARIED)
         groups.setdefault((p.config, p.technique, tuple(p.overrides), scene), []).append(p)
     slopes = []
     for (config, technique, overrides, scene), ps in groups.items():
-        fig = _figure()
+        fig = _figure(8.5, 5.0)
         ax = fig.add_subplot(1, 1, 1)
-        for key, series in _series(ps, "samples").items():
+        for i, (key, series) in enumerate(_series(ps, "samples").items()):
             if len(series) < 2:
                 continue
             s = [p.samples for p in series]
             e = [p.error["edge_rmse"] for p in series]
-            pattern, filt = series[0].meta["pattern"], series[0].meta["filter"]  # as the trace used them
-            slope = fit_slope(s, e)
-            theory = THEORY.get(pattern)
+            pattern = series[0].meta.get("pattern", series[0].options.get("pattern", series[0].options.get("shutter", "")))
+            filt = series[0].meta.get("filter", "")  # as the trace used them (antialias); the other techniques have none
+            fit = fit_slope(s, e)
+            theory = THEORY.get(pattern) if technique == "antialias" else None
+            note = why_not(fit, theory, config)
+            label = (", ".join(f"{k}={series[0].options[k]}" for k in VARIED if k in series[0].options and k != "seed")
+                     if technique != "antialias" else f"{pattern}, {filt}")
             slopes.append({"config": config, "trace": f"{technique} {_brief(scene)}", "pattern": pattern,
-                           "filter": filt, "slope": slope, "theory": theory, "samples": s, "edge_rmse": e})
-            ax.loglog(s, e, "-o", label=f"{pattern}, {filt}: slope {slope:.2f}"
-                      + (f" (theory {theory})" if theory is not None else ""))
-        ax.set_xlabel("samples per pixel")
+                           "filter": filt, "slope": None if fit is None else fit.slope,
+                           "ci95": None if fit is None else fit.ci95, "theory": theory, "samples": s, "edge_rmse": e,
+                           "why": note})
+            ax.plot(s, e, ms=4, lw=1.2, **series_style(i),
+                    label=f"{label}: slope " + ("(fewer than 4 points)" if fit is None else fit.text())
+                    + (f" (theory {theory})" if theory is not None else ""))
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        plain_log_axis(ax.xaxis)
+        plain_log_axis(ax.yaxis)
+        ax.set_xlabel("samples per pixel (passes)")
         ax.set_ylabel("edge-pixel RMSE (8-bit levels)")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6.5, ncol=2 if len(ax.lines) > 7 else 1)
         ax.set_title(f"Error against samples: {Path(config).name}, {_brief(scene)}", fontsize=9)
         fig.tight_layout()
-        out.append((fig, f"Edge-pixel RMSE against samples, log-log, per pattern and filter ({THEORY_NOTE}). "
-                    f"config {config}; trace: {technique} {_brief(scene)}"))
+        out.append((fig, f"Edge-pixel RMSE against samples, log-log, per series, with the least-squares slope and its "
+                    f"95% confidence interval (fitted through {MIN_FIT_POINTS} points or more)"
+                    + (f" ({THEORY_NOTE})" if technique == "antialias" else "")
+                    + f". config {config}; trace: {technique} {_brief(scene)}"))
     return out, slopes
 
 
@@ -369,7 +449,7 @@ def pareto_figures(points: list[Point]):
     with_err = [p for p in points if p.error and p.error.get("rmse") is not None]
     traces: dict[tuple, list[Point]] = {}
     for p in with_err:
-        rest = p.rest("samples", "pattern", "filter", "seed")
+        rest = p.rest("samples", "frames", "window", *VARIED)
         traces.setdefault((p.technique, rest), []).append(p)
     out = []
     for (technique, rest), ps in traces.items():
@@ -377,24 +457,31 @@ def pareto_figures(points: list[Point]):
         ax = fig.add_subplot(1, 1, 1)
         xs = [1e3 * p.seconds for p in ps]
         ys = [p.error["rmse"] for p in ps]
-        kind = lambda p: (Path(p.config).name, p.options.get("pattern", ""), p.options.get("filter", ""))  # noqa: E731
-        for k in sorted({kind(p) for p in ps}):
+        kind = lambda p: (Path(p.config).name, *(str(p.options.get(k, "")) for k in VARIED))  # noqa: E731
+        for i, k in enumerate(sorted({kind(p) for p in ps})):
             sel = [i for i, p in enumerate(ps) if kind(p) == k]
-            ax.scatter([xs[i] for i in sel], [ys[i] for i in sel], s=18, label=" ".join(v for v in k if v))
+            style = series_style(i)
+            ax.scatter([xs[i] for i in sel], [ys[i] for i in sel], s=22, color=style["color"], marker=style["marker"],
+                       label=" ".join(v for v in k if v))
+        for i, p in enumerate(ps):  # the sample count beside every point
+            ax.annotate(str(p.samples), (xs[i], ys[i]), textcoords="offset points", xytext=(4, 3), fontsize=6)
         front = pareto_front(xs, ys)
         ax.plot([xs[i] for i in front], [ys[i] for i in front], "k--", lw=1, label="Pareto front")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        plain_log_axis(ax.xaxis)
+        plain_log_axis(ax.yaxis)
         ax.set_xlabel("modelled ms per frame")
         ax.set_ylabel("RMSE (8-bit levels)")
         ax.legend(fontsize=6, ncol=2)
         ax.set_title(f"Speed against error: {_brief(rest)}", fontsize=10)
         fig.tight_layout()
-        best = ", ".join(f"{ps[i].options.get('pattern', '')}/{ps[i].options.get('filter', '')}@{ps[i].samples}"
+        best = ", ".join("/".join(str(ps[i].options[k]) for k in VARIED if k in ps[i].options) + f"@{ps[i].samples}"
                          for i in front)
         configs = ", ".join(sorted({p.config for p in ps}))
-        out.append((fig, f"Every point's frame time against its RMSE (each against the reference of its own "
-                    f"filter: the box, or the Gaussian the other three estimate); the dashed line joins the "
+        out.append((fig, f"Every point's frame time against its RMSE (each against its technique's reference: for "
+                    f"antialiasing that of its own filter, the box or the Gaussian the other three estimate; else the "
+                    f"integral over what the technique varies), its sample count beside it; the dashed line joins the "
                     f"points no other point beats in both ({best}). configs {configs}; trace: {technique} {_brief(rest)} over "
                     f"the sweep's patterns, filters and samples"))
     return out
@@ -411,16 +498,21 @@ def utilization_figures(points: list[Point]):
             by_config[key] = p
     for (config, _), p in by_config.items():
         util = {k[:-len(".utilization")]: v for k, v in p.timing.items() if k.endswith(".utilization")}
+        groups = unit_groups(util)
         bw = {k.split(".")[1]: v for k, v in p.timing.items() if k.startswith("memory.") and k.endswith(".bandwidth")}
         fig = _figure(10, 4)
         ax = fig.add_subplot(1, 2, 1)
-        ax.bar(range(len(util)), [100 * v for v in util.values()])
-        ax.set_xticks(range(len(util)), [n.replace("_engine", "").replace("span_processor", "sp")
-                                         .replace("image", "ie").replace("vertex_reorganizer", "vr")
-                                         for n in util], rotation=90, fontsize=6)
+        x = np.arange(len(groups))
+        mean = [100 * float(np.mean(v)) for v in groups.values()]
+        lo = [m - 100 * min(v) for m, v in zip(mean, groups.values())]
+        hi = [100 * max(v) - m for m, v in zip(mean, groups.values())]
+        ax.bar(x, mean, yerr=[lo, hi], capsize=3, color="tab:blue", ecolor="k")
+        ax.set_xticks(x, [name if len(v) == 1 else f"{name} x{len(v)}" for name, v in groups.items()], rotation=30,
+                      ha="right", fontsize=7)
         ax.set_ylabel("utilization %")
         ax.set_ylim(0, 100)
-        ax.set_title(f"Busy share per unit (bottleneck {p.timing.get('timing.bottleneck', '')})", fontsize=9)
+        ax.set_title(f"Busy share per kind of unit: mean, bar from least to most busy (bottleneck "
+                     f"{p.timing.get('timing.bottleneck', '')})", fontsize=8)
         ax2 = fig.add_subplot(1, 2, 2)
         ax2.bar(list(bw), [v / 1e6 for v in bw.values()])
         ax2.set_ylabel("MB/s")
@@ -432,6 +524,15 @@ def utilization_figures(points: list[Point]):
     return out
 
 
+def unit_groups(util: dict[str, float]) -> dict[str, list[float]]:
+    """Units by kind, in their order: "image_engine[3]" and its 59 siblings become one "image_engine"
+    entry of 60 values (the plot shows their mean and range), a unit of its own kind stays alone."""
+    out: dict[str, list[float]] = {}
+    for name, v in util.items():
+        out.setdefault(name.split("[", 1)[0], []).append(v)
+    return out
+
+
 def strip_figures(points: list[Point], references) -> list:
     """Per series, its frames at every sample count, the reference and the error map."""
     out = []
@@ -439,20 +540,29 @@ def strip_figures(points: list[Point], references) -> list:
         if len(ps) < 2 or not ps[0].frames:
             continue
         ref = references(ps[0]) if references else None
-        n = len(ps) + (2 if ref is not None else 0)
-        fig = _figure(2.0 * n, 2.4)
-        images = [(f"{p.samples} sample{'s' if p.samples > 1 else ''}", read_png(p.frames[-1])) for p in ps]
+        images: list[tuple[str, np.ndarray]] = []
+        for p in ps:  # identical frames (a pattern whose samples the sub-pixel grid merges) once, titled together
+            img = read_png(p.frames[-1])
+            if images and np.array_equal(images[-1][1], img):
+                images[-1] = (images[-1][0].replace(" samples", "").replace(" sample", "") + f" = {p.samples} samples",
+                              img)
+            else:
+                images.append((f"{p.samples} sample{'s' if p.samples > 1 else ''}", img))
         panels = list(images)
         if ref is not None:
             from archsim.analysis.metrics import error_map
 
-            last = images[-1][1]
             panels.append(("reference", np.clip(np.rint(ref.image * 255), 0, 255).astype(np.uint8)))
-            panels.append((f"|error| at {ps[-1].samples}", error_map(last, ref)))
+            panels.append((f"|error| at {ps[-1].samples}", error_map(images[-1][1], ref)))
+        n = len(panels)
+        fig = _figure(2.0 * n + (0.6 if ref is not None else 0), 2.5)
         for i, (title, img) in enumerate(panels):
             ax = fig.add_subplot(1, n, i + 1)
             if img.ndim == 2:
-                ax.imshow(img[::-1], cmap="magma", vmin=0, vmax=max(1.0, float(img.max())))
+                shown = ax.imshow(img[::-1], cmap="magma", vmin=0, vmax=max(1.0, float(img.max())))
+                bar = fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.04)
+                bar.set_label("levels", fontsize=7)
+                bar.ax.tick_params(labelsize=6)
             else:
                 ax.imshow(img[::-1, :, :3])
             ax.set_title(title, fontsize=8)
@@ -470,6 +580,68 @@ def _png_bytes(fig) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     return buf.getvalue()
+
+
+def headline_rows(points: list[Point], slopes: list[dict]) -> list[list[str]]:
+    """The report's opening table: what the sweep found, in words and figures, computed from its points."""
+    rows = []
+    configs = sorted({p.config for p in points})
+    counts = sorted({p.samples for p in points})
+    rows.append(["what was run", f"{len(points)} points on {', '.join(Path(c).name for c in configs)}, "
+                 f"{counts[0]} to {counts[-1]} samples (passes) a frame"])
+    for c in configs:
+        mine = sorted((p for p in points if p.config == c), key=lambda p: p.samples)
+        lo, hi = mine[0], mine[-1]
+        rows.append([f"frame time on {Path(c).name}",
+                     f"{1e3 * lo.seconds:.3g} ms at {lo.samples} to {1e3 * hi.seconds:.3g} ms at {hi.samples} samples; "
+                     f"bottleneck at {hi.samples}: {hi.timing.get('timing.bottleneck', '?')}"])
+    if len(configs) >= 2:  # the same trace on two configs: how much faster the faster one is
+        by = {}
+        for p in points:
+            by.setdefault((p.technique, p.rest(), tuple(p.overrides)), {})[p.config] = p
+        pairs = [v for v in by.values() if len(v) >= 2]
+        if pairs:
+            top = max(pairs, key=lambda v: min(q.samples for q in v.values()))
+            fast = min(top.values(), key=lambda q: q.seconds)
+            slow = max(top.values(), key=lambda q: q.seconds)
+            ratios = sorted(max(v.values(), key=lambda q: q.seconds).seconds / min(v.values(), key=lambda q: q.seconds).seconds
+                            for v in pairs)
+            rows.append([f"{Path(fast.config).stem} against {Path(slow.config).stem}",
+                         f"{Path(fast.config).stem} is {slow.seconds / fast.seconds:.1f}x faster at {fast.samples} "
+                         f"samples; {ratios[0]:.1f}x to {ratios[-1]:.1f}x over the {len(pairs)} traces both ran"])
+    scored = [p for p in points if p.error and p.error.get("rmse") is not None]
+    if scored:
+        best = min(scored, key=lambda p: p.error["rmse"])
+        rows.append(["lowest error", f"{best.error['rmse']:.2f} levels rms (PSNR {best.error['psnr'] or 0:.1f} dB) at "
+                     f"{best.samples} samples, {best.label('samples')} on {Path(best.config).name}, "
+                     f"{1e3 * best.seconds:.3g} ms a frame"])
+        one = [p for p in scored if p.samples == counts[0]]
+        if one and counts[-1] > counts[0]:
+            first = min(one, key=lambda p: p.error["rmse"])
+            rows.append(["error bought by samples", f"{first.error['rmse']:.2f} levels rms at {counts[0]} sample(s) to "
+                         f"{best.error['rmse']:.2f} at {best.samples}: {first.error['rmse'] / best.error['rmse']:.1f}x less "
+                         f"for {best.seconds / first.seconds:.1f}x the frame time"])
+        bounds = [p.error.get("reference", {}).get("error_bound") for p in scored]
+        bounds = [b for b in bounds if b is not None]
+        if bounds:
+            rows.append(["the reference's own error", f"at most {max(bounds):.3g} levels rms, "
+                         + (f"{best.error['rmse'] / max(bounds):.0f}x under the lowest error measured"
+                            if max(bounds) > 0 else "exact")])
+    fitted = [s for s in slopes if s["slope"] is not None]
+    if fitted:
+        agree = [s for s in fitted if s["theory"] is not None and abs(s["slope"] - s["theory"]) <= s["ci95"]]
+        theory = [s for s in fitted if s["theory"] is not None]
+        steep = min(fitted, key=lambda s: s["slope"])
+        rows.append(["error slopes (log-log, 95% CI)", f"{len(fitted)} fitted, from {steep['slope']:.2f} ± "
+                     f"{steep['ci95']:.2f} ({steep['pattern']}, {steep['filter'] or steep['trace']}) to "
+                     f"{max(s['slope'] for s in fitted):.2f}"
+                     + (f"; {len(agree)} of {len(theory)} agree with theory" if theory else "")])
+        why = sorted({s["why"] for s in fitted if s["why"]})
+        if why:
+            rows.append(["why some slopes disagree", "; ".join(why)])
+    elif slopes:
+        rows.append(["error slopes", f"none fitted: every series has fewer than {MIN_FIT_POINTS} sample counts"])
+    return rows
 
 
 def _table(points: list[Point]) -> tuple[list[str], list[list[str]]]:
@@ -512,11 +684,14 @@ def report(folder, out=None, references=None) -> Path:
                ("figures", "Images", strip_figures(shown, references))]
     if slopes:
         rows = [[Path(s["config"]).name, s["trace"], s["pattern"], s["filter"], ", ".join(map(str, s["samples"])),
-                 "" if s["slope"] is None else f"{s['slope']:.3f}", "" if s["theory"] is None else str(s["theory"])]
+                 f"fewer than {MIN_FIT_POINTS} points" if s["slope"] is None else f"{s['slope']:.3f} ± {s['ci95']:.3f}",
+                 "" if s["theory"] is None else str(s["theory"]), s["why"]]
                 for s in slopes]
-        blocks.append(("table", "Fitted error slopes", ["config", "trace", "pattern", "filter", "samples", "slope",
-                                                       "theory"], rows,
-                       f"Edge-pixel RMSE against samples, least squares in log-log; {THEORY_NOTE}."))
+        blocks.append(("table", "Fitted error slopes", ["config", "trace", "pattern", "filter", "samples",
+                                                       "slope (95% CI)", "theory", "where it disagrees"], rows,
+                       f"Edge-pixel RMSE against samples, least squares in log-log through {MIN_FIT_POINTS} or more "
+                       f"points, with the 95% confidence interval of the slope; {THEORY_NOTE}."))
+    blocks.insert(0, ("table", "Headline findings", ["finding", "measured"], headline_rows(points, slopes), ""))
     head, rows = _table(points)
     blocks.append(("table", "Points", head, rows, ""))
     bandwidth = []

@@ -15,7 +15,7 @@ from archsim.analysis.sweep import run_sweep
 from archsim.tools.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
-SECTIONS = ("Frame time against samples", "Architectures compared", "Error against samples",
+SECTIONS = ("Headline findings", "Frame time against samples", "Architectures compared", "Error against samples",
             "Speed against error", "Utilization and bandwidth", "Images", "Fitted error slopes", "Points")
 
 
@@ -88,11 +88,21 @@ def test_report_of_a_folder_that_is_not_a_sweep_is_one_line(tmp_path, capsys):
 @given(st.floats(-2.0, -0.1), st.floats(0.1, 100.0))
 def test_fit_slope_recovers_a_power_law(slope, scale):
     n = [1, 4, 16, 64, 256]
-    assert fit_slope(n, [scale * x ** slope for x in n]) == pytest.approx(slope, abs=1e-9)
+    fit = fit_slope(n, [scale * x ** slope for x in n])
+    assert fit.slope == pytest.approx(slope, abs=1e-9) and fit.ci95 < 1e-6 and fit.points == 5
 
 
-def test_fit_slope_needs_two_positive_errors():
-    assert fit_slope([1, 4], [0.0, 1.0]) is None and fit_slope([4], [1.0]) is None
+def test_fit_slope_needs_four_positive_errors_and_gives_its_interval():
+    assert fit_slope([1, 4, 16], [3.0, 2.0, 1.0]) is None and fit_slope([1, 4, 16, 64], [0.0, 3.0, 2.0, 1.0]) is None
+    fit = fit_slope([1, 4, 16, 64], [8.0, 4.5, 1.9, 1.0])
+    assert fit.ci95 > 0 and fit.points == 4
+    # the interval is Student's t (2 degrees of freedom: 4.303) times the slope's standard error
+    x, y = [math.log(v) for v in (1, 4, 16, 64)], [math.log(v) for v in (8.0, 4.5, 1.9, 1.0)]
+    mx, my = sum(x) / 4, sum(y) / 4
+    b = sum((a - mx) * (c - my) for a, c in zip(x, y)) / sum((a - mx) ** 2 for a in x)
+    resid = [c - my - b * (a - mx) for a, c in zip(x, y)]
+    se = math.sqrt(sum(r * r for r in resid) / 2 / sum((a - mx) ** 2 for a in x))
+    assert fit.slope == pytest.approx(b) and fit.ci95 == pytest.approx(4.303 * se)
 
 
 @given(st.lists(st.tuples(st.floats(0.1, 100), st.floats(0.1, 100)), min_size=1, max_size=30))
