@@ -198,7 +198,7 @@ def readme(results: dict, patterns: dict) -> str:
         "- The scenes are reconstructions: the paper shows only images. The polygons of Figures 2 and 3",
         "  (`scenes.polygons`), the checkerboard of Figure 6 (`scenes.checkerboard`: 128 unit squares deep,",
         "  a finite board that ends about a pixel below the horizon), the moving square of Figure 7",
-        "  (`scenes.motion_square`: a two-coloured square over a static grey bar) and the depth-of-field",
+        "  (`scenes.motion_square`: a two-coloured square passing over a static post, above a grey bar) and the depth-of-field",
         "  scene of Figure 9 (`depth_of_field.dof_scene`: five squares at distances 2 to 13 over a",
         "  checkerboard floor, focus on the green one at 5) are archsim's, chosen to show each effect;",
         "  flat-shaded, unlit, 256x256 instead of the paper's photographed screens.",

@@ -10,8 +10,8 @@ vertex's colour is the polygon's whatever the provoking rule).
 - checkerboard(squares): Figure 6's "infinite perspective checker-board" (reconstruction, see its
   docstring).
 - polygons(): Figures 2 and 3's "point sampled polygons" (reconstruction, see its docstring).
-- motion_square(): Figure 7's stand-in for motion blur: a static bar and a square that the generators
-  move along x with a translation (motion.py).
+- motion_square(): Figure 7's stand-in for motion blur: a static bar, a static post behind the
+  square's path, and a square that the generators move along x with a translation (motion.py).
 - edge(angle, offset): one straight edge across the window, white on one side and black on the
   other: the random edges of the error-slope study (how fast the antialiasing error falls with the
   number of samples, archsim.analysis.reference).
@@ -97,6 +97,18 @@ def checkerboard(squares: int = CHECKERBOARD_SQUARES, eye_height: float = 1.0) -
     Flat colours: the white squares are drawn as quads (two triangles each) on a black clear colour,
     which supplies the black squares and the sky; half the triangles of drawing both.
     Default 128 squares: 8,512 white squares, 17,024 triangles a pass.
+
+    Most of them are smaller than the VGX can draw, on purpose. At 256 pixels the row of squares at
+    distance z is 256 / 1.5 / (z (z + 1)) pixels tall, less than the 1/8-pixel snapping step from
+    z = 37 on: the 92 farthest rows, which hold 91% of the triangles (they widen with distance). Snapped,
+    most collapse to zero area and the poly engine drops them after the geometry engine has
+    transformed them: 777,778 of the 1,089,536 triangles of the throughput sweep's 64 passes (71%;
+    which ones survive depends on each pass's sub-pixel offset). That is the scene's job, not an
+    accident: Figure 6's board is "infinite", its far rows are where point sampling aliases worst
+    (the squares shrink below a pixel, and a pass sees some and misses others), the reference
+    integrates their true areas into the grey they average to, and a VGX drawing the board pays for
+    transforming them as the model does. A board ending at z = 37 would look finite, and the
+    checkerboard's throughput would then measure a different, fill-bound workload.
     """
     squares = check_int("squares", squares, 1, MAX_SQUARES)
     h = check_positive("eye_height", eye_height)
@@ -148,22 +160,30 @@ def polygons() -> Scene:
 
 
 MOTION_DEPTH = 3.0  # eye distance of the motion scene's square and bar
+POST_DEPTH = 4.0  # eye distance of the static post behind the square's path
 
 
 def motion_square(size: float = 0.25) -> tuple[Scene, Scene]:
     """Figure 7's stand-in: (static, moving), both at eye distance MOTION_DEPTH, frustum +-1 at near 1.
 
     static: a grey bar across the lower quarter of the window, which stays sharp while the square
-    blurs. moving: a square `size` window widths across, centred in the window, two-coloured (an
-    orange left half and a light-blue right half, so that the direction of motion is visible in the
-    blur). The generators move it along x by translating the modelview matrix; the window is
-    2 * MOTION_DEPTH eye units wide at that depth.
+    blurs, and a dark green post standing in the square's path behind it (eye distance POST_DEPTH,
+    screen x from 0.30 to 0.38 of the half width, the middle 90% of the height), so that the blurred
+    square passes over a sharp static object, the contrast of the paper's Figure 7: where the square
+    covers the post for part of the shutter, the post shows through in proportion. moving: a square
+    `size` window widths across, centred in the window, two-coloured (an orange left half and a
+    light-blue right half, so that the direction of motion is visible in the blur). The generators
+    move it along x by translating the modelview matrix; the window is 2 * MOTION_DEPTH eye units
+    wide at that depth.
     """
     size = check_positive("size", size)
     d, half = MOTION_DEPTH, size * MOTION_DEPTH  # window width at depth d is 2 d
     frustum = (-1.0, 1.0, -1.0, 1.0, 1.0, 10.0)
     s = _Builder()
     s.polygon([(-d, -0.75 * d, -d), (d, -0.75 * d, -d), (d, -0.55 * d, -d), (-d, -0.55 * d, -d)], (0.5, 0.5, 0.5))
+    p = POST_DEPTH
+    s.polygon([(0.30 * p, -0.45 * p, -p), (0.38 * p, -0.45 * p, -p), (0.38 * p, 0.45 * p, -p), (0.30 * p, 0.45 * p, -p)],
+              (0.15, 0.45, 0.2))
     static = s.scene("motion-static", frustum)
     m = _Builder()
     m.polygon([(-half, -half, -d), (0.0, -half, -d), (0.0, half, -d), (-half, half, -d)], (1.0, 0.55, 0.1))
