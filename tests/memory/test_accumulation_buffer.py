@@ -161,7 +161,9 @@ def test_exact_overflow_boundary_for_full_white(preset, overflow, w):
     assert o > 0
     n = largest_n_without_overflow(acc, o)
     white = np.full((H, W, 4), 255, np.uint8)
-    for _ in range(n):
+    start = max(0, n - 300)  # the wide formats hold 10**5 frames: start 300 short of the boundary
+    acc.memory[...] = start * o
+    for _ in range(n - start):
         acc.accumulate(BOX, white, w)
     assert acc.work.overflow_components == 0
     assert np.all(acc.memory == n * o)
@@ -261,8 +263,10 @@ def test_mean_of_n_equal_frames_returns_the_frame(preset, n):
     if mean_is_exact(acc, n):
         assert np.array_equal(out, ALL_BYTES)
     else:
-        # vgx at n = 257: 257 frames of 255 overflow signed 16 bits; the image cannot come back.
-        assert (preset, n) == ("vgx", 257)
+        # only overflow spoils it (vgx at n = 257: 257 frames of 255 overflow signed 16 bits; re-12 from
+        # n = 16): the image cannot come back
+        assert n * acc.arith.one > acc.fmt.hi
+        assert (preset, n) == ("vgx", 257) or preset == "re-12"
         assert not np.array_equal(out, ALL_BYTES)
 
 
