@@ -193,6 +193,28 @@ def run_sections(doc: dict, folder: Path, label: str, bandwidth_plot: bool = Tru
     return figs, tables
 
 
+def run_headline(doc: dict) -> list[list[str]]:
+    """A run report's opening table, from stats.json's totals: time, bottleneck, what accumulation
+    costs, how much of the geometry reached the screen, and the costliest draw call."""
+    t = doc.get("totals", {})
+    frames = max(1, len(doc.get("frames", [])))
+    seconds = t.get("timing.seconds", 0.0)
+    rows = [["modelled time", f"{1e3 * seconds:.3f} ms for {frames} frame{'s' if frames != 1 else ''} "
+             f"({1e3 * seconds / frames:.3f} ms a frame, {frames / seconds if seconds else 0:.1f} frames/s)"],
+            ["bottleneck", f"{t.get('timing.bottleneck', '?')}, busy {100 * t.get('timing.bottleneck_busy_share', 0):.0f}% "
+             "of the time"],
+            ["accumulation", f"{100 * t.get('timing.accum_share', 0):.1f}% of the time "
+             f"({1e3 * t.get('timing.accum_seconds', 0):.3f} ms)"]]
+    tin, tup = t.get("poly_engine.triangles_in", 0), t.get("poly_engine.triangles_set_up", 0)
+    if tin:
+        rows.append(["triangles drawn", f"{tup:,} of the {tin:,} that reached setup ({100 * tup / tin:.0f}%; the rest "
+                     "had zero area once snapped)"])
+    draws = costliest_draws(doc, n=1)
+    if draws:
+        rows.append(["costliest draw call", ", ".join(f"{h} {v}" for h, v in zip(DRAW_HEAD, draws[0]) if v)])
+    return rows
+
+
 def run_report(folder, out=None) -> Path:
     """Write OUT (default RUN_DIR/report)/index.html, report.md and the PNGs of one run; returns OUT."""
     from archsim.analysis.report import write_page
@@ -214,5 +236,6 @@ def run_report(folder, out=None) -> Path:
     intro = (f"{run.get('trace', '?')} on {run.get('machine', '?')} ({run.get('config', '?')}), {frames} "
              f"frame{'s' if frames != 1 else ''}. Made by `archsim run {run.get('config', 'CONFIG')} "
              f"{run.get('trace', 'TRACE')}{sets} -o DIR && archsim report DIR`.")
-    blocks = [("figures", heading, f) for heading, f in figs]
+    blocks = [("table", "Headline findings", ["finding", "measured"], run_headline(doc), "")]
+    blocks += [("figures", heading, f) for heading, f in figs]
     return write_page(out, f"archsim run report: {label}", intro, blocks, tables)
