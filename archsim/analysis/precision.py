@@ -224,7 +224,7 @@ def headline(doc: dict, found: dict) -> tuple[list[str], list[list[str]]]:
 
     last = doc["passes"][-1]
     at = lambda key: found[key]["last_rmse"]  # noqa: E731
-    head = ["format", "frames of white that fit at weight 1", "weight 1, return 1/n: first overflow (of the n run)",
+    head = ["format", "frames of white that fit at weight 1", "weight 1, return 1/n: first n run that overflowed",
             f"weight 1/n at n = {last}: white / dark rms", f"paper's remedy at n = {last}: white / dark rms",
             "paper's remedy stops improving (dark) at n"]
     rows = []
@@ -254,9 +254,10 @@ def claim(doc: dict, found: dict) -> str:
             f"error at n = {last} is {white['last_rmse']:.2f} levels against the ideal {iw:.2f}; but each pass's product "
             f"is rounded to the buffer's LSB, one colour level, so dim colours lose their share: on the dark scene the "
             f"error stops improving at n = {dark['best_n']} ({dark['best_rmse']:.2f} levels) and is {dark['last_rmse']:.2f} "
-            f"at n = {last}, against the ideal {idk:.2f}. The limit is the weight's product with the colour, not the sum: "
-            f"a format with fraction bits below the colour LSB (none of the 16-bit ones has them) or a wider sum at weight 1 "
-            f"(re-24: {found['re-24|1, return 1/n|dark']['last_rmse']:.2f} levels dark at n = {last}) removes it.")
+            f"at n = {last}, against the ideal {idk:.2f}. The limit is the rounding of the weight's product with the "
+            f"colour to whole levels, not the sum: a wider sum at weight 1 removes it (re-24: "
+            f"{found['re-24|1, return 1/n|dark']['last_rmse']:.2f} levels dark at n = {last}), as would fraction bits "
+            f"below the colour LSB (accum.colour_frac_bits, 0 in the VGX and paper formats).")
 
 
 def write(out: Path, doc: dict | None = None) -> Path:
@@ -286,8 +287,14 @@ def write(out: Path, doc: dict | None = None) -> Path:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("-o", "--out", default="reports/precision")
+    p.add_argument("--from-results", action="store_true",
+                   help="rewrite the page from OUT/results.json without measuring again")
     args = p.parse_args(argv)
-    print(f"precision: {write(Path(args.out)) / 'report.md'}")
+    doc = None
+    if args.from_results:
+        doc = json.loads((Path(args.out) / "results.json").read_text())
+        doc.pop("findings", None)
+    print(f"precision: {write(Path(args.out), doc) / 'report.md'}")
     return 0
 
 
