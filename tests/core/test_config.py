@@ -76,7 +76,7 @@ def test_unknown_section_suggests_the_closest(tmp_path):
     ("[framebuffer]\nwidth = 0\n", r"c.toml:2: framebuffer.width: expected a value in \[1, 8192\] pixels, got 0"),
     ("[framebuffer]\nwidth = 12.5\n", r"framebuffer.width: expected an integer, got 12.5"),
     ("[accum]\nrounding = \"nearest\"\n", r"accum.rounding: expected one of .* got \"nearest\" \(did you mean"),
-    ("[accum]\npreset = \"papr\"\n", r"accum.preset: expected one of \"vgx\", \"paper\", \"gl-mesa\", got \"papr\""
+    ("[accum]\npreset = \"papr\"\n", r"accum.preset: expected one of \"vgx\", \"paper\", \"gl-mesa\", \"re-12\", \"re-24\", got \"papr\""
                                     r" \(did you mean 'paper'\?\)"),
     ("[accum]\nweight_max = 300\n", r"accum.weight_max: expected a value in \[0.0, 256.0\], got 300.0"),
     ("accum = 3\n", r"accum: expected a \[accum\] table"),
