@@ -176,11 +176,12 @@ def _figure(width=8.0, height=4.5):
 
 
 def plain_log_axis(axis) -> None:
-    """Plain numbers (1, 4, 16, 0.5) as a log axis's major tick labels, no minor labels: matplotlib's
+    """Plain numbers (1, 2, 5, 10, 0.5) as a log axis's major tick labels, no minor labels: matplotlib's
     default 10^k labels leave most log axes of a few decades with one or two labels."""
-    from matplotlib.ticker import FuncFormatter, NullFormatter
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))  # 1, 2, 5, 10, 20, ...: a label
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))    # even on an axis under a decade
     axis.set_minor_formatter(NullFormatter())
 
 
