@@ -119,3 +119,18 @@ def test_pareto_front_is_exactly_the_undominated_points(pts):
     # every undominated value pair is represented once (duplicates of one pair count once)
     assert {(xs[i], ys[i]) for i in front} == {(xs[i], ys[i]) for i in range(len(pts)) if not dominated(i)}
     assert not math.isnan(sum(xs))
+
+
+def test_the_headline_table_is_computed_from_the_points(swept, reported):
+    """The report opens with its findings: the hardware/software ratio and the lowest error are the
+    points' own figures, not typed text."""
+    _, points = load(swept)
+    md = (reported[0] / "report.md").read_text()
+    head = md.split("## Headline findings\n", 1)[1].split("\n## ", 1)[0]
+    by = {(Path(p.config).name, p.options["pattern"], p.samples): p for p in points}
+    ratio = by[("vgx-base.toml", "regular", 16)].seconds / by[("vgx.toml", "regular", 16)].seconds
+    ratio_j = by[("vgx-base.toml", "jittered", 16)].seconds / by[("vgx.toml", "jittered", 16)].seconds
+    assert re.search(rf"vgx is ({ratio:.1f}|{ratio_j:.1f})x faster at 16 samples", head), head
+    best = min(points, key=lambda p: p.error["rmse"])
+    assert f"{best.error['rmse']:.2f} levels rms" in head
+    assert "fewer than 4 sample counts" in head  # 1, 4 and 16 samples: no slope is fitted
