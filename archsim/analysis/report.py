@@ -589,14 +589,20 @@ def headline_rows(points: list[Point], slopes: list[dict]) -> list[list[str]]:
     rows = []
     configs = sorted({p.config for p in points})
     counts = sorted({p.samples for p in points})
-    rows.append(["what was run", f"{len(points)} points on {', '.join(Path(c).name for c in configs)}, "
-                 f"{counts[0]} to {counts[-1]} samples (passes) a frame"])
+    span = f"{counts[0]} to {counts[-1]} samples (passes)" if counts[-1] > counts[0] else \
+        f"{counts[0]} sample{'s' if counts[0] > 1 else ''} (pass{'es' if counts[0] > 1 else ''})"
+    rows.append(["what was run", f"{len(points)} points on {', '.join(Path(c).name for c in configs)}, {span} a frame"])
     for c in configs:
-        mine = sorted((p for p in points if p.config == c), key=lambda p: p.samples)
+        mine = sorted((p for p in points if p.config == c), key=lambda p: (p.samples, p.seconds))
         lo, hi = mine[0], mine[-1]
-        rows.append([f"frame time on {Path(c).name}",
-                     f"{1e3 * lo.seconds:.3g} ms at {lo.samples} to {1e3 * hi.seconds:.3g} ms at {hi.samples} samples; "
-                     f"bottleneck at {hi.samples}: {hi.timing.get('timing.bottleneck', '?')}"])
+        if hi.samples > lo.samples:
+            rows.append([f"frame time on {Path(c).name}",
+                         f"{1e3 * lo.seconds:.3g} ms at {lo.samples} to {1e3 * hi.seconds:.3g} ms at {hi.samples} "
+                         f"samples; bottleneck at {hi.samples}: {hi.timing.get('timing.bottleneck', '?')}"])
+        else:
+            rows.append([f"frame time on {Path(c).name}",
+                         f"{1e3 * lo.seconds:.3g} ms ({lo.trace_text()}) to {1e3 * hi.seconds:.3g} ms "
+                         f"({hi.trace_text()}); bottleneck of the slowest: {hi.timing.get('timing.bottleneck', '?')}"])
     if len(configs) >= 2:  # the same trace on two configs: how much faster the faster one is
         by = {}
         for p in points:
