@@ -89,6 +89,9 @@ def warmup(configs: list[str] | None = None, log=print) -> int:
     for scene in ("checkerboard", "polygons"):  # exact and sampled ground truth
         for filter in ("box", "gaussian"):
             reference_of("antialias", {"scene": scene, "size": 8, "filter": filter})
+    from archsim.analysis import integrals  # the other techniques' integrals: one kernel
+
+    integrals.sampled(integrals.setup_of("all-at-once", {"size": 8}), 8, 1)
     compiled = jit.compiled() - before
     log(f"archsim warmup: the references ready; {compiled} kernel builds compiled "
         f"({jit.compile_seconds():.0f} s of compiling), the rest were cached ({time.perf_counter() - t0:.0f} s)")
