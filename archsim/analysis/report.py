@@ -404,7 +404,7 @@ def error_figures(points: list[Point]):
             theory = THEORY.get(pattern) if technique == "antialias" else None
             note = why_not(fit, theory, config)
             label = (", ".join(f"{k}={series[0].options[k]}" for k in VARIED if k in series[0].options and k != "seed")
-                     if technique != "antialias" else f"{pattern}, {filt}")
+                     or "its default patterns") if technique != "antialias" else f"{pattern}, {filt}"
             slopes.append({"config": config, "trace": f"{technique} {_brief(scene)}",
                            "pattern": pattern if technique == "antialias" else label,
                            "filter": filt, "slope": None if fit is None else fit.slope,
