@@ -381,7 +381,13 @@ def why_not(fit: SlopeFit | None, theory: float | None, config_path: str) -> str
     return "steeper than theory" if fit.slope < theory else "flatter than theory"
 
 
-def error_figures(points: list[Point]):
+def _ms(seconds: float) -> str:
+    """Milliseconds to three figures, in plain digits however large."""
+    ms = 1e3 * seconds
+    return f"{ms:.3g}" if ms < 1000 else f"{ms:,.0f}"
+
+
+def error_figures(points: list[Point], base: Path | None = None):
     """One log-log plot per config and scene: edge RMSE against samples per pattern and filter."""
     with_err = [p for p in points if p.error and p.error.get("edge_rmse") is not None]
     out = []
@@ -402,7 +408,8 @@ def error_figures(points: list[Point]):
             filt = series[0].meta.get("filter", "")  # as the trace used them (antialias); the other techniques have none
             fit = fit_slope(s, e)
             theory = THEORY.get(pattern) if technique == "antialias" else None
-            note = why_not(fit, theory, config)
+            note = why_not(fit, theory, str(Path(config) if base is None or Path(config).is_absolute()
+                                            else Path(base) / config))
             label = (", ".join(f"{k}={series[0].options[k]}" for k in VARIED if k in series[0].options and k != "seed")
                      or "its default patterns") if technique != "antialias" else f"{pattern}, {filt}"
             slopes.append({"config": config, "trace": f"{technique} {_brief(scene)}",
@@ -597,11 +604,11 @@ def headline_rows(points: list[Point], slopes: list[dict]) -> list[list[str]]:
         lo, hi = mine[0], mine[-1]
         if hi.samples > lo.samples:
             rows.append([f"frame time on {Path(c).name}",
-                         f"{1e3 * lo.seconds:.3g} ms at {lo.samples} to {1e3 * hi.seconds:.3g} ms at {hi.samples} "
+                         f"{_ms(lo.seconds)} ms at {lo.samples} to {_ms(hi.seconds)} ms at {hi.samples} "
                          f"samples; bottleneck at {hi.samples}: {hi.timing.get('timing.bottleneck', '?')}"])
         else:
             rows.append([f"frame time on {Path(c).name}",
-                         f"{1e3 * lo.seconds:.3g} ms ({lo.trace_text()}) to {1e3 * hi.seconds:.3g} ms "
+                         f"{_ms(lo.seconds)} ms ({lo.trace_text()}) to {_ms(hi.seconds)} ms "
                          f"({hi.trace_text()}); bottleneck of the slowest: {hi.timing.get('timing.bottleneck', '?')}"])
     if len(configs) >= 2:  # the same trace on two configs: how much faster the faster one is
         by = {}
@@ -622,7 +629,7 @@ def headline_rows(points: list[Point], slopes: list[dict]) -> list[list[str]]:
         best = min(scored, key=lambda p: p.error["rmse"])
         rows.append(["lowest error", f"{best.error['rmse']:.2f} levels rms (PSNR {best.error['psnr'] or 0:.1f} dB) at "
                      f"{best.samples} samples, {best.label('samples')} on {Path(best.config).name}, "
-                     f"{1e3 * best.seconds:.3g} ms a frame"])
+                     f"{_ms(best.seconds)} ms a frame"])
         one = [p for p in scored if p.samples == counts[0]]
         if one and counts[-1] > counts[0]:
             first = min(one, key=lambda p: p.error["rmse"])
@@ -686,7 +693,7 @@ def report(folder, out=None, references=None) -> Path:
     trace_base = Path(spec["file"]).parent if spec.get("file") else folder  # given traces' paths start there
     blocks = [("figures", "Frame time against samples", throughput_figures(shown)),
               ("figures", "Architectures compared", comparison_figures(points) + trace_figures(points))]
-    err_figs, slopes = error_figures(points)
+    err_figs, slopes = error_figures(points, trace_base)
     blocks += [("figures", "Error against samples", err_figs), ("figures", "Speed against error", pareto_figures(points)),
                ("figures", "Utilization and bandwidth", utilization_figures(points)),
                ("figures", "Images", strip_figures(shown, references))]
