@@ -102,8 +102,9 @@ def checkerboard(squares: int = CHECKERBOARD_SQUARES, eye_height: float = 1.0) -
     distance z is 256 / 1.5 / (z (z + 1)) pixels tall, less than the 1/8-pixel snapping step from
     z = 37 on: the 92 farthest rows, which hold 91% of the triangles (they widen with distance). Snapped,
     most collapse to zero area and the poly engine drops them after the geometry engine has
-    transformed them: 777,778 of the 1,089,536 triangles of the throughput sweep's 64 passes (71%;
-    which ones survive depends on each pass's sub-pixel offset). That is the scene's job, not an
+    transformed them: 777,778 of the 1,089,566 triangles that reach the poly engine in the
+    throughput sweep's 64-pass point (71%, out/sweeps/throughput-checkerboard's stats; which ones
+    survive depends on each pass's sub-pixel offset). That is the scene's job, not an
     accident: Figure 6's board is "infinite", its far rows are where point sampling aliases worst
     (the squares shrink below a pixel, and a pass sees some and misses others), the reference
     integrates their true areas into the grey they average to, and a VGX drawing the board pays for
