@@ -15,7 +15,7 @@ from archsim.analysis.sweep import run_sweep
 from archsim.tools.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
-SECTIONS = ("Frame time against samples", "Architectures compared", "Error against samples",
+SECTIONS = ("Headline findings", "Frame time against samples", "Architectures compared", "Error against samples",
             "Speed against error", "Utilization and bandwidth", "Images", "Fitted error slopes", "Points")
 
 
@@ -88,11 +88,21 @@ def test_report_of_a_folder_that_is_not_a_sweep_is_one_line(tmp_path, capsys):
 @given(st.floats(-2.0, -0.1), st.floats(0.1, 100.0))
 def test_fit_slope_recovers_a_power_law(slope, scale):
     n = [1, 4, 16, 64, 256]
-    assert fit_slope(n, [scale * x ** slope for x in n]) == pytest.approx(slope, abs=1e-9)
+    fit = fit_slope(n, [scale * x ** slope for x in n])
+    assert fit.slope == pytest.approx(slope, abs=1e-9) and fit.ci95 < 1e-6 and fit.points == 5
 
 
-def test_fit_slope_needs_two_positive_errors():
-    assert fit_slope([1, 4], [0.0, 1.0]) is None and fit_slope([4], [1.0]) is None
+def test_fit_slope_needs_four_positive_errors_and_gives_its_interval():
+    assert fit_slope([1, 4, 16], [3.0, 2.0, 1.0]) is None and fit_slope([1, 4, 16, 64], [0.0, 3.0, 2.0, 1.0]) is None
+    fit = fit_slope([1, 4, 16, 64], [8.0, 4.5, 1.9, 1.0])
+    assert fit.ci95 > 0 and fit.points == 4
+    # the interval is Student's t (2 degrees of freedom: 4.303) times the slope's standard error
+    x, y = [math.log(v) for v in (1, 4, 16, 64)], [math.log(v) for v in (8.0, 4.5, 1.9, 1.0)]
+    mx, my = sum(x) / 4, sum(y) / 4
+    b = sum((a - mx) * (c - my) for a, c in zip(x, y)) / sum((a - mx) ** 2 for a in x)
+    resid = [c - my - b * (a - mx) for a, c in zip(x, y)]
+    se = math.sqrt(sum(r * r for r in resid) / 2 / sum((a - mx) ** 2 for a in x))
+    assert fit.slope == pytest.approx(b) and fit.ci95 == pytest.approx(4.303 * se)
 
 
 @given(st.lists(st.tuples(st.floats(0.1, 100), st.floats(0.1, 100)), min_size=1, max_size=30))
@@ -109,3 +119,18 @@ def test_pareto_front_is_exactly_the_undominated_points(pts):
     # every undominated value pair is represented once (duplicates of one pair count once)
     assert {(xs[i], ys[i]) for i in front} == {(xs[i], ys[i]) for i in range(len(pts)) if not dominated(i)}
     assert not math.isnan(sum(xs))
+
+
+def test_the_headline_table_is_computed_from_the_points(swept, reported):
+    """The report opens with its findings: the hardware/software ratio and the lowest error are the
+    points' own figures, not typed text."""
+    _, points = load(swept)
+    md = (reported[0] / "report.md").read_text()
+    head = md.split("## Headline findings\n", 1)[1].split("\n## ", 1)[0]
+    by = {(Path(p.config).name, p.options["pattern"], p.samples): p for p in points}
+    ratio = by[("vgx-base.toml", "regular", 16)].seconds / by[("vgx.toml", "regular", 16)].seconds
+    ratio_j = by[("vgx-base.toml", "jittered", 16)].seconds / by[("vgx.toml", "jittered", 16)].seconds
+    assert re.search(rf"vgx is ({ratio:.1f}|{ratio_j:.1f})x faster at 16 samples", head), head
+    best = min(points, key=lambda p: p.error["rmse"])
+    assert f"{best.error['rmse']:.2f} levels rms" in head
+    assert "fewer than 4 sample counts" in head  # 1, 4 and 16 samples: no slope is fitted
