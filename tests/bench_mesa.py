@@ -3,14 +3,21 @@
     .venv/bin/python tests/bench_mesa.py [--rounds 3] [-o reports/mesa-speed.md]
 
 Workloads: the raster issue's benchmark (archsim.tools.bench: about 10,000 lit Gouraud z-buffered triangles,
-64 jittered passes accumulated, 512x512), the shipped lit-mesh trace and the paper's Figure 11 scene
-(traces/fig11-all-at-once-66.jsonl: motion, depth of field, soft shadows with stencil, 66 passes). The engines run in turns
+64 jittered passes accumulated, 512x512), the shipped lit-mesh trace, the paper's Figure 11 scene
+(traces/fig11-all-at-once-66.jsonl: motion, depth of field, soft shadows with stencil, 66 passes) and many
+small draws (archsim.tools.bench.write_small_draws_trace: 2,000 draw calls of 4 lit triangles a pass, placed
+with push/translate/pop as imported programs do, 4 passes, 256x256). The engines run in turns
 (archsim, llvmpipe, softpipe, archsim, ...) so that a slow spell of the machine hits all of them; each
 figure is the best of the rounds, after one warm-up run of each (numba compiles or loads its cache,
 Mesa JIT-compiles its shaders). archsim's time is Machine.run (the trace already read); Mesa's is the
 execution of the trace's OpenGL calls in the OSMesa worker, read-backs included (tests/mesa_oracle.py).
 Both draw the same images to within the differences the oracle tests bound. Needs libosmesa6 and
 PyOpenGL.
+
+Startup (after the timed rounds, once per workload and engine): for archsim, the wall time of
+`archsim run --no-timing CONFIG TRACE` in a new process with numba's cache warm (interpreter, imports,
+kernel loading, reading the trace, the PNGs and stats) less its best in-process time; for Mesa, a new
+OSMesa worker's first run of the trace (process, PyOpenGL, context, transfer of the calls) less its time.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 import time
@@ -30,7 +38,7 @@ import mesa_oracle as mo  # noqa: E402
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
-from archsim.tools.bench import write_bench_trace  # noqa: E402
+from archsim.tools.bench import write_bench_trace, write_small_draws_trace  # noqa: E402
 from archsim.core.config import load_config  # noqa: E402
 from archsim.machine import Machine  # noqa: E402
 from archsim.core.outputs import write_text  # noqa: E402
@@ -48,6 +56,32 @@ def time_archsim(trace, config, timing: bool) -> float:
     return time.perf_counter() - start
 
 
+def draw_calls(trace) -> int:
+    return sum(cmd.name in ("draw_arrays", "draw_elements", "end") for cmd in trace.commands)
+
+
+def startup_archsim(trace, best: float) -> float:
+    """A new process's `archsim run --no-timing` of the trace, wall, less the best in-process time."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "archsim", "run", str(ROOT / "configs" / "vgx.toml"), str(trace.path),
+                        "-o", tmp, "--no-timing"], check=True, capture_output=True, env=env, cwd=ROOT)
+        return time.perf_counter() - start - best
+
+
+def startup_mesa(trace, driver: str) -> float:
+    """A new OSMesa worker's first run of the trace, wall, less the run's own time."""
+    calls = mo.translate(trace)
+    start = time.perf_counter()
+    worker = mo._Worker(driver)
+    try:
+        seconds = worker.request(("run", tuple(trace.window), str(trace.path), calls, False))[2]
+    finally:
+        worker.close()
+    return time.perf_counter() - start - seconds
+
+
 def machine_line() -> str:
     cpu = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")),
                platform.processor())
@@ -59,6 +93,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--rounds", type=int, default=3, help="timed runs of each engine, in turns (default 3)")
     p.add_argument("-o", "--out", default=str(ROOT / "reports" / "mesa-speed.md"), help="the report (Markdown)")
+    p.add_argument("--only", default=None, help="only the workloads whose title contains this")
+    p.add_argument("--no-startup", action="store_true", help="skip the startup column")
     args = p.parse_args(argv)
     for driver in ("llvmpipe", "softpipe"):
         ok, why = mo.mesa_available(driver)
@@ -69,11 +105,16 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         bench = Path(tmp) / "bench.jsonl"
         write_bench_trace(bench, passes=64, triangles=10_000, size=512)
+        small = Path(tmp) / "small-draws.jsonl"
+        write_small_draws_trace(small, passes=4, draws=2000, size=256)
         workloads = [("10,000 lit triangles, 64 passes, 512x512 (archsim.tools.bench)", read_trace(bench), 64),
                      ("lit-mesh (traces/lit-mesh.jsonl), 16 passes, 256x256",
                       read_trace(ROOT / "traces" / "lit-mesh.jsonl"), 16),
                      ("Figure 11 (traces/fig11-all-at-once-66.jsonl), 66 passes, 256x256",
-                      read_trace(ROOT / "traces" / "fig11-all-at-once-66.jsonl"), 66)]
+                      read_trace(ROOT / "traces" / "fig11-all-at-once-66.jsonl"), 66),
+                     ("many small draws: 2,000 draw calls of 4 lit triangles, 4 passes, 256x256 "
+                      "(archsim.tools.bench.write_small_draws_trace)", read_trace(small), 4)]
+        workloads = [w for w in workloads if not args.only or args.only in w[0]]
         rows = []
         for title, trace, passes in workloads:
             runs = {e: [] for e in ENGINES}
@@ -86,7 +127,12 @@ def main(argv=None) -> int:
                     if r:
                         runs[engine].append(seconds)
                 print(f"{title}: round {r} done", file=sys.stderr)
-            rows.append((title, passes, {e: min(t) for e, t in runs.items()}, runs))
+            best = {e: min(t) for e, t in runs.items()}
+            startup = {}
+            if not args.no_startup:
+                startup = {e: (startup_archsim(trace, best[e]) if e == "archsim" else
+                               startup_mesa(trace, e) if not e.startswith("archsim") else None) for e in ENGINES}
+            rows.append((title, passes, draw_calls(trace), best, runs, startup))
     info = mo.mesa_info("llvmpipe")
     lines = ["# archsim beside Mesa: host time on the same traces", "",
              f"Made by `.venv/bin/python tests/bench_mesa.py --rounds {args.rounds}` on "
@@ -97,13 +143,25 @@ def main(argv=None) -> int:
              "divided by the trace's accumulation passes; the ratio is the engine's time over archsim's. "
              "archsim is the functional models alone (`archsim run --no-timing`: the images and work records, "
              "what Mesa computes); archsim+timing adds the cycle-level timing model.", "",
-             "| workload | engine | seconds | per pass (ms) | vs archsim | all rounds (s) |",
-             "|---|---|---|---|---|---|"]
-    for title, passes, best, runs in rows:
+             "Per draw call is the time divided by the trace's draw calls (everything else of the pass "
+             "included). Startup: see below the table.", "",
+             "| workload | engine | seconds | per pass (ms) | vs llvmpipe | vs archsim | per draw call (us) | "
+             "startup (s) | all rounds (s) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for title, passes, draws, best, runs, startup in rows:
         for engine in ENGINES:
+            up = startup.get(engine)
             lines.append(f"| {title} | {engine} | {best[engine]:.3f} | {1000 * best[engine] / passes:.2f} | "
-                         f"{best[engine] / best['archsim']:.2f} | {', '.join(f'{t:.3f}' for t in runs[engine])} |")
-    lines += [""]
+                         f"{best[engine] / best['llvmpipe']:.2f} | {best[engine] / best['archsim']:.2f} | "
+                         f"{1e6 * best[engine] / draws:.1f} | {'' if up is None else f'{up:.2f}'} | "
+                         f"{', '.join(f'{t:.3f}' for t in runs[engine])} |")
+    lines += ["", "The timing model's cost over the functional models' time: "
+              + "; ".join(f"{title.split(' (')[0]} {100 * (best['archsim+timing'] / best['archsim'] - 1):.0f}%"
+                          for title, _, _, best, _, _ in rows) + ".", "",
+              "Startup: for archsim, the wall time of `archsim run --no-timing configs/vgx.toml TRACE` in a new "
+              "process with numba's cache warm (interpreter, imports, kernel loading, reading the trace, PNGs and "
+              "stats), less its best in-process time; for Mesa, a new OSMesa worker's first run of the trace "
+              "(process, PyOpenGL, context, the calls' transfer), less the run's own time.", ""]
     text = "\n".join(lines)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

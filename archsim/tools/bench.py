@@ -94,6 +94,55 @@ def write_bench_trace(path: Path, passes: int = 64, triangles: int = 10_000, siz
     return len(idx) // 3
 
 
+def write_small_draws_trace(path: Path, passes: int = 4, draws: int = 2000, size: int = 256) -> int:
+    """The many-small-draws workload: what imported OpenGL programs look like (traces/captured/lighting.jsonl's
+    pattern): objects of 8 lit triangle strips of 4 triangles each (draw_elements, 6 vertices), each object
+    placed with push_matrix, translate, pop_matrix, `draws` draw calls a pass over a size x size window,
+    z-buffered, `passes` jittered passes accumulated. Returns the draw calls per pass."""
+    rng = np.random.default_rng(7)
+    strips = 8
+    objects = max(1, draws // strips)
+    idx = np.arange(6, dtype=np.int64)
+    # one object: 8 strips of 2 quads each, a bumpy patch of about 25x25 pixels, each strip its own arrays
+    shapes = []
+    for k in range(strips):
+        u = np.array([0, 0, 1, 1, 2, 2], float) / 2 - 0.5
+        v = (k + np.array([0, 1, 0, 1, 0, 1], float)) / strips - 0.5
+        h = 0.05 * np.sin(3 * u + 2 * v)
+        pos = np.stack([0.2 * u, 0.2 * v, 0.04 * h], axis=1)
+        nrm = np.stack([-0.15 * np.cos(3 * u + 2 * v), -0.1 * np.cos(3 * u + 2 * v), np.ones_like(u)], axis=1)
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        shapes.append((pos, nrm))
+    places = np.column_stack([rng.uniform(-0.95, 0.95, (objects, 2)), rng.uniform(-0.5, 0.5, objects)])
+    with TraceWriter(path, (size, size), description=f"many small draws: {objects * strips} draw calls of 4 lit "
+                     f"triangles a pass, {passes} jittered passes accumulated") as w:
+        w.cmd("viewport", 0, 0, size, size)
+        w.cmd("matrix_mode", "modelview")
+        w.cmd("load_identity")
+        w.cmd("light", 0, "position", [0.4, 0.7, 1.0, 0.0])
+        w.cmd("material", "front_and_back", "ambient_and_diffuse", [0.3, 0.6, 0.8, 1.0])
+        for cap in ("lighting", "light0", "depth_test"):
+            w.cmd("enable", cap)
+        w.cmd("translate", 0.0, 0.0, -2.0)
+        w.cmd("clear_accum", 0.0, 0.0, 0.0, 0.0)
+        w.cmd("clear", ["accum"])
+        for dx, dy in jitter(passes):
+            w.cmd("matrix_mode", "projection")
+            w.cmd("subpixmap", -0.55, 0.55, -0.55, 0.55, 1.0, 10.0, float(dx), float(dy))
+            w.cmd("matrix_mode", "modelview")
+            w.cmd("clear", ["color", "depth"])
+            for x, y, z in places:
+                w.cmd("push_matrix")
+                w.cmd("translate", float(x), float(y), float(z))
+                for pos, nrm in shapes:
+                    w.cmd("draw_elements", "triangle_strip", idx, {"vertex": pos, "normal": nrm})
+                w.cmd("pop_matrix")
+            w.cmd("accum", "accumulate", 1.0)
+        w.cmd("accum", "return", 1.0 / passes)
+        w.cmd("swap")
+    return objects * strips
+
+
 def run_once(trace, config, timing: bool = True) -> tuple[float, dict]:
     machine = Machine(config, trace, timing=timing)
     t0 = time.perf_counter()
