@@ -13,6 +13,7 @@ DRAW_COLUMNS), what each cost.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from dataclasses import dataclass
 
@@ -28,13 +29,21 @@ def counter(unit: str, doc: str):
     return dataclasses.field(default=0, metadata={"unit": unit, "doc": doc})
 
 
+@functools.cache
+def _names(cls) -> tuple[str, ...]:
+    """A work record class's counter names (dataclasses.fields builds its tuple anew at every call, and
+    add runs for every unit at every draw call)."""
+    return tuple(f.name for f in dataclasses.fields(cls))
+
+
 @dataclass
 class WorkRecord:
     """Base of every unit's work record: integer counters that add up."""
 
     def add(self, other: WorkRecord) -> None:
-        for f in dataclasses.fields(self):
-            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
+        mine, theirs = self.__dict__, other.__dict__
+        for name in _names(type(self)):
+            mine[name] += theirs[name]
 
     def copy(self):
         return dataclasses.replace(self)
@@ -68,15 +77,21 @@ class MemoryTraffic:
     def __init__(self):
         self.buffers = {name: BufferTraffic() for name in MEMORIES}
         self._taken = np.zeros((len(MEMORIES), 2), np.int64)
+        self._moved = False  # any bytes since the last take (most commands move none)
 
     def read(self, memory: str, nbytes: int) -> None:
         self.buffers[memory].bytes_read += int(nbytes)
+        self._moved = True
 
     def write(self, memory: str, nbytes: int) -> None:
         self.buffers[memory].bytes_written += int(nbytes)
+        self._moved = True
 
     def take(self) -> Traffic:
         """What was read and written per memory since the last take (or since the start)."""
+        if not self._moved:
+            return NO_TRAFFIC
+        self._moved = False
         now = np.array([(b.bytes_read, b.bytes_written) for b in self.buffers.values()], np.int64)
         moved, self._taken = now - self._taken, now
         return Traffic(moved) if moved.any() else NO_TRAFFIC

@@ -57,6 +57,7 @@ few triangles that need splitting are clipped by one numba kernel (archsim.core.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -191,21 +192,53 @@ def _compact(refs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return used, remap
 
 
-def _light(eye: np.ndarray, colours: np.ndarray, normals: np.ndarray, state: GeometryState, work: GeometryWork,
-           sent: int):
-    """Front and back (or None) float32 colours of the vertices: lit, or the vertex colours clamped. The
-    work counts every vertex sent (`sent`), as process says."""
+def _light(eye: np.ndarray, colours: np.ndarray, normals: np.ndarray, state: GeometryState):
+    """Front and back (or None) float32 colours of the vertices: lit, or the vertex colours clamped."""
     lit = state.lighting
     if lit is None:
         return np.clip(colours, F32(0), F32(1)), None
     nrm = transform_normals(normal_matrix(state.modelview), normals)
     if lit.normalize:
         nrm = normalize(nrm)
-    front, back = light_vertices(eye, nrm, lit.lights, lit.model, lit.front, lit.back,
-                                 (*lit.colour_material, colours) if lit.colour_material else None)
-    work.lit_vertices += sent
-    work.light_evaluations += sent * len(lit.lights)
-    return front, back
+    return light_vertices(eye, nrm, lit.lights, lit.model, lit.front, lit.back,
+                          (*lit.colour_material, colours) if lit.colour_material else None)
+
+
+# The eye coordinates and colours of the draw calls seen lately, by the bytes they are computed from:
+# a scene drawn pass after pass with only its projection changed (the accumulation buffer's jittered
+# antialiasing, section 3.3) transforms and lights the same vertices under the same modelview and
+# lights every pass. The values are a function of the key alone (float32 arithmetic in a fixed order),
+# so a repeat reuses them exactly; they are read-only. At most EYE_MEMO_BYTES of values are kept, the
+# least recently used dropped first.
+EYE_MEMO_BYTES = 32 << 20
+_eye_memo: OrderedDict[tuple, tuple] = OrderedDict()
+_eye_memo_bytes = 0
+
+
+def _memo_key(pos32: np.ndarray, col32: np.ndarray, nrm32: np.ndarray, state: GeometryState) -> tuple:
+    """What a draw call's eye coordinates and colours are computed from (_eye_memo)."""
+    lit = state.lighting
+    return (pos32.tobytes(), state.modelview.tobytes(), lit, nrm32.tobytes() if lit is not None else b"",
+            col32.tobytes() if lit is None or lit.colour_material else b"")
+
+
+def _memo_size(key: tuple, value: tuple) -> int:
+    return sum(a.nbytes for a in value if a is not None) + sum(len(k) for k in key if isinstance(k, bytes))
+
+
+def _remember(key: tuple, value: tuple) -> None:
+    """Keep (eye, front, back) for a draw call that repeats the key, read-only (_eye_memo)."""
+    global _eye_memo_bytes
+    size = _memo_size(key, value)
+    if size > EYE_MEMO_BYTES:
+        return
+    for a in value:
+        if a is not None:
+            a.flags.writeable = False
+    _eye_memo[key] = value
+    _eye_memo_bytes += size
+    while _eye_memo_bytes > EYE_MEMO_BYTES:
+        _eye_memo_bytes -= _memo_size(*_eye_memo.popitem(last=False))
 
 
 def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, GeometryWork]:
@@ -232,14 +265,24 @@ def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, Geom
     tris, provoking = remap[tris], remap[provoking]
     pos32, col32, nrm32 = (np.ascontiguousarray(a[used], dtype=np.float32)
                            for a in (batch.position, batch.colour, batch.normal))
+    key = _memo_key(pos32, col32, nrm32, state)
+    seen = _eye_memo.get(key)
     with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below
-        eye = transform(state.modelview, pos32)
+        eye = transform(state.modelview, pos32) if seen is None else seen[0]
         clip = transform(state.projection, eye)
     if not np.all(np.isfinite(clip)):
         bad = int(used[np.argmax(~np.all(np.isfinite(clip), axis=1))])
         raise ValueError(f"vertex {bad} transforms to non-finite coordinates (NaN or overflow of float32)")
     work.vertices += n
-    front, back = _light(eye, col32, nrm32, state, work, n)
+    if seen is None:
+        front, back = _light(eye, col32, nrm32, state)
+        _remember(key, (eye, front, back))
+    else:
+        _eye_memo.move_to_end(key)
+        front, back = seen[1:]
+    if lit is not None:  # every vertex sent is lit, as process says
+        work.lit_vertices += n
+        work.light_evaluations += n * len(lit.lights)
     if state.flat:
         # The provoking vertex's colour for the whole triangle: after clipping, the pieces of a
         # triangle take the colour of their source triangle's provoking vertex.
