@@ -88,7 +88,7 @@ def _floors(item_unit, fifo_depth, T, last_leave, release, S, L):
 
 @kernel
 def _chunk_kernel(item_unit, service, parent, fifo_depth, period, latency, ready, last_leave, release, T, stack,
-                  slot):
+                  slot, aligned):
     """One chunk with the carried state (module docstring): floors from last_leave (U,) and release
     (U, max depth; each FIFO's last fifo_depth releases, oldest first), the longest paths (fast.sweep
     for a chunk in preorder, else fast.link and fast.solve), then the state updated in place for the
@@ -102,7 +102,7 @@ def _chunk_kernel(item_unit, service, parent, fifo_depth, period, latency, ready
     ring = release.copy()  # the carried token k (oldest first) is position k - depth: slot k
     tokens = np.zeros(U, np.int64)
     if sweep(item_unit, service, parent, fifo_depth, period, latency, S, L, leaves, ring, tokens, slot,
-             np.empty(U + 1, np.int64)):
+             np.empty(U + 1, np.int64), aligned):
         settled = 2 * N
         for v in range(U):  # oldest first: the i-th of the last fifo_depth positions, tokens - depth + i
             for i in range(fifo_depth[v]):
@@ -195,9 +195,11 @@ class ChunkedTiming:
         """(U,) the leave of every unit's last item so far (0 for none): where its tail begins."""
         return self._last_leave.copy()
 
-    def run(self, item_unit, service, parent, ready=None) -> Timing:
+    def run(self, item_unit, service, parent, ready=None, aligned: bool = False) -> Timing:
         """Solve the next chunk: its items in array order, parent indices local to the chunk (-1 for
-        source items), ready optional extra start floors (e.g. the host releasing the chunk late).
+        source items), ready optional extra start floors (e.g. the host releasing the chunk late);
+        aligned: every service is a whole number of its unit's clock periods (fast.sweep then rounds
+        less; it must be true when given).
 
         Returns the chunk's items' start, finish and leave in absolute ticks, their gap_start (the
         carried last leave for a unit's first item in the chunk) and issued ticks, busy and stalled of
@@ -219,7 +221,7 @@ class ChunkedTiming:
         floor_s = np.zeros(N, np.int64) if ready is None else np.asarray(ready, np.int64).reshape(N)
         S, L, settled, gap_start, issued, busy, stalled, idle = _chunk_kernel(
             iu, svc, par, self.fifo_depth, self.period, self.latency, floor_s, self._last_leave, self._release,
-            self._links, self._stack, self._slot)
+            self._links, self._stack, self._slot, aligned)
         if settled != 2 * N:  # pragma: no cover - the graph is acyclic for every valid chunk
             raise RuntimeError("timing chunk has a dependency cycle (is it valid? see Network.validate)")
         if N:

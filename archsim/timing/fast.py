@@ -143,7 +143,8 @@ def solve(item_unit, service, period, latency, T, S, L, stack):
 
 
 @helper
-def sweep(item_unit, service, parent, fifo_depth, period, latency, S, L, last_leave, ring, count, slot, path):
+def sweep(item_unit, service, parent, fifo_depth, period, latency, S, L, last_leave, ring, count, slot, path,
+          aligned):
     """The longest paths in one pass, for a network in preorder (every item followed by its subtree,
     children in order: chunks.preorder); returns False, with the outputs unfinished, at the first item
     that shows the order is not preorder.
@@ -158,12 +159,21 @@ def sweep(item_unit, service, parent, fifo_depth, period, latency, S, L, last_le
     (period) as soon as its inputs are in, a parent's leave reaching its child latency(child's unit)
     later. The order is checked as it goes: each item's parent must be on the current path of ancestors.
 
+    The rounding is a division, the costliest step, and is skipped where it is known to change
+    nothing: a start that the unit's previous leave sets (a leave is on the unit's edge), and, when
+    `aligned` (every service a whole number of its unit's periods, as the pipeline's are), a leave that
+    the item's own start and service set.
+
     S and L come in holding the ready and hold floors and leave holding the starts and leaves.
     last_leave (U,): each unit's last leave so far (0 for none), updated; ring (U, >= max depth): per
     FIFO the releases of its last fifo_depth tokens, the token at position k in slot k mod depth
     (0 for none), updated; count (U,): tokens so far per FIFO, updated (positions continue from it).
     slot (N,) and path (U + 1,) are int64 workspace."""
     N = item_unit.shape[0]
+    U = fifo_depth.shape[0]
+    k_next = np.empty(U, np.int64)  # each FIFO's next ring slot, count mod depth
+    for v in range(U):
+        k_next[v] = count[v] % fifo_depth[v]
     top = 0  # path[:top]: the current item's ancestors, root first
     for j in range(N):
         p = parent[j]
@@ -175,22 +185,28 @@ def sweep(item_unit, service, parent, fifo_depth, period, latency, S, L, last_le
         s = S[j]
         if p >= 0 and L[p] + latency[u] > s:
             s = L[p] + latency[u]
-        if last_leave[u] > s:
+        if last_leave[u] >= s:  # on u's edge already
             s = last_leave[u]
-        s = edge(s, period[u])
+        else:
+            s = edge(s, period[u])
         S[j] = s
         leave = s + service[j]
+        rounded = aligned  # s is on u's edge, and so is s + service when the service is whole periods
         if L[j] > leave:
             leave = L[j]
+            rounded = False
         if j + 1 < N and parent[j + 1] == j:  # a token: it enters the FIFO of its children's unit
             v = item_unit[j + 1]
-            k = count[v] % fifo_depth[v]
+            k = k_next[v]
             if ring[v, k] > leave:  # the token fifo_depth places earlier must have been released
                 leave = ring[v, k]
+                rounded = False
             ring[v, k] = 0
             slot[j] = k
             count[v] += 1
-        leave = edge(leave, period[u])
+            k_next[v] = k + 1 if k + 1 < fifo_depth[v] else 0
+        if not rounded:
+            leave = edge(leave, period[u])
         L[j] = leave
         last_leave[u] = leave
         if p >= 0 and s > ring[u, slot[p]]:  # p's token is released when its last child starts
@@ -210,7 +226,7 @@ def _simulate_kernel(item_unit, service, parent, fifo_depth, period, latency, re
     L = hold.copy()
     if sweep(item_unit, service, parent, fifo_depth, period, latency, S, L, np.zeros(U, np.int64),
              np.zeros((U, max(1, fifo_depth.max())), np.int64), np.zeros(U, np.int64), np.empty(N, np.int64),
-             np.empty(U + 1, np.int64)):
+             np.empty(U + 1, np.int64), False):
         return S, L, 2 * N
     T = np.empty((N, LINK_FIELDS), np.int32)
     link(item_unit, parent, fifo_depth, T)

@@ -299,7 +299,7 @@ class PipelineTiming:
         total = float(service.sum(dtype=np.float64))  # every item one after another: a bound on the chunk
         if total > MAX_TICKS - self.end:  # the run's time could wrap
             raise ValueError(_overflow(int(self.end + total)))
-        t = self.chunks.run(unit, service, parent, ready=ready)
+        t = self.chunks.run(unit, service, parent, ready=ready, aligned=True)  # services are ticks(): whole cycles
         self._chunk_busy = t.busy
         if self.recorded is not None:
             self.recorded.append((unit, service, parent, ready))

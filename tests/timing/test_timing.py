@@ -1013,12 +1013,14 @@ def permuted(net: Network, order: np.ndarray) -> Network:
 
 
 def sweep_solves(net: Network):
-    """fast.sweep run as plain Python on net: (whether it took the order for preorder, S, L)."""
+    """fast.sweep run as plain Python on net: (whether it took the order for preorder, S, L); aligned
+    (fewer roundings) when every service is whole periods of its unit."""
     fast = importlib.import_module("archsim.timing.fast")
     S, L, U = net.ready_floor().copy(), net.hold_floor().copy(), net.n_units
+    aligned = bool(np.all(np.asarray(net.service) % net.periods()[np.asarray(net.item_unit)] == 0))
     ok = fast.sweep(net.item_unit, net.service, net.parent, net.fifo_depth, net.periods(), net.latencies(), S, L,
                     np.zeros(U, np.int64), np.zeros((U, int(net.fifo_depth.max())), np.int64), np.zeros(U, np.int64),
-                    np.empty(net.n_items, np.int64), np.empty(U + 1, np.int64))
+                    np.empty(net.n_items, np.int64), np.empty(U + 1, np.int64), aligned)
     return ok, S, L
 
 
