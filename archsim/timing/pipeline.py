@@ -303,7 +303,7 @@ class PipelineTiming:
         self._chunk_busy = t.busy
         if self.recorded is not None:
             self.recorded.append((unit, service, parent, ready))
-        self.ledger.attribute(unit, t.start, t.finish, t.leave, t.busy, t.stalled, t.gap_start, t.issued)
+        self.ledger.attribute(unit, t.start, t.finish, t.leave, t.busy, t.stalled, t.gap_start, t.issued, t.idle)
 
     def _host_op(self, op: str, owners: Owners, traffic: Traffic, reads: bool) -> None:
         """Software accumulation: the host does the op on its copy of the buffer's pixels (its program

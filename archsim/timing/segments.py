@@ -63,17 +63,20 @@ class Ledger:
     def last_end(self) -> int:
         return self.segments[-1].end if self.segments else 0
 
-    def attribute(self, unit, S, F, L, busy=None, stalled=None, gap=None, issued=None) -> None:
+    def attribute(self, unit, S, F, L, busy=None, stalled=None, gap=None, issued=None, idle=None) -> None:
         """Add each item's busy [S, F) and stalled [F, L) ticks, and, given the leave of its unit's
         previous item (gap) and its issue time (issued: when its root left the host), the idle part of
         the gap before it, [gap, min(issued, S)), to the segments whose intervals they fall in (busy,
-        stalled: the per-unit sums over all the items, if the caller has them)."""
+        stalled, idle: the per-unit sums over all the items, if the caller has them)."""
         if unit.size == 0:
             return
         self._spread("busy", unit, S, F, busy)
         self._spread("stalled", unit, F, L, stalled)
         if gap is not None:
-            self._spread("idle", unit, gap, np.maximum(gap, np.minimum(issued, S)))
+            # the intervals' ends are needed only for the sums or to split them at a segment's end
+            split = int(gap.min()) < self.last_end
+            hi = np.maximum(gap, np.minimum(issued, S)) if idle is None or split else None
+            self._spread("idle", unit, gap, hi, idle)
 
     def idle_tails(self, last_leave: np.ndarray, end: int) -> None:
         """Every unit idle from its last item's leave to the end of the run (nothing left to do)."""
@@ -82,7 +85,8 @@ class Ledger:
 
     def _spread(self, state: str, unit, lo, hi, total=None) -> None:
         """Add the ticks [lo, hi) of each item's unit to the segments' `state`, split at the segments'
-        ends (an interval that began before the last end is cut there)."""
+        ends (an interval that began before the last end is cut there); total: their sums per unit, if
+        known (hi is then read only for intervals that began before the last end)."""
         U = len(self.unit_names)
         if total is None:
             total = np.bincount(unit, hi - lo, minlength=U).astype(np.int64)

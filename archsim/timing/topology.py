@@ -128,6 +128,7 @@ class UnitCosts:
 
     def __init__(self, values: dict[str, Fraction], period: int):
         self.period = period
+        self._ticks: dict[int, np.int64] = {}  # ticks() of single costs
         self.denominator = math.lcm(*(v.denominator for v in values.values()))
         if self.denominator > MAX_COST_DENOMINATOR:
             self.denominator = MAX_COST_DENOMINATOR
@@ -144,7 +145,16 @@ class UnitCosts:
 
     def ticks(self, num) -> np.ndarray:
         """Service ticks of items whose cost is num / denominator cycles (cycles() of them); ValueError
-        if they would leave MAX_TICKS."""
+        if they would leave MAX_TICKS. A single cost's ticks are kept (a draw call asks for the same few
+        costs every time)."""
+        if np.ndim(num) == 0:
+            t = self._ticks.get(num)
+            if t is None:
+                t = self._ticks[num] = self._array_ticks(num)
+            return t
+        return self._array_ticks(num)
+
+    def _array_ticks(self, num) -> np.ndarray:
         cycles = self.cycles(num)
         if cycles.size and int(cycles.max()) > MAX_TICKS // self.period:
             raise ValueError(_overflow(int(cycles.max()) * self.period))
@@ -197,16 +207,22 @@ class Layout:
     unit_mhz: tuple[float, ...]  # (units,) each unit's own clock
     bytes_per_access: dict[str, int]  # per framebuffer memory: the bytes of one image engine access
     costs: dict[str, UnitCosts] = field(default_factory=dict)
+    _fragment_costs: dict = field(default_factory=dict, repr=False, compare=False)  # fragment_costs by outcome tables
 
     def fragment_costs(self, o) -> np.ndarray:
         """(3,) a fragment's cost per outcome, in 1/denominator image engine cycles: its cycles, its
         blends, and its memory accesses (each buffer read and written, a turnaround per buffer both
         read and written)."""
-        ie = self.costs["image_engine"].q
-        access = np.array([ie[f"{m}_access"] for m in MEMORIES], np.int64)
-        reads, writes = o.accesses[:, :, 0], o.accesses[:, :, 1]
-        return (ie["fragment"] + o.blends * ie["blend"] + (reads + writes) @ access
-                + np.minimum(reads, writes).sum(axis=1) * ie["rmw"])
+        key = (o.accesses.tobytes(), o.blends.tobytes())  # a frame has a handful of fragment states
+        out = self._fragment_costs.get(key)
+        if out is None:
+            ie = self.costs["image_engine"].q
+            access = np.array([ie[f"{m}_access"] for m in MEMORIES], np.int64)
+            reads, writes = o.accesses[:, :, 0], o.accesses[:, :, 1]
+            out = self._fragment_costs[key] = (ie["fragment"] + o.blends * ie["blend"] + (reads + writes) @ access
+                                               + np.minimum(reads, writes).sum(axis=1) * ie["rmw"])
+            out.flags.writeable = False
+        return out
 
     def memory_cost(self, traffic: Traffic, memories=MEMORIES) -> Fraction:
         """The image engines' cost of a box operation's accesses to the memories, in 1/denominator
