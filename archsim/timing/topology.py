@@ -212,7 +212,7 @@ class Layout:
     def fragment_costs(self, o) -> np.ndarray:
         """(3,) a fragment's cost per outcome, in 1/denominator image engine cycles: its cycles, its
         blends, and its memory accesses (each buffer read and written, a turnaround per buffer both
-        read and written)."""
+        read and written). Kept per outcome tables, so the array is shared: read it only."""
         key = (o.accesses.tobytes(), o.blends.tobytes())  # a frame has a handful of fragment states
         out = self._fragment_costs.get(key)
         if out is None:
@@ -221,7 +221,6 @@ class Layout:
             reads, writes = o.accesses[:, :, 0], o.accesses[:, :, 1]
             out = self._fragment_costs[key] = (ie["fragment"] + o.blends * ie["blend"] + (reads + writes) @ access
                                                + np.minimum(reads, writes).sum(axis=1) * ie["rmw"])
-            out.flags.writeable = False
         return out
 
     def memory_cost(self, traffic: Traffic, memories=MEMORIES) -> Fraction:

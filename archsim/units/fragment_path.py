@@ -124,6 +124,7 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, raster, frac, codes,
     return clamps
 
 
+_NO_COLOUR = np.zeros((1, 1, 4), np.uint8)  # the colour buffer argument for a buffer not written (never written)
 _threads = None  # the pool that runs a large draw call's column groups side by side
 
 
@@ -173,7 +174,7 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     engine, result = np.empty(nf, np.int64), np.empty(nf, np.int8)
     table = np.zeros((groups, n_eng, 3), np.int64)
     targets = [framebuffer.colour[name] for name in draw_buffers] if any(state.colour_mask) else []
-    buffers = (targets + targets + [np.zeros((1, 1, 4), np.uint8)] * 2)[:2]  # a dummy for a buffer not written
+    buffers = (targets + targets + [_NO_COLOUR] * 2)[:2]  # a dummy for a buffer not written
     engine_x, engine_y = interleave.engine_tables(framebuffer.width, framebuffer.height, n_sp, n_ie,
                                                   cfg_raster.image_engine_interleave)
     codes = image_engine.state_codes(state, framebuffer.cfg.stencil_bits)

@@ -81,8 +81,10 @@ class FragmentState:
 STATE_CODES = STATE_COLOUR_MASK + 4
 
 
+@functools.lru_cache(maxsize=64)
 def state_codes(state: FragmentState, stencil_bits: int) -> np.ndarray:
-    """The state's codes (STATE_* layout) for a framebuffer of stencil_bits stencil planes."""
+    """The state's codes (STATE_* layout) for a framebuffer of stencil_bits stencil planes. Cached per
+    state (a frame has a handful), so the array is shared: read it only."""
     codes = np.zeros(STATE_CODES, np.int64)
     codes[STATE_DEPTH_TEST] = state.depth_test
     codes[STATE_DEPTH_FUNC] = COMPARE_CODE[state.depth_func]
@@ -105,9 +107,12 @@ def state_codes(state: FragmentState, stencil_bits: int) -> np.ndarray:
 def tested_buffers(state: FragmentState, framebuffer) -> tuple[np.ndarray, np.ndarray]:
     """The depth and stencil buffers test_fragment works on under this state (a dummy for a test
     that is off: it is never read)."""
-    depth = framebuffer.depth if state.depth_test else np.zeros((1, 1), np.uint32)
-    stencil = framebuffer.stencil if state.stencil_test else np.zeros((1, 1), np.uint8)
+    depth = framebuffer.depth if state.depth_test else _NO_DEPTH
+    stencil = framebuffer.stencil if state.stencil_test else _NO_STENCIL
     return depth, stencil
+
+
+_NO_DEPTH, _NO_STENCIL = np.zeros((1, 1), np.uint32), np.zeros((1, 1), np.uint8)  # never read (tested_buffers)
 
 
 @helper

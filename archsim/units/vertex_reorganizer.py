@@ -26,6 +26,7 @@ returns the triangles the Poly Engine sets up, with its work record.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -46,8 +47,10 @@ class ReorganizerWork(WorkRecord):
     culled: int = counter("triangles", "triangles removed by face culling")
 
 
+@functools.lru_cache(maxsize=256)
 def assemble(primitive: str, n: int) -> tuple[np.ndarray, np.ndarray, int]:
-    """Triangles (m, 3) of vertex indices, their provoking vertices (m,), and the ignored vertex count."""
+    """Triangles (m, 3) of vertex indices, their provoking vertices (m,), and the ignored vertex count.
+    Cached (a program's draw calls repeat a few sizes), so the arrays are shared: read them only."""
     if primitive == "triangles":
         m = n // 3
         base = 3 * np.arange(m)

@@ -208,7 +208,7 @@ def _light(eye: np.ndarray, colours: np.ndarray, normals: np.ndarray, state: Geo
 # a scene drawn pass after pass with only its projection changed (the accumulation buffer's jittered
 # antialiasing, section 3.3) transforms and lights the same vertices under the same modelview and
 # lights every pass. The values are a function of the key alone (float32 arithmetic in a fixed order),
-# so a repeat reuses them exactly; they are read-only. At most EYE_MEMO_BYTES of values are kept, the
+# so a repeat reuses them exactly; the arrays are shared: read them only. At most EYE_MEMO_BYTES of values are kept, the
 # least recently used dropped first.
 EYE_MEMO_BYTES = 32 << 20
 _eye_memo: OrderedDict[tuple, tuple] = OrderedDict()
@@ -227,14 +227,11 @@ def _memo_size(key: tuple, value: tuple) -> int:
 
 
 def _remember(key: tuple, value: tuple) -> None:
-    """Keep (eye, front, back) for a draw call that repeats the key, read-only (_eye_memo)."""
+    """Keep (eye, front, back) for a draw call that repeats the key (_eye_memo)."""
     global _eye_memo_bytes
     size = _memo_size(key, value)
     if size > EYE_MEMO_BYTES:
         return
-    for a in value:
-        if a is not None:
-            a.flags.writeable = False
     _eye_memo[key] = value
     _eye_memo_bytes += size
     while _eye_memo_bytes > EYE_MEMO_BYTES:

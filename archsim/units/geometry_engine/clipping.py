@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from archsim.core.jit import kernel
-from archsim.units.geometry_engine.transform import F32, _ZERO
+from archsim.units.geometry_engine.transform import F32
 
 # Planes, in clipping order: -w <= x, x <= w, -w <= y, y <= w, -w <= z, z <= w. Plane p's distance is
 # d = w + c (p even) or w - c (p odd) with c coordinate p // 2; inside is d >= 0.
@@ -120,15 +120,39 @@ def _clip_kernel(clip, attrs, tris, sel, n_in):
     return new_v[:n_new].copy(), new_t[:n_tri].copy(), count
 
 
+@kernel
+def _codes_kernel(c, max_coord, codes):
+    """Per vertex of the (n, 4) float32 clip coordinates c: bit p (p < 6) set when the vertex is
+    outside plane p, d = w + c[p // 2] (p even) or w - c[p // 2] (p odd) not >= 0 (NaN is outside),
+    bit 6 when a coordinate is not below max_coord in magnitude (NaN and infinities too), bit 7 when
+    w is not > 0 (float32 throughout, as numpy's ufuncs compute it)."""
+    zero = np.float32(0.0)
+    for k in range(c.shape[0]):
+        w = c[k, 3]
+        code = 0
+        for p in range(6):
+            d = w + c[k, p // 2] if p % 2 == 0 else w - c[k, p // 2]
+            if not d >= zero:
+                code |= 1 << p
+        if not (abs(c[k, 0]) < max_coord and abs(c[k, 1]) < max_coord and abs(c[k, 2]) < max_coord
+                and abs(w) < max_coord):
+            code |= 64
+        if not w > zero:
+            code |= 128
+        codes[k] = code
+
+
+def _codes(clip) -> np.ndarray:
+    """The outcodes (bits 0-5), the invalid bit (6) and the w <= 0 bit (7) of every vertex, uint8."""
+    c = np.ascontiguousarray(clip, dtype=F32)
+    codes = np.empty(c.shape[0], np.uint8)
+    _codes_kernel(c, F32(MAX_COORD), codes)
+    return codes
+
+
 def outcodes(clip) -> np.ndarray:
     """Per vertex, bit p set when the vertex is outside plane p (or a distance is NaN), uint8."""
-    c = np.asarray(clip, dtype=F32)
-    w = c[:, 3]
-    codes = np.zeros(c.shape[0], dtype=np.uint8)
-    for p in range(6):
-        d = w + c[:, p // 2] if p % 2 == 0 else w - c[:, p // 2]
-        codes |= (~(d >= _ZERO)).astype(np.uint8) << np.uint8(p)
-    return codes
+    return _codes(clip) & np.uint8(63)
 
 
 def clip_triangles(clip, attrs, tris):
@@ -170,9 +194,7 @@ def clip_triangles(clip, attrs, tris):
         raise ValueError("clip_triangles: a triangle indexes a vertex that does not exist")
     # per vertex: the six plane bits, then bit 6 for an invalid coordinate and bit 7 for w <= 0, so
     # that one gather per corner decides every triangle
-    codes = outcodes(clip)
-    codes |= (~np.all(np.abs(clip) < F32(MAX_COORD), axis=1)).astype(np.uint8) << np.uint8(6)  # NaN, inf too
-    codes |= (~(clip[:, 3] > _ZERO)).astype(np.uint8) << np.uint8(7)
+    codes = _codes(clip)
     c0, c1, c2 = codes[tris[:, 0]], codes[tris[:, 1]], codes[tris[:, 2]]
     valid = ((c0 | c1 | c2) & np.uint8(64)) == 0
     accept = (c0 | c1 | c2) == 0
