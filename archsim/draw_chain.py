@@ -75,6 +75,7 @@ class DrawChain:
         # the engines' counts of the draw calls since the records were last brought up to date
         self.engine_counts = np.zeros((self.n_sp * self.n_ie, len(image_engine.COUNTERS)), np.int64)
         self._built: tuple[DrawSnapshot | None, list[Stage]] = (None, [])
+        self.eye_memo = ge.EyeMemo()  # the Geometry Engine's values of repeated draw calls (ge.EyeMemo)
 
     def records(self) -> dict[str, WorkRecord]:
         """Every unit's work record by its stats name."""
@@ -94,7 +95,7 @@ class DrawChain:
         if self._built[0] is not snap:
             raster, sb = self.config.raster, self.config.geometry.subpixel_bits
             self._built = (snap, [
-                Stage("geometry_engine", partial(ge.process, state=snap.geometry)),
+                Stage("geometry_engine", partial(ge.process, state=snap.geometry, memo=self.eye_memo)),
                 Stage("vertex_reorganizer", partial(vr.process, state=snap.reorganizer)),
                 Stage("poly_engine", partial(_setup, raster=raster, subpixel_bits=sb)),
                 Stage("area_engine", partial(_spans, box=snap.box, raster=raster, subpixel_bits=sb)),

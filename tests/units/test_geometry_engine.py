@@ -1024,6 +1024,25 @@ def test_process_hands_on_the_snapped_window_vertices_and_their_8_bit_colours(fl
     assert out.back is None and out.triangles.shape == (7, 3) and out.source.tolist() == list(range(7))
 
 
+@pytest.mark.parametrize("lit", [False, True])
+def test_process_with_a_memo_repeats_its_results_exactly(lit):
+    """A draw call repeated under another projection takes its eye coordinates and colours from the
+    memo (one entry, kept by the vertices, modelview and lights): the results are those without one."""
+    r = rng_for(5)
+    pos = np.concatenate([r.uniform(-0.9, 0.9, (9, 3)), np.ones((9, 1))], axis=1)
+    nrm = r.uniform(-1, 1, (9, 3))
+    batch = ge.VertexBatch("triangle_strip", pos, r.uniform(0, 1, (9, 4)), nrm)
+    lighting = (ge.Lighting((ge.Light(enabled=True, diffuse=(1.0, 0.5, 0.25, 1.0)),), ge.LightModel(), ge.Material(),
+                            ge.Material(), True) if lit else None)
+    memo = ge.EyeMemo()
+    for k, projection in enumerate((ge.identity(), ge.scale_matrix(0.5, 0.75, 1.0))):
+        state = ge.GeometryState(ge.identity(), projection, lighting, False, (0, 0, 64, 64), (0.0, 1.0), 3, 24)
+        (got, got_work), (want, want_work) = ge.process(batch, state, memo), ge.process(batch, state)
+        assert len(memo._kept) == 1 and got_work == want_work
+        for name in ("X", "Y", "Z", "front", "triangles", "source", "clipped_at_vertex"):
+            assert np.array_equal(getattr(got, name), getattr(want, name)), (k, name)
+
+
 # ------------------------------------------------------------------------------------ colour material, raster position
 
 unit_f = st.floats(0.0, 1.0, width=32)

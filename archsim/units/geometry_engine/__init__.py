@@ -75,7 +75,7 @@ from archsim.units.geometry_engine.window import (colour_to_fixed, colour_to_uno
 from archsim.units.vertex_reorganizer import assemble
 
 __all__ = ["FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
-           "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_fixed", "colour_to_unorm8", "eye_light_position",
+           "EyeMemo", "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_fixed", "colour_to_unorm8", "eye_light_position",
            "eye_spot_direction", "frustum_matrix", "genwindow_matrix", "identity", "light_vertices", "mat_mul",
            "normal_matrix", "normalize", "ortho_matrix", "outcodes", "process", "raster_position", "rotate_matrix", "scale_matrix",
            "subpixmap_matrix", "to_window", "transform", "transform_normals", "translate_matrix", "window_coordinates",
@@ -204,42 +204,50 @@ def _light(eye: np.ndarray, colours: np.ndarray, normals: np.ndarray, state: Geo
                           (*lit.colour_material, colours) if lit.colour_material else None)
 
 
-# The eye coordinates and colours of the draw calls seen lately, by the bytes they are computed from:
-# a scene drawn pass after pass with only its projection changed (the accumulation buffer's jittered
-# antialiasing, section 3.3) transforms and lights the same vertices under the same modelview and
-# lights every pass. The values are a function of the key alone (float32 arithmetic in a fixed order),
-# so a repeat reuses them exactly; the arrays are shared: read them only. At most EYE_MEMO_BYTES of values are kept, the
-# least recently used dropped first.
-EYE_MEMO_BYTES = 32 << 20
-_eye_memo: OrderedDict[tuple, tuple] = OrderedDict()
-_eye_memo_bytes = 0
+class EyeMemo:
+    """The eye coordinates and colours of the draw calls one machine saw lately, by the bytes they are
+    computed from: a scene drawn pass after pass with only its projection changed (the accumulation
+    buffer's jittered antialiasing, section 3.3) transforms and lights the same vertices under the
+    same modelview and lights every pass. The values are a function of the key alone (float32
+    arithmetic in a fixed order), so a repeat reuses them exactly; the arrays are shared: read them
+    only. At most max_bytes of keys and values are kept, the least recently used dropped first."""
+
+    def __init__(self, max_bytes: int = 32 << 20):
+        self.max_bytes, self.bytes = max_bytes, 0
+        self._kept: OrderedDict[tuple, tuple] = OrderedDict()
+
+    @staticmethod
+    def key(pos32: np.ndarray, col32: np.ndarray, nrm32: np.ndarray, state: GeometryState) -> tuple:
+        """What a draw call's eye coordinates and colours are computed from."""
+        lit = state.lighting
+        return (pos32.tobytes(), state.modelview.tobytes(), lit, nrm32.tobytes() if lit is not None else b"",
+                col32.tobytes() if lit is None or lit.colour_material else b"")
+
+    def get(self, key: tuple) -> tuple | None:
+        """(eye, front, back) kept for the key, or None."""
+        value = self._kept.get(key)
+        if value is not None:
+            self._kept.move_to_end(key)
+        return value
+
+    @staticmethod
+    def _size(key: tuple, value: tuple) -> int:
+        return sum(a.nbytes for a in value if a is not None) + sum(len(k) for k in key if isinstance(k, bytes))
+
+    def keep(self, key: tuple, value: tuple) -> None:
+        size = self._size(key, value)
+        if size > self.max_bytes:
+            return
+        self._kept[key] = value
+        self.bytes += size
+        while self.bytes > self.max_bytes:
+            self.bytes -= self._size(*self._kept.popitem(last=False))
 
 
-def _memo_key(pos32: np.ndarray, col32: np.ndarray, nrm32: np.ndarray, state: GeometryState) -> tuple:
-    """What a draw call's eye coordinates and colours are computed from (_eye_memo)."""
-    lit = state.lighting
-    return (pos32.tobytes(), state.modelview.tobytes(), lit, nrm32.tobytes() if lit is not None else b"",
-            col32.tobytes() if lit is None or lit.colour_material else b"")
-
-
-def _memo_size(key: tuple, value: tuple) -> int:
-    return sum(a.nbytes for a in value if a is not None) + sum(len(k) for k in key if isinstance(k, bytes))
-
-
-def _remember(key: tuple, value: tuple) -> None:
-    """Keep (eye, front, back) for a draw call that repeats the key (_eye_memo)."""
-    global _eye_memo_bytes
-    size = _memo_size(key, value)
-    if size > EYE_MEMO_BYTES:
-        return
-    _eye_memo[key] = value
-    _eye_memo_bytes += size
-    while _eye_memo_bytes > EYE_MEMO_BYTES:
-        _eye_memo_bytes -= _memo_size(*_eye_memo.popitem(last=False))
-
-
-def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, GeometryWork]:
-    """One draw call through the Geometry Engine: transform, lighting, clipping, window transform.
+def process(batch: VertexBatch, state: GeometryState,
+            memo: EyeMemo | None = None) -> tuple[WindowBatch, GeometryWork]:
+    """One draw call through the Geometry Engine: transform, lighting, clipping, window transform
+    (memo: the eye coordinates and colours of earlier draw calls, to reuse and add to).
 
     Every vertex sent (every index of draw_elements) is one vertex through the Geometry Engine, and the
     work counts it so; the model transforms and lights each distinct array vertex once, which gives the
@@ -262,8 +270,8 @@ def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, Geom
     tris, provoking = remap[tris], remap[provoking]
     pos32, col32, nrm32 = (np.ascontiguousarray(a[used], dtype=np.float32)
                            for a in (batch.position, batch.colour, batch.normal))
-    key = _memo_key(pos32, col32, nrm32, state)
-    seen = _eye_memo.get(key)
+    key = EyeMemo.key(pos32, col32, nrm32, state) if memo is not None else None
+    seen = memo.get(key) if memo is not None else None
     with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below
         eye = transform(state.modelview, pos32) if seen is None else seen[0]
         clip = transform(state.projection, eye)
@@ -273,9 +281,9 @@ def process(batch: VertexBatch, state: GeometryState) -> tuple[WindowBatch, Geom
     work.vertices += n
     if seen is None:
         front, back = _light(eye, col32, nrm32, state)
-        _remember(key, (eye, front, back))
+        if memo is not None:
+            memo.keep(key, (eye, front, back))
     else:
-        _eye_memo.move_to_end(key)
         front, back = seen[1:]
     if lit is not None:  # every vertex sent is lit, as process says
         work.lit_vertices += n
