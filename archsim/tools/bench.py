@@ -80,18 +80,24 @@ def write_bench_trace(path: Path, passes: int = 64, triangles: int = 10_000, siz
         w.cmd("translate", 0.0, 0.0, -3.0)
         w.cmd("rotate", -50.0, 1.0, 0.0, 0.0)
         w.cmd("rotate", 20.0, 0.0, 0.0, 1.0)
-        w.cmd("clear_accum", 0.0, 0.0, 0.0, 0.0)
-        w.cmd("clear", ["accum"])
-        for dx, dy in jitter(passes):
-            w.cmd("matrix_mode", "projection")
-            w.cmd("subpixmap", -0.55, 0.55, -0.55, 0.55, 1.0, 10.0, float(dx), float(dy))
-            w.cmd("matrix_mode", "modelview")
-            w.cmd("clear", ["color", "depth"])
-            w.cmd("draw_elements", "triangles", idx, {"vertex": pos, "normal": nrm})
-            w.cmd("accum", "accumulate", 1.0)  # section 3.3: add with weight 1, return with 1/n
-        w.cmd("accum", "return", 1.0 / passes)
-        w.cmd("swap")
+        jittered_passes(w, passes, lambda: w.cmd("draw_elements", "triangles", idx, {"vertex": pos, "normal": nrm}))
     return len(idx) // 3
+
+
+def jittered_passes(w: TraceWriter, passes: int, draw) -> None:
+    """The accumulated passes of section 3.3: each pass the scene (draw() writes it) drawn with the
+    pass's sub-pixel jitter (subpixmap) and added with weight 1, then returned with 1/passes and swapped."""
+    w.cmd("clear_accum", 0.0, 0.0, 0.0, 0.0)
+    w.cmd("clear", ["accum"])
+    for dx, dy in jitter(passes):
+        w.cmd("matrix_mode", "projection")
+        w.cmd("subpixmap", -0.55, 0.55, -0.55, 0.55, 1.0, 10.0, float(dx), float(dy))
+        w.cmd("matrix_mode", "modelview")
+        w.cmd("clear", ["color", "depth"])
+        draw()
+        w.cmd("accum", "accumulate", 1.0)  # section 3.3: add with weight 1, return with 1/n
+    w.cmd("accum", "return", 1.0 / passes)
+    w.cmd("swap")
 
 
 def write_small_draws_trace(path: Path, passes: int = 4, draws: int = 2000, size: int = 256) -> int:
@@ -124,22 +130,16 @@ def write_small_draws_trace(path: Path, passes: int = 4, draws: int = 2000, size
         for cap in ("lighting", "light0", "depth_test"):
             w.cmd("enable", cap)
         w.cmd("translate", 0.0, 0.0, -2.0)
-        w.cmd("clear_accum", 0.0, 0.0, 0.0, 0.0)
-        w.cmd("clear", ["accum"])
-        for dx, dy in jitter(passes):
-            w.cmd("matrix_mode", "projection")
-            w.cmd("subpixmap", -0.55, 0.55, -0.55, 0.55, 1.0, 10.0, float(dx), float(dy))
-            w.cmd("matrix_mode", "modelview")
-            w.cmd("clear", ["color", "depth"])
+
+        def draw():
             for x, y, z in places:
                 w.cmd("push_matrix")
                 w.cmd("translate", float(x), float(y), float(z))
                 for pos, nrm in shapes:
                     w.cmd("draw_elements", "triangle_strip", idx, {"vertex": pos, "normal": nrm})
                 w.cmd("pop_matrix")
-            w.cmd("accum", "accumulate", 1.0)
-        w.cmd("accum", "return", 1.0 / passes)
-        w.cmd("swap")
+
+        jittered_passes(w, passes, draw)
     return objects * strips
 
 
