@@ -116,6 +116,7 @@ def main(argv=None) -> int:
                       "(archsim.tools.bench.write_small_draws_trace)", read_trace(small), 4)]
         workloads = [w for w in workloads if not args.only or args.only in w[0]]
         rows = []
+        load_before = os.getloadavg()[0]
         for title, trace, passes in workloads:
             runs = {e: [] for e in ENGINES}
             for r in range(args.rounds + 1):  # round 0 warms up
@@ -133,12 +134,15 @@ def main(argv=None) -> int:
                 startup = {e: (startup_archsim(trace, best[e]) if e == "archsim" else
                                startup_mesa(trace, e) if not e.startswith("archsim") else None) for e in ENGINES}
             rows.append((title, passes, draw_calls(trace), best, runs, startup))
+    load_after = os.getloadavg()[0]
     info = mo.mesa_info("llvmpipe")
     lines = ["# archsim beside Mesa: host time on the same traces", "",
              f"Made by `.venv/bin/python tests/bench_mesa.py --rounds {args.rounds}` on "
              f"{time.strftime('%Y-%m-%d')}.", "",
              f"Machine: {machine_line()}. Mesa: {info['GL_VERSION']} ({info['GL_RENDERER']}), and softpipe. "
-             f"archsim config: configs/vgx.toml.", "",
+             f"archsim config: configs/vgx.toml. Load average (1 minute) {load_before:.1f} when the runs began and "
+             f"{load_after:.1f} when they ended: the machine may be shared, and a busy one slows the engines that "
+             f"run on threads (archsim's fragment path and parallel kernels, llvmpipe) the most.", "",
              "Best of the timed rounds (engines in turns, after a warm-up run of each); per pass is the time "
              "divided by the trace's accumulation passes; the ratio is the engine's time over archsim's. "
              "archsim is the functional models alone (`archsim run --no-timing`: the images and work records, "
