@@ -63,18 +63,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from archsim.core.stats import WorkRecord, counter
-from archsim.units.geometry_engine.clipping import MAX_COORD, clip_triangles, outcodes
+from archsim.units.geometry_engine.clipping import CLIPPERS, MAX_COORD, clip_triangles, outcodes
 from archsim.units.geometry_engine.lighting import (FLT_MAX, Light, LightModel, Material, eye_light_position,
                                                     eye_spot_direction, light_vertices)
 from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwindow_matrix, identity, mat_mul,
                                                      normal_matrix, normalize, ortho_matrix, rotate_matrix,
                                                      scale_matrix, subpixmap_matrix, transform, transform_normals,
                                                      translate_matrix, window_matrix)
-from archsim.units.geometry_engine.window import (colour_to_fixed, colour_to_unorm8, fma32, raster_position, to_window,
-                                                 window_coordinates, window_coordinates_llvmpipe)
+from archsim.units.geometry_engine.window import (colour_to_fixed, colour_to_unorm8, fma32, llvmpipe_positions,
+                                                 raster_position, to_window, window_coordinates,
+                                                 window_coordinates_llvmpipe)
 from archsim.units.vertex_reorganizer import assemble
 
-__all__ = ["FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
+__all__ = ["CLIPPERS", "FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
            "EyeMemo", "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_fixed", "colour_to_unorm8", "eye_light_position",
            "eye_spot_direction", "frustum_matrix", "genwindow_matrix", "identity", "light_vertices", "mat_mul",
            "normal_matrix", "normalize", "ortho_matrix", "outcodes", "process", "raster_position", "rotate_matrix", "scale_matrix",
@@ -136,6 +137,8 @@ class GeometryState:
     colour_frac_bits: int = 0  # geometry.colour_frac_bits: the colours' bits below the 8-bit LSB
     window_transform: str = "multiply-add"  # geometry.window_transform (window.WINDOW_TRANSFORMS)
     window_height: int = 0  # the window's height in pixels (the llvmpipe transform measures y down from its top)
+    float_attributes: bool = False  # hand on the float32 positions and colours too (raster.interpolation "llvmpipe")
+    clipper: str = "archsim"  # geometry.clipping (clipping.CLIPPERS)
 
 
 @dataclass
@@ -176,6 +179,12 @@ class WindowBatch:
     colour_frac_bits: int = 0  # the colours' bits below the 8-bit LSB (colour_to_fixed)
     front: np.ndarray | None = None  # (v, 4) or, flat, (assembled, 4) int64 colours (colour_to_fixed)
     back: np.ndarray | None = None  # the same for back faces (two-sided lighting only)
+    # With GeometryState.float_attributes, what llvmpipe's setup reads: the float32 positions (v, 4),
+    # x, y' (down from the window's top), z and 1 / w (llvmpipe_positions), and the float32 colours,
+    # shaped as front and back, before any rounding to fixed point.
+    position32: np.ndarray | None = None
+    front32: np.ndarray | None = None
+    back32: np.ndarray | None = None
 
 
 _NONE = np.zeros(0, np.int64)
@@ -293,8 +302,11 @@ def process(batch: VertexBatch, state: GeometryState,
         # triangle take the colour of their source triangle's provoking vertex.
         out.front = colour_to_fixed(front[provoking], state.colour_frac_bits)
         out.back = colour_to_fixed(back[provoking], state.colour_frac_bits) if back is not None else None
+        if state.float_attributes:
+            out.front32, out.back32 = front[provoking], back[provoking] if back is not None else None
     attrs = front if back is None else np.concatenate([front, back], axis=1)
-    clip2, attrs2, tris2, src, counts = clip_triangles(clip, np.ascontiguousarray(attrs), tris)
+    clip2, attrs2, tris2, src, counts = clip_triangles(clip, np.ascontiguousarray(attrs), tris, state.clipper)
+    made = np.arange(len(clip2)) >= len(clip)  # the vertices the clipper made
     work.count_clip(counts)
     out.clipped_at_vertex = np.bincount(last[counts["split"]], minlength=n).astype(np.int64)
     if len(tris2) == 0:
@@ -302,11 +314,19 @@ def process(batch: VertexBatch, state: GeometryState,
     if counts["clipped"] or counts["trivially_rejected"]:
         # Only the vertices that surviving triangles use go on (clipping keeps rejected ones in place).
         used, remap = _compact(tris2)
-        clip2, attrs2, tris2 = clip2[used], attrs2[used], remap[tris2]
+        clip2, attrs2, tris2, made = clip2[used], attrs2[used], remap[tris2], made[used]
+    xyz = None
+    if state.float_attributes:
+        out.position32 = llvmpipe_positions(clip2, state.viewport, state.depth_range, state.window_height,
+                                            made if state.clipper == "llvmpipe" else None).T.copy()
+        xyz = out.position32.T[:3]
     out.X, out.Y, out.Z = to_window(clip2, state.viewport, state.depth_range, state.subpixel_bits, state.depth_bits,
-                                    state.window_transform, state.window_height)
+                                    state.window_transform, state.window_height, xyz)
     out.triangles, out.source = tris2, src
     if not state.flat:
         out.front = colour_to_fixed(attrs2[:, :4], state.colour_frac_bits)
         out.back = colour_to_fixed(attrs2[:, 4:], state.colour_frac_bits) if back is not None else None
+        if state.float_attributes:
+            out.front32 = np.ascontiguousarray(attrs2[:, :4])
+            out.back32 = np.ascontiguousarray(attrs2[:, 4:]) if back is not None else None
     return out, work
