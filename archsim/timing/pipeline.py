@@ -299,11 +299,11 @@ class PipelineTiming:
         total = float(service.sum(dtype=np.float64))  # every item one after another: a bound on the chunk
         if total > MAX_TICKS - self.end:  # the run's time could wrap
             raise ValueError(_overflow(int(self.end + total)))
-        t = self.chunks.run(unit, service, parent, ready=ready)
+        t = self.chunks.run(unit, service, parent, ready=ready, aligned=True)  # services are ticks(): whole cycles
         self._chunk_busy = t.busy
         if self.recorded is not None:
             self.recorded.append((unit, service, parent, ready))
-        self.ledger.attribute(unit, t.start, t.finish, t.leave, t.busy, t.stalled, t.gap_start, t.issued)
+        self.ledger.attribute(unit, t.start, t.finish, t.leave, t.busy, t.stalled, t.gap_start, t.issued, t.idle)
 
     def _host_op(self, op: str, owners: Owners, traffic: Traffic, reads: bool) -> None:
         """Software accumulation: the host does the op on its copy of the buffer's pixels (its program
