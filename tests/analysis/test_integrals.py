@@ -51,20 +51,31 @@ def test_a_static_motion_scene_is_its_own_point_sampled_image():
 @given(travel=st.floats(0.05, 0.6), square=st.floats(0.1, 0.4))
 def test_a_pixel_centre_is_covered_for_the_part_of_the_shutter_the_square_spans_it(travel, square):
     """Along the middle row (inside the square, above the bar) each pixel is the square's colours in
-    proportion to the time the moving square covers its centre: the interval arithmetic by hand."""
+    proportion to the time the moving square covers its centre, and for the rest of the shutter what
+    lies behind it: the static post where its centre falls on the post, else the background (the
+    interval arithmetic by hand)."""
     size = 24
     setup = I.setup_of("motion-blur", {"size": size, "travel": travel, "square": square})
     image, _ = I.exact_motion(setup, size)
     j = size // 2
+    v = -1.0 + 2.0 * (j + 0.5) / size  # the row's centre on the near plane (at distance 1)
     lo, hi = setup.shift
     for i in range(size):
-        X = (-1.0 + 2.0 * (i + 0.5) / size) * 3.0  # eye x at depth 3 of the pixel centre
-        covered = np.zeros(3)
+        u = -1.0 + 2.0 * (i + 0.5) / size
+        X = u * 3.0  # eye x at depth 3 (the square's) of the pixel centre
+        covered, time = np.zeros(3), 0.0
         for k in np.flatnonzero(setup.moving):
             x0, x1 = setup.box[k, :2]
             a, b = max(X - x1, lo), min(X - x0, hi)  # shifts that put the centre inside the half
             covered += max(b - a, 0.0) / (hi - lo) * setup.colour[k]
-        np.testing.assert_allclose(image[j, i], covered, atol=1e-12)
+            time += max(b - a, 0.0) / (hi - lo)
+        behind = setup.background
+        for k in np.flatnonzero(~setup.moving):  # the static objects, all behind the square or below the row
+            d = -setup.z[k]  # eye z is negative in front of the eye
+            x0, x1, y0, y1 = setup.box[k]
+            if x0 <= u * d <= x1 and y0 <= v * d <= y1:
+                behind = setup.colour[k]
+        np.testing.assert_allclose(image[j, i], covered + (1.0 - time) * behind, atol=1e-12)
 
 
 def test_sampled_agrees_with_exact_motion_within_its_stated_bound():
