@@ -90,12 +90,8 @@ def _clip_kernel(clip, attrs, tris, sel, n_in, order, llvm, masks):
                     t = da / (da - dist[b])
                     for q in range(nv):
                         nxt[nout, q] = poly[a, q] + t * (poly[b, q] - poly[a, q])
-                    if llvm:
-                        pass  # llvmpipe keeps the interpolated coordinate as it is
-                    elif p % 2 == 0:
-                        nxt[nout, axis] = -nxt[nout, 3]
-                    else:
-                        nxt[nout, axis] = nxt[nout, 3]
+                    if not llvm:  # on the plane exactly (llvmpipe keeps the coordinate as interpolated)
+                        nxt[nout, axis] = -nxt[nout, 3] if p % 2 == 0 else nxt[nout, 3]
                     nidx[nout] = -1
                     nout += 1
             for i in range(nout):
