@@ -71,7 +71,7 @@ class GeometryConfig:
     clipping: str = param("archsim", "-", "the clipper's rules: archsim: the planes in a fixed order, the clipped "
                           "coordinate set to exactly -w or w, a fan from the first vertex (geometry_engine/clipping.py); "
                           "llvmpipe: Mesa's draw module (draw_pipe_clip.c), its plane order, its fan, its window "
-                          "arithmetic for the vertices it makes", choices=("archsim", "llvmpipe"))
+                          "arithmetic for the vertices it makes (with window_transform llvmpipe)", choices=("archsim", "llvmpipe"))
     colour_frac_bits: int = param(0, "bits", "fraction bits below the 8-bit colour LSB of the colours the geometry "
                                   "engine hands to setup: a colour c in [0, 1] leaves as round(c * 255 * 2**bits), "
                                   "unsigned, and each fragment's colour is rounded to 8 bits once, at iteration",

@@ -316,10 +316,12 @@ def process(batch: VertexBatch, state: GeometryState,
         used, remap = _compact(tris2)
         clip2, attrs2, tris2, made = clip2[used], attrs2[used], remap[tris2], made[used]
     xyz = None
-    if state.float_attributes:
-        out.position32 = llvmpipe_positions(clip2, state.viewport, state.depth_range, state.window_height,
-                                            made if state.clipper == "llvmpipe" else None).T.copy()
-        xyz = out.position32.T[:3]
+    if state.window_transform == "llvmpipe":  # the positions once, for snapping and for llvmpipe's setup
+        positions = llvmpipe_positions(clip2, state.viewport, state.depth_range, state.window_height,
+                                       made if state.clipper == "llvmpipe" else None)
+        xyz = positions[:3]
+        if state.float_attributes:
+            out.position32 = positions.T.copy()
     out.X, out.Y, out.Z = to_window(clip2, state.viewport, state.depth_range, state.subpixel_bits, state.depth_bits,
                                     state.window_transform, state.window_height, xyz)
     out.triangles, out.source = tris2, src

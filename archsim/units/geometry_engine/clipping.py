@@ -117,15 +117,13 @@ def _clip_kernel(clip, attrs, tris, sel, n_in, order, llvm, masks):
                     new_v[n_new, q] = poly[i, q]
                 pidx[i] = n_in + n_new
                 n_new += 1
+        # llvmpipe's fan (draw_pipe_clip.c emit_poly) is the same triangles rotated, (v_i, v_i+1, v_0):
+        # the provoking vertex last
+        shift = 1 if llvm else 0
         for i in range(1, npoly - 1):
-            if llvm:  # draw_pipe_clip.c emit_poly: (v[i], v[i+1], v[0]), the provoking vertex last
-                new_t[n_tri, 0] = pidx[i]
-                new_t[n_tri, 1] = pidx[i + 1]
-                new_t[n_tri, 2] = pidx[0]
-            else:
-                new_t[n_tri, 0] = pidx[0]
-                new_t[n_tri, 1] = pidx[i]
-                new_t[n_tri, 2] = pidx[i + 1]
+            corners = (pidx[0], pidx[i], pidx[i + 1])
+            for c in range(3):
+                new_t[n_tri, c] = corners[(c + shift) % 3]
             n_tri += 1
             count[j] += 1
     return new_v[:n_new].copy(), new_t[:n_tri].copy(), count

@@ -108,7 +108,7 @@ def to_window(clip, viewport, depth_range, subpixel_bits: int, depth_bits: int,
     if xyz is not None:
         xyz = np.asarray(xyz, F32)
     elif transform == "llvmpipe":
-        xyz = np.stack(window_coordinates_llvmpipe(clip, viewport, depth_range, height))
+        xyz = llvmpipe_positions(clip, viewport, depth_range, height)[:3]
     else:
         xyz = np.stack(window_coordinates(clip, viewport, depth_range))  # (3, n) float32, views of one array
     zmax = (1 << depth_bits) - 1
