@@ -457,6 +457,11 @@ _RE = "estimate: in the spirit of RealityEngine (Akeley 1993), its format not pu
 for _name, _bits in (("re-12", 12), ("re-24", 24)):
     ACCUM_PRESET_NOTES[_name] = {key: (value, _RE) for key, (value, _) in ACCUM_PRESET_NOTES["vgx"].items()}
     ACCUM_PRESET_NOTES[_name]["bits"] = (_bits, f"estimate: {_bits} bits per component, the width this preset studies")
+# The scale's fraction bits at the configured maximum for re-24: at 1/n the nearest scale code is off by up
+# to n * 2**-(scale_frac_bits + 1) of the sum, half a colour level for white once n > 2**scale_frac_bits / 255
+# (n = 257 at 16 bits, where re-24 holds 32896 frames at weight 1 and returned white as 253 at n = 857).
+ACCUM_PRESET_NOTES["re-24"]["scale_frac_bits"] = (20, "estimate: the most the model allows, so RETURN at 1/n "
+                                                  "keeps white as white up to n = 4112 (16 bits: n = 256)")
 ACCUM_PRESETS: dict[str, dict[str, object]] = {
     name: {key: value for key, (value, _) in notes.items()} for name, notes in ACCUM_PRESET_NOTES.items()}
 

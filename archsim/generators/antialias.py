@@ -140,7 +140,7 @@ def _white(cfg: AccumConfig) -> tuple[int, int]:
 
 def white_operand(cfg: AccumConfig, w: float) -> int:
     """The raw amount ACCUMULATE adds for a full-white component at weight w (the buffer's own rounding)."""
-    return int(FixedArithmetic(cfg).operand_table(w)[0][255])
+    return int(FixedArithmetic(cfg).operands(np.array([255]), w)[0][0])
 
 
 def equal_weights(n: int, cfg: AccumConfig) -> tuple[list[float], float, str]:
@@ -157,13 +157,18 @@ def equal_weights(n: int, cfg: AccumConfig) -> tuple[list[float], float, str]:
     # whole LSBs, so w = 1/n would lose every colour below n / 2 (c = 50 at n = 129 adds 0 each pass).
     one, hi = _white(cfg)
     lsb = 1 << cfg.weight_frac_bits
-    raw = int(Fraction(fit, n) * lsb)  # rounded down
-    while raw > 0 and n * white_operand(cfg, raw / lsb) > hi:
-        raw -= 1
+    top = int(Fraction(fit, n) * lsb)  # rounded down
+    raw, bad = 0, top + 1  # n * white operand is monotone in the weight: bisect for the largest that fits
+    while bad - raw > 1:
+        mid = (raw + bad) // 2
+        raw, bad = (mid, bad) if n * white_operand(cfg, mid / lsb) <= hi else (raw, mid)
     if raw == 0:
         raise GeneratorError(f"{n} passes of full white cannot fit the {cfg.bits}-bit accumulation buffer")
     w = raw / lsb  # exact: a multiple of 2**-weight_frac_bits
     white = n * white_operand(cfg, w)
+    if white == 0:  # the weight's product with white rounds to nothing (re-12 holds 8 frames: n = 4112)
+        raise GeneratorError(f"{n} passes: the weight that fits the {cfg.bits}-bit accumulation buffer, "
+                             f"{raw}/2**{cfg.weight_frac_bits}, adds nothing for full white")
     return [w] * n, one / white, (f"weight {raw}/2**{cfg.weight_frac_bits} (about {fit}/{n}: n > {fit} frames "
                                   f"of white at weight 1 would overflow), return {one}/{white}")
 

@@ -93,10 +93,14 @@ class FixedArithmetic:
         return self._tables[w]
 
     def _operand_table(self, w: float) -> tuple[np.ndarray, bool]:
+        return self.operands(np.arange(256), w)
+
+    def operands(self, colours: np.ndarray, w: float) -> tuple[np.ndarray, bool]:
+        """Raw operands of the given colour bytes at weight w (operand_table, for a few colours)."""
         wi, clamped = self.weight(w)
         den = 255 << self.cfg.weight_frac_bits
         # Python ints (an object array): c * W * one reaches 2**68 for 32-bit buffers, past int64.
-        table = round_div(np.arange(256, dtype=object) * (wi * self.one), den, self.rounding)
+        table = round_div(np.asarray(colours).astype(object) * (wi * self.one), den, self.rounding)
         return table.astype(np.int64), clamped
 
     def constant(self, v: float) -> int:

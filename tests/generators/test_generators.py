@@ -152,6 +152,30 @@ def test_box_weights_in_the_trace_sum_to_one_within_the_format(n, tmp_path):
         assert round(white * hw(scale)) == 255
 
 
+@pytest.mark.parametrize("preset", [p for p in ACCUM_PRESETS if ACCUM_PRESETS[p]["arithmetic"] == "fixed"])
+def test_equal_weights_return_n_frames_of_white_as_white_for_every_n_to_1024(preset):
+    """Every n, not a sample: the return scale's own rounding is what loses white (re-24 with a 16-bit
+    scale returned 253 from n = 300 on), so each n is run through the buffer's RETURN arithmetic."""
+    from archsim.memory.accumulation_buffer import FixedArithmetic
+    cfg = AA.accum_config(preset)
+    arith = FixedArithmetic(cfg)
+    lost = []
+    for n in range(1, 1025):
+        weights, scale, _ = AA.equal_weights(n, cfg)
+        white = n * int(arith.operands(np.array([255]), weights[0])[0][0])
+        assert white <= arith.fmt.hi, n
+        if arith.return_bytes(np.array([white], np.int64), scale)[0][0] != 255:
+            lost.append(n)
+    assert lost == []
+
+
+def test_equal_weights_refuse_a_weight_that_adds_nothing():
+    """re-12 holds 8 frames of white: at 4112 passes the weight that fits rounds white's product to 0,
+    which is a clear generator error, not a division by zero."""
+    with pytest.raises(GeneratorError, match="4112 passes.*adds nothing for full white"):
+        AA.equal_weights(4112, AA.accum_config("re-12"))
+
+
 @pytest.mark.parametrize("n", [4, 16, 23])
 def test_gaussian_weights_in_the_trace_are_hardware_exact_and_sum_to_one(n, tmp_path):
     path = tmp_path / "t.jsonl"

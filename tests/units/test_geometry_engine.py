@@ -604,7 +604,8 @@ def triangle_batch(seed, mode, m):
 
 
 MODES = ["near", "wpos", "behind", "huge", "far"]
-special = st.sampled_from([0.0, 1.0, -1.0, 0.5, -0.5, 2.0, -2.0, 1e30, -1e30, 1e-30, 3.0])
+# float32 values, so the arrays strategy never sees a double it would have to round
+special = st.sampled_from([float(np.float32(s)) for s in (0.0, 1.0, -1.0, 0.5, -0.5, 2.0, -2.0, 1e30, -1e30, 1e-30, 3.0)])
 hypo_triangles = arrays(F32, (4, 3, 4), elements=st.one_of(special, st.floats(-4, 4, width=32)))
 
 
