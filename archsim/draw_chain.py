@@ -110,15 +110,25 @@ class DrawChain:
             work.add_counts(fed.spans_per_sp[i], fed.fragments_per_sp[i])
         return fed, fed.work
 
+    def draw_many(self, batches: list[ge.VertexBatch], snap: DrawSnapshot) -> DrawItems:
+        """Consecutive draw calls under one state (snap) down the chain as one batch (ge.merge): the
+        values and work of running them one after another, with the Python and numpy overhead of one
+        call; their items as one record, each call's vertices after the one before's (DrawBatch)."""
+        return self.draw(batches[0] if len(batches) == 1 else ge.merge(batches), snap)
+
     def draw(self, batch: ge.VertexBatch, snap: DrawSnapshot) -> DrawItems:
         """Run one draw call down the chain; its work record for the timing model."""
-        out = {}
+        out, works = {}, []
         for stage in self.stages(snap):
             batch, work = stage.run(batch)
-            self.work[stage.unit].add(work)
+            works.append((stage.unit, work))
             out[stage.unit] = batch
             if getattr(batch, "n", 1) == 0:
                 break
+        # added once every stage has run, so that a batch some stage refuses (a ValueError) adds nothing
+        # (the fragment path, the last, checks its input before it writes)
+        for unit, work in works:
+            self.work[unit].add(work)
         window, none = out["geometry_engine"], np.zeros(0, np.int64)
         tris, raster, fed = (out.get(k) for k in ("vertex_reorganizer", "area_engine", "span_processors"))
         return DrawItems(vertices=window.sent, lights=window.lights, clipped_at_vertex=window.clipped_at_vertex,

@@ -4,7 +4,9 @@ The run loop hands each command to the command decoder (decoder.py: the GL state
 to the unit that executes it: a draw call goes down the draw chain (draw_chain.py: Geometry Engine,
 Vertex Reorganizer, Poly Engine, Area Engine, Span Processors, Image Engines), clears, pixel writes
 and accumulation ops to the box operations on the framebuffer and accumulation memories
-(memory/operations.py). Every command gives one work record (core/records.py), which carries
+(memory/operations.py); consecutive vertex-array draw calls under one state wait and go down the
+chain as one batch (_flush). Every command gives one work record (core/records.py; a batch of draw
+calls one DrawBatch, which the timing model splits into the calls' own rows), which carries
 the bytes its command moved per memory, and the loop hands it to the timing model: `timing.consume`
 is the one place where the functional models and the timing model meet. The machine allocates only
 what the trace needs: the window's framebuffer, z and stencil once used, and accumulation memory only
@@ -22,20 +24,27 @@ import numpy as np
 
 from archsim.core.config import Config
 from archsim.core.errors import TraceError
-from archsim.core.records import Record, StateChange, Swap
+from archsim.core.records import DrawBatch, Record, StateChange, Swap
 from archsim.core.stats import MemoryTraffic, StatsCollector
 from archsim.core.trace import Command, Trace
 from archsim.decoder import BETWEEN_BEGIN_END, SETTERS, Decoder, viewport_problem
 from archsim.draw_chain import DrawChain
 from archsim.memory.accumulation_buffer import AccumulationBuffer
+from archsim.units.geometry_engine import VertexBatch
 from archsim.memory.framebuffer import Framebuffer
 from archsim.memory.operations import BoxOperations
 from archsim.timing.pipeline import NoTiming, PipelineTiming
 from archsim.timing.segments import DRAW_COLUMNS
 
 DRAW_COMMANDS = ("begin", "vertex", "draw_arrays", "draw_elements")
-# The commands a unit executes (every other command is the decoder's, decoder.SETTERS): its method here.
-ACTIONS = {"end": "_end", "draw_arrays": "_draw_arrays", "draw_elements": "_draw_arrays", "clear": "_clear",
+# Draw calls that run batched while consecutive calls share a state (Machine._flush), up to MERGE_VERTICES
+# vertices sent a batch: enough to share the overhead of many small calls, and no call is held back
+# longer than the ones beside it take to draw.
+MERGED = ("draw_arrays", "draw_elements")
+MERGE_VERTICES = 1 << 14
+# The commands a unit executes (every other command is the decoder's, decoder.SETTERS): its method here;
+# the vertex-array draw calls (MERGED) go to the draw chain from _flush.
+ACTIONS = {"end": "_end", "clear": "_clear",
            "draw_pixels": "_draw_pixels", "draw_raster_pixels": "_draw_raster_pixels", "swap": "_swap", "accum": "_accum", "accum_convolve": "_accum_convolve"}
 
 
@@ -68,6 +77,8 @@ class Machine:
         self.stats = StatsCollector(records)
         self.timing = PipelineTiming(config) if timing else NoTiming()
         self._actions: dict[str, Callable[[Command], Record]] = {name: getattr(self, m) for name, m in ACTIONS.items()}
+        self._pending: list[tuple[Command, VertexBatch]] = []  # draw calls waiting to run as one batch (_flush)
+        self._pending_snap, self._pending_sent = None, 0
 
     def _precheck(self) -> None:
         """Refuse, before anything runs, what this machine cannot execute."""
@@ -107,6 +118,7 @@ class Machine:
         with np.errstate(over="raise", invalid="raise", divide="raise"):
             for cmd in self.trace.commands:
                 self._step(cmd, on_frame, caller)
+            self._flush()
         if self.decoder.inside:
             raise TraceError(f"{self.trace.path}: the trace ends inside begin/end (no end command)")
         self.chain.update_engine_work()
@@ -121,14 +133,19 @@ class Machine:
 
     def _step(self, cmd: Command, on_frame, caller: dict) -> None:
         """One command: executed, its record timed, and a displayed frame handed on (to on_frame, in
-        the caller's floating-point error mode)."""
+        the caller's floating-point error mode). Vertex-array draw calls wait in _pending while the
+        ones after them share their state (_flush)."""
+        if cmd.name in MERGED and not self.decoder.inside:
+            batch, snap = self._guarded(cmd, lambda: (self.decoder.array_batch(cmd), self.decoder.snapshot()))
+            if self._pending and (snap is not self._pending_snap or self._pending_sent + batch.sent > MERGE_VERTICES):
+                self._flush()
+            self._pending.append((cmd, batch))
+            self._pending_snap, self._pending_sent = snap, self._pending_sent + batch.sent
+            return
+        self._flush()
         record = self._execute(cmd)
         if record is not None:
-            record.traffic, record.line = self.traffic.take(), cmd.line
-            try:
-                self.timing.consume(record)
-            except (ValueError, FloatingPointError) as e:  # the timing model refused the items (MAX_TICKS)
-                raise TraceError(f"{self._where(cmd)}: {e}") from None
+            self._time(cmd, record, self.traffic.take())
         if cmd.name == "swap":
             self.chain.update_engine_work()
             index = len(self.stats.frames)
@@ -136,15 +153,46 @@ class Machine:
             with np.errstate(**caller):
                 on_frame(index, self.framebuffer.colour["front"])
 
+    def _time(self, cmd: Command, record: Record, traffic) -> None:
+        record.traffic, record.line = traffic, cmd.line
+        try:
+            self.timing.consume(record)
+        except (ValueError, FloatingPointError) as e:  # the timing model refused the items (MAX_TICKS)
+            raise TraceError(f"{self._where(cmd)}: {e}") from None
+
+    def _flush(self) -> None:
+        """Run the draw calls waiting in _pending down the draw chain as one batch (DrawChain.draw_many:
+        the same values and work as one by one, for one call's overhead) and time them as one DrawBatch
+        record (the timing model gives each call its own row). A batch the units refuse runs again call
+        by call, so that the error names its own call's line."""
+        if not self._pending:
+            return
+        pending, snap = self._pending, self._pending_snap
+        self._pending, self._pending_snap, self._pending_sent = [], None, 0
+        try:
+            items = self.chain.draw_many([batch for _, batch in pending], snap)
+        except (ValueError, FloatingPointError):
+            records = [self._guarded(cmd, lambda: self.chain.draw(batch, snap)) for cmd, batch in pending]
+            for cmd, record in zip(pending, records):  # (reached only if every call runs on its own)
+                self._time(cmd[0], record, self.traffic.take())
+            return
+        if len(pending) > 1:
+            items = DrawBatch(items, [batch.sent for _, batch in pending], [cmd.line for cmd, _ in pending])
+        self._time(pending[-1][0], items, self.traffic.take())
+
     def _execute(self, cmd: Command) -> Record | None:
         """One command: its work record, or None for vertex data (it goes with its draw call)."""
         if self.decoder.inside and cmd.name not in BETWEEN_BEGIN_END:
             raise TraceError(f"{self._where(cmd)}: not allowed between begin and end "
                              f"(only {', '.join(BETWEEN_BEGIN_END[:-1])} and end are)")
+        if cmd.name in SETTERS:  # (floating-point errors raise here: see run)
+            return self._guarded(cmd, lambda: StateChange() if self.decoder.set(cmd) else None)
+        return self._guarded(cmd, lambda: self._actions[cmd.name](cmd))
+
+    def _guarded(self, cmd: Command, fn):
+        """fn(), its errors made the command's: a TraceError with its file and line."""
         try:
-            if cmd.name in SETTERS:  # (floating-point errors raise here: see run)
-                return StateChange() if self.decoder.set(cmd) else None
-            return self._actions[cmd.name](cmd)
+            return fn()
         except ValueError as e:  # a unit or the GL refused its input (e.g. a degenerate frustum)
             raise TraceError(f"{self._where(cmd)}: {e}") from None
         except FloatingPointError as e:  # the float32 arithmetic overflowed on the command's values
@@ -156,9 +204,6 @@ class Machine:
         if not self.decoder.inside:
             raise ValueError("end without begin")
         return self.chain.draw(self.decoder.end_primitive(), self.decoder.snapshot())
-
-    def _draw_arrays(self, cmd):
-        return self.chain.draw(self.decoder.array_batch(cmd), self.decoder.snapshot())
 
     # --- box operations (the framebuffer's and the accumulation buffer's memories)
     def _clear(self, cmd):

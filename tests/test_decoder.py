@@ -12,7 +12,7 @@ from archsim.core.records import AccumOp, Clear, DrawItems, PixelWrite, StateCha
 from archsim.core.stats import MemoryTraffic
 from archsim.core.trace import COMMANDS, TraceWriter, read_trace
 from archsim.decoder import SETTERS
-from archsim.machine import ACTIONS, Machine
+from archsim.machine import ACTIONS, MERGED, Machine
 from hypothesis import given, strategies as st
 from tests.tools.test_cli import VGX
 
@@ -39,8 +39,8 @@ class Recorder:
 
 
 def test_every_command_is_a_setter_or_an_action_of_one_unit():
-    assert set(SETTERS) | set(ACTIONS) == set(COMMANDS)
-    assert not set(SETTERS) & set(ACTIONS)
+    assert set(SETTERS) | set(ACTIONS) | set(MERGED) == set(COMMANDS)
+    assert not set(SETTERS) & set(ACTIONS) and not (set(SETTERS) | set(ACTIONS)) & set(MERGED)
 
 
 def _recorded(tmp_path, build):
@@ -97,11 +97,12 @@ def test_a_draw_call_reads_a_snapshot_kept_until_the_state_changes(tmp_path):
     with TraceWriter(path, (8, 8)) as w:
         build(w)
     machine = Machine(load_config(VGX), read_trace(path))
-    draw = machine.chain.draw
-    machine.chain.draw = lambda batch, snap: (seen.append(snap), draw(batch, snap))[1]
+    draw = machine.chain.draw_many
+    machine.chain.draw_many = lambda batches, snap: (seen.append((len(batches), snap)), draw(batches, snap))[1]
     machine.run(lambda i, rgba: None)
-    assert seen[0] is seen[1] and seen[2] is not seen[1]
-    assert not np.array_equal(seen[2].geometry.modelview, seen[1].geometry.modelview)
+    # the two calls under one snapshot run as one batch (Machine._flush); the translate makes a new one
+    assert [n for n, _ in seen] == [2, 1] and seen[1][1] is not seen[0][1]
+    assert not np.array_equal(seen[1][1].geometry.modelview, seen[0][1].geometry.modelview)
 
 
 def test_a_refused_value_names_the_trace_line_and_command(tmp_path):

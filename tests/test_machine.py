@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from archsim.core import jit
 from archsim.tools.bench import write_bench_trace
@@ -9,7 +11,7 @@ from archsim.core.config import load_config
 from archsim.core.errors import TraceError
 from archsim.machine import Machine
 from archsim.core.trace import TraceWriter, read_trace
-from tests.tools.test_cli import VGX
+from tests.tools.test_cli import ROOT, VGX
 
 CONFIG = load_config(VGX)
 
@@ -283,3 +285,55 @@ def test_smooth_colour_is_the_plane_through_the_corner_colours_rounded_once(tmp_
         assert not np.any((got != want) & clear & inside[..., None])
     else:
         assert np.count_nonzero((got != want) & clear & inside[..., None]) > 50
+
+
+PRIMS = ["triangles", "triangle_strip", "triangle_fan", "quads", "quad_strip", "polygon"]
+
+
+@settings(max_examples=25, deadline=None)
+@given(draws=st.lists(st.tuples(st.sampled_from(PRIMS), st.integers(1, 9), st.booleans(), st.booleans(),
+                                st.integers(0, 2**32 - 1)), min_size=2, max_size=7),
+       config=st.sampled_from(["vgx.toml", "gl-mesa.toml"]), cull=st.booleans(), flat=st.booleans())
+def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(draws, config, cull, flat, tmp_path_factory):
+    """Machine._flush runs consecutive draw calls of one state as one batch: frames, every unit's work
+    and the timing (every draw call's row, the frame's figures) must be those of one call at a time,
+    whatever the primitives, indices, clipping (vertices past the window and behind the eye), culling
+    and shading. A second state (a translate) and an accumulation in the middle end a batch."""
+    path = tmp_path_factory.mktemp("merge") / "t.jsonl"
+    with TraceWriter(path, (24, 20)) as w:
+        w.cmd("viewport", 0, 0, 24, 20)
+        w.cmd("frustum", -1.0, 1.0, -1.0, 1.0, 1.0, 10.0)
+        w.cmd("enable", "depth_test")
+        if cull:
+            w.cmd("enable", "cull_face")
+        if flat:
+            w.cmd("shade_model", "flat")
+        for k, (prim, n, indexed, colours, seed) in enumerate(draws):
+            r = np.random.default_rng(seed)
+            pos = np.column_stack([r.uniform(-3, 3, (n, 2)), r.uniform(-4, 0.5, n)])
+            arrays = {"vertex": pos}
+            if colours:
+                arrays["color"] = r.uniform(0, 1, (n, 4))
+            if indexed and n:
+                w.cmd("draw_elements", prim, r.integers(0, n, r.integers(0, 10)), arrays)
+            else:
+                w.cmd("draw_arrays", prim, arrays)
+            if k == len(draws) // 2:
+                w.cmd("translate", 0.25, 0.0, 0.0)
+        w.cmd("swap")
+    trace, cfg = read_trace(path), load_config(str(ROOT / "configs" / config))
+
+    def run(merge):
+        import archsim.machine as M
+        saved, M.MERGE_VERTICES = M.MERGE_VERTICES, (M.MERGE_VERTICES if merge else -1)
+        try:
+            machine = Machine(cfg, trace)
+            frames = []
+            stats = machine.run(lambda i, rgba: frames.append(rgba.copy()))
+        finally:
+            M.MERGE_VERTICES = saved
+        return frames, stats.to_json({})
+
+    (frames, merged), (frames1, alone) = run(True), run(False)
+    assert len(frames) == len(frames1) and all(np.array_equal(a, b) for a, b in zip(frames, frames1))
+    assert merged == alone

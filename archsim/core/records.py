@@ -8,6 +8,7 @@ tables, and it never reads pixels, the GL state or the memories.
 
 - StateChange: a command that only changes state (matrices, enables, ...); the geometry engine passes it.
 - DrawItems: one draw call's work, item by item (vertices, triangles, spans, fragments).
+- DrawBatch: consecutive draw calls of one state run as one batch, their DrawItems as one.
 - Clear: a clear of colour, z or stencil planes (the image engines' fast clear) and/or accumulation.
 - AccumOp: an accumulation-buffer operation on a box of pixels.
 - PixelWrite: pixels from the host written into a box (draw_pixels).
@@ -109,6 +110,17 @@ class DrawItems(Record):
     span_length: np.ndarray  # (ns,) fragments per span
     engine: np.ndarray  # (nf,) each fragment's image engine (span processor = engine // engines per sp)
     outcomes: FragmentOutcomes | None  # None when nothing was rasterised
+
+
+@dataclass
+class DrawBatch(Record):
+    """Consecutive draw calls under one state that the units ran as one batch (geometry_engine.merge):
+    their items as one DrawItems, each call's vertices after the one before's, and each call's
+    vertices sent and trace line. The timing model gives each call its own row (PipelineTiming)."""
+
+    items: DrawItems
+    sent: list[int]
+    lines: list[int]
 
 
 @dataclass

@@ -54,10 +54,10 @@ from functools import singledispatchmethod
 import numpy as np
 
 from archsim.core.config import Config
-from archsim.core.records import AccumOp, Clear, DrawItems, Owners, PixelWrite, StateChange, Swap, Traffic
+from archsim.core.records import AccumOp, Clear, DrawBatch, DrawItems, Owners, PixelWrite, StateChange, Swap, Traffic
 from archsim.timing.chunks import ChunkedTiming
 from archsim.timing.items import Level, assemble, draw_chunk, network_of
-from archsim.timing.network import Network
+from archsim.timing.network import Network, Timing
 from archsim.timing.segments import Ledger
 from archsim.timing.topology import MAX_TICKS, _overflow, layout
 
@@ -113,6 +113,40 @@ class PipelineTiming:
         self.draw(d)
 
     @_consume.register
+    def _(self, batch: DrawBatch) -> None:
+        """Draw calls the units ran as one batch: their items solved as one chunk, each call's row as if
+        it had been a chunk of its own. draw_chunk lays each vertex's items out after the one before's
+        (preorder), so each call's items are one run of the chunk; no item is delayed by one issued
+        after it (FIFO order in every unit), so the drain after a call is the largest leave of its
+        items and the earlier ones, and its busy ticks are its items' services."""
+        before = self.end
+        d, U = batch.items, len(self.unit_names)
+        unit, service, t, head = self.draw(d)
+        v0 = np.cumsum(batch.sent) - batch.sent  # each call's first vertex, triangle, span and fragment
+        t0 = np.searchsorted(d.triangle_vertex, v0)
+        s0 = np.searchsorted(d.span_triangle, t0)
+        f0 = np.concatenate([np.zeros(1, np.int64), np.cumsum(d.span_length)])[s0]
+        start = head + 3 * v0 + t0 + s0 + 2 * f0
+        start[0] = 0  # the pending state commands go with the first call, as they would alone
+        end = np.append(start[1:], len(unit))
+        drain = np.full(len(end), before, np.int64)
+        if len(unit):
+            drain = np.maximum(drain, np.where(end > 0, np.maximum.accumulate(t.leave)[np.maximum(end - 1, 0)], 0))
+        cost = np.diff(drain, prepend=before)
+        call = np.repeat(np.arange(len(end)), end - start)
+        # float64 sums are exact below 2**53 ticks (checked), where int64 scatter-adds cost 50 ns an item
+        if float(service.sum(dtype=np.float64)) < 2.0**53:
+            busy = np.bincount(call * U + unit, weights=service, minlength=len(end) * U).astype(np.int64)
+        else:  # pragma: no cover - a batch of more than 2**53 ticks of work
+            busy = np.zeros(len(end) * U, np.int64)
+            np.add.at(busy, call * U + unit, service)
+        busy = busy.reshape(len(end), U)
+        top = np.argmax(busy, axis=1)
+        rows = self.ledger.open.draws
+        for line, c, u, b in zip(batch.lines, cost.tolist(), top.tolist(), busy[np.arange(len(end)), top].tolist()):
+            rows.append((line, c, self.unit_names[u], self.ledger.in_cycles(u, b)))
+
+    @_consume.register
     def _(self, record: Clear) -> None:
         """A clear of colour, z and/or stencil (planes: the fast clear) and/or the accumulation buffer."""
         ie = self.costs["image_engine"]
@@ -165,7 +199,9 @@ class PipelineTiming:
         with the next chunk."""
         self.pending += 1
 
-    def draw(self, d: DrawItems) -> None:
+    def draw(self, d: DrawItems) -> tuple[np.ndarray, np.ndarray, Timing, int]:
+        """A draw call's items solved as one chunk: their units, services, timing and how many lead
+        (the pending state commands' two items, or none)."""
         host, ge, vr, pe, ae, sp, ie = (self.costs[k] for k in UNITS)
         n, m = d.vertices, d.triangle_vertex.shape[0]
         g = ge.q
@@ -186,7 +222,7 @@ class PipelineTiming:
                           unit, service, parent, ready)
         if done != N:  # pragma: no cover - DrawItems' order rules (nondecreasing triangle_vertex, span_triangle)
             raise RuntimeError("timing: a draw call's triangles or spans are out of order")
-        self._solve(unit, service, parent, ready)
+        return unit, service, self._solve(unit, service, parent, ready), 2 * (head[0] > 0)
 
     def _pixel_write(self, owners: Owners, traffic: Traffic) -> None:
         """Pixels from the host written into the box (draw_pixels, software RETURN), row by row: the host
@@ -295,7 +331,7 @@ class PipelineTiming:
                 levels = [Level.source(self.ids[0], head[:1]), Level(1, self.ids[1], head[1:], np.zeros(1, np.int64))]
         self._solve(*assemble(levels))
 
-    def _solve(self, unit, service, parent, ready) -> None:
+    def _solve(self, unit, service, parent, ready) -> Timing:
         total = float(service.sum(dtype=np.float64))  # every item one after another: a bound on the chunk
         if total > MAX_TICKS - self.end:  # the run's time could wrap
             raise ValueError(_overflow(int(self.end + total)))
@@ -304,6 +340,7 @@ class PipelineTiming:
         if self.recorded is not None:
             self.recorded.append((unit, service, parent, ready))
         self.ledger.attribute(unit, t.start, t.finish, t.leave, t.busy, t.stalled, t.gap_start, t.issued, t.idle)
+        return t
 
     def _host_op(self, op: str, owners: Owners, traffic: Traffic, reads: bool) -> None:
         """Software accumulation: the host does the op on its copy of the buffer's pixels (its program

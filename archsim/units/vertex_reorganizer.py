@@ -127,7 +127,7 @@ class Triangles:
 
 def process(batch: WindowBatch, state: ReorganizerState) -> tuple[Triangles, ReorganizerWork]:
     """One draw call's triangles through the reorganizer: counted, culled, corner values chosen."""
-    work = ReorganizerWork(primitives=1, vertices=batch.sent, vertices_ignored=batch.ignored,
+    work = ReorganizerWork(primitives=batch.primitives, vertices=batch.sent, vertices_ignored=batch.ignored,
                            triangles=batch.assembled)
     tris, src = batch.triangles, batch.source
     frac = np.array([0] + [batch.colour_frac_bits] * 4, np.int64)

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from archsim.core import jit
 from archsim.tools.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -90,11 +91,13 @@ def test_bad_input_is_one_line_naming_where_exit_2_nothing_written(case, tmp_pat
         args.append(a)
     before, corpus_before = _snapshot(tmp), _snapshot(CORPUS)
     capsys.readouterr()
-    start = time.perf_counter()
+    start, compiling = time.perf_counter(), jit.compile_seconds()
     code = main(args)
-    elapsed = time.perf_counter() - start
+    # what the command took, less numba compiling a kernel this process had not needed yet (which
+    # depends on the tests run before in the process, and says so once with jit.NOTICE)
+    elapsed = time.perf_counter() - start - (jit.compile_seconds() - compiling)
     err = capsys.readouterr().err
-    lines = err.splitlines()
+    lines = [line for line in err.splitlines() if line != jit.NOTICE]
     assert code == 2, (code, err)
     assert len(lines) == 1 and lines[0].startswith("archsim: error: "), err
     assert "Traceback" not in err and "Warning" not in err

@@ -151,10 +151,47 @@ class VertexBatch:
     colour: np.ndarray  # (k, 4)
     normal: np.ndarray  # (k, 3)
     indices: np.ndarray | None = None
+    # merge: the draw calls this batch is made of, in order, as (primitive, vertices sent) each; None
+    # for one draw call (primitive, sent)
+    parts: tuple[tuple[str, int], ...] | None = None
 
     @property
     def sent(self) -> int:
         return len(self.position) if self.indices is None else len(self.indices)
+
+    @property
+    def primitives(self) -> tuple[tuple[str, int], ...]:
+        """(primitive, vertices sent) of each draw call in the batch."""
+        return self.parts if self.parts is not None else ((self.primitive, self.sent),)
+
+
+def merge(batches: list[VertexBatch]) -> VertexBatch:
+    """Consecutive draw calls under one state as one batch, which the units give the values and the
+    work of the draw calls one after another: each vertex is transformed and lit on its own and each
+    triangle set up, rasterised and its fragments written in order, so only the Python and numpy
+    overhead of a draw call is shared (what a program of many small draw calls pays). Each call's
+    arrays follow the one before; its indices (or, for draw_arrays, its vertices in order) are moved
+    past them, and its primitive is assembled on its own (_assemble)."""
+    ends = np.cumsum([len(b.position) for b in batches])
+    indices = [np.arange(len(b.position), dtype=np.int64) if b.indices is None else b.indices.astype(np.int64)
+               for b in batches]
+    return VertexBatch(batches[0].primitive, *(np.concatenate([getattr(b, a) for b in batches])
+                                               for a in ("position", "colour", "normal")),
+                       np.concatenate([ix + (end - len(b.position)) for ix, b, end in zip(indices, batches, ends)]),
+                       tuple((b.primitive, b.sent) for b in batches))
+
+
+def _assemble(batch: VertexBatch) -> tuple[np.ndarray, np.ndarray, int]:
+    """vertex_reorganizer.assemble over each draw call of the batch, its vertices sent after the ones before."""
+    if batch.parts is None:
+        return assemble(batch.primitive, batch.sent)
+    tris, provoking, ignored, start = [], [], 0, 0
+    for primitive, n in batch.parts:
+        t, p, i = assemble(primitive, n)
+        tris.append(t + start)
+        provoking.append(p + start)
+        ignored, start = ignored + i, start + n
+    return np.concatenate(tris), np.concatenate(provoking), ignored
 
 
 @dataclass
@@ -165,6 +202,7 @@ class WindowBatch:
     two-sided lighting, back."""
 
     sent: int  # vertices sent
+    primitives: int  # the draw calls they came in (VertexBatch.primitives)
     flat: bool  # colours per primitive triangle (flat shading) rather than per vertex
     ignored: int  # vertices of an incomplete primitive (OpenGL ignores them)
     assembled: int  # triangles the primitive makes, before clipping
@@ -265,12 +303,17 @@ def process(batch: VertexBatch, state: GeometryState,
     transforms to non-finite coordinates."""
     n = batch.sent
     work = GeometryWork()
-    tris, provoking, ignored = assemble(batch.primitive, n)
+    tris, provoking, ignored = _assemble(batch)
     last = tris.max(axis=1) if len(tris) else _NONE  # a triangle leaves the reorganizer at its last vertex
     lit = state.lighting
-    out = WindowBatch(sent=n, flat=state.flat, ignored=ignored, assembled=len(tris), lights=len(lit.lights) if lit else 0,
+    out = WindowBatch(sent=n, primitives=len(batch.primitives), flat=state.flat, ignored=ignored, assembled=len(tris), lights=len(lit.lights) if lit else 0,
                       clipped_at_vertex=np.zeros(n, np.int64), last=last, triangles=np.zeros((0, 3), np.int64),
                       source=_NONE, colour_frac_bits=state.colour_frac_bits)
+    # every vertex sent is transformed (and lit), whether or not it completes a triangle
+    work.vertices += n
+    if lit is not None:
+        work.lit_vertices += n
+        work.light_evaluations += n * len(lit.lights)
     if len(tris) == 0:
         return out, work
     if batch.indices is not None:
@@ -287,16 +330,12 @@ def process(batch: VertexBatch, state: GeometryState,
     if not np.all(np.isfinite(clip)):
         bad = int(used[np.argmax(~np.all(np.isfinite(clip), axis=1))])
         raise ValueError(f"vertex {bad} transforms to non-finite coordinates (NaN or overflow of float32)")
-    work.vertices += n
     if seen is None:
         front, back = _light(eye, col32, nrm32, state)
         if memo is not None:
             memo.keep(key, (eye, front, back))
     else:
         front, back = seen[1:]
-    if lit is not None:  # every vertex sent is lit, as process says
-        work.lit_vertices += n
-        work.light_evaluations += n * len(lit.lights)
     if state.flat:
         # The provoking vertex's colour for the whole triangle: after clipping, the pieces of a
         # triangle take the colour of their source triangle's provoking vertex.
