@@ -83,6 +83,9 @@ class Setter:
 
 
 SETTERS: dict[str, Setter] = {}
+# the setters that change only the current matrix stack (the modelview's, in modelview mode)
+MATRIX_OPS = frozenset(("load_identity", "load_matrix", "mult_matrix", "push_matrix", "pop_matrix", "translate",
+                        "rotate", "scale", "ortho", "frustum", "window", "subpixmap", "genwindow"))
 
 
 def setter(*names: str, vertex_data: bool = False):
@@ -102,6 +105,9 @@ class Decoder:
         w, h = window.x1, window.y1
         self.state = GLState(viewport=(0, 0, w, h), scissor=(0, 0, w, h), draw_buffer=back, read_buffer=back)
         self._snapshot: DrawSnapshot | None = None
+        # counts the changes to what a draw call reads, but for the modelview matrix: consecutive draw
+        # calls of one version differ at most in their modelview (Machine batches them)
+        self.version = 0
 
     @property
     def inside(self) -> bool:
@@ -115,6 +121,8 @@ class Decoder:
         inside = self.inside
         s.apply(self, cmd)
         self._snapshot = None
+        if not (cmd.name in MATRIX_OPS and self.state.matrix_mode == "modelview") and cmd.name != "matrix_mode":
+            self.version += 1
         return not (s.vertex_data or inside)
 
     def box(self) -> Box:

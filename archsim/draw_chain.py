@@ -110,11 +110,12 @@ class DrawChain:
             work.add_counts(fed.spans_per_sp[i], fed.fragments_per_sp[i])
         return fed, fed.work
 
-    def draw_many(self, batches: list[ge.VertexBatch], snap: DrawSnapshot) -> DrawItems:
-        """Consecutive draw calls under one state (snap) down the chain as one batch (ge.merge): the
-        values and work of running them one after another, with the Python and numpy overhead of one
-        call; their items as one record, each call's vertices after the one before's (DrawBatch)."""
-        return self.draw(batches[0] if len(batches) == 1 else ge.merge(batches), snap)
+    def draw_many(self, batches: list[ge.VertexBatch], modelviews: list[np.ndarray], snap: DrawSnapshot) -> DrawItems:
+        """Consecutive draw calls under one state (snap) but for their modelviews down the chain as one
+        batch (ge.merge): the values and work of running them one after another, with the Python and
+        numpy overhead of one call; their items as one record, each call's vertices after the one
+        before's (DrawBatch)."""
+        return self.draw(batches[0] if len(batches) == 1 else ge.merge(batches, modelviews), snap)
 
     def draw(self, batch: ge.VertexBatch, snap: DrawSnapshot) -> DrawItems:
         """Run one draw call down the chain; its work record for the timing model."""

@@ -18,13 +18,14 @@ is numpy or a numba kernel inside the units.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Callable
 
 import numpy as np
 
 from archsim.core.config import Config
 from archsim.core.errors import TraceError
-from archsim.core.records import DrawBatch, Record, StateChange, Swap
+from archsim.core.records import NO_TRAFFIC, DrawBatch, Record, StateChange, Swap
 from archsim.core.stats import MemoryTraffic, StatsCollector
 from archsim.core.trace import Command, Trace
 from archsim.decoder import BETWEEN_BEGIN_END, SETTERS, Decoder, viewport_problem
@@ -77,8 +78,11 @@ class Machine:
         self.stats = StatsCollector(records)
         self.timing = PipelineTiming(config) if timing else NoTiming()
         self._actions: dict[str, Callable[[Command], Record]] = {name: getattr(self, m) for name, m in ACTIONS.items()}
-        self._pending: list[tuple[Command, VertexBatch]] = []  # draw calls waiting to run as one batch (_flush)
-        self._pending_snap, self._pending_sent = None, 0
+        # draw calls waiting to run as one batch (_flush): each with its batch, its modelview and the
+        # modelview commands (held) between it and the call before
+        self._pending: list[tuple[Command, VertexBatch, np.ndarray, list[Command]]] = []
+        self._pending_snap, self._pending_version, self._pending_sent = None, -1, 0
+        self._held: list[Command] = []
 
     def _precheck(self) -> None:
         """Refuse, before anything runs, what this machine cannot execute."""
@@ -134,13 +138,28 @@ class Machine:
     def _step(self, cmd: Command, on_frame, caller: dict) -> None:
         """One command: executed, its record timed, and a displayed frame handed on (to on_frame, in
         the caller's floating-point error mode). Vertex-array draw calls wait in _pending while the
-        ones after them share their state (_flush)."""
+        ones after them share their state but for the modelview (decoder.version), and the modelview
+        commands between them wait with them (_flush)."""
         if cmd.name in MERGED and not self.decoder.inside:
             batch, snap = self._guarded(cmd, lambda: (self.decoder.array_batch(cmd), self.decoder.snapshot()))
-            if self._pending and (snap is not self._pending_snap or self._pending_sent + batch.sent > MERGE_VERTICES):
+            if self._pending and (self.decoder.version != self._pending_version
+                                  or self._pending_sent + batch.sent > MERGE_VERTICES):
                 self._flush()
-            self._pending.append((cmd, batch))
-            self._pending_snap, self._pending_sent = snap, self._pending_sent + batch.sent
+            if not self._pending:
+                self._pending_snap, self._pending_version = snap, self.decoder.version
+            self._pending.append((cmd, batch, snap.geometry.modelview, self._held))
+            self._held, self._pending_sent = [], self._pending_sent + batch.sent
+            return
+        if self._pending and cmd.name in SETTERS:
+            version = self.decoder.version
+            record = self._execute(cmd)
+            if self.decoder.version == version:  # the modelview only: the batch goes on, the command waits
+                if record is not None:
+                    self._held.append(cmd)
+                return
+            self._flush()
+            if record is not None:
+                self._time(cmd, record, self.traffic.take())
             return
         self._flush()
         record = self._execute(cmd)
@@ -167,18 +186,24 @@ class Machine:
         by call, so that the error names its own call's line."""
         if not self._pending:
             return
-        pending, snap = self._pending, self._pending_snap
-        self._pending, self._pending_snap, self._pending_sent = [], None, 0
+        pending, snap, held = self._pending, self._pending_snap, self._held
+        self._pending, self._pending_snap, self._pending_sent, self._held = [], None, 0, []
         try:
-            items = self.chain.draw_many([batch for _, batch in pending], snap)
+            items = self.chain.draw_many([p[1] for p in pending], [p[2] for p in pending], snap)
         except (ValueError, FloatingPointError):
-            records = [self._guarded(cmd, lambda: self.chain.draw(batch, snap)) for cmd, batch in pending]
-            for cmd, record in zip(pending, records):  # (reached only if every call runs on its own)
-                self._time(cmd[0], record, self.traffic.take())
-            return
-        if len(pending) > 1:
-            items = DrawBatch(items, [batch.sent for _, batch in pending], [cmd.line for cmd, _ in pending])
-        self._time(pending[-1][0], items, self.traffic.take())
+            # (only a batch of several calls gets here without an error of its own call)
+            for cmd, batch, modelview, before in pending:
+                for c in before:
+                    self._time(c, StateChange(), NO_TRAFFIC)
+                call = replace(snap, geometry=replace(snap.geometry, modelview=modelview))
+                self._time(cmd, self._guarded(cmd, lambda: self.chain.draw(batch, call)), self.traffic.take())
+        else:
+            if len(pending) > 1:
+                items = DrawBatch(items, [p[1].sent for p in pending], [p[0].line for p in pending],
+                                  [len(p[3]) for p in pending])
+            self._time(pending[-1][0], items, self.traffic.take())
+        for c in held:  # the modelview commands after the last call
+            self._time(c, StateChange(), NO_TRAFFIC)
 
     def _execute(self, cmd: Command) -> Record | None:
         """One command: its work record, or None for vertex data (it goes with its draw call)."""

@@ -83,7 +83,7 @@ def test_each_command_outside_begin_end_gives_one_record_of_its_kind(tmp_path):
     assert records[1].owners.pixels == 64 and records[1].owners.per_engine().sum() == 64
 
 
-def test_a_draw_call_reads_a_snapshot_kept_until_the_state_changes(tmp_path):
+def test_a_draw_call_reads_a_snapshot_kept_until_the_state_changes_and_a_batch_carries_modelviews(tmp_path):
     tri = np.array([[-1, -1, 0], [1, -1, 0], [-1, 1, 0]], float)
 
     def build(w):
@@ -98,11 +98,15 @@ def test_a_draw_call_reads_a_snapshot_kept_until_the_state_changes(tmp_path):
         build(w)
     machine = Machine(load_config(VGX), read_trace(path))
     draw = machine.chain.draw_many
-    machine.chain.draw_many = lambda batches, snap: (seen.append((len(batches), snap)), draw(batches, snap))[1]
+    machine.chain.draw_many = lambda batches, mvs, snap: (seen.append((len(batches), mvs, snap)),
+                                                          draw(batches, mvs, snap))[1]
     machine.run(lambda i, rgba: None)
-    # the two calls under one snapshot run as one batch (Machine._flush); the translate makes a new one
-    assert [n for n, _ in seen] == [2, 1] and seen[1][1] is not seen[0][1]
-    assert not np.array_equal(seen[1][1].geometry.modelview, seen[0][1].geometry.modelview)
+    # one batch (Machine._flush): the first two calls under one snapshot, the third under a new
+    # modelview only, which it carries with it
+    assert [n for n, _, _ in seen] == [3]
+    mvs = seen[0][1]
+    assert mvs[0] is mvs[1] and not np.array_equal(mvs[2], mvs[1])
+    assert np.array_equal(seen[0][2].geometry.modelview, mvs[0])
 
 
 def test_a_refused_value_names_the_trace_line_and_command(tmp_path):

@@ -292,34 +292,54 @@ PRIMS = ["triangles", "triangle_strip", "triangle_fan", "quads", "quad_strip", "
 
 @settings(max_examples=25, deadline=None)
 @given(draws=st.lists(st.tuples(st.sampled_from(PRIMS), st.integers(1, 9), st.booleans(), st.booleans(),
+                                st.sampled_from(["none", "translate", "push-rotate-pop", "colour", "projection"]),
                                 st.integers(0, 2**32 - 1)), min_size=2, max_size=7),
-       config=st.sampled_from(["vgx.toml", "gl-mesa.toml"]), cull=st.booleans(), flat=st.booleans())
-def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(draws, config, cull, flat, tmp_path_factory):
-    """Machine._flush runs consecutive draw calls of one state as one batch: frames, every unit's work
-    and the timing (every draw call's row, the frame's figures) must be those of one call at a time,
-    whatever the primitives, indices, clipping (vertices past the window and behind the eye), culling
-    and shading. A second state (a translate) and an accumulation in the middle end a batch."""
+       config=st.sampled_from(["vgx.toml", "gl-mesa.toml"]), cull=st.booleans(), flat=st.booleans(),
+       lit=st.booleans())
+def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(draws, config, cull, flat, lit,
+                                                                                tmp_path_factory):
+    """Machine._flush runs consecutive draw calls of one state but for the modelview as one batch:
+    frames, every unit's work and the timing (every draw call's row, the frame's figures) must be
+    those of one call at a time, whatever the primitives, indices, clipping (vertices past the window
+    and behind the eye), culling, shading and lighting, and whatever comes between two calls: nothing,
+    modelview commands (which the batch carries), or a colour or projection change (which ends it)."""
     path = tmp_path_factory.mktemp("merge") / "t.jsonl"
     with TraceWriter(path, (24, 20)) as w:
         w.cmd("viewport", 0, 0, 24, 20)
         w.cmd("frustum", -1.0, 1.0, -1.0, 1.0, 1.0, 10.0)
+        w.cmd("matrix_mode", "modelview")
         w.cmd("enable", "depth_test")
         if cull:
             w.cmd("enable", "cull_face")
         if flat:
             w.cmd("shade_model", "flat")
-        for k, (prim, n, indexed, colours, seed) in enumerate(draws):
+        if lit:
+            w.cmd("light", 0, "position", [0.3, 0.5, 1.0, 0.0])
+            for cap in ("lighting", "light0", "normalize"):
+                w.cmd("enable", cap)
+        for k, (prim, n, indexed, colours, between, seed) in enumerate(draws):
             r = np.random.default_rng(seed)
             pos = np.column_stack([r.uniform(-3, 3, (n, 2)), r.uniform(-4, 0.5, n)])
-            arrays = {"vertex": pos}
+            arrays = {"vertex": pos, "normal": r.uniform(-1, 1, (n, 3))}
             if colours:
                 arrays["color"] = r.uniform(0, 1, (n, 4))
-            if indexed and n:
+            if indexed:
                 w.cmd("draw_elements", prim, r.integers(0, n, r.integers(0, 10)), arrays)
             else:
                 w.cmd("draw_arrays", prim, arrays)
-            if k == len(draws) // 2:
-                w.cmd("translate", 0.25, 0.0, 0.0)
+            if between == "translate":
+                w.cmd("translate", 0.25, 0.0, -0.5)
+            elif between == "push-rotate-pop":
+                w.cmd("push_matrix")
+                w.cmd("rotate", 30.0, 0.0, 1.0, 0.2)
+                w.cmd("draw_arrays", "triangles", {"vertex": pos[:3]} if n >= 3 else {"vertex": pos})
+                w.cmd("pop_matrix")
+            elif between == "colour":
+                w.cmd("color", 0.5, 0.25, 1.0, 1.0)
+            elif between == "projection":
+                w.cmd("matrix_mode", "projection")
+                w.cmd("translate", 0.1, 0.0, 0.0)
+                w.cmd("matrix_mode", "modelview")
         w.cmd("swap")
     trace, cfg = read_trace(path), load_config(str(ROOT / "configs" / config))
 

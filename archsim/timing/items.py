@@ -71,12 +71,13 @@ def assemble(levels: list[Level]):
 
 
 @kernel
-def draw_chunk(ids, head, vertex_service, ge_service, vr_service, triangle_vertex, pe_service, span_triangle,
+def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vertex, pe_service, span_triangle,
                span_length, ae_service, n_ie, sp_service, sp_first_service, engine, ie_service, result, unit,
                service, parent, ready):
-    """A draw call's items straight into preorder (the module docstring's items; chunks.preorder's
-    order): if head[0] > 0 the pending commands' host item (head[0] ticks) and its geometry engine
-    item (head[1]), then per vertex its host item (vertex_service), its geometry engine item, its
+    """A draw call's (or a batch of calls') items straight into preorder (the module docstring's
+    items; chunks.preorder's order): before vertex heads[h, 0] (nondecreasing; the vertex count for
+    after the last) the pending commands' host item (heads[h, 1] ticks) and its geometry engine item
+    (heads[h, 2]); per vertex its host item (vertex_service), its geometry engine item, its
     reorganizer item, and per triangle it completes the poly engine item, per span of that the area
     engine item, per fragment of that its span processor and image engine items. Every index is read
     in order (triangle_vertex and span_triangle are nondecreasing); returns the number of items
@@ -84,13 +85,17 @@ def draw_chunk(ids, head, vertex_service, ge_service, vr_service, triangle_verte
     engine, area engine and the first span processor and image engine (topology.Layout)."""
     host, ge, vr, pe, ae, sp0, ie0 = ids[0], ids[1], ids[2], ids[3], ids[4], ids[5], ids[6]
     o = 0
-    if head[0] > 0:
-        unit[0], service[0], parent[0], ready[0] = host, head[0], -1, 0
-        unit[1], service[1], parent[1], ready[1] = ge, head[1], 0, 0
-        o = 2
-    m, ns = triangle_vertex.shape[0], span_triangle.shape[0]
-    t = s = f = 0
-    for j in range(ge_service.shape[0]):
+    m, ns, nh = triangle_vertex.shape[0], span_triangle.shape[0], heads.shape[0]
+    t = s = f = h = 0
+    nv = ge_service.shape[0]
+    for j in range(nv + 1):
+        while h < nh and heads[h, 0] == j:
+            unit[o], service[o], parent[o], ready[o] = host, heads[h, 1], -1, 0
+            unit[o + 1], service[o + 1], parent[o + 1], ready[o + 1] = ge, heads[h, 2], o, 0
+            o += 2
+            h += 1
+        if j == nv:
+            break
         unit[o], service[o], parent[o], ready[o] = host, vertex_service, -1, 0
         unit[o + 1], service[o + 1], parent[o + 1], ready[o + 1] = ge, ge_service[j], o, 0
         unit[o + 2], service[o + 2], parent[o + 2], ready[o + 2] = vr, vr_service, o + 1, 0

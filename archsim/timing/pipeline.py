@@ -67,6 +67,9 @@ UNITS = ("host", "geometry_engine", "vertex_reorganizer", "poly_engine", "area_e
          "image_engine")
 
 
+_NO_HEADS = np.zeros((0, 3), np.int64)
+
+
 class PipelineTiming:
     def __init__(self, config: Config):
         self.layout = lay = layout(config)
@@ -121,13 +124,14 @@ class PipelineTiming:
         items and the earlier ones, and its busy ticks are its items' services."""
         before = self.end
         d, U = batch.items, len(self.unit_names)
-        unit, service, t, head = self.draw(d)
         v0 = np.cumsum(batch.sent) - batch.sent  # each call's first vertex, triangle, span and fragment
+        heads, has = self._heads(v0, batch.commands)
+        unit, service, t = self.draw(d, heads)
         t0 = np.searchsorted(d.triangle_vertex, v0)
         s0 = np.searchsorted(d.span_triangle, t0)
         f0 = np.concatenate([np.zeros(1, np.int64), np.cumsum(d.span_length)])[s0]
-        start = head + 3 * v0 + t0 + s0 + 2 * f0
-        start[0] = 0  # the pending state commands go with the first call, as they would alone
+        # a call's items begin with its head's two items, after every item of the calls before it
+        start = 2 * (np.cumsum(has) - has) + 3 * v0 + t0 + s0 + 2 * f0
         end = np.append(start[1:], len(unit))
         drain = np.full(len(end), before, np.int64)
         if len(unit):
@@ -199,30 +203,50 @@ class PipelineTiming:
         with the next chunk."""
         self.pending += 1
 
-    def draw(self, d: DrawItems) -> tuple[np.ndarray, np.ndarray, Timing, int]:
-        """A draw call's items solved as one chunk: their units, services, timing and how many lead
-        (the pending state commands' two items, or none)."""
+    def _heads(self, at: np.ndarray, commands: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """draw_chunk's heads for calls whose first vertices are `at`: the state commands pending now
+        go before the first call, commands[k] commands (k > 0) before call k; and which calls have a
+        head (the ticks as _take_pending's)."""
+        host, ge = self.costs["host"], self.costs["geometry_engine"]
+        first = self._take_pending()
+        counts = np.asarray(commands, np.int64)
+        has = counts > 0
+        has[0] = first[0] > 0
+        rows = np.flatnonzero(has)
+        heads = np.empty((len(rows), 3), np.int64)
+        heads[:, 0] = at[rows]
+        heads[:, 1] = host.ticks(counts[rows] * host.q["command"])
+        heads[:, 2] = ge.ticks(counts[rows] * ge.q["command"])
+        if has[0]:
+            heads[0, 1:] = first
+        return heads, has
+
+    def draw(self, d: DrawItems, heads: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, Timing]:
+        """A draw call's items (or a batch's, with the state commands before its calls as heads)
+        solved as one chunk: their units, services and timing."""
         host, ge, vr, pe, ae, sp, ie = (self.costs[k] for k in UNITS)
         n, m = d.vertices, d.triangle_vertex.shape[0]
         g = ge.q
         ge_num = np.full(n, g["vertex"] + d.lights * g["light"], np.int64)
         ge_num += d.clipped_at_vertex * g["clip"]
         ns, nf = d.span_length.shape[0], d.engine.shape[0]
-        head = self._take_pending()
-        N = 2 * (head[0] > 0) + 3 * n + m + ns + 2 * nf
+        if heads is None:
+            head = self._take_pending()
+            heads = np.array([[0, head[0], head[1]]], np.int64) if head[0] > 0 else _NO_HEADS
+        N = 2 * len(heads) + 3 * n + m + ns + 2 * nf
         unit, service, parent, ready = (np.empty(N, np.int64) for _ in range(4))
         o = d.outcomes
         per = (self.layout.fragment_costs(o) if o is not None else np.zeros(3, np.int64))
         sp_ticks = sp.ticks([sp.q["fragment"], sp.q["fragment"] + sp.q["span"]])
         vertex = host.q["vertex"] + (host.q["normal"] if d.lights else 0)
-        done = draw_chunk(self.ids, head, int(host.ticks(vertex)), ge.ticks(ge_num), int(vr.ticks(vr.q["vertex"])),
+        done = draw_chunk(self.ids, heads, int(host.ticks(vertex)), ge.ticks(ge_num), int(vr.ticks(vr.q["vertex"])),
                           d.triangle_vertex, int(pe.ticks(pe.q["triangle"])), d.span_triangle, d.span_length,
                           int(ae.ticks(ae.q["span"])), self.n_ie, int(sp_ticks[0]), int(sp_ticks[1]), d.engine,
                           ie.ticks(per), o.result if o is not None else np.zeros(0, np.int8),
                           unit, service, parent, ready)
         if done != N:  # pragma: no cover - DrawItems' order rules (nondecreasing triangle_vertex, span_triangle)
             raise RuntimeError("timing: a draw call's triangles or spans are out of order")
-        return unit, service, self._solve(unit, service, parent, ready), 2 * (head[0] > 0)
+        return unit, service, self._solve(unit, service, parent, ready)
 
     def _pixel_write(self, owners: Owners, traffic: Traffic) -> None:
         """Pixels from the host written into the box (draw_pixels, software RETURN), row by row: the host

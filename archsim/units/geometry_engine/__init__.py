@@ -151,34 +151,60 @@ class VertexBatch:
     colour: np.ndarray  # (k, 4)
     normal: np.ndarray  # (k, 3)
     indices: np.ndarray | None = None
-    # merge: the draw calls this batch is made of, in order, as (primitive, vertices sent) each; None
-    # for one draw call (primitive, sent)
-    parts: tuple[tuple[str, int], ...] | None = None
+    # merge: the draw calls this batch is made of, in order, as (primitive, vertices sent, array rows,
+    # modelview) each; None for one draw call (primitive, sent, its rows, GeometryState.modelview)
+    parts: tuple[tuple[str, int, int, np.ndarray], ...] | None = None
 
     @property
     def sent(self) -> int:
         return len(self.position) if self.indices is None else len(self.indices)
 
     @property
-    def primitives(self) -> tuple[tuple[str, int], ...]:
-        """(primitive, vertices sent) of each draw call in the batch."""
-        return self.parts if self.parts is not None else ((self.primitive, self.sent),)
+    def primitives(self) -> int:
+        """The draw calls in the batch."""
+        return 1 if self.parts is None else len(self.parts)
 
 
-def merge(batches: list[VertexBatch]) -> VertexBatch:
-    """Consecutive draw calls under one state as one batch, which the units give the values and the
-    work of the draw calls one after another: each vertex is transformed and lit on its own and each
-    triangle set up, rasterised and its fragments written in order, so only the Python and numpy
-    overhead of a draw call is shared (what a program of many small draw calls pays). Each call's
-    arrays follow the one before; its indices (or, for draw_arrays, its vertices in order) are moved
-    past them, and its primitive is assembled on its own (_assemble)."""
+def merge(batches: list[VertexBatch], modelviews: list[np.ndarray]) -> VertexBatch:
+    """Consecutive draw calls under one state but for their modelview matrices as one batch, which the
+    units give the values and the work of the draw calls one after another: each vertex is
+    transformed by its own call's modelview and lit on its own, each triangle set up, rasterised and
+    its fragments written in order, so only the Python and numpy overhead of a draw call is shared
+    (what a program of many small draw calls pays). Each call's arrays follow the one before; its
+    indices (or, for draw_arrays, its vertices in order) are moved past them, and its primitive is
+    assembled on its own (_assemble)."""
     ends = np.cumsum([len(b.position) for b in batches])
     indices = [np.arange(len(b.position), dtype=np.int64) if b.indices is None else b.indices.astype(np.int64)
                for b in batches]
     return VertexBatch(batches[0].primitive, *(np.concatenate([getattr(b, a) for b in batches])
                                                for a in ("position", "colour", "normal")),
                        np.concatenate([ix + (end - len(b.position)) for ix, b, end in zip(indices, batches, ends)]),
-                       tuple((b.primitive, b.sent) for b in batches))
+                       tuple((b.primitive, b.sent, len(b.position), m) for b, m in zip(batches, modelviews)))
+
+
+def _runs(batch: VertexBatch, used: np.ndarray, modelview: np.ndarray) -> list[list]:
+    """[matrix, start, stop] over the used array rows (ascending): each run the used rows of
+    consecutive draw calls with one modelview (the same array: a push, translate, pop between two
+    calls makes a new one), which transform as one."""
+    if batch.parts is None:
+        return [[modelview, 0, len(used)]]
+    cut = np.searchsorted(used, np.cumsum([rows for _, _, rows, _ in batch.parts])).tolist()
+    runs, start = [], 0
+    for (_, _, _, m), stop in zip(batch.parts, cut):
+        if runs and runs[-1][0] is m:
+            runs[-1][2] = stop
+        elif stop > start:
+            runs.append([m, start, stop])
+        start = stop
+    return runs
+
+
+def _by_runs(fn, runs: list[list], rows: np.ndarray) -> np.ndarray:
+    """fn(matrix, rows of the run) over each run, in order (per vertex, so the same values as one call
+    per draw call)."""
+    if len(runs) == 1:
+        return fn(runs[0][0], rows)
+    return np.concatenate([fn(m, rows[a:b]) for m, a, b in runs])
 
 
 def _assemble(batch: VertexBatch) -> tuple[np.ndarray, np.ndarray, int]:
@@ -186,7 +212,7 @@ def _assemble(batch: VertexBatch) -> tuple[np.ndarray, np.ndarray, int]:
     if batch.parts is None:
         return assemble(batch.primitive, batch.sent)
     tris, provoking, ignored, start = [], [], 0, 0
-    for primitive, n in batch.parts:
+    for primitive, n, _, _ in batch.parts:
         t, p, i = assemble(primitive, n)
         tris.append(t + start)
         provoking.append(p + start)
@@ -239,12 +265,13 @@ def _compact(refs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return used, remap
 
 
-def _light(eye: np.ndarray, colours: np.ndarray, normals: np.ndarray, state: GeometryState):
-    """Front and back (or None) float32 colours of the vertices: lit, or the vertex colours clamped."""
+def _light(eye: np.ndarray, colours: np.ndarray, normals: np.ndarray, state: GeometryState, runs: list[list]):
+    """Front and back (or None) float32 colours of the vertices: lit, or the vertex colours clamped
+    (runs: each run's modelview, _runs)."""
     lit = state.lighting
     if lit is None:
         return np.clip(colours, F32(0), F32(1)), None
-    nrm = transform_normals(normal_matrix(state.modelview), normals)
+    nrm = _by_runs(lambda m, rows: transform_normals(normal_matrix(m), rows), runs, normals)
     if lit.normalize:
         nrm = normalize(nrm)
     return light_vertices(eye, nrm, lit.lights, lit.model, lit.front, lit.back,
@@ -264,11 +291,11 @@ class EyeMemo:
         self._kept: OrderedDict[tuple, tuple] = OrderedDict()
 
     @staticmethod
-    def key(pos32: np.ndarray, col32: np.ndarray, nrm32: np.ndarray, state: GeometryState) -> tuple:
-        """What a draw call's eye coordinates and colours are computed from."""
+    def key(pos32: np.ndarray, col32: np.ndarray, nrm32: np.ndarray, state: GeometryState, runs: list[list]) -> tuple:
+        """What a draw call's (or a batch's) eye coordinates and colours are computed from."""
         lit = state.lighting
-        return (pos32.tobytes(), state.modelview.tobytes(), lit, nrm32.tobytes() if lit is not None else b"",
-                col32.tobytes() if lit is None or lit.colour_material else b"")
+        return (pos32.tobytes(), tuple((m.tobytes(), a, b) for m, a, b in runs), lit,
+                nrm32.tobytes() if lit is not None else b"", col32.tobytes() if lit is None or lit.colour_material else b"")
 
     def get(self, key: tuple) -> tuple | None:
         """(eye, front, back) kept for the key, or None."""
@@ -306,7 +333,7 @@ def process(batch: VertexBatch, state: GeometryState,
     tris, provoking, ignored = _assemble(batch)
     last = tris.max(axis=1) if len(tris) else _NONE  # a triangle leaves the reorganizer at its last vertex
     lit = state.lighting
-    out = WindowBatch(sent=n, primitives=len(batch.primitives), flat=state.flat, ignored=ignored, assembled=len(tris), lights=len(lit.lights) if lit else 0,
+    out = WindowBatch(sent=n, primitives=batch.primitives, flat=state.flat, ignored=ignored, assembled=len(tris), lights=len(lit.lights) if lit else 0,
                       clipped_at_vertex=np.zeros(n, np.int64), last=last, triangles=np.zeros((0, 3), np.int64),
                       source=_NONE, colour_frac_bits=state.colour_frac_bits)
     # every vertex sent is transformed (and lit), whether or not it completes a triangle
@@ -322,16 +349,17 @@ def process(batch: VertexBatch, state: GeometryState,
     tris, provoking = remap[tris], remap[provoking]
     pos32, col32, nrm32 = (np.ascontiguousarray(a[used], dtype=np.float32)
                            for a in (batch.position, batch.colour, batch.normal))
-    key = EyeMemo.key(pos32, col32, nrm32, state) if memo is not None else None
+    runs = _runs(batch, used, state.modelview)
+    key = EyeMemo.key(pos32, col32, nrm32, state, runs) if memo is not None else None
     seen = memo.get(key) if memo is not None else None
     with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below
-        eye = transform(state.modelview, pos32) if seen is None else seen[0]
+        eye = _by_runs(transform, runs, pos32) if seen is None else seen[0]
         clip = transform(state.projection, eye)
     if not np.all(np.isfinite(clip)):
         bad = int(used[np.argmax(~np.all(np.isfinite(clip), axis=1))])
         raise ValueError(f"vertex {bad} transforms to non-finite coordinates (NaN or overflow of float32)")
     if seen is None:
-        front, back = _light(eye, col32, nrm32, state)
+        front, back = _light(eye, col32, nrm32, state, runs)
         if memo is not None:
             memo.keep(key, (eye, front, back))
     else:
