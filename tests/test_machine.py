@@ -357,3 +357,19 @@ def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(
     (frames, merged), (frames1, alone) = run(True), run(False)
     assert len(frames) == len(frames1) and all(np.array_equal(a, b) for a, b in zip(frames, frames1))
     assert merged == alone
+
+
+def test_an_error_in_a_batch_names_its_own_draw_call(tmp_path):
+    """A batch the units refuse runs again call by call (Machine._flush), so the error names the call
+    whose vertex overflows, not the batch's first or last."""
+    tri = np.array([[-1, -1, 0], [1, -1, 0], [-1, 1, 0]], float)
+
+    def build(w):
+        w.cmd("draw_arrays", "triangles", {"vertex": tri})
+        w.cmd("scale", 1e25, 1e25, 1.0)
+        w.cmd("scale", 1e25, 1e25, 1.0)  # a modelview command: the batch goes on
+        w.cmd("draw_arrays", "triangles", {"vertex": tri})  # line 6: overflows float32 under the scale
+        w.cmd("draw_arrays", "triangles", {"vertex": tri})
+
+    with pytest.raises(TraceError, match=r"t.jsonl:6: draw_arrays: vertex 0 transforms to non-finite"):
+        render(tmp_path, build, window=(8, 8))

@@ -306,7 +306,9 @@ class EyeMemo:
 
     @staticmethod
     def _size(key: tuple, value: tuple) -> int:
-        return sum(a.nbytes for a in value if a is not None) + sum(len(k) for k in key if isinstance(k, bytes))
+        runs = key[1]  # (matrix bytes, start, stop) per run
+        return (sum(a.nbytes for a in value if a is not None) + sum(len(k) for k in key if isinstance(k, bytes))
+                + sum(len(m) for m, _, _ in runs))
 
     def keep(self, key: tuple, value: tuple) -> None:
         size = self._size(key, value)
