@@ -1015,7 +1015,9 @@ def _state(lighting=None, flat=False, viewport=(0, 0, 64, 64)):
 @given(st.lists(st.integers(0, 5), min_size=0, max_size=40), st.integers(0, 3), st.booleans())
 def test_process_counts_every_vertex_sent_and_every_light_evaluated(indices, n_lights, flat):
     """Every index of draw_elements is a vertex through the Geometry Engine (the model lights each
-    distinct vertex once, which gives the same values): the work counts vertices sent."""
+    distinct vertex once, which gives the same values): the work counts vertices sent, those of a call
+    that completes no triangle too (the engine transforms each as it arrives, before the reorganizer
+    knows; the timing model charges each the same, and a batch of calls counts what they count)."""
     r = rng_for(len(indices) * 7 + n_lights)
     pos = np.concatenate([r.uniform(-0.9, 0.9, (6, 2)), np.zeros((6, 1)), np.ones((6, 1))], axis=1)
     lights = tuple(ge.Light(enabled=True, diffuse=(1.0, 1.0, 1.0, 1.0)) for _ in range(n_lights))
@@ -1025,7 +1027,7 @@ def test_process_counts_every_vertex_sent_and_every_light_evaluated(indices, n_l
     out, work = ge.process(batch, _state(lighting, flat))
     m = len(indices) // 3
     assert (out.sent, out.assembled, out.ignored, out.lights) == (len(indices), m, len(indices) - 3 * m, n_lights)
-    sent = len(indices) if m else 0  # a draw call with no triangle reaches no vertex of the Geometry Engine
+    sent = len(indices)
     assert work.vertices == sent
     assert (work.lit_vertices, work.light_evaluations) == ((sent, sent * n_lights) if n_lights else (0, 0))
     assert work.triangles_in == m == work.trivially_accepted == work.triangles_out  # all inside the volume
