@@ -105,8 +105,9 @@ class Decoder:
         w, h = window.x1, window.y1
         self.state = GLState(viewport=(0, 0, w, h), scissor=(0, 0, w, h), draw_buffer=back, read_buffer=back)
         self._snapshot: DrawSnapshot | None = None
-        # counts the changes to what a draw call reads, but for the modelview matrix: consecutive draw
-        # calls of one version differ at most in their modelview (Machine batches them)
+        # counts the changes to what a draw call's snapshot holds but for the modelview matrix (see
+        # _keeps_version): consecutive draw calls of one version differ at most in their modelview
+        # (Machine batches them)
         self.version = 0
 
     @property
@@ -121,9 +122,19 @@ class Decoder:
         inside = self.inside
         s.apply(self, cmd)
         self._snapshot = None
-        if not (cmd.name in MATRIX_OPS and self.state.matrix_mode == "modelview") and cmd.name != "matrix_mode":
+        if not self._keeps_version(cmd.name, s):
             self.version += 1
         return not (s.vertex_data or inside)
+
+    def _keeps_version(self, name: str, s: Setter) -> bool:
+        """The command changed nothing a draw call's snapshot holds but the modelview: a matrix command
+        in modelview mode, matrix_mode, begin and vertex, the current normal, and the current colour
+        unless color_material makes it a material (a call's current colour and normal go into its
+        vertex arrays, decoder.array_batch and end_primitive)."""
+        if name in MATRIX_OPS:
+            return self.state.matrix_mode == "modelview"
+        return (s.vertex_data or name in ("matrix_mode", "normal")
+                or (name == "color" and "color_material" not in self.state.enabled))
 
     def box(self) -> Box:
         """The window, cut to the scissor box when the scissor test is on."""

@@ -41,7 +41,7 @@ DRAW_COMMANDS = ("begin", "vertex", "draw_arrays", "draw_elements")
 # Draw calls that run batched while consecutive calls share a state (Machine._flush), up to MERGE_VERTICES
 # vertices sent a batch: enough to share the overhead of many small calls, and no call is held back
 # longer than the ones beside it take to draw.
-MERGED = ("draw_arrays", "draw_elements")
+MERGED = ("draw_arrays", "draw_elements")  # and end, the immediate-mode draw call
 MERGE_VERTICES = 1 << 14
 # The commands a unit executes (every other command is the decoder's, decoder.SETTERS): its method here;
 # the vertex-array draw calls (MERGED) go to the draw chain from _flush.
@@ -137,11 +137,13 @@ class Machine:
 
     def _step(self, cmd: Command, on_frame, caller: dict) -> None:
         """One command: executed, its record timed, and a displayed frame handed on (to on_frame, in
-        the caller's floating-point error mode). Vertex-array draw calls wait in _pending while the
-        ones after them share their state but for the modelview (decoder.version), and the modelview
-        commands between them wait with them (_flush)."""
-        if cmd.name in MERGED and not self.decoder.inside:
-            batch, snap = self._guarded(cmd, lambda: (self.decoder.array_batch(cmd), self.decoder.snapshot()))
+        the caller's floating-point error mode). Draw calls (vertex arrays, or begin ... end) wait in
+        _pending while the ones after them share their state but for the modelview (decoder.version),
+        and the commands between them that change only that, the current colour or normal wait with
+        them (_flush)."""
+        if (cmd.name in MERGED and not self.decoder.inside) or (cmd.name == "end" and self.decoder.inside):
+            make = self.decoder.end_primitive if cmd.name == "end" else lambda: self.decoder.array_batch(cmd)
+            batch, snap = self._guarded(cmd, lambda: (make(), self.decoder.snapshot()))
             if self._pending and (self.decoder.version != self._pending_version
                                   or self._pending_sent + batch.sent > MERGE_VERTICES):
                 self._flush()

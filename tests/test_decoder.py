@@ -8,7 +8,7 @@ import pytest
 
 from archsim.core.config import load_config
 from archsim.core.errors import TraceError
-from archsim.core.records import AccumOp, Clear, DrawItems, PixelWrite, StateChange, Swap
+from archsim.core.records import AccumOp, Clear, DrawBatch, PixelWrite, StateChange, Swap
 from archsim.core.stats import MemoryTraffic
 from archsim.core.trace import COMMANDS, TraceWriter, read_trace
 from archsim.decoder import SETTERS
@@ -53,7 +53,7 @@ def _recorded(tmp_path, build):
     return machine, machine.timing.records
 
 
-def test_each_command_outside_begin_end_gives_one_record_of_its_kind(tmp_path):
+def test_each_command_outside_begin_end_gives_one_record_of_its_kind_and_a_batch_of_calls_one(tmp_path):
     def build(w):
         w.cmd("viewport", 0, 0, 8, 8)  # state
         w.cmd("clear", ["color", "depth"])
@@ -71,9 +71,11 @@ def test_each_command_outside_begin_end_gives_one_record_of_its_kind(tmp_path):
 
     machine, records = _recorded(tmp_path, build)
     kinds = [type(r) for r in records]
-    assert kinds == [StateChange, Clear, StateChange, DrawItems, DrawItems, AccumOp, AccumOp, PixelWrite, Swap]
-    draw = records[3]
-    assert draw.vertices == 3 and draw.triangle_vertex.tolist() == [2]
+    # the two draw calls (begin ... end, then vertex arrays) under one state: one record of both
+    assert kinds == [StateChange, Clear, StateChange, DrawBatch, AccumOp, AccumOp, PixelWrite, Swap]
+    batch = records[3]
+    assert batch.sent == [3, 3] and batch.lines == [10, 11] and batch.commands == [0, 0]
+    assert batch.items.vertices == 6 and batch.items.triangle_vertex.tolist() == [2, 5]
     # each record carries the bytes its own command moved, and together they are the run's traffic
     assert records[-2].traffic.moved("colour") == 6 * 4  # 2 x 3 pixels of RGBA written
     assert records[0].traffic.total() == 0

@@ -292,8 +292,9 @@ PRIMS = ["triangles", "triangle_strip", "triangle_fan", "quads", "quad_strip", "
 
 @settings(max_examples=25, deadline=None)
 @given(draws=st.lists(st.tuples(st.sampled_from(PRIMS), st.integers(1, 9), st.booleans(), st.booleans(),
-                                st.sampled_from(["none", "translate", "push-rotate-pop", "colour", "projection"]),
-                                st.integers(0, 2**32 - 1)), min_size=2, max_size=7),
+                                st.sampled_from(["none", "translate", "push-rotate-pop", "colour", "normal",
+                                                 "projection", "shading"]),
+                                st.integers(0, 2**32 - 1), st.booleans()), min_size=2, max_size=7),
        config=st.sampled_from(["vgx.toml", "gl-mesa.toml"]), cull=st.booleans(), flat=st.booleans(),
        lit=st.booleans())
 def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(draws, config, cull, flat, lit,
@@ -302,7 +303,8 @@ def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(
     frames, every unit's work and the timing (every draw call's row, the frame's figures) must be
     those of one call at a time, whatever the primitives, indices, clipping (vertices past the window
     and behind the eye), culling, shading and lighting, and whatever comes between two calls: nothing,
-    modelview commands (which the batch carries), or a colour or projection change (which ends it)."""
+    modelview, colour or normal commands (which the batch carries), or a projection or shading change
+    (which ends it); vertex arrays or begin ... end."""
     path = tmp_path_factory.mktemp("merge") / "t.jsonl"
     with TraceWriter(path, (24, 20)) as w:
         w.cmd("viewport", 0, 0, 24, 20)
@@ -317,13 +319,21 @@ def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(
             w.cmd("light", 0, "position", [0.3, 0.5, 1.0, 0.0])
             for cap in ("lighting", "light0", "normalize"):
                 w.cmd("enable", cap)
-        for k, (prim, n, indexed, colours, between, seed) in enumerate(draws):
+        for k, (prim, n, indexed, colours, between, seed, immediate) in enumerate(draws):
             r = np.random.default_rng(seed)
             pos = np.column_stack([r.uniform(-3, 3, (n, 2)), r.uniform(-4, 0.5, n)])
             arrays = {"vertex": pos, "normal": r.uniform(-1, 1, (n, 3))}
             if colours:
                 arrays["color"] = r.uniform(0, 1, (n, 4))
-            if indexed:
+            if immediate:  # begin, a colour and normal per vertex if given, end
+                w.cmd("begin", prim)
+                for j, p in enumerate(pos):
+                    if colours:
+                        w.cmd("color", *map(float, arrays["color"][j]))
+                        w.cmd("normal", *map(float, arrays["normal"][j]))
+                    w.cmd("vertex", *map(float, p))
+                w.cmd("end")
+            elif indexed:
                 w.cmd("draw_elements", prim, r.integers(0, n, r.integers(0, 10)), arrays)
             else:
                 w.cmd("draw_arrays", prim, arrays)
@@ -334,8 +344,12 @@ def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(
                 w.cmd("rotate", 30.0, 0.0, 1.0, 0.2)
                 w.cmd("draw_arrays", "triangles", {"vertex": pos[:3]} if n >= 3 else {"vertex": pos})
                 w.cmd("pop_matrix")
-            elif between == "colour":
+            elif between == "colour":  # the current colour: the batch goes on (it is in the arrays)
                 w.cmd("color", 0.5, 0.25, 1.0, 1.0)
+            elif between == "normal":
+                w.cmd("normal", 0.0, 0.6, 0.8)
+            elif between == "shading":  # a change the snapshot holds: the batch ends
+                w.cmd("shade_model", "smooth" if flat else "flat")
             elif between == "projection":
                 w.cmd("matrix_mode", "projection")
                 w.cmd("translate", 0.1, 0.0, 0.0)
