@@ -261,7 +261,7 @@ def claim(doc: dict, found: dict) -> str:
 
 
 def write(out: Path, doc: dict | None = None) -> Path:
-    from archsim.analysis.report import write_page
+    from archsim.analysis.report import HEADLINE, write_page
     from archsim.core.outputs import write_text
 
     doc = doc or study()
@@ -273,7 +273,7 @@ def write(out: Path, doc: dict | None = None) -> Path:
                            "" if f["overflow_at"] is None else str(f["overflow_at"]), str(f["best_n"]),
                            f"{f['best_rmse']:.3f}", f"{f['last_rmse']:.3f}"])
     head, rows = headline(doc, found)
-    blocks = [("table", "Headline findings", head, rows, claim(doc, found)),
+    blocks = [("table", HEADLINE[0], head, rows, claim(doc, found)),
               ("figures", "Error against passes", figures(doc, found)),
               ("table", "Every format, idiom and scene", ["format", "idiom", "scene", "first overflow at n",
                                                           "smallest error at n", "smallest rms",

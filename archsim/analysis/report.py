@@ -706,7 +706,7 @@ def report(folder, out=None, references=None) -> Path:
                                                        "slope (95% CI)", "theory", "where it disagrees"], rows,
                        f"Edge-pixel RMSE against samples, least squares in log-log through {MIN_FIT_POINTS} or more "
                        f"points, with the 95% confidence interval of the slope; {THEORY_NOTE}."))
-    blocks.insert(0, ("table", "Headline findings", ["finding", "measured"], headline_rows(points, slopes), ""))
+    blocks.insert(0, headline_block(headline_rows(points, slopes)))
     head, rows = _table(points)
     blocks.append(("table", "Points", head, rows, ""))
     bandwidth = []
@@ -730,6 +730,27 @@ def report(folder, out=None, references=None) -> Path:
     intro = (spec.get("description", "") + "\n\n" if spec.get("description") else "") + \
         f"{len(points)} of {len(spec.get('points', []))} points finished. {made}"
     return write_page(out, f"archsim sweep report: {name}", intro, blocks)
+
+
+HEADLINE = ("Headline findings", ["finding", "measured"])  # every report's opening table: its heading and columns
+
+
+def headline_block(rows: list[list[str]], note: str = "") -> tuple:
+    """A page's opening table of findings in words and figures, as a write_page block."""
+    return ("table", *HEADLINE, rows, note)
+
+
+def table_markdown(heading: str, head: list[str], rows: list[list[str]], note: str = "") -> list[str]:
+    """One table in Markdown, as lines: its heading, the note, the table (a | in a cell escaped)."""
+    return ([f"## {heading}", ""] + ([note, ""] if note else [])
+            + ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+            + ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows] + [""])
+
+
+def headline_markdown(rows: list[list[str]], note: str = "") -> list[str]:
+    """The opening table of findings for a report written as Markdown alone (calibration, sensitivity,
+    the Mesa comparison, the figures' README): the same table write_page gives its headline_block."""
+    return table_markdown(*headline_block(rows, note)[1:])
 
 
 def write_page(out: Path, title: str, intro: str, blocks: list, tables: list = ()) -> Path:
@@ -771,9 +792,7 @@ def _write_page_into(out: Path, title: str, intro: str, blocks: list, tables: li
                             f"</figcaption></figure>")
             continue
         _, heading, head, rows, note = block
-        md += [f"## {heading}", ""] + ([note, ""] if note else [])
-        md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        md += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows] + [""]
+        md += table_markdown(heading, head, rows, note)
         body.append(f"<h2>{html.escape(heading)}</h2>" + (f"<p>{html.escape(note)}</p>" if note else "")
                     + "<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>")
         body += ["<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows]

@@ -217,7 +217,7 @@ def run_headline(doc: dict) -> list[list[str]]:
 
 def run_report(folder, out=None) -> Path:
     """Write OUT (default RUN_DIR/report)/index.html, report.md and the PNGs of one run; returns OUT."""
-    from archsim.analysis.report import write_page
+    from archsim.analysis.report import headline_block, write_page
     from archsim.tools.stats import load_stats
 
     folder = Path(folder)
@@ -236,6 +236,6 @@ def run_report(folder, out=None) -> Path:
     intro = (f"{run.get('trace', '?')} on {run.get('machine', '?')} ({run.get('config', '?')}), {frames} "
              f"frame{'s' if frames != 1 else ''}. Made by `archsim run {run.get('config', 'CONFIG')} "
              f"{run.get('trace', 'TRACE')}{sets} -o DIR && archsim report DIR`.")
-    blocks = [("table", "Headline findings", ["finding", "measured"], run_headline(doc), "")]
+    blocks = [headline_block(run_headline(doc))]
     blocks += [("figures", heading, f) for heading, f in figs]
     return write_page(out, f"archsim run report: {label}", intro, blocks, tables)
