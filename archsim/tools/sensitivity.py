@@ -15,7 +15,7 @@ The timing model never changes an image or a work count (its only input is the u
 so each workload's functional models run once and their records are replayed through the timing
 model for every setting: the study costs a timing run per setting, not a simulation.
 
-Writes OUT/README.md (the table, each figure's range, the method), one tornado plot per headline
+Writes OUT/README.md (the headline findings, the table, each figure's range, the method), one tornado plot per headline
 figure (the parameters that move it most, the change at x0.5 and x2 as bars) and OUT/results.json
 (every figure of every setting; --replot redraws the report from it).
 """
@@ -186,8 +186,40 @@ def _slug(name: str) -> str:
     return re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")
 
 
+def _most(name: str, baseline: dict, moved: dict) -> str:
+    """The estimate that moves one figure most, with the change at each factor."""
+    key = max(moved, key=lambda k: max(abs(_change(baseline[name], moved[k][f][name])) for f in FACTORS))
+    return f"`{key}`: " + ", ".join(f"{_change(baseline[name], moved[key][f][name]):+.1f}% at x{f:g}" for f in FACTORS)
+
+
+def headline_rows(baseline: dict, moved: dict, small: float = 1.0) -> list[list[str]]:
+    """The report's opening table, from the study's figures: what was moved, the estimate that moves each
+    time per pass most, the speed-up's range, and how many estimates move no figure by `small`% or more."""
+    rows = [["what was moved", f"{len(moved)} timing estimates of configs/vgx.toml, one at a time, to "
+             + " and ".join(f"x{f:g}" for f in FACTORS) + f" ({len(FACTORS) * len(moved)} settings), "
+             f"{len(baseline)} figures each"]]
+    for name in baseline:
+        if "per pass" in name:
+            rows.append([f"what moves {name} most", f"{_most(name, baseline, moved)} (baseline {_shown(name, baseline[name])})"])
+    if RATIO in baseline:
+        values = [moved[k][f][RATIO] for k in moved for f in FACTORS]
+        rows.append([RATIO, f"{_shown(RATIO, baseline[RATIO])}, from {_shown(RATIO, min(values))} to "
+                     f"{_shown(RATIO, max(values))}; moved most by {_most(RATIO, baseline, moved)}"])
+    rates = [n for n in baseline if n.endswith("triangles/s")]
+    if rates:
+        rows.append(["the triangle rates", "; ".join(f"{n} moved most by {_most(n, baseline, moved)}" for n in rates)
+                     + " (both calibrated to the published rates: reports/calibration.md)"])
+    idle = [k for k in moved if all(abs(_change(baseline[n], moved[k][f][n])) < small for n in baseline for f in FACTORS)]
+    rows.append([f"estimates that move no figure by {small:g}% or more", f"{len(idle)} of {len(moved)}: their values "
+                 "barely matter on these workloads"])
+    return rows
+
+
 def report(baseline: dict, moved: dict, out: Path) -> None:
-    """OUT/README.md with the ranges, the tornado plots and every estimate's effect; OUT/results.json."""
+    """OUT/README.md with the headline findings, the ranges, the tornado plots and every estimate's effect;
+    OUT/results.json."""
+    from archsim.analysis.report import headline_markdown
+
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "results.json", json.dumps({"baseline": baseline, "moved": {
         k: {str(f): v for f, v in fv.items()} for k, fv in moved.items()}}, indent=1) + "\n")
@@ -195,6 +227,7 @@ def report(baseline: dict, moved: dict, out: Path) -> None:
              "Made by `python -m archsim.tools.sensitivity -o reports/sensitivity` (its docstring says how). "
              f"Each of the {len(moved)} keys of configs/vgx.toml's timed sections marked `estimate` (and not 0) "
              "is moved to half and to twice its value, one at a time; every figure is recomputed.", "",
+             *headline_markdown(headline_rows(baseline, moved)),
              "## Ranges", "", "| figure | baseline | lowest | highest | moved most by |", "|---|---|---|---|---|"]
     for name in baseline:
         values = [(moved[k][f][name], k, f) for k in moved for f in FACTORS]

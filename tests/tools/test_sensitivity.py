@@ -50,3 +50,21 @@ def test_the_readme_headline_is_the_studys_recorded_result():
     base = doc["baseline"]
     assert f"{base['Figure 11 per pass, vgx'] * 1e3:.2f} ms" in readme
     assert f"{base['Figure 11 per pass, vgx-base'] * 1e3:.1f} ms" in readme
+
+
+def test_the_report_headline_is_computed_from_the_figures():
+    """The opening table names the estimate that moves each time per pass most and counts the ones that
+    move nothing, from the figures it is given."""
+    from archsim.tools.sensitivity import RATIO, headline_rows
+
+    base = {"Figure 11 per pass, vgx": 2.0, "Figure 11 per pass, vgx-base": 80.0, RATIO: 40.0}
+    moved = {"host.clock_mhz": {0.5: {"Figure 11 per pass, vgx": 2.0, "Figure 11 per pass, vgx-base": 160.0, RATIO: 80.0},
+                                2.0: {"Figure 11 per pass, vgx": 2.0, "Figure 11 per pass, vgx-base": 40.0, RATIO: 20.0}},
+             "image_engine.clock_mhz": {0.5: {"Figure 11 per pass, vgx": 3.0, "Figure 11 per pass, vgx-base": 80.0, RATIO: 26.7},
+                                        2.0: {"Figure 11 per pass, vgx": 1.5, "Figure 11 per pass, vgx-base": 80.0, RATIO: 53.3}},
+             "host.add_alu": {f: dict(base) for f in (0.5, 2.0)}}
+    rows = dict(headline_rows(base, moved))
+    assert rows["what moves Figure 11 per pass, vgx most"].startswith("`image_engine.clock_mhz`: +50.0% at x0.5")
+    assert rows["what moves Figure 11 per pass, vgx-base most"].startswith("`host.clock_mhz`: +100.0% at x0.5")
+    assert rows[RATIO].startswith("40.0x, from 20.0x to 80.0x")
+    assert rows["estimates that move no figure by 1% or more"].startswith("1 of 3")
