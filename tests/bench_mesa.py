@@ -18,11 +18,16 @@ Startup (after the timed rounds, once per workload and engine): for archsim, the
 `archsim run --no-timing CONFIG TRACE` in a new process with numba's cache warm (interpreter, imports,
 kernel loading, reading the trace, the PNGs and stats) less its best in-process time; for Mesa, a new
 OSMesa worker's first run of the trace (process, PyOpenGL, context, transfer of the calls) less its time.
+
+The measured times are stored beside the report (reports/mesa-speed.json); the report, with its opening
+table of headline findings computed from them, can be rewritten from that file without timing anything
+again: `tests/bench_mesa.py --from-results`.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import subprocess
@@ -95,7 +100,14 @@ def main(argv=None) -> int:
     p.add_argument("-o", "--out", default=str(ROOT / "reports" / "mesa-speed.md"), help="the report (Markdown)")
     p.add_argument("--only", default=None, help="only the workloads whose title contains this")
     p.add_argument("--no-startup", action="store_true", help="skip the startup column")
+    p.add_argument("--from-results", action="store_true",
+                   help="rewrite OUT from OUT's .json (the measured results a run stores beside it), timing nothing")
     args = p.parse_args(argv)
+    if args.from_results:
+        text = markdown(json.loads(Path(args.out).with_suffix(".json").read_text()))
+        write_text(Path(args.out), text)
+        print(text)
+        return 0
     for driver in ("llvmpipe", "softpipe"):
         ok, why = mo.mesa_available(driver)
         if not ok:
@@ -133,16 +145,53 @@ def main(argv=None) -> int:
             if not args.no_startup:
                 startup = {e: (startup_archsim(trace, best[e]) if e == "archsim" else
                                startup_mesa(trace, e) if not e.startswith("archsim") else None) for e in ENGINES}
-            rows.append((title, passes, draw_calls(trace), best, runs, startup))
-    load_after = os.getloadavg()[0]
+            rows.append({"workload": title, "passes": passes, "draw_calls": draw_calls(trace), "best": best,
+                         "runs": runs, "startup": startup})
     info = mo.mesa_info("llvmpipe")
+    results = {"date": time.strftime("%Y-%m-%d"), "rounds": args.rounds, "machine": machine_line(),
+               "mesa": f"{info['GL_VERSION']} ({info['GL_RENDERER']})", "load_before": load_before,
+               "load_after": os.getloadavg()[0], "rows": rows}
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_text(out.with_suffix(".json"), json.dumps(results, indent=1) + "\n")
+    text = markdown(results)
+    write_text(out, text)
+    print(text)
+    return 0
+
+
+def headline(rows: list[dict]) -> list[list[str]]:
+    """The report's opening table, from the measured rows: archsim's time against llvmpipe's and softpipe's
+    on each workload, and what the timing model adds."""
+    short = lambda r: r["workload"].split(" (")[0].split(":")[0]  # noqa: E731
+    out = []
+    for r in rows:
+        best = r["best"]
+        out.append([f"archsim on {short(r)}", f"takes {best['archsim'] / best['llvmpipe']:.1f}x llvmpipe's time, "
+                    f"{best['archsim'] / best['softpipe']:.2f}x softpipe's ({1000 * best['archsim'] / r['passes']:.1f} ms "
+                    f"a pass against {1000 * best['llvmpipe'] / r['passes']:.1f} and {1000 * best['softpipe'] / r['passes']:.1f})"])
+    if rows:
+        faster = [short(r) for r in rows if r["best"]["archsim"] < r["best"]["softpipe"]]
+        out.append(["faster than softpipe on", f"{len(faster)} of {len(rows)} workloads" + (f": {', '.join(faster)}" if faster else "")])
+        cost = sorted((r["best"]["archsim+timing"] / r["best"]["archsim"] - 1, short(r)) for r in rows)
+        out.append(["the timing model's cost", f"{100 * cost[0][0]:.0f}% ({cost[0][1]}) to {100 * cost[-1][0]:.0f}% "
+                    f"({cost[-1][1]}) over the functional models' time"])
+    return out
+
+
+def markdown(results: dict) -> str:
+    """The report, from the measured results (what main writes to OUT.json; --from-results reads it)."""
+    from archsim.analysis.report import headline_markdown
+
+    rows = results["rows"]
     lines = ["# archsim beside Mesa: host time on the same traces", "",
-             f"Made by `.venv/bin/python tests/bench_mesa.py --rounds {args.rounds}` on "
-             f"{time.strftime('%Y-%m-%d')}.", "",
-             f"Machine: {machine_line()}. Mesa: {info['GL_VERSION']} ({info['GL_RENDERER']}), and softpipe. "
-             f"archsim config: configs/vgx.toml. Load average (1 minute) {load_before:.1f} when the runs began and "
-             f"{load_after:.1f} when they ended: the machine may be shared, and a busy one slows the engines that "
-             f"run on threads (archsim's fragment path and parallel kernels, llvmpipe) the most.", "",
+             f"Made by `.venv/bin/python tests/bench_mesa.py --rounds {results['rounds']}` on {results['date']}.", "",
+             f"Machine: {results['machine']}. Mesa: {results['mesa']}, and softpipe. "
+             f"archsim config: configs/vgx.toml. Load average (1 minute) {results['load_before']:.1f} when the runs "
+             f"began and {results['load_after']:.1f} when they ended: the machine may be shared, and a busy one slows "
+             f"the engines that run on threads (archsim's fragment path and parallel kernels, llvmpipe) the most.", "",
+             *headline_markdown(headline(rows)),
+             "## Every engine on every workload", "",
              "Best of the timed rounds (engines in turns, after a warm-up run of each); per pass is the time "
              "divided by the trace's accumulation passes; the ratio is the engine's time over archsim's. "
              "archsim is the functional models alone (`archsim run --no-timing`: the images and work records, "
@@ -152,26 +201,22 @@ def main(argv=None) -> int:
              "| workload | engine | seconds | per pass (ms) | vs llvmpipe | vs archsim | per draw call (us) | "
              "startup (s) | all rounds (s) |",
              "|---|---|---|---|---|---|---|---|---|"]
-    for title, passes, draws, best, runs, startup in rows:
+    for r in rows:
+        best, passes, draws = r["best"], r["passes"], r["draw_calls"]
         for engine in ENGINES:
-            up = startup.get(engine)
-            lines.append(f"| {title} | {engine} | {best[engine]:.3f} | {1000 * best[engine] / passes:.2f} | "
+            up = r["startup"].get(engine)
+            lines.append(f"| {r['workload']} | {engine} | {best[engine]:.3f} | {1000 * best[engine] / passes:.2f} | "
                          f"{best[engine] / best['llvmpipe']:.2f} | {best[engine] / best['archsim']:.2f} | "
                          f"{1e6 * best[engine] / draws:.1f} | {'' if up is None else f'{up:.2f}'} | "
-                         f"{', '.join(f'{t:.3f}' for t in runs[engine])} |")
+                         f"{', '.join(f'{t:.3f}' for t in r['runs'][engine])} |")
     lines += ["", "The timing model's cost over the functional models' time: "
-              + "; ".join(f"{title.split(' (')[0]} {100 * (best['archsim+timing'] / best['archsim'] - 1):.0f}%"
-                          for title, _, _, best, _, _ in rows) + ".", "",
+              + "; ".join(f"{r['workload'].split(' (')[0]} {100 * (r['best']['archsim+timing'] / r['best']['archsim'] - 1):.0f}%"
+                          for r in rows) + ".", "",
               "Startup: for archsim, the wall time of `archsim run --no-timing configs/vgx.toml TRACE` in a new "
               "process with numba's cache warm (interpreter, imports, kernel loading, reading the trace, PNGs and "
               "stats), less its best in-process time; for Mesa, a new OSMesa worker's first run of the trace "
               "(process, PyOpenGL, context, the calls' transfer), less the run's own time.", ""]
-    text = "\n".join(lines)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    write_text(out, text)
-    print(text)
-    return 0
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
