@@ -188,17 +188,58 @@ def passes_study(config: str, passes=(1, 2, 4, 8, 16), triangles: int = 2000, si
     return PassFit(config, tuple(passes), tuple(seconds), float(slope), float(intercept), residual)
 
 
+def headline(measured: list[tuple[Check, float]], curves: dict[str, list], fits: list[PassFit]) -> list[list[str]]:
+    """The report's opening table, from what it measured: how many published rates are matched within
+    their tolerance and the worst of them, how far the lit triangle rate holds as triangles grow, and
+    what a pass costs with hardware and with software accumulation."""
+    deviation = lambda c, got: got / c.target - 1  # noqa: E731
+    within = [c for c, got in measured if abs(deviation(c, got)) <= c.tolerance]
+    worst, got = max(measured, key=lambda cg: abs(deviation(*cg)))
+    tolerances = sorted({f"{100 * c.tolerance:g}%" for c, _ in measured})
+    rows = [["published rates matched", f"{len(within)} of {len(measured)} within their tolerance "
+             f"({', '.join(tolerances)}); within 1%: {sum(abs(deviation(c, g)) <= 0.01 for c, g in measured)}"],
+            ["worst match", f"{worst.name} on {worst.config}: {got:,.0f} {worst.unit} against the published "
+             f"{worst.target:,.0f} ({100 * deviation(worst, got):+.2f}%)"]]
+    lit = next(c for c in CHECKS if c.unit == "triangles/s" and c.name.startswith("lit"))
+    for config, points in curves.items():
+        if config != lit.config:
+            continue
+        held = [a for a, r, _ in points if r >= (1 - lit.tolerance) * lit.target]
+        beyond = [(a, r, b) for a, r, b in points if a > max(held, default=0)]
+        text = (f"holds the published {lit.target:,.0f}/s (within {100 * lit.tolerance:g}%) up to {max(held):g}-pixel "
+                f"triangles on {config}"
+                if held else f"below {lit.target:,.0f}/s at every size on {config}")
+        if beyond:
+            a, r, b = beyond[0]
+            text += f"; {r:,.0f}/s at {a:g} pixels, limited by {b}; {beyond[-1][1]:,.0f}/s at {beyond[-1][0]:g}"
+        rows.append(["lit triangle rate against size", text])
+    by = {f.config: f for f in fits}
+    if "vgx.toml" in by and "vgx-base.toml" in by:
+        hw, sw = by["vgx.toml"], by["vgx-base.toml"]
+        rows.append(["a pass of the raster benchmark's scene", f"{1e3 * hw.per_pass:.2f} ms with hardware accumulation "
+                     f"(vgx.toml) against {1e3 * sw.per_pass:.2f} ms with the host's (vgx-base.toml): "
+                     f"{sw.per_pass / hw.per_pass:.1f}x"])
+    rows.append(["frame time linear in passes", "largest residual " + ", ".join(
+        f"{100 * f.max_residual / f.per_pass:.2g}% of a pass ({f.config})" for f in fits)])
+    return rows
+
+
 def report(plot: Path | None = None) -> str:
+    from archsim.analysis.report import headline_markdown
+
+    measured = [(c, measure(c)) for c in CHECKS]
+    curves = {config: size_curve(config) for config in ("vgx.toml", "vgx-base.toml", "gt.toml")}
+    fits = [passes_study(config) for config in ("vgx.toml", "vgx-base.toml")]
     lines = ["# Calibration of the shipped configs", "",
              "Made by `python -m archsim.tools.calibration -o reports/calibration.md`; checked by "
              "tests/tools/test_calibration.py. The traces are made by `python traces/make_calibration.py`, which "
              "says what each draws (the meshes: 10-pixel triangles in strips of 254).", "",
+             *headline_markdown(headline(measured, curves, fits)),
+             "## Published rates", "",
              "| figure | config | trace | modelled | published | deviation | source |", "|---|---|---|---|---|---|---|"]
-    for c in CHECKS:
-        got = measure(c)
+    for c, got in measured:
         lines.append(f"| {c.name} | {c.config} | {c.trace} | {got:,.0f} {c.unit} | {c.target:,.0f} | "
                      f"{100 * (got / c.target - 1):+.2f}% | {c.source} |")
-    curves = {config: size_curve(config) for config in ("vgx.toml", "vgx-base.toml", "gt.toml")}
     lines += ["", "## Triangle rate against triangle size", "",
               "Lit Gouraud z-buffered meshed triangles (`write_sized_mesh`), triangles set up per second and the "
               f"unit that limits them; the published rates are calibrated at {CALIBRATED_SIZE}-pixel triangles "
@@ -215,9 +256,8 @@ def report(plot: Path | None = None) -> str:
               "The raster benchmark's scene (archsim/tools/bench.py) with 2,000 triangles at 256x256, jittered and "
               "accumulated; a least-squares line through the frame times.", "",
               "| config | passes | frame ms | per pass ms | fixed ms | largest residual ms |", "|---|---|---|---|---|---|"]
-    for config in ("vgx.toml", "vgx-base.toml"):
-        f = passes_study(config)
-        lines.append(f"| {config} | {', '.join(map(str, f.passes))} | {', '.join(f'{1e3 * s:.3f}' for s in f.seconds)} "
+    for f in fits:
+        lines.append(f"| {f.config} | {', '.join(map(str, f.passes))} | {', '.join(f'{1e3 * s:.3f}' for s in f.seconds)} "
                      f"| {1e3 * f.per_pass:.4f} | {1e3 * f.fixed:.4f} | {1e3 * f.max_residual:.5f} |")
     return "\n".join(lines) + "\n"
 

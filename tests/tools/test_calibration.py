@@ -25,3 +25,19 @@ def test_frame_time_is_linear_in_passes(config):
     assert fit.per_pass > 0 and fit.fixed > 0
     # linear: no point is further from the line than 1% of one pass's cost
     assert fit.max_residual <= 0.01 * fit.per_pass
+
+
+def test_the_headline_counts_the_matched_rates_and_names_the_worst():
+    """The report's opening table is computed from what it measured: one rate 7% off is counted out and named."""
+    measured = [(c, c.target * (0.93 if i == 2 else 1.002)) for i, c in enumerate(calibration.CHECKS)]
+    fits = [calibration.PassFit("vgx.toml", (1, 2), (0.02, 0.03), 0.01, 0.01, 1e-6),
+            calibration.PassFit("vgx-base.toml", (1, 2), (0.2, 0.3), 0.1, 0.1, 0.0)]
+    curves = {"vgx.toml": [(10, 751_000, "geometry_engine"), (20, 740_000, "geometry_engine"),
+                           (50, 570_000, "area_engine")]}
+    rows = dict(calibration.headline(measured, curves, fits))
+    n = len(calibration.CHECKS)
+    assert rows["published rates matched"].startswith(f"{n - 1} of {n} within")
+    assert rows["worst match"].startswith(calibration.CHECKS[2].name) and "-7.00%" in rows["worst match"]
+    assert "up to 20-pixel" in rows["lit triangle rate against size"]
+    assert "limited by area_engine" in rows["lit triangle rate against size"]
+    assert rows["a pass of the raster benchmark's scene"].endswith("10.0x")
