@@ -678,7 +678,7 @@ def report(folder, out=None, references=None) -> Path:
 
     references: a function Point -> Reference or None (the ground truth of its scene), for the error
     maps of the image strips; None leaves them out."""
-    from archsim.analysis.run_report import bandwidth_row, run_sections
+    from archsim.analysis.run_report import bandwidth_row, run_sections, same_timeline, timeline_data
     from archsim.tools.stats import load_stats
 
     folder = Path(folder)
@@ -710,11 +710,28 @@ def report(folder, out=None, references=None) -> Path:
     head, rows = _table(points)
     blocks.append(("table", "Points", head, rows, ""))
     bandwidth = []
+    label = {p.key: f"point {p.key[:10]} ({Path(p.config).name}; {p.trace_text()})" for p in points}
+    # identical timelines (points whose passes cost the same cycles in every unit) once, named together
+    groups: list[tuple[object, list[Point]]] = []
+    for p in points:
+        data = timeline_data(load_stats(folder / "points" / p.key))
+        group = next((g for d, g in groups if same_timeline(d, data)), None)
+        if group is None:
+            groups.append((data, [p]))
+        else:
+            group.append(p)
+    shown_by = {p.key: g for _, g in groups for p in g}
     for p in points:  # each point as `archsim report` shows one run (bandwidth: one table of them all)
-        label = f"point {p.key[:10]} ({Path(p.config).name}; {p.trace_text()})"
         doc = load_stats(folder / "points" / p.key)
-        figs, tables = run_sections(doc, trace_base, label, bandwidth_plot=False)
-        blocks += [("figures", f"{heading}: {label}", f) for heading, f in figs]
+        group = shown_by[p.key]
+        first = group[0] is p
+        figs, tables = run_sections(doc, trace_base, label[p.key], bandwidth_plot=False, timeline=first,
+                                    same_as=[label[q.key] for q in group[1:]] if first else ())
+        if not first:
+            shown = label[group[0].key].split(" (")[0]
+            tables = [(f"{h} (its timeline is {shown}'s)" if h.startswith("Costliest") else h, hd, r)
+                      for h, hd, r in tables]
+        blocks += [("figures", f"{heading}: {label[p.key]}", f) for heading, f in figs]
         blocks += [("table", heading, h, r, "") for heading, h, r in tables]
         memories, row = bandwidth_row(doc)
         bandwidth.append([p.key[:10], Path(p.config).name, p.trace_text(), *row])

@@ -65,33 +65,56 @@ def segments(doc: dict) -> list[tuple[str, dict]]:
     return out
 
 
-def timeline_figure(doc: dict, title: str):
-    """One row per unit kind: each segment a bar as wide as its modelled time, split by the unit's states."""
-    from archsim.analysis.report import _figure
-
+def timeline_data(doc: dict):
+    """What the timeline plots: (unit kinds, states, each segment's width in ms, each segment's share of
+    every kind's cycles in every state as an array [kind, state, segment]); None if the run has none.
+    Two runs with equal data draw the same picture (the sweep report shows such a timeline once)."""
     kinds, states = unit_states(doc.get("schema", {}))
     segs = segments(doc)
     if not segs or not kinds:
         return None
     widths = np.array([s["timing.seconds"] * 1e3 for _, s in segs])
+    shares = np.zeros((len(kinds), len(states), len(segs)))
+    for i, kind in enumerate(kinds):
+        # a unit's states add up to the interval in its own clock's cycles: the share of each
+        cycles = np.array([[state_cycles(s, kind, state) for _, s in segs] for state in states], dtype=float)
+        shares[i] = cycles / np.maximum(1e-12, cycles.sum(axis=0))
+    return kinds, states, widths, shares
+
+
+def same_timeline(a, b) -> bool:
+    """Whether two timeline_data draw the same picture, exactly."""
+    return (a is not None and b is not None and a[:2] == b[:2] and np.array_equal(a[2], b[2])
+            and np.array_equal(a[3], b[3]))
+
+
+def timeline_figure(doc: dict, title: str, data=None):
+    """One row per unit kind: each segment a bar as wide as its modelled time, split by the unit's states.
+    The title goes above the rows and the legend of states to the right of the first ones, apart from
+    each other, so neither hides the other however long the title (it is wrapped)."""
+    import textwrap
+
+    from archsim.analysis.report import _figure
+
+    data = timeline_data(doc) if data is None else data
+    if data is None:
+        return None
+    kinds, states, widths, shares = data
     starts = np.concatenate([[0.0], np.cumsum(widths)[:-1]])
-    fig = _figure(10, 1.0 + 0.75 * len(kinds))
+    fig = _figure(10, 1.3 + 0.75 * len(kinds))
     colours = {"busy": "tab:green", "stalled": "tab:red", "starved": "tab:orange", "idle": "tab:gray"}
     axes = fig.subplots(len(kinds), 1, sharex=True, squeeze=False)[:, 0]
-    for ax, kind in zip(axes, kinds):
-        bottom = np.zeros(len(segs))
-        for state in states:
-            # a unit's states add up to the interval in its own clock's cycles: the share of each
-            share = np.array([state_cycles(s, kind, state) / max(1e-12, sum(state_cycles(s, kind, x) for x in states))
-                              for _, s in segs])
-            ax.bar(starts, 100 * share, widths, bottom=100 * bottom, align="edge", label=state,
+    for i, (ax, kind) in enumerate(zip(axes, kinds)):
+        bottom = np.zeros(len(widths))
+        for j, state in enumerate(states):
+            ax.bar(starts, 100 * shares[i, j], widths, bottom=100 * bottom, align="edge", label=state,
                    color=colours.get(state), edgecolor="white", linewidth=0.5)
-            bottom += share
+            bottom += shares[i, j]
         ax.set_ylim(0, 100)
         ax.set_yticks([0, 50, 100])
         ax.set_ylabel(kind.replace("_", " "), rotation=0, ha="right", va="center", fontsize=8)
-    axes[0].set_title(title, fontsize=10)
-    axes[0].legend(loc="lower left", bbox_to_anchor=(1.0, 0.0), fontsize=8, title="% of cycles")
+    fig.suptitle("\n".join(textwrap.wrap(title, 110)), fontsize=10)
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, title="% of cycles", borderaxespad=0)
     axes[-1].set_xlabel("modelled time (ms); each bar one pass (or a frame's rest after its passes)")
     fig.tight_layout()
     return fig
@@ -171,14 +194,21 @@ def bandwidth_row(doc: dict) -> tuple[list[str], list[str]]:
     return list(bw), [f"{v / 1e6:.1f}" for v in bw.values()]
 
 
-def run_sections(doc: dict, folder: Path, label: str, bandwidth_plot: bool = True) -> tuple[list, list]:
+def run_sections(doc: dict, folder: Path, label: str, bandwidth_plot: bool = True, timeline: bool = True,
+                 same_as: list[str] = ()) -> tuple[list, list]:
     """(figure sections, tables) of one run: [(heading, [(fig, caption)])] and [(heading, head, rows)];
     a relative trace path in stats.json is looked up from `folder` too. bandwidth_plot False leaves the
-    bandwidth figure out (the sweep report tabulates every point's instead)."""
+    bandwidth figure out (the sweep report tabulates every point's instead); timeline False the timeline
+    (the sweep report's point whose timeline another point's shows); same_as names the other runs whose
+    timeline is this one's, exactly, in its title and caption."""
     run = doc.get("run", {})
     what = f"config {run.get('config', '?')}; trace {run.get('trace', '?')}"
+    if same_as:
+        what += (f". The same timeline, cycle for cycle, as {len(same_as)} other point"
+                 f"{'s' if len(same_as) > 1 else ''}, shown once: " + "; ".join(same_as))
     t = doc.get("totals", {})
-    timeline = timeline_figure(doc, f"Where the cycles go, per pass and unit: {label}")
+    also = f" (and {len(same_as)} more point{'s' if len(same_as) > 1 else ''} with this timeline)" if same_as else ""
+    timeline = timeline_figure(doc, f"Where the cycles go, per pass and unit: {label}{also}") if timeline else None
     bandwidth = bandwidth_figure(doc, f"Bandwidth per memory: {label}") if bandwidth_plot else None
     figs = []
     if timeline is not None:

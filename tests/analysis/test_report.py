@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from hypothesis import given, strategies as st
 
-from archsim.analysis.report import fit_slope, load, pareto_front
+from archsim.analysis.report import fit_slope, load, pareto_front, report
 from archsim.analysis.sweep import run_sweep
 from archsim.tools.cli import main
 
@@ -44,7 +44,7 @@ def reported(swept, tmp_path_factory):
     return folder, out.getvalue()
 
 
-def test_report_has_every_plot_in_html_and_markdown(reported):
+def test_report_has_every_plot_in_html_and_markdown(swept, reported):
     folder, stdout = reported
     page = (folder / "index.html").read_text()
     md = (folder / "report.md").read_text()
@@ -52,9 +52,9 @@ def test_report_has_every_plot_in_html_and_markdown(reported):
         assert f"<h2>{heading}</h2>" in page and f"## {heading}" in md, heading
     figures = re.findall(r"!\[[^\]]*\]\((figure-\d+\.png)\)", md)
     # per config: frame time and strips of one pattern (jittered); one comparison per pattern; one
-    # error plot per config; one Pareto plot (one scene); one utilization plot per config; and each of
-    # the 12 points' timeline
-    assert len(figures) == 2 + 2 + 2 + 2 + 1 + 2 + 12
+    # error plot per config; one Pareto plot (one scene); one utilization plot per config; and each
+    # distinct timeline of the 12 points (identical ones once)
+    assert len(figures) == 2 + 2 + 2 + 2 + 1 + 2 + distinct_timelines(swept)
     assert md.count("## Costliest draw calls: point") == 12 and "## Bandwidth per memory, per point" in md
     assert page.count('<img alt="figure') == len(figures) and page.count("data:image/png;base64,") == len(figures)
     for f in figures:
@@ -63,6 +63,38 @@ def test_report_has_every_plot_in_html_and_markdown(reported):
     captions = re.findall(r"\*Figure \d+\.\* (.*)", md)
     assert len(captions) == len(figures) and all("config" in c and "antialias" in c for c in captions)
     assert "archsim report" in stdout
+
+
+def distinct_timelines(folder: Path) -> int:
+    from archsim.analysis.run_report import same_timeline, timeline_data
+    from archsim.tools.stats import load_stats
+
+    seen = []
+    for key in sorted(p.name for p in (folder / "points").iterdir()):
+        data = timeline_data(load_stats(folder / "points" / key))
+        if not any(same_timeline(d, data) for d in seen):
+            seen.append(data)
+    return len(seen)
+
+
+def test_identical_timelines_are_shown_once_and_named_together(tmp_path):
+    """A regular pattern has no use for its seed: two seeds are two points of the same work, cycle for
+    cycle, so the report draws their timeline once and its caption names the other point; each keeps
+    its own table of draw calls."""
+    spec = tmp_path / "seeds.toml"
+    spec.write_text(f'name = "seeds"\nconfigs = ["{ROOT / "configs" / "vgx.toml"}"]\ntechnique = "antialias"\n'
+                    '[options]\nscene = "polygons"\nsize = 16\nsamples = 4\npattern = "regular"\n'
+                    '[grid]\nseed = [0, 1]\n')
+    assert not run_sweep(spec, tmp_path / "out", workers=1, progress=False).failed
+    assert distinct_timelines(tmp_path / "out") == 1
+    report(tmp_path / "out", tmp_path / "r")
+    md = (tmp_path / "r" / "report.md").read_text()
+    assert md.count("## Where the cycles go: point") == 1
+    keys = sorted(p.name[:10] for p in (tmp_path / "out" / "points").iterdir())
+    caption = next(line for line in md.splitlines() if line.startswith("*Figure") and "Each unit's share" in line)
+    assert "The same timeline, cycle for cycle, as 1 other point" in caption
+    assert sum(f"point {k} (" in caption for k in keys) == 1  # the other point, by its label
+    assert md.count("## Costliest draw calls: point") == 2 and "timeline is point" in md
 
 
 def test_report_points_table_and_slopes(swept, reported):
