@@ -39,8 +39,8 @@ with seed + 2 (relaxation by default for all three: Figure 4's 66 is one of the 
 Times are the paper's "equal steps": motion.shutter_times(N, "regular"), (k + 1/2) / N - 1/2, in
 drawing order. A pattern's point order can carry structure (jittered and regular points come in
 cell order, rows bottom to top, which would tie each pass's sub-pixel y to its time), so every 2-D
-pattern is then put in an order of its own, a permutation drawn from numpy's default Generator
-seeded with [seed, k] (k = 1 sub-pixel, 2 lens, 3 light). So no two quantities of a pass are
+pattern is then put in an order of its own (patterns.in_own_order), a permutation drawn from numpy's
+default Generator seeded with [seed, k] (k = 1 sub-pixel, 2 lens, 3 light). So no two quantities of a pass are
 correlated through the pattern's order or its seed. The meta records, per pass, the unit-square
 pattern point of each quantity (`subpixel_unit`, `lens_unit`, `light_unit`), the times, and what
 they become (`subpixel_offsets` pixels, `lens_offsets` and `light_positions` eye units,
@@ -128,11 +128,6 @@ def scene_meshes() -> tuple[dict, dict, list]:
     return ground, moving, static
 
 
-def _ordered(points: np.ndarray, seed: int, stream: int) -> np.ndarray:
-    """The points in an order of their own: a permutation from default_rng([seed, stream])."""
-    return points[np.random.default_rng([seed, stream]).permutation(len(points))]
-
-
 def _check_lights(lights) -> None:
     """Every light point beyond every object from the ground (P.L > P.X > 0), else anti-shadows."""
     p = np.asarray(SS.GROUND_PLANE)
@@ -196,7 +191,7 @@ def pass_samples(samples: int, seed: int, subpixel_pattern: str, lens_pattern: s
     for k, (what, name) in enumerate((("subpixel", subpixel_pattern), ("lens", lens_pattern),
                                       ("light", light_pattern))):
         lookup(P.PATTERNS, f"{what} pattern", name)
-        out[what] = _ordered(P.make(name, samples, seed + k), seed, k + 1)
+        out[what] = P.in_own_order(P.make(name, samples, seed + k), seed, k + 1)
     out["times"] = shutter_times(samples, "regular")
     return out
 
@@ -223,7 +218,7 @@ def write_all_at_once(path, **options) -> dict:
     ground, moving, static = scene_meshes()
     normals = None
     if o.normal_spread is not None:
-        tilts = np.radians(o.normal_spread) * _ordered(shutter_times(samples, "regular"), seed, 4)
+        tilts = np.radians(o.normal_spread) * P.in_own_order(shutter_times(samples, "regular"), seed, 4)
         normals = np.column_stack([np.sin(tilts), np.zeros(samples), np.cos(tilts)])
 
     def pts(a):

@@ -15,8 +15,13 @@ on the lens, and its shear re-aims the frustum so the plane at `focal_distance` 
 Sub-pixel jitter (subpixel=True): a second pattern, `subpixel_pattern` (default jittered) of the
 same count drawn with seed + 1, gives each pass a sub-pixel offset (pixdx, pixdy) as antialias.py's
 subpixmap passes do, so the accumulated image is antialiased as well as blurred (Figure 11 varies
-both together). It is a different pattern (and seed) from the lens's so that the two offsets of a
-pass are not correlated. subpixel=False: every pixdx, pixdy is 0.
+both together). It is a different pattern (and seed) from the lens's, and each of the two is put in
+an order of its own (patterns.in_own_order, streams [seed, 1] sub-pixel and [seed, 2] lens, as
+all_at_once.py orders its patterns), so the two offsets of a pass are not correlated: jittered points
+come in cell order, and a jittered lens paired in that order with a jittered sub-pixel pattern tied
+each pass's lens y to its sub-pixel y (at 32x32 and 64 passes its error was 19.4 levels rms against
+10.5 to 12.3 for the other pairings, and stopped falling with more passes). Explicit `offsets` keep
+the order they are given in. subpixel=False: every pixdx, pixdy is 0.
 
 Weights: antialias.equal_weights, section 3.3's rule: weight 1 per pass and RETURN 1/n while n frames
 of white fit the buffer (vgx: n <= 128), else the largest weight that fits.
@@ -64,6 +69,7 @@ from archsim.generators.antialias import (accum_config, begin_trace, check_size,
 from archsim.core.trace import TraceWriter
 
 LENS_SHAPES = ("disc", "square")
+SUBPIXEL_STREAM, LENS_STREAM = 1, 2  # each pattern's order: patterns.in_own_order(points, seed, stream)
 
 
 def lens_option():
@@ -203,13 +209,15 @@ def write_depth_of_field(path, *, scene: S.Scene | None = None, offsets=None, pa
         raise GeneratorError("scene must be a scenes.Scene (or None for the depth-of-field scene)")
     if offsets is None:
         samples = o.samples
-        lensd = lens_offsets(samples, o.pattern, o.aperture, o.seed, o.lens, pattern_options)
+        lensd = P.in_own_order(lens_offsets(samples, o.pattern, o.aperture, o.seed, o.lens, pattern_options),
+                               o.seed, LENS_STREAM)
         source = o.pattern
     else:
         lensd = check_points(offsets, "offsets")
         samples = check_int("samples", len(lensd), 1, O.MAX_PASSES)
         source = "given"
-    pix = P.make(o.subpixel_pattern, samples, o.seed + 1) if o.subpixel else np.zeros((samples, 2))
+    pix = (P.in_own_order(P.make(o.subpixel_pattern, samples, o.seed + 1), o.seed, SUBPIXEL_STREAM) if o.subpixel
+           else np.zeros((samples, 2)))
     weights, scale, rule = equal_weights(samples, accum_config(o.accum))
     coc = {f"{d:g}": circle_of_confusion(sc.frustum, o.size, d, o.focal_distance, o.aperture)
            for d, _, _ in SQUARES} if scene is None else {}
@@ -217,6 +225,8 @@ def write_depth_of_field(path, *, scene: S.Scene | None = None, offsets=None, pa
             "pattern_options": pattern_options, "lens": o.lens, "aperture": o.aperture,
             "focal_distance": o.focal_distance, "seed": o.seed, "size": o.size, "accum_preset": o.accum,
             "subpixel": o.subpixel, "subpixel_pattern": o.subpixel_pattern if o.subpixel else None,
+            "order_streams": {"subpixel": [o.seed, SUBPIXEL_STREAM] if o.subpixel else None,
+                              "lens": [o.seed, LENS_STREAM] if offsets is None else None},
             "lens_offsets": [[float(x), float(y)] for x, y in lensd],
             "subpixel_offsets": [[float(x), float(y)] for x, y in pix],
             "weights": [float(x) for x in weights], "return_scale": scale, "weight_rule": rule,

@@ -317,6 +317,15 @@ def make(name: str, n: int, seed: int = 0, **options) -> np.ndarray:
     return call_with_options("pattern", name, lookup(PATTERNS, "pattern", name), (n, seed), options)
 
 
+def in_own_order(points: np.ndarray, seed: int, stream: int) -> np.ndarray:
+    """The points (or values) in an order of their own: a permutation from default_rng([seed, stream]).
+
+    jittered and regular points come in cell order (rows bottom to top), so two patterns paired pass by
+    pass (a lens point and a sub-pixel offset, or a point and a time) are correlated through that order
+    even when drawn from different seeds: each put in its own order, with its own stream, they are not."""
+    return points[np.random.default_rng([seed, stream]).permutation(len(points))]
+
+
 # ---------------------------------------------------------------------------------------------
 # Metrics
 

@@ -10,6 +10,7 @@ from archsim.tools.cli import main
 from archsim.core.config import load_config
 from archsim.generators import GeneratorError
 from archsim.generators import depth_of_field as D
+from archsim.generators import patterns as P
 from archsim.machine import Machine
 from archsim.core.trace import read_trace
 
@@ -143,3 +144,18 @@ def test_cli_generate_depth_of_field(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and pattern in err[0], (args, err)
         assert not bad.exists()
+
+
+def test_a_jittered_lens_and_a_jittered_subpixel_pattern_are_not_paired_in_cell_order(tmp_path):
+    """Both jittered patterns come in cell order (rows bottom to top); each is put in an order of its own,
+    so a pass's lens y does not follow its sub-pixel y (it did: 19.4 levels rms at 32x32 and 64 passes,
+    against 10 to 12 for the other pairings)."""
+    meta = D.write_depth_of_field(tmp_path / "t.jsonl", samples=64, pattern="jittered", subpixel_pattern="jittered",
+                                  size=16)
+    lens, pix = np.array(meta["lens_offsets"]), np.array(meta["subpixel_offsets"])
+    for i in range(2):
+        for j in range(2):
+            assert abs(np.corrcoef(lens[:, i], pix[:, j])[0, 1]) < 0.5, (i, j)
+    # the same points as the patterns give, only reordered
+    assert np.allclose(np.sort(pix, axis=0), np.sort(P.make("jittered", 64, 1), axis=0))
+    assert meta["order_streams"] == {"subpixel": [0, D.SUBPIXEL_STREAM], "lens": [0, D.LENS_STREAM]}
