@@ -132,10 +132,12 @@ def _summary_cell(summary: str) -> str:
 
 def render(folder, figures=ROOT / "reports" / "figures", config=CONFIG) -> dict:
     """Run every trace in folder on config, copy its frame to figures/<name>.png, plot the Figure 4
-    patterns, write figures/README.md; returns {trace name: (summary, seconds)}."""
+    patterns, write figures/README.md; returns {trace name: (summary, host seconds, the run's totals,
+    its accumulation passes)}."""
     import shutil
 
     from archsim.tools.run import run
+    from archsim.tools.stats import load_stats
 
     folder, figures = Path(folder), Path(figures)
     figures.mkdir(parents=True, exist_ok=True)
@@ -147,7 +149,9 @@ def render(folder, figures=ROOT / "reports" / "figures", config=CONFIG) -> dict:
             summary = run(str(ROOT / config) if not Path(config).is_absolute() else config,
                           str(folder / f"{name}.jsonl"), str(out))
             shutil.copyfile(out / "frame-0000.png", figures / f"{name}.png")
-            results[name] = (summary, time.perf_counter() - t)
+            doc = load_stats(out)
+            results[name] = (summary, time.perf_counter() - t, doc["totals"],
+                             sum(len(f.get("passes", [])) for f in doc.get("frames", [])))
             print(summary.splitlines()[0], f"({results[name][1]:.1f} s)", flush=True)
     patterns = {n: P.load(folder / f"fig4-relaxation-{n}.npz") for n in FIG4_COUNTS}
     for n, p in patterns.items():
@@ -157,10 +161,53 @@ def render(folder, figures=ROOT / "reports" / "figures", config=CONFIG) -> dict:
     return results
 
 
+def headline(results: dict, patterns: dict) -> list[list[str]]:
+    """The README's opening table, from the runs' totals and the patterns: the range of modelled frame
+    times, where the bottleneck lies, what the Figure 6 filters cost against the box, Figure 11's pass and
+    the accumulation's largest share, and the patterns' spacing."""
+    secs = {name: r[2]["timing.seconds"] for name, r in results.items()}
+    figure = {name: fig for name, fig, _, _ in TRACES}
+    fast, slow = min(secs, key=secs.get), max(secs, key=secs.get)
+    ms = lambda v: f"{1e3 * v:,.1f} ms" if v >= 0.01 else f"{1e3 * v:.3f} ms"  # noqa: E731
+    rows = [["what was made", f"{len(results)} traces for Figures {', '.join(sorted({f.split()[0] for f in figure.values()}, key=int))} "
+             f"run on {CONFIG}; {len(patterns)} relaxation patterns for Figure 4"],
+            ["modelled frame time", f"{ms(secs[fast])} ({fast}) to {ms(secs[slow])} ({slow}, bottleneck "
+             f"{results[slow][2]['timing.bottleneck']})"]]
+    kinds = {}
+    for name, r in results.items():
+        kinds.setdefault(r[2]["timing.bottleneck"].split("[")[0], []).append(name)
+    rows.append(["bottleneck", "; ".join(f"{k} in {len(v)} of {len(results)}" for k, v in
+                                         sorted(kinds.items(), key=lambda kv: -len(kv[1])))])
+    n = max(FIG6_COUNTS)
+    box = secs.get(f"fig6-checkerboard-{n}-box")
+    if box:
+        rows.append([f"Figure 6's filters at {n} samples", f"box {ms(box)}; " + "; ".join(
+            f"{f} {ms(secs[k])} ({100 * (secs[k] / box - 1):+.1f}%)" for f in FIG6_FILTERS if f != "box"
+            for k in [f"fig6-checkerboard-{n}-{f}"] if k in secs)])
+    passed = {name: r for name, r in results.items() if r[3] > 1}
+    if "fig11-all-at-once-66" in passed:
+        r = passed["fig11-all-at-once-66"]
+        rows.append(["Figure 11 (all at once)", f"{ms(r[2]['timing.seconds'] / r[3])} a pass over {r[3]} passes, "
+                     f"the accumulation ops {100 * r[2]['timing.accum_share']:.1f}% of the frame's time; bottleneck "
+                     f"{r[2]['timing.bottleneck']}"])
+    if passed:
+        top = max(passed, key=lambda k: passed[k][2]["timing.accum_share"])
+        rows.append(["accumulation's largest share of a frame", f"{100 * passed[top][2]['timing.accum_share']:.1f}% "
+                     f"({top}, {passed[top][3]} passes)"])
+    if patterns:
+        lo, hi = min(n for n in patterns if n > 1), max(patterns)  # one point has no spacing
+        rows.append(["Figure 4 patterns", f"least distance {P.min_distance(patterns[lo]):.3f} pixel at n = {lo} to "
+                     f"{P.min_distance(patterns[hi]):.3f} at n = {hi}; star discrepancy {P.discrepancy(patterns[lo]):.3f} "
+                     f"to {P.discrepancy(patterns[hi]):.3f}"])
+    return rows
+
+
 def readme(results: dict, patterns: dict) -> str:
+    from archsim.analysis.report import headline_markdown
+
     rows = ["| figure | trace | image | what | command | archsim summary |", "|---|---|---|---|---|---|"]
     for name, fig, what, _ in TRACES:
-        summary, _ = results[name]
+        summary = results[name][0]
         rows.append(f"| {fig} | [`traces/{name}.jsonl`](../../traces/{name}.jsonl) | "
                     f"[`{name}.png`]({name}.png) | {what} | "
                     f"`archsim run {CONFIG} traces/{name}.jsonl -o out/{name}` | {_summary_cell(summary)} |")
@@ -179,6 +226,7 @@ def readme(results: dict, patterns: dict) -> str:
         f"(seed {SEED}); put the images beside Figures 2, 3, 4, 6, 7, 9, 10 and 11 of Haeberli and Akeley (1990).",
         "To run one trace yourself: `archsim run configs/vgx.toml traces/fig9-dof-23.jsonl -o out/fig9`.",
         "",
+        *headline_markdown(headline(results, patterns)),
         "## Traces and images",
         "",
         *rows,
@@ -217,7 +265,9 @@ def readme(results: dict, patterns: dict) -> str:
         "  framebuffer's RGB; the numbers in the summaries are archsim's unit counters for the whole run.",
         "- Figure 7 is regular shutter times (the paper does not say how its 23 were chosen); Figure 9",
         "  uses 23 relaxation points mapped onto a circular lens (Figure 8's count; the paper's pattern",
-        "  for the lens is not given) plus a jittered sub-pixel offset per pass.",
+        "  for the lens is not given) plus a jittered sub-pixel offset per pass, the two patterns each in",
+        "  an order of its own (`patterns.in_own_order`) so that a pass's lens and sub-pixel offsets are",
+        "  not paired in the patterns' cell order.",
         "- Figure 10 is a reconstruction too: one square occluder over a plane, the light a square",
         "  sampled at 23 relaxation points; shadows are planar projections through the stencil planes.",
         "- Figure 11 is a reconstruction: Figure 10's ground and square light, with the red occluder at",
