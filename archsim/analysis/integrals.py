@@ -23,16 +23,25 @@ technique varies:
   thin lens that appendix B's genwindow models);
 - the light: uniform over the area light (a square of side light_size, or a disc of that diameter,
   centred on soft_shadows.LIGHT_CENTRE in the plane parallel to the ground).
+- the ground's normal (all at once with normal_spread, the glossy ground): tilted about y by an angle
+  uniform over normal_spread x [-1/2, 1/2) (the generator's tilts are normal_spread x the equal
+  steps of that interval, in an order of their own), independent of everything else.
 
 Shading, as the traces ask OpenGL for it: flat colours (motion, depth of field), or per-vertex
 lighting interpolated across each triangle (soft shadows, all at once): a point light of diffuse 1,
 the light model's ambient 0.2, material ambient and diffuse = the object's colour, normal +z, so a
 vertex v gets colour * (0.2 + max(0, n . (L - v) / |L - v|)), clamped to 1; the ground's 8 x 8 cells
 and every quad are split along their (x0, y0)-(x1, y1) diagonal as the generators' index lists split
-them. A ground point is in shadow when the segment from it to the light point meets an object (the
+them. The glossy ground (soft_shadows.draw_receiver with a normal: material GLOSS, a white specular
+light, one normal n for the whole ground) adds, where n . L > 0, the specular term
+s * max(n . h, 0)**shininess with h the halfway vector of L and the infinite viewer's (0, 0, 1), s
+the material's specular times the light's; its diffuse term is colour * max(n . L, 0) with the tilted
+n. A ground point is in shadow when the segment from it to the light point meets an object (the
 geometric fact that the planar projected shadows with the stencil draw): it takes the ground's
 ambient-only colour (shadow "ambient"), or its lit colour times soft_shadows.BLEND_DARKEN ("blend").
-Nearest hit wins; on equal depth the object drawn first (depth test "less").
+The glossy ground's shadows are painted in the matte ground's ambient-only colour, as
+all_at_once._pass paints them. Nearest hit wins; on equal depth the object drawn first (depth test
+"less").
 
 Two ways to the integral:
 - exact_motion(): motion blur and the moving average, exactly. At a pixel centre every object
@@ -40,8 +49,8 @@ Two ways to the integral:
   average is a sum of interval lengths: the shift range is cut at every interval's ends, and the
   object visible in each piece (the nearest covering one) is decided at its midpoint.
 - sampled(): every technique, by randomised quasi-Monte Carlo. Per pixel M = k**2 samples, each
-  varied quantity stratified on its own (2-D quantities on a k x k jittered grid, time in M equal
-  slices) and the strata of each quantity put in an order of their own per pixel (Fisher-Yates by a
+  varied quantity stratified on its own (2-D quantities on a k x k jittered grid, time and the
+  ground's tilt in M equal slices) and the strata of each quantity put in an order of their own per pixel (Fisher-Yates by a
   hash of seed, pixel and quantity), so every quantity is evenly covered and no two are correlated:
   the sampling the generators use for their passes, with M far beyond their pass counts.
 
@@ -97,11 +106,22 @@ class Setup:
     light_size: float = 0.0
     ambient: float = 0.2
     darken: float = -1.0  # shadow "blend": lit colour times this; < 0: the ambient-only colour
+    # all at once's glossy ground (normal_spread): the receiver's specular s_m * s_light and shininess,
+    # its normal tilted about y by an angle uniform over [-tilt/2, tilt/2) (radians); gloss False: matte
+    gloss: bool = False
+    specular: float = 0.0
+    shininess: float = 0.0
+    tilt: float = 0.0
+    shadow_colour: tuple | None = None  # a shadowed receiver's colour; None: ambient x its own colour
 
     def flags(self) -> dict:
-        """Everything but the arrays, for the key."""
-        return {k: getattr(self, k) for k in ("frustum", "floor", "subpixel", "shift", "lens", "aperture", "focal",
-                                              "light", "light_centre", "light_size", "ambient", "darken")}
+        """Everything but the arrays, for the key (the glossy ground's only when it is glossy, so the
+        matte setups keep their keys)."""
+        names = ["frustum", "floor", "subpixel", "shift", "lens", "aperture", "focal", "light", "light_centre",
+                 "light_size", "ambient", "darken"]
+        if self.gloss:
+            names += ["gloss", "specular", "shininess", "tilt", "shadow_colour"]
+        return {k: getattr(self, k) for k in names}
 
 
 def _rects(items) -> dict:
@@ -156,8 +176,6 @@ def setup_of(technique: str, options: dict) -> Setup:
             darken = SS.BLEND_DARKEN if o.shadow == "blend" else -1.0
             setup = dict(light=o.light_shape)
         else:
-            if o.normal_spread is not None:
-                raise ValueError("all-at-once with normal_spread (a glossy ground) has no reference here")
             for _, x, y, z, hw, c in AA.STATIC:  # drawn first, then the moving occluder
                 items.append((x - hw, x + hw, y - hw, y + hw, z, c, 1, False, True, False))
             hw = SS.OCCLUDER_HALF
@@ -167,9 +185,18 @@ def setup_of(technique: str, options: dict) -> Setup:
             setup = dict(light="square" if o.light_size > 0 else "none", subpixel=True,
                          shift=(-0.5 * o.travel * width, 0.5 * o.travel * width),
                          lens=o.lens if o.aperture > 0 else "none", aperture=o.aperture, focal=o.focal_distance)
+        ground = SS.GROUND_COLOUR
+        if technique == "all-at-once" and o.normal_spread is not None:
+            # the glossy ground (soft_shadows.draw_receiver): GLOSS's colour and specular under a white
+            # specular light, one normal tilted by normal_spread * t, t uniform over the shutter's
+            # [-1/2, 1/2) (the generator's equal steps); its shadows keep the matte ground's ambient colour
+            # (all_at_once._pass paints them with ambient_colour(GROUND_COLOUR))
+            ground = SS.GLOSS["colour"]
+            setup.update(gloss=True, specular=float(SS.GLOSS["specular"][0]), shininess=float(SS.GLOSS["shininess"]),
+                         tilt=math.radians(o.normal_spread), shadow_colour=SS.ambient_colour(SS.GROUND_COLOUR))
         # the ground is drawn first in every pass, but lies behind everything: its place in the list
         # decides no tie
-        items.insert(0, (-g, g, -g, g, SS.GROUND_Z, SS.GROUND_COLOUR, SS.GROUND_CELLS, False, False, True))
+        items.insert(0, (-g, g, -g, g, SS.GROUND_Z, ground, SS.GROUND_CELLS, False, False, True))
         return Setup(SS.FRUSTUM, np.array(SS.CLEAR_COLOUR[:3], np.float64), **_rects(items),
                      light_centre=tuple(SS.LIGHT_CENTRE), light_size=o.light_size, ambient=SS.MODEL_AMBIENT,
                      darken=darken, **setup)
@@ -232,12 +259,29 @@ def exact_motion(setup: Setup, size: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @helper
-def _lit(colour, amb, px, py, pz, lx, ly, lz):
-    """The per-vertex lighting of a +z-facing vertex at p by a point light at l (module docstring),
-    one component."""
+def _specular(spec, shin, nx, nz, dx, dy, dz):
+    """spec * max(n . h, 0)**shin for the unit normal (nx, 0, nz) and the unit direction d to the light,
+    h the halfway vector of d and the infinite viewer's (0, 0, 1)."""
+    hz = dz + 1.0
+    h = math.sqrt(dx * dx + dy * dy + hz * hz)
+    return spec * max((nx * dx + nz * hz) / h, 0.0) ** shin
+
+
+@helper
+def _lit(colour, amb, spec, shin, nx, nz, px, py, pz, lx, ly, lz):
+    """The per-vertex lighting of a vertex at p with the unit normal (nx, 0, nz) by a point light at l,
+    one component (module docstring): ambient, diffuse and, where the light is in front (n . L > 0),
+    the specular term (_specular; GL 1.x 2.13.1, as the geometry engine lights it), clamped to 1. With
+    spec 0 and the normal +z it is the matte colour * (amb + max(n . L, 0)) to the bit (the added
+    terms are exact zeros)."""
     dx, dy, dz = lx - px, ly - py, lz - pz
-    cosine = dz / math.sqrt(dx * dx + dy * dy + dz * dz)
-    return min(colour * (amb + max(cosine, 0.0)), 1.0)
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    dx, dy, dz = dx / d, dy / d, dz / d
+    nl = nx * dx + nz * dz
+    matte = colour * (amb + max(nl, 0.0))
+    if nl > 0.0:
+        return min(matte + _specular(spec, shin, nx, nz, dx, dy, dz), 1.0)
+    return min(matte, 1.0)
 
 
 @helper
@@ -249,17 +293,17 @@ def _unit(h):
 @kernel(parallel=True, work="size")
 def _sample_kernel(size, per_axis, seed, l, r, b, t, near, box, z, colour, grid, moving, casts, receives, bg,
                    floor, subpixel, shift_lo, shift_hi, lens, aperture, focal, light, lcx, lcy, lcz, lsize,
-                   amb, darken):
+                   amb, darken, gloss, spec, shin, tilt, own_shadow, shadow):
     """sampled()'s image and edge mask (module docstring), one row of pixels per iteration."""
     m = per_axis * per_axis
     nr = z.shape[0]
     image = np.zeros((size, size, 3))
     edge = np.zeros((size, size), dtype=np.bool_)
     for j in prange(size):
-        perm = np.empty((4, m), dtype=np.int64)
+        perm = np.empty((5, m), dtype=np.int64)
         for i in range(size):
             hp = _hash32(_hash32(seed) ^ (j * size + i))
-            for q in range(4):  # 0 sub-pixel, 1 time, 2 lens, 3 light
+            for q in range(5 if gloss else 4):  # 0 sub-pixel, 1 time, 2 lens, 3 light, 4 the ground's tilt
                 for s in range(m):
                     perm[q, s] = s
                 hq = _hash32(hp ^ (q + 1) * 0x9E3779B9)
@@ -290,6 +334,12 @@ def _sample_kernel(size, per_axis, seed, l, r, b, t, near, box, z, colour, grid,
                     sx = i + ((c % per_axis) + _unit(hs)) / per_axis
                     sy = j + ((c // per_axis) + _unit(h1)) / per_axis
                 shift = shift_lo + (shift_hi - shift_lo) * ((perm[1, s] + _unit(h2)) / m)
+                nx = 0.0
+                nz = 1.0
+                if gloss:  # the ground's normal, tilted about y
+                    angle = tilt * ((perm[4, s] + _unit(_hash32(hs + 5))) / m - 0.5)
+                    nx = math.sin(angle)
+                    nz = math.cos(angle)
                 ex = 0.0
                 ey = 0.0
                 if lens > 0:
@@ -377,18 +427,20 @@ def _sample_kernel(size, per_axis, seed, l, r, b, t, near, box, z, colour, grid,
                             wa, wb, wc, wd = 1.0 - fb, 0.0, fa, fb - fa
                         zz = z[best]
                         px = x0 + (shift if moving[best] else 0.0)
-                        c0 = (wa * _lit(colour[best, 0], amb, px, y0, zz, Lx, Ly, lcz)
-                              + wb * _lit(colour[best, 0], amb, px + w, y0, zz, Lx, Ly, lcz)
-                              + wc * _lit(colour[best, 0], amb, px + w, y0 + hgt, zz, Lx, Ly, lcz)
-                              + wd * _lit(colour[best, 0], amb, px, y0 + hgt, zz, Lx, Ly, lcz))
-                        c1 = (wa * _lit(colour[best, 1], amb, px, y0, zz, Lx, Ly, lcz)
-                              + wb * _lit(colour[best, 1], amb, px + w, y0, zz, Lx, Ly, lcz)
-                              + wc * _lit(colour[best, 1], amb, px + w, y0 + hgt, zz, Lx, Ly, lcz)
-                              + wd * _lit(colour[best, 1], amb, px, y0 + hgt, zz, Lx, Ly, lcz))
-                        c2 = (wa * _lit(colour[best, 2], amb, px, y0, zz, Lx, Ly, lcz)
-                              + wb * _lit(colour[best, 2], amb, px + w, y0, zz, Lx, Ly, lcz)
-                              + wc * _lit(colour[best, 2], amb, px + w, y0 + hgt, zz, Lx, Ly, lcz)
-                              + wd * _lit(colour[best, 2], amb, px, y0 + hgt, zz, Lx, Ly, lcz))
+                        # the glossy ground's specular and tilted normal; every other surface matte, facing +z
+                        sp, gx, gz = (spec, nx, nz) if gloss and receives[best] else (0.0, 0.0, 1.0)
+                        c0 = (wa * _lit(colour[best, 0], amb, sp, shin, gx, gz, px, y0, zz, Lx, Ly, lcz)
+                              + wb * _lit(colour[best, 0], amb, sp, shin, gx, gz, px + w, y0, zz, Lx, Ly, lcz)
+                              + wc * _lit(colour[best, 0], amb, sp, shin, gx, gz, px + w, y0 + hgt, zz, Lx, Ly, lcz)
+                              + wd * _lit(colour[best, 0], amb, sp, shin, gx, gz, px, y0 + hgt, zz, Lx, Ly, lcz))
+                        c1 = (wa * _lit(colour[best, 1], amb, sp, shin, gx, gz, px, y0, zz, Lx, Ly, lcz)
+                              + wb * _lit(colour[best, 1], amb, sp, shin, gx, gz, px + w, y0, zz, Lx, Ly, lcz)
+                              + wc * _lit(colour[best, 1], amb, sp, shin, gx, gz, px + w, y0 + hgt, zz, Lx, Ly, lcz)
+                              + wd * _lit(colour[best, 1], amb, sp, shin, gx, gz, px, y0 + hgt, zz, Lx, Ly, lcz))
+                        c2 = (wa * _lit(colour[best, 2], amb, sp, shin, gx, gz, px, y0, zz, Lx, Ly, lcz)
+                              + wb * _lit(colour[best, 2], amb, sp, shin, gx, gz, px + w, y0, zz, Lx, Ly, lcz)
+                              + wc * _lit(colour[best, 2], amb, sp, shin, gx, gz, px + w, y0 + hgt, zz, Lx, Ly, lcz)
+                              + wd * _lit(colour[best, 2], amb, sp, shin, gx, gz, px, y0 + hgt, zz, Lx, Ly, lcz))
                         if receives[best]:  # in shadow: the segment to the light meets an object
                             hx = bx
                             hy = by
@@ -406,7 +458,11 @@ def _sample_kernel(size, per_axis, seed, l, r, b, t, near, box, z, colour, grid,
                                     shadowed = True
                                     break
                             if shadowed:
-                                if darken < 0.0:
+                                if own_shadow:  # a colour of its own (the glossy ground's: module docstring)
+                                    c0 = shadow[0]
+                                    c1 = shadow[1]
+                                    c2 = shadow[2]
+                                elif darken < 0.0:
                                     c0 = amb * colour[best, 0]
                                     c1 = amb * colour[best, 1]
                                     c2 = amb * colour[best, 2]
@@ -446,7 +502,11 @@ def sampled(setup: Setup, size: int, per_axis: int = PER_AXIS, seed: int = 1) ->
                                  bool(setup.floor), bool(setup.subpixel), float(setup.shift[0]),
                                  float(setup.shift[1]), LENS[setup.lens], float(setup.aperture),
                                  float(setup.focal), LIGHT[setup.light], float(lc[0]), float(lc[1]), float(lc[2]),
-                                 float(setup.light_size), float(setup.ambient), float(setup.darken))
+                                 float(setup.light_size), float(setup.ambient), float(setup.darken),
+                                 bool(setup.gloss), float(setup.specular), float(setup.shininess), float(setup.tilt),
+                                 setup.shadow_colour is not None,
+                                 np.asarray(setup.shadow_colour if setup.shadow_colour is not None else (0.0, 0.0, 0.0),
+                                            np.float64))
     return np.clip(image, 0.0, 1.0), edge
 
 

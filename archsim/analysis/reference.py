@@ -739,7 +739,7 @@ def reference_of(technique: str, options: dict) -> Reference | None:
             return None
         try:
             return integrals.reference_for(technique, options)
-        except ValueError:  # a variant it does not integrate (all-at-once's glossy ground)
+        except ValueError:  # a variant it cannot integrate (a motion of no extent: an empty shutter interval)
             return None
     from archsim.generators.antialias import AntialiasOptions, with_option
 

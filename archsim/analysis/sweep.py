@@ -171,7 +171,7 @@ def evaluate(point: Point, frames_rgba: list) -> dict | None:
     the filter its weights estimate; the other techniques' integrals over time, lens and light,
     archsim.analysis.integrals), as metrics.errors gives it, with the reference's method, sample
     count and key (and error_bound, the integral's own rms error); None for a point with no
-    reference (all-at-once with a glossy ground) or that displayed nothing.
+    reference (a given trace, or a motion of no extent) or that displayed nothing.
 
     run_point calls it once per point, in the worker, with the displayed frames (RGBA uint8 arrays,
     row 0 at the bottom, as the machine produced them). References are computed once per process."""

@@ -126,15 +126,49 @@ def test_references_are_keyed_by_what_they_integrate_not_by_pass_count():
     b = I.reference_for("soft-shadows", {"size": 8, "samples": 16, "pattern": "random"}, per_axis=4)
     c = I.reference_for("soft-shadows", {"size": 8, "light_size": 2.0}, per_axis=4)
     assert a is b and a.key != c.key
-    assert reference_of("all-at-once", {"size": 8, "normal_spread": 10.0}) is None
+    matte = reference_of("all-at-once", {"size": 8})
+    glossy = reference_of("all-at-once", {"size": 8, "normal_spread": 10.0})
+    assert glossy is not None and glossy.key not in (matte.key, reference_of("all-at-once", {"size": 8, "normal_spread": 20.0}).key)
+
+
+@settings(max_examples=200, deadline=None)
+@given(colour=st.floats(0, 1), p=st.tuples(st.floats(-4, 4), st.floats(-4, 4), st.floats(-10, -6)),
+       light=st.tuples(st.floats(-3, 3), st.floats(-3, 3), st.floats(-2, 0)), shin=st.floats(0, 128))
+def test_the_lighting_with_no_specular_and_the_normal_up_is_the_matte_colour_to_the_bit(colour, p, light, shin):
+    """One helper lights every surface: with no specular and the normal +z its added terms are exact
+    zeros, so the matte references are what they were before the glossy ground was added."""
+    dx, dy, dz = (light[i] - p[i] for i in range(3))
+    matte = min(colour * (0.2 + max(dz / math.sqrt(dx * dx + dy * dy + dz * dz), 0.0)), 1.0)
+    assert I._lit(colour, 0.2, 0.0, shin, 0.0, 1.0, *p, *light) == matte
+
+
+def test_the_glossy_ground_reference_is_archsims_image_where_it_is_smooth(tmp_path):
+    """All at once with normal_spread, only the sub-pixel offset and the ground's tilt varied: on most
+    pixels (the lit, smooth ground) archsim's 66 passes and the float64 integral agree to well under a
+    level, and leaving out the specular term or the tilt does not (it moves the highlight's streak)."""
+    opts = {"size": 24, "samples": 66, "normal_spread": 30.0, "travel": 0.0, "aperture": 0.0, "light_size": 0.0}
+    image = render(tmp_path, "all-at-once", opts)[..., :3].astype(float)
+    setup = I.setup_of("all-at-once", opts)
+    assert setup.gloss and math.isclose(setup.tilt, math.radians(30.0))
+
+    def median_error(s):
+        return float(np.median(np.abs(image - 255 * I.sampled(s, 24, 8)[0])))
+
+    right = median_error(setup)
+    assert right < 0.6  # measured 0.33
+    assert median_error(dataclasses.replace(setup, specular=0.0)) > 5 * right  # measured 11.6
+    assert median_error(dataclasses.replace(setup, tilt=0.0)) > 2 * right  # measured 7.8
 
 
 # the largest pass count of each technique's sweep (reports/sweeps/error-*.toml), at 32 x 32
+# and all at once with the glossy ground (normal_spread), which no shipped sweep runs
 SWEPT = [("motion-blur", {"frames": 128, "shutter": "jittered"}), ("depth-of-field", {"samples": 64}),
-         ("soft-shadows", {"samples": 64}), ("all-at-once", {"samples": 66})]
+         ("soft-shadows", {"samples": 64}), ("all-at-once", {"samples": 66}),
+         ("all-at-once", {"samples": 66, "normal_spread": 10.0})]
 
 
-@pytest.mark.parametrize("technique,options", SWEPT, ids=[t for t, _ in SWEPT])
+@pytest.mark.parametrize("technique,options", SWEPT, ids=[t + (" glossy" if "normal_spread" in o else "")
+                                                         for t, o in SWEPT])
 def test_the_stated_bound_is_well_under_archsims_error_at_the_most_passes_swept(tmp_path, technique, options):
     """The reference's own rms error (error_bound: 0 for the exact motion integral) is at most a
     tenth of archsim's rms error against it at the sweep's largest pass count."""
