@@ -94,3 +94,24 @@ def test_every_image_in_the_figures_readme_exists():
         assert f"(fig4-relaxation-{n}.png)" in text
     for link in re.findall(r"\]\((\.\./\.\./[^)]+)\)", text):
         assert (FIGURES / link).resolve().is_file(), link
+
+
+def test_the_readme_headline_is_computed_from_the_runs():
+    """The figures README opens with findings computed from each run's totals: the fastest and slowest
+    trace, the bottleneck count, Figure 6's filters against the box and Figure 11's time a pass."""
+    results = {}
+    for k, (name, *_rest) in enumerate(MF.TRACES):
+        passes = 66 if name.startswith("fig11") else 1 + k
+        seconds = 0.5 if name == "fig6-checkerboard-64-convolution" else 0.010 + 0.001 * k
+        results[name] = ("", 0.0, {"timing.seconds": seconds, "timing.accum_share": 0.01 * k,
+                                   "timing.bottleneck": "image_engine[3]" if k % 3 == 0 else "geometry_engine"}, passes)
+    rows = dict(MF.headline(results, {n: MF.fig4_pattern(n) for n in (1, 2, 66)}))
+    assert rows["modelled frame time"].startswith("10.0 ms (fig2-point-sampled) to 500.0 ms "
+                                                  "(fig6-checkerboard-64-convolution, bottleneck")
+    n = len(MF.TRACES)
+    assert rows["bottleneck"] == f"geometry_engine in {n - (n + 2) // 3} of {n}; image_engine in {(n + 2) // 3} of {n}"
+    box = results["fig6-checkerboard-64-box"][2]["timing.seconds"]
+    assert f"convolution 500.0 ms ({100 * (0.5 / box - 1):+.1f}%)" in rows["Figure 6's filters at 64 samples"]
+    fig11 = results["fig11-all-at-once-66"][2]["timing.seconds"]
+    assert rows["Figure 11 (all at once)"].startswith(f"{1e3 * fig11 / 66:.3f} ms a pass over 66 passes")
+    assert rows["Figure 4 patterns"].startswith("least distance 0.707 pixel at n = 2")
