@@ -49,6 +49,7 @@ class Raster:
 
     setup: poly_engine.Setup
     spans: area_engine.Spans
+    samples: area_engine.SampleSpans | None = None  # raster.samples > 1: each sample's runs
 
     @property
     def n(self) -> int:
@@ -58,6 +59,12 @@ class Raster:
 def _spans(setup: poly_engine.Setup, box, raster, subpixel_bits: int):
     spans = area_engine.spans(setup, box, raster, subpixel_bits, with_start=False)
     return Raster(setup, spans), spans.work
+
+
+def _sample_spans(setup: poly_engine.Setup, box, raster, subpixel_bits: int, positions):
+    """The multisample framebuffer's spans (raster.samples > 1)."""
+    samples = area_engine.sample_spans(setup, box, raster, subpixel_bits, positions)
+    return Raster(setup, samples.spans, samples), samples.spans.work
 
 
 class DrawChain:
@@ -95,17 +102,24 @@ class DrawChain:
         """The chain for this state, built once per state."""
         if self._built[0] is not snap:
             raster, sb = self.config.raster, self.config.geometry.subpixel_bits
+            walk = (partial(_spans, box=snap.box, raster=raster, subpixel_bits=sb) if raster.samples == 1 else
+                    partial(_sample_spans, box=snap.box, raster=raster, subpixel_bits=sb,
+                            positions=raster.sample_table(sb)))
             self._built = (snap, [
                 Stage("geometry_engine", partial(ge.process, state=snap.geometry, memo=self.eye_memo)),
                 Stage("vertex_reorganizer", partial(vr.process, state=snap.reorganizer)),
                 Stage("poly_engine", partial(_setup, raster=raster, subpixel_bits=sb, geometry=snap.geometry)),
-                Stage("area_engine", partial(_spans, box=snap.box, raster=raster, subpixel_bits=sb)),
+                Stage("area_engine", walk),
                 Stage("span_processors", partial(self._fragments, snap=snap))])
         return self._built[1]
 
     def _fragments(self, raster: Raster, snap: DrawSnapshot):
-        fed = fragment_path.process(raster.spans, raster.setup, self.config.raster, self.n_sp, snap.fragment,
-                                    self.framebuffer, snap.draw_buffers, self.engine_counts)
+        if raster.samples is not None:  # the multisample framebuffer: its sample memory, whatever the draw buffer
+            fed = fragment_path.process_multisample(raster.samples, raster.setup, self.config.raster, self.n_sp,
+                                                    snap.fragment, self.framebuffer, self.engine_counts)
+        else:
+            fed = fragment_path.process(raster.spans, raster.setup, self.config.raster, self.n_sp, snap.fragment,
+                                        self.framebuffer, snap.draw_buffers, self.engine_counts)
         for i, work in enumerate(self.span_work):
             work.add_counts(fed.spans_per_sp[i], fed.fragments_per_sp[i])
         return fed, fed.work

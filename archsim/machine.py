@@ -22,7 +22,7 @@ import numpy as np
 
 from archsim.core.config import Config
 from archsim.core.errors import TraceError
-from archsim.core.records import Record, StateChange, Swap
+from archsim.core.records import Record, Resolve, StateChange, Swap
 from archsim.core.stats import MemoryTraffic, StatsCollector
 from archsim.core.trace import Command, Trace
 from archsim.decoder import BETWEEN_BEGIN_END, SETTERS, Decoder, viewport_problem
@@ -30,13 +30,15 @@ from archsim.draw_chain import DrawChain
 from archsim.memory.accumulation_buffer import AccumulationBuffer
 from archsim.memory.framebuffer import Framebuffer
 from archsim.memory.operations import BoxOperations
+from archsim.memory.sample_memory import SampleMemory
 from archsim.timing.pipeline import NoTiming, PipelineTiming
 from archsim.timing.segments import DRAW_COLUMNS
 
 DRAW_COMMANDS = ("begin", "vertex", "draw_arrays", "draw_elements")
 # The commands a unit executes (every other command is the decoder's, decoder.SETTERS): its method here.
 ACTIONS = {"end": "_end", "draw_arrays": "_draw_arrays", "draw_elements": "_draw_arrays", "clear": "_clear",
-           "draw_pixels": "_draw_pixels", "draw_raster_pixels": "_draw_raster_pixels", "swap": "_swap", "accum": "_accum", "accum_convolve": "_accum_convolve"}
+           "draw_pixels": "_draw_pixels", "draw_raster_pixels": "_draw_raster_pixels", "swap": "_swap", "accum": "_accum", "accum_convolve": "_accum_convolve",
+           "resolve": "_resolve"}
 
 
 def uses_accumulation(cmd: Command) -> bool:
@@ -54,6 +56,11 @@ class Machine:
         self._precheck()
         self.traffic = MemoryTraffic()
         self.framebuffer = Framebuffer(fb, width, height, self.traffic)
+        raster = config.raster
+        if raster.samples > 1:
+            self.framebuffer.samples = SampleMemory(raster.samples, raster.sample_table(config.geometry.subpixel_bits),
+                                                    width, height, fb.depth_bits, fb.stencil_bits,
+                                                    raster.resolve_rounding, self.traffic)
         self.accum = (AccumulationBuffer(config.accum, width, height, self.traffic)
                       if any(uses_accumulation(c) for c in trace.commands) else None)
         self.decoder = Decoder(config, self.framebuffer.window)
@@ -62,6 +69,8 @@ class Machine:
         records = {"framebuffer": self.framebuffer.work}
         if self.accum is not None:
             records["accumulation_buffer"] = self.accum.work
+        if self.framebuffer.samples is not None:
+            records["multisample"] = self.framebuffer.samples.work
         if any(c.name in DRAW_COMMANDS for c in trace.commands):
             records.update(self.chain.records())
         records.update({f"memory.{name}": rec for name, rec in self.traffic.buffers.items()})
@@ -81,6 +90,9 @@ class Machine:
                     raise TraceError(f"{where}: {problem}")
             if default and (cmd.name in DRAW_COMMANDS or cmd.name == "raster_pos"):
                 raise TraceError(f"{where}: the window's default viewport: {default}")
+            if cmd.name == "accum_convolve" and self.config.raster.samples > 1:
+                raise TraceError(f"{where}: accum_convolve reads its pixels' neighbours, which this version does not "
+                                 f"resolve from a multisample framebuffer (raster.samples = {self.config.raster.samples})")
             if uses_accumulation(cmd) and self.config.accum.implementation == "none":
                 raise TraceError(f"{where}: the config has no accumulation buffer "
                                  f"(accum.implementation = \"none\")")
@@ -176,6 +188,18 @@ class Machine:
     def _accum_convolve(self, cmd):
         return self.ops.accum_convolve(self.decoder.state, self.decoder.box(), cmd["kernel"])
 
+    def _resolve(self, cmd):
+        """The samples of the scissor box into the draw buffer(s); nothing to do when the framebuffer
+        samples each pixel once (its colour buffers hold the pixels already): a command's time."""
+        if self.framebuffer.samples is None:
+            return StateChange()
+        return self.ops.resolve(self.decoder.state, self.decoder.box())
+
     def _swap(self, cmd):
+        resolve = None
+        if self.framebuffer.samples is not None:  # the whole window into the buffer about to be shown
+            fb = self.framebuffer
+            resolve = Resolve(self.ops.owners(fb.window))
+            fb.resolve("back" if fb.cfg.double_buffered else "front", fb.window)
         self.framebuffer.swap()
-        return Swap()
+        return Swap(resolve=resolve)

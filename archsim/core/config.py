@@ -78,6 +78,34 @@ class GeometryConfig:
                                   min=0, max=16)
 
 
+MAX_SAMPLES = 16  # samples per pixel (RealityEngine's most, Akeley 1993); the timing's per-fragment counts are int8
+# The built-in sample positions per sample count, on the 8x8 subpixel grid, (x, y) from the pixel's lower left
+# corner. RealityEngine's own patterns are not in this project's sources (configs/SOURCES.md), so these are
+# estimates: for 2, 4 and 8 samples each column and each row of the grid's used lines holds one sample (an
+# n-rooks pattern, which resolves near-vertical and near-horizontal edges into n levels), and 16 samples are
+# the regular 4x4 grid of odd subpixels, the only 16 with equal spacing on an 8x8 grid.
+DEFAULT_SAMPLE_POSITIONS: dict[int, tuple[tuple[int, int], ...]] = {
+    2: ((2, 6), (6, 2)),
+    4: ((1, 5), (3, 1), (5, 7), (7, 3)),
+    8: ((0, 1), (1, 4), (2, 7), (3, 2), (4, 5), (5, 0), (6, 3), (7, 6)),
+    16: tuple((x, y) for y in (1, 3, 5, 7) for x in (1, 3, 5, 7)),
+}
+
+
+def parse_sample_positions(text: str) -> tuple[tuple[int, int], ...]:
+    """raster.sample_positions' "x,y x,y ..." as integer pairs (ValueError saying what is wrong)."""
+    out = []
+    for k, item in enumerate(text.split()):
+        parts = item.split(",")
+        if len(parts) != 2 or not all(re.fullmatch(r"[0-9]+", p) for p in parts):
+            raise ValueError(f"position {k + 1} is {item!r}: expected \"x,y\" with non-negative integers "
+                             "(subpixels from the pixel's lower left corner)")
+        out.append((int(parts[0]), int(parts[1])))
+    if len(set(out)) != len(out):
+        raise ValueError("positions must be distinct")
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class RasterConfig:
     """The Poly Engine, Area Engine, Span Processors and Image Engines: coverage, iteration, interleave.
@@ -120,6 +148,46 @@ class RasterConfig:
     image_engine_interleave: str = param("row-mod", "-", "which of a span processor's engines owns pixel (x, y): "
                                          "row-mod: y mod engines; column-mod: (x div span_processors) mod engines",
                                          choices=("row-mod", "column-mod"))
+    samples: int = param(1, "samples", "samples per pixel: 1 is point sampling at the pixel centre (the VGX); "
+                         "more is a multisample framebuffer (RealityEngine's, Akeley 1993): coverage, z and stencil "
+                         "per sample at sample_positions, one colour per fragment, the samples box-filtered into the "
+                         "colour buffer by a resolve (at swap, or the trace's resolve command)",
+                         min=1, max=MAX_SAMPLES)
+    sample_positions: str = param("", "subpixels", "samples > 1: each sample's position in its pixel as \"x,y\" "
+                                  "pairs separated by spaces, in subpixel units from the pixel's lower left corner "
+                                  "(0 <= x, y < 2**geometry.subpixel_bits, all distinct); \"\": the built-in "
+                                  "table for the sample count (DEFAULT_SAMPLE_POSITIONS, on the 8x8 grid, scaled to "
+                                  "finer grids)")
+    resolve_rounding: str = param("nearest-away", "-", "samples > 1: rounding of the resolve's box filter, the sum of "
+                                  "a pixel's sample colours over the sample count, per component", choices=ROUNDINGS)
+
+    def problems(self) -> list[tuple[str, str]]:
+        """Cross-field checks: (field, what is wrong)."""
+        try:
+            positions = parse_sample_positions(self.sample_positions)
+        except ValueError as e:
+            return [("sample_positions", str(e))]
+        if self.samples == 1 and positions:
+            return [("sample_positions", "needs samples > 1 (one sample is the pixel centre: point sampling)")]
+        if positions and len(positions) != self.samples:
+            return [("sample_positions", f"has {len(positions)} positions for samples = {self.samples}")]
+        if not positions and self.samples > 1 and self.samples not in DEFAULT_SAMPLE_POSITIONS:
+            counts = ", ".join(str(n) for n in DEFAULT_SAMPLE_POSITIONS)
+            return [("samples", f"no built-in table of sample_positions for {self.samples} samples (there are for "
+                     f"{counts}); give the positions")]
+        return []
+
+    def sample_table(self, subpixel_bits: int) -> tuple[tuple[int, int], ...]:
+        """The samples' positions in subpixel units from the pixel's lower left corner ((S/2, S/2), the
+        centre, for one sample)."""
+        S = 1 << subpixel_bits
+        if self.samples == 1:
+            return ((S // 2, S // 2),)
+        positions = parse_sample_positions(self.sample_positions)
+        if positions:
+            return positions
+        scale = S // 8  # the built-in tables are on the 8x8 grid; finer grids scale them exactly
+        return tuple((x * scale, y * scale) for x, y in DEFAULT_SAMPLE_POSITIONS[self.samples])
 
 
 @dataclass(frozen=True)
@@ -392,6 +460,10 @@ class ImageEngineConfig(ClockedConfig):
     mult_cycles: float = param(2.0, "cycles", "MULT, per pixel, before memory", min=0.0)
     return_cycles: float = param(2.0, "cycles", "RETURN, per pixel, before memory", min=0.0)
     convolve_cycles: float = param(18.0, "cycles", "accum_convolve (9 taps), per pixel, before memory", min=0.0)
+    sample_cycles: float = param(1.0, "cycles", "raster.samples > 1: per covered sample of a fragment, before its "
+                                 "memory accesses (its z from the plane at the sample and the tests)", min=0.0)
+    resolve_cycles: float = param(1.0, "cycles", "raster.samples > 1: a resolve, per pixel, before memory (its "
+                                  "samples' colours read, summed and divided, the colour written)", min=0.0)
     command_cycles: float = param(1.0, "cycles", "per command (every clear and op costs at least this)", min=0.0)
 
 
@@ -727,6 +799,22 @@ def _check_across_sections(config: Config, sources: _Sources, origin: str) -> No
         raise ConfigError(f"{where}: raster.perspective_correct = true needs raster.interpolation = \"llvmpipe\" "
                           "(the fixed-point iterators model the VGX's, which interpolate linearly in window space)")
     s, g = config.geometry.subpixel_bits, config.raster.iter_frac_bits
+    if raster.samples > 1:
+        where = sources.of("raster.sample_positions", sources.of("raster.samples", origin))
+        if raster.interpolation != "fixed":
+            raise ConfigError(f"{sources.of('raster.samples', origin)}: raster.samples > 1 needs raster.interpolation "
+                              f"= \"fixed\" (the multisample path evaluates the exact plane equations at each sample)")
+        if not raster.sample_positions and s < 3:
+            raise ConfigError(f"{where}: raster.sample_positions: the built-in tables are on the 8x8 grid, which "
+                              f"needs geometry.subpixel_bits >= 3, got {s}; give the positions")
+        if s < 1:
+            raise ConfigError(f"{where}: raster.samples > 1 needs geometry.subpixel_bits >= 1 (sample offsets from "
+                              f"the pixel centre are whole subpixels only when the centre is on the grid)")
+        S = 1 << s
+        for x, y in raster.sample_table(s):
+            if x >= S or y >= S:
+                raise ConfigError(f"{where}: raster.sample_positions: ({x}, {y}) is outside the pixel's "
+                                  f"{S}x{S} subpixel grid (geometry.subpixel_bits = {s}): expected 0 <= x, y < {S}")
     if s + g > 20:
         where = sources.of("raster.iter_frac_bits", sources.of("geometry.subpixel_bits", origin))
         raise ConfigError(f"{where}: geometry.subpixel_bits + raster.iter_frac_bits must be at most 20 "

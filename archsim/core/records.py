@@ -11,7 +11,8 @@ tables, and it never reads pixels, the GL state or the memories.
 - Clear: a clear of colour, z or stencil planes (the image engines' fast clear) and/or accumulation.
 - AccumOp: an accumulation-buffer operation on a box of pixels.
 - PixelWrite: pixels from the host written into a box (draw_pixels).
-- Swap: the end of a frame.
+- Resolve: a multisample framebuffer's samples box-filtered into a colour buffer (raster.samples > 1).
+- Swap: the end of a frame (with the multisample framebuffer's resolve before it, if there is one).
 
 Every record carries the bytes its command moved per memory (Traffic), as the memories counted them,
 and its command's trace line; the operations on boxes carry which image engine owns how many of the box's pixels (Owners,
@@ -119,6 +120,7 @@ class Clear(Record):
     owners: Owners
     planes: bool
     accum: bool
+    samples: int = 1  # values per pixel the planes' clear writes (raster.samples with a multisample framebuffer)
 
 
 @dataclass
@@ -140,5 +142,16 @@ class PixelWrite(Record):
 
 
 @dataclass
+class Resolve(Record):
+    """The samples of the box's pixels box-filtered into the draw buffer(s): each engine reads its
+    pixels' samples and writes their colour (the bytes are the record's traffic)."""
+
+    owners: Owners
+
+
+@dataclass
 class Swap(Record):
-    """The buffers swapped: a frame ends."""
+    """The buffers swapped: a frame ends. resolve: the window's resolve that came first (a multisample
+    framebuffer's; its bytes are the record's traffic)."""
+
+    resolve: Resolve | None = None

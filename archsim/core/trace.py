@@ -259,8 +259,15 @@ _SPECS = [
                 "y + j - 1), on the pixels of the scissor box; rows of the kernel from the bottom (y - 1) up, "
                 "columns from the left; a neighbour outside the window reads as the nearest window pixel.",
                 (Arg("kernel", "floats", "the 9 weights, row by row from the bottom row", count=9),)),
+    CommandSpec("resolve", "framebuffer", "A multisample framebuffer (raster.samples > 1): box-filter the samples "
+                "of the scissor box's pixels (the whole window without scissor_test) into the draw buffer(s): each "
+                "component the sum of the pixel's sample values over the sample count, rounded by "
+                "raster.resolve_rounding. Every swap resolves the whole window first, into the buffer about to be "
+                "shown. With one sample per pixel the colour buffers hold the pixels already, and resolve does "
+                "nothing (it costs a command's time)."),
     CommandSpec("swap", "framebuffer", "End a frame: swap front and back colour buffers; the new front "
-                "buffer is written as frame-NNNN.png."),
+                "buffer is written as frame-NNNN.png (with a multisample framebuffer, after resolving the "
+                "window into the back buffer, or the front one if single-buffered)."),
 ]
 
 COMMANDS: dict[str, CommandSpec] = {s.name: s for s in _SPECS}

@@ -9,6 +9,9 @@ Traffic is counted in bytes per memory: a colour pixel is 4 bytes (RGB + alpha),
 ceil(depth_bits / 8) bytes, a stencil value 1 byte. A masked write still writes whole pixels (the
 VRAM write mask selects bits within the word), so it counts the whole pixel; a write with every
 component masked off writes nothing.
+
+With raster.samples > 1 the framebuffer has a sample memory (sample_memory.py): clears, pixel writes
+and colour reads go to the samples, and the colour buffers are written by resolve().
 """
 
 from __future__ import annotations
@@ -70,6 +73,7 @@ class Framebuffer:
         self.depth_max = (1 << cfg.depth_bits) - 1
         self._depth: np.ndarray | None = None
         self._stencil: np.ndarray | None = None
+        self.samples = None  # the multisample framebuffer's SampleMemory (raster.samples > 1), set by the machine
 
     @property
     def depth(self) -> np.ndarray:
@@ -90,6 +94,10 @@ class Framebuffer:
     def clear_colour(self, draw_buffer: str, box: Box, rgba: np.ndarray, mask: tuple[bool, bool, bool, bool]):
         """Set the colour of every pixel in box of the draw buffer(s), through the write mask."""
         rgba = np.asarray(rgba, np.uint8).reshape(4)
+        if self.samples is not None:  # the samples are the buffer drawn into, whichever is displayed
+            self.samples.clear_colour(box, rgba, mask)
+            self.work.colour_clear_pixels += box.pixels if any(mask) else 0
+            return
         for name in self.targets(draw_buffer):
             if all(mask) and box.pixels:  # every plane: one 32-bit store per pixel (a fill, not a broadcast copy)
                 self.colour[name][box.slices].view(np.uint32)[...] = rgba.view(np.uint32)[0]
@@ -102,11 +110,18 @@ class Framebuffer:
         # Window z is a depth_bits unsigned integer; 1.0 is the largest value (OpenGL's mapping),
         # rounded to nearest, ties to even.
         value = round_fraction(Fraction(depth) * self.depth_max, Rounding.NEAREST_EVEN)
-        self.depth[box.slices] = value
         self.work.depth_clear_pixels += box.pixels
+        if self.samples is not None:
+            self.samples.clear_depth(box, value)
+            return
+        self.depth[box.slices] = value
         self.traffic.write("depth", box.pixels * self.depth_bytes)
 
     def clear_stencil(self, box: Box, value: int, writemask: int) -> None:
+        if self.samples is not None:
+            self.samples.clear_stencil(box, value, writemask)
+            self.work.stencil_clear_pixels += box.pixels
+            return
         limit = (1 << self.cfg.stencil_bits) - 1
         keep = ~writemask & limit
         region = self.stencil[box.slices]
@@ -127,15 +142,34 @@ class Framebuffer:
         self.traffic.write("colour", box.pixels * COLOUR_BYTES)
 
     def write_pixels(self, draw_buffer: str, box: Box, rgba: np.ndarray, mask, counter_name: str) -> None:
-        """Write an image of box's size into the draw buffer(s) through the write mask."""
+        """Write an image of box's size into the draw buffer(s) through the write mask (with samples:
+        into every sample of its pixels, once whatever the draw buffer)."""
+        if self.samples is not None:
+            self.samples.write_pixels(box, rgba, mask)
+            if any(mask):
+                setattr(self.work, counter_name, getattr(self.work, counter_name) + box.pixels)
+            return
         for name in self.targets(draw_buffer):
             self._write(name, box, rgba, mask)
             if any(mask):
                 setattr(self.work, counter_name, getattr(self.work, counter_name) + box.pixels)
 
     def read_pixels(self, read_buffer: str, box: Box) -> np.ndarray:
+        """The box's colours (with samples: the resolve of its samples, which the colour buffers hold
+        only after a resolve)."""
+        if self.samples is not None:
+            return self.samples.resolve(box)
         self.traffic.read("colour", box.pixels * COLOUR_BYTES)
         return self.colour[read_buffer][box.slices]
+
+    def resolve(self, draw_buffer: str, box: Box) -> None:
+        """Box-filter the samples of the box's pixels into the draw buffer(s) (every component: the
+        colour mask applied when the samples were written)."""
+        rgba = self.samples.resolve(box)
+        for name in self.targets(draw_buffer):
+            self._write(name, box, rgba, (True, True, True, True))
+        self.samples.work.resolves += 1
+        self.samples.work.resolve_pixels += box.pixels
 
     def swap(self) -> np.ndarray:
         """Flip front and back; returns the new front buffer (what the display now shows)."""

@@ -18,7 +18,7 @@ import numpy as np
 
 from archsim.core.config import RasterConfig
 from archsim.core.fixedpoint import Rounding, round_fraction
-from archsim.core.records import AccumOp, Clear, Owners, PixelWrite
+from archsim.core.records import AccumOp, Clear, Owners, PixelWrite, Resolve
 from archsim.memory.accumulation_buffer import AccumulationBuffer
 from archsim.memory.framebuffer import COLOUR_BYTES, Box, Framebuffer
 from archsim.units.interleave import neighbour_owners, owners
@@ -61,7 +61,8 @@ class BoxOperations:
             planes = True
         if "accum" in buffers:
             self.accumulation.clear(box, st.clear_accum)
-        return Clear(self.owners(box), planes and box.pixels > 0, "accum" in buffers and box.pixels > 0)
+        samples = fb.samples.n if fb.samples is not None else 1
+        return Clear(self.owners(box), planes and box.pixels > 0, "accum" in buffers and box.pixels > 0, samples)
 
     def draw_pixels(self, st: GLState, box: Box, x: int, y: int, image: np.ndarray) -> PixelWrite:
         """An RGB or RGBA image with its lower left corner at (x, y), cut to the box."""
@@ -76,6 +77,12 @@ class BoxOperations:
             part = image[box.y0 - y:box.y1 - y, box.x0 - x:box.x1 - x]
             self.framebuffer.write_pixels(st.draw_buffer, box, part, st.colour_mask, "draw_pixels_pixels")
         return PixelWrite(self.owners(box))
+
+    def resolve(self, st: GLState, box: Box) -> Resolve:
+        """The multisample framebuffer's samples of the box box-filtered into the draw buffer(s)."""
+        if box.pixels:
+            self.framebuffer.resolve(st.draw_buffer, box)
+        return Resolve(self.owners(box))
 
     def accum(self, st: GLState, box: Box, op: str, value: float) -> AccumOp:
         """One accumulation op (trace.ACCUM_OPS) with its weight, constant or scale."""

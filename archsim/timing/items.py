@@ -72,13 +72,14 @@ def assemble(levels: list[Level]):
 
 @kernel
 def draw_chunk(ids, head, vertex_service, ge_service, vr_service, triangle_vertex, pe_service, span_triangle,
-               span_length, ae_service, n_ie, sp_service, sp_first_service, engine, ie_service, result, unit,
+               span_length, ae_service, n_ie, sp_service, sp_first_service, engine, ie_service, unit,
                service, parent, ready):
     """A draw call's items straight into preorder (the module docstring's items; chunks.preorder's
     order): if head[0] > 0 the pending commands' host item (head[0] ticks) and its geometry engine
     item (head[1]), then per vertex its host item (vertex_service), its geometry engine item, its
     reorganizer item, and per triangle it completes the poly engine item, per span of that the area
-    engine item, per fragment of that its span processor and image engine items. Every index is read
+    engine item, per fragment of that its span processor and image engine items (ie_service: each fragment's
+    ticks, in span order). Every index is read
     in order (triangle_vertex and span_triangle are nondecreasing); returns the number of items
     written, short if they are not. ids: the unit ids of the host, geometry engine, reorganizer, poly
     engine, area engine and the first span processor and image engine (topology.Layout)."""
@@ -110,7 +111,7 @@ def draw_chunk(ids, head, vertex_service, ge_service, vr_service, triangle_verte
                 for k in range(span_length[s]):
                     unit[o], parent[o], ready[o] = sp, span, 0
                     service[o] = sp_first_service if k == 0 else sp_service  # the first also sets the span up
-                    unit[o + 1], service[o + 1] = ie0 + engine[f], ie_service[result[f]]
+                    unit[o + 1], service[o + 1] = ie0 + engine[f], ie_service[f]
                     parent[o + 1], ready[o + 1] = o, 0
                     o += 2
                     f += 1

@@ -54,7 +54,7 @@ from functools import singledispatchmethod
 import numpy as np
 
 from archsim.core.config import Config
-from archsim.core.records import AccumOp, Clear, DrawItems, Owners, PixelWrite, StateChange, Swap, Traffic
+from archsim.core.records import AccumOp, Clear, DrawItems, Owners, PixelWrite, Resolve, StateChange, Swap, Traffic
 from archsim.timing.chunks import ChunkedTiming
 from archsim.timing.items import Level, assemble, draw_chunk, network_of
 from archsim.timing.network import Network
@@ -116,7 +116,7 @@ class PipelineTiming:
     def _(self, record: Clear) -> None:
         """A clear of colour, z and/or stencil (planes: the fast clear) and/or the accumulation buffer."""
         ie = self.costs["image_engine"]
-        per_pixel = ie.q["fast_clear_pixel"] if record.planes else 0
+        per_pixel = ie.q["fast_clear_pixel"] * record.samples if record.planes else 0
         accum = record.accum
         if accum and self.software:
             self._host_op("clear", record.owners, record.traffic, reads=False)
@@ -154,7 +154,13 @@ class PipelineTiming:
         self._pixel_write(record.owners, record.traffic)
 
     @_consume.register
+    def _(self, record: Resolve) -> None:
+        self.resolve(record.owners, record.traffic)
+
+    @_consume.register
     def _(self, record: Swap) -> None:
+        if record.resolve is not None:
+            self.resolve(record.resolve.owners, record.traffic)
         self.command()  # the swap
         self.flush()
         self.ledger.close("frame", record.line, self.end)
@@ -176,17 +182,24 @@ class PipelineTiming:
         N = 2 * (head[0] > 0) + 3 * n + m + ns + 2 * nf
         unit, service, parent, ready = (np.empty(N, np.int64) for _ in range(4))
         o = d.outcomes
-        per = (self.layout.fragment_costs(o) if o is not None else np.zeros(3, np.int64))
+        ie_service = self._fragment_ticks(o, ie)
         sp_ticks = sp.ticks([sp.q["fragment"], sp.q["fragment"] + sp.q["span"]])
         vertex = host.q["vertex"] + (host.q["normal"] if d.lights else 0)
         done = draw_chunk(self.ids, head, int(host.ticks(vertex)), ge.ticks(ge_num), int(vr.ticks(vr.q["vertex"])),
                           d.triangle_vertex, int(pe.ticks(pe.q["triangle"])), d.span_triangle, d.span_length,
                           int(ae.ticks(ae.q["span"])), self.n_ie, int(sp_ticks[0]), int(sp_ticks[1]), d.engine,
-                          ie.ticks(per), o.result if o is not None else np.zeros(0, np.int8),
-                          unit, service, parent, ready)
+                          ie_service, unit, service, parent, ready)
         if done != N:  # pragma: no cover - DrawItems' order rules (nondecreasing triangle_vertex, span_triangle)
             raise RuntimeError("timing: a draw call's triangles or spans are out of order")
         self._solve(unit, service, parent, ready)
+
+    def resolve(self, owners: Owners, traffic: Traffic) -> None:
+        """A multisample resolve: every engine with pixels in the box reads its pixels' samples and
+        writes their colour, resolve_cycles per pixel and the accesses of the bytes it moved."""
+        if owners.pixels:
+            self._engine_op(owners, self.costs["image_engine"].q["resolve"], traffic)
+        else:
+            self.command()
 
     def _pixel_write(self, owners: Owners, traffic: Traffic) -> None:
         """Pixels from the host written into the box (draw_pixels, software RETURN), row by row: the host
@@ -201,6 +214,20 @@ class PipelineTiming:
         row_host = np.full(rows, host.ticks(host.q["pixel"] * owners.width), np.int64)
         row_ge = np.full(rows, ge.ticks(ge.q["pixel"] * owners.width), np.int64)
         self._broadcast(owners.per_row(), row_host, row_ge, per_pixel)
+
+    def _fragment_ticks(self, o, ie) -> np.ndarray:
+        """(nf,) each fragment's image engine ticks: its outcome's cost (topology.Layout.fragment_costs);
+        with a multisample framebuffer, fragment_cycles once and, per covered sample, sample_cycles and
+        what one fragment of the sample's outcome costs beyond fragment_cycles (its blends and memory
+        accesses), summed and rounded up once."""
+        if o is None:
+            return np.zeros(0, np.int64)
+        per = self.layout.fragment_costs(o)
+        if o.per_sample is None:
+            return ie.ticks(per)[o.result]
+        counts = o.per_sample.astype(np.int64)
+        num = ie.q["fragment"] + counts @ (per - ie.q["fragment"]) + counts.sum(axis=1) * ie.q["sample"]
+        return ie.ticks(num)
 
     def flush(self) -> None:
         """Issue the state commands still pending (at the end of a frame or run, or before a host op)."""

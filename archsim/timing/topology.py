@@ -105,7 +105,7 @@ TOPOLOGY: tuple[UnitSpec, ...] = (
     UnitSpec("span_processor", "area_engine", _cycles("span", "fragment", "command"),
              replicas="raster.span_processors", fifo="fifo_depth"),
     UnitSpec("image_engine", "span_processor",
-             {**_cycles("fragment", "blend", "pixel_write", "command",
+             {**_cycles("fragment", "blend", "pixel_write", "command", "sample", "resolve",
                         *(op for op in ACCUM_OPS if op != "clear"), rmw="rmw_turnaround_cycles"),
               **{f"{m}_access": Cost.cycles(key) for m, key in ACCESS.items()},
               "fast_clear_pixel": Cost.rate("fast_clear_pixels_per_cycle"),

@@ -131,19 +131,25 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
 
 
 @helper
-def start_value(t, p, sx, sy, S, triangles, planes, G, code):
-    """Parameter p of triangle t at the centre of pixel (sx, sy), exactly, with G fraction bits, from
-    the setup's packed triangles and planes (poly_engine TRI_*, PLANE_*).
+def plane_numerator(t, p, X2, Y2, triangles, planes):
+    """Parameter p of triangle t at the point of doubled subpixel coordinates (X2, Y2), exactly, as a
+    numerator over 2 area2 (the setup's packed triangles and planes, poly_engine TRI_*, PLANE_*).
 
-    The value at (X, Y) is p0 + (Nx (X - x0) + Ny (Y - y0)) / area2; in doubled coordinates (the centre
-    is (2 sx + 1) S / 2) that is (2 p0 area2 + Nx X2 + Ny Y2) / (2 area2), a numerator below 2**62
-    (poly_engine HEADROOM), rounded by fixedpoint.round_scaled_div_code without forming it times 2**G.
-    """
-    X2 = (2 * sx + 1) * S - 2 * triangles[TRI_X0, t]
-    Y2 = (2 * sy + 1) * S - 2 * triangles[TRI_Y0, t]
+    The value at (X, Y) is p0 + (Nx (X - x0) + Ny (Y - y0)) / area2; in doubled coordinates that is
+    (2 p0 area2 + Nx (X2 - 2 x0) + Ny (Y2 - 2 y0)) / (2 area2), a numerator below 2**62 for a point
+    inside the triangle's bounding box (poly_engine HEADROOM)."""
     area2 = triangles[TRI_AREA2, t]
-    num = 2 * planes[PLANE_V0, t, p] * area2 + planes[PLANE_NX, t, p] * X2 + planes[PLANE_NY, t, p] * Y2
-    return round_scaled_div_code(num, 2 * area2, G, code)
+    return (2 * planes[PLANE_V0, t, p] * area2 + planes[PLANE_NX, t, p] * (X2 - 2 * triangles[TRI_X0, t])
+            + planes[PLANE_NY, t, p] * (Y2 - 2 * triangles[TRI_Y0, t]))
+
+
+@helper
+def start_value(t, p, sx, sy, S, triangles, planes, G, code):
+    """Parameter p of triangle t at the centre of pixel (sx, sy) (doubled coordinates (2 sx + 1) S),
+    exactly, with G fraction bits: plane_numerator over 2 area2, rounded by
+    fixedpoint.round_scaled_div_code without forming the numerator times 2**G."""
+    num = plane_numerator(t, p, (2 * sx + 1) * S, (2 * sy + 1) * S, triangles, planes)
+    return round_scaled_div_code(num, 2 * triangles[TRI_AREA2, t], G, code)
 
 
 @jit.kernel(parallel=True, work="row")
@@ -204,3 +210,86 @@ def spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int, with_
     return Spans(tri=setup.tri[row], row=row.astype(np.int64), x=np.asarray(sx, np.int64),
                  y=np.asarray(sy, np.int64), length=length.astype(np.int64), start_q=start_q,
                  span_direction=cfg_raster.span_direction, work=work)
+
+
+@dataclass
+class SampleSpans:
+    """Multisample spans (raster.samples > 1): the spans of the pixels with at least one sample covered
+    (each the hull of its samples' runs in its line), and each sample's own run in that line.
+
+    spans: as Spans (no start values); sample_lo, sample_hi: (ns, N) int64, sample i of the span's
+    pixels lo..hi on the span axis is covered (lo > hi: none in this line). A pixel inside the hull
+    may have no sample covered (a sliver whose samples' runs do not overlap): the span processors still
+    iterate it, and its fragment reaches the image engine with an empty coverage mask.
+    """
+
+    spans: Spans
+    sample_lo: np.ndarray
+    sample_hi: np.ndarray
+    sample_runs: int  # the samples' non-empty runs, summed over the samples
+
+    @property
+    def n(self) -> int:
+        return self.spans.n
+
+
+def sample_spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int, positions) -> SampleSpans:
+    """Every set-up triangle's multisample spans over the clip box: coverage of each sample by the same
+    exact edge functions and tie rule as a pixel centre (edge_walk), one walk per sample.
+
+    Sample i at (ox, oy) subpixels from its pixel's lower left corner is covered exactly when the
+    pixel centre (S/2, S/2) of the triangle translated by (S/2 - ox, S/2 - oy) is: a translation by
+    whole subpixels changes no edge's A, B (so no tie decision) and moves every edge value by the same
+    exact integer, so each sample's runs are edge_walk's on the translated corners. Headroom: the
+    translation is below S/2 <= 2**7 subpixels, so the corners stay below 2**17 + 2**7 < 2**18 in
+    magnitude and edge_walk's per-line term M below 2**38 (poly_engine HEADROOM bounds it by 2**37
+    for 2**17), far inside int64."""
+    check_matches(setup, cfg_raster, "area engine")
+    if subpixel_bits != setup.subpixel_bits:
+        raise ValueError(f"area engine: subpixel_bits {subpixel_bits} differs from the setup's "
+                         f"{setup.subpixel_bits}")
+    x0, y0, x1, y1 = _box(box)
+    S = 1 << setup.subpixel_bits
+    vertical = cfg_raster.span_direction == "vertical"
+    N = len(positions)
+    runs, stepped = [], 0
+    for ox, oy in positions:
+        dx, dy = S // 2 - ox, S // 2 - oy  # the translation that puts the sample at the pixel centre
+        if vertical:
+            out = edge_walk(setup.x + dx, setup.y + dy, setup.a, setup.b, setup.bias, S, x0, x1, y0, y1)
+        else:
+            out = edge_walk(setup.y + dy, setup.x + dx, setup.b, setup.a, setup.bias, S, y0, y1, x0, x1)
+        runs.append(out[:4])
+        stepped = max(stepped, int(out[4]))
+    row = np.concatenate([r[0] for r in runs])
+    line = np.concatenate([r[1] for r in runs])
+    if row.size:
+        lmin = int(line.min())
+        width = int(line.max()) - lmin + 1
+        key = row * width + (line - lmin)  # row < 2**31 triangles, width < 2**18 lines: below 2**49
+    else:
+        lmin, width, key = 0, 1, np.zeros(0, np.int64)
+    uniq, inverse = np.unique(key, return_inverse=True)  # triangle order, then line order
+    ns = uniq.shape[0]
+    sample_lo = np.ones((ns, N), np.int64)
+    sample_hi = np.zeros((ns, N), np.int64)
+    start = 0
+    for i, r in enumerate(runs):
+        k = inverse[start:start + r[0].shape[0]]
+        sample_lo[k, i], sample_hi[k, i] = r[2], r[3]
+        start += r[0].shape[0]
+    empty = sample_lo > sample_hi
+    lo = np.where(empty, np.iinfo(np.int64).max, sample_lo).min(axis=1)
+    hi = np.where(empty, np.iinfo(np.int64).min, sample_hi).max(axis=1)
+    srow = (uniq // width).astype(np.int64)
+    sline = (uniq % width + lmin).astype(np.int64)
+    length = hi - lo + 1
+    sx, sy = (sline, hi) if vertical else (lo, sline)
+    work = AreaWork(triangles=setup.n, spans=int(ns), fragments=int(length.sum()))
+    if vertical:
+        work.columns_stepped = stepped
+    else:
+        work.rows_stepped = stepped
+    spans_ = Spans(tri=setup.tri[srow], row=srow, x=np.asarray(sx, np.int64), y=np.asarray(sy, np.int64),
+                   length=length.astype(np.int64), start_q=None, span_direction=cfg_raster.span_direction, work=work)
+    return SampleSpans(spans_, sample_lo, sample_hi, int(row.shape[0]))

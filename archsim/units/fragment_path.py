@@ -37,12 +37,12 @@ import numpy as np
 
 from archsim.core import jit
 from archsim.core.config import RasterConfig
-from archsim.core.fixedpoint import ROUNDING_CODE, Rounding
-from archsim.core.jit import fixed_tuple
+from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code
+from archsim.core.jit import fixed_tuple, helper
 from archsim.units import image_engine, interleave
-from archsim.units.area_engine import Spans, start_value
+from archsim.units.area_engine import SampleSpans, Spans, plane_numerator, start_value
 from archsim.units.image_engine import STATE_CODES, test_fragment, write_colour
-from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, PLANE_SLOPE, Setup
+from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, PLANE_SLOPE, TRI_AREA2, Setup
 from archsim.units.span_processor import (SpanWork, check_spans, llvmpipe_values, span_offsets, span_value,
                                           spans_per_processor)
 
@@ -142,19 +142,19 @@ _NO_COLOUR = np.zeros((1, 1, 4), np.uint8)  # the colour buffer argument for a b
 _threads = None  # the pool that runs a large draw call's column groups side by side
 
 
-def _run_groups(args: tuple, groups: int, outputs: tuple) -> int:
-    """fragment_kernel over every column group: in one call, or one call per group on a pool of
-    jit.threads() threads (the kernel releases the GIL); returns the clamped values. One serial build
-    serves both, where a parallel build (numba's prange) took a second compile of the kernel, 60 s on
-    2 cores, and ran a group at half the serial build's speed."""
+def _run_groups(args: tuple, groups: int, outputs: tuple, kernel=fragment_kernel) -> int:
+    """fragment_kernel (or multisample_kernel) over every column group: in one call, or one call per
+    group on a pool of jit.threads() threads (the kernel releases the GIL); returns the sum of what the
+    calls return. One serial build serves both, where a parallel build (numba's prange) took a second
+    compile of the kernel, 60 s on 2 cores, and ran a group at half the serial build's speed."""
     global _threads
     if groups == 1 or not jit.enabled():
-        return fragment_kernel(*args, groups, 0, groups, *outputs)
+        return kernel(*args, groups, 0, groups, *outputs)
     if _threads is None:
         from concurrent.futures import ThreadPoolExecutor
 
         _threads = ThreadPoolExecutor(max_workers=jit.threads(), thread_name_prefix="archsim-fragments")
-    calls = [_threads.submit(fragment_kernel, *args, groups, g, g + 1, *outputs) for g in range(groups)]
+    calls = [_threads.submit(kernel, *args, groups, g, g + 1, *outputs) for g in range(groups)]
     return sum(int(call.result()) for call in calls)
 
 
@@ -204,4 +204,156 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     return PathResult(work=SpanWork(spans=spans.n, fragments=nf, parameter_clamps=int(clamps)),
                       spans_per_sp=spans_per_processor(spans, n_sp),
                       fragments_per_sp=per_engine.sum(axis=1).reshape(n_sp, n_ie).sum(axis=1),
+                      engine=engine, outcomes=outcomes)
+
+
+# ------------------------------------------------------------------------------------- multisample
+@helper
+def sample_value(t, p, X2, Y2, triangles, planes, F, code):
+    """Parameter p of triangle t at a covered sample (doubled subpixel coordinates X2, Y2), rounded once
+    from the exact plane (area_engine.plane_numerator) to its output, F bits above the plane's LSB, by
+    rounding `code`, clamped to the corner range. Headroom: a covered sample lies in the triangle's
+    bounding box, so |numerator| < 2**62 (poly_engine HEADROOM), and the divisor 2 area2 2**F < 2**35
+    2**16 = 2**51: their sum stays below 2**63, what round_div_code needs."""
+    v = round_div_code(plane_numerator(t, p, X2, Y2, triangles, planes), (2 * triangles[TRI_AREA2, t]) << F, code)
+    if v < planes[PLANE_MIN, t, p]:  # (never for z, which is exact at a covered sample: a safeguard)
+        return planes[PLANE_MIN, t, p]
+    if v > planes[PLANE_MAX, t, p]:
+        return planes[PLANE_MAX, t, p]
+    return v
+
+
+@jit.kernel
+def multisample_kernel(sx, sy, length, row, sample_lo, sample_hi, ox, oy, triangles, planes, raster, frac, codes,
+                       engine_x, engine_y, depth, stencil, colour, groups, g_first, g_last, engine, result,
+                       per_sample, table, fragment_table):
+    """fragment_kernel's walk over multisample spans (area_engine.SampleSpans): every pixel of every
+    span, in the same column groups and span order, handed to its image engine with its covered
+    samples: sample i of pixel (x, y) is covered when the pixel's index along the span axis lies in the
+    sample's run sample_lo[s, i]..sample_hi[s, i] (the Area Engine's exact edge walk per sample).
+
+    One colour per fragment: each colour parameter's exact plane value at the fragment's first covered
+    sample in the table's order, rounded once to the output (sample_value; a sample, unlike the pixel
+    centre, is inside the triangle, so the value needs no extrapolation and no iteration). Each covered
+    sample then has its own z, the exact plane value at the sample rounded once (sample_value), and
+    its own stencil and depth tests (image_engine.test_fragment) on its own z and stencil, and a sample
+    that passes has its colour written (image_engine.write_colour, blending with its own stored colour)
+    into `colour` when RASTER_TARGETS is 1. The sample memory is (height, width * N): pixel x's sample
+    i at column x * N + i.
+
+    Per fragment (span order): its engine, its outcome (0 if any sample passed, else 1 if any failed
+    the stencil test, else 2: depth failed, or no sample covered) and per_sample (nf, 3) the covered
+    samples of each outcome. table (groups, engines, 3) counts covered samples by engine and outcome
+    (image_engine.account's table: a covered sample is one fragment's tests and writes),
+    fragment_table (groups, engines, 2) the fragments with a covered sample and the empty ones."""
+    state = fixed_tuple(codes, STATE_CODES)
+    S, code = raster[RASTER_S], raster[RASTER_ROUNDING]
+    vertical, n_targets = raster[RASTER_VERTICAL], raster[RASTER_TARGETS]
+    ns = length.shape[0]
+    P = planes.shape[2]
+    N = ox.shape[0]
+    first, nf = span_offsets(length)
+    scratch = np.empty((groups, 4, 4), np.int64)
+    all_values = np.empty((groups, max(P, 5)), np.int64)
+    for g in range(g_first, g_last):
+        values = all_values[g]
+        src, dst, fs, fd = scratch[g, 0], scratch[g, 1], scratch[g, 2], scratch[g, 3]
+        for s in range(ns):
+            if vertical:
+                k0 = 0 if sx[s] % groups == g else length[s]
+                step = 1
+            else:
+                k0 = (g - sx[s]) % groups
+                step = groups
+            t = row[s]
+            for k in range(k0, length[s], step):
+                x = sx[s] if vertical else sx[s] + k
+                y = sy[s] - k if vertical else sy[s]
+                w = y if vertical else x  # the pixel's index along the span axis
+                e = engine_x[x] + engine_y[y]
+                i = first[s] + k
+                engine[i] = e
+                per_sample[i, 0] = 0
+                per_sample[i, 1] = 0
+                per_sample[i, 2] = 0
+                coloured = False
+                for j in range(N):
+                    if w < sample_lo[s, j] or w > sample_hi[s, j]:
+                        continue
+                    X2 = 2 * (x * S + ox[j])
+                    Y2 = 2 * (y * S + oy[j])
+                    if not coloured:  # the fragment's one colour, at its first covered sample
+                        for p in range(1, P):
+                            values[p] = sample_value(t, p, X2, Y2, triangles, planes, frac[p], code)
+                        coloured = True
+                    z = sample_value(t, 0, X2, Y2, triangles, planes, frac[0], code)
+                    outcome = test_fragment(x * N + j, y, z, depth, stencil, state)
+                    if outcome == 0 and n_targets > 0:
+                        for c in range(4):
+                            src[c] = values[1 + c]
+                        write_colour(colour, x * N + j, y, src, dst, fs, fd, state)
+                    per_sample[i, outcome] += 1
+                    table[g, e, outcome] += 1
+                if not coloured:
+                    result[i] = 2
+                    fragment_table[g, e, 1] += 1
+                else:
+                    result[i] = 0 if per_sample[i, 0] > 0 else 1 if per_sample[i, 1] > 0 else 2
+                    fragment_table[g, e, 0] += 1
+    return nf
+
+
+def process_multisample(spans: SampleSpans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int,
+                        state: image_engine.FragmentState, framebuffer, counts: np.ndarray,
+                        groups: int | None = None) -> PathResult:
+    """process() for a multisample framebuffer (raster.samples > 1): the span processors iterate the
+    multisample spans and each fragment's covered samples are tested and written in the sample memory
+    (multisample_kernel). The image engines' counters and the traffic count a covered sample as one
+    fragment's tests and writes; the span processors' count fragments (pixels)."""
+    n_sp = check_spans(spans.spans, setup, cfg_raster, n_span_processors)
+    if setup.n_params < 5:  # pragma: no cover - the fixed-point setup always has z, r, g, b, a
+        raise ValueError("multisample: the setup has no fixed-point planes (raster.interpolation must be fixed)")
+    memory = framebuffer.samples
+    N = memory.n
+    if spans.sample_lo.shape[1] != N:
+        raise ValueError(f"multisample: the spans have {spans.sample_lo.shape[1]} samples, the memory {N}")
+    n_eng = n_sp * cfg_raster.image_engines_per_span_processor
+    if counts.shape[0] != n_eng:
+        raise ValueError(f"counts has {counts.shape[0]} rows for {n_eng} image engines")
+    sp = spans.spans
+    nf = int(sp.length.sum())
+    if groups is None:
+        groups = jit.threads() if nf * N >= FEED_PARALLEL_MIN else 1
+    engine, result = np.empty(nf, np.int64), np.empty(nf, np.int8)
+    per_sample = np.empty((nf, 3), np.int8)  # at most MAX_SAMPLES = 16 samples per outcome
+    table = np.zeros((groups, n_eng, 3), np.int64)
+    fragment_table = np.zeros((groups, n_eng, 2), np.int64)
+    n_targets = 1 if any(state.colour_mask) else 0
+    engine_x, engine_y = interleave.engine_tables(framebuffer.width, framebuffer.height, n_sp,
+                                                  cfg_raster.image_engines_per_span_processor,
+                                                  cfg_raster.image_engine_interleave)
+    codes = image_engine.state_codes(state, framebuffer.cfg.stencil_bits)
+    depth, stencil = image_engine.tested_buffers(state, memory)
+    ox = np.array([p[0] for p in memory.positions], np.int64)
+    oy = np.array([p[1] for p in memory.positions], np.int64)
+    args = (sp.x, sp.y, sp.length, sp.row, spans.sample_lo, spans.sample_hi, ox, oy, setup.triangles, setup.planes,
+            pack_raster(setup, n_targets), setup.frac_bits, codes, engine_x, engine_y, depth, stencil, memory.colour)
+    outputs = (engine, result, per_sample, table, fragment_table)
+    _run_groups(args, groups, outputs, multisample_kernel)
+    per_engine = table.sum(axis=0)
+    before = np.array([(b.bytes_read, b.bytes_written) for b in framebuffer.traffic.buffers.values()], np.int64)
+    outcomes = image_engine.account(per_engine, result, state, n_targets, framebuffer, counts)
+    after = np.array([(b.bytes_read, b.bytes_written) for b in framebuffer.traffic.buffers.values()], np.int64)
+    memory.count_fragments((after - before)[:, 0], (after - before)[:, 1])
+    outcomes.per_sample = per_sample
+    frags = fragment_table.sum(axis=0)
+    work = memory.work
+    work.fragments += int(frags[:, 0].sum())
+    work.empty_fragments += int(frags[:, 1].sum())
+    work.samples_covered += int(per_engine.sum())
+    work.samples_passed += int(per_engine[:, 0].sum())
+    work.sample_runs += spans.sample_runs
+    return PathResult(work=SpanWork(spans=sp.n, fragments=nf, parameter_clamps=0),
+                      spans_per_sp=spans_per_processor(sp, n_sp),
+                      fragments_per_sp=frags.sum(axis=1).reshape(n_sp, -1).sum(axis=1),
                       engine=engine, outcomes=outcomes)

@@ -329,3 +329,6 @@ class FragmentOutcomes:
     result: np.ndarray  # (nf,) int8: 0 passed, 1 stencil failed, 2 depth failed
     accesses: np.ndarray  # (3, memories, 2) reads and writes of each memory by one fragment of each outcome
     blends: np.ndarray  # (3,) blended colour writes of one fragment of each outcome
+    # raster.samples > 1: (nf, 3) int8, each fragment's covered samples of each outcome (each sample's
+    # tests and writes are one fragment's, by its outcome); None for point sampling
+    per_sample: np.ndarray | None = None
