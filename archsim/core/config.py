@@ -122,6 +122,16 @@ class RasterConfig:
     Parameters (z, r, g, b, a) are iterated along each span from an exactly computed start value by a
     per-pixel slope, both carried with iter_frac_bits below the output LSB, and clamped to the
     triangle's vertex range.
+
+    With samples > 1 the framebuffer is a multisample one (archsim/memory/sample_memory.py): each
+    sample's coverage is decided by the same edge functions and tie rule as a pixel centre, at its
+    position in sample_positions; a fragment (a pixel with a covered sample) has one colour, each
+    parameter's exact plane value at its first covered sample in the table's order rounded once by
+    iter_rounding; each covered sample has its own z (the exact plane value at the sample, rounded once
+    by iter_rounding), its own stencil and depth tests and its own colour (blended with its own stored
+    colour). A resolve writes each pixel's colour as the sum of its sample colours over the sample
+    count, rounded by resolve_rounding: every swap resolves the window first, and the trace's resolve
+    command resolves the scissor box into the draw buffer.
     """
 
     span_direction: str = param("vertical", "-", "spans are columns (the VGX's Area Engine, SkyWriter tech report 9) "
@@ -885,6 +895,14 @@ def reference_markdown() -> str:
                 allowed = "any"
             out.append(f"| `{f.name}` | {t.__name__} | {m['unit']} | `{toml_value(f.default)}` | {allowed} | "
                        f"{m['doc']} |")
+        if name == "raster":
+            out += ["", "Built-in `sample_positions` (`sample_positions = \"\"`), (x, y) in subpixels of the 8x8 grid "
+                    "from the pixel's lower left corner, scaled by 2**subpixel_bits / 8 on finer grids; estimates "
+                    "(RealityEngine's patterns are not in this project's sources): n-rooks patterns for 2, 4 and 8 "
+                    "samples, the regular 4x4 grid of odd subpixels for 16:", "",
+                    "| samples | positions |", "|---|---|"]
+            out += [f"| {n} | " + " ".join(f"({x}, {y})" for x, y in table) + " |"
+                    for n, table in DEFAULT_SAMPLE_POSITIONS.items()]
         notes = SECTION_PRESET_NOTES.get(name)
         if notes:
             out += ["", f"Presets of [{name}], each value with its source:"]

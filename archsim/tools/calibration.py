@@ -63,6 +63,15 @@ CHECKS = (
                      "host.memory_bytes_per_cycle=1e9")),
     Check("GT/GTX lit 4-sided polygons", "gt.toml", "calib-quads-lit.jsonl", 100_000, "polygons/s",
           "Akeley & Jermoluk 1988 (configs/SOURCES.md)", "poly_engine.triangles_set_up", scale=0.5),
+    # RealityEngine's antialiased rates, with its multisample framebuffer (4 samples per pixel: the sample
+    # count behind the published rates is not given, configs/reality-engine.toml); each frame's resolve
+    # is in the time
+    Check("RealityEngine flat-shaded z-buffered antialiased meshed triangles", "reality-engine.toml",
+          "calib-mesh-flat.jsonl", 1_100_000, "triangles/s", "pstech/33 (configs/SOURCES.md)",
+          "poly_engine.triangles_set_up"),
+    Check("RealityEngine lit Gouraud z-buffered antialiased meshed triangles (textured in the source; archsim "
+          "has no texture)", "reality-engine.toml", "calib-mesh-lit.jsonl", 600_000, "triangles/s",
+          "pstech/33 (configs/SOURCES.md)", "poly_engine.triangles_set_up"),
 )
 
 
@@ -198,7 +207,7 @@ def report(plot: Path | None = None) -> str:
         got = measure(c)
         lines.append(f"| {c.name} | {c.config} | {c.trace} | {got:,.0f} {c.unit} | {c.target:,.0f} | "
                      f"{100 * (got / c.target - 1):+.2f}% | {c.source} |")
-    curves = {config: size_curve(config) for config in ("vgx.toml", "vgx-base.toml", "gt.toml")}
+    curves = {config: size_curve(config) for config in ("vgx.toml", "vgx-base.toml", "gt.toml", "reality-engine.toml")}
     lines += ["", "## Triangle rate against triangle size", "",
               "Lit Gouraud z-buffered meshed triangles (`write_sized_mesh`), triangles set up per second and the "
               f"unit that limits them; the published rates are calibrated at {CALIBRATED_SIZE}-pixel triangles "
@@ -215,7 +224,7 @@ def report(plot: Path | None = None) -> str:
               "The raster benchmark's scene (archsim/tools/bench.py) with 2,000 triangles at 256x256, jittered and "
               "accumulated; a least-squares line through the frame times.", "",
               "| config | passes | frame ms | per pass ms | fixed ms | largest residual ms |", "|---|---|---|---|---|---|"]
-    for config in ("vgx.toml", "vgx-base.toml"):
+    for config in ("vgx.toml", "vgx-base.toml", "reality-engine.toml"):
         f = passes_study(config)
         lines.append(f"| {config} | {', '.join(map(str, f.passes))} | {', '.join(f'{1e3 * s:.3f}' for s in f.seconds)} "
                      f"| {1e3 * f.per_pass:.4f} | {1e3 * f.fixed:.4f} | {1e3 * f.max_residual:.5f} |")
