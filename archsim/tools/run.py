@@ -33,6 +33,11 @@ def run(config_path: str, trace_path: str, out: str, overrides=(), timing: bool 
         run_info = {"archsim": __version__, "config": str(config_path), "overrides": list(overrides),
                     "machine": cfg.machine.name, "trace": str(trace_path), "window": list(trace.window),
                     "commands": len(trace.commands)}
+        samples = machine.framebuffer.samples
+        if samples is not None:  # the multisample framebuffer's memory, beside the colour buffers
+            run_info["sample_memory"] = {"samples": samples.n, "positions": [list(p) for p in samples.positions],
+                                         "bytes_per_pixel": samples.bytes_per_pixel,
+                                         "bytes": samples.bytes_per_pixel * samples.width * samples.height}
         write_text(results.path("stats.json"), stats.to_json(run_info))
         write_text(results.path("stats.txt"), to_text(stats.document(run_info)))
         header = (f"archsim {__version__}: resolved config of {config_path}"
@@ -65,8 +70,13 @@ def summary(cfg, trace, stats, out: Path, frames: list[str]) -> str:
         lines.append(f"  geometry    {totals['geometry_engine.vertices']} vertices, "
                      f"{totals['poly_engine.triangles_set_up']} triangles set up "
                      f"({totals['geometry_engine.clipped']} clipped, {totals['vertex_reorganizer.culled']} culled)")
-        lines.append(f"  fragments   {sum(frags)} ({passed} passed), per span processor "
-                     + " ".join(str(f) for f in frags))
+        if "multisample.samples_covered" in totals:  # the image engines' counts are of samples
+            lines.append(f"  fragments   {sum(frags)} ({totals['multisample.samples_covered']} samples covered at "
+                         f"{cfg.raster.samples} per pixel, {passed} passed), per span processor "
+                         + " ".join(str(f) for f in frags))
+        else:
+            lines.append(f"  fragments   {sum(frags)} ({passed} passed), per span processor "
+                         + " ".join(str(f) for f in frags))
     if "accumulation_buffer.accumulate_ops" in totals:
         ops = [(op, totals[f"accumulation_buffer.{op}_ops"], totals[f"accumulation_buffer.{op}_pixels"])
                for op in ("clear", "accumulate", "clear_accumulate", "load", "add", "mult", "return", "convolve")]
@@ -82,6 +92,11 @@ def summary(cfg, trace, stats, out: Path, frames: list[str]) -> str:
         notice = precision_notice(cfg, trace)
         if notice:
             lines.append(f"  notice      {notice}")
+    if "multisample.resolves" in totals:
+        lines.append(f"  multisample {cfg.raster.samples} samples per pixel, {totals['multisample.resolves']} resolves of "
+                     f"{totals['multisample.resolve_pixels']} pixels; sample memory read "
+                     f"{_bytes(totals['multisample.sample_bytes_read'])}, written "
+                     f"{_bytes(totals['multisample.sample_bytes_written'])}")
     lines.append(f"  {'memory':<10}  {'read':>10}  {'written':>10}")
     for mem in ("colour", "depth", "stencil", "accum"):
         r, wr = totals[f"memory.{mem}.bytes_read"], totals[f"memory.{mem}.bytes_written"]

@@ -4,7 +4,8 @@ Numba compiles a kernel the first time it is called with a new signature and kee
 in __pycache__ beside the source (cache=True); every later process loads it in milliseconds. A first
 run on an empty cache compiles what that run needs (the fragment path's builds are the bulk of it);
 warmup compiles every build the runs, sweeps and reports use, in one process, by running a small
-workload made for it: the run path on each machine config (the project's configs/ when they are
+workload made for it: the run path on each machine config (the project's configs/, the multisample
+reality-engine.toml among them, when they are
 there, else the built-in defaults), on a large window and a small one (the parallel and serial
 builds), and the ground truth of the antialias scenes (box and Gaussian filters, exact and sampled).
 A second warmup finds everything cached and takes seconds.
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-CONFIGS = ("vgx.toml", "vgx-base.toml", "gl-mesa.toml")
+CONFIGS = ("vgx.toml", "vgx-base.toml", "gl-mesa.toml", "reality-engine.toml")
 
 
 def _write_trace(path: Path, size: int, mesh: int, convolve: bool) -> None:
@@ -83,7 +84,8 @@ def warmup(configs: list[str] | None = None, log=print) -> int:
                 _write_trace(path, size, mesh, convolve)
                 traces.setdefault(convolve, []).append(read_trace(path))
         for name, cfg in machines:
-            for trace in traces[cfg.accum.arithmetic == "fixed"]:
+            # accum_convolve: the fixed arithmetic has it, Mesa's has not, a multisample framebuffer not yet
+            for trace in traces[cfg.accum.arithmetic == "fixed" and cfg.raster.samples == 1]:
                 Machine(cfg, trace).run(lambda index, rgba: None)
             log(f"archsim warmup: {name}: the run path ready ({time.perf_counter() - t0:.0f} s)")
     for scene in ("checkerboard", "polygons"):  # exact and sampled ground truth

@@ -194,7 +194,7 @@ def small_traces(draw):
     """Commands of a random 12x12 trace: triangles, clears, accumulation ops, pixel writes, state."""
     cmds = []
     for _ in range(draw(st.integers(1, 5))):
-        kind = draw(st.sampled_from(["tris", "tris", "clear", "accum", "pixels", "state"]))
+        kind = draw(st.sampled_from(["tris", "tris", "clear", "accum", "pixels", "state", "resolve"]))
         if kind == "tris":
             n = 3 * draw(st.integers(1, 2))
             pos = np.array([[draw(coords), draw(coords), draw(st.sampled_from([0.0, 0.5]))] for _ in range(n)])
@@ -207,6 +207,8 @@ def small_traces(draw):
             img = np.full((draw(st.integers(1, 3)), draw(st.integers(1, 5)), 4), 200, np.uint8)
             cmds.append(("disable", "depth_test"))  # pixel rectangles take no per-fragment operations
             cmds.append(("draw_pixels", draw(st.integers(0, 10)), draw(st.integers(0, 10)), img))
+        elif kind == "resolve":  # a multisample framebuffer's (a command's time without one)
+            cmds.append(("resolve",))
         else:
             cmds.append(draw(st.sampled_from([("enable", "depth_test"), ("disable", "depth_test"),
                                               ("shade_model", "flat")])))
@@ -226,10 +228,12 @@ def recorded_run(tmp_path, cmds, overrides):
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(small_traces(), st.lists(st.integers(1, 4), min_size=5, max_size=5), st.sampled_from(["hardware", "software"]))
-def test_random_traces_chunked_timing_equals_the_stepped_reference(tmp_path, cmds, depths, accum):
+@given(small_traces(), st.lists(st.integers(1, 4), min_size=5, max_size=5), st.sampled_from(["hardware", "software"]),
+       st.sampled_from([1, 4]))
+def test_random_traces_chunked_timing_equals_the_stepped_reference(tmp_path, cmds, depths, accum, samples):
     overrides = SLOW_CLOCKS + [f"{u}.fifo_depth={d}" for u, d in zip(FIFOS, depths)]
     overrides += ["accum.implementation=software"] if accum == "software" else []
+    overrides += [f"raster.samples={samples}"]  # 4: each fragment's image engine time from its covered samples
     note(repr(cmds))
     machine, stats = recorded_run(tmp_path, cmds, overrides)
     net = machine.timing.recorded_network()
