@@ -1,7 +1,8 @@
 """Sub-pixel sample patterns: where in (or around) the pixel each pass of an accumulation samples.
 
 A pattern is an (n, 2) float64 array of offsets in pixels, x then y, from the pixel's centre: the
-pixel is [-0.5, 0.5)^2. A pass rendered with subpixmap(..., dx, dy) (appendix A) moves the image by
+pixel is [-0.5, 0.5)^2 (multisample's offsets, the negated positions of a subpixel grid that starts
+at the pixel's lower left corner, lie in (-0.5, 0.5]^2). A pass rendered with subpixmap(..., dx, dy) (appendix A) moves the image by
 (dx, dy) pixels, so each pixel samples the scene at offset -(dx, dy) from its centre; the filters are
 symmetric, so a pattern and its negation serve alike (filters.convolution_kernel says which sign it
 takes). Every pattern lies in the pixel except gaussian(), whose samples spread over its
@@ -17,6 +18,8 @@ seed gives the same pattern on every run of one numpy build.
 - uniform_random(n, seed): n independent uniform points.
 - gaussian(n, seed, sigma): Gaussian-distributed offsets for importance sampling (section 3.4's
   second way), truncated to the radius.
+- multisample(n): the multisample framebuffer's built-in sample positions (raster.sample_positions
+  = ""), so that n accumulated passes sample where n-sample multisample does.
 
 strata(n): n equal-area cells for any n. ny = the integer nearest sqrt(n) rows, bottom to top; row r
 holds k_r = floor((r + 1) n / ny) - floor(r n / ny) cells (the n cells spread evenly over the rows),
@@ -245,8 +248,9 @@ def gaussian(n: int, seed: int, sigma: float = SIGMA, radius: float = RADIUS, ba
     n = check_int("n", n, 1)
     sigma = check_positive("sigma", sigma)
     radius = check_positive("radius", radius)
-    if base == "gaussian" or base not in PATTERNS:
-        raise GeneratorError(f"base must be one of {', '.join(b for b in sorted(PATTERNS) if b != 'gaussian')}, "
+    if base in ("gaussian", "multisample") or base not in PATTERNS:  # (multisample: a fixed table, few counts)
+        raise GeneratorError(f"base must be one of "
+                             f"{', '.join(b for b in sorted(PATTERNS) if b not in ('gaussian', 'multisample'))}, "
                              f"got {base!r}")
     u = PATTERNS[base](n, seed) + 0.5  # the base pattern's cumulative probabilities, in [0, 1)
     return _truncated_gaussian_quantile(u, sigma, radius)
@@ -297,6 +301,27 @@ def _shape(n: int, nx, ny) -> tuple[int, ...]:
     return (nx, ny)
 
 
+def multisample(n: int, seed: int) -> np.ndarray:
+    """The multisample framebuffer's built-in sample positions for n samples (DEFAULT_SAMPLE_POSITIONS of
+    archsim/core/config.py, (x, y) subpixels of the 8x8 grid from the pixel's lower left corner) as
+    pass offsets: p_i = (1/2 - x_i / 8, 1/2 - y_i / 8), so that pass i, whose pixels sample the scene at
+    -p_i from their centres, samples where multisample sample i does. n passes of this pattern on a
+    point-sampled machine and n samples per pixel on a multisample one (raster.samples = n with the
+    built-in table) see the same points (tests/units/test_multisample.py shows they agree exactly on a
+    flat scene). n = 1 is the pixel centre; other counts without a table are errors. The seed is
+    unused (the table is fixed)."""
+    from archsim.core.config import DEFAULT_SAMPLE_POSITIONS
+
+    n = check_int("n", n, 1)
+    check_int("seed", seed, 0)
+    if n == 1:
+        return np.zeros((1, 2))
+    if n not in DEFAULT_SAMPLE_POSITIONS:
+        raise GeneratorError(f"pattern 'multisample' has tables for {', '.join(map(str, DEFAULT_SAMPLE_POSITIONS))} "
+                             f"samples (and 1, the centre), not {n}")
+    return np.array([(0.5 - x / 8, 0.5 - y / 8) for x, y in DEFAULT_SAMPLE_POSITIONS[n]], np.float64)
+
+
 # Every entry is called as f(n, seed, **options); make() checks the options against its signature.
 PATTERNS = {
     "regular": _regular,
@@ -304,6 +329,7 @@ PATTERNS = {
     "jittered": _jittered,
     "random": uniform_random,
     "gaussian": gaussian,
+    "multisample": multisample,
 }
 
 

@@ -38,9 +38,14 @@ def inside(p: np.ndarray, half: float = 0.5) -> bool:
 @settings(max_examples=60)
 @given(st.sampled_from(sorted(P.PATTERNS)), st.integers(1, 40), st.integers(0, 2**32))
 def test_every_pattern_has_its_shape_range_and_seed(name, n, seed):
+    if name == "multisample":  # a table per sample count (multisample's own test below)
+        n = (1, 2, 4, 8, 16)[n % 5]
     p = P.make(name, n, seed)
     assert p.shape == (n, 2) and p.dtype == np.float64
-    assert inside(p, RADIUS if name == "gaussian" else 0.5)
+    if name == "multisample":  # sampling at -p, on the subpixel grid from the pixel's corner: p in (-1/2, 1/2]
+        assert inside(-p)
+    else:
+        assert inside(p, RADIUS if name == "gaussian" else 0.5)
     assert np.array_equal(p, P.make(name, n, seed))  # deterministic
     # Relaxations of few points reach the same optimum from many starts (n = 2: one of two diagonals).
     if name in RANDOM and not (name == "relaxation" and n <= 5):
@@ -282,7 +287,7 @@ def test_discrepancy_is_at_least_half_over_n_and_at_most_one(n, seed):
 
 
 def test_make_rejects_unknown_names_with_the_known_ones():
-    with pytest.raises(ValueError, match=r"unknown pattern 'poisson'.*known: gaussian, jittered, random, "
+    with pytest.raises(ValueError, match=r"unknown pattern 'poisson'.*known: gaussian, jittered, multisample, random, "
                                          r"regular, relaxation"):
         P.make("poisson", 4)
     with pytest.raises(ValueError, match=r"did you mean 'relaxation'"):
@@ -321,7 +326,7 @@ def test_bad_counts_seeds_and_shapes_are_errors(call):
 
 @pytest.mark.parametrize("name", sorted(P.PATTERNS))
 def test_save_and_load_round_trip_exactly(tmp_path, name):
-    p = P.make(name, 23, 9)
+    p = P.make(name, 16 if name == "multisample" else 23, 9)
     path = tmp_path / f"{name}.npz"
     P.save(p, path)
     q = P.load(path)
@@ -343,3 +348,15 @@ def test_plot_writes_a_png(tmp_path, name):
     P.plot(P.make(name, 16, 1), path, name=name)
     data = path.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 1000
+
+
+def test_the_multisample_pattern_samples_where_the_multisample_framebuffer_does():
+    """Pass i's pixels sample at -p_i from their centres: (x_i, y_i) / 8 pixels from the lower left corner."""
+    from archsim.core.config import DEFAULT_SAMPLE_POSITIONS
+
+    for n, table in DEFAULT_SAMPLE_POSITIONS.items():
+        p = P.make("multisample", n)
+        assert np.array_equal(0.5 - p, np.array(table) / 8)
+    assert np.array_equal(P.make("multisample", 1), np.zeros((1, 2)))
+    with pytest.raises(GeneratorError, match="has tables for 2, 4, 8, 16 samples"):
+        P.make("multisample", 3)
