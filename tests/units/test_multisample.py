@@ -280,3 +280,36 @@ def test_bad_multisample_configs_say_which_key(overrides, message):
     with pytest.raises(ConfigError, match=message) as e:
         load_config(VGX, overrides)
     assert "--set raster." in str(e.value) or "geometry.subpixel_bits" in str(e.value)
+
+
+def test_the_antialias_generator_writes_a_multisample_pass_without_accumulation(tmp_path):
+    """accumulate = false: one pass, no accumulation op, the swap's resolve the only filter; refused with
+    more than one pass (the option says which)."""
+    from archsim.generators import GeneratorError
+    from archsim.generators.antialias import write_antialias
+
+    path = tmp_path / "ms.jsonl"
+    write_antialias(path, scene="polygons", size=32, samples=1, accumulate=False, pattern="multisample")
+    names = [c.name for c in read_trace(path).commands]
+    assert "accum" not in names and names.count("draw_elements") == 1 and names[-1] == "swap"
+    with pytest.raises(GeneratorError, match="accumulate applies to samples 1 only"):
+        write_antialias(tmp_path / "bad.jsonl", scene="polygons", size=32, samples=4, accumulate=False)
+
+
+def test_multisample_and_accumulation_of_the_polygons_agree_to_the_documented_rounding(tmp_path):
+    """Figures 2 and 3's polygons (overlapping, flat-shaded, depth-tested, slivers): 4-sample
+    multisample against 4 accumulated passes at the same positions (pattern multisample). The scene has
+    depth complexity, so per-sample z (exact at the sample) and a pass's z (iterated along its span)
+    could decide an overlap differently; on this scene they do not, and the images are equal."""
+    from archsim.generators.antialias import write_antialias
+
+    # (pattern multisample's one point is the pixel centre; the default pattern, jittered, would move it)
+    write_antialias(tmp_path / "ms.jsonl", scene="polygons", size=64, samples=1, accumulate=False, pattern="multisample")
+    write_antialias(tmp_path / "acc.jsonl", scene="polygons", size=64, samples=4, pattern="multisample")
+    images = []
+    for name, overrides in (("ms.jsonl", ["raster.samples=4"]), ("acc.jsonl", [])):
+        m = Machine(load_config(VGX, overrides), read_trace(tmp_path / name), timing=False)
+        frames = []
+        m.run(lambda i, rgba: frames.append(rgba.copy()))
+        images.append(frames[-1])
+    assert np.array_equal(images[0], images[1])
