@@ -86,11 +86,11 @@ class AntialiasOptions(O.Common):
                                    "horizon at 256 pixels", min=1, max=S.MAX_SQUARES, when=("scene", "checkerboard"))
     iterations: int | None = O.iterations("the relaxation pattern")
     seed: int = O.seed("seed of the random sample pattern")
-    accumulate: bool | None = O.option(None, "-", "false: the one pass drawn straight into the colour buffer and "
-                                       "swapped, with no accumulation op: a multisample framebuffer's single pass "
-                                       "(the machine's raster.samples gives its samples) at the pattern's one point (the pixel "
-                                       "centre for multisample, regular and relaxation); not given: every pass "
-                                       "accumulated, as for any number of passes", when=("samples", 1))
+    single_pass: bool | None = O.option(None, "-", "true: the one pass drawn straight into the colour buffer and "
+                                        "swapped, with no accumulation op: a multisample framebuffer's pass (the "
+                                        "machine's raster.samples gives its samples), at the pattern's one point (the "
+                                        "pixel centre for multisample, regular and relaxation); not given: every pass "
+                                        "accumulated, as for any number of passes", when=("samples", 1))
 
 
 # ------------------------------------------------------------------------------ accumulation format
@@ -338,8 +338,8 @@ def write_antialias(path, scene: str | S.Scene | None = None, *, scene_options: 
         w.cmd("clear", ["color", "depth"])
         draw(w, sc)
 
-    if o.accumulate is False:  # one pass, no accumulation (a multisample framebuffer resolves it at the swap)
-        meta.update(weights=[], return_scale=None, weight_rule="none: the pass is not accumulated", accumulate=False)
+    if o.single_pass:  # one pass, no accumulation (a multisample framebuffer resolves it at the swap)
+        meta.update(weights=[], return_scale=None, weight_rule="none: the pass is not accumulated", single_pass=True)
         with TraceWriter(Path(path), (o.size, o.size), description=desc + ", not accumulated", meta=meta) as w:
             begin_trace(w, sc, o.size)
             one_pass(w, 0)

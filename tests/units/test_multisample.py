@@ -283,17 +283,17 @@ def test_bad_multisample_configs_say_which_key(overrides, message):
 
 
 def test_the_antialias_generator_writes_a_multisample_pass_without_accumulation(tmp_path):
-    """accumulate = false: one pass, no accumulation op, the swap's resolve the only filter; refused with
+    """single_pass = true: one pass, no accumulation op, the swap's resolve the only filter; refused with
     more than one pass (the option says which)."""
     from archsim.generators import GeneratorError
     from archsim.generators.antialias import write_antialias
 
     path = tmp_path / "ms.jsonl"
-    write_antialias(path, scene="polygons", size=32, samples=1, accumulate=False, pattern="multisample")
+    write_antialias(path, scene="polygons", size=32, samples=1, single_pass=True, pattern="multisample")
     names = [c.name for c in read_trace(path).commands]
     assert "accum" not in names and names.count("draw_elements") == 1 and names[-1] == "swap"
-    with pytest.raises(GeneratorError, match="accumulate applies to samples 1 only"):
-        write_antialias(tmp_path / "bad.jsonl", scene="polygons", size=32, samples=4, accumulate=False)
+    with pytest.raises(GeneratorError, match="single_pass applies to samples 1 only"):
+        write_antialias(tmp_path / "bad.jsonl", scene="polygons", size=32, samples=4, single_pass=True)
 
 
 def test_multisample_and_accumulation_of_the_polygons_agree_to_the_documented_rounding(tmp_path):
@@ -304,7 +304,7 @@ def test_multisample_and_accumulation_of_the_polygons_agree_to_the_documented_ro
     from archsim.generators.antialias import write_antialias
 
     # (pattern multisample's one point is the pixel centre; the default pattern, jittered, would move it)
-    write_antialias(tmp_path / "ms.jsonl", scene="polygons", size=64, samples=1, accumulate=False, pattern="multisample")
+    write_antialias(tmp_path / "ms.jsonl", scene="polygons", size=64, samples=1, single_pass=True, pattern="multisample")
     write_antialias(tmp_path / "acc.jsonl", scene="polygons", size=64, samples=4, pattern="multisample")
     images = []
     for name, overrides in (("ms.jsonl", ["raster.samples=4"]), ("acc.jsonl", [])):

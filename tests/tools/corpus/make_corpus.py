@@ -84,6 +84,10 @@ def traces() -> None:
     run_trace("line-number", ["3"], ["2: expected a command"])
     run_trace("line-name-number", [[3, 1]], ["2: expected a command name"])
     run_trace("unknown-command", [["viewprot", 0, 0, 1, 1]], ["2: unknown command 'viewprot' (did you mean 'viewport'?)"])
+    run_trace("resolve-argument", [["resolve", 1]], ["2: resolve: expected 0 arguments (none), got 1"])
+    run_trace("convolve-multisample", [["clear", ["accum"]], ["accum_convolve", [0, 0, 0, 0, 1, 0, 0, 0, 0]]],
+              ["3: accum_convolve: accum_convolve reads its pixels' neighbours", "(raster.samples = 4)"],
+              config="{root}/configs/reality-engine.toml")
     run_trace("nan-constant", ['["translate", NaN, 0, 0]'], ["2: not valid JSON: NaN is not a number"])
     run_trace("infinity-constant", ['["translate", Infinity, 0, 0]'], ["2: not valid JSON: Infinity"])
     run_trace("overflowing-float-literal", ['["translate", 1e400, 0, 0]'], ["2: translate: argument 1 (x): expected a finite number"])
@@ -319,6 +323,13 @@ def config_cases() -> None:
     cfg("inherits-bad-parent", "", ["syntax.toml:3:8: not valid TOML"], prefix='inherits = "syntax.toml"\n')
     cfg("colour-frac-bits", "[accum]\ncolour_frac_bits = 9\n", ["colour-frac-bits.toml:3: accum.colour_frac_bits: must leave room"])
     cfg("mesa-bits", "[accum]\narithmetic = \"mesa-float32\"\nbits = 24\n", ["mesa-bits.toml:4: accum.bits: must be 16"])
+    cfg("samples-positions-count", "[raster]\nsamples = 4\nsample_positions = \"1,1 2,2\"\n",
+        ["samples-positions-count.toml:4: raster.sample_positions: has 2 positions for samples = 4"])
+    cfg("samples-positions-grid", "[raster]\nsamples = 2\nsample_positions = \"1,1 8,0\"\n",
+        ["samples-positions-grid.toml:4: raster.sample_positions: (8, 0) is outside the pixel's 8x8 subpixel grid"])
+    cfg("samples-positions-text", "[raster]\nsamples = 2\nsample_positions = \"1;1 2,2\"\n",
+        ["samples-positions-text.toml:4: raster.sample_positions: position 1 is '1;1'"])
+    cfg("samples-no-table", "[raster]\nsamples = 3\n", ["samples-no-table.toml:3: raster.samples: no built-in table"])
     cfg("slope-headroom", "[geometry]\nsubpixel_bits = 8\n[raster]\niter_frac_bits = 16\n", ["slope-headroom.toml:5: geometry.subpixel_bits + raster.iter_frac_bits"])
     text("configs/not-utf8.toml", b"[accum]\nbits = 16 # \xff\xfe\n")
     case("config-not-utf8", ["run", "{corpus}/configs/not-utf8.toml", "{root}/traces/calib-clear.jsonl", "-o", "{out}"], ["not-utf8.toml: cannot read config"])
