@@ -313,3 +313,62 @@ def test_multisample_and_accumulation_of_the_polygons_agree_to_the_documented_ro
         m.run(lambda i, rgba: frames.append(rgba.copy()))
         images.append(frames[-1])
     assert np.array_equal(images[0], images[1])
+
+
+def test_stencil_is_per_sample(tmp_path):
+    """A triangle that writes only stencil marks its covered samples; a full-window quad drawn where the
+    stencil is 1 then colours exactly those samples, so the image equals drawing the triangle itself."""
+    tri = ((3.0, 2.0), (29.0, 9.0), (11.0, 30.0))
+
+    def triangle(w):
+        w.cmd("begin", "triangles")
+        for x, y in tri:
+            w.cmd("vertex", x, y)
+        w.cmd("end")
+
+    def stencilled(w):
+        _ortho(w)
+        w.cmd("clear", ["color", "stencil"])
+        w.cmd("enable", "stencil_test")
+        w.cmd("stencil_func", "always", 1, 255)
+        w.cmd("stencil_op", "keep", "keep", "replace")
+        w.cmd("color_mask", False, False, False, False)
+        triangle(w)
+        w.cmd("color_mask", True, True, True, True)
+        w.cmd("stencil_func", "equal", 1, 255)
+        w.cmd("stencil_op", "keep", "keep", "keep")
+        w.cmd("color", 1.0, 0.5, 0.25)
+        w.cmd("begin", "quads")
+        for x, y in ((0.0, 0.0), (32.0, 0.0), (32.0, 32.0), (0.0, 32.0)):
+            w.cmd("vertex", x, y)
+        w.cmd("end")
+        w.cmd("swap")
+
+    def direct(w):
+        _ortho(w)
+        w.cmd("clear", ["color"])
+        w.cmd("color", 1.0, 0.5, 0.25)
+        triangle(w)
+        w.cmd("swap")
+
+    a, _ = _run(tmp_path, "s.jsonl", stencilled, ["raster.samples=8"])
+    b, _ = _run(tmp_path, "d.jsonl", direct, ["raster.samples=8"])
+    assert np.array_equal(a[-1], b[-1])
+    partial = (b[-1][..., 0] > 0) & (b[-1][..., 0] < 255)
+    assert partial.sum() > 10  # the edges are resolved: the test sees per-sample stencil, not per-pixel
+
+
+def test_draw_pixels_writes_every_sample_and_returns_through_the_resolve_unchanged(tmp_path):
+    rng = np.random.default_rng(5)
+    image = rng.integers(0, 256, (7, 9, 4), dtype=np.uint8)
+
+    def build(w):
+        _ortho(w)
+        w.cmd("clear", ["color"])
+        w.cmd("draw_pixels", 3, 4, image)
+        w.cmd("swap")
+
+    frames, m = _run(tmp_path, "p.jsonl", build, ["raster.samples=16"])
+    assert np.array_equal(frames[-1][4:11, 3:12], image)  # the mean of 16 equal values is the value
+    samples = m.framebuffer.samples.colour.reshape(H, W, 16, 4)
+    assert np.array_equal(samples[4:11, 3:12], np.repeat(image[:, :, None], 16, axis=2))
