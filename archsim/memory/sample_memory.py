@@ -42,7 +42,8 @@ class MultisampleWork(WorkRecord):
     empty_fragments: int = counter("fragments", "pixels inside a multisample span with no sample covered (iterated, "
                                    "nothing tested or written)")
     samples_covered: int = counter("samples", "covered samples of the fragments, each tested against its own z and "
-                                   "stencil")
+                                   "stencil (the image engines' fragment counters count these: a covered sample is "
+                                   "one fragment's tests and writes)")
     samples_passed: int = counter("samples", "covered samples that passed every test")
     sample_runs: int = counter("runs", "each sample's covered runs the area engine walked (one walk per sample)")
     resolves: int = counter("commands", "resolves (resolve commands and swaps)")

@@ -275,6 +275,8 @@ def test_resolve_command_is_a_command_on_a_point_sampled_machine_and_takes_no_ar
     (["raster.sample_positions=\"1,1\""], "needs samples > 1"),
     (["raster.samples=4", "geometry.subpixel_bits=2"], "needs geometry.subpixel_bits >= 3"),
     (["raster.samples=17"], "expected a value in"),
+    (["raster.samples=4", "raster.interpolation=llvmpipe", "geometry.window_transform=llvmpipe"],
+     "raster.samples > 1 needs raster.interpolation"),
 ])
 def test_bad_multisample_configs_say_which_key(overrides, message):
     with pytest.raises(ConfigError, match=message) as e:
