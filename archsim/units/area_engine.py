@@ -243,7 +243,14 @@ def sample_spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int
     exact integer, so each sample's runs are edge_walk's on the translated corners. Headroom: the
     translation is below S/2 <= 2**7 subpixels, so the corners stay below 2**17 + 2**7 < 2**18 in
     magnitude and edge_walk's per-line term M below 2**38 (poly_engine HEADROOM bounds it by 2**37
-    for 2**17), far inside int64."""
+    for 2**17), far inside int64.
+
+    Work: spans and fragments count the multisample spans and their pixels; columns_stepped (or
+    rows_stepped) is the most any one sample's walk stepped (each sample's walk steps the lines its
+    sample's x crosses the triangle's extent at, which differ by at most one between samples). The
+    timing model costs a multisample span as one span (area_engine.span_cycles): where RealityEngine
+    computes its coverage masks and what a sample costs there is not in this project's sources, an
+    estimate that puts the per-sample work in the image engines (image_engine.sample_cycles)."""
     check_matches(setup, cfg_raster, "area engine")
     if subpixel_bits != setup.subpixel_bits:
         raise ValueError(f"area engine: subpixel_bits {subpixel_bits} differs from the setup's "

@@ -115,18 +115,24 @@ def sample_tables(draw):
     return tuple(draw(st.lists(st.sampled_from(grid), min_size=2, max_size=16, unique=True)))
 
 
+rasters = st.tuples(st.sampled_from(["vertical", "horizontal"]), st.sampled_from(["bottom-left", "top-left",
+                                                                                  "left-bottom"]))
+
+
 @settings(max_examples=25, deadline=None)
-@given(scenes(), sample_tables())
-def test_multisample_equals_accumulated_passes_at_the_same_positions(scene, positions):
+@given(scenes(), sample_tables(), rasters)
+def test_multisample_equals_accumulated_passes_at_the_same_positions(scene, positions, raster):
     N = len(positions)
+    machine = [f"raster.span_direction={raster[0]}", f"raster.tie_rule={raster[1]}"]  # either walk, any fair rule
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        frames, ms = _run(tmp, "ms.jsonl", lambda w: (_ortho(w), _scene(w, scene), w.cmd("swap")), _overrides(positions))
+        frames, ms = _run(tmp, "ms.jsonl", lambda w: (_ortho(w), _scene(w, scene), w.cmd("swap")),
+                          _overrides(positions) + machine)
         samples = ms.framebuffer.samples.colour.reshape(H, W, N, 4)
         passes = []
         for i, (ox, oy) in enumerate(positions):
             dx, dy = (S / 2 - ox) / S, (S / 2 - oy) / S  # puts sample i where the pixel centre samples
-            f, _ = _run(tmp, f"p{i}.jsonl", lambda w: (_ortho(w, dx, dy), _scene(w, scene), w.cmd("swap")))
+            f, _ = _run(tmp, f"p{i}.jsonl", lambda w: (_ortho(w, dx, dy), _scene(w, scene), w.cmd("swap")), machine)
             passes.append(f[-1])
             assert np.array_equal(samples[:, :, i], f[-1]), f"sample {i} at {(ox, oy)} differs from its pass"
 
@@ -138,7 +144,7 @@ def test_multisample_equals_accumulated_passes_at_the_same_positions(scene, posi
             w.cmd("accum", "return", 1.0 / N)
             w.cmd("swap")
 
-        acc, _ = _run(tmp, "acc.jsonl", accumulated)
+        acc, _ = _run(tmp, "acc.jsonl", accumulated, machine)
     total = np.sum(passes, axis=0, dtype=np.int64)
     want = round_div(total, N, Rounding.NEAREST_AWAY)
     assert np.array_equal(frames[-1], want)  # the resolve
