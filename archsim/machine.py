@@ -75,6 +75,11 @@ class Machine:
             records.update(self.chain.records())
         records.update({f"memory.{name}": rec for name, rec in self.traffic.buffers.items()})
         self.stats = StatsCollector(records)
+        samples = self.framebuffer.samples
+        if samples is not None:  # the multisample framebuffer's memory, beside the colour buffers, in stats.json's run
+            self.stats.machine_info["sample_memory"] = {
+                "samples": samples.n, "positions": [list(p) for p in samples.positions],
+                "bytes_per_pixel": samples.bytes_per_pixel, "bytes": samples.bytes_per_pixel * width * height}
         self.timing = PipelineTiming(config) if timing else NoTiming()
         self._actions: dict[str, Callable[[Command], Record]] = {name: getattr(self, m) for name, m in ACTIONS.items()}
 

@@ -107,6 +107,7 @@ class StatsCollector:
         self.timing_totals: dict = {}
         self.timing_schema: dict = {}
         self.clock_mhz = 0.0
+        self.machine_info: dict = {}  # what the machine adds to stats.json's run (its sample memory, if any)
 
     def add_timing(self, frames: list[tuple[dict, list[dict], list]], totals: dict, schema: dict,
                    clock_mhz: float, draw_columns: tuple[str, ...] = ()) -> None:
@@ -145,7 +146,7 @@ class StatsCollector:
     def document(self, run: dict) -> dict:
         """stats.json as a dict: the run, the schema, the totals and the frames."""
         timing = {"time_base_mhz": self.clock_mhz} if self.timing_totals else {"timing": "off"}
-        return {"format": STATS_FORMAT, "version": STATS_VERSION, "run": {**run, **timing},
+        return {"format": STATS_FORMAT, "version": STATS_VERSION, "run": {**run, **self.machine_info, **timing},
                 "schema": self.schema(), "totals": {**self.totals(), **self.timing_totals}, "frames": self.frames}
 
     def to_json(self, run: dict) -> str:

@@ -33,11 +33,6 @@ def run(config_path: str, trace_path: str, out: str, overrides=(), timing: bool 
         run_info = {"archsim": __version__, "config": str(config_path), "overrides": list(overrides),
                     "machine": cfg.machine.name, "trace": str(trace_path), "window": list(trace.window),
                     "commands": len(trace.commands)}
-        samples = machine.framebuffer.samples
-        if samples is not None:  # the multisample framebuffer's memory, beside the colour buffers
-            run_info["sample_memory"] = {"samples": samples.n, "positions": [list(p) for p in samples.positions],
-                                         "bytes_per_pixel": samples.bytes_per_pixel,
-                                         "bytes": samples.bytes_per_pixel * samples.width * samples.height}
         write_text(results.path("stats.json"), stats.to_json(run_info))
         write_text(results.path("stats.txt"), to_text(stats.document(run_info)))
         header = (f"archsim {__version__}: resolved config of {config_path}"

@@ -233,6 +233,10 @@ def test_sample_memory_traffic_and_size_are_counted(tmp_path):
     assert t4["multisample.resolves"] == 1 and t4["multisample.resolve_pixels"] == px
     assert t4["multisample.sample_bytes_written"] == px * 4 * (4 + 3 + 1)
     assert four.framebuffer.samples.bytes_per_pixel == 4 * (4 + 3 + 1)
+    run = four.stats.document({})["run"]["sample_memory"]  # in stats.json's run, for archsim run and sweeps
+    assert run == {"samples": 4, "positions": [[1, 5], [3, 1], [5, 7], [7, 3]], "bytes_per_pixel": 32,
+                   "bytes": 32 * px}
+    assert "sample_memory" not in one.stats.document({})["run"]
     assert t1["memory.colour.bytes_written"] == px * 4
 
 
