@@ -63,6 +63,15 @@ CHECKS = (
                      "host.memory_bytes_per_cycle=1e9")),
     Check("GT/GTX lit 4-sided polygons", "gt.toml", "calib-quads-lit.jsonl", 100_000, "polygons/s",
           "Akeley & Jermoluk 1988 (configs/SOURCES.md)", "poly_engine.triangles_set_up", scale=0.5),
+    # RealityEngine's antialiased rates, with its multisample framebuffer (4 samples per pixel: the sample
+    # count behind the published rates is not given, configs/reality-engine.toml); each frame's resolve
+    # is in the time
+    Check("RealityEngine flat-shaded z-buffered antialiased meshed triangles", "reality-engine.toml",
+          "calib-mesh-flat.jsonl", 1_100_000, "triangles/s", "pstech/33 (configs/SOURCES.md)",
+          "poly_engine.triangles_set_up"),
+    Check("RealityEngine lit Gouraud z-buffered antialiased meshed triangles (textured in the source; archsim "
+          "has no texture)", "reality-engine.toml", "calib-mesh-lit.jsonl", 600_000, "triangles/s",
+          "pstech/33 (configs/SOURCES.md)", "poly_engine.triangles_set_up"),
 )
 
 
@@ -228,8 +237,8 @@ def report(plot: Path | None = None) -> str:
     from archsim.analysis.report import headline_markdown
 
     measured = [(c, measure(c)) for c in CHECKS]
-    curves = {config: size_curve(config) for config in ("vgx.toml", "vgx-base.toml", "gt.toml")}
-    fits = [passes_study(config) for config in ("vgx.toml", "vgx-base.toml")]
+    curves = {config: size_curve(config) for config in ("vgx.toml", "vgx-base.toml", "gt.toml", "reality-engine.toml")}
+    fits = [passes_study(config) for config in ("vgx.toml", "vgx-base.toml", "reality-engine.toml")]
     lines = ["# Calibration of the shipped configs", "",
              "Made by `python -m archsim.tools.calibration -o reports/calibration.md`; checked by "
              "tests/tools/test_calibration.py. The traces are made by `python traces/make_calibration.py`, which "
