@@ -295,7 +295,7 @@ PRIMS = ["triangles", "triangle_strip", "triangle_fan", "quads", "quad_strip", "
                                 st.sampled_from(["none", "translate", "push-rotate-pop", "colour", "normal",
                                                  "projection", "shading"]),
                                 st.integers(0, 2**32 - 1), st.booleans()), min_size=2, max_size=7),
-       config=st.sampled_from(["vgx.toml", "gl-mesa.toml"]), cull=st.booleans(), flat=st.booleans(),
+       config=st.sampled_from(["vgx.toml", "gl-mesa.toml", "reality-engine.toml"]), cull=st.booleans(), flat=st.booleans(),
        lit=st.booleans())
 def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(draws, config, cull, flat, lit,
                                                                                 tmp_path_factory):

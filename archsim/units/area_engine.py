@@ -246,8 +246,8 @@ def sample_spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int
     for 2**17), far inside int64.
 
     Work: spans and fragments count the multisample spans and their pixels; columns_stepped (or
-    rows_stepped) is the most any one sample's walk stepped (each sample's walk steps the lines its
-    sample's x crosses the triangle's extent at, which differ by at most one between samples). The
+    rows_stepped) the lines the N samples' walks stepped, all of them (a sum over triangles and
+    samples, so that a batch of draw calls counts what its calls count one by one). The
     timing model costs a multisample span as one span (area_engine.span_cycles): where RealityEngine
     computes its coverage masks and what a sample costs there is not in this project's sources, an
     estimate that puts the per-sample work in the image engines (image_engine.sample_cycles)."""
@@ -267,7 +267,7 @@ def sample_spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int
         else:
             out = edge_walk(setup.y + dy, setup.x + dx, setup.b, setup.a, setup.bias, S, y0, y1, x0, x1)
         runs.append(out[:4])
-        stepped = max(stepped, int(out[4]))
+        stepped += int(out[4])
     row = np.concatenate([r[0] for r in runs])
     line = np.concatenate([r[1] for r in runs])
     if row.size:
