@@ -210,7 +210,7 @@ class Machine:
         try:
             items = self.chain.draw_many([p[1] for p in pending], [p[2] for p in pending], snap)
         except (ValueError, FloatingPointError):
-            # (only a batch of several calls gets here without an error of its own call)
+            # call by call, each after its held commands, until the call that raises (in _guarded)
             for cmd, batch, modelview, before in pending:
                 for c in before:
                     self._time(c, StateChange(), NO_TRAFFIC)

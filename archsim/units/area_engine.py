@@ -174,17 +174,21 @@ def _box(box) -> tuple[int, int, int, int]:
     return tuple(int(b) for b in vals)
 
 
-def spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int, with_start: bool = True) -> Spans:
-    """Walk every set-up triangle over the clip box (half-open pixels) and emit its spans, with their
-    start values unless with_start is False (fragment_path.process computes them itself,
-    as it consumes them, with the same start_value)."""
+def _walk_setup(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int) -> tuple:
+    """What both walks (spans, sample_spans) check and read first: the setup made for this raster
+    config and subpixel grid; the clip box, the subpixels per pixel and whether spans are vertical."""
     check_matches(setup, cfg_raster, "area engine")
     if subpixel_bits != setup.subpixel_bits:
         raise ValueError(f"area engine: subpixel_bits {subpixel_bits} differs from the setup's "
                          f"{setup.subpixel_bits}")
-    x0, y0, x1, y1 = _box(box)
-    S = 1 << setup.subpixel_bits
-    vertical = cfg_raster.span_direction == "vertical"
+    return (*_box(box), 1 << setup.subpixel_bits, cfg_raster.span_direction == "vertical")
+
+
+def spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int, with_start: bool = True) -> Spans:
+    """Walk every set-up triangle over the clip box (half-open pixels) and emit its spans, with their
+    start values unless with_start is False (fragment_path.process computes them itself,
+    as it consumes them, with the same start_value)."""
+    x0, y0, x1, y1, S, vertical = _walk_setup(setup, box, cfg_raster, subpixel_bits)
     if vertical:  # lines are columns (u = x), spans run along y
         u, v, au, av, ub, vb = setup.x, setup.y, setup.a, setup.b, (x0, x1), (y0, y1)
     else:  # lines are rows (u = y), spans run along x
@@ -251,13 +255,7 @@ def sample_spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int
     timing model costs a multisample span as one span (area_engine.span_cycles): where RealityEngine
     computes its coverage masks and what a sample costs there is not in this project's sources, an
     estimate that puts the per-sample work in the image engines (image_engine.sample_cycles)."""
-    check_matches(setup, cfg_raster, "area engine")
-    if subpixel_bits != setup.subpixel_bits:
-        raise ValueError(f"area engine: subpixel_bits {subpixel_bits} differs from the setup's "
-                         f"{setup.subpixel_bits}")
-    x0, y0, x1, y1 = _box(box)
-    S = 1 << setup.subpixel_bits
-    vertical = cfg_raster.span_direction == "vertical"
+    x0, y0, x1, y1, S, vertical = _walk_setup(setup, box, cfg_raster, subpixel_bits)
     N = len(positions)
     runs, stepped = [], 0
     for ox, oy in positions:
