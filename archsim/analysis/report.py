@@ -420,6 +420,8 @@ def error_figures(points: list[Point], base: Path | None = None):
             ax.plot(s, e, ms=4, lw=1.2, **series_style(i),
                     label=f"{label}: slope " + ("(fewer than 4 points)" if fit is None else fit.text())
                     + (f" (theory {theory})" if theory is not None else ""))
+        if not ax.lines:  # no series of two points or more: an empty plot would say nothing
+            continue
         ax.set_xscale("log")
         ax.set_yscale("log")
         plain_log_axis(ax.xaxis)
