@@ -4,8 +4,8 @@ The run loop hands each command to the command decoder (decoder.py: the GL state
 to the unit that executes it: a draw call goes down the draw chain (draw_chain.py: Geometry Engine,
 Vertex Reorganizer, Poly Engine, Area Engine, Span Processors, Image Engines), clears, pixel writes
 and accumulation ops to the box operations on the framebuffer and accumulation memories
-(memory/operations.py); consecutive vertex-array draw calls under one state wait and go down the
-chain as one batch (_flush). Every command gives one work record (core/records.py; a batch of draw
+(memory/operations.py); consecutive draw calls under one state but for the modelview wait and go
+down the chain as one batch (_flush). Every command gives one work record (core/records.py; a batch of draw
 calls one DrawBatch, which the timing model splits into the calls' own rows), which carries
 the bytes its command moved per memory, and the loop hands it to the timing model: `timing.consume`
 is the one place where the functional models and the timing model meet. The machine allocates only
@@ -18,7 +18,6 @@ is numpy or a numba kernel inside the units.
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Callable
 
 import numpy as np
@@ -28,7 +27,7 @@ from archsim.core.errors import TraceError
 from archsim.core.records import NO_TRAFFIC, DrawBatch, Record, Resolve, StateChange, Swap
 from archsim.core.stats import MemoryTraffic, StatsCollector
 from archsim.core.trace import Command, Trace
-from archsim.decoder import BETWEEN_BEGIN_END, SETTERS, Decoder, viewport_problem
+from archsim.decoder import BETWEEN_BEGIN_END, SETTERS, Decoder, DrawSnapshot, viewport_problem
 from archsim.draw_chain import DrawChain
 from archsim.memory.accumulation_buffer import AccumulationBuffer
 from archsim.units.geometry_engine import VertexBatch
@@ -45,7 +44,7 @@ DRAW_COMMANDS = ("begin", "vertex", "draw_arrays", "draw_elements")
 MERGED = ("draw_arrays", "draw_elements")  # and end, the immediate-mode draw call
 MERGE_VERTICES = 1 << 14
 # The commands a unit executes (every other command is the decoder's, decoder.SETTERS): its method here;
-# the vertex-array draw calls (MERGED) go to the draw chain from _flush.
+# the draw calls (MERGED, and end inside begin/end) go to the draw chain from _flush.
 ACTIONS = {"end": "_end", "clear": "_clear",
            "draw_pixels": "_draw_pixels", "draw_raster_pixels": "_draw_raster_pixels", "swap": "_swap", "accum": "_accum", "accum_convolve": "_accum_convolve",
            "resolve": "_resolve"}
@@ -92,10 +91,10 @@ class Machine:
                 "bytes_per_pixel": samples.bytes_per_pixel, "bytes": samples.bytes_per_pixel * width * height}
         self.timing = PipelineTiming(config) if timing else NoTiming()
         self._actions: dict[str, Callable[[Command], Record]] = {name: getattr(self, m) for name, m in ACTIONS.items()}
-        # draw calls waiting to run as one batch (_flush): each with its batch, its modelview and the
+        # draw calls waiting to run as one batch (_flush): each with its batch, its snapshot and the
         # modelview commands (held) between it and the call before
-        self._pending: list[tuple[Command, VertexBatch, np.ndarray, list[Command]]] = []
-        self._pending_snap, self._pending_version, self._pending_sent = None, -1, 0
+        self._pending: list[tuple[Command, VertexBatch, DrawSnapshot, list[Command]]] = []
+        self._pending_version, self._pending_sent = -1, 0
         self._held: list[Command] = []
 
     def _precheck(self) -> None:
@@ -165,8 +164,8 @@ class Machine:
                                   or self._pending_sent + batch.sent > MERGE_VERTICES):
                 self._flush()
             if not self._pending:
-                self._pending_snap, self._pending_version = snap, self.decoder.version
-            self._pending.append((cmd, batch, snap.geometry.modelview, self._held))
+                self._pending_version = self.decoder.version
+            self._pending.append((cmd, batch, snap, self._held))
             self._held, self._pending_sent = [], self._pending_sent + batch.sent
             return
         if self._pending and cmd.name in SETTERS:
@@ -205,17 +204,17 @@ class Machine:
         by call, so that the error names its own call's line."""
         if not self._pending:
             return
-        pending, snap, held = self._pending, self._pending_snap, self._held
-        self._pending, self._pending_snap, self._pending_sent, self._held = [], None, 0, []
-        try:
-            items = self.chain.draw_many([p[1] for p in pending], [p[2] for p in pending], snap)
+        pending, held = self._pending, self._held
+        self._pending, self._pending_sent, self._held = [], 0, []
+        try:  # the first call's snapshot: the others differ from it only in their modelviews
+            items = self.chain.draw_many([p[1] for p in pending], [p[2].geometry.modelview for p in pending],
+                                         pending[0][2])
         except (ValueError, FloatingPointError):
             # call by call, each after its held commands, until the call that raises (in _guarded)
-            for cmd, batch, modelview, before in pending:
+            for cmd, batch, snap, before in pending:
                 for c in before:
                     self._time(c, StateChange(), NO_TRAFFIC)
-                call = replace(snap, geometry=replace(snap.geometry, modelview=modelview))
-                self._time(cmd, self._guarded(cmd, lambda: self.chain.draw(batch, call)), self.traffic.take())
+                self._time(cmd, self._guarded(cmd, lambda: self.chain.draw(batch, snap)), self.traffic.take())
         else:
             if len(pending) > 1:
                 items = DrawBatch(items, [p[1].sent for p in pending], [p[0].line for p in pending],
@@ -245,9 +244,8 @@ class Machine:
 
     # --- draw calls
     def _end(self, cmd):
-        if not self.decoder.inside:
-            raise ValueError("end without begin")
-        return self.chain.draw(self.decoder.end_primitive(), self.decoder.snapshot())
+        # end inside begin/end is a draw call (_step batches it); here there is no begin
+        raise ValueError("end without begin")
 
     # --- box operations (the framebuffer's and the accumulation buffer's memories)
     def _clear(self, cmd):
