@@ -67,9 +67,6 @@ UNITS = ("host", "geometry_engine", "vertex_reorganizer", "poly_engine", "area_e
          "image_engine")
 
 
-_NO_HEADS = np.zeros((0, 3), np.int64)
-
-
 class PipelineTiming:
     def __init__(self, config: Config):
         self.layout = lay = layout(config)
@@ -213,7 +210,6 @@ class PipelineTiming:
         """draw_chunk's heads for calls whose first vertices are `at`: the state commands pending now
         go before the first call, commands[k] commands (k > 0) before call k; and which calls have a
         head (the ticks as _take_pending's)."""
-        host, ge = self.costs["host"], self.costs["geometry_engine"]
         first = self._take_pending()
         counts = np.asarray(commands, np.int64)
         has = counts > 0
@@ -221,8 +217,7 @@ class PipelineTiming:
         rows = np.flatnonzero(has)
         heads = np.empty((len(rows), 3), np.int64)
         heads[:, 0] = at[rows]
-        heads[:, 1] = host.ticks(counts[rows] * host.q["command"])
-        heads[:, 2] = ge.ticks(counts[rows] * ge.q["command"])
+        heads[:, 1], heads[:, 2] = self._command_ticks(counts[rows])
         if has[0]:
             heads[0, 1:] = first
         return heads, has
@@ -236,9 +231,8 @@ class PipelineTiming:
         ge_num = np.full(n, g["vertex"] + d.lights * g["light"], np.int64)
         ge_num += d.clipped_at_vertex * g["clip"]
         ns, nf = d.span_length.shape[0], d.engine.shape[0]
-        if heads is None:
-            head = self._take_pending()
-            heads = np.array([[0, head[0], head[1]]], np.int64) if head[0] > 0 else _NO_HEADS
+        if heads is None:  # one call: the pending commands before its first vertex
+            heads = self._heads(np.zeros(1, np.int64), [0])[0]
         N = 2 * len(heads) + 3 * n + m + ns + 2 * nf
         unit, service, parent, ready = (np.empty(N, np.int64) for _ in range(4))
         o = d.outcomes
@@ -364,11 +358,14 @@ class PipelineTiming:
         none); they go first in the next chunk, as one host item and its childless geometry engine item."""
         if not self.pending:
             return np.zeros(2, np.int64)
-        host, ge = self.costs["host"], self.costs["geometry_engine"]
-        out = np.array([host.ticks(self.pending * host.q["command"]), ge.ticks(self.pending * ge.q["command"])],
-                       np.int64)
+        out = np.array(self._command_ticks(self.pending), np.int64)
         self.pending = 0
         return out
+
+    def _command_ticks(self, count):
+        """The host's and the geometry engine's ticks for `count` state commands (a number or an array)."""
+        host, ge = self.costs["host"], self.costs["geometry_engine"]
+        return host.ticks(count * host.q["command"]), ge.ticks(count * ge.q["command"])
 
     def _run(self, levels: list) -> None:
         """Solve one chunk: the pending state commands first, then the levels (host, GE, VR, PE, AE, SP, IE)."""
