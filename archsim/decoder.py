@@ -21,15 +21,26 @@ import numpy as np
 from archsim.core.config import Config
 from archsim.core.trace import Command
 from archsim.memory.framebuffer import Box, Framebuffer
-from archsim.units import geometry_engine as ge
+from archsim.units import geometry_engine as ge, texture
 from archsim.units.image_engine import FragmentState
 from archsim.units.poly_engine import coord_limit
 from archsim.units.vertex_reorganizer import ReorganizerState
 
-MATRIX_STACK_DEPTH = 32  # Mesa's depth for both stacks (OpenGL's minimum is 32 and 2)
+MATRIX_STACK_DEPTH = {"modelview": 32, "projection": 32, "texture": 10}  # Mesa's depths (OpenGL's minimums: 32, 2, 2)
 MAX_VIEWPORT = 8192  # pixels; with poly_engine.coord_limit, what the raster arithmetic's headroom is proven for
 # The commands allowed between begin and end (OpenGL 1.1 section 2.6.3, the subset the trace has).
-BETWEEN_BEGIN_END = ("vertex", "color", "normal", "material", "end")
+BETWEEN_BEGIN_END = ("vertex", "color", "normal", "tex_coord", "material", "end")
+TEXGEN_PLANES = {"s": (1.0, 0.0, 0.0, 0.0), "t": (0.0, 1.0, 0.0, 0.0), "r": (0.0,) * 4, "q": (0.0,) * 4}  # GL's initial
+
+
+@dataclass
+class TextureObject:
+    """One texture object (glBindTexture's name): its images by level and its parameters, GL's initial
+    values; `built` is the texture unit's Texture of the images, made when a draw call first needs it."""
+
+    images: dict = field(default_factory=dict)  # level -> (base format, uint8 (h, w, components))
+    sampler: texture.Sampler = field(default_factory=texture.Sampler)
+    built: dict = field(default_factory=dict)  # mipmapped or not -> complete_texture's answer
 
 
 @dataclass
@@ -52,16 +63,50 @@ class GLState:
     cull_face: str = "back"
     front_face: str = "ccw"
     matrix_mode: str = "modelview"
-    stacks: dict = field(default_factory=lambda: {"modelview": [ge.identity()], "projection": [ge.identity()]})
+    stacks: dict = field(default_factory=lambda: {m: [ge.identity()] for m in MATRIX_STACK_DEPTH})
     colour: tuple = (1.0, 1.0, 1.0, 1.0)
     normal: tuple = (0.0, 0.0, 1.0)
+    texcoord: tuple = (0.0, 0.0, 0.0, 1.0)
+    textures: dict = field(default_factory=lambda: {0: TextureObject()})  # name -> TextureObject
+    bound_texture: int = 0
+    tex_env: str = "modulate"
+    tex_env_colour: tuple = (0.0, 0.0, 0.0, 0.0)
+    texgen: dict = field(default_factory=lambda: dict.fromkeys("strq", "eye_linear"))  # coord -> mode
+    texgen_planes: dict = field(default_factory=lambda: {(c, p): v for c, v in TEXGEN_PLANES.items()
+                                                         for p in ("object", "eye")})
     lights: list = field(default_factory=lambda: [ge.Light.default(i) for i in range(8)])
     light_model: ge.LightModel = field(default_factory=ge.LightModel)
     materials: dict = field(default_factory=lambda: {"front": ge.Material(), "back": ge.Material()})
     colour_material: tuple = ("front_and_back", "ambient_and_diffuse")  # glColorMaterial's face and mode
     raster: tuple[int, int] | None = (0, 0)  # the raster position's window pixel; None: invalid
     primitive: str | None = None  # inside begin/end
-    vertices: list = field(default_factory=list)  # (position, colour, normal) between begin and end
+    vertices: list = field(default_factory=list)  # (position, colour, normal, texcoord) between begin and end
+
+
+@dataclass(frozen=True)
+class Texturing:
+    """What the texture unit reads in one draw call: the texture, how it is sampled, and the texture
+    environment (GL 1.1 section 3.8.9)."""
+
+    texture: texture.Texture
+    sampler: texture.Sampler
+    env_mode: str  # trace.TEXTURE_ENV_MODES
+    env_colour: tuple  # (4,) floats in [0, 1]
+
+
+def complete_texture(images: dict, mipmapped: bool) -> texture.Texture | None:
+    """The texture unit's Texture of a texture object's images (level -> (base format, image)), or
+    None when it is incomplete (GL 1.1 section 3.8.9): a level 0 image, and for a mipmap filter every
+    level down to 1x1, each level's sides half the one's above (at least 1) and in the same format."""
+    if 0 not in images:
+        return None
+    fmt, base = images[0]
+    h, w = base.shape[:2]
+    count = max(w, h).bit_length() if mipmapped else 1
+    for i in range(count):
+        if i not in images or images[i][0] != fmt or images[i][1].shape[:2] != (max(h >> i, 1), max(w >> i, 1)):
+            return None
+    return texture.Texture(tuple(texture.expand(images[i][1], fmt) for i in range(count)), fmt)
 
 
 @dataclass(frozen=True)
@@ -74,6 +119,7 @@ class DrawSnapshot:
     fragment: FragmentState
     box: Box
     draw_buffers: tuple[str, ...]
+    texturing: Texturing | None = None  # 2D texturing on, with a complete texture; else None
 
 
 @dataclass(frozen=True)
@@ -128,12 +174,12 @@ class Decoder:
 
     def _keeps_version(self, name: str, s: Setter) -> bool:
         """The command changed nothing a draw call's snapshot holds but the modelview: a matrix command
-        in modelview mode, matrix_mode, begin and vertex, the current normal, and the current colour
+        in modelview mode, matrix_mode, begin and vertex, the current normal and texture coordinates, and the current colour
         unless color_material makes it a material (a call's current colour and normal go into its
         vertex arrays, decoder.array_batch and end_primitive)."""
         if name in MATRIX_OPS:
             return self.state.matrix_mode == "modelview"
-        return (s.vertex_data or name in ("matrix_mode", "normal")
+        return (s.vertex_data or name in ("matrix_mode", "normal", "tex_coord")
                 or (name == "color" and "color_material" not in self.state.enabled))
 
     def box(self) -> Box:
@@ -158,10 +204,35 @@ class Decoder:
                                         cfg.geometry.colour_frac_bits, cfg.geometry.window_transform,
                                         self.window.y1, cfg.raster.interpolation == "llvmpipe",
                                         cfg.geometry.clipping)
+            texturing = self.texturing()
+            if texturing is not None:
+                geometry = replace(geometry, texcoords=self.texcoord_state())
             self._snapshot = DrawSnapshot(geometry, ReorganizerState(st.front_face, "cull_face" in st.enabled,
                                                                      st.cull_face),
-                                          st.fragment, self.box(), Framebuffer.targets(st.draw_buffer))
+                                          st.fragment, self.box(), Framebuffer.targets(st.draw_buffer), texturing)
         return self._snapshot
+
+    def texturing(self) -> Texturing | None:
+        """What the texture unit reads in a draw call: the bound texture, its sampler and the
+        environment, or None when 2D texturing is off or the texture is incomplete (GL 1.1 section
+        3.8.9: texturing is then as if disabled)."""
+        st = self.state
+        if "texture_2d" not in st.enabled:
+            return None
+        obj = st.textures[st.bound_texture]
+        mipmapped = "mipmap" in obj.sampler.min_filter
+        if mipmapped not in obj.built:
+            obj.built[mipmapped] = complete_texture(obj.images, mipmapped)
+        tex = obj.built[mipmapped]
+        return None if tex is None else Texturing(tex, obj.sampler, st.tex_env, st.tex_env_colour)
+
+    def texcoord_state(self) -> ge.TexCoords:
+        """What the Geometry Engine reads to make a vertex's texture coordinates: the modes of the
+        coordinates generated (None for one that is not), the planes, the texture matrix."""
+        st = self.state
+        gen = tuple(st.texgen[c] if f"texture_gen_{c}" in st.enabled else None for c in "strq")
+        planes = {p: np.array([st.texgen_planes[(c, p)] for c in "strq"], np.float32) for p in ("object", "eye")}
+        return ge.TexCoords(gen, planes["object"], planes["eye"], st.stacks["texture"][-1], "normalize" in st.enabled)
 
     def end_primitive(self) -> ge.VertexBatch:
         """The vertices between begin and end as one batch (end)."""
@@ -172,7 +243,8 @@ class Decoder:
         pos = np.array([v[0] for v in verts], np.float64).reshape(n, 4)
         col = np.array([v[1] for v in verts], np.float64).reshape(n, 4)
         nrm = np.array([v[2] for v in verts], np.float64).reshape(n, 3)
-        return ge.VertexBatch(prim, pos, col, nrm)
+        tex = np.array([v[3] for v in verts], np.float64).reshape(n, 4) if "texture_2d" in st.enabled else None
+        return ge.VertexBatch(prim, pos, col, nrm, texcoord=tex)
 
     def array_batch(self, cmd: Command) -> ge.VertexBatch:
         """The vertex arrays of draw_arrays or draw_elements as one batch; a missing colour or normal
@@ -192,7 +264,14 @@ class Decoder:
         nrm = arrays.get("normal")
         if nrm is None:
             nrm = np.full((n, 3), self.state.normal)
-        return ge.VertexBatch(cmd["primitive"], pos, col, nrm, cmd.args.get("indices"))
+        tex = None
+        if "texture_2d" in self.state.enabled:  # (texturing's state changes end a batch: no mixed batches)
+            tex = arrays.get("texcoord")
+            if tex is None:
+                tex = np.full((n, 4), self.state.texcoord)
+            elif tex.shape[1] < 4:  # t = r = 0, q = 1 as glTexCoord1/2/3 give
+                tex = np.concatenate([tex, np.array([0.0, 0.0, 1.0])[tex.shape[1] - 1:] + np.zeros((n, 1))], axis=1)
+        return ge.VertexBatch(cmd["primitive"], pos, col, nrm, cmd.args.get("indices"), texcoord=tex)
 
     def raster_target(self) -> tuple[Box, int, int]:
         """Where draw_raster_pixels writes: the box its pixels are cut to (empty when the raster
@@ -331,8 +410,9 @@ def _matrix(d: Decoder, cmd):
 @setter("push_matrix")
 def _push(d: Decoder, cmd):
     stack = d.stack()
-    if len(stack) >= MATRIX_STACK_DEPTH:
-        raise ValueError(f"the {d.state.matrix_mode} stack is full ({MATRIX_STACK_DEPTH} matrices)")
+    if len(stack) >= MATRIX_STACK_DEPTH[d.state.matrix_mode]:
+        raise ValueError(f"the {d.state.matrix_mode} stack is full ({MATRIX_STACK_DEPTH[d.state.matrix_mode]} "
+                         f"matrices)")
     stack.append(stack[-1].copy())
 
 
@@ -464,4 +544,75 @@ def _begin(d: Decoder, cmd):
 def _vertex(d: Decoder, cmd):
     if d.state.primitive is None:
         raise ValueError("a vertex outside begin/end")
-    d.state.vertices.append(((cmd["x"], cmd["y"], cmd["z"], cmd["w"]), d.state.colour, d.state.normal))
+    d.state.vertices.append(((cmd["x"], cmd["y"], cmd["z"], cmd["w"]), d.state.colour, d.state.normal,
+                             d.state.texcoord))
+
+
+@setter("tex_coord")
+def _tex_coord(d: Decoder, cmd):
+    d.state.texcoord = (cmd["s"], cmd["t"], cmd["r"], cmd["q"])
+
+
+# ------------------------------------------------------------------------------------------- texture
+
+_COMPONENTS = {"rgba8": [0, 1, 2, 3], "rgb8": [0, 1, 2], "la8": [0, 3], "l8": [0]}  # of an expanded RGBA texel
+
+
+def _bound(d: Decoder) -> TextureObject:
+    return d.state.textures[d.state.bound_texture]
+
+
+@setter("bind_texture")
+def _bind_texture(d: Decoder, cmd):
+    d.state.textures.setdefault(cmd["name"], TextureObject())
+    d.state.bound_texture = cmd["name"]
+
+
+@setter("tex_image_2d")
+def _tex_image(d: Decoder, cmd):
+    obj = _bound(d)
+    obj.images[cmd["level"]] = (cmd["format"], cmd["image"])
+    obj.built = {}
+
+
+@setter("generate_mipmap")
+def _generate_mipmap(d: Decoder, cmd):
+    obj = _bound(d)
+    if 0 not in obj.images:
+        raise ValueError("generate_mipmap: the bound texture has no level 0 image")
+    fmt, image = obj.images[0]
+    # the levels of the expanded RGBA image, each brought back to the format's components (the box
+    # filter works on each component alone)
+    levels = texture.generate_mipmaps(texture.expand(image, fmt))
+    obj.images = {0: obj.images[0]} | {i: (fmt, level[:, :, _COMPONENTS[fmt]]) for i, level in enumerate(levels)
+                                       if i > 0}
+    obj.built = {}
+
+
+@setter("tex_parameter")
+def _tex_parameter(d: Decoder, cmd):
+    obj = _bound(d)
+    obj.sampler = replace(obj.sampler, **{cmd["param"]: cmd["value"]})
+
+
+@setter("tex_border_color")
+def _tex_border(d: Decoder, cmd):
+    obj = _bound(d)
+    obj.sampler = replace(obj.sampler, border=tuple(min(max(float(cmd[k]), 0.0), 1.0) for k in "rgba"))
+
+
+_assign("tex_env", "tex_env", "mode")
+_assign("tex_env_color", "tex_env_colour", "r", "g", "b", "a", clamp01=True)
+
+
+@setter("tex_gen")
+def _tex_gen(d: Decoder, cmd):
+    d.state.texgen[cmd["coord"]] = cmd["mode"]
+
+
+@setter("tex_gen_plane")
+def _tex_gen_plane(d: Decoder, cmd):
+    plane = np.array(cmd["values"], np.float32)
+    if cmd["plane"] == "eye":  # GL 1.1 section 2.10.4: (p1 p2 p3 p4) M^-1 with M the modelview when it is set
+        plane = ge.eye_plane(plane, d.state.stacks["modelview"][-1])
+    d.state.texgen_planes[(cmd["coord"], cmd["plane"])] = tuple(float(v) for v in plane)

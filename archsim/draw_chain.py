@@ -27,7 +27,8 @@ from archsim.core.records import DrawItems
 from archsim.core.stats import WorkRecord
 from archsim.decoder import DrawSnapshot
 from archsim.memory.framebuffer import Framebuffer
-from archsim.units import area_engine, fragment_path, geometry_engine as ge, image_engine, poly_engine, span_processor
+from archsim.units import (area_engine, fragment_path, geometry_engine as ge, image_engine, poly_engine,
+                           span_processor, texture)
 from archsim.units import vertex_reorganizer as vr
 
 
@@ -38,7 +39,10 @@ class Stage:
 
 
 def _setup(tris: vr.Triangles, raster, subpixel_bits: int, geometry: ge.GeometryState):
-    setup = poly_engine.setup(tris.X, tris.Y, tris.V, raster, subpixel_bits, tris.frac_bits, tris.F, tris.flat,
+    F = tris.F
+    if F is not None and tris.T is not None:  # llvmpipe's planes of s, t and q too
+        F = np.concatenate([F, tris.T[:, :, [0, 1, 3]]], axis=2)
+    setup = poly_engine.setup(tris.X, tris.Y, tris.V, raster, subpixel_bits, tris.frac_bits, F, tris.flat,
                               geometry.window_height, geometry.depth_bits)
     return setup, setup.work
 
@@ -77,7 +81,7 @@ class DrawChain:
         self.work: dict[str, WorkRecord] = {
             "geometry_engine": ge.GeometryWork(), "vertex_reorganizer": vr.ReorganizerWork(),
             "poly_engine": poly_engine.PolyWork(), "area_engine": area_engine.AreaWork(),
-            "span_processors": span_processor.SpanWork()}
+            "span_processors": span_processor.SpanWork(), "texture": texture.TextureWork()}
         self.span_work = [span_processor.SpanProcessorWork() for _ in range(self.n_sp)]
         self.engine_work = [image_engine.ImageEngineWork() for _ in range(self.n_sp * self.n_ie)]
         # the engines' counts of the draw calls since the records were last brought up to date
@@ -114,7 +118,12 @@ class DrawChain:
         return self._built[1]
 
     def _fragments(self, raster: Raster, snap: DrawSnapshot):
-        if raster.samples is not None:  # the multisample framebuffer: its sample memory, whatever the draw buffer
+        if snap.texturing is not None:
+            fed, work = fragment_path.process_textured(raster.spans, raster.setup, self.config.raster, self.n_sp,
+                                                       snap.fragment, self.framebuffer, snap.draw_buffers,
+                                                       self.engine_counts, snap.texturing, getattr(self.config, "texture", None))
+            self.work["texture"].add(work)
+        elif raster.samples is not None:  # the multisample framebuffer: its sample memory, whatever the draw buffer
             fed = fragment_path.process_multisample(raster.samples, raster.setup, self.config.raster, self.n_sp,
                                                     snap.fragment, self.framebuffer, self.engine_counts)
         else:

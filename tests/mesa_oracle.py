@@ -117,7 +117,13 @@ def mesa_info(driver: str = "llvmpipe") -> dict:
 
 _CAPS = {"depth_test": "GL_DEPTH_TEST", "stencil_test": "GL_STENCIL_TEST", "blend": "GL_BLEND",
          "cull_face": "GL_CULL_FACE", "lighting": "GL_LIGHTING", "normalize": "GL_NORMALIZE",
-         "scissor_test": "GL_SCISSOR_TEST", **{f"light{i}": f"GL_LIGHT{i}" for i in range(8)}}
+         "scissor_test": "GL_SCISSOR_TEST", **{f"light{i}": f"GL_LIGHT{i}" for i in range(8)},
+         "color_material": "GL_COLOR_MATERIAL", "texture_2d": "GL_TEXTURE_2D",
+         **{f"texture_gen_{c}": f"GL_TEXTURE_GEN_{c.upper()}" for c in "strq"}}
+_TEX_FORMATS = {"rgba8": ("GL_RGBA8", "GL_RGBA"), "rgb8": ("GL_RGB8", "GL_RGB"), "la8": ("GL_LUMINANCE8_ALPHA8",
+                "GL_LUMINANCE_ALPHA"), "l8": ("GL_LUMINANCE8", "GL_LUMINANCE")}
+_TEX_PARAMS = {"min_filter": "GL_TEXTURE_MIN_FILTER", "mag_filter": "GL_TEXTURE_MAG_FILTER",
+               "wrap_s": "GL_TEXTURE_WRAP_S", "wrap_t": "GL_TEXTURE_WRAP_T"}
 _PRIMS = {"triangles": "GL_TRIANGLES", "triangle_strip": "GL_TRIANGLE_STRIP", "triangle_fan": "GL_TRIANGLE_FAN",
           "quads": "GL_QUADS", "quad_strip": "GL_QUAD_STRIP", "polygon": "GL_POLYGON"}
 _FACES = {"front": "GL_FRONT", "back": "GL_BACK", "front_and_back": "GL_FRONT_AND_BACK"}
@@ -163,6 +169,7 @@ class _Translator:
         self.viewport = (0, 0, w, h)
         self.colour = (1.0, 1.0, 1.0, 1.0)
         self.normal = (0.0, 0.0, 1.0)
+        self.texcoord = (0.0, 0.0, 0.0, 1.0)
         self.clear_accum = (0.0, 0.0, 0.0, 0.0)
         self.buffers: dict[str, int] = {}  # colour buffer named -> first line naming it
         self.calls: list = []  # (line, command name, gl function name or special, args)
@@ -203,7 +210,7 @@ class _Translator:
         self.gl(cmd, "glDepthRange", cmd["near"], cmd["far"])
 
     def _do_matrix_mode(self, cmd):
-        self.gl(cmd, "glMatrixMode", _e("GL_MODELVIEW" if cmd["mode"] == "modelview" else "GL_PROJECTION"))
+        self.gl(cmd, "glMatrixMode", _e("GL_" + cmd["mode"].upper()))
 
     def _do_load_identity(self, cmd):
         self.gl(cmd, "glLoadIdentity")
@@ -273,13 +280,54 @@ class _Translator:
         self.normal = (cmd["x"], cmd["y"], cmd["z"])
         self.gl(cmd, "glNormal3f", *self.normal)
 
+    def _do_tex_coord(self, cmd):
+        self.texcoord = (cmd["s"], cmd["t"], cmd["r"], cmd["q"])
+        self.gl(cmd, "glTexCoord4f", *self.texcoord)
+
+    # --- texture
+    def _do_bind_texture(self, cmd):
+        self.gl(cmd, "glBindTexture", _e("GL_TEXTURE_2D"), cmd["name"])
+
+    def _do_tex_image_2d(self, cmd):
+        img = np.ascontiguousarray(cmd["image"], dtype=np.uint8)
+        internal, fmt = _TEX_FORMATS[cmd["format"]]
+        self.gl(cmd, "glTexImage2D", _e("GL_TEXTURE_2D"), cmd["level"], _e(internal), img.shape[1], img.shape[0], 0,
+                _e(fmt), _e("GL_UNSIGNED_BYTE"), img)
+
+    def _do_generate_mipmap(self, cmd):
+        self.gl(cmd, "glGenerateMipmap", _e("GL_TEXTURE_2D"))
+
+    def _do_tex_parameter(self, cmd):
+        self.gl(cmd, "glTexParameteri", _e("GL_TEXTURE_2D"), _e(_TEX_PARAMS[cmd["param"]]), _e("GL_" + cmd["value"].upper()))
+
+    def _do_tex_border_color(self, cmd):
+        self.gl(cmd, "glTexParameterfv", _e("GL_TEXTURE_2D"), _e("GL_TEXTURE_BORDER_COLOR"),
+                _f32([cmd[k] for k in "rgba"]))
+
+    def _do_tex_env(self, cmd):
+        self.gl(cmd, "glTexEnvi", _e("GL_TEXTURE_ENV"), _e("GL_TEXTURE_ENV_MODE"), _e("GL_" + cmd["mode"].upper()))
+
+    def _do_tex_env_color(self, cmd):
+        self.gl(cmd, "glTexEnvfv", _e("GL_TEXTURE_ENV"), _e("GL_TEXTURE_ENV_COLOR"), _f32([cmd[k] for k in "rgba"]))
+
+    def _do_tex_gen(self, cmd):
+        self.gl(cmd, "glTexGeni", _e("GL_" + cmd["coord"].upper()), _e("GL_TEXTURE_GEN_MODE"),
+                _e("GL_" + cmd["mode"].upper()))
+
+    def _do_tex_gen_plane(self, cmd):
+        self.gl(cmd, "glTexGenfv", _e("GL_" + cmd["coord"].upper()), _e(f"GL_{cmd['plane'].upper()}_PLANE"),
+                _f32(cmd["values"]))
+
     def _arrays(self, cmd, indices=None):
         arrays = cmd["arrays"]
         vert = _f32(arrays["vertex"])
         col = _f32(arrays["color"]) if "color" in arrays else None
         nrm = _f32(arrays["normal"]) if "normal" in arrays else None
+        tex = _f32(arrays["texcoord"]) if "texcoord" in arrays else None
         idx = None if indices is None else np.ascontiguousarray(indices, dtype=np.uint32)
-        self.gl(cmd, "@draw_arrays", _e(_PRIMS[cmd["primitive"]]), vert, col, nrm, idx)
+        self.gl(cmd, "@draw_arrays", _e(_PRIMS[cmd["primitive"]]), vert, col, nrm, idx, tex)
+        if tex is not None:
+            self.gl(cmd, "glTexCoord4f", *self.texcoord)
         # archsim keeps the current colour and normal; OpenGL 1.x leaves them indeterminate
         if col is not None:
             self.gl(cmd, "glColor4f", *self.colour)
@@ -550,7 +598,10 @@ def _worker_main() -> None:  # pragma: no cover - runs in the subprocess
             z = (np.asarray(raw, dtype=np.uint32).reshape(h, w) >> (32 - DEPTH_BITS)).astype(np.uint32)
         return rgba, z
 
-    def draw_arrays(prim, vert, col, nrm, idx):
+    def draw_arrays(prim, vert, col, nrm, idx, tex=None):
+        if tex is not None:
+            GL.glEnableClientState(GL.GL_TEXTURE_COORD_ARRAY)
+            GL.glTexCoordPointer(tex.shape[1], GL.GL_FLOAT, 0, tex)
         GL.glEnableClientState(GL.GL_VERTEX_ARRAY)
         GL.glVertexPointer(vert.shape[1], GL.GL_FLOAT, 0, vert)
         if col is not None:
@@ -563,7 +614,7 @@ def _worker_main() -> None:  # pragma: no cover - runs in the subprocess
             GL.glDrawArrays(prim, 0, vert.shape[0])
         elif idx.size:
             GL.glDrawElements(prim, idx.size, GL.GL_UNSIGNED_INT, idx)
-        for cap in (GL.GL_VERTEX_ARRAY, GL.GL_COLOR_ARRAY, GL.GL_NORMAL_ARRAY):
+        for cap in (GL.GL_VERTEX_ARRAY, GL.GL_COLOR_ARRAY, GL.GL_NORMAL_ARRAY, GL.GL_TEXTURE_COORD_ARRAY):
             GL.glDisableClientState(cap)
 
     def run(window, path, calls, with_depth):

@@ -51,7 +51,8 @@ LIMITS = {"MAX_MAGNITUDE": (MAX_MAGNITUDE, "the largest magnitude of a number ar
 
 PRIMITIVES = ("triangles", "triangle_strip", "triangle_fan", "quads", "quad_strip", "polygon")
 CAPS = ("depth_test", "stencil_test", "blend", "cull_face", "lighting", "normalize", "scissor_test",
-        *(f"light{i}" for i in range(8)), "color_material")
+        *(f"light{i}" for i in range(8)), "color_material", "texture_2d",
+        "texture_gen_s", "texture_gen_t", "texture_gen_r", "texture_gen_q")
 COMPARE = ("never", "less", "equal", "lequal", "greater", "notequal", "gequal", "always")
 STENCIL_OPS = ("keep", "zero", "replace", "incr", "decr", "invert")
 BLEND_FACTORS = ("zero", "one", "src_color", "one_minus_src_color", "dst_color", "one_minus_dst_color",
@@ -64,6 +65,17 @@ LIGHT_PARAMS = {"ambient": 4, "diffuse": 4, "specular": 4, "position": 4, "spot_
                 "quadratic_attenuation": 1}
 LIGHT_MODEL_PARAMS = {"ambient": 4, "local_viewer": 1, "two_side": 1}
 COLOR_MATERIAL_MODES = ("emission", "ambient", "diffuse", "specular", "ambient_and_diffuse")
+# Texturing (GL 1.1 sections 3.8 and 2.10.4); archsim/units/texture.py models the lookup.
+TEXTURE_FORMATS = {"rgba8": 4, "rgb8": 3, "la8": 2, "l8": 1}  # base format -> components in the image
+TEXTURE_FILTERS = ("nearest", "linear", "nearest_mipmap_nearest", "linear_mipmap_nearest", "nearest_mipmap_linear",
+                   "linear_mipmap_linear")
+TEXTURE_WRAPS = ("repeat", "clamp", "clamp_to_edge")
+TEXTURE_PARAMS = {"min_filter": TEXTURE_FILTERS, "mag_filter": TEXTURE_FILTERS[:2], "wrap_s": TEXTURE_WRAPS,
+                  "wrap_t": TEXTURE_WRAPS}
+TEXTURE_ENV_MODES = ("modulate", "decal", "replace", "blend")
+TEXGEN_COORDS = ("s", "t", "r", "q")
+TEXGEN_MODES = ("object_linear", "eye_linear", "sphere_map")
+MAX_TEXTURE_LEVEL = 15  # levels 0..15: a side of up to 2**15 texels (each config's texture.max_size limits it)
 MATERIAL_PARAMS = {"ambient": 4, "diffuse": 4, "specular": 4, "emission": 4, "shininess": 1,
                    "ambient_and_diffuse": 4}
 
@@ -74,7 +86,8 @@ class Arg:
 
     kind: int, float, bool, enum, enums (a list of enum values), floats (a list of `count` numbers,
     or as many as the previous argument's table says), image (uint8 array h x w x 3|4),
-    indices (integer array), arrays (an object of named vertex arrays).
+    indices (integer array), arrays (an object of named vertex arrays), texture (uint8 array h x w or
+    h x w x components, power-of-two sides).
     """
 
     name: str
@@ -118,7 +131,8 @@ _BOX = (_f("left", "left edge of the view volume (at the near plane for perspect
         _f("near", "near plane distance (> 0 for perspective projections)"),
         _f("far", "far plane distance (> 0 for perspective projections, != near)"))
 _ARRAYS_DOC = ('object of vertex arrays: "vertex" (n x 2..4, required), "color" (n x 3..4, 0..1), '
-               '"normal" (n x 3), each inline or in the .npz')
+               '"normal" (n x 3), "texcoord" (n x 1..4: s, t, r, q; missing ones t = r = 0, q = 1), each '
+               'inline or in the .npz')
 
 _SPECS = [
     # --- window and viewport
@@ -133,7 +147,7 @@ _SPECS = [
                 (_f("near", "window z of the near plane"), _f("far", "window z of the far plane"))),
     # --- matrices
     CommandSpec("matrix_mode", "matrix", "Select the matrix stack that later matrix commands change.",
-                (_e("mode", ("modelview", "projection"), "which stack"),)),
+                (_e("mode", ("modelview", "projection", "texture"), "which stack"),)),
     CommandSpec("load_identity", "matrix", "Replace the current matrix by the identity."),
     CommandSpec("load_matrix", "matrix", "Replace the current matrix (16 numbers, column-major as glLoadMatrixf).",
                 (Arg("m", "floats", "the 16 elements, column-major", count=16),)),
@@ -163,13 +177,17 @@ _SPECS = [
     CommandSpec("begin", "geometry", "Start a primitive; vertices follow until end (glBegin).",
                 (_e("primitive", PRIMITIVES, "how the vertices are grouped"),)),
     CommandSpec("end", "geometry", "Finish the primitive started by begin (glEnd)."),
-    CommandSpec("vertex", "geometry", "A vertex with the current colour and normal (glVertex2/3/4f).",
+    CommandSpec("vertex", "geometry", "A vertex with the current colour, normal and texture coordinates "
+                "(glVertex2/3/4f).",
                 (_f("x", "object x"), _f("y", "object y"), _f("z", "object z", optional=True, default=0.0),
                  _f("w", "object w", optional=True, default=1.0))),
     CommandSpec("color", "geometry", "Set the current colour (glColor3/4f; components 0..1).",
                 (_f("r", "red"), _f("g", "green"), _f("b", "blue"), _f("a", "alpha", optional=True, default=1.0))),
     CommandSpec("normal", "geometry", "Set the current normal (glNormal3f).",
                 (_f("x", "normal x"), _f("y", "normal y"), _f("z", "normal z"))),
+    CommandSpec("tex_coord", "geometry", "Set the current texture coordinates (glTexCoord1/2/3/4f).",
+                (_f("s", "s"), _f("t", "t", optional=True, default=0.0), _f("r", "r", optional=True, default=0.0),
+                 _f("q", "q", optional=True, default=1.0))),
     CommandSpec("draw_arrays", "geometry", "Draw vertex arrays in order (glDrawArrays).",
                 (_e("primitive", PRIMITIVES, "how the vertices are grouped"), Arg("arrays", "arrays", _ARRAYS_DOC))),
     CommandSpec("draw_elements", "geometry", "Draw vertex arrays through an index array (glDrawElements).",
@@ -196,6 +214,46 @@ _SPECS = [
                 "them whenever it is set and when color_material is enabled.",
                 (_e("face", FACES, "which faces' materials"),
                  _e("mode", COLOR_MATERIAL_MODES, "which parameters"))),
+    # --- texture
+    CommandSpec("bind_texture", "texture", "Make texture object `name` the one that the texture commands set and "
+                "2D texturing reads (glBindTexture(GL_TEXTURE_2D)); 0 is the default texture, and a new name "
+                "starts with GL's initial state.",
+                (_i("name", "texture object", min=0),)),
+    CommandSpec("tex_image_2d", "texture", "Give the bound texture's mipmap level `level` an image "
+                "(glTexImage2D, border 0): components by format (" + ", ".join(
+                    f"{k} {n}" for k, n in TEXTURE_FORMATS.items()) + "), rows from t = 0 up, sides powers of two. "
+                "Mipmap filters need every level from 0 down to 1x1, each half the one before (or "
+                "generate_mipmap); a texture without them is incomplete and texturing is then off.",
+                (_i("level", "mipmap level (0 the base)", min=0, max=MAX_TEXTURE_LEVEL),
+                 _e("format", TEXTURE_FORMATS, "base format of the image"),
+                 Arg("image", "texture", "uint8 array height x width (x components), rows bottom to top"))),
+    CommandSpec("generate_mipmap", "texture", "Make every level of the bound texture below its base level from the "
+                "base level (glGenerateMipmap; what gluBuild2DMipmaps asks of the GL): each level a 2x2 box filter "
+                "of the one above (archsim/units/texture.py names the rounding)."),
+    CommandSpec("tex_parameter", "texture", "Set a parameter of the bound texture (glTexParameteri): "
+                + "; ".join(f"{k} one of {', '.join(v)}" for k, v in TEXTURE_PARAMS.items())
+                + ". Initially min_filter nearest_mipmap_linear, mag_filter linear, wrap repeat.",
+                (_e("param", TEXTURE_PARAMS, "parameter"),
+                 _e("value", dict.fromkeys(TEXTURE_FILTERS + TEXTURE_WRAPS), "value"))),
+    CommandSpec("tex_border_color", "texture", "The bound texture's border colour, which wrap clamp blends in at the "
+                "edges (glTexParameterfv(GL_TEXTURE_BORDER_COLOR); clamped to 0..1; initially 0, 0, 0, 0).",
+                (_f("r", "red"), _f("g", "green"), _f("b", "blue"), _f("a", "alpha"))),
+    CommandSpec("tex_env", "texture", "How a texel combines with the fragment's colour (glTexEnvi("
+                "GL_TEXTURE_ENV_MODE), GL 1.1 table 3.18; initially modulate).",
+                (_e("mode", TEXTURE_ENV_MODES, "function"),)),
+    CommandSpec("tex_env_color", "texture", "The colour that tex_env blend uses (GL_TEXTURE_ENV_COLOR; clamped to "
+                "0..1; initially 0, 0, 0, 0).",
+                (_f("r", "red"), _f("g", "green"), _f("b", "blue"), _f("a", "alpha"))),
+    CommandSpec("tex_gen", "texture", "How texture coordinate `coord` is generated while texture_gen_<coord> is "
+                "enabled (glTexGeni): object_linear (the plane's dot product with the object vertex), eye_linear "
+                "(with the eye vertex), sphere_map (for environment mapping; s and t only). Initially "
+                "eye_linear.",
+                (_e("coord", TEXGEN_COORDS, "coordinate"), _e("mode", TEXGEN_MODES, "generation"))),
+    CommandSpec("tex_gen_plane", "texture", "The object or eye plane of coordinate `coord` (glTexGenfv "
+                "GL_OBJECT_PLANE, GL_EYE_PLANE: an eye plane is multiplied by the inverse of the modelview "
+                "matrix when it is set). Initially s (1, 0, 0, 0), t (0, 1, 0, 0), r and q 0.",
+                (_e("coord", TEXGEN_COORDS, "coordinate"), _e("plane", ("object", "eye"), "which plane"),
+                 Arg("values", "floats", "the plane's 4 coefficients", count=4))),
     # --- per-fragment state
     CommandSpec("enable", "state", "Enable a capability (glEnable).", (_e("cap", CAPS, "capability"),)),
     CommandSpec("disable", "state", "Disable a capability (glDisable).", (_e("cap", CAPS, "capability"),)),
@@ -458,10 +516,11 @@ def _array_value(value, where: str, store: _ArrayStore, numeric: str) -> np.ndar
 def _check_arrays(value, where: str, store: _ArrayStore) -> dict:
     if not isinstance(value, dict):
         raise TraceError(f"{where}: expected {_ARRAYS_DOC}")
-    allowed = {"vertex": (2, 4), "color": (3, 4), "normal": (3, 3)}
+    allowed = {"vertex": (2, 4), "color": (3, 4), "normal": (3, 3), "texcoord": (1, 4)}
     unknown = set(value) - set(allowed)
     if unknown:
-        raise TraceError(f"{where}: unknown vertex array '{sorted(unknown)[0]}'; expected vertex, color, normal")
+        raise TraceError(f"{where}: unknown vertex array '{sorted(unknown)[0]}'; expected vertex, color, normal, "
+                         f"texcoord")
     if "vertex" not in value:
         raise TraceError(f"{where}: the \"vertex\" array is required")
     out, n = {}, None
@@ -478,6 +537,22 @@ def _check_arrays(value, where: str, store: _ArrayStore) -> dict:
         n = arr.shape[0]
         out[key] = arr
     return out
+
+
+def _check_texture(value, where: str, store: _ArrayStore, components: int) -> np.ndarray:
+    """A texture image: uint8 (height, width, components), or (height, width) for one component; sides
+    powers of two of at most 2**MAX_TEXTURE_LEVEL."""
+    img = _array_value(value, where, store, "uint8")
+    if img.ndim == 2 and components == 1:
+        img = img[:, :, None]
+    if img.ndim != 3 or img.shape[2] != components:
+        raise TraceError(f"{where}: expected an image of shape (height, width, {components}) for this format, "
+                         f"got {img.shape}")
+    for side in img.shape[:2]:
+        if side < 1 or side & (side - 1) or side > 1 << MAX_TEXTURE_LEVEL:
+            raise TraceError(f"{where}: image sides must be powers of two up to 2**{MAX_TEXTURE_LEVEL}, got "
+                             f"{img.shape[1]}x{img.shape[0]}")
+    return img
 
 
 def _check_scalar(arg: Arg, value, where: str):
@@ -558,6 +633,8 @@ def check_command(name, raw_args: list, line: int, where_file: str, store: _Arra
             if img.ndim != 3 or img.shape[2] not in (3, 4) or img.shape[0] < 1 or img.shape[1] < 1:
                 raise TraceError(f"{where}: expected an image of shape (height, width, 3 or 4), got {img.shape}")
             args[arg.name] = img
+        elif arg.kind == "texture":
+            args[arg.name] = _check_texture(value, where, store, TEXTURE_FORMATS[args["format"]])
         elif arg.kind == "indices":
             idx = _array_value(value, where, store, "index")
             if idx.ndim != 1:
@@ -567,6 +644,11 @@ def check_command(name, raw_args: list, line: int, where_file: str, store: _Arra
             args[arg.name] = _check_arrays(value, where, store)
         else:  # pragma: no cover - a COMMANDS declaration error
             raise AssertionError(arg.kind)
+    if name == "tex_parameter" and args["value"] not in TEXTURE_PARAMS[args["param"]]:
+        raise TraceError(f"{where_file}:{line}: tex_parameter: {args['param']} must be one of "
+                         f"{', '.join(TEXTURE_PARAMS[args['param']])}, got {args['value']}")
+    if name == "tex_gen" and args["mode"] == "sphere_map" and args["coord"] in ("r", "q"):
+        raise TraceError(f"{where_file}:{line}: tex_gen: sphere_map generates s and t only, not {args['coord']}")
     if name == "draw_elements" and args["indices"].size and args["indices"].max() >= len(args["arrays"]["vertex"]):
         raise TraceError(f"{where_file}:{line}: draw_elements: index {int(args['indices'].max())} is past the "
                          f"last of {len(args['arrays']['vertex'])} vertices")

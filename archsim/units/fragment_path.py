@@ -39,7 +39,7 @@ from archsim.core import jit
 from archsim.core.config import RasterConfig
 from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code
 from archsim.core.jit import fixed_tuple, helper
-from archsim.units import image_engine, interleave
+from archsim.units import image_engine, interleave, span_processor
 from archsim.units.area_engine import SampleSpans, Spans, plane_numerator, start_value
 from archsim.units.image_engine import STATE_CODES, test_fragment, write_colour
 from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, PLANE_SLOPE, TRI_AREA2, Setup
@@ -357,3 +357,41 @@ def process_multisample(spans: SampleSpans, setup: Setup, cfg_raster: RasterConf
                       spans_per_sp=spans_per_processor(sp, n_sp),
                       fragments_per_sp=frags.sum(axis=1).reshape(n_sp, -1).sum(axis=1),
                       engine=engine, outcomes=outcomes)
+
+
+# ------------------------------------------------------------------------------------- texturing
+def process_textured(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int,
+                     state: image_engine.FragmentState, framebuffer, draw_buffers: tuple[str, ...], counts: np.ndarray,
+                     texturing, cfg_texture) -> tuple[PathResult, "texture.TextureWork"]:
+    """A textured draw call's fragments: the span processors iterate each fragment's depth, colour and
+    texture coordinates with their derivatives (span_processor.textured_spans_*), the image engines
+    look the texel up and combine it with the colour (texture), then test and write the fragments
+    (image_engine.process). The same units as process, in stages over arrays of the draw call's
+    fragments rather than fused: only textured draw calls pay for the arrays."""
+    from archsim.units import texture  # (imported here: only textured draw calls need it)
+
+    n_sp = check_spans(spans, setup, cfg_raster, n_span_processors)
+    n_eng = n_sp * cfg_raster.image_engines_per_span_processor
+    if counts.shape[0] != n_eng:
+        raise ValueError(f"counts has {counts.shape[0]} rows for {n_eng} image engines")
+    tex, sampler = texturing.texture, texturing.sampler
+    if setup.interpolation != "llvmpipe":
+        raise ValueError("texturing needs raster.interpolation 'llvmpipe' (the fixed-point texture path is not built)")
+    with np.errstate(all="ignore"):  # llvmpipe's float32 arithmetic, infinities and NaNs included
+        x, y, _, z, colour32, st, deriv, clamps = span_processor.textured_spans_llvmpipe(
+            spans.x, spans.y, spans.length, spans.row, setup.fplanes, spans.span_direction == "vertical",
+            setup.window_height, setup.perspective, cfg_raster.perspective_correct, setup.depth_max)
+        lod = texture.lod_llvmpipe(deriv[:, 0], deriv[:, 1], deriv[:, 2], deriv[:, 3], tex.width, tex.height)
+        texel, work = texture.sample_llvmpipe(tex, sampler, st[:, 0], st[:, 1], lod)
+        rgba = texture.environment_llvmpipe(texturing.env_mode, tex.format, colour32, texel,
+                                            np.array(texturing.env_colour, np.float32))
+    engine_x, engine_y = interleave.engine_tables(framebuffer.width, framebuffer.height, n_sp,
+                                                  cfg_raster.image_engines_per_span_processor,
+                                                  cfg_raster.image_engine_interleave)
+    engine = engine_x[x] + engine_y[y]
+    outcomes = image_engine.process(x, y, z, rgba, state, framebuffer, draw_buffers, engine, counts)
+    per_engine = np.bincount(engine, minlength=n_eng)
+    return PathResult(work=SpanWork(spans=spans.n, fragments=int(x.shape[0]), parameter_clamps=int(clamps)),
+                      spans_per_sp=spans_per_processor(spans, n_sp),
+                      fragments_per_sp=per_engine.reshape(n_sp, -1).sum(axis=1), engine=engine,
+                      outcomes=outcomes), work

@@ -113,11 +113,19 @@ PLANE_V0, PLANE_NX, PLANE_NY, PLANE_SLOPE, PLANE_MIN, PLANE_MAX = range(6)
 PLANE_ROWS = 6
 # llvmpipe's float32 planes (raster.interpolation "llvmpipe"): Setup.fplanes (FPLANE_ROWS, n, FATTRS),
 # rows a0 (the value at the window origin's pixel centre), dadx, dady (per pixel, y down); attributes
-# z, r, g, b, a (colours premultiplied by 1/w when perspective-correct) and FATTR_W, 1/w itself.
+# z, r, g, b, a (colours premultiplied by 1/w when perspective-correct) and FATTR_W, 1/w itself; a
+# textured draw call's planes have FATTRS_TEXTURED, the texture coordinates s, t and q after them
+# (FATTR_S, premultiplied by 1/w when perspective-correct, whatever the shading).
 FPLANE_A0, FPLANE_DADX, FPLANE_DADY = range(3)
 FPLANE_ROWS = 3
 FATTR_W = 5
 FATTRS = 6
+FATTR_S = 6
+FATTRS_TEXTURED = 9
+# The float corners of llvmpipe's setup (Triangles.F): x, y' (down from the window's top), z, 1/w,
+# r, g, b, a, and for a textured draw call s, t, q (TEXTURED_CORNER_COLUMNS)
+CORNER_COLUMNS = 8
+TEXTURED_CORNER_COLUMNS = 11
 
 
 def coord_limit(cfg_raster: RasterConfig) -> int:
@@ -259,10 +267,12 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, limit, x, y,
 
 
 @jit.kernel(parallel=True, work="keep")
-def llvmpipe_planes(F, keep, swap, perspective, fplanes):
+def llvmpipe_planes(F, keep, swap, perspective, tex_perspective, fplanes):
     """llvmpipe's plane equations (lp_state_setup.c: init_args, calc_coef4) of the triangles keep of
-    F (m, 3, 8: x, y' down from the window's top, z, 1/w, r, g, b, a; float32) into fplanes (see
-    FPLANE_*), in float32 with one rounding per operation in llvmpipe's order and no fused operation.
+    F (m, 3, CORNER_COLUMNS: x, y' down from the window's top, z, 1/w, r, g, b, a, or
+    TEXTURED_CORNER_COLUMNS: then s, t, q; float32) into fplanes (see FPLANE_*; its last axis says how
+    many attributes), in float32 with one rounding per operation in llvmpipe's order and no fused
+    operation. perspective: the colours' planes are of a/w; tex_perspective: the texture coordinates'.
 
     llvmpipe sets a triangle up with its corners in the order (v0, v1, v2) when its area (as
     calc_fixed_position computes it) is positive, else (v1, v0, v2) (lp_setup_tri.c triangle_both,
@@ -292,10 +302,11 @@ def llvmpipe_planes(F, keep, swap, perspective, fplanes):
         dx20o, dy20o = dx20 * ooa, dy20 * ooa
         dx01o, dy01o = dx01 * ooa, dy01 * ooa
         x0c, y0c = x0 - half, y0 - half
-        for j in range(FATTRS):
-            col = 2 if j == 0 else (3 if j == FATTR_W else 3 + j)  # z, then r, g, b, a, then 1/w
+        for j in range(fplanes.shape[2]):
+            # z, then r, g, b, a, then 1/w, then s, t, q
+            col = 2 if j == 0 else (3 if j == FATTR_W else (3 + j if j < FATTR_W else 2 + j))
             a0, a1, a2 = F[t, i0, col], F[t, i1, col], F[t, 2, col]
-            if perspective and j != 0 and j != FATTR_W:
+            if (perspective if j < FATTR_W else tex_perspective) and j != 0 and j != FATTR_W:
                 a0, a1, a2 = a0 * F[t, i0, 3], a1 * F[t, i1, 3], a2 * F[t, 2, 3]
             da01 = a0 - a1
             da20 = a2 - a0
@@ -359,9 +370,11 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None,
         raise ValueError(f"X and Y must have shape (m, 3), got {X.shape} and {Y.shape}")
     floats = cfg_raster.interpolation == "llvmpipe"
     if floats:
-        F = np.zeros((X.shape[0], 3, 8), np.float32) if F is None and X.shape[0] == 0 else F
-        if F is None or np.asarray(F).shape != X.shape + (8,):
-            raise ValueError(f"interpolation 'llvmpipe' needs F of shape {X.shape + (8,)} float32 corners")
+        F = np.zeros((X.shape[0], 3, CORNER_COLUMNS), np.float32) if F is None and X.shape[0] == 0 else F
+        if F is None or np.asarray(F).shape[:2] != X.shape or np.asarray(F).shape[2] not in (
+                CORNER_COLUMNS, TEXTURED_CORNER_COLUMNS):
+            raise ValueError(f"interpolation 'llvmpipe' needs F of shape {X.shape + (CORNER_COLUMNS,)} (or "
+                             f"{TEXTURED_CORNER_COLUMNS} columns, textured) float32 corners")
         F = np.ascontiguousarray(F, dtype=np.float32)
         V, frac_bits = np.zeros(X.shape + (0,), np.int64), None
     V = _int_array(V, "V")
@@ -397,11 +410,13 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None,
     if floats:
         out.interpolation, out.window_height, out.depth_max = "llvmpipe", int(window_height), (1 << depth_bits) - 1
         out.perspective = bool(cfg_raster.perspective_correct and not flat)
-        out.fplanes = np.empty((FPLANE_ROWS, n, FATTRS), np.float32)
+        attrs = FATTRS_TEXTURED if F.shape[2] == TEXTURED_CORNER_COLUMNS else FATTRS
+        out.fplanes = np.empty((FPLANE_ROWS, n, attrs), np.float32)
         # llvmpipe's area, dx01 dy20 - dx20 dy01 in its y-down frame, has signed2's sign (two sign changes:
         # its differences run from corner 1 to 0, and y is flipped): positive keeps the corners' order
         with np.errstate(all="ignore"):  # the float arithmetic is llvmpipe's, infinities and NaNs included
-            llvmpipe_planes(F, keep, signed2[keep] < 0, out.perspective, out.fplanes)
+            llvmpipe_planes(F, keep, signed2[keep] < 0, out.perspective, bool(cfg_raster.perspective_correct),
+                            out.fplanes)
     return out
 
 

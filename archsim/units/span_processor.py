@@ -38,7 +38,7 @@ from archsim.core import jit
 from archsim.core.jit import helper, prange
 from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_shift_code
 from archsim.core.floats import fma_f32
-from archsim.units.poly_engine import FATTR_W, FPLANE_A0, FPLANE_DADX, FPLANE_DADY, Setup, check_matches
+from archsim.units.poly_engine import FATTR_S, FATTR_W, FPLANE_A0, FPLANE_DADX, FPLANE_DADY, Setup, check_matches
 from archsim.core.stats import WorkRecord, counter
 
 
@@ -130,26 +130,41 @@ def unorm_f32(v, scale):
 
 
 @helper
+def llvmpipe_depth(fplanes, t, fx, fy, zmax):
+    """z of triangle t at pixel (fx, fy) (float32, y down) in depth units, as llvmpipe's depth test
+    takes it: clamped to [0, 1] (NaN to 0) and converted by unorm_f32; returns (z, 1 if clamped)."""
+    z = llvmpipe_value(fplanes, t, 0, fx, fy)
+    clamped = 0
+    if not z > 0:
+        clamped = 1 if z != 0 else 0
+        z = np.float32(0)
+    elif z > 1:
+        clamped = 1
+        z = np.float32(1)
+    v, _ = unorm_f32(z, zmax)
+    return v, clamped
+
+
+@helper
+def llvmpipe_w(fplanes, t, fx, fy, perspective):
+    """The factor that turns an interpolated a/w into a: 1 / (interpolated 1/w), a float32 division
+    (lp_build_rcp), when perspective-correct; else 1."""
+    if perspective:
+        return np.float32(1) / llvmpipe_value(fplanes, t, FATTR_W, fx, fy)
+    return np.float32(1)
+
+
+@helper
 def llvmpipe_values(fplanes, t, x, y, height, perspective, zmax, values):
     """values[0] = z in depth units, values[1:5] = r, g, b, a in 8 bits, of triangle t at pixel (x, y)
     (y up) from its float32 planes, as llvmpipe's fragment shader and depth test compute them: the
-    pixel's row down from the top is height - 1 - y; z is clamped to [0, 1] (NaN to 0) and converted
-    by unorm_f32; a perspective-correct colour is its interpolated a/w times 1 / (interpolated 1/w), a
-    float32 division then a product (lp_build_rcp, lp_build_mul). Returns the number of values clamped."""
+    pixel's row down from the top is height - 1 - y; z by llvmpipe_depth; a perspective-correct colour
+    is its interpolated a/w times llvmpipe_w (a product, lp_build_mul), converted by unorm_f32.
+    Returns the number of values clamped."""
     fx = np.float32(x)
     fy = np.float32(height - 1 - y)
-    z = llvmpipe_value(fplanes, t, 0, fx, fy)
-    clamps = 0
-    if not z > 0:
-        clamps += z != 0
-        z = np.float32(0)
-    elif z > 1:
-        clamps += 1
-        z = np.float32(1)
-    values[0], _ = unorm_f32(z, zmax)
-    oow = np.float32(1)
-    if perspective:
-        oow = np.float32(1) / llvmpipe_value(fplanes, t, FATTR_W, fx, fy)
+    values[0], clamps = llvmpipe_depth(fplanes, t, fx, fy, zmax)
+    oow = llvmpipe_w(fplanes, t, fx, fy, perspective)
     for c in range(4):
         a = llvmpipe_value(fplanes, t, 1 + c, fx, fy)
         if perspective:
@@ -158,6 +173,66 @@ def llvmpipe_values(fplanes, t, x, y, height, perspective, zmax, values):
         values[1 + c] = v
         clamps += clamped
     return clamps
+
+
+@helper
+def llvmpipe_texcoords(fplanes, t, fx, fy, perspective):
+    """(s, t) of triangle t at pixel (fx, fy) (float32, y down) as llvmpipe's texture lookup gets them:
+    s, t and q each interpolated (times llvmpipe_w when perspective-correct), then s and t times 1 / q
+    (GL's projective texture coordinates: the projector lowered to a reciprocal and a product, as
+    nir_lower_tex's txp lowering does)."""
+    w = llvmpipe_w(fplanes, t, fx, fy, perspective)  # 1 when linear: a product by 1 is exact (no branch)
+    s = llvmpipe_value(fplanes, t, FATTR_S, fx, fy) * w
+    tt = llvmpipe_value(fplanes, t, FATTR_S + 1, fx, fy) * w
+    rq = np.float32(1) / (llvmpipe_value(fplanes, t, FATTR_S + 2, fx, fy) * w)
+    return s * rq, tt * rq
+
+
+@jit.kernel(parallel=True, work="length")
+def textured_spans_llvmpipe(sx, sy, length, row, fplanes, vertical, height, perspective, tex_perspective, zmax):
+    """Every span's fragments in stepping order, for a textured draw call under llvmpipe interpolation:
+    x, y, the span of each fragment, z (llvmpipe_depth), the float32 colours (interpolated, times
+    llvmpipe_w when perspective; not yet rounded: the texture environment combines them with the
+    texel first), the texture coordinates (llvmpipe_texcoords) and their differences across the
+    fragment's 2x2 quad of llvmpipe's y-down pixel grid (columns and rows from an even one:
+    ds/dx = s(right) - s(left) and ds/dy = s(below) - s(above) along the quad's top row and left
+    column, one for the four pixels, as llvmpipe's lp_build_rho takes them), and the number of z
+    values clamped."""
+    ns = length.shape[0]
+    first, nf = span_offsets(length)
+    x = np.empty(nf, np.int64)
+    y = np.empty(nf, np.int64)
+    sid = np.empty(nf, np.int64)
+    z = np.empty(nf, np.int64)
+    colour = np.empty((nf, 4), np.float32)
+    st = np.empty((nf, 2), np.float32)
+    deriv = np.empty((nf, 4), np.float32)  # ds/dx, ds/dy, dt/dx, dt/dy
+    clamps = 0
+    for s in prange(ns):
+        t = row[s]
+        i = first[s]
+        for k in range(length[s]):
+            px = sx[s] if vertical else sx[s] + k
+            py = sy[s] - k if vertical else sy[s]
+            x[i], y[i], sid[i] = px, py, s
+            fx = np.float32(px)
+            yd = height - 1 - py
+            fy = np.float32(yd)
+            z[i], c = llvmpipe_depth(fplanes, t, fx, fy, zmax)
+            clamps += c
+            oow = llvmpipe_w(fplanes, t, fx, fy, perspective)  # 1 when linear (an exact product)
+            for ch in range(4):
+                colour[i, ch] = llvmpipe_value(fplanes, t, 1 + ch, fx, fy) * oow
+            st[i, 0], st[i, 1] = llvmpipe_texcoords(fplanes, t, fx, fy, tex_perspective)
+            qx = np.float32(px - (px & 1))
+            qy = np.float32(yd - (yd & 1))
+            s00, t00 = llvmpipe_texcoords(fplanes, t, qx, qy, tex_perspective)
+            s10, t10 = llvmpipe_texcoords(fplanes, t, qx + np.float32(1), qy, tex_perspective)
+            s01, t01 = llvmpipe_texcoords(fplanes, t, qx, qy + np.float32(1), tex_perspective)
+            deriv[i, 0], deriv[i, 1] = s10 - s00, s01 - s00
+            deriv[i, 2], deriv[i, 3] = t10 - t00, t01 - t00
+            i += 1
+    return x, y, sid, z, colour, st, deriv, clamps
 
 
 @jit.kernel(parallel=True, work="length")

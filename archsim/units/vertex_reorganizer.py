@@ -119,6 +119,8 @@ class Triangles:
     frac_bits: np.ndarray  # (5,) int64: each value's bits below its output LSB (z none, colours the batch's)
     F: np.ndarray | None = None  # (m, 3, 8) float32 corners x, y', z, 1/w, r, g, b, a (WindowBatch.position32)
     flat: bool = False  # the colours are each triangle's provoking vertex's (flat shading)
+    T: np.ndarray | None = None  # texturing on: (m, 3, 4) float32 corner texture coordinates s, t, r, q
+    W: np.ndarray | None = None  # texturing on: (m, 3) float32 corner clip w
 
     @property
     def n(self) -> int:
@@ -153,4 +155,7 @@ def process(batch: WindowBatch, state: ReorganizerState) -> tuple[Triangles, Reo
         F[:, :, 4:] = corner(batch.front32)
         if batch.back32 is not None:
             F[:, :, 4:] = np.where(front_facing[:, None, None], F[:, :, 4:], corner(batch.back32))
-    return Triangles(TX, TY, V, batch.last[src], frac, F, batch.flat), work
+    T = W = None
+    if batch.texcoord32 is not None:  # texture coordinates are per vertex, flat shading or not
+        T, W = batch.texcoord32[tris], batch.w32[tris]
+    return Triangles(TX, TY, V, batch.last[src], frac, F, batch.flat, T, W), work

@@ -66,6 +66,7 @@ from archsim.core.stats import WorkRecord, counter
 from archsim.units.geometry_engine.clipping import CLIPPERS, MAX_COORD, clip_triangles, outcodes
 from archsim.units.geometry_engine.lighting import (FLT_MAX, Light, LightModel, Material, eye_light_position,
                                                     eye_spot_direction, light_vertices)
+from archsim.units.geometry_engine.texgen import TexCoords, eye_plane, texture_coordinates
 from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwindow_matrix, identity, mat_mul,
                                                      normal_matrix, normalize, ortho_matrix, rotate_matrix,
                                                      scale_matrix, subpixmap_matrix, transform, transform_normals,
@@ -75,7 +76,7 @@ from archsim.units.geometry_engine.window import (colour_to_fixed, colour_to_uno
                                                  window_coordinates_llvmpipe)
 from archsim.units.vertex_reorganizer import assemble
 
-__all__ = ["CLIPPERS", "FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
+__all__ = ["TexCoords", "eye_plane", "texture_coordinates", "CLIPPERS", "FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
            "EyeMemo", "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_fixed", "colour_to_unorm8", "eye_light_position",
            "eye_spot_direction", "frustum_matrix", "genwindow_matrix", "identity", "light_vertices", "mat_mul",
            "normal_matrix", "normalize", "ortho_matrix", "outcodes", "process", "raster_position", "rotate_matrix", "scale_matrix",
@@ -139,6 +140,7 @@ class GeometryState:
     window_height: int = 0  # the window's height in pixels (the llvmpipe transform measures y down from its top)
     float_attributes: bool = False  # hand on the float32 positions and colours too (raster.interpolation "llvmpipe")
     clipper: str = "archsim"  # geometry.clipping (clipping.CLIPPERS)
+    texcoords: TexCoords | None = None  # texturing on: how each vertex's texture coordinates are made; else none are
 
 
 @dataclass
@@ -151,6 +153,7 @@ class VertexBatch:
     colour: np.ndarray  # (k, 4)
     normal: np.ndarray  # (k, 3)
     indices: np.ndarray | None = None
+    texcoord: np.ndarray | None = None  # (k, 4) s, t, r, q the host sent (texturing on), else None
     # merge: the draw calls this batch is made of, in order, as (primitive, vertices sent, array rows,
     # modelview) each; None for one draw call (primitive, sent, its rows, GeometryState.modelview)
     parts: tuple[tuple[str, int, int, np.ndarray], ...] | None = None
@@ -179,6 +182,7 @@ def merge(batches: list[VertexBatch], modelviews: list[np.ndarray]) -> VertexBat
     return VertexBatch(batches[0].primitive, *(np.concatenate([getattr(b, a) for b in batches])
                                                for a in ("position", "colour", "normal")),
                        np.concatenate([ix + (end - len(b.position)) for ix, b, end in zip(indices, batches, ends)]),
+                       None if batches[0].texcoord is None else np.concatenate([b.texcoord for b in batches]),
                        tuple((b.primitive, b.sent, len(b.position), m) for b, m in zip(batches, modelviews)))
 
 
@@ -249,6 +253,10 @@ class WindowBatch:
     position32: np.ndarray | None = None
     front32: np.ndarray | None = None
     back32: np.ndarray | None = None
+    # texturing on: each vertex's float32 texture coordinates (v, 4: s, t, r, q, clipped as the colours
+    # are) and its clip w (v,)
+    texcoord32: np.ndarray | None = None
+    w32: np.ndarray | None = None
 
 
 _NONE = np.zeros(0, np.int64)
@@ -374,6 +382,14 @@ def process(batch: VertexBatch, state: GeometryState,
         if state.float_attributes:
             out.front32, out.back32 = front[provoking], back[provoking] if back is not None else None
     attrs = front if back is None else np.concatenate([front, back], axis=1)
+    tex = state.texcoords
+    if tex is not None:  # the texture coordinates are clipped with the colours, after them
+        nrm = None
+        if tex.uses_normals:
+            nrm = _by_runs(lambda m, rows: transform_normals(normal_matrix(m), rows), runs, nrm32)
+            nrm = normalize(nrm) if tex.normalize else nrm
+        attrs = np.concatenate([attrs, texture_coordinates(np.asarray(batch.texcoord[used], F32), pos32, eye, nrm,
+                                                           tex)], axis=1)
     clip2, attrs2, tris2, src, counts = clip_triangles(clip, np.ascontiguousarray(attrs), tris, state.clipper)
     made = np.arange(len(clip2)) >= len(clip)  # the vertices the clipper made
     work.count_clip(counts)
@@ -394,10 +410,12 @@ def process(batch: VertexBatch, state: GeometryState,
     out.X, out.Y, out.Z = to_window(clip2, state.viewport, state.depth_range, state.subpixel_bits, state.depth_bits,
                                     state.window_transform, state.window_height, xyz)
     out.triangles, out.source = tris2, src
+    if tex is not None:
+        out.texcoord32, out.w32 = np.ascontiguousarray(attrs2[:, -4:]), np.ascontiguousarray(clip2[:, 3])
     if not state.flat:
         out.front = colour_to_fixed(attrs2[:, :4], state.colour_frac_bits)
-        out.back = colour_to_fixed(attrs2[:, 4:], state.colour_frac_bits) if back is not None else None
+        out.back = colour_to_fixed(attrs2[:, 4:8], state.colour_frac_bits) if back is not None else None
         if state.float_attributes:
             out.front32 = np.ascontiguousarray(attrs2[:, :4])
-            out.back32 = np.ascontiguousarray(attrs2[:, 4:]) if back is not None else None
+            out.back32 = np.ascontiguousarray(attrs2[:, 4:8]) if back is not None else None
     return out, work
