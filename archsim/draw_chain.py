@@ -38,12 +38,20 @@ class Stage:
     run: Callable  # batch -> (batch, work record)
 
 
-def _setup(tris: vr.Triangles, raster, subpixel_bits: int, geometry: ge.GeometryState):
-    F = tris.F
-    if F is not None and tris.T is not None:  # llvmpipe's planes of s, t and q too
-        F = np.concatenate([F, tris.T[:, :, [0, 1, 3]]], axis=2)
-    setup = poly_engine.setup(tris.X, tris.Y, tris.V, raster, subpixel_bits, tris.frac_bits, F, tris.flat,
+def _setup(tris: vr.Triangles, raster, subpixel_bits: int, geometry: ge.GeometryState, texturing=None):
+    F, V, frac, offsets = tris.F, tris.V, tris.frac_bits, None
+    if tris.T is not None:
+        if F is not None:  # llvmpipe's planes of s, t and q too
+            F = np.concatenate([F, tris.T[:, :, [0, 1, 3]]], axis=2)
+        else:  # the fixed-point texture iterator's planes Nu, Nv, D after z, r, g, b, a
+            tex = texturing.texture
+            V_tex, offsets = poly_engine.texture_corners(tris.T, tris.W, tex.width, tex.height)
+            V = np.concatenate([V, V_tex], axis=2)
+            frac = np.concatenate([frac, np.zeros(poly_engine.TEX_PARAMS, np.int64)])
+    setup = poly_engine.setup(tris.X, tris.Y, V, raster, subpixel_bits, frac, F, tris.flat,
                               geometry.window_height, geometry.depth_bits)
+    if offsets is not None:
+        setup.tex_offsets = np.ascontiguousarray(offsets[setup.tri])
     return setup, setup.work
 
 
@@ -112,7 +120,8 @@ class DrawChain:
             self._built = (snap, [
                 Stage("geometry_engine", partial(ge.process, state=snap.geometry, memo=self.eye_memo)),
                 Stage("vertex_reorganizer", partial(vr.process, state=snap.reorganizer)),
-                Stage("poly_engine", partial(_setup, raster=raster, subpixel_bits=sb, geometry=snap.geometry)),
+                Stage("poly_engine", partial(_setup, raster=raster, subpixel_bits=sb, geometry=snap.geometry,
+                                             texturing=snap.texturing)),
                 Stage("area_engine", walk),
                 Stage("span_processors", partial(self._fragments, snap=snap))])
         return self._built[1]

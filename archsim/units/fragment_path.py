@@ -42,7 +42,7 @@ from archsim.core.jit import fixed_tuple, helper
 from archsim.units import image_engine, interleave, span_processor
 from archsim.units.area_engine import SampleSpans, Spans, plane_numerator, start_value
 from archsim.units.image_engine import STATE_CODES, test_fragment, write_colour
-from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, PLANE_SLOPE, TRI_AREA2, Setup
+from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, PLANE_SLOPE, TEX_D_BITS, TEX_N_BITS, TRI_AREA2, Setup
 from archsim.units.span_processor import (SpanWork, check_spans, llvmpipe_values, span_offsets, span_value,
                                           spans_per_processor)
 
@@ -375,16 +375,28 @@ def process_textured(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_spa
     if counts.shape[0] != n_eng:
         raise ValueError(f"counts has {counts.shape[0]} rows for {n_eng} image engines")
     tex, sampler = texturing.texture, texturing.sampler
-    if setup.interpolation != "llvmpipe":
-        raise ValueError("texturing needs raster.interpolation 'llvmpipe' (the fixed-point texture path is not built)")
-    with np.errstate(all="ignore"):  # llvmpipe's float32 arithmetic, infinities and NaNs included
-        x, y, _, z, colour32, st, deriv, clamps = span_processor.textured_spans_llvmpipe(
-            spans.x, spans.y, spans.length, spans.row, setup.fplanes, spans.span_direction == "vertical",
-            setup.window_height, setup.perspective, cfg_raster.perspective_correct, setup.depth_max)
-        lod = texture.lod_llvmpipe(deriv[:, 0], deriv[:, 1], deriv[:, 2], deriv[:, 3], tex.width, tex.height)
-        texel, work = texture.sample_llvmpipe(tex, sampler, st[:, 0], st[:, 1], lod)
-        rgba = texture.environment_llvmpipe(texturing.env_mode, tex.format, colour32, texel,
-                                            np.array(texturing.env_colour, np.float32))
+    vertical = spans.span_direction == "vertical"
+    if setup.interpolation == "llvmpipe":
+        with np.errstate(all="ignore"):  # llvmpipe's float32 arithmetic, infinities and NaNs included
+            x, y, _, z, colour32, st, deriv, clamps = span_processor.textured_spans_llvmpipe(
+                spans.x, spans.y, spans.length, spans.row, setup.fplanes, vertical, setup.window_height,
+                setup.perspective, cfg_raster.perspective_correct, setup.depth_max)
+            lod = texture.lod_llvmpipe(deriv[:, 0], deriv[:, 1], deriv[:, 2], deriv[:, 3], tex.width, tex.height)
+            texel, work = texture.sample_llvmpipe(tex, sampler, st[:, 0], st[:, 1], lod)
+            rgba = texture.environment_llvmpipe(texturing.env_mode, tex.format, colour32, texel,
+                                                np.array(texturing.env_colour, np.float32))
+    else:
+        fc = cfg_texture.coord_frac_bits
+        x, y, _, values, uv, deriv, clamps = span_processor.textured_spans_fixed(
+            spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes, setup.frac_bits,
+            setup.iter_frac_bits, ROUNDING_CODE[Rounding(setup.iter_rounding)], vertical, 1 << setup.subpixel_bits,
+            setup.tex_offsets, TEX_D_BITS + fc - TEX_N_BITS)
+        z = values[:, 0]
+        lod = texture.lod_fixed(deriv[:, 0], deriv[:, 1], deriv[:, 2], deriv[:, 3], cfg_texture)
+        texel, work = texture.sample_fixed(tex, sampler, uv[:, 0], uv[:, 1], lod, cfg_texture)
+        env = np.rint(np.array(texturing.env_colour) * 255).astype(np.int64)  # GL's float to unorm8, nearest
+        rgba = texture.environment_fixed(texturing.env_mode, tex.format, np.ascontiguousarray(values[:, 1:]),
+                                         texel, env)
     engine_x, engine_y = interleave.engine_tables(framebuffer.width, framebuffer.height, n_sp,
                                                   cfg_raster.image_engines_per_span_processor,
                                                   cfg_raster.image_engine_interleave)

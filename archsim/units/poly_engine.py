@@ -173,6 +173,9 @@ class Setup:
     perspective: bool = False
     window_height: int = 0
     depth_max: int = 0
+    # a textured draw call under fixed-point interpolation: each triangle's whole-texel offsets o_u, o_v
+    # (n, 2) of its texture planes Nu, Nv, D (texture_corners), the last three parameters
+    tex_offsets: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -429,3 +432,52 @@ def check_matches(setup_: Setup, cfg_raster: RasterConfig, who: str) -> None:
         raise ValueError(f"{who}: raster config (tie_rule, span_direction, iter_frac_bits, iter_rounding, "
                          f"interpolation) "
                          f"= {got} differs from the one the triangles were set up with, {want}")
+
+
+# ------------------------------------------------------------------------------------- texture coordinates
+# The fixed-point texture iterator's corner values (raster.interpolation "fixed"; the VGX's precision
+# is not published, so both widths are estimates): perspective-correct texture coordinates come from
+# three planes linear in window space, Nu = (u - o_u) Q', Nv = (v - o_v) Q' and D = Q', with u, v the
+# corner's coordinates in texels (s / q times the level-0 width, t / q times the height), o_u, o_v the
+# triangle's whole-texel offsets (the floor of its smallest u and v) and Q' = (q / w) / max over the
+# corners of q / w, in (0, 1]. Per fragment u = o_u + Nu / D (span_processor.texture_coordinate).
+TEX_D_BITS = 23  # D in units of 2**-23: D <= 2**23 < PARAM_LIMIT (estimate: a 24-bit iterator's range)
+TEX_N_BITS = 8  # Nu, Nv in units of 2**-8 texel: a triangle may span up to 2**16 texels (estimate)
+TEX_PARAMS = 3  # the planes Nu, Nv, D, after z, r, g, b, a
+TEX_OFFSET_LIMIT = 1 << 30  # |u|, |v| in texels at a corner (the offsets' and the fragments' headroom)
+
+
+def texture_corners(T: np.ndarray, W: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """The fixed-point texture iterator's corner values of m triangles: T (m, 3, 4) float32 corner
+    texture coordinates (s, t, r, q), W (m, 3) float32 corner clip w, the texture's level-0 size.
+    Returns (V (m, 3, TEX_PARAMS) int64: Nu, Nv, D; offsets (m, 2) int64: o_u, o_v in texels).
+
+    The Poly Engine's float arithmetic, float32 with one rounding per operation: Q = q / w, Q' = Q /
+    max(Q) (a corner with q <= 0, where GL leaves texturing undefined, takes the smallest positive
+    Q' code, 1), u = (s / q) width (a power of two: exact), then to fixed point by round-half-even of
+    the exact products (u - o_u) Q' 2**TEX_N_BITS and Q' 2**TEX_D_BITS (float32 to integer, as an FPU's
+    conversion). ValueError when a corner's u or v reaches TEX_OFFSET_LIMIT texels or a triangle's
+    coordinates span 2**(24 - TEX_N_BITS) texels or more (the iterator's range, PARAM_LIMIT)."""
+    f32 = np.float32
+    s, t, q = T[:, :, 0], T[:, :, 1], T[:, :, 3]
+    with np.errstate(all="ignore"):
+        Q = q / W
+        Qmax = Q.max(axis=1, keepdims=True)
+        Qn = np.where(Qmax > 0, Q / Qmax, f32(0)).astype(f32)
+        u = (s / q) * f32(width)
+        v = (t / q) * f32(height)
+    for name, c in (("s", u), ("t", v)):
+        if not np.all(np.abs(c) < TEX_OFFSET_LIMIT):
+            raise ValueError(f"a triangle's texture coordinate {name} / q reaches {TEX_OFFSET_LIMIT} texels or is "
+                             f"not finite; the fixed-point texture iterator takes less (poly_engine.TEX_OFFSET_LIMIT)")
+    offsets = np.stack([np.floor(u.min(axis=1)), np.floor(v.min(axis=1))], axis=1).astype(np.int64)
+    V = np.empty(T.shape[:2] + (TEX_PARAMS,), np.int64)
+    for k, c in enumerate((u, v)):
+        rel = (c - offsets[:, k:k + 1].astype(f32)).astype(f32) * Qn  # float32: one rounding each
+        V[:, :, k] = np.rint(rel.astype(np.float64) * (1 << TEX_N_BITS)).astype(np.int64)
+    V[:, :, 2] = np.maximum(np.rint(Qn.astype(np.float64) * (1 << TEX_D_BITS)).astype(np.int64), 1)
+    if V[:, :, :2].max(initial=0) >= PARAM_LIMIT:
+        bad = int(np.argmax(V[:, :, :2].max(axis=(1, 2))))
+        raise ValueError(f"triangle {bad}'s texture coordinates span 2**{24 - TEX_N_BITS} texels or more, the "
+                         f"fixed-point texture iterator's range (poly_engine.TEX_N_BITS)")
+    return V, offsets

@@ -32,13 +32,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archsim.units.area_engine import Spans
+from archsim.units.area_engine import Spans, start_value
 from archsim.core.config import RasterConfig
 from archsim.core import jit
 from archsim.core.jit import helper, prange
-from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_shift_code
+from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code, round_shift_code
 from archsim.core.floats import fma_f32
-from archsim.units.poly_engine import FATTR_S, FATTR_W, FPLANE_A0, FPLANE_DADX, FPLANE_DADY, Setup, check_matches
+from archsim.units.poly_engine import (FATTR_S, FATTR_W, FPLANE_A0, FPLANE_DADX, FPLANE_DADY, PLANE_MAX, PLANE_MIN,
+                                      PLANE_SLOPE, TEX_D_BITS, TEX_N_BITS, Setup, check_matches)
+
+TEX_FIRST_PARAM = 5  # a textured draw call's fixed-point parameters: z, r, g, b, a, then Nu, Nv, D
 from archsim.core.stats import WorkRecord, counter
 
 
@@ -303,3 +306,73 @@ def iterate(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     work = SpanWork(spans=spans.n, fragments=nf, parameter_clamps=clamps)
     return Fragments(x=x, y=y, tri=spans.tri[sid], values=values, spans_per_sp=spans_per_sp,
                      fragments_per_sp=fragments_per_sp, work=work)
+
+
+@helper
+def texture_coordinate(offset, n, d, shift, code):
+    """A fragment's texture coordinate in units of 2**-coord_frac_bits texel from the fixed-point
+    texture iterator (poly_engine.texture_corners): offset + n / d, the quotient rounded by `code` once,
+    as R(n 2**shift / d) with shift = TEX_D_BITS + coord_frac_bits - TEX_N_BITS. Headroom: |n| < 2**25
+    (a plane's value at a pixel on or beside its triangle) and shift <= 31, so |n 2**shift| < 2**56;
+    |offset| < 2**30 and coord_frac_bits <= 16 keep the sum below 2**47."""
+    return (offset << (shift - (TEX_D_BITS - TEX_N_BITS))) + round_div_code(n << shift, d, code)
+
+
+@helper
+def texture_at(t, x, y, S, triangles, planes, G, code, ou, ov, shift):
+    """(u, v) of triangle t at pixel (x, y), which need not be covered (the derivatives' neighbours):
+    the exact plane values (area_engine.start_value) rounded to the iterator's units, unclamped, D at
+    least 1. Headroom: a neighbour lies within a pixel of the triangle's bounding box, which keeps
+    plane_numerator below 2**62 (poly_engine HEADROOM has the slack)."""
+    p = TEX_FIRST_PARAM
+    nu = round_shift_code(start_value(t, p, x, y, S, triangles, planes, G, code), G, code)
+    nv = round_shift_code(start_value(t, p + 1, x, y, S, triangles, planes, G, code), G, code)
+    d = max(round_shift_code(start_value(t, p + 2, x, y, S, triangles, planes, G, code), G, code), 1)
+    return texture_coordinate(ou, nu, d, shift, code), texture_coordinate(ov, nv, d, shift, code)
+
+
+@jit.kernel(parallel=True, work="length")
+def textured_spans_fixed(sx, sy, length, row, triangles, planes, frac, G, code, vertical, S, offsets, shift):
+    """Every span's fragments in stepping order, for a textured draw call under fixed-point
+    interpolation: x, y, the span of each fragment, its values z, r, g, b, a (span_value, as
+    iterate_spans), its texture coordinates u, v (texture_coordinate, from the iterated Nu, Nv, D),
+    and their forward differences to the pixels right of and above it (texture_at): du/dx, du/dy,
+    dv/dx, dv/dy, all in units of 2**-coord_frac_bits texel; and the number of values clamped."""
+    ns = length.shape[0]
+    P = planes.shape[2]
+    first, nf = span_offsets(length)
+    x = np.empty(nf, np.int64)
+    y = np.empty(nf, np.int64)
+    sid = np.empty(nf, np.int64)
+    values = np.empty((nf, TEX_FIRST_PARAM), np.int64)
+    uv = np.empty((nf, 2), np.int64)
+    deriv = np.empty((nf, 4), np.int64)
+    slope_q, pmin, pmax = planes[PLANE_SLOPE], planes[PLANE_MIN], planes[PLANE_MAX]
+    clamps = 0
+    for s in prange(ns):
+        t = row[s]
+        i = first[s]
+        start = np.empty(P, np.int64)
+        it = np.empty(P, np.int64)
+        for p in range(P):
+            start[p] = start_value(t, p, sx[s], sy[s], S, triangles, planes, G, code)
+        ou, ov = offsets[t, 0], offsets[t, 1]
+        for k in range(length[s]):
+            px = sx[s] if vertical else sx[s] + k
+            py = sy[s] - k if vertical else sy[s]
+            x[i], y[i], sid[i] = px, py, s
+            for p in range(P):
+                v, clamped = span_value(start[p], slope_q[t, p], k, pmin[t, p], pmax[t, p], G + frac[p], code)
+                it[p] = v
+                clamps += clamped
+            for p in range(TEX_FIRST_PARAM):
+                values[i, p] = it[p]
+            d = it[TEX_FIRST_PARAM + 2]  # >= 1: its clamp range is the corners', each >= 1
+            u = texture_coordinate(ou, it[TEX_FIRST_PARAM], d, shift, code)
+            v = texture_coordinate(ov, it[TEX_FIRST_PARAM + 1], d, shift, code)
+            uv[i, 0], uv[i, 1] = u, v
+            ux, vx = texture_at(t, px + 1, py, S, triangles, planes, G, code, ou, ov, shift)
+            uy, vy = texture_at(t, px, py + 1, S, triangles, planes, G, code, ou, ov, shift)
+            deriv[i, 0], deriv[i, 1], deriv[i, 2], deriv[i, 3] = ux - u, uy - u, vx - v, vy - v
+            i += 1
+    return x, y, sid, values, uv, deriv, clamps
