@@ -39,7 +39,7 @@ from archsim.core import jit
 from archsim.core.config import RasterConfig
 from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code
 from archsim.core.jit import fixed_tuple, helper
-from archsim.units import image_engine, interleave, span_processor
+from archsim.units import image_engine, interleave, span_processor, texture
 from archsim.units.area_engine import SampleSpans, Spans, plane_numerator, start_value
 from archsim.units.image_engine import STATE_CODES, test_fragment, write_colour
 from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, PLANE_SLOPE, TEX_D_BITS, TEX_N_BITS, TRI_AREA2, Setup
@@ -362,14 +362,12 @@ def process_multisample(spans: SampleSpans, setup: Setup, cfg_raster: RasterConf
 # ------------------------------------------------------------------------------------- texturing
 def process_textured(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int,
                      state: image_engine.FragmentState, framebuffer, draw_buffers: tuple[str, ...], counts: np.ndarray,
-                     texturing, cfg_texture) -> tuple[PathResult, "texture.TextureWork"]:
+                     texturing, cfg_texture) -> tuple[PathResult, texture.TextureWork]:
     """A textured draw call's fragments: the span processors iterate each fragment's depth, colour and
     texture coordinates with their derivatives (span_processor.textured_spans_*), the image engines
     look the texel up and combine it with the colour (texture), then test and write the fragments
     (image_engine.process). The same units as process, in stages over arrays of the draw call's
     fragments rather than fused: only textured draw calls pay for the arrays."""
-    from archsim.units import texture  # (imported here: only textured draw calls need it)
-
     n_sp = check_spans(spans, setup, cfg_raster, n_span_processors)
     n_eng = n_sp * cfg_raster.image_engines_per_span_processor
     if counts.shape[0] != n_eng:
