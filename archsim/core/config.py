@@ -475,6 +475,10 @@ class ImageEngineConfig(ClockedConfig):
     resolve_cycles: float = param(1.0, "cycles", "raster.samples > 1: a resolve, per pixel, before memory (its "
                                   "samples' colours read, summed and divided, the colour written)", min=0.0)
     command_cycles: float = param(1.0, "cycles", "per command (every clear and op costs at least this)", min=0.0)
+    texture_cycles: float = param(2.0, "cycles", "extra per textured fragment, before its texel reads (its texture "
+                                  "coordinates' level of detail, the filter's weights, the texture environment)",
+                                  min=0.0)
+    texture_access_cycles: float = param(2.0, "cycles", "one texel read from texture memory (32 bits)", min=0.0)
 
 
 

@@ -30,7 +30,7 @@ import numpy as np
 if TYPE_CHECKING:
     from archsim.units.image_engine import FragmentOutcomes
 
-MEMORIES = ("colour", "depth", "stencil", "accum")
+MEMORIES = ("colour", "depth", "stencil", "accum", "texture")
 
 
 @dataclass(frozen=True)

@@ -273,10 +273,13 @@ class PipelineTiming:
         """(nf,) each fragment's image engine ticks: its outcome's cost (topology.Layout.fragment_costs);
         with a multisample framebuffer, fragment_cycles once and, per covered sample, sample_cycles and
         what one fragment of the sample's outcome costs beyond fragment_cycles (its blends and memory
-        accesses), summed and rounded up once."""
+        accesses), summed and rounded up once; a textured fragment adds texture_cycles and its texel
+        reads at texture_access_cycles each, rounded up once with the rest."""
         if o is None:
             return np.zeros(0, np.int64)
         per = self.layout.fragment_costs(o)
+        if o.texels is not None:  # textured: texture_cycles and each texel read, per fragment
+            return ie.ticks(per[o.result] + ie.q["texture"] + o.texels * ie.q["texture_access"])
         if o.per_sample is None:
             return ie.ticks(per)[o.result]
         counts = o.per_sample.astype(np.int64)

@@ -88,7 +88,7 @@ ACCUM_OPS = ("clear", "accumulate", "clear_accumulate", "load", "add", "mult", "
 # The framebuffer memories an item can access, in records.MEMORIES order; an image engine access is one
 # pixel's value (the accumulation buffer's per 64 bits: 4 components of 16 bits).
 ACCESS = {"colour": "colour_access_cycles", "depth": "depth_access_cycles", "stencil": "stencil_access_cycles",
-          "accum": "accum_access_cycles"}
+          "accum": "accum_access_cycles", "texture": "texture_access_cycles"}
 
 TOPOLOGY: tuple[UnitSpec, ...] = (
     UnitSpec("host", None, {"command": Cost.over("command_bytes", "bus_bytes_per_cycle"),
@@ -105,7 +105,7 @@ TOPOLOGY: tuple[UnitSpec, ...] = (
     UnitSpec("span_processor", "area_engine", _cycles("span", "fragment", "command"),
              replicas="raster.span_processors", fifo="fifo_depth"),
     UnitSpec("image_engine", "span_processor",
-             {**_cycles("fragment", "blend", "pixel_write", "command", "sample", "resolve",
+             {**_cycles("fragment", "blend", "pixel_write", "command", "sample", "resolve", "texture",
                         *(op for op in ACCUM_OPS if op != "clear"), rmw="rmw_turnaround_cycles"),
               **{f"{m}_access": Cost.cycles(key) for m, key in ACCESS.items()},
               "fast_clear_pixel": Cost.rate("fast_clear_pixels_per_cycle"),
@@ -270,7 +270,7 @@ def layout(config: Config, topology: tuple[UnitSpec, ...] = TOPOLOGY) -> Layout:
     fb, accum = config.framebuffer, config.accum
     out = Layout(tuple(names), np.array(parents, np.int64), np.array(depths, np.int64), np.array(periods, np.int64),
                  np.array(latencies, np.int64), first, count, clock_khz, tuple(mhz),
-                 {"colour": 4, "depth": (fb.depth_bits + 7) // 8, "stencil": 1, "accum": 8})
+                 {"colour": 4, "depth": (fb.depth_bits + 7) // 8, "stencil": 1, "accum": 8, "texture": 4})
     del accum  # the accumulation access is per 64 bits whatever accum.bits is (ACCESS)
     out.costs = {s.name: UnitCosts(cost_values(s, getattr(config, s.name)), clock_khz // khz[s.name])
                  for s in topology}

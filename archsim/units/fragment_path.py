@@ -360,6 +360,9 @@ def process_multisample(spans: SampleSpans, setup: Setup, cfg_raster: RasterConf
 
 
 # ------------------------------------------------------------------------------------- texturing
+TEXEL_BYTES = 4  # a texel as the texture memory holds it: RGBA, 8 bits each (every format expanded; an estimate)
+
+
 def process_textured(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int,
                      state: image_engine.FragmentState, framebuffer, draw_buffers: tuple[str, ...], counts: np.ndarray,
                      texturing, cfg_texture) -> tuple[PathResult, texture.TextureWork]:
@@ -380,7 +383,7 @@ def process_textured(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_spa
                 spans.x, spans.y, spans.length, spans.row, setup.fplanes, vertical, setup.window_height,
                 setup.perspective, cfg_raster.perspective_correct, setup.depth_max)
             lod = texture.lod_llvmpipe(deriv[:, 0], deriv[:, 1], deriv[:, 2], deriv[:, 3], tex.width, tex.height)
-            texel, work = texture.sample_llvmpipe(tex, sampler, st[:, 0], st[:, 1], lod)
+            texel, work, texels = texture.sample_llvmpipe(tex, sampler, st[:, 0], st[:, 1], lod)
             rgba = texture.environment_llvmpipe(texturing.env_mode, tex.format, colour32, texel,
                                                 np.array(texturing.env_colour, np.float32))
     else:
@@ -391,7 +394,7 @@ def process_textured(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_spa
             setup.tex_offsets, TEX_D_BITS + fc - TEX_N_BITS)
         z = values[:, 0]
         lod = texture.lod_fixed(deriv[:, 0], deriv[:, 1], deriv[:, 2], deriv[:, 3], cfg_texture)
-        texel, work = texture.sample_fixed(tex, sampler, uv[:, 0], uv[:, 1], lod, cfg_texture)
+        texel, work, texels = texture.sample_fixed(tex, sampler, uv[:, 0], uv[:, 1], lod, cfg_texture)
         env = np.rint(np.array(texturing.env_colour) * 255).astype(np.int64)  # GL's float to unorm8, nearest
         rgba = texture.environment_fixed(texturing.env_mode, tex.format, np.ascontiguousarray(values[:, 1:]),
                                          texel, env)
@@ -400,6 +403,8 @@ def process_textured(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_spa
                                                   cfg_raster.image_engine_interleave)
     engine = engine_x[x] + engine_y[y]
     outcomes = image_engine.process(x, y, z, rgba, state, framebuffer, draw_buffers, engine, counts)
+    outcomes.texels = texels
+    framebuffer.traffic.read("texture", int(texels.sum()) * TEXEL_BYTES)
     per_engine = np.bincount(engine, minlength=n_eng)
     return PathResult(work=SpanWork(spans=spans.n, fragments=int(x.shape[0]), parameter_clamps=int(clamps)),
                       spans_per_sp=spans_per_processor(spans, n_sp),

@@ -332,3 +332,6 @@ class FragmentOutcomes:
     # raster.samples > 1: (nf, 3) int8, each fragment's covered samples of each outcome (each sample's
     # tests and writes are one fragment's, by its outcome); None for point sampling
     per_sample: np.ndarray | None = None
+    # a textured draw call: (nf,) int64, each fragment's texel reads (texture.sample_*), which its
+    # tests and writes do not change (a texel is read whatever the fragment's outcome); None untextured
+    texels: np.ndarray | None = None
