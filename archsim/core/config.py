@@ -263,6 +263,50 @@ class AccumConfig:
         return out
 
 
+MAX_TEXTURE_SIZE = 4096  # the largest texture side any config may declare (texture.py's int64 headroom is proven for it)
+
+
+@dataclass(frozen=True)
+class TextureConfig:
+    """The texture lookup in the Image Engines (archsim/units/texture.py): texel addressing, level of
+    detail, filter weights and the texture environment.
+
+    With sampling "fixed" a texture coordinate reaches the texture unit as u = s * width * 2**coord_frac_bits
+    (level-0 texels with coord_frac_bits fraction bits), the level of detail as lambda with lod_frac_bits
+    fraction bits; each bilinear weight is the coordinate's fraction rounded to weight_bits by
+    weight_rounding, the filtered colour (bilinear, and trilinear across two levels weighted by lambda's
+    fraction) is one exact weighted sum rounded once by filter_rounding, and each product of the texture
+    environment (colour times texel over 255) is rounded by env_rounding. The VGX's texture precision is
+    not published: every format is an estimate (configs/vgx.toml says why). "llvmpipe" is Mesa 22.3.6
+    llvmpipe's sampling (configs/gl-mesa.toml), which has no free parameters: the fields below other than
+    max_size are then unused.
+    """
+
+    sampling: str = param("fixed", "-", "fixed: the fixed-point formats below (a model of the VGX's image engines); "
+                          "llvmpipe: Mesa 22.3.6 llvmpipe's sampling (8-bit AoS filtering, or float32 where "
+                          "llvmpipe takes its SoA path) and its float32 texture environment",
+                          choices=("fixed", "llvmpipe"))
+    coord_frac_bits: int = param(8, "bits", "fraction bits of a texture coordinate in texels (u = s * width * 2**bits)",
+                                 min=1, max=16)
+    lod_frac_bits: int = param(8, "bits", "fraction bits of the level of detail lambda (trilinear blends in steps of "
+                               "2**-bits)", min=1, max=12)
+    weight_bits: int = param(8, "bits", "bits of each bilinear weight (a weight of 2**bits is a whole texel)",
+                             min=1, max=12)
+    weight_rounding: str = param("nearest-up", "-", "rounding of a coordinate's fraction to weight_bits",
+                                 choices=ROUNDINGS)
+    filter_rounding: str = param("nearest-up", "-", "rounding of the filtered colour (the exact weighted sum of "
+                                 "the texels read) to 8 bits", choices=ROUNDINGS)
+    env_rounding: str = param("nearest-up", "-", "rounding of each texture-environment product (colour times "
+                              "texel over 255) to 8 bits", choices=ROUNDINGS)
+    max_size: int = param(1024, "texels", "the largest texture width or height", min=1, max=MAX_TEXTURE_SIZE)
+
+    def problems(self) -> list[tuple[str, str]]:
+        """Cross-field checks: (field, what is wrong)."""
+        if self.max_size & (self.max_size - 1):
+            return [("max_size", f"must be a power of two (texture images are), got {self.max_size}")]
+        return []
+
+
 # ------------------------------------------------------------------------------- timing (cost tables)
 # One section per timed unit: its clock, its input FIFO and its cost table (cycles of its own clock per
 # item of each kind, Ramulator's habit of timing as data). archsim/timing/pipeline.py turns the units'
@@ -557,6 +601,7 @@ class Config:
     geometry: GeometryConfig = dataclasses.field(default_factory=GeometryConfig)
     raster: RasterConfig = dataclasses.field(default_factory=RasterConfig)
     accum: AccumConfig = dataclasses.field(default_factory=AccumConfig)
+    texture: TextureConfig = dataclasses.field(default_factory=TextureConfig)
     host: HostConfig = dataclasses.field(default_factory=HostConfig)
     geometry_engine: GeometryEngineConfig = dataclasses.field(default_factory=GeometryEngineConfig)
     vertex_reorganizer: VertexReorganizerConfig = dataclasses.field(default_factory=VertexReorganizerConfig)
