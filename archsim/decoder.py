@@ -598,7 +598,8 @@ def _tex_parameter(d: Decoder, cmd):
 @setter("tex_border_color")
 def _tex_border(d: Decoder, cmd):
     obj = _bound(d)
-    obj.sampler = replace(obj.sampler, border=tuple(min(max(float(cmd[k]), 0.0), 1.0) for k in "rgba"))
+    # GL's floats clamped to [0, 1], to 8 bits to nearest (the texture unit's border is an 8-bit texel)
+    obj.sampler = replace(obj.sampler, border=tuple(round(min(max(float(cmd[k]), 0.0), 1.0) * 255) for k in "rgba"))
 
 
 _assign("tex_env", "tex_env", "mode")

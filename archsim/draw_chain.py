@@ -130,7 +130,7 @@ class DrawChain:
         if snap.texturing is not None:
             fed, work = fragment_path.process_textured(raster.spans, raster.setup, self.config.raster, self.n_sp,
                                                        snap.fragment, self.framebuffer, snap.draw_buffers,
-                                                       self.engine_counts, snap.texturing, getattr(self.config, "texture", None))
+                                                       self.engine_counts, snap.texturing, self.config.texture)
             self.work["texture"].add(work)
         elif raster.samples is not None:  # the multisample framebuffer: its sample memory, whatever the draw buffer
             fed = fragment_path.process_multisample(raster.samples, raster.setup, self.config.raster, self.n_sp,

@@ -383,7 +383,7 @@ def process_textured(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_spa
                 spans.x, spans.y, spans.length, spans.row, setup.fplanes, vertical, setup.window_height,
                 setup.perspective, cfg_raster.perspective_correct, setup.depth_max)
             lod = texture.lod_llvmpipe(deriv[:, 0], deriv[:, 1], deriv[:, 2], deriv[:, 3], tex.width, tex.height)
-            texel, work, texels = texture.sample_llvmpipe(tex, sampler, st[:, 0], st[:, 1], lod)
+            _, texel, work, texels = texture.sample_llvmpipe_full(tex, sampler, st[:, 0], st[:, 1], lod)
             rgba = texture.environment_llvmpipe(texturing.env_mode, tex.format, colour32, texel,
                                                 np.array(texturing.env_colour, np.float32))
     else:
@@ -394,7 +394,7 @@ def process_textured(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_spa
             setup.tex_offsets, TEX_D_BITS + fc - TEX_N_BITS)
         z = values[:, 0]
         lod = texture.lod_fixed(deriv[:, 0], deriv[:, 1], deriv[:, 2], deriv[:, 3], cfg_texture)
-        texel, work, texels = texture.sample_fixed(tex, sampler, uv[:, 0], uv[:, 1], lod, cfg_texture)
+        texel, work, texels = texture.sample_fixed_counts(tex, sampler, uv[:, 0], uv[:, 1], lod, cfg_texture)
         env = np.rint(np.array(texturing.env_colour) * 255).astype(np.int64)  # GL's float to unorm8, nearest
         rgba = texture.environment_fixed(texturing.env_mode, tex.format, np.ascontiguousarray(values[:, 1:]),
                                          texel, env)
