@@ -16,6 +16,10 @@ checks them):
   (the pixel write rate).
 - calib-readback.jsonl: 4 ACCUMULATE ops of a 1280x1024 window (in software accumulation, the pixel
   read rate).
+- calib-texture-fill.jsonl: 4 layers of a 512x512 quad, textured with a 256x256 RGB texture repeated 4
+  times across it (2:1 minification: level 1, bilinear), "bilinear mipmapped" as the source's fill rate
+  says (min filter linear_mipmap_nearest); no depth test, no blending: the textured fill rate. The
+  source does not say what the fill drew; this is an estimate of it.
 Deterministic; each strip's vertex array is stored once (it is redrawn translated).
 """
 
@@ -127,6 +131,25 @@ def readback(path: Path) -> None:
         w.cmd("swap")
 
 
+def texture_fill(path: Path) -> None:
+    yy, xx = np.mgrid[0:256, 0:256]
+    image = np.stack([xx, yy, ((xx >> 4) ^ (yy >> 4)) * 255 & 255], axis=2).astype(np.uint8)
+    quad = np.array([[0.0, 0.0], [512.0, 0.0], [512.0, 512.0], [0.0, 512.0]])
+    tc = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0]])
+    with TraceWriter(path, (512, 512), description="calibration: 4 layers of 512x512 pixels of bilinear mipmapped "
+                     "texture fill (a 256x256 RGB texture, 2:1 minified)") as w:
+        _pixel_space(w, 512, 512)
+        w.cmd("tex_image_2d", 0, "rgb8", image)
+        w.cmd("generate_mipmap")
+        w.cmd("tex_parameter", "min_filter", "linear_mipmap_nearest")
+        w.cmd("tex_env", "replace")
+        w.cmd("enable", "texture_2d")
+        w.cmd("clear", ["color"])
+        for _ in range(4):
+            w.cmd("draw_arrays", "quads", {"vertex": quad, "texcoord": tc})
+        w.cmd("swap")
+
+
 def main(out: Path = HERE) -> None:
     mesh(out / "calib-mesh-lit.jsonl", lit=True)
     mesh(out / "calib-mesh-flat.jsonl", lit=False)
@@ -134,6 +157,7 @@ def main(out: Path = HERE) -> None:
     clears(out / "calib-clear.jsonl")
     pixels(out / "calib-pixels.jsonl")
     readback(out / "calib-readback.jsonl")
+    texture_fill(out / "calib-texture-fill.jsonl")
 
 
 if __name__ == "__main__":

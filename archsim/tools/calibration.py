@@ -61,6 +61,12 @@ CHECKS = (
           "pixels/s", "pstech (configs/SOURCES.md)", f"pixels:{4 * FULL_SCREEN}", per="host",
           overrides=("host.accumulate_loads=0", "host.accumulate_stores=0", "host.accumulate_alu=0",
                      "host.memory_bytes_per_cycle=1e9")),
+    # the bilinear mipmapped texture fill of a VGX without the MultiBuffer option (20 image engines) and of
+    # the VGXT (40); vgx.toml (40 engines, the VGX's texture costs) is then a prediction: twice vgx-base's
+    Check("bilinear mipmapped texture fill (VGX, 20 image engines)", "vgx-base.toml", "calib-texture-fill.jsonl",
+          17e6, "pixels/s", "pstech/26 (configs/SOURCES.md)", "texture.fragments"),
+    Check("bilinear mipmapped texture fill (VGXT, 40 image engines)", "vgxt.toml", "calib-texture-fill.jsonl",
+          50e6, "pixels/s", "pstech/26 (configs/SOURCES.md)", "texture.fragments"),
     Check("GT/GTX lit 4-sided polygons", "gt.toml", "calib-quads-lit.jsonl", 100_000, "polygons/s",
           "Akeley & Jermoluk 1988 (configs/SOURCES.md)", "poly_engine.triangles_set_up", scale=0.5),
     # RealityEngine's antialiased rates, with its multisample framebuffer (4 samples per pixel: the sample
