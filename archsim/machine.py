@@ -109,6 +109,14 @@ class Machine:
                     raise TraceError(f"{where}: {problem}")
             if default and (cmd.name in DRAW_COMMANDS or cmd.name == "raster_pos"):
                 raise TraceError(f"{where}: the window's default viewport: {default}")
+            if cmd.name == "tex_image_2d":
+                h, w = cmd["image"].shape[:2]
+                if max(w, h) > self.config.texture.max_size:
+                    raise TraceError(f"{where}: a {w}x{h} texture image is larger than this config's texture memory "
+                                     f"takes (texture.max_size = {self.config.texture.max_size})")
+            if cmd.name == "enable" and cmd["cap"] == "texture_2d" and self.config.raster.samples > 1:
+                raise TraceError(f"{where}: texturing with a multisample framebuffer (raster.samples = "
+                                 f"{self.config.raster.samples}) is not modelled in this version")
             if cmd.name == "accum_convolve" and self.config.raster.samples > 1:
                 raise TraceError(f"{where}: accum_convolve reads its pixels' neighbours, which this version does not "
                                  f"resolve from a multisample framebuffer (raster.samples = {self.config.raster.samples})")

@@ -857,6 +857,12 @@ def _check_across_sections(config: Config, sources: _Sources, origin: str) -> No
         where = sources.of("raster.perspective_correct", origin)
         raise ConfigError(f"{where}: raster.perspective_correct = true needs raster.interpolation = \"llvmpipe\" "
                           "(the fixed-point iterators model the VGX's, which interpolate linearly in window space)")
+    if (config.texture.sampling == "llvmpipe") != (raster.interpolation == "llvmpipe"):
+        where = sources.of("texture.sampling", origin)
+        raise ConfigError(f"{where}: texture.sampling = {config.texture.sampling!r} needs raster.interpolation = "
+                          f"{'llvmpipe' if config.texture.sampling == 'llvmpipe' else 'fixed'!r} (llvmpipe's sampling "
+                          f"takes llvmpipe's float coordinates, the fixed-point sampling the fixed-point iterator's), "
+                          f"got {raster.interpolation!r}")
     s, g = config.geometry.subpixel_bits, config.raster.iter_frac_bits
     if raster.samples > 1:
         where = sources.of("raster.sample_positions", sources.of("raster.samples", origin))

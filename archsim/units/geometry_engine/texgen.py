@@ -82,9 +82,11 @@ def sphere_map(eye: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.nda
     r = u - normals * d2[:, None]
     rz1 = r[:, 2] + F32(1)
     m = F32(2) * np.sqrt((r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]) + rz1 * rz1)
-    with np.errstate(divide="ignore", invalid="ignore"):  # m = 0 only for r = (0, 0, -1): GL leaves it undefined
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         s, t = r[:, 0] / m + F32(0.5), r[:, 1] / m + F32(0.5)
-    return np.nan_to_num(s, nan=F32(0.5)).astype(F32), np.nan_to_num(t, nan=F32(0.5)).astype(F32)
+    # m = 0 (r = (0, 0, -1), or a float32 underflow next to it): GL leaves the map undefined there; the
+    # centre of the map, 1/2, stands in for the infinity or NaN of the division
+    return (np.where(np.isfinite(s), s, F32(0.5)).astype(F32), np.where(np.isfinite(t), t, F32(0.5)).astype(F32))
 
 
 def texture_coordinates(host: np.ndarray, obj: np.ndarray, eye: np.ndarray | None, normals: np.ndarray | None,
