@@ -65,14 +65,16 @@ L and LA with 8 bits per component and power-of-two sides, in two arithmetics:
   * SoA coordinates and filtering (lp_bld_sample_soa.c lp_build_sample_wrap_linear, _nearest): float32
     u = s * size; linear: repeat: u - 0.5, floor and fraction, both texels & (size - 1); clamp_to_edge:
     min(u, size) - 0.5, max(., 0), floor and fraction, i1 = min(i0 + 1, size - 1); clamp: clamp(u, 0,
-    size) - 0.5, floor and fraction, texels outside the image are the border colour; nearest: floor(u),
+    size) - 0.5, floor and fraction, texels outside the image are the border colour (GL's float border
+    colour rounded to float32, by experiment); nearest: floor(u),
     repeat & (size - 1), clamp and clamp_to_edge clamped to [0, size - 1]. Texels are c * f32(1/255);
     the lerps are float32 fused multiply-adds w * (v1 - v0) + v0 (lp_build_lerp -> lp_build_mad ->
     llvm.fmuladd, fused by this machine's FMA unit: archsim/core/floats.py).
   * Texture environment (src/mesa/main/texstate.c turns the legacy modes into combine state,
-    src/mesa/main/ff_fragment_shader.cpp emits them; nir_lower_flrp's fast form a + c * (b - a),
-    fused): modulate Cf * Ct; replace Ct; decal rgb Cf + At * (Ct - Cf) (RGBA; RGB: Ct; L and LA, which
-    GL 1.1 leaves undefined: Cf, as Mesa does after NV_texture_shader); blend rgb Cf + Ct * (Cc - Cf);
+    src/mesa/main/ff_fragment_shader.cpp emits them, interpolation as a lrp that NIR lowers; its form
+    found by experiment: Cf (1 - w) + C w, each operation a float32 rounding, unfused): modulate Cf * Ct;
+    replace Ct; decal rgb Cf (1 - At) + Ct At (RGBA; RGB: Ct; L and LA, which GL 1.1 leaves undefined:
+    Cf, as Mesa does after NV_texture_shader); blend rgb Cf (1 - Ct) + Cc Ct;
     alpha Af, or Af * At where the texture has alpha (Ct for replace). The fragment's colour is its
     interpolated float32 colour; the result goes to 8 bits as the rest of archsim's llvmpipe mode does
     (span_processor.unorm_f32: round half to even of f32(c * 255), saturated). The tests check every
@@ -368,21 +370,13 @@ def fixed_levels(lod, min_img, min_mip, mag_img, c_raw, last, LB):
 
 @helper
 def fixed_axis(u, level, F, W, linear, wcode):
-    """A level-0 coordinate u (F fraction bits) on `level`: nearest: (texel, texel, 0); linear: (i0, i0
-    + 1, weight of i1 in W bits, rounded by wcode)."""
-    ul = u >> level  # floor: the level's coordinate, still F fraction bits
-    if not linear:
-        i = ul >> F
-        return i, i, 0
-    ul = ul - (1 << (F - 1))
+    """A level-0 coordinate u (F fraction bits) on `level`: nearest (linear 0): (texel, texel, 0);
+    linear (1): (i0, i0 + 1, weight of i1 in W bits, rounded by wcode), from u_L - 1/2."""
+    ul = (u >> level) - linear * (1 << (F - 1))  # u >> level: floor, the level's coordinate in F bits
     i0 = ul >> F
-    fr = ul & ((1 << F) - 1)
-    a = fr
-    if F >= W:
-        a = round_shift_code(fr, F - W, wcode)
-    else:
-        a = fr << (W - F)
-    return i0, i0 + 1, a
+    fr = (ul & ((1 << F) - 1)) * linear
+    a = round_shift_code(fr << max(W - F, 0), max(F - W, 0), wcode)  # exact when W >= F
+    return i0, i0 + linear, a
 
 
 @helper
@@ -769,34 +763,35 @@ def unorm8_f32(c):
 
 
 @helper
+def soa_pair(x, size, wrap, linear):
+    """soa_axis's texels from the unnormalized float32 coordinate x (after its half-texel offset): i0 =
+    floor(x), i1 = i0 + 1, wrapped; the weight x - floor(x) (0 for nearest)."""
+    fl = np.floor(x)
+    i0 = f32_to_i32(fl)
+    wgt = np.float32(x - fl) * np.float32(linear)
+    if wrap == 0:
+        return i0 & (size - 1), (i0 + 1) & (size - 1), wgt
+    if wrap == 2 or not linear:
+        return min(max(i0, 0), size - 1), min(i0 + 1, size - 1), wgt
+    return i0, i0 + 1, wgt
+
+
+@helper
 def soa_axis(s, size, linear, wrap):
     """SoA float texel coordinate (lp_build_sample_wrap_linear/_nearest): (i0, i1, weight float32); i0
-    and i1 already wrapped for repeat and clamp_to_edge, raw for clamp (texel_at puts the border there)."""
+    and i1 already wrapped for repeat and clamp_to_edge, raw for clamp (texel_at puts the border there).
+    Nearest: floor(u), repeat & (size - 1), clamp and clamp_to_edge clamped to [0, size - 1]."""
     u = np.float32(s * np.float32(size))
     fsize = np.float32(size)
-    if not linear:
-        i = f32_to_i32(np.floor(u))
-        if wrap == 0:
-            return i & (size - 1), 0, np.float32(0)
-        return min(max(i, 0), size - 1), 0, np.float32(0)
+    zero = np.float32(0)
     half = np.float32(0.5)
-    x = u
+    if not linear:
+        return soa_pair(u, size, wrap, 0)
     if wrap == 0:
-        x = np.float32(u - half)
-    elif wrap == 2:
-        x = np.float32(min(u, fsize) - half)
-        x = max(x, np.float32(0))
-    else:
-        x = np.float32(min(max(u, np.float32(0)), fsize) - half)
-    fl = np.floor(x)
-    wgt = np.float32(x - fl)
-    i0 = f32_to_i32(fl)
-    i1 = i0 + 1
-    if wrap == 0:
-        return i0 & (size - 1), i1 & (size - 1), wgt
+        return soa_pair(np.float32(u - half), size, wrap, 1)
     if wrap == 2:
-        return i0, min(i1, size - 1), wgt
-    return i0, i1, wgt
+        return soa_pair(max(np.float32(min(u, fsize) - half), zero), size, wrap, 1)
+    return soa_pair(np.float32(min(max(u, zero), fsize) - half), size, wrap, 1)
 
 
 @helper
@@ -806,28 +801,33 @@ def lerp_f32(w, v0, v1):
 
 
 @helper
-def soa_texel(texels, offs, widths, heights, level, i, j, wrap_s, wrap_t, border, c):
+def soa_texel(texels, offs, widths, heights, level, i, j, wrap_s, wrap_t, border, border_f, c):
+    """A texel as the SoA path's float (unorm8_f32), or the border colour as GL's float border colour
+    rounded to float32 (border_f, found by experiment: not the 8-bit border's unorm8_f32)."""
     t, nb = texel_at(texels, offs, widths, heights, level, i, j, wrap_s, wrap_t, border, c)
+    if nb:
+        return border_f[c], nb
     return unorm8_f32(t), nb
 
 
 @helper
-def soa_level(texels, offs, widths, heights, level, s, t, linear, wrap_s, wrap_t, border, c):
+def soa_level(texels, offs, widths, heights, level, s, t, linear, wrap_s, wrap_t, border, border_f, c):
     w = widths[level]
     h = heights[level]
     i0, i1, a = soa_axis(s, w, linear, wrap_s)
     j0, j1, b = soa_axis(t, h, linear, wrap_t)
-    t00, n00 = soa_texel(texels, offs, widths, heights, level, i0, j0, wrap_s, wrap_t, border, c)
+    t00, n00 = soa_texel(texels, offs, widths, heights, level, i0, j0, wrap_s, wrap_t, border, border_f, c)
     if not linear:
         return t00, n00
-    t10, n10 = soa_texel(texels, offs, widths, heights, level, i1, j0, wrap_s, wrap_t, border, c)
-    t01, n01 = soa_texel(texels, offs, widths, heights, level, i0, j1, wrap_s, wrap_t, border, c)
-    t11, n11 = soa_texel(texels, offs, widths, heights, level, i1, j1, wrap_s, wrap_t, border, c)
+    t10, n10 = soa_texel(texels, offs, widths, heights, level, i1, j0, wrap_s, wrap_t, border, border_f, c)
+    t01, n01 = soa_texel(texels, offs, widths, heights, level, i0, j1, wrap_s, wrap_t, border, border_f, c)
+    t11, n11 = soa_texel(texels, offs, widths, heights, level, i1, j1, wrap_s, wrap_t, border, border_f, c)
     return lerp_f32(b, lerp_f32(a, t00, t10), lerp_f32(a, t01, t11)), n00 + n10 + n01 + n11
 
 
 @kernel(parallel=True, work="s")
-def _sample_llvmpipe_kernel(s, t, lod, texels, offs, widths, heights, codes, border, soa, out, outf, fetches, kinds):
+def _sample_llvmpipe_kernel(s, t, lod, texels, offs, widths, heights, codes, border, border_f, soa, out, outf,
+                            fetches, kinds):
     """Every fragment's texel as llvmpipe samples it: the AoS 8-bit path, or (soa) the float path;
     out: 8 bits, outf: the float32 value the fragment shader sees."""
     last = widths.shape[0] - 1
@@ -841,9 +841,11 @@ def _sample_llvmpipe_kernel(s, t, lod, texels, offs, widths, heights, codes, bor
         if soa:
             two = fpart > 0
             for c in range(4):
-                v0, b0 = soa_level(texels, offs, widths, heights, d0, sk, tk, img, wrap_s, wrap_t, border, c)
+                v0, b0 = soa_level(texels, offs, widths, heights, d0, sk, tk, img, wrap_s, wrap_t, border, border_f,
+                                   c)
                 if two:
-                    v1, b1 = soa_level(texels, offs, widths, heights, d1, sk, tk, img, wrap_s, wrap_t, border, c)
+                    v1, b1 = soa_level(texels, offs, widths, heights, d1, sk, tk, img, wrap_s, wrap_t, border,
+                                       border_f, c)
                     v0 = lerp_f32(fpart, v0, v1)
                     if c == 0:
                         nb += b1
@@ -888,7 +890,8 @@ def sample_llvmpipe_full(tex: Texture, sampler: Sampler, s, t, lod):
     border = border_texel(sampler.border, tex.format)
     with np.errstate(all="ignore"):
         _sample_llvmpipe_kernel(s, t, lod, texels, offs, widths, heights, sampler.codes(), border,
-                                llvmpipe_uses_soa(sampler), out, outf, fetches, kinds)
+                                (border / 255.0).astype(np.float32), llvmpipe_uses_soa(sampler), out, outf, fetches,
+                                kinds)  # GL's float border colour: the 8-bit value over 255, to float32
     # the SoA path reads texels with the border colour in the same count as the fixed path (kinds >> 3)
     return out, outf, _work(n, fetches, kinds), fetches
 
@@ -899,6 +902,15 @@ def sample_llvmpipe(tex: Texture, sampler: Sampler, s, t, lod) -> tuple[np.ndarr
     float texel rounded as a colour output is; sample_llvmpipe_full gives the float texel itself."""
     out, _, work, _ = sample_llvmpipe_full(tex, sampler, s, t, lod)
     return out, work
+
+
+@helper
+def env_lerp_f32(w, v0, v1):
+    """The texture environment's interpolation v0 (1 - w) + v1 w as llvmpipe runs it: nir_lower_flrp's
+    strict form, every operation rounded to float32, nothing fused; found by experiment (the fast form
+    v0 + w (v1 - v0), fused or not, and the strict form with either product fused each miss some of
+    Mesa's pixels on the SoA path's float texels)."""
+    return np.float32(np.float32(v0 * np.float32(np.float32(1) - w)) + np.float32(v1 * w))
 
 
 @helper
@@ -919,9 +931,9 @@ def env_f32_one(mode, fmt, cf, ct, cc, c):
         if fmt == 1:
             return ct[c]
         if fmt == 0:
-            return lerp_f32(ct[3], cf[c], ct[c])
+            return env_lerp_f32(ct[3], cf[c], ct[c])
         return cf[c]
-    return lerp_f32(ct[c], cf[c], cc[c])
+    return env_lerp_f32(ct[c], cf[c], cc[c])
 
 
 @kernel
