@@ -289,7 +289,8 @@ class TextureConfig:
     coord_frac_bits: int = param(8, "bits", "fraction bits of a texture coordinate in texels (u = s * width * 2**bits)",
                                  min=1, max=16)
     lod_frac_bits: int = param(8, "bits", "fraction bits of the level of detail lambda (trilinear blends in steps of "
-                               "2**-bits)", min=1, max=12)
+                               "2**-bits; at most 8: lod_fixed's exact log2 tables have 2**(bits + 2) entries)",
+                               min=1, max=8)
     weight_bits: int = param(8, "bits", "bits of each bilinear weight (a weight of 2**bits is a whole texel)",
                              min=1, max=12)
     weight_rounding: str = param("nearest-up", "-", "rounding of a coordinate's fraction to weight_bits",

@@ -426,7 +426,7 @@ def _sample_fixed_kernel(u, v, lod, texels, offs, widths, heights, codes, border
             if two:
                 s1, b1 = fixed_level_sum(texels, offs, widths, heights, d2, uk, vk, F, W, img, wcode, wrap_s,
                                          wrap_t, border, c)
-                # Headroom: 255 * 2**(2W + LB) <= 2**8 * 2**36 = 2**44
+                # Headroom: 255 * 2**(2W + LB) < 2**8 * 2**(24 + 8) = 2**40 (W <= 12, LB <= 8)
                 total = s0 * ((1 << LB) - f) + s1 * f
                 out[k, c] = round_shift_code(total, 2 * W + LB, fcode)
             else:
@@ -441,8 +441,8 @@ def _sample_fixed_kernel(u, v, lod, texels, offs, widths, heights, codes, border
 
 def _fixed_params(fmt) -> tuple[int, int, int, int, int]:
     F, LB, W = int(fmt.coord_frac_bits), int(fmt.lod_frac_bits), int(fmt.weight_bits)
-    if not 1 <= F <= 16 or not 1 <= LB <= 12 or not 1 <= W <= 12:
-        raise ValueError(f"texture formats out of range: coord_frac_bits {F} (1..16), lod_frac_bits {LB} (1..12), "
+    if not 1 <= F <= 16 or not 1 <= LB <= 8 or not 1 <= W <= 12:
+        raise ValueError(f"texture formats out of range: coord_frac_bits {F} (1..16), lod_frac_bits {LB} (1..8), "
                          f"weight_bits {W} (1..12)")
     return F, LB, W, ROUNDING_CODE[Rounding(fmt.weight_rounding)], ROUNDING_CODE[Rounding(fmt.filter_rounding)]
 
@@ -503,28 +503,32 @@ def sample_fixed_counts(tex: Texture, sampler: Sampler, u, v, lod, fmt):
 def log2_thresholds(G: int) -> np.ndarray:
     """T[j] = ceil(2**(60 + j / 2**G)) for j = 0 .. 2**G - 1, exactly (int64): a mantissa m in
     [2**60, 2**61) has floor(2**G log2(m / 2**60)) = the number of j >= 1 with T[j] <= m, because
-    2**(j / 2**G) is irrational for 0 < j < 2**G, so m is never equal to the real threshold."""
+    2**(j / 2**G) is irrational for 0 < j < 2**G, so m is never equal to the real threshold. Each T[j]
+    is the least integer t with t**(2**G) >= 2**(60 2**G + j): estimated in 60-digit decimal arithmetic,
+    then settled by exact integer powers."""
+    import decimal
+
     n = 1 << G
     out = np.empty(n, np.int64)
     out[0] = 1 << 60
+    ctx = decimal.Context(prec=60)
+    ln2 = ctx.ln(decimal.Decimal(2))
     for j in range(1, n):
-        target = 1 << (60 * n + j)  # T[j] is the least integer t with t**n >= 2**(60 n + j)
-        lo, hi = 1 << 60, 1 << 61
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if mid ** n >= target:
-                hi = mid
-            else:
-                lo = mid + 1
-        out[j] = lo
+        target = 1 << (60 * n + j)
+        t = int(ctx.multiply(ctx.exp(ctx.multiply(ln2, decimal.Decimal(j) / n)), decimal.Decimal(1 << 60))) + 1
+        while t ** n < target:
+            t += 1
+        while (t - 1) ** n >= target:
+            t -= 1
+        out[j] = t
     return out
 
 
 @helper
 def log2_fixed(x, thresholds, G, out_bits, code):
     """log2(x) for an integer x > 0 in out_bits fraction bits, rounded by `code`, exactly: the floor
-    at G = out_bits + 2 bits from the threshold table (log2_thresholds(G)), whether it is exact (x a
-    power of two), and the rounding decided on 2 floor + (1 if inexact) over 8 (the inexact half-unit
+    at G = out_bits + 1 bits from the threshold table (log2_thresholds(G)), whether it is exact (x a
+    power of two), and the rounding decided on 2 floor + (1 if inexact) over 4 (the inexact half-unit
     lies strictly between the floor and the next value, so every rounding sees the right side)."""
     e = 0
     t = x
@@ -572,7 +576,7 @@ def lod_fixed(dudx, dudy, dvdx, dvdy, fmt) -> np.ndarray:
     for a in arrs:
         if a.size and int(np.max(np.abs(a))) >= 1 << 62:
             raise ValueError("a texture derivative beyond 2**62")
-    G = LB + 2
+    G = LB + 1
     out = np.empty(arrs[0].shape[0], np.int64)
     _lod_fixed_kernel(*arrs, log2_thresholds(G), G, F, LB, fcode, out)
     return out
