@@ -421,19 +421,14 @@ def _sample_fixed_kernel(u, v, lod, texels, offs, widths, heights, codes, border
         two = f != 0
         nb = 0
         for c in range(4):
-            s0, b0 = fixed_level_sum(texels, offs, widths, heights, d1, uk, vk, F, W, img, wcode, wrap_s, wrap_t,
-                                     border, c)
-            if two:
-                s1, b1 = fixed_level_sum(texels, offs, widths, heights, d2, uk, vk, F, W, img, wcode, wrap_s,
-                                         wrap_t, border, c)
+            total = 0
+            for li in range(2 if two else 1):  # one call site per helper: each is inlined once
+                sl, bl = fixed_level_sum(texels, offs, widths, heights, d2 if li else d1, uk, vk, F, W, img, wcode,
+                                         wrap_s, wrap_t, border, c)
                 # Headroom: 255 * 2**(2W + LB) < 2**8 * 2**(24 + 8) = 2**40 (W <= 12, LB <= 8)
-                total = s0 * ((1 << LB) - f) + s1 * f
-                out[k, c] = round_shift_code(total, 2 * W + LB, fcode)
-            else:
-                b1 = 0
-                out[k, c] = round_shift_code(s0, 2 * W, fcode)
-            if c == 0:
-                nb = b0 + b1
+                total += sl * (f if li else (1 << LB) - f)
+                nb += bl * (c == 0)
+            out[k, c] = round_shift_code(total, 2 * W + LB, fcode)
         per_level = 4 if img else 1
         fetches[k] = per_level * (2 if two else 1)
         kinds[k] = minified + 2 * img + 4 * two + 8 * nb
@@ -585,32 +580,52 @@ def lod_fixed(dudx, dudy, dvdx, dvdy, fmt) -> np.ndarray:
 # ---------------------------------------------------------------------------------- texture environment
 
 
+# What a component of the texture environment's result is (env_op): the fragment's, the texel's, their
+# product, the decal mix Cf (1 - At) + Ct At, or the blend mix Cf (1 - Ct) + Cc Ct.
+ENV_FRAGMENT, ENV_TEXEL, ENV_PRODUCT, ENV_DECAL_MIX, ENV_BLEND_MIX = range(5)
+
+
 @helper
-def env_fixed_one(mode, fmt, cf, ct, cc, c, code):
-    """Component c of GL 1.1 table 3.18/3.19 on 8-bit values: fragment colour cf, texel ct, env colour
-    cc; each product of two 8-bit values over 255 rounded by `code` (one rounding per output)."""
+def env_op(mode, fmt, c):
+    """OpenGL 1.1 tables 3.18 and 3.19 for component c (3: alpha) under environment `mode` and base
+    format `fmt` (ENV_*, FMT_* codes): which ENV_* term it is. Decal on L and LA, undefined in GL 1.1,
+    keeps the fragment's colour, as Mesa does."""
     has_alpha = fmt == 0 or fmt == 3
     if c == 3:
         if mode == 2:  # replace
-            return ct[3] if has_alpha else cf[3]
+            return ENV_TEXEL if has_alpha else ENV_FRAGMENT
         if (mode == 0 or mode == 3) and has_alpha:  # modulate, blend: Af At
-            p = cf[3] * ct[3]
-            q = p // 255
-            return round_quotient_code(q, p - q * 255, 255, p, code)
-        return cf[3]  # decal, and the formats without alpha
+            return ENV_PRODUCT
+        return ENV_FRAGMENT  # decal, and the formats without alpha
     if mode == 0:
-        p = cf[c] * ct[c]
-    elif mode == 2:
+        return ENV_PRODUCT
+    if mode == 2 or (mode == 1 and fmt == 1):
+        return ENV_TEXEL
+    if mode == 1:
+        return ENV_DECAL_MIX if fmt == 0 else ENV_FRAGMENT
+    return ENV_BLEND_MIX
+
+
+@helper
+def env_fixed_one(mode, fmt, cf, ct, cc, c, code):
+    """Component c of the texture environment (env_op) on 8-bit values: fragment colour cf, texel ct,
+    env colour cc; a product or mix of 8-bit values over 255 rounded once by `code`. Headroom: p <
+    2 * 255**2."""
+    op = env_op(mode, fmt, c)
+    if op == ENV_FRAGMENT:
+        return cf[c]
+    if op == ENV_TEXEL:
         return ct[c]
-    elif mode == 1:
-        if fmt == 1:
-            return ct[c]
-        if fmt == 0:
-            p = cf[c] * (255 - ct[3]) + ct[c] * ct[3]
-        else:
-            return cf[c]  # L, LA: undefined in GL 1.1; Mesa keeps the fragment's colour
-    else:
-        p = cf[c] * (255 - ct[c]) + cc[c] * ct[c]
+    if op == ENV_PRODUCT:
+        return div255(cf[c] * ct[c], code)
+    if op == ENV_DECAL_MIX:
+        return div255(cf[c] * (255 - ct[3]) + ct[c] * ct[3], code)
+    return div255(cf[c] * (255 - ct[c]) + cc[c] * ct[c], code)
+
+
+@helper
+def div255(p, code):
+    """p / 255 rounded by `code` (p >= 0; the exact quotient and remainder)."""
     q = p // 255
     return round_quotient_code(q, p - q * 255, 255, p, code)
 
@@ -840,34 +855,29 @@ def _sample_llvmpipe_kernel(s, t, lod, texels, offs, widths, heights, codes, bor
         img, d0, d1, fpart, minified = lp_levels(lod[k], min_img, min_mip, mag_img, last)
         sk = s[k]
         tk = t[k]
-        two = False
         nb = 0
-        if soa:
-            two = fpart > 0
-            for c in range(4):
-                v0, b0 = soa_level(texels, offs, widths, heights, d0, sk, tk, img, wrap_s, wrap_t, border, border_f,
-                                   c)
-                if two:
-                    v1, b1 = soa_level(texels, offs, widths, heights, d1, sk, tk, img, wrap_s, wrap_t, border,
-                                       border_f, c)
-                    v0 = lerp_f32(fpart, v0, v1)
-                    if c == 0:
-                        nb += b1
-                if c == 0:
-                    nb += b0
-                outf[k, c] = v0
-                q, _ = unorm_f32(v0, 255)
+        w8 = f32_to_i32(np.trunc(np.float32(fpart * np.float32(256))))  # AoS: FPToSI, truncation
+        two = (fpart > 0) if soa else (w8 > 0)
+        for c in range(4):
+            vf = np.float32(0)
+            vi = 0
+            for li in range(2 if two else 1):  # one call site per helper: each is inlined once
+                level = d1 if li else d0
+                if soa:
+                    x, bl = soa_level(texels, offs, widths, heights, level, sk, tk, img, wrap_s, wrap_t, border,
+                                      border_f, c)
+                    vf = lerp_f32(fpart, vf, x) if li else x
+                    nb += bl * (c == 0)
+                else:
+                    y = aos_level(texels, offs, widths, heights, level, sk, tk, img, wrap_s, wrap_t, border, c)
+                    vi = lerp8(w8, vi, y) if li else y
+            if soa:
+                outf[k, c] = vf
+                q, _ = unorm_f32(vf, 255)
                 out[k, c] = q
-        else:
-            w8 = f32_to_i32(np.trunc(np.float32(fpart * np.float32(256))))  # FPToSI: truncation
-            two = w8 > 0
-            for c in range(4):
-                v0 = aos_level(texels, offs, widths, heights, d0, sk, tk, img, wrap_s, wrap_t, border, c)
-                if two:
-                    v0 = lerp8(w8, v0, aos_level(texels, offs, widths, heights, d1, sk, tk, img, wrap_s, wrap_t,
-                                                 border, c))
-                out[k, c] = v0
-                outf[k, c] = unorm8_f32(v0)
+            else:
+                out[k, c] = vi
+                outf[k, c] = unorm8_f32(vi)
         per_level = 4 if img else 1
         fetches[k] = per_level * (2 if two else 1)
         kinds[k] = minified + 2 * img + 4 * two + 8 * nb
@@ -919,24 +929,16 @@ def env_lerp_f32(w, v0, v1):
 
 @helper
 def env_f32_one(mode, fmt, cf, ct, cc, c):
-    """Component c of the fixed-function texture environment as llvmpipe runs Mesa's program, float32."""
-    has_alpha = fmt == 0 or fmt == 3
-    if c == 3:
-        if mode == 2:
-            return ct[3] if has_alpha else cf[3]
-        if (mode == 0 or mode == 3) and has_alpha:
-            return np.float32(cf[3] * ct[3])
-        return cf[3]
-    if mode == 0:
-        return np.float32(cf[c] * ct[c])
-    if mode == 2:
-        return ct[c]
-    if mode == 1:
-        if fmt == 1:
-            return ct[c]
-        if fmt == 0:
-            return env_lerp_f32(ct[3], cf[c], ct[c])
+    """Component c of the texture environment (env_op) as llvmpipe runs Mesa's program, in float32."""
+    op = env_op(mode, fmt, c)
+    if op == ENV_FRAGMENT:
         return cf[c]
+    if op == ENV_TEXEL:
+        return ct[c]
+    if op == ENV_PRODUCT:
+        return np.float32(cf[c] * ct[c])
+    if op == ENV_DECAL_MIX:
+        return env_lerp_f32(ct[3], cf[c], ct[c])
     return env_lerp_f32(ct[c], cf[c], cc[c])
 
 
