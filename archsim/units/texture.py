@@ -191,10 +191,11 @@ def generate_mipmaps(level0: np.ndarray, rounding: Rounding | str = Rounding.NEA
     return tuple(levels)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Texture:
     """A 2D texture: its levels as (h, w, 4) uint8 RGBA (expand), level 0 first, each level's rows
-    bottom to top (row 0 is t = 0), and its base format (which decides the texture environment)."""
+    bottom to top (row 0 is t = 0), and its base format (which decides the texture environment).
+    Compared and hashed by identity (its arrays are large; the kernels' packed view is cached on it)."""
 
     levels: tuple
     format: str = "rgba8"
@@ -467,8 +468,8 @@ def c_switch(sampler: Sampler, lod_frac_bits: int) -> int:
 def sample_fixed(tex: Texture, sampler: Sampler, u, v, lod, fmt) -> tuple[np.ndarray, TextureWork]:
     """The filtered texels (n, 4) int64 8-bit of n fragments, and the work, under the fixed-point formats
     of fmt (a TextureConfig): u, v int64 level-0 texel coordinates with coord_frac_bits fraction bits
-    (any sign), lod int64 lambda with lod_frac_bits (lod_fixed). The per-fragment texel fetch counts
-    are last_fetches(work) ... see sample_fixed_counts for them as an array."""
+    (any sign), lod int64 lambda with lod_frac_bits (lod_fixed). sample_fixed_counts gives the
+    per-fragment texel fetch counts too."""
     colours, work, _ = sample_fixed_counts(tex, sampler, u, v, lod, fmt)
     return colours, work
 
