@@ -80,6 +80,16 @@ L and LA with 8 bits per component and power-of-two sides, in two arithmetics:
     (span_processor.unorm_f32: round half to even of f32(c * 255), saturated). The tests check every
     step against Mesa.
 
+GL_CLAMP on the fixed path is GL 1.1's: the coordinate is clamped to [0, 1] (u to [0, width 2**F])
+before the lookup and a texel outside the image is the border colour (border_texel: as a texel of the
+texture's base format). Texel reads are counted as the filter's footprint (nearest 1, bilinear 4, times
+two levels when the level weight is nonzero), zero weights included.
+
+The calls: sample_fixed / sample_fixed_counts (with the per-fragment fetch counts), lod_fixed,
+environment_fixed; sample_llvmpipe / sample_llvmpipe_full (with the float32 texels and the fetch counts),
+lod_llvmpipe, environment_llvmpipe. A fragment kernel may call the per-fragment helpers itself
+(fixed_levels, fixed_level_sum, lp_levels, aos_level, soa_level, env_fixed_one, env_f32_one).
+
 Layout. A Texture holds its levels as uint8 (h, w, 4) RGBA arrays (expand gives RGBA from the base
 formats), row 0 first (t = 0), as glTexImage2D takes them. The per-fragment work runs in numba kernels
 over int64/float32 arrays (one texel fetch and wrap core, texel_at, shared by every path); the Python
