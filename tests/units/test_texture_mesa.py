@@ -44,7 +44,7 @@ def mesa_quad(tex: T.Texture, sampler: T.Sampler, window, coords, env="replace",
               env_colour=(0, 0, 0, 0)) -> np.ndarray:
     """Mesa llvmpipe's image (Q, P, 4) uint8 (row 0 at the bottom) of the quad described above."""
     P, Q = window
-    s0, t0, s1, t1 = coords
+    st_at = affine(coords)
     calls = []
 
     def gl(fn, *args):
@@ -70,7 +70,8 @@ def mesa_quad(tex: T.Texture, sampler: T.Sampler, window, coords, env="replace",
     gl("glTexEnvfv", "GL_TEXTURE_ENV", "GL_TEXTURE_ENV_COLOR", f32_unit(env_colour))
     gl("glColor4f", *f32_unit(colour))
     gl("glBegin", "GL_QUADS")
-    for x, y, s, t in ((0, 0, s0, t0), (P, 0, s1, t0), (P, Q, s1, t1), (0, Q, s0, t1)):
+    for x, y in ((0, 0), (P, 0), (P, Q), (0, Q)):
+        s, t = st_at(x / P, y / Q)
         gl("glTexCoord2f", float(s), float(t))
         gl("glVertex2f", float(x), float(y))
     gl("glEnd")
@@ -83,20 +84,32 @@ def archsim_quad(tex: T.Texture, sampler: T.Sampler, window, coords, env="replac
                  env_colour=(0, 0, 0, 0)) -> np.ndarray:
     """The same quad through texture.lod_llvmpipe, sample_llvmpipe_full and environment_llvmpipe."""
     P, Q = window
-    s0, t0, s1, t1 = coords
+    st_at = affine(coords)
     x, y = np.meshgrid(np.arange(P), np.arange(Q))
-    s = (s0 + (s1 - s0) * (x.ravel() + 0.5) / P)
-    t = (t0 + (t1 - t0) * (y.ravel() + 0.5) / Q)
+    s, t = st_at((x.ravel() + 0.5) / P, (y.ravel() + 0.5) / Q)
     assert np.array_equal(s.astype(np.float32), s) and np.array_equal(t.astype(np.float32), t), "inexact coordinates"
     n = s.size
-    dsdx = np.full(n, (s1 - s0) / P, np.float32)
-    dtdy = np.full(n, -(t1 - t0) / Q, np.float32)  # llvmpipe's rows run down: the sign squares away
-    zero = np.zeros(n, np.float32)
-    lod = T.lod_llvmpipe(dsdx, zero, zero, dtdy, tex.width, tex.height)
+    # per-quad differences: one pixel right, and one row down (llvmpipe's rows run down: the sign
+    # squares away)
+    (sx, tx), (sy, ty) = (np.subtract(st_at(1 / P, 0), st_at(0, 0)), np.subtract(st_at(0, 0), st_at(0, 1 / Q)))
+    d = [np.full(n, v, np.float32) for v in (sx, sy, tx, ty)]
+    lod = T.lod_llvmpipe(*d, tex.width, tex.height)
     _, texel32, _, _ = T.sample_llvmpipe_full(tex, sampler, s.astype(np.float32), t.astype(np.float32), lod)
     colour32 = np.tile(np.array(f32_unit(colour), np.float32), (n, 1))
     out = T.environment_llvmpipe(env, tex.format, colour32, texel32, np.array(f32_unit(env_colour), np.float32))
     return out.reshape(Q, P, 4).astype(np.uint8)
+
+
+def affine(coords):
+    """The quad's texture coordinates as a function of (X, Y) in [0, 1]**2 across it: coords is
+    (s0, t0, s1, t1), s running along x and t along y, or (s0, sX, sY, t0, tX, tY), s = s0 + sX X + sY Y
+    and t alike (an affine map: the quad's two triangles share one plane, so llvmpipe's values are
+    exact too)."""
+    if len(coords) == 4:
+        s0, t0, s1, t1 = coords
+        coords = (s0, s1 - s0, 0.0, t0, 0.0, t1 - t0)
+    s0, sX, sY, t0, tX, tY = coords
+    return lambda X, Y: (s0 + sX * np.asarray(X) + sY * np.asarray(Y), t0 + tX * np.asarray(X) + tY * np.asarray(Y))
 
 
 def compare(tex, sampler, window, coords, **kw):
@@ -198,6 +211,23 @@ def test_random_textures_and_scales(w, h, fmt, min_filter, mag_filter, wrap_s, w
     n, d, mx = compare(tex, sampler, (32, 32), (s0, t0, s0 + ks, t0 + kt), env=mode, colour=colour,
                        env_colour=env_colour)
     record("random (hypothesis)", n, d, mx)
+    assert d == 0, f"{d} of {n} pixels differ, by up to {mx}"
+
+
+SHEARS = st.integers(-48, 48).map(lambda k: k / 8)
+
+
+@settings(max_examples=15, deadline=None)
+@given(min_filter=st.sampled_from(T.FILTERS), wrap=st.sampled_from(T.WRAPS), sX=SHEARS, sY=SHEARS, tX=SHEARS,
+       tY=SHEARS, seed=st.integers(0, 2**32 - 1))
+def test_sheared_and_anisotropic_coordinates(min_filter, wrap, sX, sY, tX, tY, seed):
+    """Texture coordinates that vary along both screen axes (rotated, sheared, mirrored, anisotropic):
+    rho**2 is the larger of two sums of squares, not a single derivative; 0 pixels differ."""
+    rng = np.random.default_rng(seed)
+    tex = random_texture(rng, 16, 8, "rgba8", mipmaps=True)
+    sampler = T.Sampler(min_filter=min_filter, mag_filter="linear", wrap_s=wrap, wrap_t=wrap, border=(1, 2, 3, 4))
+    n, d, mx = compare(tex, sampler, (32, 32), (-0.5, sX, sY, 0.25, tX, tY))
+    record("sheared (hypothesis)", n, d, mx)
     assert d == 0, f"{d} of {n} pixels differ, by up to {mx}"
 
 
