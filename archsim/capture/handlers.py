@@ -49,26 +49,31 @@ def _depth_range(imp: Importer, call: Call):
 # ------------------------------------------------------------------------------------ matrices
 
 
-def _enum_command(imp: Importer, call: Call, command: str, table: dict, names: dict) -> bool:
-    """`command` with the call's first argument, a GL enum, as table maps it; an enum the table lacks is
-    unmodelled (named from names) and False is returned."""
-    value = call.args[0]
+def _enum_command(imp: Importer, call: Call, command: str, table: dict, names: dict, *leading,
+                  value=None, shown: str = "") -> bool:
+    """`command` with the `leading` arguments and a GL enum (the call's first argument unless `value` is given)
+    as table maps it; an enum the table lacks is unmodelled (named from names, after `shown`) and False is
+    returned."""
+    value = call.args[0] if value is None else value
     if value not in table:
-        imp.unmodelled(f"{call.name}({gl.enum_name(value, names)})")
+        imp.unmodelled(f"{call.name}({shown}{gl.enum_name(value, names)})")
         return False
-    imp.emit(command, table[value])
+    imp.emit(command, *leading, table[value])
     return True
 
 
 @handles("glMatrixMode")
 def _matrix_mode(imp: Importer, call: Call):
-    imp.matrix_ignored = not _enum_command(imp, call, "matrix_mode", gl.MATRIX_MODES,
-                                           {0x1702: "GL_TEXTURE", 0x1800: "GL_COLOR"})
+    ok = _enum_command(imp, call, "matrix_mode", gl.MATRIX_MODES, {0x1800: "GL_COLOR"})
+    imp.matrix_mode = call.args[0] if ok else None
 
 
 def _matrix(imp: Importer, name: str, *args) -> None:
-    """A matrix command, unless the matrix mode is one archsim does not model (its ops change nothing here)."""
-    if not imp.matrix_ignored:
+    """A matrix command, unless the matrix mode is one archsim does not model (its ops change nothing here);
+    the texture matrix is the active texture unit's."""
+    if imp.matrix_mode == gl.TEXTURE_MATRIX:
+        _unit0(imp)
+    if imp.matrix_mode is not None:
         imp.emit(name, *args)
 
 
@@ -141,13 +146,16 @@ def _normal(imp, call, kind):
     imp.emit("normal", *gl.normalised(_components(call, 3), kind).tolist())
 
 
-@family(r"gl(?:Multi)?TexCoord\w*")
-def _tex_coord(imp, call):
-    """Texture coordinates change nothing while no texture is enabled (and texturing is unmodelled)."""
-    if imp.textures:
-        imp.unmodelled()
-    else:
-        imp.skip()
+@family(r"glTexCoord([1234])(s|i|f|d)v?")
+def _tex_coord(imp, call, count, kind):
+    imp.emit("tex_coord", *(float(v) for v in _components(call, int(count))))
+
+
+@family(r"glMultiTexCoord([1234])(s|i|f|d)v?(?:ARB)?")
+def _multi_tex_coord(imp, call, count, kind):
+    if call.args[0] != gl.TEXTURE0:
+        raise _Unmodelled(f"{call.name} (texture unit {call.args[0] - gl.TEXTURE0})")
+    imp.emit("tex_coord", *(float(v) for v in _components(call, int(count), skip=1)))
 
 
 @family(r"glRasterPos([234])(s|i|f|d)v?")
@@ -163,6 +171,8 @@ def _client_state(imp, call):
     key = gl.CLIENT_ARRAYS.get(call.args[0])
     if key is None:
         raise _Unmodelled(f"{call.name}({gl.enum_name(call.args[0])})")
+    if key == "texcoord":
+        _unit0(imp, client=True, what=f"{call.name}(GL_TEXTURE_COORD_ARRAY)")
     (imp.enabled_arrays.add if call.name == "glEnableClientState" else imp.enabled_arrays.discard)(key)
 
 
@@ -187,7 +197,9 @@ def _normal_pointer(imp, call):
 
 @handles("glTexCoordPointer")
 def _tex_pointer(imp, call):
-    imp.skip()  # texture coordinates are read only with a texture enabled, which is unmodelled
+    _unit0(imp, client=True)
+    size, kind, stride, pointer = call.args[:4]
+    _pointer(imp, "texcoord", size, kind, stride, pointer)
 
 
 @handles("glBindBuffer", "glBindBufferARB")
@@ -248,15 +260,18 @@ def _array_element(imp, call):
 @handles("glEnable", "glDisable")
 def _enable(imp, call):
     cap, on = call.args[0], call.name == "glEnable"
-    if cap in gl.CAPS:
+    if cap in gl.UNIT_CAPS and imp.texture_unit and not on:
+        imp.skip()  # back to what archsim models, or never enabled (the enable is in the summary)
+    elif cap in gl.CAPS:
+        if cap in gl.UNIT_CAPS:
+            _unit0(imp, what=f"{call.name}({gl.enum_name(cap, gl.CAPS)})")
         imp.emit("enable" if on else "disable", gl.CAPS[cap])
     elif cap in gl.NO_EFFECT_CAPS:
         imp.skip()
     elif on:
-        (imp.textures if cap in gl.TEXTURE_CAPS else imp.other_caps).add(cap)
+        imp.other_caps.add(cap)
         imp.unmodelled(f"glEnable({gl.enum_name(cap, gl.OTHER_CAPS)})")
     else:  # back to what archsim models (the enable is in the summary), or a cap that was never enabled
-        imp.textures.discard(cap)
         imp.other_caps.discard(cap)
         imp.skip()
 
@@ -414,15 +429,174 @@ def _pixel_store(imp, call):
         raise _Unmodelled(f"glPixelStore({gl.enum_name(pname)})")
 
 
+def _pixels(imp: Importer, call: Call, width: int, height: int, fmt: int, kind: int, pixels, formats: dict):
+    """The unsigned-byte image (height, width, components) a call reads from user memory through the
+    GL_UNPACK_* state, formats mapping its pixel formats to their components; None if it is empty."""
+    if fmt not in formats or kind != gl.UNSIGNED_BYTE:
+        raise _Unmodelled(f"{call.name} (format {gl.enum_name(fmt, gl.OTHER_TEXTURE_FORMATS)}, type "
+                          f"{gl.enum_name(kind, {gl.UNSIGNED_BYTE: 'GL_UNSIGNED_BYTE'})})")
+    if pixels is None and gl.PIXEL_UNPACK_BUFFER not in imp.buffers_bound:
+        raise _Unmodelled(f"{call.name} (no pixels: a null pointer)")
+    if not isinstance(pixels, bytes) or gl.PIXEL_UNPACK_BUFFER in imp.buffers_bound:
+        raise _Unmodelled(f"{call.name} (pixels in a buffer object)")
+    if width <= 0 or height <= 0:
+        return None
+    return gl.pixel_rows(pixels, width, height, formats[fmt], imp.unpack)
+
+
 @handles("glDrawPixels")
 def _draw_pixels(imp, call):
     width, height, fmt, kind, pixels = call.args[:5]
-    if fmt not in gl.PIXEL_FORMATS or kind != gl.UNSIGNED_BYTE:
-        raise _Unmodelled(f"glDrawPixels (format {gl.enum_name(fmt)}, type {gl.enum_name(kind)})")
-    if not isinstance(pixels, bytes) or gl.PIXEL_UNPACK_BUFFER in imp.buffers_bound:
-        raise _Unmodelled("glDrawPixels (pixels in a buffer object)")
-    if width > 0 and height > 0:
-        imp.emit("draw_raster_pixels", gl.pixel_rows(pixels, width, height, gl.PIXEL_FORMATS[fmt], imp.unpack))
+    image = _pixels(imp, call, width, height, fmt, kind, pixels, gl.PIXEL_FORMATS)
+    if image is not None:
+        imp.emit("draw_raster_pixels", image)
+
+
+# ------------------------------------------------------------------------------------ texturing
+
+
+def _unit0(imp: Importer, client: bool = False, what: str | None = None) -> None:
+    """Unmodelled unless the active texture unit (the client one for client arrays) is unit 0, archsim's."""
+    unit = imp.client_unit if client else imp.texture_unit
+    if unit:
+        raise _Unmodelled(f"{what or imp.call.name} (texture unit {unit})")
+
+
+def _texture_2d(imp: Importer, call: Call) -> None:
+    """Unmodelled unless the call's target (its first argument) is unit 0's GL_TEXTURE_2D."""
+    if call.args[0] != gl.TEXTURE_2D:
+        raise _Unmodelled(f"{call.name}({gl.enum_name(call.args[0], gl.TEXTURE_TARGETS)})")
+    _unit0(imp)
+
+
+def _enum_value(value):
+    """An enum given as a number of a float form (glTexParameterf(..., GL_LINEAR)) as the integer it is."""
+    return int(value) if float(value).is_integer() else value
+
+
+@handles("glActiveTexture", "glActiveTextureARB", "glClientActiveTexture", "glClientActiveTextureARB")
+def _active_texture(imp, call):
+    """The unit later texture calls apply to; calls on a unit but 0 are unmodelled (each in the summary)."""
+    setattr(imp, "client_unit" if "Client" in call.name else "texture_unit", call.args[0] - gl.TEXTURE0)
+    imp.skip()
+
+
+@handles("glBindTexture", "glBindTextureEXT")
+def _bind_texture(imp, call):
+    _texture_2d(imp, call)
+    imp.emit("bind_texture", int(call.args[1]))  # the trace's name for it: Importer.texture_command
+
+
+@handles("glDeleteTextures", "glDeleteTexturesEXT")
+def _delete_textures(imp, call):
+    n, names = call.args[:2]
+    if not isinstance(names, list):
+        raise _Unmodelled(f"{call.name} (texture names not recorded)")
+    imp.delete_textures(names[:n])
+
+
+def _power_of_two(side: int) -> bool:
+    return 1 <= side <= 1 << trace.MAX_TEXTURE_LEVEL and not side & (side - 1)
+
+
+@handles("glTexImage2D", "glTexImage2DEXT")
+def _tex_image_2d(imp, call):
+    target, level, internal, width, height, border, fmt, kind, pixels = call.args[:9]
+    if target == gl.PROXY_TEXTURE_2D:
+        imp.skip()  # a query of whether the image would fit
+        return
+    _texture_2d(imp, call)
+    try:
+        base = gl.TEXTURE_INTERNAL_FORMATS.get(internal)
+        if base is None:
+            raise _Unmodelled(f"{call.name} (internal format {gl.enum_name(internal, gl.OTHER_TEXTURE_FORMATS)})")
+        if border:
+            raise _Unmodelled(f"{call.name} (a border)")
+        if not 0 <= level <= trace.MAX_TEXTURE_LEVEL:
+            raise _Unmodelled(f"{call.name} (level {level})")
+        if not (_power_of_two(width) and _power_of_two(height)):
+            raise _Unmodelled(f"{call.name} (sides not powers of two)")
+        image = _pixels(imp, call, width, height, fmt, kind, pixels, gl.TEXTURE_PIXEL_FORMATS)
+    except _Unmodelled:
+        imp.emit("_tex_level_unknown", level)
+        raise
+    imp.emit("tex_image_2d", level, base, gl.texel_components(image, trace.TEXTURE_FORMATS[base]))
+
+
+@handles("glTexSubImage2D", "glTexSubImage2DEXT")
+def _tex_sub_image_2d(imp, call):
+    target, level, x, y, width, height, fmt, kind, pixels = call.args[:9]
+    _texture_2d(imp, call)
+    image = _pixels(imp, call, width, height, fmt, kind, pixels, gl.TEXTURE_PIXEL_FORMATS)
+    if image is None:
+        imp.skip()  # an empty rectangle
+    else:
+        imp.emit("_tex_sub_image", level, x, y, image)  # merged as it executes: Importer.texture_command
+
+
+@handles("glGenerateMipmap", "glGenerateMipmapEXT")
+def _generate_mipmap(imp, call):
+    _texture_2d(imp, call)
+    imp.execute("generate_mipmap", (), call)  # at once: GL 3.0 section 5.4 does not compile it into lists
+
+
+@family(r"glTexParameter(i|f)v?")
+def _tex_parameter(imp, call, kind):
+    _texture_2d(imp, call)
+    pname = call.args[1]
+    if pname == gl.TEXTURE_BORDER_COLOR:
+        _colour_of(imp, call, kind, "tex_border_color")
+        return
+    value = _enum_value(_values(call, 2, kind, False)[0])
+    if pname == gl.GENERATE_MIPMAP:
+        imp.emit("_generate_mipmap_auto", bool(value))
+    elif pname in gl.NO_EFFECT_TEXTURE_PARAMS:
+        imp.skip()
+    elif pname not in gl.TEXTURE_PARAMS:
+        raise _Unmodelled(f"{call.name}({gl.enum_name(pname, gl.OTHER_TEXTURE_PARAMS)})")
+    else:
+        param, table = gl.TEXTURE_PARAMS[pname]
+        _enum_command(imp, call, "tex_parameter", table, {**gl.TEXTURE_FILTERS, **gl.OTHER_TEXTURE_WRAPS}, param,
+                      value=value, shown=f"GL_TEXTURE_{param.upper()}, ")
+
+
+def _colour_of(imp: Importer, call: Call, kind: str, command: str) -> None:
+    """A colour parameter (the third argument, 4 values, integers normalised) as `command`."""
+    values = _values(call, 2, kind, True)
+    if len(values) < 4:
+        raise _Unmodelled(f"{call.name}({gl.enum_name(call.args[1])}) (one value: a GL error)")
+    imp.emit(command, *values[:4])
+
+
+@family(r"glTexEnv(i|f)v?")
+def _tex_env(imp, call, kind):
+    target, pname = call.args[:2]
+    _unit0(imp)
+    if target != gl.TEXTURE_ENV or pname not in (gl.TEXTURE_ENV_MODE, gl.TEXTURE_ENV_COLOR):
+        raise _Unmodelled(f"{call.name}({gl.enum_name(target if target != gl.TEXTURE_ENV else pname, gl.OTHER_TEXTURE_ENV)})")
+    if pname == gl.TEXTURE_ENV_COLOR:
+        _colour_of(imp, call, kind, "tex_env_color")
+    else:
+        _enum_command(imp, call, "tex_env", gl.TEXTURE_ENV_MODES, gl.OTHER_TEXTURE_ENV,
+                      value=_enum_value(_values(call, 2, kind, False)[0]))
+
+
+@family(r"glTexGen(i|f|d)v?")
+def _tex_gen(imp, call, kind):
+    coord, pname = call.args[:2]
+    _unit0(imp)
+    c = gl.TEXGEN_COORDS[coord]
+    values = _values(call, 2, kind, False)
+    if pname == gl.TEXGEN_MODE:
+        mode = _enum_value(values[0])
+        if gl.TEXGEN_MODES.get(mode) == "sphere_map" and c in "rq":
+            raise _Unmodelled(f"{call.name}(GL_{c.upper()}, GL_SPHERE_MAP) (a GL error)")
+        _enum_command(imp, call, "tex_gen", gl.TEXGEN_MODES, gl.OTHER_TEXGEN_MODES, c, value=mode,
+                      shown=f"GL_{c.upper()}, ")
+    elif pname in gl.TEXGEN_PLANES and len(values) >= 4:
+        imp.emit("tex_gen_plane", c, gl.TEXGEN_PLANES[pname], values[:4])
+    else:
+        raise _Unmodelled(f"{call.name}({gl.enum_name(pname, {0x2501: 'GL_OBJECT_PLANE', 0x2502: 'GL_EYE_PLANE'})})")
 
 
 # ------------------------------------------------------------------------------------ display lists

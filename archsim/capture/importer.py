@@ -41,9 +41,13 @@ MAX_LIST_NESTING = 64  # GL 1.1's minimum GL_MAX_LIST_NESTING, and Mesa's
 # Trace commands that draw or write pixels (dropped before --frames' first frame); the others set state.
 ACTIONS = ("begin", "vertex", "end", "draw_arrays", "draw_elements", "clear", "accum", "draw_pixels",
            "draw_raster_pixels", "swap")
-SKIPPED = re.compile(r"^(gl(Get|Is)[A-Z]\w*|glFlush|glFinish|glReadPixels|glHint|glGenTextures|glGenBuffers"
-                     r"|glDeleteTextures|glDeleteBuffers|glEdgeFlag\w*|glClientActiveTexture|glDebugMessage\w*"
-                     r"|glObjectLabel|glPushDebugGroup|glPopDebugGroup|(glX|egl|wgl|CGL)\w*)$")
+SKIPPED = re.compile(r"^(gl(Get|Is)[A-Z]\w*|glFlush|glFinish|glReadPixels|glHint|glGenTextures\w*|glGenBuffers"
+                     r"|glDeleteBuffers|glEdgeFlag\w*|glAreTexturesResident\w*|glPrioritizeTextures\w*"
+                     r"|glDebugMessage\w*|glObjectLabel|glPushDebugGroup|glPopDebugGroup|(glX|egl|wgl|CGL)\w*)$")
+# Texture commands the importer follows as they execute (Importer.texture_command): bind_texture with the
+# program's texture name, and importer-only ones (their names start with _) that are never written.
+TEXTURE_OBJECT_COMMANDS = ("bind_texture", "tex_image_2d", "generate_mipmap", "_tex_sub_image", "_tex_level_unknown",
+                           "_generate_mipmap_auto")
 SWAPS = ("glXSwapBuffers", "eglSwapBuffers", "wglSwapBuffers", "CGLFlushDrawable")
 
 
@@ -77,6 +81,19 @@ class Summary:
 
 
 @dataclass
+class TextureObject:
+    """What the importer knows of one of the program's GL_TEXTURE_2D objects: its name in the trace (a name
+    the program deletes and binds again is a new object, so it gets a new trace name), the levels whose image
+    it knows exactly (level -> (format, image) as the trace has them), whether the trace gives it a level 0
+    (generate_mipmap needs one) and SGIS_generate_mipmap's GL_GENERATE_MIPMAP."""
+
+    name: int
+    images: dict = field(default_factory=dict)
+    has_base: bool = False
+    generate_mipmap: bool = False
+
+
+@dataclass
 class ClientArray:
     size: int
     kind: str  # gl.TYPES value
@@ -99,14 +116,17 @@ class Importer:
         self.enabled_arrays: set[str] = set()
         self.buffers_bound: set[int] = set()
         self.unpack = dict(gl.UNPACK_DEFAULTS)
-        self.textures: set[int] = set()  # enabled texture targets
         self.other_caps: set[int] = set()  # enabled unmodelled caps
+        self.texture_unit = self.client_unit = 0  # glActiveTexture's and glClientActiveTexture's, from 0
+        self.texture_objects: dict[int, TextureObject] = {0: TextureObject(0)}  # by the program's name
+        self.bound_texture = 0  # the program's name of unit 0's GL_TEXTURE_2D binding
+        self.texture_names = 0  # the last trace name given to a texture object
         self.lists: dict[int, list] = {}
         self.list_base = 0
         self.compiling: tuple[int, int, list] | None = None  # (list, mode, entries)
         self.nesting = 0
         self.skip_primitive = False
-        self.matrix_ignored = False
+        self.matrix_mode: int | None = 0x1700  # GL_MODELVIEW; None: a mode archsim does not model
         self.window: tuple[int, int] | None = None
 
     # --- what a call becomes
@@ -120,6 +140,13 @@ class Importer:
         self.execute(name, args, self.call)
 
     def execute(self, name: str, args: tuple, call: Call) -> None:
+        if name in TEXTURE_OBJECT_COMMANDS:
+            for name, args in self.texture_command(name, args, call):
+                self.output(name, args, call)
+        else:
+            self.output(name, args, call)
+
+    def output(self, name: str, args: tuple, call: Call) -> None:
         if self.frame < self.first_frame and name in ACTIONS:
             if name == "swap":
                 self.frame += 1
@@ -130,12 +157,14 @@ class Importer:
             if self.end_frame is not None and self.frame >= self.end_frame:
                 self.done = True
 
-    def unmodelled(self, what: str | None = None) -> None:
-        name = what or self.call.name
+    def unmodelled(self, what: str | None = None, call: Call | None = None) -> None:
+        """The current call (or `call`, of a display list being executed) is left out, as `what`."""
+        call = call or self.call
+        name = what or call.name
         if self.strict:
-            raise CaptureError(f"{self.shown}: call {self.call.no}: {name} is not modelled by archsim (--strict; "
+            raise CaptureError(f"{self.shown}: call {call.no}: {name} is not modelled by archsim (--strict; "
                                f"without it the call is left out and listed in the summary)")
-        entry = self.summary.unmodelled.setdefault(name, [0, self.call.no])
+        entry = self.summary.unmodelled.setdefault(name, [0, call.no])
         entry[0] += 1
 
     def skip(self) -> None:
@@ -181,11 +210,63 @@ class Importer:
                 self.execute(name, args, call)
         self.nesting -= 1
 
+    # --- texture objects
+    def texture_command(self, name: str, args: tuple, call: Call) -> list[tuple[str, tuple]]:
+        """A texture command as it executes (in the order of the program, display lists expanded): the
+        commands it becomes, with what the importer knows of the bound texture object updated."""
+        obj = self.texture_objects[self.bound_texture]
+        if name == "bind_texture":  # a name not in use makes a new object (GL 1.1 section 3.8.8)
+            if args[0] not in self.texture_objects:
+                self.texture_names += 1
+                self.texture_objects[args[0]] = TextureObject(self.texture_names)
+            self.bound_texture = args[0]
+            return [(name, (self.texture_objects[args[0]].name,))]
+        if name == "_tex_level_unknown":  # an unmodelled glTexImage2D: the trace keeps what it had
+            obj.images.pop(args[0], None)
+            return []
+        if name == "_generate_mipmap_auto":
+            obj.generate_mipmap = args[0]
+            return []
+        if name == "generate_mipmap":
+            if not obj.has_base:  # GL: no level 0 image, nothing to make the others from
+                self.unmodelled(f"{call.name} (the texture has no level 0 image in the trace)", call)
+                return []
+            obj.images = {level: v for level, v in obj.images.items() if level == 0}
+            return [(name, args)]
+        if name == "_tex_sub_image":  # merged into the level's image, if the importer knows it exactly
+            level, x, y, pixels = args
+            if level not in obj.images:
+                self.unmodelled(f"{call.name} (into a level whose image the trace does not hold exactly)", call)
+                return []
+            fmt, image = obj.images[level]
+            h, w = pixels.shape[:2]
+            if x < 0 or y < 0 or x + w > image.shape[1] or y + h > image.shape[0]:
+                self.unmodelled(f"{call.name} (outside the level's image: a GL error)", call)
+                return []
+            image = image.copy()
+            image[y:y + h, x:x + w] = gl.texel_components(pixels, image.shape[2])
+            name, args = "tex_image_2d", (level, fmt, image)
+        level, fmt, image = args  # tex_image_2d
+        obj.images[level] = (fmt, image)
+        obj.has_base |= level == 0
+        if level == 0 and obj.generate_mipmap:  # SGIS_generate_mipmap: the base level changed
+            return [(name, args)] + self.texture_command("generate_mipmap", (), call)
+        return [(name, args)]
+
+    def delete_textures(self, names) -> None:
+        """glDeleteTextures (at once, even while a list is compiled): the names' objects are gone, and a
+        deleted bound texture leaves the default texture 0 bound."""
+        for n in names:
+            if n and self.texture_objects.pop(n, None) is not None and self.bound_texture == n:
+                self.bound_texture = 0
+                self.output("bind_texture", (0,), self.call)
+
     # --- client arrays
     def array_data(self, count: int) -> dict:
-        """The enabled vertex, colour and normal arrays' first `count` elements, as the trace takes them."""
+        """The enabled vertex, colour, normal and texture coordinate arrays' first `count` elements, as the
+        trace takes them (integer texture coordinates are converted as they are, like vertices)."""
         out = {}
-        for key in ("vertex", "color", "normal"):
+        for key in ("vertex", "color", "normal", "texcoord"):
             if key not in self.enabled_arrays:
                 continue
             a = self.arrays.get(key)
@@ -193,7 +274,7 @@ class Importer:
                 raise _Unmodelled(f"{self.call.name} (a {key} array in a buffer object)" if a else
                                   f"{self.call.name} (the {key} array was never given)")
             rows = gl.array_rows(a.data, a.size, a.kind, a.stride, count)
-            out[key] = rows.astype(np.float64) if key == "vertex" else gl.normalised(rows, a.kind)
+            out[key] = rows.astype(np.float64) if key in ("vertex", "texcoord") else gl.normalised(rows, a.kind)
         if "vertex" not in out:
             raise _Unmodelled(f"{self.call.name} (without GL_VERTEX_ARRAY)")
         return out
@@ -243,9 +324,9 @@ def _brief(args) -> str:
     return text if len(text) < 80 else text[:77] + "..."
 
 
-def _components(call: Call, count: int | None) -> list:
-    """A call's numbers: its scalar arguments, or the one array of a v form."""
-    args = call.args
+def _components(call: Call, count: int | None, skip: int = 0) -> list:
+    """A call's numbers after its first `skip` arguments: its scalar arguments, or the one array of a v form."""
+    args = call.args[skip:]
     values = args[0] if len(args) == 1 and isinstance(args[0], list) else args
     return list(values if count is None else values[:count])
 

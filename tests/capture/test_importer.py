@@ -147,16 +147,16 @@ def test_frames_keep_state_of_earlier_frames_but_not_their_pixels(tmp_path):
 
 
 def test_unmodelled_calls_are_summarised_and_strict_refuses_the_first(tmp_path):
-    calls = [("glEnable", Enum(0x0DE1)), ("glTexCoord2f", F32(0), F32(0)), ("glBegin", Enum(GL_LINES)),
+    calls = [("glEnable", Enum(0x0DE0)), ("glTexGeni", Enum(0x2000), Enum(0x2500), Enum(0x8512)), ("glBegin", Enum(GL_LINES)),
              ("glVertex2f", F32(0), F32(0)), ("glEnd",), ("glFogf", Enum(0x0B62), F32(1)), ("glFogf", Enum(0x0B62), F32(2)),
              ("glGetError",), ("glFlush",), ("glEnable", Enum(0x0BD0)), ("glDisable", Enum(0x0B60))]
     got, summary = imported(tmp_path, *calls)
     assert got == []
-    assert summary.unmodelled == {"glEnable(GL_TEXTURE_2D)": [1, 1], "glTexCoord2f": [1, 2],
+    assert summary.unmodelled == {"glEnable(GL_TEXTURE_1D)": [1, 1], "glTexGeni(GL_S, GL_REFLECTION_MAP)": [1, 2],
                                   "glBegin(GL_LINES)": [1, 3], "glFogf": [2, 6]}
     assert summary.skipped == {"glGetError": 1, "glFlush": 1, "glEnable": 1, "glDisable": 1}
     assert "glFogf" in "\n".join(summary.lines("c.trace", "t.jsonl"))
-    with pytest.raises(CaptureError, match=r"c\.trace: call 1: glEnable\(GL_TEXTURE_2D\) is not modelled .*--strict"):
+    with pytest.raises(CaptureError, match=r"c\.trace: call 1: glEnable\(GL_TEXTURE_1D\) is not modelled .*--strict"):
         imported(tmp_path, *calls, strict=True)
 
 
@@ -195,12 +195,28 @@ def test_capture_renders_as_the_program_saw_it_under_mesa(tmp_path, name):
     assert np.abs(ours - mesa).max() <= 1, (name, int(np.abs(ours - mesa).max()))
 
 
-def test_texture_capture_imports_with_its_summary_and_fails_under_strict(tmp_path):
+def test_texture_capture_textures_as_mesa_did_and_summarises_the_rest(tmp_path):
+    """texture.c's textured quad (a 2x2 RGB texture, alignment 1, nearest filters, modulated by grey) imports,
+    and on configs/gl-mesa.toml its pixels are Mesa's exactly; its glArrayElement triangle and its line are
+    unmodelled, so --strict refuses the first glArrayElement."""
+    from archsim.core.outputs import read_png
+    from archsim.tools.run import run
+
     summary = import_capture(DATA / "texture.trace", tmp_path / "t.jsonl")
-    assert {"glTexImage2D", "glEnable(GL_TEXTURE_2D)", "glBegin(GL_LINES)"} <= set(summary.unmodelled)
-    first = min(n for _, n in summary.unmodelled.values())
-    assert read_trace(tmp_path / "t.jsonl").uses("begin")  # the untextured triangle is there
-    with pytest.raises(CaptureError, match=rf"texture\.trace: call {first}: glBindTexture is not modelled"):
+    assert set(summary.unmodelled) == {"glArrayElement (apitrace records no user arrays for it)", "glBegin(GL_LINES)"}
+    trace = read_trace(tmp_path / "t.jsonl")
+    image = next(c for c in trace.commands if c.name == "tex_image_2d")
+    assert image["format"] == "rgb8" and image["image"].tolist() == [[[255, 0, 0], [0, 255, 0]],
+                                                                      [[0, 0, 255], [255, 255, 255]]]
+    run(str(ROOT / "configs" / "gl-mesa.toml"), str(tmp_path / "t.jsonl"), str(tmp_path / "out"))
+    ours = read_png(sorted((tmp_path / "out").glob("frame-*.png"))[-1]).astype(int)
+    mesa = read_png(DATA / MANIFEST["texture"]["image"]).astype(int)
+    quad = (slice(32, 61), slice(32, 61))  # window pixels 32..60 (rows bottom to top)
+    texels = {(128, 0, 0), (0, 128, 0), (0, 0, 128), (128, 128, 128)}  # modulated by the grey
+    assert texels <= {tuple(p) for p in mesa[quad].reshape(-1, 3).tolist()}
+    assert np.array_equal(ours[quad], mesa[quad])
+    first = summary.unmodelled["glArrayElement (apitrace records no user arrays for it)"][1]
+    with pytest.raises(CaptureError, match=rf"texture\.trace: call {first}: glArrayElement .*is not modelled"):
         import_capture(DATA / "texture.trace", tmp_path / "u.jsonl", strict=True)
     assert not (tmp_path / "u.jsonl").exists()
 
