@@ -83,12 +83,17 @@ TEXTURE_PIXEL_FORMATS = {0x1909: 1, 0x190A: 2, 0x1907: 3, 0x1908: 4}
 # a component, which are what GL chooses for them (Mesa stores them as 8-bit texels; so does archsim).
 TEXTURE_INTERNAL_FORMATS = {1: "l8", 2: "la8", 3: "rgb8", 4: "rgba8", 0x1909: "l8", 0x190A: "la8", 0x1907: "rgb8",
                             0x1908: "rgba8", 0x8040: "l8", 0x8045: "la8", 0x8051: "rgb8", 0x8058: "rgba8"}
-# Names of unmodelled internal formats and pixel formats a GL 1.x program is likely to use, for the summary.
-OTHER_TEXTURE_FORMATS = {0x1906: "GL_ALPHA", 0x8049: "GL_INTENSITY", 0x803C: "GL_ALPHA8", 0x804B: "GL_INTENSITY8",
-                         0x803F: "GL_LUMINANCE4", 0x8043: "GL_LUMINANCE4_ALPHA4", 0x2A10: "GL_R3_G3_B2",
-                         0x804F: "GL_RGB4", 0x8050: "GL_RGB5", 0x8056: "GL_RGBA4", 0x8057: "GL_RGB5_A1",
-                         0x80E0: "GL_BGR", 0x80E1: "GL_BGRA", 0x1903: "GL_RED", 0x1900: "GL_COLOR_INDEX",
-                         0x8C41: "GL_SRGB8", 0x8C43: "GL_SRGB8_ALPHA8"}
+# Names of pixel formats, unmodelled internal formats and pixel types a GL 1.x program is likely to use, for the
+# summary.
+TYPE_NAMES = {0x1400: "GL_BYTE", 0x1401: "GL_UNSIGNED_BYTE", 0x1402: "GL_SHORT", 0x1403: "GL_UNSIGNED_SHORT",
+              0x1404: "GL_INT", 0x1405: "GL_UNSIGNED_INT", 0x1406: "GL_FLOAT", 0x8033: "GL_UNSIGNED_SHORT_4_4_4_4",
+              0x8034: "GL_UNSIGNED_SHORT_5_5_5_1", 0x8363: "GL_UNSIGNED_SHORT_5_6_5",
+              0x8367: "GL_UNSIGNED_INT_8_8_8_8_REV"}
+FORMAT_NAMES = {0x1909: "GL_LUMINANCE", 0x190A: "GL_LUMINANCE_ALPHA", 0x1907: "GL_RGB", 0x1908: "GL_RGBA",
+                0x1906: "GL_ALPHA", 0x8049: "GL_INTENSITY", 0x803C: "GL_ALPHA8", 0x804B: "GL_INTENSITY8",
+                0x803F: "GL_LUMINANCE4", 0x8043: "GL_LUMINANCE4_ALPHA4", 0x2A10: "GL_R3_G3_B2", 0x804F: "GL_RGB4",
+                0x8050: "GL_RGB5", 0x8056: "GL_RGBA4", 0x8057: "GL_RGB5_A1", 0x80E0: "GL_BGR", 0x80E1: "GL_BGRA",
+                0x1903: "GL_RED", 0x1900: "GL_COLOR_INDEX", 0x8C41: "GL_SRGB8", 0x8C43: "GL_SRGB8_ALPHA8"}
 TEXTURE_FILTERS = {0x2600: "nearest", 0x2601: "linear", 0x2700: "nearest_mipmap_nearest",
                    0x2701: "linear_mipmap_nearest", 0x2702: "nearest_mipmap_linear", 0x2703: "linear_mipmap_linear"}
 TEXTURE_WRAPS = {0x2901: "repeat", 0x2900: "clamp", 0x812F: "clamp_to_edge"}
@@ -98,6 +103,7 @@ TEXTURE_PARAMS = {0x2801: ("min_filter", TEXTURE_FILTERS), 0x2800: ("mag_filter"
     k: v for k, v in TEXTURE_FILTERS.items() if "mipmap" not in v}), 0x2802: ("wrap_s", TEXTURE_WRAPS),
                   0x2803: ("wrap_t", TEXTURE_WRAPS)}
 TEXTURE_BORDER_COLOR, GENERATE_MIPMAP = 0x1004, 0x8191
+COLOUR_PNAMES = {0x1004: "GL_TEXTURE_BORDER_COLOR", 0x2201: "GL_TEXTURE_ENV_COLOR"}
 # glTexParameter pnames that cannot change a 2D texture's image: r wrapping (2D textures have no r) and the
 # residence priority.
 NO_EFFECT_TEXTURE_PARAMS = {0x8072: "GL_TEXTURE_WRAP_R", 0x8066: "GL_TEXTURE_PRIORITY"}

@@ -433,8 +433,8 @@ def _pixels(imp: Importer, call: Call, width: int, height: int, fmt: int, kind: 
     """The unsigned-byte image (height, width, components) a call reads from user memory through the
     GL_UNPACK_* state, formats mapping its pixel formats to their components; None if it is empty."""
     if fmt not in formats or kind != gl.UNSIGNED_BYTE:
-        raise _Unmodelled(f"{call.name} (format {gl.enum_name(fmt, gl.OTHER_TEXTURE_FORMATS)}, type "
-                          f"{gl.enum_name(kind, {gl.UNSIGNED_BYTE: 'GL_UNSIGNED_BYTE'})})")
+        raise _Unmodelled(f"{call.name} (format {gl.enum_name(fmt, gl.FORMAT_NAMES)}, type "
+                          f"{gl.enum_name(kind, gl.TYPE_NAMES)})")
     if pixels is None and gl.PIXEL_UNPACK_BUFFER not in imp.buffers_bound:
         raise _Unmodelled(f"{call.name} (no pixels: a null pointer)")
     if not isinstance(pixels, bytes) or gl.PIXEL_UNPACK_BUFFER in imp.buffers_bound:
@@ -509,7 +509,7 @@ def _tex_image_2d(imp, call):
     try:
         base = gl.TEXTURE_INTERNAL_FORMATS.get(internal)
         if base is None:
-            raise _Unmodelled(f"{call.name} (internal format {gl.enum_name(internal, gl.OTHER_TEXTURE_FORMATS)})")
+            raise _Unmodelled(f"{call.name} (internal format {gl.enum_name(internal, gl.FORMAT_NAMES)})")
         if border:
             raise _Unmodelled(f"{call.name} (a border)")
         if not 0 <= level <= trace.MAX_TEXTURE_LEVEL:
@@ -564,7 +564,7 @@ def _colour_of(imp: Importer, call: Call, kind: str, command: str) -> None:
     """A colour parameter (the third argument, 4 values, integers normalised) as `command`."""
     values = _values(call, 2, kind, True)
     if len(values) < 4:
-        raise _Unmodelled(f"{call.name}({gl.enum_name(call.args[1])}) (one value: a GL error)")
+        raise _Unmodelled(f"{call.name}({gl.enum_name(call.args[1], gl.COLOUR_PNAMES)}) (one value: a GL error)")
     imp.emit(command, *values[:4])
 
 
