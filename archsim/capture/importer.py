@@ -4,16 +4,28 @@ Every call of the capture (apitrace.py reads them) is one of three kinds:
 - modelled: translated into trace commands (HANDLERS below, one function per GL entry point or family
   of suffix forms) that TraceWriter checks as it writes them;
 - skipped: no effect on the image (queries, glFlush/glFinish, glReadPixels, window-system calls but
-  the swap, and texture coordinates while no texture is enabled);
-- unmodelled: can change the image but archsim does not model it (textures, fog, lines and points,
-  buffer objects, ...; state that only an unmodelled capability reads, such as glTexImage2D's, is
-  listed too, beside the glEnable that would make it count). Each is counted, with its first call number, in the summary; --strict makes
+  the swap, glGenTextures, proxy-texture images, texture unit selection itself);
+- unmodelled: can change the image but archsim does not model it (fog, lines and points, buffer
+  objects, 1D/3D/cube textures, texture units but 0, texture images archsim's vocabulary cannot hold
+  exactly, ...; state that only an unmodelled capability reads is listed too, beside the glEnable that
+  would make it count). Each is counted, with its first call number, in the summary; --strict makes
   the first one an error.
 
 What the importer keeps of GL's state is only what the translation needs: the client arrays (apitrace
 records the user memory a draw call reads as a blob, in a fake glXxxPointer call just before it), the
 pixel-unpack layout, the display lists (expanded where they are called, with the client arrays read
-when the list was compiled, as GL does), which texture targets are enabled and the window's size.
+when the list was compiled, as GL does), the enabled unmodelled caps, the active texture units and the
+window's size; and of texture objects (Importer.texture_command, as the commands execute, lists
+expanded) what archsim's trace needs to say the same: a trace name per object (a name the program
+deletes and binds again is a new object with a new trace name, since the trace's bind_texture of a
+name it has seen keeps that texture's state), the images of the levels it knows exactly (so that
+glTexSubImage2D becomes a whole tex_image_2d, and is unmodelled where the trace's image is not the
+program's: a generated level, or a level whose glTexImage2D was unmodelled), whether the trace gives
+it a level 0 (glGenerateMipmap without one is a GL error, and unmodelled) and SGIS_generate_mipmap's
+flag (a generate_mipmap after every level-0 image). glGenTextures, glDeleteTextures and
+glGenerateMipmap are not compiled into display lists; glBindTexture and the others are. Texture units
+are followed as the calls come, also inside display lists being compiled (a list compiled on unit 0
+and called with another unit active imports as if on unit 0).
 Everything else (matrices, lights, the raster position) is state the machine's decoder keeps, so the
 trace says what the program said. The window is the size of the first glViewport (apitrace writes a
 fake one with the drawable's size when the first context is made current).

@@ -121,7 +121,7 @@ def _add_workload_commands(sub, sweep_help: bool = True) -> None:
                                     "write TRACE (JSON Lines and its .npz): the GL 1.x calls archsim models as trace "
                                     "commands, display lists expanded. Calls without effect on the image (queries, "
                                     "glFlush, glReadPixels, ...) are skipped; calls that would change it but are not "
-                                    "modelled (textures, fog, lines, buffer objects, ...) are left out and listed "
+                                    "modelled (fog, lines, buffer objects, texture units but 0, ...) are left out and listed "
                                     "with their counts and first call number. Nothing is written if the import fails.")
     im.add_argument("capture", metavar="CAPTURE.trace", help="an apitrace capture (apitrace trace -o CAPTURE.trace PROGRAM)")
     im.add_argument("-o", "--out", required=True, metavar="TRACE.jsonl", help="the trace to write (and TRACE.npz)")

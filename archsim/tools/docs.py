@@ -144,11 +144,18 @@ CAPTURE.trace ./program`; apitrace's binary format read directly, snappy or gzip
 to 6) and writes the GL 1.x calls archsim models as this format's commands: immediate mode in every
 suffix form, client arrays (apitrace records the user memory a draw call reads), matrices, viewport
 and scissor, clears, the per-fragment state, lighting with glColorMaterial, glRasterPos and
-glDrawPixels, accumulation, display lists (expanded where they are called) and swaps. The window is
-the size of the first glViewport. Calls without effect on the image (queries, glFlush, glReadPixels,
-window-system calls) are skipped; calls that would change it but are not modelled (textures, fog,
-lines and points, buffer objects, glArrayElement, whose arrays apitrace does not record) are left out
-and listed with their counts and first call number, and `--strict` refuses the capture at the first.
+glDrawPixels, accumulation, display lists (expanded where they are called) and swaps; and 2D texturing
+on texture unit 0: texture objects (glBindTexture, glDeleteTextures: a deleted name bound again is a
+new texture), glTexImage2D of unsigned-byte L, LA, RGB and RGBA pixels through the unpack state
+(power-of-two sides, no border), glTexSubImage2D (merged into the level's image), glGenerateMipmap
+and GL_GENERATE_MIPMAP, glTexParameter (filters, repeat and clamp wraps, border colour), glTexEnv
+(modulate, decal, replace, blend and its colour), glTexGen (object and eye linear, sphere map),
+texture coordinates immediate and in arrays, and the texture matrix. The window is the size of the
+first glViewport. Calls without effect on the image (queries, glFlush, glReadPixels, window-system
+calls) are skipped; calls that would change it but are not modelled (fog, lines and points, buffer
+objects, 1D, 3D and cube textures, texture units but 0, other texture image forms, GL_COMBINE,
+glCopyTexImage2D, glArrayElement, whose arrays apitrace does not record) are left out and listed with
+their counts and first call number, and `--strict` refuses the capture at the first.
 `--frames A:B` keeps frames A to B-1 (earlier frames leave their state, not their pixels).
 `tests/capture/` has the test programs, the script that captures them and their Mesa images.
 
