@@ -5,7 +5,10 @@ pattern's groups are the count and the type letter). Numbers go into the trace a
 vertex and raster positions, matrices and light positions unchanged (the machine rounds them to
 float32 as the GL does), integer colours and normals normalised as gl.normalised says. GL's own
 clamps of arguments are applied where the trace format would refuse the unclamped value (the depth
-range and clear depth to [0, 1], the stencil reference and masks to the 8 stencil planes).
+range and clear depth to [0, 1], the stencil reference and masks to the 8 stencil planes). Texture
+coordinates and texgen planes are not normalised (GL converts their integers as they are); border and
+environment colours are. Texturing is translated for GL_TEXTURE_2D on texture unit 0, the one archsim
+models; a call on another target or unit is unmodelled, each in the summary with its unit.
 """
 
 from __future__ import annotations
