@@ -289,7 +289,8 @@ class TextureConfig:
     coord_frac_bits: int = param(8, "bits", "fraction bits of a texture coordinate in texels (u = s * width * 2**bits)",
                                  min=1, max=16)
     lod_frac_bits: int = param(8, "bits", "fraction bits of the level of detail lambda (trilinear blends in steps of "
-                               "2**-bits)", min=1, max=12)
+                               "2**-bits; at most 8: lod_fixed's exact log2 tables have 2**(bits + 2) entries)",
+                               min=1, max=8)
     weight_bits: int = param(8, "bits", "bits of each bilinear weight (a weight of 2**bits is a whole texel)",
                              min=1, max=12)
     weight_rounding: str = param("nearest-up", "-", "rounding of a coordinate's fraction to weight_bits",
@@ -857,6 +858,12 @@ def _check_across_sections(config: Config, sources: _Sources, origin: str) -> No
         where = sources.of("raster.perspective_correct", origin)
         raise ConfigError(f"{where}: raster.perspective_correct = true needs raster.interpolation = \"llvmpipe\" "
                           "(the fixed-point iterators model the VGX's, which interpolate linearly in window space)")
+    if (config.texture.sampling == "llvmpipe") != (raster.interpolation == "llvmpipe"):
+        where = sources.of("texture.sampling", origin)
+        raise ConfigError(f"{where}: texture.sampling = {config.texture.sampling!r} needs raster.interpolation = "
+                          f"{'llvmpipe' if config.texture.sampling == 'llvmpipe' else 'fixed'!r} (llvmpipe's sampling "
+                          f"takes llvmpipe's float coordinates, the fixed-point sampling the fixed-point iterator's), "
+                          f"got {raster.interpolation!r}")
     s, g = config.geometry.subpixel_bits, config.raster.iter_frac_bits
     if raster.samples > 1:
         where = sources.of("raster.sample_positions", sources.of("raster.samples", origin))
