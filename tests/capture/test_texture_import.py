@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from apitrace_writer import F32, Bitmask, Enum
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from test_importer import ROOT, commands, imported
 
 from archsim.core.errors import CaptureError
@@ -85,6 +87,44 @@ def test_row_length_and_skips_select_a_sub_rectangle_of_user_memory(tmp_path):
     (_, _, img), = images(tmp_path)
     want = np.stack([memory[1, 6:12], memory[2, 6:12]]).reshape(2, 2, 3)
     assert np.array_equal(img, want)
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data(), fmt=st.sampled_from([LUM, LUM_ALPHA, RGB, RGBA]), alignment=st.sampled_from([1, 2, 4, 8]),
+       log_w=st.integers(0, 3), log_h=st.integers(0, 2), extra=st.integers(0, 3), skip_rows=st.integers(0, 2),
+       skip_pixels=st.integers(0, 2), row_length=st.booleans())
+def test_any_unpack_layout_reads_the_texels_gl_says(tmp_path_factory, data, fmt, alignment, log_w, log_h, extra,
+                                                    skip_rows, skip_pixels, row_length):
+    """GL 1.1 section 3.6.3 written out here: a row is ceil(l * n / a) * a bytes for l pixels of n bytes (l the
+    row length, or the width), the image starts skip_rows rows and skip_pixels pixels in."""
+    tmp = tmp_path_factory.mktemp("u")
+    n = {LUM: 1, LUM_ALPHA: 2, RGB: 3, RGBA: 4}[fmt]
+    w, h = 1 << log_w, 1 << log_h
+    length = w + skip_pixels + extra if row_length else w + skip_pixels
+    row = -(-length * n // alignment) * alignment
+    memory = bytes(data.draw(st.binary(min_size=row * (h + skip_rows), max_size=row * (h + skip_rows))))
+    want = np.array([[list(memory[(skip_rows + y) * row + (skip_pixels + x) * n:][:n]) for x in range(w)]
+                     for y in range(h)], np.uint8)
+    stores = [(UNPACK_ALIGNMENT, alignment), (UNPACK_SKIP_ROWS, skip_rows), (UNPACK_SKIP_PIXELS, skip_pixels)]
+    if row_length:
+        stores.append((UNPACK_ROW_LENGTH, length))
+    elif skip_pixels:  # without a row length the row is the width: skipped pixels come from the row before
+        return
+    commands(tmp, *[("glPixelStorei", Enum(k), v) for k, v in stores], tex_image(0, n, w, h, fmt, memory))
+    (_, _, img), = images(tmp)
+    assert np.array_equal(img, want)
+
+
+@settings(max_examples=40, deadline=None)
+@given(count=st.integers(1, 4), kind=st.sampled_from(["s", "i", "f", "d"]), v=st.booleans(), multi=st.booleans(),
+       strq=st.lists(st.integers(-30000, 30000), min_size=4, max_size=4))
+def test_every_tex_coord_form_imports_as_its_numbers(tmp_path_factory, count, kind, v, multi, strq):
+    tmp = tmp_path_factory.mktemp("t")
+    args = [F32(x) if kind == "f" else float(x) if kind == "d" else x for x in strq[:count]]
+    name = f"gl{'Multi' if multi else ''}TexCoord{count}{kind}{'v' if v else ''}"
+    unit = [Enum(TEXTURE0)] if multi else []
+    got = commands(tmp, (name, *unit, args) if v else (name, *unit, *args))
+    assert got == [["tex_coord", *map(float, strq[:count])]]
 
 
 @pytest.mark.parametrize("internal,base", [(1, "l8"), (2, "la8"), (3, "rgb8"), (4, "rgba8"), (LUM, "l8"),
