@@ -106,6 +106,7 @@ class AllAtOnceOptions(O.Common):
     light_size: float = O.option(1.0, "eye units", "the square light's side; 0: a point light", min=0)
     lens: str = lens_option()
     subpixel_pattern: str = _pattern_of("sub-pixel offsets", "seed")
+    interleave: int | None = O.interleave("subpixel_pattern")
     lens_pattern: str = _pattern_of("lens points", "seed + 1")
     light_pattern: str = _pattern_of("points on the area light", "seed + 2")
     normal_spread: float | None = O.option(None, "degrees", "anisotropic reflection (section 5): a glossy ground "
@@ -182,16 +183,19 @@ def _pass(w: TraceWriter, light, x: float, ground: dict, moving: dict, static: l
     w.cmd("pop_matrix")
 
 
-def pass_samples(samples: int, seed: int, subpixel_pattern: str, lens_pattern: str, light_pattern: str) -> dict:
+def pass_samples(samples: int, seed: int, subpixel_pattern: str, lens_pattern: str, light_pattern: str,
+                 interleave: int | None = None) -> dict:
     """The per-pass unit samples: {"subpixel", "lens", "light": (n, 2) in [-0.5, 0.5)^2, "times": (n,)}
-    (module docstring: own pattern, own seed, own order for each)."""
+    (module docstring: own pattern, own seed, own order for each); interleave goes to the sub-pixel
+    pattern (multisample's, for a multisample framebuffer)."""
     samples = check_int("samples", samples, 1, O.MAX_PASSES)
     seed = check_int("seed", seed, 0)
     out = {}
     for k, (what, name) in enumerate((("subpixel", subpixel_pattern), ("lens", lens_pattern),
                                       ("light", light_pattern))):
         lookup(P.PATTERNS, f"{what} pattern", name)
-        out[what] = P.in_own_order(P.make(name, samples, seed + k), seed, k + 1)
+        options = {"interleave": interleave} if what == "subpixel" and interleave is not None else {}
+        out[what] = P.in_own_order(P.make(name, samples, seed + k, **options), seed, k + 1)
     out["times"] = shutter_times(samples, "regular")
     return out
 
@@ -206,7 +210,7 @@ def write_all_at_once(path, **options) -> dict:
     o = AllAtOnceOptions(**options)
     samples, seed, aperture, light_size = o.samples, o.seed, o.aperture, o.light_size
     cfg = accum_config(o.accum)
-    s = pass_samples(samples, seed, o.subpixel_pattern, o.lens_pattern, o.light_pattern)
+    s = pass_samples(samples, seed, o.subpixel_pattern, o.lens_pattern, o.light_pattern, o.interleave)
     pix = s["subpixel"]
     lensd = aperture * (concentric_disc(s["lens"]) if o.lens == "disc" else 2.0 * s["lens"])
     cx, cy, cz = SS.LIGHT_CENTRE
@@ -228,6 +232,7 @@ def write_all_at_once(path, **options) -> dict:
             "travel": o.travel, "aperture": aperture, "focal_distance": o.focal_distance, "light_size": light_size,
             "lens": o.lens, "subpixel_pattern": o.subpixel_pattern, "lens_pattern": o.lens_pattern,
             "light_pattern": o.light_pattern,
+            **({"interleave": o.interleave} if o.interleave is not None else {}),
             "seeds": {"subpixel": seed, "lens": seed + 1, "light": seed + 2},
             "order_streams": {"subpixel": [seed, 1], "lens": [seed, 2], "light": [seed, 3]},
             "subpixel_unit": pts(s["subpixel"]), "lens_unit": pts(s["lens"]), "light_unit": pts(s["light"]),

@@ -85,6 +85,7 @@ class AntialiasOptions(O.Common):
                                    f"given: {S.CHECKERBOARD_SQUARES}, the far edge about a pixel below the "
                                    "horizon at 256 pixels", min=1, max=S.MAX_SQUARES, when=("scene", "checkerboard"))
     iterations: int | None = O.iterations("the relaxation pattern")
+    interleave: int | None = O.interleave("pattern")
     seed: int = O.seed("seed of the random sample pattern")
     single_pass: bool | None = O.option(None, "-", "true: the one pass drawn straight into the colour buffer and "
                                         "swapped, with no accumulation op: a multisample framebuffer's pass (the "
@@ -304,7 +305,7 @@ def write_antialias(path, scene: str | S.Scene | None = None, *, scene_options: 
         raise GeneratorError(f"filter 'convolution' needs accum_convolve, which the {o.accum!r} accumulation "
                              "preset's arithmetic does not have; use a fixed preset such as vgx")
     scene_options = with_option(scene_options, "squares", o.squares)
-    pattern_options = with_option(pattern_options, "iterations", o.iterations)
+    pattern_options = with_option(with_option(pattern_options, "iterations", o.iterations), "interleave", o.interleave)
     sc = resolve_scene(o.scene if scene is None else scene, scene_options)
     pattern, points = sample_offsets(o.samples, o.pattern, o.filter, o.seed, o.sigma, o.radius, pattern_options)
     if o.filter == "gaussian":

@@ -19,7 +19,7 @@ From the declarations, and nothing else:
   and the docs.
 
 Options that techniques share are declared once: Common's size and accum (the same in every
-technique), and the functions passes(), seed(), pattern() and iterations(), which each technique calls
+technique), and the functions passes(), seed(), pattern(), iterations() and interleave(), which each technique calls
 with its own default and doc where those differ (16 samples for antialias, 66 for all-at-once).
 """
 
@@ -33,7 +33,7 @@ import types
 import typing
 from dataclasses import dataclass
 
-from archsim.core.config import ACCUM_PRESETS, did_you_mean, param, toml_value
+from archsim.core.config import ACCUM_PRESETS, MAX_SAMPLES, did_you_mean, param, toml_value
 from archsim.generators import GeneratorError
 from archsim.generators.patterns import ITERATIONS, PATTERNS
 
@@ -69,6 +69,16 @@ def iterations(of: str):
     """The relaxation's steps, given only with pattern relaxation (patterns.relaxation)."""
     return option(None, "steps", f"relaxation steps of {of}; not given: {ITERATIONS}", min=0,
                   when=("pattern", "relaxation"))
+
+
+def interleave(pattern_option: str):
+    """Both methods at once: the multisample pattern's passes interleaved with the machine's m samples
+    per pixel (patterns.multisample's interleave), given only with that pattern."""
+    return option(None, "samples", "pattern multisample on a multisample framebuffer of this many samples "
+                  "(the machine's raster.samples, its built-in table): the pass offsets are the table scaled to "
+                  "interleave with the framebuffer's samples, so that samples x passes distinct positions are "
+                  "sampled; not given: the table itself (for a point-sampled machine)", min=2,
+                  max=MAX_SAMPLES, when=(pattern_option, "multisample"))
 
 
 @dataclass(frozen=True)

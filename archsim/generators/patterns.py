@@ -19,7 +19,9 @@ seed gives the same pattern on every run of one numpy build.
 - gaussian(n, seed, sigma): Gaussian-distributed offsets for importance sampling (section 3.4's
   second way), truncated to the radius.
 - multisample(n): the multisample framebuffer's built-in sample positions (raster.sample_positions
-  = ""), so that n accumulated passes sample where n-sample multisample does.
+  = ""), so that n accumulated passes sample where n-sample multisample does; multisample(n,
+  interleave=m): the same scaled to interleave with an m-sample framebuffer's positions, for m
+  samples in each of n passes (effective_positions() gives the m x n points).
 
 strata(n): n equal-area cells for any n. ny = the integer nearest sqrt(n) rows, bottom to top; row r
 holds k_r = floor((r + 1) n / ny) - floor(r n / ny) cells (the n cells spread evenly over the rows),
@@ -301,7 +303,7 @@ def _shape(n: int, nx, ny) -> tuple[int, ...]:
     return (nx, ny)
 
 
-def multisample(n: int, seed: int) -> np.ndarray:
+def multisample(n: int, seed: int, *, interleave: int | None = None) -> np.ndarray:
     """The multisample framebuffer's built-in sample positions for n samples (DEFAULT_SAMPLE_POSITIONS of
     archsim/core/config.py, (x, y) subpixels of the 8x8 grid from the pixel's lower left corner) as
     pass offsets: p_i = (1/2 - x_i / 8, 1/2 - y_i / 8), so that pass i, whose pixels sample the scene at
@@ -309,17 +311,50 @@ def multisample(n: int, seed: int) -> np.ndarray:
     point-sampled machine and n samples per pixel on a multisample one (raster.samples = n with the
     built-in table) see the same points (tests/units/test_multisample.py shows they agree exactly on a
     flat scene). n = 1 is the pixel centre; other counts without a table are errors. The seed is
-    unused (the table is fixed)."""
+    unused (the table is fixed).
+
+    interleave = m: the passes of a machine whose framebuffer holds m samples of the built-in table
+    (both methods at once: m samples in each of n passes). Pass i moves all m samples by -p_i, so the
+    table itself as pass offsets would put the effective positions s_j - p_i on sums of pairs of the
+    same table (at 4 x 4 only 9 distinct points: 4 of the 16 at the centre, 12 on or beyond the
+    pixel's edge). Instead the n-table is scaled by 1/c about the centre, c the number of distinct x
+    positions of the m-table (m for the n-rooks tables of 2, 4 and 8, 4 for the 4x4 grid of 16): each sample's n positions then lie in
+    its own 1/c-pixel cell, the m x n effective positions are distinct, and for 4 x 4 they are a
+    16-rooks pattern on the 32x32 grid (16 distinct x and 16 distinct y: a near-vertical edge sees
+    16 levels), inside the pixel and centred on it; 1/c is the largest scale that keeps them in the
+    pixel (1/3 at 4 x 4 reaches its edge). The offsets are multiples of 1/(8c) pixel, finer than an
+    8x8 vertex grid (geometry.subpixel_bits = 3): there each vertex snaps to the grid after the
+    offset moves it, so a pass moves a vertex by a whole subpixel or not at all, and the positions
+    are distinct relative to the exact scene on average over the vertices (the offsets dither the
+    snap), not in every triangle (tests/generators/test_patterns.py checks the positions)."""
     from archsim.core.config import DEFAULT_SAMPLE_POSITIONS
 
     n = check_int("n", n, 1)
     check_int("seed", seed, 0)
+    if interleave is not None and check_int("interleave", interleave, 2) not in DEFAULT_SAMPLE_POSITIONS:
+        raise GeneratorError(f"interleave: the multisample tables are for {', '.join(map(str, DEFAULT_SAMPLE_POSITIONS))} "
+                             f"samples, not {interleave}")
     if n == 1:
         return np.zeros((1, 2))
     if n not in DEFAULT_SAMPLE_POSITIONS:
         raise GeneratorError(f"pattern 'multisample' has tables for {', '.join(map(str, DEFAULT_SAMPLE_POSITIONS))} "
                              f"samples (and 1, the centre), not {n}")
-    return np.array([(0.5 - x / 8, 0.5 - y / 8) for x, y in DEFAULT_SAMPLE_POSITIONS[n]], np.float64)
+    p = np.array([(0.5 - x / 8, 0.5 - y / 8) for x, y in DEFAULT_SAMPLE_POSITIONS[n]], np.float64)
+    if interleave is None:
+        return p
+    return p / len({x for x, _ in DEFAULT_SAMPLE_POSITIONS[interleave]})
+
+
+def effective_positions(samples: np.ndarray, passes: np.ndarray) -> np.ndarray:
+    """Where m samples per pixel in each of n passes sample, as (n * m, 2) offsets from the pixel centre
+    (pass by pass): pass i's offset p_i moves the image by +p_i, so sample j at s_j samples s_j - p_i."""
+    samples, passes = np.asarray(samples, np.float64), np.asarray(passes, np.float64)
+    return (samples[None, :, :] - passes[:, None, :]).reshape(-1, 2)
+
+
+def framebuffer_offsets(m: int) -> np.ndarray:
+    """The m-sample built-in table's positions as offsets from the pixel centre ((0, 0) for m = 1)."""
+    return -multisample(m, 0)
 
 
 # Every entry is called as f(n, seed, **options); make() checks the options against its signature.

@@ -44,7 +44,7 @@ def sweep(technique: str, key: str, value):
 
 def condition(d: O.Declaration) -> list[str]:
     """The flags that give an option's `when` (--scene checkerboard for --squares)."""
-    return [f"--{d.when[0]}", str(d.when[1])] if d.when else []
+    return [f"--{d.when[0].replace('_', '-')}", str(d.when[1])] if d.when else []
 
 
 def valid(d: O.Declaration):

@@ -360,3 +360,35 @@ def test_the_multisample_pattern_samples_where_the_multisample_framebuffer_does(
     assert np.array_equal(P.make("multisample", 1), np.zeros((1, 2)))
     with pytest.raises(GeneratorError, match="has tables for 2, 4, 8, 16 samples"):
         P.make("multisample", 3)
+
+
+def test_both_methods_passes_interleave_with_the_framebuffer_samples():
+    """4 samples per pixel in each of 4 passes ("both"): with the 4-sample table as the pass offsets too,
+    the 16 effective positions clump onto sums of pairs (9 distinct points, 4 at the centre, 12 on or
+    beyond the pixel's edge); interleaved, they are 16 distinct points inside the pixel, centred on it,
+    with 16 distinct x and 16 distinct y (16-rooks)."""
+    samples = P.framebuffer_offsets(4)
+    clumped = P.effective_positions(samples, P.make("multisample", 4))
+    assert len(np.unique(clumped, axis=0)) == 9 and not inside(clumped)
+    e = P.effective_positions(samples, P.make("multisample", 4, interleave=4))
+    assert e.shape == (16, 2)
+    assert len(np.unique(e, axis=0)) == 16
+    assert len(np.unique(e[:, 0])) == 16 and len(np.unique(e[:, 1])) == 16
+    assert inside(e) and np.allclose(e.mean(axis=0), 0.0)
+    assert P.min_distance(e, torus=False) > P.min_distance(clumped, torus=False) == 0.0
+    assert np.allclose(e * 32 % 2, 1.0)  # odd 32nds of the pixel from its corner: a quarter of the table's spacing
+
+
+@given(st.sampled_from([2, 4, 8, 16]), st.sampled_from([2, 4, 8, 16]))
+def test_interleaved_passes_give_samples_times_passes_distinct_positions(m, n):
+    e = P.effective_positions(P.framebuffer_offsets(m), P.make("multisample", n, interleave=m))
+    assert len(np.unique(np.round(e * 1024), axis=0)) == m * n
+    # each sample's n positions stay in its own cell: within half a cell (1/c pixel wide) of it
+    cells = len(np.unique(P.framebuffer_offsets(m)[:, 0]))
+    moved = np.abs(e.reshape(n, m, 2) - P.framebuffer_offsets(m)[None])
+    assert np.all(moved <= 0.5 / cells)
+
+
+def test_interleave_needs_a_table():
+    with pytest.raises(GeneratorError, match="interleave: the multisample tables are for 2, 4, 8, 16 samples, not 3"):
+        P.make("multisample", 4, interleave=3)
