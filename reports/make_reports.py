@@ -3,13 +3,18 @@
 Imports the test captures (tests/capture/data/*.trace, made by tests/capture/make_captures.py) into
 reports/captures/ (archsim import), runs every sweep of reports/sweeps/ (archsim sweep, resumable:
 results under --results, default out/sweeps/) and writes its report into reports/<name>/
-(index.html, report.md, the PNGs), writes the one-run reports of RUNS into reports/<name>/, then
+(index.html, report.md, the PNGs); a folder of sweeps, reports/sweeps/<name>/*.toml, is one report over
+all of them (reports/multisample-vs-accumulation/: the methods on three scenes, each scene its own
+sweep because each is its own technique; results under --results/<name>/<sweep>/). Then it writes
+the one-run reports of RUNS into reports/<name>/, then
 the calibration of the configs against the paper's figures (reports/calibration.md, with its size
 study's plot), and, with --only sensitivity, the sensitivity study (reports/sensitivity/, about 15
 minutes), and the precision study of the accumulation formats (reports/precision/, about 2 minutes;
 --only precision makes it alone). The throughput reports end with the hardware-against-software headline and the range the
 sensitivity study gives it. Rerunning computes only what changed. The same by hand, for one sweep and one run:
     archsim sweep reports/sweeps/NAME.toml -o out/sweeps/NAME && archsim report out/sweeps/NAME -o reports/NAME
+    (a folder: archsim sweep reports/sweeps/NAME/A.toml -o out/sweeps/NAME/A, and B, ..., then
+    archsim report out/sweeps/NAME/A out/sweeps/NAME/B ... -o reports/NAME)
     archsim run CONFIG TRACE -o out/runs/NAME && archsim report out/runs/NAME -o reports/NAME
 """
 
@@ -81,18 +86,23 @@ def main(argv=None) -> int:
     p.add_argument("--results", default=str(ROOT / "out" / "sweeps"), help="where the sweeps' results go")
     args = p.parse_args(argv)
     import_captures()
-    for spec in sorted((ROOT / "reports" / "sweeps").glob("*.toml")):
+    sweeps = ROOT / "reports" / "sweeps"
+    for spec in sorted([*sweeps.glob("*.toml"), *(d for d in sweeps.iterdir() if d.is_dir())]):
         if args.only is not None and spec.stem not in args.only:
             continue
-        results = Path(args.results) / spec.stem
-        summary = run_sweep(spec, results, progress=sys.stderr.isatty())
-        if summary.failed:
-            print(f"{spec.stem}: {len(summary.failed)} points failed (see {results}/points/*/error.txt)", file=sys.stderr)
-            return 1
-        out = report(results, ROOT / "reports" / spec.stem, references=lambda pt: reference_of(pt.technique, pt.options))
-        if spec.stem.startswith("throughput-"):
-            headline(results, out / "report.md")
-        print(f"{spec.stem}: {out / 'report.md'}")
+        name = spec.stem if spec.is_file() else spec.name
+        files = [spec] if spec.is_file() else sorted(spec.glob("*.toml"))
+        folders = [Path(args.results) / name / (f.stem if spec.is_dir() else "") for f in files]
+        for f, results in zip(files, folders):
+            summary = run_sweep(f, results, progress=sys.stderr.isatty())
+            if summary.failed:
+                print(f"{f.stem}: {len(summary.failed)} points failed (see {results}/points/*/error.txt)", file=sys.stderr)
+                return 1
+        out = report(folders if spec.is_dir() else folders[0], ROOT / "reports" / name,
+                     references=lambda pt: reference_of(pt.technique, pt.options), name=name if spec.is_dir() else None)
+        if name.startswith("throughput-"):
+            headline(folders[0], out / "report.md")
+        print(f"{name}: {out / 'report.md'}")
     run_reports(Path(args.results).parent / "runs", args.only)
     if args.only is None or "precision" in args.only:
         from archsim.analysis import precision

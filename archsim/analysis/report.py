@@ -12,8 +12,21 @@ with matplotlib:
   the edge-pixel RMSE is what the theory is about, so that is what is fitted);
 - speed against error: every point, frame time against RMSE, with the Pareto front;
 - utilization of every unit and bandwidth per memory, for the largest sample count of each config;
-- image strips: the same scene at each sample count beside its reference and the error map.
-Every figure's caption names the config and the trace (technique and options) that made it.
+- image strips: the same scene at each sample count beside its reference and the error map;
+- where the points antialias by more than one method (a sweep that crosses raster.samples, a
+  multisample framebuffer, with passes): each point's method and effective samples per pixel come
+  from its resolved config (config.resolved.toml's raster.samples) and its options (the pass count;
+  single_pass = true is one pass): point sampling (1 sample, 1 pass), multisample (raster.samples > 1,
+  1 pass), accumulation (1 sample, passes > 1) and both (more of each); effective samples =
+  raster.samples x passes are the samples axis of every plot (for a sweep without a multisample
+  framebuffer they are the passes, as before). Then, per scene: frame time and RMSE against effective
+  samples, one series per method and config; per scene and config the Pareto front over the methods;
+  a table of where each method wins (fastest and least error at each sample count, the front), memory
+  per pixel (bytes of colour, z, stencil, sample memory and accumulation buffer, from the resolved
+  config and stats.json's run.sample_memory) and bandwidth per frame (stats.json's bytes moved per
+  memory); and the headline counts each method's wins.
+Every figure's caption names the config and the trace (technique and options) that made it. Several
+sweep folders make one page over all their points (report(), `archsim report DIR DIR ...`).
 index.html embeds its images (one self-contained file); report.md links the PNGs beside it.
 """
 
@@ -24,7 +37,7 @@ import html
 import io
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +51,11 @@ THEORY_NOTE = ("theory at edges: random (and Gaussian-distributed) samples -0.5;
                "-0.75 (Mitchell's stratification bound); a regular grid's worst case -0.5 (one row of a "
                "sqrt(n) grid flips)")
 GROUPS = ("host", "geometry", "setup", "spans", "image engines", "accumulation")
+# A point's antialiasing method, from (raster.samples > 1, passes > 1): samples stored per pixel in one
+# pass (a multisample framebuffer), passes integrated in the accumulation buffer, or both at once.
+METHODS = {(False, False): "point sampling", (True, False): "multisample", (False, True): "accumulation",
+           (True, True): "both"}
+METHOD_OPTIONS = ("single_pass", "interleave")  # options that say how a method places its samples, not the scene
 
 
 @dataclass
@@ -52,13 +70,35 @@ class Point:
     error: dict | None
     frames: list[Path]
     meta: dict
+    machine: dict = field(default_factory=dict)  # the resolved config as run (config.resolved.toml), {} if absent
+    folder: Path | None = None  # the sweep folder the point's results are in (DIR/points/<key>/)
 
     @property
-    def samples(self) -> int:
+    def passes(self) -> int:
+        """Passes accumulated into the displayed frame: the technique's pass count (samples, frames for
+        motion blur, window for the moving average), 1 for a single pass (single_pass = true)."""
+        if self.options.get("single_pass"):
+            return 1
         for k in ("samples", "frames", "window"):
             if k in self.options:
                 return int(self.options[k])
         return int(self.meta.get("samples", 1))
+
+    @property
+    def raster_samples(self) -> int:
+        """The machine's samples per pixel (raster.samples of the resolved config; 1: point sampling)."""
+        return int(self.machine.get("raster", {}).get("samples", 1))
+
+    @property
+    def samples(self) -> int:
+        """Effective samples per pixel: raster.samples x passes (the passes alone on a point-sampled
+        machine, as every sweep without a multisample framebuffer has it)."""
+        return self.raster_samples * self.passes
+
+    @property
+    def method(self) -> str:
+        """How the point antialiases, from raster.samples and passes (METHODS)."""
+        return METHODS[(self.raster_samples > 1, self.passes > 1)]
 
     @property
     def seconds(self) -> float:
@@ -68,8 +108,9 @@ class Point:
 
     def rest(self, *leave_out: str) -> str:
         """The options but those named, as canonical JSON (a grouping key); leaving out "samples" leaves
-        out every technique's pass count (frames for motion blur, window for the moving average)."""
-        leave = set(leave_out) | ({"frames", "window"} if "samples" in leave_out else set())
+        out every technique's pass count (frames for motion blur, window for the moving average, and
+        single_pass, the one pass of a multisample framebuffer)."""
+        leave = set(leave_out) | ({"frames", "window", "single_pass"} if "samples" in leave_out else set())
         return json.dumps({k: v for k, v in self.options.items() if k not in leave}, sort_keys=True)
 
     def series_key(self, *leave_out: str) -> tuple:
@@ -130,6 +171,21 @@ def _field(doc: dict, path: Path, key: str, kind: type, what: str):
     return value
 
 
+def _resolved_config(path: Path) -> dict:
+    """The machine a point ran (config.resolved.toml, as run_point writes it); {} if it is not there
+    (results of an older archsim), which reads as point sampling (raster.samples 1)."""
+    import tomllib
+
+    from archsim.core.errors import ReportError
+
+    if not path.exists():
+        return {}
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise ReportError(f"{path}: cannot read the point's resolved config ({e}); the result is damaged") from None
+
+
 def load(folder: Path) -> tuple[dict, list[Point]]:
     """The sweep's spec and its finished points (those with a result.json), in sweep order."""
     folder = Path(folder)
@@ -156,6 +212,7 @@ def load(folder: Path) -> tuple[dict, list[Point]]:
         if not isinstance(frames, list) or not all(isinstance(f, str) for f in frames):
             frames = _field({}, res, "frames", list, "result")
         points.append(Point(key=_field(r, res, "key", str, "result"), config=p["config"],
+                            machine=_resolved_config(res.parent / "config.resolved.toml"), folder=folder,
                             overrides=list(p.get("overrides", [])), technique=p["technique"],
                             options=dict(p.get("options", {})), timing=_field(r, res, "timing", dict, "result"),
                             totals=_field(r, res, "totals", dict, "result"), error=r.get("error"),
@@ -246,7 +303,7 @@ def throughput_figures(points: list[Point]):
                    label="accumulation ops (time added)" if name == "accumulation" else f"{name} busy")
         ax.plot(x, [1e3 * p.seconds for p in ps], "k-o", label="frame time")
         ax.set_xticks(x, [str(p.samples) for p in ps])
-        ax.set_xlabel("samples per pixel (passes)")
+        ax.set_xlabel(samples_axis(ps))
         ax.set_ylabel("modelled ms per frame")
         fps = ax.twinx()
         fps.plot(x, [1 / p.seconds if p.seconds else 0 for p in ps], "r--s", label="frames/s")
@@ -284,7 +341,7 @@ def comparison_figures(points: list[Point]):
         ax.set_yscale("log")
         plain_log_axis(ax.xaxis)
         plain_log_axis(ax.yaxis)
-        ax.set_xlabel("samples per pixel (passes)")
+        ax.set_xlabel(samples_axis(points))
         ax.set_ylabel("modelled ms per frame")
         ax.legend(fontsize=8)
         ax.set_title("Frame time against samples, per architecture", fontsize=10)
@@ -426,7 +483,7 @@ def error_figures(points: list[Point], base: Path | None = None):
         ax.set_yscale("log")
         plain_log_axis(ax.xaxis)
         plain_log_axis(ax.yaxis)
-        ax.set_xlabel("samples per pixel (passes)")
+        ax.set_xlabel(samples_axis(ps))
         ax.set_ylabel("edge-pixel RMSE (8-bit levels)")
         ax.legend(fontsize=6.5, ncol=2 if len(ax.lines) > 7 else 1)
         ax.set_title(f"Error against samples: {Path(config).name}, {_brief(scene)}", fontsize=9)
@@ -454,6 +511,37 @@ def pareto_front(xs, ys) -> list[int]:
     return front
 
 
+def pareto_plot(ps: list[Point], kind, title: str, order=None):
+    """One speed-against-error plot: every point's frame time against its RMSE, one marker per kind(p)
+    (a tuple of strings, joined for the legend; styled in the order of `order`, a list of kinds, else
+    sorted), its effective sample count beside it, and the dashed Pareto front. Returns (fig, the
+    front's indices into ps)."""
+    fig = _figure()
+    ax = fig.add_subplot(1, 1, 1)
+    xs = [1e3 * p.seconds for p in ps]
+    ys = [p.error["rmse"] for p in ps]
+    kinds = {kind(p) for p in ps}
+    for i, k in enumerate(sorted(kinds) if order is None else [k for k in order if k in kinds]):
+        sel = [i for i, p in enumerate(ps) if kind(p) == k]
+        style = series_style(i)
+        ax.scatter([xs[i] for i in sel], [ys[i] for i in sel], s=22, color=style["color"], marker=style["marker"],
+                   label=" ".join(v for v in k if v))
+    for i, p in enumerate(ps):  # the sample count beside every point
+        ax.annotate(str(p.samples), (xs[i], ys[i]), textcoords="offset points", xytext=(4, 3), fontsize=6)
+    front = pareto_front(xs, ys)
+    ax.plot([xs[i] for i in front], [ys[i] for i in front], "k--", lw=1, label="Pareto front")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    plain_log_axis(ax.xaxis)
+    plain_log_axis(ax.yaxis)
+    ax.set_xlabel("modelled ms per frame")
+    ax.set_ylabel("RMSE (8-bit levels)")
+    ax.legend(fontsize=6, ncol=2)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return fig, front
+
+
 def pareto_figures(points: list[Point]):
     """Per trace (technique and the options other than samples, pattern, filter and seed): every
     point's frame time against its RMSE, with the Pareto front."""
@@ -464,29 +552,8 @@ def pareto_figures(points: list[Point]):
         traces.setdefault((p.technique, rest), []).append(p)
     out = []
     for (technique, rest), ps in traces.items():
-        fig = _figure()
-        ax = fig.add_subplot(1, 1, 1)
-        xs = [1e3 * p.seconds for p in ps]
-        ys = [p.error["rmse"] for p in ps]
         kind = lambda p: (Path(p.config).name, *(str(p.options.get(k, "")) for k in VARIED))  # noqa: E731
-        for i, k in enumerate(sorted({kind(p) for p in ps})):
-            sel = [i for i, p in enumerate(ps) if kind(p) == k]
-            style = series_style(i)
-            ax.scatter([xs[i] for i in sel], [ys[i] for i in sel], s=22, color=style["color"], marker=style["marker"],
-                       label=" ".join(v for v in k if v))
-        for i, p in enumerate(ps):  # the sample count beside every point
-            ax.annotate(str(p.samples), (xs[i], ys[i]), textcoords="offset points", xytext=(4, 3), fontsize=6)
-        front = pareto_front(xs, ys)
-        ax.plot([xs[i] for i in front], [ys[i] for i in front], "k--", lw=1, label="Pareto front")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        plain_log_axis(ax.xaxis)
-        plain_log_axis(ax.yaxis)
-        ax.set_xlabel("modelled ms per frame")
-        ax.set_ylabel("RMSE (8-bit levels)")
-        ax.legend(fontsize=6, ncol=2)
-        ax.set_title(f"Speed against error: {_brief(rest)}", fontsize=10)
-        fig.tight_layout()
+        fig, front = pareto_plot(ps, kind, f"Speed against error: {_brief(rest)}")
         best = ", ".join("/".join(str(ps[i].options[k]) for k in VARIED if k in ps[i].options) + f"@{ps[i].samples}"
                          for i in front)
         configs = ", ".join(sorted({p.config for p in ps}))
@@ -585,6 +652,322 @@ def strip_figures(points: list[Point], references) -> list:
     return out
 
 
+# ------------------------------------------------------------------------------ methods compared
+#
+# A sweep that crosses raster.samples (a multisample framebuffer) with passes compares antialiasing
+# methods on the same scene: each point's method (Point.method) and effective samples per pixel
+# (Point.samples = raster.samples x passes) come from its resolved config and its options, so any
+# sweep that varies either gets these figures and tables; one that varies neither has one method and
+# none of them.
+
+
+def samples_axis(points: list[Point]) -> str:
+    """The samples axis' label: passes on a point-sampled machine, else effective samples."""
+    if all(p.raster_samples == 1 for p in points):
+        return "samples per pixel (passes)"
+    return "effective samples per pixel (raster.samples x passes)"
+
+
+def compares_methods(points: list[Point]) -> bool:
+    """The points antialias by more than one method, one of them with a multisample framebuffer."""
+    methods = {p.method for p in points}
+    return len(methods) > 1 and bool(methods & {"multisample", "both"})
+
+
+def scene_of(p: Point) -> tuple[str, str]:
+    """(technique, options as JSON) of what a point draws: its options but the pass count, the sample
+    patterns (VARIED) and the options that say how its method places samples (METHOD_OPTIONS)."""
+    return p.technique, p.rest("samples", *VARIED, *METHOD_OPTIONS)
+
+
+def scene_text(scene: tuple[str, str]) -> str:
+    return f"{scene[0]} {_brief(scene[1])}".rstrip()
+
+
+def _method_key(p: Point) -> tuple:
+    """What one method's series shares: the method, the overrides but raster.samples (which the
+    method and the effective samples say), and the options but the pass count."""
+    return p.method, tuple(o for o in p.overrides if not o.startswith("raster.samples=")), p.rest("samples")
+
+
+def method_series(points: list[Point]) -> dict[str, list[Point]]:
+    """Points of one scene and config as one series per method, sorted by effective samples, in METHODS'
+    order, each named by its method and, where two series share a method, by what tells them apart
+    (an option, "without interleave", or an override)."""
+    groups: dict[tuple, list[Point]] = {}
+    for p in sorted(points, key=lambda p: p.samples):
+        groups.setdefault(_method_key(p), []).append(p)
+    order = list(METHODS.values())
+    out = {}
+    for key in sorted(groups, key=lambda k: (order.index(k[0]), k[1], k[2])):
+        method, overrides, rest = key
+        opts, differ = json.loads(rest), set()
+        for other in (k for k in groups if k[0] == method and k != key):
+            theirs = json.loads(other[2])
+            differ |= {k for k in set(opts) | set(theirs) if opts.get(k) != theirs.get(k)}
+            differ |= {f"--set {o}" for o in set(overrides) ^ set(other[1]) if o in overrides}
+        words = [k if k.startswith("--set") else f"{k}={opts[k]}" if k in opts else f"without {k}"
+                 for k in sorted(differ)]
+        out[method + (f" ({', '.join(words)})" if words else "")] = groups[key]
+    return out
+
+
+def _by_scene_and_config(points: list[Point]) -> dict[tuple, dict[str, list[Point]]]:
+    """{scene: {config: points}} in the points' order."""
+    out: dict[tuple, dict[str, list[Point]]] = {}
+    for p in points:
+        out.setdefault(scene_of(p), {}).setdefault(p.config, []).append(p)
+    return out
+
+
+def _rmse(p: Point) -> float | None:
+    return (p.error or {}).get("rmse")
+
+
+def method_names(points: list[Point]) -> list[str]:
+    """Every method series' name over the points' configs (method_series), in METHODS' order: one
+    colour per method in every plot of a scene."""
+    order = list(METHODS.values())
+    by_config: dict[str, list[Point]] = {}
+    for p in points:
+        by_config.setdefault(p.config, []).append(p)
+    names = {name: series[0].method for ps in by_config.values() for name, series in method_series(ps).items()}
+    return sorted(names, key=lambda n: (order.index(names[n]), n))
+
+
+def method_figures(points: list[Point]):
+    """Per scene: frame time and RMSE against effective samples, one line per method and config
+    (colour: method; marker and line: config)."""
+    from matplotlib.ticker import NullLocator
+
+    out = []
+    for scene, by_config in _by_scene_and_config(points).items():
+        fig = _figure(11, 4.6)
+        axes = [fig.add_subplot(1, 2, i + 1) for i in range(2)]
+        colours = {name: i for i, name in enumerate(method_names(sum(by_config.values(), [])))}
+        for c, (config, ps) in enumerate(by_config.items()):
+            for name, series in method_series(ps).items():
+                i = colours[name]
+                style = {"color": COLOURS[i % len(COLOURS)], "marker": MARKERS[c % len(MARKERS)],
+                         "linestyle": LINES[c % len(LINES)]}
+                label = f"{name}, {Path(config).stem}"
+                axes[0].plot([p.samples for p in series], [1e3 * p.seconds for p in series], label=label, **style)
+                scored = [p for p in series if _rmse(p) is not None]
+                if scored:
+                    axes[1].plot([p.samples for p in scored], [_rmse(p) for p in scored], label=label, **style)
+        counts = sorted({p.samples for ps in by_config.values() for p in ps})
+        for ax, what in zip(axes, ("modelled ms per frame", "RMSE against the reference (8-bit levels)")):
+            ax.set_xscale("log", base=2)
+            ax.set_yscale("log")
+            plain_log_axis(ax.yaxis)
+            ax.set_xticks(counts, [str(n) for n in counts])  # the sample counts the sweep ran, and only those
+            ax.xaxis.set_minor_locator(NullLocator())
+            ax.set_xlabel(samples_axis(points))
+            ax.set_ylabel(what)
+        axes[0].set_title("Frame time against samples, per method", fontsize=9)
+        axes[1].set_title("Error against samples, per method", fontsize=9)
+        axes[1].legend(fontsize=6.5, title="method, config", title_fontsize=7)
+        fig.suptitle(f"Methods compared: {scene_text(scene)}", fontsize=10)
+        fig.tight_layout()
+        out.append((fig, f"Frame time (left) and RMSE against the scene's reference (right) against effective samples "
+                    f"per pixel (raster.samples x passes), one line per method and config: point sampling (one "
+                    f"sample, one pass), multisample (raster.samples in one pass, resolved at the swap), "
+                    f"accumulation (passes at one sample each) and both (raster.samples in each of several passes); "
+                    f"where two configs take the same samples their errors are the same and one line hides the other. "
+                    f"configs {', '.join(by_config)}; trace: {scene_text(scene)}"))
+    return out
+
+
+def method_pareto_figures(points: list[Point]):
+    """Per scene and config: speed against error over every method (pareto_plot), the front named."""
+    out = []
+    for scene, by_config in _by_scene_and_config(points).items():
+        for config, ps in by_config.items():
+            scored = [p for p in ps if _rmse(p) is not None]
+            if len(scored) < 2:
+                continue
+            names = {p.key: name for name, series in method_series(scored).items() for p in series}
+            order = [(n,) for n in method_names(sum(by_config.values(), []))]
+            fig, front = pareto_plot(scored, lambda p: (names[p.key],),
+                                     f"Speed against error, every method: {Path(config).stem}, {scene_text(scene)}",
+                                     order)
+            best = ", ".join(f"{names[scored[i].key]} at {scored[i].samples}" for i in front)
+            out.append((fig, f"Every point's frame time against its RMSE, its effective samples per pixel beside it; the "
+                        f"dashed line joins the points no other method beats in both ({best}). config {config}; "
+                        f"trace: {scene_text(scene)}"))
+    return out
+
+
+def memory_per_pixel(p: Point, doc: dict) -> dict[str, int]:
+    """Bytes per pixel of each memory the point used, from its resolved config and stats.json: colour
+    (4 bytes, twice if double-buffered: the displayed buffers), z and stencil (a point-sampled pixel's;
+    with raster.samples > 1 they are per sample, in the sample memory), the sample memory (stats.json's
+    run.sample_memory: samples x (colour + z + stencil)) and the accumulation buffer (4 components of
+    accum.bits, where the trace uses it: a single pass has none)."""
+    fb, accum = p.machine.get("framebuffer", {}), p.machine.get("accum", {})
+    point_sampled = p.raster_samples == 1
+    used_accum = any(k.startswith("accumulation_buffer.") for k in doc.get("totals", {}))
+    return {"colour": 4 * (2 if fb.get("double_buffered", True) else 1),
+            "z": (int(fb.get("depth_bits", 0)) + 7) // 8 if point_sampled else 0,
+            "stencil": (1 if fb.get("stencil_bits", 0) else 0) if point_sampled else 0,
+            "sample memory": int(doc.get("run", {}).get("sample_memory", {}).get("bytes_per_pixel", 0)),
+            "accumulation buffer": 4 * int(accum.get("bits", 0)) // 8 if used_accum else 0}
+
+
+def traffic_per_frame(p: Point, doc: dict) -> dict[str, float]:
+    """Bytes moved per displayed frame in each memory (stats.json's memory.<name>.bytes_moved), and
+    the sample memory's share of them (multisample.sample_bytes_read + written)."""
+    totals, n = doc.get("totals", {}), max(1, len(p.frames))
+    out = {k.split(".")[1]: v / n for k, v in totals.items() if k.startswith("memory.") and k.endswith(".bytes_moved")}
+    out["of which samples"] = (totals.get("multisample.sample_bytes_read", 0)
+                               + totals.get("multisample.sample_bytes_written", 0)) / n
+    return out
+
+
+def _same(a: float, b: float) -> bool:
+    return abs(a - b) <= 1e-9 * max(abs(a), abs(b))
+
+
+def method_wins(points: list[Point]) -> list[dict]:
+    """Where each method wins, per scene, config and effective sample count that more than one method
+    reached: the fastest and the least error (each a list: the method and every method that ties it
+    to 1e-9, relative), the next best (its list too, None if every method ties) and its value, and per
+    scene and config the Pareto front's (method, effective samples). Each entry: {"scene", "config",
+    "samples" (None for the front), "fastest", "fastest_s", "next", "next_s", "least", "least_rmse",
+    "next_least", "next_rmse"} or {"scene", "config", "samples": None, "front"}, methods named as
+    method_series names them."""
+    out = []
+    for scene, by_config in _by_scene_and_config(points).items():
+        for config, ps in by_config.items():
+            names = {p.key: name for name, series in method_series(ps).items() for p in series}
+            for n in sorted({p.samples for p in ps}):
+                here = [p for p in ps if p.samples == n]
+                if len({names[p.key] for p in here}) < 2:
+                    continue
+                entry = {"scene": scene, "config": config, "samples": n}
+                for what, value, first, second in (("time", lambda p: p.seconds, "fastest", "next"),
+                                                   ("error", _rmse, "least", "next_least")):
+                    ranked = sorted((p for p in here if value(p) is not None), key=value)
+                    if not ranked:
+                        continue
+                    best = [names[p.key] for p in ranked if _same(value(p), value(ranked[0]))]
+                    rest = [p for p in ranked if not _same(value(p), value(ranked[0]))]
+                    entry[first], entry[f"{first}_{'s' if what == 'time' else 'rmse'}"] = best, value(ranked[0])
+                    entry[second] = [names[p.key] for p in rest if _same(value(p), value(rest[0]))] if rest else None
+                    entry[f"{'next_s' if what == 'time' else 'next_rmse'}"] = value(rest[0]) if rest else None
+                out.append(entry)
+            scored = [p for p in ps if _rmse(p) is not None]
+            if len(scored) >= 2:
+                front = pareto_front([p.seconds for p in scored], [_rmse(p) for p in scored])
+                out.append({"scene": scene, "config": config, "samples": None,
+                            "front": [(names[scored[i].key], scored[i].samples) for i in front]})
+    return out
+
+
+def _margin(ratio: float) -> str:
+    """How much more one value is than another: "4.0x", or under 1.1x as a percentage ("0.3%")."""
+    return f"{ratio:.1f}x" if ratio >= 1.095 else f"{100 * (ratio - 1):.1f}%"
+
+
+def _wins_text(e: dict) -> tuple[str, str]:
+    """(fastest, least error) of one method_wins entry, in words and figures."""
+    fast = " = ".join(e["fastest"]) + f" {_ms(e['fastest_s'])} ms"
+    if e.get("next"):
+        fast += f", {_margin(e['next_s'] / e['fastest_s'])} faster than {' = '.join(e['next'])}"
+    least = ""
+    if "least" in e:
+        least = " = ".join(e["least"]) + f" {e['least_rmse']:.2f} levels"
+        if e.get("next_least"):
+            least += f", {_margin(e['next_rmse'] / e['least_rmse'])} less than {' = '.join(e['next_least'])}"
+    return fast, least
+
+
+def wins_table(wins: list[dict]) -> tuple[list[str], list[list[str]]]:
+    head = ["scene", "config", "effective samples", "fastest", "least error (RMSE)"]
+    rows = []
+    for e in wins:
+        where = [scene_text(e["scene"]), Path(e["config"]).stem]
+        if e["samples"] is None:
+            rows.append(where + ["Pareto front", "; ".join(f"{m} at {n}" for m, n in e["front"]), ""])
+        else:
+            rows.append(where + [str(e["samples"]), *_wins_text(e)])
+    return head, rows
+
+
+def method_headline_rows(wins: list[dict], memory: dict[tuple, dict[str, int]]) -> list[list[str]]:
+    """The headline's rows on methods: how often each wins (fastest, least error, on the front) over the
+    comparisons method_wins made, the largest speed-up at equal samples, and memory per pixel."""
+    compared = [e for e in wins if e["samples"] is not None]
+    fronts = [e for e in wins if e["samples"] is None]
+    rows = []
+    names = sorted({m for e in compared for m in e["fastest"] + e.get("least", [])}
+                   | {m for e in fronts for m, _ in e["front"]}
+                   | {m for e in compared for k in ("next", "next_least") for m in e.get(k) or []})
+    for name in names:
+        fast = sum(name in e["fastest"] for e in compared)
+        least = sum(name in e.get("least", []) for e in compared)
+        on = sum(any(m == name for m, _ in e["front"]) for e in fronts)
+        rows.append([f"where {name} wins", f"fastest in {fast} and least error in {least} of {len(compared)} "
+                     f"comparisons at equal samples (scene, config, effective samples; a tie counts for each); on the "
+                     f"Pareto front of {on} of {len(fronts)} (scene, config)"])
+    sped = [e for e in compared if e.get("next")]
+    if sped:
+        top = max(sped, key=lambda e: e["next_s"] / e["fastest_s"])
+        rows.append(["largest speed-up at equal samples", f"{' = '.join(top['fastest'])} "
+                     f"{_margin(top['next_s'] / top['fastest_s'])} faster than {' = '.join(top['next'])} at {top['samples']} samples "
+                     f"({scene_text(top['scene'])}, {Path(top['config']).stem}: {_ms(top['fastest_s'])} against "
+                     f"{_ms(top['next_s'])} ms)"])
+    by_config: dict[str, list[str]] = {}
+    for (config, name, n), m in memory.items():
+        by_config.setdefault(config, []).append(f"{name} at {n}: {sum(m.values())}")
+    for config, items in by_config.items():
+        rows.append([f"memory per pixel on {Path(config).stem} (bytes)", "; ".join(items)])
+    return rows
+
+
+def method_blocks(points: list[Point], stats: dict[str, dict]) -> tuple[list[list[str]], list]:
+    """(headline rows, page blocks) of the methods compared; stats: point key -> its stats.json."""
+    memory: dict[tuple, dict[str, int]] = {}
+    traffic_rows, memory_rows = [], []
+    for scene, by_config in _by_scene_and_config(points).items():
+        for config, ps in by_config.items():
+            for name, series in method_series(ps).items():
+                for p in series:
+                    m = memory_per_pixel(p, stats[p.key])
+                    if (config, name, p.samples) not in memory:
+                        memory[(config, name, p.samples)] = m
+                        memory_rows.append([Path(config).stem, name, str(p.samples), *(str(v) for v in m.values()),
+                                            str(sum(m.values()))])
+                    tr = traffic_per_frame(p, stats[p.key])
+                    traffic_rows.append([scene_text(scene), Path(config).stem, name, str(p.samples),
+                                         *(f"{tr.get(k, 0) / 1e3:.1f}" for k in TRAFFIC_COLUMNS),
+                                         f"{sum(v for k, v in tr.items() if k != 'of which samples') / 1e3:.1f}"])
+    wins = method_wins(points)
+    head, rows = wins_table(wins)
+    blocks = [("figures", "Methods compared: frame time and error against samples", method_figures(points)),
+              ("figures", "Methods compared: speed against error", method_pareto_figures(points)),
+              ("table", "Where each method wins", head, rows,
+               "Computed from the points: at each effective sample count that two or more methods reached, the "
+               "fastest (modelled time per frame) and the least error (RMSE against the scene's reference), each "
+               "with the methods that tie it and its margin over the next; and each scene and config's Pareto front "
+               "(error against frame time)."),
+              ("table", "Memory per pixel", ["config", "method", "effective samples", *MEMORY_COLUMNS, "total"],
+               memory_rows, "Bytes per pixel: the displayed colour buffers (4 bytes each, two if double-buffered), "
+               "a point-sampled pixel's z and stencil, the sample memory (stats.json's run.sample_memory: each sample's "
+               "colour, z and stencil, which replace the pixel's z and stencil), and the accumulation buffer "
+               "(4 components of accum.bits) where the trace uses it."),
+              ("table", "Bandwidth per frame", ["scene", "config", "method", "effective samples",
+                                                *(f"{k} kB" for k in TRAFFIC_COLUMNS), "total kB"], traffic_rows,
+               "Kilobytes (1000 bytes) moved per displayed frame in each memory (stats.json's memory.<name>.bytes_moved "
+               "over the frames); the sample memory's accesses are counted in the colour, depth and stencil memories it "
+               "lives in, and 'of which samples' gives their sum.")]
+    return method_headline_rows(wins, memory), blocks
+
+
+MEMORY_COLUMNS = ("colour", "z", "stencil", "sample memory", "accumulation buffer")
+TRAFFIC_COLUMNS = ("colour", "depth", "stencil", "accum", "of which samples")
+
+
 # ---------------------------------------------------------------------------------------- the page
 
 def _png_bytes(fig) -> bytes:
@@ -600,6 +983,8 @@ def headline_rows(points: list[Point], slopes: list[dict]) -> list[list[str]]:
     counts = sorted({p.samples for p in points})
     span = f"{counts[0]} to {counts[-1]} samples (passes)" if counts[-1] > counts[0] else \
         f"{counts[0]} sample{'s' if counts[0] > 1 else ''} (pass{'es' if counts[0] > 1 else ''})"
+    if any(p.raster_samples > 1 for p in points):
+        span = f"{counts[0]} to {counts[-1]} effective samples per pixel (raster.samples x passes)"
     rows.append(["what was run", f"{len(points)} points on {', '.join(Path(c).name for c in configs)}, {span} a frame"])
     for c in configs:
         mine = sorted((p for p in points if p.config == c), key=lambda p: (p.samples, p.seconds))
@@ -664,35 +1049,50 @@ def headline_rows(points: list[Point], slopes: list[dict]) -> list[list[str]]:
 def _table(points: list[Point]) -> tuple[list[str], list[list[str]]]:
     head = ["point", "config", "trace options", "samples", "ms/frame", "frames/s", "bottleneck", "accum share",
             "RMSE", "edge RMSE", "PSNR dB"]
+    methods = any(p.raster_samples > 1 for p in points)  # the method and what its samples are, beside them
+    if methods:
+        head[4:4] = ["method", "raster.samples x passes"]
     rows = []
     for p in points:
         e = p.error or {}
         fmt = lambda v, f="{:.3f}": "" if v is None else f.format(v)  # noqa: E731
-        rows.append([p.key[:10], Path(p.config).name, p.label("samples"), str(p.samples), f"{1e3 * p.seconds:.3f}",
+        rows.append([p.key[:10], Path(p.config).name, p.label("samples"), str(p.samples),
+                     *([p.method, f"{p.raster_samples} x {p.passes}"] if methods else []), f"{1e3 * p.seconds:.3f}",
                      f"{1 / p.seconds:.2f}" if p.seconds else "", p.timing.get("timing.bottleneck", ""),
                      f"{100 * p.timing.get('timing.accum_share', 0):.1f}%", fmt(e.get("rmse")),
                      fmt(e.get("edge_rmse")), fmt(e.get("psnr"), "{:.2f}")])
     return head, rows
 
 
-def report(folder, out=None, references=None) -> Path:
+def report(folder, out=None, references=None, name: str | None = None) -> Path:
     """Write OUT (default DIR/report)/index.html, report.md and the PNGs; returns OUT.
 
+    folder: a sweep's results folder, or several (a list): one page over all their points (sweeps of
+    different techniques compared, as the methods of reports/multisample-vs-accumulation/ are on three
+    scenes), named `name` (default the sweeps' names joined), OUT defaulting to the first's report.
     references: a function Point -> Reference or None (the ground truth of its scene), for the error
     maps of the image strips; None leaves them out."""
     from archsim.analysis.run_report import bandwidth_row, run_sections, same_timeline, timeline_data
     from archsim.tools.stats import load_stats
 
-    folder = Path(folder)
-    spec, points = load(folder)
+    folders = [Path(f) for f in (folder if isinstance(folder, (list, tuple)) else [folder])]
+    specs, points, seen = [], [], set()
+    for f in folders:
+        s, ps = load(f)
+        specs.append(s)
+        points += [p for p in ps if p.key not in seen]  # a point two sweeps share, once
+        seen |= {p.key for p in ps}
+    spec, folder = specs[0], folders[0]
     if not points:
-        raise OutputError(f"{folder}: no finished points to report on")
+        raise OutputError(f"{', '.join(map(str, folders))}: no finished points to report on")
     out = Path(out) if out is not None else folder / "report"
     from archsim.core.outputs import check_destination
 
     check_destination(out, "index.html", "archsim report")
     shown = one_pattern(points)
-    trace_base = Path(spec["file"]).parent if spec.get("file") else folder  # given traces' paths start there
+    # given traces' paths (and the configs' in the sweep files) start at the (first) sweep file's folder
+    trace_base = Path(spec["file"]).parent if spec.get("file") else folder
+    stats = {p.key: load_stats(p.folder / "points" / p.key) for p in points}
     blocks = [("figures", "Frame time against samples", throughput_figures(shown)),
               ("figures", "Architectures compared", comparison_figures(points) + trace_figures(points))]
     err_figs, slopes = error_figures(points, trace_base)
@@ -708,7 +1108,12 @@ def report(folder, out=None, references=None) -> Path:
                                                        "slope (95% CI)", "theory", "where it disagrees"], rows,
                        f"Edge-pixel RMSE against samples, least squares in log-log through {MIN_FIT_POINTS} or more "
                        f"points, with the 95% confidence interval of the slope; {THEORY_NOTE}."))
-    blocks.insert(0, headline_block(headline_rows(points, slopes)))
+    headline = headline_rows(points, slopes)
+    if compares_methods(points):
+        method_rows, method_section = method_blocks(points, stats)
+        headline += method_rows
+        blocks = blocks[:2] + method_section + blocks[2:]
+    blocks.insert(0, headline_block(headline))
     head, rows = _table(points)
     blocks.append(("table", "Points", head, rows, ""))
     bandwidth = []
@@ -716,7 +1121,7 @@ def report(folder, out=None, references=None) -> Path:
     # identical timelines (points whose passes cost the same cycles in every unit) once, named together
     groups: list[tuple[object, list[Point]]] = []
     for p in points:
-        data = timeline_data(load_stats(folder / "points" / p.key))
+        data = timeline_data(stats[p.key])
         group = next((g for d, g in groups if same_timeline(d, data)), None)
         if group is None:
             groups.append((data, [p]))
@@ -724,7 +1129,7 @@ def report(folder, out=None, references=None) -> Path:
             group.append(p)
     shown_by = {p.key: g for _, g in groups for p in g}
     for p in points:  # each point as `archsim report` shows one run (bandwidth: one table of them all)
-        doc = load_stats(folder / "points" / p.key)
+        doc = stats[p.key]
         group = shown_by[p.key]
         first = group[0] is p
         figs, tables = run_sections(doc, trace_base, label[p.key], bandwidth_plot=False, timeline=first,
@@ -740,14 +1145,24 @@ def report(folder, out=None, references=None) -> Path:
     if bandwidth:
         blocks.append(("table", "Bandwidth per memory, per point", ["point", "config", "trace",
                                                                     *(f"{m} MB/s" for m in memories)], bandwidth, ""))
-    name = spec.get("name", folder.name)
-    made = spec.get("file")
-    if made and Path(made).is_absolute() and Path(made).is_relative_to(Path.cwd()):
-        made = str(Path(made).relative_to(Path.cwd()))
-    made = (f"Made by `archsim sweep {made} -o DIR && archsim report DIR`." if made
-            else "Made by `archsim report DIR`.")
-    intro = (spec.get("description", "") + "\n\n" if spec.get("description") else "") + \
-        f"{len(points)} of {len(spec.get('points', []))} points finished. {made}"
+    name = name or " + ".join(s.get("name", f.name) for s, f in zip(specs, folders))
+
+    def made_by(s):
+        made = s.get("file")
+        if made and Path(made).is_absolute() and Path(made).is_relative_to(Path.cwd()):
+            made = str(Path(made).relative_to(Path.cwd()))
+        return made
+
+    files = [made_by(s) for s in specs]
+    if len(specs) == 1:
+        made = (f"Made by `archsim sweep {files[0]} -o DIR && archsim report DIR`." if files[0]
+                else "Made by `archsim report DIR`.")
+    else:
+        made = ("Made by " + " && ".join(f"`archsim sweep {f} -o DIR{i + 1}`" for i, f in enumerate(files) if f)
+                + f" && `archsim report {' '.join(f'DIR{i + 1}' for i in range(len(specs)))}`.")
+    described = "\n\n".join(s["description"] for s in specs if s.get("description"))
+    intro = (described + "\n\n" if described else "") + \
+        f"{len(points)} of {sum(len(s.get('points', [])) for s in specs)} points finished. {made}"
     return write_page(out, f"archsim sweep report: {name}", intro, blocks)
 
 

@@ -176,8 +176,13 @@ def _add_workload_commands(sub, sweep_help: bool = True) -> None:
                                     "the plots as PNGs: frame time against samples by unit, architectures "
                                     "compared, error against samples with fitted slopes, speed against error "
                                     "(Pareto), utilization and bandwidth, image strips beside the reference and "
-                                    "the error map, a table of every point, and each point as a run's report shows it.")
-    rp.add_argument("dir", metavar="DIR", help="a sweep's or a run's results folder")
+                                    "the error map, a table of every point, and each point as a run's report shows it; "
+                                    "where the points antialias by several methods (raster.samples and passes: "
+                                    "point sampling, multisample, accumulation, both), each method against "
+                                    "effective samples, their Pareto fronts, where each wins, memory per pixel and "
+                                    "bandwidth per frame. Several sweep folders: one page over all their points.")
+    rp.add_argument("dir", metavar="DIR", nargs="+", help="a sweep's or a run's results folder (several: sweeps "
+                                                          "reported on one page)")
     rp.add_argument("-o", "--out", default=None, metavar="OUT", help="report folder (default: DIR/report)")
 
 
@@ -238,12 +243,18 @@ def _command(parser, args, unknown) -> int:
             from archsim.analysis.reference import reference_of
             from archsim.analysis.report import report
 
-            if not (Path(args.dir) / "sweep.json").exists() and (Path(args.dir) / "stats.json").exists():
+            one = args.dir[0]
+            if not (Path(one) / "sweep.json").exists() and (Path(one) / "stats.json").exists():
                 from archsim.analysis.run_report import run_report
 
-                out = run_report(args.dir, args.out)
+                if len(args.dir) > 1:
+                    from archsim.core.errors import ReportError
+
+                    raise ReportError(f"{one}: a run's folder is reported alone (several folders: sweeps only)")
+                out = run_report(one, args.out)
             else:
-                out = report(args.dir, args.out, references=lambda p: reference_of(p.technique, p.options))
+                out = report(args.dir if len(args.dir) > 1 else one, args.out,
+                             references=lambda p: reference_of(p.technique, p.options))
             print(f"archsim report: {out / 'index.html'} and {out / 'report.md'}")
         elif args.command == "warmup":
             from archsim.tools.warmup import warmup
