@@ -894,9 +894,10 @@ def wins_table(wins: list[dict]) -> tuple[list[str], list[list[str]]]:
     return head, rows
 
 
-def method_headline_rows(wins: list[dict], memory: dict[tuple, dict[str, int]]) -> list[list[str]]:
+def method_headline_rows(wins: list[dict], memory: dict[tuple, list[str]]) -> list[list[str]]:
     """The headline's rows on methods: how often each wins (fastest, least error, on the front) over the
-    comparisons method_wins made, the largest speed-up at equal samples, and memory per pixel."""
+    comparisons method_wins made, the largest speed-up at equal samples, and memory per pixel (memory:
+    (config, method, effective samples, bytes of each memory) -> the scenes that took them)."""
     compared = [e for e in wins if e["samples"] is not None]
     fronts = [e for e in wins if e["samples"] is None]
     rows = []
@@ -917,27 +918,26 @@ def method_headline_rows(wins: list[dict], memory: dict[tuple, dict[str, int]]) 
                      f"{_margin(top['next_s'] / top['fastest_s'])} faster than {' = '.join(top['next'])} at {top['samples']} samples "
                      f"({scene_text(top['scene'])}, {Path(top['config']).stem}: {_ms(top['fastest_s'])} against "
                      f"{_ms(top['next_s'])} ms)"])
-    by_config: dict[str, list[str]] = {}
-    for (config, name, n), m in memory.items():
-        by_config.setdefault(config, []).append(f"{name} at {n}: {sum(m.values())}")
-    for config, items in by_config.items():
-        rows.append([f"memory per pixel on {Path(config).stem} (bytes)", "; ".join(items)])
+    least: dict[tuple, int] = {}  # (config, method, samples) -> its least total over the scenes
+    for config, name, n, m in memory:
+        least[(config, name, n)] = min(least.get((config, name, n), sum(m)), sum(m))
+    for config in dict.fromkeys(c for c, _, _ in least):
+        rows.append([f"memory per pixel on {Path(config).stem} (bytes; the least over the scenes: a scene that "
+                     "accumulates a single pass adds the accumulation buffer)",
+                     "; ".join(f"{name} at {n}: {b}" for (c, name, n), b in least.items() if c == config)])
     return rows
 
 
 def method_blocks(points: list[Point], stats: dict[str, dict]) -> tuple[list[list[str]], list]:
     """(headline rows, page blocks) of the methods compared; stats: point key -> its stats.json."""
-    memory: dict[tuple, dict[str, int]] = {}
-    traffic_rows, memory_rows = [], []
+    memory: dict[tuple, list[str]] = {}  # (config, method, samples, bytes of each memory) -> its scenes
+    traffic_rows = []
     for scene, by_config in _by_scene_and_config(points).items():
         for config, ps in by_config.items():
             for name, series in method_series(ps).items():
                 for p in series:
                     m = memory_per_pixel(p, stats[p.key])
-                    if (config, name, p.samples) not in memory:
-                        memory[(config, name, p.samples)] = m
-                        memory_rows.append([Path(config).stem, name, str(p.samples), *(str(v) for v in m.values()),
-                                            str(sum(m.values()))])
+                    memory.setdefault((config, name, p.samples, tuple(m.values())), []).append(scene_text(scene))
                     tr = traffic_per_frame(p, stats[p.key])
                     traffic_rows.append([scene_text(scene), Path(config).stem, name, str(p.samples),
                                          *(f"{tr.get(k, 0) / 1e3:.1f}" for k in TRAFFIC_COLUMNS),
@@ -951,8 +951,10 @@ def method_blocks(points: list[Point], stats: dict[str, dict]) -> tuple[list[lis
                "fastest (modelled time per frame) and the least error (RMSE against the scene's reference), each "
                "with the methods that tie it and its margin over the next; and each scene and config's Pareto front "
                "(error against frame time)."),
-              ("table", "Memory per pixel", ["config", "method", "effective samples", *MEMORY_COLUMNS, "total"],
-               memory_rows, "Bytes per pixel: the displayed colour buffers (4 bytes each, two if double-buffered), "
+              ("table", "Memory per pixel", ["config", "method", "effective samples", *MEMORY_COLUMNS, "total",
+                                             "scenes"],
+               [[Path(c).stem, name, str(n), *map(str, m), str(sum(m)), "; ".join(scenes)]
+                for (c, name, n, m), scenes in memory.items()], "Bytes per pixel: the displayed colour buffers (4 bytes each, two if double-buffered), "
                "a point-sampled pixel's z and stencil, the sample memory (stats.json's run.sample_memory: each sample's "
                "colour, z and stencil, which replace the pixel's z and stencil), and the accumulation buffer "
                "(4 components of accum.bits) where the trace uses it."),

@@ -240,7 +240,12 @@ def test_where_each_method_wins_is_computed_with_ties_and_margins():
     assert 1 not in at  # one method alone at 1 sample: nothing to compare
     assert at[None]["front"] == [("point sampling", 1), ("multisample", 4), ("multisample", 16),
                                  ("both (interleave=4)", 16)]
-    rows = dict(R.method_headline_rows(wins, {}))
+    memory = {("vgx.toml", "multisample", 4, (8, 0, 0, 32, 0)): ["polygons"],
+              ("vgx.toml", "multisample", 4, (8, 0, 0, 32, 8)): ["all-at-once"],
+              ("vgx.toml", "accumulation", 4, (8, 3, 1, 0, 8)): ["polygons", "all-at-once"]}
+    rows = dict(R.method_headline_rows(wins, memory))
+    memory_row = next(v for k, v in rows.items() if k.startswith("memory per pixel on vgx (bytes"))
+    assert memory_row == "multisample at 4: 40; accumulation at 4: 20"  # the least over the scenes
     assert rows["where multisample wins"].startswith("fastest in 2 and least error in 1 of 2 comparisons")
     assert rows["where both (interleave=4) wins"].startswith("fastest in 0 and least error in 1 of 2")
     assert rows["where accumulation wins"].startswith("fastest in 0 and least error in 1 of 2")

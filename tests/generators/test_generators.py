@@ -344,3 +344,20 @@ def test_cli_help_explains_every_option(capsys):
         assert action.help, action.dest
         for opt in action.option_strings:
             assert opt in text
+
+
+def test_interleave_gives_the_passes_the_interleaved_multisample_offsets(tmp_path):
+    """Both methods at once: the antialias and all-at-once passes' sub-pixel offsets are the multisample
+    table scaled to interleave with the framebuffer's samples (patterns.multisample), in the trace."""
+    from archsim.generators import all_at_once as A
+    from archsim.generators import patterns as P
+
+    want = P.make("multisample", 4, interleave=4)
+    meta = AA.write_antialias(tmp_path / "a.jsonl", "polygons", samples=4, pattern="multisample", interleave=4, size=16)
+    assert np.array_equal(np.array(meta["offsets"]), want)
+    assert meta["pattern_options"] == {"interleave": 4}
+    plain = AA.write_antialias(tmp_path / "b.jsonl", "polygons", samples=4, pattern="multisample", size=16)
+    assert np.array_equal(np.array(plain["offsets"]), P.make("multisample", 4)) and plain["pattern_options"] == {}
+    meta = A.write_all_at_once(tmp_path / "c.jsonl", samples=4, subpixel_pattern="multisample", interleave=4, size=16)
+    got = np.array(meta["subpixel_offsets"])
+    assert meta["interleave"] == 4 and sorted(map(tuple, got)) == sorted(map(tuple, want))  # in an order of its own

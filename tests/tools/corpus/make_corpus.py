@@ -386,6 +386,10 @@ def generate_cases() -> None:
     g("bad-value", ["antialias", "--samples", "four", "-o", "{out}/t.jsonl"], ["--samples"])
     g("out-of-range", ["antialias", "--samples", "0", "-o", "{out}/t.jsonl"], ["--samples"])
     g("bad-choice", ["antialias", "--pattern", "hexagonal", "-o", "{out}/t.jsonl"], ["--pattern"])
+    g("interleave-without-multisample", ["antialias", "--pattern", "jittered", "--interleave", "4", "-o", "{out}/t.jsonl"],
+      ["--interleave applies to --pattern multisample only"])
+    g("interleave-no-table", ["antialias", "--pattern", "multisample", "--samples", "4", "--interleave", "3", "-o",
+                              "{out}/t.jsonl"], ["interleave: the multisample tables are for 2, 4, 8, 16 samples, not 3"])
     g("under-a-file", ["antialias", "--samples", "1", "-o", "{corpus}/README.md/t.jsonl"], ["README.md/t.jsonl: cannot write the file: ", "README.md is not a folder"])
     g("onto-a-folder", ["antialias", "--samples", "1", "-o", "{corpus}/traces"], ["traces: output path exists and is a folder"])
     g("long-name", ["antialias", "--samples", "1", "-o", "{tmp}/{long}.jsonl"], ["cannot write the file: File name too long"])
@@ -452,6 +456,8 @@ def report_cases() -> None:
                              ("out-foreign-folder", "{corpus}/configs", ["configs: output folder is not empty and holds no archsim report"]),
                              ("out-long-name", "{tmp}/{long}", ["cannot write the output folder: File name too long"])):
         case(f"report-{id_}", ["report", "{tmp}/run", "-o", out], expect, make="run_folder")
+    case("report-run-with-another", ["report", "{tmp}/run", "{corpus}/configs", "-o", "{out}"],
+         ["run: a run's folder is reported alone (several folders: sweeps only)"], make="run_folder")
     rep("missing-folder", "{corpus}/no-such", ["no-such: not an archsim sweep folder"])
 
 
