@@ -169,4 +169,4 @@ class DrawChain:
                          span_triangle=raster.spans.tri if raster is not None else none,
                          span_length=raster.spans.length if raster is not None else none,
                          engine=fed.engine if fed is not None else none,
-                         outcomes=fed.outcomes if fed is not None else None)
+                         outcomes=fed.outcomes if fed is not None else None, textured=snap.texturing is not None)

@@ -93,7 +93,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import mesa_oracle as mo
@@ -794,3 +794,59 @@ def test_figure_traces_render_in_mesa_as_in_archsim(path):
     m = np.array(mo.render_with_mesa(t))[-1].astype(int)
     d = np.abs(a - m)[..., :3].max(axis=2)
     assert (d > 2).mean() <= 0.02 and d.mean() <= 0.5, (path.name, float((d > 2).mean()), float(d.mean()))
+
+
+# ------------------------------------------------------------------------------------------ texturing
+# Textured triangles through the whole machine on configs/gl-mesa.toml against llvmpipe: interpolated
+# colours, coordinates that are not exact, perspective, every filter, wrap, environment and two formats.
+# tests/units/test_texture_mesa.py holds the texture unit alone to 0 differing pixels where the
+# coordinates are exact; here the bounds are what the whole path measured (the note says where):
+# repeat and clamp_to_edge (llvmpipe's 8-bit AoS path) at most 1% of covered pixels off, by at most 1;
+# GL_CLAMP (its float SoA path) differs by 1 on more pixels (TEXTURE_SOA_BOUND), never by more.
+TEXTURE_AOS_BOUND = 0.01
+TEXTURE_SOA_BOUND = 0.6
+TEXTURE_FILTERS = ("nearest", "linear", "nearest_mipmap_nearest", "linear_mipmap_nearest", "nearest_mipmap_linear",
+                   "linear_mipmap_linear")
+
+
+def textured_trace(seed: int, min_filter: str, wrap: str, env: str, fmt: str, perspective: bool) -> Trace:
+    from archsim.units import texture as T
+    rng = np.random.default_rng(seed)
+    comps = {"rgba8": [0, 1, 2, 3], "l8": [0]}[fmt]
+    levels = T.generate_mipmaps(T.expand(rng.integers(0, 256, (16, 16, len(comps)), dtype=np.uint8), fmt))
+    cmds = [["matrix_mode", "projection"]]
+    if perspective:
+        quad = np.array([[-1, -1, -2], [1, -1, -2], [1, 1, -8], [-1, 1, -8]], float) + rng.uniform(-0.2, 0.2, (4, 3))
+        cmds.append(["frustum", -0.5, 0.5, -0.5, 0.5, 1, 10])
+    else:
+        quad = np.array([[1, 1, 0], [W - 1, 0, 0], [W - 2, H - 1, 0], [0, H - 2, 0]], float) + rng.uniform(-1, 1, (4, 3))
+        quad[:, 2] = 0
+        cmds.append(["ortho", 0, W, 0, H, -1, 1])
+    tc = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float) * rng.uniform(0.3, 4) - rng.uniform(0, 1, 2)
+    cmds += [["matrix_mode", "modelview"],
+             *[["tex_image_2d", i, fmt, np.ascontiguousarray(lv[:, :, comps])] for i, lv in enumerate(levels)],
+             ["tex_parameter", "min_filter", min_filter],
+             ["tex_parameter", "mag_filter", "linear" if min_filter.startswith("linear") else "nearest"],
+             ["tex_parameter", "wrap_s", wrap], ["tex_parameter", "wrap_t", wrap],
+             ["tex_border_color", *map(float, rng.uniform(0, 1, 4))], ["tex_env_color", *map(float, rng.uniform(0, 1, 4))],
+             ["tex_env", env], ["enable", "texture_2d"], ["clear", ["color"]],
+             ["draw_arrays", "quads", {"vertex": quad, "texcoord": tc, "color": rng.uniform(0, 1, (4, 4))}], ["swap"]]
+    return mo.make_trace((W, H), cmds)
+
+
+@settings(max_examples=40)
+@given(seed=st.integers(0, 2**32 - 1), min_filter=st.sampled_from(TEXTURE_FILTERS),
+       wrap=st.sampled_from(("repeat", "clamp_to_edge", "clamp")),
+       env=st.sampled_from(("modulate", "decal", "replace", "blend")), fmt=st.sampled_from(("rgba8", "l8")),
+       perspective=st.booleans())
+def test_gl_mesa_config_textured_triangles_are_llvmpipes_within_the_stated_bounds(seed, min_filter, wrap, env, fmt,
+                                                                                 perspective):
+    assume(not (env == "decal" and fmt == "l8"))  # GL leaves decal of a luminance texture undefined
+    trace = textured_trace(seed, min_filter, wrap, env, fmt, perspective)
+    a = mo.render_with_archsim(GL_MESA_CONFIG, trace)[0].astype(int)
+    b = mo.render_with_mesa(trace)[0].astype(int)
+    covered = np.any(a != 0, axis=2) | np.any(b != 0, axis=2)
+    differs = np.any(a != b, axis=2)
+    assert np.abs(a - b).max() <= 1
+    bound = TEXTURE_SOA_BOUND if wrap == "clamp" else TEXTURE_AOS_BOUND
+    assert differs.sum() <= bound * covered.sum(), (int(differs.sum()), int(covered.sum()))

@@ -220,3 +220,11 @@ def test_textured_draw_calls_batched_give_what_they_give_one_by_one():
     assert np.array_equal(a, b)
     assert batched[0].stats.totals() == single[0].stats.totals()
     assert batched[0].stats.timing_totals == single[0].stats.timing_totals
+
+
+def test_a_texture_sampling_that_does_not_match_the_interpolation_is_refused_where_texturing_is_enabled():
+    config = load_config("configs/gl-mesa.toml", ["texture.sampling=fixed"])
+    with pytest.raises(TraceError, match=r":3: enable: texturing with texture.sampling = 'fixed' needs "
+                                         r"raster.interpolation = 'fixed'"):
+        Machine(config, make_trace((8, 8), [["clear", ["color"]], ["enable", "texture_2d"], ["swap"]]))
+    Machine(config, make_trace((8, 8), [["clear", ["color"]], ["swap"]]))  # untextured: runs

@@ -369,6 +369,8 @@ class HostConfig(ClockedConfig):
     vertex_bytes: int = param(16, "bytes", "bytes of a vertex: a token and x, y, z", min=1)
     normal_bytes: int = param(12, "bytes", "bytes of a vertex's normal, sent with each vertex of a lit draw call",
                               min=0)
+    texcoord_bytes: int = param(8, "bytes", "bytes of a vertex's texture coordinates, sent with each vertex of a "
+                                "textured draw call", min=0)
     pixel_bytes: int = param(4, "bytes", "bytes of a pixel the host sends (RGBA8: draw_pixels, software RETURN)",
                              min=1)
     read_cycles_per_pixel: float = param(1.65, "cycles", "framebuffer-to-host pixel read, per pixel", min=0.0)
@@ -858,12 +860,6 @@ def _check_across_sections(config: Config, sources: _Sources, origin: str) -> No
         where = sources.of("raster.perspective_correct", origin)
         raise ConfigError(f"{where}: raster.perspective_correct = true needs raster.interpolation = \"llvmpipe\" "
                           "(the fixed-point iterators model the VGX's, which interpolate linearly in window space)")
-    if (config.texture.sampling == "llvmpipe") != (raster.interpolation == "llvmpipe"):
-        where = sources.of("texture.sampling", origin)
-        raise ConfigError(f"{where}: texture.sampling = {config.texture.sampling!r} needs raster.interpolation = "
-                          f"{'llvmpipe' if config.texture.sampling == 'llvmpipe' else 'fixed'!r} (llvmpipe's sampling "
-                          f"takes llvmpipe's float coordinates, the fixed-point sampling the fixed-point iterator's), "
-                          f"got {raster.interpolation!r}")
     s, g = config.geometry.subpixel_bits, config.raster.iter_frac_bits
     if raster.samples > 1:
         where = sources.of("raster.sample_positions", sources.of("raster.samples", origin))

@@ -111,6 +111,7 @@ class DrawItems(Record):
     span_length: np.ndarray  # (ns,) fragments per span
     engine: np.ndarray  # (nf,) each fragment's image engine (span processor = engine // engines per sp)
     outcomes: FragmentOutcomes | None  # None when nothing was rasterised
+    textured: bool = False  # the host sends each vertex's texture coordinates too
 
 
 @dataclass

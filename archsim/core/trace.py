@@ -74,7 +74,7 @@ TEXTURE_PARAMS = {"min_filter": TEXTURE_FILTERS, "mag_filter": TEXTURE_FILTERS[:
                   "wrap_t": TEXTURE_WRAPS}
 TEXTURE_ENV_MODES = ("modulate", "decal", "replace", "blend")
 TEXGEN_COORDS = ("s", "t", "r", "q")
-TEXGEN_MODES = ("object_linear", "eye_linear", "sphere_map")
+TEXGEN_MODES = ("sphere_map", "object_linear", "eye_linear")
 MAX_TEXTURE_LEVEL = 15  # levels 0..15: a side of up to 2**15 texels (each config's texture.max_size limits it)
 MATERIAL_PARAMS = {"ambient": 4, "diffuse": 4, "specular": 4, "emission": 4, "shininess": 1,
                    "ambient_and_diffuse": 4}

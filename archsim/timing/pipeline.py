@@ -238,7 +238,7 @@ class PipelineTiming:
         o = d.outcomes
         ie_service = self._fragment_ticks(o, ie)
         sp_ticks = sp.ticks([sp.q["fragment"], sp.q["fragment"] + sp.q["span"]])
-        vertex = host.q["vertex"] + (host.q["normal"] if d.lights else 0)
+        vertex = host.q["vertex"] + (host.q["normal"] if d.lights else 0) + (host.q["texcoord"] if d.textured else 0)
         done = draw_chunk(self.ids, heads, int(host.ticks(vertex)), ge.ticks(ge_num), int(vr.ticks(vr.q["vertex"])),
                           d.triangle_vertex, int(pe.ticks(pe.q["triangle"])), d.span_triangle, d.span_length,
                           int(ae.ticks(ae.q["span"])), self.n_ie, int(sp_ticks[0]), int(sp_ticks[1]), d.engine,

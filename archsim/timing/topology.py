@@ -94,6 +94,7 @@ TOPOLOGY: tuple[UnitSpec, ...] = (
     UnitSpec("host", None, {"command": Cost.over("command_bytes", "bus_bytes_per_cycle"),
                             "vertex": Cost.over("vertex_bytes", "bus_bytes_per_cycle"),
                             "normal": Cost.over("normal_bytes", "bus_bytes_per_cycle"),
+                            "texcoord": Cost.over("texcoord_bytes", "bus_bytes_per_cycle"),
                             "pixel": Cost.over("pixel_bytes", "bus_bytes_per_cycle"),
                             "read": Cost.cycles("read_cycles_per_pixel"),
                             "byte": Cost.rate("memory_bytes_per_cycle"),

@@ -31,6 +31,8 @@ def sample_args(spec, optional=True):
             out.append(list(a.choices[:2]))
         elif a.kind == "image":
             out.append(np.arange(24, dtype=np.uint8).reshape(2, 3, 4))
+        elif a.kind == "texture":  # the format argument before it is the last choice, l8: one component
+            out.append(np.arange(8, dtype=np.uint8).reshape(2, 4, 1))
         elif a.kind == "indices":
             out.append(np.array([0, 2, 1]))
         elif a.kind == "arrays":

@@ -154,7 +154,7 @@ class FragmentPathSpec:
         assert traffic(fb) == {"colour": (4 * total["blended"], 4 * total["colour_writes"]),  # RGBA8
                                "depth": (z_bytes * total["depth_reads"], z_bytes * total["depth_writes"]),
                                "stencil": (total["stencil_reads"], total["stencil_writes"]),  # 8 planes
-                               "accum": (0, 0)}
+                               "accum": (0, 0), "texture": (0, 0)}  # untextured: no texel read
         spans_at = [int(x) % N_SP for x in spans(setup(*scene, cfg, 3), (0, 0, W, H), cfg, 3).x]
         assert drawn.work == SpanWork(spans=len(spans_at), fragments=len(frags), parameter_clamps=clamps)
         assert drawn.spans_per_sp.tolist() == [spans_at.count(i) for i in range(N_SP)]
