@@ -598,8 +598,10 @@ def _tex_parameter(d: Decoder, cmd):
 @setter("tex_border_color")
 def _tex_border(d: Decoder, cmd):
     obj = _bound(d)
-    # GL's floats clamped to [0, 1], to 8 bits to nearest (the texture unit's border is an 8-bit texel)
-    obj.sampler = replace(obj.sampler, border=tuple(round(min(max(float(cmd[k]), 0.0), 1.0) * 255) for k in "rgba"))
+    # GL's floats clamped to [0, 1]; the fixed path's border is an 8-bit texel (to nearest), llvmpipe's
+    # SoA path takes the floats themselves (texture.border_float32)
+    bf = tuple(min(max(float(cmd[k]), 0.0), 1.0) for k in "rgba")
+    obj.sampler = replace(obj.sampler, border=tuple(round(c * 255) for c in bf), border_float=bf)
 
 
 _assign("tex_env", "tex_env", "mode")

@@ -65,9 +65,16 @@ L and LA with 8 bits per component and power-of-two sides, in two arithmetics:
   * SoA coordinates and filtering (lp_bld_sample_soa.c lp_build_sample_wrap_linear, _nearest): float32
     u = s * size; linear: repeat: u - 0.5, floor and fraction, both texels & (size - 1); clamp_to_edge:
     min(u, size) - 0.5, max(., 0), floor and fraction, i1 = min(i0 + 1, size - 1); clamp: clamp(u, 0,
-    size) - 0.5, floor and fraction, texels outside the image are the border colour (GL's float border
-    colour rounded to float32, by experiment); nearest: floor(u),
-    repeat & (size - 1), clamp and clamp_to_edge clamped to [0, size - 1]. Texels are c * f32(1/255);
+    size) - 0.5, floor and fraction, texels outside the image are the border colour; nearest: floor(u),
+    repeat & (size - 1), clamp and clamp_to_edge clamped to [0, size - 1]. The border colour is GL's
+    float border colour itself (float32, clamped to [0, 1]: lp_build_clamp_border_color, which clamps
+    for unorm formats and does not quantize them, its comment says so; lp_build_sample_texel_soa
+    selects it per channel), not the 8-bit value nearest it: a border of 0.5 is f32(0.5), not 128/255
+    nor 127/255 (by experiment: a GL_CLAMP quad whose border is (0.2, 0.5, 0.9, 0.7) differs from Mesa
+    by 1 in green, blue and alpha on up to half its pixels, through every environment, when the border
+    is quantized, and in none when it is not; red, 0.2 = 51/255, and every L8 case, which takes red,
+    never differed). Sampler.border_float carries GL's floats (the decoder sets it), border_float32 maps
+    them to the base format. Texels are c * f32(1/255);
     the lerps are float32 fused multiply-adds w * (v1 - v0) + v0 (lp_build_lerp -> lp_build_mad ->
     llvm.fmuladd, fused by this machine's FMA unit: archsim/core/floats.py).
   * Texture environment (src/mesa/main/texstate.c turns the legacy modes into combine state,
@@ -267,7 +274,10 @@ class Sampler:
     mag_filter: str = "linear"
     wrap_s: str = "repeat"
     wrap_t: str = "repeat"
-    border: tuple = (0, 0, 0, 0)  # the border colour, 8-bit RGBA (GL's floats times 255)
+    border: tuple = (0, 0, 0, 0)  # the border colour, 8-bit RGBA (GL's floats times 255, to nearest)
+    # GL's float border colour (glTexParameterfv's values clamped to [0, 1]), which llvmpipe's SoA path
+    # uses unquantized (border_float32); None: border / 255
+    border_float: tuple | None = None
 
     def __post_init__(self):
         _check_choice("min_filter", self.min_filter, FILTERS)
@@ -278,6 +288,11 @@ class Sampler:
         if len(border) != 4 or not all(0 <= c <= 255 for c in border):
             raise ValueError(f"border must be four 8-bit values, got {self.border!r}")
         object.__setattr__(self, "border", border)
+        if self.border_float is not None:
+            bf = tuple(float(c) for c in self.border_float)
+            if len(bf) != 4 or not all(0.0 <= c <= 1.0 for c in bf):
+                raise ValueError(f"border_float must be four values in [0, 1], got {self.border_float!r}")
+            object.__setattr__(self, "border_float", bf)
 
     @property
     def mipmapped(self) -> bool:
@@ -289,17 +304,32 @@ class Sampler:
                          WRAP_CODE[self.wrap_s], WRAP_CODE[self.wrap_t]], np.int64)
 
 
+def _as_base_format(b: np.ndarray, fmt: str, one) -> np.ndarray:
+    """An RGBA colour (4,) as the texture's base format sees it (one: the value of full alpha)."""
+    b = b.copy()
+    if fmt == "rgb8":
+        b[3] = one
+    elif fmt == "l8":
+        b[:] = (b[0], b[0], b[0], one)
+    elif fmt == "la8":
+        b[:3] = b[0]
+    return b
+
+
 def border_texel(border, fmt: str) -> np.ndarray:
     """The border colour as a texel of the texture's base format (OpenGL 1.1 section 3.8.4: it is
     converted as the image is: L takes red, LA red and alpha, RGB forces alpha to 255): (4,) int64."""
-    b = np.array(border, np.int64)
-    if fmt == "rgb8":
-        b[3] = 255
-    elif fmt == "l8":
-        b = np.array([b[0], b[0], b[0], 255], np.int64)
-    elif fmt == "la8":
-        b = np.array([b[0], b[0], b[0], b[3]], np.int64)
-    return b
+    return _as_base_format(np.array(border, np.int64), fmt, 255)
+
+
+def border_float32(sampler: Sampler, fmt: str) -> np.ndarray:
+    """The border colour llvmpipe's SoA path puts in place of a texel outside the image: GL's float
+    border colour (sampler.border_float, or border / 255) rounded to float32, clamped to [0, 1] and not
+    quantized to the 8-bit format (lp_bld_sample_soa.c lp_build_clamp_border_color: "technically
+    probably should also quantize the data"; lp_build_sample_texel_soa selects it per channel), and
+    mapped to the base format as border_texel does (the state tracker's st_translate_color): (4,) float32."""
+    bf = np.array(sampler.border, np.float64) / 255.0 if sampler.border_float is None else np.array(sampler.border_float)
+    return _as_base_format(bf.astype(np.float32), fmt, np.float32(1))
 
 
 @dataclass
@@ -833,7 +863,7 @@ def lerp_f32(w, v0, v1):
 @helper
 def soa_texel(texels, offs, widths, heights, level, i, j, wrap_s, wrap_t, border, border_f, c):
     """A texel as the SoA path's float (unorm8_f32), or the border colour as GL's float border colour
-    rounded to float32 (border_f, found by experiment: not the 8-bit border's unorm8_f32)."""
+    rounded to float32 (border_f = border_float32: not quantized to 8 bits)."""
     t, nb = texel_at(texels, offs, widths, heights, level, i, j, wrap_s, wrap_t, border, c)
     if nb:
         return border_f[c], nb
@@ -915,8 +945,8 @@ def sample_llvmpipe_full(tex: Texture, sampler: Sampler, s, t, lod):
     border = border_texel(sampler.border, tex.format)
     with np.errstate(all="ignore"):
         _sample_llvmpipe_kernel(s, t, lod, texels, offs, widths, heights, sampler.codes(), border,
-                                (border / 255.0).astype(np.float32), llvmpipe_uses_soa(sampler), out, outf, fetches,
-                                kinds)  # GL's float border colour: the 8-bit value over 255, to float32
+                                border_float32(sampler, tex.format), llvmpipe_uses_soa(sampler), out, outf, fetches,
+                                kinds)
     # the SoA path reads texels with the border colour in the same count as the fixed path (kinds >> 3)
     return out, outf, _work(n, fetches, kinds), fetches
 

@@ -344,6 +344,23 @@ def test_jitted_and_plain_python_agree(w, h, sampler, fmt, seed, tfmt, mode):
             assert x == y
 
 
+def test_border_float32_is_gl_float_border_in_the_base_format():
+    """llvmpipe's SoA border: GL's float border colour rounded to float32 (not quantized to 8 bits),
+    mapped to the base format as border_texel maps the 8-bit one; without border_float, border / 255."""
+    f = (0.2, 0.5, 0.9, 0.7)
+    s = T.Sampler(border=(51, 128, 230, 178), border_float=f)
+    f32 = [np.float32(c) for c in f]
+    assert T.border_float32(s, "rgba8").tolist() == f32
+    assert T.border_float32(s, "rgb8").tolist() == [*f32[:3], 1.0]
+    assert T.border_float32(s, "l8").tolist() == [f32[0]] * 3 + [1.0]
+    assert T.border_float32(s, "la8").tolist() == [f32[0]] * 3 + [f32[3]]
+    assert np.float32(0.5) != np.float32(128 / 255)  # the quantization the SoA path does not do
+    q = T.Sampler(border=(51, 128, 230, 178))
+    assert T.border_float32(q, "rgba8").tolist() == [np.float32(c / 255) for c in (51, 128, 230, 178)]
+    for fmt in T.FORMATS:
+        assert (T.border_float32(q, fmt) == (T.border_texel(q.border, fmt) / 255).astype(np.float32)).all()
+
+
 # ---------------------------------------------------------------------------------- bad parameters
 
 
@@ -356,6 +373,8 @@ def test_bad_parameters_are_value_errors():
         T.Sampler(wrap_s="mirror")
     with pytest.raises(ValueError, match="border must be four 8-bit"):
         T.Sampler(border=(0, 0, 0, 256))
+    with pytest.raises(ValueError, match=r"border_float must be four values in \[0, 1\]"):
+        T.Sampler(border_float=(0.0, 0.0, 0.0, 1.5))
     with pytest.raises(ValueError, match="powers of two"):
         T.Texture((np.zeros((3, 4, 4), np.uint8),))
     with pytest.raises(ValueError, match=r"\(h, w, 4\) uint8"):

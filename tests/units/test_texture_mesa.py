@@ -10,20 +10,30 @@ is the float32 colour. archsim's side is texture.lod_llvmpipe, sample_llvmpipe_f
 environment_llvmpipe on those exact values; the bound is 0 differing pixels wherever the coordinates
 are exact (every case here), with the differences measured (and printed on failure) per mode.
 
+The pipeline tests at the end go through the whole of archsim (configs/gl-mesa.toml: decoder,
+geometry, llvmpipe's interpolation in span_processor, this unit) and Mesa on one trace
+(tests/mesa_oracle.py's make_trace, render_with_archsim, render_with_mesa) with coordinates that are not
+exact: random float texture coordinates and colours at the quad's corners, interpolated (perspective
+too), GL_CLAMP's border and the blend environment's colour arbitrary floats (not k / 255). Bound: 0
+differing pixels.
+
 Mesa is driven through tests/mesa_oracle.py's worker (the same subprocess and call list format);
 the module skips with mesa_available()'s reason where Mesa is absent.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
 from archsim.units import texture as T
-from tests.mesa_oracle import _worker, mesa_available
+from archsim.core.config import load_config
+from tests.mesa_oracle import _worker, make_trace, mesa_available, render_with_archsim, render_with_mesa
 
 ok, why = mesa_available("llvmpipe")
 pytestmark = pytest.mark.skipif(not ok, reason=why)
@@ -229,6 +239,120 @@ def test_sheared_and_anisotropic_coordinates(min_filter, wrap, sX, sY, tX, tY, s
     n, d, mx = compare(tex, sampler, (32, 32), (-0.5, sX, sY, 0.25, tX, tY))
     record("sheared (hypothesis)", n, d, mx)
     assert d == 0, f"{d} of {n} pixels differ, by up to {mx}"
+
+
+GL_MESA = Path(__file__).resolve().parents[2] / "configs" / "gl-mesa.toml"
+_COMPS = {"rgba8": [0, 1, 2, 3], "rgb8": [0, 1, 2], "la8": [0, 3], "l8": [0]}
+
+
+def pipeline_case(rng, min_filter, wrap, env, fmt, perspective, border, env_colour, size=32, window=64):
+    """A trace of one textured quad (random mipmapped texture of `size`, random float texture
+    coordinates spanning 0.3 to 4 repeats from a random offset in [-1, 0], random vertex colours, the
+    border and environment colours as the floats given): perspective, a quad receding under glFrustum;
+    else an irregular quad under glOrtho."""
+    levels = T.generate_mipmaps(T.expand(rng.integers(0, 256, (size, size, T.CHANNELS[fmt]), dtype=np.uint8), fmt))
+    W = window
+    cmds = [["matrix_mode", "projection"]]
+    if perspective:
+        quad = np.array([[-1, -1, -2], [1, -1, -2], [1, 1, -8], [-1, 1, -8]], float)
+        cmds.append(["frustum", -0.5, 0.5, -0.5, 0.5, 1, 10])
+    else:
+        quad = np.array([[3.3, 2.1], [W - 1.7, 0.6], [W - 5.2, W - 2.9], [1.1, W - 0.4]], float)
+        cmds.append(["ortho", 0, W, 0, W, -1, 1])
+    tc = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float) * rng.uniform(0.3, 4) - rng.uniform(0, 1)
+    tc += rng.uniform(-0.05, 0.05, tc.shape)  # not an affine map of the quad
+    colours = rng.uniform(0, 1, (4, 4))
+    cmds.append(["matrix_mode", "modelview"])
+    for i, lv in enumerate(levels):
+        cmds.append(["tex_image_2d", i, fmt, np.ascontiguousarray(lv[:, :, _COMPS[fmt]])])
+    mag = "linear" if min_filter.startswith("linear") else "nearest"
+    cmds += [["tex_parameter", "min_filter", min_filter], ["tex_parameter", "mag_filter", mag],
+             ["tex_parameter", "wrap_s", wrap], ["tex_parameter", "wrap_t", wrap],
+             ["tex_border_color", *border], ["tex_env_color", *env_colour], ["enable", "texture_2d"],
+             ["tex_env", env], ["clear", ["color"]],
+             ["draw_arrays", "quads", {"vertex": quad, "texcoord": tc, "color": colours}], ["swap"]]
+    return make_trace((W, W), cmds)
+
+
+def compare_pipeline(trace, config):
+    """(covered pixels, differing pixels, largest component difference) of archsim against Mesa."""
+    a = render_with_archsim(config, trace)[0].astype(np.int64)
+    m = render_with_mesa(trace)[0].astype(np.int64)
+    covered = np.any(a != 0, axis=2) | np.any(m != 0, axis=2)
+    d = np.abs(a - m)
+    return int(covered.sum()), int(np.count_nonzero(d.max(axis=2))), int(d.max())
+
+
+def unquantizable(rng) -> list[float]:
+    """Four floats in [0, 1], none within 0.1 / 255 of an 8-bit value k / 255."""
+    return [float((rng.integers(0, 255) + rng.uniform(0.1, 0.9)) / 255) for _ in range(4)]
+
+
+def check_pipeline(key: str, rng, cases) -> None:
+    """Each case (label, min_filter, wrap, env, fmt, perspective) as pipeline_case draws it, with an
+    unquantizable border and environment colour: recorded under key, and 0 pixels may differ."""
+    results = []
+    for label, *case in cases:
+        n, d, mx = compare_pipeline(pipeline_case(rng, *case, unquantizable(rng), unquantizable(rng)),
+                                    load_config(GL_MESA))
+        assert n > 500, f"{label}: the quad covers only {n} pixels"
+        record(key, n, d, mx)
+        results.append((label, n, d, mx))
+    assert all(r[2] == 0 for r in results), "; ".join(
+        f"{label}: {d} of {n} pixels differ, by up to {mx}" for label, n, d, mx in results if d)
+
+
+@pytest.mark.parametrize("perspective", [False, True], ids=["ortho", "perspective"])
+@pytest.mark.parametrize("fmt", ["rgba8", "la8", "rgb8", "l8"])
+@pytest.mark.parametrize("min_filter", ["linear", "linear_mipmap_nearest", "linear_mipmap_linear", "nearest"])
+def test_pipeline_clamp_border_and_interpolated_coordinates(min_filter, fmt, perspective):
+    """GL_CLAMP (llvmpipe's float SoA path) through the whole pipeline, interpolated non-exact
+    coordinates and colours, a border colour of arbitrary floats, in every environment (decal where
+    GL defines it): 0 pixels differ. With the border quantized to 8 bits (as archsim's decoder did),
+    RGBA8 with linear filters differed by 1 on 20-45% of the pixels in every environment, replace
+    included (the border is used as GL's float: texture.border_float32)."""
+    rng = np.random.default_rng(zlib.crc32(f"clamp {min_filter} {fmt} {perspective}".encode()))
+    check_pipeline(f"pipeline clamp {min_filter} / {fmt}", rng,
+                   [(env, min_filter, "clamp", env, fmt, perspective) for env in T.ENV_MODES
+                    if not (env == "decal" and fmt in ("l8", "la8"))])
+
+
+@pytest.mark.parametrize("wrap", T.WRAPS)
+@pytest.mark.parametrize("min_filter", T.FILTERS)
+def test_pipeline_blend_environment(min_filter, wrap):
+    """The blend environment Cf (1 - Ct) + Cc Ct through the whole pipeline on every filter and wrap
+    (the AoS path's 8-bit texels for repeat and clamp_to_edge, the SoA path's float texels for
+    clamp), interpolated fragment colours, arbitrary float environment and border colours, RGBA8
+    and L8, orthographic and perspective: 0 pixels differ."""
+    rng = np.random.default_rng(zlib.crc32(f"blend {min_filter} {wrap}".encode()))
+    check_pipeline(f"pipeline blend {min_filter} / {wrap}", rng,
+                   [(f"{fmt}, perspective {p}", min_filter, wrap, "blend", fmt, p)
+                    for fmt in ("rgba8", "l8") for p in (False, True)])
+
+
+def test_pipeline_quantized_border_would_differ():
+    """The pipeline tests can see the border's quantization: archsim made to use the 8-bit border
+    (border_float dropped from every sampler) differs from Mesa on a GL_CLAMP RGBA8 linear quad whose
+    border is not an 8-bit value, and only where the border is sampled (green, blue, alpha here;
+    red is 51/255 = 0.2, exact both ways)."""
+    config = load_config(GL_MESA)
+    rng = np.random.default_rng(5)
+    trace = pipeline_case(rng, "linear", "clamp", "replace", "rgba8", False, [0.2, 0.5, 0.9, 0.7],
+                          [0.3, 0.6, 0.1, 0.8])
+    n, d, _ = compare_pipeline(trace, config)
+    assert d == 0
+    sample = T.sample_llvmpipe_full
+
+    def quantized(tex, sampler, s, t, lod):
+        return sample(tex, dataclasses.replace(sampler, border_float=None), s, t, lod)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(T, "sample_llvmpipe_full", quantized)
+        a = render_with_archsim(config, trace)[0].astype(np.int64)
+    m = render_with_mesa(trace)[0].astype(np.int64)
+    diff = np.abs(a - m)
+    assert diff.max() == 1 and np.count_nonzero(diff.max(axis=2)) > n // 10
+    assert not diff[..., 0].any() and all(diff[..., c].any() for c in (1, 2, 3))
 
 
 def test_zz_summary(capsys):
