@@ -801,11 +801,9 @@ def test_figure_traces_render_in_mesa_as_in_archsim(path):
 # colours, coordinates that are not exact, perspective, every filter, wrap, environment and two formats,
 # inside the view volume (quads that clip differ from llvmpipe in colour, textured or not: a gl-mesa
 # finding of the texture work, not yet mended). tests/units/test_texture_mesa.py holds the texture unit alone to 0 differing pixels where the
-# coordinates are exact; here the bounds are what the whole path measured (the note says where):
-# repeat and clamp_to_edge (llvmpipe's 8-bit AoS path) at most 1% of covered pixels off, by at most 1;
-# GL_CLAMP (its float SoA path) differs by 1 on more pixels (TEXTURE_SOA_BOUND), never by more.
-TEXTURE_AOS_BOUND = 0.01
-TEXTURE_SOA_BOUND = 0.6
+# coordinates are exact and tests/units/test_texture_mesa.py's pipeline tests the GL_CLAMP border and the
+# blend environment; here random textured quads of every mode are llvmpipe's pixel for pixel too
+# (measured before the GL_CLAMP border was kept in float: 2.7% of pixels off by 1, all on that path).
 TEXTURE_FILTERS = ("nearest", "linear", "nearest_mipmap_nearest", "linear_mipmap_nearest", "nearest_mipmap_linear",
                    "linear_mipmap_linear")
 
@@ -849,6 +847,5 @@ def test_gl_mesa_config_textured_triangles_are_llvmpipes_within_the_stated_bound
     b = mo.render_with_mesa(trace)[0].astype(int)
     covered = np.any(a != 0, axis=2) | np.any(b != 0, axis=2)
     differs = np.any(a != b, axis=2)
-    assert np.abs(a - b).max() <= 1
-    bound = TEXTURE_SOA_BOUND if wrap == "clamp" else TEXTURE_AOS_BOUND
-    assert differs.sum() <= bound * covered.sum(), (int(differs.sum()), int(covered.sum()))
+    assert covered.sum() > 0 and not differs.any(), (int(differs.sum()), int(covered.sum()),
+                                                     int(np.abs(a - b).max()))
