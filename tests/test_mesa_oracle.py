@@ -800,10 +800,10 @@ def test_figure_traces_render_in_mesa_as_in_archsim(path):
 # Textured triangles through the whole machine on configs/gl-mesa.toml against llvmpipe: interpolated
 # colours, coordinates that are not exact, perspective, every filter, wrap, environment and two formats,
 # inside the view volume (quads that clip differ from llvmpipe in colour, textured or not: a gl-mesa
-# finding of the texture work, not yet mended). tests/units/test_texture_mesa.py holds the texture unit alone to 0 differing pixels where the
-# coordinates are exact and tests/units/test_texture_mesa.py's pipeline tests the GL_CLAMP border and the
-# blend environment; here random textured quads of every mode are llvmpipe's pixel for pixel too
-# (measured before the GL_CLAMP border was kept in float: 2.7% of pixels off by 1, all on that path).
+# finding of the texture work, not yet mended). tests/units/test_texture_mesa.py holds the texture unit
+# to 0 differing pixels (exact coordinates, the GL_CLAMP border, the blend environment); here random
+# textured quads of every mode are llvmpipe's pixel for pixel too (before the GL_CLAMP border was kept
+# in float, 2.7% of pixels were off by 1, all on that path).
 TEXTURE_FILTERS = ("nearest", "linear", "nearest_mipmap_nearest", "linear_mipmap_nearest", "nearest_mipmap_linear",
                    "linear_mipmap_linear")
 

@@ -76,7 +76,7 @@ CHECKS = (
           "calib-mesh-flat.jsonl", 1_100_000, "triangles/s", "pstech/33 (configs/SOURCES.md)",
           "poly_engine.triangles_set_up"),
     Check("RealityEngine lit Gouraud z-buffered antialiased meshed triangles (textured in the source; archsim "
-          "has no texture)", "reality-engine.toml", "calib-mesh-lit.jsonl", 600_000, "triangles/s",
+          "does not texture with a multisample framebuffer yet)", "reality-engine.toml", "calib-mesh-lit.jsonl", 600_000, "triangles/s",
           "pstech/33 (configs/SOURCES.md)", "poly_engine.triangles_set_up"),
 )
 

@@ -395,7 +395,7 @@ def process_textured(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_spa
         z = values[:, 0]
         lod = texture.lod_fixed(deriv[:, 0], deriv[:, 1], deriv[:, 2], deriv[:, 3], cfg_texture)
         texel, work, texels = texture.sample_fixed_counts(tex, sampler, uv[:, 0], uv[:, 1], lod, cfg_texture)
-        env = np.rint(np.array(texturing.env_colour) * 255).astype(np.int64)  # GL's float to unorm8, nearest
+        env = np.rint(np.array(texturing.env_colour) * 255).astype(np.int64)  # GL float to unorm8: nearest, ties even
         rgba = texture.environment_fixed(texturing.env_mode, tex.format, np.ascontiguousarray(values[:, 1:]),
                                          texel, env)
     engine_x, engine_y = interleave.engine_tables(framebuffer.width, framebuffer.height, n_sp,
