@@ -1,4 +1,4 @@
-"""Make the traces of the paper's Figures 2, 3, 4, 6, 7, 9, 10 and 11 and the images archsim makes of them:
+"""Make the traces of the paper's Figures 2, 3, 4, 6, 7, 9, 10, 11 and 12 and the images archsim makes of them:
 
     python traces/make_figures.py
 
@@ -30,6 +30,7 @@ if str(ROOT) not in sys.path:  # run as a script from a checkout without install
 from archsim.generators import all_at_once as ALL  # noqa: E402
 from archsim.generators import antialias as AA  # noqa: E402
 from archsim.generators import depth_of_field as DOF  # noqa: E402
+from archsim.generators import environment as ENV  # noqa: E402
 from archsim.generators import motion as MB  # noqa: E402
 from archsim.generators import patterns as P  # noqa: E402
 from archsim.generators import soft_shadows as SS  # noqa: E402
@@ -75,6 +76,9 @@ TRACES = [
     ("fig11-all-at-once-66", "11", "all at once: 66 passes, each with its own sub-pixel offset, time (the red "
      "occluder moves), lens point (focus on the occluder) and point on the square area light",
      lambda p: ALL.write_all_at_once(p, samples=66, size=SIZE, seed=SEED)),
+    ("fig12-environment-24", "12", "an environment-mapped image with motion blur and depth of field: 24 passes, each "
+     "with its own time (the near mirrored sphere moves), lens point (focus on it) and sub-pixel offset",
+     lambda p: ENV.write_environment(p, samples=24, size=SIZE, seed=SEED)),
 ]
 
 
@@ -223,7 +227,7 @@ def readme(results: dict, patterns: dict) -> str:
         "`traces/fig*.jsonl` (+ `.npz`) with the generators of `archsim/generators/`, runs each on",
         f"`{CONFIG}` (`archsim.tools.run.run`, the same as `archsim run {CONFIG} TRACE -o DIR`) and copies",
         "`frame-0000.png` here as `<trace name>.png`. Every trace is 256x256 and deterministic",
-        f"(seed {SEED}); put the images beside Figures 2, 3, 4, 6, 7, 9, 10 and 11 of Haeberli and Akeley (1990).",
+        f"(seed {SEED}); put the images beside Figures 2, 3, 4, 6, 7, 9, 10, 11 and 12 of Haeberli and Akeley (1990).",
         "To run one trace yourself: `archsim run configs/vgx.toml traces/fig9-dof-23.jsonl -o out/fig9`.",
         "",
         *headline_markdown(headline(results, patterns)),
@@ -277,6 +281,16 @@ def readme(results: dict, patterns: dict) -> str:
         "  pattern: relaxation with seeds 0, 1 and 2 for the sub-pixel, lens (disc, radius 0.1, focus",
         "  at 6) and light points, each put in an order of its own, and the paper's equal time steps;",
         "  sub-pixel and lens offsets go into one genwindow matrix. Weight 1, return 1/66.",
+        "- Figure 12 is a reconstruction: the paper's environment-mapped image is a photograph of an",
+        "  unnamed scene. Here two mirrored spheres stand on a checker floor (`environment.write_environment`):",
+        "  the near one (distance 6, in focus) moves 0.2 window widths along x over the shutter, the far one",
+        "  (distance 11) is static and out of focus. Both are environment-mapped by sphere-map texture",
+        "  generation with a procedural sphere map (`textures.sphere_environment`: a sky gradient over a",
+        "  brown ground, a sun, a red and a cyan lamp; no image data is read), modulated by their lit",
+        "  colour; the floor's procedural checker texture is mipmapped (linear_mipmap_linear). Each of the",
+        "  24 passes has its own time (equal steps), lens point (relaxation, seed 1, disc of radius 0.06)",
+        "  and sub-pixel offset (relaxation, seed 0), each pattern in an order of its own, as Figure 11's;",
+        "  weight 1, return 1/24. Texture timing (`image_engine.texture_cycles`) is the lead's calibration.",
         "",
     ])
 

@@ -76,7 +76,7 @@ from archsim.generators import options as O
 from archsim.generators import patterns as P
 from archsim.generators import soft_shadows as SS
 from archsim.generators.antialias import accum_config, check_size, equal_weights, write_passes
-from archsim.generators.depth_of_field import circle_of_confusion, concentric_disc, lens_option
+from archsim.generators.depth_of_field import circle_of_confusion, lens_map, lens_option, lens_pass
 from archsim.generators.motion import shutter_times
 from archsim.core.trace import TraceWriter
 
@@ -87,7 +87,7 @@ STATIC = (("near", 0.9, -0.9, -4.0, 0.25, (0.25, 0.45, 1.0)),
 DEPTHS = {"near": 4.0, "occluder": -MOVING_Z, "far": 8.5, "ground": -SS.GROUND_Z}
 
 
-def _pattern_of(what: str, seed: str):
+def own_pattern(what: str, seed: str):
     return O.pattern("relaxation", f"pattern of the {what}, drawn with {seed} and put in an order of its own")
 
 
@@ -105,9 +105,9 @@ class AllAtOnceOptions(O.Common):
                                      "6 (the moving occluder), 8.5 and the ground at 10", above=0)
     light_size: float = O.option(1.0, "eye units", "the square light's side; 0: a point light", min=0)
     lens: str = lens_option()
-    subpixel_pattern: str = _pattern_of("sub-pixel offsets", "seed")
-    lens_pattern: str = _pattern_of("lens points", "seed + 1")
-    light_pattern: str = _pattern_of("points on the area light", "seed + 2")
+    subpixel_pattern: str = own_pattern("sub-pixel offsets", "seed")
+    lens_pattern: str = own_pattern("lens points", "seed + 1")
+    light_pattern: str = own_pattern("points on the area light", "seed + 2")
     normal_spread: float | None = O.option(None, "degrees", "anisotropic reflection (section 5): a glossy ground "
                                            "whose normal is tilted about the y axis by a different angle in each "
                                            "pass, spread over this many degrees, so the accumulated highlight "
@@ -143,13 +143,6 @@ def _begin(w: TraceWriter, size: int) -> None:
     SS._begin(w, size)
 
 
-def _projection(w: TraceWriter, pix, lens, focal: float) -> None:
-    """Appendix B: sub-pixel and lens offsets in one matrix, genwindow."""
-    w.cmd("matrix_mode", "projection")
-    w.cmd("genwindow", *SS.FRUSTUM, float(pix[0]), float(pix[1]), float(lens[0]), float(lens[1]), float(focal))
-    w.cmd("matrix_mode", "modelview")
-
-
 def _pass(w: TraceWriter, light, x: float, ground: dict, moving: dict, static: list, normal=None) -> None:
     """One pass: ground (stencil 1; glossy with one tilted normal if normal is given), every object's
     projected shadow (stencil equal 1, then zero), the objects lit. The moving occluder is translated by
@@ -182,14 +175,18 @@ def _pass(w: TraceWriter, light, x: float, ground: dict, moving: dict, static: l
     w.cmd("pop_matrix")
 
 
-def pass_samples(samples: int, seed: int, subpixel_pattern: str, lens_pattern: str, light_pattern: str) -> dict:
+def pass_samples(samples: int, seed: int, subpixel_pattern: str, lens_pattern: str,
+                 light_pattern: str | None) -> dict:
     """The per-pass unit samples: {"subpixel", "lens", "light": (n, 2) in [-0.5, 0.5)^2, "times": (n,)}
-    (module docstring: own pattern, own seed, own order for each)."""
+    (module docstring: own pattern, own seed, own order for each). light_pattern None: no "light"
+    (a technique without an area light; the other quantities' seeds and orders are unchanged)."""
     samples = check_int("samples", samples, 1, O.MAX_PASSES)
     seed = check_int("seed", seed, 0)
     out = {}
     for k, (what, name) in enumerate((("subpixel", subpixel_pattern), ("lens", lens_pattern),
                                       ("light", light_pattern))):
+        if name is None and what == "light":
+            continue
         lookup(P.PATTERNS, f"{what} pattern", name)
         out[what] = P.in_own_order(P.make(name, samples, seed + k), seed, k + 1)
     out["times"] = shutter_times(samples, "regular")
@@ -208,7 +205,7 @@ def write_all_at_once(path, **options) -> dict:
     cfg = accum_config(o.accum)
     s = pass_samples(samples, seed, o.subpixel_pattern, o.lens_pattern, o.light_pattern)
     pix = s["subpixel"]
-    lensd = aperture * (concentric_disc(s["lens"]) if o.lens == "disc" else 2.0 * s["lens"])
+    lensd = lens_map(s["lens"], aperture, o.lens)
     cx, cy, cz = SS.LIGHT_CENTRE
     lights = np.column_stack([cx + light_size * s["light"][:, 0], cy + light_size * s["light"][:, 1],
                               np.full(samples, cz)])
@@ -247,7 +244,7 @@ def write_all_at_once(path, **options) -> dict:
             f"seed {seed}")
 
     def one_pass(w, k):
-        _projection(w, pix[k], lensd[k], o.focal_distance)
+        lens_pass(w, SS.FRUSTUM, pix[k], lensd[k], o.focal_distance)
         _pass(w, lights[k], xs[k], ground, moving, static, None if normals is None else normals[k])
 
     return write_passes(path, o.size, desc, meta, lambda w: _begin(w, o.size), weights, scale, one_pass)

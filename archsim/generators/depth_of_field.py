@@ -127,10 +127,13 @@ def lens_offsets(samples: int, pattern: str, aperture: float, seed: int, lens: s
     """(n, 2) lens offsets in eye units: the pattern mapped onto the aperture (module docstring)."""
     aperture = check_positive("aperture", aperture)
     lookup({k: None for k in LENS_SHAPES}, "lens shape", lens)
-    points = P.make(pattern, samples, seed, **(pattern_options or {}))
-    if lens == "disc":
-        return aperture * concentric_disc(points)
-    return 2.0 * aperture * points
+    return lens_map(P.make(pattern, samples, seed, **(pattern_options or {})), aperture, lens)
+
+
+def lens_map(points, aperture: float, lens: str) -> np.ndarray:
+    """Unit-square pattern points onto the lens, eye units: aperture * concentric_disc(points) (disc) or
+    2 * aperture * points (square)."""
+    return aperture * (concentric_disc(points) if lens == "disc" else 2.0 * check_points(points, "lens pattern"))
 
 
 def blur_pixels_per_eye_unit(frustum, size: int, depth: float, focal_distance: float) -> tuple[float, float]:
@@ -184,11 +187,10 @@ def square_scene(depth: float, half: float, centre=(0.0, 0.0), colour=S.WHITE, f
 # ------------------------------------------------------------------------------ the generators
 
 
-def _lens_pass(w: TraceWriter, scene: S.Scene, pix, lensd, focal: float) -> None:
+def lens_pass(w: TraceWriter, frustum, pix, lensd, focal: float) -> None:
     """Appendix B: the projection becomes genwindow(frustum, pixdx, pixdy, lensdx, lensdy, focal)."""
     w.cmd("matrix_mode", "projection")
-    w.cmd("genwindow", *scene.frustum, float(pix[0]), float(pix[1]), float(lensd[0]), float(lensd[1]),
-          float(focal))
+    w.cmd("genwindow", *frustum, float(pix[0]), float(pix[1]), float(lensd[0]), float(lensd[1]), float(focal))
     w.cmd("matrix_mode", "modelview")
 
 
@@ -235,7 +237,7 @@ def write_depth_of_field(path, *, scene: S.Scene | None = None, offsets=None, pa
             f"{o.focal_distance}, seed {o.seed}")
 
     def one_pass(w, k):
-        _lens_pass(w, sc, pix[k], lensd[k], o.focal_distance)
+        lens_pass(w, sc.frustum, pix[k], lensd[k], o.focal_distance)
         w.cmd("clear", ["color", "depth"])
         draw(w, sc)
 

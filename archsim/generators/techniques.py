@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from archsim.generators import all_at_once, antialias, depth_of_field, motion, soft_shadows
+from archsim.generators import all_at_once, antialias, depth_of_field, environment, motion, soft_shadows
 from archsim.generators import options as O
 
 
@@ -53,6 +53,10 @@ TECHNIQUES: dict[str, Technique] = {t.name: t for t in (
               "a moving occluder and squares at several depths over a ground plane, each pass with its own "
               "sub-pixel offset, time, lens point (one genwindow matrix) and point on the area light, each from "
               "its own pattern and seed (section 4.4, Figure 11)", all_at_once.summary),
+    Technique("environment", environment.EnvironmentOptions, environment.write_environment,
+              "two environment-mapped mirrored spheres (sphere-map texgen) over a mipmapped checker floor, the near "
+              "one moving, each pass with its own time, lens point (genwindow) and sub-pixel offset (Figure 12: "
+              "24 passes)", environment.summary),
 )}
 
 
