@@ -730,8 +730,13 @@ def reference_of(technique: str, options: dict) -> Reference | None:
     none: the antialias technique's scene (checkerboard, polygons, edge) at its size, through the
     ideal filter its weights estimate (box, or the Gaussian of sigma for gaussian, importance and
     convolution); for motion blur, the moving average, depth of field, soft shadows and all at once
-    the integral over what they vary (archsim.analysis.integrals, with its stated error bound).
+    the integral over what they vary (archsim.analysis.integrals, with its stated error bound); for
+    texture-antialias the box-filtered textured floor (archsim.analysis.texture_reference, likewise).
     Computed once per process for the same arguments (a sweep's points share a few)."""
+    if technique == "texture-antialias":
+        from archsim.analysis import texture_reference
+
+        return texture_reference.reference_for(options)
     if technique != "antialias":
         from archsim.analysis import integrals
 

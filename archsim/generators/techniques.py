@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from archsim.generators import all_at_once, antialias, depth_of_field, environment, motion, soft_shadows
+from archsim.generators import all_at_once, antialias, depth_of_field, environment, motion, soft_shadows, texture_antialias
 from archsim.generators import options as O
 
 
@@ -57,6 +57,10 @@ TECHNIQUES: dict[str, Technique] = {t.name: t for t in (
               "two environment-mapped mirrored spheres (sphere-map texgen) over a mipmapped checker floor, the near "
               "one moving, each pass with its own time, lens point (genwindow) and sub-pixel offset (Figure 12: "
               "24 passes)", environment.summary),
+    Technique("texture-antialias", texture_antialias.TextureAntialiasOptions, texture_antialias.write_texture_antialias,
+              "a checker-textured floor receding to the horizon, its texture antialiased by mipmapping (one pass, "
+              "linear_mipmap_linear) or by supersampling a nearest-sampled texture (passes at sub-pixel offsets, "
+              "accumulated)", texture_antialias.summary),
 )}
 
 
