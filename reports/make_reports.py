@@ -1,8 +1,10 @@
 """Make the checked-in reports: python reports/make_reports.py [--only NAME ...] [--results DIR]
 
 Imports the test captures (tests/capture/data/*.trace, made by tests/capture/make_captures.py) into
-reports/captures/ (archsim import), runs every sweep of reports/sweeps/ (archsim sweep, resumable:
-results under --results, default out/sweeps/) and writes its report into reports/<name>/
+reports/captures/ (archsim import), runs every sweep of reports/sweeps/ and of CONFIG_SWEEPS
+(configs/sweeps/texture-antialiasing.toml, whose report opens with its own findings: mipmapping
+against supersampling) (archsim sweep, resumable: results under --results, default out/sweeps/)
+and writes its report into reports/<name>/
 (index.html, report.md, the PNGs), writes the one-run reports of RUNS into reports/<name>/, then
 the calibration of the configs against the paper's figures (reports/calibration.md, with its size
 study's plot), and, with --only sensitivity, the sensitivity study (reports/sensitivity/, about 15
@@ -16,12 +18,15 @@ sensitivity study gives it. Rerunning computes only what changed. The same by ha
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 CAPTURES = ("antialias", "depth_of_field", "lighting", "motion_blur")
 RUNS = {"run-antialias-vgx": ("configs/vgx.toml", "traces/captured/antialias.jsonl")}  # name -> config, trace
+# sweeps kept beside the configs, each with its report's own findings: name -> (sweep file, lead blocks' module)
+CONFIG_SWEEPS = {"texture-antialiasing": ("configs/sweeps/texture-antialiasing.toml", "archsim.analysis.texture_comparison")}
 
 
 def import_captures() -> None:
@@ -81,7 +86,9 @@ def main(argv=None) -> int:
     p.add_argument("--results", default=str(ROOT / "out" / "sweeps"), help="where the sweeps' results go")
     args = p.parse_args(argv)
     import_captures()
-    for spec in sorted((ROOT / "reports" / "sweeps").glob("*.toml")):
+    sweeps = [(spec, None) for spec in sorted((ROOT / "reports" / "sweeps").glob("*.toml"))]
+    sweeps += [(ROOT / path, importlib.import_module(module).lead_blocks) for path, module in CONFIG_SWEEPS.values()]
+    for spec, lead in sweeps:
         if args.only is not None and spec.stem not in args.only:
             continue
         results = Path(args.results) / spec.stem
@@ -89,7 +96,8 @@ def main(argv=None) -> int:
         if summary.failed:
             print(f"{spec.stem}: {len(summary.failed)} points failed (see {results}/points/*/error.txt)", file=sys.stderr)
             return 1
-        out = report(results, ROOT / "reports" / spec.stem, references=lambda pt: reference_of(pt.technique, pt.options))
+        out = report(results, ROOT / "reports" / spec.stem, references=lambda pt: reference_of(pt.technique, pt.options),
+                     lead=lead)
         if spec.stem.startswith("throughput-"):
             headline(results, out / "report.md")
         print(f"{spec.stem}: {out / 'report.md'}")

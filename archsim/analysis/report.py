@@ -675,11 +675,12 @@ def _table(points: list[Point]) -> tuple[list[str], list[list[str]]]:
     return head, rows
 
 
-def report(folder, out=None, references=None) -> Path:
+def report(folder, out=None, references=None, lead=None) -> Path:
     """Write OUT (default DIR/report)/index.html, report.md and the PNGs; returns OUT.
 
     references: a function Point -> Reference or None (the ground truth of its scene), for the error
-    maps of the image strips; None leaves them out."""
+    maps of the image strips; None leaves them out. lead: a function of the points giving blocks (as
+    write_page takes them) of a sweep's own findings, put right after the headline."""
     from archsim.analysis.run_report import bandwidth_row, run_sections, same_timeline, timeline_data
     from archsim.tools.stats import load_stats
 
@@ -708,7 +709,7 @@ def report(folder, out=None, references=None) -> Path:
                                                        "slope (95% CI)", "theory", "where it disagrees"], rows,
                        f"Edge-pixel RMSE against samples, least squares in log-log through {MIN_FIT_POINTS} or more "
                        f"points, with the 95% confidence interval of the slope; {THEORY_NOTE}."))
-    blocks.insert(0, headline_block(headline_rows(points, slopes)))
+    blocks[:0] = [headline_block(headline_rows(points, slopes)), *(lead(points) if lead else [])]
     head, rows = _table(points)
     blocks.append(("table", "Points", head, rows, ""))
     bandwidth = []

@@ -15,7 +15,7 @@ x = l + (r - l) px / size, y = b + (t - b) py / size (the generator's frustum, n
 floor y = -EYE_HEIGHT at eye distance q = EYE_HEIGHT / -y (y < 0), the point (x q, -EYE_HEIGHT, -q);
 where q lies in [FLOOR_NEAR, FLOOR_FAR] and |x q| <= FLOOR_HALF the floor's texture coordinates are
 (x q / TILE, q / TILE) and its colour the texel that GL's nearest filter picks at them with wrap
-repeat (texel floor(s * 64) mod 64, row floor(t * 64) mod 64 of textures.checker), divided by 255;
+repeat (texel floor(s n) mod n, row floor(t n) mod n of the n x n textures.checker), divided by 255;
 elsewhere the sky (the clear colour). The floor is a plane and the texture is exact: the only
 approximation is the integral over the pixel, by sampling.
 

@@ -1,6 +1,7 @@
 """Texture antialiasing two ways (archsim/generators/texture_antialias.py), its reference
 (archsim/analysis/texture_reference.py) and its sweep file (configs/sweeps/texture-antialiasing.toml)."""
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -96,3 +97,36 @@ def test_the_sweep_file_loads():
     got = {(p.options["filter"], p.options["samples"]) for p in s.points}
     assert ("linear_mipmap_linear", 1) in got and {("nearest", n) for n in (1, 4, 16, 64)} <= got
     assert all(p.options["size"] == 128 for p in s.points)
+
+
+def _point(filter, samples, seconds, rmse):
+    from archsim.analysis.report import Point
+
+    return Point(f"k{filter}{samples}", "configs/vgx.toml", [], "texture-antialias",
+                 {"filter": filter, "samples": samples, "size": 128}, {"timing.seconds": seconds}, {},
+                 {"rmse": rmse, "edge_rmse": 2 * rmse, "edge_pixels": 100, "max_error": 90.0,
+                  "reference": {"error_bound": 0.2}}, [Path("frame-0000.png")], {})
+
+
+def test_the_comparison_is_computed_from_the_points():
+    from archsim.analysis import texture_comparison as C
+
+    pts = [_point("linear_mipmap_linear", 1, 0.001, 16.0), _point("linear_mipmap_linear", 4, 0.004, 8.0)]
+    pts += [_point("nearest", n, 0.001 * n, e) for n, e in ((1, 32.0), (4, 20.0), (16, 8.0), (64, 4.0))]
+    assert [C.method_of(p) for p in pts] == ["mipmapping", "both"] + ["supersampling"] * 4
+    rows = dict(C.findings(pts))
+    assert rows["mipmapping, one pass"].startswith("1 ms a frame; 16.00 levels rms (32.00 at the 100 pixels")
+    # 16 levels lies between 20 (4 passes) and 8 (16): log-interpolated, 4 * 4**(ln(20/16) / ln(20/8))
+    n = 4 * 4 ** (math.log(20 / 16) / math.log(20 / 8))
+    assert rows["supersampling passes for mipmapping's error"].startswith(f"about {n:.1f} passes")
+    assert rows["error at the most passes"].startswith("64 nearest passes: 4.00 rms, 4.0x under mipmapping's for 64.0x")
+    assert rows["the reference's own error"].startswith("0.20 levels rms")
+    fig, caption = C.figure(pts)
+    assert len(fig.axes) == 2 and "vgx.toml at 128x128" in caption
+    # error panel: mipmapping's one point, its dotted level across, supersampling's 4, both's 1
+    assert [len(line.get_xdata()) for line in fig.axes[1].lines] == [1, 2, 4, 1]
+    blocks = C.lead_blocks(pts)
+    assert [b[0] for b in blocks] == ["table", "figures"]
+    never = [_point("linear_mipmap_linear", 1, 0.001, 2.0)] + pts[2:]
+    assert dict(C.findings(never))["supersampling passes for mipmapping's error"] == \
+        "not reached by 64 passes (4.00 rms)"
