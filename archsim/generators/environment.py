@@ -78,7 +78,7 @@ class EnvironmentOptions(O.Common):
                              "window widths at its depth; 0: static")
     aperture: float = O.option(0.06, "eye units", "lens radius (disc) or half width (square); 0: a pinhole", min=0)
     focal_distance: float = O.option(6.0, "eye units", "eye distance of the plane in focus; the moving sphere's "
-                                     "centre is at 6, the static sphere's at 11, the floor from 1 to 50", above=0)
+                                     "centre is at 6, the static sphere's at 11, the floor from 3 (the bottom of the view) to 50", above=0)
     lens: str = lens_option()
     subpixel_pattern: str = own_pattern("sub-pixel offsets", "seed")
     lens_pattern: str = own_pattern("lens points", "seed + 1")
