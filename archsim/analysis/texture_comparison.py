@@ -89,6 +89,11 @@ def findings(points: list[Point]) -> list[list[str]]:
             rows.append(["error at the most passes", f"{best.samples} nearest passes: {best.error['rmse']:.2f} rms, "
                          f"{mip.error['rmse'] / best.error['rmse']:.1f}x under mipmapping's for "
                          f"{best.seconds / mip.seconds:.1f}x its frame time"])
+    if m["mipmapping"] and m["both"]:
+        mip, top = m["mipmapping"][0], m["both"][-1]
+        rows.append(["mipmapped passes accumulated", f"{top.samples} passes: {top.error['rmse']:.2f} rms, "
+                     f"{'above' if top.error['rmse'] > mip.error['rmse'] else 'below'} the one mipmapped pass's "
+                     f"{mip.error['rmse']:.2f}"])
     bounds = [p.error.get("reference", {}).get("error_bound") for ps in m.values() for p in ps]
     bounds = [b for b in bounds if b is not None]
     if bounds:
@@ -133,11 +138,20 @@ def figure(points: list[Point]):
                  "RMS error over every pixel and RGB component against the float64 box-filtered floor.")
 
 
+NOTE = ("Computed from the sweep's points (archsim/analysis/texture_comparison.py). Supersampling's error falls "
+        "with the passes toward the box-filtered floor that the reference is; mipmapping's is mostly bias, which "
+        "more passes do not remove: its level of detail takes the larger of the texture's derivatives "
+        "(archsim/units/texture.py, the bound OpenGL allows), so the floor, minified far more along its depth "
+        "than across, is blurred across as much as along, and magnified checks near the eye are softened by "
+        "the linear filter. Accumulating jittered mipmapped passes adds a pixel-wide box filter on top of that "
+        "blur (the 'mipmapped passes accumulated' row). Frame times are the model's, with the image engines' "
+        "texture costs of configs/vgx.toml.")
+
+
 def lead_blocks(points: list[Point]) -> list:
     """The blocks report() puts after its headline: the findings table and the figure."""
     rows = findings(points)
     if not rows:
         return []
-    return [("table", "Mipmapping against supersampling", ["finding", "measured"], rows,
-             "Computed from the sweep's points (archsim/analysis/texture_comparison.py)."),
+    return [("table", "Mipmapping against supersampling", ["finding", "measured"], rows, NOTE),
             ("figures", "Mipmapping against supersampling: frame time and error against passes", [figure(points)])]

@@ -243,14 +243,20 @@ def with_option(options: dict | None, key: str, value) -> dict:
     return dict(options or {}) if value is None else {**(options or {}), key: value}
 
 
-def begin_trace(w: TraceWriter, scene: S.Scene, size: int) -> None:
-    """State common to every pass: viewport, identity modelview, flat shading, depth test, clears."""
+def begin_view(w: TraceWriter, frustum, size: int, shade: str = "flat") -> None:
+    """The view every technique starts with: viewport size x size, projection window(frustum), identity
+    modelview (the current matrix mode), shade model."""
     w.cmd("viewport", 0, 0, size, size)
     w.cmd("matrix_mode", "projection")
-    w.cmd("window", *scene.frustum)
+    w.cmd("window", *frustum)
     w.cmd("matrix_mode", "modelview")
     w.cmd("load_identity")
-    w.cmd("shade_model", "flat")
+    w.cmd("shade_model", shade)
+
+
+def begin_trace(w: TraceWriter, scene: S.Scene, size: int) -> None:
+    """State common to every pass: viewport, identity modelview, flat shading, depth test, clears."""
+    begin_view(w, scene.frustum, size)
     w.cmd("enable" if scene.depth_test else "disable", "depth_test")
     w.cmd("clear_color", *scene.clear_color)
     w.cmd("clear_depth", 1.0)

@@ -46,7 +46,7 @@ import numpy as np
 from archsim.generators import options as O
 from archsim.generators import textures as TX
 from archsim.generators.all_at_once import own_pattern, pass_samples
-from archsim.generators.antialias import accum_config, equal_weights, write_passes
+from archsim.generators.antialias import accum_config, begin_view, equal_weights, write_passes
 from archsim.generators.depth_of_field import circle_of_confusion, lens_map, lens_option, lens_pass
 from archsim.core.trace import TraceWriter
 
@@ -58,7 +58,7 @@ TILE = 4.0  # eye units of floor per texture tile (8 checks: a check is half an 
 FLOOR_TEXTURE = dict(size=128, checks=8, dark=(60, 75, 110), light=(225, 215, 190))
 SPHERE_RADIUS = 0.8
 SPHERE_Z = -6.0  # the moving sphere's centre: x = 0 at time 0, resting on the floor
-STATIC_SPHERE = (-1.5, FLOOR_Y + 0.5, -11.0, 0.5)  # centre x, y, z and radius of the static one
+STATIC_SPHERE = (-1.9, FLOOR_Y + 0.7, -10.0, 0.7)  # centre x, y, z and radius of the static one
 SPHERE_SLICES, SPHERE_STACKS = 32, 16
 ENV_SIZE = 128
 LIGHT_DIRECTION = (-0.5, 0.8, 0.4)  # towards the light (a directional light, w = 0)
@@ -74,11 +74,11 @@ class EnvironmentOptions(O.Common):
 
     samples: int = O.passes(24, "passes, each with its own time, lens point and sub-pixel offset (Figure 12: 24)")
     seed: int = O.seed("seed of the sub-pixel pattern; the lens pattern's is seed + 1")
-    travel: float = O.option(0.2, "window widths", "how far the mirrored sphere moves while the shutter is open, "
+    travel: float = O.option(0.15, "window widths", "how far the mirrored sphere moves while the shutter is open, "
                              "window widths at its depth; 0: static")
     aperture: float = O.option(0.06, "eye units", "lens radius (disc) or half width (square); 0: a pinhole", min=0)
     focal_distance: float = O.option(6.0, "eye units", "eye distance of the plane in focus; the moving sphere's "
-                                     "centre is at 6, the static sphere's at 11, the floor from 3 (the bottom of the view) to 50", above=0)
+                                     "centre is at 6, the static sphere's at 10, the floor from 3 (the bottom of the view) to 50", above=0)
     lens: str = lens_option()
     subpixel_pattern: str = own_pattern("sub-pixel offsets", "seed")
     lens_pattern: str = own_pattern("lens points", "seed + 1")
@@ -124,12 +124,7 @@ def window_width_at(depth: float) -> float:
 
 def _begin(w: TraceWriter, size: int) -> None:
     """State every pass shares: viewport, lighting, both textures loaded, texgen for the spheres."""
-    w.cmd("viewport", 0, 0, size, size)
-    w.cmd("matrix_mode", "projection")
-    w.cmd("window", *FRUSTUM)
-    w.cmd("matrix_mode", "modelview")
-    w.cmd("load_identity")
-    w.cmd("shade_model", "smooth")
+    begin_view(w, FRUSTUM, size, "smooth")
     w.cmd("enable", "depth_test")
     w.cmd("clear_color", *TX.SKY_HORIZON, 1.0)
     w.cmd("clear_depth", 1.0)

@@ -77,7 +77,7 @@ import numpy as np
 from archsim.generators import GeneratorError, check_positive, lookup
 from archsim.generators import options as O
 from archsim.generators import patterns as P
-from archsim.generators.antialias import accum_config, equal_weights, with_option, write_passes
+from archsim.generators.antialias import accum_config, begin_view, equal_weights, with_option, write_passes
 from archsim.generators.depth_of_field import concentric_disc
 from archsim.core.trace import TraceWriter
 
@@ -209,12 +209,7 @@ def _material(w: TraceWriter, colour) -> None:
 
 
 def _begin(w: TraceWriter, size: int) -> None:
-    w.cmd("viewport", 0, 0, size, size)
-    w.cmd("matrix_mode", "projection")
-    w.cmd("window", *FRUSTUM)
-    w.cmd("matrix_mode", "modelview")
-    w.cmd("load_identity")
-    w.cmd("shade_model", "smooth")
+    begin_view(w, FRUSTUM, size, "smooth")
     w.cmd("clear_color", *CLEAR_COLOUR)
     w.cmd("clear_depth", 1.0)
     w.cmd("clear_stencil", 0)

@@ -60,9 +60,9 @@ def _unit(v) -> np.ndarray:
 
 
 FEATURES = (
-    (_unit((-0.55, 0.60, 0.58)), 0.16, np.array([1.00, 0.95, 0.70])),  # the sun: upper left, towards the viewer
-    (_unit((0.80, 0.12, 0.59)), 0.12, np.array([1.00, 0.15, 0.10])),  # a red lamp, right, just above the horizon
-    (_unit((0.30, -0.35, 0.89)), 0.14, np.array([0.10, 0.95, 0.90])),  # a cyan lamp on the ground, lower right
+    (_unit((-0.55, 0.60, 0.58)), 0.30, np.array([1.00, 0.95, 0.70])),  # the sun: upper left, towards the viewer
+    (_unit((0.80, 0.15, 0.59)), 0.22, np.array([1.00, 0.15, 0.10])),  # a red lamp, right, just above the horizon
+    (_unit((0.20, -0.40, 0.89)), 0.25, np.array([0.10, 0.95, 0.90])),  # a cyan lamp on the ground, lower right
 )
 
 

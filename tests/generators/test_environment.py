@@ -6,22 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from archsim.core.config import load_config
 from archsim.core.trace import read_trace
 from archsim.generators import GeneratorError
 from archsim.generators import environment as E
 from archsim.generators import textures as TX
-from archsim.machine import Machine
+from tests.generators.render import one_frame
 
 ROOT = Path(__file__).resolve().parents[2]
-VGX = load_config(ROOT / "configs" / "vgx.toml")
 
-
-def _image(path):
-    frames = []
-    Machine(VGX, read_trace(path)).run(lambda i, rgba: frames.append(rgba.copy()))
-    assert len(frames) == 1
-    return frames[0]
 
 
 def test_trace_reads_back_is_deterministic_and_weights_sum_to_one(tmp_path):
@@ -60,7 +52,7 @@ def test_the_image_is_textured(tmp_path):
     text = (tmp_path / "a.jsonl").read_text()
     assert text.count('["enable","texture_2d"]') == 1
     (tmp_path / "off.jsonl").write_text(text.replace('["enable","texture_2d"]', '["disable","texture_2d"]'))
-    on, off = _image(tmp_path / "a.jsonl")[..., :3], _image(tmp_path / "off.jsonl")[..., :3]
+    on, off = one_frame(tmp_path / "a.jsonl")[..., :3], one_frame(tmp_path / "off.jsonl")[..., :3]
     differ = np.any(on != off, axis=2)
     assert differ[:12].mean() > 0.5  # the floor, bottom rows: checks against plain lit white
     assert differ[12:20, 12:20].mean() > 0.5  # the moving sphere, in the middle

@@ -11,22 +11,14 @@ from archsim.analysis.metrics import errors
 from archsim.analysis.reference import reference_of
 from archsim.analysis.sweep import load_sweep
 from archsim.analysis import texture_reference as TR
-from archsim.core.config import load_config
 from archsim.core.trace import read_trace
 from archsim.generators import GeneratorError
 from archsim.generators import texture_antialias as TA
-from archsim.machine import Machine
+from tests.generators.render import one_frame
 
 ROOT = Path(__file__).resolve().parents[2]
-VGX = load_config(ROOT / "configs" / "vgx.toml")
 SIZE = 32
 
-
-def _image(path):
-    frames = []
-    Machine(VGX, read_trace(path)).run(lambda i, rgba: frames.append(rgba.copy()))
-    assert len(frames) == 1
-    return frames[0]
 
 
 def test_trace_reads_back_is_deterministic_and_weights_sum_to_one(tmp_path):
@@ -65,12 +57,12 @@ def test_texturing_is_used_and_both_methods_beat_one_nearest_pass(tmp_path):
                                size=SIZE)
     text = (tmp_path / "n1.jsonl").read_text()
     (tmp_path / "off.jsonl").write_text(text.replace('["enable","texture_2d"]', '["disable","texture_2d"]'))
-    n1, off = _image(tmp_path / "n1.jsonl"), _image(tmp_path / "off.jsonl")
+    n1, off = one_frame(tmp_path / "n1.jsonl"), one_frame(tmp_path / "off.jsonl")
     assert np.any(n1[:16] != off[:16], axis=2).mean() > 0.5  # the floor's lower half
     ref = reference_of("texture-antialias", {"size": SIZE})
     e1 = errors(n1, ref)["rmse"]
-    e16 = errors(_image(tmp_path / "n16.jsonl"), ref)["rmse"]
-    em = errors(_image(tmp_path / "m1.jsonl"), ref)["rmse"]
+    e16 = errors(one_frame(tmp_path / "n16.jsonl"), ref)["rmse"]
+    em = errors(one_frame(tmp_path / "m1.jsonl"), ref)["rmse"]
     assert e16 < 0.6 * e1 and em < e1
     assert ref.error_bound < 0.1 * e16
 
