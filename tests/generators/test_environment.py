@@ -40,10 +40,13 @@ def test_trace_reads_back_is_deterministic_and_weights_sum_to_one(tmp_path):
 
 
 def test_the_default_is_figure_12s_24_passes(tmp_path):
-    m = E.write_environment(tmp_path / "a.jsonl", size=32)
-    assert m["samples"] == 24 and m["weights"] == [1.0] * 24 and m["return_scale"] == 1.0 / 24
-    assert m["circle_of_confusion_px"]["moving sphere"] == 0.0  # in focus
-    assert m["circle_of_confusion_px"]["static sphere"] > 0.5 and m["circle_of_confusion_px"]["floor far"] > 0.5
+    m = E.write_environment(tmp_path / "a.jsonl")
+    assert m["samples"] == 24 and m["size"] == 256 and m["weights"] == [1.0] * 24 and m["return_scale"] == 1.0 / 24
+    coc = m["circle_of_confusion_px"]
+    assert coc["moving sphere"] == 0.0  # in focus
+    # 2 aperture n |1/f - 1/z| size / (r - l): the static sphere at 10 and the far floor blur by pixels
+    assert coc["static sphere"] == pytest.approx(2 * 0.06 * (1 / 6 - 1 / 10) * 256 / 0.8) and coc["static sphere"] > 2
+    assert coc["floor far"] > 5
 
 
 def test_the_image_is_textured(tmp_path):
@@ -114,11 +117,14 @@ def test_the_environment_is_what_its_docstring_says():
     # the sky is blue above pale, the ground brown (red > green > blue) and darker downward
     assert np.all(img[sky][:, 2] >= img[sky][:, 0]) and np.all(img[ground][:, 0] > img[ground][:, 1])
     assert np.all(img[ground][:, 1] > img[ground][:, 2])
+    # exactly the stated blends: sky SKY_HORIZON to SKY_ZENITH as sqrt(y), ground GROUND_NEAR to GROUND_NADIR in -y
+    u = np.sqrt(y[sky])[:, None]
+    assert np.array_equal(img[sky], np.rint(255 * (TX.SKY_HORIZON * (1 - u) + TX.SKY_ZENITH * u)).astype(np.uint8))
+    g = -y[ground][:, None]
+    assert np.array_equal(img[ground], np.rint(255 * (TX.GROUND_NEAR * (1 - g) + TX.GROUND_NADIR * g)).astype(np.uint8))
     up, down = np.argmax(np.where(sky, y, -2)), np.argmin(np.where(ground, y, 2))
-    assert np.allclose(img.reshape(-1, 3)[up] / 255, TX.SKY_ZENITH, atol=0.08)
-    assert np.allclose(img.reshape(-1, 3)[down] / 255, TX.GROUND_NADIR, atol=0.08)
-    near = plain & (np.abs(y) < 0.02) & (y > 0)
-    assert np.allclose(img[near].mean(axis=0) / 255, TX.SKY_HORIZON, atol=0.03)
+    assert np.allclose(img.reshape(-1, 3)[up] / 255, TX.SKY_ZENITH, atol=0.08)  # overhead: deep blue
+    assert np.allclose(img.reshape(-1, 3)[down] / 255, TX.GROUND_NADIR, atol=0.08)  # underfoot: dark brown
     # each feature is a disc of its own colour where a mirrored sphere shows its direction
     for direction, radius, colour in TX.FEATURES:
         s, t = _sphere_map_st(direction)
