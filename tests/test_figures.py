@@ -53,7 +53,8 @@ def test_shipped_fig_files_are_exactly_what_make_figures_writes(regenerated):
 
 
 def test_the_listed_traces_cover_the_figures_asked_for():
-    assert {"fig2-point-sampled", "fig3-3x3", "fig3-23-relaxation", "fig7-motion-23", "fig9-dof-23"} <= set(NAMES)
+    assert {"fig2-point-sampled", "fig3-3x3", "fig3-23-relaxation", "fig7-motion-23", "fig9-dof-23",
+            "fig12-environment-24"} <= set(NAMES)
     assert {f"fig6-checkerboard-{n}-{f}" for n in (1, 4, 16, 64) for f in ("box", "gaussian")} <= set(NAMES)
 
 

@@ -290,7 +290,7 @@ def readme(results: dict, patterns: dict) -> str:
         "  colour; the floor's procedural checker texture is mipmapped (linear_mipmap_linear). Each of the",
         "  24 passes has its own time (equal steps), lens point (relaxation, seed 1, disc of radius 0.06)",
         "  and sub-pixel offset (relaxation, seed 0), each pattern in an order of its own, as Figure 11's;",
-        "  weight 1, return 1/24. Texture timing (`image_engine.texture_cycles`) is the lead's calibration.",
+        "  weight 1, return 1/24. Texture timing is configs/vgx.toml's image-engine texture costs.",
         "",
     ])
 

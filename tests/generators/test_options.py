@@ -135,9 +135,11 @@ def test_one_flag_has_one_type_and_every_technique_its_own_default():
     for key, entries in all_options().items():
         assert len({(d.type, O.flag(d)) for _, d in entries}) == 1, key
     samples = {t.name: d.default for t, d in all_options()["samples"]}
-    assert samples == {"antialias": 16, "depth-of-field": 23, "soft-shadows": 23, "all-at-once": 66}
+    assert samples == {"antialias": 16, "depth-of-field": 23, "soft-shadows": 23, "all-at-once": 66, "environment": 24,
+                       "texture-antialias": 16}
     patterns = {t.name: d.default for t, d in all_options()["pattern"]}
-    assert patterns == {"antialias": None, "depth-of-field": "relaxation", "soft-shadows": "relaxation"}
+    assert patterns == {"antialias": None, "depth-of-field": "relaxation", "soft-shadows": "relaxation",
+                        "texture-antialias": "jittered"}
     # Common's options are the same declaration in every technique
     for key in O.declarations(O.Common):
         assert len({d for _, d in all_options()[key]}) == 1 and len(all_options()[key]) == len(TECHNIQUES)
