@@ -73,7 +73,7 @@ def test_figure4_patterns_load():
         assert p.shape == (n, 2) and np.all(np.abs(p) <= 0.5)
 
 
-@pytest.mark.parametrize("name", ["fig2-point-sampled", "fig7-motion-23"])
+@pytest.mark.parametrize("name", ["fig2-point-sampled", "fig7-motion-23", "fig12-environment-24"])
 def test_a_small_trace_runs_on_the_vgx_and_gives_the_shipped_image(name):
     frames = []
     Machine(load_config(ROOT / "configs" / "vgx.toml"), read_trace(TRACES / f"{name}.jsonl")).run(
