@@ -1,8 +1,10 @@
 """Make the checked-in reports: python reports/make_reports.py [--only NAME ...] [--results DIR]
 
 Imports the test captures (tests/capture/data/*.trace, made by tests/capture/make_captures.py) into
-reports/captures/ (archsim import), runs every sweep of reports/sweeps/ (archsim sweep, resumable:
-results under --results, default out/sweeps/) and writes its report into reports/<name>/
+reports/captures/ (archsim import), runs every sweep of reports/sweeps/ and of CONFIG_SWEEPS
+(configs/sweeps/texture-antialiasing.toml, whose report opens with its own findings: mipmapping
+against supersampling) (archsim sweep, resumable: results under --results, default out/sweeps/) and
+writes its report into reports/<name>/
 (index.html, report.md, the PNGs); a folder of sweeps, reports/sweeps/<name>/*.toml, is one report over
 all of them (reports/multisample-vs-accumulation/: the methods on three scenes, each scene its own
 sweep because each is its own technique; results under --results/<name>/<sweep>/). Then it writes
@@ -21,12 +23,15 @@ sensitivity study gives it. Rerunning computes only what changed. The same by ha
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 CAPTURES = ("antialias", "depth_of_field", "lighting", "motion_blur")
 RUNS = {"run-antialias-vgx": ("configs/vgx.toml", "traces/captured/antialias.jsonl")}  # name -> config, trace
+# sweeps kept beside the configs, each with its report's own findings: name -> (sweep file, lead blocks' module)
+CONFIG_SWEEPS = {"texture-antialiasing": ("configs/sweeps/texture-antialiasing.toml", "archsim.analysis.texture_comparison")}
 
 
 def import_captures() -> None:
@@ -87,7 +92,9 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     import_captures()
     sweeps = ROOT / "reports" / "sweeps"
-    for spec in sorted([*sweeps.glob("*.toml"), *(d for d in sweeps.iterdir() if d.is_dir())]):
+    specs = sorted([*sweeps.glob("*.toml"), *(d for d in sweeps.iterdir() if d.is_dir())])
+    specs += [ROOT / path for path, _ in CONFIG_SWEEPS.values()]
+    for spec in specs:
         if args.only is not None and spec.stem not in args.only:
             continue
         name = spec.stem if spec.is_file() else spec.name
@@ -98,8 +105,10 @@ def main(argv=None) -> int:
             if summary.failed:
                 print(f"{f.stem}: {len(summary.failed)} points failed (see {results}/points/*/error.txt)", file=sys.stderr)
                 return 1
+        lead = importlib.import_module(CONFIG_SWEEPS[name][1]).lead_blocks if name in CONFIG_SWEEPS else None
         out = report(folders if spec.is_dir() else folders[0], ROOT / "reports" / name,
-                     references=lambda pt: reference_of(pt.technique, pt.options), name=name if spec.is_dir() else None)
+                     references=lambda pt: reference_of(pt.technique, pt.options), name=name if spec.is_dir() else None,
+                     lead=lead)
         if name.startswith("throughput-"):
             headline(folders[0], out / "report.md")
         print(f"{name}: {out / 'report.md'}")

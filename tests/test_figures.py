@@ -53,7 +53,8 @@ def test_shipped_fig_files_are_exactly_what_make_figures_writes(regenerated):
 
 
 def test_the_listed_traces_cover_the_figures_asked_for():
-    assert {"fig2-point-sampled", "fig3-3x3", "fig3-23-relaxation", "fig7-motion-23", "fig9-dof-23"} <= set(NAMES)
+    assert {"fig2-point-sampled", "fig3-3x3", "fig3-23-relaxation", "fig7-motion-23", "fig9-dof-23",
+            "fig12-environment-24"} <= set(NAMES)
     assert {f"fig6-checkerboard-{n}-{f}" for n in (1, 4, 16, 64) for f in ("box", "gaussian")} <= set(NAMES)
 
 
@@ -72,7 +73,7 @@ def test_figure4_patterns_load():
         assert p.shape == (n, 2) and np.all(np.abs(p) <= 0.5)
 
 
-@pytest.mark.parametrize("name", ["fig2-point-sampled", "fig7-motion-23"])
+@pytest.mark.parametrize("name", ["fig2-point-sampled", "fig7-motion-23", "fig12-environment-24"])
 def test_a_small_trace_runs_on_the_vgx_and_gives_the_shipped_image(name):
     frames = []
     Machine(load_config(ROOT / "configs" / "vgx.toml"), read_trace(TRACES / f"{name}.jsonl")).run(

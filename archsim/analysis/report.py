@@ -1066,14 +1066,15 @@ def _table(points: list[Point]) -> tuple[list[str], list[list[str]]]:
     return head, rows
 
 
-def report(folder, out=None, references=None, name: str | None = None) -> Path:
+def report(folder, out=None, references=None, name: str | None = None, lead=None) -> Path:
     """Write OUT (default DIR/report)/index.html, report.md and the PNGs; returns OUT.
 
     folder: a sweep's results folder, or several (a list): one page over all their points (sweeps of
     different techniques compared, as the methods of reports/multisample-vs-accumulation/ are on three
     scenes), named `name` (default the sweeps' names joined), OUT defaulting to the first's report.
     references: a function Point -> Reference or None (the ground truth of its scene), for the error
-    maps of the image strips; None leaves them out."""
+    maps of the image strips; None leaves them out. lead: a function of the points giving blocks (as
+    write_page takes them) of a sweep's own findings, put right after the headline."""
     from archsim.analysis.run_report import bandwidth_row, run_sections, same_timeline, timeline_data
     from archsim.tools.stats import load_stats
 
@@ -1115,7 +1116,7 @@ def report(folder, out=None, references=None, name: str | None = None) -> Path:
         method_rows, method_section = method_blocks(points, stats)
         headline += method_rows
         blocks = blocks[:2] + method_section + blocks[2:]
-    blocks.insert(0, headline_block(headline))
+    blocks[:0] = [headline_block(headline), *(lead(points) if lead else [])]
     head, rows = _table(points)
     blocks.append(("table", "Points", head, rows, ""))
     bandwidth = []
