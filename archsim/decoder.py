@@ -579,7 +579,7 @@ def _tex_image(d: Decoder, cmd):
 def _generate_mipmap(d: Decoder, cmd):
     obj = _bound(d)
     if 0 not in obj.images:
-        raise ValueError("generate_mipmap: the bound texture has no level 0 image")
+        raise ValueError("the bound texture has no level 0 image to make its mipmaps from")
     fmt, image = obj.images[0]
     # the levels of the expanded RGBA image, each brought back to the format's components (the box
     # filter works on each component alone)

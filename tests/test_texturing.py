@@ -228,3 +228,8 @@ def test_a_texture_sampling_that_does_not_match_the_interpolation_is_refused_whe
                                          r"raster.interpolation = 'fixed'"):
         Machine(config, make_trace((8, 8), [["clear", ["color"]], ["enable", "texture_2d"], ["swap"]]))
     Machine(config, make_trace((8, 8), [["clear", ["color"]], ["swap"]]))  # untextured: runs
+
+
+def test_generate_mipmap_without_a_base_image_names_its_line():
+    with pytest.raises(TraceError, match=r"^<generated>:3: generate_mipmap: the bound texture has no level 0 image"):
+        Machine(VGX, make_trace((8, 8), [["bind_texture", 2], ["generate_mipmap"], ["swap"]])).run(lambda i, r: None)
