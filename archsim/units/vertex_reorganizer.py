@@ -47,10 +47,44 @@ class ReorganizerWork(WorkRecord):
     culled: int = counter("triangles", "triangles removed by face culling")
 
 
+# Mesa 22.3's llvmpipe (configs/gl-mesa.toml) decomposes a primitive into triangles in one of four
+# ways, by the path its draw module sends a vertex segment down (llvmpipe_decomposition picks it).
+# Corners are in the order llvmpipe sets them up (which its clipper's fan and its planes depend on),
+# and the provoking vertex is the last corner (GL's last-vertex convention: the draw module's
+# last_vertex_last, lp_setup's !flatshade_first) but in "vbuf_arrays", which is for smooth shading
+# only. Per primitive, the two triangles of quad q as
+# patterns over its vertices (quads: 4q + (0..3); quad_strip: 2q + (0..3)), in the order drawn:
+# - "pipeline": a segment with a vertex outside the view volume goes through the draw module's
+#   pipeline (draw_pt_fetch_shade_pipeline_llvm.c llvm_pipeline_generic: clipped -> draw_pipeline_run),
+#   which decomposes by draw_decompose_tmp.h (last_vertex_last, quads_flatshade_last false).
+# - "vbuf_arrays", "vbuf_arrays_flat": the rest of a draw_arrays or begin/end call goes straight to
+#   lp_setup_vbuf.c lp_setup_draw_arrays; its quads, smooth (!uses_constant_interp), go through rect(),
+#   which falls back to the triangles (0, 1, 2), (0, 2, 3) (never an axis-aligned rectangle here: the
+#   linear rasterizer is off with this config's state); flat, it sets up (0, 1, 3), (1, 2, 3).
+# - "vbuf_elements": the rest of a draw_elements call (lp_setup_draw_elements).
+# Triangles, strips and fans are GL's order in all four; a polygon is the fan (k+1, k+2, 0) in all
+# four. Measured against the installed Mesa: each primitive rendered equals, pixel for pixel, the
+# GL_TRIANGLES list of these corners, where GL's order differs (tests/test_mesa_oracle.py
+# test_gl_mesa_config_decomposes_primitives_as_llvmpipe).
+_LLVMPIPE_QUADS = {
+    "pipeline": {"quads": ((0, 1, 3), (1, 2, 3)), "quad_strip": ((2, 0, 3), (0, 1, 3))},
+    "vbuf_arrays": {"quads": ((0, 1, 2), (0, 2, 3)), "quad_strip": ((0, 1, 3), (2, 0, 3))},
+    "vbuf_arrays_flat": {"quads": ((0, 1, 3), (1, 2, 3)), "quad_strip": ((0, 1, 3), (2, 0, 3))},
+    "vbuf_elements": {"quads": ((0, 1, 3), (1, 2, 3)), "quad_strip": ((0, 1, 3), (2, 0, 3))},
+}
+DECOMPOSITIONS = ("gl", *_LLVMPIPE_QUADS)
+
+
 @functools.lru_cache(maxsize=256)
-def assemble(primitive: str, n: int) -> tuple[np.ndarray, np.ndarray, int]:
-    """Triangles (m, 3) of vertex indices, their provoking vertices (m,), and the ignored vertex count.
-    Cached (a program's draw calls repeat a few sizes), so the arrays are shared: read them only."""
+def assemble(primitive: str, n: int, decomposition: str = "gl") -> tuple[np.ndarray, np.ndarray, int]:
+    """Triangles (m, 3) of vertex indices, their provoking vertices (m,), and the ignored vertex count:
+    decomposition "gl" is the table of the module docstring, the others llvmpipe's (_LLVMPIPE_QUADS),
+    the same triangles of a primitive in another corner order (and a quad strip's two per quad in
+    the other order). Cached (a program's draw calls repeat a few sizes), so the arrays are shared:
+    read them only."""
+    if decomposition not in DECOMPOSITIONS:
+        raise ValueError(f"unknown decomposition {decomposition!r}; expected one of {DECOMPOSITIONS}")
+    llvmpipe = decomposition != "gl"
     if primitive == "triangles":
         m = n // 3
         base = 3 * np.arange(m)
@@ -66,19 +100,54 @@ def assemble(primitive: str, n: int) -> tuple[np.ndarray, np.ndarray, int]:
         m = max(n - 2, 0)
         k = np.arange(m)
         tris = np.stack([np.zeros(m, np.int64), k + 1, k + 2], axis=1)
-        provoking = k + 2 if primitive == "triangle_fan" else np.zeros(m, np.int64)
-        return tris, provoking, n if n < 3 else 0
-    if primitive == "quads":
-        q = 4 * np.arange(n // 4)
-        tris = np.stack([np.stack([q, q + 1, q + 2], 1), np.stack([q, q + 2, q + 3], 1)], axis=1).reshape(-1, 3)
-        return tris, np.repeat(q + 3, 2), n - 4 * (n // 4)
-    if primitive == "quad_strip":
-        nq = max((n - 2) // 2, 0)
-        q = 2 * np.arange(nq)
-        tris = np.stack([np.stack([q, q + 1, q + 3], 1), np.stack([q, q + 3, q + 2], 1)], axis=1).reshape(-1, 3)
-        used = 2 * nq + 2 if nq else 0
+        if primitive == "triangle_fan":
+            return tris, k + 2, n if n < 3 else 0
+        if llvmpipe:  # the first vertex last: it provokes
+            tris = tris[:, [1, 2, 0]]
+        return tris, np.zeros(m, np.int64), n if n < 3 else 0
+    if primitive in ("quads", "quad_strip"):
+        step = 4 if primitive == "quads" else 2
+        nq = n // 4 if primitive == "quads" else max((n - 2) // 2, 0)
+        used = (step * nq + (4 - step)) if nq else 0
+        gl = {"quads": ((0, 1, 2), (0, 2, 3)), "quad_strip": ((0, 1, 3), (0, 3, 2))}[primitive]
+        pattern = np.array(_LLVMPIPE_QUADS[decomposition][primitive] if llvmpipe else gl, np.int64)
+        q = step * np.arange(nq)
+        tris = (q[:, None, None] + pattern[None]).reshape(-1, 3)
         return tris, np.repeat(q + 3, 2), n - used
     raise ValueError(f"unknown primitive {primitive!r}")
+
+
+# The draw module's vertex segments (draw_pt_vsplit.c, draw_split_tmp.h): a draw_arrays or begin/end
+# call of up to 4096 vertices (the llvm middle end's max_vertices, vsplit's max_count_simple for linear
+# runs; measured: 1200 and 2400 vertices of quads go as one segment, 4400 as 4096 + 304) and a
+# draw_elements call of up to 1024 indices (vsplit SEGMENT_SIZE) is one segment, and the clipper runs
+# on a whole segment or none of it. Longer ones split into segments of this many vertices, whole quads
+# each (a quad strip's overlapping by 2). Only quads and quad strips need it: the other primitives
+# decompose the same way on every path.
+LLVMPIPE_SEGMENT = {False: 4096, True: 1024}  # by indexed
+
+
+def llvmpipe_assemble(primitive: str, n: int, indexed: bool, flat: bool,
+                      outside: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """assemble's answer for one draw call as llvmpipe decomposes it: each vertex segment
+    (LLVMPIPE_SEGMENT) with a triangle in `outside` (m,) (the call's triangles in assemble's order, any
+    corner outside the view volume: clipping.outcodes) by "pipeline", the others by its draw_arrays or
+    draw_elements path ("vbuf_arrays", flat "vbuf_arrays_flat", or "vbuf_elements"; _LLVMPIPE_QUADS).
+    Not modeled: Mesa's draw_elements of up to 1024 indices spanning no more rows than indices runs the
+    vertex shader, and tests for clipping, on every row from the least index to the greatest, used or
+    not; here only the rows the triangles use count."""
+    path = "vbuf_elements" if indexed else "vbuf_arrays_flat" if flat else "vbuf_arrays"
+    tris, provoking, ignored = assemble(primitive, n, path)
+    if primitive not in ("quads", "quad_strip") or not outside.any():
+        return tris, provoking, ignored
+    pipe = assemble(primitive, n, "pipeline")[0]
+    step = 4 if primitive == "quads" else 2
+    per_segment = (LLVMPIPE_SEGMENT[indexed] - 4) // step + 1  # whole quads: (seg_max - first) / incr + 1
+    quad_out = outside.reshape(-1, 2).any(axis=1)
+    segment = np.arange(len(quad_out)) // per_segment
+    clipped = np.zeros(int(segment[-1]) + 1, bool)
+    clipped[segment[quad_out]] = True
+    return np.where(np.repeat(clipped[segment], 2)[:, None], pipe, tris), provoking, ignored
 
 
 def signed_area2(X: np.ndarray, Y: np.ndarray) -> np.ndarray:

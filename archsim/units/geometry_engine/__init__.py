@@ -48,7 +48,8 @@ entry, process, takes one draw call's vertex batch as the host sends it and a fr
 GL state it reads (GeometryState) and returns the batch it hands the Vertex Reorganizer (WindowBatch)
 and its work record (GeometryWork). The clipper needs the primitive's triangles, so the Geometry
 Engine groups the vertices as the reorganizer will (vertex_reorganizer.assemble) and hands the
-grouping on with the vertices.
+grouping on with the vertices; with geometry.clipping "llvmpipe", as llvmpipe does, which depends on
+whether its draw module clips the call (vertex_reorganizer.llvmpipe_assemble, from the clip outcodes).
 
 Python work is per draw call: everything is vectorised over vertices and triangles; the matrix
 transforms are a numba kernel over the vertices (float32 scalars in the documented order), and the
@@ -74,7 +75,7 @@ from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwin
 from archsim.units.geometry_engine.window import (colour_to_fixed, colour_to_unorm8, fma32, llvmpipe_positions,
                                                  raster_position, to_window, window_coordinates,
                                                  window_coordinates_llvmpipe)
-from archsim.units.vertex_reorganizer import assemble
+from archsim.units.vertex_reorganizer import assemble, llvmpipe_assemble
 
 __all__ = ["TexCoords", "eye_plane", "texture_coordinates", "CLIPPERS", "FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
            "EyeMemo", "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_fixed", "colour_to_unorm8", "eye_light_position",
@@ -155,8 +156,9 @@ class VertexBatch:
     indices: np.ndarray | None = None
     texcoord: np.ndarray | None = None  # (k, 4) s, t, r, q the host sent (texturing on), else None
     # merge: the draw calls this batch is made of, in order, as (primitive, vertices sent, array rows,
-    # modelview) each; None for one draw call (primitive, sent, its rows, GeometryState.modelview)
-    parts: tuple[tuple[str, int, int, np.ndarray], ...] | None = None
+    # modelview, indexed: draw_elements) each; None for one draw call (primitive, sent, its rows,
+    # GeometryState.modelview, indices is not None)
+    parts: tuple[tuple[str, int, int, np.ndarray, bool], ...] | None = None
 
     @property
     def sent(self) -> int:
@@ -183,7 +185,8 @@ def merge(batches: list[VertexBatch], modelviews: list[np.ndarray]) -> VertexBat
                                                for a in ("position", "colour", "normal")),
                        np.concatenate([ix + (end - len(b.position)) for ix, b, end in zip(indices, batches, ends)]),
                        None if batches[0].texcoord is None else np.concatenate([b.texcoord for b in batches]),
-                       tuple((b.primitive, b.sent, len(b.position), m) for b, m in zip(batches, modelviews)))
+                       tuple((b.primitive, b.sent, len(b.position), m, b.indices is not None)
+                             for b, m in zip(batches, modelviews)))
 
 
 def _runs(batch: VertexBatch, used: np.ndarray, modelview: np.ndarray) -> list[list]:
@@ -192,9 +195,9 @@ def _runs(batch: VertexBatch, used: np.ndarray, modelview: np.ndarray) -> list[l
     calls makes a new one), which transform as one."""
     if batch.parts is None:
         return [[modelview, 0, len(used)]]
-    cut = np.searchsorted(used, np.cumsum([rows for _, _, rows, _ in batch.parts])).tolist()
+    cut = np.searchsorted(used, np.cumsum([part[2] for part in batch.parts])).tolist()
     runs, start = [], 0
-    for (_, _, _, m), stop in zip(batch.parts, cut):
+    for (_, _, _, m, _), stop in zip(batch.parts, cut):
         if runs and runs[-1][0] is m:
             runs[-1][2] = stop
         elif stop > start:
@@ -211,16 +214,25 @@ def _by_runs(fn, runs: list[list], rows: np.ndarray) -> np.ndarray:
     return np.concatenate([fn(m, rows[a:b]) for m, a, b in runs])
 
 
-def _assemble(batch: VertexBatch) -> tuple[np.ndarray, np.ndarray, int]:
-    """vertex_reorganizer.assemble over each draw call of the batch, its vertices sent after the ones before."""
-    if batch.parts is None:
-        return assemble(batch.primitive, batch.sent)
-    tris, provoking, ignored, start = [], [], 0, 0
-    for primitive, n, _, _ in batch.parts:
-        t, p, i = assemble(primitive, n)
+def _assemble(batch: VertexBatch, outside: np.ndarray | None = None,
+              flat: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
+    """vertex_reorganizer.assemble over each draw call of the batch, its vertices sent after the ones
+    before; with outside (the batch's triangles of that answer with a corner outside the view volume),
+    llvmpipe's decomposition of each call instead (vertex_reorganizer.llvmpipe_assemble)."""
+    parts = batch.parts or ((batch.primitive, batch.sent, 0, None, batch.indices is not None),)
+    tris, provoking, ignored, start, first = [], [], 0, 0, 0
+    for primitive, n, _, _, indexed in parts:
+        if outside is None:
+            t, p, i = assemble(primitive, n)
+        else:
+            m = len(assemble(primitive, n)[0])
+            t, p, i = llvmpipe_assemble(primitive, n, indexed, flat, outside[first:first + m])
+            first += m
         tris.append(t + start)
         provoking.append(p + start)
         ignored, start = ignored + i, start + n
+    if len(parts) == 1:
+        return tris[0], provoking[0], ignored
     return np.concatenate(tris), np.concatenate(provoking), ignored
 
 
@@ -368,6 +380,12 @@ def process(batch: VertexBatch, state: GeometryState,
     if not np.all(np.isfinite(clip)):
         bad = int(used[np.argmax(~np.all(np.isfinite(clip), axis=1))])
         raise ValueError(f"vertex {bad} transforms to non-finite coordinates (NaN or overflow of float32)")
+    if state.clipper == "llvmpipe":  # its decomposition depends on whether its draw module clips the call
+        tris_sent, provoking_sent, _ = _assemble(batch, np.any(outcodes(clip)[tris] != 0, axis=1), state.flat)
+        out.last = last = tris_sent.max(axis=1)
+        if batch.indices is not None:
+            tris_sent, provoking_sent = batch.indices[tris_sent], batch.indices[provoking_sent]
+        tris, provoking = remap[tris_sent], remap[provoking_sent]
     if seen is None:
         front, back = _light(eye, col32, nrm32, state, runs)
         if memo is not None:
