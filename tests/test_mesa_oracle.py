@@ -904,3 +904,25 @@ def test_gl_mesa_config_decomposes_primitives_as_llvmpipe(calls, flat):
     assert a.shape == m.shape
     differ = np.any(a != m, axis=-1)
     assert not differ.any(), (int(differ.sum()), calls)
+
+
+def test_gl_mesa_config_clips_an_indexed_call_for_an_unused_row_it_fetches():
+    """A draw_elements quad strip of 10 indices over rows 0..8 that leaves row 4, which lies past
+    the window, unused: llvmpipe's draw module shades and clip-tests the whole row range of such a
+    call (draw_pt_vsplit_tmp.h vsplit_primitive), so the call goes down its clipping pipeline and its
+    quads come in that path's triangle order; so in archsim (measured: 0 differing pixels on the 12
+    seeded frames; 2,542 differed when only the rows used counted)."""
+    differ = 0
+    for seed in range(12):
+        rng = np.random.default_rng(seed)
+        xy = rng.uniform(4, 60, (9, 2)).astype(np.float32).astype(float)
+        xy[4] = [-20.0, 30.0]
+        colour = rng.uniform(0, 1, (9, 4)).astype(np.float32).astype(float)
+        cmds = [["matrix_mode", "projection"], ["ortho", 0, W, 0, H, -1, 1], ["matrix_mode", "modelview"],
+                ["clear", ["color"]], ["draw_elements", "quad_strip", np.array([0, 1, 2, 3, 5, 6, 7, 8, 2, 3]),
+                                        {"vertex": xy, "color": colour}], ["swap"]]
+        trace = mo.make_trace((W, H), cmds)
+        a = np.array(mo.render_with_archsim(GL_MESA_CONFIG, trace)[0]).astype(int)
+        m = np.array(mo.render_with_mesa(trace)[0]).astype(int)
+        differ += int(np.any(a != m, axis=-1).sum())
+    assert differ == 0, differ

@@ -75,7 +75,7 @@ from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwin
 from archsim.units.geometry_engine.window import (colour_to_fixed, colour_to_unorm8, fma32, llvmpipe_positions,
                                                  raster_position, to_window, window_coordinates,
                                                  window_coordinates_llvmpipe)
-from archsim.units.vertex_reorganizer import assemble, llvmpipe_assemble
+from archsim.units.vertex_reorganizer import LLVMPIPE_SEGMENT, assemble, llvmpipe_assemble
 
 __all__ = ["TexCoords", "eye_plane", "texture_coordinates", "CLIPPERS", "FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
            "EyeMemo", "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_fixed", "colour_to_unorm8", "eye_light_position",
@@ -214,12 +214,17 @@ def _by_runs(fn, runs: list[list], rows: np.ndarray) -> np.ndarray:
     return np.concatenate([fn(m, rows[a:b]) for m, a, b in runs])
 
 
+def _parts(batch: VertexBatch, modelview: np.ndarray | None) -> tuple[tuple[str, int, int, np.ndarray, bool], ...]:
+    """The batch's draw calls as VertexBatch.parts lists them (one draw call: its own, with modelview)."""
+    return batch.parts or ((batch.primitive, batch.sent, len(batch.position), modelview, batch.indices is not None),)
+
+
 def _assemble(batch: VertexBatch, outside: np.ndarray | None = None,
               flat: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
     """vertex_reorganizer.assemble over each draw call of the batch, its vertices sent after the ones
     before; with outside (the batch's triangles of that answer with a corner outside the view volume),
     llvmpipe's decomposition of each call instead (vertex_reorganizer.llvmpipe_assemble)."""
-    parts = batch.parts or ((batch.primitive, batch.sent, 0, None, batch.indices is not None),)
+    parts = _parts(batch, None)
     tris, provoking, ignored, start, first = [], [], 0, 0, 0
     for primitive, n, _, _, indexed in parts:
         if outside is None:
@@ -234,6 +239,34 @@ def _assemble(batch: VertexBatch, outside: np.ndarray | None = None,
     if len(parts) == 1:
         return tris[0], provoking[0], ignored
     return np.concatenate(tris), np.concatenate(provoking), ignored
+
+
+def _outside(batch: VertexBatch, state: GeometryState, clip: np.ndarray, tris: np.ndarray, used: np.ndarray) -> np.ndarray:
+    """Per triangle of _assemble's answer (tris: into the used rows, clip their clip coordinates),
+    whether llvmpipe's draw module clips the vertex segment it is in for that corner or another row
+    it fetches: a corner outside the view volume (clipping.outcodes), or, for a draw_elements call
+    of at most 1024 indices after trimming whose indices (all of the call's) span no more rows than
+    there are indices, any row from its least index to its greatest, used or not (draw_pt_vsplit_tmp.h vsplit_primitive:
+    run_linear_elts shades and clip-tests them all; measured: 2,542 pixels differed on 12 quad strips
+    with an unused row outside in the range, 0 with it counted)."""
+    outside = np.any(outcodes(clip)[tris] != 0, axis=1)
+    sent = first = 0
+    for primitive, n, _, modelview, indexed in _parts(batch, state.modelview):
+        triangles, _, ignored = assemble(primitive, n)
+        m = len(triangles)
+        if indexed and m and n - ignored <= LLVMPIPE_SEGMENT[True]:
+            ix = batch.indices[sent:sent + n]
+            lo, hi = int(ix.min()), int(ix.max())
+            if hi - lo <= n - ignored - 1:  # the fetched range: rows lo..hi, used ones' codes known
+                extra = np.setdiff1d(np.arange(lo, hi + 1), used, assume_unique=True)
+                if len(extra):
+                    pos = np.asarray(batch.position[extra], F32)
+                    with np.errstate(over="ignore", invalid="ignore"):
+                        far = transform(state.projection, transform(modelview, pos))
+                    if np.any(outcodes(far) != 0):
+                        outside[first:first + m] = True
+        sent, first = sent + n, first + m
+    return outside
 
 
 @dataclass
@@ -381,7 +414,7 @@ def process(batch: VertexBatch, state: GeometryState,
         bad = int(used[np.argmax(~np.all(np.isfinite(clip), axis=1))])
         raise ValueError(f"vertex {bad} transforms to non-finite coordinates (NaN or overflow of float32)")
     if state.clipper == "llvmpipe":  # its decomposition depends on whether its draw module clips the call
-        tris_sent, provoking_sent, _ = _assemble(batch, np.any(outcodes(clip)[tris] != 0, axis=1), state.flat)
+        tris_sent, provoking_sent, _ = _assemble(batch, _outside(batch, state, clip, tris, used), state.flat)
         out.last = last = tris_sent.max(axis=1)
         if batch.indices is not None:
             tris_sent, provoking_sent = batch.indices[tris_sent], batch.indices[provoking_sent]
