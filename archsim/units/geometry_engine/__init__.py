@@ -48,7 +48,8 @@ entry, process, takes one draw call's vertex batch as the host sends it and a fr
 GL state it reads (GeometryState) and returns the batch it hands the Vertex Reorganizer (WindowBatch)
 and its work record (GeometryWork). The clipper needs the primitive's triangles, so the Geometry
 Engine groups the vertices as the reorganizer will (vertex_reorganizer.assemble) and hands the
-grouping on with the vertices.
+grouping on with the vertices; with geometry.clipping "llvmpipe", as llvmpipe does, which depends on
+whether its draw module clips the call (vertex_reorganizer.llvmpipe_assemble, from the clip outcodes).
 
 Python work is per draw call: everything is vectorised over vertices and triangles; the matrix
 transforms are a numba kernel over the vertices (float32 scalars in the documented order), and the
@@ -74,7 +75,7 @@ from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwin
 from archsim.units.geometry_engine.window import (colour_to_fixed, colour_to_unorm8, fma32, llvmpipe_positions,
                                                  raster_position, to_window, window_coordinates,
                                                  window_coordinates_llvmpipe)
-from archsim.units.vertex_reorganizer import assemble
+from archsim.units.vertex_reorganizer import LLVMPIPE_SEGMENT, assemble, llvmpipe_assemble
 
 __all__ = ["TexCoords", "eye_plane", "texture_coordinates", "CLIPPERS", "FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
            "EyeMemo", "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_fixed", "colour_to_unorm8", "eye_light_position",
@@ -155,8 +156,9 @@ class VertexBatch:
     indices: np.ndarray | None = None
     texcoord: np.ndarray | None = None  # (k, 4) s, t, r, q the host sent (texturing on), else None
     # merge: the draw calls this batch is made of, in order, as (primitive, vertices sent, array rows,
-    # modelview) each; None for one draw call (primitive, sent, its rows, GeometryState.modelview)
-    parts: tuple[tuple[str, int, int, np.ndarray], ...] | None = None
+    # modelview, indexed: draw_elements) each; None for one draw call (primitive, sent, its rows,
+    # GeometryState.modelview, indices is not None)
+    parts: tuple[tuple[str, int, int, np.ndarray, bool], ...] | None = None
 
     @property
     def sent(self) -> int:
@@ -183,7 +185,8 @@ def merge(batches: list[VertexBatch], modelviews: list[np.ndarray]) -> VertexBat
                                                for a in ("position", "colour", "normal")),
                        np.concatenate([ix + (end - len(b.position)) for ix, b, end in zip(indices, batches, ends)]),
                        None if batches[0].texcoord is None else np.concatenate([b.texcoord for b in batches]),
-                       tuple((b.primitive, b.sent, len(b.position), m) for b, m in zip(batches, modelviews)))
+                       tuple((b.primitive, b.sent, len(b.position), m, b.indices is not None)
+                             for b, m in zip(batches, modelviews)))
 
 
 def _runs(batch: VertexBatch, used: np.ndarray, modelview: np.ndarray) -> list[list]:
@@ -192,9 +195,9 @@ def _runs(batch: VertexBatch, used: np.ndarray, modelview: np.ndarray) -> list[l
     calls makes a new one), which transform as one."""
     if batch.parts is None:
         return [[modelview, 0, len(used)]]
-    cut = np.searchsorted(used, np.cumsum([rows for _, _, rows, _ in batch.parts])).tolist()
+    cut = np.searchsorted(used, np.cumsum([part[2] for part in batch.parts])).tolist()
     runs, start = [], 0
-    for (_, _, _, m), stop in zip(batch.parts, cut):
+    for (_, _, _, m, _), stop in zip(batch.parts, cut):
         if runs and runs[-1][0] is m:
             runs[-1][2] = stop
         elif stop > start:
@@ -211,17 +214,59 @@ def _by_runs(fn, runs: list[list], rows: np.ndarray) -> np.ndarray:
     return np.concatenate([fn(m, rows[a:b]) for m, a, b in runs])
 
 
-def _assemble(batch: VertexBatch) -> tuple[np.ndarray, np.ndarray, int]:
-    """vertex_reorganizer.assemble over each draw call of the batch, its vertices sent after the ones before."""
-    if batch.parts is None:
-        return assemble(batch.primitive, batch.sent)
-    tris, provoking, ignored, start = [], [], 0, 0
-    for primitive, n, _, _ in batch.parts:
-        t, p, i = assemble(primitive, n)
+def _parts(batch: VertexBatch, modelview: np.ndarray | None) -> tuple[tuple[str, int, int, np.ndarray, bool], ...]:
+    """The batch's draw calls as VertexBatch.parts lists them (one draw call: its own, with modelview)."""
+    return batch.parts or ((batch.primitive, batch.sent, len(batch.position), modelview, batch.indices is not None),)
+
+
+def _assemble(batch: VertexBatch, outside: np.ndarray | None = None,
+              flat: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
+    """vertex_reorganizer.assemble over each draw call of the batch, its vertices sent after the ones
+    before; with outside (the batch's triangles of that answer with a corner outside the view volume),
+    llvmpipe's decomposition of each call instead (vertex_reorganizer.llvmpipe_assemble)."""
+    parts = _parts(batch, None)
+    tris, provoking, ignored, start, first = [], [], 0, 0, 0
+    for primitive, n, _, _, indexed in parts:
+        if outside is None:
+            t, p, i = assemble(primitive, n)
+        else:
+            m = len(assemble(primitive, n)[0])
+            t, p, i = llvmpipe_assemble(primitive, n, indexed, flat, outside[first:first + m])
+            first += m
         tris.append(t + start)
         provoking.append(p + start)
         ignored, start = ignored + i, start + n
+    if len(parts) == 1:
+        return tris[0], provoking[0], ignored
     return np.concatenate(tris), np.concatenate(provoking), ignored
+
+
+def _outside(batch: VertexBatch, state: GeometryState, clip: np.ndarray, tris: np.ndarray, used: np.ndarray) -> np.ndarray:
+    """Per triangle of _assemble's answer (tris: into the used rows, clip their clip coordinates),
+    whether llvmpipe's draw module clips the vertex segment it is in for that corner or another row
+    it fetches: a corner outside the view volume (clipping.outcodes), or, for a draw_elements call
+    of at most 1024 indices after trimming whose indices (all of the call's) span no more rows than
+    there are indices, any row from its least index to its greatest, used or not (draw_pt_vsplit_tmp.h vsplit_primitive:
+    run_linear_elts shades and clip-tests them all; measured: 2,542 pixels differed on 12 quad strips
+    with an unused row outside in the range, 0 with it counted)."""
+    outside = np.any(outcodes(clip)[tris] != 0, axis=1)
+    sent = first = 0
+    for primitive, n, _, modelview, indexed in _parts(batch, state.modelview):
+        triangles, _, ignored = assemble(primitive, n)
+        m = len(triangles)
+        if indexed and m and n - ignored <= LLVMPIPE_SEGMENT[True]:
+            ix = batch.indices[sent:sent + n]
+            lo, hi = int(ix.min()), int(ix.max())
+            if hi - lo <= n - ignored - 1:  # the fetched range: rows lo..hi, used ones' codes known
+                extra = np.setdiff1d(np.arange(lo, hi + 1), used, assume_unique=True)
+                if len(extra):
+                    pos = np.asarray(batch.position[extra], F32)
+                    with np.errstate(over="ignore", invalid="ignore"):
+                        far = transform(state.projection, transform(modelview, pos))
+                    if np.any(outcodes(far) != 0):
+                        outside[first:first + m] = True
+        sent, first = sent + n, first + m
+    return outside
 
 
 @dataclass
@@ -368,6 +413,12 @@ def process(batch: VertexBatch, state: GeometryState,
     if not np.all(np.isfinite(clip)):
         bad = int(used[np.argmax(~np.all(np.isfinite(clip), axis=1))])
         raise ValueError(f"vertex {bad} transforms to non-finite coordinates (NaN or overflow of float32)")
+    if state.clipper == "llvmpipe":  # its decomposition depends on whether its draw module clips the call
+        tris_sent, provoking_sent, _ = _assemble(batch, _outside(batch, state, clip, tris, used), state.flat)
+        out.last = last = tris_sent.max(axis=1)
+        if batch.indices is not None:
+            tris_sent, provoking_sent = batch.indices[tris_sent], batch.indices[provoking_sent]
+        tris, provoking = remap[tris_sent], remap[provoking_sent]
     if seen is None:
         front, back = _light(eye, col32, nrm32, state, runs)
         if memo is not None:
