@@ -799,9 +799,9 @@ def test_figure_traces_render_in_mesa_as_in_archsim(path):
 # ------------------------------------------------------------------------------------------ texturing
 # Textured triangles through the whole machine on configs/gl-mesa.toml against llvmpipe: interpolated
 # colours, coordinates that are not exact, perspective, every filter, wrap, environment and two formats,
-# inside the view volume (quads that clip differ from llvmpipe in colour, textured or not: a gl-mesa
-# finding of the texture work, not yet mended). tests/units/test_texture_mesa.py holds the texture unit
-# to 0 differing pixels (exact coordinates, the GL_CLAMP border, the blend environment); here random
+# corners a little outside the view volume (so that some quads clip, and the draw module decomposes the
+# call as its clipping pipeline does: vertex_reorganizer.llvmpipe_assemble). tests/units/test_texture_mesa.py
+# holds the texture unit to 0 differing pixels (exact coordinates, the GL_CLAMP border, the blend environment); here random
 # textured quads of every mode are llvmpipe's pixel for pixel too (before the GL_CLAMP border was kept
 # in float, 2.7% of pixels were off by 1, all on that path).
 TEXTURE_FILTERS = ("nearest", "linear", "nearest_mipmap_nearest", "linear_mipmap_nearest", "nearest_mipmap_linear",
@@ -815,11 +815,10 @@ def textured_trace(seed: int, min_filter: str, wrap: str, env: str, fmt: str, pe
     levels = T.generate_mipmaps(T.expand(rng.integers(0, 256, (16, 16, len(comps)), dtype=np.uint8), fmt))
     cmds = [["matrix_mode", "projection"]]
     if perspective:
-        quad = np.array([[-0.7, -0.7, -2], [0.7, -0.7, -2], [1, 1, -8], [-1, 1, -8]], float) + rng.uniform(-0.1, 0.1, (4, 3))
+        quad = np.array([[-1, -1, -2], [1, -1, -2], [1, 1, -8], [-1, 1, -8]], float) + rng.uniform(-0.2, 0.2, (4, 3))
         cmds.append(["frustum", -0.5, 0.5, -0.5, 0.5, 1, 10])
     else:
         quad = np.array([[1, 1, 0], [W - 1, 0, 0], [W - 2, H - 1, 0], [0, H - 2, 0]], float) + rng.uniform(-1, 1, (4, 3))
-        quad[:, :2] = np.clip(quad[:, :2], 0.25, W - 0.25)
         quad[:, 2] = 0
         cmds.append(["ortho", 0, W, 0, H, -1, 1])
     tc = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float) * rng.uniform(0.3, 4) - rng.uniform(0, 1, 2)
