@@ -801,9 +801,9 @@ def test_figure_traces_render_in_mesa_as_in_archsim(path):
 # colours, coordinates that are not exact, perspective, every filter, wrap, environment and two formats,
 # corners a little outside the view volume (so that some quads clip, and the draw module decomposes the
 # call as its clipping pipeline does: vertex_reorganizer.llvmpipe_assemble). tests/units/test_texture_mesa.py
-# holds the texture unit to 0 differing pixels (exact coordinates, the GL_CLAMP border, the blend environment); here random
-# textured quads of every mode are llvmpipe's pixel for pixel too (before the GL_CLAMP border was kept
-# in float, 2.7% of pixels were off by 1, all on that path).
+# holds the texture unit to 0 differing pixels (exact coordinates, the GL_CLAMP border, the blend
+# environment); here random textured quads of every mode are llvmpipe's pixel for pixel too (before the
+# GL_CLAMP border was kept in float, 2.7% of pixels were off by 1, all on that path).
 TEXTURE_FILTERS = ("nearest", "linear", "nearest_mipmap_nearest", "linear_mipmap_nearest", "nearest_mipmap_linear",
                    "linear_mipmap_linear")
 
