@@ -23,10 +23,11 @@ ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = ("vgx.toml", "vgx-base.toml", "gl-mesa.toml", "reality-engine.toml")
 
 
-def _write_trace(path: Path, size: int, mesh: int, convolve: bool) -> None:
+def _write_trace(path: Path, size: int, mesh: int, convolve: bool, texture: bool = True) -> None:
     """A frame of a lit, z-buffered mesh (mesh triangles, some clipped by the near plane), a large
     flat triangle and a small one, accumulated, loaded, added to, scaled, convolved (if `convolve`:
-    the fixed arithmetic has it, Mesa's has not) and returned."""
+    the fixed arithmetic has it, Mesa's has not) and returned; and (if `texture`: not with a
+    multisample framebuffer) the mesh again, environment-mapped with a mipmapped texture."""
     from archsim.core.trace import TraceWriter
     from archsim.tools.bench import wavy_mesh
 
@@ -59,6 +60,15 @@ def _write_trace(path: Path, size: int, mesh: int, convolve: bool) -> None:
             w.cmd("accum_convolve", [0.0, 0.125, 0.0, 0.125, 0.5, 0.125, 0.0, 0.125, 0.0])
         w.cmd("accum", "load", 1.0)
         w.cmd("accum", "return", 1.0)
+        if texture:  # the texture path's kernels: coordinates, level of detail, sampling, environment
+            w.cmd("tex_image_2d", 0, "rgba8", (np.indices((16, 16, 4)).sum(axis=0) * 37 % 256).astype(np.uint8))
+            w.cmd("generate_mipmap")
+            w.cmd("tex_parameter", "min_filter", "linear_mipmap_linear")
+            for c in ("s", "t"):
+                w.cmd("tex_gen", c, "sphere_map")
+                w.cmd("enable", f"texture_gen_{c}")
+            w.cmd("enable", "texture_2d")
+            w.cmd("draw_elements", "triangles", idx, {"vertex": pos, "normal": nrm})
         w.cmd("swap")
 
 
@@ -78,14 +88,16 @@ def warmup(configs: list[str] | None = None, log=print) -> int:
     before, t0 = jit.compiled(), time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         traces = {}
-        for convolve in (True, False):
+        for convolve, texture in ((True, True), (False, True), (False, False)):
             for size, mesh in ((256, 3000), (16, 8)):  # parallel builds on the large window, serial on the small
-                path = Path(tmp) / f"warmup-{size}-{convolve}.jsonl"
-                _write_trace(path, size, mesh, convolve)
-                traces.setdefault(convolve, []).append(read_trace(path))
+                path = Path(tmp) / f"warmup-{size}-{convolve}-{texture}.jsonl"
+                _write_trace(path, size, mesh, convolve, texture)
+                traces.setdefault((convolve, texture), []).append(read_trace(path))
         for name, cfg in machines:
-            # accum_convolve: the fixed arithmetic has it, Mesa's has not, a multisample framebuffer not yet
-            for trace in traces[cfg.accum.arithmetic == "fixed" and cfg.raster.samples == 1]:
+            # accum_convolve: the fixed arithmetic has it, Mesa's has not, a multisample framebuffer not yet;
+            # texturing: not with a multisample framebuffer yet
+            point = cfg.raster.samples == 1
+            for trace in traces[(cfg.accum.arithmetic == "fixed" and point, point)]:
                 Machine(cfg, trace).run(lambda index, rgba: None)
             log(f"archsim warmup: {name}: the run path ready ({time.perf_counter() - t0:.0f} s)")
     for scene in ("checkerboard", "polygons"):  # exact and sampled ground truth
