@@ -838,8 +838,7 @@ def textured_trace(seed: int, min_filter: str, wrap: str, env: str, fmt: str, pe
        wrap=st.sampled_from(("repeat", "clamp_to_edge", "clamp")),
        env=st.sampled_from(("modulate", "decal", "replace", "blend")), fmt=st.sampled_from(("rgba8", "l8")),
        perspective=st.booleans())
-def test_gl_mesa_config_textured_triangles_are_llvmpipes_within_the_stated_bounds(seed, min_filter, wrap, env, fmt,
-                                                                                 perspective):
+def test_gl_mesa_config_textured_quads_are_llvmpipes_pixel_for_pixel(seed, min_filter, wrap, env, fmt, perspective):
     assume(not (env == "decal" and fmt == "l8"))  # GL leaves decal of a luminance texture undefined
     trace = textured_trace(seed, min_filter, wrap, env, fmt, perspective)
     a = mo.render_with_archsim(GL_MESA_CONFIG, trace)[0].astype(int)
