@@ -270,7 +270,9 @@ class Decoder:
             if tex is None:
                 tex = np.full((n, 4), self.state.texcoord)
             elif tex.shape[1] < 4:  # t = r = 0, q = 1 as glTexCoord1/2/3 give
-                tex = np.concatenate([tex, np.array([0.0, 0.0, 1.0])[tex.shape[1] - 1:] + np.zeros((n, 1))], axis=1)
+                full = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+                full[:, :tex.shape[1]] = tex
+                tex = full
         return ge.VertexBatch(cmd["primitive"], pos, col, nrm, cmd.args.get("indices"), texcoord=tex)
 
     def raster_target(self) -> tuple[Box, int, int]:

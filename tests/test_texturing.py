@@ -233,3 +233,18 @@ def test_a_texture_sampling_that_does_not_match_the_interpolation_is_refused_whe
 def test_generate_mipmap_without_a_base_image_names_its_line():
     with pytest.raises(TraceError, match=r"^<generated>:3: generate_mipmap: the bound texture has no level 0 image"):
         Machine(VGX, make_trace((8, 8), [["bind_texture", 2], ["generate_mipmap"], ["swap"]])).run(lambda i, r: None)
+
+
+def test_texcoord_arrays_of_fewer_components_get_gls_t_r_q_and_a_missing_array_the_current_coordinates():
+    d = Decoder(VGX, Box(0, 0, 8, 8))
+    tri = np.zeros((3, 2))
+    cmds = make_trace((8, 8), [["enable", "texture_2d"], ["tex_coord", 0.25, 0.5],
+                               ["draw_arrays", "triangles", {"vertex": tri, "texcoord": np.array([[0.5], [1.5], [2.5]])}],
+                               ["draw_arrays", "triangles", {"vertex": tri, "texcoord": np.full((3, 3), 2.0)}],
+                               ["draw_arrays", "triangles", {"vertex": tri}]]).commands
+    for cmd in cmds[:2]:
+        d.set(cmd)
+    one, three, none = (d.array_batch(c).texcoord for c in cmds[2:])
+    assert one.tolist() == [[0.5, 0, 0, 1], [1.5, 0, 0, 1], [2.5, 0, 0, 1]]
+    assert three.tolist() == [[2, 2, 2, 1]] * 3
+    assert none.tolist() == [[0.25, 0.5, 0, 1]] * 3
