@@ -114,16 +114,16 @@ class Machine:
                 if max(w, h) > self.config.texture.max_size:
                     raise TraceError(f"{where}: a {w}x{h} texture image is larger than this config's texture memory "
                                      f"takes (texture.max_size = {self.config.texture.max_size})")
-            sampling = self.config.texture.sampling
-            if cmd.name == "enable" and cmd["cap"] == "texture_2d" and (sampling == "llvmpipe") != (
-                    self.config.raster.interpolation == "llvmpipe"):
-                raise TraceError(f"{where}: texturing with texture.sampling = {sampling!r} needs raster.interpolation "
-                                 f"= {'llvmpipe' if sampling == 'llvmpipe' else 'fixed'!r} (llvmpipe's sampling takes "
-                                 f"llvmpipe's float coordinates, the fixed-point one the fixed-point iterator's), got "
-                                 f"{self.config.raster.interpolation!r}")
-            if cmd.name == "enable" and cmd["cap"] == "texture_2d" and self.config.raster.samples > 1:
-                raise TraceError(f"{where}: texturing with a multisample framebuffer (raster.samples = "
-                                 f"{self.config.raster.samples}) is not modelled in this version")
+            if cmd.name == "enable" and cmd["cap"] == "texture_2d":
+                sampling, raster = self.config.texture.sampling, self.config.raster
+                if (sampling == "llvmpipe") != (raster.interpolation == "llvmpipe"):
+                    raise TraceError(f"{where}: texturing with texture.sampling = {sampling!r} needs "
+                                     f"raster.interpolation = {'llvmpipe' if sampling == 'llvmpipe' else 'fixed'!r} "
+                                     f"(llvmpipe's sampling takes llvmpipe's float coordinates, the fixed-point one the "
+                                     f"fixed-point iterator's), got {raster.interpolation!r}")
+                if raster.samples > 1:
+                    raise TraceError(f"{where}: texturing with a multisample framebuffer (raster.samples = "
+                                     f"{raster.samples}) is not modelled in this version")
             if cmd.name == "accum_convolve" and self.config.raster.samples > 1:
                 raise TraceError(f"{where}: accum_convolve reads its pixels' neighbours, which this version does not "
                                  f"resolve from a multisample framebuffer (raster.samples = {self.config.raster.samples})")

@@ -169,6 +169,16 @@ class PathResult:
     outcomes: image_engine.FragmentOutcomes
 
 
+def _engines(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int, counts: np.ndarray):
+    """The span processors and image engines of a draw call's fragments (check_spans), checked against
+    the engines' counts array (engines, image_engine.COUNTERS)."""
+    n_sp = check_spans(spans, setup, cfg_raster, n_span_processors)
+    n_eng = n_sp * cfg_raster.image_engines_per_span_processor
+    if counts.shape[0] != n_eng:
+        raise ValueError(f"counts has {counts.shape[0]} rows for {n_eng} image engines")
+    return n_sp, n_eng
+
+
 def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int,
             state: image_engine.FragmentState, framebuffer, draw_buffers: tuple[str, ...], counts: np.ndarray,
             groups: int | None = None) -> PathResult:
@@ -177,11 +187,8 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     it (as image_engine.process does), in one pass with no fragment list; the engines' work is added to
     counts (engines, image_engine.COUNTERS). groups: how many column sets run side by side (default:
     one per thread for a large draw call); it never changes a result."""
-    n_sp = check_spans(spans, setup, cfg_raster, n_span_processors)
+    n_sp, n_eng = _engines(spans, setup, cfg_raster, n_span_processors, counts)
     n_ie = cfg_raster.image_engines_per_span_processor
-    n_eng = n_sp * n_ie
-    if counts.shape[0] != n_eng:
-        raise ValueError(f"counts has {counts.shape[0]} rows for {n_eng} image engines")
     nf = int(spans.length.sum())
     if groups is None:  # the work is the fragments
         groups = jit.threads() if nf >= FEED_PARALLEL_MIN else 1
@@ -310,16 +317,13 @@ def process_multisample(spans: SampleSpans, setup: Setup, cfg_raster: RasterConf
     multisample spans and each fragment's covered samples are tested and written in the sample memory
     (multisample_kernel). The image engines' counters and the traffic count a covered sample as one
     fragment's tests and writes; the span processors' count fragments (pixels)."""
-    n_sp = check_spans(spans.spans, setup, cfg_raster, n_span_processors)
+    n_sp, n_eng = _engines(spans.spans, setup, cfg_raster, n_span_processors, counts)
     if setup.n_params < 5:  # pragma: no cover - the fixed-point setup always has z, r, g, b, a
         raise ValueError("multisample: the setup has no fixed-point planes (raster.interpolation must be fixed)")
     memory = framebuffer.samples
     N = memory.n
     if spans.sample_lo.shape[1] != N:
         raise ValueError(f"multisample: the spans have {spans.sample_lo.shape[1]} samples, the memory {N}")
-    n_eng = n_sp * cfg_raster.image_engines_per_span_processor
-    if counts.shape[0] != n_eng:
-        raise ValueError(f"counts has {counts.shape[0]} rows for {n_eng} image engines")
     sp = spans.spans
     nf = int(sp.length.sum())
     if groups is None:
@@ -371,10 +375,7 @@ def process_textured(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_spa
     look the texel up and combine it with the colour (texture), then test and write the fragments
     (image_engine.process). The same units as process, in stages over arrays of the draw call's
     fragments rather than fused: only textured draw calls pay for the arrays."""
-    n_sp = check_spans(spans, setup, cfg_raster, n_span_processors)
-    n_eng = n_sp * cfg_raster.image_engines_per_span_processor
-    if counts.shape[0] != n_eng:
-        raise ValueError(f"counts has {counts.shape[0]} rows for {n_eng} image engines")
+    n_sp, n_eng = _engines(spans, setup, cfg_raster, n_span_processors, counts)
     tex, sampler = texturing.texture, texturing.sampler
     vertical = spans.span_direction == "vertical"
     if setup.interpolation == "llvmpipe":

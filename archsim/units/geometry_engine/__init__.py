@@ -318,16 +318,20 @@ def _compact(refs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return used, remap
 
 
-def _light(eye: np.ndarray, colours: np.ndarray, normals: np.ndarray, state: GeometryState, runs: list[list]):
-    """Front and back (or None) float32 colours of the vertices: lit, or the vertex colours clamped
-    (runs: each run's modelview, _runs)."""
+def _eye_normals(normals: np.ndarray, runs: list[list], normalized: bool) -> np.ndarray:
+    """The vertices' normals in eye coordinates (each run's normal matrix, _runs), normalized when
+    GL_NORMALIZE is on: what lighting and the sphere map read."""
+    nrm = _by_runs(lambda m, rows: transform_normals(normal_matrix(m), rows), runs, normals)
+    return normalize(nrm) if normalized else nrm
+
+
+def _light(eye: np.ndarray, colours: np.ndarray, eye_normals: np.ndarray | None, state: GeometryState):
+    """Front and back (or None) float32 colours of the vertices: lit (eye_normals: _eye_normals), or
+    the vertex colours clamped."""
     lit = state.lighting
     if lit is None:
         return np.clip(colours, F32(0), F32(1)), None
-    nrm = _by_runs(lambda m, rows: transform_normals(normal_matrix(m), rows), runs, normals)
-    if lit.normalize:
-        nrm = normalize(nrm)
-    return light_vertices(eye, nrm, lit.lights, lit.model, lit.front, lit.back,
+    return light_vertices(eye, eye_normals, lit.lights, lit.model, lit.front, lit.back,
                           (*lit.colour_material, colours) if lit.colour_material else None)
 
 
@@ -419,8 +423,14 @@ def process(batch: VertexBatch, state: GeometryState,
         if batch.indices is not None:
             tris_sent, provoking_sent = batch.indices[tris_sent], batch.indices[provoking_sent]
         tris, provoking = remap[tris_sent], remap[provoking_sent]
+    tex = state.texcoords
+    # eye normals, once, for lighting (unless the memo has the colours) and for the sphere map
+    lights_now = seen is None and lit is not None
+    eye_nrm = None
+    if lights_now or (tex is not None and tex.uses_normals):
+        eye_nrm = _eye_normals(nrm32, runs, lit.normalize if lit is not None else tex.normalize)
     if seen is None:
-        front, back = _light(eye, col32, nrm32, state, runs)
+        front, back = _light(eye, col32, eye_nrm, state)
         if memo is not None:
             memo.keep(key, (eye, front, back))
     else:
@@ -433,13 +443,8 @@ def process(batch: VertexBatch, state: GeometryState,
         if state.float_attributes:
             out.front32, out.back32 = front[provoking], back[provoking] if back is not None else None
     attrs = front if back is None else np.concatenate([front, back], axis=1)
-    tex = state.texcoords
     if tex is not None:  # the texture coordinates are clipped with the colours, after them
-        nrm = None
-        if tex.uses_normals:
-            nrm = _by_runs(lambda m, rows: transform_normals(normal_matrix(m), rows), runs, nrm32)
-            nrm = normalize(nrm) if tex.normalize else nrm
-        attrs = np.concatenate([attrs, texture_coordinates(np.asarray(batch.texcoord[used], F32), pos32, eye, nrm,
+        attrs = np.concatenate([attrs, texture_coordinates(np.asarray(batch.texcoord[used], F32), pos32, eye, eye_nrm,
                                                            tex)], axis=1)
     clip2, attrs2, tris2, src, counts = clip_triangles(clip, np.ascontiguousarray(attrs), tris, state.clipper)
     made = np.arange(len(clip2)) >= len(clip)  # the vertices the clipper made
