@@ -97,6 +97,24 @@ def round_shift_code(num, shift, code):
 
 
 @helper
+def floor_divmod_f64(num, den):
+    """floor(num / den) and the remainder in [0, den), from a float64 estimate of the quotient
+    corrected once, for int64 scalars in a kernel with |num| < 2**62, 0 < den < 2**53 and
+    |num / den| < 2**50 (each caller proves its bound): an int64 division costs 40-90 cycles on this
+    class of machine (Skylake-SP), and the Area Engine's edge walk took 40% more time so.
+
+    Exactness: den converts exactly and num with relative error <= 2**-53, the division adds <= 2**-53,
+    so the estimate is within 2**-52 (1 + 2**-54) |num / den| < 0.26 of the true quotient, its floor
+    within 1 of the true floor, which one step each way mends; q den then stays within 2 den of num,
+    below 2**63 (no wrap). No branch: numba inlines it."""
+    q = np.int64(np.floor(np.float64(num) / np.float64(den)))
+    r = num - q * den
+    low = r < 0
+    high = r >= den
+    return q - low + high, r + den * low - den * high
+
+
+@helper
 def round_scaled_div_code(num, den, shift, code):
     """num * 2**shift / den rounded by rounding `code`, exactly, without forming num * 2**shift.
 

@@ -23,7 +23,7 @@ import numpy as np
 from archsim.core import jit
 from archsim.core.jit import helper, prange
 from archsim.core.config import RasterConfig
-from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_scaled_div_code
+from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, floor_divmod_f64, round_scaled_div_code
 from archsim.units.poly_engine import PLANE_NX, PLANE_NY, PLANE_V0, TRI_AREA2, TRI_X0, TRI_Y0, Setup, check_matches
 from archsim.core.stats import WorkRecord, counter
 
@@ -111,12 +111,13 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
                 A = au[t, i]
                 B = av[t, i]
                 M = B * S + A * (U2 - 2 * u[t, i]) - 2 * B * v[t, i]
+                # (floor_divmod_f64's bounds: |M - bias| < 2**44 and 0 < 2 |B| S < 2**29, HEADROOM)
                 if B > 0:
-                    w = -((M - bias[t, i]) // (B * S2))
+                    w = -floor_divmod_f64(M - bias[t, i], B * S2)[0]
                     if w > lo:
                         lo = w
                 elif B < 0:
-                    w = (M - bias[t, i]) // (-B * S2)
+                    w = floor_divmod_f64(M - bias[t, i], -B * S2)[0]
                     if w < hi:
                         hi = w
                 elif M < bias[t, i]:

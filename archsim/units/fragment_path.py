@@ -71,6 +71,15 @@ def pack_raster(setup: Setup, n_targets: int) -> np.ndarray:
     return raster
 
 
+@helper
+def in_group(x, y, vertical, groups, g):
+    """Whether the span starting at pixel (x, y) is in line group g of `groups`: a vertical span lies
+    in column x and a horizontal one in row y, and pixels of lines apart mod groups are disjoint,
+    so each group's spans can be walked on their own, each by one group (its start values once).
+    vertical is 0 or 1 (RASTER_VERTICAL)."""
+    return (y + (x - y) * vertical) % groups == g
+
+
 @jit.kernel
 def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, frac, codes, engine_x, engine_y, depth,
                     stencil, colour0, colour1, groups, g_first, g_last, engine, result, table):
@@ -79,10 +88,10 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
     its image engine (image_engine.test_fragment, then write_colour into the RASTER_TARGETS colour
     buffers colour0, colour1), as the hardware's span processors feed their engines.
 
-    Fragments of one pixel must meet the engines in order, and pixels of different columns mod
-    `groups` are disjoint, so the pixels are split into `groups` sets by column (x mod groups) and each
-    set is walked in span order, here sets g_first to g_last - 1 (process runs the sets on threads,
-    each call releasing the GIL): the result is the same for every number of groups. Writes each fragment's engine and outcome (0 passed, 1 stencil failed, 2
+    Fragments of one pixel must meet the engines in order, and a span lies in one line (in_group), so
+    the spans are split into `groups` sets by line and each set is walked in span order, here sets
+    g_first to g_last - 1 (process runs the sets on threads, each call releasing the GIL): the result
+    is the same for every number of groups. Writes each fragment's engine and outcome (0 passed, 1 stencil failed, 2
     depth failed) at its index in span order, and per group the (engine, outcome) counts into table
     (groups, engines, 3); returns the number of clamped values. A pixel's engine is engine_x[x] +
     engine_y[y] (interleave.engine_code is a sum of a column's part and a row's part), two lookups
@@ -105,17 +114,12 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
         start = all_starts[g]
         src, dst, fs, fd = scratch[g, 0], scratch[g, 1], scratch[g, 2], scratch[g, 3]
         for s in range(ns):
-            if vertical:  # the whole span is in column sx: this group's, or not
-                k0 = 0 if sx[s] % groups == g else length[s]
-                step = 1
-            else:  # every groups-th pixel of the row, from the first in this group's columns
-                k0 = (g - sx[s]) % groups
-                step = groups
+            if not in_group(sx[s], sy[s], vertical, groups, g):
+                continue
             t = row[s]
-            if k0 < length[s]:
-                for p in range(P):
-                    start[p] = start_value(t, p, sx[s], sy[s], S, triangles, planes, G, code)
-            for k in range(k0, length[s], step):
+            for p in range(P):
+                start[p] = start_value(t, p, sx[s], sy[s], S, triangles, planes, G, code)
+            for k in range(length[s]):
                 for p in range(P):
                     v, clamped = span_value(start[p], slope_q[t, p], k, pmin[t, p], pmax[t, p], G + frac[p], code)
                     values[p] = v
@@ -139,11 +143,11 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
 
 
 _NO_COLOUR = np.zeros((1, 1, 4), np.uint8)  # the colour buffer argument for a buffer not written (never written)
-_threads = None  # the pool that runs a large draw call's column groups side by side
+_threads = None  # the pool that runs a large draw call's line groups side by side
 
 
 def _run_groups(args: tuple, groups: int, outputs: tuple, kernel=fragment_kernel) -> int:
-    """fragment_kernel (or multisample_kernel) over every column group: in one call, or one call per
+    """fragment_kernel (or multisample_kernel) over every line group (in_group): in one call, or one call per
     group on a pool of jit.threads() threads (the kernel releases the GIL); returns the sum of what the
     calls return. One serial build serves both, where a parallel build (numba's prange) took a second
     compile of the kernel, 60 s on 2 cores, and ran a group at half the serial build's speed."""
@@ -185,7 +189,7 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     """The span processors iterate every span (as span_processor.iterate does; the spans need no start
     values, see area_engine.spans) and hand each fragment to its image engine, which tests and writes
     it (as image_engine.process does), in one pass with no fragment list; the engines' work is added to
-    counts (engines, image_engine.COUNTERS). groups: how many column sets run side by side (default:
+    counts (engines, image_engine.COUNTERS). groups: how many line sets run side by side (default:
     one per thread for a large draw call); it never changes a result."""
     n_sp, n_eng = _engines(spans, setup, cfg_raster, n_span_processors, counts)
     n_ie = cfg_raster.image_engines_per_span_processor
@@ -235,7 +239,7 @@ def multisample_kernel(sx, sy, length, row, sample_lo, sample_hi, ox, oy, triang
                        engine_x, engine_y, depth, stencil, colour, groups, g_first, g_last, engine, result,
                        per_sample, table, fragment_table):
     """fragment_kernel's walk over multisample spans (area_engine.SampleSpans): every pixel of every
-    span, in the same column groups and span order, handed to its image engine with its covered
+    span, in the same line groups and span order, handed to its image engine with its covered
     samples: sample i of pixel (x, y) is covered when the pixel's index along the span axis lies in the
     sample's run sample_lo[s, i]..sample_hi[s, i] (the Area Engine's exact edge walk per sample).
 
@@ -266,14 +270,10 @@ def multisample_kernel(sx, sy, length, row, sample_lo, sample_hi, ox, oy, triang
         values = all_values[g]
         src, dst, fs, fd = scratch[g, 0], scratch[g, 1], scratch[g, 2], scratch[g, 3]
         for s in range(ns):
-            if vertical:
-                k0 = 0 if sx[s] % groups == g else length[s]
-                step = 1
-            else:
-                k0 = (g - sx[s]) % groups
-                step = groups
+            if not in_group(sx[s], sy[s], vertical, groups, g):
+                continue
             t = row[s]
-            for k in range(k0, length[s], step):
+            for k in range(length[s]):
                 x = sx[s] if vertical else sx[s] + k
                 y = sy[s] - k if vertical else sy[s]
                 w = y if vertical else x  # the pixel's index along the span axis

@@ -8,8 +8,9 @@ import pytest
 from hypothesis import given, strategies as st
 
 from archsim.core.errors import FixedPointError
-from archsim.core.fixedpoint import (Fixed, FixedFormat, Overflow, Rounding, round_div, round_fraction, round_scaled_div,
-                                round_scaled_float)
+from archsim.core.fixedpoint import (Fixed, FixedFormat, Overflow, Rounding, floor_divmod_f64, round_div, round_fraction,
+                                    round_scaled_div, round_scaled_float)
+from archsim.core.jit import kernel
 
 
 def reference_round(x: Fraction, mode: Rounding) -> int:
@@ -159,6 +160,61 @@ def test_rounding_helpers_compile_into_kernels():
         both(nums, 6, 3, code, out)
         assert out[:, 0].tolist() == [reference_round(Fraction(int(n), 6), mode) for n in nums]
         assert out[:, 1].tolist() == [reference_round(Fraction(int(n) * 8, 6), mode) for n in nums]
+
+
+@kernel
+def _f64_divisions(nums, dens, out):
+    """floor_divmod_f64 on (num, den) pairs, as the Area Engine's edge walk calls it."""
+    for i in range(nums.shape[0]):
+        q, r = floor_divmod_f64(nums[i], dens[i])
+        out[i, 0] = q
+        out[i, 1] = r
+
+
+QUOTIENT_F64 = 2**50  # floor_divmod_f64's bounds: |num| < 2**62, 0 < den < 2**53, |num / den| < 2**50
+DEN_F64 = 2**53 - 1
+
+
+def _check_f64_divisions(pairs):
+    nums = np.array([n for n, _ in pairs], np.int64)
+    dens = np.array([d for _, d in pairs], np.int64)
+    out = np.zeros((len(pairs), 2), np.int64)
+    _f64_divisions(nums, dens, out)
+    for (num, den), row in zip(pairs, out.tolist()):
+        assert abs(num) < 2**62 and abs(Fraction(num, den)) < QUOTIENT_F64  # the bounds themselves
+        assert row == list(divmod(num, den)), (num, den)
+
+
+def _in_bounds(k, den, off):
+    """k den + off brought inside the bounds (|num| < 2**62, quotient below 2**50)."""
+    return max(-(2**62) + 1, min(2**62 - 1, k * den + off)), den
+
+
+pair_near = st.builds(_in_bounds, st.integers(-(QUOTIENT_F64 - 1), QUOTIENT_F64 - 1), st.integers(1, DEN_F64),
+                      st.integers(-2, 2)).filter(lambda p: abs(Fraction(*p)) < QUOTIENT_F64)
+pair_edge = st.tuples(st.integers(-(2**44) + 1, 2**44 - 1), st.integers(1, 2**29 - 1))  # the edge walk's
+
+
+@given(st.lists(st.one_of(pair_near, pair_edge), min_size=1, max_size=40))
+def test_float_estimated_division_is_exact(pairs):
+    """floor_divmod_f64 is Python's divmod within its bounds: quotients up to 2**50, near-multiples
+    (where a float estimate lands on the wrong side of an integer) and the edge walk's operands."""
+    _check_f64_divisions(pairs)
+
+
+def test_float_estimated_division_at_its_bounds():
+    pairs = [(k * d + off, d) for d in (1, 3, 2**35 - 1, 2**52 + 1, DEN_F64)
+             for k in (QUOTIENT_F64 - 1, -QUOTIENT_F64 + 1, 2**49 + 1, 2**24 - 1, 0, 1, -1) for off in (-1, 0, 1)]
+    # multiples of odd denominators with numerators past 2**53, where the estimate's floor lands one
+    # below (k den) or above (k den - 1) the true quotient
+    rng = np.random.default_rng(7)
+    for den in (2**35 - 1, 2**31 + 11, 2**40 + 3, 12345679):
+        for k in rng.integers(2**54 // den + 1, min(2**62 // den, QUOTIENT_F64), 200):
+            pairs += [(int(k) * den + off, den) for off in (-1, 0, 1)]
+    pairs = [(n, d) for n, d in pairs if abs(n) < 2**62 and abs(Fraction(n, d)) < QUOTIENT_F64]
+    estimate = [int(np.floor(np.float64(n) / np.float64(d))) - n // d for n, d in pairs]
+    assert estimate.count(-1) > 10 and estimate.count(1) > 10  # both corrections are needed here
+    _check_f64_divisions(pairs)
 
 
 @given(st.integers(-(2**60), 2**60), st.integers(0, 30), modes)

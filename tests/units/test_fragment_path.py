@@ -3,14 +3,14 @@
 FragmentPathSpec is written once against the interface both models share (draw: spans in, the
 framebuffer written, each fragment's engine and outcome and the work out) and subclassed for the
 unfused chain (span_processor.iterate, then image_engine.process: the readable models) and for the
-fused path (fragment_path.process, in one column group and in several), as PyMTL3 reuses a test
+fused path (fragment_path.process, in one line group and in several), as PyMTL3 reuses a test
 across levels. Its expectations come from the definitions: the fragments are the spans iterated as
 span_processor defines it (raster_definitions.iterated), the framebuffer is OpenGL 1.1's per-fragment
 operations applied to them in span order (test_image_engine.reference), a pixel belongs to the image
 engine RasterConfig's interleave names, and the work and traffic follow from each fragment's outcome.
 
 The tests after the spec hold the fused path to the unfused chain directly: the same framebuffer,
-work, traffic, engines and outcomes, for every number of column groups, in numba and plain Python.
+work, traffic, engines and outcomes, for every number of line groups, in numba and plain Python.
 """
 
 from __future__ import annotations
@@ -202,7 +202,7 @@ class TestUnfusedChain(FragmentPathSpec):
 
 
 class TestFusedPath(FragmentPathSpec):
-    """fragment_path.process as the machine calls it (one column group for a small draw call)."""
+    """fragment_path.process as the machine calls it (one line group for a small draw call)."""
 
     groups = None
 
@@ -212,7 +212,7 @@ class TestFusedPath(FragmentPathSpec):
 
 
 class TestFusedPathInColumnGroups(TestFusedPath):
-    """The fused path split into 3 column groups: each group a call of the kernel, on the pool's threads."""
+    """The fused path split into 3 line groups: each group a call of the kernel, on the pool's threads."""
 
     groups = 3
 
@@ -253,7 +253,7 @@ def test_one_pass_equals_the_units_one_after_the_other(scene, state, direction, 
 
 
 def test_a_large_draw_call_runs_the_parallel_build_alike():
-    """Enough fragments for the parallel build (FEED_PARALLEL_MIN): one column group per thread, and more."""
+    """Enough fragments for the parallel build (FEED_PARALLEL_MIN): one line group per thread, and more."""
     rng = np.random.default_rng(5)
     m = 12000
     cx, cy = rng.integers(0, W * 8, m), rng.integers(0, H * 8, m)
