@@ -142,6 +142,23 @@ def setter(*names: str, vertex_data: bool = False):
     return register
 
 
+# what a short vertex, colour or texture coordinate lacks, as glVertex2/3, glColor3 and glTexCoord1/2/3
+# give: z (r) = 0 and w (alpha, q) = 1
+_PAD = (0.0, 0.0, 0.0, 1.0)
+
+
+def _filled(given: np.ndarray | None, width: int, fill, n: int = 0) -> np.ndarray:
+    """(rows, width) float64: the given array's columns first and `fill`'s entries after them (every
+    column from fill when none is given, n rows). Two writes into one new array, a draw call's
+    cheapest way (np.full and np.concatenate cost several times more on a few vertices)."""
+    k = 0 if given is None else given.shape[1]
+    out = np.empty((n if given is None else len(given), width))
+    if k:
+        out[:, :k] = given
+    out[:, k:] = fill[k:]
+    return out
+
+
 class Decoder:
     """The GL state of one window and its setters."""
 
@@ -253,26 +270,22 @@ class Decoder:
         pos = arrays["vertex"]
         n = len(pos)
         if pos.shape[1] < 4:
-            pad = np.zeros((n, 4 - pos.shape[1]))
-            pad[:, -1] = 1.0  # z = 0, w = 1 as glVertex2/3 give
-            pos = np.concatenate([pos, pad], axis=1)
+            pos = _filled(pos, 4, _PAD)  # z = 0, w = 1 as glVertex2/3 give
         col = arrays.get("color")
         if col is None:
-            col = np.full((n, 4), self.state.colour)  # (np.full: a quarter of broadcast_to's cost)
+            col = _filled(None, 4, self.state.colour, n)
         elif col.shape[1] == 3:
-            col = np.concatenate([col, np.ones((n, 1))], axis=1)
+            col = _filled(col, 4, _PAD)
         nrm = arrays.get("normal")
         if nrm is None:
-            nrm = np.full((n, 3), self.state.normal)
+            nrm = _filled(None, 3, self.state.normal, n)
         tex = None
         if "texture_2d" in self.state.enabled:  # (texturing's state changes end a batch: no mixed batches)
             tex = arrays.get("texcoord")
             if tex is None:
-                tex = np.full((n, 4), self.state.texcoord)
+                tex = _filled(None, 4, self.state.texcoord, n)
             elif tex.shape[1] < 4:  # t = r = 0, q = 1 as glTexCoord1/2/3 give
-                full = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
-                full[:, :tex.shape[1]] = tex
-                tex = full
+                tex = _filled(tex, 4, _PAD)
         return ge.VertexBatch(cmd["primitive"], pos, col, nrm, cmd.args.get("indices"), texcoord=tex)
 
     def raster_target(self) -> tuple[Box, int, int]:

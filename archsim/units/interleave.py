@@ -40,15 +40,18 @@ def engine_tables(width: int, height: int, n_sp: int, n_ie: int, interleave: str
             engine_of(np.zeros_like(ys), ys, n_sp, n_ie, interleave))
 
 
+@functools.lru_cache(maxsize=64)
 def engine_pixel_counts(x0: int, y0: int, x1: int, y1: int, n_sp: int, n_ie: int, interleave: str) -> np.ndarray:
     """Pixels of the box [x0, x1) x [y0, y1) that each image engine owns: (n_residues, n_sp * n_ie) counts
     for the rows of each residue y mod n_ie (row r of the box has residue (y0 + r) mod n_ie, stored at
-    index (y0 + r) mod n_ie), from the box's columns, so the cost is O(width * n_ie), not O(area)."""
+    index (y0 + r) mod n_ie), from the box's columns, so the cost is O(width * n_ie), not O(area).
+    Cached (every pass clears and accumulates the same boxes), so read-only."""
     n_eng = n_sp * n_ie
     xs = np.arange(x0, x1, dtype=np.int64)
     out = np.zeros((n_ie, n_eng), np.int64)
     for k in range(n_ie):
         out[k] = np.bincount(engine_of(xs, np.full_like(xs, k), n_sp, n_ie, interleave), minlength=n_eng)
+    out.flags.writeable = False
     return out
 
 

@@ -225,6 +225,13 @@ def _assemble(batch: VertexBatch, outside: np.ndarray | None = None,
     before; with outside (the batch's triangles of that answer with a corner outside the view volume),
     llvmpipe's decomposition of each call instead (vertex_reorganizer.llvmpipe_assemble)."""
     parts = _parts(batch, None)
+    if outside is None and len(parts) > 1 and len({part[:2] for part in parts}) == 1:
+        # every call the same primitive of as many vertices (a program drawing one shape again and
+        # again): its triangles once, moved past each call's vertices
+        t, p, i = assemble(parts[0][0], parts[0][1])
+        start = parts[0][1] * np.arange(len(parts), dtype=np.int64)
+        return ((t[None] + start[:, None, None]).reshape(-1, 3), (p[None] + start[:, None]).reshape(-1),
+                i * len(parts))
     tris, provoking, ignored, start, first = [], [], 0, 0, 0
     for primitive, n, _, _, indexed in parts:
         if outside is None:
@@ -305,6 +312,12 @@ class WindowBatch:
 
 
 _NONE = np.zeros(0, np.int64)
+
+
+def _last_corner(tris: np.ndarray) -> np.ndarray:
+    """Each triangle's greatest corner index (tris.max(axis=1), which numpy reduces 20 times slower
+    along a row of three)."""
+    return np.maximum(np.maximum(tris[:, 0], tris[:, 1]), tris[:, 2])
 
 
 def _compact(refs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -390,7 +403,7 @@ def process(batch: VertexBatch, state: GeometryState,
     n = batch.sent
     work = GeometryWork()
     tris, provoking, ignored = _assemble(batch)
-    last = tris.max(axis=1) if len(tris) else _NONE  # a triangle leaves the reorganizer at its last vertex
+    last = _last_corner(tris)  # a triangle leaves the reorganizer at its last vertex
     lit = state.lighting
     out = WindowBatch(sent=n, primitives=batch.primitives, flat=state.flat, ignored=ignored, assembled=len(tris), lights=len(lit.lights) if lit else 0,
                       clipped_at_vertex=np.zeros(n, np.int64), last=last, triangles=np.zeros((0, 3), np.int64),
@@ -419,7 +432,7 @@ def process(batch: VertexBatch, state: GeometryState,
         raise ValueError(f"vertex {bad} transforms to non-finite coordinates (NaN or overflow of float32)")
     if state.clipper == "llvmpipe":  # its decomposition depends on whether its draw module clips the call
         tris_sent, provoking_sent, _ = _assemble(batch, _outside(batch, state, clip, tris, used), state.flat)
-        out.last = last = tris_sent.max(axis=1)
+        out.last = last = _last_corner(tris_sent)
         if batch.indices is not None:
             tris_sent, provoking_sent = batch.indices[tris_sent], batch.indices[provoking_sent]
         tris, provoking = remap[tris_sent], remap[provoking_sent]
