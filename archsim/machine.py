@@ -8,7 +8,8 @@ and accumulation ops to the box operations on the framebuffer and accumulation m
 down the chain as one batch (_flush). Every command gives one work record (core/records.py; a batch of draw
 calls one DrawBatch, which the timing model splits into the calls' own rows), which carries
 the bytes its command moved per memory, and the loop hands it to the timing model: `timing.consume`
-is the one place where the functional models and the timing model meet. The machine allocates only
+is the one place where the functional models and the timing model meet, on a thread of the timing
+model's own (_TimingThread), which consumes the records in order while the loop goes on. The machine allocates only
 what the trace needs: the window's framebuffer, z and stencil once used, and accumulation memory only
 when the trace uses the accumulation buffer.
 
@@ -18,6 +19,8 @@ is numpy or a numba kernel inside the units.
 
 from __future__ import annotations
 
+import queue
+import threading
 from typing import Callable
 
 import numpy as np
@@ -48,6 +51,52 @@ MERGE_VERTICES = 1 << 14
 ACTIONS = {"end": "_end", "clear": "_clear",
            "draw_pixels": "_draw_pixels", "draw_raster_pixels": "_draw_raster_pixels", "swap": "_swap", "accum": "_accum", "accum_convolve": "_accum_convolve",
            "resolve": "_resolve"}
+
+
+RAISE = {"over": "raise", "invalid": "raise", "divide": "raise"}  # the run's floating-point error mode (run)
+# Work records waiting for the timing model's thread at most (_TimingThread): the functional models may
+# run this far ahead, which bounds the memory the waiting records hold.
+TIMING_QUEUE = 64
+
+
+class _TimingThread:
+    """The timing model consuming the work records on a thread of its own, in the order the machine
+    makes them, while the functional models go on with the next commands: the two meet only through
+    the records (a record is never changed once made), so every cycle is the one the model computes
+    record by record, and on two cores the timing model's kernels (which release the GIL) run beside
+    the functional ones. A record the model refuses stops it; its error (a TraceError naming the
+    record's command) is raised at the next submit or at stop, before any error of a later command."""
+
+    def __init__(self, timing):
+        self.timing, self.error = timing, None
+        self.queue: queue.Queue = queue.Queue(maxsize=TIMING_QUEUE)
+        self.thread = threading.Thread(target=self._work, name="archsim-timing", daemon=True)
+        self.thread.start()
+
+    def submit(self, where: str, record: Record) -> None:
+        if self.error is not None:
+            raise self.error
+        self.queue.put((where, record))
+
+    def stop(self):
+        """Wait until every record submitted is consumed; the model's error, if it refused one, else None."""
+        if self.thread.is_alive():
+            self.queue.put(None)
+            self.thread.join()
+        return self.error
+
+    def _work(self) -> None:
+        with np.errstate(**RAISE):  # the machine's error mode (np.errstate is per thread)
+            while (item := self.queue.get()) is not None:
+                if self.error is not None:
+                    continue  # refused: the rest is never timed
+                where, record = item
+                try:
+                    self.timing.consume(record)
+                except (ValueError, FloatingPointError) as e:  # the timing model refused the items (MAX_TICKS)
+                    self.error = TraceError(f"{where}: {e}")
+                except BaseException as e:  # noqa: BLE001 - a fault of the model itself: the caller's to see
+                    self.error = e
 
 
 def uses_accumulation(cmd: Command) -> bool:
@@ -96,6 +145,7 @@ class Machine:
         self._pending: list[tuple[Command, VertexBatch, DrawSnapshot, list[Command]]] = []
         self._pending_version, self._pending_sent = -1, 0
         self._held: list[Command] = []
+        self._timer: _TimingThread | None = None  # the timing model's thread while run() runs
 
     def _precheck(self) -> None:
         """Refuse, before anything runs, what this machine cannot execute."""
@@ -150,12 +200,23 @@ class Machine:
         # (np.errstate). Set once for the commands: entering np.errstate costs several microseconds,
         # a state command's whole budget.
         caller = np.geterr()
-        with np.errstate(over="raise", invalid="raise", divide="raise"):
-            for cmd in self.trace.commands:
-                self._step(cmd, on_frame, caller)
-            self._flush()
-        if self.decoder.inside:
-            raise TraceError(f"{self.trace.path}: the trace ends inside begin/end (no end command)")
+        timer = self._timer = _TimingThread(self.timing) if isinstance(self.timing, PipelineTiming) else None
+        try:
+            with np.errstate(**RAISE):
+                for cmd in self.trace.commands:
+                    self._step(cmd, on_frame, caller)
+                self._flush()
+            if self.decoder.inside:
+                raise TraceError(f"{self.trace.path}: the trace ends inside begin/end (no end command)")
+        except BaseException:
+            # a record the timing model refused came from a command before the one that raised here
+            if timer is not None and timer.stop() is not None:
+                raise timer.error from None
+            raise
+        finally:
+            self._timer = None
+        if timer is not None and timer.stop() is not None:
+            raise timer.error
         self.chain.update_engine_work()
         last = self.trace.commands[-1].line if self.trace.commands else 1
         try:
@@ -207,6 +268,9 @@ class Machine:
 
     def _time(self, cmd: Command, record: Record, traffic) -> None:
         record.traffic, record.line = traffic, cmd.line
+        if self._timer is not None:
+            self._timer.submit(self._where(cmd), record)
+            return
         try:
             self.timing.consume(record)
         except (ValueError, FloatingPointError) as e:  # the timing model refused the items (MAX_TICKS)

@@ -102,6 +102,33 @@ def test_clipping_a_huge_triangle_fills_the_window(tmp_path):
     assert totals["geometry_engine.clipped"] == 1
 
 
+def test_the_timing_models_error_comes_before_a_later_commands(tmp_path):
+    """The timing model runs on its own thread (machine._TimingThread), behind the functional models:
+    a record it refuses (software accumulation costed past MAX_TICKS) is the run's error even when a
+    later command fails in the functional models first, and a run without it fails at that command."""
+    absurd = ["host.accumulate_loads=10000", "host.load_cycles=9999.000001"]
+    base = ROOT / "configs" / "vgx-base.toml"
+
+    def run(overrides, bad_after: bool):
+        path = tmp_path / "t.jsonl"
+        with TraceWriter(path, (256, 256)) as w:  # (the corpus's timing-overflow case)
+            w.cmd("viewport", 0, 0, 256, 256)
+            w.cmd("clear", ["color"])
+            w.cmd("accum", "accumulate", 0.5)
+            for _ in range(20):  # enough commands for the functional models to run ahead of the thread
+                w.cmd("clear", ["color"])
+            if bad_after:
+                w.cmd("frustum", 0.0, 0.0, -1.0, 1.0, 1.0, 10.0)
+        Machine(load_config(base, overrides), read_trace(path)).run(lambda i, rgba: None)
+
+    with pytest.raises(TraceError, match=r"t.jsonl:4: accum: its timing .*MAX_TICKS"):
+        run(absurd, bad_after=True)
+    with pytest.raises(TraceError, match=r"t.jsonl:4: accum: its timing .*MAX_TICKS"):
+        run(absurd, bad_after=False)
+    with pytest.raises(TraceError, match=r"t.jsonl:25: frustum: "):
+        run([], bad_after=True)
+
+
 def test_bad_geometry_is_a_one_line_error_naming_the_line(tmp_path):
     def overflow(w):
         w.cmd("scale", 1e25, 1e25, 1.0)
