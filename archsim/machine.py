@@ -68,7 +68,7 @@ class _TimingThread:
     record's command) is raised at the next submit or at stop, before any error of a later command."""
 
     def __init__(self, timing):
-        self.timing, self.error = timing, None
+        self.timing, self.error, self.cancelled = timing, None, False
         self.queue: queue.Queue = queue.Queue(maxsize=TIMING_QUEUE)
         self.thread = threading.Thread(target=self._work, name="archsim-timing", daemon=True)
         self.thread.start()
@@ -78,8 +78,10 @@ class _TimingThread:
             raise self.error
         self.queue.put((where, record))
 
-    def stop(self):
-        """Wait until every record submitted is consumed; the model's error, if it refused one, else None."""
+    def stop(self, cancel: bool = False):
+        """Wait until every record submitted is consumed (or, cancel, dropped); the model's error, if it
+        refused one, else None."""
+        self.cancelled = cancel
         if self.thread.is_alive():
             self.queue.put(None)
             self.thread.join()
@@ -88,8 +90,8 @@ class _TimingThread:
     def _work(self) -> None:
         with np.errstate(**RAISE):  # the machine's error mode (np.errstate is per thread)
             while (item := self.queue.get()) is not None:
-                if self.error is not None:
-                    continue  # refused: the rest is never timed
+                if self.error is not None or self.cancelled:
+                    continue  # refused or interrupted: the rest is never timed
                 where, record = item
                 try:
                     self.timing.consume(record)
@@ -208,10 +210,14 @@ class Machine:
                 self._flush()
             if self.decoder.inside:
                 raise TraceError(f"{self.trace.path}: the trace ends inside begin/end (no end command)")
-        except BaseException:
+        except Exception:
             # a record the timing model refused came from a command before the one that raised here
             if timer is not None and timer.stop() is not None:
                 raise timer.error from None
+            raise
+        except BaseException:  # an interrupt: the records waiting are dropped, not timed
+            if timer is not None:
+                timer.stop(cancel=True)
             raise
         finally:
             self._timer = None
