@@ -327,6 +327,41 @@ def threads() -> int:
     return numba.get_num_threads()
 
 
+_pool = None  # the threads that run a split kernel's chunks side by side (run_chunks)
+
+
+def chunks(n: int, weights: np.ndarray | None = None, min_work: int = PARALLEL_MIN) -> list[tuple[int, int]]:
+    """[a, b) ranges that cover range(n) in order: one per thread (threads()) when the work, n or the
+    sum of the items' weights, is at least min_work, else the one range. Split evenly by the weights
+    (each item's work: a span's fragments, say) when given."""
+    work = n if weights is None else int(weights.sum())
+    k = min(threads(), n) if work >= min_work else 1
+    if k <= 1:
+        return [(0, n)]
+    if weights is None:
+        cut = [n * i // k for i in range(k + 1)]
+    else:
+        cum = np.cumsum(weights)
+        cut = [0, *np.searchsorted(cum, [work * i // k for i in range(1, k)], side="right").tolist(), n]
+    return [(a, b) for a, b in zip(cut, cut[1:]) if b > a] or [(0, n)]
+
+
+def run_chunks(fn, ranges: list[tuple[int, int]]) -> list:
+    """fn(a, b) for each range, on a pool of threads() threads when there is more than one (a kernel
+    releases the GIL), the results in the ranges' order. A kernel split so, over independent items,
+    needs one serial build for every call, where numba's parallel build (prange) is a second compile
+    of the kernel: a minute on 2 cores for the textured span walk, which the first run of a textured
+    trace waited for."""
+    global _pool
+    if len(ranges) == 1:
+        return [fn(*ranges[0])]
+    if _pool is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _pool = ThreadPoolExecutor(max_workers=threads(), thread_name_prefix="archsim-chunks")
+    return [call.result() for call in [_pool.submit(fn, a, b) for a, b in ranges]]
+
+
 def show_compile_progress(show: bool) -> None:
     """Whether a compile shows its progress line on a terminal (the one-line notice is always printed)."""
     _notice.progress = show

@@ -143,23 +143,17 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
 
 
 _NO_COLOUR = np.zeros((1, 1, 4), np.uint8)  # the colour buffer argument for a buffer not written (never written)
-_threads = None  # the pool that runs a large draw call's line groups side by side
 
 
 def _run_groups(args: tuple, groups: int, outputs: tuple, kernel=fragment_kernel) -> int:
-    """fragment_kernel (or multisample_kernel) over every line group (in_group): in one call, or one call per
-    group on a pool of jit.threads() threads (the kernel releases the GIL); returns the sum of what the
-    calls return. One serial build serves both, where a parallel build (numba's prange) took a second
-    compile of the kernel, 60 s on 2 cores, and ran a group at half the serial build's speed."""
-    global _threads
+    """fragment_kernel (or multisample_kernel) over every line group (in_group): in one call, or one
+    call per group side by side (jit.run_chunks; the kernel releases the GIL); returns the sum of what
+    the calls return. One serial build serves both, where a parallel build (numba's prange) took a
+    second compile of the kernel, 60 s on 2 cores, and ran a group at half the serial build's speed."""
     if groups == 1 or not jit.enabled():
         return kernel(*args, groups, 0, groups, *outputs)
-    if _threads is None:
-        from concurrent.futures import ThreadPoolExecutor
-
-        _threads = ThreadPoolExecutor(max_workers=jit.threads(), thread_name_prefix="archsim-fragments")
-    calls = [_threads.submit(kernel, *args, groups, g, g + 1, *outputs) for g in range(groups)]
-    return sum(int(call.result()) for call in calls)
+    return sum(int(r) for r in jit.run_chunks(lambda g0, g1: kernel(*args, groups, g0, g1, *outputs),
+                                              [(g, g + 1) for g in range(groups)]))
 
 
 @dataclass

@@ -194,22 +194,12 @@ class Setup:
     pmax = _row("planes", PLANE_MAX, "(n, P) largest corner value, in output units")
 
 
-@jit.kernel(parallel=True, work="X")
-def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, limit, x, y, v, a, b, c, bias, triangles, planes):
-    """Set up the triangles `keep` (non-zero area) of X, Y, V into the output arrays (see Setup; the
-    packed ones by their rows, TRI_* and PLANE_*). Parameter p carries frac[p] bits below its output
-    LSB; its corner range is kept in output units, R(value / 2**frac[p]) with the output rounding
-    `code`: the exact plane value at a covered sample lies between the corner values, and R is
-    monotone, so the rounded value of a covered sample lies in that range (the clamp).
-
-    First checks the HEADROOM bounds of every triangle (coordinates and extents below `limit`);
-    returns (status, triangle): (0, -1) when all hold, else the first bound broken (1: |x| or |y|,
-    2: extent, 3: a parameter) and where, before any arithmetic that the bound protects.
-    """
+@jit.kernel
+def check_triangles(X, Y, V, limit):
+    """The HEADROOM bounds of every triangle of X, Y, V (coordinates and extents below `limit`, the
+    parameters in [0, PARAM_LIMIT)): (0, -1) when all hold, else the first bound broken (1: |x| or |y|,
+    2: extent, 3: a parameter) and where; setup runs it before any arithmetic that the bounds protect."""
     P = V.shape[2]
-    area2 = triangles[TRI_AREA2]
-    nx, ny, slope_q = planes[PLANE_NX], planes[PLANE_NY], planes[PLANE_SLOPE]
-    pmin, pmax = planes[PLANE_MIN], planes[PLANE_MAX]
     for t in range(X.shape[0]):
         x0 = min(X[t, 0], X[t, 1], X[t, 2])
         x1 = max(X[t, 0], X[t, 1], X[t, 2])
@@ -223,7 +213,23 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, limit, x, y,
             for p in range(P):
                 if V[t, i, p] < 0 or V[t, i, p] >= PARAM_LIMIT:
                     return 3, t
-    for k in prange(keep.shape[0]):  # triangles are independent
+    return 0, -1
+
+
+@jit.kernel
+def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, k0, k1, x, y, v, a, b, c, bias, triangles, planes):
+    """Set up the triangles keep[k0:k1] (non-zero area; check_triangles passed) of X, Y, V into the
+    output arrays at k0 .. k1 - 1 (see Setup; the packed ones by their rows, TRI_* and PLANE_*).
+    Parameter p carries frac[p] bits below its output LSB; its corner range is kept in output units,
+    R(value / 2**frac[p]) with the output rounding `code`: the exact plane value at a covered sample
+    lies between the corner values, and R is monotone, so the rounded value of a covered sample lies
+    in that range (the clamp). Triangles are independent: a large draw call's run in chunks side by
+    side (setup)."""
+    P = V.shape[2]
+    area2 = triangles[TRI_AREA2]
+    nx, ny, slope_q = planes[PLANE_NX], planes[PLANE_NY], planes[PLANE_SLOPE]
+    pmin, pmax = planes[PLANE_MIN], planes[PLANE_MAX]
+    for k in range(k0, k1):
         t = keep[k]
         signed = (X[t, 1] - X[t, 0]) * (Y[t, 2] - Y[t, 0]) - (X[t, 2] - X[t, 0]) * (Y[t, 1] - Y[t, 0])
         for i in range(3):  # counter-clockwise: swap corners 1 and 2 of clockwise triangles
@@ -266,7 +272,6 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, limit, x, y,
             slope_q[k, p] = round_div_code(step * (1 << G), area2[k], code)
             pmin[k, p] = round_shift_code(min(v[k, 0, p], v[k, 1, p], v[k, 2, p]), frac[p], code)
             pmax[k, p] = round_shift_code(max(v[k, 0, p], v[k, 1, p], v[k, 2, p]), frac[p], code)
-    return 0, -1
 
 
 @jit.kernel(parallel=True, work="keep")
@@ -338,7 +343,7 @@ def _check_bounds(X, Y, V, subpixel_bits: int, cfg: RasterConfig) -> None:
 
 
 def _raise_bound(status: int, t: int, X, Y, V, limit: int = COORD_LIMIT) -> None:
-    """The message for a HEADROOM bound that setup_triangles found broken at triangle t."""
+    """The message for a HEADROOM bound that check_triangles found broken at triangle t."""
     bits = limit.bit_length() - 1
     if status == 1:
         raise ValueError(f"snapped window coordinates must satisfy |x|, |y| < 2**{bits} subpixel units "
@@ -400,11 +405,13 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None,
     triangles = np.empty((TRIANGLE_ROWS, n), np.int64)
     planes = np.empty((PLANE_ROWS, n, P), np.int64)
     limit = coord_limit(cfg_raster)
-    status, bad = setup_triangles(X, Y, V, keep, TIE_RULES.index(cfg_raster.tie_rule),
-                                  cfg_raster.span_direction == "vertical", S, G, ROUNDING_CODE[rounding], frac,
-                                  limit, x, y, v, a, b, c, bias, triangles, planes)
+    status, bad = check_triangles(X, Y, V, limit)
     if status:
         _raise_bound(status, bad, X, Y, V, limit)
+    rule, vertical = TIE_RULES.index(cfg_raster.tie_rule), cfg_raster.span_direction == "vertical"
+    jit.run_chunks(lambda k0, k1: setup_triangles(X, Y, V, keep, rule, vertical, S, G, ROUNDING_CODE[rounding], frac,
+                                                  k0, k1, x, y, v, a, b, c, bias, triangles, planes),
+                   jit.chunks(n))
     work = PolyWork(triangles_in=m, zero_area=m - n, triangles_set_up=n)
     out = Setup(tri=keep.astype(np.int64), x=x, y=y, v=v, a=a, b=b, c=c, bias=bias, triangles=triangles,
                 planes=planes, subpixel_bits=int(subpixel_bits), tie_rule=cfg_raster.tie_rule,

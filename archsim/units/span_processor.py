@@ -331,29 +331,39 @@ def texture_at(t, x, y, S, triangles, planes, G, code, ou, ov, shift):
     return texture_coordinate(ou, nu, d, shift, code), texture_coordinate(ov, nv, d, shift, code)
 
 
-@jit.kernel(parallel=True, work="length")
 def textured_spans_fixed(sx, sy, length, row, triangles, planes, frac, G, code, vertical, S, offsets, shift):
     """Every span's fragments in stepping order, for a textured draw call under fixed-point
     interpolation: x, y, the span of each fragment, its values z, r, g, b, a (span_value, as
     iterate_spans), its texture coordinates u, v (texture_coordinate, from the iterated Nu, Nv, D),
     and their forward differences to the pixels right of and above it (texture_at): du/dx, du/dy,
-    dv/dx, dv/dy, all in units of 2**-coord_frac_bits texel; and the number of values clamped."""
-    ns = length.shape[0]
-    P = planes.shape[2]
-    first, nf = span_offsets(length)
-    x = np.empty(nf, np.int64)
-    y = np.empty(nf, np.int64)
-    sid = np.empty(nf, np.int64)
+    dv/dx, dv/dy, all in units of 2**-coord_frac_bits texel; and the number of values clamped.
+    Spans are independent (each writes its own fragments, from its offset): a large draw call's run in
+    chunks side by side (jit.run_chunks), the chunks split by fragments."""
+    nf = int(length.sum())
+    first = np.cumsum(length) - length
+    x, y, sid = (np.empty(nf, np.int64) for _ in range(3))
     values = np.empty((nf, TEX_FIRST_PARAM), np.int64)
     uv = np.empty((nf, 2), np.int64)
     deriv = np.empty((nf, 4), np.int64)
+    clamps = jit.run_chunks(lambda a, b: _textured_spans_fixed(
+        sx, sy, length, row, triangles, planes, frac, G, code, vertical, S, offsets, shift, a, b, first, x, y, sid,
+        values, uv, deriv), jit.chunks(length.shape[0], length))
+    return x, y, sid, values, uv, deriv, sum(clamps)
+
+
+@jit.kernel
+def _textured_spans_fixed(sx, sy, length, row, triangles, planes, frac, G, code, vertical, S, offsets, shift, s0, s1,
+                          first, x, y, sid, values, uv, deriv):
+    """textured_spans_fixed's spans s0 .. s1 - 1 into its outputs (span s's fragments from first[s]);
+    returns their clamped values."""
+    P = planes.shape[2]
     slope_q, pmin, pmax = planes[PLANE_SLOPE], planes[PLANE_MIN], planes[PLANE_MAX]
     clamps = 0
-    for s in prange(ns):
+    start = np.empty(P, np.int64)
+    it = np.empty(P, np.int64)
+    for s in range(s0, s1):
         t = row[s]
         i = first[s]
-        start = np.empty(P, np.int64)
-        it = np.empty(P, np.int64)
         for p in range(P):
             start[p] = start_value(t, p, sx[s], sy[s], S, triangles, planes, G, code)
         ou, ov = offsets[t, 0], offsets[t, 1]
@@ -375,4 +385,4 @@ def textured_spans_fixed(sx, sy, length, row, triangles, planes, frac, G, code, 
             uy, vy = texture_at(t, px, py + 1, S, triangles, planes, G, code, ou, ov, shift)
             deriv[i, 0], deriv[i, 1], deriv[i, 2], deriv[i, 3] = ux - u, uy - u, vx - v, vy - v
             i += 1
-    return x, y, sid, values, uv, deriv, clamps
+    return clamps

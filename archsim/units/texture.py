@@ -113,7 +113,8 @@ import numpy as np
 
 from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_quotient_code, round_shift_code
 from archsim.core.floats import fma_f32
-from archsim.core.jit import helper, kernel, prange
+from archsim.core import jit
+from archsim.core.jit import helper, kernel
 from archsim.core.stats import WorkRecord, counter
 from archsim.units.span_processor import unorm_f32
 
@@ -443,15 +444,16 @@ def clamp_coord(u, lo, hi):
     return min(max(u, lo), hi)
 
 
-@kernel(parallel=True, work="u")
+@kernel
 def _sample_fixed_kernel(u, v, lod, texels, offs, widths, heights, codes, border, F, W, LB, wcode, fcode, c_raw,
                          out, fetches, kinds):
-    """Every fragment's filtered colour under the fixed-point formats (see the module docstring)."""
+    """Every fragment's filtered colour under the fixed-point formats (see the module docstring).
+    Fragments are independent: a large draw call's run in chunks side by side (_split)."""
     last = widths.shape[0] - 1
     min_img, min_mip, mag_img, wrap_s, wrap_t = codes[0], codes[1], codes[2], codes[3], codes[4]
     umax = widths[0] << F
     vmax = heights[0] << F
-    for k in prange(u.shape[0]):
+    for k in range(u.shape[0]):
         img, d1, d2, f, minified = fixed_levels(lod[k], min_img, min_mip, mag_img, c_raw, last, LB)
         uk = u[k]
         vk = v[k]
@@ -473,6 +475,11 @@ def _sample_fixed_kernel(u, v, lod, texels, offs, widths, heights, codes, border
         per_level = 4 if img else 1
         fetches[k] = per_level * (2 if two else 1)
         kinds[k] = minified + 2 * img + 4 * two + 8 * nb
+
+
+def _split(call, n: int) -> None:
+    """call(a, b) over the fragments [a, b) of jit.chunks(n), side by side (jit.run_chunks)."""
+    jit.run_chunks(call, jit.chunks(n))
 
 
 def _fixed_params(fmt) -> tuple[int, int, int, int, int]:
@@ -530,8 +537,8 @@ def sample_fixed_counts(tex: Texture, sampler: Sampler, u, v, lod, fmt):
     fetches = np.empty(n, np.int64)
     kinds = np.empty(n, np.int64)
     border = border_texel(sampler.border, tex.format)
-    _sample_fixed_kernel(u, v, lod, texels, offs, widths, heights, sampler.codes(), border, F, W, LB, wcode, fcode,
-                         c_switch(sampler, LB), out, fetches, kinds)
+    shared = (texels, offs, widths, heights, sampler.codes(), border, F, W, LB, wcode, fcode, c_switch(sampler, LB))
+    _split(lambda a, b: _sample_fixed_kernel(u[a:b], v[a:b], lod[a:b], *shared, out[a:b], fetches[a:b], kinds[a:b]), n)
     return out, _work(n, fetches, kinds), fetches
 
 
@@ -885,14 +892,14 @@ def soa_level(texels, offs, widths, heights, level, s, t, linear, wrap_s, wrap_t
     return lerp_f32(b, lerp_f32(a, t00, t10), lerp_f32(a, t01, t11)), n00 + n10 + n01 + n11
 
 
-@kernel(parallel=True, work="s")
+@kernel
 def _sample_llvmpipe_kernel(s, t, lod, texels, offs, widths, heights, codes, border, border_f, soa, out, outf,
                             fetches, kinds):
     """Every fragment's texel as llvmpipe samples it: the AoS 8-bit path, or (soa) the float path;
-    out: 8 bits, outf: the float32 value the fragment shader sees."""
+    out: 8 bits, outf: the float32 value the fragment shader sees. Fragments are independent (_split)."""
     last = widths.shape[0] - 1
     min_img, min_mip, mag_img, wrap_s, wrap_t = codes[0], codes[1], codes[2], codes[3], codes[4]
-    for k in prange(s.shape[0]):
+    for k in range(s.shape[0]):
         img, d0, d1, fpart, minified = lp_levels(lod[k], min_img, min_mip, mag_img, last)
         sk = s[k]
         tk = t[k]
@@ -943,10 +950,11 @@ def sample_llvmpipe_full(tex: Texture, sampler: Sampler, s, t, lod):
     fetches = np.empty(n, np.int64)
     kinds = np.empty(n, np.int64)
     border = border_texel(sampler.border, tex.format)
+    shared = (texels, offs, widths, heights, sampler.codes(), border, border_float32(sampler, tex.format),
+              llvmpipe_uses_soa(sampler))
     with np.errstate(all="ignore"):
-        _sample_llvmpipe_kernel(s, t, lod, texels, offs, widths, heights, sampler.codes(), border,
-                                border_float32(sampler, tex.format), llvmpipe_uses_soa(sampler), out, outf, fetches,
-                                kinds)
+        _split(lambda a, b: _sample_llvmpipe_kernel(s[a:b], t[a:b], lod[a:b], *shared, out[a:b], outf[a:b],
+                                                    fetches[a:b], kinds[a:b]), n)
     # the SoA path reads texels with the border colour in the same count as the fixed path (kinds >> 3)
     return out, outf, _work(n, fetches, kinds), fetches
 
