@@ -330,11 +330,12 @@ def threads() -> int:
 _pool = None  # the threads that run a split kernel's chunks side by side (run_chunks)
 
 
-def chunks(n: int, weights: np.ndarray | None = None, min_work: int = PARALLEL_MIN) -> list[tuple[int, int]]:
-    """[a, b) ranges that cover range(n) in order: one per thread (threads()) when the work, n or the
-    sum of the items' weights, is at least min_work, else the one range. Split evenly by the weights
-    (each item's work: a span's fragments, say) when given."""
-    work = n if weights is None else int(weights.sum())
+def chunks(n: int, weights: np.ndarray | None = None, item_work: int = 1,
+           min_work: int = PARALLEL_MIN) -> list[tuple[int, int]]:
+    """[a, b) ranges that cover range(n) in order: one per thread (threads()) when the work, n times
+    item_work (a row's pixels, say) or the sum of the items' weights, is at least min_work, else the
+    one range. Split evenly by the weights (each item's work: a span's fragments) when given."""
+    work = n * item_work if weights is None else int(weights.sum())
     k = min(threads(), n) if work >= min_work else 1
     if k <= 1:
         return [(0, n)]

@@ -31,7 +31,8 @@ import numpy as np
 from archsim.core.config import AccumConfig
 from archsim.core.fixedpoint import FixedFormat, Overflow, Rounding, fit_code, round_div, round_fraction
 from archsim.memory.framebuffer import Box
-from archsim.core.jit import kernel, prange
+from archsim.core import jit
+from archsim.core.jit import kernel
 from archsim.core.stats import MemoryTraffic, WorkRecord, counter
 
 COLOUR_LEVELS = np.arange(256, dtype=np.int64)
@@ -185,15 +186,15 @@ class MesaFloat32Arithmetic:
         return out.astype(np.uint8), False
 
 
-@kernel(parallel=True, work="memory")
+@kernel
 def add_operands(memory, colour, table, add, lo, hi, bits, saturate):
     """memory = fit((memory if add else 0) + table[colour]) per component; returns the overflow count.
-    Rows are independent (a parallel loop); the overflow count is a sum.
+    Rows are independent: a large box's run in chunks of rows side by side (_by_rows).
 
     Headroom: |memory| < 2**32 and |table| <= 255 * 256 * one < 2**48, so the sum fits int64.
     """
     over = 0
-    for y in prange(colour.shape[0]):
+    for y in range(colour.shape[0]):
         for x in range(colour.shape[1]):
             for c in range(4):
                 v = table[colour[y, x, c]]
@@ -206,15 +207,16 @@ def add_operands(memory, colour, table, add, lo, hi, bits, saturate):
     return over
 
 
-@kernel(parallel=True, work="memory")
+@kernel
 def convolve_operands(memory, padded, tables, lo, hi, bits, saturate):
     """memory += sum over the 9 taps t of tables[t][padded[y + j, x + i]] per component, then fit;
     returns the overflow count. padded is the read colour with a one-pixel border; tap t = 3 j + i.
+    Rows are independent (_by_rows).
 
     Headroom: each table entry is below 2**48 in magnitude (add_operands), so 9 of them plus |memory|
     < 2**32 stay below 2**52."""
     over = 0
-    for y in prange(memory.shape[0]):
+    for y in range(memory.shape[0]):
         for x in range(memory.shape[1]):
             for c in range(4):
                 v = memory[y, x, c]
@@ -226,6 +228,13 @@ def convolve_operands(memory, padded, tables, lo, hi, bits, saturate):
                     v = fit_code(v, lo, hi, bits, saturate)
                 memory[y, x, c] = v
     return over
+
+
+def _by_rows(memory: np.ndarray, call) -> int:
+    """call(a, b) over the rows [a, b) of jit.chunks of the box's rows, side by side; the overflow
+    counts added."""
+    rows = memory.shape[0]
+    return sum(int(n) for n in jit.run_chunks(call, jit.chunks(rows, item_work=memory[0].size if rows else 0)))
 
 
 ARITHMETIC = {"fixed": FixedArithmetic, "mesa-float32": MesaFloat32Arithmetic}
@@ -271,8 +280,9 @@ class AccumulationBuffer:
     def _add_operands(self, box: Box, colour: np.ndarray, weight: float, add: bool) -> bool:
         table, clamped = self.arith.operand_table(weight)
         fmt = self.fmt
-        self.work.overflow_components += add_operands(self.memory[box.slices], colour, table, add, fmt.lo, fmt.hi,
-                                                      fmt.bits, fmt.overflow is Overflow.SATURATE)
+        mem, saturate = self.memory[box.slices], fmt.overflow is Overflow.SATURATE
+        self.work.overflow_components += _by_rows(mem, lambda a, b: add_operands(
+            mem[a:b], colour[a:b], table, add, fmt.lo, fmt.hi, fmt.bits, saturate))
         if add:
             self.traffic.read("accum", box.pixels * self.bytes_per_pixel)
         self.traffic.write("accum", box.pixels * self.bytes_per_pixel)
@@ -301,9 +311,10 @@ class AccumulationBuffer:
                              "has none to follow); use a fixed preset such as vgx")
         tables, clamped = zip(*(self.arith.operand_table(float(k)) for k in kernel))
         fmt = self.fmt
-        self.work.overflow_components += convolve_operands(
-            self.memory[box.slices], np.ascontiguousarray(padded), np.stack(tables), fmt.lo, fmt.hi, fmt.bits,
-            fmt.overflow is Overflow.SATURATE)
+        mem, padded, tables = self.memory[box.slices], np.ascontiguousarray(padded), np.stack(tables)
+        saturate = fmt.overflow is Overflow.SATURATE
+        self.work.overflow_components += _by_rows(mem, lambda a, b: convolve_operands(
+            mem[a:b], padded[a:b + 2], tables, fmt.lo, fmt.hi, fmt.bits, saturate))
         self.traffic.read("accum", box.pixels * self.bytes_per_pixel)
         self.traffic.write("accum", box.pixels * self.bytes_per_pixel)
         self._count("convolve", box, any(clamped))
