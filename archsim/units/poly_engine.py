@@ -77,7 +77,6 @@ import numpy as np
 
 from archsim.core.config import RasterConfig
 from archsim.core import jit
-from archsim.core.jit import prange
 from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code, round_shift_code
 from archsim.core.stats import WorkRecord, counter
 
@@ -274,8 +273,8 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, k0, k1, x, y
             pmax[k, p] = round_shift_code(max(v[k, 0, p], v[k, 1, p], v[k, 2, p]), frac[p], code)
 
 
-@jit.kernel(parallel=True, work="keep")
-def llvmpipe_planes(F, keep, swap, perspective, tex_perspective, fplanes):
+@jit.kernel
+def llvmpipe_planes(F, keep, swap, perspective, tex_perspective, fplanes, k0, k1):
     """llvmpipe's plane equations (lp_state_setup.c: init_args, calc_coef4) of the triangles keep of
     F (m, 3, CORNER_COLUMNS: x, y' down from the window's top, z, 1/w, r, g, b, a, or
     TEXTURED_CORNER_COLUMNS: then s, t, q; float32) into fplanes (see FPLANE_*; its last axis says how
@@ -297,7 +296,7 @@ def llvmpipe_planes(F, keep, swap, perspective, tex_perspective, fplanes):
     saturate them (span_processor.llvmpipe_values)."""
     half = np.float32(0.5)
     one = np.float32(1.0)
-    for k in prange(keep.shape[0]):  # triangles are independent
+    for k in range(k0, k1):  # triangles keep[k0:k1]; they are independent (setup runs chunks side by side)
         t = keep[k]
         i0 = 1 if swap[k] else 0
         i1 = 1 - i0
@@ -425,8 +424,9 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None,
         # llvmpipe's area, dx01 dy20 - dx20 dy01 in its y-down frame, has signed2's sign (two sign changes:
         # its differences run from corner 1 to 0, and y is flipped): positive keeps the corners' order
         with np.errstate(all="ignore"):  # the float arithmetic is llvmpipe's, infinities and NaNs included
-            llvmpipe_planes(F, keep, signed2[keep] < 0, out.perspective, bool(cfg_raster.perspective_correct),
-                            out.fplanes)
+            swap, tex_perspective = signed2[keep] < 0, bool(cfg_raster.perspective_correct)
+            jit.run_chunks(lambda k0, k1: llvmpipe_planes(F, keep, swap, out.perspective, tex_perspective, out.fplanes,
+                                                          k0, k1), jit.chunks(n))
     return out
 
 

@@ -191,7 +191,6 @@ def llvmpipe_texcoords(fplanes, t, fx, fy, perspective):
     return s * rq, tt * rq
 
 
-@jit.kernel(parallel=True, work="length")
 def textured_spans_llvmpipe(sx, sy, length, row, fplanes, vertical, height, perspective, tex_perspective, zmax):
     """Every span's fragments in stepping order, for a textured draw call under llvmpipe interpolation:
     x, y, the span of each fragment, z (llvmpipe_depth), the float32 colours (interpolated, times
@@ -200,18 +199,25 @@ def textured_spans_llvmpipe(sx, sy, length, row, fplanes, vertical, height, pers
     fragment's 2x2 quad of llvmpipe's y-down pixel grid (columns and rows from an even one:
     ds/dx = s(right) - s(left) and ds/dy = s(below) - s(above) along the quad's top row and left
     column, one for the four pixels, as llvmpipe's lp_build_rho takes them), and the number of z
-    values clamped."""
-    ns = length.shape[0]
-    first, nf = span_offsets(length)
-    x = np.empty(nf, np.int64)
-    y = np.empty(nf, np.int64)
-    sid = np.empty(nf, np.int64)
-    z = np.empty(nf, np.int64)
+    values clamped. Spans are independent: in chunks side by side, as textured_spans_fixed."""
+    nf = int(length.sum())
+    first = np.cumsum(length) - length
+    x, y, sid, z = (np.empty(nf, np.int64) for _ in range(4))
     colour = np.empty((nf, 4), np.float32)
     st = np.empty((nf, 2), np.float32)
     deriv = np.empty((nf, 4), np.float32)  # ds/dx, ds/dy, dt/dx, dt/dy
+    clamps = jit.run_chunks(lambda a, b: _textured_spans_llvmpipe(
+        sx, sy, length, row, fplanes, vertical, height, perspective, tex_perspective, zmax, a, b, first, x, y, sid, z,
+        colour, st, deriv), jit.chunks(length.shape[0], length))
+    return x, y, sid, z, colour, st, deriv, sum(clamps)
+
+
+@jit.kernel
+def _textured_spans_llvmpipe(sx, sy, length, row, fplanes, vertical, height, perspective, tex_perspective, zmax, s0,
+                             s1, first, x, y, sid, z, colour, st, deriv):
+    """textured_spans_llvmpipe's spans s0 .. s1 - 1 into its outputs; returns their clamped z values."""
     clamps = 0
-    for s in prange(ns):
+    for s in range(s0, s1):
         t = row[s]
         i = first[s]
         for k in range(length[s]):
@@ -235,7 +241,7 @@ def textured_spans_llvmpipe(sx, sy, length, row, fplanes, vertical, height, pers
             deriv[i, 0], deriv[i, 1] = s10 - s00, s01 - s00
             deriv[i, 2], deriv[i, 3] = t10 - t00, t01 - t00
             i += 1
-    return x, y, sid, z, colour, st, deriv, clamps
+    return clamps
 
 
 @jit.kernel(parallel=True, work="length")
