@@ -193,6 +193,18 @@ def _python(code_or_args: list[str], env=None) -> tuple[float, str]:
     return wall, done.stdout
 
 
+def _bytecode() -> str:
+    """Whether the runs' imports read archsim's modules as bytecode or compile their sources."""
+    import importlib.util
+
+    src = ROOT / "archsim" / "machine.py"
+    pyc = Path(importlib.util.cache_from_source(str(src)))
+    if pyc.exists() and pyc.stat().st_mtime >= src.stat().st_mtime:
+        return "archsim's modules byte-compiled"
+    why = " (PYTHONDONTWRITEBYTECODE is set; `archsim warmup` byte-compiles them)" if sys.dont_write_bytecode else ""
+    return f"archsim's modules not byte-compiled: every import compiles its source{why}"
+
+
 def startup(config: str, trace: str, repeat: int, cold: bool) -> None:
     """Time `archsim run CONFIG TRACE` in new processes; print the split (module docstring)."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
@@ -222,10 +234,8 @@ def startup(config: str, trace: str, repeat: int, cold: bool) -> None:
                               ("load", "kernels loaded from the cache"), ("work", "work"),
                               ("output", "output (PNGs, stats)"), ("rest", "the rest (exit, site, ...)")):
                 rows.setdefault(name, []).append(split[key])
-    bytecode = "off (PYTHONDONTWRITEBYTECODE: every import compiles its source)" if sys.dont_write_bytecode else "on"
     print(f"archsim bench --startup: archsim run {config} {trace}, numba's cache warm, {repeat} runs of each "
-          f"(median, min-max); Python's bytecode cache {bytecode}; {os.cpu_count()} CPUs, load average "
-          f"{os.getloadavg()[0]:.1f}")
+          f"(median, min-max); {_bytecode()}; {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
     for name, values in rows.items():
         print(f"  {name:<32} {statistics.median(values):6.3f} s  ({min(values):.3f}-{max(values):.3f})")
 

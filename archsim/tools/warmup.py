@@ -8,7 +8,8 @@ workload made for it: the run path on each machine config (the project's configs
 reality-engine.toml among them, when they are
 there, else the built-in defaults), on a large window and a small one (the parallel and serial
 builds), and the ground truth of the antialias scenes (box and Gaussian filters, exact and sampled).
-A second warmup finds everything cached and takes seconds.
+A second warmup finds everything cached and takes seconds. It byte-compiles archsim's modules too
+(byte_compile), for environments that tell Python not to write bytecode.
 """
 
 from __future__ import annotations
@@ -72,6 +73,19 @@ def _write_trace(path: Path, size: int, mesh: int, convolve: bool, texture: bool
         w.cmd("swap")
 
 
+def byte_compile() -> bool:
+    """Write the bytecode of archsim's modules beside them (compileall), so that no later run compiles
+    a module's source on import: 0.35 s of an 8-triangle run's start here. Python writes it on first
+    import anyway, unless PYTHONDONTWRITEBYTECODE is set (then it still reads what is there). False
+    when the package's folder is not writable (a system install, compiled by pip already)."""
+    import compileall
+
+    try:
+        return bool(compileall.compile_dir(str(Path(__file__).resolve().parents[1]), quiet=2))
+    except OSError:
+        return False
+
+
 def warmup(configs: list[str] | None = None, log=print) -> int:
     """Compile (or load) every kernel build; log one line per step; return the builds numba compiled."""
     from archsim.analysis.reference import reference_of
@@ -80,6 +94,8 @@ def warmup(configs: list[str] | None = None, log=print) -> int:
     from archsim.core.trace import read_trace
     from archsim.machine import Machine
 
+    if byte_compile():
+        log("archsim warmup: archsim's modules byte-compiled (a run's imports read them, never the sources)")
     if configs is None:
         found = [ROOT / "configs" / name for name in CONFIGS if (ROOT / "configs" / name).exists()]
         machines = [(str(p), load_config(p)) for p in found] or [("the built-in defaults", build_config({}))]
