@@ -387,8 +387,8 @@ def _textured_spans_fixed(sx, sy, length, row, triangles, planes, frac, G, code,
             u = texture_coordinate(ou, it[TEX_FIRST_PARAM], d, shift, code)
             v = texture_coordinate(ov, it[TEX_FIRST_PARAM + 1], d, shift, code)
             uv[i, 0], uv[i, 1] = u, v
-            ux, vx = texture_at(t, px + 1, py, S, triangles, planes, G, code, ou, ov, shift)
-            uy, vy = texture_at(t, px, py + 1, S, triangles, planes, G, code, ou, ov, shift)
-            deriv[i, 0], deriv[i, 1], deriv[i, 2], deriv[i, 3] = ux - u, uy - u, vx - v, vy - v
+            for up in range(2):  # the right neighbour, then the upper one (one call site: inlined once)
+                un, vn = texture_at(t, px + 1 - up, py + up, S, triangles, planes, G, code, ou, ov, shift)
+                deriv[i, up], deriv[i, 2 + up] = un - u, vn - v
             i += 1
     return clamps
