@@ -23,10 +23,12 @@ exactly the timing of the whole network (tests/timing/test_timing.py holds them 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from archsim.core.jit import helper, kernel
-from archsim.timing.fast import FIRST, LAST, LINK_FIELDS, POSITION, check_size, link, solve, sweep
+from archsim.timing.fast import FIRST, LAST, LINK_FIELDS, POSITION, check_size, edge_flags, link, solve, sweep
 from archsim.timing.network import Network, Timing, account
 
 
@@ -87,53 +89,75 @@ def _floors(item_unit, fifo_depth, T, last_leave, release, S, L):
 
 
 @kernel
-def _chunk_kernel(item_unit, service, parent, fifo_depth, period, latency, ready, last_leave, release, T, stack,
-                  slot, aligned):
+def _chunk_kernel(item_unit, service, parent, fifo_depth, period, latency, flags, ready, last_leave, release, T, stack,
+                  slot, aligned, split, S, L, acc, gap_start, issued, early, group_end, group_busy, group_drain):
     """One chunk with the carried state (module docstring): floors from last_leave (U,) and release
-    (U, max depth; each FIFO's last fifo_depth releases, oldest first), the longest paths (fast.sweep
-    for a chunk in preorder, else fast.link and fast.solve), then the state updated in place for the
-    next chunk. T, stack and slot are workspace of at least N rows, 2N and N. Returns S, L, settled,
-    each item's gap_start and issued tick, and busy, stalled and idle (of the chunk's gaps) per unit."""
+    (U, max depth; each FIFO's last fifo_depth releases, oldest first), the longest paths and the
+    accounts (fast.sweep for a chunk in preorder, else fast.link, fast.solve and network.account), then the state updated in place for the next chunk. ready: the items' floors, or
+    empty for none; T, stack and slot are workspace of at least N rows, 2N and N; the outputs S, L,
+    acc, gap_start, issued, early and the groups' are sweep's. Returns (settled, early items)."""
     N = item_unit.shape[0]
     U = fifo_depth.shape[0]
-    S = ready.copy()
-    L = np.zeros(N, np.int64)
-    leaves = last_leave.copy()  # the sweep's; last_leave stays the carried one until account reads it
+    leaves = last_leave.copy()  # the carried state stays as it was in case the order is not preorder
     ring = release.copy()  # the carried token k (oldest first) is position k - depth: slot k
     tokens = np.zeros(U, np.int64)
-    if sweep(item_unit, service, parent, fifo_depth, period, latency, S, L, leaves, ring, tokens, slot,
-             np.empty(U + 1, np.int64), aligned):
-        settled = 2 * N
+    n_early = sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready, np.empty(0, np.int64), S,
+                    L, leaves, ring, tokens, slot, np.empty(U + 1, np.int64), aligned, split, acc, gap_start, issued,
+                    early, group_end, group_busy, group_drain)
+    if n_early >= 0:
+        last_leave[:] = leaves
         for v in range(U):  # oldest first: the i-th of the last fifo_depth positions, tokens - depth + i
             for i in range(fifo_depth[v]):
                 release[v, i] = ring[v, (tokens[v] + i) % fifo_depth[v]]
-    else:
-        link(item_unit, parent, fifo_depth, T)
-        S[:] = ready
-        _floors(item_unit, fifo_depth, T, last_leave, release, S, L)
-        settled = solve(item_unit, service, period, latency, T, S, L, stack)
-        tokens[:] = 0
-        for j in range(N):
-            if T[j, POSITION] >= 0:
-                tokens[item_unit[T[j, FIRST]]] += 1
-        # each FIFO's last fifo_depth releases: the old ones shift left by the chunk's tokens, the
-        # chunk's last tokens fill the right
-        for v in range(U):
-            d = fifo_depth[v]
-            n = tokens[v]
-            if 0 < n < d:
-                for i in range(d - n):
-                    release[v, i] = release[v, i + n]
-        for j in range(N):
-            k = T[j, POSITION]
+        return 2 * N, n_early
+    link(item_unit, parent, fifo_depth, T)
+    for j in range(N):
+        S[j] = ready[j] if ready.shape[0] > 0 else 0
+    L[:] = 0
+    _floors(item_unit, fifo_depth, T, last_leave, release, S, L)
+    settled = solve(item_unit, service, period, latency, T, S, L, stack)
+    tokens[:] = 0
+    for j in range(N):
+        if T[j, POSITION] >= 0:
+            tokens[item_unit[T[j, FIRST]]] += 1
+    # each FIFO's last fifo_depth releases: the old ones shift left by the chunk's tokens, the
+    # chunk's last tokens fill the right
+    for v in range(U):
+        d = fifo_depth[v]
+        n = tokens[v]
+        if 0 < n < d:
+            for i in range(d - n):
+                release[v, i] = release[v, i + n]
+    for j in range(N):
+        k = T[j, POSITION]
+        if k >= 0:
+            v = item_unit[T[j, FIRST]]
+            k -= tokens[v] - fifo_depth[v]
             if k >= 0:
-                v = item_unit[T[j, FIRST]]
-                k -= tokens[v] - fifo_depth[v]
-                if k >= 0:
-                    release[v, k] = S[T[j, LAST]]
-    # the gaps start from the carried leaves, which this advances to the chunk's last leaves
-    gap_start, issued, busy, stalled, idle = account(item_unit, service, parent, S, L, last_leave)
-    return S, L, settled, gap_start, issued, busy, stalled, idle
+                release[v, k] = S[T[j, LAST]]
+    # the accounts in array order (a parent before its children), as sweep keeps them; the gaps
+    # start from the carried leaves, which this advances to the chunk's last leaves
+    acc[:] = 0
+    group_busy[:] = 0
+    full = gap_start.shape[0] > 0
+    n_early = account(item_unit, service, parent, S, L, last_leave, acc, gap_start if full else np.empty(N, np.int64),
+                      issued if full else np.empty(N, np.int64), split, early, group_end, group_busy, group_drain)
+    return settled, n_early
+
+
+@dataclass
+class Step:
+    """A chunk's timing as the pipeline keeps it (ChunkedTiming.step): per unit its items' busy and
+    stalled ticks and their gaps' idle ticks, per group of items (step's groups) each unit's busy ticks
+    and the largest leave up to the group's end (0 for none), and the items whose gaps begin before the
+    tick `split`, one row each: unit, gap start, end of the gap's idle part, start, finish, leave."""
+
+    busy: np.ndarray
+    stalled: np.ndarray
+    idle: np.ndarray
+    group_busy: np.ndarray
+    group_drain: np.ndarray
+    early: np.ndarray
 
 
 class ChunkedTiming:
@@ -151,6 +175,7 @@ class ChunkedTiming:
                         latency=latency)
         units.validate()
         self.period, self.latency = units.periods(), units.latencies()
+        self._flags = edge_flags(self.parent_unit, self.period, self.latency)
         self._last_leave = np.zeros(U, np.int64)  # 0 before a unit's first item: no constraint
         # per FIFO, the last fifo_depth releases, oldest first (0: no token that far back yet)
         self._release = np.zeros((U, int(self.fifo_depth.max(initial=1))), np.int64)
@@ -163,6 +188,9 @@ class ChunkedTiming:
         self._links = np.empty((0, LINK_FIELDS), np.int32)
         self._stack = np.empty(0, np.int32)
         self._slot = np.empty(0, np.int64)
+        self._ticks = np.empty((2, 0), np.int64)  # step's starts and leaves
+        self._early = np.empty((0, 6), np.int64)
+        self._no_items = np.empty(0, np.int64)
 
     @property
     def drain_cycle(self) -> int:
@@ -209,25 +237,51 @@ class ChunkedTiming:
         starved parts of those gaps and everything outside them: earlier chunks' items and gaps, and the
         time after the unit's last item of this chunk). The chunk must be valid (Network.validate of the
         chunk alone, and the ordering rule of the module docstring); that is not checked here."""
-        iu = np.ascontiguousarray(item_unit, np.int64)
+        N = len(item_unit)
+        S, L, gap_start, issued = (np.empty(N, np.int64) for _ in range(4))
         svc = np.ascontiguousarray(service, np.int64)
-        par = np.ascontiguousarray(parent, np.int64)
+        t = self._solve(item_unit, svc, parent, ready, aligned, None, 0, S, L, gap_start, issued)
+        return Timing(start=S, finish=S + svc, leave=L, total_cycles=self._drain, busy=t.busy, stalled=t.stalled,
+                      starved=self._drain - t.busy - t.stalled - t.idle, idle=t.idle, gap_start=gap_start,
+                      issued=issued)
+
+    def step(self, item_unit, service, parent, ready=None, aligned: bool = False, groups=None, split: int = 0) -> Step:
+        """Solve the next chunk as run() does, keeping only what the pipeline's accounts need (Step):
+        no per-item ticks. groups: each group's end (nondecreasing, the last the chunk's size; None: one
+        group); split: the tick before which an item's gap must begin for it to be among the early items."""
+        N = len(item_unit)
+        if self._ticks.shape[1] < N:
+            self._ticks = np.empty((2, max(N, 2 * self._ticks.shape[1])), np.int64)
+        return self._solve(item_unit, service, parent, ready, aligned, groups, split, self._ticks[0, :N],
+                           self._ticks[1, :N], self._no_items, self._no_items)
+
+    def _solve(self, item_unit, service, parent, ready, aligned, groups, split, S, L, gap_start, issued) -> Step:
+        iu = np.ascontiguousarray(item_unit, np.int32)
+        svc = np.ascontiguousarray(service, np.int64)
+        par = np.ascontiguousarray(parent, np.int32)
         N = iu.shape[0]
         check_size(N)
         if self._links.shape[0] < N:
             self._links = np.empty((max(N, 2 * self._links.shape[0]), LINK_FIELDS), np.int32)
             self._stack = np.empty(2 * self._links.shape[0], np.int32)
             self._slot = np.empty(self._links.shape[0], np.int64)
-        floor_s = np.zeros(N, np.int64) if ready is None else np.asarray(ready, np.int64).reshape(N)
-        S, L, settled, gap_start, issued, busy, stalled, idle = _chunk_kernel(
-            iu, svc, par, self.fifo_depth, self.period, self.latency, floor_s, self._last_leave, self._release,
-            self._links, self._stack, self._slot, aligned)
+            self._early = np.empty((self._links.shape[0], 6), np.int64)
+        floor_s = self._no_items if ready is None else np.ascontiguousarray(ready, np.int64).reshape(N)
+        group_end = np.full(1, N, np.int64) if groups is None else np.asarray(groups, np.int64)
+        U = len(self.unit_names)
+        acc = np.zeros((3, U), np.int64)
+        group_busy = np.zeros((len(group_end), U), np.int64)
+        group_drain = np.empty(len(group_end), np.int64)
+        settled, n_early = _chunk_kernel(
+            iu, svc, par, self.fifo_depth, self.period, self.latency, self._flags, floor_s, self._last_leave,
+            self._release, self._links, self._stack, self._slot, aligned, split, S, L, acc, gap_start, issued,
+            self._early, group_end, group_busy, group_drain)
         if settled != 2 * N:  # pragma: no cover - the graph is acyclic for every valid chunk
             raise RuntimeError("timing chunk has a dependency cycle (is it valid? see Network.validate)")
         if N:
-            self._drain = max(self._drain, int(L.max()))
-        self._busy += busy
-        self._stalled += stalled
-        self._idle += idle
-        return Timing(start=S, finish=S + svc, leave=L, total_cycles=self._drain, busy=busy, stalled=stalled,
-                      starved=self._drain - busy - stalled - idle, idle=idle, gap_start=gap_start, issued=issued)
+            self._drain = max(self._drain, int(group_drain[-1]))
+        self._busy += acc[0]
+        self._stalled += acc[1]
+        self._idle += acc[2]
+        return Step(busy=acc[0], stalled=acc[1], idle=acc[2], group_busy=group_busy, group_drain=group_drain,
+                    early=self._early[:n_early])

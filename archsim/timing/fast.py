@@ -143,11 +143,28 @@ def solve(item_unit, service, period, latency, T, S, L, stack):
 
 
 @helper
-def sweep(item_unit, service, parent, fifo_depth, period, latency, S, L, last_leave, ring, count, slot, path,
-          aligned):
-    """The longest paths in one pass, for a network in preorder (every item followed by its subtree,
-    children in order: chunks.preorder); returns False, with the outputs unfinished, at the first item
-    that shows the order is not preorder.
+def edge_flags(parent_unit, period, latency):
+    """Per unit v with an upstream unit u, which of its ticks are known to lie on a clock edge
+    (sweep's roundings skipped): bit 1 when u's leaves, latency(v) later, are on v's edges (P(v)
+    divides P(u) and latency(v)), bit 2 when v's starts are on u's edges (P(u) divides P(v))."""
+    U = parent_unit.shape[0]
+    flags = np.zeros(U, np.int64)
+    for v in range(U):
+        u = parent_unit[v]
+        if u >= 0:
+            if period[u] % period[v] == 0 and latency[v] % period[v] == 0:
+                flags[v] += 1
+            if period[v] % period[u] == 0:
+                flags[v] += 2
+    return flags
+
+
+@helper
+def sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready, hold, S, L, last_leave, ring, count,
+          slot, path, aligned, split, acc, gap_start, issued, early, group_end, group_busy, group_drain):
+    """The longest paths and the accounts in one pass, for a network in preorder (every item followed
+    by its subtree, children in order: chunks.preorder); returns the number of early items (below),
+    or -1, with the outputs unfinished, at the first item that shows the order is not preorder.
 
     In preorder every edge points forward: a start waits for the leaves of its parent and of its
     unit's previous item, both earlier; a token's leave waits for the start of the last child of the
@@ -157,50 +174,63 @@ def sweep(item_unit, service, parent, fifo_depth, period, latency, S, L, last_le
     it is the last child's), gathered as they come into ring[v, its position mod depth], where the
     token fifo_depth places later reads it. Each start and leave is rounded up to its unit's clock edge
     (period) as soon as its inputs are in, a parent's leave reaching its child latency(child's unit)
-    later. The order is checked as it goes: each item's parent must be on the current path of ancestors.
+    later. The order is checked as it goes: each item's parent must be on the current path of ancestors,
+    whose root's leave is the item's issue tick.
 
     The rounding is a division, the costliest step, and is skipped where it is known to change
-    nothing: a start that the unit's previous leave sets (a leave is on the unit's edge), and, when
-    `aligned` (every service a whole number of its unit's periods, as the pipeline's are), a leave that
-    the item's own start and service set.
+    nothing: a start that the unit's previous leave sets (a leave is on the unit's edge), or its
+    parent's leave when the clocks line up (flags: edge_flags), and, when `aligned` (every service a
+    whole number of its unit's periods, as the pipeline's are), a leave that the item's own start and
+    service set, or a release when the clocks line up.
 
-    S and L come in holding the ready and hold floors and leave holding the starts and leaves.
+    ready and hold: the items' floors, or empty for none (all 0); S and L (N,) get the starts and leaves.
     last_leave (U,): each unit's last leave so far (0 for none), updated; ring (U, >= max depth): per
     FIFO the releases of its last fifo_depth tokens, the token at position k in slot k mod depth
     (0 for none), updated; count (U,): tokens so far per FIFO, updated (positions continue from it).
-    slot (N,) and path (U + 1,) are int64 workspace."""
+    slot (N,) and path (U + 1,) are int64 workspace. The accounts are network.account's, with
+    gap_start and issued filled unless empty (the issue tick is the leave of the root of the path)."""
     N = item_unit.shape[0]
     U = fifo_depth.shape[0]
     k_next = np.empty(U, np.int64)  # each FIFO's next ring slot, count mod depth
     for v in range(U):
         k_next[v] = count[v] % fifo_depth[v]
+    n_early = 0
+    drain = 0
+    c = 0  # the current item's group
     top = 0  # path[:top]: the current item's ancestors, root first
     for j in range(N):
+        while group_end[c] <= j:  # the groups that ended before item j
+            group_drain[c] = drain
+            c += 1
         p = parent[j]
         while top > 0 and path[top - 1] != p:
             top -= 1
         if p >= 0 and top == 0:
-            return False
+            return -1
         u = item_unit[j]
-        s = S[j]
-        if p >= 0 and L[p] + latency[u] > s:
+        g = last_leave[u]
+        s = ready[j] if ready.shape[0] > 0 else 0
+        on_edge = False  # s a floor: rounded unless the previous leave sets it
+        if p >= 0 and L[p] + latency[u] >= s:
             s = L[p] + latency[u]
-        if last_leave[u] >= s:  # on u's edge already
-            s = last_leave[u]
-        else:
+            on_edge = (flags[u] & 1) != 0
+        if g >= s:  # on u's edge already
+            s = g
+        elif not on_edge:
             s = edge(s, period[u])
         S[j] = s
-        leave = s + service[j]
+        svc = service[j]
+        leave = s + svc
         rounded = aligned  # s is on u's edge, and so is s + service when the service is whole periods
-        if L[j] > leave:
-            leave = L[j]
+        if hold.shape[0] > 0 and hold[j] > leave:
+            leave = hold[j]
             rounded = False
         if j + 1 < N and parent[j + 1] == j:  # a token: it enters the FIFO of its children's unit
             v = item_unit[j + 1]
             k = k_next[v]
             if ring[v, k] > leave:  # the token fifo_depth places earlier must have been released
                 leave = ring[v, k]
-                rounded = False
+                rounded = rounded and (flags[v] & 2) != 0  # a start of v's (or 0)
             ring[v, k] = 0
             slot[j] = k
             count[v] += 1
@@ -211,22 +241,49 @@ def sweep(item_unit, service, parent, fifo_depth, period, latency, S, L, last_le
         last_leave[u] = leave
         if p >= 0 and s > ring[u, slot[p]]:  # p's token is released when its last child starts
             ring[u, slot[p]] = s
+        # the accounts as network.account keeps them (written out here: a helper taking arrays, called
+        # per item, costs their reference counts each time)
+        iss = L[path[0]] if top > 0 else leave  # the root's leave
+        idle_end = max(g, min(iss, s))
+        acc[0, u] += svc
+        acc[1, u] += leave - s - svc
+        acc[2, u] += idle_end - g
+        if gap_start.shape[0] > 0:
+            gap_start[j] = g
+            issued[j] = iss
+        if g < split:
+            early[n_early, 0] = u
+            early[n_early, 1] = g
+            early[n_early, 2] = idle_end
+            early[n_early, 3] = s
+            early[n_early, 4] = s + svc
+            early[n_early, 5] = leave
+            n_early += 1
+        group_busy[c, u] += svc
+        if leave > drain:
+            drain = leave
         path[top] = j
         top += 1
-    return True
+    for k in range(c, group_end.shape[0]):
+        group_drain[k] = drain
+    return n_early
 
 
 @kernel
-def _simulate_kernel(item_unit, service, parent, fifo_depth, period, latency, ready, hold):
+def _simulate_kernel(item_unit, service, parent, parent_unit, fifo_depth, period, latency, ready, hold):
     """A whole network's longest paths: sweep for a network in preorder, else its links and solve;
-    returns (S, L, settled)."""
+    returns (S, L, settled). (timing_of does the accounts.)"""
     N = item_unit.shape[0]
     U = fifo_depth.shape[0]
-    S = ready.copy()
-    L = hold.copy()
-    if sweep(item_unit, service, parent, fifo_depth, period, latency, S, L, np.zeros(U, np.int64),
-             np.zeros((U, max(1, fifo_depth.max())), np.int64), np.zeros(U, np.int64), np.empty(N, np.int64),
-             np.empty(U + 1, np.int64), False):
+    S = np.empty(N, np.int64)
+    L = np.empty(N, np.int64)
+    no_items = np.empty(0, np.int64)
+    if sweep(item_unit, service, parent, fifo_depth, period, latency, edge_flags(parent_unit, period, latency), ready,
+             hold, S, L,
+             np.zeros(U, np.int64), np.zeros((U, max(1, fifo_depth.max())), np.int64), np.zeros(U, np.int64),
+             np.empty(N, np.int64), np.empty(U + 1, np.int64), False, 0, np.zeros((3, U), np.int64), no_items,
+             no_items, np.empty((0, 6), np.int64), np.full(1, N, np.int64), np.zeros((1, U), np.int64),
+             np.zeros(1, np.int64)) >= 0:
         return S, L, 2 * N
     T = np.empty((N, LINK_FIELDS), np.int32)
     link(item_unit, parent, fifo_depth, T)
@@ -245,7 +302,8 @@ def check_size(n_items: int) -> None:
 def kernel_args(net: Network):
     """_simulate_kernel's arguments for net."""
     return (np.asarray(net.item_unit, np.int64), np.asarray(net.service, np.int64), np.asarray(net.parent, np.int64),
-            np.asarray(net.fifo_depth, np.int64), net.periods(), net.latencies(), net.ready_floor(), net.hold_floor())
+            np.asarray(net.parent_unit, np.int64), np.asarray(net.fifo_depth, np.int64), net.periods(), net.latencies(),
+            net.ready_floor(), net.hold_floor())
 
 
 def simulate(net: Network) -> Timing:

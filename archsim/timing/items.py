@@ -73,7 +73,7 @@ def assemble(levels: list[Level]):
 @kernel
 def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vertex, pe_service, span_triangle,
                span_length, ae_service, n_ie, sp_service, sp_first_service, engine, ie_service, unit,
-               service, parent, ready):
+               service, parent):
     """A draw call's (or a batch of calls') items straight into preorder (the module docstring's
     items; chunks.preorder's order): before vertex heads[h, 0] (nondecreasing; the vertex count for
     after the last) the pending commands' host item (heads[h, 1] ticks) and its geometry engine item
@@ -91,33 +91,33 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
     nv = ge_service.shape[0]
     for j in range(nv + 1):
         while h < nh and heads[h, 0] == j:
-            unit[o], service[o], parent[o], ready[o] = host, heads[h, 1], -1, 0
-            unit[o + 1], service[o + 1], parent[o + 1], ready[o + 1] = ge, heads[h, 2], o, 0
+            unit[o], service[o], parent[o] = host, heads[h, 1], -1
+            unit[o + 1], service[o + 1], parent[o + 1] = ge, heads[h, 2], o
             o += 2
             h += 1
         if j == nv:
             break
-        unit[o], service[o], parent[o], ready[o] = host, vertex_service, -1, 0
-        unit[o + 1], service[o + 1], parent[o + 1], ready[o + 1] = ge, ge_service[j], o, 0
-        unit[o + 2], service[o + 2], parent[o + 2], ready[o + 2] = vr, vr_service, o + 1, 0
+        unit[o], service[o], parent[o] = host, vertex_service, -1
+        unit[o + 1], service[o + 1], parent[o + 1] = ge, ge_service[j], o
+        unit[o + 2], service[o + 2], parent[o + 2] = vr, vr_service, o + 1
         v = o + 2
         o += 3
         while t < m and triangle_vertex[t] == j:
-            unit[o], service[o], parent[o], ready[o] = pe, pe_service, v, 0
+            unit[o], service[o], parent[o] = pe, pe_service, v
             tri = o
             o += 1
             while s < ns and span_triangle[s] == t:
-                unit[o], service[o], parent[o], ready[o] = ae, ae_service, tri, 0
+                unit[o], service[o], parent[o] = ae, ae_service, tri
                 span = o
                 o += 1
                 # a span's fragments all go to its first pixel's span processor (its column's, for vertical
                 # spans): an item's children are in one unit
                 sp = sp0 + engine[f] // n_ie
                 for k in range(span_length[s]):
-                    unit[o], parent[o], ready[o] = sp, span, 0
+                    unit[o], parent[o] = sp, span
                     service[o] = sp_first_service if k == 0 else sp_service  # the first also sets the span up
                     unit[o + 1], service[o + 1] = ie0 + engine[f], ie_service[f]
-                    parent[o + 1], ready[o + 1] = o, 0
+                    parent[o + 1] = o
                     o += 2
                     f += 1
                 s += 1

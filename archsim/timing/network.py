@@ -204,38 +204,65 @@ def edge(t, period):
 
 
 @helper
-def account(item_unit, service, parent, start, leave, last_leave):
-    """The items' accounting (module docstring) in one pass in array order (a parent comes before its
-    children, so its issue tick is known): returns each item's gap_start and issued tick and each
-    unit's busy, stalled and idle ticks, the idle ticks of the gaps only, not of the tail after a unit's
-    last item. last_leave (U,) comes in holding each unit's leave before these items (0 for none) and
-    leaves holding its last leave (leaves grow along a unit's order)."""
+def account(item_unit, service, parent, start, leave, last_leave, acc, gap_start, issued, split, early, group_end,
+            group_busy, group_drain):
+    """The items' accounts (module docstring) in one pass in array order (a parent comes before its
+    children, so its issue tick is known): each item's gap_start and issued tick (N,), and each unit's
+    busy, stalled and idle ticks added to acc (3, U), the idle ticks of the gaps only, not of the tail
+    after a unit's last item. last_leave (U,) comes in holding each unit's leave before these items
+    (0 for none) and leaves holding its last leave (leaves grow along a unit's order). The items whose
+    gaps begin before tick split are written to early (N, 6), one row each: unit, gap start, end of
+    the gap's idle part, start, finish, leave (for the caller to split their intervals at split).
+    The items come in groups (group_end: each group's end, nondecreasing, the last N): group_busy
+    (groups, U) gets each group's busy ticks per unit and group_drain (groups,) the largest leave of
+    the items up to the group's end (0 for none). Returns the number of early items.
+    (fast.sweep keeps the same accounts as it goes.)"""
     N = item_unit.shape[0]
-    U = last_leave.shape[0]
-    gap_start = np.empty(N, np.int64)
-    issued = np.empty(N, np.int64)
-    busy = np.zeros(U, np.int64)
-    stalled = np.zeros(U, np.int64)
-    idle = np.zeros(U, np.int64)
+    n_early = 0
+    drain = 0
+    c = 0
     for j in range(N):
+        while group_end[c] <= j:  # the groups that ended before item j
+            group_drain[c] = drain
+            c += 1
         u = item_unit[j]
         p = parent[j]
-        issued[j] = leave[j] if p < 0 else issued[p]
+        s = start[j]
         g = last_leave[u]
+        issued[j] = leave[j] if p < 0 else issued[p]
         gap_start[j] = g
-        waiting = min(issued[j], start[j])  # the gap is idle until the item is issued, starved after
-        if waiting > g:
-            idle[u] += waiting - g
-        busy[u] += service[j]
-        stalled[u] += leave[j] - start[j] - service[j]
+        idle_end = max(g, min(issued[j], s))  # the gap is idle until the item is issued, starved after
+        acc[0, u] += service[j]
+        acc[1, u] += leave[j] - s - service[j]
+        acc[2, u] += idle_end - g
+        if g < split:
+            early[n_early, 0] = u
+            early[n_early, 1] = g
+            early[n_early, 2] = idle_end
+            early[n_early, 3] = s
+            early[n_early, 4] = s + service[j]
+            early[n_early, 5] = leave[j]
+            n_early += 1
+        group_busy[c, u] += service[j]
+        drain = max(drain, leave[j])
         last_leave[u] = leave[j]
-    return gap_start, issued, busy, stalled, idle
+    for k in range(c, group_end.shape[0]):
+        group_drain[k] = drain
+    return n_early
 
 
 @kernel
 def _account_kernel(item_unit, service, parent, start, leave, last_leave):
-    """account compiled, for a whole network (last_leave zeros, updated in place)."""
-    return account(item_unit, service, parent, start, leave, last_leave)
+    """account compiled, for a whole network (last_leave zeros, updated in place): gap_start, issued, busy,
+    stalled and idle."""
+    N = item_unit.shape[0]
+    U = last_leave.shape[0]
+    gap_start = np.empty(N, np.int64)
+    issued = np.empty(N, np.int64)
+    acc = np.zeros((3, U), np.int64)
+    account(item_unit, service, parent, start, leave, last_leave, acc, gap_start, issued, 0, np.empty((0, 6), np.int64),
+            np.full(1, N, np.int64), np.zeros((1, U), np.int64), np.zeros(1, np.int64))
+    return gap_start, issued, acc[0].copy(), acc[1].copy(), acc[2].copy()
 
 
 def timing_of(net: Network, start: np.ndarray, leave: np.ndarray) -> Timing:

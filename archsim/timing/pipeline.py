@@ -55,9 +55,9 @@ import numpy as np
 
 from archsim.core.config import Config
 from archsim.core.records import AccumOp, Clear, DrawBatch, DrawItems, Owners, PixelWrite, Resolve, StateChange, Swap, Traffic
-from archsim.timing.chunks import ChunkedTiming
+from archsim.timing.chunks import ChunkedTiming, Step
 from archsim.timing.items import Level, assemble, draw_chunk, network_of
-from archsim.timing.network import Network, Timing
+from archsim.timing.network import Network
 from archsim.timing.segments import Ledger
 from archsim.timing.topology import MAX_TICKS, _overflow, layout
 
@@ -120,31 +120,22 @@ class PipelineTiming:
         after it (FIFO order in every unit), so the drain after a call is the largest leave of its
         items and the earlier ones, and its busy ticks are its items' services."""
         before = self.end
-        d, U = batch.items, len(self.unit_names)
+        d = batch.items
         v0 = np.cumsum(batch.sent) - batch.sent  # each call's first vertex, triangle, span and fragment
         heads, has = self._heads(v0, batch.commands)
-        unit, service, t = self.draw(d, heads)
         t0 = np.searchsorted(d.triangle_vertex, v0)
         s0 = np.searchsorted(d.span_triangle, t0)
         f0 = np.concatenate([np.zeros(1, np.int64), np.cumsum(d.span_length)])[s0]
         # a call's items begin with its head's two items, after every item of the calls before it
         start = 2 * (np.cumsum(has) - has) + 3 * v0 + t0 + s0 + 2 * f0
-        end = np.append(start[1:], len(unit))
-        drain = np.full(len(end), before, np.int64)
-        if len(unit):
-            drain = np.maximum(drain, np.where(end > 0, np.maximum.accumulate(t.leave)[np.maximum(end - 1, 0)], 0))
-        cost = np.diff(drain, prepend=before)
-        call = np.repeat(np.arange(len(end)), end - start)
-        # float64 sums are exact below 2**53 ticks (checked), where int64 scatter-adds cost 50 ns an item
-        if float(service.sum(dtype=np.float64)) < 2.0**53:
-            busy = np.bincount(call * U + unit, weights=service, minlength=len(end) * U).astype(np.int64)
-        else:  # pragma: no cover - a batch of more than 2**53 ticks of work
-            busy = np.zeros(len(end) * U, np.int64)
-            np.add.at(busy, call * U + unit, service)
-        busy = busy.reshape(len(end), U)
-        top = np.argmax(busy, axis=1)
+        end = np.append(start[1:], 2 * len(heads) + 3 * d.vertices + len(d.triangle_vertex) + len(d.span_length)
+                        + 2 * len(d.engine))
+        t = self.draw(d, heads, groups=end)
+        cost = np.diff(np.maximum(before, t.group_drain), prepend=before)
+        top = np.argmax(t.group_busy, axis=1)
         rows = self.ledger.open.draws
-        for line, c, u, b in zip(batch.lines, cost.tolist(), top.tolist(), busy[np.arange(len(end)), top].tolist()):
+        busy = t.group_busy[np.arange(len(end)), top]
+        for line, c, u, b in zip(batch.lines, cost.tolist(), top.tolist(), busy.tolist()):
             rows.append((line, c, self.unit_names[u], self.ledger.in_cycles(u, b)))
 
     @_consume.register
@@ -222,9 +213,9 @@ class PipelineTiming:
             heads[0, 1:] = first
         return heads, has
 
-    def draw(self, d: DrawItems, heads: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, Timing]:
-        """A draw call's items (or a batch's, with the state commands before its calls as heads)
-        solved as one chunk: their units, services and timing."""
+    def draw(self, d: DrawItems, heads: np.ndarray | None = None, groups=None) -> Step:
+        """A draw call's items (or a batch's, with the state commands before its calls as heads, and
+        the calls as groups: ChunkedTiming.step) solved as one chunk."""
         host, ge, vr, pe, ae, sp, ie = (self.costs[k] for k in UNITS)
         n, m = d.vertices, d.triangle_vertex.shape[0]
         g = ge.q
@@ -234,7 +225,7 @@ class PipelineTiming:
         if heads is None:  # one call: the pending commands before its first vertex
             heads = self._heads(np.zeros(1, np.int64), [0])[0]
         N = 2 * len(heads) + 3 * n + m + ns + 2 * nf
-        unit, service, parent, ready = (np.empty(N, np.int64) for _ in range(4))
+        unit, service, parent = np.empty(N, np.int32), np.empty(N, np.int64), np.empty(N, np.int32)
         o = d.outcomes
         ie_service = self._fragment_ticks(o, ie)
         sp_ticks = sp.ticks([sp.q["fragment"], sp.q["fragment"] + sp.q["span"]])
@@ -242,10 +233,10 @@ class PipelineTiming:
         done = draw_chunk(self.ids, heads, int(host.ticks(vertex)), ge.ticks(ge_num), int(vr.ticks(vr.q["vertex"])),
                           d.triangle_vertex, int(pe.ticks(pe.q["triangle"])), d.span_triangle, d.span_length,
                           int(ae.ticks(ae.q["span"])), self.n_ie, int(sp_ticks[0]), int(sp_ticks[1]), d.engine,
-                          ie_service, unit, service, parent, ready)
+                          ie_service, unit, service, parent)
         if done != N:  # pragma: no cover - DrawItems' order rules (nondecreasing triangle_vertex, span_triangle)
             raise RuntimeError("timing: a draw call's triangles or spans are out of order")
-        return unit, service, self._solve(unit, service, parent, ready)
+        return self._solve(unit, service, parent, groups=groups)
 
     def resolve(self, owners: Owners, traffic: Traffic) -> None:
         """A multisample resolve: every engine with pixels in the box reads its pixels' samples and
@@ -382,15 +373,16 @@ class PipelineTiming:
                 levels = [Level.source(self.ids[0], head[:1]), Level(1, self.ids[1], head[1:], np.zeros(1, np.int64))]
         self._solve(*assemble(levels))
 
-    def _solve(self, unit, service, parent, ready) -> Timing:
+    def _solve(self, unit, service, parent, ready=None, groups=None) -> Step:
         total = float(service.sum(dtype=np.float64))  # every item one after another: a bound on the chunk
         if total > MAX_TICKS - self.end:  # the run's time could wrap
             raise ValueError(_overflow(int(self.end + total)))
-        t = self.chunks.run(unit, service, parent, ready=ready, aligned=True)  # services are ticks(): whole cycles
+        # services are ticks(): whole cycles (aligned)
+        t = self.chunks.step(unit, service, parent, ready=ready, aligned=True, groups=groups, split=self.ledger.last_end)
         self._chunk_busy = t.busy
         if self.recorded is not None:
-            self.recorded.append((unit, service, parent, ready))
-        self.ledger.attribute(unit, t.start, t.finish, t.leave, t.busy, t.stalled, t.gap_start, t.issued, t.idle)
+            self.recorded.append((unit, service, parent, np.zeros(len(unit), np.int64) if ready is None else ready))
+        self.ledger.attribute(t.busy, t.stalled, t.idle, t.early)
         return t
 
     def _host_op(self, op: str, owners: Owners, traffic: Traffic, reads: bool) -> None:

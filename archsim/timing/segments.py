@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from archsim.core.jit import kernel
 from archsim.core.records import MEMORIES, Traffic
 
 # A draw call's row in stats.json (each frame's "draw_calls"): its trace line, the ticks of the common
@@ -39,12 +40,35 @@ class Segment:
     draws: list = field(default_factory=list)  # per draw call: (line, cycles added, busiest unit, its busy)
 
 
+@kernel
+def _pieces(ends, early, U):
+    """(K, 3, U) for the K segment ends given (nondecreasing): the ticks of the early items' busy,
+    stalled and idle intervals (Ledger.attribute's rows) per unit that lie in each segment, segment k
+    holding [ends[k - 1], ends[k]) (k = 0: all before ends[0]); what lies after the last end is left out."""
+    K = ends.shape[0]
+    out = np.zeros((K, 3, U), np.int64)
+    for i in range(early.shape[0]):
+        u = early[i, 0]
+        for state in range(3):
+            first = 3 + state if state < 2 else 1  # busy: columns 3 to 4, stalled 4 to 5, idle 1 to 2
+            a = early[i, first]
+            b = early[i, first + 1]
+            k = np.searchsorted(ends, a, side="right")  # the first segment ending after a
+            while k < K and a < b:
+                cut = min(b, ends[k])
+                out[k, state, u] += cut - a
+                a = cut
+                k += 1
+    return out
+
+
 class Ledger:
     """The segments of a run and the open one, with the units' ticks and the traffic attributed to them."""
 
     def __init__(self, unit_names: tuple[str, ...], clock_khz: int, period: np.ndarray):
         self.unit_names, self.clock_khz, self.period = unit_names, clock_khz, period
         self.segments: list[Segment] = []
+        self._ends: list[int] = []  # the segments' ends
         self.open = self._new()
 
     def in_cycles(self, u: int, ticks: int) -> int | float:
@@ -63,50 +87,43 @@ class Ledger:
     def last_end(self) -> int:
         return self.segments[-1].end if self.segments else 0
 
-    def attribute(self, unit, S, F, L, busy=None, stalled=None, gap=None, issued=None, idle=None) -> None:
-        """Add each item's busy [S, F) and stalled [F, L) ticks, and, given the leave of its unit's
-        previous item (gap) and its issue time (issued: when its root left the host), the idle part of
-        the gap before it, [gap, min(issued, S)), to the segments whose intervals they fall in (busy,
-        stalled, idle: the per-unit sums over all the items, if the caller has them)."""
-        if unit.size == 0:
-            return
-        self._spread("busy", unit, S, F, busy)
-        self._spread("stalled", unit, F, L, stalled)
-        if gap is not None:
-            # the intervals' ends are needed only for the sums or to split them at a segment's end
-            split = int(gap.min()) < self.last_end
-            hi = np.maximum(gap, np.minimum(issued, S)) if idle is None or split else None
-            self._spread("idle", unit, gap, hi, idle)
+    def attribute(self, busy, stalled, idle, early) -> None:
+        """Add a chunk's busy, stalled and idle ticks per unit (its items' sums: chunks.Step) to the
+        segments whose intervals they fall in: the open one, but for the parts before the last end of
+        the early items' intervals (Step.early's rows, every item whose gap begins before the last end:
+        unit, gap start, end of the gap's idle part, start, finish, leave; idle is [gap start, its end),
+        busy [start, finish), stalled [finish, leave)), which go to the segments they lie in."""
+        closed = np.zeros((3, len(self.unit_names)), np.int64)
+        if len(early) and self._ends:
+            k0 = bisect_right(self._ends, int(early[:, 1].min()))  # an item's gap start is its first tick
+            if k0 < len(self._ends):
+                pieces = _pieces(np.array(self._ends[k0:], np.int64), early, len(self.unit_names))
+                for k, piece in enumerate(pieces, k0):
+                    seg = self.segments[k]
+                    seg.busy += piece[0]
+                    seg.stalled += piece[1]
+                    seg.idle += piece[2]
+                closed = pieces.sum(axis=0)
+        self.open.busy += busy - closed[0]
+        self.open.stalled += stalled - closed[1]
+        self.open.idle += idle - closed[2]
 
     def idle_tails(self, last_leave: np.ndarray, end: int) -> None:
         """Every unit idle from its last item's leave to the end of the run (nothing left to do)."""
-        units = np.arange(len(self.unit_names))
-        self._spread("idle", units, last_leave, np.maximum(last_leave, end))
-
-    def _spread(self, state: str, unit, lo, hi, total=None) -> None:
-        """Add the ticks [lo, hi) of each item's unit to the segments' `state`, split at the segments'
-        ends (an interval that began before the last end is cut there); total: their sums per unit, if
-        known (hi is then read only for intervals that began before the last end)."""
         U = len(self.unit_names)
-        if total is None:
-            total = np.bincount(unit, hi - lo, minlength=U).astype(np.int64)
-        ends = [s.end for s in self.segments]
-        k0 = bisect_right(ends, int(lo.min()))
-        done = np.zeros(U, np.int64)
-        if k0 < len(ends):  # some intervals began before the last boundary: split those at the boundaries
-            early = np.flatnonzero(lo < ends[-1])
-            u, a, b = unit[early], lo[early], hi[early]
-            for k in range(k0, len(self.segments)):
-                upto = np.bincount(u, np.clip(ends[k] - a, 0, b - a), minlength=U).astype(np.int64)
-                getattr(self.segments[k], state)[:] += upto - done
-                done = upto
-        getattr(self.open, state)[:] += total[:U] - done
+        tail_end = np.maximum(last_leave, end)
+        rows = np.zeros((U, 6), np.int64)
+        rows[:, 0], rows[:, 1] = np.arange(U), last_leave
+        rows[:, 2:] = tail_end[:, None]  # the idle tail; no busy or stalled ticks
+        zero = np.zeros(U, np.int64)
+        self.attribute(zero, zero, tail_end - last_leave, rows)
 
     def close(self, kind: str, line: int, end: int) -> None:
         """End the open segment at cycle end (no earlier than the last one's end)."""
         seg = self.open
         seg.kind, seg.line, seg.end = kind, line, max(end, self.last_end)
         self.segments.append(seg)
+        self._ends.append(seg.end)
         self.open = self._new()
 
     # ------------------------------------------------------------------------------------- figures

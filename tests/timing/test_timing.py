@@ -1016,11 +1016,17 @@ def sweep_solves(net: Network):
     """fast.sweep run as plain Python on net: (whether it took the order for preorder, S, L); aligned
     (fewer roundings) when every service is whole periods of its unit."""
     fast = importlib.import_module("archsim.timing.fast")
-    S, L, U = net.ready_floor().copy(), net.hold_floor().copy(), net.n_units
+    U, N = net.n_units, net.n_items
+    S, L = np.empty(N, np.int64), np.empty(N, np.int64)
     aligned = bool(np.all(np.asarray(net.service) % net.periods()[np.asarray(net.item_unit)] == 0))
-    ok = fast.sweep(net.item_unit, net.service, net.parent, net.fifo_depth, net.periods(), net.latencies(), S, L,
-                    np.zeros(U, np.int64), np.zeros((U, int(net.fifo_depth.max())), np.int64), np.zeros(U, np.int64),
-                    np.empty(net.n_items, np.int64), np.empty(U + 1, np.int64), aligned)
+    flags = fast.edge_flags(np.asarray(net.parent_unit), net.periods(), net.latencies())
+    none = np.empty(0, np.int64)
+    ok = fast.sweep(net.item_unit, net.service, net.parent, net.fifo_depth, net.periods(), net.latencies(), flags,
+                    net.ready_floor(), net.hold_floor(), S, L, np.zeros(U, np.int64),
+                    np.zeros((U, int(net.fifo_depth.max())), np.int64), np.zeros(U, np.int64), np.empty(N, np.int64),
+                    np.empty(U + 1, np.int64), aligned, 0, np.zeros((3, U), np.int64), none, none,
+                    np.empty((0, 6), np.int64), np.full(1, N, np.int64), np.zeros((1, U), np.int64),
+                    np.zeros(1, np.int64)) >= 0
     return ok, S, L
 
 
