@@ -90,19 +90,20 @@ def _floors(item_unit, fifo_depth, T, last_leave, release, S, L):
 
 @kernel
 def _chunk_kernel(item_unit, service, parent, fifo_depth, period, latency, flags, ready, last_leave, release, T, stack,
-                  slot, aligned, split, S, L, acc, gap_start, issued, early, group_end, group_busy, group_drain):
+                  aligned, split, S, L, acc, gap_start, issued, early, group_end, group_busy, group_drain):
     """One chunk with the carried state (module docstring): floors from last_leave (U,) and release
     (U, max depth; each FIFO's last fifo_depth releases, oldest first), the longest paths and the
     accounts (fast.sweep for a chunk in preorder, else fast.link, fast.solve and network.account), then the state updated in place for the next chunk. ready: the items' floors, or
-    empty for none; T, stack and slot are workspace of at least N rows, 2N and N; the outputs S, L,
-    acc, gap_start, issued, early and the groups' are sweep's. Returns (settled, early items)."""
+    empty for none; T and stack are workspace of at least N rows and 2N; the outputs S, L, acc,
+    gap_start, issued, early and the groups' are sweep's (S and L empty: not wanted). Returns
+    (settled, early items)."""
     N = item_unit.shape[0]
     U = fifo_depth.shape[0]
     leaves = last_leave.copy()  # the carried state stays as it was in case the order is not preorder
     ring = release.copy()  # the carried token k (oldest first) is position k - depth: slot k
     tokens = np.zeros(U, np.int64)
     n_early = sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready, np.empty(0, np.int64), S,
-                    L, leaves, ring, tokens, slot, np.empty(U + 1, np.int64), aligned, split, acc, gap_start, issued,
+                    L, leaves, ring, tokens, np.empty((3, U + 1), np.int64), aligned, split, acc, gap_start, issued,
                     early, group_end, group_busy, group_drain)
     if n_early >= 0:
         last_leave[:] = leaves
@@ -110,6 +111,9 @@ def _chunk_kernel(item_unit, service, parent, fifo_depth, period, latency, flags
             for i in range(fifo_depth[v]):
                 release[v, i] = ring[v, (tokens[v] + i) % fifo_depth[v]]
         return 2 * N, n_early
+    if S.shape[0] == 0:  # Kahn's algorithm needs them
+        S = np.empty(N, np.int64)
+        L = np.empty(N, np.int64)
     link(item_unit, parent, fifo_depth, T)
     for j in range(N):
         S[j] = ready[j] if ready.shape[0] > 0 else 0
@@ -187,8 +191,6 @@ class ChunkedTiming:
         # draw call would cost more than the solve's own memory traffic
         self._links = np.empty((0, LINK_FIELDS), np.int32)
         self._stack = np.empty(0, np.int32)
-        self._slot = np.empty(0, np.int64)
-        self._ticks = np.empty((2, 0), np.int64)  # step's starts and leaves
         self._early = np.empty((0, 6), np.int64)
         self._no_items = np.empty(0, np.int64)
 
@@ -249,11 +251,8 @@ class ChunkedTiming:
         """Solve the next chunk as run() does, keeping only what the pipeline's accounts need (Step):
         no per-item ticks. groups: each group's end (nondecreasing, the last the chunk's size; None: one
         group); split: the tick before which an item's gap must begin for it to be among the early items."""
-        N = len(item_unit)
-        if self._ticks.shape[1] < N:
-            self._ticks = np.empty((2, max(N, 2 * self._ticks.shape[1])), np.int64)
-        return self._solve(item_unit, service, parent, ready, aligned, groups, split, self._ticks[0, :N],
-                           self._ticks[1, :N], self._no_items, self._no_items)
+        none = self._no_items
+        return self._solve(item_unit, service, parent, ready, aligned, groups, split, none, none, none, none)
 
     def _solve(self, item_unit, service, parent, ready, aligned, groups, split, S, L, gap_start, issued) -> Step:
         iu = np.ascontiguousarray(item_unit, np.int32)
@@ -264,7 +263,6 @@ class ChunkedTiming:
         if self._links.shape[0] < N:
             self._links = np.empty((max(N, 2 * self._links.shape[0]), LINK_FIELDS), np.int32)
             self._stack = np.empty(2 * self._links.shape[0], np.int32)
-            self._slot = np.empty(self._links.shape[0], np.int64)
             self._early = np.empty((self._links.shape[0], 6), np.int64)
         floor_s = self._no_items if ready is None else np.ascontiguousarray(ready, np.int64).reshape(N)
         group_end = np.full(1, N, np.int64) if groups is None else np.asarray(groups, np.int64)
@@ -274,7 +272,7 @@ class ChunkedTiming:
         group_drain = np.empty(len(group_end), np.int64)
         settled, n_early = _chunk_kernel(
             iu, svc, par, self.fifo_depth, self.period, self.latency, self._flags, floor_s, self._last_leave,
-            self._release, self._links, self._stack, self._slot, aligned, split, S, L, acc, gap_start, issued,
+            self._release, self._links, self._stack, aligned, split, S, L, acc, gap_start, issued,
             self._early, group_end, group_busy, group_drain)
         if settled != 2 * N:  # pragma: no cover - the graph is acyclic for every valid chunk
             raise RuntimeError("timing chunk has a dependency cycle (is it valid? see Network.validate)")

@@ -161,7 +161,7 @@ def edge_flags(parent_unit, period, latency):
 
 @helper
 def sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready, hold, S, L, last_leave, ring, count,
-          slot, path, aligned, split, acc, gap_start, issued, early, group_end, group_busy, group_drain):
+          path, aligned, split, acc, gap_start, issued, early, group_end, group_busy, group_drain):
     """The longest paths and the accounts in one pass, for a network in preorder (every item followed
     by its subtree, children in order: chunks.preorder); returns the number of early items (below),
     or -1, with the outputs unfinished, at the first item that shows the order is not preorder.
@@ -183,11 +183,13 @@ def sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready,
     whole number of its unit's periods, as the pipeline's are), a leave that the item's own start and
     service set, or a release when the clocks line up.
 
-    ready and hold: the items' floors, or empty for none (all 0); S and L (N,) get the starts and leaves.
+    ready and hold: the items' floors, or empty for none (all 0); S and L (N,) get the starts and leaves
+    unless they are empty.
     last_leave (U,): each unit's last leave so far (0 for none), updated; ring (U, >= max depth): per
     FIFO the releases of its last fifo_depth tokens, the token at position k in slot k mod depth
     (0 for none), updated; count (U,): tokens so far per FIFO, updated (positions continue from it).
-    slot (N,) and path (U + 1,) are int64 workspace. The accounts are network.account's, with
+    path (3, U + 1) is int64 workspace: the current item's ancestors, root first, their leaves and their
+    tokens' ring slots. The accounts are network.account's, with
     gap_start and issued filled unless empty (the issue tick is the leave of the root of the path)."""
     N = item_unit.shape[0]
     U = fifo_depth.shape[0]
@@ -203,7 +205,7 @@ def sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready,
             group_drain[c] = drain
             c += 1
         p = parent[j]
-        while top > 0 and path[top - 1] != p:
+        while top > 0 and path[0, top - 1] != p:
             top -= 1
         if p >= 0 and top == 0:
             return -1
@@ -211,20 +213,20 @@ def sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready,
         g = last_leave[u]
         s = ready[j] if ready.shape[0] > 0 else 0
         on_edge = False  # s a floor: rounded unless the previous leave sets it
-        if p >= 0 and L[p] + latency[u] >= s:
-            s = L[p] + latency[u]
+        if p >= 0 and path[1, top - 1] + latency[u] >= s:  # the parent's leave
+            s = path[1, top - 1] + latency[u]
             on_edge = (flags[u] & 1) != 0
         if g >= s:  # on u's edge already
             s = g
         elif not on_edge:
             s = edge(s, period[u])
-        S[j] = s
         svc = service[j]
         leave = s + svc
         rounded = aligned  # s is on u's edge, and so is s + service when the service is whole periods
         if hold.shape[0] > 0 and hold[j] > leave:
             leave = hold[j]
             rounded = False
+        k = 0  # the ring slot of j's token, if it is one
         if j + 1 < N and parent[j + 1] == j:  # a token: it enters the FIFO of its children's unit
             v = item_unit[j + 1]
             k = k_next[v]
@@ -232,18 +234,19 @@ def sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready,
                 leave = ring[v, k]
                 rounded = rounded and (flags[v] & 2) != 0  # a start of v's (or 0)
             ring[v, k] = 0
-            slot[j] = k
             count[v] += 1
             k_next[v] = k + 1 if k + 1 < fifo_depth[v] else 0
         if not rounded:
             leave = edge(leave, period[u])
-        L[j] = leave
+        if S.shape[0] > 0:
+            S[j] = s
+            L[j] = leave
         last_leave[u] = leave
-        if p >= 0 and s > ring[u, slot[p]]:  # p's token is released when its last child starts
-            ring[u, slot[p]] = s
+        if p >= 0 and s > ring[u, path[2, top - 1]]:  # p's token is released when its last child starts
+            ring[u, path[2, top - 1]] = s
         # the accounts as network.account keeps them (written out here: a helper taking arrays, called
         # per item, costs their reference counts each time)
-        iss = L[path[0]] if top > 0 else leave  # the root's leave
+        iss = path[1, 0] if top > 0 else leave  # the root's leave
         idle_end = max(g, min(iss, s))
         acc[0, u] += svc
         acc[1, u] += leave - s - svc
@@ -262,7 +265,9 @@ def sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready,
         group_busy[c, u] += svc
         if leave > drain:
             drain = leave
-        path[top] = j
+        path[0, top] = j
+        path[1, top] = leave
+        path[2, top] = k
         top += 1
     for k in range(c, group_end.shape[0]):
         group_drain[k] = drain
@@ -281,7 +286,7 @@ def _simulate_kernel(item_unit, service, parent, parent_unit, fifo_depth, period
     if sweep(item_unit, service, parent, fifo_depth, period, latency, edge_flags(parent_unit, period, latency), ready,
              hold, S, L,
              np.zeros(U, np.int64), np.zeros((U, max(1, fifo_depth.max())), np.int64), np.zeros(U, np.int64),
-             np.empty(N, np.int64), np.empty(U + 1, np.int64), False, 0, np.zeros((3, U), np.int64), no_items,
+             np.empty((3, U + 1), np.int64), False, 0, np.zeros((3, U), np.int64), no_items,
              no_items, np.empty((0, 6), np.int64), np.full(1, N, np.int64), np.zeros((1, U), np.int64),
              np.zeros(1, np.int64)) >= 0:
         return S, L, 2 * N

@@ -81,6 +81,7 @@ class PipelineTiming:
         self.recorded: list | None = None  # set to [] to keep every chunk's items (for the stepped reference)
         self.pending = 0  # state commands not yet issued
         self._chunk_busy = np.zeros(len(lay.unit_names), np.int64)  # the last chunk's busy ticks per unit
+        self._buffers = np.empty(0, np.int32), np.empty(0, np.int64), np.empty(0, np.int32)  # _items'
 
     @property
     def end(self) -> int:
@@ -225,7 +226,7 @@ class PipelineTiming:
         if heads is None:  # one call: the pending commands before its first vertex
             heads = self._heads(np.zeros(1, np.int64), [0])[0]
         N = 2 * len(heads) + 3 * n + m + ns + 2 * nf
-        unit, service, parent = np.empty(N, np.int32), np.empty(N, np.int64), np.empty(N, np.int32)
+        unit, service, parent = self._items(N)
         o = d.outcomes
         ie_service = self._fragment_ticks(o, ie)
         sp_ticks = sp.ticks([sp.q["fragment"], sp.q["fragment"] + sp.q["span"]])
@@ -237,6 +238,17 @@ class PipelineTiming:
         if done != N:  # pragma: no cover - DrawItems' order rules (nondecreasing triangle_vertex, span_triangle)
             raise RuntimeError("timing: a draw call's triangles or spans are out of order")
         return self._solve(unit, service, parent, groups=groups)
+
+    def _items(self, N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Arrays for a chunk's N items' units, services and parents: views of buffers kept from draw call
+        to draw call (grown, never shrunk; fresh pages for every call cost more than writing them), or
+        new arrays when every chunk is being recorded."""
+        if self.recorded is not None:
+            return np.empty(N, np.int32), np.empty(N, np.int64), np.empty(N, np.int32)
+        if self._buffers[1].shape[0] < N:
+            n = max(N, 2 * self._buffers[1].shape[0])
+            self._buffers = np.empty(n, np.int32), np.empty(n, np.int64), np.empty(n, np.int32)
+        return tuple(b[:N] for b in self._buffers)
 
     def resolve(self, owners: Owners, traffic: Traffic) -> None:
         """A multisample resolve: every engine with pixels in the box reads its pixels' samples and

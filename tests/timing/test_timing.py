@@ -1023,8 +1023,8 @@ def sweep_solves(net: Network):
     none = np.empty(0, np.int64)
     ok = fast.sweep(net.item_unit, net.service, net.parent, net.fifo_depth, net.periods(), net.latencies(), flags,
                     net.ready_floor(), net.hold_floor(), S, L, np.zeros(U, np.int64),
-                    np.zeros((U, int(net.fifo_depth.max())), np.int64), np.zeros(U, np.int64), np.empty(N, np.int64),
-                    np.empty(U + 1, np.int64), aligned, 0, np.zeros((3, U), np.int64), none, none,
+                    np.zeros((U, int(net.fifo_depth.max())), np.int64), np.zeros(U, np.int64),
+                    np.empty((3, U + 1), np.int64), aligned, 0, np.zeros((3, U), np.int64), none, none,
                     np.empty((0, 6), np.int64), np.full(1, N, np.int64), np.zeros((1, U), np.int64),
                     np.zeros(1, np.int64)) >= 0
     return ok, S, L
