@@ -198,79 +198,75 @@ def sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready,
         k_next[v] = count[v] % fifo_depth[v]
     n_early = 0
     drain = 0
-    c = 0  # the current item's group
     top = 0  # path[:top]: the current item's ancestors, root first
-    for j in range(N):
-        while group_end[c] <= j:  # the groups that ended before item j
-            group_drain[c] = drain
-            c += 1
-        p = parent[j]
-        while top > 0 and path[0, top - 1] != p:
-            top -= 1
-        if p >= 0 and top == 0:
-            return -1
-        u = item_unit[j]
-        g = last_leave[u]
-        s = ready[j] if ready.shape[0] > 0 else 0
-        on_edge = False  # s a floor: rounded unless the previous leave sets it
-        if p >= 0 and path[1, top - 1] + latency[u] >= s:  # the parent's leave
-            s = path[1, top - 1] + latency[u]
-            on_edge = (flags[u] & 1) != 0
-        if g >= s:  # on u's edge already
-            s = g
-        elif not on_edge:
-            s = edge(s, period[u])
-        svc = service[j]
-        leave = s + svc
-        rounded = aligned  # s is on u's edge, and so is s + service when the service is whole periods
-        if hold.shape[0] > 0 and hold[j] > leave:
-            leave = hold[j]
-            rounded = False
-        k = 0  # the ring slot of j's token, if it is one
-        if j + 1 < N and parent[j + 1] == j:  # a token: it enters the FIFO of its children's unit
-            v = item_unit[j + 1]
-            k = k_next[v]
-            if ring[v, k] > leave:  # the token fifo_depth places earlier must have been released
-                leave = ring[v, k]
-                rounded = rounded and (flags[v] & 2) != 0  # a start of v's (or 0)
-            ring[v, k] = 0
-            count[v] += 1
-            k_next[v] = k + 1 if k + 1 < fifo_depth[v] else 0
-        if not rounded:
-            leave = edge(leave, period[u])
-        if S.shape[0] > 0:
-            S[j] = s
-            L[j] = leave
-        last_leave[u] = leave
-        if p >= 0 and s > ring[u, path[2, top - 1]]:  # p's token is released when its last child starts
-            ring[u, path[2, top - 1]] = s
-        # the accounts as network.account keeps them (written out here: a helper taking arrays, called
-        # per item, costs their reference counts each time)
-        iss = path[1, 0] if top > 0 else leave  # the root's leave
-        idle_end = max(g, min(iss, s))
-        acc[0, u] += svc
-        acc[1, u] += leave - s - svc
-        acc[2, u] += idle_end - g
-        if gap_start.shape[0] > 0:
-            gap_start[j] = g
-            issued[j] = iss
-        if g < split:
-            early[n_early, 0] = u
-            early[n_early, 1] = g
-            early[n_early, 2] = idle_end
-            early[n_early, 3] = s
-            early[n_early, 4] = s + svc
-            early[n_early, 5] = leave
-            n_early += 1
-        group_busy[c, u] += svc
-        if leave > drain:
-            drain = leave
-        path[0, top] = j
-        path[1, top] = leave
-        path[2, top] = k
-        top += 1
-    for k in range(c, group_end.shape[0]):
-        group_drain[k] = drain
+    for c in range(group_end.shape[0]):  # the items of group c, then its drain
+        for j in range(group_end[c - 1] if c > 0 else 0, group_end[c]):
+            p = parent[j]
+            while top > 0 and path[0, top - 1] != p:
+                top -= 1
+            if p >= 0 and top == 0:
+                return -1
+            u = item_unit[j]
+            g = last_leave[u]
+            s = ready[j] if ready.shape[0] > 0 else 0
+            on_edge = False  # s a floor: rounded unless the previous leave sets it
+            if p >= 0 and path[1, top - 1] + latency[u] >= s:  # the parent's leave
+                s = path[1, top - 1] + latency[u]
+                on_edge = (flags[u] & 1) != 0
+            if g >= s:  # on u's edge already
+                s = g
+            elif not on_edge:
+                s = edge(s, period[u])
+            svc = service[j]
+            leave = s + svc
+            rounded = aligned  # s is on u's edge, and so is s + service when the service is whole periods
+            if hold.shape[0] > 0 and hold[j] > leave:
+                leave = hold[j]
+                rounded = False
+            k = 0  # the ring slot of j's token, if it is one
+            if j + 1 < N and parent[j + 1] == j:  # a token: it enters the FIFO of its children's unit
+                v = item_unit[j + 1]
+                k = k_next[v]
+                if ring[v, k] > leave:  # the token fifo_depth places earlier must have been released
+                    leave = ring[v, k]
+                    rounded = rounded and (flags[v] & 2) != 0  # a start of v's (or 0)
+                ring[v, k] = 0
+                count[v] += 1
+                k_next[v] = k + 1 if k + 1 < fifo_depth[v] else 0
+            if not rounded:
+                leave = edge(leave, period[u])
+            if S.shape[0] > 0:
+                S[j] = s
+                L[j] = leave
+            last_leave[u] = leave
+            if p >= 0 and s > ring[u, path[2, top - 1]]:  # p's token is released when its last child starts
+                ring[u, path[2, top - 1]] = s
+            # the accounts as network.account keeps them (written out here: a helper taking arrays, called
+            # per item, costs their reference counts each time)
+            iss = path[1, 0] if top > 0 else leave  # the root's leave
+            idle_end = max(g, min(iss, s))
+            acc[0, u] += svc
+            acc[1, u] += leave - s - svc
+            acc[2, u] += idle_end - g
+            if gap_start.shape[0] > 0:
+                gap_start[j] = g
+                issued[j] = iss
+            if g < split:
+                early[n_early, 0] = u
+                early[n_early, 1] = g
+                early[n_early, 2] = idle_end
+                early[n_early, 3] = s
+                early[n_early, 4] = s + svc
+                early[n_early, 5] = leave
+                n_early += 1
+            group_busy[c, u] += svc
+            if leave > drain:
+                drain = leave
+            path[0, top] = j
+            path[1, top] = leave
+            path[2, top] = k
+            top += 1
+        group_drain[c] = drain
     return n_early
 
 

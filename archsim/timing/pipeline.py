@@ -95,7 +95,8 @@ class PipelineTiming:
         before; state commands before it are issued with it), with its busiest unit."""
         self.ledger.add_traffic(record.traffic)
         before = self.end
-        self._consume(record)
+        # the rule for the record's type, looked up without singledispatchmethod's per-call wrapper
+        _RULES.dispatch(type(record))(self, record)
         if isinstance(record, DrawItems):
             busiest = int(np.argmax(self._chunk_busy))
             self.ledger.open.draws.append((record.line, self.end - before, self.unit_names[busiest],
@@ -209,7 +210,8 @@ class PipelineTiming:
         rows = np.flatnonzero(has)
         heads = np.empty((len(rows), 3), np.int64)
         heads[:, 0] = at[rows]
-        heads[:, 1], heads[:, 2] = self._command_ticks(counts[rows])
+        if len(rows) > has[0]:  # calls after the first with commands before them
+            heads[:, 1], heads[:, 2] = self._command_ticks(counts[rows])
         if has[0]:
             heads[0, 1:] = first
         return heads, has
@@ -229,7 +231,7 @@ class PipelineTiming:
         unit, service, parent = self._items(N)
         o = d.outcomes
         ie_service = self._fragment_ticks(o, ie)
-        sp_ticks = sp.ticks([sp.q["fragment"], sp.q["fragment"] + sp.q["span"]])
+        sp_ticks = sp.ticks(sp.q["fragment"]), sp.ticks(sp.q["fragment"] + sp.q["span"])
         vertex = host.q["vertex"] + (host.q["normal"] if d.lights else 0) + (host.q["texcoord"] if d.textured else 0)
         done = draw_chunk(self.ids, heads, int(host.ticks(vertex)), ge.ticks(ge_num), int(vr.ticks(vr.q["vertex"])),
                           d.triangle_vertex, int(pe.ticks(pe.q["triangle"])), d.span_triangle, d.span_length,
@@ -412,6 +414,9 @@ class PipelineTiming:
     def recorded_network(self) -> Network:
         """Every chunk recorded so far as one network (items.network_of), for the stepped reference."""
         return network_of(self.recorded, self.chunks)
+
+
+_RULES = vars(PipelineTiming)["_consume"].dispatcher  # consume's rules by record type
 
 
 class NoTiming:

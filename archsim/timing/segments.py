@@ -76,6 +76,11 @@ class Ledger:
         whole, rest = divmod(int(ticks), int(self.period[u]))
         return whole if rest == 0 else ticks / int(self.period[u])
 
+    def _all_in_cycles(self, ticks: np.ndarray) -> list:
+        """in_cycles of every unit's ticks (U,) at once."""
+        whole, rest = np.divmod(ticks, self.period)
+        return [w if r == 0 else f for w, r, f in zip(whole.tolist(), rest.tolist(), (ticks / self.period).tolist())]
+
     def _new(self) -> Segment:
         U = len(self.unit_names)
         return Segment("end", 0, busy=np.zeros(U, np.int64), stalled=np.zeros(U, np.int64), idle=np.zeros(U, np.int64))
@@ -160,12 +165,14 @@ class Ledger:
         top = int(np.argmax(share))
         out["timing.bottleneck"] = self.unit_names[top] if ticks else ""
         out["timing.bottleneck_busy_share"] = float(share[top]) if ticks else 0.0
-        for u, name in enumerate(self.unit_names):
-            out[f"{name}.busy_cycles"] = self.in_cycles(u, busy[u])
-            out[f"{name}.stalled_cycles"] = self.in_cycles(u, stalled[u])
-            out[f"{name}.starved_cycles"] = self.in_cycles(u, ticks - busy[u] - stalled[u] - idle[u])
-            out[f"{name}.idle_cycles"] = self.in_cycles(u, idle[u])
-            out[f"{name}.utilization"] = float(share[u])
+        states = zip(*(self._all_in_cycles(t) for t in (busy, stalled, ticks - busy - stalled - idle, idle)),
+                     share.tolist())
+        for name, (b, st, sv, i, sh) in zip(self.unit_names, states):
+            out[f"{name}.busy_cycles"] = b
+            out[f"{name}.stalled_cycles"] = st
+            out[f"{name}.starved_cycles"] = sv
+            out[f"{name}.idle_cycles"] = i
+            out[f"{name}.utilization"] = sh
         traffic = sum((s.traffic for s in segs), np.zeros((len(MEMORIES), 2), np.int64))
         for m, name in enumerate(MEMORIES):
             moved = int(traffic[m].sum())
