@@ -93,10 +93,10 @@ def _chunk_kernel(item_unit, service, parent, fifo_depth, period, latency, flags
                   aligned, split, S, L, acc, gap_start, issued, early, group_end, group_busy, group_drain):
     """One chunk with the carried state (module docstring): floors from last_leave (U,) and release
     (U, max depth; each FIFO's last fifo_depth releases, oldest first), the longest paths and the
-    accounts (fast.sweep for a chunk in preorder, else fast.link, fast.solve and network.account), then the state updated in place for the next chunk. ready: the items' floors, or
-    empty for none; T and stack are workspace of at least N rows and 2N; the outputs S, L, acc,
-    gap_start, issued, early and the groups' are sweep's (S and L empty: not wanted). Returns
-    (settled, early items)."""
+    accounts (fast.sweep for a chunk in preorder, else fast.link, fast.solve and network.account),
+    then the state updated in place for the next chunk. ready: the items' floors, or empty for none;
+    T and stack are workspace of at least N rows and 2N; the outputs S, L, acc, gap_start, issued,
+    early and the groups' are sweep's (S and L empty: not wanted). Returns (settled, early items)."""
     N = item_unit.shape[0]
     U = fifo_depth.shape[0]
     leaves = last_leave.copy()  # the carried state stays as it was in case the order is not preorder
@@ -154,7 +154,8 @@ class Step:
     """A chunk's timing as the pipeline keeps it (ChunkedTiming.step): per unit its items' busy and
     stalled ticks and their gaps' idle ticks, per group of items (step's groups) each unit's busy ticks
     and the largest leave up to the group's end (0 for none), and the items whose gaps begin before the
-    tick `split`, one row each: unit, gap start, end of the gap's idle part, start, finish, leave."""
+    tick `split`, one row each: unit, gap start, end of the gap's idle part, start, finish, leave (a
+    view of the solver's workspace: valid until the next chunk)."""
 
     busy: np.ndarray
     stalled: np.ndarray
@@ -249,8 +250,8 @@ class ChunkedTiming:
 
     def step(self, item_unit, service, parent, ready=None, aligned: bool = False, groups=None, split: int = 0) -> Step:
         """Solve the next chunk as run() does, keeping only what the pipeline's accounts need (Step):
-        no per-item ticks. groups: each group's end (nondecreasing, the last the chunk's size; None: one
-        group); split: the tick before which an item's gap must begin for it to be among the early items."""
+        no per-item ticks. groups: each group's first item (nondecreasing, the first 0; None: one group,
+        all the items); split: the tick before which an item's gap must begin for it to be among the early items."""
         none = self._no_items
         return self._solve(item_unit, service, parent, ready, aligned, groups, split, none, none, none, none)
 
@@ -265,7 +266,7 @@ class ChunkedTiming:
             self._stack = np.empty(2 * self._links.shape[0], np.int32)
             self._early = np.empty((self._links.shape[0], 6), np.int64)
         floor_s = self._no_items if ready is None else np.ascontiguousarray(ready, np.int64).reshape(N)
-        group_end = np.full(1, N, np.int64) if groups is None else np.asarray(groups, np.int64)
+        group_end = np.full(1, N, np.int64) if groups is None else np.append(np.asarray(groups[1:], np.int64), N)
         U = len(self.unit_names)
         acc = np.zeros((3, U), np.int64)
         group_busy = np.zeros((len(group_end), U), np.int64)

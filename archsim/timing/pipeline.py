@@ -130,13 +130,11 @@ class PipelineTiming:
         f0 = np.concatenate([np.zeros(1, np.int64), np.cumsum(d.span_length)])[s0]
         # a call's items begin with its head's two items, after every item of the calls before it
         start = 2 * (np.cumsum(has) - has) + 3 * v0 + t0 + s0 + 2 * f0
-        end = np.append(start[1:], 2 * len(heads) + 3 * d.vertices + len(d.triangle_vertex) + len(d.span_length)
-                        + 2 * len(d.engine))
-        t = self.draw(d, heads, groups=end)
+        t = self.draw(d, heads, groups=start)
         cost = np.diff(np.maximum(before, t.group_drain), prepend=before)
         top = np.argmax(t.group_busy, axis=1)
         rows = self.ledger.open.draws
-        busy = t.group_busy[np.arange(len(end)), top]
+        busy = t.group_busy[np.arange(len(start)), top]
         for line, c, u, b in zip(batch.lines, cost.tolist(), top.tolist(), busy.tolist()):
             rows.append((line, c, self.unit_names[u], self.ledger.in_cycles(u, b)))
 
@@ -391,8 +389,9 @@ class PipelineTiming:
         total = float(service.sum(dtype=np.float64))  # every item one after another: a bound on the chunk
         if total > MAX_TICKS - self.end:  # the run's time could wrap
             raise ValueError(_overflow(int(self.end + total)))
-        # services are ticks(): whole cycles (aligned)
-        t = self.chunks.step(unit, service, parent, ready=ready, aligned=True, groups=groups, split=self.ledger.last_end)
+        # services are ticks(): whole cycles (aligned); the ledger splits the intervals before its last end
+        t = self.chunks.step(unit, service, parent, ready=ready, aligned=True, groups=groups,
+                             split=self.ledger.last_end)
         self._chunk_busy = t.busy
         if self.recorded is not None:
             self.recorded.append((unit, service, parent, np.zeros(len(unit), np.int64) if ready is None else ready))
