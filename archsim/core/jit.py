@@ -348,8 +348,9 @@ def chunks(n: int, weights: np.ndarray | None = None, item_work: int = 1,
 
 
 def run_chunks(fn, ranges: list[tuple[int, int]]) -> list:
-    """fn(a, b) for each range, on a pool of threads() threads when there is more than one (a kernel
-    releases the GIL), the results in the ranges' order. A kernel split so, over independent items,
+    """fn(a, b) for each range, side by side when there is more than one: the first on the calling
+    thread, the others on a pool of threads() - 1 (a kernel releases the GIL); the results in the
+    ranges' order. A kernel split so, over independent items,
     needs one serial build for every call, where numba's parallel build (prange) is a second compile
     of the kernel: a minute on 2 cores for the textured span walk, which the first run of a textured
     trace waited for."""
@@ -359,8 +360,10 @@ def run_chunks(fn, ranges: list[tuple[int, int]]) -> list:
     if _pool is None:
         from concurrent.futures import ThreadPoolExecutor
 
-        _pool = ThreadPoolExecutor(max_workers=threads(), thread_name_prefix="archsim-chunks")
-    return [call.result() for call in [_pool.submit(fn, a, b) for a, b in ranges]]
+        _pool = ThreadPoolExecutor(max_workers=threads() - 1 or 1, thread_name_prefix="archsim-chunks")
+    calls = [_pool.submit(fn, a, b) for a, b in ranges[1:]]
+    first = fn(*ranges[0])  # the calling thread takes the first chunk (one hand-off fewer)
+    return [first, *(call.result() for call in calls)]
 
 
 def show_compile_progress(show: bool) -> None:
