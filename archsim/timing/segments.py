@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archsim.core.jit import kernel
+from archsim.core.jit import helper, kernel
 from archsim.core.records import MEMORIES, Traffic
 
 # A draw call's row in stats.json (each frame's "draw_calls"): its trace line, the ticks of the common
@@ -40,6 +40,20 @@ class Segment:
     draws: list = field(default_factory=list)  # per draw call: (line, cycles added, busiest unit, its busy)
 
 
+@helper
+def _first_after(ends, a):
+    """The first index k of the nondecreasing ends with ends[k] > a (np.searchsorted's side "right",
+    written out: a kernel calling numpy's took 0.3 s more to load from the cache, a small run's time)."""
+    lo, hi = 0, ends.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if ends[mid] > a:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
 @kernel
 def _pieces(ends, early, U):
     """(K, 3, U) for the K segment ends given (nondecreasing): the ticks of the early items' busy,
@@ -53,7 +67,7 @@ def _pieces(ends, early, U):
             first = 3 + state if state < 2 else 1  # busy: columns 3 to 4, stalled 4 to 5, idle 1 to 2
             a = early[i, first]
             b = early[i, first + 1]
-            k = np.searchsorted(ends, a, side="right")  # the first segment ending after a
+            k = _first_after(ends, a)
             while k < K and a < b:
                 cut = min(b, ends[k])
                 out[k, state, u] += cut - a

@@ -108,8 +108,9 @@ def _add_run_commands(sub) -> None:
                        description="Compile every numba kernel build that runs, sweeps and reports use, by running a "
                                    "small workload made for it on each machine config (the project's configs/ when "
                                    "present), and keep them in numba's cache (__pycache__ beside the sources). "
-                                   "Without it the first run compiles what it needs, and says so. A second warmup "
-                                   "takes seconds.")
+                                   "Without it the first run compiles what it needs, and says so. It byte-compiles "
+                                   "archsim's modules too (for a Python told not to write bytecode). A second "
+                                   "warmup takes seconds.")
     w.add_argument("configs", nargs="*", metavar="CONFIG",
                    help="machine configs to warm up for (default: configs/vgx.toml, vgx-base.toml, gl-mesa.toml)")
 

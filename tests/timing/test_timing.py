@@ -1109,3 +1109,12 @@ def test_chunks_in_preorder_give_the_whole_networks_timing(case):
     for a, b in bounds:
         assert sweep_solves(chunk_of(net2, a, b))[0]
     assert_same(joined(ct, parts), simulate_stepped(net2), net2, what=("chunked in preorder", "whole stepped"))
+
+
+@given(st.lists(st.integers(-50, 50), max_size=30).map(sorted), st.integers(-60, 60))
+def test_the_ledgers_search_is_numpys_searchsorted_right(ends, a):
+    """segments._first_after, the ledger kernel's binary search written out, is np.searchsorted(side="right")."""
+    from archsim.timing.segments import _first_after
+
+    arr = np.array(ends, np.int64)
+    assert _first_after(arr, a) == int(np.searchsorted(arr, a, side="right"))
