@@ -93,10 +93,11 @@ def _chunk_kernel(item_unit, service, parent, fifo_depth, period, latency, flags
                   aligned, split, S, L, acc, gap_start, issued, early, group_end, group_busy, group_drain):
     """One chunk with the carried state (module docstring): floors from last_leave (U,) and release
     (U, max depth; each FIFO's last fifo_depth releases, oldest first), the longest paths and the
-    accounts (fast.sweep for a chunk in preorder, else fast.link, fast.solve and network.account),
-    then the state updated in place for the next chunk. ready: the items' floors, or empty for none;
-    T and stack are workspace of at least N rows and 2N; the outputs S, L, acc, gap_start, issued,
-    early and the groups' are sweep's (S and L empty: not wanted). Returns (settled, early items)."""
+    accounts (fast.sweep), then the state updated in place for the next chunk. ready: the items'
+    floors, or empty for none; T and stack are workspace of at least N rows and 2N; the outputs S, L,
+    acc, gap_start, issued, early and the groups' are sweep's (S and L empty: not wanted). Returns
+    (settled, early items), or (-1, -1) and nothing changed for a chunk not in preorder (then
+    _chunk_fallback)."""
     N = item_unit.shape[0]
     U = fifo_depth.shape[0]
     leaves = last_leave.copy()  # the carried state stays as it was in case the order is not preorder
@@ -105,12 +106,25 @@ def _chunk_kernel(item_unit, service, parent, fifo_depth, period, latency, flags
     n_early = sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready, np.empty(0, np.int64), S,
                     L, leaves, ring, tokens, np.empty((3, U + 1), np.int64), aligned, split, acc, gap_start, issued,
                     early, group_end, group_busy, group_drain)
-    if n_early >= 0:
-        last_leave[:] = leaves
-        for v in range(U):  # oldest first: the i-th of the last fifo_depth positions, tokens - depth + i
-            for i in range(fifo_depth[v]):
-                release[v, i] = ring[v, (tokens[v] + i) % fifo_depth[v]]
-        return 2 * N, n_early
+    if n_early < 0:
+        return -1, -1  # not in preorder: _chunk_fallback's, from the state as it was
+    last_leave[:] = leaves
+    for v in range(U):  # oldest first: the i-th of the last fifo_depth positions, tokens - depth + i
+        for i in range(fifo_depth[v]):
+            release[v, i] = ring[v, (tokens[v] + i) % fifo_depth[v]]
+    return 2 * N, n_early
+
+
+@kernel
+def _chunk_fallback(item_unit, service, parent, fifo_depth, period, latency, ready, last_leave, release, T, stack,
+                    split, S, L, acc, gap_start, issued, early, group_end, group_busy, group_drain):
+    """_chunk_kernel for a chunk not in preorder: fast.link, fast.solve and network.account (Kahn's
+    algorithm), the state updated the same way. A kernel of its own: the pipeline's chunks are in
+    preorder, and a first run need not wait for this one's compile (_chunk_kernel compiled in 11 s
+    without it, 20 s with it, on this 2-core machine)."""
+    N = item_unit.shape[0]
+    U = fifo_depth.shape[0]
+    tokens = np.zeros(U, np.int64)
     if S.shape[0] == 0:  # Kahn's algorithm needs them
         S = np.empty(N, np.int64)
         L = np.empty(N, np.int64)
@@ -275,6 +289,11 @@ class ChunkedTiming:
             iu, svc, par, self.fifo_depth, self.period, self.latency, self._flags, floor_s, self._last_leave,
             self._release, self._links, self._stack, aligned, split, S, L, acc, gap_start, issued,
             self._early, group_end, group_busy, group_drain)
+        if settled < 0:
+            settled, n_early = _chunk_fallback(
+                iu, svc, par, self.fifo_depth, self.period, self.latency, floor_s, self._last_leave, self._release,
+                self._links, self._stack, split, S, L, acc, gap_start, issued, self._early, group_end, group_busy,
+                group_drain)
         if settled != 2 * N:  # pragma: no cover - the graph is acyclic for every valid chunk
             raise RuntimeError("timing chunk has a dependency cycle (is it valid? see Network.validate)")
         if N:
