@@ -9,9 +9,9 @@ down the chain as one batch (_flush). Every command gives one work record (core/
 calls one DrawBatch, which the timing model splits into the calls' own rows), which carries
 the bytes its command moved per memory, and the loop hands it to the timing model: `timing.consume`
 is the one place where the functional models and the timing model meet, on a thread of the timing
-model's own (_TimingThread), which consumes the records in order while the loop goes on. The machine allocates only
-what the trace needs: the window's framebuffer, z and stencil once used, and accumulation memory only
-when the trace uses the accumulation buffer.
+model's own (_TimingThread), which consumes the records in order while the loop goes on. The machine
+allocates only what the trace needs: the window's framebuffer, z and stencil once used, and
+accumulation memory only when the trace uses the accumulation buffer.
 
 Python work here is per command and per draw call; every per-vertex, per-triangle and per-pixel step
 is numpy or a numba kernel inside the units.

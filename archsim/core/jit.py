@@ -350,10 +350,9 @@ def chunks(n: int, weights: np.ndarray | None = None, item_work: int = 1,
 def run_chunks(fn, ranges: list[tuple[int, int]]) -> list:
     """fn(a, b) for each range, side by side when there is more than one: the first on the calling
     thread, the others on a pool of threads() - 1 (a kernel releases the GIL); the results in the
-    ranges' order. A kernel split so, over independent items,
-    needs one serial build for every call, where numba's parallel build (prange) is a second compile
-    of the kernel: a minute on 2 cores for the textured span walk, which the first run of a textured
-    trace waited for."""
+    ranges' order. A kernel split so over independent items needs one serial build for every call,
+    where numba's parallel build (prange) is a second compile of the kernel: a minute on 2 cores for
+    the textured span walk, which the first run of a textured trace waited for."""
     global _pool
     if len(ranges) == 1:
         return [fn(*ranges[0])]
