@@ -67,16 +67,16 @@ class _TimingThread:
     the functional ones. A record the model refuses stops it; its error (a TraceError naming the
     record's command) is raised at the next submit or at stop, before any error of a later command."""
 
-    def __init__(self, timing):
-        self.timing, self.error, self.cancelled = timing, None, False
+    def __init__(self, timing, where: Callable[[Command], str]):
+        self.timing, self.where, self.error, self.cancelled = timing, where, None, False
         self.queue: queue.Queue = queue.Queue(maxsize=TIMING_QUEUE)
         self.thread = threading.Thread(target=self._work, name="archsim-timing", daemon=True)
         self.thread.start()
 
-    def submit(self, where: str, record: Record) -> None:
+    def submit(self, cmd: Command, record: Record) -> None:
         if self.error is not None:
             raise self.error
-        self.queue.put((where, record))
+        self.queue.put((cmd, record))
 
     def stop(self, cancel: bool = False):
         """Wait until every record submitted is consumed (or, cancel, dropped); the model's error, if it
@@ -92,11 +92,11 @@ class _TimingThread:
             while (item := self.queue.get()) is not None:
                 if self.error is not None or self.cancelled:
                     continue  # refused or interrupted: the rest is never timed
-                where, record = item
+                cmd, record = item
                 try:
                     self.timing.consume(record)
                 except (ValueError, FloatingPointError) as e:  # the timing model refused the items (MAX_TICKS)
-                    self.error = TraceError(f"{where}: {e}")
+                    self.error = TraceError(f"{self.where(cmd)}: {e}")
                 except BaseException as e:  # noqa: BLE001 - a fault of the model itself: the caller's to see
                     self.error = e
 
@@ -202,7 +202,7 @@ class Machine:
         # (np.errstate). Set once for the commands: entering np.errstate costs several microseconds,
         # a state command's whole budget.
         caller = np.geterr()
-        timer = self._timer = _TimingThread(self.timing) if isinstance(self.timing, PipelineTiming) else None
+        timer = self._timer = _TimingThread(self.timing, self._where) if isinstance(self.timing, PipelineTiming) else None
         try:
             with np.errstate(**RAISE):
                 for cmd in self.trace.commands:
@@ -275,7 +275,7 @@ class Machine:
     def _time(self, cmd: Command, record: Record, traffic) -> None:
         record.traffic, record.line = traffic, cmd.line
         if self._timer is not None:
-            self._timer.submit(self._where(cmd), record)
+            self._timer.submit(cmd, record)  # (its place in the trace is written out only for an error)
             return
         try:
             self.timing.consume(record)
