@@ -365,6 +365,12 @@ def run_chunks(fn, ranges: list[tuple[int, int]]) -> list:
     return [first, *(call.result() for call in calls)]
 
 
+def run_split(fn, n: int, weights: np.ndarray | None = None, item_work: int = 1) -> list:
+    """fn(a, b) over the ranges of chunks(n, weights, item_work), side by side (run_chunks): a kernel
+    over n independent items split for the threads; the results in the ranges' order."""
+    return run_chunks(fn, chunks(n, weights, item_work))
+
+
 def show_compile_progress(show: bool) -> None:
     """Whether a compile shows its progress line on a terminal (the one-line notice is always printed)."""
     _notice.progress = show

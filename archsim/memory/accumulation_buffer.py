@@ -231,10 +231,10 @@ def convolve_operands(memory, padded, tables, lo, hi, bits, saturate):
 
 
 def _by_rows(memory: np.ndarray, call) -> int:
-    """call(a, b) over the rows [a, b) of jit.chunks of the box's rows, side by side; the overflow
-    counts added."""
+    """call(a, b) over chunks of the box's rows [a, b), side by side (jit.run_split, a row's work its
+    components); the overflow counts added."""
     rows = memory.shape[0]
-    return sum(int(n) for n in jit.run_chunks(call, jit.chunks(rows, item_work=memory[0].size if rows else 0)))
+    return sum(int(n) for n in jit.run_split(call, rows, item_work=memory[0].size if rows else 0))
 
 
 ARITHMETIC = {"fixed": FixedArithmetic, "mesa-float32": MesaFloat32Arithmetic}

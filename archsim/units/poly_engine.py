@@ -408,9 +408,8 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None,
     if status:
         _raise_bound(status, bad, X, Y, V, limit)
     rule, vertical = TIE_RULES.index(cfg_raster.tie_rule), cfg_raster.span_direction == "vertical"
-    jit.run_chunks(lambda k0, k1: setup_triangles(X, Y, V, keep, rule, vertical, S, G, ROUNDING_CODE[rounding], frac,
-                                                  k0, k1, x, y, v, a, b, c, bias, triangles, planes),
-                   jit.chunks(n))
+    jit.run_split(lambda k0, k1: setup_triangles(X, Y, V, keep, rule, vertical, S, G, ROUNDING_CODE[rounding], frac,
+                                                 k0, k1, x, y, v, a, b, c, bias, triangles, planes), n)
     work = PolyWork(triangles_in=m, zero_area=m - n, triangles_set_up=n)
     out = Setup(tri=keep.astype(np.int64), x=x, y=y, v=v, a=a, b=b, c=c, bias=bias, triangles=triangles,
                 planes=planes, subpixel_bits=int(subpixel_bits), tie_rule=cfg_raster.tie_rule,
@@ -425,8 +424,8 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None,
         # its differences run from corner 1 to 0, and y is flipped): positive keeps the corners' order
         with np.errstate(all="ignore"):  # the float arithmetic is llvmpipe's, infinities and NaNs included
             swap, tex_perspective = signed2[keep] < 0, bool(cfg_raster.perspective_correct)
-            jit.run_chunks(lambda k0, k1: llvmpipe_planes(F, keep, swap, out.perspective, tex_perspective, out.fplanes,
-                                                          k0, k1), jit.chunks(n))
+            jit.run_split(lambda k0, k1: llvmpipe_planes(F, keep, swap, out.perspective, tex_perspective, out.fplanes,
+                                                         k0, k1), n)
     return out
 
 

@@ -200,16 +200,21 @@ def textured_spans_llvmpipe(sx, sy, length, row, fplanes, vertical, height, pers
     ds/dx = s(right) - s(left) and ds/dy = s(below) - s(above) along the quad's top row and left
     column, one for the four pixels, as llvmpipe's lp_build_rho takes them), and the number of z
     values clamped. Spans are independent: in chunks side by side, as textured_spans_fixed."""
-    nf = int(length.sum())
-    first = np.cumsum(length) - length
+    first, nf = _fragment_offsets(length)
     x, y, sid, z = (np.empty(nf, np.int64) for _ in range(4))
     colour = np.empty((nf, 4), np.float32)
     st = np.empty((nf, 2), np.float32)
     deriv = np.empty((nf, 4), np.float32)  # ds/dx, ds/dy, dt/dx, dt/dy
-    clamps = jit.run_chunks(lambda a, b: _textured_spans_llvmpipe(
+    clamps = jit.run_split(lambda a, b: _textured_spans_llvmpipe(
         sx, sy, length, row, fplanes, vertical, height, perspective, tex_perspective, zmax, a, b, first, x, y, sid, z,
-        colour, st, deriv), jit.chunks(length.shape[0], length))
+        colour, st, deriv), length.shape[0], length)
     return x, y, sid, z, colour, st, deriv, sum(clamps)
+
+
+def _fragment_offsets(length: np.ndarray) -> tuple[np.ndarray, int]:
+    """span_offsets in numpy, for the span walks split into chunks: each span's first fragment index
+    and the number of fragments."""
+    return np.cumsum(length) - length, int(length.sum())
 
 
 @jit.kernel
@@ -344,16 +349,15 @@ def textured_spans_fixed(sx, sy, length, row, triangles, planes, frac, G, code, 
     and their forward differences to the pixels right of and above it (texture_at): du/dx, du/dy,
     dv/dx, dv/dy, all in units of 2**-coord_frac_bits texel; and the number of values clamped.
     Spans are independent (each writes its own fragments, from its offset): a large draw call's run in
-    chunks side by side (jit.run_chunks), the chunks split by fragments."""
-    nf = int(length.sum())
-    first = np.cumsum(length) - length
+    chunks side by side (jit.run_split), the chunks split by fragments."""
+    first, nf = _fragment_offsets(length)
     x, y, sid = (np.empty(nf, np.int64) for _ in range(3))
     values = np.empty((nf, TEX_FIRST_PARAM), np.int64)
     uv = np.empty((nf, 2), np.int64)
     deriv = np.empty((nf, 4), np.int64)
-    clamps = jit.run_chunks(lambda a, b: _textured_spans_fixed(
+    clamps = jit.run_split(lambda a, b: _textured_spans_fixed(
         sx, sy, length, row, triangles, planes, frac, G, code, vertical, S, offsets, shift, a, b, first, x, y, sid,
-        values, uv, deriv), jit.chunks(length.shape[0], length))
+        values, uv, deriv), length.shape[0], length)
     return x, y, sid, values, uv, deriv, sum(clamps)
 
 

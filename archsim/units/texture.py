@@ -448,7 +448,7 @@ def clamp_coord(u, lo, hi):
 def _sample_fixed_kernel(u, v, lod, texels, offs, widths, heights, codes, border, F, W, LB, wcode, fcode, c_raw,
                          out, fetches, kinds):
     """Every fragment's filtered colour under the fixed-point formats (see the module docstring).
-    Fragments are independent: a large draw call's run in chunks side by side (_split)."""
+    Fragments are independent: a large draw call's run in chunks side by side (jit.run_split)."""
     last = widths.shape[0] - 1
     min_img, min_mip, mag_img, wrap_s, wrap_t = codes[0], codes[1], codes[2], codes[3], codes[4]
     umax = widths[0] << F
@@ -475,11 +475,6 @@ def _sample_fixed_kernel(u, v, lod, texels, offs, widths, heights, codes, border
         per_level = 4 if img else 1
         fetches[k] = per_level * (2 if two else 1)
         kinds[k] = minified + 2 * img + 4 * two + 8 * nb
-
-
-def _split(call, n: int) -> None:
-    """call(a, b) over the fragments [a, b) of jit.chunks(n), side by side (jit.run_chunks)."""
-    jit.run_chunks(call, jit.chunks(n))
 
 
 def _fixed_params(fmt) -> tuple[int, int, int, int, int]:
@@ -538,7 +533,8 @@ def sample_fixed_counts(tex: Texture, sampler: Sampler, u, v, lod, fmt):
     kinds = np.empty(n, np.int64)
     border = border_texel(sampler.border, tex.format)
     shared = (texels, offs, widths, heights, sampler.codes(), border, F, W, LB, wcode, fcode, c_switch(sampler, LB))
-    _split(lambda a, b: _sample_fixed_kernel(u[a:b], v[a:b], lod[a:b], *shared, out[a:b], fetches[a:b], kinds[a:b]), n)
+    jit.run_split(lambda a, b: _sample_fixed_kernel(u[a:b], v[a:b], lod[a:b], *shared, out[a:b], fetches[a:b],
+                                                    kinds[a:b]), n)
     return out, _work(n, fetches, kinds), fetches
 
 
@@ -896,7 +892,7 @@ def soa_level(texels, offs, widths, heights, level, s, t, linear, wrap_s, wrap_t
 def _sample_llvmpipe_kernel(s, t, lod, texels, offs, widths, heights, codes, border, border_f, soa, out, outf,
                             fetches, kinds):
     """Every fragment's texel as llvmpipe samples it: the AoS 8-bit path, or (soa) the float path;
-    out: 8 bits, outf: the float32 value the fragment shader sees. Fragments are independent (_split)."""
+    out: 8 bits, outf: the float32 value the fragment shader sees. Fragments are independent (jit.run_split)."""
     last = widths.shape[0] - 1
     min_img, min_mip, mag_img, wrap_s, wrap_t = codes[0], codes[1], codes[2], codes[3], codes[4]
     for k in range(s.shape[0]):
@@ -953,8 +949,8 @@ def sample_llvmpipe_full(tex: Texture, sampler: Sampler, s, t, lod):
     shared = (texels, offs, widths, heights, sampler.codes(), border, border_float32(sampler, tex.format),
               llvmpipe_uses_soa(sampler))
     with np.errstate(all="ignore"):
-        _split(lambda a, b: _sample_llvmpipe_kernel(s[a:b], t[a:b], lod[a:b], *shared, out[a:b], outf[a:b],
-                                                    fetches[a:b], kinds[a:b]), n)
+        jit.run_split(lambda a, b: _sample_llvmpipe_kernel(s[a:b], t[a:b], lod[a:b], *shared, out[a:b], outf[a:b],
+                                                           fetches[a:b], kinds[a:b]), n)
     # the SoA path reads texels with the border colour in the same count as the fixed path (kinds >> 3)
     return out, outf, _work(n, fetches, kinds), fetches
 
