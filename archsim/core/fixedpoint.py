@@ -136,6 +136,64 @@ def round_scaled_div_code(num, den, shift, code):
     return floor + (round_div_code(4 * s + cls, 4, code) - s)
 
 
+SCALED_F64_QUOTIENT = 2.0**40  # round_scaled_div_f64 estimates quotients below this in magnitude
+
+
+@helper
+def round_scaled_div_f64(num, den, shift, code):
+    """round_scaled_div_code(num, den, shift, code) for int64 scalars in a kernel, with the floor
+    quotient estimated in float64 and corrected once when it is below SCALED_F64_QUOTIENT in magnitude
+    (every start value at a covered pixel: poly_engine HEADROOM puts those below 2**40), else by
+    round_scaled_div_code's two int64 divisions, 40-90 cycles each on this class of machine: the same
+    result for every input round_scaled_div_code takes (|num| < 2**62, 0 < den < 2**36, shift <= 16).
+
+    Exactness of the fast path: num converts with relative error <= 2**-53, the product by 2**shift is
+    exact and the division adds <= 2**-53, so the estimate qf of Q = num 2**shift / den is within
+    2**-52 (1 + 2**-54) |Q| < 2**-11 of Q when |qf| < 2**40, and its floor q within 1 of floor(Q). The
+    remainder r = num 2**shift - q den is formed without num 2**shift: with qh = q >> shift and
+    ql = q - qh 2**shift in [0, 2**shift), r = (num - qh den) 2**shift - ql den, where
+    |num - qh den| <= 2 den < 2**37 (so qh den < 2**62 + 2**37 and the shifted term < 2**53) and
+    ql den < 2**52: nothing wraps. r lies in [-den, 2 den), which one step each way mends; the rounding
+    then decides from (q, r) as round_div_code does (num carries the sign of num 2**shift)."""
+    qf = np.floor(np.float64(num) * np.float64(1 << shift) / np.float64(den))
+    if not abs(qf) < SCALED_F64_QUOTIENT:
+        return round_scaled_div_code(num, den, shift, code)
+    q = np.int64(qf)
+    qh = q >> shift
+    r = ((num - qh * den) << shift) - (q - (qh << shift)) * den
+    low = r < 0
+    high = r >= den
+    return round_quotient_code(q - low + high, r + den * low - den * high, den, num, code)
+
+
+@helper
+def shift_bias(shift, code):
+    """(add, neg, odd) with round_shift_code(n, shift, code) == round_shift_biased(n, shift, add, neg,
+    odd) for every int64 n: the rounding as one biased shift, no branch per value (the span processors
+    round five values a fragment). With half = 2**(shift - 1), floor (n >> shift) takes no bias;
+    nearest-up adds half; nearest-away adds half, one less below zero (a negative tie stays at its
+    floor, away from zero); truncate adds 2**shift - 1 below zero (any remainder lifts a negative
+    quotient toward zero); nearest-even adds half - 1 and one more when the floor quotient is odd (a tie
+    reaches the next integer only from an odd floor). No bias when shift is 0 (nothing is dropped)."""
+    half = (1 << shift) >> 1
+    if shift == 0 or code == 1:  # exact, or floor
+        return 0, 0, 0
+    if code == 0:  # truncate
+        return 0, (1 << shift) - 1, 0
+    if code == 4:  # nearest-up
+        return half, 0, 0
+    if code == 3:  # nearest-away
+        return half, -1, 0
+    return half - 1, 0, 1  # nearest-even
+
+
+@helper
+def round_shift_biased(n, shift, add, neg, odd):
+    """n / 2**shift rounded with shift_bias's (add, neg, odd): (n + add + neg [n < 0] + odd (the floor
+    quotient's low bit)) >> shift. Headroom: the bias is below 2**shift, so |n| < 2**62 - 2**shift fits."""
+    return (n + add + neg * (n < 0) + odd * ((n >> shift) & 1)) >> shift
+
+
 def round_div(num, den, rounding: Rounding):
     """num / den rounded to an integer as `rounding` says; exact for Python ints and int64 arrays."""
     if np.any(np.asarray(den) <= 0):

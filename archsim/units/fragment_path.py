@@ -43,8 +43,8 @@ from archsim.units import image_engine, interleave, span_processor, texture
 from archsim.units.area_engine import SampleSpans, Spans, plane_numerator, start_value
 from archsim.units.image_engine import STATE_CODES, test_fragment, write_colour
 from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, PLANE_SLOPE, TEX_D_BITS, TEX_N_BITS, TRI_AREA2, Setup
-from archsim.units.span_processor import (SpanWork, check_spans, llvmpipe_values, span_offsets, span_value,
-                                          spans_per_processor)
+from archsim.units.span_processor import (SpanWork, check_spans, llvmpipe_values, span_offsets, span_rounding,
+                                          span_value, spans_per_processor)
 
 RASTER_S, RASTER_G, RASTER_ROUNDING, RASTER_VERTICAL, RASTER_TARGETS = range(5)
 RASTER_FLOATS, RASTER_PERSPECTIVE, RASTER_HEIGHT, RASTER_ZMAX = range(5, 9)
@@ -109,6 +109,7 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
     all_starts = np.empty((groups, P), np.int64)
     scratch = np.empty((groups, 4, 4), np.int64)  # per group: source, destination and the two factors
     all_values = np.empty((groups, max(P, 5)), np.int64)
+    rounding = span_rounding(G, frac, code)
     for g in range(g_first, g_last):
         values = all_values[g]
         start = all_starts[g]
@@ -121,7 +122,7 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
                 start[p] = start_value(t, p, sx[s], sy[s], S, triangles, planes, G, code)
             for k in range(length[s]):
                 for p in range(P):
-                    v, clamped = span_value(start[p], slope_q[t, p], k, pmin[t, p], pmax[t, p], G + frac[p], code)
+                    v, clamped = span_value(start[p], slope_q[t, p], k, pmin[t, p], pmax[t, p], rounding, p)
                     values[p] = v
                     clamps += clamped
                 x = sx[s] if vertical else sx[s] + k

@@ -138,7 +138,8 @@ def test_fragment(x, y, z, depth, stencil, state):
               or (f == 4 and z > d) or (f == 5 and z != d) or (f == 6 and z >= d))
         dfail = not ok
     if stencil_test:
-        op = state[STATE_STENCIL_FAIL if sfail else STATE_STENCIL_ZFAIL if dfail else STATE_STENCIL_ZPASS]
+        # (three constant indices: a computed index into the state tuple stores the tuple first, per fragment)
+        op = state[STATE_STENCIL_FAIL] if sfail else state[STATE_STENCIL_ZFAIL] if dfail else state[STATE_STENCIL_ZPASS]
         if op != 0:
             stencil_max = state[STATE_STENCIL_MAX]
             sv = np.int64(stencil[y, x])
@@ -167,10 +168,10 @@ def test_fragment(x, y, z, depth, stencil, state):
 def write_colour(colour, x, y, s, d, fs, fd, state):
     """Write the source colour s (4,) of a passing fragment at (x, y), blended if the state's codes
     (STATE_*) ask, through their colour mask; d, fs, fd are (4,) int64 scratch. s is used up (it ends
-    holding the blended colour)."""
-    for c in range(4):
-        d[c] = colour[y, x, c]
+    holding the blended colour). The stored colour is read only to blend."""
     if state[STATE_BLEND]:
+        for c in range(4):
+            d[c] = colour[y, x, c]
         for which in range(2):
             code = state[STATE_BLEND_SRC] if which == 0 else state[STATE_BLEND_DST]
             f = fs if which == 0 else fd

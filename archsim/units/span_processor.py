@@ -36,7 +36,8 @@ from archsim.units.area_engine import Spans, start_value
 from archsim.core.config import RasterConfig
 from archsim.core import jit
 from archsim.core.jit import helper, prange
-from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code, round_shift_code
+from archsim.core.fixedpoint import (ROUNDING_CODE, Rounding, round_div_code, round_shift_biased, round_shift_code,
+                                     shift_bias)
 from archsim.core.floats import fma_f32
 from archsim.units.poly_engine import (FATTR_S, FATTR_W, FPLANE_A0, FPLANE_DADX, FPLANE_DADY, PLANE_MAX, PLANE_MIN,
                                       PLANE_SLOPE, TEX_D_BITS, TEX_N_BITS, Setup, check_matches)
@@ -96,11 +97,26 @@ def span_offsets(length):
 
 
 @helper
-def span_value(start, slope, k, lo, hi, G, code):
-    """The k-th pixel's value of a span: R((start + k slope) / 2**G), clamped to [lo, hi]; returns
-    (value, 1 if it was clamped else 0). Headroom: k |slope| < 2**41 (poly_engine HEADROOM, last item),
-    so start + k slope stays in int64."""
-    v = round_shift_code(start + k * slope, G, code)  # G: iter_frac_bits plus the parameter's own
+def span_rounding(G, frac, code):
+    """How span_value rounds each parameter: (P, 4) int64 rows of the shift G + frac[p] (iter_frac_bits
+    plus the parameter's own bits) and its fixedpoint.shift_bias (add, neg, odd) under rounding code."""
+    out = np.empty((frac.shape[0], 4), np.int64)
+    for p in range(frac.shape[0]):
+        add, neg, odd = shift_bias(G + frac[p], code)
+        out[p, 0] = G + frac[p]
+        out[p, 1] = add
+        out[p, 2] = neg
+        out[p, 3] = odd
+    return out
+
+
+@helper
+def span_value(start, slope, k, lo, hi, rounding, p):
+    """The k-th pixel's value of parameter p on a span: R((start + k slope) / 2**(G + F)), rounded as
+    row p of span_rounding says (round_shift_biased, the same as fixedpoint.round_shift_code), clamped
+    to [lo, hi]; returns (value, 1 if it was clamped else 0). Headroom: k |slope| < 2**41 (poly_engine
+    HEADROOM, last item), so start + k slope plus the bias (below 2**32) stays in int64."""
+    v = round_shift_biased(start + k * slope, rounding[p, 0], rounding[p, 1], rounding[p, 2], rounding[p, 3])
     if v < lo:
         return lo, 1
     if v > hi:
@@ -266,6 +282,7 @@ def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, frac, co
     y = np.empty(nf, np.int64)
     sid = np.empty(nf, np.int64)
     values = np.empty((nf, P), np.int64)
+    rounding = span_rounding(G, frac, code)
     clamps = 0
     for s in prange(ns):
         t = row[s]
@@ -276,7 +293,7 @@ def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, frac, co
             if floats:
                 clamps += llvmpipe_values(fplanes, t, x[i], y[i], height, perspective, zmax, values[i])
             for p in range(0 if floats else P):
-                v, clamped = span_value(start_q[s, p], slope_q[t, p], k, pmin[t, p], pmax[t, p], G + frac[p], code)
+                v, clamped = span_value(start_q[s, p], slope_q[t, p], k, pmin[t, p], pmax[t, p], rounding, p)
                 values[i, p] = v
                 clamps += clamped
             sid[i] = s
@@ -371,6 +388,7 @@ def _textured_spans_fixed(sx, sy, length, row, triangles, planes, frac, G, code,
     clamps = 0
     start = np.empty(P, np.int64)
     it = np.empty(P, np.int64)
+    rounding = span_rounding(G, frac, code)
     for s in range(s0, s1):
         t = row[s]
         i = first[s]
@@ -382,7 +400,7 @@ def _textured_spans_fixed(sx, sy, length, row, triangles, planes, frac, G, code,
             py = sy[s] - k if vertical else sy[s]
             x[i], y[i], sid[i] = px, py, s
             for p in range(P):
-                v, clamped = span_value(start[p], slope_q[t, p], k, pmin[t, p], pmax[t, p], G + frac[p], code)
+                v, clamped = span_value(start[p], slope_q[t, p], k, pmin[t, p], pmax[t, p], rounding, p)
                 it[p] = v
                 clamps += clamped
             for p in range(TEX_FIRST_PARAM):

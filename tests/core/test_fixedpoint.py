@@ -9,7 +9,8 @@ from hypothesis import given, strategies as st
 
 from archsim.core.errors import FixedPointError
 from archsim.core.fixedpoint import (Fixed, FixedFormat, Overflow, Rounding, floor_divmod_f64, round_div, round_fraction,
-                                    round_scaled_div, round_scaled_float)
+                                     round_scaled_div, round_scaled_div_f64, round_scaled_float, round_shift_biased,
+                                     shift_bias)
 from archsim.core.jit import kernel
 
 
@@ -215,6 +216,101 @@ def test_float_estimated_division_at_its_bounds():
     estimate = [int(np.floor(np.float64(n) / np.float64(d))) - n // d for n, d in pairs]
     assert estimate.count(-1) > 10 and estimate.count(1) > 10  # both corrections are needed here
     _check_f64_divisions(pairs)
+
+
+@kernel
+def _scaled_f64(nums, dens, shifts, code, out):
+    """round_scaled_div_f64 on (num, den, shift) triples, as the Area Engine's start values call it."""
+    for i in range(nums.shape[0]):
+        out[i] = round_scaled_div_f64(nums[i], dens[i], shifts[i], code)
+
+
+def _near(q, den, shift, off):
+    """A numerator whose num 2**shift / den lies within a few 2**-shift of the integer q (where a float
+    estimate's floor may land on the wrong side), inside round_scaled_div_code's bounds."""
+    num = -((-q * den) >> shift) + off  # ceil(q den / 2**shift) + off
+    return max(-(2**62) + 1, min(2**62 - 1, num)), den, shift
+
+
+def _tie(q, odd, shift):
+    """num 2**shift / den = q + 1/2 exactly: den = odd 2**(shift + 1), num = (2 q + 1) odd."""
+    return (2 * q + 1) * odd, odd << (shift + 1), shift
+
+
+quotients = st.one_of(st.integers(-(2**40) - 4, 2**40 + 4), st.integers(-(2**45), 2**45),
+                      st.sampled_from([2**40 - 1, 2**40, 2**40 + 1, -(2**40) + 1, -(2**40), 0, 1, -1]))
+triple_near = st.builds(_near, quotients, st.integers(1, 2**35 - 1), st.integers(0, 16), st.integers(-3, 3))
+triple_tie = st.builds(_tie, st.integers(-(2**39), 2**39), st.integers(1, 2**18 - 1).map(lambda d: 2 * d + 1),
+                       st.integers(0, 16))
+triple_any = st.tuples(st.integers(-(2**62) + 1, 2**62 - 1), st.integers(1, 2**35 - 1), st.integers(0, 16))
+
+
+def _scaled_in_bounds(t):
+    num, den, shift = t
+    return abs(num) < 2**62 and 0 < den < 2**36 and abs(Fraction(num * 2**shift, den)) < 2**62
+
+
+@given(st.lists(st.one_of(triple_near, triple_tie, triple_any).filter(_scaled_in_bounds), min_size=1, max_size=30),
+       modes)
+def test_float_estimated_scaled_division_is_the_exact_rounding(triples, mode):
+    """round_scaled_div_f64 (the float64 estimate below 2**40, the exact divisions above) is
+    round_scaled_div_code, compiled and in plain Python: quotients on both sides of 2**40,
+    near-integers and exact ties."""
+    from archsim.core.fixedpoint import ROUNDING_CODE
+
+    code = ROUNDING_CODE[mode]
+    nums, dens, shifts = (np.array(col, np.int64) for col in zip(*triples))
+    out = np.zeros(len(triples), np.int64)
+    _scaled_f64(nums, dens, shifts, code, out)
+    want = [reference_round(Fraction(n * 2**s, d), mode) for n, d, s in triples]
+    assert out.tolist() == want
+    assert [int(round_scaled_div_f64(n, d, s, code)) for n, d, s in zip(nums, dens, shifts)] == want
+
+
+def test_float_estimated_scaled_division_needs_its_corrections():
+    """The estimate's floor lands on both sides of the true quotient for some of these, which the
+    correction mends (a check that the test above reaches both corrections)."""
+    rng = np.random.default_rng(3)
+    triples = [_near(int(q), int(d), int(s), off) for q, d, s in zip(rng.integers(2**30, 2**40, 300),
+                                                                      rng.integers(2**20, 2**35, 300),
+                                                                      rng.integers(0, 17, 300))
+               for off in (-1, 0, 1)]
+    triples = [t for t in triples if _scaled_in_bounds(t)]
+    est = [int(np.floor(np.float64(n) * np.float64(2**s) / np.float64(d))) - (n * 2**s) // d for n, d, s in triples]
+    assert est.count(-1) > 5 and est.count(1) > 5
+    nums, dens, shifts = (np.array(col, np.int64) for col in zip(*triples))
+    for mode in Rounding:
+        from archsim.core.fixedpoint import ROUNDING_CODE
+
+        out = np.zeros(len(triples), np.int64)
+        _scaled_f64(nums, dens, shifts, ROUNDING_CODE[mode], out)
+        assert out.tolist() == [reference_round(Fraction(n * 2**s, d), mode) for n, d, s in triples]
+
+
+@kernel
+def _biased_shifts(nums, shift, code, out):
+    add, neg, odd = shift_bias(shift, code)
+    for i in range(nums.shape[0]):
+        out[i] = round_shift_biased(nums[i], shift, add, neg, odd)
+
+
+@given(st.lists(st.one_of(st.integers(-(2**50), 2**50), st.integers(-64, 64)), min_size=1, max_size=40),
+       st.integers(0, 32), modes, st.booleans())
+def test_biased_shift_is_the_rounding_of_the_shift(nums, shift, mode, ties):
+    """round_shift_biased with shift_bias's bias is round_shift_code for every rounding: on ties
+    (n = (2m + 1) 2**(shift - 1)), near them and anywhere, compiled and in plain Python."""
+    from archsim.core.fixedpoint import ROUNDING_CODE
+
+    if ties and shift > 0:
+        ms = [n % 2**20 - 2**19 for n in nums]  # (2 m + 1) 2**(shift - 1) stays below 2**52
+        nums = [(2 * m + 1) << (shift - 1) for m in ms] + [((2 * m + 1) << (shift - 1)) - 1 for m in ms]
+    code = ROUNDING_CODE[mode]
+    want = [reference_round(Fraction(n, 2**shift), mode) for n in nums]
+    out = np.zeros(len(nums), np.int64)
+    _biased_shifts(np.array(nums, np.int64), shift, code, out)
+    assert out.tolist() == want
+    add, neg, odd = shift_bias(shift, code)
+    assert [int(round_shift_biased(np.int64(n), shift, add, neg, odd)) for n in nums] == want
 
 
 @given(st.integers(-(2**60), 2**60), st.integers(0, 30), modes)
