@@ -8,7 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from archsim.units.geometry_engine.transform import F32, _ONE, _ZERO, _as_matrix, _dot3, _normalize3, transform, transform_normals
+from archsim.core.jit import helper, kernel
+from archsim.units.geometry_engine.transform import F32, _ONE, _ZERO, _as_matrix, transform, transform_normals
 
 
 def _vec(values, n: int, what: str) -> tuple:
@@ -122,12 +123,43 @@ def eye_spot_direction(dir3, modelview) -> tuple:
 FLT_MAX = float(np.finfo(F32).max)
 
 
-def _pow(x: np.ndarray, e: float) -> np.ndarray:
-    """x**e for x >= 0 in float64, rounded once to float32 (see the module docstring); 0**0 = 1.
+@helper
+def _pow32(x, e):
+    """x**e for x >= 0 in float64 (e float64), rounded once to float32 (see the module docstring); 0**0 = 1.
     A power beyond float32's range (a long normal and a high exponent) saturates at the largest
     float32 instead of becoming infinite, so that a zero factor (spot 0, specular colour 0) still
-    gives 0 rather than NaN; the colour clamps to 1 as the exact result does."""
-    return np.minimum(np.power(x.astype(np.float64), np.float64(e)), FLT_MAX).astype(F32)
+    gives 0 rather than NaN; the colour clamps to 1 as the exact result does. NaN stays NaN."""
+    p = np.float64(x) ** e
+    if p > FLT_MAX:
+        return np.float32(FLT_MAX)
+    return np.float32(p)
+
+
+@helper
+def _max0(x):
+    """max(x, 0) as np.maximum takes it: NaN stays NaN, -0 stays -0."""
+    if x < _ZERO:
+        return _ZERO
+    return x
+
+
+@helper
+def _clamp01_32(c):
+    """_clamp01 of one float32 value."""
+    if c >= _ONE:
+        return _ONE
+    if c > _ZERO:
+        return c
+    return _ZERO
+
+
+@helper
+def _norm3(x, y, z):
+    """_normalize3 of one float32 vector: each component over sqrt(dot3), zero-length stays zero."""
+    s = np.sqrt((x * x + y * y) + z * z)
+    if not s > _ZERO:  # (NaN too; and no division by zero: numba's would raise)
+        return _ZERO, _ZERO, _ZERO
+    return x / s, y / s, z / s
 
 
 def _clamp01(c: np.ndarray) -> np.ndarray:
@@ -135,56 +167,137 @@ def _clamp01(c: np.ndarray) -> np.ndarray:
     return np.where(c >= _ONE, _ONE, np.where(c > _ZERO, c, _ZERO)).astype(F32)
 
 
-def _light_direction(lt: Light, V: list, finite: np.ndarray, n: int):
-    """One light's unit direction L (three (n,) float32 arrays) from the vertices V and its factor
-    att * spot, in light_vertices' order (errors ignored there: a zero attenuation gives inf or NaN,
-    which the clamp handles)."""
-    P = np.asarray(lt.position, F32)
-    if lt.local:
-        Pp = [P[i] / P[3] for i in range(3)]
-        d = [np.where(finite, Pp[i] - V[i], -V[i]) for i in range(3)]
-        dist2 = (d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]
-        dist = np.sqrt(dist2)
-        L = [np.divide(d[i], dist, out=np.zeros(n, F32), where=dist > 0) for i in range(3)]
-        k0, k1, k2 = F32(lt.constant_attenuation), F32(lt.linear_attenuation), F32(lt.quadratic_attenuation)
-        att = _ONE / ((k0 + k1 * dist) + k2 * dist2)
-        if not finite.all():
-            far = (_ONE / k0) if (k1 == 0 and k2 == 0) else _ZERO
-            att = np.where(finite, att, far).astype(F32)
-    else:
-        Linf = _normalize3(P[0], P[1], P[2])
-        L = [np.broadcast_to(Linf[i], (n,)) for i in range(3)]
-        if not finite.all():
-            Lv = _normalize3(P[0] - V[0], P[1] - V[1], P[2] - V[2])
-            L = [np.where(finite, L[i], Lv[i]) for i in range(3)]
-        att = np.ones(n, F32)
-    if lt.spot_cutoff == 180.0:
-        return L, att
-    s = _normalize3(*np.asarray(lt.spot_direction, F32))
-    c = _dot3((-L[0], -L[1], -L[2]), s)
-    c = np.maximum(c, _ZERO)
-    cos_cut = F32(math.cos(lt.spot_cutoff * (math.pi / 180.0)))
-    spot = np.where(c >= cos_cut, _pow(c, lt.spot_exponent), _ZERO).astype(F32)
-    return L, att * spot
+# A light as the lighting kernel takes it: one float32 row of LIGHT_ROWS (pack_lights).
+(L_POS, L_SPOT_DIR, L_COS_CUT, L_SPOT_EXP, L_K0, L_K1, L_K2, L_LOCAL, L_SPOT, L_DIR, L_PPOS) = (
+    0, 4, 7, 8, 9, 10, 11, 12, 13, 14, 17)
+LIGHT_ROWS = 20
+LIGHT_COLOURS = ("ambient", "diffuse", "specular")
+MATERIAL_COLOURS = ("ambient", "diffuse", "specular", "emission")
 
 
-def _rows(a: np.ndarray) -> np.ndarray:
-    """A per-draw (3,) product as one row, or per-vertex (n, 3) products (colour material) as they are."""
-    return a if a.ndim == 2 else a[None, :]
+def pack_lights(lights: list[Light]) -> tuple[np.ndarray, np.ndarray]:
+    """The enabled lights' rows (n, LIGHT_ROWS) float32: position, the normalised spot direction, the
+    cutoff's f32(cos(cutoff * pi / 180)), the spot exponent, the attenuation factors k0, k1, k2, flags
+    local and spot (cutoff != 180), normalize(position.xyz) and position.xyz / position.w (a local
+    light's); and their colours (n, 3, 4) float32, LIGHT_COLOURS."""
+    rows = np.zeros((len(lights), LIGHT_ROWS), F32)
+    colours = np.zeros((len(lights), 3, 4), F32)
+    for i, lt in enumerate(lights):
+        P = np.asarray(lt.position, F32)
+        rows[i, L_POS:L_POS + 4] = P
+        if lt.spot_cutoff != 180.0:
+            rows[i, L_SPOT_DIR:L_SPOT_DIR + 3] = _norm3(*np.asarray(lt.spot_direction, F32))
+            rows[i, L_COS_CUT] = F32(math.cos(lt.spot_cutoff * (math.pi / 180.0)))
+            rows[i, L_SPOT] = 1
+        rows[i, L_SPOT_EXP] = lt.spot_exponent
+        rows[i, L_K0], rows[i, L_K1], rows[i, L_K2] = (lt.constant_attenuation, lt.linear_attenuation,
+                                                       lt.quadratic_attenuation)
+        rows[i, L_LOCAL] = lt.local
+        rows[i, L_DIR:L_DIR + 3] = _norm3(P[0], P[1], P[2])
+        if lt.local:
+            rows[i, L_PPOS:L_PPOS + 3] = P[:3] / P[3]
+        colours[i] = [getattr(lt, k) for k in LIGHT_COLOURS]
+    return rows, colours
 
 
-def _material_colours(faces: list[Material], colour_material) -> list[dict]:
-    """Each face's ambient, diffuse, specular and emission as float32 (4,) arrays, or (n, 4) per vertex
-    for the parameters colour material replaces (light_vertices says how)."""
-    mats = [{k: np.asarray(getattr(m, k), F32) for k in ("ambient", "diffuse", "specular", "emission")}
-            for m in faces]
-    if colour_material is not None:
-        face, mode, per_vertex = colour_material
+def _material_colours(faces: list[Material], colour_material, n: int) -> np.ndarray:
+    """Each face's ambient, diffuse, specular and emission (MATERIAL_COLOURS) as float32: (faces, 4,
+    1, 4), or (faces, 4, n, 4) per vertex where colour material replaces some of them with the
+    vertices' own colours (light_vertices says how)."""
+    per_vertex = colour_material is not None
+    mats = np.empty((len(faces), 4, n if per_vertex else 1, 4), F32)
+    for f, m in enumerate(faces):
+        for k, name in enumerate(MATERIAL_COLOURS):
+            mats[f, k] = getattr(m, name)
+    if per_vertex:
+        face, mode, colours = colour_material
         params = ("ambient", "diffuse") if mode == "ambient_and_diffuse" else (mode,)
-        for side, mt in zip(("front", "back"), mats):
+        for f, side in enumerate(("front", "back")[:len(faces)]):
             if face in (side, "front_and_back"):
-                mt.update({p: np.asarray(per_vertex, F32) for p in params})
+                for name in params:
+                    mats[f, MATERIAL_COLOURS.index(name)] = np.asarray(colours, F32)
     return mats
+
+
+LIGHT_NOT_FINITE, COLOUR_OVERFLOW = 1, 2  # the lighting kernel's error flags
+
+
+@kernel
+def _light_kernel(e, nrm, lights, light_colours, mats, model_ambient, shininess, local_viewer, out):
+    """light_vertices' per-vertex work, one vertex at a time in the documented float32 order, into
+    out (faces, n, 4); returns LIGHT_NOT_FINITE if a dot product n.L was not finite, else
+    COLOUR_OVERFLOW if a lit colour was infinite, else 0. mats (faces, 4, m, 4) with m = 1 (one
+    material) or n (colour material); shininess (faces,) float64."""
+    n = e.shape[0]
+    faces = mats.shape[0]
+    per_vertex = mats.shape[2] > 1
+    flags = 0
+    col = np.empty((faces, 3), np.float32)
+    for v in range(n):
+        mv = v if per_vertex else 0
+        w = e[v, 3]
+        finite = w != _ZERO
+        ww = w if finite else _ONE
+        Vx = e[v, 0] / ww if finite else e[v, 0]
+        Vy = e[v, 1] / ww if finite else e[v, 1]
+        Vz = e[v, 2] / ww if finite else e[v, 2]
+        nx, ny, nz = nrm[v, 0], nrm[v, 1], nrm[v, 2]
+        Ex, Ey, Ez = _norm3(-Vx, -Vy, -Vz)
+        for f in range(faces):
+            for c in range(3):
+                col[f, c] = mats[f, 3, mv, c] + mats[f, 0, mv, c] * model_ambient[c]
+        for i in range(lights.shape[0]):
+            lt = lights[i]
+            if lt[L_LOCAL] != _ZERO:
+                dx = lt[L_PPOS] - Vx if finite else -Vx
+                dy = lt[L_PPOS + 1] - Vy if finite else -Vy
+                dz = lt[L_PPOS + 2] - Vz if finite else -Vz
+                dist2 = (dx * dx + dy * dy) + dz * dz
+                dist = np.sqrt(dist2)
+                ok = dist > _ZERO
+                dd = dist if ok else _ONE
+                Lx, Ly, Lz = (dx / dd if ok else _ZERO), (dy / dd if ok else _ZERO), (dz / dd if ok else _ZERO)
+                k0, k1, k2 = lt[L_K0], lt[L_K1], lt[L_K2]
+                den = (k0 + k1 * dist) + k2 * dist2
+                att = _ONE / den if den != _ZERO else np.float32(np.inf)  # den >= +0 (or NaN): 1/+0 = +inf
+                if not finite:
+                    far = (_ONE / k0 if k0 != _ZERO else np.float32(np.inf)) if (k1 == _ZERO and k2 == _ZERO) else _ZERO
+                    att = far
+            else:
+                Lx, Ly, Lz = lt[L_DIR], lt[L_DIR + 1], lt[L_DIR + 2]
+                if not finite:
+                    Lx, Ly, Lz = _norm3(lt[L_POS] - Vx, lt[L_POS + 1] - Vy, lt[L_POS + 2] - Vz)
+                att = _ONE
+            scale = att
+            if lt[L_SPOT] != _ZERO:
+                cs = _max0(((-Lx) * lt[L_SPOT_DIR] + (-Ly) * lt[L_SPOT_DIR + 1]) + (-Lz) * lt[L_SPOT_DIR + 2])
+                spot = _pow32(cs, np.float64(lt[L_SPOT_EXP])) if cs >= lt[L_COS_CUT] else _ZERO
+                scale = att * spot
+            nl = (nx * Lx + ny * Ly) + nz * Lz
+            if not np.isfinite(nl):
+                flags |= LIGHT_NOT_FINITE
+            if local_viewer:
+                hx, hy, hz = _norm3(Lx + Ex, Ly + Ey, Lz + Ez)
+            else:
+                hx, hy, hz = _norm3(Lx, Ly, Lz + _ONE)
+            nh = (nx * hx + ny * hy) + nz * hz
+            for f in range(faces):
+                fnl = nl if f == 0 else -nl
+                fnh = nh if f == 0 else -nh
+                spec = _pow32(_max0(fnh), shininess[f]) if fnl > _ZERO else _ZERO
+                diff = _max0(fnl)
+                for c in range(3):
+                    A = mats[f, 0, mv, c] * light_colours[i, 0, c]
+                    D = mats[f, 1, mv, c] * light_colours[i, 1, c]
+                    S = mats[f, 2, mv, c] * light_colours[i, 2, c]
+                    col[f, c] = col[f, c] + scale * ((A + diff * D) + spec * S)
+        for f in range(faces):
+            for c in range(3):
+                if np.isinf(col[f, c]):
+                    flags |= COLOUR_OVERFLOW
+                out[f, v, c] = _clamp01_32(col[f, c])
+            out[f, v, 3] = _clamp01_32(mats[f, 1, mv, 3])
+    return LIGHT_NOT_FINITE if flags & LIGHT_NOT_FINITE else flags
 
 
 def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Material, back: Material,
@@ -224,56 +337,24 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
     mode names (trace.COLOR_MATERIAL_MODES) of that face are each vertex's own colour (colours, (n, 4)
     float32) instead of the material's; the products above are then per vertex, in the same order.
     """
-    e = np.asarray(eye_pos, dtype=F32)
-    nrm = np.asarray(eye_normals, dtype=F32)
+    e = np.ascontiguousarray(eye_pos, dtype=F32)
+    nrm = np.ascontiguousarray(eye_normals, dtype=F32)
     if e.ndim != 2 or e.shape[1] != 4 or nrm.shape != (e.shape[0], 3):
         raise ValueError(f"light_vertices: expected (n, 4) positions and (n, 3) normals, got {e.shape} "
                          f"and {nrm.shape}")
     lights = [lt for lt in lights if lt.enabled]
     faces = [front, back] if model.two_side else [front]
     n = e.shape[0]
-    # Per draw: the products of material and light colours, the scene colour.
-    mats = _material_colours(faces, colour_material)
-    model_ambient = np.asarray(model.ambient, F32)
-    colours = [np.broadcast_to(mt["emission"][..., :3] + mt["ambient"][..., :3] * model_ambient[:3], (n, 3)).copy()
-               for mt in mats]
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        w = e[:, 3]
-        finite = w != 0
-        V = [np.divide(e[:, i], w, out=e[:, i].copy(), where=finite) for i in range(3)]
-        n3 = (nrm[:, 0], nrm[:, 1], nrm[:, 2])
-        if model.local_viewer:
-            E = _normalize3(-V[0], -V[1], -V[2])
-        for lt in lights:
-            L, scale = _light_direction(lt, V, finite, n)
-            nl = _dot3(n3, L)
-            if not np.all(np.isfinite(nl)):
-                raise ValueError("lighting: a normal or light direction overflows float32 (its dot product is "
-                                 "not finite); use smaller normals or enable normalize")
-            if model.local_viewer:
-                h = _normalize3(L[0] + E[0], L[1] + E[1], L[2] + E[2])
-            else:
-                h = _normalize3(L[0], L[1], L[2] + _ONE)
-            nh = _dot3(n3, h)
-            amb, dif, spc = (np.asarray(getattr(lt, k), F32) for k in ("ambient", "diffuse", "specular"))
-            for face, (mt, col) in enumerate(zip(mats, colours)):
-                fnl, fnh = (nl, nh) if face == 0 else (-nl, -nh)
-                A = _rows(mt["ambient"][..., :3] * amb[:3])
-                D = _rows(mt["diffuse"][..., :3] * dif[:3])
-                S = _rows(mt["specular"][..., :3] * spc[:3])
-                shin = (front if face == 0 else back).shininess
-                spec = np.where(fnl > _ZERO, _pow(np.maximum(fnh, _ZERO), shin), _ZERO).astype(F32)
-                diff = np.maximum(fnl, _ZERO)
-                term = (A + diff[:, None] * D) + spec[:, None] * S
-                col += scale[:, None] * term
-    for col in colours:  # NaN (0 * inf of a zero attenuation) clamps to 0, see _clamp01; infinity is overflow
-        if np.any(np.isinf(col)):
-            raise ValueError("lighting: a lit colour overflows float32 (the lights' terms add up past its range: "
-                             "normals, light or material values too large); use smaller normals or enable normalize")
-    out = []
-    for mt, col in zip(mats, colours):
-        rgba = np.empty((n, 4), F32)
-        rgba[:, :3] = _clamp01(col)
-        rgba[:, 3] = _clamp01(mt["diffuse"][..., 3])
-        out.append(rgba)
+    rows, light_colours = pack_lights(lights)
+    mats = _material_colours(faces, colour_material, n)
+    out = np.empty((len(faces), n, 4), F32)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # (the plain-Python run's float32)
+        flags = _light_kernel(e, nrm, rows, light_colours, mats, np.asarray(model.ambient, F32),
+                              np.array([m.shininess for m in faces], np.float64), model.local_viewer, out)
+    if flags == LIGHT_NOT_FINITE:
+        raise ValueError("lighting: a normal or light direction overflows float32 (its dot product is "
+                         "not finite); use smaller normals or enable normalize")
+    if flags == COLOUR_OVERFLOW:  # NaN (0 * inf of a zero attenuation) clamps to 0, see _clamp01; infinity is overflow
+        raise ValueError("lighting: a lit colour overflows float32 (the lights' terms add up past its range: "
+                         "normals, light or material values too large); use smaller normals or enable normalize")
     return out[0], (out[1] if model.two_side else None)
