@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -175,11 +176,13 @@ LIGHT_COLOURS = ("ambient", "diffuse", "specular")
 MATERIAL_COLOURS = ("ambient", "diffuse", "specular", "emission")
 
 
-def pack_lights(lights: list[Light]) -> tuple[np.ndarray, np.ndarray]:
-    """The enabled lights' rows (n, LIGHT_ROWS) float32: position, the normalised spot direction, the
+@functools.lru_cache(maxsize=64)
+def pack_lights(lights: tuple[Light, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The lights' rows (n, LIGHT_ROWS) float32: position, the normalised spot direction, the
     cutoff's f32(cos(cutoff * pi / 180)), the spot exponent, the attenuation factors k0, k1, k2, flags
     local and spot (cutoff != 180), normalize(position.xyz) and position.xyz / position.w (a local
-    light's); and their colours (n, 3, 4) float32, LIGHT_COLOURS."""
+    light's); and their colours (n, 3, 4) float32, LIGHT_COLOURS. Cached per set of lights (a frame has
+    a handful, and many small draw calls share one), so the arrays are shared: read them only."""
     rows = np.zeros((len(lights), LIGHT_ROWS), F32)
     colours = np.zeros((len(lights), 3, 4), F32)
     for i, lt in enumerate(lights):
@@ -200,22 +203,26 @@ def pack_lights(lights: list[Light]) -> tuple[np.ndarray, np.ndarray]:
     return rows, colours
 
 
-def _material_colours(faces: list[Material], colour_material, n: int) -> np.ndarray:
+@functools.lru_cache(maxsize=64)
+def _materials(faces: tuple[Material, ...]) -> np.ndarray:
+    """Each face's ambient, diffuse, specular and emission (MATERIAL_COLOURS), (faces, 4, 1, 4) float32;
+    cached as pack_lights is (read it only)."""
+    return np.array([[[getattr(m, name)] for name in MATERIAL_COLOURS] for m in faces], F32)
+
+
+def _material_colours(faces: tuple[Material, ...], colour_material, n: int) -> np.ndarray:
     """Each face's ambient, diffuse, specular and emission (MATERIAL_COLOURS) as float32: (faces, 4,
     1, 4), or (faces, 4, n, 4) per vertex where colour material replaces some of them with the
     vertices' own colours (light_vertices says how)."""
-    per_vertex = colour_material is not None
-    mats = np.empty((len(faces), 4, n if per_vertex else 1, 4), F32)
-    for f, m in enumerate(faces):
-        for k, name in enumerate(MATERIAL_COLOURS):
-            mats[f, k] = getattr(m, name)
-    if per_vertex:
-        face, mode, colours = colour_material
-        params = ("ambient", "diffuse") if mode == "ambient_and_diffuse" else (mode,)
-        for f, side in enumerate(("front", "back")[:len(faces)]):
-            if face in (side, "front_and_back"):
-                for name in params:
-                    mats[f, MATERIAL_COLOURS.index(name)] = np.asarray(colours, F32)
+    if colour_material is None:
+        return _materials(faces)
+    mats = np.repeat(_materials(faces), n, axis=2)
+    face, mode, colours = colour_material
+    params = ("ambient", "diffuse") if mode == "ambient_and_diffuse" else (mode,)
+    for f, side in enumerate(("front", "back")[:len(faces)]):
+        if face in (side, "front_and_back"):
+            for name in params:
+                mats[f, MATERIAL_COLOURS.index(name)] = np.asarray(colours, F32)
     return mats
 
 
@@ -342,10 +349,9 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
     if e.ndim != 2 or e.shape[1] != 4 or nrm.shape != (e.shape[0], 3):
         raise ValueError(f"light_vertices: expected (n, 4) positions and (n, 3) normals, got {e.shape} "
                          f"and {nrm.shape}")
-    lights = [lt for lt in lights if lt.enabled]
-    faces = [front, back] if model.two_side else [front]
+    faces = (front, back) if model.two_side else (front,)
     n = e.shape[0]
-    rows, light_colours = pack_lights(lights)
+    rows, light_colours = pack_lights(tuple(lt for lt in lights if lt.enabled))
     mats = _material_colours(faces, colour_material, n)
     out = np.empty((len(faces), n, 4), F32)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # (the plain-Python run's float32)
