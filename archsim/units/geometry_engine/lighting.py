@@ -145,8 +145,9 @@ def _max0(x):
 
 
 @helper
-def _clamp01_32(c):
-    """_clamp01 of one float32 value."""
+def clamp01(c):
+    """A float32 value clamped to [0, 1]; NaN (possible only from 0 * inf with a zero attenuation
+    denominator) gives 0."""
     if c >= _ONE:
         return _ONE
     if c > _ZERO:
@@ -161,11 +162,6 @@ def _norm3(x, y, z):
     if not s > _ZERO:  # (NaN too; and no division by zero: numba's would raise)
         return _ZERO, _ZERO, _ZERO
     return x / s, y / s, z / s
-
-
-def _clamp01(c: np.ndarray) -> np.ndarray:
-    """Clamp to [0, 1]; NaN (possible only from 0 * inf with a zero attenuation denominator) gives 0."""
-    return np.where(c >= _ONE, _ONE, np.where(c > _ZERO, c, _ZERO)).astype(F32)
 
 
 # A light as the lighting kernel takes it: one float32 row of LIGHT_ROWS (pack_lights).
@@ -302,8 +298,8 @@ def _light_kernel(e, nrm, lights, light_colours, mats, model_ambient, shininess,
             for c in range(3):
                 if np.isinf(col[f, c]):
                     flags |= COLOUR_OVERFLOW
-                out[f, v, c] = _clamp01_32(col[f, c])
-            out[f, v, 3] = _clamp01_32(mats[f, 1, mv, 3])
+                out[f, v, c] = clamp01(col[f, c])
+            out[f, v, 3] = clamp01(mats[f, 1, mv, 3])
     return LIGHT_NOT_FINITE if flags & LIGHT_NOT_FINITE else flags
 
 
@@ -360,7 +356,7 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
     if flags == LIGHT_NOT_FINITE:
         raise ValueError("lighting: a normal or light direction overflows float32 (its dot product is "
                          "not finite); use smaller normals or enable normalize")
-    if flags == COLOUR_OVERFLOW:  # NaN (0 * inf of a zero attenuation) clamps to 0, see _clamp01; infinity is overflow
+    if flags == COLOUR_OVERFLOW:  # NaN (0 * inf of a zero attenuation) clamps to 0, see clamp01; infinity is overflow
         raise ValueError("lighting: a lit colour overflows float32 (the lights' terms add up past its range: "
                          "normals, light or material values too large); use smaller normals or enable normalize")
     return out[0], (out[1] if model.two_side else None)

@@ -7,10 +7,11 @@ import math
 
 import numpy as np
 
+from archsim.core.errors import FixedPointError
 from archsim.core.fixedpoint import Rounding, round_scaled_float
 from archsim.core.floats import fma32
 from archsim.core.jit import kernel
-from archsim.units.geometry_engine.lighting import _clamp01
+from archsim.units.geometry_engine.lighting import clamp01
 from archsim.units.geometry_engine.transform import F32, _TWO, transform
 
 
@@ -113,11 +114,49 @@ def to_window(clip, viewport, depth_range, subpixel_bits: int, depth_bits: int,
         xyz = np.stack(window_coordinates(clip, viewport, depth_range))  # (3, n) float32, views of one array
     zmax = (1 << depth_bits) - 1
     # one rounding of the three, each scaled exactly first (a power of two; z's integer, see above)
-    scale = np.array([[1 << subpixel_bits], [1 << subpixel_bits], [zmax]], np.float64)
-    X, Y, Z = round_scaled_float(xyz.astype(np.float64) * scale, 0, Rounding.NEAREST_EVEN)
+    X, Y, Z = _snapped(xyz, (1 << subpixel_bits, 1 << subpixel_bits, zmax), (_INF, _INF, zmax), False)
     if transform == "llvmpipe":
         Y = (height << subpixel_bits) - Y
-    return X, Y, np.clip(Z, 0, zmax)
+    return X, Y, Z
+
+
+_INF = float("inf")
+
+
+def _snapped(rows: np.ndarray, scales: tuple, highs: tuple, unit: bool) -> np.ndarray:
+    """The (k, n) float32 rows, row i scaled exactly by scales[i] and rounded to the nearest integer,
+    ties to even, in one kernel (_snap_kernel; a draw call's dozen numpy passes before); row i then
+    clamped to [0, highs[i]] (highs[i] infinite: unclamped, no lower bound either). unit: each value
+    is first clamped to [0, 1] in float32, NaN to 0 (lighting.clamp01). (k, n) int64."""
+    x = np.ascontiguousarray(rows, F32)
+    out = np.empty(x.shape, np.int64)
+    if not _snap_kernel(x.reshape(-1), np.array(scales, np.float64), np.array(highs, np.float64),
+                        max(x.shape[-1], 1), unit, out.reshape(-1)):
+        raise FixedPointError("value cannot be rounded exactly into a format with 0 fraction bits")
+    return out
+
+
+@kernel
+def _snap_kernel(x, scales, highs, period, unit, out):
+    """out[k] = rint(float64(x[k]) * scales[i]) with i = (k // period) % len(scales), clamped to
+    [0, highs[i]] when highs[i] is finite; x[k] first clamped to [0, 1] (NaN to 0) when unit. rint
+    is round-half-even, and exact: the callers' products are exact in float64 (to_window and
+    colour_to_fixed say why) and below 2**53 in magnitude, else False (round_scaled_float's check:
+    NaN or an infinity fails it too)."""
+    L = scales.shape[0]
+    for k in range(x.shape[0]):
+        v = x[k]
+        if unit:
+            v = clamp01(v)
+        i = (k // period) % L
+        s = np.float64(v) * scales[i]
+        if not abs(s) < 2.0**53:
+            return False
+        r = np.rint(s)
+        if highs[i] < np.inf:
+            r = min(max(r, 0.0), highs[i])
+        out[k] = np.int64(r)
+    return True
 
 
 def colour_to_fixed(rgba, frac_bits: int = 0) -> np.ndarray:
@@ -129,8 +168,7 @@ def colour_to_fixed(rgba, frac_bits: int = 0) -> np.ndarray:
     Engine's parameter bound, for frac_bits <= 16."""
     if not 0 <= frac_bits <= 16:
         raise ValueError(f"colour_to_fixed: frac_bits must be in [0, 16], got {frac_bits}")
-    c = _clamp01(np.asarray(rgba, dtype=F32))
-    return round_scaled_float(c.astype(np.float64) * float(255 << frac_bits), 0, Rounding.NEAREST_EVEN)
+    return _snapped(rgba, (255 << frac_bits,), (_INF,), True)
 
 
 def colour_to_unorm8(rgba) -> np.ndarray:
