@@ -159,6 +159,32 @@ def _filled(given: np.ndarray | None, width: int, fill, n: int = 0) -> np.ndarra
     return out
 
 
+class _Filled:
+    """_filled's arrays, made once and shared read-only: for a read-only given array (the trace's
+    arrays of an .npz member, shared by the commands that name it: a program drawing one shape many
+    times) by that array, and for a fill alone by its values and rows. The cache holds each given
+    array, so its id names it while it is kept; at most MAX entries, then it starts again."""
+
+    MAX = 4096
+
+    def __init__(self):
+        self._kept: dict[tuple, tuple] = {}
+
+    def __call__(self, given: np.ndarray | None, width: int, fill, n: int = 0) -> np.ndarray:
+        if given is not None and given.flags.writeable:
+            return _filled(given, width, fill, n)
+        key = (width, tuple(fill), n) if given is None else (width, tuple(fill[given.shape[1]:]), id(given))
+        hit = self._kept.get(key)
+        if hit is not None:
+            return hit[1]
+        if len(self._kept) >= self.MAX:
+            self._kept.clear()
+        out = _filled(given, width, fill, n)
+        out.setflags(write=False)
+        self._kept[key] = (given, out)
+        return out
+
+
 class Decoder:
     """The GL state of one window and its setters."""
 
@@ -168,6 +194,7 @@ class Decoder:
         w, h = window.x1, window.y1
         self.state = GLState(viewport=(0, 0, w, h), scissor=(0, 0, w, h), draw_buffer=back, read_buffer=back)
         self._snapshot: DrawSnapshot | None = None
+        self._fills = _Filled()  # array_batch's padded and filled arrays
         # counts the changes to what a draw call's snapshot holds but for the modelview matrix (see
         # _keeps_version): consecutive draw calls of one version differ at most in their modelview
         # (Machine batches them)
@@ -270,22 +297,22 @@ class Decoder:
         pos = arrays["vertex"]
         n = len(pos)
         if pos.shape[1] < 4:
-            pos = _filled(pos, 4, _PAD)  # z = 0, w = 1 as glVertex2/3 give
+            pos = self._fills(pos, 4, _PAD)  # z = 0, w = 1 as glVertex2/3 give
         col = arrays.get("color")
         if col is None:
-            col = _filled(None, 4, self.state.colour, n)
+            col = self._fills(None, 4, self.state.colour, n)
         elif col.shape[1] == 3:
-            col = _filled(col, 4, _PAD)
+            col = self._fills(col, 4, _PAD)
         nrm = arrays.get("normal")
         if nrm is None:
-            nrm = _filled(None, 3, self.state.normal, n)
+            nrm = self._fills(None, 3, self.state.normal, n)
         tex = None
         if "texture_2d" in self.state.enabled:  # (texturing's state changes end a batch: no mixed batches)
             tex = arrays.get("texcoord")
             if tex is None:
-                tex = _filled(None, 4, self.state.texcoord, n)
+                tex = self._fills(None, 4, self.state.texcoord, n)
             elif tex.shape[1] < 4:  # t = r = 0, q = 1 as glTexCoord1/2/3 give
-                tex = _filled(tex, 4, _PAD)
+                tex = self._fills(tex, 4, _PAD)
         return ge.VertexBatch(cmd["primitive"], pos, col, nrm, cmd.args.get("indices"), texcoord=tex)
 
     def raster_target(self) -> tuple[Box, int, int]:

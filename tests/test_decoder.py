@@ -169,3 +169,28 @@ def test_colour_material_follows_the_current_colour_and_stays_after_disable(tmp_
     st_ = m.decoder.state
     assert st_.materials["front"].diffuse == (1.0, 0.0, 0.5, 1.0)
     assert st_.materials["back"] == type(st_.materials["back"])()  # the back face untouched
+
+
+def test_array_batch_shares_the_padding_of_a_shared_array_and_the_fill_of_a_state():
+    """array_batch pads a trace's shared (read-only) arrays and fills missing ones from the current
+    state once, handing out read-only arrays; a change of the state's colour gives a new fill, and a
+    writable array (not the trace's) is padded anew each time."""
+    from archsim.core.trace import Command
+    from archsim.decoder import Decoder
+    from archsim.memory.framebuffer import Box
+
+    def draw(arr):
+        return Command("draw_arrays", {"primitive": "triangles", "arrays": {"vertex": arr}}, 1)
+
+    dec = Decoder(load_config(VGX), Box(0, 0, 8, 8))
+    shared = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    shared.setflags(write=False)
+    one, two = dec.array_batch(draw(shared)), dec.array_batch(draw(shared))
+    assert one.position is two.position and one.colour is two.colour
+    assert not one.position.flags.writeable and not one.colour.flags.writeable
+    assert one.position[:, 3].tolist() == [1.0] * 3 and one.colour[0].tolist() == list(dec.state.colour)
+    dec.state.colour = (0.5, 0.25, 0.0, 1.0)
+    three = dec.array_batch(draw(shared))
+    assert three.position is one.position and three.colour[0].tolist() == [0.5, 0.25, 0.0, 1.0]
+    own = shared.copy()
+    assert dec.array_batch(draw(own)).position is not dec.array_batch(draw(own)).position

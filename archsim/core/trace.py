@@ -413,6 +413,10 @@ class _ArrayStore:
     def __init__(self, path: Path | None, shown: str):
         self.path, self.shown, self._zip, self._members = path, shown, None, {}
         self._cache: dict[str, np.ndarray] = {}
+        # each member's checked and converted array by (name, what it was checked as): the commands
+        # that refer to one member share one read-only array, checked once (a program's repeated
+        # shapes: 16,000 array references to 16 members took 2 s to check one by one)
+        self.checked: dict[tuple[str, str], np.ndarray] = {}
 
     def close(self) -> None:
         if self._zip is not None:
@@ -472,11 +476,18 @@ class _ArrayStore:
 
 
 def _array_value(value, where: str, store: _ArrayStore, numeric: str) -> np.ndarray:
-    """An inline {"data": ...} or {"npz": name} array, or an ndarray (from the writer)."""
+    """An inline {"data": ...} or {"npz": name} array, or an ndarray (from the writer). An npz member
+    is checked once for each way it is read and then shared, read-only (_ArrayStore.checked)."""
+    if isinstance(value, dict) and set(value) == {"npz"} and isinstance(value["npz"], str):
+        key = (value["npz"], numeric)
+        arr = store.checked.get(key)
+        if arr is None:
+            arr = _checked_array(store.get(value["npz"], where), where, numeric)  # (a converted copy)
+            arr.setflags(write=False)
+            store.checked[key] = arr
+        return arr
     if isinstance(value, np.ndarray):
         arr = value
-    elif isinstance(value, dict) and set(value) == {"npz"} and isinstance(value["npz"], str):
-        arr = store.get(value["npz"], where)
     elif isinstance(value, dict) and set(value) == {"data"}:
         try:
             arr = np.array(value["data"])
@@ -487,6 +498,11 @@ def _array_value(value, where: str, store: _ArrayStore, numeric: str) -> np.ndar
     else:
         raise TraceError(f"{where}: expected an array, {{\"data\": [...]}} or {{\"npz\": \"name\"}}, "
                          f"got {_describe(value)}")
+    return _checked_array(arr, where, numeric)
+
+
+def _checked_array(arr: np.ndarray, where: str, numeric: str) -> np.ndarray:
+    """arr checked and converted as `numeric` says (float, uint8, index)."""
     if numeric == "float":
         if arr.dtype.kind not in "fiu" or arr.dtype.kind == "b":
             raise TraceError(f"{where}: expected a numeric array, got dtype {arr.dtype}")

@@ -234,3 +234,18 @@ def test_number_limits_and_nesting_name_the_line(tmp_path):
     path.write_text(head.replace('"version": 1', '"version": true') + "\n")
     with pytest.raises(TraceError, match="unsupported version true"):
         read_trace(path)
+
+
+def test_commands_naming_one_npz_member_share_one_read_only_array(tmp_path):
+    """An .npz member is checked once for each way it is read and shared by the commands that name it,
+    read-only (a writer of one command's array would change the others')."""
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    np.savez(tmp_path / "t.npz", pos=pos, img=np.zeros((1, 1, 4), np.uint8))
+    header = HEADER[:-1] + ', "arrays": "t.npz"}'
+    draw = '["draw_arrays", "triangles", {"vertex": {"npz": "pos"}}]'
+    trace = read_text(tmp_path, "\n".join([header, draw, draw, '["draw_pixels", 0, 0, {"npz": "img"}]']) + "\n")
+    a, b = (cmd["arrays"]["vertex"] for cmd in trace.commands[:2])
+    assert a is b and a.dtype == np.float64 and np.array_equal(a, pos)
+    assert not a.flags.writeable and not trace.commands[2]["image"].flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        a[0, 0] = 1
