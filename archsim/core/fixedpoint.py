@@ -136,29 +136,26 @@ def round_scaled_div_code(num, den, shift, code):
     return floor + (round_div_code(4 * s + cls, 4, code) - s)
 
 
-SCALED_F64_QUOTIENT = 2.0**40  # round_scaled_div_f64 estimates quotients below this in magnitude
+SCALED_F64_QUOTIENT = 2**40  # round_scaled_div_f64 takes quotients below this in magnitude
 
 
 @helper
 def round_scaled_div_f64(num, den, shift, code):
-    """round_scaled_div_code(num, den, shift, code) for int64 scalars in a kernel, with the floor
-    quotient estimated in float64 and corrected once when it is below SCALED_F64_QUOTIENT in magnitude
-    (every start value at a covered pixel: poly_engine HEADROOM puts those below 2**40), else by
-    round_scaled_div_code's two int64 divisions, 40-90 cycles each on this class of machine: the same
-    result for every input round_scaled_div_code takes (|num| < 2**62, 0 < den < 2**36, shift <= 16).
+    """round_scaled_div_code(num, den, shift, code) for int64 scalars in a kernel whose quotient
+    num 2**shift / den is below SCALED_F64_QUOTIENT = 2**40 in magnitude (each caller proves it: the
+    Area Engine's start values at covered pixels, poly_engine HEADROOM), with |num| < 2**62,
+    0 < den < 2**36 and shift <= 16: its floor quotient estimated in float64 and corrected once, in
+    place of round_scaled_div_code's two int64 divisions (40-90 cycles each on this class of machine).
 
-    Exactness of the fast path: num converts with relative error <= 2**-53, the product by 2**shift is
-    exact and the division adds <= 2**-53, so the estimate qf of Q = num 2**shift / den is within
-    2**-52 (1 + 2**-54) |Q| < 2**-11 of Q when |qf| < 2**40, and its floor q within 1 of floor(Q). The
-    remainder r = num 2**shift - q den is formed without num 2**shift: with qh = q >> shift and
-    ql = q - qh 2**shift in [0, 2**shift), r = (num - qh den) 2**shift - ql den, where
-    |num - qh den| <= 2 den < 2**37 (so qh den < 2**62 + 2**37 and the shifted term < 2**53) and
-    ql den < 2**52: nothing wraps. r lies in [-den, 2 den), which one step each way mends; the rounding
-    then decides from (q, r) as round_div_code does (num carries the sign of num 2**shift)."""
-    qf = np.floor(np.float64(num) * np.float64(1 << shift) / np.float64(den))
-    if not abs(qf) < SCALED_F64_QUOTIENT:
-        return round_scaled_div_code(num, den, shift, code)
-    q = np.int64(qf)
+    Exactness: num converts with relative error <= 2**-53, the product by 2**shift is exact and the
+    division adds <= 2**-53, so the estimate qf of Q = num 2**shift / den is within 2**-52 (1 + 2**-54)
+    |Q| < 2**-11 of Q, and its floor q within 1 of floor(Q). The remainder r = num 2**shift - q den is
+    formed without num 2**shift: with qh = q >> shift and ql = q - qh 2**shift in [0, 2**shift),
+    r = (num - qh den) 2**shift - ql den, where |num - qh den| <= 2 den < 2**37 (so qh den < 2**62 +
+    2**37 and the shifted term < 2**53) and ql den < 2**52: nothing wraps. r lies in [-den, 2 den),
+    which one step each way mends; the rounding then decides from (q, r) as round_div_code does (num
+    carries the sign of num 2**shift)."""
+    q = np.int64(np.floor(np.float64(num) * np.float64(1 << shift) / np.float64(den)))
     qh = q >> shift
     r = ((num - qh * den) << shift) - (q - (qh << shift)) * den
     low = r < 0

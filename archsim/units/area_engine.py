@@ -23,7 +23,8 @@ import numpy as np
 from archsim.core import jit
 from archsim.core.jit import helper, prange
 from archsim.core.config import RasterConfig
-from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, floor_divmod_f64, round_scaled_div_f64
+from archsim.core.fixedpoint import (ROUNDING_CODE, Rounding, floor_divmod_f64, round_scaled_div_code,
+                                     round_scaled_div_f64)
 from archsim.units.poly_engine import PLANE_NX, PLANE_NY, PLANE_V0, TRI_AREA2, TRI_X0, TRI_Y0, Setup, check_matches
 from archsim.core.stats import WorkRecord, counter
 
@@ -146,13 +147,23 @@ def plane_numerator(t, p, X2, Y2, triangles, planes):
 
 @helper
 def start_value(t, p, sx, sy, S, triangles, planes, G, code):
-    """Parameter p of triangle t at the centre of pixel (sx, sy) (doubled coordinates (2 sx + 1) S),
-    exactly, with G fraction bits: plane_numerator over 2 area2 (< 2**35, poly_engine HEADROOM), rounded
-    by fixedpoint.round_scaled_div_f64 without forming the numerator times 2**G (its float64 estimate
-    serves a covered pixel, whose value lies in the corner range, and falls back to exact divisions
-    for a pixel beside the triangle, whose extrapolated value may be large)."""
+    """Parameter p of triangle t at the centre of a covered pixel (sx, sy) (doubled coordinates
+    (2 sx + 1) S; a span's start pixel), exactly, with G fraction bits: plane_numerator over 2 area2,
+    rounded by fixedpoint.round_scaled_div_f64 without forming the numerator times 2**G. Its bound
+    holds: the value at a covered pixel lies in the corner range, [0, 2**24), so the quotient is below
+    2**(24 + G) <= 2**40 (poly_engine HEADROOM), and 2 area2 < 2**35. A pixel that need not be
+    covered takes pixel_value."""
     num = plane_numerator(t, p, (2 * sx + 1) * S, (2 * sy + 1) * S, triangles, planes)
     return round_scaled_div_f64(num, 2 * triangles[TRI_AREA2, t], G, code)
+
+
+@helper
+def pixel_value(t, p, x, y, S, triangles, planes, G, code):
+    """start_value at the centre of any pixel (x, y) within a pixel of the triangle's bounding box
+    (plane_numerator's bound), covered or not: an extrapolated value may be large, so it is rounded
+    by fixedpoint.round_scaled_div_code's exact divisions."""
+    num = plane_numerator(t, p, (2 * x + 1) * S, (2 * y + 1) * S, triangles, planes)
+    return round_scaled_div_code(num, 2 * triangles[TRI_AREA2, t], G, code)
 
 
 @jit.kernel(parallel=True, work="row")

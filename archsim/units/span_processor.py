@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archsim.units.area_engine import Spans, start_value
+from archsim.units.area_engine import Spans, pixel_value, start_value
 from archsim.core.config import RasterConfig
 from archsim.core import jit
 from archsim.core.jit import helper, prange
@@ -349,13 +349,13 @@ def texture_coordinate(offset, n, d, shift, code):
 @helper
 def texture_at(t, x, y, S, triangles, planes, G, code, ou, ov, shift):
     """(u, v) of triangle t at pixel (x, y), which need not be covered (the derivatives' neighbours):
-    the exact plane values (area_engine.start_value) rounded to the iterator's units, unclamped, D at
+    the exact plane values (area_engine.pixel_value) rounded to the iterator's units, unclamped, D at
     least 1. Headroom: a neighbour lies within a pixel of the triangle's bounding box, which keeps
     plane_numerator below 2**62 (poly_engine HEADROOM has the slack)."""
     p = TEX_FIRST_PARAM
-    nu = round_shift_code(start_value(t, p, x, y, S, triangles, planes, G, code), G, code)
-    nv = round_shift_code(start_value(t, p + 1, x, y, S, triangles, planes, G, code), G, code)
-    d = max(round_shift_code(start_value(t, p + 2, x, y, S, triangles, planes, G, code), G, code), 1)
+    nu = round_shift_code(pixel_value(t, p, x, y, S, triangles, planes, G, code), G, code)
+    nv = round_shift_code(pixel_value(t, p + 1, x, y, S, triangles, planes, G, code), G, code)
+    d = max(round_shift_code(pixel_value(t, p + 2, x, y, S, triangles, planes, G, code), G, code), 1)
     return texture_coordinate(ou, nu, d, shift, code), texture_coordinate(ov, nv, d, shift, code)
 
 

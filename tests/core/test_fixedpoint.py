@@ -9,8 +9,8 @@ from hypothesis import given, strategies as st
 
 from archsim.core.errors import FixedPointError
 from archsim.core.fixedpoint import (Fixed, FixedFormat, Overflow, Rounding, floor_divmod_f64, round_div, round_fraction,
-                                     round_scaled_div, round_scaled_div_f64, round_scaled_float, round_shift_biased,
-                                     shift_bias)
+                                     SCALED_F64_QUOTIENT, round_scaled_div, round_scaled_div_f64, round_scaled_float,
+                                     round_shift_biased, shift_bias)
 from archsim.core.jit import kernel
 
 
@@ -237,25 +237,26 @@ def _tie(q, odd, shift):
     return (2 * q + 1) * odd, odd << (shift + 1), shift
 
 
-quotients = st.one_of(st.integers(-(2**40) - 4, 2**40 + 4), st.integers(-(2**45), 2**45),
-                      st.sampled_from([2**40 - 1, 2**40, 2**40 + 1, -(2**40) + 1, -(2**40), 0, 1, -1]))
+quotients = st.one_of(st.integers(-(2**40) + 2, 2**40 - 2), st.integers(-64, 64),
+                      st.sampled_from([2**40 - 2, -(2**40) + 2, 2**39, 0, 1, -1]))
 triple_near = st.builds(_near, quotients, st.integers(1, 2**35 - 1), st.integers(0, 16), st.integers(-3, 3))
 triple_tie = st.builds(_tie, st.integers(-(2**39), 2**39), st.integers(1, 2**18 - 1).map(lambda d: 2 * d + 1),
                        st.integers(0, 16))
-triple_any = st.tuples(st.integers(-(2**62) + 1, 2**62 - 1), st.integers(1, 2**35 - 1), st.integers(0, 16))
+triple_any = st.builds(_near, quotients, st.integers(1, 2**35 - 1), st.integers(0, 16), st.integers(-(2**40), 2**40))
 
 
 def _scaled_in_bounds(t):
+    """Within round_scaled_div_f64's bounds: |num| < 2**62, 0 < den < 2**36, the quotient below 2**40."""
     num, den, shift = t
-    return abs(num) < 2**62 and 0 < den < 2**36 and abs(Fraction(num * 2**shift, den)) < 2**62
+    return abs(num) < 2**62 and 0 < den < 2**36 and abs(Fraction(num * 2**shift, den)) < SCALED_F64_QUOTIENT
 
 
 @given(st.lists(st.one_of(triple_near, triple_tie, triple_any).filter(_scaled_in_bounds), min_size=1, max_size=30),
        modes)
 def test_float_estimated_scaled_division_is_the_exact_rounding(triples, mode):
-    """round_scaled_div_f64 (the float64 estimate below 2**40, the exact divisions above) is
-    round_scaled_div_code, compiled and in plain Python: quotients on both sides of 2**40,
-    near-integers and exact ties."""
+    """round_scaled_div_f64 is the exact rounding of num 2**shift / den within its bounds, compiled and
+    in plain Python: quotients up to 2**40, near-integers (where the estimate's floor may be one off)
+    and exact ties."""
     from archsim.core.fixedpoint import ROUNDING_CODE
 
     code = ROUNDING_CODE[mode]
