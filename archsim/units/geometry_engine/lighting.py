@@ -245,7 +245,9 @@ def _light_kernel(e, nrm, lights, light_colours, mats, model_ambient, shininess,
         Vy = e[v, 1] / ww if finite else e[v, 1]
         Vz = e[v, 2] / ww if finite else e[v, 2]
         nx, ny, nz = nrm[v, 0], nrm[v, 1], nrm[v, 2]
-        Ex, Ey, Ez = _norm3(-Vx, -Vy, -Vz)
+        Ex, Ey, Ez = _ZERO, _ZERO, _ZERO
+        if local_viewer:
+            Ex, Ey, Ez = _norm3(-Vx, -Vy, -Vz)
         for f in range(faces):
             for c in range(3):
                 col[f, c] = mats[f, 3, mv, c] + mats[f, 0, mv, c] * model_ambient[c]
