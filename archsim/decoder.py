@@ -163,12 +163,14 @@ class _Filled:
     """_filled's arrays, made once and shared read-only: for a read-only given array (the trace's
     arrays of an .npz member, shared by the commands that name it: a program drawing one shape many
     times) by that array, and for a fill alone by its values and rows. The cache holds each given
-    array, so its id names it while it is kept; at most MAX entries, then it starts again."""
+    array, so its id names it while it is kept; at most MAX entries or MAX_BYTES of arrays made, then
+    it starts again."""
 
-    MAX = 4096
+    MAX, MAX_BYTES = 4096, 64 << 20
 
     def __init__(self):
         self._kept: dict[tuple, tuple] = {}
+        self._bytes = 0
 
     def __call__(self, given: np.ndarray | None, width: int, fill, n: int = 0) -> np.ndarray:
         if given is not None and given.flags.writeable:
@@ -177,11 +179,13 @@ class _Filled:
         hit = self._kept.get(key)
         if hit is not None:
             return hit[1]
-        if len(self._kept) >= self.MAX:
-            self._kept.clear()
         out = _filled(given, width, fill, n)
+        if len(self._kept) >= self.MAX or self._bytes + out.nbytes > self.MAX_BYTES:
+            self._kept.clear()
+            self._bytes = 0
         out.setflags(write=False)
         self._kept[key] = (given, out)
+        self._bytes += out.nbytes
         return out
 
 
