@@ -318,8 +318,9 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
                                                                + f_i * max(n.h, 0)**shininess * s_m*s_i)
     with f_i = 1 when n.L > 0, else 0; alpha = the material's diffuse alpha; all clamped to [0, 1].
 
-    Float32 order. Once per draw (per light, per component): A_i = a_m*a_i, D_i = d_m*d_i, S_i =
-    s_m*s_i, scene = e_m + a_m*a_model. Per vertex:
+    Float32 order (the lighting kernel, _light_kernel, one vertex at a time). Per light and component,
+    the same for every vertex: A_i = a_m*a_i, D_i = d_m*d_i, S_i = s_m*s_i, scene = e_m + a_m*a_model.
+    Per vertex:
     - V = eye.xyz / eye.w (three divisions; a vertex with w == 0 is a direction, V = eye.xyz).
     - L: a directional light (position w == 0): L = normalize(P.xyz) (per light; for a vertex at
       infinity normalize(P.xyz - V)). A positional light: P' = P.xyz / P.w (per light), d = P' - V
