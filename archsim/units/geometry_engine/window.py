@@ -130,32 +130,33 @@ def _snapped(rows: np.ndarray, scales: tuple, highs: tuple, unit: bool) -> np.nd
     is first clamped to [0, 1] in float32, NaN to 0 (lighting.clamp01). (k, n) int64."""
     x = np.ascontiguousarray(rows, F32)
     out = np.empty(x.shape, np.int64)
-    if not _snap_kernel(x.reshape(-1), np.array(scales, np.float64), np.array(highs, np.float64),
-                        max(x.shape[-1], 1), unit, out.reshape(-1)):
+    k = len(scales)  # the kernel's rows: one per scale (a single scale: every value one row)
+    if not _snap_kernel(x.reshape(k, -1), np.array(scales, np.float64), np.array(highs, np.float64), unit,
+                        out.reshape(k, -1)):
         raise FixedPointError("value cannot be rounded exactly into a format with 0 fraction bits")
     return out
 
 
 @kernel
-def _snap_kernel(x, scales, highs, period, unit, out):
-    """out[k] = rint(float64(x[k]) * scales[i]) with i = (k // period) % len(scales), clamped to
-    [0, highs[i]] when highs[i] is finite; x[k] first clamped to [0, 1] (NaN to 0) when unit. rint
-    is round-half-even, and exact: the callers' products are exact in float64 (to_window and
-    colour_to_fixed say why) and below 2**53 in magnitude, else False (round_scaled_float's check:
-    NaN or an infinity fails it too)."""
-    L = scales.shape[0]
-    for k in range(x.shape[0]):
-        v = x[k]
-        if unit:
-            v = clamp01(v)
-        i = (k // period) % L
-        s = np.float64(v) * scales[i]
-        if not abs(s) < 2.0**53:
-            return False
-        r = np.rint(s)
-        if highs[i] < np.inf:
-            r = min(max(r, 0.0), highs[i])
-        out[k] = np.int64(r)
+def _snap_kernel(x, scales, highs, unit, out):
+    """out[i, j] = rint(float64(x[i, j]) * scales[i]), clamped to [0, highs[i]] when highs[i] is
+    finite; x[i, j] first clamped to [0, 1] (NaN to 0) when unit. rint is round-half-even, and
+    exact: the callers' products are exact in float64 (to_window and colour_to_fixed say why) and
+    below 2**53 in magnitude, else False (round_scaled_float's check: NaN or an infinity fails it
+    too)."""
+    for i in range(x.shape[0]):
+        scale, high = scales[i], highs[i]
+        for j in range(x.shape[1]):
+            v = x[i, j]
+            if unit:
+                v = clamp01(v)
+            s = np.float64(v) * scale
+            if not abs(s) < 2.0**53:
+                return False
+            r = np.rint(s)
+            if high < np.inf:
+                r = min(max(r, 0.0), high)
+            out[i, j] = np.int64(r)
     return True
 
 
