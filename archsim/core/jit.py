@@ -20,6 +20,7 @@ import contextlib
 import functools
 import os
 import sys
+import threading
 import time
 import types
 
@@ -121,6 +122,8 @@ def _memoized_generic(generic):
 
 
 _builds: dict[int, str] = {}  # id of each build's numba dispatcher -> the build's name
+_made: list[tuple] = []  # (kernel, parallel, dispatcher) of each build, in the order made (builds)
+_making = threading.Lock()
 
 
 def _use_light_cache(dispatcher) -> None:
@@ -152,9 +155,65 @@ def _light_cache_class():
         def load_overload(self, sig, target_context):
             rtsys.initialize(target_context)
             with self._guard_against_spurious_io_errors():
-                return self._load_overload(sig, target_context)
+                cres = self._load_overload(sig, target_context)
+                # a miss: wait while another process compiles this build, then look again; holding the
+                # lock, this process compiles it (save_overload lets go)
+                if cres is None and _locks.hold(self._cache_file._index_path):
+                    cres = self._load_overload(sig, target_context)
+                    if cres is not None:
+                        _locks.let_go(self._cache_file._index_path)
+                return cres
+
+        def save_overload(self, sig, data):
+            try:
+                super().save_overload(sig, data)
+            finally:
+                _locks.let_go(self._cache_file._index_path)
 
     return LightCache
+
+
+class _BuildLocks:
+    """A lock per build (an advisory file lock beside numba's cache index of the build), held while
+    a process compiles the build: processes that share the cache (a run and the compiles it started
+    in the background, the suite's workers) then compile each build once, where each would compile
+    it alone, and they never write one index at once (numba's index update is a read, then a write:
+    two writers lose an entry). A process holds at most one lock: a kernel calls no other kernel, and
+    numba compiles one build at a time in a process. Without fcntl (not POSIX) there is no lock."""
+
+    def __init__(self):
+        self.held: dict[str, int] = {}  # index path -> the open lock file's descriptor
+
+    def hold(self, index_path: str, wait: bool = True) -> bool:
+        """Take the build's lock, waiting for another process to let go if `wait`; False if it could
+        not be taken (the lock file cannot be made, or another process holds it and not `wait`)."""
+        if index_path in self.held:
+            return True
+        try:
+            import fcntl
+
+            fd = os.open(index_path + ".lock", os.O_RDWR | os.O_CREAT, 0o666)
+        except (ImportError, OSError):
+            return False
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except OSError:
+            os.close(fd)
+            return False
+        self.held[index_path] = fd
+        return True
+
+    def let_go(self, index_path: str) -> None:
+        fd = self.held.pop(index_path, None)
+        if fd is not None:
+            os.close(fd)  # closing the descriptor lets go of its lock
+
+    def let_go_all(self) -> None:
+        for path in list(self.held):
+            self.let_go(path)
+
+
+_locks = _BuildLocks()
 
 
 NOTICE = ("archsim: compiling numba kernels for the first time (up to a minute; they are cached for later "
@@ -172,26 +231,34 @@ class _CompileNotice:
         self.depth = 0  # numba compiles a kernel's helpers and numpy functions inside its own compile
         self.compiled = 0
         self.seconds = 0.0  # spent compiling our builds
+        self.build_seconds: dict[int, float] = {}  # id of a build's dispatcher -> its compile time
         self.progress = True  # show_compile_progress
+        self.background = False  # compile_in_background
         self.bar = None
         self.stop = None
 
-    def on_start(self, name: str) -> None:
+    def on_start(self, name: str, key: int = 0) -> None:
         self.depth += 1
         if self.depth > 1:
             return
         if not self.said:
             self.said = True
             print(NOTICE, file=sys.stderr, flush=True)
+            if self.background:
+                from archsim.core import kernel_builds
+
+                kernel_builds.start_background()
         self.compiled += 1
-        self.started = time.perf_counter()
+        self.started, self.key = time.perf_counter(), key
         if self.progress and sys.stderr.isatty():
             self._show(name)
 
     def on_end(self) -> None:
         self.depth -= 1
         if self.depth == 0:
-            self.seconds += time.perf_counter() - self.started
+            took = time.perf_counter() - self.started
+            self.seconds += took
+            self.build_seconds[self.key] = self.build_seconds.get(self.key, 0.0) + took
         if self.depth == 0 and self.bar is not None:
             self.stop.set()
             self.ticker.join()
@@ -199,8 +266,6 @@ class _CompileNotice:
             self.bar = None
 
     def _show(self, name: str) -> None:
-        import threading
-
         from tqdm import tqdm
 
         self.bar = tqdm(desc=f"  compiling {name} (kernel {self.compiled})", bar_format="{desc}: {elapsed}",
@@ -226,11 +291,15 @@ def _listen_to_compiles() -> None:
         def on_start(self, ev):
             name = _builds.get(id(ev.data["dispatcher"]))
             if name is not None:
-                _notice.on_start(name)
+                _notice.on_start(name, id(ev.data["dispatcher"]))
 
         def on_end(self, ev):
             if id(ev.data["dispatcher"]) in _builds:
                 _notice.on_end()
+                # a failed compile saves nothing: its lock must not outlive it (numba's Event.is_failed
+                # reads the other way round in 0.68, so the exception itself is looked at)
+                if getattr(ev, "_exc_details", None) is not None:
+                    _locks.let_go_all()
 
     event.register("numba:compile", Listener())
 
@@ -278,6 +347,7 @@ class Kernel:
         dispatcher = numba.njit(cache=True, nogil=True, parallel=parallel)(build)
         _use_light_cache(dispatcher)
         _builds[id(dispatcher)] = fn.__qualname__ + (" (parallel)" if parallel else "")
+        _made.append((self, parallel, dispatcher))
         _listen_to_compiles()
         return dispatcher
 
@@ -285,13 +355,17 @@ class Kernel:
     def jit(self):
         """The serial build (every kernel has one)."""
         if self._jit is None:
-            self._jit = self._compile(False)
+            with _making:  # a split kernel's first call comes from every thread at once: one build
+                if self._jit is None:
+                    self._jit = self._compile(False)
         return self._jit
 
     @property
     def jit_parallel(self):
         if self._jit_parallel is None:
-            self._jit_parallel = self._compile(True)
+            with _making:
+                if self._jit_parallel is None:
+                    self._jit_parallel = self._compile(True)
         return self._jit_parallel
 
     def __call__(self, *args):
@@ -316,6 +390,12 @@ def kernel(fn=None, *, parallel: bool = False, work: str | None = None, min_work
     if fn is None:
         return lambda f: Kernel(f, parallel, work, min_work)
     return Kernel(fn, parallel, work, min_work)
+
+
+def builds() -> list[tuple]:
+    """(kernel, parallel, numba dispatcher) for each build this process has made (a kernel's build is
+    made at its first call, then compiled or loaded from the cache), in the order they were made."""
+    return list(_made)
 
 
 def threads() -> int:
@@ -376,14 +456,21 @@ def show_compile_progress(show: bool) -> None:
     _notice.progress = show
 
 
+def compile_in_background(on: bool) -> None:
+    """Whether this process's first compile starts compiling the other builds warmup knows of in a
+    second process (kernel_builds.start_background), so that a first run on an empty cache compiles
+    on two cores: a command-line run turns it on."""
+    _notice.background = on
+
+
 def compiled() -> int:
     """How many kernel builds numba has compiled in this process (not counting those loaded from its cache)."""
     return _notice.compiled
 
 
-def compile_seconds() -> float:
-    """The time numba has spent compiling kernel builds in this process."""
-    return _notice.seconds
+def compile_seconds(dispatcher=None) -> float:
+    """The time numba has spent compiling kernel builds in this process (or one build: its dispatcher)."""
+    return _notice.seconds if dispatcher is None else _notice.build_seconds.get(id(dispatcher), 0.0)
 
 
 def enabled() -> bool:

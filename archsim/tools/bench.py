@@ -171,6 +171,7 @@ def clocked(fn, key):
             spent[key] += time.perf_counter() - t
     return wrapped
 from archsim.core import jit
+jit.compile_in_background(True)  # as the archsim command does (cli.entry)
 light = jit._light_cache_class()  # the cache archsim's kernels load from (numba's own if None)
 cache = light if light is not None else __import__("numba.core.caching").core.caching.FunctionCache
 cache.load_overload = clocked(cache.load_overload, "load")
@@ -220,7 +221,7 @@ def startup(config: str, trace: str, repeat: int, cold: bool) -> None:
             print(f"archsim bench --startup --cold: archsim run {config} {trace}, an empty numba cache each time")
             for wall, split in zip(walls, splits):
                 print(f"  {wall:7.1f} s wall, {split['compiled']} kernel builds compiled in "
-                      f"{split['compile_seconds']:.1f} s")
+                      f"{split['compile_seconds']:.1f} s by the run (the others by its background process)")
             return
         _python(["-m", "archsim", *run_args], env)  # warm numba's cache (compiles what is missing)
         rows: dict[str, list[float]] = {}

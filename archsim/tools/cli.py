@@ -282,6 +282,11 @@ def entry() -> None:
     """The `archsim` command (and python -m archsim): main, then a quick exit. The interpreter's own
     exit tears down every module and object, numba's and LLVM's among them (0.2 s of a 1.3 s run);
     here the exit handlers run and the output is flushed, and then the process ends."""
+    from archsim.core import jit
+
+    # a first run on an empty cache compiles on a second core too (kernel_builds.start_background);
+    # warmup has its own pool, and main() driven in-process (the tests) compiles in its own process
+    jit.compile_in_background(sys.argv[1:2] != ["warmup"])
     status = main()
     import atexit
     import os

@@ -14,6 +14,7 @@ A second warmup finds everything cached and takes seconds. It byte-compiles arch
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -86,16 +87,53 @@ def byte_compile() -> bool:
         return False
 
 
-def warmup(configs: list[str] | None = None, log=print) -> int:
-    """Compile (or load) every kernel build; log one line per step; return the builds numba compiled."""
+def warmup(configs: list[str] | None = None, log=print, processes: int | None = None) -> int:
+    """Compile (or load) every kernel build: first the listed builds side by side, one process per
+    core (kernel_builds.compile_builds), then the workload in this process, which loads them and
+    compiles what the list lacks (a config of the user's may need a build no shipped config does).
+    Logs one line per step; returns the builds this process compiled."""
+    from archsim.core import kernel_builds
+
+    if byte_compile():
+        log("archsim warmup: archsim's modules byte-compiled (a run's imports read them, never the sources)")
+    builds = kernel_builds.listed()
+    if builds:
+        n = max(1, min(processes or os.cpu_count() or 1, len(builds)))
+        log(f"archsim warmup: compiling {len(builds)} kernel builds, {n} at a time "
+            "(or loading them from numba's cache)")
+        t0 = time.perf_counter()
+        kernel_builds.compile_builds(builds, n, _progress(len(builds)))
+        log(f"archsim warmup: the kernel builds ready ({time.perf_counter() - t0:.0f} s)")
+    return run_workload(configs, log)
+
+
+def _progress(total: int):
+    """A callback per build done: a bar on a terminal (tqdm), nothing elsewhere."""
+    import sys
+
+    if not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc="  kernel builds", unit="build", leave=False, file=sys.stderr)
+
+    def done(line: str) -> None:
+        bar.update()
+        if bar.n == total:
+            bar.close()
+
+    return done
+
+
+def run_workload(configs: list[str] | None = None, log=print) -> int:
+    """Run warmup's workload in this process, which makes every build a run, sweep or report uses
+    (compiled, or loaded from the cache); log one line per step; return the builds numba compiled."""
     from archsim.analysis.reference import reference_of
     from archsim.core import jit
     from archsim.core.config import build_config, load_config
     from archsim.core.trace import read_trace
     from archsim.machine import Machine
 
-    if byte_compile():
-        log("archsim warmup: archsim's modules byte-compiled (a run's imports read them, never the sources)")
     if configs is None:
         found = [ROOT / "configs" / name for name in CONFIGS if (ROOT / "configs" / name).exists()]
         machines = [(str(p), load_config(p)) for p in found] or [("the built-in defaults", build_config({}))]
