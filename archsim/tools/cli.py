@@ -103,12 +103,14 @@ def _add_run_commands(sub) -> None:
     d.add_argument("--root", default=".", help="project folder holding configs/ and traces/ (default: .)")
     d.add_argument("--check", action="store_true", help="only check that the files are up to date (exit 1 if not)")
 
-    w = sub.add_parser("warmup", help="compile every numba kernel ahead of time (once per install; about two "
-                                      "minutes), so that no run waits for a compile",
-                       description="Compile every numba kernel build that runs, sweeps and reports use, by running a "
-                                   "small workload made for it on each machine config (the project's configs/ when "
-                                   "present), and keep them in numba's cache (__pycache__ beside the sources). "
-                                   "Without it the first run compiles what it needs, and says so. It byte-compiles "
+    w = sub.add_parser("warmup", help="compile every numba kernel ahead of time (once per install; under two "
+                                      "minutes on 2 cores), so that no run waits for a compile",
+                       description="Compile every numba kernel build that runs, sweeps and reports use: the listed "
+                                   "builds side by side, one process per core, then a small workload made for it on "
+                                   "each machine config (the project's configs/ when present), which loads them and "
+                                   "compiles any the list lacks; numba keeps them in its cache (__pycache__ beside "
+                                   "the sources). Without it the first run compiles what it needs, on two cores, and "
+                                   "says so. It byte-compiles "
                                    "archsim's modules too (for a Python told not to write bytecode). A second "
                                    "warmup takes seconds.")
     w.add_argument("configs", nargs="*", metavar="CONFIG",

@@ -2,14 +2,17 @@
 
 Numba compiles a kernel the first time it is called with a new signature and keeps the machine code
 in __pycache__ beside the source (cache=True); every later process loads it in milliseconds. A first
-run on an empty cache compiles what that run needs (the fragment path's builds are the bulk of it);
-warmup compiles every build the runs, sweeps and reports use, in one process, by running a small
-workload made for it: the run path on each machine config (the project's configs/, the multisample
-reality-engine.toml among them, when they are
-there, else the built-in defaults), on a large window and a small one (the parallel and serial
-builds), and the ground truth of the antialias scenes (box and Gaussian filters, exact and sampled).
-A second warmup finds everything cached and takes seconds. It byte-compiles archsim's modules too
-(byte_compile), for environments that tell Python not to write bytecode.
+run on an empty cache compiles what that run needs (the fragment path's builds are the bulk of it).
+Warmup compiles every build the runs, sweeps and reports use. First the builds listed in
+archsim/core/kernel_builds.json, side by side, one process per core (kernel_builds.compile_builds);
+then, in this process, a small workload made for it, which loads them and compiles any the list
+lacks: the run path on each machine config (the project's configs/, the multisample
+reality-engine.toml among them, when they are there, else the built-in defaults), on a large window
+and a small one (the parallel and serial builds), and the ground truth of the antialias scenes (box
+and Gaussian filters, exact and sampled). That workload is also what lists the builds
+(`python -m archsim.core.kernel_builds --record`). A second warmup finds everything cached and takes
+seconds. It byte-compiles archsim's modules too (byte_compile), for environments that tell Python
+not to write bytecode.
 """
 
 from __future__ import annotations
