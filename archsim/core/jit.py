@@ -12,6 +12,10 @@ fixed_tuple from here, and call no other kernel; they may call helpers (@helper)
 functions written with operators only, so that one body serves Python ints, int64 numpy arrays and
 numba scalars. Numba compiles a helper into the kernels that call it; everywhere else it is plain
 Python, so the unjitted kernels run exactly the code that numba compiles.
+
+Processes that share numba's cache compile each build once: a build is locked while one compiles it
+(_BuildLocks), and the others wait for it and load it. kernel_builds compiles the builds archsim lists
+side by side on that footing (warmup, the suite, and a first run's background process).
 """
 
 from __future__ import annotations
