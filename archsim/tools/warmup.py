@@ -99,11 +99,10 @@ def warmup(configs: list[str] | None = None, log=print, processes: int | None = 
 
     if byte_compile():
         log("archsim warmup: archsim's modules byte-compiled (a run's imports read them, never the sources)")
-    builds = kernel_builds.listed()
+    builds = kernel_builds.uncached(kernel_builds.listed())  # a second warmup: none
     if builds:
         n = max(1, min(processes or os.cpu_count() or 1, len(builds)))
-        log(f"archsim warmup: compiling {len(builds)} kernel builds, {n} at a time "
-            "(or loading them from numba's cache)")
+        log(f"archsim warmup: compiling {len(builds)} kernel builds, {n} at a time")
         t0 = time.perf_counter()
         kernel_builds.compile_builds(builds, n, _progress(len(builds)))
         log(f"archsim warmup: the kernel builds ready ({time.perf_counter() - t0:.0f} s)")
