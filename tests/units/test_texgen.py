@@ -4,7 +4,7 @@ documented float32 order, GL's sphere map, the eye planes' inverse modelview, th
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 
 from archsim.units import geometry_engine as ge
@@ -65,6 +65,7 @@ def test_sphere_map_of_gl_equation_2_6():
 @settings(max_examples=50, deadline=None)
 @given(arrays(np.float32, (6, 4), elements=st.floats(-10, 10, width=32)),
        arrays(np.float32, (6, 3), elements=st.floats(-1, 1, width=32)))
+@example(np.array([[0, 3.9397736e-22, 0, 0]] * 6, np.float32), np.zeros((6, 3), np.float32))  # subnormal squares
 def test_sphere_map_is_within_float32_of_the_float64_formula_and_in_0_1(eye, normals):
     eye[:, 2] = -np.abs(eye[:, 2]) - F32(0.5)  # in front of the eye
     n64 = normals.astype(np.float64)
@@ -79,8 +80,12 @@ def test_sphere_map_is_within_float32_of_the_float64_formula_and_in_0_1(eye, nor
     ok = m > 1e-2  # near r = (0, 0, -1) the map is singular: float32 cancellation is unbounded there
     assert np.all(np.abs(s[ok] - (r[ok, 0] / m[ok] + 0.5)) < 1e-4 / m[ok])
     assert np.all(np.abs(t[ok] - (r[ok, 1] / m[ok] + 0.5)) < 1e-4 / m[ok])
-    # |rx|, |ry| <= m / 2, so s and t lie in [0, 1] up to the last additions' rounding
-    assert np.all((s >= -1e-6) & (s <= 1 + 1e-6) & (t >= -1e-6) & (t <= 1 + 1e-6))
+    # |rx|, |ry| <= m / 2, so s and t lie in [0, 1] up to the last additions' rounding, wherever
+    # (m / 2)^2 is a normal float32 (m > 2^-62): below that the squares are subnormal, their relative
+    # error unbounded, and m no longer bounds rx and ry (next to the singular point; an eye vector
+    # (0, 1e-21, -1) with a zero normal gave t = 1.00004)
+    normal = m > 2.0 ** -61
+    assert np.all((s[normal] >= -1e-6) & (s[normal] <= 1 + 1e-6) & (t[normal] >= -1e-6) & (t[normal] <= 1 + 1e-6))
 
 
 @settings(max_examples=50, deadline=None)
