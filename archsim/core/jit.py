@@ -200,7 +200,13 @@ class _BuildLocks:
         except (ImportError, OSError):
             return False
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                if not wait:
+                    raise
+                with _compiler_lock_let_go():
+                    fcntl.flock(fd, fcntl.LOCK_EX)
         except OSError:
             os.close(fd)
             return False
@@ -218,6 +224,28 @@ class _BuildLocks:
 
 
 _locks = _BuildLocks()
+
+
+@contextlib.contextmanager
+def _compiler_lock_let_go():
+    """numba's compiler lock let go by this thread while it waits for another process's compile: the
+    wait comes inside numba's compile of the build, under that lock, and holding it would stop this
+    process's other threads compiling or loading any build meanwhile (a run's timing thread waited
+    12 s so for a build its background process was compiling, and the main thread with it). The
+    lock is an RLock: let go and taken back at its depth, as threading.Condition does. Where numba's
+    lock is not as expected, it is kept."""
+    try:
+        from numba.core.compiler_lock import global_compiler_lock
+
+        rlock = global_compiler_lock._lock
+        state = rlock._release_save() if rlock._is_owned() else None
+    except (ImportError, AttributeError, RuntimeError):
+        rlock, state = None, None
+    try:
+        yield
+    finally:
+        if state is not None:
+            rlock._acquire_restore(state)
 
 
 NOTICE = ("archsim: compiling numba kernels for the first time (up to a minute; they are cached for later "

@@ -7,18 +7,21 @@ this project's 2-core machine); the builds do not depend on each other, so they 
 separate processes that share numba's on-disk cache, each build once (jit's build locks).
 
 A build is a kernel (module:name), serial or parallel, and the argument types of each signature it
-is called with. The list holds every build warmup's workload makes (archsim.tools.warmup: every
-machine config, textured or not, and the references), in the order that workload first calls them,
-with the time each took to compile; `python -m archsim.core.kernel_builds --record` remakes it on an
-empty cache after a kernel or its arguments change, and tests/core/test_kernel_builds.py checks
-that it still lists what the workload makes. Only array, integer, float and boolean arguments are
-listed (what the kernels take); an array is C-contiguous and writable (jit: a read-only one would be
-a second build).
+is called with. The list holds every build warmup's workload makes (archsim.tools.warmup: the run
+path on every shipped machine config, textured or not, and the references), with the time each took
+to compile, and for each of those steps the builds it makes in the order it first calls them, and
+its config's family (family: the config values that choose among the builds).
+`python -m archsim.core.kernel_builds --record` remakes it, each step in a process of its own on an
+empty cache, after a kernel or its arguments change; tests/core/test_kernel_builds.py checks that
+it still lists what the workload makes. Only array, integer, float and boolean arguments are listed
+(what the kernels take); an array is C-contiguous and writable (jit: a read-only one would be a
+second build).
 
 - compile_builds: every listed build, longest first, over a pool of processes (warmup, the suite).
-- start_background: a second process that compiles its share of the listed builds (shares) while
-  this one runs (a command-line run's first compile starts it), then the rest no other process
-  holds; it stops when this process exits.
+- start_background: a second process that compiles its share (shares) of the builds of the listed
+  step whose config has the run's family (expect; all the builds when none has), then the run's
+  share, each unless another process holds it, while this one runs (a command-line run's first
+  compile starts it); it stops when this process exits.
 """
 
 from __future__ import annotations
@@ -74,6 +77,35 @@ def listed(path: Path = LIST) -> list[dict]:
         return json.loads(path.read_text())["builds"]
     except (OSError, ValueError, KeyError, TypeError):
         return []
+
+
+def listed_runs(path: Path = LIST) -> list[dict]:
+    """The list's runs: for each shipped config's run path (and the references), its config, its
+    family and the builds it makes, as indices into listed(), in the order it first calls them."""
+    try:
+        return json.loads(path.read_text())["runs"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+
+
+def family(cfg) -> str:
+    """The config values that choose among the kernel builds: the window transform, the clipping, the
+    interpolation, the accumulation arithmetic, multisampling. A first run's background process
+    compiles the builds of the listed run of the same family (a hint only: a run compiles whatever
+    it needs)."""
+    g, r = cfg.geometry, cfg.raster
+    return "/".join(str(v) for v in (g.window_transform, g.clipping, r.interpolation, cfg.accum.arithmetic,
+                                     r.samples > 1))
+
+
+_expected: str | None = None  # the family of the run this process is about to make (expect)
+
+
+def expect(cfg) -> None:
+    """Say which machine config this process is about to run, so that its background process (if its
+    first compile starts one) compiles that config's builds first."""
+    global _expected
+    _expected = family(cfg)
 
 
 def _dispatcher(entry: dict):
@@ -163,7 +195,8 @@ def start_background() -> None:
     if _background is not None or (os.cpu_count() or 1) < 2 or not listed():
         return
     try:
-        _background = subprocess.Popen([sys.executable, "-m", "archsim.core.kernel_builds", "--background"],
+        args = ["--background"] + ([_expected] if _expected is not None else [])
+        _background = subprocess.Popen([sys.executable, "-m", "archsim.core.kernel_builds", *args],
                                        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                        stderr=subprocess.DEVNULL)
     except OSError:
@@ -203,43 +236,101 @@ def shares(builds: list[dict], head_start: float = BACKGROUND_START) -> tuple[li
     return run, background
 
 
-def _run_background() -> None:
-    """The second process: its share of the listed builds (shares), then the run's share, each build
-    unless another process holds it; quietly, and with the build locks taken without waiting."""
+def background_order(family_of_run: str | None) -> list[dict]:
+    """The builds the background process goes through, in order: its share of the builds of the
+    listed run of that family (shares), then the run's share; all the listed builds when no listed
+    run has that family."""
+    builds = listed()
+    runs = [r for r in listed_runs() if r["family"] == family_of_run]
+    if runs:
+        builds = [builds[i] for i in runs[0]["builds"]]
+    run, background = shares(builds)
+    return background + run
+
+
+def _run_background(family_of_run: str | None) -> None:
+    """The second process: each build of background_order unless another process holds it; quietly,
+    and with the build locks taken without waiting."""
     from archsim.core import jit
 
     jit._notice.said = True
-    run, background = shares(listed())
-    for entry in background + run:
+    for entry in background_order(family_of_run):
         try:
             compile_build(entry, wait=False)
         except Exception:  # a build that no longer matches its kernel: the run compiles what it needs
             continue
 
 
-def _record(path: Path) -> None:
-    """Run warmup's workload on an empty cache of its own and write what it made to `path`."""
+def _record_step(step: str) -> None:
+    """One step of _record, in a process of its own on an empty cache (the caller's NUMBA_CACHE_DIR):
+    a config's run path, or the references; prints its builds (made) and family as JSON."""
+    from archsim.tools.warmup import run_workload
+
+    if step == "references":
+        run_workload([], log=lambda line: None)
+        fam = None
+    else:
+        from archsim.core.config import load_config
+
+        run_workload([step], log=lambda line: None, references=False)
+        fam = family(load_config(step))
+    print(json.dumps({"family": fam, "builds": made()}))
+
+
+def _record(path: Path, processes: int = 2) -> None:
+    """Run each step of warmup's workload (each shipped config's run path, the references) in a
+    process of its own on an empty cache, `processes` at a time, and write the list to `path`: every
+    build once, in the order the steps first make them, and each step's builds in its own order."""
     import tempfile
+    from concurrent.futures import ThreadPoolExecutor
 
-    with tempfile.TemporaryDirectory(prefix="archsim-record-") as tmp:
-        os.environ["NUMBA_CACHE_DIR"] = tmp  # read by numba at its import, which comes later
-        from archsim.tools.warmup import run_workload
+    from archsim.tools.warmup import shipped_configs
 
-        run_workload(log=print)
-        builds = made()
+    steps = [str(p) for p in shipped_configs()] + ["references"]
+
+    def record(step: str) -> dict:
+        with tempfile.TemporaryDirectory(prefix="archsim-record-") as tmp:
+            out = subprocess.run([sys.executable, "-m", "archsim.core.kernel_builds", "--record-step", step],
+                                 capture_output=True, text=True, env={**os.environ, "NUMBA_CACHE_DIR": tmp})
+        if out.returncode != 0:
+            raise SystemExit(f"kernel_builds --record: the step {step} failed:\n{out.stderr}")
+        print(f"  {step}: recorded", flush=True)
+        return json.loads(out.stdout.splitlines()[-1])
+
+    with ThreadPoolExecutor(processes) as pool:
+        results = list(pool.map(record, steps))
+    builds, where, runs = [], {}, []
+    for step, result in zip(steps, results):
+        indices = []
+        for entry in result["builds"]:
+            key = (entry["kernel"], entry["parallel"])
+            if key not in where:
+                where[key] = len(builds)
+                builds.append(entry)
+            else:  # made by an earlier step too: every signature once, the longer compile time
+                kept = builds[where[key]]
+                kept["signatures"] += [sig for sig in entry["signatures"] if sig not in kept["signatures"]]
+                kept["seconds"] = max(kept["seconds"], entry["seconds"])
+            indices.append(where[key])
+        runs.append({"config": Path(step).name, "family": result["family"], "builds": indices})
     tmp_path = path.with_suffix(".json.tmp")  # written whole, then renamed: never half a list
-    tmp_path.write_text(json.dumps({"about": "the kernel builds of archsim warmup's workload, in the order it makes "
-                                "them, with each one's compile time in seconds on the machine that listed "
-                                "them (python -m archsim.core.kernel_builds --record); archsim/core/"
-                                "kernel_builds.py says how they are used", "builds": builds}, indent=1) + "\n")
+    tmp_path.write_text(json.dumps({
+        "about": "the kernel builds of archsim warmup's workload, in the order its steps make them, with each "
+                 "one's compile time in seconds on the machine that listed them (the longest of the steps', "
+                 f"{processes} steps at a time), and each step's builds (python -m archsim.core.kernel_builds "
+                 "--record); archsim/core/kernel_builds.py says how they are used",
+        "builds": builds, "runs": runs}, indent=1) + "\n")
     tmp_path.replace(path)
-    print(f"{len(builds)} builds listed in {path}")
+    print(f"{len(builds)} builds of {len(runs)} steps listed in {path}")
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] == ["--background"]:
-        _run_background()
-    elif sys.argv[1:] == ["--record"]:
+    args = sys.argv[1:]
+    if args[:1] == ["--background"] and len(args) <= 2:
+        _run_background(args[1] if len(args) == 2 else None)
+    elif args == ["--record"]:
         _record(LIST)
+    elif args[:1] == ["--record-step"] and len(args) == 2:
+        _record_step(args[1])
     else:
-        sys.exit("usage: python -m archsim.core.kernel_builds --record | --background")
+        sys.exit("usage: python -m archsim.core.kernel_builds --record | --record-step STEP | --background [FAMILY]")

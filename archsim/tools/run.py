@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from archsim import __version__
+from archsim.core import kernel_builds
 from archsim.core.config import load_config, to_toml
 from archsim.machine import Machine
 from archsim.core.outputs import ResultDir, write_png, write_text
@@ -16,6 +17,7 @@ def run(config_path: str, trace_path: str, out: str, overrides=(), timing: bool 
     """Run the trace, write DIR/frame-NNNN.png, stats.json and config.resolved.toml; return a summary.
     timing False: the functional models only (no cycles in the stats)."""
     cfg = load_config(config_path, overrides)
+    kernel_builds.expect(cfg)  # a first run's background compiles start with this config's builds
     trace = read_trace(trace_path)
     machine = Machine(cfg, trace, timing=timing)
     results = ResultDir(out)

@@ -127,9 +127,16 @@ def _progress(total: int):
     return done
 
 
-def run_workload(configs: list[str] | None = None, log=print) -> int:
+def shipped_configs() -> list[Path]:
+    """The project's machine configs that warmup runs (CONFIGS, those present)."""
+    return [ROOT / "configs" / name for name in CONFIGS if (ROOT / "configs" / name).exists()]
+
+
+def run_workload(configs: list[str] | None = None, log=print, references: bool = True) -> int:
     """Run warmup's workload in this process, which makes every build a run, sweep or report uses
-    (compiled, or loaded from the cache); log one line per step; return the builds numba compiled."""
+    (compiled, or loaded from the cache): the run path on each config (shipped_configs by default;
+    [] for none), then the references unless not `references`; log one line per step; return the
+    builds numba compiled."""
     from archsim.analysis.reference import reference_of
     from archsim.core import jit
     from archsim.core.config import build_config, load_config
@@ -137,8 +144,8 @@ def run_workload(configs: list[str] | None = None, log=print) -> int:
     from archsim.machine import Machine
 
     if configs is None:
-        found = [ROOT / "configs" / name for name in CONFIGS if (ROOT / "configs" / name).exists()]
-        machines = [(str(p), load_config(p)) for p in found] or [("the built-in defaults", build_config({}))]
+        machines = [(str(p), load_config(p)) for p in shipped_configs()] or [("the built-in defaults",
+                                                                               build_config({}))]
     else:
         machines = [(c, load_config(c)) for c in configs]
     before, t0 = jit.compiled(), time.perf_counter()
@@ -156,12 +163,13 @@ def run_workload(configs: list[str] | None = None, log=print) -> int:
             for trace in traces[(cfg.accum.arithmetic == "fixed" and point, point)]:
                 Machine(cfg, trace).run(lambda index, rgba: None)
             log(f"archsim warmup: {name}: the run path ready ({time.perf_counter() - t0:.0f} s)")
-    for scene in ("checkerboard", "polygons"):  # exact and sampled ground truth
-        for filter in ("box", "gaussian"):
-            reference_of("antialias", {"scene": scene, "size": 8, "filter": filter})
-    from archsim.analysis import integrals  # the other techniques' integrals: one kernel
+    if references:
+        for scene in ("checkerboard", "polygons"):  # exact and sampled ground truth
+            for filter in ("box", "gaussian"):
+                reference_of("antialias", {"scene": scene, "size": 8, "filter": filter})
+        from archsim.analysis import integrals  # the other techniques' integrals: one kernel
 
-    integrals.sampled(integrals.setup_of("all-at-once", {"size": 8}), 8, 1)
+        integrals.sampled(integrals.setup_of("all-at-once", {"size": 8}), 8, 1)
     compiled = jit.compiled() - before
     log(f"archsim warmup: the references ready; {compiled} kernel builds compiled "
         f"({jit.compile_seconds():.0f} s of compiling), the rest were cached ({time.perf_counter() - t0:.0f} s)")

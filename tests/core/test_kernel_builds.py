@@ -29,6 +29,23 @@ def test_the_list_holds_every_build_warmups_workload_makes():
                             "`python -m archsim.core.kernel_builds --record`", made ^ listed)
 
 
+def test_each_listed_step_names_listed_builds_and_a_shipped_configs_family():
+    from archsim.core.config import load_config
+    from archsim.tools.warmup import shipped_configs
+
+    builds, runs = kernel_builds.listed(), kernel_builds.listed_runs()
+    families = {p.name: kernel_builds.family(load_config(p)) for p in shipped_configs()}
+    assert [r["config"] for r in runs] == [*families, "references"]
+    for r in runs:
+        assert r["family"] == families.get(r["config"])
+        assert len(set(r["builds"])) == len(r["builds"]) and all(0 <= i < len(builds) for i in r["builds"])
+    assert sorted({i for r in runs for i in r["builds"]}) == list(range(len(builds)))  # each build made by a step
+    # a run's background process goes through its family's builds; an unknown family, all of them
+    vgx = next(r for r in runs if r["config"] == "vgx.toml")
+    assert sorted(map(builds.index, kernel_builds.background_order(vgx["family"]))) == sorted(vgx["builds"])
+    assert len(kernel_builds.background_order("no such family")) == len(builds)
+
+
 @needs_numba
 @pytest.mark.parametrize("dtype", ["bool", "int8", "uint8", "int32", "uint32", "int64", "float32", "float64"])
 def test_argument_types_survive_the_list(dtype):
@@ -112,3 +129,20 @@ def test_a_failed_compile_lets_go_of_its_builds_lock(tmp_kernels):
     with pytest.raises(Exception, match="no_such_attribute"):
         module.untypable(np.arange(3))
     assert not jit._locks.held
+
+
+@needs_numba
+def test_waiting_for_another_process_lets_this_processs_other_threads_compile():
+    import threading
+
+    from numba.core.compiler_lock import global_compiler_lock
+
+    got = []
+    with global_compiler_lock, global_compiler_lock:  # numba's compile holds it, maybe more than once
+        with jit._compiler_lock_let_go():
+            other = threading.Thread(target=lambda: got.append(global_compiler_lock._lock.acquire(timeout=5)
+                                                               and global_compiler_lock._lock.release() is None))
+            other.start()
+            other.join()
+        assert global_compiler_lock.is_locked()  # taken back at its depth: two releases to go
+    assert got == [True] and not global_compiler_lock.is_locked()
