@@ -114,7 +114,8 @@ def _add_run_commands(sub) -> None:
                                    "archsim's modules too (for a Python told not to write bytecode). A second "
                                    "warmup takes seconds.")
     w.add_argument("configs", nargs="*", metavar="CONFIG",
-                   help="machine configs to warm up for (default: configs/vgx.toml, vgx-base.toml, gl-mesa.toml)")
+                   help="machine configs to warm up for (default: configs/vgx.toml, vgx-base.toml, gl-mesa.toml, "
+                        "reality-engine.toml)")
 
 
 def _add_workload_commands(sub, sweep_help: bool = True) -> None:
