@@ -182,8 +182,8 @@ class _BuildLocks:
     a process compiles the build: processes that share the cache (a run and the compiles it started
     in the background, the suite's workers) then compile each build once, where each would compile
     it alone, and they never write one index at once (numba's index update is a read, then a write:
-    two writers lose an entry). A process holds at most one lock: a kernel calls no other kernel, and
-    numba compiles one build at a time in a process. Without fcntl (not POSIX) there is no lock."""
+    two writers lose an entry). A thread holds at most one lock (a kernel calls no other kernel), let
+    go when the build is saved or its compile fails. Without fcntl (not POSIX) there is no lock."""
 
     def __init__(self):
         self.held: dict[str, int] = {}  # index path -> the open lock file's descriptor
@@ -218,12 +218,15 @@ class _BuildLocks:
         if fd is not None:
             os.close(fd)  # closing the descriptor lets go of its lock
 
-    def let_go_all(self) -> None:
-        for path in list(self.held):
-            self.let_go(path)
 
 
 _locks = _BuildLocks()
+
+
+def index_path(dispatcher) -> str | None:
+    """The path of a build's index in numba's cache, which names its lock (None where the
+    dispatcher's cache is not numba's file cache as expected: then the build has no lock)."""
+    return getattr(getattr(getattr(dispatcher, "_cache", None), "_cache_file", None), "_index_path", None)
 
 
 @contextlib.contextmanager
@@ -331,7 +334,7 @@ def _listen_to_compiles() -> None:
                 # a failed compile saves nothing: its lock must not outlive it (numba's Event.is_failed
                 # reads the other way round in 0.68, so the exception itself is looked at)
                 if getattr(ev, "_exc_details", None) is not None:
-                    _locks.let_go_all()
+                    _locks.let_go(index_path(ev.data["dispatcher"]))
 
     event.register("numba:compile", Listener())
 

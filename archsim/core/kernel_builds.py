@@ -70,22 +70,24 @@ def made() -> list[dict]:
             for k, parallel, d in jit.builds() if d.signatures]
 
 
-def listed(path: Path = LIST) -> list[dict]:
-    """The list's builds (none when the list is missing or unreadable: the builds then compile as
+def _read(path: Path, key: str) -> list[dict]:
+    """One part of the list (none when the list is missing or unreadable: the builds then compile as
     each run needs them)."""
     try:
-        return json.loads(path.read_text())["builds"]
+        return json.loads(path.read_text())[key]
     except (OSError, ValueError, KeyError, TypeError):
         return []
+
+
+def listed(path: Path = LIST) -> list[dict]:
+    """The list's builds."""
+    return _read(path, "builds")
 
 
 def listed_runs(path: Path = LIST) -> list[dict]:
     """The list's runs: for each shipped config's run path (and the references), its config, its
     family and the builds it makes, as indices into listed(), in the order it first calls them."""
-    try:
-        return json.loads(path.read_text())["runs"]
-    except (OSError, ValueError, KeyError, TypeError):
-        return []
+    return _read(path, "runs")
 
 
 def family(cfg) -> str:
@@ -118,10 +120,6 @@ def _dispatcher(entry: dict):
     return k.jit_parallel if entry["parallel"] else k.jit
 
 
-def _index_path(dispatcher) -> str | None:
-    return getattr(getattr(getattr(dispatcher, "_cache", None), "_cache_file", None), "_index_path", None)
-
-
 def uncached(builds: list[dict]) -> list[dict]:
     """The builds that numba's cache lacks: no index of the build, an index made for other sources
     (numba's own staleness check), or one without a signature of the build. Reads each index (its
@@ -145,7 +143,7 @@ def compile_build(entry: dict, wait: bool = True) -> float | None:
 
     t0 = time.perf_counter()
     d = _dispatcher(entry)
-    path = _index_path(d)
+    path = jit.index_path(d)
     if not wait and path is not None and not jit._locks.hold(path, wait=False):
         return None
     try:
@@ -164,23 +162,28 @@ def _pool_worker() -> None:
     jit._notice.said = True
 
 
-def compile_builds(builds: list[dict] | None = None, processes: int | None = None, log=None) -> int:
-    """Compile every build (the list's by default), longest first, over `processes` worker processes
-    (one per core by default): each takes the next build when it is done with one, so the builds end
-    within about one build of each other. Returns how many builds were compiled or loaded."""
+def pool_size(builds: list[dict], processes: int | None = None) -> int:
+    """The processes compile_builds runs: `processes` (one per core by default), at most one a build."""
+    return max(1, min(processes or os.cpu_count() or 1, len(builds)))
+
+
+def compile_builds(builds: list[dict] | None = None, processes: int | None = None, on_done=None) -> int:
+    """Compile every build (the list's by default), longest first, over pool_size worker processes:
+    each takes the next build when it is done with one, so the builds end within about one build of
+    each other; on_done() after each. Returns how many builds were compiled or loaded."""
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
     builds = listed() if builds is None else builds
     if not builds:
         return 0
-    processes = max(1, min(processes or os.cpu_count() or 1, len(builds)))
     order = sorted(builds, key=lambda e: -float(e.get("seconds", 0)))
     # spawn, not fork: a forked child of a process that has started numba's threads can hang
-    with ProcessPoolExecutor(processes, mp_context=get_context("spawn"), initializer=_pool_worker) as pool:
-        for entry, took in zip(order, pool.map(compile_build, order)):
-            if log is not None:
-                log(f"  {entry['kernel']}{' (parallel)' if entry['parallel'] else ''}: {took:.1f} s")
+    with ProcessPoolExecutor(pool_size(builds, processes), mp_context=get_context("spawn"),
+                             initializer=_pool_worker) as pool:
+        for _ in pool.map(compile_build, order):
+            if on_done is not None:
+                on_done()
     return len(order)
 
 

@@ -17,7 +17,6 @@ not to write bytecode.
 
 from __future__ import annotations
 
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -101,10 +100,10 @@ def warmup(configs: list[str] | None = None, log=print, processes: int | None = 
         log("archsim warmup: archsim's modules byte-compiled (a run's imports read them, never the sources)")
     builds = kernel_builds.uncached(kernel_builds.listed())  # a second warmup: none
     if builds:
-        n = max(1, min(processes or os.cpu_count() or 1, len(builds)))
-        log(f"archsim warmup: compiling {len(builds)} kernel builds, {n} at a time")
+        log(f"archsim warmup: compiling {len(builds)} kernel builds, "
+            f"{kernel_builds.pool_size(builds, processes)} at a time")
         t0 = time.perf_counter()
-        kernel_builds.compile_builds(builds, n, _progress(len(builds)))
+        kernel_builds.compile_builds(builds, processes, _progress(len(builds)))
         log(f"archsim warmup: the kernel builds ready ({time.perf_counter() - t0:.0f} s)")
     return run_workload(configs, log)
 
@@ -119,7 +118,7 @@ def _progress(total: int):
 
     bar = tqdm(total=total, desc="  kernel builds", unit="build", leave=False, file=sys.stderr)
 
-    def done(line: str) -> None:
+    def done() -> None:
         bar.update()
         if bar.n == total:
             bar.close()

@@ -108,7 +108,7 @@ def tmp_kernels(tmp_path, monkeypatch):
 def test_a_build_another_process_holds_is_left_to_it(tmp_kernels):
     name, module = tmp_kernels
     entry = {"kernel": f"{name}:total", "parallel": False, "signatures": [[["int64", 1]]]}
-    lock = kernel_builds._index_path(module.total.jit) + ".lock"
+    lock = jit.index_path(module.total.jit) + ".lock"
     holder = subprocess.Popen([sys.executable, "-c", "import fcntl, sys; f = open(sys.argv[1], 'a'); "
                                "fcntl.flock(f, fcntl.LOCK_EX); print('held', flush=True); sys.stdin.read()", lock],
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
