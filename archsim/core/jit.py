@@ -7,8 +7,8 @@ A kernel call runs the numba-compiled function (nopython, cache=True: compiled o
 kept in __pycache__). Inside `with jit.disabled():` (or with ARCHSIM_JIT=0 in the environment) the
 same Python function runs as plain Python, so the tests can require both to give identical images
 and work records. A parallel kernel, @kernel(parallel=True, work="name"), names the argument whose
-size decides between its parallel and serial builds. Kernels use numpy and math only, and prange and
-fixed_tuple from here, and call no other kernel; they may call helpers (@helper): plain
+size decides between its parallel and serial builds. Kernels use numpy and math only, and prange,
+fixed_tuple and borrow from here, and call no other kernel; they may call helpers (@helper): plain
 functions written with operators only, so that one body serves Python ints, int64 numpy arrays and
 numba scalars. Numba compiles a helper into the kernels that call it; everywhere else it is plain
 Python, so the unjitted kernels run exactly the code that numba compiles.
@@ -33,7 +33,7 @@ import numpy as np
 _enabled = os.environ.get("ARCHSIM_JIT", "1") != "0"
 
 
-# Two names a kernel imports from here stand for numba's own when it is compiled; plain Python runs
+# Three names a kernel imports from here stand for numba's own when it is compiled; plain Python runs
 # these definitions. Numba is imported only when the first kernel compiles (it takes half a second),
 # and each build compiles a copy of the kernel whose globals bind them to numba's (_compile): the
 # kernel's module is left alone. (A helper is compiled from its own globals: it takes what the
@@ -52,12 +52,51 @@ def fixed_tuple(array, n: int) -> tuple:
     return tuple(array[:n].tolist())
 
 
+def borrow(array):
+    """A kernel's argument array as its per-element helpers should take it: without its owner.
+
+    Numba counts the references to an array that an inlined helper takes, an atomic increment and
+    decrement a call (NRT_incref, NRT_decref), and where the helper branches its pruning of the
+    counts leaves them in: a fragment's depth and stencil test so spent two thirds of the fragment
+    path's time in them, and more with two threads counting on one array. A borrowed array (numba's
+    array with no meminfo) makes those calls do nothing. Only for the kernel's arguments, which its
+    caller holds for the whole call: an array the kernel makes is freed after its variable's last
+    use, which a borrowed view of it would outlive. Never returned. Plain Python: the array itself."""
+    return array
+
+
+def _numba_borrow():
+    """jit.borrow for numba: the array's fields copied but its meminfo and parent, which are null."""
+    global _borrow_intrinsic
+    if _borrow_intrinsic is None:
+        from numba.core import cgutils
+        from numba.extending import intrinsic
+
+        @intrinsic
+        def borrow_array(typingctx, array):
+            def codegen(context, builder, sig, args):
+                src = context.make_array(sig.args[0])(context, builder, value=args[0])
+                out = context.make_array(sig.return_type)(context, builder)
+                for field in ("nitems", "itemsize", "data", "shape", "strides"):
+                    setattr(out, field, getattr(src, field))
+                out.meminfo = cgutils.get_null_value(out.meminfo.type)
+                out.parent = cgutils.get_null_value(out.parent.type)
+                return out._getvalue()
+            return array(array), codegen
+
+        _borrow_intrinsic = borrow_array
+    return _borrow_intrinsic
+
+
+_borrow_intrinsic = None
+
+
 def _numba_globals(fn) -> dict:
     """fn's globals with the stand-ins above bound to numba's own, under whatever names fn imported them."""
     from numba import prange as numba_prange
     from numba.np.unsafe.ndarray import to_fixed_tuple
 
-    standins = ((prange, numba_prange), (fixed_tuple, to_fixed_tuple))
+    standins = ((prange, numba_prange), (fixed_tuple, to_fixed_tuple), (borrow, _numba_borrow()))
     bound = {name: numba_fn for name, value in fn.__globals__.items() for standin, numba_fn in standins
              if value is standin}
     return {**fn.__globals__, **bound}

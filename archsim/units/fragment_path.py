@@ -38,13 +38,13 @@ import numpy as np
 from archsim.core import jit
 from archsim.core.config import RasterConfig
 from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code
-from archsim.core.jit import fixed_tuple, helper
+from archsim.core.jit import borrow, fixed_tuple, helper
 from archsim.units import image_engine, interleave, span_processor, texture
-from archsim.units.area_engine import SampleSpans, Spans, plane_numerator, start_value
+from archsim.units.area_engine import SampleSpans, Spans, plane_numerator
 from archsim.units.image_engine import STATE_CODES, test_fragment, write_colour
-from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, PLANE_SLOPE, TEX_D_BITS, TEX_N_BITS, TRI_AREA2, Setup
-from archsim.units.span_processor import (SpanWork, check_spans, llvmpipe_values, span_offsets, span_rounding,
-                                          span_value, spans_per_processor)
+from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, TEX_D_BITS, TEX_N_BITS, TRI_AREA2, Setup
+from archsim.units.span_processor import (FRAGMENT_PARAMS, SpanWork, check_spans, llvmpipe_values, rounding_of,
+                                          span_offsets, span_rounding, span_start, span_value, spans_per_processor)
 
 RASTER_S, RASTER_G, RASTER_ROUNDING, RASTER_VERTICAL, RASTER_TARGETS = range(5)
 RASTER_FLOATS, RASTER_PERSPECTIVE, RASTER_HEIGHT, RASTER_ZMAX = range(5, 9)
@@ -95,51 +95,67 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
     depth failed) at its index in span order, and per group the (engine, outcome) counts into table
     (groups, engines, 3); returns the number of clamped values. A pixel's engine is engine_x[x] +
     engine_y[y] (interleave.engine_code is a sum of a column's part and a row's part), two lookups
-    in place of three integer divisions per fragment."""
+    in place of three integer divisions per fragment.
+
+    The fixed-point parameters are FRAGMENT_PARAMS, z, r, g, b, a, each iterated in a variable of its
+    own (start + k slope as a running sum, the same integers): held in an array, every fragment's five
+    values went through memory, which took a third of the time."""
     state = fixed_tuple(codes, STATE_CODES)
+    depth, stencil, colour0, colour1 = borrow(depth), borrow(stencil), borrow(colour0), borrow(colour1)
+    triangles, planes, fplanes = borrow(triangles), borrow(planes), borrow(fplanes)
     S, G, code = raster[RASTER_S], raster[RASTER_G], raster[RASTER_ROUNDING]
     vertical, n_targets = raster[RASTER_VERTICAL], raster[RASTER_TARGETS]
     floats, perspective = raster[RASTER_FLOATS] != 0, raster[RASTER_PERSPECTIVE] != 0
     height, zmax = raster[RASTER_HEIGHT], raster[RASTER_ZMAX]
-    slope_q, pmin, pmax = planes[PLANE_SLOPE], planes[PLANE_MIN], planes[PLANE_MAX]
+    dx, dy = (0, -1) if vertical else (1, 0)
     ns = length.shape[0]
-    P = planes.shape[2]  # fixed-point parameters (0 with floats)
     first, nf = span_offsets(length)
     clamps = 0
-    all_starts = np.empty((groups, P), np.int64)
-    scratch = np.empty((groups, 4, 4), np.int64)  # per group: source, destination and the two factors
-    all_values = np.empty((groups, max(P, 5)), np.int64)
-    rounding = span_rounding(G, frac, code)
+    scratch = np.zeros((groups, 5, max(4, FRAGMENT_PARAMS)), np.int64)  # per group: the colour helpers' four, the values
+    # (with floats P is 0 and the rounding never used: zeros to read)
+    rounding = span_rounding(G, frac, code) if not floats else np.zeros((FRAGMENT_PARAMS, 4), np.int64)
+    r0, r1, r2 = rounding_of(rounding, 0), rounding_of(rounding, 1), rounding_of(rounding, 2)
+    r3, r4 = rounding_of(rounding, 3), rounding_of(rounding, 4)
     for g in range(g_first, g_last):
-        values = all_values[g]
-        start = all_starts[g]
-        src, dst, fs, fd = scratch[g, 0], scratch[g, 1], scratch[g, 2], scratch[g, 3]
+        src, dst, fs, fd, values = scratch[g, 0], scratch[g, 1], scratch[g, 2], scratch[g, 3], scratch[g, 4]
         for s in range(ns):
             if not in_group(sx[s], sy[s], vertical, groups, g):
                 continue
             t = row[s]
-            for p in range(P):
-                start[p] = start_value(t, p, sx[s], sy[s], S, triangles, planes, G, code)
+            x, y, i = sx[s], sy[s], first[s]
+            n0 = n1 = n2 = n3 = n4 = d0 = d1 = d2 = d3 = d4 = 0
+            lo0 = lo1 = lo2 = lo3 = lo4 = hi0 = hi1 = hi2 = hi3 = hi4 = 0
+            if not floats:
+                n0, d0, lo0, hi0 = span_start(t, 0, x, y, S, triangles, planes, G, code)
+                n1, d1, lo1, hi1 = span_start(t, 1, x, y, S, triangles, planes, G, code)
+                n2, d2, lo2, hi2 = span_start(t, 2, x, y, S, triangles, planes, G, code)
+                n3, d3, lo3, hi3 = span_start(t, 3, x, y, S, triangles, planes, G, code)
+                n4, d4, lo4, hi4 = span_start(t, 4, x, y, S, triangles, planes, G, code)
             for k in range(length[s]):
-                for p in range(P):
-                    v, clamped = span_value(start[p], slope_q[t, p], k, pmin[t, p], pmax[t, p], rounding, p)
-                    values[p] = v
-                    clamps += clamped
-                x = sx[s] if vertical else sx[s] + k
-                y = sy[s] - k if vertical else sy[s]
                 if floats:
                     clamps += llvmpipe_values(fplanes, t, x, y, height, perspective, zmax, values)
-                outcome = test_fragment(x, y, values[0], depth, stencil, state)
+                    z = values[0]
+                else:
+                    z, c0 = span_value(n0, r0, lo0, hi0)
+                    values[1], c1 = span_value(n1, r1, lo1, hi1)
+                    values[2], c2 = span_value(n2, r2, lo2, hi2)
+                    values[3], c3 = span_value(n3, r3, lo3, hi3)
+                    values[4], c4 = span_value(n4, r4, lo4, hi4)
+                    clamps += c0 + c1 + c2 + c3 + c4
+                    n0, n1, n2, n3, n4 = n0 + d0, n1 + d1, n2 + d2, n3 + d3, n4 + d4
+                outcome = test_fragment(x, y, z, depth, stencil, state)
                 if outcome == 0:
                     for target in range(n_targets):
                         for c in range(4):
                             src[c] = values[1 + c]
                         write_colour(colour0 if target == 0 else colour1, x, y, src, dst, fs, fd, state)
                 e = engine_x[x] + engine_y[y]
-                i = first[s] + k
                 engine[i] = e
                 result[i] = outcome
                 table[g, e, outcome] += 1
+                i += 1
+                x += dx
+                y += dy
     return clamps
 
 
@@ -187,6 +203,9 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     counts (engines, image_engine.COUNTERS). groups: how many line sets run side by side (default:
     one per thread for a large draw call); it never changes a result."""
     n_sp, n_eng = _engines(spans, setup, cfg_raster, n_span_processors, counts)
+    if setup.planes.shape[2] not in (0, FRAGMENT_PARAMS):
+        raise ValueError(f"fragment path: an untextured setup has {FRAGMENT_PARAMS} fixed-point parameters (z, r, g, "
+                         f"b, a) or none (llvmpipe's floats), not {setup.planes.shape[2]}")
     n_ie = cfg_raster.image_engines_per_span_processor
     nf = int(spans.length.sum())
     if groups is None:  # the work is the fragments
@@ -253,6 +272,8 @@ def multisample_kernel(sx, sy, length, row, sample_lo, sample_hi, ox, oy, triang
     (image_engine.account's table: a covered sample is one fragment's tests and writes),
     fragment_table (groups, engines, 2) the fragments with a covered sample and the empty ones."""
     state = fixed_tuple(codes, STATE_CODES)
+    depth, stencil, colour = borrow(depth), borrow(stencil), borrow(colour)
+    triangles, planes = borrow(triangles), borrow(planes)
     S, code = raster[RASTER_S], raster[RASTER_ROUNDING]
     vertical, n_targets = raster[RASTER_VERTICAL], raster[RASTER_TARGETS]
     ns = length.shape[0]

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from archsim.core.records import MEMORIES
-from archsim.core.jit import fixed_tuple, helper, kernel
+from archsim.core.jit import borrow, fixed_tuple, helper, kernel
 from archsim.core.stats import WorkRecord, counter
 from archsim.core.trace import BLEND_FACTORS, COMPARE, STENCIL_OPS
 
@@ -213,6 +213,7 @@ def depth_stencil_kernel(xs, ys, zs, depth, stencil, codes, result):
     """Tests every fragment in order under the state's codes; result[i] = 0 passed, 1 stencil failed,
     2 depth failed."""
     state = fixed_tuple(codes, STATE_CODES)
+    depth, stencil = borrow(depth), borrow(stencil)
     for i in range(xs.shape[0]):
         result[i] = test_fragment(xs[i], ys[i], zs[i], depth, stencil, state)
 
@@ -222,6 +223,7 @@ def colour_kernel(xs, ys, rgba, passed, colour, codes):
     """Writes the colour of every passing fragment in order, blended if the state's codes ask, through
     their mask."""
     state = fixed_tuple(codes, STATE_CODES)
+    colour = borrow(colour)
     s = np.zeros(4, np.int64)
     d = np.zeros(4, np.int64)
     fs = np.zeros(4, np.int64)

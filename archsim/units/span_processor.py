@@ -35,7 +35,7 @@ import numpy as np
 from archsim.units.area_engine import Spans, pixel_value, start_value
 from archsim.core.config import RasterConfig
 from archsim.core import jit
-from archsim.core.jit import helper, prange
+from archsim.core.jit import borrow, helper, prange
 from archsim.core.fixedpoint import (ROUNDING_CODE, Rounding, round_div_code, round_shift_biased, round_shift_code,
                                      shift_bias)
 from archsim.core.floats import fma_f32
@@ -85,6 +85,10 @@ class Fragments:
         return int(self.x.shape[0])
 
 
+# The fixed-point parameters a span processor iterates for an untextured fragment: z, r, g, b, a.
+FRAGMENT_PARAMS = 5
+
+
 @helper
 def span_offsets(length):
     """Each span's first fragment index in span order, and the number of fragments."""
@@ -111,17 +115,32 @@ def span_rounding(G, frac, code):
 
 
 @helper
-def span_value(start, slope, k, lo, hi, rounding, p):
-    """The k-th pixel's value of parameter p on a span: R((start + k slope) / 2**(G + F)), rounded as
-    row p of span_rounding says (round_shift_biased, the same as fixedpoint.round_shift_code), clamped
-    to [lo, hi]; returns (value, 1 if it was clamped else 0). Headroom: k |slope| < 2**41 (poly_engine
-    HEADROOM, last item), so start + k slope plus the bias (below 2**32) stays in int64."""
-    v = round_shift_biased(start + k * slope, rounding[p, 0], rounding[p, 1], rounding[p, 2], rounding[p, 3])
+def rounding_of(rounding, p):
+    """Row p of span_rounding as a tuple (shift, add, neg, odd), what span_value takes."""
+    return rounding[p, 0], rounding[p, 1], rounding[p, 2], rounding[p, 3]
+
+
+@helper
+def span_value(n, r, lo, hi):
+    """A parameter's value at a span's pixel from its iterator n = start + k slope (the k-th pixel):
+    R(n / 2**(G + F)), rounded as r = rounding_of(span_rounding(...), p) says (round_shift_biased, the
+    same as fixedpoint.round_shift_code), clamped to [lo, hi]; returns (value, 1 if it was clamped
+    else 0). Headroom: k |slope| < 2**41 (poly_engine HEADROOM, last item), so n plus the bias (below
+    2**32) stays in int64."""
+    v = round_shift_biased(n, r[0], r[1], r[2], r[3])
     if v < lo:
         return lo, 1
     if v > hi:
         return hi, 1
     return v, 0
+
+
+@helper
+def span_start(t, p, x, y, S, triangles, planes, G, code):
+    """What iterating parameter p of triangle t along a span from pixel (x, y) takes: the start value
+    (area_engine.start_value), the step (PLANE_SLOPE) and the clamp range (PLANE_MIN, PLANE_MAX)."""
+    return (start_value(t, p, x, y, S, triangles, planes, G, code), planes[PLANE_SLOPE, t, p],
+            planes[PLANE_MIN, t, p], planes[PLANE_MAX, t, p])
 
 
 @helper
@@ -237,6 +256,7 @@ def _fragment_offsets(length: np.ndarray) -> tuple[np.ndarray, int]:
 def _textured_spans_llvmpipe(sx, sy, length, row, fplanes, vertical, height, perspective, tex_perspective, zmax, s0,
                              s1, first, x, y, sid, z, colour, st, deriv):
     """textured_spans_llvmpipe's spans s0 .. s1 - 1 into its outputs; returns their clamped z values."""
+    fplanes = borrow(fplanes)
     clamps = 0
     for s in range(s0, s1):
         t = row[s]
@@ -293,7 +313,7 @@ def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, frac, co
             if floats:
                 clamps += llvmpipe_values(fplanes, t, x[i], y[i], height, perspective, zmax, values[i])
             for p in range(0 if floats else P):
-                v, clamped = span_value(start_q[s, p], slope_q[t, p], k, pmin[t, p], pmax[t, p], rounding, p)
+                v, clamped = span_value(start_q[s, p] + k * slope_q[t, p], rounding_of(rounding, p), pmin[t, p], pmax[t, p])
                 values[i, p] = v
                 clamps += clamped
             sid[i] = s
@@ -383,6 +403,7 @@ def _textured_spans_fixed(sx, sy, length, row, triangles, planes, frac, G, code,
                           first, x, y, sid, values, uv, deriv):
     """textured_spans_fixed's spans s0 .. s1 - 1 into its outputs (span s's fragments from first[s]);
     returns their clamped values."""
+    triangles, planes = borrow(triangles), borrow(planes)
     P = planes.shape[2]
     slope_q, pmin, pmax = planes[PLANE_SLOPE], planes[PLANE_MIN], planes[PLANE_MAX]
     clamps = 0
@@ -400,7 +421,7 @@ def _textured_spans_fixed(sx, sy, length, row, triangles, planes, frac, G, code,
             py = sy[s] - k if vertical else sy[s]
             x[i], y[i], sid[i] = px, py, s
             for p in range(P):
-                v, clamped = span_value(start[p], slope_q[t, p], k, pmin[t, p], pmax[t, p], rounding, p)
+                v, clamped = span_value(start[p] + k * slope_q[t, p], rounding_of(rounding, p), pmin[t, p], pmax[t, p])
                 it[p] = v
                 clamps += clamped
             for p in range(TEX_FIRST_PARAM):

@@ -1,7 +1,7 @@
 """The kernels' runtime (archsim.core.jit): numba stays unimported until a kernel compiles, a build binds
-the stand-ins (prange, fixed_tuple) to numba's own without touching the kernel's module, a parallel
+the stand-ins (prange, fixed_tuple, borrow) to numba's own without touching the kernel's module, a parallel
 kernel's build is chosen by the work its named argument measures, and a compile (never a cache load)
-says so once on stderr."""
+says so once on stderr; a borrowed argument is the caller's array, its owner untouched."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from archsim.core import jit
-from archsim.core.jit import Kernel, fixed_tuple, prange
+from archsim.core.jit import Kernel, borrow, fixed_tuple, helper, prange
+from hypothesis import given, settings, strategies as st
 
 
 def test_importing_the_kernels_does_not_import_numba():
@@ -44,6 +45,46 @@ def test_a_build_binds_the_stand_ins_and_leaves_the_module_alone():
     if jit.enabled():
         assert k.run(False, codes, rows) == k.run(True, codes, rows) == want
     assert globals()["prange"] is jit.prange and globals()["fixed_tuple"] is jit.fixed_tuple
+
+
+@helper
+def _mark(buffer, i, limit):
+    """A per-element helper that branches and writes into the array it takes (what borrow is for)."""
+    if buffer[i] > limit:
+        buffer[i] = limit
+        return 1
+    buffer[i] += 1
+    return 0
+
+
+def _clamp_all(buffer, limit, rounds):
+    buffer = borrow(buffer)
+    clamped = 0
+    for _ in range(rounds):
+        for i in range(buffer.shape[0]):
+            clamped += _mark(buffer, i, limit)
+    return clamped
+
+
+_clamp_kernel = Kernel(_clamp_all)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.integers(-50, 50), min_size=0, max_size=40), st.integers(-20, 20), st.integers(0, 4))
+def test_a_borrowed_argument_is_the_array_itself_and_keeps_its_owner(values, limit, rounds):
+    # The borrowed view writes the caller's array (the same values as the plain-Python run), and the
+    # array's owner is untouched by the calls: its reference count stays, and it stays usable.
+    want = np.array(values, np.int64)
+    with jit.disabled():
+        want_clamped = _clamp_kernel(want, limit, rounds)
+    assert borrow(want) is want
+    got = np.array(values, np.int64)
+    refs = sys.getrefcount(got)
+    assert _clamp_kernel(got, limit, rounds) == want_clamped
+    assert sys.getrefcount(got) == refs
+    np.testing.assert_array_equal(got, want)
+    got += 1  # still the caller's own array
+    np.testing.assert_array_equal(got, want + 1)
 
 
 def _label_builds(kernel: Kernel) -> Kernel:
