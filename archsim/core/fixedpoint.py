@@ -163,6 +163,34 @@ def round_scaled_div_f64(num, den, shift, code):
     return round_quotient_code(q - low + high, r + den * low - den * high, den, num, code)
 
 
+DIV_F64_QUOTIENT_BITS = 50  # floor_divmod_f64 takes quotients below 2**50 in magnitude
+
+
+@helper
+def round_div_fast(num, den, code):
+    """round_div_code(num, den, code) for int64 scalars in a kernel with |num| < 2**62 and
+    0 < den < 2**53, the quotient in any range: by floor_divmod_f64 where its bound holds,
+    |num / den| < 2**50 (tested exactly, without a product: |num| >> 50 < den says |num| < den 2**50
+    for an integer den), and by an int64 division (40-90 cycles on this class of machine) only where
+    it does not. Both give the exact floor quotient and remainder, so the rounding is the same."""
+    if (abs(num) >> DIV_F64_QUOTIENT_BITS) < den:
+        q, r = floor_divmod_f64(num, den)
+        return round_quotient_code(q, r, den, num, code)
+    return round_div_code(num, den, code)
+
+
+@helper
+def round_scaled_div_fast(num, den, shift, code):
+    """round_scaled_div_code(num, den, shift, code) for int64 scalars in a kernel with |num| < 2**62,
+    0 < den < 2**36 and 0 <= shift <= 16, the quotient in any range round_scaled_div_code takes: by
+    round_scaled_div_f64 where its bound holds, |num 2**shift / den| < 2**40 (tested exactly as
+    |num| >> (40 - shift) < den, no product), and by round_scaled_div_code's two int64 divisions only
+    where it does not (a pixel far outside its triangle)."""
+    if (abs(num) >> (40 - shift)) < den:
+        return round_scaled_div_f64(num, den, shift, code)
+    return round_scaled_div_code(num, den, shift, code)
+
+
 @helper
 def shift_bias(shift, code):
     """(add, neg, odd) with round_shift_code(n, shift, code) == round_shift_biased(n, shift, add, neg,

@@ -23,8 +23,7 @@ import numpy as np
 from archsim.core import jit
 from archsim.core.jit import helper, prange
 from archsim.core.config import RasterConfig
-from archsim.core.fixedpoint import (ROUNDING_CODE, Rounding, floor_divmod_f64, round_scaled_div_code,
-                                     round_scaled_div_f64)
+from archsim.core.fixedpoint import (ROUNDING_CODE, Rounding, floor_divmod_f64, round_scaled_div_f64, round_scaled_div_fast)
 from archsim.units.poly_engine import PLANE_NX, PLANE_NY, PLANE_V0, TRI_AREA2, TRI_X0, TRI_Y0, Setup, check_matches
 from archsim.core.stats import WorkRecord, counter
 
@@ -161,9 +160,9 @@ def start_value(t, p, sx, sy, S, triangles, planes, G, code):
 def pixel_value(t, p, x, y, S, triangles, planes, G, code):
     """start_value at the centre of any pixel (x, y) within a pixel of the triangle's bounding box
     (plane_numerator's bound), covered or not: an extrapolated value may be large, so it is rounded
-    by fixedpoint.round_scaled_div_code's exact divisions."""
+    by fixedpoint.round_scaled_div_fast (exact for every quotient round_scaled_div_code takes)."""
     num = plane_numerator(t, p, (2 * x + 1) * S, (2 * y + 1) * S, triangles, planes)
-    return round_scaled_div_code(num, 2 * triangles[TRI_AREA2, t], G, code)
+    return round_scaled_div_fast(num, 2 * triangles[TRI_AREA2, t], G, code)
 
 
 @jit.kernel(parallel=True, work="row")

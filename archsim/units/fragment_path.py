@@ -37,7 +37,7 @@ import numpy as np
 
 from archsim.core import jit
 from archsim.core.config import RasterConfig
-from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code
+from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_fast
 from archsim.core.jit import borrow, fixed_tuple, helper
 from archsim.units import image_engine, interleave, span_processor, texture
 from archsim.units.area_engine import SampleSpans, Spans, plane_numerator
@@ -239,8 +239,9 @@ def sample_value(t, p, X2, Y2, triangles, planes, F, code):
     from the exact plane (area_engine.plane_numerator) to its output, F bits above the plane's LSB, by
     rounding `code`, clamped to the corner range. Headroom: a covered sample lies in the triangle's
     bounding box, so |numerator| < 2**62 (poly_engine HEADROOM), and the divisor 2 area2 2**F < 2**35
-    2**16 = 2**51: their sum stays below 2**63, what round_div_code needs."""
-    v = round_div_code(plane_numerator(t, p, X2, Y2, triangles, planes), (2 * triangles[TRI_AREA2, t]) << F, code)
+    2**16 = 2**51: their sum stays below 2**63, what round_div_code needs (round_div_fast: the same
+    value, by a float estimate where the quotient allows)."""
+    v = round_div_fast(plane_numerator(t, p, X2, Y2, triangles, planes), (2 * triangles[TRI_AREA2, t]) << F, code)
     if v < planes[PLANE_MIN, t, p]:  # (never for z, which is exact at a covered sample: a safeguard)
         return planes[PLANE_MIN, t, p]
     if v > planes[PLANE_MAX, t, p]:

@@ -36,7 +36,7 @@ from archsim.units.area_engine import Spans, pixel_value, start_value
 from archsim.core.config import RasterConfig
 from archsim.core import jit
 from archsim.core.jit import borrow, helper, prange
-from archsim.core.fixedpoint import (ROUNDING_CODE, Rounding, round_div_code, round_shift_biased, round_shift_code,
+from archsim.core.fixedpoint import (ROUNDING_CODE, Rounding, round_div_fast, round_shift_biased, round_shift_code,
                                      shift_bias)
 from archsim.core.floats import fma_f32
 from archsim.units.poly_engine import (FATTR_S, FATTR_W, FPLANE_A0, FPLANE_DADX, FPLANE_DADY, PLANE_MAX, PLANE_MIN,
@@ -363,7 +363,7 @@ def texture_coordinate(offset, n, d, shift, code):
     as R(n 2**shift / d) with shift = TEX_D_BITS + coord_frac_bits - TEX_N_BITS. Headroom: |n| < 2**25
     (a plane's value at a pixel on or beside its triangle) and shift <= 31, so |n 2**shift| < 2**56;
     |offset| < 2**30 and coord_frac_bits <= 16 keep the sum below 2**47."""
-    return (offset << (shift - (TEX_D_BITS - TEX_N_BITS))) + round_div_code(n << shift, d, code)
+    return (offset << (shift - (TEX_D_BITS - TEX_N_BITS))) + round_div_fast(n << shift, d, code)
 
 
 @helper

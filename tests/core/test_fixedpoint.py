@@ -8,7 +8,8 @@ import pytest
 from hypothesis import given, strategies as st
 
 from archsim.core.errors import FixedPointError
-from archsim.core.fixedpoint import (Fixed, FixedFormat, Overflow, Rounding, floor_divmod_f64, round_div, round_fraction,
+from archsim.core.fixedpoint import (Fixed, FixedFormat, Overflow, Rounding, floor_divmod_f64, round_div, round_div_fast,
+                                     round_fraction, round_scaled_div_fast,
                                      SCALED_F64_QUOTIENT, round_scaled_div, round_scaled_div_f64, round_scaled_float,
                                      round_shift_biased, shift_bias)
 from archsim.core.jit import kernel
@@ -321,3 +322,71 @@ def test_round_shift_equals_round_div_by_the_power_of_two(num, shift, mode):
     want = reference_round(Fraction(num, 2**shift), mode)
     assert round_shift_code(num, shift, ROUNDING_CODE[mode]) == want
     assert int(round_shift_code(np.array([num]), shift, ROUNDING_CODE[mode])[0]) == want
+
+
+@kernel
+def _fast_divisions(nums, dens, shifts, code, out, out_scaled):
+    """round_div_fast and round_scaled_div_fast on (num, den, shift) triples, as the texture iterator
+    and the derivatives' neighbours (area_engine.pixel_value) call them."""
+    for i in range(nums.shape[0]):
+        out[i] = round_div_fast(nums[i], dens[i], code)
+        out_scaled[i] = round_scaled_div_fast(nums[i], dens[i], shifts[i], code)
+
+
+def _across(q_bits, den, shift, off):
+    """A numerator whose quotient num 2**shift / den lies near +-2**q_bits (one of the fast helpers'
+    bounds, on either side), inside round_scaled_div_code's and floor_divmod_f64's other bounds."""
+    sign = -1 if off % 2 else 1
+    return _near(sign * (1 << q_bits), den, shift, off)
+
+
+fast_triples = st.one_of(
+    st.builds(_across, st.sampled_from([40, 50 - 16, 50]), st.integers(1, 2**35 - 1), st.integers(0, 16),
+              st.integers(-5, 5)),
+    triple_near, triple_tie, triple_any,
+    st.builds(_near, st.integers(-(2**46), 2**46), st.integers(1, 2**20), st.integers(0, 16), st.integers(-3, 3)),
+    # large quotients, beyond both float estimates' reach
+    st.tuples(st.integers(-(2**62) + 1, 2**62 - 1), st.integers(1, 2**12), st.integers(0, 16)))
+
+
+def _scaled_exact_in_bounds(num, den, shift):
+    """round_scaled_div_code's bound beyond the fast helpers' own: |num / den| 2**shift < 2**62."""
+    return abs(Fraction(num * 2**shift, den)) < 2**62
+
+
+@given(st.lists(fast_triples.filter(lambda t: abs(t[0]) < 2**62 and 0 < t[1] < 2**36), min_size=1, max_size=30),
+       modes)
+def test_the_fast_divisions_are_the_exact_roundings_on_both_sides_of_their_bounds(triples, mode):
+    """round_div_fast is round_div and round_scaled_div_fast round_scaled_div (where that takes the
+    triple), compiled and in plain Python, for quotients on both sides of the float estimates' bounds
+    (2**50, 2**40) and far beyond, near-integers and ties."""
+    from archsim.core.fixedpoint import ROUNDING_CODE
+
+    code = ROUNDING_CODE[mode]
+    nums, dens, shifts = (np.array(col, np.int64) for col in zip(*triples))
+    out, out_scaled = np.zeros(len(triples), np.int64), np.zeros(len(triples), np.int64)
+    _fast_divisions(nums, dens, shifts, code, out, out_scaled)
+    want = [reference_round(Fraction(n, d), mode) for n, d, s in triples]
+    assert out.tolist() == want
+    assert [int(round_div_fast(n, d, code)) for n, d in zip(nums, dens)] == want
+    scaled = [i for i, t in enumerate(triples) if _scaled_exact_in_bounds(*t)]
+    want_scaled = [reference_round(Fraction(triples[i][0] * 2**triples[i][2], triples[i][1]), mode) for i in scaled]
+    assert out_scaled[scaled].tolist() == want_scaled
+    assert [int(round_scaled_div_fast(nums[i], dens[i], shifts[i], code)) for i in scaled] == want_scaled
+
+
+def test_the_fast_divisions_are_exact_at_their_bounds():
+    """Just inside each bound the float estimate is taken, at the bound the int64 division: the
+    numerators den 2**50 (and den 2**(40 - shift)) and one less, either sign, in plain Python."""
+    from archsim.core.fixedpoint import DIV_F64_QUOTIENT_BITS, ROUNDING_CODE
+
+    code = ROUNDING_CODE[Rounding.NEAREST_EVEN]
+    for den in (1, 3, 2**35 - 1):
+        for num in (den << DIV_F64_QUOTIENT_BITS, (den << DIV_F64_QUOTIENT_BITS) - 1, -(den << DIV_F64_QUOTIENT_BITS)):
+            if abs(num) < 2**62:
+                assert round_div_fast(num, den, code) == reference_round(Fraction(num, den), Rounding.NEAREST_EVEN)
+        for shift in (0, 7, 16):
+            for num in (den << (40 - shift), (den << (40 - shift)) - 1, -(den << (40 - shift)) + 1):
+                if abs(num) < 2**62:
+                    want = reference_round(Fraction(num * 2**shift, den), Rounding.NEAREST_EVEN)
+                    assert round_scaled_div_fast(num, den, shift, code) == want
