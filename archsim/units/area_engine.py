@@ -23,7 +23,8 @@ import numpy as np
 from archsim.core import jit
 from archsim.core.jit import helper, prange
 from archsim.core.config import RasterConfig
-from archsim.core.fixedpoint import (ROUNDING_CODE, Rounding, floor_divmod_f64, round_scaled_div_f64, round_scaled_div_fast)
+from archsim.core.fixedpoint import (ROUNDING_CODE, Rounding, floor_divmod_f64, round_scaled_div_f64,
+                                     round_scaled_div_fast)
 from archsim.units.poly_engine import PLANE_NX, PLANE_NY, PLANE_V0, TRI_AREA2, TRI_X0, TRI_Y0, Setup, check_matches
 from archsim.core.stats import WorkRecord, counter
 

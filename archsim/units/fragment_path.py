@@ -74,10 +74,11 @@ def pack_raster(setup: Setup, n_targets: int, stripe_bits: int = 0) -> np.ndarra
     return raster
 
 
-# Lines a group takes side by side (in_group, RASTER_STRIPE): 2**GROUP_STRIPE_BITS, so that neighbouring columns, whose
-# pixels share a cache line of the depth and colour buffers (16 pixels of 4 bytes), and the spans a
-# triangle makes one after another mostly fall to one thread. Groups of single lines made the threads
-# write to each other's cache lines: a draw call of short spans ran slower on two threads than on one.
+# Lines a group takes side by side (in_group, RASTER_STRIPE): 2**GROUP_STRIPE_BITS, so that
+# neighbouring columns, whose pixels share a cache line of the depth and colour buffers (16 pixels of
+# 4 bytes), and the spans a triangle makes one after another mostly fall to one thread. Groups of
+# single lines made the threads write to each other's cache lines: a draw call of short spans ran
+# slower on two threads than on one.
 GROUP_STRIPE_BITS = 4
 
 
@@ -122,7 +123,8 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
     ns = length.shape[0]
     first, nf = span_offsets(length)
     clamps = 0
-    scratch = np.zeros((groups, 5, max(4, FRAGMENT_PARAMS)), np.int64)  # per group: the colour helpers' four, the values
+    # per group: write_colour's source, destination and two factors, and the values
+    scratch = np.zeros((groups, 5, max(4, FRAGMENT_PARAMS)), np.int64)
     # (with floats P is 0 and the rounding never used: zeros to read)
     rounding = span_rounding(G, frac, code) if not floats else np.zeros((FRAGMENT_PARAMS, 4), np.int64)
     r0, r1, r2 = rounding_of(rounding, 0), rounding_of(rounding, 1), rounding_of(rounding, 2)
@@ -234,8 +236,8 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     # saturates them. The plain-Python run must not raise on them; the fixed path has no floats.)
     with np.errstate(all="ignore"):
         clamps = _run_groups((spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes, setup.fplanes,
-                              pack_raster(setup, len(targets), stripe_bits), setup.frac_bits, codes, engine_x, engine_y, depth,
-                              stencil, *buffers), groups, (engine, result, table))
+                              pack_raster(setup, len(targets), stripe_bits), setup.frac_bits, codes, engine_x, engine_y,
+                              depth, stencil, *buffers), groups, (engine, result, table))
     per_engine = table.sum(axis=0)
     outcomes = image_engine.account(per_engine, result, state, len(draw_buffers), framebuffer, counts)
     return PathResult(work=SpanWork(spans=spans.n, fragments=nf, parameter_clamps=int(clamps)),

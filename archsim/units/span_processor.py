@@ -313,7 +313,8 @@ def iterate_spans(sx, sy, length, row, start_q, slope_q, pmin, pmax, G, frac, co
             if floats:
                 clamps += llvmpipe_values(fplanes, t, x[i], y[i], height, perspective, zmax, values[i])
             for p in range(0 if floats else P):
-                v, clamped = span_value(start_q[s, p] + k * slope_q[t, p], rounding_of(rounding, p), pmin[t, p], pmax[t, p])
+                v, clamped = span_value(start_q[s, p] + k * slope_q[t, p], rounding_of(rounding, p), pmin[t, p],
+                                        pmax[t, p])
                 values[i, p] = v
                 clamps += clamped
             sid[i] = s

@@ -449,7 +449,8 @@ def _sample_fixed_kernel(u, v, lod, texels, offs, widths, heights, codes, border
                          out, fetches, kinds):
     """Every fragment's filtered colour under the fixed-point formats (see the module docstring).
     Fragments are independent: a large draw call's run in chunks side by side (jit.run_split)."""
-    texels, offs, widths, heights, border = borrow(texels), borrow(offs), borrow(widths), borrow(heights), borrow(border)
+    texels, offs, widths, heights = borrow(texels), borrow(offs), borrow(widths), borrow(heights)
+    border = borrow(border)
     last = widths.shape[0] - 1
     min_img, min_mip, mag_img, wrap_s, wrap_t = codes[0], codes[1], codes[2], codes[3], codes[4]
     umax = widths[0] << F
@@ -894,8 +895,8 @@ def _sample_llvmpipe_kernel(s, t, lod, texels, offs, widths, heights, codes, bor
                             fetches, kinds):
     """Every fragment's texel as llvmpipe samples it: the AoS 8-bit path, or (soa) the float path;
     out: 8 bits, outf: the float32 value the fragment shader sees. Fragments are independent (jit.run_split)."""
-    texels, offs, widths, heights, border = borrow(texels), borrow(offs), borrow(widths), borrow(heights), borrow(border)
-    border_f = borrow(border_f)
+    texels, offs, widths, heights = borrow(texels), borrow(offs), borrow(widths), borrow(heights)
+    border, border_f = borrow(border), borrow(border_f)
     last = widths.shape[0] - 1
     min_img, min_mip, mag_img, wrap_s, wrap_t = codes[0], codes[1], codes[2], codes[3], codes[4]
     for k in range(s.shape[0]):

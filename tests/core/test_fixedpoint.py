@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, strategies as st
 
 from archsim.core.errors import FixedPointError
-from archsim.core.fixedpoint import (Fixed, FixedFormat, Overflow, Rounding, floor_divmod_f64, round_div, round_div_fast,
-                                     round_fraction, round_scaled_div_fast,
+from archsim.core.fixedpoint import (Fixed, FixedFormat, Overflow, Rounding, floor_divmod_f64, round_div,
+                                     round_div_fast, round_fraction, round_scaled_div_fast,
                                      SCALED_F64_QUOTIENT, round_scaled_div, round_scaled_div_f64, round_scaled_float,
                                      round_shift_biased, shift_bias)
 from archsim.core.jit import kernel
