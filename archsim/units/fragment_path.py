@@ -22,8 +22,7 @@ producer and the kernel share:
               iter_frac_bits, RASTER_ROUNDING iter_rounding's fixedpoint.ROUNDING_CODE,
               RASTER_VERTICAL 1 for vertical spans, RASTER_TARGETS the colour buffers written (0..2),
               RASTER_FLOATS 1 for raster.interpolation "llvmpipe", RASTER_PERSPECTIVE 1 for
-              perspective-correct colours, RASTER_HEIGHT the window's height, RASTER_ZMAX the largest z,
-              RASTER_STRIPE the line groups' stripe, log2 of its lines (in_group)
+              perspective-correct colours, RASTER_HEIGHT the window's height, RASTER_ZMAX the largest z
   frac        Setup.frac_bits, (P,) int64: each parameter's bits below its output LSB (span_value
               rounds parameter p by G + frac[p])
   codes       (image_engine.STATE_CODES,) int64: the fragment state, image_engine's STATE_* layout
@@ -48,8 +47,8 @@ from archsim.units.span_processor import (FRAGMENT_PARAMS, SpanWork, check_spans
                                           span_offsets, span_rounding, span_start, span_value, spans_per_processor)
 
 RASTER_S, RASTER_G, RASTER_ROUNDING, RASTER_VERTICAL, RASTER_TARGETS = range(5)
-RASTER_FLOATS, RASTER_PERSPECTIVE, RASTER_HEIGHT, RASTER_ZMAX, RASTER_STRIPE = range(5, 10)
-RASTER_CODES = 10
+RASTER_FLOATS, RASTER_PERSPECTIVE, RASTER_HEIGHT, RASTER_ZMAX = range(5, 9)
+RASTER_CODES = 9
 
 # Fragments from which process splits a draw call over the threads: below it waking them costs more
 # than the split saves (Figure 11's 4,000-fragment draw calls took 0.28 ms split in two against 0.15 ms
@@ -57,9 +56,8 @@ RASTER_CODES = 10
 FEED_PARALLEL_MIN = 16384
 
 
-def pack_raster(setup: Setup, n_targets: int, stripe_bits: int = 0) -> np.ndarray:
-    """The raster codes (RASTER_*) of the setup, writing n_targets colour buffers, the line groups in
-    stripes of 2**stripe_bits lines."""
+def pack_raster(setup: Setup, n_targets: int) -> np.ndarray:
+    """The raster codes (RASTER_*) of the setup, writing n_targets colour buffers."""
     raster = np.empty(RASTER_CODES, np.int64)
     raster[RASTER_S] = 1 << setup.subpixel_bits
     raster[RASTER_G] = setup.iter_frac_bits
@@ -70,26 +68,16 @@ def pack_raster(setup: Setup, n_targets: int, stripe_bits: int = 0) -> np.ndarra
     raster[RASTER_PERSPECTIVE] = setup.perspective
     raster[RASTER_HEIGHT] = setup.window_height
     raster[RASTER_ZMAX] = setup.depth_max
-    raster[RASTER_STRIPE] = stripe_bits
     return raster
 
 
-# Lines a group takes side by side (in_group, RASTER_STRIPE): 2**GROUP_STRIPE_BITS, so that
-# neighbouring columns, whose pixels share a cache line of the depth and colour buffers (16 pixels of
-# 4 bytes), and the spans a triangle makes one after another mostly fall to one thread. Groups of
-# single lines made the threads write to each other's cache lines: a draw call of short spans ran
-# slower on two threads than on one.
-GROUP_STRIPE_BITS = 4
-
-
 @helper
-def in_group(x, y, vertical, groups, g, stripe):
+def in_group(x, y, vertical, groups, g):
     """Whether the span starting at pixel (x, y) is in line group g of `groups`: a vertical span lies
-    in column x and a horizontal one in row y, and the pixels of different lines are disjoint, so the
-    lines can be shared out among groups in stripes of 2**stripe lines (stripe k to group k mod
-    groups) and each group's spans walked on their own (its start values once). vertical is 0 or 1
-    (RASTER_VERTICAL)."""
-    return ((y + (x - y) * vertical) >> stripe) % groups == g
+    in column x and a horizontal one in row y, and pixels of lines apart mod groups are disjoint,
+    so each group's spans can be walked on their own, each by one group (its start values once).
+    vertical is 0 or 1 (RASTER_VERTICAL)."""
+    return (y + (x - y) * vertical) % groups == g
 
 
 @jit.kernel
@@ -118,7 +106,7 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
     S, G, code = raster[RASTER_S], raster[RASTER_G], raster[RASTER_ROUNDING]
     vertical, n_targets = raster[RASTER_VERTICAL], raster[RASTER_TARGETS]
     floats, perspective = raster[RASTER_FLOATS] != 0, raster[RASTER_PERSPECTIVE] != 0
-    height, zmax, stripe = raster[RASTER_HEIGHT], raster[RASTER_ZMAX], raster[RASTER_STRIPE]
+    height, zmax = raster[RASTER_HEIGHT], raster[RASTER_ZMAX]
     dx, dy = (0, -1) if vertical else (1, 0)
     ns = length.shape[0]
     first, nf = span_offsets(length)
@@ -132,7 +120,7 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
     for g in range(g_first, g_last):
         src, dst, fs, fd, values = scratch[g, 0], scratch[g, 1], scratch[g, 2], scratch[g, 3], scratch[g, 4]
         for s in range(ns):
-            if not in_group(sx[s], sy[s], vertical, groups, g, stripe):
+            if not in_group(sx[s], sy[s], vertical, groups, g):
                 continue
             t = row[s]
             x, y, i = sx[s], sy[s], first[s]
@@ -209,13 +197,12 @@ def _engines(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_proces
 
 def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int,
             state: image_engine.FragmentState, framebuffer, draw_buffers: tuple[str, ...], counts: np.ndarray,
-            groups: int | None = None, stripe_bits: int = GROUP_STRIPE_BITS) -> PathResult:
+            groups: int | None = None) -> PathResult:
     """The span processors iterate every span (as span_processor.iterate does; the spans need no start
     values, see area_engine.spans) and hand each fragment to its image engine, which tests and writes
     it (as image_engine.process does), in one pass with no fragment list; the engines' work is added to
     counts (engines, image_engine.COUNTERS). groups: how many line sets run side by side (default:
-    one per thread for a large draw call), each of stripes of 2**stripe_bits lines; neither changes a
-    result."""
+    one per thread for a large draw call); it never changes a result."""
     n_sp, n_eng = _engines(spans, setup, cfg_raster, n_span_processors, counts)
     if setup.planes.shape[2] not in (0, FRAGMENT_PARAMS):
         raise ValueError(f"fragment path: an untextured setup has {FRAGMENT_PARAMS} fixed-point parameters (z, r, g, "
@@ -236,8 +223,8 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     # saturates them. The plain-Python run must not raise on them; the fixed path has no floats.)
     with np.errstate(all="ignore"):
         clamps = _run_groups((spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes, setup.fplanes,
-                              pack_raster(setup, len(targets), stripe_bits), setup.frac_bits, codes, engine_x, engine_y,
-                              depth, stencil, *buffers), groups, (engine, result, table))
+                              pack_raster(setup, len(targets)), setup.frac_bits, codes, engine_x, engine_y, depth,
+                              stencil, *buffers), groups, (engine, result, table))
     per_engine = table.sum(axis=0)
     outcomes = image_engine.account(per_engine, result, state, len(draw_buffers), framebuffer, counts)
     return PathResult(work=SpanWork(spans=spans.n, fragments=nf, parameter_clamps=int(clamps)),
@@ -289,7 +276,7 @@ def multisample_kernel(sx, sy, length, row, sample_lo, sample_hi, ox, oy, triang
     state = fixed_tuple(codes, STATE_CODES)
     depth, stencil, colour = borrow(depth), borrow(stencil), borrow(colour)
     triangles, planes = borrow(triangles), borrow(planes)
-    S, code, stripe = raster[RASTER_S], raster[RASTER_ROUNDING], raster[RASTER_STRIPE]
+    S, code = raster[RASTER_S], raster[RASTER_ROUNDING]
     vertical, n_targets = raster[RASTER_VERTICAL], raster[RASTER_TARGETS]
     ns = length.shape[0]
     P = planes.shape[2]
@@ -301,7 +288,7 @@ def multisample_kernel(sx, sy, length, row, sample_lo, sample_hi, ox, oy, triang
         values = all_values[g]
         src, dst, fs, fd = scratch[g, 0], scratch[g, 1], scratch[g, 2], scratch[g, 3]
         for s in range(ns):
-            if not in_group(sx[s], sy[s], vertical, groups, g, stripe):
+            if not in_group(sx[s], sy[s], vertical, groups, g):
                 continue
             t = row[s]
             for k in range(length[s]):
@@ -343,7 +330,7 @@ def multisample_kernel(sx, sy, length, row, sample_lo, sample_hi, ox, oy, triang
 
 def process_multisample(spans: SampleSpans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int,
                         state: image_engine.FragmentState, framebuffer, counts: np.ndarray,
-                        groups: int | None = None, stripe_bits: int = GROUP_STRIPE_BITS) -> PathResult:
+                        groups: int | None = None) -> PathResult:
     """process() for a multisample framebuffer (raster.samples > 1): the span processors iterate the
     multisample spans and each fragment's covered samples are tested and written in the sample memory
     (multisample_kernel). The image engines' counters and the traffic count a covered sample as one
@@ -372,8 +359,7 @@ def process_multisample(spans: SampleSpans, setup: Setup, cfg_raster: RasterConf
     ox = np.array([p[0] for p in memory.positions], np.int64)
     oy = np.array([p[1] for p in memory.positions], np.int64)
     args = (sp.x, sp.y, sp.length, sp.row, spans.sample_lo, spans.sample_hi, ox, oy, setup.triangles, setup.planes,
-            pack_raster(setup, n_targets, stripe_bits), setup.frac_bits, codes, engine_x, engine_y, depth, stencil,
-            memory.colour)
+            pack_raster(setup, n_targets), setup.frac_bits, codes, engine_x, engine_y, depth, stencil, memory.colour)
     outputs = (engine, result, per_sample, table, fragment_table)
     _run_groups(args, groups, outputs, multisample_kernel)
     per_engine = table.sum(axis=0)

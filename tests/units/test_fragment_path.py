@@ -15,8 +15,6 @@ work, traffic, engines and outcomes, for every number of line groups, in numba a
 
 from __future__ import annotations
 
-import itertools
-
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,7 +28,7 @@ from archsim.memory.framebuffer import Framebuffer
 from archsim.units.image_engine import COUNTERS, FragmentState, process
 from archsim.units.interleave import engine_of
 from archsim.units.poly_engine import setup
-from archsim.units.fragment_path import FEED_PARALLEL_MIN, GROUP_STRIPE_BITS, process as fused
+from archsim.units.fragment_path import FEED_PARALLEL_MIN, process as fused
 from archsim.units.span_processor import SpanWork, iterate
 from archsim.core.stats import MemoryTraffic
 from tests.units.raster_definitions import iterated
@@ -207,26 +205,16 @@ class TestFusedPath(FragmentPathSpec):
     """fragment_path.process as the machine calls it (one line group for a small draw call)."""
 
     groups = None
-    stripe_bits = GROUP_STRIPE_BITS
 
     def draw(self, sp, s, cfg, state, fb, targets, counts):
-        fed = fused(sp, s, cfg, N_SP, state, fb, targets, counts, groups=self.groups, stripe_bits=self.stripe_bits)
+        fed = fused(sp, s, cfg, N_SP, state, fb, targets, counts, groups=self.groups)
         return Drawn(fed.engine, fed.outcomes.result, fed.work, fed.spans_per_sp, fed.fragments_per_sp)
 
 
 class TestFusedPathInColumnGroups(TestFusedPath):
-    """The fused path split into 3 line groups of single lines (the test window is narrower than the
-    machine's stripes): each group a call of the kernel, on the pool's threads."""
+    """The fused path split into 3 line groups: each group a call of the kernel, on the pool's threads."""
 
     groups = 3
-    stripe_bits = 0
-
-
-class TestFusedPathInStripes(TestFusedPath):
-    """The fused path split into 2 line groups of stripes of 2 lines."""
-
-    groups = 2
-    stripe_bits = 1
 
 
 def both_ways(X, Y, V, cfg: RasterConfig, state, targets, seed, groups_list, F=None):
@@ -237,10 +225,10 @@ def both_ways(X, Y, V, cfg: RasterConfig, state, targets, seed, groups_list, F=N
     engine = engine_of(fr.x, fr.y, N_SP, N_IE, cfg.image_engine_interleave)
     ref_counts = np.zeros((N_SP * N_IE, len(COUNTERS)), np.int64)
     ref_out = process(fr.x, fr.y, fr.values[:, 0], fr.values[:, 1:], state, ref_fb, targets, engine, ref_counts)
-    for groups, stripe_bits in itertools.product(groups_list, (0, 2, GROUP_STRIPE_BITS)):
+    for groups in groups_list:
         fb = framebuffer(seed)
         counts = np.zeros_like(ref_counts)
-        fed = fused(sp, s, cfg, N_SP, state, fb, targets, counts, groups=groups, stripe_bits=stripe_bits)
+        fed = fused(sp, s, cfg, N_SP, state, fb, targets, counts, groups=groups)
         for name in fb.colour:
             assert np.array_equal(fb.colour[name], ref_fb.colour[name]), (groups, name)
         assert np.array_equal(fb.depth, ref_fb.depth) and np.array_equal(fb.stencil, ref_fb.stencil), groups
