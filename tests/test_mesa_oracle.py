@@ -93,7 +93,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 import mesa_oracle as mo
@@ -684,6 +684,8 @@ frustum_vertex = st.tuples(f32(-2.0, 2.0), f32(-2.0, 2.0), f32(0.3, 14.0)).map(
 @settings(max_examples=30)
 @given(tris=st.lists(st.tuples(st.tuples(*[frustum_vertex] * 3), st.tuples(*[st.tuples(unit, unit, unit, unit)] * 3)),
                      min_size=1, max_size=10))
+# a sliver whose float32 area is 0: llvmpipe's planes are infinite there (numba's `/` raised on it)
+@example(tris=[(((0.0, 0.0, -11.0), (1.0, 1.5, -1.0), (0.0, 0.0, -1.0)), ((0.0, 0.0, 0.0, 0.0),) * 3)])
 def test_gl_mesa_config_perspective_correct_colour_is_llvmpipes(tris):
     """Perspective-correct colour (raster.perspective_correct, on in gl-mesa): corner colours times
     1/w set up as planes with 1/w's own, and per fragment a/w times 1 / (1/w), in float32 as llvmpipe;

@@ -1,4 +1,5 @@
-"""float32 arithmetic that numpy and numba do not give exactly: the fused multiply-add, rounded once.
+"""float32 arithmetic that numpy and numba do not give exactly: the fused multiply-add, rounded once,
+and the division by zero (div_f32: IEEE's infinity, where numba's `/` raises).
 
 llvmpipe computes its viewport transform and its per-pixel attribute values with LLVM's fmuladd,
 which this machine's FMA unit evaluates as one rounding of a * b + c. numpy has no fma, and
@@ -37,6 +38,16 @@ def fma_f32(a, b, c):
     if (e != 0.0) & (s == (r64 + o64) / 2.0) & ((e > 0.0) == (o64 > r64)):
         return other
     return r
+
+
+@helper
+def div_f32(a, b):
+    """a / b for float32 scalars as IEEE float32 divides (b = +-0 gives an infinity or NaN, as in
+    llvmpipe's C): numba's `/` raises ZeroDivisionError on a zero divisor under its Python error
+    model, its np.true_divide does not. The quotient is taken in float64 and rounded once to float32,
+    which is the float32 quotient: a float64 quotient carries more than 2 * 24 + 2 bits, so the
+    second rounding cannot move it (the known result for a single +, -, * or /)."""
+    return np.float32(np.true_divide(np.float64(a), np.float64(b)))
 
 
 @kernel

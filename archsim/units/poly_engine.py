@@ -78,6 +78,7 @@ import numpy as np
 from archsim.core.config import RasterConfig
 from archsim.core import jit
 from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code, round_shift_code
+from archsim.core.floats import div_f32
 from archsim.core.stats import WorkRecord, counter
 
 COORD_LIMIT = 1 << 17  # |x|, |y| and every triangle's extent, in subpixel units (see HEADROOM)
@@ -305,7 +306,7 @@ def llvmpipe_planes(F, keep, swap, perspective, tex_perspective, fplanes, k0, k1
         dy01 = y0 - F[t, i1, 1]
         dx20 = F[t, 2, 0] - x0
         dy20 = F[t, 2, 1] - y0
-        ooa = one / (dx01 * dy20 - dy01 * dx20)
+        ooa = div_f32(one, dx01 * dy20 - dy01 * dx20)  # a float32 area of 0 (a sliver): infinities, as llvmpipe's
         dx20o, dy20o = dx20 * ooa, dy20 * ooa
         dx01o, dy01o = dx01 * ooa, dy01 * ooa
         x0c, y0c = x0 - half, y0 - half

@@ -38,7 +38,7 @@ from archsim.core import jit
 from archsim.core.jit import borrow, helper, prange
 from archsim.core.fixedpoint import (ROUNDING_CODE, Rounding, round_div_fast, round_shift_biased, round_shift_code,
                                      shift_bias)
-from archsim.core.floats import fma_f32
+from archsim.core.floats import div_f32, fma_f32
 from archsim.units.poly_engine import (FATTR_S, FATTR_W, FPLANE_A0, FPLANE_DADX, FPLANE_DADY, PLANE_MAX, PLANE_MIN,
                                       PLANE_SLOPE, TEX_D_BITS, TEX_N_BITS, Setup, check_matches)
 
@@ -188,7 +188,7 @@ def llvmpipe_w(fplanes, t, fx, fy, perspective):
     """The factor that turns an interpolated a/w into a: 1 / (interpolated 1/w), a float32 division
     (lp_build_rcp), when perspective-correct; else 1."""
     if perspective:
-        return np.float32(1) / llvmpipe_value(fplanes, t, FATTR_W, fx, fy)
+        return div_f32(np.float32(1), llvmpipe_value(fplanes, t, FATTR_W, fx, fy))
     return np.float32(1)
 
 
@@ -222,7 +222,7 @@ def llvmpipe_texcoords(fplanes, t, fx, fy, perspective):
     w = llvmpipe_w(fplanes, t, fx, fy, perspective)  # 1 when linear: a product by 1 is exact (no branch)
     s = llvmpipe_value(fplanes, t, FATTR_S, fx, fy) * w
     tt = llvmpipe_value(fplanes, t, FATTR_S + 1, fx, fy) * w
-    rq = np.float32(1) / (llvmpipe_value(fplanes, t, FATTR_S + 2, fx, fy) * w)
+    rq = div_f32(np.float32(1), llvmpipe_value(fplanes, t, FATTR_S + 2, fx, fy) * w)
     return s * rq, tt * rq
 
 
