@@ -136,7 +136,8 @@ def round_scaled_div_code(num, den, shift, code):
     return floor + (round_div_code(4 * s + cls, 4, code) - s)
 
 
-SCALED_F64_QUOTIENT = 2**40  # round_scaled_div_f64 takes quotients below this in magnitude
+SCALED_F64_QUOTIENT_BITS = 40
+SCALED_F64_QUOTIENT = 2**SCALED_F64_QUOTIENT_BITS  # round_scaled_div_f64 takes quotients below this in magnitude
 
 
 @helper
@@ -186,7 +187,7 @@ def round_scaled_div_fast(num, den, shift, code):
     round_scaled_div_f64 where its bound holds, |num 2**shift / den| < 2**40 (tested exactly as
     |num| >> (40 - shift) < den, no product), and by round_scaled_div_code's two int64 divisions only
     where it does not (a pixel far outside its triangle)."""
-    if (abs(num) >> (40 - shift)) < den:
+    if (abs(num) >> (SCALED_F64_QUOTIENT_BITS - shift)) < den:
         return round_scaled_div_f64(num, den, shift, code)
     return round_scaled_div_code(num, den, shift, code)
 

@@ -8,10 +8,10 @@ import pytest
 from hypothesis import given, strategies as st
 
 from archsim.core.errors import FixedPointError
-from archsim.core.fixedpoint import (Fixed, FixedFormat, Overflow, Rounding, floor_divmod_f64, round_div,
-                                     round_div_fast, round_fraction, round_scaled_div_fast,
-                                     SCALED_F64_QUOTIENT, round_scaled_div, round_scaled_div_f64, round_scaled_float,
-                                     round_shift_biased, shift_bias)
+from archsim.core.fixedpoint import (DIV_F64_QUOTIENT_BITS, SCALED_F64_QUOTIENT, SCALED_F64_QUOTIENT_BITS, Fixed,
+                                     FixedFormat, Overflow, Rounding, floor_divmod_f64, round_div, round_div_fast,
+                                     round_fraction, round_scaled_div, round_scaled_div_f64, round_scaled_div_fast,
+                                     round_scaled_float, round_shift_biased, shift_bias)
 from archsim.core.jit import kernel
 
 
@@ -173,7 +173,8 @@ def _f64_divisions(nums, dens, out):
         out[i, 1] = r
 
 
-QUOTIENT_F64 = 2**50  # floor_divmod_f64's bounds: |num| < 2**62, 0 < den < 2**53, |num / den| < 2**50
+# floor_divmod_f64's bounds: |num| < 2**62, 0 < den < 2**53, |num / den| < 2**50
+QUOTIENT_F64 = 2**DIV_F64_QUOTIENT_BITS
 DEN_F64 = 2**53 - 1
 
 
@@ -341,8 +342,8 @@ def _across(q_bits, den, shift, off):
 
 
 fast_triples = st.one_of(
-    st.builds(_across, st.sampled_from([40, 50 - 16, 50]), st.integers(1, 2**35 - 1), st.integers(0, 16),
-              st.integers(-5, 5)),
+    st.builds(_across, st.sampled_from([SCALED_F64_QUOTIENT_BITS, DIV_F64_QUOTIENT_BITS - 16, DIV_F64_QUOTIENT_BITS]),
+              st.integers(1, 2**35 - 1), st.integers(0, 16), st.integers(-5, 5)),
     triple_near, triple_tie, triple_any,
     st.builds(_near, st.integers(-(2**46), 2**46), st.integers(1, 2**20), st.integers(0, 16), st.integers(-3, 3)),
     # large quotients, beyond both float estimates' reach
@@ -378,7 +379,7 @@ def test_the_fast_divisions_are_the_exact_roundings_on_both_sides_of_their_bound
 def test_the_fast_divisions_are_exact_at_their_bounds():
     """Just inside each bound the float estimate is taken, at the bound the int64 division: the
     numerators den 2**50 (and den 2**(40 - shift)) and one less, either sign, in plain Python."""
-    from archsim.core.fixedpoint import DIV_F64_QUOTIENT_BITS, ROUNDING_CODE
+    from archsim.core.fixedpoint import ROUNDING_CODE
 
     code = ROUNDING_CODE[Rounding.NEAREST_EVEN]
     for den in (1, 3, 2**35 - 1):
@@ -386,7 +387,8 @@ def test_the_fast_divisions_are_exact_at_their_bounds():
             if abs(num) < 2**62:
                 assert round_div_fast(num, den, code) == reference_round(Fraction(num, den), Rounding.NEAREST_EVEN)
         for shift in (0, 7, 16):
-            for num in (den << (40 - shift), (den << (40 - shift)) - 1, -(den << (40 - shift)) + 1):
+            bound = den << (SCALED_F64_QUOTIENT_BITS - shift)
+            for num in (bound, bound - 1, -bound + 1):
                 if abs(num) < 2**62:
                     want = reference_round(Fraction(num * 2**shift, den), Rounding.NEAREST_EVEN)
                     assert round_scaled_div_fast(num, den, shift, code) == want
