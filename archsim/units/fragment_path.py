@@ -99,7 +99,8 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
 
     The fixed-point parameters are FRAGMENT_PARAMS, z, r, g, b, a, each iterated in a variable of its
     own (start + k slope as a running sum, the same integers): held in an array, every fragment's five
-    values went through memory, which took a third of the time."""
+    values went through memory, and the kernel took about twice as long (59 against 30 ns a fragment
+    on Figure 11's largest draw call)."""
     state = fixed_tuple(codes, STATE_CODES)
     depth, stencil, colour0, colour1 = borrow(depth), borrow(stencil), borrow(colour0), borrow(colour1)
     triangles, planes, fplanes = borrow(triangles), borrow(planes), borrow(fplanes)
