@@ -334,8 +334,8 @@ class Decoder:
         self.stack()[-1] = m
 
     def mult(self, m: np.ndarray) -> None:
-        with np.errstate(over="ignore", invalid="ignore"):  # a non-finite matrix is reported when it is used
-            self.stack()[-1] = ge.mat_mul(self.stack()[-1], m)
+        # (a kernel: an overflow gives a non-finite matrix, which is reported when it is used)
+        self.stack()[-1] = ge.mat_mul(self.stack()[-1], m)
 
     def set_fragment(self, **changes) -> None:
         self.state.fragment = replace(self.state.fragment, **changes)

@@ -19,8 +19,10 @@ is numpy or a numba kernel inside the units.
 
 from __future__ import annotations
 
+import gc
 import queue
 import threading
+from dataclasses import replace
 from typing import Callable
 
 import numpy as np
@@ -101,6 +103,11 @@ class _TimingThread:
                     self.error = e
 
 
+# the commands Machine._problem checks before a run
+PRECHECKED = frozenset(("viewport", "tex_image_2d", "enable", "accum_convolve", "accum", "clear_accum", "clear",
+                        "draw_buffer", "read_buffer"))
+
+
 def uses_accumulation(cmd: Command) -> bool:
     return cmd.name in ("accum", "clear_accum", "accum_convolve") or (cmd.name == "clear" and "accum" in cmd["buffers"])
 
@@ -142,9 +149,10 @@ class Machine:
                 "bytes_per_pixel": samples.bytes_per_pixel, "bytes": samples.bytes_per_pixel * width * height}
         self.timing = PipelineTiming(config) if timing else NoTiming()
         self._actions: dict[str, Callable[[Command], Record]] = {name: getattr(self, m) for name, m in ACTIONS.items()}
-        # draw calls waiting to run as one batch (_flush): each with its batch, its snapshot and the
-        # modelview commands (held) between it and the call before
-        self._pending: list[tuple[Command, VertexBatch, DrawSnapshot, list[Command]]] = []
+        # draw calls waiting to run as one batch (_flush): each with its batch, its modelview and the
+        # modelview commands (held) between it and the call before; the first call's snapshot
+        self._pending: list[tuple[Command, VertexBatch, np.ndarray, list[Command]]] = []
+        self._pending_snap: DrawSnapshot | None = None
         self._pending_version, self._pending_sent = -1, 0
         self._held: list[Command] = []
         self._timer: _TimingThread | None = None  # the timing model's thread while run() runs
@@ -153,44 +161,49 @@ class Machine:
         """Refuse, before anything runs, what this machine cannot execute."""
         default = viewport_problem(self.config, 0, 0, *self.trace.window)  # the window's, until a viewport command
         for cmd in self.trace.commands:
-            where = self._where(cmd)
-            if cmd.name == "viewport":
+            name = cmd.name
+            if name == "viewport":
                 default = None
-                problem = viewport_problem(self.config, cmd["x"], cmd["y"], cmd["width"], cmd["height"])
+            elif default and (name in DRAW_COMMANDS or name == "raster_pos"):
+                raise TraceError(f"{self._where(cmd)}: the window's default viewport: {default}")
+            if name in PRECHECKED:  # (a name test first: the checks are a trace's length of work)
+                problem = self._problem(cmd)
                 if problem:
-                    raise TraceError(f"{where}: {problem}")
-            if default and (cmd.name in DRAW_COMMANDS or cmd.name == "raster_pos"):
-                raise TraceError(f"{where}: the window's default viewport: {default}")
-            if cmd.name == "tex_image_2d":
-                h, w = cmd["image"].shape[:2]
-                if max(w, h) > self.config.texture.max_size:
-                    raise TraceError(f"{where}: a {w}x{h} texture image is larger than this config's texture memory "
-                                     f"takes (texture.max_size = {self.config.texture.max_size})")
-            if cmd.name == "enable" and cmd["cap"] == "texture_2d":
-                sampling, raster = self.config.texture.sampling, self.config.raster
-                if (sampling == "llvmpipe") != (raster.interpolation == "llvmpipe"):
-                    raise TraceError(f"{where}: texturing with texture.sampling = {sampling!r} needs "
-                                     f"raster.interpolation = {'llvmpipe' if sampling == 'llvmpipe' else 'fixed'!r} "
-                                     f"(llvmpipe's sampling takes llvmpipe's float coordinates, the fixed-point one the "
-                                     f"fixed-point iterator's), got {raster.interpolation!r}")
-                if raster.samples > 1:
-                    raise TraceError(f"{where}: texturing with a multisample framebuffer (raster.samples = "
-                                     f"{raster.samples}) is not modelled in this version")
-            if cmd.name == "accum_convolve" and self.config.raster.samples > 1:
-                raise TraceError(f"{where}: accum_convolve reads its pixels' neighbours, which this version does not "
-                                 f"resolve from a multisample framebuffer (raster.samples = {self.config.raster.samples})")
-            if uses_accumulation(cmd) and self.config.accum.implementation == "none":
-                raise TraceError(f"{where}: the config has no accumulation buffer "
-                                 f"(accum.implementation = \"none\")")
-            if (cmd.name in ("draw_buffer", "read_buffer") and cmd["buffer"] != "front"
-                    and not self.config.framebuffer.double_buffered):
-                raise TraceError(f"{where}: {cmd['buffer']}: the config's framebuffer is single-buffered "
-                                 f"(framebuffer.double_buffered = false)")
-            if cmd.name == "enable" and cmd["cap"].startswith("light") and cmd["cap"] != "lighting":
-                index = int(cmd["cap"][5:])
-                if index >= self.config.geometry.max_lights:
-                    raise TraceError(f"{where}: {cmd['cap']}: the config's geometry engine evaluates "
-                                     f"{self.config.geometry.max_lights} lights (geometry.max_lights)")
+                    raise TraceError(f"{self._where(cmd)}: {problem}")
+
+    def _problem(self, cmd: Command) -> str | None:
+        """Why this machine cannot execute the command (one of PRECHECKED), or None."""
+        if cmd.name == "viewport":
+            return viewport_problem(self.config, cmd["x"], cmd["y"], cmd["width"], cmd["height"])
+        if cmd.name == "tex_image_2d":
+            h, w = cmd["image"].shape[:2]
+            if max(w, h) > self.config.texture.max_size:
+                return (f"a {w}x{h} texture image is larger than this config's texture memory "
+                        f"takes (texture.max_size = {self.config.texture.max_size})")
+        if cmd.name == "enable" and cmd["cap"] == "texture_2d":
+            sampling, raster = self.config.texture.sampling, self.config.raster
+            if (sampling == "llvmpipe") != (raster.interpolation == "llvmpipe"):
+                return (f"texturing with texture.sampling = {sampling!r} needs "
+                        f"raster.interpolation = {'llvmpipe' if sampling == 'llvmpipe' else 'fixed'!r} "
+                        f"(llvmpipe's sampling takes llvmpipe's float coordinates, the fixed-point one the "
+                        f"fixed-point iterator's), got {raster.interpolation!r}")
+            if raster.samples > 1:
+                return (f"texturing with a multisample framebuffer (raster.samples = "
+                        f"{raster.samples}) is not modelled in this version")
+        if cmd.name == "accum_convolve" and self.config.raster.samples > 1:
+            return (f"accum_convolve reads its pixels' neighbours, which this version does not "
+                    f"resolve from a multisample framebuffer (raster.samples = {self.config.raster.samples})")
+        if uses_accumulation(cmd) and self.config.accum.implementation == "none":
+            return "the config has no accumulation buffer (accum.implementation = \"none\")"
+        if (cmd.name in ("draw_buffer", "read_buffer") and cmd["buffer"] != "front"
+                and not self.config.framebuffer.double_buffered):
+            return f"{cmd['buffer']}: the config's framebuffer is single-buffered (framebuffer.double_buffered = false)"
+        if cmd.name == "enable" and cmd["cap"].startswith("light") and cmd["cap"] != "lighting":
+            index = int(cmd["cap"][5:])
+            if index >= self.config.geometry.max_lights:
+                return (f"{cmd['cap']}: the config's geometry engine evaluates "
+                        f"{self.config.geometry.max_lights} lights (geometry.max_lights)")
+        return None
 
     def _where(self, cmd: Command) -> str:
         return f"{self.trace.path}:{cmd.line}: {cmd.name}"
@@ -203,6 +216,11 @@ class Machine:
         # a state command's whole budget.
         caller = np.geterr()
         timer = self._timer = _TimingThread(self.timing, self._where) if isinstance(self.timing, PipelineTiming) else None
+        # The trace's commands and everything else made before the run live through it: out of the
+        # garbage collector's scans while it runs (gc.freeze). Otherwise each collection of the oldest
+        # generation walks them all, and the draw calls held for a batch bring one on every few
+        # thousand: a fifth of a run of many small draw calls went there (measured on 2,000 a pass).
+        gc.freeze()
         try:
             with np.errstate(**RAISE):
                 for cmd in self.trace.commands:
@@ -221,6 +239,7 @@ class Machine:
             raise
         finally:
             self._timer = None
+            gc.unfreeze()
         if timer is not None and timer.stop() is not None:
             raise timer.error
         self.chain.update_engine_work()
@@ -239,16 +258,22 @@ class Machine:
         _pending while the ones after them share their state but for the modelview (decoder.version),
         and the commands between them that change only that, the current colour or normal wait with
         them (_flush)."""
-        if (cmd.name in MERGED and not self.decoder.inside) or (cmd.name == "end" and self.decoder.inside):
-            make = self.decoder.end_primitive if cmd.name == "end" else lambda: self.decoder.array_batch(cmd)
-            batch, snap = self._guarded(cmd, lambda: (make(), self.decoder.snapshot()))
-            if self._pending and (self.decoder.version != self._pending_version
-                                  or self._pending_sent + batch.sent > MERGE_VERTICES):
+        decoder, name = self.decoder, cmd.name
+        inside = decoder.inside
+        if (name in MERGED and not inside) or (name == "end" and inside):
+            # (a draw call's whole budget is a few microseconds: _guarded's work written out, no closures)
+            try:
+                batch = decoder.end_primitive() if inside else decoder.array_batch(cmd)
+            except (ValueError, FloatingPointError) as e:
+                raise self._refused(cmd, e) from None
+            sent = batch.sent
+            if self._pending and (decoder.version != self._pending_version
+                                  or self._pending_sent + sent > MERGE_VERTICES):
                 self._flush()
-            if not self._pending:
-                self._pending_version = self.decoder.version
-            self._pending.append((cmd, batch, snap, self._held))
-            self._held, self._pending_sent = [], self._pending_sent + batch.sent
+            if not self._pending:  # the batch's state (the calls after differ only in their modelviews)
+                self._pending_snap, self._pending_version = self._guarded(cmd, decoder.snapshot), decoder.version
+            self._pending.append((cmd, batch, decoder.state.stacks["modelview"][-1], self._held))
+            self._held, self._pending_sent = [], self._pending_sent + sent
             return
         if self._pending and cmd.name in SETTERS:
             version = self.decoder.version
@@ -291,15 +316,16 @@ class Machine:
             return
         pending, held = self._pending, self._held
         self._pending, self._pending_sent, self._held = [], 0, []
-        try:  # the first call's snapshot: the others differ from it only in their modelviews
-            items = self.chain.draw_many([p[1] for p in pending], [p[2].geometry.modelview for p in pending],
-                                         pending[0][2])
+        snap = self._pending_snap  # the first call's: the others differ from it only in their modelviews
+        try:
+            items = self.chain.draw_many([p[1] for p in pending], [p[2] for p in pending], snap)
         except (ValueError, FloatingPointError):
             # call by call, each after its held commands, until the call that raises (in _guarded)
-            for cmd, batch, snap, before in pending:
+            for cmd, batch, modelview, before in pending:
                 for c in before:
                     self._time(c, StateChange(), NO_TRAFFIC)
-                self._time(cmd, self._guarded(cmd, lambda: self.chain.draw(batch, snap)), self.traffic.take())
+                own = replace(snap, geometry=replace(snap.geometry, modelview=modelview))
+                self._time(cmd, self._guarded(cmd, lambda: self.chain.draw(batch, own)), self.traffic.take())
         else:
             if len(pending) > 1:
                 items = DrawBatch(items, [p[1].sent for p in pending], [p[0].line for p in pending],
@@ -321,11 +347,16 @@ class Machine:
         """fn(), its errors made the command's: a TraceError with its file and line."""
         try:
             return fn()
-        except ValueError as e:  # a unit or the GL refused its input (e.g. a degenerate frustum)
-            raise TraceError(f"{self._where(cmd)}: {e}") from None
-        except FloatingPointError as e:  # the float32 arithmetic overflowed on the command's values
-            raise TraceError(f"{self._where(cmd)}: the command's values overflow the geometry engine's float32 "
-                             f"arithmetic ({e}); use smaller coordinates, normals, axes or positions") from None
+        except (ValueError, FloatingPointError) as e:
+            raise self._refused(cmd, e) from None
+
+    def _refused(self, cmd: Command, e: Exception) -> TraceError:
+        """A unit's or the GL's refusal of the command's input (e.g. a degenerate frustum: ValueError), or
+        an overflow of the float32 arithmetic on its values (FloatingPointError), as the command's error."""
+        if isinstance(e, FloatingPointError):
+            return TraceError(f"{self._where(cmd)}: the command's values overflow the geometry engine's float32 "
+                              f"arithmetic ({e}); use smaller coordinates, normals, axes or positions")
+        return TraceError(f"{self._where(cmd)}: {e}")
 
     # --- draw calls
     def _end(self, cmd):

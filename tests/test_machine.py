@@ -1,5 +1,7 @@
 """The raster pipeline end to end: traces that draw geometry, through every unit into the framebuffer."""
 
+import gc
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -414,3 +416,28 @@ def test_an_error_in_a_batch_names_its_own_draw_call(tmp_path):
 
     with pytest.raises(TraceError, match=r"t.jsonl:6: draw_arrays: vertex 0 transforms to non-finite"):
         render(tmp_path, build, window=(8, 8))
+
+
+def test_a_run_leaves_the_garbage_collector_as_it_found_it(tmp_path):
+    """Machine.run keeps what was made before it out of the collector's scans while it runs (gc.freeze),
+    and gives those objects back to it afterwards, whether the run ends well or in an error."""
+    tri = np.array([[-1, -1, 0], [1, -1, 0], [-1, 1, 0]], float)
+    path = tmp_path / "ok.jsonl"
+    with TraceWriter(path, (8, 8)) as w:
+        w.cmd("viewport", 0, 0, 8, 8)
+        w.cmd("draw_arrays", "triangles", {"vertex": tri})
+        w.cmd("swap")
+    assert gc.get_freeze_count() == 0
+    during = []
+    Machine(CONFIG, read_trace(path)).run(lambda i, rgba: during.append(gc.get_freeze_count()))
+    assert during[0] > 0  # the trace's commands among them
+    assert gc.get_freeze_count() == 0 and gc.isenabled()
+
+    def bad(w):
+        w.cmd("scale", 1e25, 1e25, 1.0)
+        w.cmd("scale", 1e25, 1e25, 1.0)
+        w.cmd("draw_arrays", "triangles", {"vertex": tri})
+
+    with pytest.raises(TraceError):
+        render(tmp_path, bad, window=(8, 8))
+    assert gc.get_freeze_count() == 0

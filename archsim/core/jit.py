@@ -443,14 +443,18 @@ class Kernel:
         return self._jit_parallel
 
     def __call__(self, *args):
+        if not self.parallel and _enabled and self._jit is not None:  # (a per-draw-call path: one frame)
+            return self._jit(*args)
         parallel = self.parallel and _work_count(args[self._work_index]) >= self.min_work
         return self.run(parallel, *args)
 
     def run(self, parallel: bool, *args):
         """Call the kernel's parallel build if `parallel`, else its serial build (or the plain Python
-        function, with the kernels disabled)."""
+        function, with the kernels disabled: with a compiled kernel's IEEE arithmetic, so that a float
+        overflow or invalid operation gives an infinity or a NaN there too, whatever numpy's error mode)."""
         if not _enabled:
-            return self.py(*args)
+            with np.errstate(over="ignore", invalid="ignore"):
+                return self.py(*args)
         if parallel and self.parallel:
             return self.jit_parallel(*args)
         return self.jit(*args)

@@ -5,6 +5,7 @@ says so once on stderr; a borrowed argument is the caller's array, its owner unt
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -85,6 +86,30 @@ def test_a_borrowed_argument_is_the_array_itself_and_keeps_its_owner(values, lim
     np.testing.assert_array_equal(got, want)
     got += 1  # still the caller's own array
     np.testing.assert_array_equal(got, want + 1)
+
+
+def _squares(values, out):
+    for i in range(values.shape[0]):
+        out[i] = values[i] * values[i]
+
+
+_squares_kernel = Kernel(_squares)
+
+
+def test_a_plain_python_kernel_overflows_to_infinity_as_a_compiled_one_does():
+    # numpy's error mode raises (a run's, Machine.run); a compiled kernel's float32 arithmetic is IEEE's, and
+    # the plain-Python run of it must give the same infinities and NaNs, not a FloatingPointError
+    values = np.array([3e38, np.inf, 2.0], np.float32)
+    runs = []
+    for plain in (True, False):
+        out = np.zeros(3, np.float32)
+        with np.errstate(over="raise", invalid="raise"), (jit.disabled() if plain else contextlib.nullcontext()):
+            _squares_kernel(values, out)
+            with pytest.raises(FloatingPointError):  # the caller's error mode is back after the call
+                np.float32(3e38) * np.float32(3e38)
+        runs.append(out)
+    np.testing.assert_array_equal(runs[0], [np.inf, np.inf, 4.0])
+    np.testing.assert_array_equal(runs[0], runs[1])
 
 
 def _label_builds(kernel: Kernel) -> Kernel:

@@ -178,15 +178,34 @@ def merge(batches: list[VertexBatch], modelviews: list[np.ndarray]) -> VertexBat
     (what a program of many small draw calls pays). Each call's arrays follow the one before; its
     indices (or, for draw_arrays, its vertices in order) are moved past them, and its primitive is
     assembled on its own (_assemble)."""
-    ends = np.cumsum([len(b.position) for b in batches])
-    indices = [np.arange(len(b.position), dtype=np.int64) if b.indices is None else b.indices.astype(np.int64)
-               for b in batches]
-    return VertexBatch(batches[0].primitive, *(np.concatenate([getattr(b, a) for b in batches])
-                                               for a in ("position", "colour", "normal")),
-                       np.concatenate([ix + (end - len(b.position)) for ix, b, end in zip(indices, batches, ends)]),
-                       None if batches[0].texcoord is None else np.concatenate([b.texcoord for b in batches]),
-                       tuple((b.primitive, b.sent, len(b.position), m, b.indices is not None)
-                             for b, m in zip(batches, modelviews)))
+    pos, col, nrm, idx, parts, rows, sent = [], [], [], [], [], [], []
+    for b, m in zip(batches, modelviews):  # (one pass over the calls: a draw call's budget is microseconds)
+        n, ix = len(b.position), b.indices
+        pos.append(b.position)
+        col.append(b.colour)
+        nrm.append(b.normal)
+        idx.append(_counting(n) if ix is None else ix)
+        rows.append(n)
+        sent.append(len(idx[-1]))
+        parts.append((b.primitive, sent[-1], n, m, ix is not None))
+    rows, sent = np.array(rows, np.int64), np.array(sent, np.int64)
+    # each call's indices moved past the rows of the calls before
+    indices = np.concatenate(idx, dtype=np.int64) + np.repeat(np.cumsum(rows) - rows, sent)
+    tex = None if batches[0].texcoord is None else np.concatenate([b.texcoord for b in batches])
+    return VertexBatch(batches[0].primitive, np.concatenate(pos), np.concatenate(col), np.concatenate(nrm), indices,
+                       tex, tuple(parts))
+
+
+_COUNTING = np.arange(0, dtype=np.int64)
+
+
+def _counting(n: int) -> np.ndarray:
+    """0, 1, ..., n - 1 (int64, read-only): a draw_arrays call's vertices in order, as indices."""
+    global _COUNTING
+    if len(_COUNTING) < n:
+        _COUNTING = np.arange(max(n, 2 * len(_COUNTING)), dtype=np.int64)
+        _COUNTING.setflags(write=False)
+    return _COUNTING[:n]
 
 
 def _runs(batch: VertexBatch, used: np.ndarray, modelview: np.ndarray) -> list[list]:

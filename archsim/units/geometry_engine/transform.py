@@ -20,27 +20,35 @@ _TWO = F32(2.0)
 
 
 def _as_matrix(m, name: str = "matrix") -> np.ndarray:
-    m = np.asarray(m, dtype=F32)
+    m = np.ascontiguousarray(m, dtype=F32)  # (C order: as the kernels take it)
     if m.shape != (4, 4):
         raise ValueError(f"{name}: expected a 4x4 matrix, got shape {m.shape}")
     return m
 
 
+_IDENTITY = np.eye(4, dtype=F32)
+
+
 def identity() -> np.ndarray:
-    return np.eye(4, dtype=F32)
+    return _IDENTITY.copy()  # (a copy of one made once: np.eye costs several times more)
 
 
 def mat_mul(a, b) -> np.ndarray:
-    """a b in float32: C[i, j] = ((a[i,0]*b[0,j] + a[i,1]*b[1,j]) + a[i,2]*b[2,j]) + a[i,3]*b[3,j]."""
+    """a b in float32: C[i, j] = ((a[i,0]*b[0,j] + a[i,1]*b[1,j]) + a[i,2]*b[2,j]) + a[i,3]*b[3,j].
+
+    The kernel that transforms vertices, with b's columns for the vertices: its out[j, i] is row i of a
+    times column j of b in that order, so C is its transpose (one compiled call: the 28 numpy
+    operations on 4x4 arrays it replaces took 35-40 us, a matrix command's whole budget many times)."""
     a, b = _as_matrix(a, "mat_mul"), _as_matrix(b, "mat_mul")
-    # a[:, k:k+1] * b[k:k+1, :] is the (4, 4) outer product of column k of a and row k of b.
-    return ((a[:, 0:1] * b[0:1, :] + a[:, 1:2] * b[1:2, :]) + a[:, 2:3] * b[2:3, :]) + a[:, 3:4] * b[3:4, :]
+    out = np.empty((4, 4), F32)
+    _rows_times(a, np.ascontiguousarray(b.T), out)
+    return out.T
 
 
 def translate_matrix(x: float, y: float, z: float) -> np.ndarray:
     """glTranslatef."""
     m = identity()
-    m[0, 3], m[1, 3], m[2, 3] = F32(x), F32(y), F32(z)
+    m[0, 3], m[1, 3], m[2, 3] = x, y, z  # each rounded to the nearest float32, as F32() does
     return m
 
 
