@@ -175,7 +175,10 @@ class _Filled:
     def __call__(self, given: np.ndarray | None, width: int, fill, n: int = 0) -> np.ndarray:
         if given is not None and given.flags.writeable:
             return _filled(given, width, fill, n)
-        key = (width, tuple(fill), n) if given is None else (width, tuple(fill[given.shape[1]:]), id(given))
+        # (the whole fill in the key even where the given array's columns cover part of it: a key is
+        # made per draw call, and slicing costs more than the few cache entries it would share)
+        fill = fill if type(fill) is tuple else tuple(fill)
+        key = (width, fill, n) if given is None else (width, fill, id(given), "array")  # (never alike)
         hit = self._kept.get(key)
         if hit is not None:
             return hit[1]

@@ -339,9 +339,12 @@ class Machine:
         if self.decoder.inside and cmd.name not in BETWEEN_BEGIN_END:
             raise TraceError(f"{self._where(cmd)}: not allowed between begin and end "
                              f"(only {', '.join(BETWEEN_BEGIN_END[:-1])} and end are)")
-        if cmd.name in SETTERS:  # (floating-point errors raise here: see run)
-            return self._guarded(cmd, lambda: StateChange() if self.decoder.set(cmd) else None)
-        return self._guarded(cmd, lambda: self._actions[cmd.name](cmd))
+        try:  # (_guarded written out: most commands are a few microseconds' work)
+            if cmd.name in SETTERS:  # (floating-point errors raise here: see run)
+                return StateChange() if self.decoder.set(cmd) else None
+            return self._actions[cmd.name](cmd)
+        except (ValueError, FloatingPointError) as e:
+            raise self._refused(cmd, e) from None
 
     def _guarded(self, cmd: Command, fn):
         """fn(), its errors made the command's: a TraceError with its file and line."""

@@ -144,7 +144,7 @@ class GeometryState:
     texcoords: TexCoords | None = None  # texturing on: how each vertex's texture coordinates are made; else none are
 
 
-@dataclass
+@dataclass(slots=True)  # (made per draw call: slots make it cheaper to make and read)
 class VertexBatch:
     """One draw call's vertices as the host sends them: float64 arrays (the trace's numbers), and
     the indices of draw_elements (every index is a vertex sent) or None (the arrays in order)."""
