@@ -95,11 +95,11 @@ two levels when the level weight is nonzero), zero weights included.
 The calls: sample_fixed / sample_fixed_counts (with the per-fragment fetch counts), lod_fixed,
 environment_fixed; sample_llvmpipe / sample_llvmpipe_full (with the float32 texels and the fetch counts),
 lod_llvmpipe, environment_llvmpipe. A fragment kernel may call the per-fragment helpers itself
-(fixed_levels, fixed_level_sum, lp_levels, aos_level, soa_level, env_fixed_one, env_f32_one).
+(fixed_levels, fixed_level_taps, fixed_tap_sum, lp_levels, aos_level, soa_level, env_fixed_one, env_f32_one).
 
 Layout. A Texture holds its levels as uint8 (h, w, 4) RGBA arrays (expand gives RGBA from the base
 formats), row 0 first (t = 0), as glTexImage2D takes them. The per-fragment work runs in numba kernels
-over int64/float32 arrays (one texel fetch and wrap core, texel_at, shared by every path); the Python
+over int64/float32 arrays (one texel wrap and address core, texel_row, shared by every path); the Python
 functions check parameters once per call and raise ValueError with what is wrong.
 """
 
@@ -375,15 +375,30 @@ def wrap_index(i, size, wrap):
 
 
 @helper
-def texel_at(texels, offs, widths, heights, level, i, j, wrap_s, wrap_t, border, c):
-    """Component c of texel (i, j) of `level` after wrapping, or of the border colour; the second value
-    is 1 when it was the border colour."""
+def texel_row(offs, widths, heights, level, i, j, wrap_s, wrap_t):
+    """The row of texels that holds texel (i, j) of `level` after wrapping, or -1 for the border colour."""
     w = widths[level]
     ii = wrap_index(i, w, wrap_s)
     jj = wrap_index(j, heights[level], wrap_t)
     if ii < 0 or jj < 0:
-        return border[c], 1
-    return texels[offs[level] + jj * w + ii, c], 0
+        return -1
+    return offs[level] + jj * w + ii
+
+
+@helper
+def texel_value(texels, border, row, c):
+    """Component c of the texel in `row` (texel_row), or of the border colour for -1."""
+    if row < 0:
+        return border[c]
+    return texels[row, c]
+
+
+@helper
+def texel_at(texels, offs, widths, heights, level, i, j, wrap_s, wrap_t, border, c):
+    """Component c of texel (i, j) of `level` after wrapping, or of the border colour; the second value
+    is 1 when it was the border colour."""
+    row = texel_row(offs, widths, heights, level, i, j, wrap_s, wrap_t)
+    return texel_value(texels, border, row, c), 1 if row < 0 else 0
 
 
 # --------------------------------------------------------------------------------------- fixed point
@@ -422,21 +437,31 @@ def fixed_axis(u, level, F, W, linear, wcode):
 
 
 @helper
-def fixed_level_sum(texels, offs, widths, heights, level, u, v, F, W, linear, wcode, wrap_s, wrap_t, border, c):
-    """The exact weighted sum of one level's texels for component c, in units of 2**-(2W) (nearest: the
-    texel times 2**(2W)); the second value counts border texels. Headroom: 255 * 2**(2W) < 2**33."""
+def fixed_level_taps(offs, widths, heights, level, u, v, F, W, linear, wcode, wrap_s, wrap_t):
+    """Where one level's filter reads for the level-0 coordinates (u, v) (F fraction bits): the rows of
+    its four taps t00, t10, t01, t11 (texel_row: -1 for the border colour), the weights a, b of the
+    second column and row in W bits, and how many taps are the border colour. Nearest (linear 0):
+    the one texel four times over, a = b = 0, so that fixed_tap_sum gives it times 2**(2W)."""
     i0, i1, a = fixed_axis(u, level, F, W, linear, wcode)
     j0, j1, b = fixed_axis(v, level, F, W, linear, wcode)
-    one = 1 << W
+    r00 = texel_row(offs, widths, heights, level, i0, j0, wrap_s, wrap_t)
     if not linear:
-        t, nb = texel_at(texels, offs, widths, heights, level, i0, j0, wrap_s, wrap_t, border, c)
-        return t * one * one, nb
-    t00, b00 = texel_at(texels, offs, widths, heights, level, i0, j0, wrap_s, wrap_t, border, c)
-    t10, b10 = texel_at(texels, offs, widths, heights, level, i1, j0, wrap_s, wrap_t, border, c)
-    t01, b01 = texel_at(texels, offs, widths, heights, level, i0, j1, wrap_s, wrap_t, border, c)
-    t11, b11 = texel_at(texels, offs, widths, heights, level, i1, j1, wrap_s, wrap_t, border, c)
-    s = (t00 * (one - a) + t10 * a) * (one - b) + (t01 * (one - a) + t11 * a) * b
-    return s, b00 + b10 + b01 + b11
+        return r00, r00, r00, r00, a, b, 1 if r00 < 0 else 0
+    r10 = texel_row(offs, widths, heights, level, i1, j0, wrap_s, wrap_t)
+    r01 = texel_row(offs, widths, heights, level, i0, j1, wrap_s, wrap_t)
+    r11 = texel_row(offs, widths, heights, level, i1, j1, wrap_s, wrap_t)
+    nb = (1 if r00 < 0 else 0) + (1 if r10 < 0 else 0) + (1 if r01 < 0 else 0) + (1 if r11 < 0 else 0)
+    return r00, r10, r01, r11, a, b, nb
+
+
+@helper
+def fixed_tap_sum(texels, border, r00, r10, r01, r11, a, b, W, c):
+    """The exact weighted sum of component c of a level's taps (fixed_level_taps), in units of
+    2**-(2W). Headroom: 255 * 2**(2W) < 2**33."""
+    one = 1 << W
+    t00, t10 = texel_value(texels, border, r00, c), texel_value(texels, border, r10, c)
+    t01, t11 = texel_value(texels, border, r01, c), texel_value(texels, border, r11, c)
+    return (t00 * (one - a) + t10 * a) * (one - b) + (t01 * (one - a) + t11 * a) * b
 
 
 @helper
@@ -465,15 +490,20 @@ def _sample_fixed_kernel(u, v, lod, texels, offs, widths, heights, codes, border
             vk = clamp_coord(vk, 0, vmax)
         two = f != 0
         nb = 0
+        # each level's taps found once for the four components (their wrapping and addresses were a
+        # third of the sampler's time when found per component); one call site per helper, each
+        # inlined once; the weighted sums gather in out, then are rounded
+        for li in range(2 if two else 1):
+            r00, r10, r01, r11, a, b, nbl = fixed_level_taps(offs, widths, heights, d2 if li else d1, uk, vk, F, W,
+                                                             img, wcode, wrap_s, wrap_t)
+            nb += nbl
+            weight = f if li else (1 << LB) - f
+            for c in range(4):
+                # Headroom: 255 * 2**(2W + LB) < 2**8 * 2**(24 + 8) = 2**40 (W <= 12, LB <= 8), for the two levels' sum
+                sl = fixed_tap_sum(texels, border, r00, r10, r01, r11, a, b, W, c) * weight
+                out[k, c] = out[k, c] + sl if li else sl
         for c in range(4):
-            total = 0
-            for li in range(2 if two else 1):  # one call site per helper: each is inlined once
-                sl, bl = fixed_level_sum(texels, offs, widths, heights, d2 if li else d1, uk, vk, F, W, img, wcode,
-                                         wrap_s, wrap_t, border, c)
-                # Headroom: 255 * 2**(2W + LB) < 2**8 * 2**(24 + 8) = 2**40 (W <= 12, LB <= 8)
-                total += sl * (f if li else (1 << LB) - f)
-                nb += bl * (c == 0)
-            out[k, c] = round_shift_code(total, 2 * W + LB, fcode)
+            out[k, c] = round_shift_code(out[k, c], 2 * W + LB, fcode)
         per_level = 4 if img else 1
         fetches[k] = per_level * (2 if two else 1)
         kinds[k] = minified + 2 * img + 4 * two + 8 * nb
