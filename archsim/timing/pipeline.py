@@ -133,10 +133,10 @@ class PipelineTiming:
         t = self.draw(d, heads, groups=start)
         cost = np.diff(np.maximum(before, t.group_drain), prepend=before)
         top = np.argmax(t.group_busy, axis=1)
-        rows = self.ledger.open.draws
         busy = t.group_busy[np.arange(len(start)), top]
-        for line, c, u, b in zip(batch.lines, cost.tolist(), top.tolist(), busy.tolist()):
-            rows.append((line, c, self.unit_names[u], self.ledger.in_cycles(u, b)))
+        names = self.unit_names
+        self.ledger.open.draws.extend(zip(batch.lines, cost.tolist(), [names[u] for u in top.tolist()],
+                                          self.ledger.many_in_cycles(top, busy)))
 
     @_consume.register
     def _(self, record: Clear) -> None:

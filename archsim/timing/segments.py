@@ -92,8 +92,17 @@ class Ledger:
 
     def _all_in_cycles(self, ticks: np.ndarray) -> list:
         """in_cycles of every unit's ticks (U,) at once."""
-        whole, rest = np.divmod(ticks, self.period)
-        return [w if r == 0 else f for w, r, f in zip(whole.tolist(), rest.tolist(), (ticks / self.period).tolist())]
+        return self.many_in_cycles(np.arange(len(self.unit_names)), ticks)
+
+    def many_in_cycles(self, units: np.ndarray, ticks: np.ndarray) -> list:
+        """in_cycles(units[i], ticks[i]) for every i at once. The float quotients are in_cycles' own: ticks
+        below 2**53 are exact in float64, and one division rounds as Python's int / int does (past that,
+        which MAX_TICKS allows, in_cycles itself)."""
+        if len(ticks) and int(np.max(np.abs(ticks))) >= 1 << 53:
+            return [self.in_cycles(u, t) for u, t in zip(np.asarray(units).tolist(), np.asarray(ticks).tolist())]
+        period = self.period[units]
+        whole, rest = np.divmod(ticks, period)
+        return [w if r == 0 else f for w, r, f in zip(whole.tolist(), rest.tolist(), (ticks / period).tolist())]
 
     def _new(self) -> Segment:
         U = len(self.unit_names)
