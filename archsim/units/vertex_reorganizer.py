@@ -212,19 +212,22 @@ def process(batch: WindowBatch, state: ReorganizerState) -> tuple[Triangles, Reo
         tris, src, front_facing, TX, TY = tris[keep], src[keep], front_facing[keep], TX[keep], TY[keep]
     V = np.empty(tris.shape + (5,), np.int64)
     V[:, :, 0] = batch.Z[tris]
-    # flat: the provoking vertex's colour, per primitive triangle; smooth: each corner's own
-    corner = (lambda c: c[src][:, None, :]) if batch.flat else (lambda c: c[tris])  # noqa: E731
+    # flat: the provoking vertex's colour, per primitive triangle; smooth: each corner's own (rows gathered
+    # with np.take: the same arrays as indexing, in a third of the time on these shapes)
+    def corner(c):
+        return np.take(c, src, axis=0)[:, None, :] if batch.flat else np.take(c, tris, axis=0)
+
     V[:, :, 1:] = corner(batch.front)
     if batch.back is not None:
         V[:, :, 1:] = np.where(front_facing[:, None, None], V[:, :, 1:], corner(batch.back))
     F = None
     if batch.position32 is not None:  # the same corners and faces in float32, for llvmpipe's setup
         F = np.empty(tris.shape + (8,), np.float32)
-        F[:, :, :4] = batch.position32[tris]
+        F[:, :, :4] = np.take(batch.position32, tris, axis=0)
         F[:, :, 4:] = corner(batch.front32)
         if batch.back32 is not None:
             F[:, :, 4:] = np.where(front_facing[:, None, None], F[:, :, 4:], corner(batch.back32))
     T = W = None
     if batch.texcoord32 is not None:  # texture coordinates are per vertex, flat shading or not
-        T, W = batch.texcoord32[tris], batch.w32[tris]
+        T, W = np.take(batch.texcoord32, tris, axis=0), batch.w32[tris]
     return Triangles(TX, TY, V, batch.last[src], frac, F, batch.flat, T, W), work

@@ -438,7 +438,8 @@ def process(batch: VertexBatch, state: GeometryState,
         tris, provoking = batch.indices[tris], batch.indices[provoking]
     used, remap = _compact(tris)
     tris, provoking = remap[tris], remap[provoking]
-    pos32, col32, nrm32 = (np.ascontiguousarray(a[used], dtype=np.float32)
+    # (rows gathered with np.take: the same arrays as indexing, in a third of the time)
+    pos32, col32, nrm32 = (np.ascontiguousarray(np.take(a, used, axis=0), dtype=np.float32)
                            for a in (batch.position, batch.colour, batch.normal))
     runs = _runs(batch, used, state.modelview)
     key = EyeMemo.key(pos32, col32, nrm32, state, runs) if memo is not None else None

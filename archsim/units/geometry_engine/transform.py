@@ -42,7 +42,7 @@ def mat_mul(a, b) -> np.ndarray:
     a, b = _as_matrix(a, "mat_mul"), _as_matrix(b, "mat_mul")
     out = np.empty((4, 4), F32)
     _rows_times(a, np.ascontiguousarray(b.T), out)
-    return out.T
+    return np.ascontiguousarray(out.T)  # (C order, as every other matrix)
 
 
 def translate_matrix(x: float, y: float, z: float) -> np.ndarray:
