@@ -398,7 +398,9 @@ def texel_at(texels, offs, widths, heights, level, i, j, wrap_s, wrap_t, border,
     """Component c of texel (i, j) of `level` after wrapping, or of the border colour; the second value
     is 1 when it was the border colour."""
     row = texel_row(offs, widths, heights, level, i, j, wrap_s, wrap_t)
-    return texel_value(texels, border, row, c), 1 if row < 0 else 0
+    if row < 0:  # (two returns, not a conditional in one: numba's SSA pass warns on that once inlined)
+        return border[c], 1
+    return texels[row, c], 0
 
 
 # --------------------------------------------------------------------------------------- fixed point

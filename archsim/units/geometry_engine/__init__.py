@@ -471,14 +471,16 @@ def process(batch: VertexBatch, state: GeometryState,
     if state.flat:
         # The provoking vertex's colour for the whole triangle: after clipping, the pieces of a
         # triangle take the colour of their source triangle's provoking vertex.
-        out.front = colour_to_fixed(front[provoking], state.colour_frac_bits)
-        out.back = colour_to_fixed(back[provoking], state.colour_frac_bits) if back is not None else None
+        front_p = np.take(front, provoking, axis=0)
+        back_p = np.take(back, provoking, axis=0) if back is not None else None
+        out.front = colour_to_fixed(front_p, state.colour_frac_bits)
+        out.back = colour_to_fixed(back_p, state.colour_frac_bits) if back is not None else None
         if state.float_attributes:
-            out.front32, out.back32 = front[provoking], back[provoking] if back is not None else None
+            out.front32, out.back32 = front_p, back_p
     attrs = front if back is None else np.concatenate([front, back], axis=1)
     if tex is not None:  # the texture coordinates are clipped with the colours, after them
-        attrs = np.concatenate([attrs, texture_coordinates(np.asarray(batch.texcoord[used], F32), pos32, eye, eye_nrm,
-                                                           tex)], axis=1)
+        sent_tex = np.asarray(np.take(batch.texcoord, used, axis=0), F32)
+        attrs = np.concatenate([attrs, texture_coordinates(sent_tex, pos32, eye, eye_nrm, tex)], axis=1)
     clip2, attrs2, tris2, src, counts = clip_triangles(clip, np.ascontiguousarray(attrs), tris, state.clipper)
     made = np.arange(len(clip2)) >= len(clip)  # the vertices the clipper made
     work.count_clip(counts)
@@ -488,7 +490,8 @@ def process(batch: VertexBatch, state: GeometryState,
     if counts["clipped"] or counts["trivially_rejected"]:
         # Only the vertices that surviving triangles use go on (clipping keeps rejected ones in place).
         used, remap = _compact(tris2)
-        clip2, attrs2, tris2, made = clip2[used], attrs2[used], remap[tris2], made[used]
+        clip2, attrs2 = np.take(clip2, used, axis=0), np.take(attrs2, used, axis=0)
+        tris2, made = remap[tris2], made[used]
     xyz = None
     if state.window_transform == "llvmpipe":  # the positions once, for snapping and for llvmpipe's setup
         positions = llvmpipe_positions(clip2, state.viewport, state.depth_range, state.window_height,
