@@ -202,10 +202,12 @@ _COUNTING = np.arange(0, dtype=np.int64)
 def _counting(n: int) -> np.ndarray:
     """0, 1, ..., n - 1 (int64, read-only): a draw_arrays call's vertices in order, as indices."""
     global _COUNTING
-    if len(_COUNTING) < n:
-        _COUNTING = np.arange(max(n, 2 * len(_COUNTING)), dtype=np.int64)
-        _COUNTING.setflags(write=False)
-    return _COUNTING[:n]
+    counting = _COUNTING  # (read once: a thread that grows it meanwhile leaves this one its own)
+    if len(counting) < n:
+        counting = np.arange(max(n, 2 * len(counting)), dtype=np.int64)
+        counting.setflags(write=False)
+        _COUNTING = counting
+    return counting[:n]
 
 
 def _runs(batch: VertexBatch, used: np.ndarray, modelview: np.ndarray) -> list[list]:
