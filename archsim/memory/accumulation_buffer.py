@@ -29,7 +29,8 @@ from fractions import Fraction
 import numpy as np
 
 from archsim.core.config import AccumConfig
-from archsim.core.fixedpoint import FixedFormat, Overflow, Rounding, fit_code, round_div, round_fraction
+from archsim.core.fixedpoint import (ROUNDING_CODE, FixedFormat, Overflow, Rounding, fit_code, round_div,
+                                     round_div_fast, round_fraction)
 from archsim.memory.framebuffer import Box
 from archsim.core import jit
 from archsim.core.jit import kernel
@@ -118,6 +119,7 @@ class FixedArithmetic:
         return round_div(raw * vi, 1 << self.cfg.weight_frac_bits, self.rounding), clamped
 
     def return_bytes(self, raw: np.ndarray, s: float) -> tuple[np.ndarray, bool]:
+        """The raw components (any shape, last axis the 4 components) returned at scale s as bytes."""
         sc = min(max(s, self.cfg.scale_min), self.cfg.scale_max)
         si = round_fraction(Fraction(sc) * (1 << self.cfg.scale_frac_bits), self.rounding)
         if si == 0:
@@ -129,9 +131,12 @@ class FixedArithmetic:
         # the product: |raw * p| <= 256 q + |p|, with q <= 2**32 * 2**20 and |p| <= 255 * 2**16 * 2**20,
         # below 2**61.
         cap = -((-256 * q) // abs(p))
-        a = np.clip(raw, 0, cap) if p > 0 else np.clip(raw, -cap, 0)
-        out = round_div(a * p, q, self.rounding)
-        return np.clip(out, 0, 255).astype(np.uint8), sc != s
+        # (q <= 2**52 and |p| < 2**44: int64 arguments, and what return_operands' division takes)
+        flat = np.ascontiguousarray(raw, np.int64).reshape(-1)
+        out = np.empty(flat.shape, np.uint8)
+        code = ROUNDING_CODE[self.rounding]
+        jit.run_split(lambda a, b: return_operands(flat[a:b], out[a:b], p, q, cap, code), flat.shape[0])
+        return out.reshape(raw.shape), sc != s
 
 
 class MesaFloat32Arithmetic:
@@ -228,6 +233,24 @@ def convolve_operands(memory, padded, tables, lo, hi, bits, saturate):
                     v = fit_code(v, lo, hi, bits, saturate)
                 memory[y, x, c] = v
     return over
+
+
+@kernel
+def return_operands(raw, out, p, q, cap, code):
+    """out = clamp(R(clip(raw) * p / q), 0, 255) per component, R the rounding `code`: RETURN's bytes
+    at the scale ratio p / q (FixedArithmetic.return_bytes). raw is clipped to [0, cap] (p > 0) or
+    [-cap, 0] first, which changes no byte and bounds the product: |raw p| <= 256 q + |p| < 2**61
+    with q <= 2**52, inside round_div_fast's bounds (|num| < 2**62, 0 < den < 2**53); the quotient is
+    below 2**9, so its float estimate decides every division (no int64 division). raw and out are
+    flat (every component of the box); components are independent (jit.run_split)."""
+    for i in range(raw.shape[0]):
+        a = raw[i]
+        if p > 0:
+            a = min(max(a, 0), cap)
+        else:
+            a = min(max(a, -cap), 0)
+        v = round_div_fast(a * p, q, code)
+        out[i] = min(max(v, 0), 255)
 
 
 def _by_rows(memory: np.ndarray, call) -> int:
