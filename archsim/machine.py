@@ -27,6 +27,7 @@ from typing import Callable
 
 import numpy as np
 
+from archsim.core import jit
 from archsim.core.config import Config
 from archsim.core.errors import TraceError
 from archsim.core.records import NO_TRAFFIC, DrawBatch, Record, Resolve, StateChange, Swap
@@ -222,7 +223,8 @@ class Machine:
         # thousand: a fifth of a run of many small draw calls went there (measured on 2,000 a pass).
         gc.freeze()
         try:
-            with np.errstate(**RAISE):
+            # the timing thread's core is its own (jit.fewer_threads)
+            with np.errstate(**RAISE), jit.fewer_threads(1 if timer is not None else 0):
                 for cmd in self.trace.commands:
                     self._step(cmd, on_frame, caller)
                 self._flush()

@@ -441,3 +441,31 @@ def test_a_run_leaves_the_garbage_collector_as_it_found_it(tmp_path):
     with pytest.raises(TraceError):
         render(tmp_path, bad, window=(8, 8))
     assert gc.get_freeze_count() == 0
+
+
+def test_a_timed_run_leaves_the_timing_thread_a_core_and_gives_it_back(tmp_path):
+    """With the timing model on, the functional kernels split over one thread fewer (jit.fewer_threads:
+    the timing thread has a core of its own), at least one; without it, over all; afterwards this
+    thread's count is what it was, after a good run and after an error."""
+    if not jit.enabled():
+        pytest.skip("kernels disabled")
+    tri = np.array([[-1, -1, 0], [1, -1, 0], [-1, 1, 0]], float)
+    path = tmp_path / "t.jsonl"
+    with TraceWriter(path, (8, 8)) as w:
+        w.cmd("viewport", 0, 0, 8, 8)
+        w.cmd("draw_arrays", "triangles", {"vertex": tri})
+        w.cmd("swap")
+    before = jit.threads()
+    for timing, want in ((True, max(1, before - 1)), (False, before)):
+        seen = []
+        Machine(CONFIG, read_trace(path), timing=timing).run(lambda i, rgba: seen.append(jit.threads()))
+        assert seen == [want] and jit.threads() == before
+
+    def bad(w):
+        w.cmd("scale", 1e25, 1e25, 1.0)
+        w.cmd("scale", 1e25, 1e25, 1.0)
+        w.cmd("draw_arrays", "triangles", {"vertex": tri})
+
+    with pytest.raises(TraceError):
+        render(tmp_path, bad, window=(8, 8))
+    assert jit.threads() == before

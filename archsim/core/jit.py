@@ -485,6 +485,27 @@ def threads() -> int:
     return numba.get_num_threads()
 
 
+@contextlib.contextmanager
+def fewer_threads(n: int):
+    """Inside the block, kernels called from this thread (its splits and parallel builds: threads())
+    use n threads fewer than before, at least one, where another thread of the process needs
+    cores of its own (the machine's timing model). A split waits for its slowest chunk, and on 2
+    cores a chunk that shares its core with the timing thread was that chunk: the many-small-draws
+    run with timing took 0.193 s split in two against 0.148 s unsplit (best of 15, alternated).
+    Numba's thread count is per thread, so other threads keep theirs."""
+    if not _enabled or n <= 0:
+        yield
+        return
+    import numba
+
+    old = numba.get_num_threads()
+    numba.set_num_threads(max(1, old - n))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
+
+
 _pool = None  # the threads that run a split kernel's chunks side by side (run_chunks)
 
 
@@ -517,7 +538,11 @@ def run_chunks(fn, ranges: list[tuple[int, int]]) -> list:
     if _pool is None:
         from concurrent.futures import ThreadPoolExecutor
 
-        _pool = ThreadPoolExecutor(max_workers=threads() - 1 or 1, thread_name_prefix="archsim-chunks")
+        import numba
+
+        # (as many as the machine's threads allow, whatever this thread's count now: fewer_threads)
+        _pool = ThreadPoolExecutor(max_workers=numba.config.NUMBA_NUM_THREADS - 1 or 1,
+                                   thread_name_prefix="archsim-chunks")
     calls = [_pool.submit(fn, a, b) for a, b in ranges[1:]]
     first = fn(*ranges[0])  # the calling thread takes the first chunk (one hand-off fewer)
     return [first, *(call.result() for call in calls)]
