@@ -63,6 +63,8 @@ from archsim.timing.topology import MAX_TICKS, _overflow, layout
 
 # The accumulation ops that take the colour buffer in: they end a pass, and in software they read pixels back.
 READS_COLOUR = ("accumulate", "load", "clear_accumulate", "convolve")
+# the distinct box ops whose items _engine_op keeps (a frame has a few; more start the set afresh)
+OP_ITEMS_KEPT = 64
 UNITS = ("host", "geometry_engine", "vertex_reorganizer", "poly_engine", "area_engine", "span_processor",
          "image_engine")
 
@@ -82,6 +84,7 @@ class PipelineTiming:
         self.pending = 0  # state commands not yet issued
         self._chunk_busy = np.zeros(len(lay.unit_names), np.int64)  # the last chunk's busy ticks per unit
         self._buffers = np.empty(0, np.int32), np.empty(0, np.int64), np.empty(0, np.int32)  # _items'
+        self._op_items: dict[tuple, tuple] = {}  # _engine_op's
 
     @property
     def end(self) -> int:
@@ -313,24 +316,54 @@ class PipelineTiming:
     def _engine_op(self, owners: Owners, per_pixel, traffic: Traffic | None = None, waits=None) -> None:
         """A command every image engine with pixels in the box executes on its pixels: per_pixel (in
         1/denominator cycles) and its memory accesses, shared among the pixels. waits (engines, engines)
-        bool: engine e's item waits for every engine e' with waits[e, e'] to finish what came before."""
-        host, ge = self.costs["host"], self.costs["geometry_engine"]
-        pixels = owners.per_engine()
-        if traffic is not None and owners.pixels:
-            per_pixel = per_pixel + self.layout.memory_cost(traffic) / owners.pixels
+        bool: engine e's item waits for every engine e' with waits[e, e'] to finish what came before.
+
+        A pass repeats its clears and accumulation ops on the same box with the same costs and bytes,
+        so their items are made once, in preorder (_op_items), and each time only the pending state
+        commands go in front and the engines' ready floors (waits) are new."""
+        key = (owners.x0, owners.y0, owners.x1, owners.y1, per_pixel,
+               None if traffic is None else traffic.bytes.tobytes())
+        made = self._op_items.get(key)
+        if made is None:
+            host, ge = self.costs["host"], self.costs["geometry_engine"]
+            pixels = owners.per_engine()
+            if traffic is not None and owners.pixels:
+                per_pixel = per_pixel + self.layout.memory_cost(traffic) / owners.pixels
+            levels, engines = self._levels(pixels[None, :], np.array([host.ticks(host.q["command"])]),
+                                           np.array([ge.ticks(ge.q["command"])]), per_pixel)
+            unit, service, parent, _ = assemble(levels)
+            # the engines' items in preorder: in their level's order, as preorder keeps each unit's order
+            ie_at = np.flatnonzero(unit >= self.ie0)
+            if len(self._op_items) >= OP_ITEMS_KEPT:
+                self._op_items.clear()
+            made = self._op_items[key] = (unit, service, parent, ie_at, engines)
+        unit, service, parent, ie_at, engines = made
         ready = None
         if waits is not None:
-            ie_leave = self.chunks.last_leave[self.ie0:self.ie0 + len(pixels)]
-            ready = np.where(waits, ie_leave[None, :], 0).max(axis=1)
-        self._broadcast(pixels[None, :], np.array([host.ticks(host.q["command"])]),
-                        np.array([ge.ticks(ge.q["command"])]), per_pixel, ready)
+            ie_leave = self.chunks.last_leave[self.ie0:self.ie0 + waits.shape[0]]
+            ready = np.zeros(unit.shape[0], np.int64)
+            ready[ie_at] = np.where(waits, ie_leave[None, :], 0).max(axis=1)[engines]
+        head = self._take_pending()
+        if head[0]:  # as _run puts them: a host item and its childless geometry engine item, first in preorder
+            unit = np.concatenate([self.ids[:2], unit])
+            service = np.concatenate([head, service])
+            parent = np.concatenate([[-1, 0], np.where(parent >= 0, parent + 2, -1)])
+            ready = None if ready is None else np.concatenate([np.zeros(2, np.int64), ready])
+        elif self.recorded is not None:  # (the recorded chunks are never the kept arrays)
+            unit, service, parent = unit.copy(), service.copy(), parent.copy()
+        self._solve(unit, service, parent, ready)
 
-    def _broadcast(self, engine_pixels: np.ndarray, host_ticks: np.ndarray, ge_ticks: np.ndarray, per_pixel,
-                   engine_ready: np.ndarray | None = None) -> None:
+    def _broadcast(self, engine_pixels: np.ndarray, host_ticks: np.ndarray, ge_ticks: np.ndarray, per_pixel) -> None:
+        """The items of _levels, solved."""
+        self._run(self._levels(engine_pixels, host_ticks, ge_ticks, per_pixel)[0])
+
+    def _levels(self, engine_pixels: np.ndarray, host_ticks: np.ndarray, ge_ticks: np.ndarray,
+                per_pixel) -> tuple[list[Level], np.ndarray]:
         """Items (r, engines) of pixels for the image engines, one command per row r: a host item
         (host_ticks[r]), a geometry engine item (ge_ticks[r]), reorganizer and poly engine items, area
         engine items for the span processors with pixels, span processor items for their engines with
-        pixels, and the engines' items (each ready no earlier than engine_ready[engine], if given)."""
+        pixels, and the engines' items. Returns the levels (read them only: _engine_op keeps them) and
+        the engine of each image engine item."""
         vr, pe, ae, sp, ie = (self.costs[k] for k in UNITS[2:])
         R = engine_pixels.shape[0]
         r_idx = np.arange(R)
@@ -355,9 +388,8 @@ class PipelineTiming:
                   Level(R, ids[3], int(cmd(pe)), r_idx),
                   Level(ae_keys.size, ids[4], int(cmd(ae)), ae_parent),
                   Level(eng_e.size, self.sp0 + sp_of, int(cmd(sp)), sp_parent),
-                  Level(eng_e.size, self.ie0 + eng_e, ie_ticks, np.arange(eng_e.size),
-                        0 if engine_ready is None else engine_ready[eng_e])]
-        self._run(levels)
+                  Level(eng_e.size, self.ie0 + eng_e, ie_ticks, np.arange(eng_e.size))]
+        return levels, eng_e
 
     def _take_pending(self) -> np.ndarray:
         """The host's and the geometry engine's ticks for the state commands not yet issued ([0, 0] for
