@@ -14,7 +14,8 @@ from archsim.units.geometry_engine.transform import F32, _ONE, _ZERO, _as_matrix
 
 
 def _vec(values, n: int, what: str) -> tuple:
-    vals = tuple(float(F32(v)) for v in np.asarray(values, dtype=np.float64).reshape(-1))
+    # (each value rounded to float32 and widened back: one conversion of the array, not one per value)
+    vals = tuple(np.asarray(values, dtype=np.float64).reshape(-1).astype(F32).tolist())
     if len(vals) != n:
         raise ValueError(f"{what}: expected {n} numbers, got {len(vals)}")
     if not all(math.isfinite(v) for v in vals):
