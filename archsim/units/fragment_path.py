@@ -37,14 +37,14 @@ import numpy as np
 
 from archsim.core import jit
 from archsim.core.config import RasterConfig
-from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_fast
+from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_fast, shift_bias
 from archsim.core.jit import borrow, fixed_tuple, helper
 from archsim.units import image_engine, interleave, span_processor, texture
 from archsim.units.area_engine import SampleSpans, Spans, plane_numerator
 from archsim.units.image_engine import STATE_CODES, test_fragment, write_colour
 from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, TEX_D_BITS, TEX_N_BITS, TRI_AREA2, Setup
-from archsim.units.span_processor import (FRAGMENT_PARAMS, SpanWork, check_spans, llvmpipe_values, rounding_of,
-                                          span_offsets, span_rounding, span_start, span_value, spans_per_processor)
+from archsim.units.span_processor import (FRAGMENT_PARAMS, SpanWork, check_spans, llvmpipe_values, span_offsets,
+                                          span_start, span_value, spans_per_processor)
 
 RASTER_S, RASTER_G, RASTER_ROUNDING, RASTER_VERTICAL, RASTER_TARGETS = range(5)
 RASTER_FLOATS, RASTER_PERSPECTIVE, RASTER_HEIGHT, RASTER_ZMAX = range(5, 9)
@@ -114,10 +114,25 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
     clamps = 0
     # per group: write_colour's source, destination and two factors, and the values
     scratch = np.zeros((groups, 5, max(4, FRAGMENT_PARAMS)), np.int64)
-    # (with floats P is 0 and the rounding never used: zeros to read)
-    rounding = span_rounding(G, frac, code) if not floats else np.zeros((FRAGMENT_PARAMS, 4), np.int64)
-    r0, r1, r2 = rounding_of(rounding, 0), rounding_of(rounding, 1), rounding_of(rounding, 2)
-    r3, r4 = rounding_of(rounding, 3), rounding_of(rounding, 4)
+    # One rounding for the five parameters, by G + fmax bits: each iterator (start and slope) scaled up
+    # by e = fmax - frac[p] bits, exactly. R(n / 2**(G + F)) rounds an exact rational, which
+    # R(n 2**e / 2**(G + F + e)) is too, so every rounding gives the same values; with one shared
+    # rounding the compiler keeps the five iterators in registers (Figure 11's largest draw call: about
+    # 20% faster than with five). Headroom: |start_q| < 2**40 + 1 and, in a span of two or more pixels,
+    # k |slope_q| < 2**41 (poly_engine HEADROOM), so with e <= 16 the running value stays below
+    # 2**57 + 2**56 + 2**16 and round_shift_biased's bias below 2**(G + 16) <= 2**32; a single-pixel
+    # span's slope, which can reach 2**62, is never scaled (its step is never read).
+    # (with floats P is 0 and frac unused)
+    # (the scales e in an array, read once a span: no more variables live through the fragment loop)
+    fmax = 0
+    scale = np.zeros(FRAGMENT_PARAMS, np.int64)
+    if not floats:
+        for p in range(FRAGMENT_PARAMS):
+            fmax = max(fmax, frac[p])
+        for p in range(FRAGMENT_PARAMS):
+            scale[p] = fmax - frac[p]
+    add, neg, odd = shift_bias(G + fmax, code)
+    r = (G + fmax, add, neg, odd)
     for g in range(g_first, g_last):
         src, dst, fs, fd, values = scratch[g, 0], scratch[g, 1], scratch[g, 2], scratch[g, 3], scratch[g, 4]
         for s in range(ns):
@@ -133,16 +148,21 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
                 n2, d2, lo2, hi2 = span_start(t, 2, x, y, S, triangles, planes, G, code)
                 n3, d3, lo3, hi3 = span_start(t, 3, x, y, S, triangles, planes, G, code)
                 n4, d4, lo4, hi4 = span_start(t, 4, x, y, S, triangles, planes, G, code)
+                # (unconditional: skipping it when fmax is 0 left merges of both versions in the loop below,
+                # which ran as slowly as five roundings)
+                n0, n1, n2, n3, n4 = n0 << scale[0], n1 << scale[1], n2 << scale[2], n3 << scale[3], n4 << scale[4]
+                if length[s] > 1:
+                    d0, d1, d2, d3, d4 = d0 << scale[0], d1 << scale[1], d2 << scale[2], d3 << scale[3], d4 << scale[4]
             for k in range(length[s]):
                 if floats:
                     clamps += llvmpipe_values(fplanes, t, x, y, height, perspective, zmax, values)
                     z = values[0]
                 else:
-                    z, c0 = span_value(n0, r0, lo0, hi0)
-                    values[1], c1 = span_value(n1, r1, lo1, hi1)
-                    values[2], c2 = span_value(n2, r2, lo2, hi2)
-                    values[3], c3 = span_value(n3, r3, lo3, hi3)
-                    values[4], c4 = span_value(n4, r4, lo4, hi4)
+                    z, c0 = span_value(n0, r, lo0, hi0)
+                    values[1], c1 = span_value(n1, r, lo1, hi1)
+                    values[2], c2 = span_value(n2, r, lo2, hi2)
+                    values[3], c3 = span_value(n3, r, lo3, hi3)
+                    values[4], c4 = span_value(n4, r, lo4, hi4)
                     clamps += c0 + c1 + c2 + c3 + c4
                     n0, n1, n2, n3, n4 = n0 + d0, n1 + d1, n2 + d2, n3 + d3, n4 + d4
                 outcome = test_fragment(x, y, z, depth, stencil, state)

@@ -24,6 +24,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from archsim.core import jit
 from archsim.units.area_engine import spans
 from archsim.core.config import RasterConfig, config_from_dict
+from archsim.core.fixedpoint import Rounding
 from archsim.memory.framebuffer import Framebuffer
 from archsim.units.image_engine import COUNTERS, FragmentState, process
 from archsim.units.interleave import engine_of
@@ -217,8 +218,8 @@ class TestFusedPathInColumnGroups(TestFusedPath):
     groups = 3
 
 
-def both_ways(X, Y, V, cfg: RasterConfig, state, targets, seed, groups_list, F=None):
-    s = setup(X, Y, V, cfg, 3, F=F, window_height=H)
+def both_ways(X, Y, V, cfg: RasterConfig, state, targets, seed, groups_list, F=None, frac=None):
+    s = setup(X, Y, V, cfg, 3, frac, F=F, window_height=H)
     sp = spans(s, (0, 0, W, H), cfg, 3)
     ref_fb = framebuffer(seed)
     fr = iterate(sp, s, cfg, N_SP)
@@ -250,6 +251,22 @@ def test_one_pass_equals_the_units_one_after_the_other(scene, state, direction, 
     cfg = RasterConfig(span_direction=direction, image_engine_interleave=interleave,
                        image_engines_per_span_processor=N_IE)
     both_ways(*scene, cfg, state, targets, seed, groups_list=(1, 2, 3, 7))
+
+
+@settings(max_examples=60)
+@given(scenes(), states, st.sampled_from(["vertical", "horizontal"]), st.sampled_from(["row-mod", "column-mod"]),
+       st.integers(0, 1000), st.lists(st.integers(0, 16), min_size=5, max_size=5), st.integers(0, 16),
+       st.sampled_from(list(Rounding)))
+def test_one_pass_equals_the_units_with_each_parameters_own_fraction_bits(scene, state, direction, interleave, seed,
+                                                                          frac, G, rounding):
+    """The kernel rounds the five parameters by one shift, each iterator scaled up to the largest frac
+    (fragment_kernel): the same values as the span processors' own rounding of each by G + frac[p],
+    for every rounding, iter_frac_bits and mix of fraction bits (the corner values scaled by them)."""
+    X, Y, V = scene
+    cfg = RasterConfig(span_direction=direction, image_engine_interleave=interleave,
+                       image_engines_per_span_processor=N_IE, iter_frac_bits=G, iter_rounding=rounding.value)
+    V = V << np.array(frac, np.int64)
+    both_ways(X, Y, V, cfg, state, ("back",), seed, groups_list=(1, 3), frac=np.array(frac, np.int64))
 
 
 def test_a_large_draw_call_runs_the_parallel_build_alike():
