@@ -16,6 +16,7 @@ and colour reads go to the samples, and the colour buffers are written by resolv
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -58,6 +59,13 @@ class Box:
     def clip(self, other: Box) -> Box:
         x0, y0 = max(self.x0, other.x0), max(self.y0, other.y0)
         return Box(x0, y0, max(x0, min(self.x1, other.x1)), max(y0, min(self.y1, other.y1)))
+
+
+@functools.lru_cache(maxsize=256)
+def _window_depth(depth: float, depth_max: int) -> int:
+    """depth in [0, 1] as window z: depth * depth_max rounded to nearest, ties to even, exactly (kept
+    per value: every clear asks for the same one)."""
+    return round_fraction(Fraction(depth) * depth_max, Rounding.NEAREST_EVEN)
 
 
 class Framebuffer:
@@ -109,7 +117,7 @@ class Framebuffer:
     def clear_depth(self, box: Box, depth: float) -> None:
         # Window z is a depth_bits unsigned integer; 1.0 is the largest value (OpenGL's mapping),
         # rounded to nearest, ties to even.
-        value = round_fraction(Fraction(depth) * self.depth_max, Rounding.NEAREST_EVEN)
+        value = _window_depth(depth, self.depth_max)
         self.work.depth_clear_pixels += box.pixels
         if self.samples is not None:
             self.samples.clear_depth(box, value)

@@ -11,6 +11,7 @@ are counted by the memories themselves (framebuffer.py, accumulation_buffer.py).
 
 from __future__ import annotations
 
+import functools
 from fractions import Fraction
 from typing import TYPE_CHECKING
 
@@ -30,8 +31,10 @@ if TYPE_CHECKING:
 FRAGMENT_CAPS = ("depth_test", "stencil_test", "blend")
 
 
+@functools.lru_cache(maxsize=1024)
 def unorm8(v: float) -> int:
-    """A colour component in 0..1 (clamped) as 8 bits: round(v * 255), ties to even."""
+    """A colour component in 0..1 (clamped) as 8 bits: round(v * 255), ties to even (kept per value: a
+    pass's clear asks for the same four, and the exact rational arithmetic was half of a clear's time)."""
     return round_fraction(Fraction(min(max(v, 0.0), 1.0)) * 255, Rounding.NEAREST_EVEN)
 
 
