@@ -132,6 +132,21 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
     return out_row[:ns], out_line[:ns], out_lo[:ns], out_hi[:ns], total
 
 
+def split_edge_walk(u, v, au, av, bias, S, ub, vb) -> tuple:
+    """edge_walk over the triangles, in chunks of them side by side (jit.run_split; the triangles are
+    independent and their runs come in triangle order, so the chunks' runs one after another are the
+    whole walk's), its rows the triangles' in the whole batch."""
+    def walk(a, b):
+        return edge_walk(u[a:b], v[a:b], au[a:b], av[a:b], bias[a:b], S, ub[0], ub[1], vb[0], vb[1])
+
+    ranges = jit.chunks(u.shape[0])
+    parts = jit.run_chunks(walk, ranges)
+    if len(parts) == 1:
+        return parts[0]
+    return (np.concatenate([p[0] + a for p, (a, _) in zip(parts, ranges)]),
+            *(np.concatenate([p[k] for p in parts]) for k in (1, 2, 3)), sum(int(p[4]) for p in parts))
+
+
 @helper
 def plane_numerator(t, p, X2, Y2, triangles, planes):
     """Parameter p of triangle t at the point of doubled subpixel coordinates (X2, Y2), exactly, as a
@@ -207,7 +222,7 @@ def spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int, with_
         u, v, au, av, ub, vb = setup.x, setup.y, setup.a, setup.b, (x0, x1), (y0, y1)
     else:  # lines are rows (u = y), spans run along x
         u, v, au, av, ub, vb = setup.y, setup.x, setup.b, setup.a, (y0, y1), (x0, x1)
-    row, line, lo, hi, stepped = edge_walk(u, v, au, av, setup.bias, S, ub[0], ub[1], vb[0], vb[1])
+    row, line, lo, hi, stepped = split_edge_walk(u, v, au, av, setup.bias, S, ub, vb)
     length = hi - lo + 1
     if vertical:
         sx, sy = line, hi  # the top pixel

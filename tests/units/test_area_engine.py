@@ -91,6 +91,27 @@ def test_spans_refuse_a_setup_of_another_config_or_grid():
         spans(s, (0, 0, 4, 4), cfg, 2)
 
 
+@pytest.mark.parametrize("direction", DIRECTIONS)
+def test_a_batch_walked_in_chunks_side_by_side_has_the_one_walks_spans(direction):
+    """spans() walks a large batch's triangles in chunks on the threads (split_edge_walk): the same
+    spans in the same order, rows into the whole batch, and the same lines stepped as one edge_walk."""
+    rng = np.random.default_rng(7)
+    m = 3 * jit.PARALLEL_MIN  # enough triangles to split on two or more threads
+    cx, cy = rng.integers(0, 64 * 8, m), rng.integers(0, 64 * 8, m)
+    X, Y = cx[:, None] + rng.integers(-30, 31, (m, 3)), cy[:, None] + rng.integers(-30, 31, (m, 3))
+    cfg = raster(direction=direction)
+    s = setup(X, Y, zero_values(m), cfg, 3)
+    assert s.n > jit.PARALLEL_MIN and len(jit.chunks(s.n)) == jit.threads()
+    vertical = direction == "vertical"
+    u, v, au, av = (s.x, s.y, s.a, s.b) if vertical else (s.y, s.x, s.b, s.a)
+    one = edge_walk(u, v, au, av, s.bias, 8, 0, 64, 0, 64)
+    got = spans(s, (0, 0, 64, 64), cfg, 3, with_start=False)
+    line, lo, hi = (got.x, got.y - got.length + 1, got.y) if vertical else (got.y, got.x, got.x + got.length - 1)
+    assert np.array_equal(got.row, one[0]) and np.array_equal(line, one[1])
+    assert np.array_equal(lo, one[2]) and np.array_equal(hi, one[3])
+    assert (got.work.columns_stepped if vertical else got.work.rows_stepped) == one[4]
+
+
 # ---------------------------------------------------------------------- tilings
 
 
