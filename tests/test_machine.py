@@ -418,28 +418,36 @@ def test_an_error_in_a_batch_names_its_own_draw_call(tmp_path):
         render(tmp_path, build, window=(8, 8))
 
 
-def test_a_run_leaves_the_garbage_collector_as_it_found_it(tmp_path):
-    """Machine.run keeps what was made before it out of the collector's scans while it runs (gc.freeze),
-    and gives those objects back to it afterwards, whether the run ends well or in an error."""
-    tri = np.array([[-1, -1, 0], [1, -1, 0], [-1, 1, 0]], float)
+_TRIANGLE = np.array([[-1, -1, 0], [1, -1, 0], [-1, 1, 0]], float)
+
+
+def _one_triangle(tmp_path):
+    """A trace of one triangle and a swap, in an 8x8 window."""
     path = tmp_path / "ok.jsonl"
     with TraceWriter(path, (8, 8)) as w:
         w.cmd("viewport", 0, 0, 8, 8)
-        w.cmd("draw_arrays", "triangles", {"vertex": tri})
+        w.cmd("draw_arrays", "triangles", {"vertex": _TRIANGLE})
         w.cmd("swap")
+    return read_trace(path)
+
+
+def _overflows(w):
+    """A draw call whose vertices transform to infinities: the run ends in a TraceError."""
+    w.cmd("scale", 1e25, 1e25, 1.0)
+    w.cmd("scale", 1e25, 1e25, 1.0)
+    w.cmd("draw_arrays", "triangles", {"vertex": _TRIANGLE})
+
+
+def test_a_run_leaves_the_garbage_collector_as_it_found_it(tmp_path):
+    """Machine.run keeps what was made before it out of the collector's scans while it runs (gc.freeze),
+    and gives those objects back to it afterwards, whether the run ends well or in an error."""
     assert gc.get_freeze_count() == 0
     during = []
-    Machine(CONFIG, read_trace(path)).run(lambda i, rgba: during.append(gc.get_freeze_count()))
+    Machine(CONFIG, _one_triangle(tmp_path)).run(lambda i, rgba: during.append(gc.get_freeze_count()))
     assert during[0] > 0  # the trace's commands among them
     assert gc.get_freeze_count() == 0 and gc.isenabled()
-
-    def bad(w):
-        w.cmd("scale", 1e25, 1e25, 1.0)
-        w.cmd("scale", 1e25, 1e25, 1.0)
-        w.cmd("draw_arrays", "triangles", {"vertex": tri})
-
     with pytest.raises(TraceError):
-        render(tmp_path, bad, window=(8, 8))
+        render(tmp_path, _overflows, window=(8, 8))
     assert gc.get_freeze_count() == 0
 
 
@@ -449,23 +457,12 @@ def test_a_timed_run_leaves_the_timing_thread_a_core_and_gives_it_back(tmp_path)
     thread's count is what it was, after a good run and after an error."""
     if not jit.enabled():
         pytest.skip("kernels disabled")
-    tri = np.array([[-1, -1, 0], [1, -1, 0], [-1, 1, 0]], float)
-    path = tmp_path / "t.jsonl"
-    with TraceWriter(path, (8, 8)) as w:
-        w.cmd("viewport", 0, 0, 8, 8)
-        w.cmd("draw_arrays", "triangles", {"vertex": tri})
-        w.cmd("swap")
+    trace = _one_triangle(tmp_path)
     before = jit.threads()
     for timing, want in ((True, max(1, before - 1)), (False, before)):
         seen = []
-        Machine(CONFIG, read_trace(path), timing=timing).run(lambda i, rgba: seen.append(jit.threads()))
+        Machine(CONFIG, trace, timing=timing).run(lambda i, rgba: seen.append(jit.threads()))
         assert seen == [want] and jit.threads() == before
-
-    def bad(w):
-        w.cmd("scale", 1e25, 1e25, 1.0)
-        w.cmd("scale", 1e25, 1e25, 1.0)
-        w.cmd("draw_arrays", "triangles", {"vertex": tri})
-
     with pytest.raises(TraceError):
-        render(tmp_path, bad, window=(8, 8))
+        render(tmp_path, _overflows, window=(8, 8))
     assert jit.threads() == before
