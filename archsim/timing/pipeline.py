@@ -362,8 +362,7 @@ class PipelineTiming:
         """Items (r, engines) of pixels for the image engines, one command per row r: a host item
         (host_ticks[r]), a geometry engine item (ge_ticks[r]), reorganizer and poly engine items, area
         engine items for the span processors with pixels, span processor items for their engines with
-        pixels, and the engines' items. Returns the levels (read them only: _engine_op keeps them) and
-        the engine of each image engine item."""
+        pixels, and the engines' items. Returns the levels and the engine of each image engine item."""
         vr, pe, ae, sp, ie = (self.costs[k] for k in UNITS[2:])
         R = engine_pixels.shape[0]
         r_idx = np.arange(R)

@@ -119,8 +119,9 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
     # R(n 2**e / 2**(G + F + e)) is too, so every rounding gives the same values; with one shared
     # rounding the compiler keeps the five iterators in registers (Figure 11's largest draw call: about
     # 20% faster than with five). Headroom: |start_q| < 2**40 + 1 and, in a span of two or more pixels,
-    # k |slope_q| < 2**41 (poly_engine HEADROOM), so with e <= 16 the running value stays below
-    # 2**57 + 2**56 + 2**16 and round_shift_biased's bias below 2**(G + 16) <= 2**32; a single-pixel
+    # k |slope_q| < 2**41 for its pixels k (poly_engine HEADROOM) and one step more past its last, so
+    # with e <= 16 (frac <= 16: geometry.colour_frac_bits' bound) the running value stays below
+    # 2**56 + 2**16 + 2**58 and round_shift_biased's bias below 2**(G + 16) <= 2**32; a single-pixel
     # span's slope, which can reach 2**62, is never scaled (its step is never read).
     # (with floats P is 0 and frac unused)
     # (the scales e in an array, read once a span: no more variables live through the fragment loop)
