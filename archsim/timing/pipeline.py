@@ -417,9 +417,14 @@ class PipelineTiming:
         self._solve(*assemble(levels))
 
     def _solve(self, unit, service, parent, ready=None, groups=None) -> Step:
-        total = float(service.sum(dtype=np.float64))  # every item one after another: a bound on the chunk
-        if total > MAX_TICKS - self.end:  # the run's time could wrap
-            raise ValueError(_overflow(int(self.end + total)))
+        # every item one after another bounds the chunk, and the run's time must not pass MAX_TICKS (it
+        # could wrap): first the largest service times the items (a pass with no conversion, 65 against
+        # 16 us on a draw call's 27,000 items), then, where that cannot decide, the sum itself
+        room = MAX_TICKS - self.end
+        if len(service) and int(service.max()) * len(service) > room:
+            total = float(service.sum(dtype=np.float64))
+            if total > room:
+                raise ValueError(_overflow(int(self.end + total)))
         # services are ticks(): whole cycles (aligned); the ledger splits the intervals before its last end
         t = self.chunks.step(unit, service, parent, ready=ready, aligned=True, groups=groups,
                              split=self.ledger.last_end)

@@ -328,3 +328,20 @@ def test_a_convolution_waits_for_the_pixels_it_reads(tmp_path):
     written = max(timing.leave[j] for j in range(first_conv) if net.item_unit[j] in sp0_engines)
     conv_sp1 = [timing.start[j] for j in range(first_conv, first_conv + len(conv[0])) if net.item_unit[j] in sp1_engines]
     assert conv_sp1 and min(conv_sp1) >= written
+
+
+def test_a_chunk_that_would_pass_max_ticks_is_refused_and_one_that_fits_is_solved():
+    """The timing model's time is int64 up to MAX_TICKS: a chunk whose services, one after another from
+    the run's end, would pass it is a ValueError before its solve (PipelineTiming._solve), decided by
+    the exact sum where the quick bound (the largest service times the items) cannot decide."""
+    from archsim.timing.pipeline import PipelineTiming
+    from archsim.timing.topology import MAX_TICKS
+
+    timing = PipelineTiming(load_config(VGX))
+    host, period = timing.ids[0], timing.costs["host"].period
+    timing.chunks._drain = MAX_TICKS - 100 * period  # the run so far ends 100 host cycles before the limit
+    units, parents = np.array([host, host]), np.array([-1, -1])
+    timing._solve(units, np.array([60, 30]) * period, parents)  # 90 cycles fit; 2 x 60 would not
+    timing.chunks._drain = MAX_TICKS - 100 * period
+    with pytest.raises(ValueError, match="overflows the timing model's int64 time"):
+        timing._solve(units, np.array([60, 50]) * period, parents)
