@@ -36,13 +36,6 @@ class Level:
         service = np.asarray(service, np.int64)
         return cls(len(service), unit, service, None)
 
-    def after(self, unit: int, service: int, parent: int | None) -> Level:
-        """The level with one item before its own (parent None for a source level), its own items'
-        parents shifted past the item at the front of the level above."""
-        cat = lambda a, b: np.concatenate([[a], np.broadcast_to(b, self.n)])  # noqa: E731
-        parents = None if parent is None else np.concatenate([[parent], self.parent + 1])
-        return Level(self.n + 1, cat(unit, self.unit), cat(service, self.service), parents, cat(0, self.ready))
-
 
 def assemble(levels: list[Level]):
     """The chunk's item arrays in preorder (chunks.preorder: each item followed by its subtree, so

@@ -320,7 +320,7 @@ class PipelineTiming:
 
         A pass repeats its clears and accumulation ops on the same box with the same costs and bytes,
         so their items are made once, in preorder (_op_items), and each time only the pending state
-        commands go in front and the engines' ready floors (waits) are new."""
+        commands go in front (_issue) and the engines' ready floors (waits) are new."""
         key = (owners.x0, owners.y0, owners.x1, owners.y1, per_pixel,
                None if traffic is None else traffic.bytes.tobytes())
         made = self._op_items.get(key)
@@ -343,15 +343,9 @@ class PipelineTiming:
             ie_leave = self.chunks.last_leave[self.ie0:self.ie0 + waits.shape[0]]
             ready = np.zeros(unit.shape[0], np.int64)
             ready[ie_at] = np.where(waits, ie_leave[None, :], 0).max(axis=1)[engines]
-        head = self._take_pending()
-        if head[0]:  # as _run puts them: a host item and its childless geometry engine item, first in preorder
-            unit = np.concatenate([self.ids[:2], unit])
-            service = np.concatenate([head, service])
-            parent = np.concatenate([[-1, 0], np.where(parent >= 0, parent + 2, -1)])
-            ready = None if ready is None else np.concatenate([np.zeros(2, np.int64), ready])
-        elif self.recorded is not None:  # (the recorded chunks are never the kept arrays)
+        if self.recorded is not None:  # (the recorded chunks are never the kept arrays)
             unit, service, parent = unit.copy(), service.copy(), parent.copy()
-        self._solve(unit, service, parent, ready)
+        self._issue(unit, service, parent, ready)
 
     def _broadcast(self, engine_pixels: np.ndarray, host_ticks: np.ndarray, ge_ticks: np.ndarray, per_pixel) -> None:
         """The items of _levels, solved."""
@@ -406,15 +400,19 @@ class PipelineTiming:
 
     def _run(self, levels: list) -> None:
         """Solve one chunk: the pending state commands first, then the levels (host, GE, VR, PE, AE, SP, IE)."""
+        none = np.zeros(0, np.int64)
+        self._issue(*(assemble(levels) if levels else (none, none, none, None)))
+
+    def _issue(self, unit, service, parent, ready) -> None:
+        """Solve a chunk's items (in preorder, parents global) after the pending state commands: their
+        host item and its childless geometry engine item go first, every index after them moved by two."""
         head = self._take_pending()
         if head[0]:
-            if levels:
-                levels = [levels[0].after(self.ids[0], head[0], None), levels[1].after(self.ids[1], head[1], 0),
-                          *(lv if k > 0 else Level(lv.n, lv.unit, lv.service, lv.parent + 1, lv.ready)
-                            for k, lv in enumerate(levels[2:]))]
-            else:
-                levels = [Level.source(self.ids[0], head[:1]), Level(1, self.ids[1], head[1:], np.zeros(1, np.int64))]
-        self._solve(*assemble(levels))
+            unit = np.concatenate([self.ids[:2], unit])
+            service = np.concatenate([head, service])
+            parent = np.concatenate([[-1, 0], np.where(parent >= 0, parent + 2, -1)])
+            ready = None if ready is None else np.concatenate([np.zeros(2, np.int64), ready])
+        self._solve(unit, service, parent, ready)
 
     def _solve(self, unit, service, parent, ready=None, groups=None) -> Step:
         # every item one after another bounds the chunk, and the run's time must not pass MAX_TICKS (it
