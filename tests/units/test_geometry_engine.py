@@ -793,6 +793,10 @@ def test_empty_and_bad_inputs():
     assert len(tris2) == 0 and counts["triangles_out"] == 0 and attrs2.shape == (0, 8)
     with pytest.raises(ValueError):
         ge.clip_triangles(np.zeros((3, 4), F32), np.zeros((3, 1), F32), np.array([[0, 1, 3]]))
+    inside = f32([[0, 0, 0, 1], [0.5, 0, 0, 1], [0, 0.5, 0, 1]])  # trivially accepted, but for the index
+    for bad in ([[0, 1, 2], [0, 1, -1]], [[0, 1, 2], [3, 1, 2]]):
+        with pytest.raises(ValueError, match="indexes a vertex that does not exist"):
+            ge.clip_triangles(inside, np.zeros((3, 1), F32), np.array(bad))
 
 
 @pytest.mark.parametrize("clipper", ge.CLIPPERS)

@@ -151,6 +151,24 @@ def _codes_kernel(c, max_coord, codes):
         codes[k] = code
 
 
+@kernel
+def _all_accepted(codes, tris):
+    """Whether every triangle's corners have codes 0 (_codes_kernel: inside every plane, valid, w > 0):
+    the triangles are then trivially accepted, as they are (clip_triangles' common case, decided in
+    one pass over the corners in place of a dozen numpy passes a draw call); -1 if a corner indexes
+    no vertex."""
+    n = codes.shape[0]
+    accepted = 1
+    for t in range(tris.shape[0]):
+        for c in range(3):
+            v = tris[t, c]
+            if v < 0 or v >= n:
+                return -1
+            if codes[v] != 0:
+                accepted = 0
+    return accepted
+
+
 def _codes(clip) -> np.ndarray:
     """The outcodes (bits 0-5), the invalid bit (6) and the w <= 0 bit (7) of every vertex, uint8."""
     c = np.ascontiguousarray(clip, dtype=F32)
@@ -162,6 +180,15 @@ def _codes(clip) -> np.ndarray:
 def outcodes(clip) -> np.ndarray:
     """Per vertex, bit p set when the vertex is outside plane p (or a distance is NaN), uint8."""
     return _codes(clip) & np.uint8(63)
+
+
+_NO_SPLIT = np.zeros(0, np.int64)
+
+
+def _accepted_counts(m: int) -> dict:
+    """clip_triangles' counts when its m triangles are all trivially accepted."""
+    return {"trivially_accepted": m, "trivially_rejected": 0, "clipped": 0, "triangles_out": m,
+            "vertices_new": 0, "invalid": 0, "split": _NO_SPLIT}
 
 
 def clip_triangles(clip, attrs, tris, clipper: str = "archsim"):
@@ -207,11 +234,14 @@ def clip_triangles(clip, attrs, tris, clipper: str = "archsim"):
         raise ValueError(f"clip_triangles: expected ({n}, k) attributes, got shape {attrs.shape}")
     tris = np.ascontiguousarray(np.asarray(tris, dtype=np.int64).reshape(-1, 3))
     m = tris.shape[0]
-    if m and (tris.min() < 0 or tris.max() >= n):
-        raise ValueError("clip_triangles: a triangle indexes a vertex that does not exist")
     # per vertex: the six plane bits, then bit 6 for an invalid coordinate and bit 7 for w <= 0, so
     # that one gather per corner decides every triangle
     codes = _codes(clip)
+    accepted = _all_accepted(codes, tris)
+    if accepted < 0:
+        raise ValueError("clip_triangles: a triangle indexes a vertex that does not exist")
+    if accepted:  # every triangle trivially accepted: passed on as they are
+        return clip, attrs, tris, np.arange(m, dtype=np.int64), _accepted_counts(m)
     c0, c1, c2 = codes[tris[:, 0]], codes[tris[:, 1]], codes[tris[:, 2]]
     valid = ((c0 | c1 | c2) & np.uint8(64)) == 0
     accept = (c0 | c1 | c2) == 0
@@ -229,11 +259,6 @@ def clip_triangles(clip, attrs, tris, clipper: str = "archsim"):
     per_tri = accept.astype(np.int64)
     per_tri[sel] = count
     total = int(per_tri.sum())
-    if total == m and not len(sel):  # every triangle trivially accepted: passed on as they are
-        src = np.arange(m, dtype=np.int64)
-        counts = {"trivially_accepted": m, "trivially_rejected": 0, "clipped": 0, "triangles_out": m,
-                  "vertices_new": 0, "invalid": 0, "split": sel}
-        return clip, attrs, tris, src, counts
     start = np.cumsum(per_tri) - per_tri  # first output row of each input triangle
     tris2 = np.empty((total, 3), np.int64)
     tris2[start[accept]] = tris[accept]
