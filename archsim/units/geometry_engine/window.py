@@ -3,6 +3,7 @@ to the subpixel grid and z to the depth buffer's bits, colours to 8 bits, every 
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -29,16 +30,30 @@ def window_coordinates(clip, viewport, depth_range):
     cx = f32(vx) + hx (likewise hy, cy), hz = (f32(far) - f32(near)) / 2, cz = (f32(near) + f32(far)) / 2;
     per vertex xw = xd * hx + cx, yw = yd * hy + cy, zw = zd * hz + cz (product, then sum).
     """
+    xyz = _window_rows(clip, viewport, depth_range)
+    return xyz[0], xyz[1], xyz[2]
+
+
+def _window_rows(clip, viewport, depth_range) -> np.ndarray:
+    """window_coordinates' (xw, yw, zw) as the rows of one (3, n) float32 array."""
     c = _clip_array(clip)
-    vx, vy, vw, vh = (int(v) for v in viewport)
-    near, far = F32(depth_range[0]), F32(depth_range[1])
-    hx, hy = F32(vw) / _TWO, F32(vh) / _TWO
-    cx, cy = F32(vx) + hx, F32(vy) + hy
-    hz, cz = (far - near) / _TWO, (near + far) / _TWO
+    half, centre = _viewport_terms(tuple(int(v) for v in viewport), float(depth_range[0]), float(depth_range[1]))
     out = np.empty((3, c.shape[0]), F32)
-    if not _window_kernel(np.ascontiguousarray(c), np.array([hx, hy, hz]), np.array([cx, cy, cz]), out):
+    if not _window_kernel(np.ascontiguousarray(c), half, centre, out):
         raise ValueError("window_coordinates: vertices must be finite with w != 0 (clip them first)")
-    return out[0], out[1], out[2]
+    return out
+
+
+@functools.lru_cache(maxsize=64)
+def _viewport_terms(viewport: tuple, near: float, far: float) -> tuple[np.ndarray, np.ndarray]:
+    """window_coordinates' per-draw terms (hx, hy, hz) and (cx, cy, cz) as float32 arrays, kept per
+    viewport and depth range, which a trace sets once a pass or once (never written)."""
+    vx, vy, vw, vh = viewport
+    near, far = F32(near), F32(far)
+    hx, hy = F32(vw) / _TWO, F32(vh) / _TWO
+    half = np.array([hx, hy, (far - near) / _TWO])
+    centre = np.array([F32(vx) + hx, F32(vy) + hy, (near + far) / _TWO])
+    return half, centre
 
 
 @kernel
@@ -111,7 +126,7 @@ def to_window(clip, viewport, depth_range, subpixel_bits: int, depth_bits: int,
     elif transform == "llvmpipe":
         xyz = llvmpipe_positions(clip, viewport, depth_range, height)[:3]
     else:
-        xyz = np.stack(window_coordinates(clip, viewport, depth_range))  # (3, n) float32, views of one array
+        xyz = _window_rows(clip, viewport, depth_range)  # (3, n) float32
     zmax = (1 << depth_bits) - 1
     # one rounding of the three, each scaled exactly first (a power of two; z's integer, see above)
     X, Y, Z = _snapped(xyz, (1 << subpixel_bits, 1 << subpixel_bits, zmax), (_INF, _INF, zmax), False)
@@ -131,10 +146,16 @@ def _snapped(rows: np.ndarray, scales: tuple, highs: tuple, unit: bool) -> np.nd
     x = np.ascontiguousarray(rows, F32)
     out = np.empty(x.shape, np.int64)
     k = len(scales)  # the kernel's rows: one per scale (a single scale: every value one row)
-    if not _snap_kernel(x.reshape(k, -1), np.array(scales, np.float64), np.array(highs, np.float64), unit,
-                        out.reshape(k, -1)):
+    if not _snap_kernel(x.reshape(k, -1), *_snap_terms(scales, highs), unit, out.reshape(k, -1)):
         raise FixedPointError("value cannot be rounded exactly into a format with 0 fraction bits")
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _snap_terms(scales: tuple, highs: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """_snapped's scales and highs as the kernel's float64 arrays, kept per format (never written: a
+    read-only array would be a second build of the kernel)."""
+    return np.array(scales, np.float64), np.array(highs, np.float64)
 
 
 @kernel
