@@ -580,6 +580,17 @@ def enabled() -> bool:
     return _enabled
 
 
+_NOTHING = contextlib.nullcontext()
+
+
+def python_floats(**errstate):
+    """np.errstate(**errstate) around kernel calls whose plain-Python run computes with numpy's float
+    scalars (which would warn or raise where the compiled arithmetic gives an infinity or a NaN);
+    nothing when the kernels are compiled, whose arithmetic sets no numpy error state. Entering
+    np.errstate costs about 2 us, and a draw call entered it several times."""
+    return _NOTHING if _enabled else np.errstate(**errstate)
+
+
 @contextlib.contextmanager
 def disabled():
     """Run every kernel as plain Python inside the block."""

@@ -243,7 +243,7 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     depth, stencil = image_engine.tested_buffers(state, framebuffer)
     # (llvmpipe interpolation's float32 may overflow and make NaNs, as llvmpipe's does; the kernel
     # saturates them. The plain-Python run must not raise on them; the fixed path has no floats.)
-    with np.errstate(all="ignore"):
+    with jit.python_floats(all="ignore"):
         clamps = _run_groups((spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes, setup.fplanes,
                               pack_raster(setup, len(targets)), setup.frac_bits, codes, engine_x, engine_y, depth,
                               stencil, *buffers), groups, (engine, result, table))

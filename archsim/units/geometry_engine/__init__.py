@@ -63,6 +63,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from archsim.core import jit
 from archsim.core.stats import WorkRecord, counter
 from archsim.units.geometry_engine.clipping import CLIPPERS, MAX_COORD, clip_triangles, outcodes
 from archsim.units.geometry_engine.lighting import (FLT_MAX, Light, LightModel, Material, eye_light_position,
@@ -446,7 +447,7 @@ def process(batch: VertexBatch, state: GeometryState,
     runs = _runs(batch, used, state.modelview)
     key = EyeMemo.key(pos32, col32, nrm32, state, runs) if memo is not None else None
     seen = memo.get(key) if memo is not None else None
-    with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below
+    with jit.python_floats(over="ignore", invalid="ignore"):  # overflow is reported below
         eye = _by_runs(transform, runs, pos32) if seen is None else seen[0]
         clip = transform(state.projection, eye)
     if not np.all(np.isfinite(clip)):

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from archsim.core import jit
 from archsim.core.jit import helper, kernel
 from archsim.units.geometry_engine.transform import F32, _ONE, _ZERO, _as_matrix, transform, transform_normals
 
@@ -354,7 +355,7 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
     rows, light_colours = pack_lights(tuple(lt for lt in lights if lt.enabled))
     mats = _material_colours(faces, colour_material, n)
     out = np.empty((len(faces), n, 4), F32)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # (the plain-Python run's float32)
+    with jit.python_floats(divide="ignore", invalid="ignore", over="ignore"):
         flags = _light_kernel(e, nrm, rows, light_colours, mats, np.asarray(model.ambient, F32),
                               np.array([m.shininess for m in faces], np.float64), model.local_viewer, out)
     if flags == LIGHT_NOT_FINITE:
