@@ -13,6 +13,7 @@ host sends matrix commands to the Geometry Engine.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -341,7 +342,17 @@ class Decoder:
         self.stack()[-1] = ge.mat_mul(self.stack()[-1], m)
 
     def set_fragment(self, **changes) -> None:
-        self.state.fragment = replace(self.state.fragment, **changes)
+        try:
+            self.state.fragment = _replaced(self.state.fragment, tuple(changes.items()))
+        except TypeError:  # a value that cannot be a key (the trace's checks let none through): as it is
+            self.state.fragment = replace(self.state.fragment, **changes)
+
+
+@functools.lru_cache(maxsize=256)
+def _replaced(state: FragmentState, changes: tuple) -> FragmentState:
+    """replace(state, **dict(changes)), kept per (state, changes): a trace sets the same fragment states
+    pass after pass (Figure 11: 860 enables, disables and tests), and the state is frozen."""
+    return replace(state, **dict(changes))
 
 
 # ------------------------------------------------------------------------------------------- viewport, masks

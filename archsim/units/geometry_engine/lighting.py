@@ -14,13 +14,26 @@ from archsim.core.jit import helper, kernel
 from archsim.units.geometry_engine.transform import F32, _ONE, _ZERO, _as_matrix, transform, transform_normals
 
 
+# The tuples _vec made, by id, with their length (held here, so an id is not reused while kept): a
+# state's replace passes its unchanged vectors through _vec again (Light and Material re-check every
+# field), and a tuple _vec made is already its answer.
+_MADE: dict[int, tuple[tuple, int]] = {}
+MADE_KEPT = 4096
+
+
 def _vec(values, n: int, what: str) -> tuple:
+    made = _MADE.get(id(values))
+    if made is not None and made[0] is values and made[1] == n:
+        return values
     # (each value rounded to float32 and widened back: one conversion of the array, not one per value)
     vals = tuple(np.asarray(values, dtype=np.float64).reshape(-1).astype(F32).tolist())
     if len(vals) != n:
         raise ValueError(f"{what}: expected {n} numbers, got {len(vals)}")
     if not all(math.isfinite(v) for v in vals):
         raise ValueError(f"{what}: numbers must be finite")
+    if len(_MADE) >= MADE_KEPT:
+        _MADE.clear()
+    _MADE[id(vals)] = (vals, n)
     return vals
 
 
