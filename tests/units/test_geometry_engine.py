@@ -548,6 +548,26 @@ def test_light_state_helpers_and_checks():
         ge.Material(shininess=129)
 
 
+@given(st.lists(st.floats(-1e30, 1e30), min_size=4, max_size=4))
+@settings(max_examples=50)
+def test_a_replaced_light_or_material_holds_what_a_new_one_does(values):
+    """Light and Material round every vector to float32 again on replace (their __post_init__); the
+    vectors it made are passed on as they are (lighting._vec), which must give the values a new state
+    made from scratch holds, and a made vector asked for at another length is still refused."""
+    from dataclasses import replace
+
+    from archsim.units.geometry_engine.lighting import _vec
+
+    m = ge.Material(diffuse=values)
+    again = replace(m, shininess=2.0)
+    assert again.diffuse is m.diffuse and again == ge.Material(diffuse=values, shininess=2.0)
+    assert again.diffuse == tuple(float(F32(v)) for v in values)
+    light = replace(ge.Light(position=values), diffuse=list(values))
+    assert light == ge.Light(position=values, diffuse=values)
+    with pytest.raises(ValueError, match="expected 3 numbers"):
+        _vec(m.diffuse, 3, "light spot_direction")
+
+
 # ----------------------------------------------------------------------------------- clipping
 
 
