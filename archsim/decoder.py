@@ -342,10 +342,8 @@ class Decoder:
         self.stack()[-1] = ge.mat_mul(self.stack()[-1], m)
 
     def set_fragment(self, **changes) -> None:
-        try:
-            self.state.fragment = _replaced(self.state.fragment, tuple(changes.items()))
-        except TypeError:  # a value that cannot be a key (the trace's checks let none through): as it is
-            self.state.fragment = replace(self.state.fragment, **changes)
+        # (the values are the trace's checked enums, integers and booleans, or tuples of them: keys)
+        self.state.fragment = _replaced(self.state.fragment, tuple(changes.items()))
 
 
 @functools.lru_cache(maxsize=256)
