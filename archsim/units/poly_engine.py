@@ -30,7 +30,8 @@ Plane equation of parameter p, exact over the doubled area area2 > 0 (d_k = p_k 
     Nx = d1*dy2 - d2*dy1,  Ny = d2*dx1 - d1*dx2,  dp/dx = Nx/area2,  dp/dy = Ny/area2 (per subpixel)
     p(x, y) = p_0 + (Nx*(x - x_0) + Ny*(y - y_0)) / area2.
 
-HEADROOM (int64; each bound is checked per draw call by _check_bounds, vectorised):
+HEADROOM (int64; the config's bounds are checked once per config by _raster_terms, the triangles' per draw
+call by check_triangles):
     |x|, |y| < 2**17; every triangle's extent W, H < 2**17 (subpixel units); 0 <= p < 2**24;
     S = 2**s with s = subpixel_bits <= 8; G = iter_frac_bits <= 16; s + G <= 20. (The geometry engine
     clips to the viewport, and the decoder refuses viewports of 2**17 / S pixels or more: 8192 pixels
@@ -71,6 +72,7 @@ every extent < 2**20 (COORD_LIMIT_EDGES; below 4096 pixels at s = 8): |dx|, |dy|
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -80,6 +82,7 @@ from archsim.core import jit
 from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_code, round_shift_code
 from archsim.core.floats import div_f32
 from archsim.core.stats import WorkRecord, counter
+from archsim.units.vertex_reorganizer import signed_area2
 
 COORD_LIMIT = 1 << 17  # |x|, |y| and every triangle's extent, in subpixel units (see HEADROOM)
 COORD_LIMIT_EDGES = 1 << 20  # the same when no fixed-point plane is set up (raster.interpolation "llvmpipe")
@@ -325,10 +328,18 @@ def llvmpipe_planes(F, keep, swap, perspective, tex_perspective, fplanes, k0, k1
             fplanes[FPLANE_DADY, k, j] = dady
 
 
-def _check_bounds(X, Y, V, subpixel_bits: int, cfg: RasterConfig) -> None:
-    """The HEADROOM assumptions, checked once per draw call (vectorised)."""
+def _raster_terms(subpixel_bits: int, cfg: RasterConfig) -> tuple:
+    """The HEADROOM assumptions on the config and the subpixel grid (the triangles' own are
+    check_triangles'), and the setup's terms of them: (rounding, its ROUNDING_CODE, G, S, the
+    coordinate limit, the tie rule's index, whether spans are vertical); checked once per config
+    (_checked_terms), where every draw call's setup checked them again."""
     if not isinstance(subpixel_bits, (int, np.integer)) or not 0 <= subpixel_bits <= MAX_SUBPIXEL_BITS:
         raise ValueError(f"subpixel_bits must be an integer in 0..{MAX_SUBPIXEL_BITS}, not {subpixel_bits!r}")
+    return _checked_terms(int(subpixel_bits), cfg)
+
+
+@functools.lru_cache(maxsize=16)
+def _checked_terms(subpixel_bits: int, cfg: RasterConfig) -> tuple:
     if not 0 <= cfg.iter_frac_bits <= MAX_ITER_FRAC_BITS:
         raise ValueError(f"iter_frac_bits must be in 0..{MAX_ITER_FRAC_BITS} (int64 headroom), "
                          f"not {cfg.iter_frac_bits}")
@@ -339,7 +350,9 @@ def _check_bounds(X, Y, V, subpixel_bits: int, cfg: RasterConfig) -> None:
         raise ValueError(f"unknown tie_rule {cfg.tie_rule!r}; expected one of {TIE_RULES}")
     if cfg.span_direction not in SPAN_DIRECTIONS:
         raise ValueError(f"unknown span_direction {cfg.span_direction!r}; expected one of {SPAN_DIRECTIONS}")
-    Rounding(cfg.iter_rounding)
+    rounding = Rounding(cfg.iter_rounding)
+    return (rounding, ROUNDING_CODE[rounding], cfg.iter_frac_bits, 1 << subpixel_bits, coord_limit(cfg),
+            TIE_RULES.index(cfg.tie_rule), cfg.span_direction == "vertical")
 
 
 def _raise_bound(status: int, t: int, X, Y, V, limit: int = COORD_LIMIT) -> None:
@@ -357,6 +370,8 @@ def _raise_bound(status: int, t: int, X, Y, V, limit: int = COORD_LIMIT) -> None
 
 
 def _int_array(a, name: str) -> np.ndarray:
+    if type(a) is np.ndarray and a.dtype == np.int64 and a.flags.c_contiguous:  # (the draw chain's: as it is)
+        return a
     a = np.asarray(a)
     if a.size and not np.issubdtype(a.dtype, np.integer):
         raise ValueError(f"{name} must be an integer array (snapped fixed point), not {a.dtype}")
@@ -388,28 +403,23 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None,
     V = _int_array(V, "V")
     if V.ndim != 3 or V.shape[:2] != X.shape:
         raise ValueError(f"V must have shape (m, 3, P) with m = {X.shape[0]}, got {V.shape}")
-    _check_bounds(X, Y, V, subpixel_bits, cfg_raster)
+    rounding, code, G, S, limit, rule, vertical = _raster_terms(subpixel_bits, cfg_raster)
     frac = np.zeros(V.shape[2], np.int64) if frac_bits is None else np.asarray(frac_bits, np.int64)
     if frac.shape != (V.shape[2],) or frac.min(initial=0) < 0 or frac.max(initial=0) > MAX_PARAM_FRAC_BITS:
         raise ValueError(f"frac_bits must be {V.shape[2]} integers in 0..{MAX_PARAM_FRAC_BITS}, not {frac_bits!r}")
-    rounding = Rounding(cfg_raster.iter_rounding)
-    G = cfg_raster.iter_frac_bits
-    S = 1 << subpixel_bits
     m = X.shape[0]
 
-    signed2 = (X[:, 1] - X[:, 0]) * (Y[:, 2] - Y[:, 0]) - (X[:, 2] - X[:, 0]) * (Y[:, 1] - Y[:, 0])
+    signed2 = signed_area2(X, Y)
     keep = np.flatnonzero(signed2 != 0)
     n, P = keep.shape[0], V.shape[2]
     x, y, a, b, c, bias = (np.empty((n, 3), np.int64) for _ in range(6))
     v = np.empty((n, 3, P), np.int64)
     triangles = np.empty((TRIANGLE_ROWS, n), np.int64)
     planes = np.empty((PLANE_ROWS, n, P), np.int64)
-    limit = coord_limit(cfg_raster)
     status, bad = check_triangles(X, Y, V, limit)
     if status:
         _raise_bound(status, bad, X, Y, V, limit)
-    rule, vertical = TIE_RULES.index(cfg_raster.tie_rule), cfg_raster.span_direction == "vertical"
-    jit.run_split(lambda k0, k1: setup_triangles(X, Y, V, keep, rule, vertical, S, G, ROUNDING_CODE[rounding], frac,
+    jit.run_split(lambda k0, k1: setup_triangles(X, Y, V, keep, rule, vertical, S, G, code, frac,
                                                  k0, k1, x, y, v, a, b, c, bias, triangles, planes), n)
     work = PolyWork(triangles_in=m, zero_area=m - n, triangles_set_up=n)
     out = Setup(tri=keep.astype(np.int64), x=x, y=y, v=v, a=a, b=b, c=c, bias=bias, triangles=triangles,

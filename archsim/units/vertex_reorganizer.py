@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from archsim.core.jit import kernel
 from archsim.core.stats import WorkRecord, counter
 
 if TYPE_CHECKING:
@@ -151,11 +152,24 @@ def llvmpipe_assemble(primitive: str, n: int, indexed: bool, flat: bool,
 
 
 def signed_area2(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    """Twice the signed area of triangles (m, 3) in snapped window units; > 0 counter-clockwise.
+    """Twice the signed area of triangles (m, 3) in snapped window units, int64; > 0 counter-clockwise
+    (the reorganizer's facing, and the Poly Engine's zero-area test).
 
-    Headroom: |X|, |Y| < 2**17 (the geometry engine's output bound), so each product < 2**35.
+    Headroom: |X|, |Y| < 2**17 (the geometry engine's output bound), so each product < 2**35; with
+    the Poly Engine's widest bound, |x|, |y| < 2**20 (poly_engine.COORD_LIMIT_EDGES), below 2**42.
+    (The Poly Engine computes it before it checks that bound: out of it, a value may wrap, as numpy's
+    did, and the check then refuses the triangle.)
     """
-    return (X[:, 1] - X[:, 0]) * (Y[:, 2] - Y[:, 0]) - (X[:, 2] - X[:, 0]) * (Y[:, 1] - Y[:, 0])
+    X, Y = np.ascontiguousarray(X, np.int64), np.ascontiguousarray(Y, np.int64)
+    out = np.empty(X.shape[0], np.int64)
+    _signed_area2(X, Y, out)  # (one kernel call: seven numpy passes a draw call before)
+    return out
+
+
+@kernel
+def _signed_area2(X, Y, out):
+    for t in range(X.shape[0]):
+        out[t] = (X[t, 1] - X[t, 0]) * (Y[t, 2] - Y[t, 0]) - (X[t, 2] - X[t, 0]) * (Y[t, 1] - Y[t, 0])
 
 
 def cull(area2: np.ndarray, front_face: str, cull_enabled: bool, cull_face: str) -> tuple[np.ndarray, np.ndarray]:
