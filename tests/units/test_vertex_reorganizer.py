@@ -112,3 +112,22 @@ def test_cull_modes():
     assert cull(area, "ccw", True, "front")[0].tolist() == [False, True, True]
     assert cull(area, "cw", True, "back")[0].tolist() == [False, True, False]
     assert not cull(area, "ccw", True, "front_and_back")[0].any()
+
+
+coords = st.integers(-(1 << 20) + 1, (1 << 20) - 1)
+
+
+@given(st.lists(st.tuples(*[coords] * 6), min_size=0, max_size=20))
+def test_signed_area_is_the_exact_cross_product_jitted_and_plain(corners):
+    """signed_area2 (one kernel for the reorganizer's facing and the Poly Engine's zero-area test) is
+    the exact integer cross product, in the plain-Python run too, over the Poly Engine's widest
+    coordinate range (|x|, |y| < 2**20)."""
+    from archsim.core import jit
+
+    X = np.array([c[0::2] for c in corners], np.int64).reshape(-1, 3)
+    Y = np.array([c[1::2] for c in corners], np.int64).reshape(-1, 3)
+    want = [(x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0) for (x0, y0, x1, y1, x2, y2) in corners]
+    got = signed_area2(X, Y)
+    with jit.disabled():
+        plain = signed_area2(X, Y)
+    assert got.dtype == np.int64 and got.tolist() == want == plain.tolist()
