@@ -332,7 +332,7 @@ def _raster_terms(subpixel_bits: int, cfg: RasterConfig) -> tuple:
     """The HEADROOM assumptions on the config and the subpixel grid (the triangles' own are
     check_triangles'), and the setup's terms of them: (rounding, its ROUNDING_CODE, G, S, the
     coordinate limit, the tie rule's index, whether spans are vertical); checked once per config
-    (_checked_terms), where every draw call's setup checked them again."""
+    (_checked_terms) rather than at every draw call's setup."""
     if not isinstance(subpixel_bits, (int, np.integer)) or not 0 <= subpixel_bits <= MAX_SUBPIXEL_BITS:
         raise ValueError(f"subpixel_bits must be an integer in 0..{MAX_SUBPIXEL_BITS}, not {subpixel_bits!r}")
     return _checked_terms(int(subpixel_bits), cfg)

@@ -152,8 +152,8 @@ def llvmpipe_assemble(primitive: str, n: int, indexed: bool, flat: bool,
 
 
 def signed_area2(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    """Twice the signed area of triangles (m, 3) in snapped window units, int64; > 0 counter-clockwise
-    (the reorganizer's facing, and the Poly Engine's zero-area test).
+    """Twice the signed area of triangles (m, 3) of integer corners in snapped window units, int64; > 0
+    counter-clockwise (the reorganizer's facing, and the Poly Engine's zero-area test).
 
     Headroom: |X|, |Y| < 2**17 (the geometry engine's output bound), so each product < 2**35; with
     the Poly Engine's widest bound, |x|, |y| < 2**20 (poly_engine.COORD_LIMIT_EDGES), below 2**42.
