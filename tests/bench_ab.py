@@ -10,7 +10,8 @@ archsim (PYTHONPATH) and reads its own configs/vgx.toml; per workload it makes a
 (functional, then with the timing model: numba loads its cache, the pools start), then two timed runs of
 `Machine.run` of each, the modes in turns, keeping the better. The table has the best over the rounds,
 per mode and side, their ratio (after over before) and the timing model's cost over the functional time
-on each side.
+on each side; then, round by round, the after/before ratio's median and range and in how many rounds the
+after side was the faster (rounds_table).
 
 Workloads (tests/bench_mesa.py's): the raster benchmark (archsim.tools.bench: about 10,000 lit
 triangles, 64 passes, 512x512), traces/lit-mesh.jsonl, traces/fig11-all-at-once-66.jsonl and many small
@@ -81,6 +82,22 @@ def table(results: dict[str, dict[str, dict[str, float]]]) -> str:
     return "\n".join(lines)
 
 
+def rounds_table(runs: dict[str, dict[str, dict[str, list[float]]]]) -> str:
+    """Round by round (Markdown): each round's after/before ratio (both sides' processes of that round,
+    run one after the other), per workload and mode, their median, their range and in how many rounds
+    the after side was the faster. runs[side][workload][mode] is the list of the rounds' times. On a
+    machine whose spells swing, a direction that holds in most rounds says more than one best figure."""
+    lines = ["| workload | mode | median ratio | range | rounds after faster |", "|---|---|---|---|---|"]
+    for name in runs["before"]:
+        for mode in MODES:
+            ratios = sorted(a / b for a, b in zip(runs["after"][name][mode], runs["before"][name][mode]))
+            k = len(ratios)
+            median = ratios[k // 2] if k % 2 else (ratios[k // 2 - 1] + ratios[k // 2]) / 2
+            faster = sum(r < 1 for r in ratios)
+            lines.append(f"| {name} | {mode} | {median:.2f} | {ratios[0]:.2f}-{ratios[-1]:.2f} | {faster} of {k} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("base", nargs="?", help="the other checkout (the 'before' side)")
@@ -99,7 +116,7 @@ def main(argv=None) -> int:
     sides = {"before": base, "after": ROOT}
     with tempfile.TemporaryDirectory() as tmp:
         traces = {k: str(v) for k, v in workloads(Path(tmp)).items() if not args.only or args.only in k}
-        best: dict = {side: {} for side in sides}
+        runs: dict = {side: {} for side in sides}  # runs[side][workload][mode]: each round's seconds
         for r in range(args.rounds):
             for side, tree in sides.items():
                 env = {**os.environ, "PYTHONPATH": str(tree)}
@@ -110,12 +127,14 @@ def main(argv=None) -> int:
                     return 1
                 for name, modes in json.loads(done.stdout.splitlines()[-1]).items():
                     for mode, seconds in modes.items():
-                        kept = best[side].setdefault(name, {})
-                        kept[mode] = min(kept.get(mode, float("inf")), seconds)
+                        runs[side].setdefault(name, {}).setdefault(mode, []).append(seconds)
             print(f"bench_ab: round {r + 1} of {args.rounds} done", file=sys.stderr, flush=True)
     print(f"Seconds a run, best of {args.rounds} rounds alternated in processes (before: {base}; after: {ROOT}); "
           f"load average {os.getloadavg()[0]:.1f} at the end.\n")
+    best = {side: {name: {mode: min(times) for mode, times in modes.items()} for name, modes in by_name.items()}
+            for side, by_name in runs.items()}
     print(table(best))
+    print(f"\nRound by round (each round's after over before):\n\n{rounds_table(runs)}")
     return 0
 
 
