@@ -35,7 +35,7 @@ MODES = ("functional", "timing")
 
 
 def workloads(tmp: Path) -> dict[str, Path]:
-    """The workloads' traces by name, the generated ones written into tmp."""
+    """The workloads' traces by name, the generated ones written into tmp (tests/bench_mesa.py's too)."""
     from archsim.tools.bench import write_bench_trace, write_small_draws_trace
 
     bench, small = tmp / "bench.jsonl", tmp / "small-draws.jsonl"

@@ -40,10 +40,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import mesa_oracle as mo  # noqa: E402
+from bench_ab import workloads as workload_traces  # noqa: E402
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
-from archsim.tools.bench import write_bench_trace, write_small_draws_trace  # noqa: E402
 from archsim.core.config import load_config  # noqa: E402
 from archsim.machine import Machine  # noqa: E402
 from archsim.core.outputs import write_text  # noqa: E402
@@ -115,17 +115,13 @@ def main(argv=None) -> int:
             return 2
     config = load_config(ROOT / "configs" / "vgx.toml")
     with tempfile.TemporaryDirectory() as tmp:
-        bench = Path(tmp) / "bench.jsonl"
-        write_bench_trace(bench, passes=64, triangles=10_000, size=512)
-        small = Path(tmp) / "small-draws.jsonl"
-        write_small_draws_trace(small, passes=4, draws=2000, size=256)
-        workloads = [("10,000 lit triangles, 64 passes, 512x512 (archsim.tools.bench)", read_trace(bench), 64),
-                     ("lit-mesh (traces/lit-mesh.jsonl), 16 passes, 256x256",
-                      read_trace(ROOT / "traces" / "lit-mesh.jsonl"), 16),
+        paths = workload_traces(Path(tmp))  # (the traces bench_ab compares checkouts on: one definition)
+        workloads = [("10,000 lit triangles, 64 passes, 512x512 (archsim.tools.bench)", read_trace(paths["bench"]), 64),
+                     ("lit-mesh (traces/lit-mesh.jsonl), 16 passes, 256x256", read_trace(paths["lit-mesh"]), 16),
                      ("Figure 11 (traces/fig11-all-at-once-66.jsonl), 66 passes, 256x256",
-                      read_trace(ROOT / "traces" / "fig11-all-at-once-66.jsonl"), 66),
+                      read_trace(paths["Figure 11"]), 66),
                      ("many small draws: 2,000 draw calls of 4 lit triangles, 4 passes, 256x256 "
-                      "(archsim.tools.bench.write_small_draws_trace)", read_trace(small), 4)]
+                      "(archsim.tools.bench.write_small_draws_trace)", read_trace(paths["many small draws"]), 4)]
         workloads = [w for w in workloads if not args.only or args.only in w[0]]
         rows = []
         load_before = os.getloadavg()[0]
