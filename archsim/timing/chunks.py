@@ -109,10 +109,18 @@ def _chunk_kernel(item_unit, service, parent, fifo_depth, period, latency, flags
     if n_early < 0:
         return -1, -1  # not in preorder: _chunk_fallback's, from the state as it was
     last_leave[:] = leaves
-    for v in range(U):  # oldest first: the i-th of the last fifo_depth positions, tokens - depth + i
+    carry_back(fifo_depth, ring, tokens, release)
+    return 2 * N, n_early
+
+
+@helper
+def carry_back(fifo_depth, ring, tokens, release):
+    """The carried releases after a chunk swept from ring = release and no tokens (the carried token k,
+    oldest first, at slot k): each FIFO's last fifo_depth releases into release, oldest first, from
+    ring (slot = position mod depth) and the chunk's tokens per FIFO."""
+    for v in range(fifo_depth.shape[0]):  # oldest first: the i-th of the last depth positions, tokens - depth + i
         for i in range(fifo_depth[v]):
             release[v, i] = ring[v, (tokens[v] + i) % fifo_depth[v]]
-    return 2 * N, n_early
 
 
 @kernel
@@ -208,6 +216,10 @@ class ChunkedTiming:
         self._stack = np.empty(0, np.int32)
         self._early = np.empty((0, 6), np.int64)
         self._no_items = np.empty(0, np.int64)
+        self._no_units = np.empty(0, np.int32)
+        # step_walked's workspace
+        self._ring = np.empty_like(self._release)
+        self._tokens, self._k_next = np.empty(U, np.int64), np.empty(U, np.int64)
 
     @property
     def drain_cycle(self) -> int:
@@ -269,22 +281,52 @@ class ChunkedTiming:
         none = self._no_items
         return self._solve(item_unit, service, parent, ready, aligned, groups, split, none, none, none, none)
 
+    def step_walked(self, walk, args: tuple, N: int, groups=None, split: int = 0, items=None) -> Step:
+        """Solve the next chunk as step() does, its N items made and swept at once by walk (a kernel:
+        items.draw_chunk), called as walk(*args, fifo_depth, period, latency, edge flags, last_leave,
+        release, ring, tokens, k_next, split, acc, early, group_end, group_busy, group_drain, unit,
+        service, parent) and returning (items, early items); every service whole clock periods
+        (aligned). items: (N,) int32, int64 and int32 arrays for the walk to write the items' units,
+        services and parents into, or None."""
+        group_end, acc, group_busy, group_drain = self._workspace(N, groups)
+        unit, service, parent = (self._no_units, self._no_items, self._no_units) if items is None else items
+        done, n_early = walk(*args, self.fifo_depth, self.period, self.latency, self._flags, self._last_leave,
+                             self._release, self._ring, self._tokens, self._k_next, split, acc, self._early, group_end,
+                             group_busy, group_drain, unit, service, parent)
+        if done != N:  # pragma: no cover - the walk's order rules (items.draw_chunk)
+            raise RuntimeError("timing: a draw call's triangles or spans are out of order")
+        return self._close(N, acc, group_busy, group_drain, n_early)
+
+    def _workspace(self, N: int, groups, links: bool = False):
+        """The solver's workspace grown for N items (the link table and stack too with links: a chunk
+        not in preorder needs them), and a chunk's group ends and zeroed accounts."""
+        check_size(N)
+        if self._early.shape[0] < N:
+            self._early = np.empty((max(N, 2 * self._early.shape[0]), 6), np.int64)
+        if links and self._links.shape[0] < N:
+            self._links = np.empty((max(N, 2 * self._links.shape[0]), LINK_FIELDS), np.int32)
+            self._stack = np.empty(2 * self._links.shape[0], np.int32)
+        group_end = np.full(1, N, np.int64) if groups is None else np.append(np.asarray(groups[1:], np.int64), N)
+        U, n = len(self.unit_names), len(group_end)
+        return group_end, np.zeros((3, U), np.int64), np.zeros((n, U), np.int64), np.empty(n, np.int64)
+
+    def _close(self, N: int, acc, group_busy, group_drain, n_early: int) -> Step:
+        """The run's totals after a chunk's accounts."""
+        if N:
+            self._drain = max(self._drain, int(group_drain[-1]))
+        self._busy += acc[0]
+        self._stalled += acc[1]
+        self._idle += acc[2]
+        return Step(busy=acc[0], stalled=acc[1], idle=acc[2], group_busy=group_busy, group_drain=group_drain,
+                    early=self._early[:n_early])
+
     def _solve(self, item_unit, service, parent, ready, aligned, groups, split, S, L, gap_start, issued) -> Step:
         iu = np.ascontiguousarray(item_unit, np.int32)
         svc = np.ascontiguousarray(service, np.int64)
         par = np.ascontiguousarray(parent, np.int32)
         N = iu.shape[0]
-        check_size(N)
-        if self._links.shape[0] < N:
-            self._links = np.empty((max(N, 2 * self._links.shape[0]), LINK_FIELDS), np.int32)
-            self._stack = np.empty(2 * self._links.shape[0], np.int32)
-            self._early = np.empty((self._links.shape[0], 6), np.int64)
+        group_end, acc, group_busy, group_drain = self._workspace(N, groups, links=True)
         floor_s = self._no_items if ready is None else np.ascontiguousarray(ready, np.int64).reshape(N)
-        group_end = np.full(1, N, np.int64) if groups is None else np.append(np.asarray(groups[1:], np.int64), N)
-        U = len(self.unit_names)
-        acc = np.zeros((3, U), np.int64)
-        group_busy = np.zeros((len(group_end), U), np.int64)
-        group_drain = np.empty(len(group_end), np.int64)
         settled, n_early = _chunk_kernel(
             iu, svc, par, self.fifo_depth, self.period, self.latency, self._flags, floor_s, self._last_leave,
             self._release, self._links, self._stack, aligned, split, S, L, acc, gap_start, issued,
@@ -296,10 +338,4 @@ class ChunkedTiming:
                 group_drain)
         if settled != 2 * N:  # pragma: no cover - the graph is acyclic for every valid chunk
             raise RuntimeError("timing chunk has a dependency cycle (is it valid? see Network.validate)")
-        if N:
-            self._drain = max(self._drain, int(group_drain[-1]))
-        self._busy += acc[0]
-        self._stalled += acc[1]
-        self._idle += acc[2]
-        return Step(busy=acc[0], stalled=acc[1], idle=acc[2], group_busy=group_busy, group_drain=group_drain,
-                    early=self._early[:n_early])
+        return self._close(N, acc, group_busy, group_drain, n_early)

@@ -160,6 +160,70 @@ def edge_flags(parent_unit, period, latency):
 
 
 @helper
+def visit(u, floor, pl, slot, root, svc, hold, v, aligned, split, c, n_early, period, latency, flags, fifo_depth,
+          last_leave, ring, count, k_next, acc, early, group_busy):
+    """One item of unit u through sweep's rules, in preorder, the carried state and the accounts
+    updated; returns (start, leave, its token's ring slot, gap start, issue tick, n_early).
+
+    floor and hold: the item's floors (0 for none); slot: its parent's token's ring slot, -1 for a
+    source item; pl and root: then its parent's leave and its path's root's leave (the issue tick);
+    v: the unit of its children when it is a token, else -1; c: its group (group_busy's row). The
+    start waits for the parent's leave latency(u) later and for the unit's previous leave; the
+    leave for the start plus the service and, for a token, for the release of the token fifo_depth
+    places earlier in its children's FIFO; a start releases the parent's token (its last child's
+    start is the release). It reads no array of items, only the per-unit state, so that a caller
+    that knows each item's place as it makes it (items.draw_chunk) needs none. The accounts are
+    network.account's. (Inlined at numba's IR level: it is called once per item, from one place in
+    each kernel.)"""
+    g = last_leave[u]
+    s = floor
+    on_edge = False  # s a floor: rounded unless the previous leave sets it
+    if slot >= 0 and pl + latency[u] >= s:  # the parent's leave
+        s = pl + latency[u]
+        on_edge = (flags[u] & 1) != 0
+    if g >= s:  # on u's edge already
+        s = g
+    elif not on_edge:
+        s = edge(s, period[u])
+    leave = s + svc
+    rounded = aligned  # s is on u's edge, and so is s + service when the service is whole periods
+    if hold > leave:
+        leave = hold
+        rounded = False
+    k = 0  # the ring slot of the item's token, if it is one
+    if v >= 0:  # a token: it enters the FIFO of its children's unit
+        k = k_next[v]
+        if ring[v, k] > leave:  # the token fifo_depth places earlier must have been released
+            leave = ring[v, k]
+            rounded = rounded and (flags[v] & 2) != 0  # a start of v's (or 0)
+        ring[v, k] = 0
+        count[v] += 1
+        k_next[v] = k + 1 if k + 1 < fifo_depth[v] else 0
+    if not rounded:
+        leave = edge(leave, period[u])
+    last_leave[u] = leave
+    iss = leave  # a source item is its own issue
+    if slot >= 0:
+        iss = root
+        if s > ring[u, slot]:  # the parent's token is released when its last child starts
+            ring[u, slot] = s
+    idle_end = max(g, min(iss, s))
+    acc[0, u] += svc
+    acc[1, u] += leave - s - svc
+    acc[2, u] += idle_end - g
+    if g < split:
+        early[n_early, 0] = u
+        early[n_early, 1] = g
+        early[n_early, 2] = idle_end
+        early[n_early, 3] = s
+        early[n_early, 4] = s + svc
+        early[n_early, 5] = leave
+        n_early += 1
+    group_busy[c, u] += svc
+    return s, leave, k, g, iss, n_early
+
+
+@helper
 def sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready, hold, S, L, last_leave, ring, count,
           path, aligned, split, acc, gap_start, issued, early, group_end, group_busy, group_drain):
     """The longest paths and the accounts in one pass, for a network in preorder (every item followed
@@ -207,59 +271,18 @@ def sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready,
             if p >= 0 and top == 0:
                 return -1
             u = item_unit[j]
-            g = last_leave[u]
-            s = ready[j] if ready.shape[0] > 0 else 0
-            on_edge = False  # s a floor: rounded unless the previous leave sets it
-            if p >= 0 and path[1, top - 1] + latency[u] >= s:  # the parent's leave
-                s = path[1, top - 1] + latency[u]
-                on_edge = (flags[u] & 1) != 0
-            if g >= s:  # on u's edge already
-                s = g
-            elif not on_edge:
-                s = edge(s, period[u])
-            svc = service[j]
-            leave = s + svc
-            rounded = aligned  # s is on u's edge, and so is s + service when the service is whole periods
-            if hold.shape[0] > 0 and hold[j] > leave:
-                leave = hold[j]
-                rounded = False
-            k = 0  # the ring slot of j's token, if it is one
-            if j + 1 < N and parent[j + 1] == j:  # a token: it enters the FIFO of its children's unit
-                v = item_unit[j + 1]
-                k = k_next[v]
-                if ring[v, k] > leave:  # the token fifo_depth places earlier must have been released
-                    leave = ring[v, k]
-                    rounded = rounded and (flags[v] & 2) != 0  # a start of v's (or 0)
-                ring[v, k] = 0
-                count[v] += 1
-                k_next[v] = k + 1 if k + 1 < fifo_depth[v] else 0
-            if not rounded:
-                leave = edge(leave, period[u])
+            v = item_unit[j + 1] if j + 1 < N and parent[j + 1] == j else -1  # a token: its children's unit
+            pl, slot = (path[1, top - 1], path[2, top - 1]) if p >= 0 else (0, -1)
+            s, leave, k, g, iss, n_early = visit(
+                u, ready[j] if ready.shape[0] > 0 else 0, pl, slot, path[1, 0], service[j],
+                hold[j] if hold.shape[0] > 0 else 0, v, aligned, split, c, n_early, period, latency, flags,
+                fifo_depth, last_leave, ring, count, k_next, acc, early, group_busy)
             if S.shape[0] > 0:
                 S[j] = s
                 L[j] = leave
-            last_leave[u] = leave
-            if p >= 0 and s > ring[u, path[2, top - 1]]:  # p's token is released when its last child starts
-                ring[u, path[2, top - 1]] = s
-            # the accounts as network.account keeps them (written out here: a helper taking arrays, called
-            # per item, costs their reference counts each time)
-            iss = path[1, 0] if top > 0 else leave  # the root's leave
-            idle_end = max(g, min(iss, s))
-            acc[0, u] += svc
-            acc[1, u] += leave - s - svc
-            acc[2, u] += idle_end - g
             if gap_start.shape[0] > 0:
                 gap_start[j] = g
                 issued[j] = iss
-            if g < split:
-                early[n_early, 0] = u
-                early[n_early, 1] = g
-                early[n_early, 2] = idle_end
-                early[n_early, 3] = s
-                early[n_early, 4] = s + svc
-                early[n_early, 5] = leave
-                n_early += 1
-            group_busy[c, u] += svc
             if leave > drain:
                 drain = leave
             path[0, top] = j

@@ -83,7 +83,6 @@ class PipelineTiming:
         self.recorded: list | None = None  # set to [] to keep every chunk's items (for the stepped reference)
         self.pending = 0  # state commands not yet issued
         self._chunk_busy = np.zeros(len(lay.unit_names), np.int64)  # the last chunk's busy ticks per unit
-        self._buffers = np.empty(0, np.int32), np.empty(0, np.int64), np.empty(0, np.int32)  # _items'
         self._op_items: dict[tuple, tuple] = {}  # _engine_op's
 
     @property
@@ -229,29 +228,31 @@ class PipelineTiming:
         if heads is None:  # one call: the pending commands before its first vertex
             heads = self._heads(np.zeros(1, np.int64), [0])[0]
         N = 2 * len(heads) + 3 * n + m + ns + 2 * nf
-        unit, service, parent = self._items(N)
-        o = d.outcomes
-        ie_service = self._fragment_ticks(o, ie)
-        sp_ticks = sp.ticks(sp.q["fragment"]), sp.ticks(sp.q["fragment"] + sp.q["span"])
-        vertex = host.q["vertex"] + (host.q["normal"] if d.lights else 0) + (host.q["texcoord"] if d.textured else 0)
-        done = draw_chunk(self.ids, heads, int(host.ticks(vertex)), ge.ticks(ge_num), int(vr.ticks(vr.q["vertex"])),
-                          d.triangle_vertex, int(pe.ticks(pe.q["triangle"])), d.span_triangle, d.span_length,
-                          int(ae.ticks(ae.q["span"])), self.n_ie, int(sp_ticks[0]), int(sp_ticks[1]), d.engine,
-                          ie_service, unit, service, parent)
-        if done != N:  # pragma: no cover - DrawItems' order rules (nondecreasing triangle_vertex, span_triangle)
-            raise RuntimeError("timing: a draw call's triangles or spans are out of order")
-        return self._solve(unit, service, parent, groups=groups)
+        ie_service = self._fragment_ticks(d.outcomes, ie)
+        ticks = {"vertex": int(host.ticks(host.q["vertex"] + (host.q["normal"] if d.lights else 0)
+                                          + (host.q["texcoord"] if d.textured else 0))),
+                 "vr": int(vr.ticks(vr.q["vertex"])), "pe": int(pe.ticks(pe.q["triangle"])),
+                 "ae": int(ae.ticks(ae.q["span"])), "sp": int(sp.ticks(sp.q["fragment"])),
+                 "sp_first": int(sp.ticks(sp.q["fragment"] + sp.q["span"]))}
+        ge_service = ge.ticks(ge_num)
 
-    def _items(self, N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Arrays for a chunk's N items' units, services and parents: views of buffers kept from draw call
-        to draw call (grown, never shrunk; fresh pages for every call cost more than writing them), or
-        new arrays when every chunk is being recorded."""
-        if self.recorded is not None:
-            return np.empty(N, np.int32), np.empty(N, np.int64), np.empty(N, np.int32)
-        if self._buffers[1].shape[0] < N:
-            n = max(N, 2 * self._buffers[1].shape[0])
-            self._buffers = np.empty(n, np.int32), np.empty(n, np.int64), np.empty(n, np.int32)
-        return tuple(b[:N] for b in self._buffers)
+        def total() -> float:  # every item's service (a float: the sum may pass int64)
+            filled = np.count_nonzero(d.span_length)  # spans with fragments: their first pays the span's set-up
+            return (float(heads[:, 1:].sum(dtype=np.float64)) + float(ge_service.sum(dtype=np.float64))
+                    + float(ie_service.sum(dtype=np.float64)) + n * (ticks["vertex"] + ticks["vr"]) + m * ticks["pe"]
+                    + ns * ticks["ae"] + filled * ticks["sp_first"] + (nf - filled) * ticks["sp"])
+
+        largest = max(*ticks.values(), *(int(a.max()) for a in (heads[:, 1:], ge_service, ie_service) if a.size))
+        self._check_room(largest, N, total)
+        # the items themselves only for the record (the stepped reference)
+        items = None if self.recorded is None else (np.empty(N, np.int32), np.empty(N, np.int64), np.empty(N, np.int32))
+        args = (self.ids, heads, ticks["vertex"], ge_service, ticks["vr"], d.triangle_vertex, ticks["pe"],
+                d.span_triangle, d.span_length, ticks["ae"], self.n_ie, ticks["sp"], ticks["sp_first"], d.engine,
+                ie_service)
+        t = self.chunks.step_walked(draw_chunk, args, N, groups=groups, split=self.ledger.last_end, items=items)
+        if items is not None:
+            self.recorded.append((*items, np.zeros(N, np.int64)))
+        return self._book(t)
 
     def resolve(self, owners: Owners, traffic: Traffic) -> None:
         """A multisample resolve: every engine with pixels in the box reads its pixels' samples and
@@ -415,20 +416,28 @@ class PipelineTiming:
         self._solve(unit, service, parent, ready)
 
     def _solve(self, unit, service, parent, ready=None, groups=None) -> Step:
-        # every item one after another bounds the chunk, and the run's time must not pass MAX_TICKS (it
-        # could wrap): first the largest service times the items (a pass with no conversion, 65 against
-        # 16 us on a draw call's 27,000 items), then, where that cannot decide, the sum itself
-        room = MAX_TICKS - self.end
-        if len(service) and int(service.max()) * len(service) > room:
-            total = float(service.sum(dtype=np.float64))
-            if total > room:
-                raise ValueError(_overflow(int(self.end + total)))
+        self._check_room(int(service.max()) if len(service) else 0, len(service),
+                         lambda: float(service.sum(dtype=np.float64)))
         # services are ticks(): whole cycles (aligned); the ledger splits the intervals before its last end
         t = self.chunks.step(unit, service, parent, ready=ready, aligned=True, groups=groups,
                              split=self.ledger.last_end)
-        self._chunk_busy = t.busy
         if self.recorded is not None:
             self.recorded.append((unit, service, parent, np.zeros(len(unit), np.int64) if ready is None else ready))
+        return self._book(t)
+
+    def _check_room(self, largest: int, n: int, total) -> None:
+        """Every item one after another bounds a chunk, and the run's time must not pass MAX_TICKS (it
+        could wrap): first the largest service times the n items, then, where that cannot decide, the
+        sum itself (total(), a float)."""
+        room = MAX_TICKS - self.end
+        if largest * n > room:
+            t = total()
+            if t > room:
+                raise ValueError(_overflow(int(self.end + t)))
+
+    def _book(self, t: Step) -> Step:
+        """A chunk's step into the ledger (its units' intervals) and the last chunk's busy ticks."""
+        self._chunk_busy = t.busy
         self.ledger.attribute(t.busy, t.stalled, t.idle, t.early)
         return t
 

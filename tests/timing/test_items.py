@@ -1,0 +1,117 @@
+"""A draw call's items (archsim/timing/items.py): draw_chunk makes them and solves them as it goes;
+its items are the ones the module docstring defines (a reference written out below) and its timing is
+the generic sweep's of those items (chunks.ChunkedTiming.step), carried state and accounts alike."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from archsim.timing.chunks import ChunkedTiming
+from archsim.timing.items import draw_chunk
+
+
+def reference_items(ids, heads, vertex_service, ge_service, vr_service, triangle_vertex, pe_service, span_triangle,
+                    span_length, ae_service, n_ie, sp_service, sp_first_service, engine, ie_service):
+    """The draw call's items (unit, service, parent) in preorder, one Python loop per level."""
+    host, ge, vr, pe, ae, sp0, ie0 = (int(i) for i in ids)
+    items = []
+
+    def add(unit, service, parent):
+        items.append((unit, int(service), parent))
+        return len(items) - 1
+
+    t = s = f = h = 0
+    for j in range(len(ge_service) + 1):
+        while h < len(heads) and heads[h, 0] == j:
+            add(ge, heads[h, 2], add(host, heads[h, 1], -1))
+            h += 1
+        if j == len(ge_service):
+            break
+        v = add(vr, vr_service, add(ge, ge_service[j], add(host, vertex_service, -1)))
+        while t < len(triangle_vertex) and triangle_vertex[t] == j:
+            tri = add(pe, pe_service, v)
+            while s < len(span_triangle) and span_triangle[s] == t:
+                span = add(ae, ae_service, tri)
+                sp = sp0 + int(engine[f]) // n_ie if span_length[s] else -1
+                for k in range(span_length[s]):
+                    add(ie0 + int(engine[f]), ie_service[f], add(sp, sp_first_service if k == 0 else sp_service, span))
+                    f += 1
+                s += 1
+            t += 1
+    return tuple(np.array(c, dt) for c, dt in zip(zip(*items), (np.int32, np.int64, np.int32))) if items else (
+        np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0, np.int32))
+
+
+@st.composite
+def networks(draw):
+    """A pipeline-shaped unit network (host, geometry engine, reorganizer, poly and area engines, span
+    processors, each with its image engines) with random clocks, latencies and FIFO depths."""
+    n_sp, n_ie = draw(st.integers(1, 3)), draw(st.integers(1, 3))
+    U = 5 + n_sp + n_sp * n_ie
+    parent_unit = [-1, 0, 1, 2, 3] + [4] * n_sp + [5 + i // n_ie for i in range(n_sp * n_ie)]
+    period = draw(st.lists(st.integers(1, 4), min_size=U, max_size=U))
+    latency = draw(st.lists(st.integers(0, 3), min_size=U, max_size=U))
+    depth = draw(st.lists(st.integers(1, 4), min_size=U, max_size=U))
+    return n_sp, n_ie, parent_unit, period, latency, depth
+
+
+@st.composite
+def draw_calls(draw, net):
+    """draw_chunk's arguments for a draw call on net: vertices, the triangles they complete, spans
+    (some without fragments), fragments on random engines and pending commands, every service a whole
+    number of its unit's periods; and the item count, groups and split tick for the step."""
+    n_sp, n_ie, _, period, _, _ = net
+    ids = np.array([0, 1, 2, 3, 4, 5, 5 + n_sp], np.int64)
+    cycles = st.integers(1, 5)
+
+    def indices(count, below):  # nondecreasing, each below `below`
+        if count == 0:
+            return np.zeros(0, np.int64)
+        return np.sort(np.array(draw(st.lists(st.integers(0, below - 1), min_size=count, max_size=count)), np.int64))
+
+    n = draw(st.integers(0, 8))
+    m = draw(st.integers(0, 10)) if n else 0
+    ns = draw(st.integers(0, 12)) if m else 0
+    triangle_vertex, span_triangle = indices(m, n), indices(ns, m)
+    span_length = np.array(draw(st.lists(st.integers(0, 4), min_size=ns, max_size=ns)), np.int64)
+    nf = int(span_length.sum())
+    engine = np.array(draw(st.lists(st.integers(0, n_sp * n_ie - 1), min_size=nf, max_size=nf)), np.int64)
+    ie_service = np.array([draw(cycles) * period[ids[6] + e] for e in engine], np.int64)
+    heads = np.array([[at, draw(cycles) * period[0], draw(cycles) * period[1]] for at in indices(draw(
+        st.integers(0, 3)), n + 1)], np.int64).reshape(-1, 3)
+    sp_period = int(np.lcm.reduce(period[5:5 + n_sp]))  # a span's services: whole periods of any span processor
+    args = (ids, heads, draw(cycles) * period[0], np.array([draw(cycles) * period[1] for _ in range(n)], np.int64),
+            draw(cycles) * period[2], triangle_vertex, draw(cycles) * period[3], span_triangle, span_length,
+            draw(cycles) * period[4], n_ie, draw(cycles) * sp_period, draw(cycles) * sp_period, engine, ie_service)
+    N = 2 * len(heads) + 3 * n + m + ns + 2 * nf
+    return args, N, sorted({0, *draw(st.lists(st.integers(0, N), max_size=3))}), draw(st.integers(0, 40))
+
+
+def _state(chunks: ChunkedTiming):
+    return chunks.last_leave, chunks._release.copy(), chunks.drain_cycle, chunks.busy, chunks.stalled, chunks.idle
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_draw_chunk_makes_the_reference_items_and_times_them_as_the_sweep_does(data):
+    """Draw calls in a row on one network (each meets the state the one before leaves): each one's
+    items are the reference's, and its step (accounts, groups, early items, carried state) is the one
+    ChunkedTiming.step computes from those items, on a twin of the network."""
+    net = data.draw(networks())
+    _, _, parent_unit, period, latency, depth = net
+    names = [f"u{i}" for i in range(len(parent_unit))]
+    walked, swept = (ChunkedTiming(names, parent_unit, depth, period=period, latency=latency) for _ in range(2))
+    for _ in range(data.draw(st.integers(1, 3))):
+        args, N, groups, split = data.draw(draw_calls(net))
+        items = tuple(np.empty(N, dt) for dt in (np.int32, np.int64, np.int32))
+        a = walked.step_walked(draw_chunk, args, N, groups=groups, split=split, items=items)
+        reference = reference_items(*args)
+        for got, want in zip(items, reference):
+            np.testing.assert_array_equal(got, want)
+        b = swept.step(*reference, aligned=True, groups=groups, split=split)
+        for field in ("busy", "stalled", "idle", "group_busy", "group_drain", "early"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+        for x, y in zip(_state(walked), _state(swept)):
+            np.testing.assert_array_equal(x, y)
