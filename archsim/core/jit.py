@@ -184,6 +184,51 @@ def _use_light_cache(dispatcher) -> None:
         dispatcher._cache = light(dispatcher.py_func)
 
 
+def _code_names(code) -> set[str]:
+    """The global and attribute names code reads, its nested functions' too."""
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            names |= _code_names(const)
+    return names
+
+
+def dependency_stamp(fn) -> tuple:
+    """(path, mtime, size) of each source file besides fn's own whose code or values numba compiles
+    into fn's build: the helpers fn calls (by name or as a module's attribute) and, recursively, the
+    ones they call; and for each constant they read (numba freezes a global's value into the build),
+    every archsim module that binds that name to that value, its defining module among them. Numba's
+    cache checks only fn's own file, so an edit of one of these alone (a git pull into an editable
+    install) would load a build compiled from the old code."""
+    owners = [m for name, m in list(sys.modules.items()) if name.startswith("archsim") and getattr(m, "__file__", None)]
+    helpers = set(map(id, _helpers))
+    files, seen, todo = set(), {id(fn)}, [fn]
+    while todo:
+        f = todo.pop()
+        space = f.__globals__
+        names = _code_names(f.__code__)
+        for name in names:
+            value = space.get(name)
+            if isinstance(value, types.ModuleType):  # module.attribute: the attributes the code names
+                values = [(attr, getattr(value, attr)) for attr in names if hasattr(value, attr)]
+            else:
+                values = [(name, value)] if name in space else []
+            for attr, v in values:
+                if id(v) in helpers:
+                    if id(v) not in seen:
+                        seen.add(id(v))
+                        files.add(v.__code__.co_filename)
+                        todo.append(v)
+                elif isinstance(v, (int, float, bool, tuple, np.ndarray)):
+                    files.update(m.__file__ for m in owners if m.__dict__.get(attr) is v)
+    files.discard(fn.__code__.co_filename)
+    stamps = []
+    for path in sorted(files):
+        st = os.stat(path)
+        stamps.append((path, st.st_mtime, st.st_size))
+    return tuple(stamps)
+
+
 @functools.cache
 def _light_cache_class():
     try:
@@ -195,6 +240,12 @@ def _light_cache_class():
         return None
 
     class LightCache(FunctionCache):
+        def __init__(self, py_func):
+            super().__init__(py_func)
+            # numba's staleness check reads the kernel's own file only; the files its build also holds
+            # (dependency_stamp) go into the index's stamp with it
+            self._cache_file._source_stamp = (self._cache_file._source_stamp, dependency_stamp(py_func))
+
         def load_overload(self, sig, target_context):
             rtsys.initialize(target_context)
             with self._guard_against_spurious_io_errors():

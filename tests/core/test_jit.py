@@ -169,3 +169,36 @@ def test_the_compile_notice_is_one_line_when_numba_compiles_and_none_when_it_loa
     assert runs[0].stderr.splitlines() == [jit.NOTICE]
     assert runs[1].stdout.split() == ["20", "20.0", "0"]  # both loaded from numba's cache: nothing said
     assert runs[1].stderr == ""
+
+
+def test_a_builds_stamp_names_the_files_of_its_helpers_and_constants_and_follows_their_edits(tmp_path, monkeypatch):
+    """Numba's cache checks only a kernel's own file; jit.dependency_stamp adds the files of the helpers
+    it calls (by name, as a module's attribute, and through another helper) and of the constants it
+    reads (numba freezes them into the build), so that an edit of one of those alone makes the build
+    stale. A real kernel: draw_chunk's build holds fast.visit (and network.edge inside it) and
+    chunks.carry_back."""
+    from archsim.timing import items
+
+    names = {os.path.basename(p) for p, _, _ in jit.dependency_stamp(items.draw_chunk.py)}
+    assert names == {"fast.py", "network.py", "chunks.py"}
+    (tmp_path / "archsim_stamp_low.py").write_text(
+        "from archsim.core.jit import helper\nSTEP = 7\n\n@helper\ndef low(x):\n    return x + STEP\n")
+    (tmp_path / "archsim_stamp_mid.py").write_text(
+        "from archsim.core.jit import helper\nfrom archsim_stamp_low import low\n\n@helper\ndef mid(x):\n"
+        "    return low(x) * 2\n")
+    (tmp_path / "archsim_stamp_limit.py").write_text("import numpy as np\nLIMIT = (3, 4)\n")
+    (tmp_path / "archsim_stamp_kernel.py").write_text(
+        "import archsim_stamp_mid\nfrom archsim.core.jit import kernel\nfrom archsim_stamp_limit import LIMIT\n\n"
+        "@kernel\ndef k(x):\n    return archsim_stamp_mid.mid(x) + LIMIT[0]\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import archsim_stamp_kernel
+
+    stamp = jit.dependency_stamp(archsim_stamp_kernel.k.py)
+    assert {os.path.basename(p) for p, _, _ in stamp} == {"archsim_stamp_low.py", "archsim_stamp_mid.py",
+                                                         "archsim_stamp_limit.py"}
+    low = tmp_path / "archsim_stamp_low.py"
+    st = low.stat()
+    os.utime(low, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # the helper two calls down edited
+    assert jit.dependency_stamp(archsim_stamp_kernel.k.py) != stamp
+    for name in ("archsim_stamp_kernel", "archsim_stamp_mid", "archsim_stamp_low", "archsim_stamp_limit"):
+        sys.modules.pop(name, None)
