@@ -556,8 +556,9 @@ def test_a_replaced_light_or_material_holds_what_a_new_one_does(values):
     made from scratch holds, and a made vector asked for at another length is still refused."""
     from dataclasses import replace
 
-    from archsim.units.geometry_engine.lighting import _vec
+    from archsim.units.geometry_engine.lighting import _MADE, _vec
 
+    _MADE.clear()  # (a full memo is cleared when a vector is made: so it could be between m and its replace)
     m = ge.Material(diffuse=values)
     again = replace(m, shininess=2.0)
     assert again.diffuse is m.diffuse and again == ge.Material(diffuse=values, shininess=2.0)
