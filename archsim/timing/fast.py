@@ -173,8 +173,10 @@ def visit(u, floor, pl, slot, root, svc, hold, v, aligned, split, c, n_early, pe
     places earlier in its children's FIFO; a start releases the parent's token (its last child's
     start is the release). It reads no array of items, only the per-unit state, so that a caller
     that knows each item's place as it makes it (items.draw_chunk) needs none. The accounts are
-    network.account's. (Inlined at numba's IR level: it is called once per item, from one place in
-    each kernel.)"""
+    network.account's. For a caller whose arrays are borrowed (jit.borrow), called from one place
+    (numba's IR inlining of more than one copy in a kernel fails its own checks): sweep writes the
+    same rule out, for the reason its comment gives, and tests/timing/test_items.py holds the two to
+    each other."""
     g = last_leave[u]
     s = floor
     on_edge = False  # s a floor: rounded unless the previous leave sets it
@@ -271,18 +273,61 @@ def sweep(item_unit, service, parent, fifo_depth, period, latency, flags, ready,
             if p >= 0 and top == 0:
                 return -1
             u = item_unit[j]
-            v = item_unit[j + 1] if j + 1 < N and parent[j + 1] == j else -1  # a token: its children's unit
-            pl, slot = (path[1, top - 1], path[2, top - 1]) if p >= 0 else (0, -1)
-            s, leave, k, g, iss, n_early = visit(
-                u, ready[j] if ready.shape[0] > 0 else 0, pl, slot, path[1, 0], service[j],
-                hold[j] if hold.shape[0] > 0 else 0, v, aligned, split, c, n_early, period, latency, flags,
-                fifo_depth, last_leave, ring, count, k_next, acc, early, group_busy)
+            g = last_leave[u]
+            s = ready[j] if ready.shape[0] > 0 else 0
+            on_edge = False  # s a floor: rounded unless the previous leave sets it
+            if p >= 0 and path[1, top - 1] + latency[u] >= s:  # the parent's leave
+                s = path[1, top - 1] + latency[u]
+                on_edge = (flags[u] & 1) != 0
+            if g >= s:  # on u's edge already
+                s = g
+            elif not on_edge:
+                s = edge(s, period[u])
+            svc = service[j]
+            leave = s + svc
+            rounded = aligned  # s is on u's edge, and so is s + service when the service is whole periods
+            if hold.shape[0] > 0 and hold[j] > leave:
+                leave = hold[j]
+                rounded = False
+            k = 0  # the ring slot of j's token, if it is one
+            if j + 1 < N and parent[j + 1] == j:  # a token: it enters the FIFO of its children's unit
+                v = item_unit[j + 1]
+                k = k_next[v]
+                if ring[v, k] > leave:  # the token fifo_depth places earlier must have been released
+                    leave = ring[v, k]
+                    rounded = rounded and (flags[v] & 2) != 0  # a start of v's (or 0)
+                ring[v, k] = 0
+                count[v] += 1
+                k_next[v] = k + 1 if k + 1 < fifo_depth[v] else 0
+            if not rounded:
+                leave = edge(leave, period[u])
             if S.shape[0] > 0:
                 S[j] = s
                 L[j] = leave
+            last_leave[u] = leave
+            if p >= 0 and s > ring[u, path[2, top - 1]]:  # p's token is released when its last child starts
+                ring[u, path[2, top - 1]] = s
+            # the accounts as network.account keeps them, and the item's rule as visit applies it, both
+            # written out here: a helper taking the arrays, called per item, costs their reference
+            # counts each time (sweep calling visit ran at 64-68 ns an item against 16-17, on Figure
+            # 11's chunks); visit's caller, items.draw_chunk, borrows its arrays (jit.borrow)
+            iss = path[1, 0] if top > 0 else leave  # the root's leave
+            idle_end = max(g, min(iss, s))
+            acc[0, u] += svc
+            acc[1, u] += leave - s - svc
+            acc[2, u] += idle_end - g
             if gap_start.shape[0] > 0:
                 gap_start[j] = g
                 issued[j] = iss
+            if g < split:
+                early[n_early, 0] = u
+                early[n_early, 1] = g
+                early[n_early, 2] = idle_end
+                early[n_early, 3] = s
+                early[n_early, 4] = s + svc
+                early[n_early, 5] = leave
+                n_early += 1
+            group_busy[c, u] += svc
             if leave > drain:
                 drain = leave
             path[0, top] = j
