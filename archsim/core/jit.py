@@ -114,6 +114,22 @@ def helper(fn):
     return fn
 
 
+def helper_copies(fn, *names: str) -> tuple:
+    """Helpers with fn's code under each of names, for a kernel that inlines fn at several call sites,
+    one copy a site: numba's IR inlining of one function at more than one site of a kernel fails its
+    own checks of the kernel's variables (NumbaIRAssumptionWarning, printed at compile time), where
+    distinct functions do not. fn must be a helper, so that it is registered too (a copy holds the
+    same globals, defaults and closure)."""
+    if fn not in _helpers:
+        raise TypeError(f"{fn.__qualname__} is not a helper")
+    out = []
+    for name in names:
+        copy = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__, fn.__closure__)
+        copy.__qualname__, copy.__module__, copy.__doc__ = name, fn.__module__, fn.__doc__
+        out.append(helper(copy))
+    return tuple(out)
+
+
 def _register_helpers() -> None:
     from numba.extending import register_jitable
 

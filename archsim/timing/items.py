@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from archsim.core.jit import borrow, kernel
+from archsim.core.jit import borrow, helper_copies, kernel
 from archsim.timing.chunks import ChunkedTiming, carry_back, preorder
 from archsim.timing.fast import visit
 from archsim.timing.network import Network
@@ -65,8 +65,10 @@ def assemble(levels: list[Level]):
     return (*out, ready_out)
 
 
-# draw_chunk's levels: the items of a vertex's path, the pending commands' two, and what follows an item
-HOST, GE, VR, PE, AE, SP, IE, HEAD, HEAD_GE, NEXT, DONE = range(11)
+# fast.visit at each of draw_chunk's call sites, a copy a site (jit.helper_copies)
+(_visit_head, _visit_head_ge, _visit_host, _visit_ge, _visit_vr, _visit_pe, _visit_ae, _visit_sp,
+ _visit_ie) = helper_copies(visit, "visit_head", "visit_head_ge", "visit_host", "visit_ge", "visit_vr", "visit_pe",
+                            "visit_ae", "visit_sp", "visit_ie")
 
 
 @kernel
@@ -83,15 +85,16 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
     fragment's ticks, in span order). ids: the unit ids of the host, geometry engine, reorganizer,
     poly engine, area engine and the first span processor and image engine (topology.Layout).
 
-    Each item goes through fast.visit, the sweep's rules, its parent the item one level up the
+    Each item goes through fast.visit, the sweep's rule, its parent the item one level up the
     vertex's path, so the timing is fast.sweep's of the chunk's item arrays, exactly: every service
     whole clock periods (aligned), no floors. The carried state, last_leave and release, is updated
     as chunks._chunk_kernel updates it (ring, tokens and k_next are workspace of release's and (U,)
     shapes); the accounts go to acc, early (a row per item at most), group_busy and group_drain as
-    sweep keeps them, the groups (group_end) by item index. unit, service and parent (int32, int64,
-    int32) get the items, for the stepped reference, unless they are empty. Every index is read in
-    order (triangle_vertex and span_triangle are nondecreasing); returns (items, early items), the
-    items fewer than the chunk's when they are not."""
+    sweep keeps them, the groups (group_end: each group's end) by item index, each beginning at a
+    pending-commands item or a vertex's host item (a call's first item, as DrawBatch's calls begin).
+    unit, service and parent (int32, int64, int32) get the items, for the stepped reference, unless
+    they are empty. Every index is read in order (triangle_vertex and span_triangle are
+    nondecreasing); returns (items, early items), the items fewer than the chunk's when they are not."""
     ids, heads, ge_service, triangle_vertex = borrow(ids), borrow(heads), borrow(ge_service), borrow(triangle_vertex)
     span_triangle, span_length, engine, ie_service = (borrow(span_triangle), borrow(span_length), borrow(engine),
                                                       borrow(ie_service))
@@ -104,77 +107,92 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
     ring[:, :] = release  # the carried token k (oldest first) at slot k, as _chunk_kernel starts
     tokens[:] = 0
     k_next[:] = 0
+    host, ge, vr, pe, ae, sp0, ie0 = ids[0], ids[1], ids[2], ids[3], ids[4], ids[5], ids[6]
     m, ns, nh, nv = triangle_vertex.shape[0], span_triangle.shape[0], heads.shape[0], ge_service.shape[0]
     keep = unit.shape[0] > 0
-    # the path: per level (HOST .. IE) its last item's index, leave and token's ring slot; the host item is
-    # the root
-    path_item = np.zeros(IE + 1, np.int64)
-    path_leave = np.zeros(IE + 1, np.int64)
-    path_slot = np.zeros(IE + 1, np.int64)
     o = n_early = drain = c = 0
-    j = h = t = s = f = k = span_sp = 0
-    level = HEAD if nh > 0 and heads[0, 0] == 0 else (HOST if nv > 0 else DONE)
-    # one item an iteration: fast.visit inlined once (numba's IR inlining of several copies fails its own
-    # checks of the kernel's variables; a called visit ran at a quarter of the speed)
-    while level != DONE:
-        while o >= group_end[c]:  # the groups that ended before item o
+    t = s = f = h = 0
+    # Each item: (_, its leave, its token's ring slot, _, _, n_early) = visit(unit, floor 0, its parent's
+    # leave, the parent's token's slot (-1: a source item), the root's leave, service, hold 0, its
+    # children's unit (-1: none), ...); its parent is the last item one level up.
+    for j in range(nv + 1):
+        while h < nh and heads[h, 0] == j:  # the pending commands: a host item, its childless GE item
+            while o >= group_end[c]:  # the groups that ended before item o
+                group_drain[c] = drain
+                c += 1
+            _, l_head, k_head, _, _, n_early = _visit_head(
+                host, 0, 0, -1, 0, heads[h, 1], 0, ge, True, split, c, n_early, period, latency, flags, fifo_depth,
+                last_leave, ring, tokens, k_next, acc, early, group_busy)
+            _, leave, _, _, _, n_early = _visit_head_ge(
+                ge, 0, l_head, k_head, l_head, heads[h, 2], 0, -1, True, split, c, n_early, period, latency, flags,
+                fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
+            if keep:
+                unit[o], service[o], parent[o] = host, heads[h, 1], -1
+                unit[o + 1], service[o + 1], parent[o + 1] = ge, heads[h, 2], o
+            drain = max(drain, l_head, leave)
+            o += 2
+            h += 1
+        if j == nv:
+            break
+        while o >= group_end[c]:
             group_drain[c] = drain
             c += 1
-        # the item: its unit, service, the unit of its children (a token) or -1, its parent's level, and
-        # what follows it (the fragments' first: most items are theirs)
-        if level == IE:  # the fragment's image engine item
-            u, svc, v, up = ids[6] + engine[f], ie_service[f], -1, SP
-            f += 1
-            k += 1
-            after = SP if k < span_length[s] else NEXT
-        elif level == SP:  # the first also sets the span up
-            u, svc, v, up, after = span_sp, sp_first_service if k == 0 else sp_service, ids[6] + engine[f], AE, IE
-        elif level == HEAD:  # the pending commands' host item, its child their childless geometry engine item
-            u, svc, v, up, after = ids[0], heads[h, 1], ids[1], -1, HEAD_GE
-        elif level == HEAD_GE:
-            u, svc, v, up = ids[1], heads[h, 2], -1, HOST
-            h += 1
-            after = HEAD if h < nh and heads[h, 0] == j else (HOST if j < nv else DONE)
-        elif level == HOST:  # a vertex: its host, geometry engine and reorganizer items
-            u, svc, v, up, after = ids[0], vertex_service, ids[1], -1, GE
-        elif level == GE:
-            u, svc, v, up, after = ids[1], ge_service[j], ids[2], HOST, VR
-        elif level == VR:
-            u, svc, up = ids[2], vr_service, GE
-            v, after = (ids[3], PE) if t < m and triangle_vertex[t] == j else (-1, NEXT)
-        elif level == PE:  # a triangle the vertex completes
-            u, svc, up = ids[3], pe_service, VR
-            v, after = (ids[4], AE) if s < ns and span_triangle[s] == t else (-1, NEXT)
-        else:  # AE: a span of the triangle; its fragments all go to its first pixel's span processor (its
-            # column's, for vertical spans): an item's children are in one unit
-            u, svc, up = ids[4], ae_service, PE
-            span_sp = ids[5] + engine[f] // n_ie if span_length[s] > 0 else -1
-            v, after = (span_sp, SP) if span_sp >= 0 else (-1, NEXT)
-            k = 0
-        slot = path_slot[up] if up >= 0 else -1
-        _, leave, token_slot, _, _, n_early = visit(
-            u, 0, path_leave[up] if up >= 0 else 0, slot, path_leave[HOST], svc, 0, v, True, split, c, n_early,
-            period, latency, flags, fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
+        completes = t < m and triangle_vertex[t] == j
+        _, l_host, k_host, _, _, n_early = _visit_host(
+            host, 0, 0, -1, 0, vertex_service, 0, ge, True, split, c, n_early, period, latency, flags, fifo_depth,
+            last_leave, ring, tokens, k_next, acc, early, group_busy)
+        _, l_ge, k_ge, _, _, n_early = _visit_ge(
+            ge, 0, l_host, k_host, l_host, ge_service[j], 0, vr, True, split, c, n_early, period, latency, flags,
+            fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
+        _, l_vr, k_vr, _, _, n_early = _visit_vr(
+            vr, 0, l_ge, k_ge, l_host, vr_service, 0, pe if completes else -1, True, split, c, n_early, period,
+            latency, flags, fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
         if keep:
-            unit[o], service[o], parent[o] = u, svc, path_item[up] if up >= 0 else -1
-        at = HOST if level == HEAD else (GE if level == HEAD_GE else level)
-        path_item[at], path_leave[at], path_slot[at] = o, leave, token_slot
-        drain = max(drain, leave)
-        o += 1
-        if after == NEXT:  # up the path to the next span, triangle or vertex
-            if level != PE and level != VR:  # the span is done (its last fragment's, or a span without any)
+            unit[o], service[o], parent[o] = host, vertex_service, -1
+            unit[o + 1], service[o + 1], parent[o + 1] = ge, ge_service[j], o
+            unit[o + 2], service[o + 2], parent[o + 2] = vr, vr_service, o + 1
+        drain = max(drain, l_host, l_ge, l_vr)
+        i_vr = o + 2
+        o += 3
+        while t < m and triangle_vertex[t] == j:  # the triangles the vertex completes
+            has_spans = s < ns and span_triangle[s] == t
+            _, l_pe, k_pe, _, _, n_early = _visit_pe(
+                pe, 0, l_vr, k_vr, l_host, pe_service, 0, ae if has_spans else -1, True, split, c, n_early, period,
+                latency, flags, fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
+            if keep:
+                unit[o], service[o], parent[o] = pe, pe_service, i_vr
+            drain = max(drain, l_pe)
+            i_pe = o
+            o += 1
+            while s < ns and span_triangle[s] == t:
+                # a span's fragments all go to its first pixel's span processor (its column's, for
+                # vertical spans): an item's children are in one unit
+                sp = sp0 + engine[f] // n_ie if span_length[s] > 0 else -1
+                _, l_ae, k_ae, _, _, n_early = _visit_ae(
+                    ae, 0, l_pe, k_pe, l_host, ae_service, 0, sp, True, split, c, n_early, period, latency, flags,
+                    fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
+                if keep:
+                    unit[o], service[o], parent[o] = ae, ae_service, i_pe
+                drain = max(drain, l_ae)
+                i_ae = o
+                o += 1
+                for k in range(span_length[s]):
+                    ie = ie0 + engine[f]
+                    svc = sp_first_service if k == 0 else sp_service  # the first also sets the span up
+                    _, l_sp, k_sp, _, _, n_early = _visit_sp(
+                        sp, 0, l_ae, k_ae, l_host, svc, 0, ie, True, split, c, n_early, period, latency, flags,
+                        fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
+                    _, l_ie, _, _, _, n_early = _visit_ie(
+                        ie, 0, l_sp, k_sp, l_host, ie_service[f], 0, -1, True, split, c, n_early, period, latency,
+                        flags, fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
+                    if keep:
+                        unit[o], service[o], parent[o] = sp, svc, i_ae
+                        unit[o + 1], service[o + 1], parent[o + 1] = ie, ie_service[f], o
+                    drain = max(drain, l_sp, l_ie)
+                    o += 2
+                    f += 1
                 s += 1
-            if level != VR and s < ns and span_triangle[s] == t:
-                after = AE
-            else:
-                if level != VR:  # the triangle is done
-                    t += 1
-                if t < m and triangle_vertex[t] == j:
-                    after = PE
-                else:  # the vertex is done
-                    j += 1
-                    after = HEAD if h < nh and heads[h, 0] == j else (HOST if j < nv else DONE)
-        level = after
+            t += 1
     for g in range(c, group_end.shape[0]):
         group_drain[g] = drain
     carry_back(fifo_depth, ring, tokens, release)

@@ -202,3 +202,17 @@ def test_a_builds_stamp_names_the_files_of_its_helpers_and_constants_and_follows
     assert jit.dependency_stamp(archsim_stamp_kernel.k.py) != stamp
     for name in ("archsim_stamp_kernel", "archsim_stamp_mid", "archsim_stamp_low", "archsim_stamp_limit"):
         sys.modules.pop(name, None)
+
+
+def test_helper_copies_are_distinct_helpers_of_the_same_code():
+    """jit.helper_copies: one helper per call site of a kernel (numba's IR inlining of one function at
+    several sites fails its checks), each the same code and globals under its own name; a function
+    that is not a helper is refused."""
+    from archsim.timing.fast import visit
+
+    a, b = jit.helper_copies(visit, "visit_a", "visit_b")
+    assert a is not b and a is not visit and a.__code__ is visit.__code__ is b.__code__
+    assert (a.__name__, b.__name__) == ("visit_a", "visit_b") and a.__globals__ is visit.__globals__
+    assert a in jit._helpers and b in jit._helpers
+    with pytest.raises(TypeError, match="not a helper"):
+        jit.helper_copies(lambda x: x, "copy")

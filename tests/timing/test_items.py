@@ -86,7 +86,9 @@ def draw_calls(draw, net):
             draw(cycles) * period[2], triangle_vertex, draw(cycles) * period[3], span_triangle, span_length,
             draw(cycles) * period[4], n_ie, draw(cycles) * sp_period, draw(cycles) * sp_period, engine, ie_service)
     N = 2 * len(heads) + 3 * n + m + ns + 2 * nf
-    return args, N, sorted({0, *draw(st.lists(st.integers(0, N), max_size=3))}), draw(st.integers(0, 40))
+    # groups begin at host items (a call's pending commands or its first vertex, as a batch's calls do)
+    starts = np.flatnonzero(reference_items(*args)[0] == ids[0]).tolist() or [0]
+    return args, N, sorted({0, *draw(st.lists(st.sampled_from(starts), max_size=3))}), draw(st.integers(0, 40))
 
 
 def _state(chunks: ChunkedTiming):
