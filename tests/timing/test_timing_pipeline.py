@@ -345,3 +345,31 @@ def test_a_chunk_that_would_pass_max_ticks_is_refused_and_one_that_fits_is_solve
     timing.chunks._drain = MAX_TICKS - 100 * period
     with pytest.raises(ValueError, match="overflows the timing model's int64 time"):
         timing._solve(units, np.array([60, 50]) * period, parents)
+
+
+def test_a_draw_call_that_would_pass_max_ticks_is_refused_and_one_that_fits_is_solved():
+    """A draw call's items are never made as arrays (items.draw_chunk solves them as it makes them), so
+    its bound on the run's time is taken from its parts: the largest service times the items, then the
+    exact sum of its services where that cannot decide (PipelineTiming.draw, _check_room)."""
+    from archsim.core.records import DrawItems
+    from archsim.timing.pipeline import PipelineTiming
+    from archsim.timing.topology import MAX_TICKS
+
+    def draw(room_ticks: int):
+        timing = PipelineTiming(load_config(VGX))
+        timing.chunks._drain = MAX_TICKS - room_ticks
+        none = np.zeros(0, np.int64)
+        # three unlit vertices and no triangle: their host, geometry engine and reorganizer items
+        timing.draw(DrawItems(vertices=3, lights=0, clipped_at_vertex=np.zeros(3, np.int64), triangle_vertex=none,
+                              span_triangle=none, span_length=none, engine=none, outcomes=None))
+        return timing
+
+    timing = PipelineTiming(load_config(VGX))
+    host, ge, vr = (timing.costs[k] for k in ("host", "geometry_engine", "vertex_reorganizer"))
+    services = [int(host.ticks(host.q["vertex"])), int(ge.ticks(ge.q["vertex"])), int(vr.ticks(vr.q["vertex"]))]
+    total = 3 * sum(services)
+    assert 9 * max(services) > total  # so the quick bound alone cannot decide the next two
+    solved = draw(total)  # fits exactly: the exact sum decides
+    assert solved.chunks.busy[solved.ids[0]] == 3 * services[0]
+    with pytest.raises(ValueError, match="overflows the timing model's int64 time"):
+        draw(total - 1)
