@@ -173,10 +173,9 @@ def visit(u, floor, pl, slot, root, svc, hold, v, aligned, split, c, n_early, pe
     places earlier in its children's FIFO; a start releases the parent's token (its last child's
     start is the release). It reads no array of items, only the per-unit state, so that a caller
     that knows each item's place as it makes it (items.draw_chunk) needs none. The accounts are
-    network.account's. For a caller whose arrays are borrowed (jit.borrow), called from one place
-    (numba's IR inlining of more than one copy in a kernel fails its own checks): sweep writes the
-    same rule out, for the reason its comment gives, and tests/timing/test_items.py holds the two to
-    each other."""
+    network.account's. For a caller whose arrays are borrowed (jit.borrow), with a copy of visit at
+    each call site (jit.helper_copies): sweep writes the same rule out, for the reason its comment
+    gives, and tests/timing/test_items.py holds the two to each other."""
     g = last_leave[u]
     s = floor
     on_edge = False  # s a floor: rounded unless the previous leave sets it
