@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import re
 import sys
 import threading
 import time
@@ -209,34 +210,76 @@ def _code_names(code) -> set[str]:
     return names
 
 
+_FROM_IMPORT = re.compile(r"^from\s+(archsim[\w.]*)\s+import\s+(\([^)]*\)|[^\n]*)", re.MULTILINE)
+
+
+@functools.cache
+def _imported_names(path: str) -> dict[str, str]:
+    """name -> the archsim module a module-level `from archsim... import name` in the file at path
+    takes it from (the file's text, read once a process: its imports, not what happens to be imported)."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            text = f.read()
+    except OSError:
+        return {}
+    out = {}
+    for module, names in _FROM_IMPORT.findall(text):
+        for item in names.strip("()").replace("\n", " ").split(","):
+            parts = item.split("#")[0].split()
+            if parts:
+                out[parts[-1]] = module  # (name, or the alias of "name as alias")
+    return out
+
+
+def _constant_source(path: str, name: str) -> str | None:
+    """The file of the archsim module that defines the module-level name the file at path imports, its
+    imports followed (a name one module imports from another that imports it too); None for a name the
+    file itself defines or takes from outside archsim."""
+    seen = set()
+    source = None
+    while name in _imported_names(path) and path not in seen:
+        seen.add(path)
+        module = sys.modules.get(_imported_names(path)[name])
+        if module is None or not getattr(module, "__file__", None):
+            break
+        path = source = module.__file__
+    return source
+
+
 def dependency_stamp(fn) -> tuple:
     """(path, mtime, size) of each source file besides fn's own whose code or values numba compiles
     into fn's build: the helpers fn calls (by name or as a module's attribute) and, recursively, the
-    ones they call; and for each constant they read (numba freezes a global's value into the build),
-    every archsim module that binds that name to that value, its defining module among them. Numba's
-    cache checks only fn's own file, so an edit of one of these alone (a git pull into an editable
-    install) would load a build compiled from the old code."""
-    owners = [m for name, m in list(sys.modules.items()) if name.startswith("archsim") and getattr(m, "__file__", None)]
+    ones they call; and the archsim module each constant they read (numba freezes a global's value into
+    the build) comes from, by the modules' own `from archsim... import` lines. Numba's cache checks
+    only fn's own file, so an edit of one of these alone (a git pull into an editable install) would
+    load a build compiled from the old code. The stamp depends on the sources only (never on which
+    modules a process has imported), so processes that share the cache agree on it."""
     helpers = set(map(id, _helpers))
     files, seen, todo = set(), {id(fn)}, [fn]
     while todo:
         f = todo.pop()
-        space = f.__globals__
+        space, path = f.__globals__, f.__code__.co_filename
         names = _code_names(f.__code__)
         for name in names:
             value = space.get(name)
             if isinstance(value, types.ModuleType):  # module.attribute: the attributes the code names
-                values = [(attr, getattr(value, attr)) for attr in names if hasattr(value, attr)]
+                if not value.__name__.startswith("archsim") or not getattr(value, "__file__", None):
+                    continue  # (numpy's and math's constants change with their packages, not with archsim)
+                values = [(attr, getattr(value, attr), value.__file__) for attr in names if hasattr(value, attr)]
             else:
-                values = [(name, value)] if name in space else []
-            for attr, v in values:
+                values = [(name, value, path)] if name in space else []
+            for attr, v, where in values:
                 if id(v) in helpers:
                     if id(v) not in seen:
                         seen.add(id(v))
                         files.add(v.__code__.co_filename)
                         todo.append(v)
                 elif isinstance(v, (int, float, bool, tuple, np.ndarray)):
-                    files.update(m.__file__ for m in owners if m.__dict__.get(attr) is v)
+                    if where != path:  # a module's attribute: that module defines it, or imports it
+                        files.add(where)
+                    source = _constant_source(where, attr)
+                    if source is not None:
+                        files.add(source)
     files.discard(fn.__code__.co_filename)
     stamps = []
     for path in sorted(files):

@@ -173,10 +173,10 @@ def test_the_compile_notice_is_one_line_when_numba_compiles_and_none_when_it_loa
 
 def test_a_builds_stamp_names_the_files_of_its_helpers_and_constants_and_follows_their_edits(tmp_path, monkeypatch):
     """Numba's cache checks only a kernel's own file; jit.dependency_stamp adds the files of the helpers
-    it calls (by name, as a module's attribute, and through another helper) and of the constants it
-    reads (numba freezes them into the build), so that an edit of one of those alone makes the build
-    stale. A real kernel: draw_chunk's build holds fast.visit (and network.edge inside it) and
-    chunks.carry_back."""
+    it calls (by name, as a module's attribute, and through another helper) and of the modules its
+    constants come from (numba freezes them into the build), so that an edit of one of those alone
+    makes the build stale, and never depends on what else a process imported. A real kernel:
+    draw_chunk's build holds fast.visit (and network.edge inside it) and chunks.carry_back."""
     from archsim.timing import items
 
     names = {os.path.basename(p) for p, _, _ in jit.dependency_stamp(items.draw_chunk.py)}
@@ -196,11 +196,17 @@ def test_a_builds_stamp_names_the_files_of_its_helpers_and_constants_and_follows
     stamp = jit.dependency_stamp(archsim_stamp_kernel.k.py)
     assert {os.path.basename(p) for p, _, _ in stamp} == {"archsim_stamp_low.py", "archsim_stamp_mid.py",
                                                          "archsim_stamp_limit.py"}
+    # another module binding the same constant (imported here, not in every process) changes nothing
+    (tmp_path / "archsim_stamp_other.py").write_text("from archsim_stamp_limit import LIMIT\n")
+    import archsim_stamp_other  # noqa: F401
+
+    assert jit.dependency_stamp(archsim_stamp_kernel.k.py) == stamp
     low = tmp_path / "archsim_stamp_low.py"
     st = low.stat()
     os.utime(low, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # the helper two calls down edited
     assert jit.dependency_stamp(archsim_stamp_kernel.k.py) != stamp
-    for name in ("archsim_stamp_kernel", "archsim_stamp_mid", "archsim_stamp_low", "archsim_stamp_limit"):
+    for name in ("archsim_stamp_kernel", "archsim_stamp_mid", "archsim_stamp_low", "archsim_stamp_limit",
+                 "archsim_stamp_other"):
         sys.modules.pop(name, None)
 
 
