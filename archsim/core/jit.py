@@ -214,9 +214,10 @@ _FROM_IMPORT = re.compile(r"^from\s+(archsim[\w.]*)\s+import\s+(\([^)]*\)|[^\n]*
 
 
 @functools.cache
-def _imported_names(path: str) -> dict[str, str]:
-    """name -> the archsim module a module-level `from archsim... import name` in the file at path
-    takes it from (the file's text, read once a process: its imports, not what happens to be imported)."""
+def _imported_names(path: str) -> dict[str, tuple[str, str]]:
+    """name -> (the archsim module, its name there) of each module-level `from archsim... import name`
+    (or `original as name`) in the file at path (the file's text, read once a process: its imports,
+    not what happens to be imported)."""
     try:
         with open(path, encoding="utf-8") as f:
             text = f.read()
@@ -227,7 +228,7 @@ def _imported_names(path: str) -> dict[str, str]:
         for item in names.strip("()").replace("\n", " ").split(","):
             parts = item.split("#")[0].split()
             if parts:
-                out[parts[-1]] = module  # (name, or the alias of "name as alias")
+                out[parts[-1]] = (module, parts[0])  # (name, or "original as name")
     return out
 
 
@@ -239,7 +240,8 @@ def _constant_source(path: str, name: str) -> str | None:
     source = None
     while name in _imported_names(path) and path not in seen:
         seen.add(path)
-        module = sys.modules.get(_imported_names(path)[name])
+        module_name, name = _imported_names(path)[name]
+        module = sys.modules.get(module_name)
         if module is None or not getattr(module, "__file__", None):
             break
         path = source = module.__file__

@@ -188,8 +188,8 @@ def test_a_builds_stamp_names_the_files_of_its_helpers_and_constants_and_follows
         "    return low(x) * 2\n")
     (tmp_path / "archsim_stamp_limit.py").write_text("import numpy as np\nLIMIT = (3, 4)\n")
     (tmp_path / "archsim_stamp_kernel.py").write_text(
-        "import archsim_stamp_mid\nfrom archsim.core.jit import kernel\nfrom archsim_stamp_limit import LIMIT\n\n"
-        "@kernel\ndef k(x):\n    return archsim_stamp_mid.mid(x) + LIMIT[0]\n")
+        "import archsim_stamp_mid\nfrom archsim.core.jit import kernel\nfrom archsim_stamp_limit import LIMIT as CAP\n\n"
+        "@kernel\ndef k(x):\n    return archsim_stamp_mid.mid(x) + CAP[0]\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     import archsim_stamp_kernel
 
