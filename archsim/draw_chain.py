@@ -10,8 +10,12 @@ softpipe builds its quad pipeline from the state, the chain is built from the dr
 snapshot (decoder.DrawSnapshot), each stage bound to what its unit reads of it, and kept while the
 state stays the same.
 
-The chain's product is the draw call's work record for the timing model (records.DrawItems), made
-of what the stages' batches say item by item; the units' work records add up in `work`.
+The units down to the Area Engine run when the call is drawn (their errors are the call's); the
+fragment path, which reads and writes the framebuffer's memory, is handed on as the call's DrawJob,
+which the machine's back end runs in the call's turn among the commands that touch that memory
+(machine._BackEnd). The job's product is the draw call's work record for the timing model
+(records.DrawItems), made of what the stages' batches say item by item; the units' work records add
+up in `work`.
 """
 
 from __future__ import annotations
@@ -111,7 +115,8 @@ class DrawChain:
         self.engine_counts[:] = 0
 
     def stages(self, snap: DrawSnapshot) -> list[Stage]:
-        """The chain for this state, built once per state."""
+        """The chain for this state down to the spans, built once per state (the fragment path, which
+        works on the framebuffer's memory, is the back end's half: _fragments)."""
         if self._built[0] is not snap:
             raster, sb = self.config.raster, self.config.geometry.subpixel_bits
             walk = (partial(_spans, box=snap.box, raster=raster, subpixel_bits=sb) if raster.samples == 1 else
@@ -122,35 +127,38 @@ class DrawChain:
                 Stage("vertex_reorganizer", partial(vr.process, state=snap.reorganizer)),
                 Stage("poly_engine", partial(_setup, raster=raster, subpixel_bits=sb, geometry=snap.geometry,
                                              texturing=snap.texturing)),
-                Stage("area_engine", walk),
-                Stage("span_processors", partial(self._fragments, snap=snap))])
+                Stage("area_engine", walk)])
         return self._built[1]
 
-    def _fragments(self, raster: Raster, snap: DrawSnapshot):
+    def _fragments(self, raster: Raster, snap: DrawSnapshot) -> tuple[Callable[[], fragment_path.PathResult], bool]:
+        """The fragment path of the raster's spans as a function to call later, and whether it may run
+        behind the calls that follow (DrawJob.deferrable): the untextured single-sample path is checked
+        now and raises nothing when called; texturing and the multisample memory check their input as
+        they go (a texture coordinate out of range is the trace's error), so they run at once."""
         if snap.texturing is not None:
-            fed, work = fragment_path.process_textured(raster.spans, raster.setup, self.config.raster, self.n_sp,
-                                                       snap.fragment, self.framebuffer, snap.draw_buffers,
-                                                       self.engine_counts, snap.texturing, self.config.texture)
-            self.work["texture"].add(work)
-        elif raster.samples is not None:  # the multisample framebuffer: its sample memory, whatever the draw buffer
-            fed = fragment_path.process_multisample(raster.samples, raster.setup, self.config.raster, self.n_sp,
-                                                    snap.fragment, self.framebuffer, self.engine_counts)
-        else:
-            fed = fragment_path.process(raster.spans, raster.setup, self.config.raster, self.n_sp, snap.fragment,
-                                        self.framebuffer, snap.draw_buffers, self.engine_counts)
-        for i, work in enumerate(self.span_work):
-            work.add_counts(fed.spans_per_sp[i], fed.fragments_per_sp[i])
-        return fed, fed.work
+            def run():
+                fed, work = fragment_path.process_textured(raster.spans, raster.setup, self.config.raster, self.n_sp,
+                                                           snap.fragment, self.framebuffer, snap.draw_buffers,
+                                                           self.engine_counts, snap.texturing, self.config.texture)
+                self.work["texture"].add(work)
+                return fed
+            return run, False
+        if raster.samples is not None:  # the multisample framebuffer: its sample memory, whatever the draw buffer
+            return partial(fragment_path.process_multisample, raster.samples, raster.setup, self.config.raster,
+                           self.n_sp, snap.fragment, self.framebuffer, self.engine_counts), False
+        return fragment_path.prepare(raster.spans, raster.setup, self.config.raster, self.n_sp, snap.fragment,
+                                     self.framebuffer, snap.draw_buffers, self.engine_counts), True
 
-    def draw_many(self, batches: list[ge.VertexBatch], modelviews: list[np.ndarray], snap: DrawSnapshot) -> DrawItems:
+    def draw_many(self, batches: list[ge.VertexBatch], modelviews: list[np.ndarray], snap: DrawSnapshot) -> DrawJob:
         """Consecutive draw calls under one state (snap) but for their modelviews down the chain as one
         batch (ge.merge): the values and work of running them one after another, with the Python and
         numpy overhead of one call; their items as one record, each call's vertices after the one
         before's (DrawBatch)."""
         return self.draw(batches[0] if len(batches) == 1 else ge.merge(batches, modelviews), snap)
 
-    def draw(self, batch: ge.VertexBatch, snap: DrawSnapshot) -> DrawItems:
-        """Run one draw call down the chain; its work record for the timing model."""
+    def draw(self, batch: ge.VertexBatch, snap: DrawSnapshot) -> DrawJob:
+        """Run one draw call down the chain to its spans (the units' errors raise here), and return the
+        rest, the fragment path, as its DrawJob, which gives the call's work record for the timing model."""
         out, works = {}, []
         for stage in self.stages(snap):
             batch, work = stage.run(batch)
@@ -158,15 +166,40 @@ class DrawChain:
             out[stage.unit] = batch
             if getattr(batch, "n", 1) == 0:
                 break
-        # added once every stage has run, so that a batch some stage refuses (a ValueError) adds nothing
-        # (the fragment path, the last, checks its input before it writes)
-        for unit, work in works:
-            self.work[unit].add(work)
         window, none = out["geometry_engine"], np.zeros(0, np.int64)
-        tris, raster, fed = (out.get(k) for k in ("vertex_reorganizer", "area_engine", "span_processors"))
-        return DrawItems(vertices=window.sent, lights=window.lights, clipped_at_vertex=window.clipped_at_vertex,
-                         triangle_vertex=tris.vertex if tris is not None else none,
-                         span_triangle=raster.spans.tri if raster is not None else none,
-                         span_length=raster.spans.length if raster is not None else none,
-                         engine=fed.engine if fed is not None else none,
-                         outcomes=fed.outcomes if fed is not None else None, textured=snap.texturing is not None)
+        tris, raster = out.get("vertex_reorganizer"), out.get("area_engine")
+        fragments, deferrable = self._fragments(raster, snap) if raster is not None and raster.n else (None, True)
+
+        def finish() -> DrawItems:
+            fed = None
+            if fragments is not None:
+                fed = fragments()
+                works.append(("span_processors", fed.work))
+                for i, work in enumerate(self.span_work):
+                    work.add_counts(fed.spans_per_sp[i], fed.fragments_per_sp[i])
+            # added once every stage has run, so that a batch some stage refuses (a ValueError) adds nothing
+            for unit, work in works:
+                self.work[unit].add(work)
+            return DrawItems(vertices=window.sent, lights=window.lights, clipped_at_vertex=window.clipped_at_vertex,
+                             triangle_vertex=tris.vertex if tris is not None else none,
+                             span_triangle=raster.spans.tri if raster is not None else none,
+                             span_length=raster.spans.length if raster is not None else none,
+                             engine=fed.engine if fed is not None else none,
+                             outcomes=fed.outcomes if fed is not None else None, textured=snap.texturing is not None)
+
+        return DrawJob(finish, deferrable)
+
+
+@dataclass(frozen=True)
+class DrawJob:
+    """A draw call's half that works on the framebuffer's memory (the fragment path, from the spans
+    the units before it made), to run in the call's turn among the commands that touch that memory;
+    calling it gives the call's work record. deferrable: it raises nothing, so the machine may run it
+    behind the calls that follow (machine._BackEnd); otherwise it runs at once, and its ValueError is
+    the call's."""
+
+    finish: Callable[[], DrawItems]
+    deferrable: bool
+
+    def __call__(self) -> DrawItems:
+        return self.finish()

@@ -8,8 +8,10 @@ and accumulation ops to the box operations on the framebuffer and accumulation m
 down the chain as one batch (_flush). Every command gives one work record (core/records.py; a batch of draw
 calls one DrawBatch, which the timing model splits into the calls' own rows), which carries
 the bytes its command moved per memory, and the loop hands it to the timing model: `timing.consume`
-is the one place where the functional models and the timing model meet, on a thread of the timing
-model's own (_TimingThread), which consumes the records in order while the loop goes on. The machine
+is the one place where the functional models and the timing model meet. The work on the memories
+(each draw call's fragment path, clears, accumulation ops) and the timing model run behind the loop,
+each on a thread of its own, command by command in order (_BackEnd), while the loop goes on with the
+next commands' decoding and geometry. The machine
 allocates only what the trace needs: the window's framebuffer, z and stencil once used, and
 accumulation memory only when the trace uses the accumulation buffer.
 
@@ -22,7 +24,9 @@ from __future__ import annotations
 import gc
 import queue
 import threading
+from copy import copy
 from dataclasses import replace
+from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -30,11 +34,11 @@ import numpy as np
 from archsim.core import jit
 from archsim.core.config import Config
 from archsim.core.errors import TraceError
-from archsim.core.records import NO_TRAFFIC, DrawBatch, Record, Resolve, StateChange, Swap
+from archsim.core.records import DrawBatch, Record, Resolve, StateChange, Swap
 from archsim.core.stats import MemoryTraffic, StatsCollector
 from archsim.core.trace import Command, Trace
 from archsim.decoder import BETWEEN_BEGIN_END, SETTERS, Decoder, DrawSnapshot, viewport_problem
-from archsim.draw_chain import DrawChain
+from archsim.draw_chain import DrawChain, DrawJob
 from archsim.memory.accumulation_buffer import AccumulationBuffer
 from archsim.units.geometry_engine import VertexBatch
 from archsim.memory.framebuffer import Framebuffer
@@ -57,51 +61,102 @@ ACTIONS = {"end": "_end", "clear": "_clear",
 
 
 RAISE = {"over": "raise", "invalid": "raise", "divide": "raise"}  # the run's floating-point error mode (run)
-# Work records waiting for the timing model's thread at most (_TimingThread): the functional models may
-# run this far ahead, which bounds the memory the waiting records hold.
-TIMING_QUEUE = 64
+# Commands waiting for the back end's thread at most (_BackEnd): the host's half of the loop may run this
+# far ahead, which bounds the memory the waiting draw calls and records hold.
+BACK_END_QUEUE = 64
 
 
-class _TimingThread:
-    """The timing model consuming the work records on a thread of its own, in the order the machine
-    makes them, while the functional models go on with the next commands: the two meet only through
-    the records (a record is never changed once made), so every cycle is the one the model computes
-    record by record, and on two cores the timing model's kernels (which release the GIL) run beside
-    the functional ones. A record the model refuses stops it; its error (a TraceError naming the
-    record's command) is raised at the next submit or at stop, before any error of a later command."""
+class _Stage:
+    """A thread that does its commands' work in the order they are submitted, while the loop goes on:
+    work(cmd, job) for each; the first that raises stops it (its error is kept, and raised at the next
+    submit, sync or stop; the jobs after it are dropped). `then`, a stage after this one, is stopped
+    with it, and its error, which is of an earlier command, comes first. The stage's kernels run on
+    `fewer` threads fewer than the machine's (jit.fewer_threads)."""
 
-    def __init__(self, timing, where: Callable[[Command], str]):
-        self.timing, self.where, self.error, self.cancelled = timing, where, None, False
-        self.queue: queue.Queue = queue.Queue(maxsize=TIMING_QUEUE)
-        self.thread = threading.Thread(target=self._work, name="archsim-timing", daemon=True)
+    def __init__(self, work: Callable, name: str, then: _Stage | None = None, fewer: int = 0):
+        self.work, self.then, self.error, self.cancelled = work, then, None, False
+        self.fewer = fewer
+        self.queue: queue.Queue = queue.Queue(maxsize=BACK_END_QUEUE)
+        self.thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.thread.start()
 
-    def submit(self, cmd: Command, record: Record) -> None:
+    def submit(self, cmd: Command, job) -> None:
         if self.error is not None:
             raise self.error
-        self.queue.put((cmd, record))
+        self.queue.put((cmd, job))
+
+    def sync(self) -> None:
+        """Wait until every job submitted is done."""
+        self.queue.join()
+        if self.error is not None:
+            raise self.error
 
     def stop(self, cancel: bool = False):
-        """Wait until every record submitted is consumed (or, cancel, dropped); the model's error, if it
-        refused one, else None."""
+        """Wait until every job submitted is done (or, cancel, dropped), and the stages after it; the
+        first error (of the earliest command), if any, else None."""
         self.cancelled = cancel
         if self.thread.is_alive():
             self.queue.put(None)
             self.thread.join()
-        return self.error
+        later = self.then.stop(cancel) if self.then is not None else None
+        return later if later is not None else self.error
 
-    def _work(self) -> None:
-        with np.errstate(**RAISE):  # the machine's error mode (np.errstate is per thread)
+    def _run(self) -> None:
+        # the machine's error mode (np.errstate is per thread), and the stage's share of the cores
+        with np.errstate(**RAISE), jit.fewer_threads(self.fewer):
             while (item := self.queue.get()) is not None:
-                if self.error is not None or self.cancelled:
-                    continue  # refused or interrupted: the rest is never timed
-                cmd, record = item
                 try:
-                    self.timing.consume(record)
-                except (ValueError, FloatingPointError) as e:  # the timing model refused the items (MAX_TICKS)
-                    self.error = TraceError(f"{self.where(cmd)}: {e}")
-                except BaseException as e:  # noqa: BLE001 - a fault of the model itself: the caller's to see
+                    if self.error is None and not self.cancelled:  # else refused or interrupted: dropped
+                        self.work(*item)
+                except BaseException as e:  # noqa: BLE001 - the caller's to see (a TraceError, or a fault)
                     self.error = e
+                finally:
+                    self.queue.task_done()
+            self.queue.task_done()
+
+
+class _BackEnd(_Stage):
+    """The machine's back end on a thread of its own: the work on the framebuffer's and accumulation
+    buffer's memories (each draw call's fragment path, clears, accumulation ops), command by command
+    in the trace's order, while the loop goes on with the next commands' host half (the decoder, and
+    the draw chain's units down to the spans); and behind it, on a thread of its own too, the timing
+    model consuming the work records. The halves meet only through what a command hands on: its work
+    record, or a function that does its memory work and gives its record (a DrawJob, a clear). A record
+    is never changed once made, and each takes the bytes moved since the one before (MemoryTraffic.take),
+    which only the back end moves; so every value and cycle is the one a run command by command gives,
+    and on two cores the kernels (which release the GIL) run side by side. The split is the
+    simulator's, for speed: it models nothing of the VGX.
+
+    Work on the memories that the loop does itself (pixel writes, swaps, textured draw calls) waits
+    for the back end first (sync). A command refused (the functional models' ValueError or
+    FloatingPointError, the timing model's MAX_TICKS) stops the back end: its error, a TraceError
+    naming the command, is raised at the next submit, sync or stop, before any error of a later one."""
+
+    def __init__(self, timing, traffic: MemoryTraffic, where: Callable[[Command], str],
+                 refused: Callable[[Command, Exception], TraceError], timed: bool, fewer: int):
+        self.timing, self.traffic, self.where, self.refused = timing, traffic, where, refused
+        then = _Stage(self._time, "archsim-timing") if timed else None
+        self.hand_on = then.submit if then is not None else self._time
+        super().__init__(self._do, "archsim-back-end", then, fewer)
+
+    def _do(self, cmd: Command, job) -> None:
+        try:
+            record = job if isinstance(job, Record) else job()
+        except (ValueError, FloatingPointError) as e:
+            raise self.refused(cmd, e) from None
+        record.traffic, record.line = self.traffic.take(), cmd.line
+        self.hand_on(cmd, record)
+
+    def _time(self, cmd: Command, record: Record) -> None:
+        try:
+            self.timing.consume(record)
+        except (ValueError, FloatingPointError) as e:  # the timing model refused the items (MAX_TICKS)
+            raise TraceError(f"{self.where(cmd)}: {e}") from None
+
+
+def _batched(job: DrawJob, sent: list[int], lines: list[int], commands: list[int]) -> DrawBatch:
+    """A batch of draw calls' record, from the job of their one run down the chain (Machine._flush)."""
+    return DrawBatch(job(), sent, lines, commands)
 
 
 # the commands Machine._problem checks before a run
@@ -149,6 +204,7 @@ class Machine:
                 "samples": samples.n, "positions": [list(p) for p in samples.positions],
                 "bytes_per_pixel": samples.bytes_per_pixel, "bytes": samples.bytes_per_pixel * width * height}
         self.timing = PipelineTiming(config) if timing else NoTiming()
+        self._direct = False  # (run: whether a record made by the loop goes to the timing model at once)
         self._actions: dict[str, Callable[[Command], Record]] = {name: getattr(self, m) for name, m in ACTIONS.items()}
         # draw calls waiting to run as one batch (_flush): each with its batch, its modelview and the
         # modelview commands (held) between it and the call before; the first call's snapshot
@@ -156,7 +212,7 @@ class Machine:
         self._pending_snap: DrawSnapshot | None = None
         self._pending_version, self._pending_sent = -1, 0
         self._held: list[Command] = []
-        self._timer: _TimingThread | None = None  # the timing model's thread while run() runs
+        self._back: _BackEnd | None = None  # the back end's thread while run() runs
 
     def _precheck(self) -> None:
         """Refuse, before anything runs, what this machine cannot execute."""
@@ -216,34 +272,41 @@ class Machine:
         # (np.errstate). Set once for the commands: entering np.errstate costs several microseconds,
         # a state command's whole budget.
         caller = np.geterr()
-        timer = self._timer = _TimingThread(self.timing, self._where) if isinstance(self.timing, PipelineTiming) else None
+        # The loop and the back end share the cores, each splitting its kernels over half of them
+        # (jit.fewer_threads; on 2 cores, one each): on 2 cores, the bench ran in 0.36 s so against 0.49 s
+        # with both splitting over two, Figure 11 in 0.29 against 0.32 s (reports/speed-note.md). The
+        # timing model's kernels are never split.
+        cores = jit.threads()
+        self._direct = type(self.timing) is NoTiming
+        back = self._back = _BackEnd(self.timing, self.traffic, self._where, self._refused,
+                                     isinstance(self.timing, PipelineTiming), fewer=cores - cores // 2)
         # The trace's commands and everything else made before the run live through it: out of the
         # garbage collector's scans while it runs (gc.freeze). Otherwise each collection of the oldest
         # generation walks them all, and the draw calls held for a batch bring one on every few
         # thousand: a fifth of a run of many small draw calls went there (measured on 2,000 a pass).
         gc.freeze()
         try:
-            # the timing thread's core is its own (jit.fewer_threads)
-            with np.errstate(**RAISE), jit.fewer_threads(1 if timer is not None else 0):
+            with np.errstate(**RAISE), jit.fewer_threads(cores // 2):
                 for cmd in self.trace.commands:
                     self._step(cmd, on_frame, caller)
                 self._flush()
             if self.decoder.inside:
                 raise TraceError(f"{self.trace.path}: the trace ends inside begin/end (no end command)")
         except Exception:
-            # a record the timing model refused came from a command before the one that raised here
-            if timer is not None and timer.stop() is not None:
-                raise timer.error from None
+            # a command the back end refused came before the one that raised here
+            error = back.stop()
+            if error is not None:
+                raise error from None
             raise
-        except BaseException:  # an interrupt: the records waiting are dropped, not timed
-            if timer is not None:
-                timer.stop(cancel=True)
+        except BaseException:  # an interrupt: the commands waiting are dropped
+            back.stop(cancel=True)
             raise
         finally:
-            self._timer = None
+            self._back = None
             gc.unfreeze()
-        if timer is not None and timer.stop() is not None:
-            raise timer.error
+        error = back.stop()
+        if error is not None:
+            raise error
         self.chain.update_engine_work()
         last = self.trace.commands[-1].line if self.trace.commands else 1
         try:
@@ -286,12 +349,12 @@ class Machine:
                 return
             self._flush()
             if record is not None:
-                self._time(cmd, record, self.traffic.take())
+                self._time(cmd, record)
             return
         self._flush()
         record = self._execute(cmd)
         if record is not None:
-            self._time(cmd, record, self.traffic.take())
+            self._time(cmd, record)
         if cmd.name == "swap":
             self.chain.update_engine_work()
             index = len(self.stats.frames)
@@ -299,15 +362,21 @@ class Machine:
             with np.errstate(**caller):
                 on_frame(index, self.framebuffer.colour["front"])
 
-    def _time(self, cmd: Command, record: Record, traffic) -> None:
-        record.traffic, record.line = traffic, cmd.line
-        if self._timer is not None:
-            self._timer.submit(cmd, record)  # (its place in the trace is written out only for an error)
+    def _time(self, cmd: Command, job) -> None:
+        """Hand the command's work record, or the function that does its memory work and gives it, to
+        the back end (_BackEnd), which times it in its turn."""
+        if self._direct and isinstance(job, Record):  # (NoTiming reads only what a record is: it needs no turn)
+            self.timing.consume(job)
             return
-        try:
-            self.timing.consume(record)
-        except (ValueError, FloatingPointError) as e:  # the timing model refused the items (MAX_TICKS)
-            raise TraceError(f"{self._where(cmd)}: {e}") from None
+        self._back.submit(cmd, job)
+
+    def _now(self, job: DrawJob):
+        """A draw call's job as the back end takes it: deferrable, the job itself; else its record, made
+        here once the back end is done (its ValueError is the call's)."""
+        if job.deferrable:
+            return job
+        self._back.sync()
+        return job()
 
     def _flush(self) -> None:
         """Run the draw calls waiting in _pending down the draw chain as one batch (DrawChain.draw_many:
@@ -320,24 +389,27 @@ class Machine:
         self._pending, self._pending_sent, self._held = [], 0, []
         snap = self._pending_snap  # the first call's: the others differ from it only in their modelviews
         try:
-            items = self.chain.draw_many([p[1] for p in pending], [p[2] for p in pending], snap)
+            items = self._now(self.chain.draw_many([p[1] for p in pending], [p[2] for p in pending], snap))
         except (ValueError, FloatingPointError):
             # call by call, each after its held commands, until the call that raises (in _guarded)
             for cmd, batch, modelview, before in pending:
                 for c in before:
-                    self._time(c, StateChange(), NO_TRAFFIC)
+                    self._time(c, StateChange())
                 own = replace(snap, geometry=replace(snap.geometry, modelview=modelview))
-                self._time(cmd, self._guarded(cmd, lambda: self.chain.draw(batch, own)), self.traffic.take())
+                self._time(cmd, self._guarded(cmd, lambda: self._now(self.chain.draw(batch, own))))
         else:
             if len(pending) > 1:
-                items = DrawBatch(items, [p[1].sent for p in pending], [p[0].line for p in pending],
-                                  [len(p[3]) for p in pending])
-            self._time(pending[-1][0], items, self.traffic.take())
+                sent, lines = [p[1].sent for p in pending], [p[0].line for p in pending]
+                commands = [len(p[3]) for p in pending]
+                items = (DrawBatch(items, sent, lines, commands) if isinstance(items, Record) else
+                         partial(_batched, items, sent, lines, commands))
+            self._time(pending[-1][0], items)
         for c in held:  # the modelview commands after the last call
-            self._time(c, StateChange(), NO_TRAFFIC)
+            self._time(c, StateChange())
 
-    def _execute(self, cmd: Command) -> Record | None:
-        """One command: its work record, or None for vertex data (it goes with its draw call)."""
+    def _execute(self, cmd: Command):
+        """One command: its work record (or the function that does its memory work in the back end's
+        turn and gives it: _BackEnd), or None for vertex data (it goes with its draw call)."""
         if self.decoder.inside and cmd.name not in BETWEEN_BEGIN_END:
             raise TraceError(f"{self._where(cmd)}: not allowed between begin and end "
                              f"(only {', '.join(BETWEEN_BEGIN_END[:-1])} and end are)")
@@ -369,19 +441,25 @@ class Machine:
         raise ValueError("end without begin")
 
     # --- box operations (the framebuffer's and the accumulation buffer's memories)
+    # (a clear and an accumulation op run in the back end's turn, on the state of their own: a copy, as
+    # the decoder replaces what a setter changes; the others work on the memories at once, once the back
+    # end is done)
     def _clear(self, cmd):
-        return self.ops.clear(self.decoder.state, self.decoder.box(), cmd["buffers"])
+        return partial(self.ops.clear, copy(self.decoder.state), self.decoder.box(), cmd["buffers"])
 
     def _draw_pixels(self, cmd):
+        self._back.sync()
         return self.ops.draw_pixels(self.decoder.state, self.decoder.box(), cmd["x"], cmd["y"], cmd["image"])
 
     def _draw_raster_pixels(self, cmd):
+        self._back.sync()
         return self.ops.draw_pixels(self.decoder.state, *self.decoder.raster_target(), cmd["image"])
 
     def _accum(self, cmd):
-        return self.ops.accum(self.decoder.state, self.decoder.box(), cmd["op"], cmd["value"])
+        return partial(self.ops.accum, copy(self.decoder.state), self.decoder.box(), cmd["op"], cmd["value"])
 
     def _accum_convolve(self, cmd):
+        self._back.sync()
         return self.ops.accum_convolve(self.decoder.state, self.decoder.box(), cmd["kernel"])
 
     def _resolve(self, cmd):
@@ -389,9 +467,11 @@ class Machine:
         samples each pixel once (its colour buffers hold the pixels already): a command's time."""
         if self.framebuffer.samples is None:
             return StateChange()
+        self._back.sync()
         return self.ops.resolve(self.decoder.state, self.decoder.box())
 
     def _swap(self, cmd):
+        self._back.sync()  # (and so the frame's work records are whole: _step ends the frame)
         resolve = None
         if self.framebuffer.samples is not None:  # the whole window into the buffer about to be shown
             fb = self.framebuffer

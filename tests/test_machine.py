@@ -105,7 +105,7 @@ def test_clipping_a_huge_triangle_fills_the_window(tmp_path):
 
 
 def test_the_timing_models_error_comes_before_a_later_commands(tmp_path):
-    """The timing model runs on its own thread (machine._TimingThread), behind the functional models:
+    """The timing model runs on its own thread (machine._BackEnd), behind the functional models:
     a record it refuses (software accumulation costed past MAX_TICKS) is the run's error even when a
     later command fails in the functional models first, and a run without it fails at that command."""
     absurd = ["host.accumulate_loads=10000", "host.load_cycles=9999.000001"]
@@ -451,18 +451,86 @@ def test_a_run_leaves_the_garbage_collector_as_it_found_it(tmp_path):
     assert gc.get_freeze_count() == 0
 
 
-def test_a_timed_run_leaves_the_timing_thread_a_core_and_gives_it_back(tmp_path):
-    """With the timing model on, the functional kernels split over one thread fewer (jit.fewer_threads:
-    the timing thread has a core of its own), at least one; without it, over all; afterwards this
+def test_the_loop_and_the_back_end_share_the_cores_and_give_them_back(tmp_path, monkeypatch):
+    """The loop's kernels split over half the cores (rounded up) and the back end's over the rest, at
+    least one each (jit.fewer_threads: the two run side by side), timed or not; afterwards this
     thread's count is what it was, after a good run and after an error."""
     if not jit.enabled():
         pytest.skip("kernels disabled")
+    from archsim.units import fragment_path
+
+    prepare, in_back_end = fragment_path.prepare, []
+
+    def counted(*args, **kw):
+        run = prepare(*args, **kw)
+        return lambda: (in_back_end.append(jit.threads()), run())[1]
+
+    monkeypatch.setattr(fragment_path, "prepare", counted)
     trace = _one_triangle(tmp_path)
     before = jit.threads()
-    for timing, want in ((True, max(1, before - 1)), (False, before)):
-        seen = []
+    for timing in (True, False):
+        seen, in_back_end[:] = [], []
         Machine(CONFIG, trace, timing=timing).run(lambda i, rgba: seen.append(jit.threads()))
-        assert seen == [want] and jit.threads() == before
+        assert seen == [max(1, before - before // 2)] and in_back_end == [max(1, before // 2)]
+        assert jit.threads() == before
     with pytest.raises(TraceError):
         render(tmp_path, _overflows, window=(8, 8))
     assert jit.threads() == before
+
+
+def _slow_back_end(monkeypatch, seconds=0.2):
+    """The back end's memory work delayed (each clear and each draw call's fragment path), so that the
+    loop runs well ahead of it: what a test of the order then sees does not depend on the threads' luck."""
+    import time
+
+    from archsim.memory import operations
+    from archsim.units import fragment_path
+
+    clear, prepare = operations.BoxOperations.clear, fragment_path.prepare
+
+    def slow_clear(*args, **kw):
+        time.sleep(seconds)
+        return clear(*args, **kw)
+
+    def slow_prepare(*args, **kw):
+        run = prepare(*args, **kw)
+        return lambda: (time.sleep(seconds), run())[1]
+
+    monkeypatch.setattr(operations.BoxOperations, "clear", slow_clear)
+    monkeypatch.setattr(fragment_path, "prepare", slow_prepare)
+
+
+def test_the_back_end_clears_with_the_state_of_its_command(tmp_path, monkeypatch):
+    """A clear runs in the back end's turn, behind the loop (machine._BackEnd): it must clear with the
+    clear colour and masks its own command saw, not the ones the loop has set since."""
+    _slow_back_end(monkeypatch)
+
+    def build(w):
+        w.cmd("clear_color", 1.0, 0.0, 0.0, 1.0)
+        w.cmd("clear", ["color"])
+        w.cmd("clear_color", 0.0, 0.0, 1.0, 1.0)
+        w.cmd("color_mask", False, True, True, True)
+
+    img, _, _ = render(tmp_path, build)
+    assert np.all(img == [255, 0, 0, 255])
+
+
+def test_the_back_end_draws_before_the_memory_work_of_later_commands(tmp_path, monkeypatch):
+    """A draw call's fragment path runs behind the loop; a later command that writes the memories
+    itself (draw_pixels) must wait for it, and one the back end runs (a clear) must come after it."""
+    _slow_back_end(monkeypatch)
+
+    def build(w, then):
+        ortho_pixels(w)
+        w.cmd("color", 1.0, 0.0, 0.0)
+        w.cmd("begin", "triangles")
+        for x, y in ((0, 0), (64, 0), (0, 64)):
+            w.cmd("vertex", float(x), float(y))
+        w.cmd("end")
+        then(w)
+
+    img, _, _ = render(tmp_path, lambda w: build(w, lambda w: w.cmd("draw_pixels", 0, 0,
+                                                                       np.full((32, 32, 4), 9, np.uint8))))
+    assert np.all(img == 9)
+    img, totals, _ = render(tmp_path, lambda w: build(w, lambda w: w.cmd("clear", ["color"])))
+    assert not img.any() and totals["span_processors.fragments"] == 32 * 32

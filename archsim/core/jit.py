@@ -601,10 +601,11 @@ def threads() -> int:
 def fewer_threads(n: int):
     """Inside the block, kernels called from this thread (its splits and parallel builds: threads())
     use n threads fewer than before, at least one, where another thread of the process needs
-    cores of its own (the machine's timing model). A split waits for its slowest chunk, and on 2
-    cores a chunk that shares its core with the timing thread was that chunk (runs with timing, best
-    of 11 alternated: the bench 1.005 s split in two against 0.823 s unsplit, lit-mesh 0.114 against
-    0.094; reports/speed-note.md). Numba's thread count is per thread, so other threads keep theirs."""
+    cores of its own (the machine's loop and its back end share them). A split waits for its slowest
+    chunk, and on 2 cores a chunk that shares its core with another busy thread was that chunk (runs
+    with timing, best of 11 alternated: the bench 1.005 s split in two against 0.823 s unsplit,
+    lit-mesh 0.114 against 0.094; reports/speed-note.md). Numba's thread count is per thread, so other
+    threads keep theirs."""
     if not _enabled or n <= 0:
         yield
         return

@@ -32,6 +32,7 @@ producer and the kernel share:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -225,34 +226,49 @@ def process(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     it (as image_engine.process does), in one pass with no fragment list; the engines' work is added to
     counts (engines, image_engine.COUNTERS). groups: how many line sets run side by side (default:
     one per thread for a large draw call); it never changes a result."""
+    return prepare(spans, setup, cfg_raster, n_span_processors, state, framebuffer, draw_buffers, counts, groups)()
+
+
+def prepare(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int,
+            state: image_engine.FragmentState, framebuffer, draw_buffers: tuple[str, ...], counts: np.ndarray,
+            groups: int | None = None) -> Callable[[], PathResult]:
+    """process in two halves: its checks of the input now (ValueError), and the span processors' and
+    image engines' work when the returned function is called (it raises nothing): the machine's back
+    end runs that half behind the draw calls that follow (machine._BackEnd). Until then the arguments
+    must not change; the framebuffer's contents are read and written only then."""
     n_sp, n_eng = _engines(spans, setup, cfg_raster, n_span_processors, counts)
     if setup.planes.shape[2] not in (0, FRAGMENT_PARAMS):
         raise ValueError(f"fragment path: an untextured setup has {FRAGMENT_PARAMS} fixed-point parameters (z, r, g, "
                          f"b, a) or none (llvmpipe's floats), not {setup.planes.shape[2]}")
-    n_ie = cfg_raster.image_engines_per_span_processor
-    nf = int(spans.length.sum())
-    if groups is None:  # the work is the fragments
-        groups = jit.threads() if nf >= FEED_PARALLEL_MIN else 1
-    engine, result = np.empty(nf, np.int64), np.empty(nf, np.int8)
-    table = np.zeros((groups, n_eng, 3), np.int64)
-    targets = [framebuffer.colour[name] for name in draw_buffers] if any(state.colour_mask) else []
-    buffers = (targets + targets + [_NO_COLOUR] * 2)[:2]  # a dummy for a buffer not written
-    engine_x, engine_y = interleave.engine_tables(framebuffer.width, framebuffer.height, n_sp, n_ie,
-                                                  cfg_raster.image_engine_interleave)
-    codes = image_engine.state_codes(state, framebuffer.cfg.stencil_bits)
-    depth, stencil = image_engine.tested_buffers(state, framebuffer)
-    # (llvmpipe interpolation's float32 may overflow and make NaNs, as llvmpipe's does; the kernel
-    # saturates them. The plain-Python run must not raise on them; the fixed path has no floats.)
-    with jit.python_floats(all="ignore"):
-        clamps = _run_groups((spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes, setup.fplanes,
-                              pack_raster(setup, len(targets)), setup.frac_bits, codes, engine_x, engine_y, depth,
-                              stencil, *buffers), groups, (engine, result, table))
-    per_engine = table.sum(axis=0)
-    outcomes = image_engine.account(per_engine, result, state, len(draw_buffers), framebuffer, counts)
-    return PathResult(work=SpanWork(spans=spans.n, fragments=nf, parameter_clamps=int(clamps)),
-                      spans_per_sp=spans_per_processor(spans, n_sp),
-                      fragments_per_sp=per_engine.sum(axis=1).reshape(n_sp, n_ie).sum(axis=1),
-                      engine=engine, outcomes=outcomes)
+
+    def run() -> PathResult:
+        n_ie = cfg_raster.image_engines_per_span_processor
+        nf = int(spans.length.sum())
+        n_groups = groups
+        if n_groups is None:  # the work is the fragments
+            n_groups = jit.threads() if nf >= FEED_PARALLEL_MIN else 1
+        engine, result = np.empty(nf, np.int64), np.empty(nf, np.int8)
+        table = np.zeros((n_groups, n_eng, 3), np.int64)
+        targets = [framebuffer.colour[name] for name in draw_buffers] if any(state.colour_mask) else []
+        buffers = (targets + targets + [_NO_COLOUR] * 2)[:2]  # a dummy for a buffer not written
+        engine_x, engine_y = interleave.engine_tables(framebuffer.width, framebuffer.height, n_sp, n_ie,
+                                                      cfg_raster.image_engine_interleave)
+        codes = image_engine.state_codes(state, framebuffer.cfg.stencil_bits)
+        depth, stencil = image_engine.tested_buffers(state, framebuffer)
+        # (llvmpipe interpolation's float32 may overflow and make NaNs, as llvmpipe's does; the kernel
+        # saturates them. The plain-Python run must not raise on them; the fixed path has no floats.)
+        with jit.python_floats(all="ignore"):
+            clamps = _run_groups((spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes,
+                                  setup.fplanes, pack_raster(setup, len(targets)), setup.frac_bits, codes, engine_x,
+                                  engine_y, depth, stencil, *buffers), n_groups, (engine, result, table))
+        per_engine = table.sum(axis=0)
+        outcomes = image_engine.account(per_engine, result, state, len(draw_buffers), framebuffer, counts)
+        return PathResult(work=SpanWork(spans=spans.n, fragments=nf, parameter_clamps=int(clamps)),
+                          spans_per_sp=spans_per_processor(spans, n_sp),
+                          fragments_per_sp=per_engine.sum(axis=1).reshape(n_sp, n_ie).sum(axis=1),
+                          engine=engine, outcomes=outcomes)
+
+    return run
 
 
 # ------------------------------------------------------------------------------------- multisample
