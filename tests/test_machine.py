@@ -534,3 +534,82 @@ def test_the_back_end_draws_before_the_memory_work_of_later_commands(tmp_path, m
     assert np.all(img == 9)
     img, totals, _ = render(tmp_path, lambda w: build(w, lambda w: w.cmd("clear", ["color"])))
     assert not img.any() and totals["span_processors.fragments"] == 32 * 32
+
+
+_STEPS = st.one_of(
+    st.tuples(st.just("clear"), st.sampled_from([["color"], ["depth"], ["color", "depth", "stencil"], ["accum"]])),
+    st.tuples(st.just("clear_color"), st.floats(0, 1), st.floats(0, 1)),
+    st.tuples(st.just("color_mask"), st.booleans(), st.booleans()),
+    st.tuples(st.just("depth"), st.booleans()),
+    st.tuples(st.just("triangle"), st.lists(st.floats(-2, 34), min_size=6, max_size=6), st.floats(-0.9, 0.9)),
+    st.tuples(st.just("accum"), st.sampled_from(["accumulate", "load", "return", "mult"]), st.floats(0.1, 1.0)),
+    st.tuples(st.just("draw_pixels"), st.integers(0, 255)),
+    st.tuples(st.just("swap")),
+)
+
+
+def _write_steps(w, steps):
+    ortho_pixels(w, 16)
+    w.cmd("clear_accum", 0.0, 0.0, 0.0, 0.0)
+    w.cmd("clear", ["accum"])
+    for step in steps:
+        kind = step[0]
+        if kind == "clear":
+            w.cmd("clear", step[1])
+        elif kind == "clear_color":
+            w.cmd("clear_color", step[1], step[2], 0.5, 1.0)
+        elif kind == "color_mask":
+            w.cmd("color_mask", step[1], step[2], True, True)
+        elif kind == "depth":
+            w.cmd("enable" if step[1] else "disable", "depth_test")
+        elif kind == "triangle":
+            xy, z = step[1], step[2]
+            w.cmd("color", xy[0] / 34, xy[3] / 34, 0.25)
+            w.cmd("begin", "triangles")
+            for k in range(3):
+                w.cmd("vertex", xy[2 * k], xy[2 * k + 1], z)
+            w.cmd("end")
+        elif kind == "accum":
+            w.cmd("accum", step[1], step[2])
+        elif kind == "draw_pixels":
+            w.cmd("draw_pixels", 3, 4, np.full((5, 7, 4), step[1], np.uint8))
+        else:
+            w.cmd("swap")
+    w.cmd("swap")
+
+
+@settings(max_examples=100, deadline=None)
+@given(steps=st.lists(_STEPS, max_size=14), timing=st.booleans())
+def test_the_back_end_gives_what_a_run_in_order_gives(tmp_path_factory, steps, timing):
+    """Whatever the commands, a run with the back end behind the loop (machine._BackEnd; here held back
+    further) gives the frames, work, traffic and cycles (or the error) of a run that waits for it after
+    every command."""
+    from archsim import machine as machine_module
+
+    path = tmp_path_factory.mktemp("steps") / "t.jsonl"
+    with TraceWriter(path, (16, 16)) as w:
+        _write_steps(w, steps)
+    trace = read_trace(path)
+
+    def run():  # (a refused command, say draw_pixels with the depth test on, must be refused alike)
+        frames = []
+        try:
+            stats = Machine(CONFIG, trace, timing=timing).run(lambda i, rgba: frames.append(rgba.copy()))
+        except TraceError as e:
+            return frames, str(e)
+        return frames, stats.totals(), stats.timing_totals, stats.frames
+
+    with pytest.MonkeyPatch.context() as mp:  # the back end well behind the loop
+        _slow_back_end(mp, 0.002)
+        behind = run()
+    submit = machine_module._BackEnd.submit
+
+    def in_order(self, cmd, job):
+        submit(self, cmd, job)
+        self.sync()
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(machine_module._BackEnd, "submit", in_order)
+        waited = run()
+    assert len(behind[0]) == len(waited[0]) and all(np.array_equal(a, b) for a, b in zip(behind[0], waited[0]))
+    assert behind[1:] == waited[1:]
