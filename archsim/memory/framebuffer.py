@@ -133,7 +133,10 @@ class Framebuffer:
         limit = (1 << self.cfg.stencil_bits) - 1
         keep = ~writemask & limit
         region = self.stencil[box.slices]
-        region[...] = (region & keep) | (value & writemask & limit)
+        if keep:
+            region[...] = (region & keep) | (value & writemask & limit)
+        else:  # every plane written: a fill (no read of the old values, no temporaries)
+            region.fill(value & limit)
         self.work.stencil_clear_pixels += box.pixels
         self.traffic.write("stencil", box.pixels)
 
