@@ -523,10 +523,7 @@ def test_the_back_end_draws_before_the_memory_work_of_later_commands(tmp_path, m
     def build(w, then):
         ortho_pixels(w)
         w.cmd("color", 1.0, 0.0, 0.0)
-        w.cmd("begin", "triangles")
-        for x, y in ((0, 0), (64, 0), (0, 64)):
-            w.cmd("vertex", float(x), float(y))
-        w.cmd("end")
+        triangle_at(((0.0, 0.0), (64.0, 0.0), (0.0, 64.0)))(w)
         then(w)
 
     img, _, _ = render(tmp_path, lambda w: build(w, lambda w: w.cmd("draw_pixels", 0, 0,
@@ -565,10 +562,7 @@ def _write_steps(w, steps):
         elif kind == "triangle":
             xy, z = step[1], step[2]
             w.cmd("color", xy[0] / 34, xy[3] / 34, 0.25)
-            w.cmd("begin", "triangles")
-            for k in range(3):
-                w.cmd("vertex", xy[2 * k], xy[2 * k + 1], z)
-            w.cmd("end")
+            triangle_at(list(zip(xy[::2], xy[1::2])), z)(w)
         elif kind == "accum":
             w.cmd("accum", step[1], step[2])
         elif kind == "draw_pixels":
