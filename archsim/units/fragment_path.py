@@ -240,32 +240,34 @@ def prepare(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     if setup.planes.shape[2] not in (0, FRAGMENT_PARAMS):
         raise ValueError(f"fragment path: an untextured setup has {FRAGMENT_PARAMS} fixed-point parameters (z, r, g, "
                          f"b, a) or none (llvmpipe's floats), not {setup.planes.shape[2]}")
+    # what reads neither the framebuffer's memories nor its contents is made now, by the caller's thread
+    # (the machine's back end is the busier one)
+    n_ie = cfg_raster.image_engines_per_span_processor
+    nf = int(spans.length.sum())
+    if groups is None:  # the work is the fragments
+        groups = jit.threads() if nf >= FEED_PARALLEL_MIN else 1
+    writes = any(state.colour_mask)
+    engine_x, engine_y = interleave.engine_tables(framebuffer.width, framebuffer.height, n_sp, n_ie,
+                                                  cfg_raster.image_engine_interleave)
+    fixed = (spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes, setup.fplanes,
+             pack_raster(setup, len(draw_buffers) if writes else 0), setup.frac_bits,
+             image_engine.state_codes(state, framebuffer.cfg.stencil_bits), engine_x, engine_y)
+    spans_per_sp = spans_per_processor(spans, n_sp)
 
     def run() -> PathResult:
-        n_ie = cfg_raster.image_engines_per_span_processor
-        nf = int(spans.length.sum())
-        n_groups = groups
-        if n_groups is None:  # the work is the fragments
-            n_groups = jit.threads() if nf >= FEED_PARALLEL_MIN else 1
         engine, result = np.empty(nf, np.int64), np.empty(nf, np.int8)
-        table = np.zeros((n_groups, n_eng, 3), np.int64)
-        targets = [framebuffer.colour[name] for name in draw_buffers] if any(state.colour_mask) else []
+        table = np.zeros((groups, n_eng, 3), np.int64)
+        targets = [framebuffer.colour[name] for name in draw_buffers] if writes else []
         buffers = (targets + targets + [_NO_COLOUR] * 2)[:2]  # a dummy for a buffer not written
-        engine_x, engine_y = interleave.engine_tables(framebuffer.width, framebuffer.height, n_sp, n_ie,
-                                                      cfg_raster.image_engine_interleave)
-        codes = image_engine.state_codes(state, framebuffer.cfg.stencil_bits)
-        depth, stencil = image_engine.tested_buffers(state, framebuffer)
         # (llvmpipe interpolation's float32 may overflow and make NaNs, as llvmpipe's does; the kernel
         # saturates them. The plain-Python run must not raise on them; the fixed path has no floats.)
         with jit.python_floats(all="ignore"):
-            clamps = _run_groups((spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes,
-                                  setup.fplanes, pack_raster(setup, len(targets)), setup.frac_bits, codes, engine_x,
-                                  engine_y, depth, stencil, *buffers), n_groups, (engine, result, table))
-        per_engine = table.sum(axis=0)
+            clamps = _run_groups((*fixed, *image_engine.tested_buffers(state, framebuffer), *buffers), groups,
+                                 (engine, result, table))
+        per_engine = table[0] if groups == 1 else table.sum(axis=0)
         outcomes = image_engine.account(per_engine, result, state, len(draw_buffers), framebuffer, counts)
         return PathResult(work=SpanWork(spans=spans.n, fragments=nf, parameter_clamps=int(clamps)),
-                          spans_per_sp=spans_per_processor(spans, n_sp),
-                          fragments_per_sp=per_engine.sum(axis=1).reshape(n_sp, n_ie).sum(axis=1),
+                          spans_per_sp=spans_per_sp, fragments_per_sp=per_engine.reshape(n_sp, -1).sum(axis=1),
                           engine=engine, outcomes=outcomes)
 
     return run
