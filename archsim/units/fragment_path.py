@@ -244,8 +244,6 @@ def prepare(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     # (the machine's back end is the busier one)
     n_ie = cfg_raster.image_engines_per_span_processor
     nf = int(spans.length.sum())
-    if groups is None:  # the work is the fragments
-        groups = jit.threads() if nf >= FEED_PARALLEL_MIN else 1
     writes = any(state.colour_mask)
     engine_x, engine_y = interleave.engine_tables(framebuffer.width, framebuffer.height, n_sp, n_ie,
                                                   cfg_raster.image_engine_interleave)
@@ -255,16 +253,19 @@ def prepare(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     spans_per_sp = spans_per_processor(spans, n_sp)
 
     def run() -> PathResult:
+        n_groups = groups
+        if n_groups is None:  # the work is the fragments (and the threads the running thread's share)
+            n_groups = jit.threads() if nf >= FEED_PARALLEL_MIN else 1
         engine, result = np.empty(nf, np.int64), np.empty(nf, np.int8)
-        table = np.zeros((groups, n_eng, 3), np.int64)
+        table = np.zeros((n_groups, n_eng, 3), np.int64)
         targets = [framebuffer.colour[name] for name in draw_buffers] if writes else []
         buffers = (targets + targets + [_NO_COLOUR] * 2)[:2]  # a dummy for a buffer not written
         # (llvmpipe interpolation's float32 may overflow and make NaNs, as llvmpipe's does; the kernel
         # saturates them. The plain-Python run must not raise on them; the fixed path has no floats.)
         with jit.python_floats(all="ignore"):
-            clamps = _run_groups((*fixed, *image_engine.tested_buffers(state, framebuffer), *buffers), groups,
+            clamps = _run_groups((*fixed, *image_engine.tested_buffers(state, framebuffer), *buffers), n_groups,
                                  (engine, result, table))
-        per_engine = table[0] if groups == 1 else table.sum(axis=0)
+        per_engine = table[0] if n_groups == 1 else table.sum(axis=0)
         outcomes = image_engine.account(per_engine, result, state, len(draw_buffers), framebuffer, counts)
         return PathResult(work=SpanWork(spans=spans.n, fragments=nf, parameter_clamps=int(clamps)),
                           spans_per_sp=spans_per_sp, fragments_per_sp=per_engine.reshape(n_sp, -1).sum(axis=1),
