@@ -205,7 +205,9 @@ class Machine:
                 "bytes_per_pixel": samples.bytes_per_pixel, "bytes": samples.bytes_per_pixel * width * height}
         self.timing = PipelineTiming(config) if timing else NoTiming()
         self._direct = False  # (run: whether a record made by the loop goes to the timing model at once)
-        self._actions: dict[str, Callable[[Command], Record]] = {name: getattr(self, m) for name, m in ACTIONS.items()}
+        # (an action's result: its record, or the function that does its memory work and gives it)
+        self._actions: dict[str, Callable[[Command], Record | Callable[[], Record]]] = {
+            name: getattr(self, m) for name, m in ACTIONS.items()}
         # draw calls waiting to run as one batch (_flush): each with its batch, its modelview and the
         # modelview commands (held) between it and the call before; the first call's snapshot
         self._pending: list[tuple[Command, VertexBatch, np.ndarray, list[Command]]] = []
