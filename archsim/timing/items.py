@@ -18,7 +18,7 @@ import numpy as np
 from archsim.core.jit import borrow, helper_copies, kernel
 from archsim.timing.chunks import ChunkedTiming, carry_back, preorder
 from archsim.timing.fast import visit
-from archsim.timing.network import Network
+from archsim.timing.network import Network, edge
 
 
 @dataclass
@@ -67,13 +67,13 @@ def assemble(levels: list[Level]):
 
 # fast.visit at each of draw_chunk's call sites, a copy a site (jit.helper_copies)
 (_visit_head, _visit_head_ge, _visit_host, _visit_ge, _visit_vr, _visit_pe, _visit_ae, _visit_sp,
- _visit_ie) = helper_copies(visit, "visit_head", "visit_head_ge", "visit_host", "visit_ge", "visit_vr", "visit_pe",
-                            "visit_ae", "visit_sp", "visit_ie")
+ _visit_ie, _visit_ie_later) = helper_copies(visit, "visit_head", "visit_head_ge", "visit_host", "visit_ge", "visit_vr",
+                                             "visit_pe", "visit_ae", "visit_sp", "visit_ie", "visit_ie_later")
 
 
 @kernel
 def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vertex, pe_service, span_triangle,
-               span_length, ae_service, n_ie, sp_service, sp_first_service, engine, ie_service, fifo_depth, period,
+               span_length, ae_service, n_ie, sp_service, sp_first_service, engine, ie_service, ie_code, fifo_depth, period,
                latency, flags, last_leave, release, ring, tokens, k_next, split, acc, early, group_end, group_busy,
                group_drain, unit, service, parent):
     """A draw call's (or a batch of calls') items (the module docstring's) solved as they are made, in
@@ -81,8 +81,8 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
     after the last) the pending commands' host item (heads[h, 1] ticks) and its geometry engine item
     (heads[h, 2]); per vertex its host item (vertex_service), its geometry engine item, its
     reorganizer item, and per triangle it completes the poly engine item, per span of that the area
-    engine item, per fragment of that its span processor and image engine items (ie_service: each
-    fragment's ticks, in span order). ids: the unit ids of the host, geometry engine, reorganizer,
+    engine item, per fragment of that its span processor and image engine items (fragment f's image
+    engine ticks ie_service[ie_code[f]], or ie_service[f] when ie_code is empty). ids: the unit ids of the host, geometry engine, reorganizer,
     poly engine, area engine and the first span processor and image engine (topology.Layout).
 
     Each item goes through fast.visit, the sweep's rule, its parent the item one level up the
@@ -98,6 +98,8 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
     ids, heads, ge_service, triangle_vertex = borrow(ids), borrow(heads), borrow(ge_service), borrow(triangle_vertex)
     span_triangle, span_length, engine, ie_service = (borrow(span_triangle), borrow(span_length), borrow(engine),
                                                       borrow(ie_service))
+    ie_code = borrow(ie_code)
+    coded = ie_code.shape[0] > 0
     fifo_depth, period, latency, flags = borrow(fifo_depth), borrow(period), borrow(latency), borrow(flags)
     last_leave, release = borrow(last_leave), borrow(release)
     ring, tokens, k_next = borrow(ring), borrow(tokens), borrow(k_next)
@@ -176,21 +178,69 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
                 drain = max(drain, l_ae)
                 i_ae = o
                 o += 1
-                for k in range(span_length[s]):
+                length = span_length[s]
+                if length > 0:  # the first fragment: its span processor item also sets the span up
                     ie = ie0 + engine[f]
-                    svc = sp_first_service if k == 0 else sp_service  # the first also sets the span up
-                    _, l_sp, k_sp, _, _, n_early = _visit_sp(
-                        sp, 0, l_ae, k_ae, l_host, svc, 0, ie, True, split, c, n_early, period, latency, flags,
-                        fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
+                    svc_ie = ie_service[ie_code[f]] if coded else ie_service[f]
+                    s_sp, l_sp, k_sp, _, _, n_early = _visit_sp(
+                        sp, 0, l_ae, k_ae, l_host, sp_first_service, 0, ie, True, split, c, n_early, period,
+                        latency, flags, fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
                     _, l_ie, _, _, _, n_early = _visit_ie(
-                        ie, 0, l_sp, k_sp, l_host, ie_service[f], 0, -1, True, split, c, n_early, period, latency,
+                        ie, 0, l_sp, k_sp, l_host, svc_ie, 0, -1, True, split, c, n_early, period, latency,
                         flags, fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
                     if keep:
-                        unit[o], service[o], parent[o] = sp, svc, i_ae
-                        unit[o + 1], service[o + 1], parent[o + 1] = ie, ie_service[f], o
+                        unit[o], service[o], parent[o] = sp, sp_first_service, i_ae
+                        unit[o + 1], service[o + 1], parent[o + 1] = ie, svc_ie, o
                     drain = max(drain, l_sp, l_ie)
                     o += 2
                     f += 1
+                sp_stall = 0
+                for _ in range(1, length):
+                    # visit's rule for a later fragment's span processor item: its parent (the span's
+                    # item) left before the fragment before started, so it starts at that one's leave,
+                    # on the unit's edge and with no idle gap; the unit's accounts and its release of
+                    # the span's token wait for the span's end (nothing reads them before)
+                    ie = ie0 + engine[f]
+                    svc_ie = ie_service[ie_code[f]] if coded else ie_service[f]
+                    g = l_sp
+                    l_sp = g + sp_service
+                    k_sp = k_next[ie]
+                    rounded = True
+                    if ring[ie, k_sp] > l_sp:  # the token fifo_depth places earlier must have been released
+                        l_sp = ring[ie, k_sp]
+                        rounded = (flags[ie] & 2) != 0
+                    ring[ie, k_sp] = 0
+                    tokens[ie] += 1
+                    k_next[ie] = k_sp + 1 if k_sp + 1 < fifo_depth[ie] else 0
+                    if not rounded:
+                        l_sp = edge(l_sp, period[sp])
+                    sp_stall += l_sp - g - sp_service
+                    if g < split:
+                        early[n_early, 0] = sp
+                        early[n_early, 1] = g
+                        early[n_early, 2] = g
+                        early[n_early, 3] = g
+                        early[n_early, 4] = g + sp_service
+                        early[n_early, 5] = l_sp
+                        n_early += 1
+                    _, l_ie, _, _, _, n_early = _visit_ie_later(
+                        ie, 0, l_sp, k_sp, l_host, svc_ie, 0, -1, True, split, c, n_early, period, latency,
+                        flags, fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
+                    if keep:
+                        unit[o], service[o], parent[o] = sp, sp_service, i_ae
+                        unit[o + 1], service[o + 1], parent[o + 1] = ie, svc_ie, o
+                    drain = max(drain, l_ie)
+                    o += 2
+                    f += 1
+                    s_sp = g
+                if length > 1:  # the later fragments' span processor accounts and release, summed
+                    last_leave[sp] = l_sp
+                    if s_sp > ring[sp, k_ae]:
+                        ring[sp, k_ae] = s_sp
+                    acc[0, sp] += (length - 1) * sp_service
+                    acc[1, sp] += sp_stall
+                    group_busy[c, sp] += (length - 1) * sp_service
+                    drain = max(drain, l_sp)
                 s += 1
             t += 1
     for g in range(c, group_end.shape[0]):

@@ -65,6 +65,8 @@ from archsim.timing.topology import MAX_TICKS, _overflow, layout
 READS_COLOUR = ("accumulate", "load", "clear_accumulate", "convolve")
 # the distinct box ops whose items _engine_op keeps (a frame has a few; more start the set afresh)
 OP_ITEMS_KEPT = 64
+_NO_HEADS = np.zeros((0, 3), np.int64)  # draw_chunk's heads of a call with no commands pending
+_NO_TICKS, _NO_CODES = np.zeros(0, np.int64), np.zeros(0, np.int8)
 UNITS = ("host", "geometry_engine", "vertex_reorganizer", "poly_engine", "area_engine", "span_processor",
          "image_engine")
 
@@ -84,6 +86,7 @@ class PipelineTiming:
         self.pending = 0  # state commands not yet issued
         self._chunk_busy = np.zeros(len(lay.unit_names), np.int64)  # the last chunk's busy ticks per unit
         self._op_items: dict[tuple, tuple] = {}  # _engine_op's
+        self._ticks: dict[tuple, dict] = {}  # _draw_ticks'
 
     @property
     def end(self) -> int:
@@ -219,40 +222,59 @@ class PipelineTiming:
     def draw(self, d: DrawItems, heads: np.ndarray | None = None, groups=None) -> Step:
         """A draw call's items (or a batch's, with the state commands before its calls as heads, and
         the calls as groups: ChunkedTiming.step) solved as one chunk."""
-        host, ge, vr, pe, ae, sp, ie = (self.costs[k] for k in UNITS)
         n, m = d.vertices, d.triangle_vertex.shape[0]
-        g = ge.q
-        ge_num = np.full(n, g["vertex"] + d.lights * g["light"], np.int64)
-        ge_num += d.clipped_at_vertex * g["clip"]
+        ticks = self._draw_ticks(d.lights, d.textured)
+        clipped = d.clipped_at_vertex.any()
+        ge_service = (self.costs["geometry_engine"].ticks(ticks["ge_num"] + d.clipped_at_vertex * ticks["ge_clip"])
+                      if clipped else np.full(n, ticks["ge"], np.int64))
         ns, nf = d.span_length.shape[0], d.engine.shape[0]
         if heads is None:  # one call: the pending commands before its first vertex
-            heads = self._heads(np.zeros(1, np.int64), [0])[0]
+            first = self._take_pending()  # (as _heads(np.zeros(1, np.int64), [0])[0] gives them)
+            heads = np.array([[0, first[0], first[1]]], np.int64) if first[0] else _NO_HEADS
         N = 2 * len(heads) + 3 * n + m + ns + 2 * nf
-        ie_service = self._fragment_ticks(d.outcomes, ie)
-        ticks = {"vertex": int(host.ticks(host.q["vertex"] + (host.q["normal"] if d.lights else 0)
-                                          + (host.q["texcoord"] if d.textured else 0))),
-                 "vr": int(vr.ticks(vr.q["vertex"])), "pe": int(pe.ticks(pe.q["triangle"])),
-                 "ae": int(ae.ticks(ae.q["span"])), "sp": int(sp.ticks(sp.q["fragment"])),
-                 "sp_first": int(sp.ticks(sp.q["fragment"] + sp.q["span"]))}
-        ge_service = ge.ticks(ge_num)
+        ie_service, ie_code = self._fragment_ticks(d.outcomes, self.costs["image_engine"])
 
         def total() -> float:  # every item's service (a float: the sum may pass int64)
             filled = np.count_nonzero(d.span_length)  # spans with fragments: their first pays the span's set-up
+            ie_total = ie_service[ie_code].sum(dtype=np.float64) if ie_code.size else ie_service.sum(dtype=np.float64)
             return (float(heads[:, 1:].sum(dtype=np.float64)) + float(ge_service.sum(dtype=np.float64))
-                    + float(ie_service.sum(dtype=np.float64)) + n * (ticks["vertex"] + ticks["vr"]) + m * ticks["pe"]
+                    + float(ie_total) + n * (ticks["vertex"] + ticks["vr"]) + m * ticks["pe"]
                     + ns * ticks["ae"] + filled * ticks["sp_first"] + (nf - filled) * ticks["sp"])
 
-        largest = max(*ticks.values(), *(int(a.max()) for a in (heads[:, 1:], ge_service, ie_service) if a.size))
+        largest = max(ticks["largest"], int(ge_service.max()) if clipped else 0,
+                      *(int(a.max()) for a in (heads[:, 1:], ie_service) if a.size))
         self._check_room(largest, N, total)
         # the items themselves only for the record (the stepped reference)
         items = None if self.recorded is None else (np.empty(N, np.int32), np.empty(N, np.int64), np.empty(N, np.int32))
         args = (self.ids, heads, ticks["vertex"], ge_service, ticks["vr"], d.triangle_vertex, ticks["pe"],
                 d.span_triangle, d.span_length, ticks["ae"], self.n_ie, ticks["sp"], ticks["sp_first"], d.engine,
-                ie_service)
+                ie_service, ie_code)
         t = self.chunks.step_walked(draw_chunk, args, N, groups=groups, split=self.ledger.last_end, items=items)
         if items is not None:
             self.recorded.append((*items, np.zeros(N, np.int64)))
         return self._book(t)
+
+    def _draw_ticks(self, lights: int, textured: bool) -> dict:
+        """A draw call's service ticks per item that are one number for the call (the host's vertex,
+        the geometry engine's vertex and, numerators, with a clip, the reorganizer's, the poly and area
+        engines' and the span processors'), and the largest of them; the costs are the run's, so kept
+        per (lights, textured)."""
+        key = (lights, textured)
+        out = self._ticks.get(key)
+        if out is None:
+            host, ge, vr, pe, ae, sp = (self.costs[k] for k in UNITS[:6])
+            g = ge.q
+            out = {"vertex": int(host.ticks(host.q["vertex"] + (host.q["normal"] if lights else 0)
+                                            + (host.q["texcoord"] if textured else 0))),
+                   "vr": int(vr.ticks(vr.q["vertex"])), "pe": int(pe.ticks(pe.q["triangle"])),
+                   "ae": int(ae.ticks(ae.q["span"])), "sp": int(sp.ticks(sp.q["fragment"])),
+                   "sp_first": int(sp.ticks(sp.q["fragment"] + sp.q["span"]))}
+            ge_num = g["vertex"] + lights * g["light"]
+            out["ge"] = int(ge.ticks(ge_num))
+            out["largest"] = max(out.values())
+            out["ge_num"], out["ge_clip"] = ge_num, g["clip"]
+            self._ticks[key] = out
+        return out
 
     def resolve(self, owners: Owners, traffic: Traffic) -> None:
         """A multisample resolve: every engine with pixels in the box reads its pixels' samples and
@@ -276,22 +298,24 @@ class PipelineTiming:
         row_ge = np.full(rows, ge.ticks(ge.q["pixel"] * owners.width), np.int64)
         self._broadcast(owners.per_row(), row_host, row_ge, per_pixel)
 
-    def _fragment_ticks(self, o, ie) -> np.ndarray:
-        """(nf,) each fragment's image engine ticks: its outcome's cost (topology.Layout.fragment_costs);
-        with a multisample framebuffer, fragment_cycles once and, per covered sample, sample_cycles and
-        what one fragment of the sample's outcome costs beyond fragment_cycles (its blends and memory
-        accesses), summed and rounded up once; a textured fragment adds texture_cycles and its texel
-        reads at texture_access_cycles each, rounded up once with the rest."""
+    def _fragment_ticks(self, o, ie) -> tuple[np.ndarray, np.ndarray]:
+        """Each fragment's image engine ticks as (ticks, codes): with codes (the single-sample,
+        untextured path) fragment f's are ticks[codes[f]], its outcome's cost
+        (topology.Layout.fragment_costs); else (codes empty) ticks[f]: with a multisample framebuffer,
+        fragment_cycles once and, per covered sample, sample_cycles and what one fragment of the
+        sample's outcome costs beyond fragment_cycles (its blends and memory accesses), summed and
+        rounded up once; a textured fragment adds texture_cycles and its texel reads at
+        texture_access_cycles each, rounded up once with the rest."""
         if o is None:
-            return np.zeros(0, np.int64)
+            return _NO_TICKS, _NO_CODES
         per = self.layout.fragment_costs(o)
         if o.texels is not None:  # textured: texture_cycles and each texel read, per fragment
-            return ie.ticks(per[o.result] + ie.q["texture"] + o.texels * ie.q["texture_access"])
+            return ie.ticks(per[o.result] + ie.q["texture"] + o.texels * ie.q["texture_access"]), _NO_CODES
         if o.per_sample is None:
-            return ie.ticks(per)[o.result]
+            return ie.ticks(per), o.result
         counts = o.per_sample.astype(np.int64)
         num = ie.q["fragment"] + counts @ (per - ie.q["fragment"]) + counts.sum(axis=1) * ie.q["sample"]
-        return ie.ticks(num)
+        return ie.ticks(num), _NO_CODES
 
     def flush(self) -> None:
         """Issue the state commands still pending (at the end of a frame or run, or before a host op)."""

@@ -13,9 +13,11 @@ from archsim.timing.items import draw_chunk
 
 
 def reference_items(ids, heads, vertex_service, ge_service, vr_service, triangle_vertex, pe_service, span_triangle,
-                    span_length, ae_service, n_ie, sp_service, sp_first_service, engine, ie_service):
+                    span_length, ae_service, n_ie, sp_service, sp_first_service, engine, ie_service, ie_code):
     """The draw call's items (unit, service, parent) in preorder, one Python loop per level."""
     host, ge, vr, pe, ae, sp0, ie0 = (int(i) for i in ids)
+    if len(ie_code):  # fragment f's ticks by its code
+        ie_service = ie_service[ie_code]
     items = []
 
     def add(unit, service, parent):
@@ -75,16 +77,23 @@ def draw_calls(draw, net):
     m = draw(st.integers(0, 10)) if n else 0
     ns = draw(st.integers(0, 12)) if m else 0
     triangle_vertex, span_triangle = indices(m, n), indices(ns, m)
-    span_length = np.array(draw(st.lists(st.integers(0, 4), min_size=ns, max_size=ns)), np.int64)
+    span_length = np.array(draw(st.lists(st.integers(0, 7), min_size=ns, max_size=ns)), np.int64)
     nf = int(span_length.sum())
     engine = np.array(draw(st.lists(st.integers(0, n_sp * n_ie - 1), min_size=nf, max_size=nf)), np.int64)
-    ie_service = np.array([draw(cycles) * period[ids[6] + e] for e in engine], np.int64)
+    if draw(st.booleans()):  # each fragment's ticks of its own
+        ie_service = np.array([draw(cycles) * period[ids[6] + e] for e in engine], np.int64)
+        ie_code = np.zeros(0, np.int8)
+    else:  # a table of ticks by outcome code (whole periods of every engine) and each fragment's code
+        ie_period = int(np.lcm.reduce(period[ids[6]:]))
+        ie_service = np.array([draw(cycles) * ie_period for _ in range(3)], np.int64)
+        ie_code = np.array(draw(st.lists(st.integers(0, 2), min_size=nf, max_size=nf)), np.int8)
     heads = np.array([[at, draw(cycles) * period[0], draw(cycles) * period[1]] for at in indices(draw(
         st.integers(0, 3)), n + 1)], np.int64).reshape(-1, 3)
     sp_period = int(np.lcm.reduce(period[5:5 + n_sp]))  # a span's services: whole periods of any span processor
     args = (ids, heads, draw(cycles) * period[0], np.array([draw(cycles) * period[1] for _ in range(n)], np.int64),
             draw(cycles) * period[2], triangle_vertex, draw(cycles) * period[3], span_triangle, span_length,
-            draw(cycles) * period[4], n_ie, draw(cycles) * sp_period, draw(cycles) * sp_period, engine, ie_service)
+            draw(cycles) * period[4], n_ie, draw(cycles) * sp_period, draw(cycles) * sp_period, engine, ie_service,
+            ie_code)
     N = 2 * len(heads) + 3 * n + m + ns + 2 * nf
     # groups begin at host items (a call's pending commands or its first vertex, as a batch's calls do)
     starts = np.flatnonzero(reference_items(*args)[0] == ids[0]).tolist() or [0]
