@@ -73,17 +73,18 @@ def assemble(levels: list[Level]):
 
 @kernel
 def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vertex, pe_service, span_triangle,
-               span_length, ae_service, n_ie, sp_service, sp_first_service, engine, ie_service, ie_code, fifo_depth, period,
-               latency, flags, last_leave, release, ring, tokens, k_next, split, acc, early, group_end, group_busy,
-               group_drain, unit, service, parent):
+               span_length, ae_service, n_ie, sp_service, sp_first_service, engine, ie_service, ie_code, fifo_depth,
+               period, latency, flags, last_leave, release, ring, tokens, k_next, split, acc, early, group_end,
+               group_busy, group_drain, unit, service, parent):
     """A draw call's (or a batch of calls') items (the module docstring's) solved as they are made, in
     preorder, with no arrays of items: before vertex heads[h, 0] (nondecreasing; the vertex count for
     after the last) the pending commands' host item (heads[h, 1] ticks) and its geometry engine item
     (heads[h, 2]); per vertex its host item (vertex_service), its geometry engine item, its
     reorganizer item, and per triangle it completes the poly engine item, per span of that the area
     engine item, per fragment of that its span processor and image engine items (fragment f's image
-    engine ticks ie_service[ie_code[f]], or ie_service[f] when ie_code is empty). ids: the unit ids of the host, geometry engine, reorganizer,
-    poly engine, area engine and the first span processor and image engine (topology.Layout).
+    engine ticks ie_service[ie_code[f]], or ie_service[f] when ie_code is empty). ids: the unit ids of
+    the host, geometry engine, reorganizer, poly engine, area engine and the first span processor and
+    image engine (topology.Layout).
 
     Each item goes through fast.visit, the sweep's rule, its parent the item one level up the
     vertex's path, so the timing is fast.sweep's of the chunk's item arrays, exactly: every service
