@@ -137,7 +137,33 @@ class _BackEnd(_Stage):
         self.timing, self.traffic, self.where, self.refused = timing, traffic, where, refused
         then = _Stage(self._time, "archsim-timing") if timed else None
         self.hand_on = then.submit if then is not None else self._time
+        self.states, self.state_cmd = 0, None  # the state commands in a row not yet submitted, the last
         super().__init__(self._do, "archsim-back-end", then, fewer)
+
+    def submit(self, cmd: Command, job) -> None:
+        # State commands in a row go on as one record (their count): each has its cost in the timing
+        # model and no other work, and a record's hand-off to two threads costs more than the model's
+        # rule (1,800 of them a run of Figure 11)
+        if type(job) is StateChange:
+            self.states, self.state_cmd = self.states + 1, cmd
+            return
+        self._states()
+        super().submit(cmd, job)
+
+    def _states(self) -> None:
+        """The state commands not yet submitted, as one record (after an error the stage drops it)."""
+        if self.states:
+            self.queue.put((self.state_cmd, StateChange(commands=self.states)))
+            self.states = 0
+
+    def sync(self) -> None:
+        self._states()
+        super().sync()
+
+    def stop(self, cancel: bool = False):
+        if not cancel:
+            self._states()
+        return super().stop(cancel)
 
     def _do(self, cmd: Command, job) -> None:
         try:

@@ -6,7 +6,7 @@ same way; gem5 layers its timing requests on the same accesses). A record says w
 never how long it took: the timing model turns it into items and cycles from the config's cost
 tables, and it never reads pixels, the GL state or the memories.
 
-- StateChange: a command that only changes state (matrices, enables, ...); the geometry engine passes it.
+- StateChange: commands in a row that only change state (matrices, enables, ...); the geometry engine passes them.
 - DrawItems: one draw call's work, item by item (vertices, triangles, spans, fragments).
 - DrawBatch: consecutive draw calls of one state run as one batch, their DrawItems as one.
 - Clear: a clear of colour, z or stencil planes (the image engines' fast clear) and/or accumulation.
@@ -96,7 +96,10 @@ class Record:
 
 @dataclass
 class StateChange(Record):
-    """A command that changes state only: it costs the geometry engine a command's time."""
+    """Commands that change state only, in a row: each costs the geometry engine a command's time.
+    The record's line is the last one's."""
+
+    commands: int = 1
 
 
 @dataclass

@@ -113,7 +113,7 @@ class PipelineTiming:
 
     @_consume.register
     def _(self, record: StateChange) -> None:
-        self.command()
+        self.pending += record.commands  # (command()'s, for each)
 
     @_consume.register
     def _(self, d: DrawItems) -> None:
