@@ -210,6 +210,27 @@ class Triangles:
         return int(self.X.shape[0])
 
 
+_NO_FACING = np.zeros(0, np.bool_)
+
+
+@kernel
+def corner_values(tris, src, flat, Z, front, back, front_facing, V):
+    """The Poly Engine's corner values of the triangles (m, 3) into V (m, 3, 5): each corner's z, and
+    its colour (4 values: the corner vertex's, or flat, the triangle's provoking vertex's, of primitive
+    triangle src[t]) from front, or from back where front_facing[t] is False (two-sided lighting; an
+    empty front_facing: front throughout). One pass, in place of numpy's gathers into V's strided
+    columns (about 0.5 ms a pass of 10,000 triangles)."""
+    two_sided = front_facing.shape[0] > 0
+    for t in range(tris.shape[0]):
+        colours = back if two_sided and not front_facing[t] else front
+        for k in range(3):
+            v = tris[t, k]
+            V[t, k, 0] = Z[v]
+            row = src[t] if flat else v
+            for c in range(4):
+                V[t, k, 1 + c] = colours[row, c]
+
+
 def process(batch: WindowBatch, state: ReorganizerState) -> tuple[Triangles, ReorganizerWork]:
     """One draw call's triangles through the reorganizer: counted, culled, corner values chosen."""
     work = ReorganizerWork(primitives=batch.primitives, vertices=batch.sent, vertices_ignored=batch.ignored,
@@ -225,15 +246,14 @@ def process(batch: WindowBatch, state: ReorganizerState) -> tuple[Triangles, Reo
     if work.culled:
         tris, src, front_facing, TX, TY = tris[keep], src[keep], front_facing[keep], TX[keep], TY[keep]
     V = np.empty(tris.shape + (5,), np.int64)
-    V[:, :, 0] = batch.Z[tris]
-    # flat: the provoking vertex's colour, per primitive triangle; smooth: each corner's own (rows gathered
-    # with np.take: the same arrays as indexing, in a third of the time on these shapes)
-    def corner(c):
+    # flat: the provoking vertex's colour, per primitive triangle; smooth: each corner's own
+    def corner(c):  # (rows gathered with np.take: the same arrays as indexing, in a third of the time)
         return np.take(c, src, axis=0)[:, None, :] if batch.flat else np.take(c, tris, axis=0)
 
-    V[:, :, 1:] = corner(batch.front)
-    if batch.back is not None:
-        V[:, :, 1:] = np.where(front_facing[:, None, None], V[:, :, 1:], corner(batch.back))
+    two_sided = batch.back is not None
+    corner_values(np.ascontiguousarray(tris), np.ascontiguousarray(src), batch.flat, np.ascontiguousarray(batch.Z),
+                  np.ascontiguousarray(batch.front), np.ascontiguousarray(batch.back if two_sided else batch.front),
+                  front_facing if two_sided else _NO_FACING, V)
     F = None
     if batch.position32 is not None:  # the same corners and faces in float32, for llvmpipe's setup
         F = np.empty(tris.shape + (8,), np.float32)
