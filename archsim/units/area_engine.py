@@ -240,8 +240,8 @@ def spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int, with_
         work.columns_stepped = int(stepped)
     else:
         work.rows_stepped = int(stepped)
-    return Spans(tri=setup.tri[row], row=row.astype(np.int64), x=np.asarray(sx, np.int64),
-                 y=np.asarray(sy, np.int64), length=length.astype(np.int64), start_q=start_q,
+    return Spans(tri=setup.tri[row], row=row.astype(np.int64, copy=False), x=sx, y=sy,
+                 length=length.astype(np.int64, copy=False), start_q=start_q,
                  span_direction=cfg_raster.span_direction, work=work)
 
 
