@@ -66,6 +66,35 @@ RAISE = {"over": "raise", "invalid": "raise", "divide": "raise"}  # the run's fl
 BACK_END_QUEUE = 64
 
 
+# The allocator's thresholds while archsim runs (_keep_freed_memory): blocks up to MMAP_THRESHOLD come from
+# the heap, and freed memory goes back to the system only past TRIM_THRESHOLD at the heap's top.
+MMAP_THRESHOLD, TRIM_THRESHOLD = 32 << 20, 1 << 30  # (32 MiB: glibc's largest on 64 bits)
+_kept_freed = False
+
+
+def _keep_freed_memory() -> None:
+    """Have glibc's malloc keep the memory a run frees for the next allocations (mallopt), once per
+    process. A draw call's arrays of a few hundred kilobytes are made and freed every pass; past glibc's
+    default threshold each is a fresh mmap, whose pages the kernel zeroes at their first touch, every
+    time: with the heap keeping them, the bench's loop took about a tenth less CPU time and Figure 11
+    with timing ran 5-9% faster (reports/speed-note.md). The process's memory then stays at its peak
+    after a run. Elsewhere than glibc, nothing is done."""
+    global _kept_freed
+    if _kept_freed:
+        return
+    _kept_freed = True
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):  # not glibc (or no C library to ask): its own allocator's ways
+        return
+    M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3  # glibc's malloc.h
+    mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD)
+    mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD)
+
+
 class _Stage:
     """A thread that does its commands' work in the order they are submitted, while the loop goes on:
     work(cmd, job) for each; the first that raises stops it (its error is kept, and raised at the next
@@ -300,6 +329,7 @@ class Machine:
         # (np.errstate). Set once for the commands: entering np.errstate costs several microseconds,
         # a state command's whole budget.
         caller = np.geterr()
+        _keep_freed_memory()
         # The loop and the back end share the cores, each splitting its kernels over half of them
         # (jit.fewer_threads; on 2 cores, one each): on 2 cores, the bench ran in 0.36 s so against 0.49 s
         # with both splitting over two, Figure 11 in 0.29 against 0.32 s (reports/speed-note.md). The
