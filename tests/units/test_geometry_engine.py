@@ -1139,3 +1139,30 @@ def test_raster_position_is_the_vertex_transform_rounded_and_invalid_outside_the
                               (0.0, 1.0)) == (22, 20)
     assert ge.raster_position((65.0, 20.0, 0.0, 1.0), ge.identity(), proj, (0, 0, 64, 64), (0.0, 1.0)) is None
     assert ge.raster_position((10.0, 20.0, 2.0, 1.0), ge.identity(), proj, (0, 0, 64, 64), (0.0, 1.0)) is None
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_rows_and_compact_kernels_are_numpys_answers(data):
+    """_compact's kernel is np.unique's answer with its inverse map, and _rows32's kernel gathers and
+    rounds to float32 as np.take and numpy's conversion do, bit for bit (NaN, infinities, -0, values
+    past float32's range, which numpy's conversion refuses in the run's error mode, and so does it)."""
+    n = data.draw(st.integers(1, 40))
+    refs = data.draw(arrays(np.int64, data.draw(st.integers(1, 30)), elements=st.integers(0, n - 1)))
+    used, remap = ge._compact(refs.reshape(-1, 1))
+    np.testing.assert_array_equal(used, np.unique(refs))
+    want = np.full(int(refs.max()) + 1, -1, np.int64)
+    want[used] = np.arange(len(used))
+    np.testing.assert_array_equal(remap, want)
+    a = data.draw(arrays(np.float64, (n, data.draw(st.integers(1, 4))),
+                         elements=st.floats(allow_nan=True, allow_infinity=True, width=64)))
+    with np.errstate(over="raise"):
+        try:
+            expected = np.ascontiguousarray(np.take(a, used, axis=0), dtype=np.float32)
+        except FloatingPointError:
+            with pytest.raises(FloatingPointError):
+                ge._rows32(used, a)
+            return
+        got, = ge._rows32(used, a)
+    assert got.dtype == np.float32 and got.flags.c_contiguous
+    np.testing.assert_array_equal(got.view(np.uint32), expected.view(np.uint32))

@@ -344,13 +344,59 @@ def _last_corner(tris: np.ndarray) -> np.ndarray:
 
 def _compact(refs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The vertices that refs (indices >= 0) use, ascending, and the map from an old index to its place
-    among them (-1 for an unused one): np.unique's answer by one scatter, not a sort."""
-    mark = np.zeros(int(refs.max()) + 1, np.bool_)
-    mark[refs] = True
-    used = np.flatnonzero(mark)
-    remap = np.full(mark.size, -1, np.int64)
-    remap[used] = np.arange(used.size)
+    among them (-1 for an unused one): np.unique's answer by one scatter, not a sort (_compact_kernel:
+    one call, where numpy's five cost a small draw call some 20 microseconds)."""
+    refs = np.ascontiguousarray(refs, np.int64).reshape(-1)
+    return _compact_kernel(refs, int(refs.max()) + 1)
+
+
+@jit.kernel
+def _compact_kernel(refs, size):
+    mark = np.zeros(size, np.bool_)
+    for i in range(refs.shape[0]):
+        mark[refs[i]] = True
+    remap = np.full(size, -1, np.int64)
+    k = 0
+    for v in range(size):
+        if mark[v]:
+            remap[v] = k
+            k += 1
+    used = np.empty(k, np.int64)
+    for v in range(size):
+        if mark[v]:
+            used[remap[v]] = v
     return used, remap
+
+
+def _rows32(used: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
+    """The used rows of each array as float32, rounded to nearest as numpy's conversion: for a float64
+    array in C order (the decoder's) one kernel call (_rows32_kernel) in place of a take and a
+    conversion; else, or where a finite value overflows float32 (whose error numpy's conversion raises
+    in the run's error mode), numpy's."""
+    out = []
+    for a in arrays:
+        if a.dtype == np.float64 and a.ndim == 2 and a.flags.c_contiguous:
+            rows = np.empty((used.shape[0], a.shape[1]), F32)
+            if _rows32_kernel(used, a, rows):
+                out.append(rows)
+                continue
+        out.append(np.ascontiguousarray(np.take(a, used, axis=0), dtype=F32))
+    return out
+
+
+@jit.kernel
+def _rows32_kernel(used, a, out):
+    """_rows32's gather; False if a finite value became infinite (numpy's conversion would raise)."""
+    ok = True
+    for k in range(used.shape[0]):
+        r = used[k]
+        for j in range(a.shape[1]):
+            x = a[r, j]
+            y = np.float32(x)
+            if np.isinf(y) and not np.isinf(x):
+                ok = False
+            out[k, j] = y
+    return ok
 
 
 def _eye_normals(normals: np.ndarray, runs: list[list], normalized: bool) -> np.ndarray:
@@ -441,9 +487,7 @@ def process(batch: VertexBatch, state: GeometryState,
         tris, provoking = batch.indices[tris], batch.indices[provoking]
     used, remap = _compact(tris)
     tris, provoking = remap[tris], remap[provoking]
-    # (rows gathered with np.take: the same arrays as indexing, in a third of the time)
-    pos32, col32, nrm32 = (np.ascontiguousarray(np.take(a, used, axis=0), dtype=np.float32)
-                           for a in (batch.position, batch.colour, batch.normal))
+    pos32, col32, nrm32 = _rows32(used, batch.position, batch.colour, batch.normal)
     runs = _runs(batch, used, state.modelview)
     key = EyeMemo.key(pos32, col32, nrm32, state, runs) if memo is not None else None
     seen = memo.get(key) if memo is not None else None
