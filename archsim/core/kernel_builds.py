@@ -14,8 +14,8 @@ its config's family (family: the config values that choose among the builds).
 `python -m archsim.core.kernel_builds --record` remakes it, each step in a process of its own on an
 empty cache, after a kernel or its arguments change; tests/core/test_kernel_builds.py checks that
 it still lists what the workload makes. Only array, integer, float and boolean arguments are listed
-(what the kernels take); an array is C-contiguous and writable (jit: a read-only one would be a
-second build).
+(what the kernels take); an array is C-contiguous, writable or read-only (a kernel called with both
+makes two builds: a caller that gets either hands it a read-only view, geometry_engine._rows32).
 
 - compile_builds: every listed build, longest first, over a pool of processes (warmup, the suite).
 - start_background: a second process that compiles its share (shares) of the builds of the listed
@@ -39,14 +39,15 @@ LIST = Path(__file__).with_name("kernel_builds.json")
 
 
 def _encode(ty):
-    """A numba argument type as JSON: a scalar by its name, an array as [dtype, ndim]."""
+    """A numba argument type as JSON: a scalar by its name, an array as [dtype, ndim], a read-only one
+    as [dtype, ndim, "readonly"]."""
     from numba.core import types
 
-    if isinstance(ty, types.Array) and ty.layout == "C" and ty.mutable:
-        return [str(ty.dtype), ty.ndim]
+    if isinstance(ty, types.Array) and ty.layout == "C":
+        return [str(ty.dtype), ty.ndim] if ty.mutable else [str(ty.dtype), ty.ndim, "readonly"]
     if isinstance(ty, (types.Integer, types.Float, types.Boolean)):
         return str(ty)
-    raise ValueError(f"a kernel argument of type {ty} cannot be listed (arrays must be C-contiguous and writable)")
+    raise ValueError(f"a kernel argument of type {ty} cannot be listed (arrays must be C-contiguous)")
 
 
 def _decode(value):
@@ -55,8 +56,8 @@ def _decode(value):
     from numba.core import types
 
     if isinstance(value, list):
-        dtype, ndim = value
-        return types.Array(from_dtype(np.dtype(dtype)), int(ndim), "C")
+        dtype, ndim = value[:2]
+        return types.Array(from_dtype(np.dtype(dtype)), int(ndim), "C", readonly=value[2:] == ["readonly"])
     return from_dtype(np.dtype(value))
 
 

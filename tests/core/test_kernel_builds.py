@@ -53,14 +53,17 @@ def test_argument_types_survive_the_list(dtype):
     from numba.core import types
 
     for ndim in (1, 2, 3, 4):
-        array = numba.typeof(np.zeros((1,) * ndim, dtype))
-        assert kernel_builds._decode(json.loads(json.dumps(kernel_builds._encode(array)))) == array
+        a = np.zeros((1,) * ndim, dtype)
+        frozen = a.view()
+        frozen.setflags(write=False)
+        for array in (numba.typeof(a), numba.typeof(frozen)):  # writable and read-only: two builds
+            assert kernel_builds._decode(json.loads(json.dumps(kernel_builds._encode(array)))) == array
+        assert numba.typeof(a) != numba.typeof(frozen)
     scalar = numba.from_dtype(np.dtype(dtype))
     assert kernel_builds._decode(kernel_builds._encode(scalar)) == scalar
     assert kernel_builds._decode(kernel_builds._encode(numba.typeof(3))) == types.int64
-    for unlisted in (numba.typeof(np.zeros((2, 2), dtype)[:, ::2]), types.Array(scalar, 1, "C", readonly=True)):
-        with pytest.raises(ValueError, match="cannot be listed"):
-            kernel_builds._encode(unlisted)
+    with pytest.raises(ValueError, match="cannot be listed"):
+        kernel_builds._encode(numba.typeof(np.zeros((2, 2), dtype)[:, ::2]))
 
 
 @given(st.lists(st.floats(0, 30, allow_nan=False), max_size=40), st.floats(0, 5))

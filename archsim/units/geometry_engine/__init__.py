@@ -377,6 +377,9 @@ def _rows32(used: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
     for a in arrays:
         if a.dtype == np.float64 and a.ndim == 2 and a.flags.c_contiguous:
             rows = np.empty((used.shape[0], a.shape[1]), F32)
+            if a.flags.writeable:  # (one build: the decoder's arrays are read-only, a batch's own are not)
+                a = a.view()
+                a.setflags(write=False)
             if _rows32_kernel(used, a, rows):
                 out.append(rows)
                 continue
