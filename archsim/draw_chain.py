@@ -98,6 +98,7 @@ class DrawChain:
         self.engine_work = [image_engine.ImageEngineWork() for _ in range(self.n_sp * self.n_ie)]
         # the engines' counts of the draw calls since the records were last brought up to date
         self.engine_counts = np.zeros((self.n_sp * self.n_ie, len(image_engine.COUNTERS)), np.int64)
+        self.span_counts = np.zeros((self.n_sp, 2), np.int64)  # the span processors' (spans, fragments), the same way
         self._built: tuple[DrawSnapshot | None, list[Stage]] = (None, [])
         self.eye_memo = ge.EyeMemo()  # the Geometry Engine's values of repeated draw calls (ge.EyeMemo)
 
@@ -108,11 +109,14 @@ class DrawChain:
         out.update({f"image_engine[{i}]": w for i, w in enumerate(self.engine_work)})
         return out
 
-    def update_engine_work(self) -> None:
-        """Bring the image engines' work records up to date (their counts gather per draw call in an
-        array; the records are read at frame ends and at the end of the run)."""
+    def update_work(self) -> None:
+        """Bring the image engines' and span processors' work records up to date (their counts gather
+        per draw call in arrays; the records are read at frame ends and at the end of the run)."""
         image_engine.add_counts(self.engine_work, self.engine_counts)
         self.engine_counts[:] = 0
+        for work, (spans, fragments) in zip(self.span_work, self.span_counts.tolist()):
+            work.add_counts(spans, fragments)
+        self.span_counts[:] = 0
 
     def stages(self, snap: DrawSnapshot) -> list[Stage]:
         """The chain for this state down to the spans, built once per state (the fragment path, which
@@ -175,8 +179,8 @@ class DrawChain:
             if fragments is not None:
                 fed = fragments()
                 works.append(("span_processors", fed.work))
-                for i, work in enumerate(self.span_work):
-                    work.add_counts(fed.spans_per_sp[i], fed.fragments_per_sp[i])
+                self.span_counts[:, 0] += fed.spans_per_sp
+                self.span_counts[:, 1] += fed.fragments_per_sp
             # added once every stage has run, so that a batch some stage refuses (a ValueError) adds nothing
             for unit, work in works:
                 self.work[unit].add(work)

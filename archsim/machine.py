@@ -365,7 +365,7 @@ class Machine:
         error = back.stop()
         if error is not None:
             raise error
-        self.chain.update_engine_work()
+        self.chain.update_work()
         last = self.trace.commands[-1].line if self.trace.commands else 1
         try:
             self.timing.finish(last)
@@ -414,7 +414,7 @@ class Machine:
         if record is not None:
             self._time(cmd, record)
         if cmd.name == "swap":
-            self.chain.update_engine_work()
+            self.chain.update_work()
             index = len(self.stats.frames)
             self.stats.end_frame({"frame": index, "line": cmd.line})
             with np.errstate(**caller):
