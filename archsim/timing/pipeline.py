@@ -87,6 +87,8 @@ class PipelineTiming:
         self._chunk_busy = np.zeros(len(lay.unit_names), np.int64)  # the last chunk's busy ticks per unit
         self._op_items: dict[tuple, tuple] = {}  # _engine_op's
         self._ticks: dict[tuple, dict] = {}  # _draw_ticks'
+        self._pending_ticks: dict[int, np.ndarray] = {}  # _take_pending's
+        self._outcome_ticks: dict[int, tuple] = {}  # _fragment_ticks'
 
     @property
     def end(self) -> int:
@@ -311,8 +313,11 @@ class PipelineTiming:
         per = self.layout.fragment_costs(o)
         if o.texels is not None:  # textured: texture_cycles and each texel read, per fragment
             return ie.ticks(per[o.result] + ie.q["texture"] + o.texels * ie.q["texture_access"]), _NO_CODES
-        if o.per_sample is None:
-            return ie.ticks(per), o.result
+        if o.per_sample is None:  # (the ticks kept per cost table: fragment_costs keeps the tables)
+            kept = self._outcome_ticks.get(id(per))
+            if kept is None or kept[0] is not per:
+                kept = self._outcome_ticks[id(per)] = (per, ie.ticks(per))
+            return kept[1], o.result
         counts = o.per_sample.astype(np.int64)
         num = ie.q["fragment"] + counts @ (per - ie.q["fragment"]) + counts.sum(axis=1) * ie.q["sample"]
         return ie.ticks(num), _NO_CODES
@@ -412,9 +417,11 @@ class PipelineTiming:
     def _take_pending(self) -> np.ndarray:
         """The host's and the geometry engine's ticks for the state commands not yet issued ([0, 0] for
         none); they go first in the next chunk, as one host item and its childless geometry engine item."""
-        if not self.pending:
-            return np.zeros(2, np.int64)
-        out = np.array(self._command_ticks(self.pending), np.int64)
+        out = self._pending_ticks.get(self.pending)
+        if out is None:  # (kept per count, read only: a run has a few counts, asked for every draw call)
+            out = np.array(self._command_ticks(self.pending) if self.pending else (0, 0), np.int64)
+            out.setflags(write=False)
+            self._pending_ticks[self.pending] = out
         self.pending = 0
         return out
 

@@ -121,17 +121,21 @@ class Ledger:
         the early items' intervals (Step.early's rows, every item whose gap begins before the last end:
         unit, gap start, end of the gap's idle part, start, finish, leave; idle is [gap start, its end),
         busy [start, finish), stalled [finish, leave)), which go to the segments they lie in."""
+        if not (len(early) and self._ends):  # (every tick in the open segment: most chunks)
+            self.open.busy += busy
+            self.open.stalled += stalled
+            self.open.idle += idle
+            return
         closed = np.zeros((3, len(self.unit_names)), np.int64)
-        if len(early) and self._ends:
-            k0 = bisect_right(self._ends, int(early[:, 1].min()))  # an item's gap start is its first tick
-            if k0 < len(self._ends):
-                pieces = _pieces(np.array(self._ends[k0:], np.int64), early, len(self.unit_names))
-                for k, piece in enumerate(pieces, k0):
-                    seg = self.segments[k]
-                    seg.busy += piece[0]
-                    seg.stalled += piece[1]
-                    seg.idle += piece[2]
-                closed = pieces.sum(axis=0)
+        k0 = bisect_right(self._ends, int(early[:, 1].min()))  # an item's gap start is its first tick
+        if k0 < len(self._ends):
+            pieces = _pieces(np.array(self._ends[k0:], np.int64), early, len(self.unit_names))
+            for k, piece in enumerate(pieces, k0):
+                seg = self.segments[k]
+                seg.busy += piece[0]
+                seg.stalled += piece[1]
+                seg.idle += piece[2]
+            closed = pieces.sum(axis=0)
         self.open.busy += busy - closed[0]
         self.open.stalled += stalled - closed[1]
         self.open.idle += idle - closed[2]
