@@ -180,7 +180,10 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
                 i_ae = o
                 o += 1
                 length = span_length[s]
-                if length > 0:  # the first fragment: its span processor item also sets the span up
+                # the first fragment (its span processor item also sets the span up) before the loop
+                # over the others: with the first one a branch inside the loop, the kernel took 40%
+                # longer on the bench's draw calls (reports/speed-note.md)
+                if length > 0:
                     ie = ie0 + engine[f]
                     svc_ie = ie_service[ie_code[f]] if coded else ie_service[f]
                     s_sp, l_sp, k_sp, _, _, n_early = _visit_sp(
