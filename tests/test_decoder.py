@@ -1,5 +1,6 @@
 """The command decoder and the run loop: every command is a setter or a unit's action, and every command
-outside begin/end hands exactly one work record to the timing model, of the kind its command is."""
+outside begin/end hands exactly one work record to the timing model, of the kind its command is (state
+commands in a row: one record of their count)."""
 
 from __future__ import annotations
 
@@ -83,6 +84,25 @@ def test_each_command_outside_begin_end_gives_one_record_of_its_kind_and_a_batch
     assert totals.tolist() == [[b.bytes_read, b.bytes_written] for b in machine.traffic.buffers.values()]
     # the owners of a box: every pixel of the 8x8 window once, for the clear
     assert records[1].owners.pixels == 64 and records[1].owners.per_engine().sum() == 64
+
+
+def test_state_commands_in_a_row_are_one_record_of_their_count(tmp_path):
+    """The back end hands state commands in a row on as one StateChange (the timing model's rule is
+    per command: its pending count); the record's line is the last one's."""
+    def build(w):
+        w.cmd("viewport", 0, 0, 8, 8)
+        w.cmd("matrix_mode", "projection")
+        w.cmd("load_identity")
+        w.cmd("clear", ["color"])
+        w.cmd("color", 1.0, 0.0, 0.0)
+        w.cmd("shade_model", "flat")
+        w.cmd("swap")
+        w.cmd("color", 0.0, 1.0, 0.0)  # the trace's last command: the run's end hands it on
+
+    _, records = _recorded(tmp_path, build)
+    assert [type(r) for r in records] == [StateChange, Clear, StateChange, Swap, StateChange]
+    assert [r.commands for r in records if isinstance(r, StateChange)] == [3, 2, 1]
+    assert [r.line for r in records] == [4, 5, 7, 8, 9]
 
 
 def test_a_draw_call_reads_a_snapshot_kept_until_the_state_changes_and_a_batch_carries_modelviews(tmp_path):

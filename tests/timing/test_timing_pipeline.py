@@ -373,3 +373,20 @@ def test_a_draw_call_that_would_pass_max_ticks_is_refused_and_one_that_fits_is_s
     assert solved.chunks.busy[solved.ids[0]] == 3 * services[0]
     with pytest.raises(ValueError, match="overflows the timing model's int64 time"):
         draw(total - 1)
+
+
+def test_a_state_change_of_n_commands_times_as_n_state_changes():
+    """StateChange.commands (the machine's state commands in a row as one record) costs what as many
+    single records cost: the pending commands go ahead of the next chunk either way."""
+    from archsim.core.records import StateChange, Swap
+    from archsim.timing.pipeline import PipelineTiming
+
+    def run(records):
+        timing = PipelineTiming(load_config(VGX))
+        for r in records:
+            timing.consume(r)
+        timing.finish(1)
+        return timing.end, timing.report()
+
+    singles, counted = run([StateChange() for _ in range(5)] + [Swap()]), run([StateChange(commands=5), Swap()])
+    assert singles == counted and singles[0] > run([StateChange(commands=4), Swap()])[0]
