@@ -67,8 +67,8 @@ def assemble(levels: list[Level]):
 
 # fast.visit at each of draw_chunk's call sites, a copy a site (jit.helper_copies)
 (_visit_head, _visit_head_ge, _visit_host, _visit_ge, _visit_vr, _visit_pe, _visit_ae, _visit_sp,
- _visit_ie, _visit_ie_later) = helper_copies(visit, "visit_head", "visit_head_ge", "visit_host", "visit_ge", "visit_vr",
-                                             "visit_pe", "visit_ae", "visit_sp", "visit_ie", "visit_ie_later")
+ _visit_ie) = helper_copies(visit, "visit_head", "visit_head_ge", "visit_host", "visit_ge", "visit_vr", "visit_pe",
+                            "visit_ae", "visit_sp", "visit_ie")
 
 
 @kernel
@@ -200,10 +200,12 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
                     f += 1
                 sp_stall = 0
                 for _ in range(1, length):
-                    # visit's rule for a later fragment's span processor item: its parent (the span's
-                    # item) left before the fragment before started, so it starts at that one's leave,
-                    # on the unit's edge and with no idle gap; the unit's accounts and its release of
-                    # the span's token wait for the span's end (nothing reads them before)
+                    # visit's rule written out for a later fragment's two items (tests/timing/
+                    # test_items.py holds them to the sweep; Figure 11's draw calls took a third less
+                    # time than with two visits). The span processor item: its parent (the span's item)
+                    # left before the fragment before started, so it starts at that one's leave, on the
+                    # unit's edge and with no idle gap; the unit's accounts and its release of the
+                    # span's token wait for the span's end (nothing reads them before).
                     ie = ie0 + engine[f]
                     svc_ie = ie_service[ie_code[f]] if coded else ie_service[f]
                     g = l_sp
@@ -213,7 +215,6 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
                     if ring[ie, k_sp] > l_sp:  # the token fifo_depth places earlier must have been released
                         l_sp = ring[ie, k_sp]
                         rounded = (flags[ie] & 2) != 0
-                    ring[ie, k_sp] = 0
                     tokens[ie] += 1
                     k_next[ie] = k_sp + 1 if k_sp + 1 < fifo_depth[ie] else 0
                     if not rounded:
@@ -227,9 +228,29 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
                         early[n_early, 4] = g + sp_service
                         early[n_early, 5] = l_sp
                         n_early += 1
-                    _, l_ie, _, _, _, n_early = _visit_ie_later(
-                        ie, 0, l_sp, k_sp, l_host, svc_ie, 0, -1, True, split, c, n_early, period, latency,
-                        flags, fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
+                    # The image engine item: childless, so it never stalls, and its start is the
+                    # release of the token just entered (whose slot the entry would have zeroed)
+                    g_ie = last_leave[ie]
+                    s_ie = l_sp + latency[ie]
+                    if g_ie >= s_ie:
+                        s_ie = g_ie
+                    elif (flags[ie] & 1) == 0:
+                        s_ie = edge(s_ie, period[ie])
+                    l_ie = s_ie + svc_ie
+                    last_leave[ie] = l_ie
+                    ring[ie, k_sp] = s_ie
+                    idle_end = max(g_ie, min(l_host, s_ie))
+                    acc[0, ie] += svc_ie
+                    acc[2, ie] += idle_end - g_ie
+                    if g_ie < split:
+                        early[n_early, 0] = ie
+                        early[n_early, 1] = g_ie
+                        early[n_early, 2] = idle_end
+                        early[n_early, 3] = s_ie
+                        early[n_early, 4] = s_ie + svc_ie
+                        early[n_early, 5] = l_ie
+                        n_early += 1
+                    group_busy[c, ie] += svc_ie
                     if keep:
                         unit[o], service[o], parent[o] = sp, sp_service, i_ae
                         unit[o + 1], service[o + 1], parent[o + 1] = ie, svc_ie, o
