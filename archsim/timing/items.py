@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from archsim.core.jit import borrow, helper_copies, kernel
+from archsim.core.jit import borrow, helper, helper_copies, kernel
 from archsim.timing.chunks import ChunkedTiming, carry_back, preorder
 from archsim.timing.fast import visit
 from archsim.timing.network import Network, edge
@@ -63,6 +63,40 @@ def assemble(levels: list[Level]):
             and preorder(level_start, unit, ready, parent, out[0].copy(), ready_out, out[2].copy())):
         raise RuntimeError("timing chunk: a level's parents are not in order")  # pragma: no cover
     return (*out, ready_out)
+
+
+@helper
+def engine_item(ie, l_sp, k_sp, l_host, svc, split, c, n_early, period, latency, flags, last_leave, ring, acc, early,
+                group_busy):
+    """fast.visit's rule written out for the image engine item of a span's later fragment (unit ie, its
+    parent the span processor item that left at l_sp, whose token took slot k_sp of ie's FIFO, its
+    path's root leaving at l_host): childless, so it never stalls, and its start is that token's
+    release (the slot the token's entry zeroed). Returns (leave, n_early). draw_chunk's time on Figure
+    11's draw calls: a third less with this and the span processor items written out than with a
+    visit for each (tests/timing/test_items.py holds them to the sweep); the span's first fragment
+    takes the visits (written out too, it made the kernel 5% slower there and the bench no faster)."""
+    g = last_leave[ie]
+    s = l_sp + latency[ie]
+    if g >= s:
+        s = g
+    elif (flags[ie] & 1) == 0:
+        s = edge(s, period[ie])
+    leave = s + svc
+    last_leave[ie] = leave
+    ring[ie, k_sp] = s
+    idle_end = max(g, min(l_host, s))
+    acc[0, ie] += svc
+    acc[2, ie] += idle_end - g
+    if g < split:
+        early[n_early, 0] = ie
+        early[n_early, 1] = g
+        early[n_early, 2] = idle_end
+        early[n_early, 3] = s
+        early[n_early, 4] = s + svc
+        early[n_early, 5] = leave
+        n_early += 1
+    group_busy[c, ie] += svc
+    return leave, n_early
 
 
 # fast.visit at each of draw_chunk's call sites, a copy a site (jit.helper_copies)
@@ -200,12 +234,12 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
                     f += 1
                 sp_stall = 0
                 for _ in range(1, length):
-                    # visit's rule written out for a later fragment's two items (tests/timing/
-                    # test_items.py holds them to the sweep; Figure 11's draw calls took a third less
-                    # time than with two visits). The span processor item: its parent (the span's item)
-                    # left before the fragment before started, so it starts at that one's leave, on the
-                    # unit's edge and with no idle gap; the unit's accounts and its release of the
-                    # span's token wait for the span's end (nothing reads them before).
+                    # visit's rule written out for a later fragment's span processor item (as
+                    # engine_item for the image engine's; tests/timing/test_items.py holds them to the
+                    # sweep): its parent (the span's item) left before the fragment before started, so
+                    # it starts at that one's leave, on the unit's edge and with no idle gap; the unit's
+                    # accounts and its release of the span's token wait for the span's end (nothing
+                    # reads them before).
                     ie = ie0 + engine[f]
                     svc_ie = ie_service[ie_code[f]] if coded else ie_service[f]
                     g = l_sp
@@ -228,29 +262,8 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
                         early[n_early, 4] = g + sp_service
                         early[n_early, 5] = l_sp
                         n_early += 1
-                    # The image engine item: childless, so it never stalls, and its start is the
-                    # release of the token just entered (whose slot the entry would have zeroed)
-                    g_ie = last_leave[ie]
-                    s_ie = l_sp + latency[ie]
-                    if g_ie >= s_ie:
-                        s_ie = g_ie
-                    elif (flags[ie] & 1) == 0:
-                        s_ie = edge(s_ie, period[ie])
-                    l_ie = s_ie + svc_ie
-                    last_leave[ie] = l_ie
-                    ring[ie, k_sp] = s_ie
-                    idle_end = max(g_ie, min(l_host, s_ie))
-                    acc[0, ie] += svc_ie
-                    acc[2, ie] += idle_end - g_ie
-                    if g_ie < split:
-                        early[n_early, 0] = ie
-                        early[n_early, 1] = g_ie
-                        early[n_early, 2] = idle_end
-                        early[n_early, 3] = s_ie
-                        early[n_early, 4] = s_ie + svc_ie
-                        early[n_early, 5] = l_ie
-                        n_early += 1
-                    group_busy[c, ie] += svc_ie
+                    l_ie, n_early = engine_item(ie, l_sp, k_sp, l_host, svc_ie, split, c, n_early, period, latency,
+                                                flags, last_leave, ring, acc, early, group_busy)
                     if keep:
                         unit[o], service[o], parent[o] = sp, sp_service, i_ae
                         unit[o + 1], service[o + 1], parent[o + 1] = ie, svc_ie, o
