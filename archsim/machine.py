@@ -77,7 +77,7 @@ def _keep_freed_memory() -> None:
     process. A draw call's arrays of a few hundred kilobytes are made and freed every pass; past glibc's
     default threshold each is a fresh mmap, whose pages the kernel zeroes at their first touch, every
     time: with the heap keeping them, the bench's loop took about a tenth less CPU time and Figure 11
-    with timing ran 5-9% faster (reports/speed-note.md). The process's memory then stays at its peak
+    with timing ran 5-10% faster (reports/speed-note.md). The process's memory then stays at its peak
     after a run. Elsewhere than glibc, nothing is done."""
     global _kept_freed
     if _kept_freed:
@@ -88,7 +88,7 @@ def _keep_freed_memory() -> None:
 
         libc = ctypes.CDLL(None)
         mallopt = libc.mallopt
-    except (OSError, AttributeError):  # not glibc (or no C library to ask): its own allocator's ways
+    except (OSError, AttributeError, TypeError):  # not glibc (or no C library to ask): its allocator's ways
         return
     M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3  # glibc's malloc.h
     mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD)

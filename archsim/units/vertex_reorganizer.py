@@ -253,7 +253,7 @@ def process(batch: WindowBatch, state: ReorganizerState) -> tuple[Triangles, Reo
     two_sided = batch.back is not None
     corner_values(np.ascontiguousarray(tris), np.ascontiguousarray(src), batch.flat, np.ascontiguousarray(batch.Z),
                   np.ascontiguousarray(batch.front), np.ascontiguousarray(batch.back if two_sided else batch.front),
-                  front_facing if two_sided else _NO_FACING, V)
+                  np.ascontiguousarray(front_facing) if two_sided else _NO_FACING, V)
     F = None
     if batch.position32 is not None:  # the same corners and faces in float32, for llvmpipe's setup
         F = np.empty(tris.shape + (8,), np.float32)

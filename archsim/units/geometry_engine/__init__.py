@@ -352,6 +352,7 @@ def _compact(refs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @jit.kernel
 def _compact_kernel(refs, size):
+    """_compact's answer for refs (flat, each below size): the marks, then the used indices in order."""
     mark = np.zeros(size, np.bool_)
     for i in range(refs.shape[0]):
         mark[refs[i]] = True
