@@ -346,10 +346,13 @@ class Decoder:
         self.state.fragment = _replaced(self.state.fragment, tuple(changes.items()))
 
 
-@functools.lru_cache(maxsize=256)
-def _replaced(state: FragmentState, changes: tuple) -> FragmentState:
-    """replace(state, **dict(changes)), kept per (state, changes): a trace sets the same fragment states
-    pass after pass (Figure 11: 860 enables, disables and tests), and the state is frozen."""
+@functools.lru_cache(maxsize=512)
+def _replaced(state, changes: tuple, spelled: str = ""):
+    """replace(state, **dict(changes)) of a frozen state value, kept per (state, changes): a trace sets
+    the same fragment states and materials pass after pass (Figure 11: 860 enables, disables and tests,
+    and 265 materials at 28 us each made anew, their checks and float32 roundings included). spelled,
+    repr(changes) where the values are floats, keeps values equal but not alike (-0.0 and 0.0, 1 and
+    1.0) apart."""
     return replace(state, **dict(changes))
 
 
@@ -560,9 +563,10 @@ def _light_model(d: Decoder, cmd):
 def set_material(d: Decoder, face: str, param: str, values: tuple) -> None:
     """Set a material parameter (trace.MATERIAL_PARAMS) of one face or both."""
     params = ("ambient", "diffuse") if param == "ambient_and_diffuse" else (param,)
+    changes = tuple((p, values[0] if p == "shininess" else tuple(values)) for p in params)
+    spelled = repr(changes)
     for side in ("front", "back") if face == "front_and_back" else (face,):
-        changes = {p: (values[0] if p == "shininess" else tuple(values)) for p in params}
-        d.state.materials[side] = replace(d.state.materials[side], **changes)
+        d.state.materials[side] = _replaced(d.state.materials[side], changes, spelled)
 
 
 @setter("material")
