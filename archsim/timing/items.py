@@ -71,7 +71,8 @@ def engine_item(ie, l_sp, k_sp, l_host, svc, split, c, n_early, period, latency,
     """fast.visit's rule written out for the image engine item of a span's later fragment (unit ie, its
     parent the span processor item that left at l_sp, whose token took slot k_sp of ie's FIFO, its
     path's root leaving at l_host): childless, so it never stalls, and its start is that token's
-    release (the slot the token's entry zeroed). Returns (leave, n_early). draw_chunk's time on Figure
+    release (written into the slot, which visit's entry of the token would have zeroed first). Returns
+    (leave, n_early). draw_chunk's time on Figure
     11's draw calls: a third less with this and the span processor items written out than with a
     visit for each (tests/timing/test_items.py holds them to the sweep); the span's first fragment
     takes the visits (written out too, it made the kernel 5% slower there and the bench no faster)."""
@@ -120,7 +121,8 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
     the host, geometry engine, reorganizer, poly engine, area engine and the first span processor and
     image engine (topology.Layout).
 
-    Each item goes through fast.visit, the sweep's rule, its parent the item one level up the
+    Each item goes through fast.visit, the sweep's rule (a span's later fragments through that rule
+    written out: the loop's span processor items and engine_item), its parent the item one level up the
     vertex's path, so the timing is fast.sweep's of the chunk's item arrays, exactly: every service
     whole clock periods (aligned), no floors. The carried state, last_leave and release, is updated
     as chunks._chunk_kernel updates it (ring, tokens and k_next are workspace of release's and (U,)
