@@ -87,7 +87,6 @@ class PipelineTiming:
         self._chunk_busy = np.zeros(len(lay.unit_names), np.int64)  # the last chunk's busy ticks per unit
         self._op_items: dict[tuple, tuple] = {}  # _engine_op's
         self._ticks: dict[tuple, dict] = {}  # _draw_ticks'
-        self._pending_ticks: dict[int, np.ndarray] = {}  # _take_pending's
         self._outcome_ticks: dict[int, tuple] = {}  # _fragment_ticks'
 
     @property
@@ -414,16 +413,15 @@ class PipelineTiming:
                   Level(eng_e.size, self.ie0 + eng_e, ie_ticks, np.arange(eng_e.size))]
         return levels, eng_e
 
-    def _take_pending(self) -> np.ndarray:
-        """The host's and the geometry engine's ticks for the state commands not yet issued ([0, 0] for
-        none); they go first in the next chunk, as one host item and its childless geometry engine item."""
-        out = self._pending_ticks.get(self.pending)
-        if out is None:  # (kept per count, read only: a run has a few counts, asked for every draw call)
-            out = np.array(self._command_ticks(self.pending) if self.pending else (0, 0), np.int64)
-            out.setflags(write=False)
-            self._pending_ticks[self.pending] = out
+    def _take_pending(self) -> tuple[int, int]:
+        """The host's and the geometry engine's ticks for the state commands not yet issued ((0, 0) for
+        none); they go first in the next chunk, as one host item and its childless geometry engine item.
+        (Plain ints: the costs' ticks() keeps a single cost's, so a draw call's ask is a lookup.)"""
+        if not self.pending:
+            return 0, 0
+        host, ge = self._command_ticks(self.pending)
         self.pending = 0
-        return out
+        return int(host), int(ge)
 
     def _command_ticks(self, count):
         """The host's and the geometry engine's ticks for `count` state commands (a number or an array)."""
