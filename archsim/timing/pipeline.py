@@ -87,7 +87,6 @@ class PipelineTiming:
         self._chunk_busy = np.zeros(len(lay.unit_names), np.int64)  # the last chunk's busy ticks per unit
         self._op_items: dict[tuple, tuple] = {}  # _engine_op's
         self._ticks: dict[tuple, dict] = {}  # _draw_ticks'
-        self._outcome_ticks: dict[int, tuple] = {}  # _fragment_ticks'
 
     @property
     def end(self) -> int:
@@ -302,21 +301,18 @@ class PipelineTiming:
     def _fragment_ticks(self, o, ie) -> tuple[np.ndarray, np.ndarray]:
         """Each fragment's image engine ticks as (ticks, codes): with codes (the single-sample,
         untextured path) fragment f's are ticks[codes[f]], its outcome's cost
-        (topology.Layout.fragment_costs); else (codes empty) ticks[f]: with a multisample framebuffer,
+        (topology.Layout.fragment_ticks); else (codes empty) ticks[f]: with a multisample framebuffer,
         fragment_cycles once and, per covered sample, sample_cycles and what one fragment of the
         sample's outcome costs beyond fragment_cycles (its blends and memory accesses), summed and
         rounded up once; a textured fragment adds texture_cycles and its texel reads at
         texture_access_cycles each, rounded up once with the rest."""
         if o is None:
             return _NO_TICKS, _NO_CODES
+        if o.texels is None and o.per_sample is None:
+            return self.layout.fragment_ticks(o), o.result
         per = self.layout.fragment_costs(o)
         if o.texels is not None:  # textured: texture_cycles and each texel read, per fragment
             return ie.ticks(per[o.result] + ie.q["texture"] + o.texels * ie.q["texture_access"]), _NO_CODES
-        if o.per_sample is None:  # (the ticks kept per cost table: fragment_costs keeps the tables)
-            kept = self._outcome_ticks.get(id(per))
-            if kept is None or kept[0] is not per:
-                kept = self._outcome_ticks[id(per)] = (per, ie.ticks(per))
-            return kept[1], o.result
         counts = o.per_sample.astype(np.int64)
         num = ie.q["fragment"] + counts @ (per - ie.q["fragment"]) + counts.sum(axis=1) * ie.q["sample"]
         return ie.ticks(num), _NO_CODES

@@ -208,21 +208,32 @@ class Layout:
     unit_mhz: tuple[float, ...]  # (units,) each unit's own clock
     bytes_per_access: dict[str, int]  # per framebuffer memory: the bytes of one image engine access
     costs: dict[str, UnitCosts] = field(default_factory=dict)
-    _fragment_costs: dict = field(default_factory=dict, repr=False, compare=False)  # fragment_costs by outcome tables
+    _fragment_costs: dict = field(default_factory=dict, repr=False, compare=False)  # _fragment_entry's
 
     def fragment_costs(self, o) -> np.ndarray:
         """(3,) a fragment's cost per outcome, in 1/denominator image engine cycles: its cycles, its
         blends, and its memory accesses (each buffer read and written, a turnaround per buffer both
         read and written). Kept per outcome tables, so the array is shared: read it only."""
-        key = (o.accesses.tobytes(), o.blends.tobytes())  # a frame has a handful of fragment states
-        out = self._fragment_costs.get(key)
-        if out is None:
+        return self._fragment_entry(o)[0]
+
+    def fragment_ticks(self, o) -> np.ndarray:
+        """(3,) fragment_costs as image engine ticks (UnitCosts.ticks), kept with them: read it only."""
+        entry = self._fragment_entry(o)
+        if entry[1] is None:  # (made when first asked for: their ValueError past MAX_TICKS is the asker's)
+            entry[1] = self.costs["image_engine"].ticks(entry[0])
+        return entry[1]
+
+    def _fragment_entry(self, o) -> list:
+        """[costs, ticks or None] of the outcome tables (a frame has a handful of fragment states)."""
+        key = (o.accesses.tobytes(), o.blends.tobytes())
+        entry = self._fragment_costs.get(key)
+        if entry is None:
             ie = self.costs["image_engine"].q
             access = np.array([ie[f"{m}_access"] for m in MEMORIES], np.int64)
             reads, writes = o.accesses[:, :, 0], o.accesses[:, :, 1]
-            out = self._fragment_costs[key] = (ie["fragment"] + o.blends * ie["blend"] + (reads + writes) @ access
-                                               + np.minimum(reads, writes).sum(axis=1) * ie["rmw"])
-        return out
+            entry = self._fragment_costs[key] = [ie["fragment"] + o.blends * ie["blend"] + (reads + writes) @ access
+                                                 + np.minimum(reads, writes).sum(axis=1) * ie["rmw"], None]
+        return entry
 
     def memory_cost(self, traffic: Traffic, memories=MEMORIES) -> Fraction:
         """The image engines' cost of a box operation's accesses to the memories, in 1/denominator
