@@ -203,8 +203,8 @@ class Decoder:
         self.state = GLState(viewport=(0, 0, w, h), scissor=(0, 0, w, h), draw_buffer=back, read_buffer=back)
         self._snapshot: DrawSnapshot | None = None
         self._fills = _Filled()  # array_batch's padded and filled arrays
-        # counts the changes to what a draw call's snapshot holds but for the modelview matrix (see
-        # _keeps_version): consecutive draw calls of one version differ at most in their modelview
+        # counts the changes to what a draw call's snapshot holds but for the modelview matrix and the
+        # materials (see _keeps_version): consecutive draw calls of one version differ at most in those
         # (Machine batches them)
         self.version = 0
 
@@ -225,13 +225,14 @@ class Decoder:
         return not (s.vertex_data or inside)
 
     def _keeps_version(self, name: str, s: Setter) -> bool:
-        """The command changed nothing a draw call's snapshot holds but the modelview: a matrix command
-        in modelview mode, matrix_mode, begin and vertex, the current normal and texture coordinates, and the current colour
-        unless color_material makes it a material (a call's current colour and normal go into its
-        vertex arrays, decoder.array_batch and end_primitive)."""
+        """The command changed nothing a draw call's snapshot holds but the modelview and the materials:
+        a matrix command in modelview mode, matrix_mode, begin and vertex, the current normal and texture
+        coordinates, the current colour unless color_material makes it a material (a call's current
+        colour and normal go into its vertex arrays, decoder.array_batch and end_primitive), and a
+        material (each call of a batch carries its modelview and its materials: Machine._step)."""
         if name in MATRIX_OPS:
             return self.state.matrix_mode == "modelview"
-        return (s.vertex_data or name in ("matrix_mode", "normal", "tex_coord")
+        return (s.vertex_data or name in ("matrix_mode", "normal", "tex_coord", "material")
                 or (name == "color" and "color_material" not in self.state.enabled))
 
     def box(self) -> Box:

@@ -20,7 +20,7 @@ up in `work`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from typing import Callable
 
@@ -153,12 +153,15 @@ class DrawChain:
         return fragment_path.prepare(raster.spans, raster.setup, self.config.raster, self.n_sp, snap.fragment,
                                      self.framebuffer, snap.draw_buffers, self.engine_counts), True
 
-    def draw_many(self, batches: list[ge.VertexBatch], modelviews: list[np.ndarray], snap: DrawSnapshot) -> DrawJob:
-        """Consecutive draw calls under one state (snap) but for their modelviews down the chain as one
-        batch (ge.merge): the values and work of running them one after another, with the Python and
-        numpy overhead of one call; their items as one record, each call's vertices after the one
-        before's (DrawBatch)."""
-        return self.draw(batches[0] if len(batches) == 1 else ge.merge(batches, modelviews), snap)
+    def draw_many(self, batches: list[ge.VertexBatch], modelviews: list[np.ndarray], snap: DrawSnapshot,
+                  materials: list[tuple] | None = None) -> DrawJob:
+        """Consecutive draw calls under one state (snap) but for their modelviews and their materials
+        (each call's (front, back), or None: snap's) down the chain as one batch (ge.merge): the values
+        and work of running them one after another, with the Python and numpy overhead of one call;
+        their items as one record, each call's vertices after the one before's (DrawBatch)."""
+        if len(batches) == 1:
+            return self.draw(batches[0], snap)
+        return self.draw(ge.merge(batches, modelviews, call_lightings(snap.geometry.lighting, materials)), snap)
 
     def draw(self, batch: ge.VertexBatch, snap: DrawSnapshot) -> DrawJob:
         """Run one draw call down the chain to its spans (the units' errors raise here), and return the
@@ -192,6 +195,28 @@ class DrawChain:
                              outcomes=fed.outcomes if fed is not None else None, textured=snap.texturing is not None)
 
         return DrawJob(finish, deferrable)
+
+
+def call_lightings(lit: ge.Lighting | None, materials: list[tuple] | None) -> tuple[ge.Lighting, ...] | None:
+    """Each call's lighting, the state's (lit) with the call's materials ((front, back) each), or None
+    where every call has lit's own (or none is lit): calls with one material share one object."""
+    if lit is None or materials is None or all(f is lit.front and b is lit.back for f, b in materials):
+        return None
+    made = {(id(lit.front), id(lit.back)): lit}
+    out = []
+    for f, b in materials:
+        key = (id(f), id(b))
+        if key not in made:
+            made[key] = replace(lit, front=f, back=b)
+        out.append(made[key])
+    return tuple(out)
+
+
+def call_snapshot(snap: DrawSnapshot, modelview: np.ndarray, materials: tuple) -> DrawSnapshot:
+    """The snapshot of a call of a batch made under snap: its own modelview and materials."""
+    lit = call_lightings(snap.geometry.lighting, [materials])
+    geometry = replace(snap.geometry, modelview=modelview, **({} if lit is None else {"lighting": lit[0]}))
+    return replace(snap, geometry=geometry)
 
 
 @dataclass(frozen=True)

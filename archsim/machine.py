@@ -4,8 +4,8 @@ The run loop hands each command to the command decoder (decoder.py: the GL state
 to the unit that executes it: a draw call goes down the draw chain (draw_chain.py: Geometry Engine,
 Vertex Reorganizer, Poly Engine, Area Engine, Span Processors, Image Engines), clears, pixel writes
 and accumulation ops to the box operations on the framebuffer and accumulation memories
-(memory/operations.py); consecutive draw calls under one state but for the modelview wait and go
-down the chain as one batch (_flush). Every command gives one work record (core/records.py; a batch of draw
+(memory/operations.py); consecutive draw calls under one state but for the modelview and the materials
+wait and go down the chain as one batch (_flush). Every command gives one work record (core/records.py; a batch of draw
 calls one DrawBatch, which the timing model splits into the calls' own rows), which carries
 the bytes its command moved per memory, and the loop hands it to the timing model: `timing.consume`
 is the one place where the functional models and the timing model meet. The work on the memories
@@ -25,7 +25,6 @@ import gc
 import queue
 import threading
 from copy import copy
-from dataclasses import replace
 from functools import partial
 from typing import Callable
 
@@ -38,7 +37,7 @@ from archsim.core.records import DrawBatch, Record, Resolve, StateChange, Swap
 from archsim.core.stats import MemoryTraffic, StatsCollector
 from archsim.core.trace import Command, Trace
 from archsim.decoder import BETWEEN_BEGIN_END, SETTERS, Decoder, DrawSnapshot, viewport_problem
-from archsim.draw_chain import DrawChain, DrawJob
+from archsim.draw_chain import DrawChain, DrawJob, call_snapshot
 from archsim.memory.accumulation_buffer import AccumulationBuffer
 from archsim.units.geometry_engine import VertexBatch
 from archsim.memory.framebuffer import Framebuffer
@@ -263,9 +262,10 @@ class Machine:
         # (an action's result: its record, or the function that does its memory work and gives it)
         self._actions: dict[str, Callable[[Command], Record | Callable[[], Record]]] = {
             name: getattr(self, m) for name, m in ACTIONS.items()}
-        # draw calls waiting to run as one batch (_flush): each with its batch, its modelview and the
-        # modelview commands (held) between it and the call before; the first call's snapshot
-        self._pending: list[tuple[Command, VertexBatch, np.ndarray, list[Command]]] = []
+        # draw calls waiting to run as one batch (_flush): each with its batch, its modelview, the
+        # modelview and material commands (held) between it and the call before, and its materials
+        # (front, back); the first call's snapshot
+        self._pending: list[tuple[Command, VertexBatch, np.ndarray, list[Command], tuple]] = []
         self._pending_snap: DrawSnapshot | None = None
         self._pending_version, self._pending_sent = -1, 0
         self._held: list[Command] = []
@@ -378,9 +378,9 @@ class Machine:
     def _step(self, cmd: Command, on_frame, caller: dict) -> None:
         """One command: executed, its record timed, and a displayed frame handed on (to on_frame, in
         the caller's floating-point error mode). Draw calls (vertex arrays, or begin ... end) wait in
-        _pending while the ones after them share their state but for the modelview (decoder.version),
-        and the commands between them that change only that, the current colour or normal wait with
-        them (_flush)."""
+        _pending while the ones after them share their state but for the modelview and the materials
+        (decoder.version), each with its own, and the commands between them that change only those,
+        the current colour or normal wait with them (_flush)."""
         decoder, name = self.decoder, cmd.name
         inside = decoder.inside
         if (name in MERGED and not inside) or (name == "end" and inside):
@@ -393,15 +393,17 @@ class Machine:
             if self._pending and (decoder.version != self._pending_version
                                   or self._pending_sent + sent > MERGE_VERTICES):
                 self._flush()
-            if not self._pending:  # the batch's state (the calls after differ only in their modelviews)
+            if not self._pending:  # the batch's state (the calls after differ only in their modelviews and materials)
                 self._pending_snap, self._pending_version = self._guarded(cmd, decoder.snapshot), decoder.version
-            self._pending.append((cmd, batch, decoder.state.stacks["modelview"][-1], self._held))
+            materials = decoder.state.materials
+            self._pending.append((cmd, batch, decoder.state.stacks["modelview"][-1], self._held,
+                                  (materials["front"], materials["back"])))
             self._held, self._pending_sent = [], self._pending_sent + sent
             return
         if self._pending and cmd.name in SETTERS:
             version = self.decoder.version
             record = self._execute(cmd)
-            if self.decoder.version == version:  # the modelview only: the batch goes on, the command waits
+            if self.decoder.version == version:  # the modelview or a material: the batch goes on, the command waits
                 if record is not None:
                     self._held.append(cmd)
                 return
@@ -445,15 +447,16 @@ class Machine:
             return
         pending, held = self._pending, self._held
         self._pending, self._pending_sent, self._held = [], 0, []
-        snap = self._pending_snap  # the first call's: the others differ from it only in their modelviews
+        snap = self._pending_snap  # the first call's: the others differ from it only in their modelviews and materials
         try:
-            items = self._now(self.chain.draw_many([p[1] for p in pending], [p[2] for p in pending], snap))
+            items = self._now(self.chain.draw_many([p[1] for p in pending], [p[2] for p in pending], snap,
+                                                   [p[4] for p in pending]))
         except (ValueError, FloatingPointError):
             # call by call, each after its held commands, until the call that raises (in _guarded)
-            for cmd, batch, modelview, before in pending:
+            for cmd, batch, modelview, before, materials in pending:
                 for c in before:
                     self._time(c, StateChange())
-                own = replace(snap, geometry=replace(snap.geometry, modelview=modelview))
+                own = call_snapshot(snap, modelview, materials)
                 self._time(cmd, self._guarded(cmd, lambda: self._now(self.chain.draw(batch, own))))
         else:
             if len(pending) > 1:
@@ -462,7 +465,7 @@ class Machine:
                 items = (DrawBatch(items, sent, lines, commands) if isinstance(items, Record) else
                          partial(_batched, items, sent, lines, commands))
             self._time(pending[-1][0], items)
-        for c in held:  # the modelview commands after the last call
+        for c in held:  # the modelview and material commands after the last call
             self._time(c, StateChange())
 
     def _execute(self, cmd: Command):

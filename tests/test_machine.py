@@ -322,17 +322,19 @@ PRIMS = ["triangles", "triangle_strip", "triangle_fan", "quads", "quad_strip", "
 @settings(max_examples=25, deadline=None)
 @given(draws=st.lists(st.tuples(st.sampled_from(PRIMS), st.integers(1, 9), st.booleans(), st.booleans(),
                                 st.sampled_from(["none", "translate", "push-rotate-pop", "colour", "normal",
-                                                 "projection", "shading"]),
+                                                 "projection", "shading", "material", "back-material",
+                                                 "material-again"]),
                                 st.integers(0, 2**32 - 1), st.booleans()), min_size=2, max_size=7),
        config=st.sampled_from(["vgx.toml", "gl-mesa.toml", "reality-engine.toml"]), cull=st.booleans(), flat=st.booleans(),
-       lit=st.booleans())
+       lit=st.sampled_from(["off", "on", "two-sided", "colour-material"]))
 def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(draws, config, cull, flat, lit,
                                                                                 tmp_path_factory):
-    """Machine._flush runs consecutive draw calls of one state but for the modelview as one batch:
-    frames, every unit's work and the timing (every draw call's row, the frame's figures) must be
-    those of one call at a time, whatever the primitives, indices, clipping (vertices past the window
-    and behind the eye), culling, shading and lighting, and whatever comes between two calls: nothing,
-    modelview, colour or normal commands (which the batch carries), or a projection or shading change
+    """Machine._flush runs consecutive draw calls of one state but for the modelview and the materials
+    as one batch: frames, every unit's work and the timing (every draw call's row, the frame's figures)
+    must be those of one call at a time, whatever the primitives, indices, clipping (vertices past the
+    window and behind the eye), culling, shading and lighting (one- or two-sided, colour material),
+    and whatever comes between two calls: nothing, modelview, colour, normal or material commands
+    (which the batch carries; a material set to what it was, too), or a projection or shading change
     (which ends it); vertex arrays or begin ... end."""
     path = tmp_path_factory.mktemp("merge") / "t.jsonl"
     with TraceWriter(path, (24, 20)) as w:
@@ -340,14 +342,20 @@ def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(
         w.cmd("frustum", -1.0, 1.0, -1.0, 1.0, 1.0, 10.0)
         w.cmd("matrix_mode", "modelview")
         w.cmd("enable", "depth_test")
+        w.cmd("clear", ["color", "depth"])  # (the depth memory starts at 0, where no fragment passes)
         if cull:
             w.cmd("enable", "cull_face")
         if flat:
             w.cmd("shade_model", "flat")
-        if lit:
+        if lit != "off":
             w.cmd("light", 0, "position", [0.3, 0.5, 1.0, 0.0])
             for cap in ("lighting", "light0", "normalize"):
                 w.cmd("enable", cap)
+        if lit == "two-sided":
+            w.cmd("light_model", "two_side", [1.0])
+        if lit == "colour-material":
+            w.cmd("color_material", "front", "diffuse")
+            w.cmd("enable", "color_material")
         for k, (prim, n, indexed, colours, between, seed, immediate) in enumerate(draws):
             r = np.random.default_rng(seed)
             pos = np.column_stack([r.uniform(-3, 3, (n, 2)), r.uniform(-4, 0.5, n)])
@@ -377,6 +385,14 @@ def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(
                 w.cmd("color", 0.5, 0.25, 1.0, 1.0)
             elif between == "normal":
                 w.cmd("normal", 0.0, 0.6, 0.8)
+            elif between == "material":  # the batch goes on, each call lit by its own material
+                w.cmd("material", "front", "ambient_and_diffuse", [*map(float, r.uniform(0, 1, 3)), 1.0])
+                w.cmd("material", "front", "shininess", [float(r.uniform(0, 128))])
+            elif between == "back-material":
+                w.cmd("material", "back", "diffuse", [*map(float, r.uniform(0, 1, 3)), 1.0])
+                w.cmd("material", "front_and_back", "specular", [*map(float, r.uniform(0, 1, 3)), 1.0])
+            elif between == "material-again":  # the material it has: the decoder keeps the same one
+                w.cmd("material", "front", "emission", [0.0, 0.0, 0.0, 1.0])
             elif between == "shading":  # a change the snapshot holds: the batch ends
                 w.cmd("shade_model", "smooth" if flat else "flat")
             elif between == "projection":
@@ -400,6 +416,56 @@ def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(
     (frames, merged), (frames1, alone) = run(True), run(False)
     assert len(frames) == len(frames1) and all(np.array_equal(a, b) for a, b in zip(frames, frames1))
     assert merged == alone
+
+
+def test_draw_calls_with_their_own_materials_run_as_one_batch_lit_each_by_its_own(tmp_path):
+    """Draw calls apart only by material commands go down the chain as one batch (Machine._flush), each
+    call lit by its own material; a pass drawn again with the same vertices and modelviews but another
+    material for its second call is lit anew (the Geometry Engine's memo of eye coordinates and
+    colours is keyed by the calls' materials too). Frames and statistics as one call at a time."""
+    left = np.array([[2, 2, 0], [14, 2, 0], [2, 28, 0]], float)
+    right = left + [16, 0, 0]
+    up = np.array([[0, 0, 1.0]] * 3)
+
+    def build(w):
+        ortho_pixels(w)
+        w.cmd("light", 0, "position", [0.0, 0.0, 1.0, 0.0])
+        for cap in ("lighting", "light0"):
+            w.cmd("enable", cap)
+        for second in ([0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0]):
+            w.cmd("clear", ["color"])
+            w.cmd("material", "front", "ambient_and_diffuse", [1.0, 0.0, 0.0, 1.0])
+            w.cmd("draw_arrays", "triangles", {"vertex": left, "normal": up})
+            w.cmd("material", "front", "ambient_and_diffuse", second)
+            w.cmd("draw_arrays", "triangles", {"vertex": right, "normal": up})
+            w.cmd("swap")
+
+    path = tmp_path / "m.jsonl"
+    with TraceWriter(path, (32, 32)) as w:
+        w.cmd("viewport", 0, 0, 32, 32)
+        build(w)
+    trace = read_trace(path)
+
+    def run(merge):
+        import archsim.machine as M
+        saved, M.MERGE_VERTICES = M.MERGE_VERTICES, (M.MERGE_VERTICES if merge else -1)
+        try:
+            machine = Machine(load_config(VGX), trace)
+            batches = []
+            flush = machine._flush
+            machine._flush = lambda: (batches.append(len(machine._pending)), flush())[1]
+            frames = []
+            stats = machine.run(lambda i, rgba: frames.append(rgba.copy()))
+        finally:
+            M.MERGE_VERTICES = saved
+        return frames, stats.to_json({}), [n for n in batches if n]
+
+    (frames, merged, batches), (frames1, alone, _) = run(True), run(False)
+    assert batches == [2, 2]  # each pass's two calls as one batch
+    # the left triangle red, the right one green, then blue: each call's own material
+    assert [tuple(f[15, 20, :3]) for f in frames] == [(0, 255, 0), (0, 0, 255)]
+    assert all(tuple(f[15, 4, :3]) == (255, 0, 0) for f in frames)
+    assert all(np.array_equal(a, b) for a, b in zip(frames, frames1)) and merged == alone
 
 
 def test_an_error_in_a_batch_names_its_own_draw_call(tmp_path):

@@ -160,6 +160,9 @@ class VertexBatch:
     # modelview, indexed: draw_elements) each; None for one draw call (primitive, sent, its rows,
     # GeometryState.modelview, indices is not None)
     parts: tuple[tuple[str, int, int, np.ndarray, bool], ...] | None = None
+    # merge: each call's lighting where the calls' materials differ (the calls of a batch differ in
+    # their modelviews and their materials only); None when every call has GeometryState.lighting
+    lightings: tuple[Lighting, ...] | None = None
 
     @property
     def sent(self) -> int:
@@ -171,10 +174,12 @@ class VertexBatch:
         return 1 if self.parts is None else len(self.parts)
 
 
-def merge(batches: list[VertexBatch], modelviews: list[np.ndarray]) -> VertexBatch:
-    """Consecutive draw calls under one state but for their modelview matrices as one batch, which the
+def merge(batches: list[VertexBatch], modelviews: list[np.ndarray],
+          lightings: tuple[Lighting, ...] | None = None) -> VertexBatch:
+    """Consecutive draw calls under one state but for their modelview matrices (and their materials:
+    lightings, each call's, or None where they all have the state's) as one batch, which the
     units give the values and the work of the draw calls one after another: each vertex is
-    transformed by its own call's modelview and lit on its own, each triangle set up, rasterised and
+    transformed by its own call's modelview and lit by its own call's material, each triangle set up, rasterised and
     its fragments written in order, so only the Python and numpy overhead of a draw call is shared
     (what a program of many small draw calls pays). Each call's arrays follow the one before; its
     indices (or, for draw_arrays, its vertices in order) are moved past them, and its primitive is
@@ -194,7 +199,7 @@ def merge(batches: list[VertexBatch], modelviews: list[np.ndarray]) -> VertexBat
     indices = np.concatenate(idx, dtype=np.int64) + np.repeat(np.cumsum(rows) - rows, sent)
     tex = None if batches[0].texcoord is None else np.concatenate([b.texcoord for b in batches])
     return VertexBatch(batches[0].primitive, np.concatenate(pos), np.concatenate(col), np.concatenate(nrm), indices,
-                       tex, tuple(parts))
+                       tex, tuple(parts), lightings)
 
 
 _COUNTING = np.arange(0, dtype=np.int64)
@@ -217,13 +222,19 @@ def _runs(batch: VertexBatch, used: np.ndarray, modelview: np.ndarray) -> list[l
     calls makes a new one), which transform as one."""
     if batch.parts is None:
         return [[modelview, 0, len(used)]]
+    return _runs_of(batch, used, [part[3] for part in batch.parts])
+
+
+def _runs_of(batch: VertexBatch, used: np.ndarray, values: list) -> list[list]:
+    """[value, start, stop] over the used array rows of a merged batch (ascending): each run the used
+    rows of consecutive draw calls with one value (the same object), values[k] the k-th call's."""
     cut = np.searchsorted(used, np.cumsum([part[2] for part in batch.parts])).tolist()
     runs, start = [], 0
-    for (_, _, _, m, _), stop in zip(batch.parts, cut):
-        if runs and runs[-1][0] is m:
+    for v, stop in zip(values, cut):
+        if runs and runs[-1][0] is v:
             runs[-1][2] = stop
         elif stop > start:
-            runs.append([m, start, stop])
+            runs.append([v, start, stop])
         start = stop
     return runs
 
@@ -410,12 +421,23 @@ def _eye_normals(normals: np.ndarray, runs: list[list], normalized: bool) -> np.
     return normalize(nrm) if normalized else nrm
 
 
-def _light(eye: np.ndarray, colours: np.ndarray, eye_normals: np.ndarray | None, state: GeometryState):
-    """Front and back (or None) float32 colours of the vertices: lit (eye_normals: _eye_normals), or
-    the vertex colours clamped."""
+def _light(eye: np.ndarray, colours: np.ndarray, eye_normals: np.ndarray | None, state: GeometryState,
+           light_runs: list[list] | None = None):
+    """Front and back (or None) float32 colours of the vertices: lit (eye_normals: _eye_normals) by
+    the state's lighting, or by each run's ([lighting, start, stop] over the rows: a merged batch's
+    calls with their own materials), or the vertex colours clamped."""
     lit = state.lighting
     if lit is None:
         return np.clip(colours, F32(0), F32(1)), None
+    if light_runs is None:
+        return _light_by(lit, eye, eye_normals, colours)
+    pieces = [_light_by(run, eye[a:b], eye_normals[a:b], colours[a:b]) for run, a, b in light_runs]
+    back = None if pieces[0][1] is None else np.concatenate([p[1] for p in pieces])  # (two_side is the state's)
+    return np.concatenate([p[0] for p in pieces]), back
+
+
+def _light_by(lit: Lighting, eye: np.ndarray, eye_normals: np.ndarray, colours: np.ndarray):
+    """light_vertices of the rows under one lighting state."""
     return light_vertices(eye, eye_normals, lit.lights, lit.model, lit.front, lit.back,
                           (*lit.colour_material, colours) if lit.colour_material else None)
 
@@ -433,10 +455,13 @@ class EyeMemo:
         self._kept: OrderedDict[tuple, tuple] = OrderedDict()
 
     @staticmethod
-    def key(pos32: np.ndarray, col32: np.ndarray, nrm32: np.ndarray, state: GeometryState, runs: list[list]) -> tuple:
-        """What a draw call's (or a batch's) eye coordinates and colours are computed from."""
+    def key(pos32: np.ndarray, col32: np.ndarray, nrm32: np.ndarray, state: GeometryState, runs: list[list],
+            light_runs: list[list] | None = None) -> tuple:
+        """What a draw call's (or a batch's) eye coordinates and colours are computed from (light_runs:
+        _light's, the calls' own lighting by rows)."""
         lit = state.lighting
-        return (pos32.tobytes(), tuple((m.tobytes(), a, b) for m, a, b in runs), lit,
+        lights = lit if light_runs is None else tuple((run, a, b) for run, a, b in light_runs)
+        return (pos32.tobytes(), tuple((m.tobytes(), a, b) for m, a, b in runs), lights,
                 nrm32.tobytes() if lit is not None else b"", col32.tobytes() if lit is None or lit.colour_material else b"")
 
     def get(self, key: tuple) -> tuple | None:
@@ -493,7 +518,8 @@ def process(batch: VertexBatch, state: GeometryState,
     tris, provoking = remap[tris], remap[provoking]
     pos32, col32, nrm32 = _rows32(used, batch.position, batch.colour, batch.normal)
     runs = _runs(batch, used, state.modelview)
-    key = EyeMemo.key(pos32, col32, nrm32, state, runs) if memo is not None else None
+    light_runs = None if batch.lightings is None or lit is None else _runs_of(batch, used, list(batch.lightings))
+    key = EyeMemo.key(pos32, col32, nrm32, state, runs, light_runs) if memo is not None else None
     seen = memo.get(key) if memo is not None else None
     with jit.python_floats(over="ignore", invalid="ignore"):  # overflow is reported below
         eye = _by_runs(transform, runs, pos32) if seen is None else seen[0]
@@ -514,7 +540,7 @@ def process(batch: VertexBatch, state: GeometryState,
     if lights_now or (tex is not None and tex.uses_normals):
         eye_nrm = _eye_normals(nrm32, runs, lit.normalize if lit is not None else tex.normalize)
     if seen is None:
-        front, back = _light(eye, col32, eye_nrm, state)
+        front, back = _light(eye, col32, eye_nrm, state, light_runs)
         if memo is not None:
             memo.keep(key, (eye, front, back))
     else:
