@@ -127,7 +127,13 @@ def span_value(n, r, lo, hi):
     same as fixedpoint.round_shift_code), clamped to [lo, hi]; returns (value, 1 if it was clamped
     else 0). Headroom: k |slope| < 2**41 (poly_engine HEADROOM, last item), so n plus the bias (below
     2**32) stays in int64."""
-    v = round_shift_biased(n, r[0], r[1], r[2], r[3])
+    return clamp_value(round_shift_biased(n, r[0], r[1], r[2], r[3]), lo, hi)
+
+
+@helper
+def clamp_value(v, lo, hi):
+    """A parameter's rounded value clamped to its corner range [lo, hi]: (value, 1 if it was clamped
+    else 0)."""
     if v < lo:
         return lo, 1
     if v > hi:
