@@ -82,6 +82,11 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
     """
     n = u.shape[0]
     S2 = 2 * S
+    # S is a power of two (1 << subpixel_bits), so a floor division by 2S is an arithmetic shift by
+    # its exponent: two a triangle, in place of two int64 divisions
+    shift = 0
+    while (1 << shift) < S2:
+        shift += 1
     # pass 1: the lines whose centre lies within each triangle's u extent and the box (an upper bound
     # on the runs, so the outputs are allocated once)
     first = np.empty(n, np.int64)
@@ -90,8 +95,8 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
     for t in range(n):
         umin = min(u[t, 0], u[t, 1], u[t, 2])
         umax = max(u[t, 0], u[t, 1], u[t, 2])
-        c0 = -((S - 2 * umin) // S2)  # ceil((2 umin - S) / 2S): first centre >= umin
-        c1 = (2 * umax - S) // S2  # last centre <= umax
+        c0 = -((S - 2 * umin) >> shift)  # ceil((2 umin - S) / 2S): first centre >= umin
+        c1 = (2 * umax - S) >> shift  # last centre <= umax
         c0 = max(c0, ub0)
         c1 = min(c1, ub1 - 1)
         first[t] = c0
