@@ -87,6 +87,8 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
     shift = 0
     while (1 << shift) < S2:
         shift += 1
+    if (1 << shift) != S2:
+        raise ValueError("edge_walk: S must be a power of two")
     # pass 1: the lines whose centre lies within each triangle's u extent and the box (an upper bound
     # on the runs, so the outputs are allocated once)
     first = np.empty(n, np.int64)

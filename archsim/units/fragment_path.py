@@ -137,7 +137,7 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
     r = (G + fmax, add, neg, odd)
     # A rounding with no sign or parity term (floor, nearest-up: round_shift_biased's neg and odd 0) is
     # (n + add) >> shift: each iterator then starts at start + add (the same running sums, add more),
-    # and a fragment's value is one shift, no more (Figure 11's draw calls: 10% less time a fragment).
+    # and a fragment's value is one shift, no more (captured draw calls: 8% less time a fragment on Figure 11, 7% on the bench).
     # Headroom: round_shift_biased adds the same bias to the same n.
     plain = neg == 0 and odd == 0
     bias, shift = (add if plain else 0), G + fmax
