@@ -56,7 +56,7 @@ import numpy as np
 from archsim.core.config import Config
 from archsim.core.records import AccumOp, Clear, DrawBatch, DrawItems, Owners, PixelWrite, Resolve, StateChange, Swap, Traffic
 from archsim.timing.chunks import ChunkedTiming, Step
-from archsim.timing.items import Level, assemble, draw_chunk, network_of
+from archsim.timing.items import Level, assemble, batch_calls, draw_chunk, network_of
 from archsim.timing.network import Network
 from archsim.timing.segments import Ledger
 from archsim.timing.topology import MAX_TICKS, _overflow, layout
@@ -128,13 +128,17 @@ class PipelineTiming:
         items and the earlier ones, and its busy ticks are its items' services."""
         before = self.end
         d = batch.items
-        v0 = np.cumsum(batch.sent) - batch.sent  # each call's first vertex, triangle, span and fragment
-        heads, has = self._heads(v0, batch.commands)
-        t0 = np.searchsorted(d.triangle_vertex, v0)
-        s0 = np.searchsorted(d.span_triangle, t0)
-        f0 = np.concatenate([np.zeros(1, np.int64), np.cumsum(d.span_length)])[s0]
-        # a call's items begin with its head's two items, after every item of the calls before it
-        start = 2 * (np.cumsum(has) - has) + 3 * v0 + t0 + s0 + 2 * f0
+        # the calls' heads and first items in one kernel call (a numpy op costs a few microseconds, and
+        # Figure 11's batches are of two or three calls)
+        first = self._take_pending()
+        host, ge = self.costs["host"], self.costs["geometry_engine"]
+        commands = np.asarray(batch.commands, np.int64)
+        heads, start, ok = batch_calls(np.asarray(batch.sent, np.int64), commands, first[0], first[1],
+                                       host.q["command"], host.denominator, host.period, ge.q["command"],
+                                       ge.denominator, ge.period, MAX_TICKS, d.triangle_vertex, d.span_triangle,
+                                       d.span_length)
+        if not ok:
+            self._command_ticks(commands)  # (raises the costs' own error for the largest count)
         t = self.draw(d, heads, groups=start)
         cost = np.diff(np.maximum(before, t.group_drain), prepend=before)
         top = np.argmax(t.group_busy, axis=1)
@@ -202,23 +206,6 @@ class PipelineTiming:
         with the next chunk."""
         self.pending += 1
 
-    def _heads(self, at: np.ndarray, commands: list[int]) -> tuple[np.ndarray, np.ndarray]:
-        """draw_chunk's heads for calls whose first vertices are `at`: the state commands pending now
-        go before the first call, commands[k] commands (k > 0) before call k; and which calls have a
-        head (the ticks as _take_pending's)."""
-        first = self._take_pending()
-        counts = np.asarray(commands, np.int64)
-        has = counts > 0
-        has[0] = first[0] > 0
-        rows = np.flatnonzero(has)
-        heads = np.empty((len(rows), 3), np.int64)
-        heads[:, 0] = at[rows]
-        if len(rows) > has[0]:  # calls after the first with commands before them
-            heads[:, 1], heads[:, 2] = self._command_ticks(counts[rows])
-        if has[0]:
-            heads[0, 1:] = first
-        return heads, has
-
     def draw(self, d: DrawItems, heads: np.ndarray | None = None, groups=None) -> Step:
         """A draw call's items (or a batch's, with the state commands before its calls as heads, and
         the calls as groups: ChunkedTiming.step) solved as one chunk."""
@@ -229,7 +216,7 @@ class PipelineTiming:
                       if clipped else np.full(n, ticks["ge"], np.int64))
         ns, nf = d.span_length.shape[0], d.engine.shape[0]
         if heads is None:  # one call: the pending commands before its first vertex
-            first = self._take_pending()  # (as _heads(np.zeros(1, np.int64), [0])[0] gives them)
+            first = self._take_pending()  # (as batch_calls gives a batch's first call's)
             heads = np.array([[0, first[0], first[1]]], np.int64) if first[0] else _NO_HEADS
         N = 2 * len(heads) + 3 * n + m + ns + 2 * nf
         ie_service, ie_code = self._fragment_ticks(d.outcomes, self.costs["image_engine"])
