@@ -289,19 +289,17 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
     return o, n_early
 
 @kernel
-def batch_calls(sent, commands, first_host, first_ge, host_q, host_den, host_period, ge_q, ge_den, ge_period,
-                max_ticks, triangle_vertex, span_triangle, span_length):
+def batch_calls(sent, commands, first_host, first_ge, host_ticks, ge_ticks, triangle_vertex, span_triangle,
+                span_length):
     """A batch's calls laid out in its chunk, as draw_chunk makes its items (PipelineTiming's DrawBatch
     rule): heads (h, 3) for the calls with state commands before them, (the call's first vertex, the
     host's ticks, the geometry engine's ticks), the pending commands' (first_host, first_ge) before
-    call 0 and commands[k] commands before call k > 0; and each call's first item (groups: its head's
-    two items, then 3 a vertex, 1 a triangle, 1 a span, 2 a fragment, after every item of the calls
-    before it). A count's ticks are topology.UnitCosts.ticks' (max(1, ceil(count q / den)) cycles of
-    period ticks); returns (heads, start, ok), ok False where a count's ticks would pass max_ticks
-    (the caller raises the costs' own error). triangle_vertex and span_triangle are nondecreasing, so
-    each call's first triangle, span and fragment are found by one walk (numpy's searchsorted, left)."""
+    call 0 and commands[k] commands before call k > 0, their ticks host_ticks[commands[k]] and
+    ge_ticks[commands[k]] (the costs' own, for every count up to the largest); and each call's first
+    item (groups: its head's two items, then 3 a vertex, 1 a triangle, 1 a span, 2 a fragment, after
+    every item of the calls before it). triangle_vertex and span_triangle are nondecreasing, so each
+    call's first triangle, span and fragment are found by one walk (numpy's searchsorted, left)."""
     k = sent.shape[0]
-    ok = True
     nh = 0
     for i in range(k):
         if (first_host > 0) if i == 0 else (commands[i] > 0):
@@ -320,14 +318,10 @@ def batch_calls(sent, commands, first_host, first_ge, host_q, host_den, host_per
             heads[h, 0], heads[h, 1], heads[h, 2] = v0, first_host, first_ge
             h += 1
         elif i > 0 and commands[i] > 0:
-            host_cycles = max(1, -((-commands[i] * host_q) // host_den))
-            ge_cycles = max(1, -((-commands[i] * ge_q) // ge_den))
-            if host_cycles > max_ticks // host_period or ge_cycles > max_ticks // ge_period:
-                ok = False
-            heads[h, 0], heads[h, 1], heads[h, 2] = v0, host_cycles * host_period, ge_cycles * ge_period
+            heads[h, 0], heads[h, 1], heads[h, 2] = v0, host_ticks[commands[i]], ge_ticks[commands[i]]
             h += 1
         v0 += sent[i]
-    return heads, start, ok
+    return heads, start
 
 
 def network_of(recorded: list, chunks: ChunkedTiming) -> Network:

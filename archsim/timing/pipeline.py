@@ -87,6 +87,7 @@ class PipelineTiming:
         self._chunk_busy = np.zeros(len(lay.unit_names), np.int64)  # the last chunk's busy ticks per unit
         self._op_items: dict[tuple, tuple] = {}  # _engine_op's
         self._ticks: dict[tuple, dict] = {}  # _draw_ticks'
+        self._commands = (_NO_TICKS, _NO_TICKS)  # _command_table's
 
     @property
     def end(self) -> int:
@@ -131,14 +132,10 @@ class PipelineTiming:
         # the calls' heads and first items in one kernel call (a numpy op costs a few microseconds, and
         # Figure 11's batches are of two or three calls)
         first = self._take_pending()
-        host, ge = self.costs["host"], self.costs["geometry_engine"]
         commands = np.asarray(batch.commands, np.int64)
-        heads, start, ok = batch_calls(np.asarray(batch.sent, np.int64), commands, first[0], first[1],
-                                       host.q["command"], host.denominator, host.period, ge.q["command"],
-                                       ge.denominator, ge.period, MAX_TICKS, d.triangle_vertex, d.span_triangle,
-                                       d.span_length)
-        if not ok:
-            self._command_ticks(commands)  # (raises the costs' own error for the largest count)
+        host_ticks, ge_ticks = self._command_table(int(commands.max()))
+        heads, start = batch_calls(np.asarray(batch.sent, np.int64), commands, first[0], first[1], host_ticks,
+                                   ge_ticks, d.triangle_vertex, d.span_triangle, d.span_length)
         t = self.draw(d, heads, groups=start)
         cost = np.diff(np.maximum(before, t.group_drain), prepend=before)
         top = np.argmax(t.group_busy, axis=1)
@@ -405,6 +402,15 @@ class PipelineTiming:
         host, ge = self._command_ticks(self.pending)
         self.pending = 0
         return int(host), int(ge)
+
+    def _command_table(self, most: int) -> tuple[np.ndarray, np.ndarray]:
+        """_command_ticks of 0, 1, ..., at least `most` state commands (a run's batches hold a few small
+        counts between their calls: kept, and made again only for a larger count; ValueError, the
+        costs' own, for a count past MAX_TICKS)."""
+        table = self._commands
+        if table[0].shape[0] <= most:
+            table = self._commands = self._command_ticks(np.arange(most + 1, dtype=np.int64))
+        return table
 
     def _command_ticks(self, count):
         """The host's and the geometry engine's ticks for `count` state commands (a number or an array)."""

@@ -129,14 +129,12 @@ def test_draw_chunk_makes_the_reference_items_and_times_them_as_the_sweep_does(d
 
 
 @settings(max_examples=200, deadline=None)
-@given(data=st.data(), calls=st.integers(1, 6), first_host=st.sampled_from([0, 0, 3, 40]),
-       q=st.tuples(st.integers(1, 5000), st.integers(1, 1000), st.integers(1, 8)))
-def test_batch_calls_lays_a_batch_out_as_numpys_searches_and_the_costs_ticks(data, calls, first_host, q):
+@given(data=st.data(), calls=st.integers(1, 6), first_host=st.sampled_from([0, 0, 3, 40]))
+def test_batch_calls_lays_a_batch_out_as_numpys_searches_and_the_costs_ticks(data, calls, first_host):
     """items.batch_calls (the DrawBatch rule's layout of a batch's calls) against the same written
-    with numpy's searchsorted and cumsums, and topology.UnitCosts' ticks: each call's head (the pending
-    commands before the first, commands[k] before call k) and first item, and its room check."""
+    with numpy's searchsorted and cumsums: each call's head (the pending commands before the first,
+    commands[k] before call k, with the tables' ticks of that count) and first item."""
     from archsim.timing.items import batch_calls
-    from archsim.timing.topology import MAX_TICKS
 
     sent = np.array(data.draw(st.lists(st.integers(0, 6), min_size=calls, max_size=calls)), np.int64)
     commands = np.array([0] + data.draw(st.lists(st.integers(0, 3), min_size=calls - 1, max_size=calls - 1)),
@@ -149,10 +147,10 @@ def test_batch_calls_lays_a_batch_out_as_numpys_searches_and_the_costs_ticks(dat
                                      np.int64)) if m else np.zeros(0, np.int64)
     span_length = np.array(data.draw(st.lists(st.integers(0, 4), min_size=len(span_triangle),
                                               max_size=len(span_triangle))), np.int64)
-    hq, den, period = q
-    max_ticks = data.draw(st.sampled_from([MAX_TICKS, 50]))  # 50: some counts' ticks do not fit
-    heads, start, ok = batch_calls(sent, commands, first_host, 7, hq, den, period, 2 * hq, den, period, max_ticks,
-                                   triangle_vertex, span_triangle, span_length)
+    host_ticks = np.array(data.draw(st.lists(st.integers(1, 10**6), min_size=4, max_size=4)), np.int64)
+    ge_ticks = np.array(data.draw(st.lists(st.integers(1, 10**6), min_size=4, max_size=4)), np.int64)
+    heads, start = batch_calls(sent, commands, first_host, 7, host_ticks, ge_ticks, triangle_vertex,
+                               span_triangle, span_length)
 
     v0 = np.cumsum(sent) - sent
     has = commands > 0
@@ -163,14 +161,7 @@ def test_batch_calls_lays_a_batch_out_as_numpys_searches_and_the_costs_ticks(dat
     assert start.tolist() == (2 * (np.cumsum(has) - has) + 3 * v0 + t0 + s0 + 2 * f0).tolist()
     rows = np.flatnonzero(has)
     assert heads[:, 0].tolist() == v0[rows].tolist()
-
-    def ticks(num):
-        return np.maximum(1, -((-num) // den)) * period
-
-    want_host, want_ge = ticks(commands[rows] * hq), ticks(commands[rows] * 2 * hq)
+    want_host, want_ge = host_ticks[commands[rows]], ge_ticks[commands[rows]]
     if has[0]:
         want_host[0], want_ge[0] = first_host, 7
     assert heads[:, 1].tolist() == want_host.tolist() and heads[:, 2].tolist() == want_ge.tolist()
-    later = rows[rows > 0]
-    fits = all(max(1, -((-int(c) * k * hq) // den)) <= max_ticks // period for c in commands[later] for k in (1, 2))
-    assert ok == fits

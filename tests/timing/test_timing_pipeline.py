@@ -390,3 +390,25 @@ def test_a_state_change_of_n_commands_times_as_n_state_changes():
 
     singles, counted = run([StateChange() for _ in range(5)] + [Swap()]), run([StateChange(commands=5), Swap()])
     assert singles == counted and singles[0] > run([StateChange(commands=4), Swap()])[0]
+
+
+def test_a_batchs_command_ticks_are_the_costs_own_kept_and_refused_past_max_ticks(monkeypatch):
+    """PipelineTiming._command_table, the ticks items.batch_calls looks a batch's command counts up in:
+    each count's the costs' _command_ticks, kept until a larger count comes, and a count whose ticks
+    would pass MAX_TICKS the costs' own ValueError."""
+    from archsim.timing import topology
+    from archsim.timing.pipeline import PipelineTiming
+
+    timing = PipelineTiming(load_config(VGX))
+    host, ge = timing._command_table(3)
+    for k in range(1, 4):
+        assert (host[k], ge[k]) == tuple(int(t) for t in timing._command_ticks(k))
+    assert timing._command_table(2)[0] is host  # kept
+    assert len(timing._command_table(9)[0]) == 10
+    fits = max(int(host[1]), int(ge[1]))  # one command's ticks fit, three commands' do not
+    assert max(int(host[3]), int(ge[3])) > fits
+    monkeypatch.setattr(topology, "MAX_TICKS", fits)
+    timing = PipelineTiming(load_config(VGX))
+    timing._command_table(1)
+    with pytest.raises(ValueError, match="overflows the timing model's int64 time"):
+        timing._command_table(3)
