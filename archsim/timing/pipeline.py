@@ -137,7 +137,10 @@ class PipelineTiming:
         heads, start = batch_calls(np.asarray(batch.sent, np.int64), commands, first[0], first[1], host_ticks,
                                    ge_ticks, d.triangle_vertex, d.span_triangle, d.span_length)
         t = self.draw(d, heads, groups=start)
-        cost = np.diff(np.maximum(before, t.group_drain), prepend=before)
+        drain = np.maximum(t.group_drain, before)
+        cost = drain.copy()  # each call's drain less the one before's (np.diff with prepend: 10 us more)
+        cost[1:] -= drain[:-1]
+        cost[0] -= before
         top = np.argmax(t.group_busy, axis=1)
         busy = t.group_busy[np.arange(len(start)), top]
         names = self.unit_names
@@ -397,11 +400,12 @@ class PipelineTiming:
         """The host's and the geometry engine's ticks for the state commands not yet issued ((0, 0) for
         none); they go first in the next chunk, as one host item and its childless geometry engine item.
         (Plain ints: the costs' ticks() keeps a single cost's, so a draw call's ask is a lookup.)"""
-        if not self.pending:
+        p = self.pending
+        if not p:
             return 0, 0
-        host, ge = self._command_ticks(self.pending)
+        host, ge = self._command_table(p)
         self.pending = 0
-        return int(host), int(ge)
+        return int(host[p]), int(ge[p])
 
     def _command_table(self, most: int) -> tuple[np.ndarray, np.ndarray]:
         """_command_ticks of 0, 1, ..., at least `most` state commands (a run's batches hold a few small
@@ -409,7 +413,11 @@ class PipelineTiming:
         costs' own, for a count past MAX_TICKS)."""
         table = self._commands
         if table[0].shape[0] <= most:
-            table = self._commands = self._command_ticks(np.arange(most + 1, dtype=np.int64))
+            try:  # grown to twice its size at least, so that a run's growing counts make it a few times
+                table = self._command_ticks(np.arange(max(most + 1, 2 * table[0].shape[0]), dtype=np.int64))
+            except ValueError:  # the doubled table passes MAX_TICKS: the counts asked for alone (or the error)
+                table = self._command_ticks(np.arange(most + 1, dtype=np.int64))
+            self._commands = table
         return table
 
     def _command_ticks(self, count):

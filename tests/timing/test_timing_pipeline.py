@@ -405,6 +405,10 @@ def test_a_batchs_command_ticks_are_the_costs_own_kept_and_refused_past_max_tick
         assert (host[k], ge[k]) == tuple(int(t) for t in timing._command_ticks(k))
     assert timing._command_table(2)[0] is host  # kept
     assert len(timing._command_table(9)[0]) == 10
+    grown = timing._command_table(10)  # grown to twice its size: counts that creep up make it a few times
+    assert len(grown[0]) == 20
+    assert [(int(h), int(g)) for h, g in zip(*grown)] == [tuple(int(t) for t in timing._command_ticks(k))
+                                                          for k in range(20)]
     fits = max(int(host[1]), int(ge[1]))  # one command's ticks fit, three commands' do not
     assert max(int(host[3]), int(ge[3])) > fits
     monkeypatch.setattr(topology, "MAX_TICKS", fits)
@@ -412,3 +416,10 @@ def test_a_batchs_command_ticks_are_the_costs_own_kept_and_refused_past_max_tick
     timing._command_table(1)
     with pytest.raises(ValueError, match="overflows the timing model's int64 time"):
         timing._command_table(3)
+    # two commands fit and three do not: the doubled table (to 3) would pass MAX_TICKS, the counts asked do not
+    two = max(int(host[2]), int(ge[2]))
+    assert max(int(host[3]), int(ge[3])) > two
+    monkeypatch.setattr(topology, "MAX_TICKS", two)
+    timing = PipelineTiming(load_config(VGX))
+    timing._command_table(1)
+    assert len(timing._command_table(2)[0]) == 3
