@@ -21,6 +21,7 @@ is numpy or a numba kernel inside the units.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import queue
 import threading
@@ -104,6 +105,7 @@ class _Stage:
     def __init__(self, work: Callable, name: str, then: _Stage | None = None, fewer: int = 0):
         self.work, self.then, self.error, self.cancelled = work, then, None, False
         self.fewer = fewer
+        self.alone = False  # set while the loop waits for the stage: its jobs then use every core
         self.queue: queue.Queue = queue.Queue(maxsize=BACK_END_QUEUE)
         self.thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.thread.start()
@@ -135,7 +137,11 @@ class _Stage:
             while (item := self.queue.get()) is not None:
                 try:
                     if self.error is None and not self.cancelled:  # else refused or interrupted: dropped
-                        self.work(*item)
+                        if self.alone:  # (read a job at a time)
+                            with jit.every_thread():
+                                self.work(*item)
+                        else:
+                            self.work(*item)
                 except BaseException as e:  # noqa: BLE001 - the caller's to see (a TraceError, or a fault)
                     self.error = e
                 finally:
@@ -184,14 +190,29 @@ class _BackEnd(_Stage):
             self.queue.put((self.state_cmd, StateChange(commands=self.states)))
             self.states = 0
 
+    @contextlib.contextmanager
+    def _waited_for(self):
+        """While the loop waits for the back end its core is idle: with no timing thread to take it,
+        the back end's jobs until then use every core (jit.every_thread). A run's last pass waits so
+        for the draw calls queued behind it: 36 ms a run of Figure 11 and 62 ms of the bench went on
+        one core, the bench's 30-45 ms now. A split changes no value (fragment_path's line groups,
+        the accumulation ops' rows)."""
+        self.alone = self.then is None
+        try:
+            yield
+        finally:
+            self.alone = False
+
     def sync(self) -> None:
         self._states()
-        super().sync()
+        with self._waited_for():
+            super().sync()
 
     def stop(self, cancel: bool = False):
         if not cancel:
             self._states()
-        return super().stop(cancel)
+        with self._waited_for():
+            return super().stop(cancel)
 
     def _do(self, cmd: Command, job) -> None:
         try:

@@ -1,5 +1,6 @@
 """The raster pipeline end to end: traces that draw geometry, through every unit into the framebuffer."""
 
+import contextlib
 import gc
 
 import numpy as np
@@ -519,10 +520,12 @@ def test_a_run_leaves_the_garbage_collector_as_it_found_it(tmp_path):
 
 def test_the_loop_and_the_back_end_share_the_cores_and_give_them_back(tmp_path, monkeypatch):
     """The loop's kernels split over half the cores (rounded up) and the back end's over the rest, at
-    least one each (jit.fewer_threads: the two run side by side), timed or not; afterwards this
-    thread's count is what it was, after a good run and after an error."""
+    least one each (jit.fewer_threads: the two run side by side), timed or not, but for the jobs the
+    back end starts while the loop waits for it with no timing thread (every core: _BackEnd._waited_for);
+    afterwards this thread's count is what it was, after a good run and after an error."""
     if not jit.enabled():
         pytest.skip("kernels disabled")
+    from archsim import machine as machine_module
     from archsim.units import fragment_path
 
     prepare, in_back_end = fragment_path.prepare, []
@@ -534,11 +537,28 @@ def test_the_loop_and_the_back_end_share_the_cores_and_give_them_back(tmp_path, 
     monkeypatch.setattr(fragment_path, "prepare", counted)
     trace = _one_triangle(tmp_path)
     before = jit.threads()
-    for timing in (True, False):
-        seen, in_back_end[:] = [], []
-        Machine(CONFIG, trace, timing=timing).run(lambda i, rgba: seen.append(jit.threads()))
+    for timing, waited_for in ((True, True), (False, False)):
+        with pytest.MonkeyPatch.context() as mp:
+            if not waited_for:  # the loop's wait left out: the back end keeps its share
+                mp.setattr(machine_module._BackEnd, "_waited_for", lambda self: contextlib.nullcontext())
+            seen, in_back_end[:] = [], []
+            Machine(CONFIG, trace, timing=timing).run(lambda i, rgba: seen.append(jit.threads()))
         assert seen == [max(1, before - before // 2)] and in_back_end == [max(1, before // 2)]
         assert jit.threads() == before
+    # untimed, the draw call held back behind a slow clear: the loop waits at the swap meanwhile
+    in_back_end[:] = []
+    with pytest.MonkeyPatch.context() as mp:
+        _slow_back_end(mp, 0.3)
+        mp.setattr(fragment_path, "prepare", counted)
+        path = tmp_path / "cleared.jsonl"
+        with TraceWriter(path, (8, 8)) as w:
+            w.cmd("viewport", 0, 0, 8, 8)
+            w.cmd("clear", ["color"])
+            w.cmd("draw_arrays", "triangles", {"vertex": _TRIANGLE})
+            w.cmd("swap")
+        Machine(CONFIG, read_trace(path), timing=False).run(lambda i, rgba: None)
+    assert in_back_end == [before]
+    assert jit.threads() == before
     with pytest.raises(TraceError):
         render(tmp_path, _overflows, window=(8, 8))
     assert jit.threads() == before
@@ -564,6 +584,50 @@ def _slow_back_end(monkeypatch, seconds=0.2):
 
     monkeypatch.setattr(operations.BoxOperations, "clear", slow_clear)
     monkeypatch.setattr(fragment_path, "prepare", slow_prepare)
+
+
+def test_a_draw_call_the_loop_waits_for_splits_over_every_core_and_gives_what_one_core_gives(tmp_path):
+    """Untimed, a large draw call the back end starts while the loop waits for it (here at the swap,
+    behind a slow clear) runs its fragment path over every core (line groups), and the frame, the
+    work and the traffic are those of the run that keeps it on the back end's share."""
+    if not jit.enabled() or jit.threads() < 2:
+        pytest.skip("needs compiled kernels and two cores")
+    from archsim import machine as machine_module
+    from archsim.units import fragment_path
+
+    path = tmp_path / "quad.jsonl"
+    with TraceWriter(path, (256, 256)) as w:
+        w.cmd("viewport", 0, 0, 256, 256)
+        w.cmd("shade_model", "smooth")
+        w.cmd("enable", "depth_test")
+        w.cmd("clear", ["color", "depth"])
+        quad = np.array([[-1, -1, -0.5], [1, -1, 0.5], [1, 1, 0.0], [-1, -1, -0.5], [1, 1, 0.0], [-1, 1, 0.9]])
+        colours = np.array([[1, 0, 0, 1], [0, 1, 0, 1], [0, 0, 1, 1], [1, 0, 0, 1], [0, 0, 1, 1], [1, 1, 0, 0.5]])
+        w.cmd("draw_arrays", "triangles", {"vertex": quad, "color": colours})
+        w.cmd("swap")
+    trace = read_trace(path)
+    groups, run_groups = [], fragment_path._run_groups
+
+    def recorded(args, n, outputs, kernel=fragment_path.fragment_kernel):
+        groups.append(n)
+        return run_groups(args, n, outputs, kernel)
+
+    def run(waited_for: bool):
+        frames = []
+        groups[:] = []
+        with pytest.MonkeyPatch.context() as mp:
+            _slow_back_end(mp, 0.3)
+            mp.setattr(fragment_path, "_run_groups", recorded)
+            if not waited_for:
+                mp.setattr(machine_module._BackEnd, "_waited_for", lambda self: contextlib.nullcontext())
+            stats = Machine(CONFIG, trace, timing=False).run(lambda i, rgba: frames.append(rgba.copy()))
+        return frames, stats.totals(), list(groups)
+
+    split, kept = run(True), run(False)
+    assert split[2] == [jit.threads()] and kept[2] == [1]
+    assert len(split[0]) == 1 and np.array_equal(split[0][0], kept[0][0])
+    assert split[1] == kept[1] and split[1]["span_processors.fragments"] >= fragment_path.FEED_PARALLEL_MIN
+    assert len(np.unique(split[0][0].reshape(-1, 4), axis=0)) > 1000  # shaded: the groups' pixels differ
 
 
 def test_the_back_end_clears_with_the_state_of_its_command(tmp_path, monkeypatch):

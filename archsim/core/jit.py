@@ -619,6 +619,24 @@ def fewer_threads(n: int):
         numba.set_num_threads(old)
 
 
+@contextlib.contextmanager
+def every_thread():
+    """Inside the block, kernels called from this thread use every thread the machine allows (numba's
+    NUMBA_NUM_THREADS), whatever fewer_threads set: for a thread that has the cores to itself a while
+    (the machine's back end while the loop waits for it)."""
+    if not _enabled:
+        yield
+        return
+    import numba
+
+    old = numba.get_num_threads()
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
+
+
 _pool = None  # the threads that run a split kernel's chunks side by side (run_chunks)
 
 
