@@ -91,7 +91,7 @@ def rotate_matrix(angle_deg: float, x: float, y: float, z: float) -> np.ndarray:
 
 def _box(l, r, b, t, n, f, what: str, perspective: bool):
     vals = [F32(v) for v in (l, r, b, t, n, f)]
-    if not all(np.isfinite(v) for v in vals):
+    if not all(math.isfinite(v) for v in vals):  # (math's: numpy's on a scalar costs a microsecond each)
         raise ValueError(f"{what}: the frustum's numbers must be finite")
     l, r, b, t, n, f = vals
     if l == r:
