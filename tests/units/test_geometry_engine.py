@@ -183,6 +183,9 @@ def test_window_follows_the_double_expression_where_float_would_differ():
     (ge.window_matrix, (0.5, 0.5, -1, 1, 1, 10)), (ge.ortho_matrix, (-1, 1, -1, 1, 3, 3)),
     (ge.ortho_matrix, (2, 2, -1, 1, -1, 1)), (ge.frustum_matrix, (-1, 1, -1, 1, float("nan"), 10)),
     (ge.frustum_matrix, (1.0, 1.00000001, -1, 1, 1, 10)),  # equal once rounded to float32
+    # not finite (ortho has no other check that an infinity or a NaN would fail), 1e39 once in float32
+    (ge.ortho_matrix, (float("-inf"), 1, -1, 1, -1, 1)), (ge.ortho_matrix, (-1, 1, float("nan"), 1, -1, 1)),
+    (ge.ortho_matrix, (-1, 1e39, -1, 1, -1, 1)),
 ])
 def test_invalid_frustums_raise(fn, box):
     with pytest.raises(ValueError):
