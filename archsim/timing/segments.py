@@ -81,6 +81,12 @@ class Ledger:
 
     def __init__(self, unit_names: tuple[str, ...], clock_khz: int, period: np.ndarray):
         self.unit_names, self.clock_khz, self.period = unit_names, clock_khz, period
+        # figures' names, made once (a run's report writes them for every pass: Figure 11's 66 took 12 ms)
+        U = len(unit_names)
+        self._unit_keys = [f"{name}.{state}" for name in unit_names for state in
+                           ("busy_cycles", "stalled_cycles", "starved_cycles", "idle_cycles", "utilization")]
+        self._memory_names = [(f"memory.{name}.bytes_moved", f"memory.{name}.bandwidth") for name in MEMORIES]
+        self._all_units4 = np.tile(np.arange(U), 4)
         self.segments: list[Segment] = []
         self._ends: list[int] = []  # the segments' ends
         self.open = self._new()
@@ -180,9 +186,12 @@ class Ledger:
         end = segs[-1].end if segs else start
         ticks = end - start
         U = len(self.unit_names)
-        busy = sum((s.busy for s in segs), np.zeros(U, np.int64))
-        stalled = sum((s.stalled for s in segs), np.zeros(U, np.int64))
-        idle = sum((s.idle for s in segs), np.zeros(U, np.int64))
+        if len(segs) == 1:  # a pass: its own arrays (read only)
+            busy, stalled, idle = segs[0].busy, segs[0].stalled, segs[0].idle
+        else:
+            busy = sum((s.busy for s in segs), np.zeros(U, np.int64))
+            stalled = sum((s.stalled for s in segs), np.zeros(U, np.int64))
+            idle = sum((s.idle for s in segs), np.zeros(U, np.int64))
         seconds = ticks / (self.clock_khz * 1e3)
         accum = sum(s.accum for s in segs)
         out = {"timing.ticks": int(ticks), "timing.seconds": seconds,
@@ -192,19 +201,18 @@ class Ledger:
         top = int(np.argmax(share))
         out["timing.bottleneck"] = self.unit_names[top] if ticks else ""
         out["timing.bottleneck_busy_share"] = float(share[top]) if ticks else 0.0
-        states = zip(*(self._all_in_cycles(t) for t in (busy, stalled, ticks - busy - stalled - idle, idle)),
-                     share.tolist())
-        for name, (b, st, sv, i, sh) in zip(self.unit_names, states):
-            out[f"{name}.busy_cycles"] = b
-            out[f"{name}.stalled_cycles"] = st
-            out[f"{name}.starved_cycles"] = sv
-            out[f"{name}.idle_cycles"] = i
-            out[f"{name}.utilization"] = sh
-        traffic = sum((s.traffic for s in segs), np.zeros((len(MEMORIES), 2), np.int64))
-        for m, name in enumerate(MEMORIES):
-            moved = int(traffic[m].sum())
-            out[f"memory.{name}.bytes_moved"] = moved
-            out[f"memory.{name}.bandwidth"] = moved / seconds if seconds else 0.0
+        # every unit's busy, stalled, starved and idle cycles in one conversion (in_cycles' values, each
+        # element on its own), then the shares; stats.json lists them unit by unit
+        states = self.many_in_cycles(self._all_units4, np.concatenate([busy, stalled, ticks - busy - stalled - idle,
+                                                                       idle]))
+        shares = share.tolist()
+        out.update(zip(self._unit_keys, [v for u in range(U) for v in (states[u], states[U + u], states[2 * U + u],
+                                                                         states[3 * U + u], shares[u])]))
+        traffic = segs[0].traffic if len(segs) == 1 else sum((s.traffic for s in segs),
+                                                             np.zeros((len(MEMORIES), 2), np.int64))
+        for (moved_name, bandwidth_name), moved in zip(self._memory_names, traffic.sum(axis=1).tolist()):
+            out[moved_name] = moved
+            out[bandwidth_name] = moved / seconds if seconds else 0.0
         return out
 
     def schema(self) -> dict[str, dict[str, str]]:
