@@ -87,6 +87,14 @@ class MemoryTraffic:
         self.buffers[memory].bytes_written += int(nbytes)
         self._moved = True
 
+    def add(self, moved: np.ndarray) -> None:
+        """The bytes read and written of every memory at once ((len(MEMORIES), 2), records.MEMORIES'
+        order), as read() and write() of each."""
+        for b, (r, w) in zip(self.buffers.values(), moved.tolist()):
+            b.bytes_read += r
+            b.bytes_written += w
+        self._moved = True
+
     def take(self) -> Traffic:
         """What was read and written per memory since the last take (or since the start)."""
         if not self._moved:

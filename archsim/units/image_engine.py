@@ -270,15 +270,59 @@ def account(table: np.ndarray, result: np.ndarray, state: FragmentState, n_targe
     (engine, outcome) pairs: the outcome (0 passed, 1 stencil failed, 2 depth failed) decides every
     counter, as the stencil ops are fixed for the draw call. Adds to counts; result is each fragment's
     outcome, for the timing model."""
-    matrix, accesses, blends = _outcome_tables(state, n_targets)
-    increments = table @ matrix  # (engines, COUNTERS)
-    counts += increments
-    totals = dict(zip(COUNTERS, increments.sum(axis=0).tolist()))
-    traffic = framebuffer.traffic
-    for key, (memory, direction, size) in _ACCESS_BYTES.items():
-        moved = (framebuffer.depth_bytes if size == "depth" else size) * totals[key]
-        (traffic.read if direction == "read" else traffic.write)(memory, moved)
+    matrix, accesses, blends = _tables_of(state, n_targets)
+    moved = np.empty((len(MEMORIES), 2), np.int64)
+    _account_kernel(np.ascontiguousarray(table, np.int64), matrix, counts, accesses,
+                    _access_sizes(framebuffer.depth_bytes), moved)
+    framebuffer.traffic.add(moved)
     return FragmentOutcomes(result=result, accesses=accesses, blends=blends)
+
+
+@kernel
+def _account_kernel(table, matrix, counts, accesses, sizes, moved):
+    """counts += table @ matrix (each engine's counters from its fragments of each outcome) and moved
+    (memories, 2) = the bytes read and written: each memory's access size (sizes) times its accesses
+    by one fragment of each outcome (accesses, outcome_accesses) times the draw call's fragments of
+    that outcome. One call: the numpy and dictionary steps it replaces cost a draw call some 20 us.
+    Headroom: counts of fragments (below 2**40 in any run) times counters and sizes below 2**8."""
+    E, C = counts.shape
+    per_outcome = np.zeros(3, np.int64)
+    for e in range(E):
+        for c in range(C):
+            counts[e, c] += table[e, 0] * matrix[0, c] + table[e, 1] * matrix[1, c] + table[e, 2] * matrix[2, c]
+        for o in range(3):
+            per_outcome[o] += table[e, o]
+    for m in range(moved.shape[0]):
+        for d in range(2):
+            moved[m, d] = sizes[m] * (per_outcome[0] * accesses[0, m, d] + per_outcome[1] * accesses[1, m, d]
+                                      + per_outcome[2] * accesses[2, m, d])
+
+
+@functools.lru_cache(maxsize=8)
+def _access_sizes(depth_bytes: int) -> np.ndarray:
+    """The bytes of one access of each memory (records.MEMORIES) by a fragment: a colour, a z (depth_bytes),
+    a stencil value (_ACCESS_BYTES); 0 for those a fragment's tests and writes do not touch."""
+    sizes = np.zeros(len(MEMORIES), np.int64)
+    for memory, _, size in _ACCESS_BYTES.values():
+        sizes[MEMORIES.index(memory)] = depth_bytes if size == "depth" else size
+    return sizes
+
+
+_TABLES: dict[tuple, tuple] = {}  # _tables_of's, by the state's identity
+
+
+def _tables_of(state: FragmentState, n_targets: int) -> tuple[np.ndarray, ...]:
+    """_outcome_tables(state, n_targets) found by the state object's identity (a draw call's state is
+    its snapshot's, shared by the calls of a pass): hashing the state's thirteen fields cost more than
+    the lookup."""
+    kept = _TABLES.get((id(state), n_targets))
+    if kept is not None and kept[0] is state:
+        return kept[1]
+    tables = _outcome_tables(state, n_targets)
+    if len(_TABLES) >= 256:
+        _TABLES.clear()
+    _TABLES[(id(state), n_targets)] = (state, tables)
+    return tables
 
 
 @functools.lru_cache(maxsize=64)
@@ -286,8 +330,8 @@ def _outcome_tables(state: FragmentState, n_targets: int) -> tuple[np.ndarray, .
     """outcome_work as a (3, COUNTERS) matrix, with outcome_accesses and the blends per outcome: cached
     per state (a frame has a handful), so the arrays are shared: read them only."""
     per_outcome = outcome_work(state, n_targets)
-    return (np.stack([per_outcome[key] for key in COUNTERS], axis=1), outcome_accesses(per_outcome),
-            per_outcome["blended"])
+    return (np.ascontiguousarray(np.stack([per_outcome[key] for key in COUNTERS], axis=1)),
+            outcome_accesses(per_outcome), per_outcome["blended"])
 
 
 # Which counter is a memory access, and its memory, direction and bytes ("depth": framebuffer.depth_bytes).

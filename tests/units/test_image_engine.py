@@ -143,3 +143,29 @@ def test_traffic_counts_reads_and_writes():
     t = fb.traffic.buffers
     assert (t["depth"].bytes_read, t["depth"].bytes_written) == (6, 6)
     assert (t["colour"].bytes_read, t["colour"].bytes_written) == (8, 8)
+
+
+@given(states, st.integers(1, 2), st.lists(st.tuples(*[st.integers(0, 10**6)] * 3), min_size=20, max_size=20),
+       st.sampled_from([16, 24]))
+def test_account_adds_each_outcomes_work_and_bytes_times_its_fragments(state, n_targets, rows, depth_bits):
+    """image_engine.account (one kernel call): each engine's counters grow by its fragments of each
+    outcome times outcome_work's row for it, and each memory's bytes by the accesses of _ACCESS_BYTES
+    times their size, a z of the framebuffer's depth_bytes."""
+    from archsim.units.image_engine import _ACCESS_BYTES, account, outcome_work
+
+    cfg = config_from_dict({"framebuffer": {"depth_bits": depth_bits}}).framebuffer
+    fb = Framebuffer(cfg, W, H, MemoryTraffic())
+    table = np.array(rows, np.int64)
+    counts = np.arange(20 * len(COUNTERS), dtype=np.int64).reshape(20, len(COUNTERS))
+    before = counts.copy()
+    account(table, np.zeros(0, np.int8), state, n_targets, fb, counts)
+    per = outcome_work(state, n_targets)
+    for k, name in enumerate(COUNTERS):
+        assert (counts[:, k] - before[:, k]).tolist() == [sum(int(r[o]) * int(per[name][o]) for o in range(3))
+                                                          for r in rows]
+    expect = {(m, d): 0 for m in ("colour", "depth", "stencil") for d in ("read", "write")}
+    for key, (memory, direction, size) in _ACCESS_BYTES.items():
+        size = fb.depth_bytes if size == "depth" else size
+        expect[memory, direction] += size * sum(int(r[o]) * int(per[key][o]) for r in rows for o in range(3))
+    t = fb.traffic.buffers
+    assert {(m, d): getattr(t[m], f"bytes_{'read' if d == 'read' else 'written'}") for m, d in expect} == expect
