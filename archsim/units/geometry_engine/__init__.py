@@ -123,6 +123,15 @@ class Lighting:
     normalize: bool  # GL_NORMALIZE
     colour_material: tuple[str, str] | None = None  # glColorMaterial's (face, mode) while enabled, else None
 
+    def __hash__(self) -> int:
+        # the fields' hash, made once: the eye memo's key holds the lighting, and hashing its lights and
+        # materials anew took 3 us at each look-up (a draw call looks up and keeps)
+        h = self.__dict__.get("_hash")
+        if h is None:
+            h = hash((self.lights, self.model, self.front, self.back, self.normalize, self.colour_material))
+            object.__setattr__(self, "_hash", h)
+        return h
+
 
 @dataclass(frozen=True)
 class GeometryState:

@@ -214,6 +214,37 @@ def pack_lights(lights: tuple[Light, ...]) -> tuple[np.ndarray, np.ndarray]:
     return rows, colours
 
 
+_PACKED: dict[int, tuple] = {}  # _packed's, by the lights' identity
+
+
+def _packed(lights) -> tuple[np.ndarray, np.ndarray]:
+    """pack_lights of the enabled ones of `lights`, found by the sequence's identity first: a draw
+    call's lights are its snapshot's tuple, shared by the calls of a pass, and hashing each light's
+    fields for pack_lights' cache cost more than its arrays."""
+    if type(lights) is not tuple:  # (a list could change under the same identity)
+        return pack_lights(tuple(lt for lt in lights if lt.enabled))
+    kept = _PACKED.get(id(lights))
+    if kept is not None and kept[0] is lights:
+        return kept[1]
+    packed = pack_lights(tuple(lt for lt in lights if lt.enabled))
+    if len(_PACKED) >= 256:
+        _PACKED.clear()
+    _PACKED[id(lights)] = (lights, packed)
+    return packed
+
+
+@functools.lru_cache(maxsize=64)
+def _model_ambient(ambient: tuple) -> np.ndarray:
+    """The light model's ambient colour as the lighting kernel takes it (float32; read it only)."""
+    return np.asarray(ambient, F32)
+
+
+@functools.lru_cache(maxsize=64)
+def _shininess(faces: tuple[Material, ...]) -> np.ndarray:
+    """Each face's shininess as the lighting kernel takes it (float64; read it only)."""
+    return np.array([m.shininess for m in faces], np.float64)
+
+
 @functools.lru_cache(maxsize=64)
 def _materials(faces: tuple[Material, ...]) -> np.ndarray:
     """Each face's ambient, diffuse, specular and emission (MATERIAL_COLOURS), (faces, 4, 1, 4) float32;
@@ -365,12 +396,12 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
                          f"and {nrm.shape}")
     faces = (front, back) if model.two_side else (front,)
     n = e.shape[0]
-    rows, light_colours = pack_lights(tuple(lt for lt in lights if lt.enabled))
+    rows, light_colours = _packed(lights)
     mats = _material_colours(faces, colour_material, n)
     out = np.empty((len(faces), n, 4), F32)
     with jit.python_floats(divide="ignore", invalid="ignore", over="ignore"):
-        flags = _light_kernel(e, nrm, rows, light_colours, mats, np.asarray(model.ambient, F32),
-                              np.array([m.shininess for m in faces], np.float64), model.local_viewer, out)
+        flags = _light_kernel(e, nrm, rows, light_colours, mats, _model_ambient(model.ambient), _shininess(faces),
+                              model.local_viewer, out)
     if flags == LIGHT_NOT_FINITE:
         raise ValueError("lighting: a normal or light direction overflows float32 (its dot product is "
                          "not finite); use smaller normals or enable normalize")

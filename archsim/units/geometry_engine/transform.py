@@ -218,10 +218,29 @@ def _rows_times(m, v, out):
             out[k, i] = acc
 
 
+_NORMAL_MATRICES: dict[bytes, np.ndarray] = {}  # normal_matrix's, by the modelview's bytes
+NORMAL_MATRICES_KEPT = 1024
+
+
 def normal_matrix(modelview) -> np.ndarray:
     """The inverse transpose of the upper-left 3x3 of the modelview, float32: cofactors / determinant
-    (order in the module docstring). A singular 3x3 (det == 0) gives zeros."""
-    a = _as_matrix(modelview, "normal_matrix")[:3, :3]
+    (order in the module docstring). A singular 3x3 (det == 0) gives zeros. Kept per modelview (its
+    bytes: the same matrix gives the same float32 values), so the array is shared: read it only (its
+    thirty scalar float32 operations cost a lit draw call 14 us a modelview)."""
+    m = _as_matrix(modelview, "normal_matrix")
+    key = m.tobytes()
+    nm = _NORMAL_MATRICES.get(key)
+    if nm is None:
+        nm = _normal_matrix(m)
+        nm.setflags(write=False)
+        if len(_NORMAL_MATRICES) >= NORMAL_MATRICES_KEPT:
+            _NORMAL_MATRICES.clear()
+        _NORMAL_MATRICES[key] = nm
+    return nm
+
+
+def _normal_matrix(m: np.ndarray) -> np.ndarray:
+    a = m[:3, :3]
     c = np.empty((3, 3), dtype=F32)
     c[0, 0] = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
     c[0, 1] = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
