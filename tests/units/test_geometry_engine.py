@@ -1169,3 +1169,76 @@ def test_rows_and_compact_kernels_are_numpys_answers(data):
         got, = ge._rows32(used, a)
     assert got.dtype == np.float32 and got.flags.c_contiguous
     np.testing.assert_array_equal(got.view(np.uint32), expected.view(np.uint32))
+
+
+_finite_or_wild = st.one_of(st.floats(-4, 4, width=32),
+                            st.sampled_from([0.0, 1e30, -1e30, 3e38, 3.4e38, float("inf"), float("nan")]))
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n_rows=st.integers(1, 12), cuts=st.lists(st.integers(0, 12), max_size=3),
+       normals=st.booleans(), normalized=st.booleans(), wild=st.lists(_finite_or_wild, min_size=3, max_size=3),
+       overflow=st.booleans())
+def test_the_vertex_stage_gives_the_step_by_step_values(seed, n_rows, cuts, normals, normalized, wild, overflow):
+    """ge._vertex_stage (one kernel call) against the steps it replaces: the used rows as float32
+    (_rows32), their eye coordinates run by run (transform of each run's modelview), clip coordinates
+    (transform by the projection), eye normals (normal_matrix, transform_normals, normalize), bit for
+    bit; the first row whose clip coordinates are not finite; and None for a finite value that
+    float32 cannot hold (the step-by-step path's numpy conversion raises it)."""
+    if not jit.enabled():
+        pytest.skip("the stage is a kernel (the plain-Python run takes the steps)")
+    r = np.random.default_rng(seed)
+    k = 16
+    used = np.sort(r.choice(k, n_rows, replace=False)).astype(np.int64)
+    pos = r.uniform(-3, 3, (k, 4))
+    pos[:, 3] = r.uniform(0.5, 2, k)
+    pos[used[r.integers(0, n_rows)], r.integers(0, 3)] = wild[0]  # huge, infinite or NaN: a clip row not finite
+    col, nrm = r.uniform(0, 1, (k, 4)), r.uniform(-1, 1, (k, 3))
+    nrm[used[r.integers(0, n_rows)]] = 0.0  # a zero normal stays zero when normalized
+    nrm[used[r.integers(0, n_rows)], 0] = wild[1] if not math.isnan(wild[1]) else 0.5
+    if overflow:
+        col[used[r.integers(0, n_rows)], r.integers(0, 4)] = 1e39  # finite in float64, infinite in float32
+    stops = sorted({min(c, n_rows) for c in cuts if 0 < c < n_rows}) + [n_rows]
+    mats = [ge.rotate_matrix(float(r.uniform(0, 360)), *r.uniform(-1, 1, 3)) @ np.diag(
+        np.append(r.uniform(0.2, 3, 3), 1)).astype(F32) for _ in stops]
+    mats[0] = mats[0] * F32(wild[2]) if abs(wild[2]) < 1e3 else mats[0]  # (a NaN scale: NaN rows)
+    runs = [[m.astype(F32), a, b] for m, a, b in zip(mats, [0] + stops[:-1], stops)]
+    projection = ge.frustum_matrix(-1, 1, -1, 1, 1, 10)
+    batch = ge.VertexBatch("triangles", pos, col, nrm)
+    fused = ge._vertex_stage(used, batch, runs, projection, normals, normalized)
+    if overflow:
+        assert fused is None
+        return
+    assert fused is not None
+    pos32, col32, nrm32, eye, clip, eye_nrm, bad = fused
+    want = ge._rows32(used, pos, col, nrm)
+    for got, expected in zip((pos32, col32, nrm32), want):
+        assert got.tobytes() == expected.tobytes()
+    with np.errstate(all="ignore"):
+        want_eye = ge._by_runs(ge.transform, runs, want[0])
+        want_clip = ge.transform(projection, want_eye)
+        assert eye.tobytes() == want_eye.tobytes() and clip.tobytes() == want_clip.tobytes()
+        finite = np.all(np.isfinite(want_clip), axis=1)
+        assert bad == (-1 if finite.all() else int(np.argmax(~finite)))
+        if normals:
+            assert eye_nrm.tobytes() == ge._eye_normals(want[2], runs, normalized).tobytes()
+        else:
+            assert eye_nrm is None
+
+
+def test_the_vertex_stage_finds_an_infinite_clip_row_and_refuses_an_overflow():
+    """A clip row infinite but not NaN (z = 3e38 through window(): -11/9 of it overflows float32) is
+    the first bad row; a colour of 1e39 (finite, past float32) sends the caller back to numpy's
+    conversion (None)."""
+    if not jit.enabled():
+        pytest.skip("the stage is a kernel")
+    pos = np.array([[0.0, 0.0, -2.0, 1.0], [0.0, 0.0, 3e38, 1.0], [0.0, 0.0, -2.0, 1.0]])
+    col, nrm = np.full((3, 4), 0.5), np.tile([0.0, 0.0, 1.0], (3, 1))
+    runs = [[ge.identity(), 0, 3]]
+    used = np.arange(3, dtype=np.int64)
+    fused = ge._vertex_stage(used, ge.VertexBatch("triangles", pos, col, nrm), runs,
+                             ge.frustum_matrix(-1, 1, -1, 1, 1, 10), True, True)
+    clip, bad = fused[4], fused[6]
+    assert bad == 1 and np.isinf(clip[1, 2]) and not np.isnan(clip[1]).any() and np.isfinite(clip[[0, 2]]).all()
+    col[2, 1] = 1e39
+    assert ge._vertex_stage(used, ge.VertexBatch("triangles", pos, col, nrm), runs, ge.identity(), True, True) is None

@@ -423,6 +423,113 @@ def _rows32_kernel(used, a, out):
     return ok
 
 
+def _vertex_stage(used: np.ndarray, batch: VertexBatch, runs: list[list], projection: np.ndarray, normals: bool,
+                  normalized: bool) -> tuple | None:
+    """The used rows of the batch's positions, colours and normals as float32, their eye and clip
+    coordinates and, with normals, their eye normals (normalized: GL_NORMALIZE), in one kernel call
+    (_vertex_kernel): the values _rows32, transform by the runs (_runs), the projection and
+    _eye_normals give, and the first row whose clip coordinates are not finite (-1 for none). None
+    where the kernel does not take the arrays (not C-ordered float64, or the kernels disabled) or a
+    finite value overflows float32 (numpy's conversion then raises it: the caller's path); the caller
+    then takes those steps one by one. A draw call's dozen kernel and numpy calls before (Figure 11's
+    batches: some 40 us of the Geometry Engine's 150-200)."""
+    if not jit.enabled():
+        return None
+    arrays = []
+    for a in (batch.position, batch.colour, batch.normal):
+        if a.dtype != np.float64 or a.ndim != 2 or not a.flags.c_contiguous:
+            return None
+        if a.flags.writeable:  # (one build: the decoder's arrays are read-only, a batch's own are not)
+            a = a.view()
+            a.setflags(write=False)
+        arrays.append(a)
+    n, k = used.shape[0], len(runs)
+    stops = np.empty(k, np.int64)
+    mats = np.empty((k, 4, 4), F32)
+    nmats = np.empty((k if normals else 0, 3, 3), F32)
+    for i, (m, _, stop) in enumerate(runs):
+        stops[i] = stop
+        mats[i] = m
+        if normals:
+            nmats[i] = normal_matrix(m)
+    proj = np.empty((4, 4), F32)
+    proj[...] = projection
+    pos32, col32, eye, clip = (np.empty((n, 4), F32) for _ in range(4))
+    nrm32, eye_nrm = np.empty((n, 3), F32), np.empty((n if normals else 0, 3), F32)
+    bad = _vertex_kernel(used, *arrays, stops, mats, nmats, proj, normals, normalized, pos32, col32, nrm32, eye, clip,
+                         eye_nrm)
+    if bad == VERTEX_OVERFLOW:
+        return None
+    return pos32, col32, nrm32, eye, clip, eye_nrm if normals else None, int(bad)
+
+
+VERTEX_OVERFLOW = -2  # _vertex_kernel's answer for a finite value that float32 cannot hold
+
+
+@jit.kernel
+def _vertex_kernel(used, position, colour, normal, stops, mats, nmats, projection, normals, normalized, pos32, col32,
+                   nrm32, eye, clip, eye_nrm):
+    """_vertex_stage's values, vertex by vertex: row used[k] of each array as float32 (numpy's conversion,
+    round to nearest), eye[k] = mats[run] pos32[k] and clip[k] = projection eye[k] (transform's order:
+    ((m0 v0 + m1 v1) + m2 v2) + m3 v3), and with normals eye_nrm[k] = nmats[run] nrm32[k] (transform_normals'
+    order), divided by its length when normalized (normalize's: s = sqrt((x x + y y) + z z), each component
+    over s, zero when s is not positive), run the one whose stop (stops, ascending, the last n) is the
+    first above k. Returns the first k whose clip coordinates are not all finite, -1 for none, or
+    VERTEX_OVERFLOW at the first finite value that becomes infinite in float32 (nothing is then promised
+    of the outputs)."""
+    bad = -1
+    run = 0
+    for k in range(used.shape[0]):
+        while k >= stops[run]:
+            run += 1
+        r = used[k]
+        for j in range(4):
+            x = position[r, j]
+            y = np.float32(x)
+            if np.isinf(y) and not np.isinf(x):
+                return VERTEX_OVERFLOW
+            pos32[k, j] = y
+            x = colour[r, j]
+            y = np.float32(x)
+            if np.isinf(y) and not np.isinf(x):
+                return VERTEX_OVERFLOW
+            col32[k, j] = y
+        for j in range(3):
+            x = normal[r, j]
+            y = np.float32(x)
+            if np.isinf(y) and not np.isinf(x):
+                return VERTEX_OVERFLOW
+            nrm32[k, j] = y
+        for i in range(4):
+            acc = mats[run, i, 0] * pos32[k, 0]
+            for j in range(1, 4):
+                acc = acc + mats[run, i, j] * pos32[k, j]
+            eye[k, i] = acc
+        finite = True
+        for i in range(4):
+            acc = projection[i, 0] * eye[k, 0]
+            for j in range(1, 4):
+                acc = acc + projection[i, j] * eye[k, j]
+            clip[k, i] = acc
+            finite = finite and np.isfinite(acc)
+        if bad < 0 and not finite:
+            bad = k
+        if normals:
+            for i in range(3):
+                acc = nmats[run, i, 0] * nrm32[k, 0]
+                for j in range(1, 3):
+                    acc = acc + nmats[run, i, j] * nrm32[k, j]
+                eye_nrm[k, i] = acc
+            if normalized:
+                x, y, z = eye_nrm[k, 0], eye_nrm[k, 1], eye_nrm[k, 2]
+                s = np.sqrt((x * x + y * y) + z * z)
+                if s > 0:
+                    eye_nrm[k, 0], eye_nrm[k, 1], eye_nrm[k, 2] = x / s, y / s, z / s
+                else:
+                    eye_nrm[k, 0] = eye_nrm[k, 1] = eye_nrm[k, 2] = 0
+    return bad
+
+
 def _eye_normals(normals: np.ndarray, runs: list[list], normalized: bool) -> np.ndarray:
     """The vertices' normals in eye coordinates (each run's normal matrix, _runs), normalized when
     GL_NORMALIZE is on: what lighting and the sphere map read."""
@@ -525,29 +632,37 @@ def process(batch: VertexBatch, state: GeometryState,
         tris, provoking = batch.indices[tris], batch.indices[provoking]
     used, remap = _compact(tris)
     tris, provoking = remap[tris], remap[provoking]
-    pos32, col32, nrm32 = _rows32(used, batch.position, batch.colour, batch.normal)
     runs = _runs(batch, used, state.modelview)
+    tex = state.texcoords
+    normalized = lit.normalize if lit is not None else tex is not None and tex.normalize
+    fused = _vertex_stage(used, batch, runs, state.projection, lit is not None or (tex is not None and tex.uses_normals),
+                          normalized)
+    if fused is not None:
+        pos32, col32, nrm32, eye, clip, eye_nrm, bad = fused
+    else:
+        pos32, col32, nrm32 = _rows32(used, batch.position, batch.colour, batch.normal)
     light_runs = None if batch.lightings is None or lit is None else _runs_of(batch, used, list(batch.lightings))
     key = EyeMemo.key(pos32, col32, nrm32, state, runs, light_runs) if memo is not None else None
     seen = memo.get(key) if memo is not None else None
-    with jit.python_floats(over="ignore", invalid="ignore"):  # overflow is reported below
-        eye = _by_runs(transform, runs, pos32) if seen is None else seen[0]
-        clip = transform(state.projection, eye)
-    if not np.all(np.isfinite(clip)):
-        bad = int(used[np.argmax(~np.all(np.isfinite(clip), axis=1))])
-        raise ValueError(f"vertex {bad} transforms to non-finite coordinates (NaN or overflow of float32)")
+    if fused is None:
+        with jit.python_floats(over="ignore", invalid="ignore"):  # overflow is reported below
+            eye = _by_runs(transform, runs, pos32) if seen is None else seen[0]
+            clip = transform(state.projection, eye)
+        finite = np.all(np.isfinite(clip), axis=1)
+        bad = -1 if finite.all() else int(np.argmax(~finite))
+    if bad >= 0:
+        raise ValueError(f"vertex {int(used[bad])} transforms to non-finite coordinates (NaN or overflow of float32)")
     if state.clipper == "llvmpipe":  # its decomposition depends on whether its draw module clips the call
         tris_sent, provoking_sent, _ = _assemble(batch, _outside(batch, state, clip, tris, used), state.flat)
         out.last = last = _last_corner(tris_sent)
         if batch.indices is not None:
             tris_sent, provoking_sent = batch.indices[tris_sent], batch.indices[provoking_sent]
         tris, provoking = remap[tris_sent], remap[provoking_sent]
-    tex = state.texcoords
     # eye normals, once, for lighting (unless the memo has the colours) and for the sphere map
-    lights_now = seen is None and lit is not None
-    eye_nrm = None
-    if lights_now or (tex is not None and tex.uses_normals):
-        eye_nrm = _eye_normals(nrm32, runs, lit.normalize if lit is not None else tex.normalize)
+    if fused is None:
+        eye_nrm = None
+        if (seen is None and lit is not None) or (tex is not None and tex.uses_normals):
+            eye_nrm = _eye_normals(nrm32, runs, normalized)
     if seen is None:
         front, back = _light(eye, col32, eye_nrm, state, light_runs)
         if memo is not None:
