@@ -67,7 +67,7 @@ from archsim.core import jit
 from archsim.core.stats import WorkRecord, counter
 from archsim.units.geometry_engine.clipping import CLIPPERS, MAX_COORD, clip_triangles, outcodes
 from archsim.units.geometry_engine.lighting import (FLT_MAX, Light, LightModel, Material, eye_light_position,
-                                                    eye_spot_direction, light_vertices)
+                                                    eye_spot_direction, hashed_once, light_vertices)
 from archsim.units.geometry_engine.texgen import TexCoords, eye_plane, texture_coordinates
 from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwindow_matrix, identity, mat_mul,
                                                      normal_matrix, normalize, ortho_matrix, rotate_matrix,
@@ -123,14 +123,7 @@ class Lighting:
     normalize: bool  # GL_NORMALIZE
     colour_material: tuple[str, str] | None = None  # glColorMaterial's (face, mode) while enabled, else None
 
-    def __hash__(self) -> int:
-        # the fields' hash, made once: the eye memo's key holds the lighting, and hashing its lights and
-        # materials anew took 3 us at each look-up (a draw call looks up and keeps)
-        h = self.__dict__.get("_hash")
-        if h is None:
-            h = hash((self.lights, self.model, self.front, self.back, self.normalize, self.colour_material))
-            object.__setattr__(self, "_hash", h)
-        return h
+    __hash__ = hashed_once  # (the eye memo's key holds it: a draw call looks it up and keeps it)
 
 
 @dataclass(frozen=True)

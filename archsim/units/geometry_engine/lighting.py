@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -44,12 +45,25 @@ def _scalar(value, what: str) -> float:
     return v
 
 
+def hashed_once(self) -> int:
+    """A frozen dataclass's __hash__, its fields' hash (the generated one's) made once and kept on the
+    object: the lighting state is a cache key (the eye memo's, pack_lights', the materials'), and
+    hashing its lights and materials field by field cost a few microseconds at every look-up."""
+    h = self.__dict__.get("_hash")
+    if h is None:
+        h = hash(tuple(getattr(self, f.name) for f in dataclasses.fields(self)))
+        object.__setattr__(self, "_hash", h)
+    return h
+
+
 @dataclass(frozen=True)
 class Light:
     """One light's parameters (glLightfv), OpenGL's defaults for lights 1..7; Light.default(0) is light 0
     (white diffuse and specular). position (4) and spot_direction (3) are in EYE coordinates: the
     decoder transforms them by the modelview current at glLight (eye_light_position, eye_spot_direction).
     Values are stored as float32 numbers (Python floats that are exactly float32)."""
+
+    __hash__ = hashed_once
 
     enabled: bool = False
     ambient: tuple = (0.0, 0.0, 0.0, 1.0)
@@ -94,6 +108,8 @@ class Light:
 class Material:
     """A material (glMaterialfv), OpenGL's defaults."""
 
+    __hash__ = hashed_once
+
     ambient: tuple = (0.2, 0.2, 0.2, 1.0)
     diffuse: tuple = (0.8, 0.8, 0.8, 1.0)
     specular: tuple = (0.0, 0.0, 0.0, 1.0)
@@ -111,6 +127,8 @@ class Material:
 @dataclass(frozen=True)
 class LightModel:
     """The light model (glLightModelfv), OpenGL's defaults."""
+
+    __hash__ = hashed_once
 
     ambient: tuple = (0.2, 0.2, 0.2, 1.0)
     local_viewer: bool = False
