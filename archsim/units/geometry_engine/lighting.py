@@ -51,9 +51,14 @@ def hashed_once(self) -> int:
     hashing its lights and materials field by field cost a few microseconds at every look-up."""
     h = self.__dict__.get("_hash")
     if h is None:
-        h = hash(tuple(getattr(self, f.name) for f in dataclasses.fields(self)))
+        h = hash(tuple(map(self.__dict__.__getitem__, _field_names(type(self)))))
         object.__setattr__(self, "_hash", h)
     return h
+
+
+@functools.cache
+def _field_names(cls) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(cls))
 
 
 @dataclass(frozen=True)
