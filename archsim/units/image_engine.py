@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from archsim.core.frozen import hashed_once
 from archsim.core.records import MEMORIES
 from archsim.core.jit import borrow, fixed_tuple, helper, kernel
 from archsim.core.stats import WorkRecord, counter
@@ -69,6 +70,8 @@ class FragmentState:
     blend_src: str = "one"
     blend_dst: str = "zero"
     colour_mask: tuple[bool, bool, bool, bool] = (True, True, True, True)
+
+    __hash__ = hashed_once  # (a key of the decoder's, the state codes' and the outcome tables' caches)
 
 
 # The fragment state as the kernels take it: one int64 array (STATE_CODES entries, packed by

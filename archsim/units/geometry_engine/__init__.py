@@ -64,10 +64,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from archsim.core import jit
+from archsim.core.frozen import hashed_once
 from archsim.core.stats import WorkRecord, counter
 from archsim.units.geometry_engine.clipping import CLIPPERS, MAX_COORD, clip_triangles, outcodes
 from archsim.units.geometry_engine.lighting import (FLT_MAX, Light, LightModel, Material, eye_light_position,
-                                                    eye_spot_direction, hashed_once, light_vertices)
+                                                    eye_spot_direction, light_vertices)
 from archsim.units.geometry_engine.texgen import TexCoords, eye_plane, texture_coordinates
 from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwindow_matrix, identity, mat_mul,
                                                      normal_matrix, normalize, ortho_matrix, rotate_matrix,

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -11,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from archsim.core import jit
+from archsim.core.frozen import hashed_once
 from archsim.core.jit import helper, kernel
 from archsim.units.geometry_engine.transform import F32, _ONE, _ZERO, _as_matrix, transform, transform_normals
 
@@ -43,22 +43,6 @@ def _scalar(value, what: str) -> float:
     if not math.isfinite(v):
         raise ValueError(f"{what}: must be finite")
     return v
-
-
-def hashed_once(self) -> int:
-    """A frozen dataclass's __hash__, its fields' hash (the generated one's) made once and kept on the
-    object: the lighting state is a cache key (the eye memo's, pack_lights', the materials'), and
-    hashing its lights and materials field by field cost a few microseconds at every look-up."""
-    h = self.__dict__.get("_hash")
-    if h is None:
-        h = hash(tuple(map(self.__dict__.__getitem__, _field_names(type(self)))))
-        object.__setattr__(self, "_hash", h)
-    return h
-
-
-@functools.cache
-def _field_names(cls) -> tuple[str, ...]:
-    return tuple(f.name for f in dataclasses.fields(cls))
 
 
 @dataclass(frozen=True)
