@@ -71,7 +71,7 @@ from archsim.units.geometry_engine.lighting import (FLT_MAX, Light, LightModel, 
                                                     eye_spot_direction, light_vertices)
 from archsim.units.geometry_engine.texgen import TexCoords, eye_plane, texture_coordinates
 from archsim.units.geometry_engine.transform import (F32, frustum_matrix, genwindow_matrix, identity, mat_mul,
-                                                     normal_matrix, normalize, ortho_matrix, rotate_matrix,
+                                                     normal_matrix, normalize, ortho_matrix, rotate_matrix, row_times,
                                                      scale_matrix, subpixmap_matrix, transform, transform_normals,
                                                      translate_matrix, window_matrix)
 from archsim.units.geometry_engine.window import (colour_to_fixed, colour_to_unorm8, fma32, llvmpipe_positions,
@@ -402,18 +402,26 @@ def _rows32(used: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
     return out
 
 
+@jit.helper
+def row32(a, r, out, k):
+    """Row r of the float64 array a into row k of out as float32 (rounded to nearest, as numpy's
+    conversion); False if a finite value became infinite there (numpy's conversion would raise)."""
+    ok = True
+    for j in range(a.shape[1]):
+        x = a[r, j]
+        y = np.float32(x)
+        if np.isinf(y) and not np.isinf(x):
+            ok = False
+        out[k, j] = y
+    return ok
+
+
 @jit.kernel
 def _rows32_kernel(used, a, out):
     """_rows32's gather; False if a finite value became infinite (numpy's conversion would raise)."""
     ok = True
     for k in range(used.shape[0]):
-        r = used[k]
-        for j in range(a.shape[1]):
-            x = a[r, j]
-            y = np.float32(x)
-            if np.isinf(y) and not np.isinf(x):
-                ok = False
-            out[k, j] = y
+        ok = row32(a, used[k], out, k) and ok
     return ok
 
 
@@ -458,6 +466,10 @@ def _vertex_stage(used: np.ndarray, batch: VertexBatch, runs: list[list], projec
 
 
 VERTEX_OVERFLOW = -2  # _vertex_kernel's answer for a finite value that float32 cannot hold
+# row32 and transform.row_times at each of _vertex_kernel's call sites, a copy a site (jit.helper_copies)
+_row32_position, _row32_colour, _row32_normal = jit.helper_copies(row32, "row32_position", "row32_colour", "row32_normal")
+_times_modelview, _times_projection, _times_normal_matrix = jit.helper_copies(
+    row_times, "times_modelview", "times_projection", "times_normal_matrix")
 
 
 @jit.kernel
@@ -477,43 +489,16 @@ def _vertex_kernel(used, position, colour, normal, stops, mats, nmats, projectio
         while k >= stops[run]:
             run += 1
         r = used[k]
-        for j in range(4):
-            x = position[r, j]
-            y = np.float32(x)
-            if np.isinf(y) and not np.isinf(x):
-                return VERTEX_OVERFLOW
-            pos32[k, j] = y
-            x = colour[r, j]
-            y = np.float32(x)
-            if np.isinf(y) and not np.isinf(x):
-                return VERTEX_OVERFLOW
-            col32[k, j] = y
-        for j in range(3):
-            x = normal[r, j]
-            y = np.float32(x)
-            if np.isinf(y) and not np.isinf(x):
-                return VERTEX_OVERFLOW
-            nrm32[k, j] = y
-        for i in range(4):
-            acc = mats[run, i, 0] * pos32[k, 0]
-            for j in range(1, 4):
-                acc = acc + mats[run, i, j] * pos32[k, j]
-            eye[k, i] = acc
-        finite = True
-        for i in range(4):
-            acc = projection[i, 0] * eye[k, 0]
-            for j in range(1, 4):
-                acc = acc + projection[i, j] * eye[k, j]
-            clip[k, i] = acc
-            finite = finite and np.isfinite(acc)
-        if bad < 0 and not finite:
+        if not (_row32_position(position, r, pos32, k) and _row32_colour(colour, r, col32, k)
+                and _row32_normal(normal, r, nrm32, k)):
+            return VERTEX_OVERFLOW
+        _times_modelview(mats[run], pos32, k, eye)
+        _times_projection(projection, eye, k, clip)
+        if bad < 0 and not (np.isfinite(clip[k, 0]) and np.isfinite(clip[k, 1]) and np.isfinite(clip[k, 2])
+                            and np.isfinite(clip[k, 3])):
             bad = k
         if normals:
-            for i in range(3):
-                acc = nmats[run, i, 0] * nrm32[k, 0]
-                for j in range(1, 3):
-                    acc = acc + nmats[run, i, j] * nrm32[k, j]
-                eye_nrm[k, i] = acc
+            _times_normal_matrix(nmats[run], nrm32, k, eye_nrm)
             if normalized:
                 x, y, z = eye_nrm[k, 0], eye_nrm[k, 1], eye_nrm[k, 2]
                 s = np.sqrt((x * x + y * y) + z * z)

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from archsim.core.jit import kernel
+from archsim.core.jit import helper, kernel
 
 F32 = np.float32
 _ZERO = F32(0.0)
@@ -204,18 +204,23 @@ def _apply(m: np.ndarray, v, what: str, items: str) -> np.ndarray:
     return out
 
 
+@helper
+def row_times(m, v, k, out):
+    """out[k, i] = the dot product of row i of m with v[k], in float32, left to right:
+    ((m[i,0] v[k,0] + m[i,1] v[k,1]) + m[i,2] v[k,2]) (+ m[i,3] v[k,3]), for every row i of m."""
+    for i in range(m.shape[0]):
+        acc = m[i, 0] * v[k, 0]
+        for j in range(1, v.shape[1]):
+            acc = acc + m[i, j] * v[k, j]
+        out[k, i] = acc
+
+
 @kernel
 def _rows_times(m, v, out):
-    """out[k, i] = the dot product of row i of m with v[k], in float32, left to right:
-    ((m[i,0] v[k,0] + m[i,1] v[k,1]) + m[i,2] v[k,2]) (+ m[i,3] v[k,3]); one vertex at a time
-    (a per-vertex loop of scalars, not 28 whole-array numpy operations per matrix)."""
-    J = v.shape[1]
+    """row_times for every vertex v[k]: one vertex at a time (a per-vertex loop of scalars, not 28
+    whole-array numpy operations per matrix)."""
     for k in range(v.shape[0]):
-        for i in range(m.shape[0]):
-            acc = m[i, 0] * v[k, 0]
-            for j in range(1, J):
-                acc = acc + m[i, j] * v[k, j]
-            out[k, i] = acc
+        row_times(m, v, k, out)
 
 
 _NORMAL_MATRICES: dict[bytes, np.ndarray] = {}  # normal_matrix's, by the modelview's bytes
