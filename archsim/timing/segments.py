@@ -96,10 +96,6 @@ class Ledger:
         whole, rest = divmod(int(ticks), int(self.period[u]))
         return whole if rest == 0 else ticks / int(self.period[u])
 
-    def _all_in_cycles(self, ticks: np.ndarray) -> list:
-        """in_cycles of every unit's ticks (U,) at once."""
-        return self.many_in_cycles(np.arange(len(self.unit_names)), ticks)
-
     def many_in_cycles(self, units: np.ndarray, ticks: np.ndarray) -> list:
         """in_cycles(units[i], ticks[i]) for every i at once. The float quotients are in_cycles' own: ticks
         below 2**53 are exact in float64, and one division rounds as Python's int / int does (past that,
