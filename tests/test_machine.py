@@ -143,6 +143,23 @@ def test_bad_geometry_is_a_one_line_error_naming_the_line(tmp_path):
 
     with pytest.raises(TraceError, match=r"t.jsonl:9: end: vertex 0 transforms to non-finite coordinates"):
         render(tmp_path, overflow)
+
+    def lit_overflow(w):  # the same lit: the normal matrix of that modelview overflows too, but the vertex comes first
+        w.cmd("enable", "lighting")
+        w.cmd("enable", "light0")
+        overflow(w)
+
+    with pytest.raises(TraceError, match=r"t.jsonl:11: end: vertex 0 transforms to non-finite coordinates"):
+        render(tmp_path, lit_overflow)
+
+    def normalize_overflow(w):  # GL_NORMALIZE of a normal whose square overflows float32: numpy's error, as before
+        for cmd in (("enable", "lighting"), ("enable", "light0"), ("enable", "normalize"), ("normal", 1e20, 1e20, 1e20),
+                    ("begin", "triangles"), ("vertex", 0.0, 0.0), ("vertex", 0.5, 0.0), ("vertex", 0.0, 0.5), ("end",)):
+            w.cmd(*cmd)
+
+    with pytest.raises(TraceError, match=r"t.jsonl:11: end: the command's values overflow the geometry engine's "
+                                         r"float32 arithmetic"):
+        render(tmp_path, normalize_overflow)
     with pytest.raises(TraceError, match=r"t.jsonl:3: viewport: a 9000x10 viewport is larger than this config's "
                                          r"raster arithmetic allows: 8192 pixels"):
         render(tmp_path, lambda w: w.cmd("viewport", 0, 0, 9000, 10))

@@ -1177,14 +1177,13 @@ _finite_or_wild = st.one_of(st.floats(-4, 4, width=32),
 
 @settings(max_examples=150, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n_rows=st.integers(1, 12), cuts=st.lists(st.integers(0, 12), max_size=3),
-       normals=st.booleans(), normalized=st.booleans(), wild=st.lists(_finite_or_wild, min_size=3, max_size=3),
-       overflow=st.booleans())
-def test_the_vertex_stage_gives_the_step_by_step_values(seed, n_rows, cuts, normals, normalized, wild, overflow):
+       normals=st.booleans(), wild=st.lists(_finite_or_wild, min_size=3, max_size=3), overflow=st.booleans())
+def test_the_vertex_stage_gives_the_step_by_step_values(seed, n_rows, cuts, normals, wild, overflow):
     """ge._vertex_stage (one kernel call) against the steps it replaces: the used rows as float32
     (_rows32), their eye coordinates run by run (transform of each run's modelview), clip coordinates
-    (transform by the projection), eye normals (normal_matrix, transform_normals, normalize), bit for
-    bit; the first row whose clip coordinates are not finite; and None for a finite value that
-    float32 cannot hold (the step-by-step path's numpy conversion raises it)."""
+    (transform by the projection), eye normals (normal_matrix, transform_normals; GL_NORMALIZE is the
+    caller's), bit for bit; the first row whose clip coordinates are not finite; and None for a finite
+    value that float32 cannot hold (the step-by-step path's numpy conversion raises it)."""
     if not jit.enabled():
         pytest.skip("the stage is a kernel (the plain-Python run takes the steps)")
     r = np.random.default_rng(seed)
@@ -1205,7 +1204,7 @@ def test_the_vertex_stage_gives_the_step_by_step_values(seed, n_rows, cuts, norm
     runs = [[m.astype(F32), a, b] for m, a, b in zip(mats, [0] + stops[:-1], stops)]
     projection = ge.frustum_matrix(-1, 1, -1, 1, 1, 10)
     batch = ge.VertexBatch("triangles", pos, col, nrm)
-    fused = ge._vertex_stage(used, batch, runs, projection, normals, normalized)
+    fused = ge._vertex_stage(used, batch, runs, projection, normals)
     if overflow:
         assert fused is None
         return
@@ -1221,7 +1220,7 @@ def test_the_vertex_stage_gives_the_step_by_step_values(seed, n_rows, cuts, norm
         finite = np.all(np.isfinite(want_clip), axis=1)
         assert bad == (-1 if finite.all() else int(np.argmax(~finite)))
         if normals:
-            assert eye_nrm.tobytes() == ge._eye_normals(want[2], runs, normalized).tobytes()
+            assert eye_nrm.tobytes() == ge._eye_normals(want[2], runs, False).tobytes()
         else:
             assert eye_nrm is None
 
@@ -1237,8 +1236,8 @@ def test_the_vertex_stage_finds_an_infinite_clip_row_and_refuses_an_overflow():
     runs = [[ge.identity(), 0, 3]]
     used = np.arange(3, dtype=np.int64)
     fused = ge._vertex_stage(used, ge.VertexBatch("triangles", pos, col, nrm), runs,
-                             ge.frustum_matrix(-1, 1, -1, 1, 1, 10), True, True)
+                             ge.frustum_matrix(-1, 1, -1, 1, 1, 10), True)
     clip, bad = fused[4], fused[6]
     assert bad == 1 and np.isinf(clip[1, 2]) and not np.isnan(clip[1]).any() and np.isfinite(clip[[0, 2]]).all()
     col[2, 1] = 1e39
-    assert ge._vertex_stage(used, ge.VertexBatch("triangles", pos, col, nrm), runs, ge.identity(), True, True) is None
+    assert ge._vertex_stage(used, ge.VertexBatch("triangles", pos, col, nrm), runs, ge.identity(), True) is None

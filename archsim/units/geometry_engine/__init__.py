@@ -425,12 +425,13 @@ def _rows32_kernel(used, a, out):
     return ok
 
 
-def _vertex_stage(used: np.ndarray, batch: VertexBatch, runs: list[list], projection: np.ndarray, normals: bool,
-                  normalized: bool) -> tuple | None:
+def _vertex_stage(used: np.ndarray, batch: VertexBatch, runs: list[list], projection: np.ndarray,
+                  normals: bool) -> tuple | None:
     """The used rows of the batch's positions, colours and normals as float32, their eye and clip
-    coordinates and, with normals, their eye normals (normalized: GL_NORMALIZE), in one kernel call
+    coordinates and, with normals, their eye normals before GL_NORMALIZE, in one kernel call
     (_vertex_kernel): the values _rows32, transform by the runs (_runs), the projection and
-    _eye_normals give, and the first row whose clip coordinates are not finite (-1 for none). None
+    _eye_normals (its normalize, numpy's, is the caller's: an overflow there raises in the run's error
+    mode) give, and the first row whose clip coordinates are not finite (-1 for none). None
     where the kernel does not take the arrays (not C-ordered float64, or the kernels disabled) or a
     finite value overflows float32 (numpy's conversion then raises it: the caller's path); the caller
     then takes those steps one by one. A draw call's dozen kernel and numpy calls before (Figure 11's
@@ -453,13 +454,15 @@ def _vertex_stage(used: np.ndarray, batch: VertexBatch, runs: list[list], projec
         stops[i] = stop
         mats[i] = m
         if normals:
-            nmats[i] = normal_matrix(m)
+            try:
+                nmats[i] = normal_matrix(m)
+            except FloatingPointError:  # (the run's error mode: the steps one by one raise it where they do,
+                return None  # after the vertices' own checks, and only when the normals are needed)
     proj = np.empty((4, 4), F32)
     proj[...] = projection
     pos32, col32, eye, clip = (np.empty((n, 4), F32) for _ in range(4))
     nrm32, eye_nrm = np.empty((n, 3), F32), np.empty((n if normals else 0, 3), F32)
-    bad = _vertex_kernel(used, *arrays, stops, mats, nmats, proj, normals, normalized, pos32, col32, nrm32, eye, clip,
-                         eye_nrm)
+    bad = _vertex_kernel(used, *arrays, stops, mats, nmats, proj, normals, pos32, col32, nrm32, eye, clip, eye_nrm)
     if bad == VERTEX_OVERFLOW:
         return None
     return pos32, col32, nrm32, eye, clip, eye_nrm if normals else None, int(bad)
@@ -473,14 +476,12 @@ _times_modelview, _times_projection, _times_normal_matrix = jit.helper_copies(
 
 
 @jit.kernel
-def _vertex_kernel(used, position, colour, normal, stops, mats, nmats, projection, normals, normalized, pos32, col32,
-                   nrm32, eye, clip, eye_nrm):
+def _vertex_kernel(used, position, colour, normal, stops, mats, nmats, projection, normals, pos32, col32, nrm32, eye,
+                   clip, eye_nrm):
     """_vertex_stage's values, vertex by vertex: row used[k] of each array as float32 (numpy's conversion,
     round to nearest), eye[k] = mats[run] pos32[k] and clip[k] = projection eye[k] (transform's order:
     ((m0 v0 + m1 v1) + m2 v2) + m3 v3), and with normals eye_nrm[k] = nmats[run] nrm32[k] (transform_normals'
-    order), divided by its length when normalized (normalize's: s = sqrt((x x + y y) + z z), each component
-    over s, zero when s is not positive), run the one whose stop (stops, ascending, the last n) is the
-    first above k. Returns the first k whose clip coordinates are not all finite, -1 for none, or
+    order), run the one whose stop (stops, ascending, the last n) is the first above k. Returns the first k whose clip coordinates are not all finite, -1 for none, or
     VERTEX_OVERFLOW at the first finite value that becomes infinite in float32 (nothing is then promised
     of the outputs)."""
     bad = -1
@@ -499,13 +500,6 @@ def _vertex_kernel(used, position, colour, normal, stops, mats, nmats, projectio
             bad = k
         if normals:
             _times_normal_matrix(nmats[run], nrm32, k, eye_nrm)
-            if normalized:
-                x, y, z = eye_nrm[k, 0], eye_nrm[k, 1], eye_nrm[k, 2]
-                s = np.sqrt((x * x + y * y) + z * z)
-                if s > 0:
-                    eye_nrm[k, 0], eye_nrm[k, 1], eye_nrm[k, 2] = x / s, y / s, z / s
-                else:
-                    eye_nrm[k, 0] = eye_nrm[k, 1] = eye_nrm[k, 2] = 0
     return bad
 
 
@@ -614,8 +608,7 @@ def process(batch: VertexBatch, state: GeometryState,
     runs = _runs(batch, used, state.modelview)
     tex = state.texcoords
     normalized = lit.normalize if lit is not None else tex is not None and tex.normalize
-    fused = _vertex_stage(used, batch, runs, state.projection, lit is not None or (tex is not None and tex.uses_normals),
-                          normalized)
+    fused = _vertex_stage(used, batch, runs, state.projection, lit is not None or (tex is not None and tex.uses_normals))
     if fused is not None:
         pos32, col32, nrm32, eye, clip, eye_nrm, bad = fused
     else:
@@ -638,10 +631,11 @@ def process(batch: VertexBatch, state: GeometryState,
             tris_sent, provoking_sent = batch.indices[tris_sent], batch.indices[provoking_sent]
         tris, provoking = remap[tris_sent], remap[provoking_sent]
     # eye normals, once, for lighting (unless the memo has the colours) and for the sphere map
+    wanted = (seen is None and lit is not None) or (tex is not None and tex.uses_normals)
     if fused is None:
-        eye_nrm = None
-        if (seen is None and lit is not None) or (tex is not None and tex.uses_normals):
-            eye_nrm = _eye_normals(nrm32, runs, normalized)
+        eye_nrm = _eye_normals(nrm32, runs, normalized) if wanted else None
+    else:  # (GL_NORMALIZE by numpy here, where the steps one by one take it: its overflow raises alike)
+        eye_nrm = (normalize(eye_nrm) if normalized else eye_nrm) if wanted else None
     if seen is None:
         front, back = _light(eye, col32, eye_nrm, state, light_runs)
         if memo is not None:
