@@ -188,7 +188,7 @@ def test_window_follows_the_double_expression_where_float_would_differ():
     (ge.ortho_matrix, (-1, 1e39, -1, 1, -1, 1)),
 ])
 def test_invalid_frustums_raise(fn, box):
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError), np.errstate(over="ignore"):  # (1e39 becomes an infinite float32 quietly)
         fn(*box)
 
 
