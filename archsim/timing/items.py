@@ -288,6 +288,7 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
     carry_back(fifo_depth, ring, tokens, release)
     return o, n_early
 
+
 @kernel
 def batch_calls(sent, commands, first_host, first_ge, host_ticks, ge_ticks, triangle_vertex, span_triangle,
                 span_length):

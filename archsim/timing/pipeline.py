@@ -399,7 +399,7 @@ class PipelineTiming:
     def _take_pending(self) -> tuple[int, int]:
         """The host's and the geometry engine's ticks for the state commands not yet issued ((0, 0) for
         none); they go first in the next chunk, as one host item and its childless geometry engine item.
-        (Plain ints: the costs' ticks() keeps a single cost's, so a draw call's ask is a lookup.)"""
+        (Plain ints, looked up in _command_table: a draw call asks for a few small counts.)"""
         p = self.pending
         if not p:
             return 0, 0

@@ -273,7 +273,7 @@ def account(table: np.ndarray, result: np.ndarray, state: FragmentState, n_targe
     (engine, outcome) pairs: the outcome (0 passed, 1 stencil failed, 2 depth failed) decides every
     counter, as the stencil ops are fixed for the draw call. Adds to counts; result is each fragment's
     outcome, for the timing model."""
-    matrix, accesses, blends = _tables_of(state, n_targets)
+    matrix, accesses, blends = _outcome_tables(state, n_targets)
     moved = np.empty((len(MEMORIES), 2), np.int64)
     _account_kernel(np.ascontiguousarray(table, np.int64), matrix, counts, accesses,
                     _access_sizes(framebuffer.depth_bytes), moved)
@@ -309,23 +309,6 @@ def _access_sizes(depth_bytes: int) -> np.ndarray:
     for memory, _, size in _ACCESS_BYTES.values():
         sizes[MEMORIES.index(memory)] = depth_bytes if size == "depth" else size
     return sizes
-
-
-_TABLES: dict[tuple, tuple] = {}  # _tables_of's, by the state's identity
-
-
-def _tables_of(state: FragmentState, n_targets: int) -> tuple[np.ndarray, ...]:
-    """_outcome_tables(state, n_targets) found by the state object's identity (a draw call's state is
-    its snapshot's, shared by the calls of a pass): hashing the state's thirteen fields cost more than
-    the lookup."""
-    kept = _TABLES.get((id(state), n_targets))
-    if kept is not None and kept[0] is state:
-        return kept[1]
-    tables = _outcome_tables(state, n_targets)
-    if len(_TABLES) >= 256:
-        _TABLES.clear()
-    _TABLES[(id(state), n_targets)] = (state, tables)
-    return tables
 
 
 @functools.lru_cache(maxsize=64)

@@ -1220,7 +1220,7 @@ def test_the_vertex_stage_gives_the_step_by_step_values(seed, n_rows, cuts, norm
         finite = np.all(np.isfinite(want_clip), axis=1)
         assert bad == (-1 if finite.all() else int(np.argmax(~finite)))
         if normals:
-            assert eye_nrm.tobytes() == ge._eye_normals(want[2], runs, False).tobytes()
+            assert eye_nrm.tobytes() == ge._eye_normals(want[2], runs).tobytes()
         else:
             assert eye_nrm is None
 

@@ -428,10 +428,9 @@ def _rows32_kernel(used, a, out):
 def _vertex_stage(used: np.ndarray, batch: VertexBatch, runs: list[list], projection: np.ndarray,
                   normals: bool) -> tuple | None:
     """The used rows of the batch's positions, colours and normals as float32, their eye and clip
-    coordinates and, with normals, their eye normals before GL_NORMALIZE, in one kernel call
-    (_vertex_kernel): the values _rows32, transform by the runs (_runs), the projection and
-    _eye_normals (its normalize, numpy's, is the caller's: an overflow there raises in the run's error
-    mode) give, and the first row whose clip coordinates are not finite (-1 for none). None
+    coordinates and, with normals, their eye normals (before GL_NORMALIZE, which is the caller's), in
+    one kernel call (_vertex_kernel): the values _rows32, transform by the runs (_runs), the projection
+    and _eye_normals give, and the first row whose clip coordinates are not finite (-1 for none). None
     where the kernel does not take the arrays (not C-ordered float64, or the kernels disabled) or a
     finite value overflows float32 (numpy's conversion then raises it: the caller's path); the caller
     then takes those steps one by one. A draw call's dozen kernel and numpy calls before (Figure 11's
@@ -481,9 +480,9 @@ def _vertex_kernel(used, position, colour, normal, stops, mats, nmats, projectio
     """_vertex_stage's values, vertex by vertex: row used[k] of each array as float32 (numpy's conversion,
     round to nearest), eye[k] = mats[run] pos32[k] and clip[k] = projection eye[k] (transform's order:
     ((m0 v0 + m1 v1) + m2 v2) + m3 v3), and with normals eye_nrm[k] = nmats[run] nrm32[k] (transform_normals'
-    order), run the one whose stop (stops, ascending, the last n) is the first above k. Returns the first k whose clip coordinates are not all finite, -1 for none, or
-    VERTEX_OVERFLOW at the first finite value that becomes infinite in float32 (nothing is then promised
-    of the outputs)."""
+    order), run the one whose stop (stops, ascending, the last n) is the first above k. Returns the
+    first k whose clip coordinates are not all finite, -1 for none, or VERTEX_OVERFLOW at the first
+    finite value that becomes infinite in float32 (nothing is then promised of the outputs)."""
     bad = -1
     run = 0
     for k in range(used.shape[0]):
@@ -503,11 +502,10 @@ def _vertex_kernel(used, position, colour, normal, stops, mats, nmats, projectio
     return bad
 
 
-def _eye_normals(normals: np.ndarray, runs: list[list], normalized: bool) -> np.ndarray:
-    """The vertices' normals in eye coordinates (each run's normal matrix, _runs), normalized when
-    GL_NORMALIZE is on: what lighting and the sphere map read."""
-    nrm = _by_runs(lambda m, rows: transform_normals(normal_matrix(m), rows), runs, normals)
-    return normalize(nrm) if normalized else nrm
+def _eye_normals(normals: np.ndarray, runs: list[list]) -> np.ndarray:
+    """The vertices' normals in eye coordinates (each run's normal matrix, _runs), before GL_NORMALIZE:
+    what lighting and the sphere map read."""
+    return _by_runs(lambda m, rows: transform_normals(normal_matrix(m), rows), runs, normals)
 
 
 def _light(eye: np.ndarray, colours: np.ndarray, eye_normals: np.ndarray | None, state: GeometryState,
@@ -631,11 +629,13 @@ def process(batch: VertexBatch, state: GeometryState,
             tris_sent, provoking_sent = batch.indices[tris_sent], batch.indices[provoking_sent]
         tris, provoking = remap[tris_sent], remap[provoking_sent]
     # eye normals, once, for lighting (unless the memo has the colours) and for the sphere map
-    wanted = (seen is None and lit is not None) or (tex is not None and tex.uses_normals)
-    if fused is None:
-        eye_nrm = _eye_normals(nrm32, runs, normalized) if wanted else None
-    else:  # (GL_NORMALIZE by numpy here, where the steps one by one take it: its overflow raises alike)
-        eye_nrm = (normalize(eye_nrm) if normalized else eye_nrm) if wanted else None
+    if not ((seen is None and lit is not None) or (tex is not None and tex.uses_normals)):
+        eye_nrm = None
+    else:
+        if fused is None:
+            eye_nrm = _eye_normals(nrm32, runs)
+        if normalized:  # GL_NORMALIZE by numpy, whichever path: its float32 overflow raises in the run's error mode
+            eye_nrm = normalize(eye_nrm)
     if seen is None:
         front, back = _light(eye, col32, eye_nrm, state, light_runs)
         if memo is not None:

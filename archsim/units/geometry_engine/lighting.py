@@ -221,25 +221,6 @@ def pack_lights(lights: tuple[Light, ...]) -> tuple[np.ndarray, np.ndarray]:
     return rows, colours
 
 
-_PACKED: dict[int, tuple] = {}  # _packed's, by the lights' identity
-
-
-def _packed(lights) -> tuple[np.ndarray, np.ndarray]:
-    """pack_lights of the enabled ones of `lights`, found by the sequence's identity first: a draw
-    call's lights are its snapshot's tuple, shared by the calls of a pass, and hashing each light's
-    fields for pack_lights' cache cost more than its arrays."""
-    if type(lights) is not tuple:  # (a list could change under the same identity)
-        return pack_lights(tuple(lt for lt in lights if lt.enabled))
-    kept = _PACKED.get(id(lights))
-    if kept is not None and kept[0] is lights:
-        return kept[1]
-    packed = pack_lights(tuple(lt for lt in lights if lt.enabled))
-    if len(_PACKED) >= 256:
-        _PACKED.clear()
-    _PACKED[id(lights)] = (lights, packed)
-    return packed
-
-
 @functools.lru_cache(maxsize=64)
 def _model_ambient(ambient: tuple) -> np.ndarray:
     """The light model's ambient colour as the lighting kernel takes it (float32; read it only)."""
@@ -403,7 +384,7 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
                          f"and {nrm.shape}")
     faces = (front, back) if model.two_side else (front,)
     n = e.shape[0]
-    rows, light_colours = _packed(lights)
+    rows, light_colours = pack_lights(tuple(lt for lt in lights if lt.enabled))
     mats = _material_colours(faces, colour_material, n)
     out = np.empty((len(faces), n, 4), F32)
     with jit.python_floats(divide="ignore", invalid="ignore", over="ignore"):
