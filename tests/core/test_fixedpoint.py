@@ -8,8 +8,9 @@ import pytest
 from hypothesis import given, strategies as st
 
 from archsim.core.errors import FixedPointError
-from archsim.core.fixedpoint import (DIV_F64_QUOTIENT_BITS, SCALED_F64_QUOTIENT, SCALED_F64_QUOTIENT_BITS, Fixed,
-                                     FixedFormat, Overflow, Rounding, floor_divmod_f64, round_div, round_div_fast,
+from archsim.core.fixedpoint import (DIV_F64_QUOTIENT_BITS, SCALED_F64_MARGIN, SCALED_F64_QUOTIENT,
+                                     SCALED_F64_QUOTIENT_BITS, Fixed, FixedFormat, Overflow, Rounding,
+                                     floor_divmod_f64, round_div, round_div_fast,
                                      round_fraction, round_scaled_div, round_scaled_div_f64, round_scaled_div_fast,
                                      round_scaled_float, round_shift_biased, shift_bias)
 from archsim.core.jit import kernel
@@ -289,6 +290,42 @@ def test_float_estimated_scaled_division_needs_its_corrections():
         _scaled_f64(nums, dens, shifts, ROUNDING_CODE[mode], out)
         assert out.tolist() == [reference_round(Fraction(n * 2**s, d), mode) for n, d, s in triples]
 
+
+
+def _decided_by_estimate(num, den, shift) -> bool:
+    """Whether round_scaled_div_f64 decides from its float estimate alone (its fraction's margins)."""
+    qf = np.float64(num) * np.float64(2**shift) / np.float64(den)
+    fr = qf - np.floor(qf)
+    return bool(SCALED_F64_MARGIN <= fr <= 1 - SCALED_F64_MARGIN and abs(fr - 0.5) >= SCALED_F64_MARGIN)
+
+
+def test_float_estimated_scaled_division_decides_most_quotients_by_the_estimate():
+    """Quotients away from integers and halves take the estimate's floor and fraction (and the near
+    ones, exact integers and ties among them, the remainder): both ways give the exact rounding,
+    compiled and in plain Python, for every rounding, across the whole quotient range."""
+    rng = np.random.default_rng(11)
+    triples = [(int(n), int(d), int(s)) for n, d, s in zip(rng.integers(-(2**61), 2**61, 400),
+                                                            rng.integers(1, 2**35, 400), rng.integers(0, 17, 400))]
+    triples += [_near(int(q), int(d), int(s), off) for q, d, s in zip(rng.integers(-(2**40) + 2, 2**40 - 2, 100),
+                                                                      rng.integers(1, 2**35, 100),
+                                                                      rng.integers(0, 17, 100)) for off in (-1, 0, 1)]
+    triples += [_tie(int(q), 2 * int(d) + 1, int(s)) for q, d, s in zip(rng.integers(-(2**30), 2**30, 50),
+                                                                         rng.integers(1, 2**17, 50),
+                                                                         rng.integers(0, 17, 50))]
+    dens = rng.integers(1, 2**35, 200)  # quotients in (-2, 2): around truncate's and floor's difference at 0
+    triples += [(int(rng.integers(-2 * d, 2 * d)), int(d), 0) for d in dens]
+    triples = [t for t in triples if _scaled_in_bounds(t)]
+    quick = [_decided_by_estimate(*t) for t in triples]
+    assert sum(quick) > 100 and len(quick) - sum(quick) > 100  # both ways are taken
+    nums, dens, shifts = (np.array(col, np.int64) for col in zip(*triples))
+    for mode in Rounding:
+        from archsim.core.fixedpoint import ROUNDING_CODE
+
+        want = [reference_round(Fraction(n * 2**s, d), mode) for n, d, s in triples]
+        out = np.zeros(len(triples), np.int64)
+        _scaled_f64(nums, dens, shifts, ROUNDING_CODE[mode], out)
+        assert out.tolist() == want
+        assert [int(round_scaled_div_f64(n, d, s, ROUNDING_CODE[mode])) for n, d, s in triples] == want
 
 @kernel
 def _biased_shifts(nums, shift, code, out):
