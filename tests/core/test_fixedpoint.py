@@ -280,7 +280,7 @@ def test_float_estimated_scaled_division_needs_its_corrections():
                                                                       rng.integers(0, 17, 300))
                for off in (-1, 0, 1)]
     triples = [t for t in triples if _scaled_in_bounds(t)]
-    est = [int(np.floor(np.float64(n) * np.float64(2**s) / np.float64(d))) - (n * 2**s) // d for n, d, s in triples]
+    est = [int(np.floor(np.float64(n) * (np.float64(2**s) / np.float64(d)))) - (n * 2**s) // d for n, d, s in triples]
     assert est.count(-1) > 5 and est.count(1) > 5
     nums, dens, shifts = (np.array(col, np.int64) for col in zip(*triples))
     for mode in Rounding:
@@ -294,7 +294,7 @@ def test_float_estimated_scaled_division_needs_its_corrections():
 
 def _decided_by_estimate(num, den, shift) -> bool:
     """Whether round_scaled_div_f64 decides from its float estimate alone (its fraction's margins)."""
-    qf = np.float64(num) * np.float64(2**shift) / np.float64(den)
+    qf = np.float64(num) * (np.float64(2**shift) / np.float64(den))
     fr = qf - np.floor(qf)
     return bool(SCALED_F64_MARGIN <= fr <= 1 - SCALED_F64_MARGIN and abs(fr - 0.5) >= SCALED_F64_MARGIN)
 
