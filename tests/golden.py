@@ -6,7 +6,10 @@
 For a change that must not change behaviour (a redesign, a speed-up): save on the commit before it,
 compare on the commit after. Each run goes through `archsim run` in-process, so a run that fails
 records its one-line error, which must stay the same too. Recorded per run: the SHA-256 of every
-file written (each frame's PNG, stats.json, config.resolved.toml) and the summary printed.
+file written (each frame's PNG, stats.json, config.resolved.toml) and the summary printed. The
+bad-input corpus's cases (tests/tools/corpus/cases.toml) are runs too, their exit status and error
+line recorded word for word: a speed-up that moves arithmetic into a kernel can change which error
+a bad trace gets, or its text, where every shipped trace still runs the same.
 """
 
 from __future__ import annotations
@@ -16,12 +19,15 @@ import contextlib
 import hashlib
 import io
 import json
+import shutil
 import sys
 import tempfile
+from functools import partial
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ("vgx", "vgx-base", "gt", "gl-mesa")
+CORPUS = ROOT / "tests" / "tools" / "corpus"
 
 
 def cases() -> list[tuple[str, str, tuple[str, ...]]]:
@@ -33,15 +39,47 @@ def cases() -> list[tuple[str, str, tuple[str, ...]]]:
     return out
 
 
+def corpus_cases() -> list[tuple[str, list[str]]]:
+    """(name, command line) for each corpus case that needs no file made first (the corpus test's
+    makers), its placeholders filled but for {out} (run_one's)."""
+    import tomllib
+
+    cases = tomllib.loads((CORPUS / "cases.toml").read_text(encoding="utf-8"))["case"]
+    subs = {"{corpus}": str(CORPUS), "{root}": str(ROOT), "{long}": "n" * 300}
+    out = []
+    for case in cases:
+        if "make" in case or any("{tmp}" in a for a in case["args"]):
+            continue
+        args = list(case["args"])
+        for k, v in subs.items():
+            args = [a.replace(k, v) for a in args]
+        out.append((f"corpus/{case['id']}", args))
+    return out
+
+
 def run_one(config: str, args: tuple[str, ...], scratch: Path) -> dict:
+    return run_command(["run", config, args[0], "-o", "{out}", *args[1:]], scratch)
+
+
+def run_command(argv: list[str], scratch: Path) -> dict:
+    """archsim's command line in this process ({out} in argv: a fresh folder under scratch): its exit
+    status, what it printed (paths as placeholders) and the SHA-256 of each file it wrote there."""
+    from archsim.core import jit
     from archsim.tools.cli import main
 
     out_dir = scratch / "out"
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
     stdout, stderr = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
-        status = main(["run", config, args[0], "-o", str(out_dir), *args[1:]])
-    result = {"status": status, "stdout": stdout.getvalue().replace(str(out_dir), "OUT"),
-              "stderr": stderr.getvalue()}
+        status = main([a.replace("{out}", str(out_dir)) for a in argv])
+
+    def placed(text: str) -> str:
+        return text.replace(str(out_dir), "OUT").replace(str(CORPUS), "{corpus}").replace(str(ROOT), "{root}")
+
+    # (numba's one-line notice of a first compile depends on what ran before in the process)
+    err = "".join(line for line in stderr.getvalue().splitlines(keepends=True) if line.rstrip("\n") != jit.NOTICE)
+    result = {"status": status, "stdout": placed(stdout.getvalue()), "stderr": placed(err)}
     if out_dir.is_dir():
         result["files"] = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(out_dir.iterdir())}
     return result
@@ -50,10 +88,12 @@ def run_one(config: str, args: tuple[str, ...], scratch: Path) -> dict:
 def run_all(only: str | None) -> dict:
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for name, config, args in cases():
+        runs = [(name, partial(run_one, config, args)) for name, config, args in cases()]
+        runs += [(name, partial(run_command, argv)) for name, argv in corpus_cases()]
+        for name, run in runs:
             if only and only not in name:
                 continue
-            results[name] = run_one(config, args, Path(tmp))
+            results[name] = run(Path(tmp))
             print(f"{name}: {results[name]['status']}", file=sys.stderr, flush=True)
     return results
 
