@@ -41,7 +41,7 @@ def cases() -> list[tuple[str, str, tuple[str, ...]]]:
 
 def corpus_cases() -> list[tuple[str, list[str]]]:
     """(name, command line) for each corpus case that needs no file made first (the corpus test's
-    makers), its placeholders filled but for {out} (run_one's)."""
+    makers), its placeholders filled but for {out} (run_command's)."""
     import tomllib
 
     cases = tomllib.loads((CORPUS / "cases.toml").read_text(encoding="utf-8"))["case"]

@@ -291,7 +291,6 @@ def test_float_estimated_scaled_division_needs_its_corrections():
         assert out.tolist() == [reference_round(Fraction(n * 2**s, d), mode) for n, d, s in triples]
 
 
-
 def _decided_by_estimate(num, den, shift) -> bool:
     """Whether round_scaled_div_f64 decides from its float estimate alone (its fraction's margins)."""
     qf = np.float64(num) * (np.float64(2**shift) / np.float64(den))
@@ -326,6 +325,7 @@ def test_float_estimated_scaled_division_decides_most_quotients_by_the_estimate(
         _scaled_f64(nums, dens, shifts, ROUNDING_CODE[mode], out)
         assert out.tolist() == want
         assert [int(round_scaled_div_f64(n, d, s, ROUNDING_CODE[mode])) for n, d, s in triples] == want
+
 
 @kernel
 def _biased_shifts(nums, shift, code, out):
