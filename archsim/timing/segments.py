@@ -96,15 +96,20 @@ class Ledger:
         whole, rest = divmod(int(ticks), int(self.period[u]))
         return whole if rest == 0 else ticks / int(self.period[u])
 
-    def many_in_cycles(self, units: np.ndarray, ticks: np.ndarray) -> list:
-        """in_cycles(units[i], ticks[i]) for every i at once. The float quotients are in_cycles' own: ticks
-        below 2**53 are exact in float64, and one division rounds as Python's int / int does (past that,
-        which MAX_TICKS allows, in_cycles itself)."""
+    def many_in_cycles(self, units: np.ndarray, ticks: np.ndarray) -> np.ndarray:
+        """in_cycles(units[i], ticks[i]) for every i at once, as an object array of Python ints and floats.
+        The float quotients are in_cycles' own: ticks below 2**53 are exact in float64, and one division
+        rounds as Python's int / int does (past that, which MAX_TICKS allows, in_cycles itself)."""
         if len(ticks) and int(np.max(np.abs(ticks))) >= 1 << 53:
-            return [self.in_cycles(u, t) for u, t in zip(np.asarray(units).tolist(), np.asarray(ticks).tolist())]
+            out = np.empty(len(ticks), object)
+            out[:] = [self.in_cycles(u, t) for u, t in zip(np.asarray(units).tolist(), np.asarray(ticks).tolist())]
+            return out
         period = self.period[units]
         whole, rest = np.divmod(ticks, period)
-        return [w if r == 0 else f for w, r, f in zip(whole.tolist(), rest.tolist(), (ticks / period).tolist())]
+        out = (ticks / period).astype(object)  # (Python floats; the whole quotients become Python ints)
+        exact = rest == 0
+        out[exact] = whole[exact].astype(object)
+        return out
 
     def _new(self) -> Segment:
         U = len(self.unit_names)
@@ -198,12 +203,14 @@ class Ledger:
         out["timing.bottleneck"] = self.unit_names[top] if ticks else ""
         out["timing.bottleneck_busy_share"] = float(share[top]) if ticks else 0.0
         # every unit's busy, stalled, starved and idle cycles in one conversion (in_cycles' values, each
-        # element on its own), then the shares; stats.json lists them unit by unit
+        # element on its own) and its share, a row a unit, as stats.json lists them (no Python loop over
+        # the units: Figure 11's report writes them for 68 intervals)
         states = self.many_in_cycles(self._all_units4, np.concatenate([busy, stalled, ticks - busy - stalled - idle,
                                                                        idle]))
-        shares = share.tolist()
-        out.update(zip(self._unit_keys, [v for u in range(U) for v in (states[u], states[U + u], states[2 * U + u],
-                                                                         states[3 * U + u], shares[u])]))
+        table = np.empty((U, 5), object)
+        table[:, :4] = states.reshape(4, U).T
+        table[:, 4] = share.astype(object)
+        out.update(zip(self._unit_keys, table.ravel().tolist()))
         traffic = segs[0].traffic if len(segs) == 1 else sum((s.traffic for s in segs),
                                                              np.zeros((len(MEMORIES), 2), np.int64))
         for (moved_name, bandwidth_name), moved in zip(self._memory_names, traffic.sum(axis=1).tolist()):

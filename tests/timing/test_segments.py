@@ -28,5 +28,6 @@ def test_many_in_cycles_past_float64s_exact_integers():
     # half a cycle off the correctly rounded 3002399751580331.5
     ledger = Ledger(("a",), 1000, np.array([3], np.int64))
     t = 2**53 + 3
-    assert ledger.many_in_cycles(np.array([0]), np.array([t], np.int64)) == [t / 3] == [3002399751580331.5]
-    assert ledger.many_in_cycles(np.array([0]), np.array([3 * 2**52], np.int64)) == [2**52]
+    assert ledger.many_in_cycles(np.array([0]), np.array([t], np.int64)).tolist() == [t / 3] == [3002399751580331.5]
+    whole = ledger.many_in_cycles(np.array([0]), np.array([3 * 2**52], np.int64)).tolist()
+    assert whole == [2**52] and type(whole[0]) is int
