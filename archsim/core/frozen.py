@@ -17,11 +17,13 @@ def hashed_once(self) -> int:
     object; assign it in the class body (`__hash__ = hashed_once`: dataclass keeps an explicit one)."""
     h = self.__dict__.get("_hash")
     if h is None:
-        h = hash(tuple(map(self.__dict__.__getitem__, _field_names(type(self)))))
+        h = hash(tuple(map(self.__dict__.__getitem__, field_names(type(self)))))
         object.__setattr__(self, "_hash", h)
     return h
 
 
 @functools.cache
-def _field_names(cls) -> tuple[str, ...]:
+def field_names(cls) -> tuple[str, ...]:
+    """A dataclass's field names, made once (dataclasses.fields builds its tuple anew at every call): the
+    hash's fields here, a work record's counters (stats)."""
     return tuple(f.name for f in dataclasses.fields(cls))

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from archsim.core.frozen import field_names
 from archsim.core.records import MEMORIES, NO_TRAFFIC, Traffic
 
 STATS_FORMAT = "archsim-stats"
@@ -30,16 +31,9 @@ def counter(unit: str, doc: str):
 
 
 @functools.cache
-def _names(cls) -> tuple[str, ...]:
-    """A work record class's counter names (dataclasses.fields builds its tuple anew at every call, and
-    add runs for every unit at every draw call)."""
-    return tuple(f.name for f in dataclasses.fields(cls))
-
-
-@functools.cache
 def _keys(cls, prefix: str) -> tuple[tuple[str, str], ...]:
     """(counter, its stats name prefix.counter) for each counter of a work record class."""
-    return tuple((name, f"{prefix}.{name}") for name in _names(cls))
+    return tuple((name, f"{prefix}.{name}") for name in field_names(cls))
 
 
 @dataclass
@@ -48,7 +42,7 @@ class WorkRecord:
 
     def add(self, other: WorkRecord) -> None:
         mine, theirs = self.__dict__, other.__dict__
-        for name in _names(type(self)):
+        for name in field_names(type(self)):  # (add runs for every unit at every draw call)
             mine[name] += theirs[name]
 
     def copy(self):
@@ -150,7 +144,7 @@ class StatsCollector:
 
     def end_frame(self, extra: dict | None = None) -> dict[str, int]:
         # (the loop's, at every swap: lit-mesh's 63 records and 487 counters took 0.6 ms by
-        # dataclasses.fields and fresh records, 2% of its run; 0.15 ms now)
+        # dataclasses.fields and fresh records, 2% of its run; 0.18 ms now)
         frame = {}
         for name, r in self.records.items():
             frame.update(r.since(self._last[name], name))
