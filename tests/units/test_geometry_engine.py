@@ -301,6 +301,16 @@ def test_normal_matrix_of_a_singular_matrix_is_zero():
     assert np.array_equal(ge.normal_matrix(ge.scale_matrix(1, 0, 1)), np.zeros((3, 3), F32))
 
 
+def test_normal_matrix_raises_in_the_callers_error_mode_whatever_an_earlier_call_kept():
+    """A modelview whose cofactors overflow float32: ignored, its values (zeros: the determinant is not
+    finite); then in a raising error mode the overflow raises, not the earlier call's kept matrix."""
+    mv = ge.scale_matrix(1e20, 1e20, 1)
+    with np.errstate(all="ignore"):
+        assert np.array_equal(ge.normal_matrix(mv), np.zeros((3, 3), F32))
+    with np.errstate(over="raise"), pytest.raises(FloatingPointError):
+        ge.normal_matrix(mv)
+
+
 @given(arrays(F32, (8, 3), elements=st.floats(-1e3, 1e3, width=32)))
 def test_normalize(v):
     got = ge.normalize(v)

@@ -236,7 +236,14 @@ def normal_matrix(modelview) -> np.ndarray:
     key = m.tobytes()
     nm = _NORMAL_MATRICES.get(key)
     if nm is None:
-        nm = _normal_matrix(m)
+        # only a matrix made with no floating-point exception is kept, so that what a later call gets
+        # never depends on the error mode of an earlier one: one that overflows is made again in each
+        # caller's mode, which raises it or gives its values
+        try:
+            with np.errstate(all="raise"):
+                nm = _normal_matrix(m)
+        except FloatingPointError:
+            return _normal_matrix(m)
         nm.setflags(write=False)
         if len(_NORMAL_MATRICES) >= NORMAL_MATRICES_KEPT:
             _NORMAL_MATRICES.clear()
