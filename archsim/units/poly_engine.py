@@ -154,10 +154,8 @@ class Setup:
     tri: np.ndarray  # (n,)  index of the triangle in the draw call's input (zero-area ones are absent)
     x: np.ndarray  # (n, 3)  corner x, subpixel units, counter-clockwise
     y: np.ndarray  # (n, 3)  corner y
-    v: np.ndarray  # (n, 3, P) corner parameter values, in the same corner order
     a: np.ndarray  # (n, 3)  edge coefficient A_i = y_i - y_{i+1}
     b: np.ndarray  # (n, 3)  edge coefficient B_i = x_{i+1} - x_i
-    c: np.ndarray  # (n, 3)  edge constant C_i = x_i y_{i+1} - x_{i+1} y_i
     bias: np.ndarray  # (n, 3) 0 if edge i owns the samples on it, else 1: inside iff 2*E_i(sample) >= bias_i
     triangles: np.ndarray  # (TRIANGLE_ROWS, n) corner 0 and area2
     planes: np.ndarray  # (PLANE_ROWS, n, P) corner 0's values, nx, ny, slope_q, pmin, pmax
@@ -179,6 +177,8 @@ class Setup:
     # a textured draw call under fixed-point interpolation: each triangle's whole-texel offsets o_u, o_v
     # (n, 2) of its texture planes Nu, Nv, D (texture_corners), the last three parameters
     tex_offsets: np.ndarray | None = None
+    # the input's corners (X, Y, V) as setup was given them, for v below (not copies: they must not change)
+    source: tuple = ()
 
     @property
     def n(self) -> int:
@@ -186,7 +186,25 @@ class Setup:
 
     @property
     def n_params(self) -> int:
-        return int(self.v.shape[2])
+        return int(self.planes.shape[2])
+
+    # The edge constants and the corner values in the set-up corner order, made when asked: no later
+    # stage reads them (the edge walk and the planes need the rest), and not writing them took a fifth
+    # of the set-up's time (the bench's draw calls, 97 -> 75 ns a triangle).
+    @property
+    def c(self) -> np.ndarray:
+        """(n, 3) edge constant C_i = x_i y_{i+1} - x_{i+1} y_i."""
+        x1, y1 = np.roll(self.x, -1, axis=1), np.roll(self.y, -1, axis=1)
+        return self.x * y1 - x1 * self.y
+
+    @property
+    def v(self) -> np.ndarray:
+        """(n, 3, P) corner parameter values, in the corners' counter-clockwise order (corners 1 and 2
+        of a clockwise input triangle swapped)."""
+        X, Y, V = self.source
+        swapped = signed_area2(X[self.tri], Y[self.tri]) < 0
+        order = np.where(swapped[:, None], np.array([0, 2, 1]), np.array([0, 1, 2]))
+        return V[self.tri[:, None], order]
 
     # the packed rows by name: views, not copies
     area2 = _row("triangles", TRI_AREA2, "(n,) doubled area, > 0")
@@ -220,7 +238,7 @@ def check_triangles(X, Y, V, limit):
 
 
 @jit.kernel
-def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, k0, k1, x, y, v, a, b, c, bias, triangles, planes):
+def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, k0, k1, x, y, a, b, bias, triangles, planes):
     """Set up the triangles keep[k0:k1] (non-zero area; check_triangles passed) of X, Y, V into the
     output arrays at k0 .. k1 - 1 (see Setup; the packed ones by their rows, TRI_* and PLANE_*).
     Parameter p carries frac[p] bits below its output LSB; its corner range is kept in output units,
@@ -235,16 +253,14 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, k0, k1, x, y
     for k in range(k0, k1):
         t = keep[k]
         signed = (X[t, 1] - X[t, 0]) * (Y[t, 2] - Y[t, 0]) - (X[t, 2] - X[t, 0]) * (Y[t, 1] - Y[t, 0])
-        for i in range(3):  # counter-clockwise: swap corners 1 and 2 of clockwise triangles
-            src = i if signed > 0 or i == 0 else 3 - i
+        i1 = 1 if signed > 0 else 2  # counter-clockwise: swap corners 1 and 2 of clockwise triangles
+        i2 = 3 - i1
+        for i in range(3):
+            src = i1 if i == 1 else i2 if i == 2 else 0
             x[k, i] = X[t, src]
             y[k, i] = Y[t, src]
-            for p in range(P):
-                v[k, i, p] = V[t, src, p]
         triangles[TRI_X0, k] = x[k, 0]
         triangles[TRI_Y0, k] = y[k, 0]
-        for p in range(P):
-            planes[PLANE_V0, k, p] = v[k, 0, p]
         area2[k] = signed if signed > 0 else -signed
         for i in range(3):
             j = (i + 1) % 3
@@ -252,7 +268,6 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, k0, k1, x, y
             B = x[k, j] - x[k, i]
             a[k, i] = A
             b[k, i] = B
-            c[k, i] = x[k, i] * y[k, j] - x[k, j] * y[k, i]
             if tie == 0:  # bottom-left
                 owns = B > 0 or (B == 0 and A > 0)
             elif tie == 1:  # top-left
@@ -265,8 +280,10 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, k0, k1, x, y
         dx2 = x[k, 2] - x[k, 0]
         dy2 = y[k, 2] - y[k, 0]
         for p in range(P):
-            d1 = v[k, 1, p] - v[k, 0, p]
-            d2 = v[k, 2, p] - v[k, 0, p]
+            v0, v1, v2 = V[t, 0, p], V[t, i1, p], V[t, i2, p]
+            planes[PLANE_V0, k, p] = v0
+            d1 = v1 - v0
+            d2 = v2 - v0
             nx[k, p] = d1 * dy2 - d2 * dy1
             ny[k, p] = d2 * dx1 - d1 * dx2
             # per-pixel slope along the span: vertical spans step y by -1 pixel, horizontal ones x by +1
@@ -275,8 +292,8 @@ def setup_triangles(X, Y, V, keep, tie, vertical, S, G, code, frac, k0, k1, x, y
             # 0 < area2 < 2**35 round_div_fast's bounds hold: its float estimate in place of an int64
             # division wherever the quotient allows (five a triangle: the bench's set-up 1.50 -> 1.15 ms a call)
             slope_q[k, p] = round_div_fast(step * (1 << G), area2[k], code)
-            pmin[k, p] = round_shift_code(min(v[k, 0, p], v[k, 1, p], v[k, 2, p]), frac[p], code)
-            pmax[k, p] = round_shift_code(max(v[k, 0, p], v[k, 1, p], v[k, 2, p]), frac[p], code)
+            pmin[k, p] = round_shift_code(min(v0, v1, v2), frac[p], code)
+            pmax[k, p] = round_shift_code(max(v0, v1, v2), frac[p], code)
 
 
 @jit.kernel
@@ -414,20 +431,19 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None,
     signed2 = signed_area2(X, Y)
     keep = np.flatnonzero(signed2 != 0)
     n, P = keep.shape[0], V.shape[2]
-    x, y, a, b, c, bias = (np.empty((n, 3), np.int64) for _ in range(6))
-    v = np.empty((n, 3, P), np.int64)
+    x, y, a, b, bias = (np.empty((n, 3), np.int64) for _ in range(5))
     triangles = np.empty((TRIANGLE_ROWS, n), np.int64)
     planes = np.empty((PLANE_ROWS, n, P), np.int64)
     status, bad = check_triangles(X, Y, V, limit)
     if status:
         _raise_bound(status, bad, X, Y, V, limit)
     jit.run_split(lambda k0, k1: setup_triangles(X, Y, V, keep, rule, vertical, S, G, code, frac,
-                                                 k0, k1, x, y, v, a, b, c, bias, triangles, planes), n)
+                                                 k0, k1, x, y, a, b, bias, triangles, planes), n)
     work = PolyWork(triangles_in=m, zero_area=m - n, triangles_set_up=n)
-    out = Setup(tri=keep.astype(np.int64), x=x, y=y, v=v, a=a, b=b, c=c, bias=bias, triangles=triangles,
+    out = Setup(tri=keep.astype(np.int64), x=x, y=y, a=a, b=b, bias=bias, triangles=triangles,
                 planes=planes, subpixel_bits=int(subpixel_bits), tie_rule=cfg_raster.tie_rule,
                 span_direction=cfg_raster.span_direction, iter_frac_bits=G, iter_rounding=rounding.value,
-                frac_bits=frac, work=work)
+                frac_bits=frac, work=work, source=(X, Y, V))
     if floats:
         out.interpolation, out.window_height, out.depth_max = "llvmpipe", int(window_height), (1 << depth_bits) - 1
         out.perspective = bool(cfg_raster.perspective_correct and not flat)
