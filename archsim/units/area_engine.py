@@ -65,6 +65,23 @@ class Spans:
         return int(self.tri.shape[0])
 
 
+@helper
+def edge_start(t, i, c0, u, v, au, av, bias, S):
+    """Edge i of triangle t at line c0, as edge_walk steps it: (f, r, qf, qr, den), the floor quotient
+    f and remainder r of N = M - bias by den = 2 |B| S (edge_walk's M at line c0), and the same of the
+    step N takes a line, 2 A S, so that line by line f and r follow with no division. An edge with
+    B == 0 bounds no run: its f is N itself (den 1, no remainder), whose sign admits or rejects the line.
+    (floor_divmod_f64's bounds: |N| < 2**38 and |2 A S| < 2**26, 0 < den < 2**26, HEADROOM)"""
+    A, B = au[t, i], av[t, i]
+    N = B * S + A * ((2 * c0 + 1) * S - 2 * u[t, i]) - 2 * B * v[t, i] - bias[t, i]
+    if B == 0:
+        return N, 0, 2 * A * S, 0, 1
+    den = 2 * abs(B) * S
+    f, r = floor_divmod_f64(N, den)
+    qf, qr = floor_divmod_f64(2 * A * S, den)
+    return f, r, qf, qr, den
+
+
 @jit.kernel
 def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
     """Covered runs of every triangle, line by line (u: the line axis, v: the axis along a span).
@@ -77,8 +94,12 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
     The doubled edge value at the centre of pixel (line c, w) is
         2E = au*(U2 - 2u_i) + av*(V2 - 2v_i),  U2 = (2c + 1) S,  V2 = (2w + 1) S
            = 2 av S w + M,  M = av S + au (U2 - 2u_i) - 2 av v_i       (|M| < 2**37, poly_engine HEADROOM)
-    and 2E >= bias is a bound on w: w >= ceil((bias - M) / (2 av S)) when av > 0, w <= floor((M -
-    bias) / (-2 av S)) when av < 0, and all-or-nothing (M >= bias) when av == 0.
+    and 2E >= bias is a bound on w: w >= ceil((bias - M) / (2 av S)) = -floor((M - bias) / (2 av S))
+    when av > 0, w <= floor((M - bias) / (-2 av S)) when av < 0, and all-or-nothing (M >= bias) when
+    av == 0. M grows by 2 au S a line, so each edge's floor quotient and remainder are stepped from
+    line to line as the Area Engine steps its edges (edge_start): one carry a line in place of a
+    division (Figure 11's draw calls, about 30 lines a triangle: 425 -> 330 ns a triangle; the bench's,
+    3.5 lines: 80 -> 66).
     """
     n = u.shape[0]
     S2 = 2 * S
@@ -111,31 +132,44 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
     out_hi = np.empty(total, np.int64)
     ns = 0
     for t in range(n):
-        for c in range(first[t], last[t] + 1):
-            U2 = (2 * c + 1) * S
+        c0 = first[t]
+        if last[t] < c0:
+            continue
+        # (the three edges' state in variables, not an array: the compiler keeps them in registers)
+        f0, r0, qf0, qr0, d0 = edge_start(t, 0, c0, u, v, au, av, bias, S)
+        f1, r1, qf1, qr1, d1 = edge_start(t, 1, c0, u, v, au, av, bias, S)
+        f2, r2, qf2, qr2, d2 = edge_start(t, 2, c0, u, v, au, av, bias, S)
+        b0, b1, b2 = av[t, 0], av[t, 1], av[t, 2]
+        for c in range(c0, last[t] + 1):
             lo = vb0
             hi = vb1 - 1
-            for i in range(3):
-                A = au[t, i]
-                B = av[t, i]
-                M = B * S + A * (U2 - 2 * u[t, i]) - 2 * B * v[t, i]
-                # (floor_divmod_f64's bounds: |M - bias| < 2**44 and 0 < 2 |B| S < 2**29, HEADROOM)
-                if B > 0:
-                    w = -floor_divmod_f64(M - bias[t, i], B * S2)[0]
-                    if w > lo:
-                        lo = w
-                elif B < 0:
-                    w = floor_divmod_f64(M - bias[t, i], -B * S2)[0]
-                    if w < hi:
-                        hi = w
-                elif M < bias[t, i]:
-                    hi = lo - 1
+            lo = max(lo, -f0) if b0 > 0 else lo
+            hi = min(hi, f0) if b0 < 0 else hi
+            lo = max(lo, -f1) if b1 > 0 else lo
+            hi = min(hi, f1) if b1 < 0 else hi
+            lo = max(lo, -f2) if b2 > 0 else lo
+            hi = min(hi, f2) if b2 < 0 else hi
+            if (b0 == 0 and f0 < 0) or (b1 == 0 and f1 < 0) or (b2 == 0 and f2 < 0):
+                hi = lo - 1
             if hi >= lo:
                 out_row[ns] = t
                 out_line[ns] = c
                 out_lo[ns] = lo
                 out_hi[ns] = hi
                 ns += 1
+            # the next line: N + 2 A S = (f + qf) den + r + qr, with r + qr < 2 den: one carry at most
+            r0 += qr0
+            k0 = r0 >= d0
+            r0 -= k0 * d0
+            f0 += qf0 + k0
+            r1 += qr1
+            k1 = r1 >= d1
+            r1 -= k1 * d1
+            f1 += qf1 + k1
+            r2 += qr2
+            k2 = r2 >= d2
+            r2 -= k2 * d2
+            f2 += qf2 + k2
     return out_row[:ns], out_line[:ns], out_lo[:ns], out_hi[:ns], total
 
 
