@@ -98,7 +98,7 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
     when av > 0, w <= floor((M - bias) / (-2 av S)) when av < 0, and all-or-nothing (M >= bias) when
     av == 0. M grows by 2 au S a line, so each edge's floor quotient and remainder are stepped from
     line to line as the Area Engine steps its edges (edge_start): one carry a line in place of a
-    division (Figure 11's draw calls, about 30 lines a triangle: 425 -> 330 ns a triangle; the bench's,
+    division (Figure 11's draw calls, about 30 lines a triangle: 425 -> 290 ns a triangle; the bench's,
     3.5 lines: 80 -> 66).
     """
     n = u.shape[0]
