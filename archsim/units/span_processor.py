@@ -340,8 +340,15 @@ def check_spans(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_pro
 
 
 def spans_per_processor(spans: Spans, n_sp: int) -> np.ndarray:
-    """(n_sp,) int64: the spans each span processor iterates (a span counts at its start column)."""
-    return np.bincount(spans.x % n_sp, minlength=n_sp).astype(np.int64)
+    """(n_sp,) int64: the spans each span processor iterates (a span counts at its start column, x mod
+    n_sp). Counted by column, then the columns folded by processor: an int64 modulo of every span
+    took three times as long (the bench's 35,000 spans a draw call: 130 -> 45 us)."""
+    x = spans.x
+    lo = min(int(x.min()), 0) if x.shape[0] else 0  # (a window's columns are never negative; a box's may be)
+    per_column = np.bincount(x - lo) if lo else np.bincount(x)  # columns lo, lo + 1, ...
+    lead = np.zeros(lo % n_sp, np.int64)  # so that column lo lands on its processor, lo mod n_sp
+    pad = np.zeros(-(lead.shape[0] + per_column.shape[0]) % n_sp, np.int64)
+    return np.concatenate([lead, per_column, pad]).reshape(-1, n_sp).sum(axis=0).astype(np.int64)
 
 
 def iterate(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int) -> Fragments:

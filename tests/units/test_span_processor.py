@@ -19,7 +19,7 @@ from hypothesis import assume, given, settings, strategies as st
 from archsim.core.fixedpoint import Rounding, round_fraction
 from archsim.units.area_engine import Spans, spans
 from archsim.units.poly_engine import setup
-from archsim.units.span_processor import iterate, unorm_f32
+from archsim.units.span_processor import iterate, spans_per_processor, unorm_f32
 from tests.units.raster_definitions import (DIRECTIONS, NEAREST, P, ZMAX, bounding_box, centre, check_values,
                                             directions, iterated, plane_value, raster, rasterize, roundings,
                                             small_triangles, ties, zero_values)
@@ -223,3 +223,14 @@ def test_llvmpipe_conversion_is_the_float32_product_rounded_half_even_and_satura
     exact = round_fraction(Fraction(float(product)), Rounding.NEAREST_EVEN) if np.isfinite(product) else (
         scale + 1 if product > 0 else -1)
     assert got == min(max(exact, 0), scale) and saturated == int(not 0 <= exact <= scale), (v, scale, got, exact)
+
+
+@given(st.lists(st.integers(-3000, 3000), max_size=60), st.integers(1, 12))
+def test_each_span_counts_at_its_start_columns_processor(columns, n_sp):
+    """spans_per_processor (by column, then folded) counts a span at its start column mod n_sp, for any
+    columns (a clip box's may be negative) and processor count."""
+    sp = Spans(tri=np.zeros(len(columns), np.int64), row=np.zeros(len(columns), np.int64),
+               x=np.array(columns, np.int64), y=np.zeros(len(columns), np.int64),
+               length=np.ones(len(columns), np.int64), start_q=None, span_direction="vertical")
+    got = spans_per_processor(sp, n_sp)
+    assert got.dtype == np.int64 and got.tolist() == [sum(x % n_sp == i for x in columns) for i in range(n_sp)]
