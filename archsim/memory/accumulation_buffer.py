@@ -16,9 +16,9 @@ Two datapaths, chosen by accum.arithmetic:
 - "mesa-float32": Mesa's software path on an RGBA_SNORM16 buffer (src/mesa/main/accum.c), the same
   float32 operations in the same order, so that archsim and Mesa can be compared bit for bit.
 
-The per-pixel work is integer numpy on the box; everything per operation (the weight's quantisation,
-a 256-entry table of c -> operand, the return ratio) is computed once per operation, exactly, with
-Python integers and fractions.
+The per-pixel work is integer kernels on the box; everything per operation (the weight's quantisation,
+a 256-entry table of c -> operand, or with input_scale "shift" the product and biased shift that give
+it, the return ratio) is computed once per operation, exactly, with Python integers and fractions.
 """
 
 from __future__ import annotations
@@ -30,10 +30,10 @@ import numpy as np
 
 from archsim.core.config import AccumConfig
 from archsim.core.fixedpoint import (ROUNDING_CODE, FixedFormat, Overflow, Rounding, fit_code, round_div,
-                                     round_div_fast, round_fraction)
+                                     round_div_fast, round_fraction, shift_bias)
 from archsim.memory.framebuffer import Box
 from archsim.core import jit
-from archsim.core.jit import kernel
+from archsim.core.jit import helper, kernel
 from archsim.core.stats import MemoryTraffic, WorkRecord, counter
 
 COLOUR_LEVELS = np.arange(256, dtype=np.int64)
@@ -81,6 +81,7 @@ class FixedArithmetic:
         self.fmt = FixedFormat(cfg.bits, frac, cfg.signed, self.rounding, Overflow(cfg.overflow))
         self.one = (255 << cfg.colour_frac_bits) if cfg.input_scale == "shift" else self.fmt.hi
         self._tables: dict[float, tuple[np.ndarray, bool]] = {}
+        self._shifted: dict[float, ShiftedOperands] = {}
 
     def weight(self, w: float) -> tuple[int, bool]:
         """The weight in weight_frac_bits fixed point (rounded), after clamping to the configured range."""
@@ -96,6 +97,22 @@ class FixedArithmetic:
 
     def _operand_table(self, w: float) -> tuple[np.ndarray, bool]:
         return self.operands(np.arange(256), w)
+
+    def shifted_operands(self, w: float) -> ShiftedOperands | None:
+        """operand_table(w) as a product and a shift, where input_scale is "shift" (None elsewhere): full
+        white is then one = 255 2**colour_frac_bits, so the table's c W one / (255 2**F) is c K / 2**F
+        with K = W 2**colour_frac_bits, and its rounding by R one biased shift (fixedpoint.shift_bias),
+        which add_shifted computes per component with no table (kept per weight, as the tables)."""
+        if self.cfg.input_scale != "shift":
+            return None
+        if w not in self._shifted:
+            wi, clamped = self.weight(w)
+            K, F = wi << self.cfg.colour_frac_bits, self.cfg.weight_frac_bits
+            add, neg, odd = shift_bias(F, ROUNDING_CODE[self.rounding])
+            # (neg acts on a negative product only, c K < 0: with K >= 0 it never does)
+            self._shifted[w] = ShiftedOperands(K >> F, K & ((1 << F) - 1), F, add, neg if K < 0 else 0, odd,
+                                               (255 * abs(K) >> F) + 1, clamped)
+        return self._shifted[w]
 
     def operands(self, colours: np.ndarray, w: float) -> tuple[np.ndarray, bool]:
         """Raw operands of the given colour bytes at weight w (operand_table, for a few colours)."""
@@ -165,6 +182,9 @@ class MesaFloat32Arithmetic:
         # lets the store count the overflow.
         return _cvtt_int32(self.unorm8_to_float * scale), False
 
+    def shifted_operands(self, w: float) -> None:
+        return None  # (float32 products: the table alone)
+
     def constant(self, v: float) -> int:
         return int(_cvtt_int32(np.float32(v) * np.float32(32767.0)))  # (GLshort) (value * 32767.0f), wrapped on store
 
@@ -189,6 +209,80 @@ class MesaFloat32Arithmetic:
         out = np.rint(inner.astype(np.float32)).astype(np.int64)
         out = np.where(f >= np.float32(1.0), 255, np.where(f > np.float32(0.0), out, 0))
         return out.astype(np.uint8), False
+
+
+@dataclass(frozen=True)
+class ShiftedOperands:
+    """A weight's operands R(c K / 2**shift) for the colour bytes c, K = kh 2**shift + kl with 0 <= kl <
+    2**shift, R the biased shift (add, neg, odd) of fixedpoint.shift_bias (neg 0 when K >= 0); reach
+    bounds |operand| for every byte; clamped: the weight was clamped (FixedArithmetic.shifted_operands)."""
+
+    kh: int
+    kl: int
+    shift: int
+    add: int
+    neg: int
+    odd: int
+    reach: int
+    clamped: bool
+
+
+@helper
+def shifted_operand(c, kh, kl, shift, add, neg, odd):
+    """R(c K / 2**shift) for a colour byte c (ShiftedOperands' terms): with c K = c kh 2**shift + c kl,
+    fixedpoint.round_shift_biased's (c K + bias) >> shift is c kh + ((c kl + bias) >> shift), the
+    floor quotient (whose parity odd reads) c kh + (c kl >> shift), and c K < 0 exactly when c > 0 and
+    neg is on (K < 0). Headroom: c kl + bias < 2**8 2**20 + 2**20 and |c kh| < 2**8 |K|, int64."""
+    low = c * kl
+    return c * kh + ((low + add + neg * (c > 0) + odd * ((c * kh + (low >> shift)) & 1)) >> shift)
+
+
+# shifted_operand at each of add_shifted's loops (jit.helper_copies)
+_operand_plain, _operand_neg, _operand_odd = jit.helper_copies(shifted_operand, "operand_plain", "operand_neg",
+                                                              "operand_odd")
+
+
+@kernel
+def add_shifted(memory, y0, x0, colour, r0, r1, kh, kl, shift, add, neg, odd, accumulate, lo, hi, bits, saturate):
+    """add_operands for rows r0..r1 of a box of `colour` ((h, w, 4) C-ordered, the box at (x0, y0) of
+    the int32 memory) by ShiftedOperands' arithmetic in place of the table: memory = fit((memory if
+    accumulate else 0) + shifted_operand(c)) per component; returns the overflow count. A row's
+    components are one run in memory, each rounding term present has a loop of its own (the others
+    constant zeros) and the sums are fitted in a second loop over the rows that overflow, so that the
+    compiler vectorises the first loop, where the table's look-ups and the fit's branch kept
+    add_operands scalar (a 512x512 ACCUMULATE, about 1.0 -> 0.5 ms). The terms come as int32 (what lets it
+    pack eight components a vector); the arithmetic is int64.
+
+    Headroom: the caller checks max(-lo, hi) + reach < 2**31, so every sum fits the int32 memory
+    before its fit (and every term fits int32)."""
+    w = colour.shape[1]
+    over = 0
+    for r in range(r0, r1):
+        m = memory[y0 + r, x0:x0 + w].reshape(-1)
+        c = colour[r].reshape(-1)
+        n = m.shape[0]
+        row = 0
+        if odd != 0:
+            for i in range(n):
+                v = _operand_odd(np.int64(c[i]), kh, kl, shift, add, 0, odd) + accumulate * np.int64(m[i])
+                row += (v < lo) | (v > hi)
+                m[i] = v
+        elif neg != 0:
+            for i in range(n):
+                v = _operand_neg(np.int64(c[i]), kh, kl, shift, add, neg, 0) + accumulate * np.int64(m[i])
+                row += (v < lo) | (v > hi)
+                m[i] = v
+        else:
+            for i in range(n):
+                v = _operand_plain(np.int64(c[i]), kh, kl, shift, add, 0, 0) + accumulate * np.int64(m[i])
+                row += (v < lo) | (v > hi)
+                m[i] = v
+        if row:
+            for i in range(n):
+                if m[i] < lo or m[i] > hi:
+                    m[i] = fit_code(np.int64(m[i]), lo, hi, bits, saturate)
+            over += row
+    return over
 
 
 @kernel
@@ -301,11 +395,20 @@ class AccumulationBuffer:
         self._count("clear", box)
 
     def _add_operands(self, box: Box, colour: np.ndarray, weight: float, add: bool) -> bool:
-        table, clamped = self.arith.operand_table(weight)
         fmt = self.fmt
         mem, saturate = self.memory[box.slices], fmt.overflow is Overflow.SATURATE
-        self.work.overflow_components += _by_rows(mem, lambda a, b: add_operands(
-            mem[a:b], colour[a:b], table, add, fmt.lo, fmt.hi, fmt.bits, saturate))
+        shifted = self.arith.shifted_operands(weight) if self.memory.dtype == np.int32 else None
+        if shifted is not None and max(-fmt.lo, fmt.hi) + shifted.reach < 1 << 31:  # (add_shifted's headroom)
+            clamped = shifted.clamped
+            colour = np.ascontiguousarray(colour)  # (a box narrower than the window: its rows, copied)
+            terms = [np.int32(v) for v in (shifted.kh, shifted.kl, shifted.shift, shifted.add, shifted.neg,
+                                           shifted.odd, add, fmt.lo, fmt.hi, fmt.bits)]
+            self.work.overflow_components += _by_rows(mem, lambda a, b: add_shifted(
+                self.memory, box.y0, box.x0, colour, a, b, *terms, saturate))
+        else:
+            table, clamped = self.arith.operand_table(weight)
+            self.work.overflow_components += _by_rows(mem, lambda a, b: add_operands(
+                mem[a:b], colour[a:b], table, add, fmt.lo, fmt.hi, fmt.bits, saturate))
         if add:
             self.traffic.read("accum", box.pixels * self.bytes_per_pixel)
         self.traffic.write("accum", box.pixels * self.bytes_per_pixel)

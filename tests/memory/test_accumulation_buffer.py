@@ -8,10 +8,10 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 
-from archsim.memory.accumulation_buffer import AccumulationBuffer
+from archsim.memory.accumulation_buffer import AccumulationBuffer, shifted_operand
 from archsim.core.config import ACCUM_PRESETS, config_from_dict
 from archsim.core.fixedpoint import Rounding, round_fraction
 from archsim.memory.framebuffer import Box
@@ -488,3 +488,66 @@ def test_mesa_arithmetic_has_no_convolution():
     acc = unit("gl-mesa")
     with pytest.raises(ValueError, match="mesa-float32 arithmetic has no convolution"):
         acc.accumulate_convolved(BOX, padded_of(np.zeros((H, W, 4), np.uint8)), [0.0] * 9)
+
+
+@settings(max_examples=200)
+@given(fixed_formats, st.data())
+def test_accumulate_load_and_clear_accumulate_follow_the_definition_on_any_box(fmt, data):
+    """ACCUMULATE, LOAD and CLEAR_ACCUMULATE of a box of a 6x9 window hold the definition, for any fixed
+    format and weight (overflowing ones too): each component becomes fit((acc if the op adds else 0) +
+    fixed_operand(c, w)), fit the format's wrap or saturation, and every sum outside the range is
+    counted. Formats with input_scale "shift" and an int32 memory take add_shifted, the others the
+    operand table (add_operands); both are held to the same definition."""
+    h, w = 6, 9
+    acc = unit("vgx", h=h, w=w, **fmt)
+    lo, hi = acc.fmt.lo, acc.fmt.hi
+    x0, x1 = sorted(data.draw(st.lists(st.integers(0, w), min_size=2, max_size=2, unique=True)))
+    y0, y1 = sorted(data.draw(st.lists(st.integers(0, h), min_size=2, max_size=2, unique=True)))
+    box = Box(x0, y0, x1, y1)
+    # (values at the range's ends and large weights, so that sums overflow both ways)
+    start = data.draw(arrays(np.int64, (h, w, 4), elements=st.one_of(st.integers(lo, hi), st.sampled_from([lo, hi]))))
+    colour = data.draw(arrays(np.uint8, (h, w, 4)))
+    weight = data.draw(st.one_of(weights, st.floats(-256, 256, allow_nan=False, width=32),
+                                 st.sampled_from([-256.0, -3.0, 3.0, 256.0])))
+    op = data.draw(st.sampled_from(["accumulate", "load", "clear_accumulate"]))
+    acc.memory[...] = start
+    getattr(acc, op)(box, colour[box.slices], weight)
+    table = [fixed_operand(acc.cfg, c, weight) for c in range(256)]
+    want, over = start.copy(), 0
+    for y in range(y0, y1):
+        for x in range(x0, x1):
+            for k in range(4):
+                raw = (int(start[y, x, k]) if op == "accumulate" else 0) + table[colour[y, x, k]]
+                if raw < lo or raw > hi:
+                    over += 1
+                    raw = min(max(raw, lo), hi) if fmt["overflow"] == "saturate" else (raw - lo) % (1 << fmt["bits"]) + lo
+                want[y, x, k] = raw
+    assert acc.memory.tolist() == want.tolist()
+    assert acc.work.overflow_components == over
+
+
+@pytest.mark.parametrize("rounding", [r.value for r in Rounding])
+def test_the_shifted_operands_are_the_tables_for_every_byte(rounding):
+    """FixedArithmetic.shifted_operands, as add_shifted computes it (shifted_operand), gives the operand
+    table's value for every colour byte, for every rounding and for weights whose product has whole
+    parts and ties (1.5 with one fraction bit: c 3 / 2), both signs, and fraction and colour bits; its
+    reach bounds them all."""
+    for F, cfb in ((0, 0), (1, 0), (4, 2), (16, 0), (20, 3)):
+        acc = unit("vgx", rounding=rounding, weight_frac_bits=F, colour_frac_bits=cfb, bits=24)
+        for w in (1 / 64, 1 / 3, 0.5, 1.0, 1.5, 3.0, 7.25, -0.37, -1.5, -3.0, 256.0, -256.0):
+            so = acc.arith.shifted_operands(w)
+            got = [shifted_operand(c, so.kh, so.kl, so.shift, so.add, so.neg, so.odd) for c in range(256)]
+            assert got == acc.arith.operand_table(w)[0].tolist(), (F, cfb, w)
+            assert max(abs(v) for v in got) <= so.reach
+
+
+def test_the_shifted_operands_serve_the_presets_that_count_colour_lsbs():
+    """The VGX and paper presets (input_scale "shift", 16 bits) take add_shifted for every weight in
+    the clamp range (its headroom holds), so the tests above hold the kernel the runs use; Mesa's
+    float32 products have no shifted form."""
+    for preset in ("vgx", "paper"):
+        acc = unit(preset)
+        for w in (1 / 64, 1.0, -0.37, 256.0, -256.0):
+            so = acc.arith.shifted_operands(w)
+            assert so is not None and max(-acc.fmt.lo, acc.fmt.hi) + so.reach < 1 << 31
+    assert unit("gl-mesa").arith.shifted_operands(1.0) is None
