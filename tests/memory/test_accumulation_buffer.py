@@ -224,6 +224,27 @@ def test_return_is_the_exactly_rounded_clamped_product(fmt, data):
     assert out.ravel().tolist() == want
 
 
+@pytest.mark.parametrize("rounding", [r.value for r in Rounding])
+@pytest.mark.parametrize("input_scale", ["shift", "unorm"])
+def test_return_rounds_every_tie_and_clamps_at_both_ends(rounding, input_scale):
+    """RETURN of every raw value from below zero up to a thousand, and of the thousand below the clamp
+    (where the bytes reach 255), at scales whose ratio has a power-of-two denominator (input_scale
+    "shift": return_shifted) or not ("unorm": return_operands), against the definition: 1/2, 3/8 and
+    1/64 make ties of every other or every eighth value, where nearest-even, nearest-away and
+    nearest-up part."""
+    for scale in (0.5, 0.375, 1 / 64, 1.0, 2.5):
+        acc = unit("vgx", h=1, w=1, rounding=rounding, input_scale=input_scale, bits=12)
+        top = int(256 * acc.arith.one / (255 * scale)) + 8
+        raw = np.unique(np.concatenate([np.arange(-8, 1000), np.arange(max(top - 1000, 0), top)]))
+        raw = raw[raw <= acc.fmt.hi]
+        raw = raw[: raw.size // 4 * 4]
+        out = acc.arith.return_bytes(raw.reshape(-1, 1, 4), scale)[0]
+        assert out.ravel().tolist() == [fixed_return(acc.cfg, int(r), scale) for r in raw], scale
+        si = round_fraction(Fraction(scale) * 2**acc.cfg.scale_frac_bits, Rounding(rounding))
+        q = Fraction(255 * si, acc.arith.one << acc.cfg.scale_frac_bits).denominator
+        assert (q & (q - 1) == 0) == (input_scale == "shift")  # which kernel the scale takes
+
+
 @given(arrays(np.int64, (H, W, 4), elements=st.integers(-32768, 32767)), st.floats(0, 8, allow_nan=False, width=32))
 def test_mesa_return_is_within_half_an_lsb_of_the_exact_product(raw, s):
     acc = unit("gl-mesa")
