@@ -256,8 +256,8 @@ def add_shifted(memory, y0, x0, colour, r0, r1, kh, kl, shift, add, neg, odd, ac
     components are one run in memory, each rounding term present has a loop of its own (the others
     constant zeros) and the sums are fitted in a second loop over the rows that overflow, so that the
     compiler vectorises the first loop, where the table's look-ups and the fit's branch kept
-    add_operands scalar (a 512x512 ACCUMULATE, about 1.0 -> 0.5 ms). The terms come as int32 (what lets it
-    pack eight components a vector); the arithmetic is int64.
+    add_operands scalar (a 512x512 ACCUMULATE, about 1.0 -> 0.5 ms). The terms come as int32 (as int64
+    the loop took 0.77 ms); numba's arithmetic on them is int64, so no intermediate value wraps.
 
     Headroom: the caller checks max(-lo, hi) + reach < 2**31, so every sum fits the int32 memory
     before its fit (and every term fits int32)."""
@@ -357,8 +357,8 @@ def return_operands(raw, out, p, q, cap, code):
 def return_shifted(raw, out, p, cap, shift, add, neg, odd):
     """return_operands where the ratio's denominator is 2**shift: R(clip(raw) p / 2**shift) as one
     biased shift (fixedpoint.round_shift_biased with shift_bias's add, neg, odd), no division, which
-    the compiler vectorises (a 512x512 RETURN, the box read included, 6.8 -> 1.3 ms). The same clip and its bound:
-    |raw p| <= 2**(shift + 8) + |p| < 2**61, and the bias is below 2**shift."""
+    the compiler vectorises (a 512x512 RETURN, the box's read included, 6.8 -> 1.3 ms). The same clip
+    and its bound: |raw p| <= 2**(shift + 8) + |p| < 2**61, and the bias is below 2**shift."""
     for i in range(raw.shape[0]):
         a = raw[i]
         if p > 0:

@@ -71,7 +71,9 @@ def edge_start(t, i, c0, u, v, au, av, bias, S):
     f and remainder r of N = M - bias by den = 2 |B| S (edge_walk's M at line c0), and the same of the
     step N takes a line, 2 A S, so that line by line f and r follow with no division. An edge with
     B == 0 bounds no run: its f is N itself (den 1, no remainder), whose sign admits or rejects the line.
-    (floor_divmod_f64's bounds: |N| < 2**38 and |2 A S| < 2**26, 0 < den < 2**26, HEADROOM)"""
+    (floor_divmod_f64's bounds: |N| < 2**44, |2 A S| < 2**29 and 0 < den < 2**29 at every line within
+    the triangle's extent, poly_engine HEADROOM, with fixed-point planes or without; the stepped f and r
+    are those of that line's N, so they keep its bounds.)"""
     A, B = au[t, i], av[t, i]
     N = B * S + A * ((2 * c0 + 1) * S - 2 * u[t, i]) - 2 * B * v[t, i] - bias[t, i]
     if B == 0:

@@ -342,7 +342,7 @@ def check_spans(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_pro
 def spans_per_processor(spans: Spans, n_sp: int) -> np.ndarray:
     """(n_sp,) int64: the spans each span processor iterates (a span counts at its start column, x mod
     n_sp). Counted by column, then the columns folded by processor: an int64 modulo of every span
-    took three times as long (the bench's 35,000 spans a draw call: 130 -> 45 us)."""
+    took three times as long (the bench's 35,000 spans a draw call: 130 -> 55 us)."""
     x = spans.x
     lo = min(int(x.min()), 0) if x.shape[0] else 0  # (a window's columns are never negative; a box's may be)
     per_column = np.bincount(x - lo) if lo else np.bincount(x)  # columns lo, lo + 1, ...

@@ -541,7 +541,8 @@ def test_accumulate_load_and_clear_accumulate_follow_the_definition_on_any_box(f
                 raw = (int(start[y, x, k]) if op == "accumulate" else 0) + table[colour[y, x, k]]
                 if raw < lo or raw > hi:
                     over += 1
-                    raw = min(max(raw, lo), hi) if fmt["overflow"] == "saturate" else (raw - lo) % (1 << fmt["bits"]) + lo
+                    wrapped = (raw - lo) % (1 << fmt["bits"]) + lo
+                    raw = min(max(raw, lo), hi) if fmt["overflow"] == "saturate" else wrapped
                 want[y, x, k] = raw
     assert acc.memory.tolist() == want.tolist()
     assert acc.work.overflow_components == over
