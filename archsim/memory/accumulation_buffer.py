@@ -335,6 +335,13 @@ def convolve_operands(memory, padded, tables, lo, hi, bits, saturate):
     return over
 
 
+@helper
+def return_clip(a, p, cap):
+    """A raw component clipped to [0, cap] for a positive scale ratio p, to [-cap, 0] for a negative one:
+    RETURN's byte is the same (FixedArithmetic.return_bytes' cap), and |a p| is bounded."""
+    return min(max(a, 0), cap) if p > 0 else min(max(a, -cap), 0)
+
+
 @kernel
 def return_operands(raw, out, p, q, cap, code):
     """out = clamp(R(clip(raw) * p / q), 0, 255) per component, R the rounding `code`: RETURN's bytes
@@ -344,12 +351,7 @@ def return_operands(raw, out, p, q, cap, code):
     below 2**9, so its float estimate decides every division (no int64 division). raw and out are
     flat (every component of the box); components are independent (jit.run_split)."""
     for i in range(raw.shape[0]):
-        a = raw[i]
-        if p > 0:
-            a = min(max(a, 0), cap)
-        else:
-            a = min(max(a, -cap), 0)
-        v = round_div_fast(a * p, q, code)
+        v = round_div_fast(return_clip(raw[i], p, cap) * p, q, code)
         out[i] = min(max(v, 0), 255)
 
 
@@ -360,12 +362,7 @@ def return_shifted(raw, out, p, cap, shift, add, neg, odd):
     the compiler vectorises (a 512x512 RETURN, the box's read included, 6.8 -> 1.3 ms). The same clip
     and its bound: |raw p| <= 2**(shift + 8) + |p| < 2**61, and the bias is below 2**shift."""
     for i in range(raw.shape[0]):
-        a = raw[i]
-        if p > 0:
-            a = min(max(a, 0), cap)
-        else:
-            a = min(max(a, -cap), 0)
-        v = round_shift_biased(a * p, shift, add, neg, odd)
+        v = round_shift_biased(return_clip(raw[i], p, cap) * p, shift, add, neg, odd)
         out[i] = min(max(v, 0), 255)
 
 
