@@ -359,8 +359,9 @@ def return_operands(raw, out, p, q, cap, code):
 def return_shifted(raw, out, p, cap, shift, add, neg, odd):
     """return_operands where the ratio's denominator is 2**shift: R(clip(raw) p / 2**shift) as one
     biased shift (fixedpoint.round_shift_biased with shift_bias's add, neg, odd), no division, which
-    the compiler vectorises (a 512x512 RETURN, the box's read included, 6.8 -> 1.3 ms). The same clip
-    and its bound: |raw p| <= 2**(shift + 8) + |p| < 2**61, and the bias is below 2**shift."""
+    the compiler vectorises (a 512x512 RETURN's components on one thread, the two kernels in turns:
+    10.3 -> 1.35 ms). The same clip and its bound: |raw p| <= 2**(shift + 8) + |p| < 2**61, and the
+    bias is below 2**shift."""
     for i in range(raw.shape[0]):
         v = round_shift_biased(return_clip(raw[i], p, cap) * p, shift, add, neg, odd)
         out[i] = min(max(v, 0), 255)
