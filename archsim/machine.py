@@ -127,7 +127,13 @@ class _Stage:
         self.cancelled = cancel
         if self.thread.is_alive():
             self.queue.put(None)
-            self.thread.join()
+            # (joined in steps, the queue's consumer woken at each: after a Ctrl-C that ended the loop's
+            # wait inside the queue, the back end was seen waiting for an item with the end marker
+            # already queued, and the run never ended, 1 run in 10-100 with the cores busy)
+            while self.thread.is_alive():
+                self.thread.join(0.1)
+                with self.queue.not_empty:
+                    self.queue.not_empty.notify()
         later = self.then.stop(cancel) if self.then is not None else None
         return later if later is not None else self.error
 
