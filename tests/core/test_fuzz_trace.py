@@ -6,7 +6,9 @@ error...) is a failure. This runs a CI-sized number of examples; tests/core/benc
 
 from __future__ import annotations
 
+import atexit
 import re
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -22,7 +24,11 @@ CI_EXAMPLES = 300
 def _base_traces() -> dict[str, tuple[list[str], bytes | None]]:
     """Valid traces (their lines, their .npz bytes or None): one with every kind of argument inline,
     one with its arrays in an .npz."""
-    folder = Path(tempfile.mkdtemp(prefix="archsim-fuzz-base-"))
+    with tempfile.TemporaryDirectory(prefix="archsim-fuzz-base-") as name:
+        return _written(Path(name))
+
+
+def _written(folder: Path) -> dict[str, tuple[list[str], bytes | None]]:
     v = np.array([[0, 0, 0], [4, 0, 0], [0, 4, 0], [4, 4, 0.5]], np.float64)
     col = np.full((4, 4), 0.5)
     idx = np.array([0, 1, 2, 2, 1, 3])
@@ -133,6 +139,7 @@ def mutated_trace(draw):
 
 
 _FOLDER = Path(tempfile.mkdtemp(prefix="archsim-fuzz-"))
+atexit.register(shutil.rmtree, _FOLDER, ignore_errors=True)  # (module-level: hypothesis's examples share it)
 
 
 def outcome(example):
