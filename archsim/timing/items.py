@@ -149,6 +149,11 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
     host, ge, vr, pe, ae, sp0, ie0 = ids[0], ids[1], ids[2], ids[3], ids[4], ids[5], ids[6]
     m, ns, nh, nv = triangle_vertex.shape[0], span_triangle.shape[0], heads.shape[0], ge_service.shape[0]
     keep = unit.shape[0] > 0
+    # each image engine's span processor, looked up per span where a division by n_ie was (the bench's
+    # draw calls, replayed: 3-6% less time)
+    sp_of = np.empty(last_leave.shape[0] - ie0, np.int64)
+    for e in range(sp_of.shape[0]):
+        sp_of[e] = sp0 + e // n_ie
     o = n_early = drain = c = 0
     t = s = f = h = 0
     # Each item: (_, its leave, its token's ring slot, _, _, n_early) = visit(unit, floor 0, its parent's
@@ -206,7 +211,7 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
             while s < ns and span_triangle[s] == t:
                 # a span's fragments all go to its first pixel's span processor (its column's, for
                 # vertical spans): an item's children are in one unit
-                sp = sp0 + engine[f] // n_ie if span_length[s] > 0 else -1
+                sp = sp_of[engine[f]] if span_length[s] > 0 else -1
                 _, l_ae, k_ae, _, _, n_early = _visit_ae(
                     ae, 0, l_pe, k_pe, l_host, ae_service, 0, sp, True, split, c, n_early, period, latency, flags,
                     fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
