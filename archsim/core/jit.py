@@ -505,9 +505,11 @@ class Kernel:
     array, by its element count, or an integer) and the work from which a call runs the parallel
     build (min_work); a caller that judges the work otherwise chooses the build itself (run)."""
 
-    def __init__(self, fn, parallel: bool = False, work: str | None = None, min_work: int = PARALLEL_MIN):
+    def __init__(self, fn, parallel: bool = False, work: str | None = None, min_work: int = PARALLEL_MIN,
+                 holds_gil: bool = False):
         self.py = fn
         self.parallel = parallel
+        self.holds_gil = holds_gil
         params = fn.__code__.co_varnames[:fn.__code__.co_argcount]
         self.work = params[0] if work is None else work  # the default: the first argument
         if parallel and self.work not in params:
@@ -530,7 +532,7 @@ class Kernel:
                                    fn.__defaults__, fn.__closure__)
         build.__qualname__ = fn.__qualname__ + suffix
         build.__module__ = fn.__module__
-        dispatcher = numba.njit(cache=True, nogil=True, parallel=parallel)(build)
+        dispatcher = numba.njit(cache=True, nogil=not self.holds_gil, parallel=parallel)(build)
         _use_light_cache(dispatcher)
         _builds[id(dispatcher)] = fn.__qualname__ + (" (parallel)" if parallel else "")
         _made.append((self, parallel, dispatcher))
@@ -572,14 +574,21 @@ class Kernel:
         return self.jit(*args)
 
 
-def kernel(fn=None, *, parallel: bool = False, work: str | None = None, min_work: int = PARALLEL_MIN):
+def kernel(fn=None, *, parallel: bool = False, work: str | None = None, min_work: int = PARALLEL_MIN,
+           holds_gil: bool = False):
     """@kernel, or @kernel(parallel=True, work="name") for a kernel whose outer loop is a prange over
     independent iterations (each writes only its own outputs; sums are prange reductions), run on
     every core when its argument `name` holds at least min_work elements (or is an integer at least
-    min_work). Unjitted, prange is range, so the plain-Python run is the same loop in order."""
+    min_work). Unjitted, prange is range, so the plain-Python run is the same loop in order.
+
+    A kernel releases the GIL while it runs, unless holds_gil: for a kernel of tens of microseconds
+    on the machine's back end, whose thread waits to take the GIL back after each release while the
+    loop's thread runs its draw chain (the loop's short releases are taken back before the waiting
+    thread wakes: reports/speed-note.md, the twelfth and fourteenth sessions), and for which the loop
+    loses less by waiting than the back end does."""
     if fn is None:
-        return lambda f: Kernel(f, parallel, work, min_work)
-    return Kernel(fn, parallel, work, min_work)
+        return lambda f: Kernel(f, parallel, work, min_work, holds_gil)
+    return Kernel(fn, parallel, work, min_work, holds_gil)
 
 
 def builds() -> list[tuple]:

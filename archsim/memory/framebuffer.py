@@ -22,6 +22,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from archsim.core import jit
 from archsim.core.config import FramebufferConfig
 from archsim.core.fixedpoint import Rounding, round_fraction
 from archsim.core.stats import MemoryTraffic, WorkRecord, counter
@@ -68,6 +69,17 @@ def _window_depth(depth: float, depth_max: int) -> int:
     return round_fraction(Fraction(depth) * depth_max, Rounding.NEAREST_EVEN)
 
 
+@jit.kernel(holds_gil=True)
+def fill_box(buffer, y0, y1, x0, x1, value):
+    """buffer[y0:y1, x0:x1] = value, for a clear's fill of a whole buffer's box (buffer 2-D and
+    C-contiguous: the window's buffer itself, so that every box makes the same build). Holding the
+    GIL: a clear is three fills of tens of microseconds on the back end's thread, and numpy's fill
+    releases the GIL, after which the back end waited about 90 us a fill to take it back while the
+    loop ran its draw chain (Figure 11, the trees in turns: 10 of 11 rounds faster, medians 0.87-0.90;
+    reports/speed-note.md)."""
+    buffer[y0:y1, x0:x1] = value
+
+
 class Framebuffer:
     def __init__(self, cfg: FramebufferConfig, width: int, height: int, traffic: MemoryTraffic):
         self.cfg = cfg
@@ -108,7 +120,8 @@ class Framebuffer:
             return
         for name in self.targets(draw_buffer):
             if all(mask) and box.pixels:  # every plane: one 32-bit store per pixel (a fill, not a broadcast copy)
-                self.colour[name][box.slices].view(np.uint32)[...] = rgba.view(np.uint32)[0]
+                words = self.colour[name].view(np.uint32).reshape(self.height, self.width)
+                fill_box(words, box.y0, box.y1, box.x0, box.x1, rgba.view(np.uint32)[0])
                 self.traffic.write("colour", box.pixels * COLOUR_BYTES)
             else:
                 self._write(name, box, np.broadcast_to(rgba, (box.y1 - box.y0, box.x1 - box.x0, 4)), mask)
@@ -122,7 +135,7 @@ class Framebuffer:
         if self.samples is not None:
             self.samples.clear_depth(box, value)
             return
-        self.depth[box.slices] = value
+        fill_box(self.depth, box.y0, box.y1, box.x0, box.x1, np.uint32(value))
         self.traffic.write("depth", box.pixels * self.depth_bytes)
 
     def clear_stencil(self, box: Box, value: int, writemask: int) -> None:
@@ -132,11 +145,11 @@ class Framebuffer:
             return
         limit = (1 << self.cfg.stencil_bits) - 1
         keep = ~writemask & limit
-        region = self.stencil[box.slices]
         if keep:
+            region = self.stencil[box.slices]
             region[...] = (region & keep) | (value & writemask & limit)
         else:  # every plane written: a fill (no read of the old values, no temporaries)
-            region.fill(value & limit)
+            fill_box(self.stencil, box.y0, box.y1, box.x0, box.x1, np.uint8(value & limit))
         self.work.stencil_clear_pixels += box.pixels
         self.traffic.write("stencil", box.pixels)
 

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
+from archsim.core import jit
 from archsim.core.config import config_from_dict
 from archsim.core.stats import MemoryTraffic
-from archsim.memory.framebuffer import Box, Framebuffer
+from archsim.memory.framebuffer import Box, Framebuffer, fill_box
 
 W, H = 7, 5
 masks = st.tuples(*[st.booleans()] * 4)
@@ -197,3 +198,27 @@ def test_depth_clear_values_are_the_exact_rounding_of_a_fraction():
         down = exact.numerator // exact.denominator
         want = down + (exact - down > Fraction(1, 2) or (exact - down == Fraction(1, 2) and down % 2 == 1))
         assert fb.depth[0, 0] == want, d
+
+
+@given(boxes(), st.sampled_from([np.uint8, np.uint32]), st.integers(0, 2**32 - 1), st.integers(0, 1000))
+def test_fill_box_compiled_and_as_plain_python_writes_the_value_inside_the_box_only(box, dtype, value, seed):
+    top = np.iinfo(dtype).max
+    before = np.random.default_rng(seed).integers(0, top, (H, W), endpoint=True).astype(dtype)
+    box = box.clip(Box(0, 0, W, H))  # (the clears' boxes are clipped to the window)
+    value = dtype(value % (int(top) + 1))
+    compiled, plain = before.copy(), before.copy()
+    fill_box(compiled, box.y0, box.y1, box.x0, box.x1, value)
+    with jit.disabled():
+        fill_box(plain, box.y0, box.y1, box.x0, box.x1, value)
+    for y in range(H):
+        for x in range(W):
+            assert compiled[y, x] == plain[y, x] == (value if inside(box, x, y) else before[y, x])
+
+
+def test_the_clears_fill_holds_the_gil_where_other_kernels_release_it():
+    """fill_box's reason to be a kernel (its docstring): the back end's thread keeps the GIL through a
+    fill, where every other kernel releases it."""
+    from archsim.memory.accumulation_buffer import add_shifted
+
+    assert fill_box.jit.targetoptions["nogil"] is False
+    assert add_shifted.jit.targetoptions["nogil"] is True
