@@ -75,8 +75,8 @@ def fill_box(buffer, y0, y1, x0, x1, value):
     C-contiguous: the window's buffer itself, so that every box makes the same build). Holding the
     GIL: a clear is three fills of tens of microseconds on the back end's thread, and numpy's fill
     releases the GIL, after which the back end waited about 90 us a fill to take it back while the
-    loop ran its draw chain (Figure 11, the trees in turns: 10 of 11 rounds faster, medians 0.87-0.90;
-    reports/speed-note.md)."""
+    loop ran its draw chain (Figure 11's clears waited 11-31 ms a run, now 0-2; the run, the two fills
+    in turns: 17 of 20 rounds faster, median 0.92; reports/speed-note.md)."""
     buffer[y0:y1, x0:x1] = value
 
 
