@@ -31,6 +31,7 @@ producer and the kernel share:
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from typing import Callable
 
@@ -42,7 +43,8 @@ from archsim.core.fixedpoint import ROUNDING_CODE, Rounding, round_div_fast, shi
 from archsim.core.jit import borrow, fixed_tuple, helper
 from archsim.units import image_engine, interleave, span_processor, texture
 from archsim.units.area_engine import SampleSpans, Spans, plane_numerator
-from archsim.units.image_engine import STATE_CODES, test_fragment, write_colour
+from archsim.units.image_engine import (STATE_CODES, STATE_DEPTH_FUNC, STATE_DEPTH_TEST, STATE_DEPTH_WRITE,
+                                        test_fragment, write_colour)
 from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, TEX_D_BITS, TEX_N_BITS, TRI_AREA2, Setup
 from archsim.units.span_processor import (FRAGMENT_PARAMS, SpanWork, check_spans, clamp_value, llvmpipe_values,
                                           span_offsets, span_start, span_value, spans_per_processor)
@@ -79,6 +81,23 @@ def in_group(x, y, vertical, groups, g):
     so each group's spans can be walked on their own, each by one group (its start values once).
     vertical is 0 or 1 (RASTER_VERTICAL)."""
     return (y + (x - y) * vertical) % groups == g
+
+
+@helper
+def iterator_scales(frac, G, code, floats):
+    """The one rounding of the five fixed-point parameters (fragment_kernel's comment): each
+    parameter's scale e = fmax - frac[p] (an array, read once a span: no more variables live through
+    the fragment loop), the shift G + fmax and its biases (fixedpoint.shift_bias: add, neg, odd).
+    With floats the parameters are llvmpipe's (frac unused): no scale, the shift G."""
+    fmax = 0
+    scale = np.zeros(FRAGMENT_PARAMS, np.int64)
+    if not floats:
+        for p in range(FRAGMENT_PARAMS):
+            fmax = max(fmax, frac[p])
+        for p in range(FRAGMENT_PARAMS):
+            scale[p] = fmax - frac[p]
+    add, neg, odd = shift_bias(G + fmax, code)
+    return scale, G + fmax, add, neg, odd
 
 
 @jit.kernel
@@ -125,22 +144,14 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
     # 2**56 + 2**16 + 2**58 and round_shift_biased's bias below 2**(G + 16) <= 2**32; a single-pixel
     # span's slope, which can reach 2**62, is never scaled (its step is never read).
     # (with floats P is 0 and frac unused)
-    # (the scales e in an array, read once a span: no more variables live through the fragment loop)
-    fmax = 0
-    scale = np.zeros(FRAGMENT_PARAMS, np.int64)
-    if not floats:
-        for p in range(FRAGMENT_PARAMS):
-            fmax = max(fmax, frac[p])
-        for p in range(FRAGMENT_PARAMS):
-            scale[p] = fmax - frac[p]
-    add, neg, odd = shift_bias(G + fmax, code)
-    r = (G + fmax, add, neg, odd)
+    scale, shift, add, neg, odd = iterator_scales(frac, G, code, floats)
+    r = (shift, add, neg, odd)
     # A rounding with no sign or parity term (floor, nearest-up: round_shift_biased's neg and odd 0) is
     # (n + add) >> shift: each iterator then starts at start + add (the same running sums, add more),
     # and a fragment's value is one shift, no more (captured draw calls: 8% less time a fragment on Figure 11, 7% on the bench).
     # Headroom: round_shift_biased adds the same bias to the same n.
     plain = neg == 0 and odd == 0
-    bias, shift = (add if plain else 0), G + fmax
+    bias = add if plain else 0
     for g in range(g_first, g_last):
         src, dst, fs, fd, values = scratch[g, 0], scratch[g, 1], scratch[g, 2], scratch[g, 3], scratch[g, 4]
         for s in range(ns):
@@ -151,13 +162,15 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
             n0 = n1 = n2 = n3 = n4 = d0 = d1 = d2 = d3 = d4 = 0
             lo0 = lo1 = lo2 = lo3 = lo4 = hi0 = hi1 = hi2 = hi3 = hi4 = 0
             if not floats:
+                # (written out, here and in plain_kernel: through a helper, three forms tried with two builds
+                # of each, this kernel took 25.0-26.9 -> 29.6-31.3 ns a fragment on Figure 11's captured calls.
+                # Unconditional scaling of the starts: skipping it when fmax is 0 left merges of both versions
+                # in the loop below, which ran as slowly as five roundings.)
                 n0, d0, lo0, hi0 = span_start(t, 0, x, y, S, triangles, planes, G, code)
                 n1, d1, lo1, hi1 = span_start(t, 1, x, y, S, triangles, planes, G, code)
                 n2, d2, lo2, hi2 = span_start(t, 2, x, y, S, triangles, planes, G, code)
                 n3, d3, lo3, hi3 = span_start(t, 3, x, y, S, triangles, planes, G, code)
                 n4, d4, lo4, hi4 = span_start(t, 4, x, y, S, triangles, planes, G, code)
-                # (unconditional: skipping it when fmax is 0 left merges of both versions in the loop below,
-                # which ran as slowly as five roundings)
                 n0, n1, n2, n3, n4 = n0 << scale[0], n1 << scale[1], n2 << scale[2], n3 << scale[3], n4 << scale[4]
                 if length[s] > 1:
                     d0, d1, d2, d3, d4 = d0 << scale[0], d1 << scale[1], d2 << scale[2], d3 << scale[3], d4 << scale[4]
@@ -197,11 +210,95 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
     return clamps
 
 
+@jit.kernel
+def plain_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, frac, codes, engine_x, engine_y, depth,
+                 words, groups, g_first, g_last, engine, result, table):
+    """fragment_kernel for a draw call in the plain state (plain_state): no stencil test, no blend,
+    every colour component written into one draw buffer, fixed-point parameters rounded by one shift.
+    Each fragment's depth test and write is test_fragment's with its stencil steps gone, and a passing
+    fragment's colour is one 32-bit store into words, the draw buffer's RGBA8 pixels as native uint32
+    (on a little-endian host, red in the low byte: the same bytes as write_colour's four). The same
+    values, outcomes and counts as fragment_kernel (tests/units/test_fragment_path.py holds both to
+    the readable models); fplanes is unused (the argument list is fragment_kernel's up to depth).
+
+    Why a kernel of its own: its loop is small enough to run faster than fragment_kernel's (captured
+    calls, the kernels in turns: the bench's draw calls 40.4-46.1 -> 34.8-39.5 ns a fragment, lit-mesh's
+    37.0 -> 31.9, Figure 11's lit objects 22.4-23.6 -> 18.7-19.4; the bench's functional run 10% faster);
+    the generic test_fragment in this loop, or a stencil-free branch in fragment_kernel's, gave no gain
+    (reports/speed-note.md). Its build is 4.5 s of a first run's compile, for configs with fixed-point
+    interpolation only."""
+    words, depth, triangles, planes = borrow(words), borrow(depth), borrow(triangles), borrow(planes)
+    S, G, code, vertical = raster[RASTER_S], raster[RASTER_G], raster[RASTER_ROUNDING], raster[RASTER_VERTICAL]
+    dx, dy = (0, -1) if vertical else (1, 0)
+    depth_test, func, depth_write = codes[STATE_DEPTH_TEST] != 0, codes[STATE_DEPTH_FUNC], codes[STATE_DEPTH_WRITE] != 0
+    ns = length.shape[0]
+    first, nf = span_offsets(length)
+    scale, shift, bias, _, _ = iterator_scales(frac, G, code, False)  # (plain_state: no sign or parity term)
+    clamps = 0
+    for g in range(g_first, g_last):
+        for s in range(ns):
+            if not in_group(sx[s], sy[s], vertical, groups, g):
+                continue
+            t = row[s]
+            x, y, i = sx[s], sy[s], first[s]
+            # (fragment_kernel's span set-up, written out as there)
+            n0, d0, lo0, hi0 = span_start(t, 0, x, y, S, triangles, planes, G, code)
+            n1, d1, lo1, hi1 = span_start(t, 1, x, y, S, triangles, planes, G, code)
+            n2, d2, lo2, hi2 = span_start(t, 2, x, y, S, triangles, planes, G, code)
+            n3, d3, lo3, hi3 = span_start(t, 3, x, y, S, triangles, planes, G, code)
+            n4, d4, lo4, hi4 = span_start(t, 4, x, y, S, triangles, planes, G, code)
+            n0, n1, n2, n3, n4 = n0 << scale[0], n1 << scale[1], n2 << scale[2], n3 << scale[3], n4 << scale[4]
+            if length[s] > 1:  # (a single pixel's step can reach 2**62: fragment_kernel's headroom)
+                d0, d1, d2, d3, d4 = d0 << scale[0], d1 << scale[1], d2 << scale[2], d3 << scale[3], d4 << scale[4]
+            n0, n1, n2, n3, n4 = n0 + bias, n1 + bias, n2 + bias, n3 + bias, n4 + bias
+            for k in range(length[s]):
+                z, c0 = clamp_value(n0 >> shift, lo0, hi0)
+                red, c1 = clamp_value(n1 >> shift, lo1, hi1)
+                green, c2 = clamp_value(n2 >> shift, lo2, hi2)
+                blue, c3 = clamp_value(n3 >> shift, lo3, hi3)
+                alpha, c4 = clamp_value(n4 >> shift, lo4, hi4)
+                clamps += c0 + c1 + c2 + c3 + c4
+                n0, n1, n2, n3, n4 = n0 + d0, n1 + d1, n2 + d2, n3 + d3, n4 + d4
+                outcome = 0
+                if depth_test:  # test_fragment's depth steps
+                    d = np.int64(depth[y, x])
+                    ok = (func == 7 or (func == 1 and z < d) or (func == 2 and z == d) or (func == 3 and z <= d)
+                          or (func == 4 and z > d) or (func == 5 and z != d) or (func == 6 and z >= d))
+                    if not ok:
+                        outcome = 2
+                    elif depth_write:
+                        depth[y, x] = z
+                if outcome == 0:  # (each component's low byte, as write_colour's uint8 stores keep)
+                    words[y, x] = np.uint32((red & 255) | ((green & 255) << 8) | ((blue & 255) << 16)
+                                            | ((alpha & 255) << 24))
+                e = engine_x[x] + engine_y[y]
+                engine[i] = e
+                result[i] = outcome
+                table[g, e, outcome] += 1
+                i += 1
+                x += dx
+                y += dy
+    return clamps
+
+
+def plain_state(setup: Setup, state: image_engine.FragmentState, n_targets: int) -> bool:
+    """Whether a draw call runs plain_kernel: fixed-point parameters rounded by one shift (the rounding
+    has no sign or parity term at the one shift fragment_kernel rounds by), no stencil test, no blend,
+    every colour component written into one draw buffer, on a little-endian host (plain_kernel's
+    32-bit colour store)."""
+    if (setup.interpolation == "llvmpipe" or setup.planes.shape[2] != FRAGMENT_PARAMS or state.stencil_test
+            or state.blend or not all(state.colour_mask) or n_targets != 1 or sys.byteorder != "little"):
+        return False
+    fmax = int(setup.frac_bits.max()) if setup.frac_bits.size else 0
+    _, neg, odd = shift_bias(setup.iter_frac_bits + fmax, ROUNDING_CODE[Rounding(setup.iter_rounding)])
+    return neg == 0 and odd == 0
+
+
 _NO_COLOUR = np.zeros((1, 1, 4), np.uint8)  # the colour buffer argument for a buffer not written (never written)
 
 
 def _run_groups(args: tuple, groups: int, outputs: tuple, kernel=fragment_kernel) -> int:
-    """fragment_kernel (or multisample_kernel) over every line group (in_group): in one call, or one
+    """fragment_kernel (or plain_kernel, multisample_kernel) over every line group (in_group): in one call, or one
     call per group side by side (jit.run_chunks; the kernel releases the GIL); returns the sum of what
     the calls return. One serial build serves both, where a parallel build (numba's prange) took a
     second compile of the kernel, 60 s on 2 cores, and ran a group at half the serial build's speed."""
@@ -265,6 +362,7 @@ def prepare(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
              pack_raster(setup, len(draw_buffers) if writes else 0), setup.frac_bits,
              image_engine.state_codes(state, framebuffer.cfg.stencil_bits), engine_x, engine_y)
     spans_per_sp = spans_per_processor(spans, n_sp)
+    plain = plain_state(setup, state, len(draw_buffers))
 
     def run() -> PathResult:
         n_groups = groups
@@ -273,12 +371,17 @@ def prepare(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
         engine, result = np.empty(nf, np.int64), np.empty(nf, np.int8)
         table = np.zeros((n_groups, n_eng, 3), np.int64)
         targets = [framebuffer.colour[name] for name in draw_buffers] if writes else []
-        buffers = (targets + targets + [_NO_COLOUR] * 2)[:2]  # a dummy for a buffer not written
-        # (llvmpipe interpolation's float32 may overflow and make NaNs, as llvmpipe's does; the kernel
-        # saturates them. The plain-Python run must not raise on them; the fixed path has no floats.)
-        with jit.python_floats(all="ignore"):
-            clamps = _run_groups((*fixed, *image_engine.tested_buffers(state, framebuffer), *buffers), n_groups,
-                                 (engine, result, table))
+        if plain:
+            words = targets[0].view(np.uint32).reshape(targets[0].shape[:2])
+            clamps = _run_groups((*fixed, image_engine.tested_buffers(state, framebuffer)[0], words), n_groups,
+                                 (engine, result, table), plain_kernel)
+        else:
+            buffers = (targets + targets + [_NO_COLOUR] * 2)[:2]  # a dummy for a buffer not written
+            # (llvmpipe interpolation's float32 may overflow and make NaNs, as llvmpipe's does; the kernel
+            # saturates them. The plain-Python run must not raise on them; the fixed path has no floats.)
+            with jit.python_floats(all="ignore"):
+                clamps = _run_groups((*fixed, *image_engine.tested_buffers(state, framebuffer), *buffers), n_groups,
+                                     (engine, result, table))
         per_engine = table[0] if n_groups == 1 else table.sum(axis=0)
         outcomes = image_engine.account(per_engine, result, state, len(draw_buffers), framebuffer, counts)
         return PathResult(work=SpanWork(spans=spans.n, fragments=nf, parameter_clamps=int(clamps)),

@@ -29,7 +29,8 @@ from archsim.memory.framebuffer import Framebuffer
 from archsim.units.image_engine import COUNTERS, FragmentState, process
 from archsim.units.interleave import engine_of
 from archsim.units.poly_engine import setup
-from archsim.units.fragment_path import FEED_PARALLEL_MIN, process as fused
+from archsim.units import fragment_path
+from archsim.units.fragment_path import FEED_PARALLEL_MIN, plain_state, process as fused
 from archsim.units.span_processor import SpanWork, iterate
 from archsim.core.stats import MemoryTraffic
 from tests.units.raster_definitions import iterated
@@ -326,3 +327,55 @@ def test_plain_python_and_numba_agree():
     with jit.disabled():
         both_ways(X, Y, V, RasterConfig(), state, ("back",), 1, groups_list=(1, 2))
     both_ways(X, Y, V, RasterConfig(), state, ("back",), 1, groups_list=(1, 2))
+
+
+plain_states = st.builds(FragmentState, depth_test=st.booleans(), depth_write=st.booleans(),
+                         depth_func=st.sampled_from(["never", "less", "equal", "lequal", "greater", "notequal",
+                                                     "gequal", "always"]))
+
+
+@settings(max_examples=100)
+@given(scenes(), plain_states, st.sampled_from(["vertical", "horizontal"]), st.sampled_from(["row-mod", "column-mod"]),
+       st.sampled_from([Rounding.FLOOR, Rounding.NEAREST_UP]), st.integers(0, 1000))
+def test_the_plain_state_runs_plain_kernel_with_the_units_results(scene, state, direction, interleave, rounding, seed):
+    """No stencil test, no blend, every component into one draw buffer, a one-shift rounding: the
+    draw call runs plain_kernel (plain_state), and its every result is the readable models' as
+    fragment_kernel's is, in every line group split."""
+    cfg = RasterConfig(span_direction=direction, image_engine_interleave=interleave,
+                       image_engines_per_span_processor=N_IE, iter_rounding=rounding.value)
+    assert plain_state(setup(*scene, cfg, 3), state, 1)
+    both_ways(*scene, cfg, state, ("back",), seed, groups_list=(1, 2, 3))
+
+
+def test_plain_kernel_runs_exactly_the_plain_states():
+    """plain_state: each condition of the plain state, broken one at a time, takes fragment_kernel."""
+    X, Y = np.array([[0, 96, 0]]), np.array([[0, 0, 80]])
+    V = np.array([[[10, 200, 100, 50, 255]] * 3])
+    s = setup(X, Y, V, RasterConfig(), 3)
+    plain = FragmentState(depth_test=True, depth_func="lequal")
+    assert plain_state(s, plain, 1)
+    assert not plain_state(s, plain, 2)  # front and back
+    assert not plain_state(s, plain, 0)
+    assert not plain_state(s, FragmentState(stencil_test=True), 1)
+    assert not plain_state(s, FragmentState(blend=True), 1)
+    assert not plain_state(s, FragmentState(colour_mask=(True, True, False, True)), 1)
+    # a rounding with a parity or sign term at the kernel's shift
+    for rounding, expected in ((Rounding.FLOOR, True), (Rounding.NEAREST_EVEN, False), (Rounding.TRUNCATE, False)):
+        cfg = RasterConfig(iter_rounding=rounding.value)
+        assert plain_state(setup(X, Y, V, cfg, 3), plain, 1) == expected, rounding
+
+
+def test_plain_kernel_in_plain_python_agrees(monkeypatch):
+    """The house rule for every kernel: plain_kernel run as plain Python gives the readable models'
+    results too (and it is the kernel that runs)."""
+    rng = np.random.default_rng(11)
+    m = 20
+    X, Y = rng.integers(-16, (W + 2) * 8, (m, 3)), rng.integers(-16, (H + 2) * 8, (m, 3))
+    V = np.concatenate([rng.integers(0, 40, (m, 3, 1)), rng.integers(0, 256, (m, 3, 4))], axis=2)
+    state = FragmentState(depth_test=True, depth_func="less")
+    ran = []
+    real = fragment_path._run_groups
+    monkeypatch.setattr(fragment_path, "_run_groups", lambda *a: ran.append(a[3] if len(a) > 3 else None) or real(*a))
+    with jit.disabled():
+        both_ways(X, Y, V, RasterConfig(), state, ("back",), 1, groups_list=(1, 2))
+    assert ran and all(k is fragment_path.plain_kernel for k in ran)
