@@ -6,6 +6,8 @@ fragment straight to the image engine that owns the pixel, which tests and write
 the one of span_processor.iterate followed by image_engine.process (the readable models; the tests
 run one spec against both), computed in one pass with no list of fragments, which is what makes it
 fast: only each fragment's engine and outcome (for the timing model) and the work counts are kept.
+A draw call in the plain state (plain_state: no stencil test, no blend, one draw buffer written whole)
+runs plain_kernel, the same pass with a smaller loop, faster; every other one fragment_kernel.
 
 The kernel takes packed state, a handful of arrays, each laid out by named index constants that its
 producer and the kernel share:
