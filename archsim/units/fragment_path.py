@@ -291,8 +291,8 @@ def plain_state(setup: Setup, state: image_engine.FragmentState, n_targets: int)
     if (setup.interpolation == "llvmpipe" or setup.planes.shape[2] != FRAGMENT_PARAMS or state.stencil_test
             or state.blend or not all(state.colour_mask) or n_targets != 1 or sys.byteorder != "little"):
         return False
-    fmax = int(setup.frac_bits.max()) if setup.frac_bits.size else 0
-    _, neg, odd = shift_bias(setup.iter_frac_bits + fmax, ROUNDING_CODE[Rounding(setup.iter_rounding)])
+    *_, neg, odd = iterator_scales(setup.frac_bits, setup.iter_frac_bits, ROUNDING_CODE[Rounding(setup.iter_rounding)],
+                                   False)
     return neg == 0 and odd == 0
 
 
