@@ -46,7 +46,7 @@ from archsim.core.jit import borrow, fixed_tuple, helper
 from archsim.units import image_engine, interleave, span_processor, texture
 from archsim.units.area_engine import SampleSpans, Spans, plane_numerator
 from archsim.units.image_engine import (STATE_CODES, STATE_DEPTH_FUNC, STATE_DEPTH_TEST, STATE_DEPTH_WRITE,
-                                        test_fragment, write_colour)
+                                        plain_depth_passes, test_fragment, write_colour)
 from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, TEX_D_BITS, TEX_N_BITS, TRI_AREA2, Setup
 from archsim.units.span_processor import (FRAGMENT_PARAMS, SpanWork, check_spans, clamp_value, llvmpipe_values,
                                           span_offsets, span_start, span_value, spans_per_processor)
@@ -264,9 +264,7 @@ def plain_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, frac, 
                 outcome = 0
                 if depth_test:  # test_fragment's depth steps
                     d = np.int64(depth[y, x])
-                    ok = (func == 7 or (func == 1 and z < d) or (func == 2 and z == d) or (func == 3 and z <= d)
-                          or (func == 4 and z > d) or (func == 5 and z != d) or (func == 6 and z >= d))
-                    if not ok:
+                    if not plain_depth_passes(func, z, d):
                         outcome = 2
                     elif depth_write:
                         depth[y, x] = z

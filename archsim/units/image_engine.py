@@ -30,7 +30,7 @@ import numpy as np
 
 from archsim.core.frozen import hashed_once
 from archsim.core.records import MEMORIES
-from archsim.core.jit import borrow, fixed_tuple, helper, kernel
+from archsim.core.jit import borrow, fixed_tuple, helper, helper_copies, kernel
 from archsim.core.stats import WorkRecord, counter
 from archsim.core.trace import BLEND_FACTORS, COMPARE, STENCIL_OPS
 
@@ -119,6 +119,21 @@ _NO_DEPTH, _NO_STENCIL = np.zeros((1, 1), np.uint32), np.zeros((1, 1), np.uint8)
 
 
 @helper
+def passes(func, a, b):
+    """Whether a OP b for the comparison code func (trace.COMPARE's order: never, less, equal, lequal,
+    greater, notequal, gequal, always): the stencil test's (ref & mask) OP (stencil & mask) and the
+    depth test's z OP stored z."""
+    return (func == 7 or (func == 1 and a < b) or (func == 2 and a == b) or (func == 3 and a <= b)
+            or (func == 4 and a > b) or (func == 5 and a != b) or (func == 6 and a >= b))
+
+
+# passes at each site that inlines it (jit.helper_copies): test_fragment's stencil and depth tests,
+# fragment_path.plain_kernel's depth test
+stencil_passes, depth_passes, plain_depth_passes = helper_copies(passes, "stencil_passes", "depth_passes",
+                                                                    "plain_depth_passes")
+
+
+@helper
 def test_fragment(x, y, z, depth, stencil, state):
     """One fragment's stencil and depth tests with their updates under the state's codes (STATE_*, an
     array or its fixed_tuple); returns 0 passed, 1 stencil failed, 2 depth failed."""
@@ -129,17 +144,11 @@ def test_fragment(x, y, z, depth, stencil, state):
         sv = np.int64(stencil[y, x])
         a = state[STATE_STENCIL_REF] & state[STATE_STENCIL_MASK]
         b = sv & state[STATE_STENCIL_MASK]
-        f = state[STATE_STENCIL_FUNC]
-        ok = (f == 7 or (f == 1 and a < b) or (f == 2 and a == b) or (f == 3 and a <= b)
-              or (f == 4 and a > b) or (f == 5 and a != b) or (f == 6 and a >= b))
-        sfail = not ok
+        sfail = not stencil_passes(state[STATE_STENCIL_FUNC], a, b)
     dfail = False
     if not sfail and depth_test:
         d = np.int64(depth[y, x])
-        f = state[STATE_DEPTH_FUNC]
-        ok = (f == 7 or (f == 1 and z < d) or (f == 2 and z == d) or (f == 3 and z <= d)
-              or (f == 4 and z > d) or (f == 5 and z != d) or (f == 6 and z >= d))
-        dfail = not ok
+        dfail = not depth_passes(state[STATE_DEPTH_FUNC], z, d)
     if stencil_test:
         # (three constant indices: a computed index into the state tuple stores the tuple first, per fragment)
         op = state[STATE_STENCIL_FAIL] if sfail else state[STATE_STENCIL_ZFAIL] if dfail else state[STATE_STENCIL_ZPASS]
