@@ -20,7 +20,9 @@ side by side on that footing (warmup, the suite, and a first run's background pr
 
 from __future__ import annotations
 
+import builtins
 import contextlib
+import dis
 import functools
 import os
 import re
@@ -589,6 +591,27 @@ def kernel(fn=None, *, parallel: bool = False, work: str | None = None, min_work
     if fn is None:
         return lambda f: Kernel(f, parallel, work, min_work, holds_gil)
     return Kernel(fn, parallel, work, min_work, holds_gil)
+
+
+def kernel_copy(of: Kernel, name: str, **constants) -> Kernel:
+    """A kernel with of's code under its own name and some of its module's constants set otherwise
+    (constants: name=value). Numba freezes a global's value into the build, so the branches a constant
+    decides are compiled out: one source for kernels that differ by a step (fragment_path's
+    stencil_kernel). The copy's globals are the module's as they are when it is made, with the
+    constants over them (TypeError for a name the code reads that the module has not defined yet, or a
+    constant it does not read); its build and cache entry are its own (its name)."""
+    fn = of.py
+    reads = {i.argval for i in dis.get_instructions(fn.__code__) if i.opname == "LOAD_GLOBAL"}
+    unknown = sorted(set(constants) - reads)
+    if unknown:
+        raise TypeError(f"{fn.__qualname__} reads no global {', '.join(unknown)}")
+    space = {**fn.__globals__, **constants}
+    missing = sorted(n for n in reads - set(space) if not hasattr(builtins, n))
+    if missing:
+        raise TypeError(f"kernel_copy of {fn.__qualname__} made before its module defines {', '.join(missing)}")
+    copy = types.FunctionType(fn.__code__, space, name, fn.__defaults__, fn.__closure__)
+    copy.__qualname__, copy.__module__, copy.__doc__ = name, fn.__module__, fn.__doc__
+    return Kernel(copy, of.parallel, of.work, of.min_work, of.holds_gil)
 
 
 def builds() -> list[tuple]:

@@ -29,7 +29,7 @@ CONFIGS = ("vgx.toml", "vgx-base.toml", "gl-mesa.toml", "reality-engine.toml")
 
 def _write_trace(path: Path, size: int, mesh: int, convolve: bool, texture: bool = True) -> None:
     """A frame of a lit, z-buffered mesh (mesh triangles, some clipped by the near plane), a large
-    flat triangle and a small one, accumulated, loaded, added to, scaled, convolved (if `convolve`:
+    flat triangle and a small one (and again with the stencil test), accumulated, loaded, added to, scaled, convolved (if `convolve`:
     the fixed arithmetic has it, Mesa's has not) and returned; and (if `texture`: not with a
     multisample framebuffer) the mesh again, environment-mapped with a mipmapped texture."""
     from archsim.core.trace import TraceWriter
@@ -45,6 +45,11 @@ def _write_trace(path: Path, size: int, mesh: int, convolve: bool, texture: bool
         w.cmd("enable", "depth_test")
         w.cmd("draw_arrays", "triangles", {"vertex": big})
         w.cmd("draw_arrays", "triangles", {"vertex": small})
+        w.cmd("enable", "stencil_test")  # (the stencil test's builds: the shadow scenes, Figures 10 and 11)
+        w.cmd("stencil_func", "always", 1, 255)
+        w.cmd("stencil_op", "keep", "keep", "replace")
+        w.cmd("draw_arrays", "triangles", {"vertex": small})
+        w.cmd("disable", "stencil_test")
         w.cmd("accum", "accumulate", 0.5)
         w.cmd("matrix_mode", "projection")
         w.cmd("frustum", -0.6, 0.6, -0.6, 0.6, 1.0, 10.0)

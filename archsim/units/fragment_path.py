@@ -6,8 +6,9 @@ fragment straight to the image engine that owns the pixel, which tests and write
 the one of span_processor.iterate followed by image_engine.process (the readable models; the tests
 run one spec against both), computed in one pass with no list of fragments, which is what makes it
 fast: only each fragment's engine and outcome (for the timing model) and the work counts are kept.
-A draw call in the plain state (plain_state: no stencil test, no blend, one draw buffer written whole)
-runs plain_kernel, the same pass with a smaller loop, faster; every other one fragment_kernel.
+A draw call in the plain state (plain_state: no blend, one draw buffer written whole) runs plain_kernel,
+or with the stencil test stencil_kernel, the same pass with a smaller loop, faster; every other one
+fragment_kernel.
 
 The kernel takes packed state, a handful of arrays, each laid out by named index constants that its
 producer and the kernel share:
@@ -46,10 +47,14 @@ from archsim.core.jit import borrow, fixed_tuple, helper
 from archsim.units import image_engine, interleave, span_processor, texture
 from archsim.units.area_engine import SampleSpans, Spans, plane_numerator
 from archsim.units.image_engine import (STATE_CODES, STATE_DEPTH_FUNC, STATE_DEPTH_TEST, STATE_DEPTH_WRITE,
-                                        plain_depth_passes, test_fragment, write_colour)
+                                        STATE_STENCIL_FAIL, STATE_STENCIL_FUNC, STATE_STENCIL_MASK, STATE_STENCIL_MAX,
+                                        STATE_STENCIL_REF, STATE_STENCIL_WRITEMASK, STATE_STENCIL_ZFAIL,
+                                        STATE_STENCIL_ZPASS, plain_depth_passes, plain_stencil_passes,
+                                        plain_stencil_value, test_fragment, write_colour)
 from archsim.units.poly_engine import PLANE_MAX, PLANE_MIN, TEX_D_BITS, TEX_N_BITS, TRI_AREA2, Setup
 from archsim.units.span_processor import (FRAGMENT_PARAMS, SpanWork, check_spans, clamp_value, llvmpipe_values,
-                                          span_offsets, span_start, span_value, spans_per_processor)
+                                          span_offsets, span_start, span_value, spans_per_processor, unclamped_a,
+                                          unclamped_b, unclamped_g, unclamped_r, unclamped_z)
 
 RASTER_S, RASTER_G, RASTER_ROUNDING, RASTER_VERTICAL, RASTER_TARGETS = range(5)
 RASTER_FLOATS, RASTER_PERSPECTIVE, RASTER_HEIGHT, RASTER_ZMAX = range(5, 9)
@@ -212,27 +217,40 @@ def fragment_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, fra
     return clamps
 
 
+# Whether plain_kernel's build tests the stencil: plain_kernel's does not, its copy stencil_kernel's does
+# (jit.kernel_copy; numba compiles out the steps of the other)
+PLAIN_STENCIL = False
+
+
 @jit.kernel
 def plain_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, frac, codes, engine_x, engine_y, depth,
-                 words, groups, g_first, g_last, engine, result, table):
-    """fragment_kernel for a draw call in the plain state (plain_state): no stencil test, no blend,
-    every colour component written into one draw buffer, fixed-point parameters rounded by one shift.
-    Each fragment's depth test and write is test_fragment's with its stencil steps gone, and a passing
-    fragment's colour is one 32-bit store into words, the draw buffer's RGBA8 pixels as native uint32
-    (on a little-endian host, red in the low byte: the same bytes as write_colour's four). The same
-    values, outcomes and counts as fragment_kernel (tests/units/test_fragment_path.py holds both to
-    the readable models); fplanes is unused (the argument list is fragment_kernel's up to depth).
+                 stencil, words, groups, g_first, g_last, engine, result, table):
+    """fragment_kernel for a draw call in the plain state (plain_state): no blend, every colour
+    component written into one draw buffer, fixed-point parameters rounded by one shift, and no stencil
+    test (its copy stencil_kernel: the stencil test on). Each fragment's tests and writes are
+    test_fragment's steps written out for the state, and a passing fragment's colour is one 32-bit
+    store into words, the draw buffer's RGBA8 pixels as native uint32 (on a little-endian host, red in
+    the low byte: the same bytes as write_colour's four). The same values, outcomes and counts as
+    fragment_kernel (tests/units/test_fragment_path.py holds both to the readable models); fplanes is
+    unused (the argument list is fragment_kernel's up to stencil).
 
     Why a kernel of its own: its loop is small enough to run faster than fragment_kernel's (captured
     calls, the kernels in turns: the bench's draw calls 40.4-46.1 -> 34.8-39.5 ns a fragment, lit-mesh's
     37.0 -> 31.9, Figure 11's lit objects 22.4-23.6 -> 18.7-19.4; the bench's functional run 10% faster);
-    the generic test_fragment in this loop, or a stencil-free branch in fragment_kernel's, gave no gain
-    (reports/speed-note.md). Its build is 4.5 s of a first run's compile, for configs with fixed-point
+    the generic test_fragment in this loop, or a stencil-free branch in fragment_kernel's, gave no gain,
+    and the stencil steps under a run-time flag here cost plain calls a sixth more time than none
+    (reports/speed-note.md). Each build is 4.5 s of a first run's compile, for configs with fixed-point
     interpolation only."""
-    words, depth, triangles, planes = borrow(words), borrow(depth), borrow(triangles), borrow(planes)
+    words, depth, stencil = borrow(words), borrow(depth), borrow(stencil)
+    triangles, planes = borrow(triangles), borrow(planes)
     S, G, code, vertical = raster[RASTER_S], raster[RASTER_G], raster[RASTER_ROUNDING], raster[RASTER_VERTICAL]
     dx, dy = (0, -1) if vertical else (1, 0)
     depth_test, func, depth_write = codes[STATE_DEPTH_TEST] != 0, codes[STATE_DEPTH_FUNC], codes[STATE_DEPTH_WRITE] != 0
+    # the stencil test's terms (test_fragment's)
+    s_func, s_mask, s_ref, s_max = (codes[STATE_STENCIL_FUNC], codes[STATE_STENCIL_MASK], codes[STATE_STENCIL_REF],
+                                    codes[STATE_STENCIL_MAX])
+    s_fail, s_zfail, s_zpass = codes[STATE_STENCIL_FAIL], codes[STATE_STENCIL_ZFAIL], codes[STATE_STENCIL_ZPASS]
+    s_keep, s_put = ~codes[STATE_STENCIL_WRITEMASK], codes[STATE_STENCIL_WRITEMASK] & s_max
     ns = length.shape[0]
     first, nf = span_offsets(length)
     scale, shift, bias, _, _ = iterator_scales(frac, G, code, False)  # (plain_state: no sign or parity term)
@@ -253,21 +271,40 @@ def plain_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, frac, 
             if length[s] > 1:  # (a single pixel's step can reach 2**62: fragment_kernel's headroom)
                 d0, d1, d2, d3, d4 = d0 << scale[0], d1 << scale[1], d2 << scale[2], d3 << scale[3], d4 << scale[4]
             n0, n1, n2, n3, n4 = n0 + bias, n1 + bias, n2 + bias, n3 + bias, n4 + bias
+            # Where no value of the span is clamped (unclamped: its first and last pixels' decide), no
+            # fragment's is checked: five clamps a fragment were a quarter of its time on Figure 11's floor
+            # (captured calls: 25.0 -> 18.3 ns a fragment, the lit objects 20.3 -> 16.1).
+            m = length[s] - 1
+            free = (unclamped_z(n0, d0, m, shift, lo0, hi0) and unclamped_r(n1, d1, m, shift, lo1, hi1)
+                    and unclamped_g(n2, d2, m, shift, lo2, hi2) and unclamped_b(n3, d3, m, shift, lo3, hi3)
+                    and unclamped_a(n4, d4, m, shift, lo4, hi4))
             for k in range(length[s]):
-                z, c0 = clamp_value(n0 >> shift, lo0, hi0)
-                red, c1 = clamp_value(n1 >> shift, lo1, hi1)
-                green, c2 = clamp_value(n2 >> shift, lo2, hi2)
-                blue, c3 = clamp_value(n3 >> shift, lo3, hi3)
-                alpha, c4 = clamp_value(n4 >> shift, lo4, hi4)
-                clamps += c0 + c1 + c2 + c3 + c4
+                if free:
+                    z, red, green, blue, alpha = n0 >> shift, n1 >> shift, n2 >> shift, n3 >> shift, n4 >> shift
+                else:
+                    z, c0 = clamp_value(n0 >> shift, lo0, hi0)
+                    red, c1 = clamp_value(n1 >> shift, lo1, hi1)
+                    green, c2 = clamp_value(n2 >> shift, lo2, hi2)
+                    blue, c3 = clamp_value(n3 >> shift, lo3, hi3)
+                    alpha, c4 = clamp_value(n4 >> shift, lo4, hi4)
+                    clamps += c0 + c1 + c2 + c3 + c4
                 n0, n1, n2, n3, n4 = n0 + d0, n1 + d1, n2 + d2, n3 + d3, n4 + d4
-                outcome = 0
-                if depth_test:  # test_fragment's depth steps
+                outcome = 0  # test_fragment's steps
+                sv = 0
+                if PLAIN_STENCIL:
+                    sv = np.int64(stencil[y, x])
+                    if not plain_stencil_passes(s_func, s_ref & s_mask, sv & s_mask):
+                        outcome = 1
+                if outcome == 0 and depth_test:
                     d = np.int64(depth[y, x])
                     if not plain_depth_passes(func, z, d):
                         outcome = 2
                     elif depth_write:
                         depth[y, x] = z
+                if PLAIN_STENCIL:
+                    op = s_zpass if outcome == 0 else s_fail if outcome == 1 else s_zfail
+                    if op != 0:
+                        stencil[y, x] = (sv & s_keep) | (plain_stencil_value(op, sv, s_ref, s_max) & s_put)
                 if outcome == 0:  # (each component's low byte, as write_colour's uint8 stores keep)
                     words[y, x] = np.uint32((red & 255) | ((green & 255) << 8) | ((blue & 255) << 16)
                                             | ((alpha & 255) << 24))
@@ -281,12 +318,15 @@ def plain_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, frac, 
     return clamps
 
 
+stencil_kernel = jit.kernel_copy(plain_kernel, "stencil_kernel", PLAIN_STENCIL=True)
+
+
 def plain_state(setup: Setup, state: image_engine.FragmentState, n_targets: int) -> bool:
-    """Whether a draw call runs plain_kernel: fixed-point parameters rounded by one shift (the rounding
-    has no sign or parity term at the one shift fragment_kernel rounds by), no stencil test, no blend,
-    every colour component written into one draw buffer, on a little-endian host (plain_kernel's
-    32-bit colour store)."""
-    if (setup.interpolation == "llvmpipe" or setup.planes.shape[2] != FRAGMENT_PARAMS or state.stencil_test
+    """Whether a draw call runs plain_kernel (or, with the stencil test on, stencil_kernel): fixed-point
+    parameters rounded by one shift (the rounding has no sign or parity term at the one shift
+    fragment_kernel rounds by), no blend, every colour component written into one draw buffer, on a
+    little-endian host (plain_kernel's 32-bit colour store)."""
+    if (setup.interpolation == "llvmpipe" or setup.planes.shape[2] != FRAGMENT_PARAMS
             or state.blend or not all(state.colour_mask) or n_targets != 1 or sys.byteorder != "little"):
         return False
     *_, neg, odd = iterator_scales(setup.frac_bits, setup.iter_frac_bits, ROUNDING_CODE[Rounding(setup.iter_rounding)],
@@ -298,7 +338,7 @@ _NO_COLOUR = np.zeros((1, 1, 4), np.uint8)  # the colour buffer argument for a b
 
 
 def _run_groups(args: tuple, groups: int, outputs: tuple, kernel=fragment_kernel) -> int:
-    """fragment_kernel (or plain_kernel, multisample_kernel) over every line group (in_group): in one call, or one
+    """fragment_kernel (or plain_kernel, stencil_kernel, multisample_kernel) over every line group (in_group): in one call, or one
     call per group side by side (jit.run_chunks; the kernel releases the GIL); returns the sum of what
     the calls return. One serial build serves both, where a parallel build (numba's prange) took a
     second compile of the kernel, 60 s on 2 cores, and ran a group at half the serial build's speed."""
@@ -373,8 +413,8 @@ def prepare(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
         targets = [framebuffer.colour[name] for name in draw_buffers] if writes else []
         if plain:
             words = targets[0].view(np.uint32).reshape(targets[0].shape[:2])
-            clamps = _run_groups((*fixed, image_engine.tested_buffers(state, framebuffer)[0], words), n_groups,
-                                 (engine, result, table), plain_kernel)
+            clamps = _run_groups((*fixed, *image_engine.tested_buffers(state, framebuffer), words), n_groups,
+                                 (engine, result, table), stencil_kernel if state.stencil_test else plain_kernel)
         else:
             buffers = (targets + targets + [_NO_COLOUR] * 2)[:2]  # a dummy for a buffer not written
             # (llvmpipe interpolation's float32 may overflow and make NaNs, as llvmpipe's does; the kernel

@@ -128,9 +128,29 @@ def passes(func, a, b):
 
 
 # passes at each site that inlines it (jit.helper_copies): test_fragment's stencil and depth tests,
-# fragment_path.plain_kernel's depth test
-stencil_passes, depth_passes, plain_depth_passes = helper_copies(passes, "stencil_passes", "depth_passes",
-                                                                    "plain_depth_passes")
+# fragment_path.plain_kernel's depth and stencil tests
+stencil_passes, depth_passes, plain_depth_passes, plain_stencil_passes = helper_copies(
+    passes, "stencil_passes", "depth_passes", "plain_depth_passes", "plain_stencil_passes")
+
+
+@helper
+def new_stencil(op, sv, ref, stencil_max):
+    """The value stencil operation op (trace.STENCIL_OPS' order: keep, zero, replace, incr, decr,
+    invert; not keep) makes of the stored stencil value sv, before the write mask: zero, the reference,
+    sv + 1 or sv - 1 saturated to [0, stencil_max], or sv's bits inverted."""
+    if op == 1:
+        return 0
+    if op == 2:
+        return ref
+    if op == 3:
+        return sv + 1 if sv < stencil_max else stencil_max
+    if op == 4:
+        return sv - 1 if sv > 0 else 0
+    return ~sv & stencil_max
+
+
+# new_stencil at each site that inlines it: test_fragment's, fragment_path.plain_kernel's
+stencil_value, plain_stencil_value = helper_copies(new_stencil, "stencil_value", "plain_stencil_value")
 
 
 @helper
@@ -155,16 +175,7 @@ def test_fragment(x, y, z, depth, stencil, state):
         if op != 0:
             stencil_max = state[STATE_STENCIL_MAX]
             sv = np.int64(stencil[y, x])
-            if op == 1:
-                nv = 0
-            elif op == 2:
-                nv = state[STATE_STENCIL_REF]
-            elif op == 3:
-                nv = sv + 1 if sv < stencil_max else stencil_max
-            elif op == 4:
-                nv = sv - 1 if sv > 0 else 0
-            else:
-                nv = ~sv & stencil_max
+            nv = stencil_value(op, sv, state[STATE_STENCIL_REF], stencil_max)
             writemask = state[STATE_STENCIL_WRITEMASK]
             stencil[y, x] = (sv & ~writemask) | (nv & writemask & stencil_max)
     if sfail:

@@ -35,7 +35,7 @@ import numpy as np
 from archsim.units.area_engine import Spans, pixel_value, start_value
 from archsim.core.config import RasterConfig
 from archsim.core import jit
-from archsim.core.jit import borrow, helper, prange
+from archsim.core.jit import borrow, helper, helper_copies, prange
 from archsim.core.fixedpoint import (ROUNDING_CODE, Rounding, round_div_fast, round_shift_biased, round_shift_code,
                                      shift_bias)
 from archsim.core.floats import div_f32, fma_f32
@@ -139,6 +139,23 @@ def clamp_value(v, lo, hi):
     if v > hi:
         return hi, 1
     return v, 0
+
+
+@helper
+def unclamped(n, d, m, shift, lo, hi):
+    """Whether a parameter's values at a span's pixels k = 0..m, (n + k d) >> shift (a rounding by one
+    shift, its bias in n), all lie in its clamp range [lo, hi], so that clamp_value changes none: the
+    shift is monotone in n and n + k d in k, so the values run from the first pixel's to the last's,
+    and those two decide. Headroom: n + m d is the iterator's value at the last pixel, which the
+    running sum reaches too (span_value's bound); for a span of one pixel (m 0, whose d may be as
+    large as 2**62 and is never stepped) or none, d is not read."""
+    first, last = n >> shift, (n + m * d if m > 0 else n) >> shift
+    return lo <= first <= hi and lo <= last <= hi
+
+
+# unclamped for each of the five parameters (jit.helper_copies: one copy a call site of a kernel)
+unclamped_z, unclamped_r, unclamped_g, unclamped_b, unclamped_a = helper_copies(
+    unclamped, "unclamped_z", "unclamped_r", "unclamped_g", "unclamped_b", "unclamped_a")
 
 
 @helper

@@ -222,3 +222,40 @@ def test_helper_copies_are_distinct_helpers_of_the_same_code():
     assert a in jit._helpers and b in jit._helpers
     with pytest.raises(TypeError, match="not a helper"):
         jit.helper_copies(lambda x: x, "copy")
+
+
+_STEP = 1  # _stepped's constant (each kernel_copy its own)
+
+
+def _stepped(a):
+    total = 0
+    for i in range(a.shape[0]):
+        total += a[i] * _STEP
+    return total
+
+
+_stepped_kernel = Kernel(_stepped)
+_tripled_kernel = jit.kernel_copy(_stepped_kernel, "_tripled", _STEP=3)
+
+
+def test_a_kernel_copy_runs_its_own_constants_compiled_and_as_plain_python():
+    """jit.kernel_copy: the kernel's code under its own name with a constant of its own (numba freezes it
+    into the copy's build), compiled and as plain Python; the module and the original keep theirs."""
+    a = np.arange(5, dtype=np.int64)
+    with jit.disabled():
+        assert (_stepped_kernel(a), _tripled_kernel(a)) == (10, 30)
+    assert (_stepped_kernel(a), _tripled_kernel(a)) == (10, 30)
+    copy = _tripled_kernel.py
+    assert copy.__code__ is _stepped.__code__ and copy.__qualname__ == "_tripled" and _STEP == 1
+
+
+def test_a_kernel_copy_refuses_a_constant_it_does_not_read_and_names_not_yet_defined():
+    with pytest.raises(TypeError, match="reads no global _NOT_READ"):
+        jit.kernel_copy(_stepped_kernel, "_other", _NOT_READ=1)
+
+    def reads_later(a):
+        return a * _DEFINED_LATER  # noqa: F821 - what the copy must refuse
+
+    with pytest.raises(TypeError, match="before its module defines _DEFINED_LATER"):
+        jit.kernel_copy(Kernel(reads_later), "_early")
+

@@ -15,6 +15,7 @@ work, traffic, engines and outcomes, for every number of line groups, in numba a
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,7 @@ from archsim.units import fragment_path
 from archsim.units.fragment_path import FEED_PARALLEL_MIN, plain_state, process as fused
 from archsim.units.span_processor import SpanWork, iterate
 from archsim.core.stats import MemoryTraffic
+from archsim.core.trace import COMPARE, STENCIL_OPS
 from tests.units.raster_definitions import iterated
 from tests.units.test_image_engine import reference, states  # states: every OpenGL 1.1 fragment state
 
@@ -330,25 +332,73 @@ def test_plain_python_and_numba_agree():
 
 
 plain_states = st.builds(FragmentState, depth_test=st.booleans(), depth_write=st.booleans(),
-                         depth_func=st.sampled_from(["never", "less", "equal", "lequal", "greater", "notequal",
-                                                     "gequal", "always"]))
+                         depth_func=st.sampled_from(COMPARE), stencil_test=st.booleans(),
+                         stencil_func=st.sampled_from(COMPARE), stencil_ref=st.integers(0, 255),
+                         stencil_mask=st.integers(0, 255), stencil_ops=st.tuples(*[st.sampled_from(STENCIL_OPS)] * 3),
+                         stencil_writemask=st.integers(0, 255))
 
 
-@settings(max_examples=100)
+@contextlib.contextmanager
+def kernels_run():
+    """The kernels fragment_path runs meanwhile (each _run_groups call's), in a set."""
+    ran, real = set(), fragment_path._run_groups
+
+    def recording(args, groups, outputs, kernel=fragment_path.fragment_kernel):
+        ran.add(kernel)
+        return real(args, groups, outputs, kernel)
+
+    fragment_path._run_groups = recording
+    try:
+        yield ran
+    finally:
+        fragment_path._run_groups = real
+
+
+def plain_kernel_of(state: FragmentState):
+    return fragment_path.stencil_kernel if state.stencil_test else fragment_path.plain_kernel
+
+
+@settings(max_examples=150)
 @given(scenes(), plain_states, st.sampled_from(["vertical", "horizontal"]), st.sampled_from(["row-mod", "column-mod"]),
-       st.sampled_from([Rounding.FLOOR, Rounding.NEAREST_UP]), st.integers(0, 1000))
-def test_the_plain_state_runs_plain_kernel_with_the_units_results(scene, state, direction, interleave, rounding, seed):
-    """No stencil test, no blend, every component into one draw buffer, a one-shift rounding: the
-    draw call runs plain_kernel (plain_state), and its every result is the readable models' as
-    fragment_kernel's is, in every line group split."""
+       st.sampled_from([Rounding.FLOOR, Rounding.NEAREST_UP]), st.integers(0, 2), st.integers(0, 1000))
+def test_the_plain_state_runs_plain_kernel_with_the_units_results(scene, state, direction, interleave, rounding, G,
+                                                                  seed):
+    """No blend, every component into one draw buffer, a one-shift rounding: the draw call runs
+    plain_kernel, or with the stencil test stencil_kernel (plain_state), and its every result is the
+    readable models' as fragment_kernel's is, in every line group split. Few iterator fraction bits (G)
+    leave values past their clamp range, so that spans with clamped values and spans without meet."""
     cfg = RasterConfig(span_direction=direction, image_engine_interleave=interleave,
-                       image_engines_per_span_processor=N_IE, iter_rounding=rounding.value)
+                       image_engines_per_span_processor=N_IE, iter_rounding=rounding.value, iter_frac_bits=G)
     assert plain_state(setup(*scene, cfg, 3), state, 1)
-    both_ways(*scene, cfg, state, ("back",), seed, groups_list=(1, 2, 3))
+    with kernels_run() as ran:
+        both_ways(*scene, cfg, state, ("back",), seed, groups_list=(1, 2, 3))
+    assert ran <= {plain_kernel_of(state)}
+
+
+@pytest.mark.parametrize("stencil", [False, True])
+def test_the_plain_kernels_clamp_the_spans_that_need_it(stencil):
+    """plain_kernel and stencil_kernel check a span's values only where its first or last pixel's lie
+    outside the clamp range (span_processor.unclamped): a draw call with values clamped in some spans
+    gives the readable models' values and clamp count, compiled and as plain Python."""
+    rng = np.random.default_rng(0)
+    m = 20
+    X, Y = rng.integers(-16, (W + 2) * 8, (m, 3)), rng.integers(-16, (H + 2) * 8, (m, 3))
+    V = np.concatenate([rng.integers(0, 40, (m, 3, 1)), rng.integers(0, 256, (m, 3, 4))], axis=2)
+    cfg = RasterConfig(iter_frac_bits=0, iter_rounding=Rounding.FLOOR.value)
+    state = FragmentState(depth_test=True, depth_func="lequal", stencil_test=stencil, stencil_func="gequal",
+                          stencil_ref=100, stencil_ops=("incr", "replace", "decr"))
+    s = setup(X, Y, V, cfg, 3)
+    fr = iterate(spans(s, (0, 0, W, H), cfg, 3), s, cfg, N_SP)
+    assert 0 < fr.work.parameter_clamps < fr.n  # (fewer clamped values than fragments, five values each)
+    for plain_python in (False, True):
+        with kernels_run() as ran, (jit.disabled() if plain_python else contextlib.nullcontext()):
+            both_ways(X, Y, V, cfg, state, ("back",), 4, groups_list=(1, 2))
+        assert ran == {plain_kernel_of(state)}
 
 
 def test_plain_kernel_runs_exactly_the_plain_states():
-    """plain_state: each condition of the plain state, broken one at a time, takes fragment_kernel."""
+    """plain_state: each condition of the plain state, broken one at a time, takes fragment_kernel (the
+    stencil test takes stencil_kernel, plain_kernel's copy)."""
     X, Y = np.array([[0, 96, 0]]), np.array([[0, 0, 80]])
     V = np.array([[[10, 200, 100, 50, 255]] * 3])
     s = setup(X, Y, V, RasterConfig(), 3)
@@ -356,7 +406,7 @@ def test_plain_kernel_runs_exactly_the_plain_states():
     assert plain_state(s, plain, 1)
     assert not plain_state(s, plain, 2)  # front and back
     assert not plain_state(s, plain, 0)
-    assert not plain_state(s, FragmentState(stencil_test=True), 1)
+    assert plain_state(s, FragmentState(stencil_test=True), 1)  # stencil_kernel's
     assert not plain_state(s, FragmentState(blend=True), 1)
     assert not plain_state(s, FragmentState(colour_mask=(True, True, False, True)), 1)
     # a rounding with a parity or sign term at the kernel's shift
@@ -364,18 +414,3 @@ def test_plain_kernel_runs_exactly_the_plain_states():
         cfg = RasterConfig(iter_rounding=rounding.value)
         assert plain_state(setup(X, Y, V, cfg, 3), plain, 1) == expected, rounding
 
-
-def test_plain_kernel_in_plain_python_agrees(monkeypatch):
-    """The house rule for every kernel: plain_kernel run as plain Python gives the readable models'
-    results too (and it is the kernel that runs)."""
-    rng = np.random.default_rng(11)
-    m = 20
-    X, Y = rng.integers(-16, (W + 2) * 8, (m, 3)), rng.integers(-16, (H + 2) * 8, (m, 3))
-    V = np.concatenate([rng.integers(0, 40, (m, 3, 1)), rng.integers(0, 256, (m, 3, 4))], axis=2)
-    state = FragmentState(depth_test=True, depth_func="less")
-    ran = []
-    real = fragment_path._run_groups
-    monkeypatch.setattr(fragment_path, "_run_groups", lambda *a: ran.append(a[3] if len(a) > 3 else None) or real(*a))
-    with jit.disabled():
-        both_ways(X, Y, V, RasterConfig(), state, ("back",), 1, groups_list=(1, 2))
-    assert ran and all(k is fragment_path.plain_kernel for k in ran)

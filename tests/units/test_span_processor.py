@@ -19,7 +19,7 @@ from hypothesis import assume, given, settings, strategies as st
 from archsim.core.fixedpoint import Rounding, round_fraction
 from archsim.units.area_engine import Spans, spans
 from archsim.units.poly_engine import setup
-from archsim.units.span_processor import iterate, spans_per_processor, unorm_f32
+from archsim.units.span_processor import iterate, spans_per_processor, unclamped, unorm_f32
 from tests.units.raster_definitions import (DIRECTIONS, NEAREST, P, ZMAX, bounding_box, centre, check_values,
                                             directions, iterated, plane_value, raster, rasterize, roundings,
                                             small_triangles, ties, zero_values)
@@ -234,3 +234,18 @@ def test_each_span_counts_at_its_start_columns_processor(columns, n_sp):
                length=np.ones(len(columns), np.int64), start_q=None, span_direction="vertical")
     got = spans_per_processor(sp, n_sp)
     assert got.dtype == np.int64 and got.tolist() == [sum(x % n_sp == i for x in columns) for i in range(n_sp)]
+
+
+@settings(max_examples=500)
+@given(st.integers(-2**56, 2**56), st.integers(-2**41, 2**41), st.integers(0, 40), st.integers(0, 40),
+       st.integers(-3, 3), st.integers(0, 6), st.data())
+def test_a_spans_first_and_last_values_decide_whether_any_is_clamped(n, d, m, shift, lo_off, width, data):
+    """unclamped (the plain kernels' test of a span): its answer is whether every value (n + k d) >> shift,
+    k = 0..m, lies in [lo, hi], for ranges around the span's first value (both answers come up)."""
+    if m > 0:  # (within a span's headroom: m |d| below 2**57)
+        d = d // m
+    values = [(n + k * d) >> shift for k in range(m + 1)]
+    lo = values[0] + lo_off - data.draw(st.integers(0, 3))
+    hi = lo + width + data.draw(st.integers(0, 2 * abs(values[-1] - values[0]) + 1))
+    assert unclamped(np.int64(n), np.int64(d), m, shift, lo, hi) == all(lo <= v <= hi for v in values)
+
