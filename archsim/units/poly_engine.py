@@ -424,7 +424,8 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None,
         raise ValueError(f"V must have shape (m, 3, P) with m = {X.shape[0]}, got {V.shape}")
     rounding, code, G, S, limit, rule, vertical = _raster_terms(subpixel_bits, cfg_raster)
     frac = np.zeros(V.shape[2], np.int64) if frac_bits is None else np.asarray(frac_bits, np.int64)
-    if frac.shape != (V.shape[2],) or frac.min(initial=0) < 0 or frac.max(initial=0) > MAX_PARAM_FRAC_BITS:
+    # (a few values, checked in Python: numpy's two reductions cost a draw call some microseconds more)
+    if frac.shape != (V.shape[2],) or not all(0 <= f <= MAX_PARAM_FRAC_BITS for f in frac.tolist()):
         raise ValueError(f"frac_bits must be {V.shape[2]} integers in 0..{MAX_PARAM_FRAC_BITS}, not {frac_bits!r}")
     m = X.shape[0]
 

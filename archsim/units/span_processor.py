@@ -358,14 +358,28 @@ def check_spans(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_pro
 
 def spans_per_processor(spans: Spans, n_sp: int) -> np.ndarray:
     """(n_sp,) int64: the spans each span processor iterates (a span counts at its start column, x mod
-    n_sp). Counted by column, then the columns folded by processor: an int64 modulo of every span
-    took three times as long (the bench's 35,000 spans a draw call: 130 -> 55 us)."""
-    x = spans.x
-    lo = min(int(x.min()), 0) if x.shape[0] else 0  # (a window's columns are never negative; a box's may be)
-    per_column = np.bincount(x - lo) if lo else np.bincount(x)  # columns lo, lo + 1, ...
-    lead = np.zeros(lo % n_sp, np.int64)  # so that column lo lands on its processor, lo mod n_sp
-    pad = np.zeros(-(lead.shape[0] + per_column.shape[0]) % n_sp, np.int64)
-    return np.concatenate([lead, per_column, pad]).reshape(-1, n_sp).sum(axis=0).astype(np.int64)
+    n_sp; _count_by_processor)."""
+    out = np.zeros(n_sp, np.int64)
+    if spans.x.shape[0]:
+        _count_by_processor(np.ascontiguousarray(spans.x, np.int64), n_sp, out)
+    return out
+
+
+@jit.kernel
+def _count_by_processor(x, n_sp, out):
+    """out[c mod n_sp] += the spans starting in column c, for every column (the modulo floored, as a
+    box's columns may be negative): counted by column, then the columns folded, one modulo a column
+    rather than a span (the bench's 35,000 spans a draw call: an int64 modulo of each took three times
+    as long), in one call where numpy's eight steps cost a small draw call some 15 us. x is not empty."""
+    lo, hi = x[0], x[0]
+    for s in range(x.shape[0]):
+        lo = min(lo, x[s])
+        hi = max(hi, x[s])
+    per_column = np.zeros(hi - lo + 1, np.int64)
+    for s in range(x.shape[0]):
+        per_column[x[s] - lo] += 1
+    for c in range(per_column.shape[0]):
+        out[(c + lo) % n_sp] += per_column[c]
 
 
 def iterate(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int) -> Fragments:

@@ -9,6 +9,7 @@ it needs no Area Engine.
 
 from __future__ import annotations
 
+import contextlib
 from collections import Counter
 from fractions import Fraction
 
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
+from archsim.core import jit
 from archsim.core.fixedpoint import Rounding, round_fraction
 from archsim.units.area_engine import Spans, spans
 from archsim.units.poly_engine import setup
@@ -228,12 +230,15 @@ def test_llvmpipe_conversion_is_the_float32_product_rounded_half_even_and_satura
 @given(st.lists(st.integers(-3000, 3000), max_size=60), st.integers(1, 12))
 def test_each_span_counts_at_its_start_columns_processor(columns, n_sp):
     """spans_per_processor (by column, then folded) counts a span at its start column mod n_sp, for any
-    columns (a clip box's may be negative) and processor count."""
+    columns (a clip box's may be negative) and processor count, none included."""
     sp = Spans(tri=np.zeros(len(columns), np.int64), row=np.zeros(len(columns), np.int64),
                x=np.array(columns, np.int64), y=np.zeros(len(columns), np.int64),
                length=np.ones(len(columns), np.int64), start_q=None, span_direction="vertical")
-    got = spans_per_processor(sp, n_sp)
-    assert got.dtype == np.int64 and got.tolist() == [sum(x % n_sp == i for x in columns) for i in range(n_sp)]
+    want = [sum(x % n_sp == i for x in columns) for i in range(n_sp)]
+    for plain_python in (False, True):  # (its kernel, compiled and as plain Python)
+        with jit.disabled() if plain_python else contextlib.nullcontext():
+            got = spans_per_processor(sp, n_sp)
+        assert got.dtype == np.int64 and got.tolist() == want
 
 
 @settings(max_examples=500)

@@ -59,6 +59,7 @@ few triangles that need splitting are clipped by one numba kernel (archsim.core.
 from __future__ import annotations
 
 from collections import OrderedDict
+from itertools import accumulate
 from dataclasses import dataclass
 
 import numpy as np
@@ -231,7 +232,8 @@ def _runs(batch: VertexBatch, used: np.ndarray, modelview: np.ndarray) -> list[l
 def _runs_of(batch: VertexBatch, used: np.ndarray, values: list) -> list[list]:
     """[value, start, stop] over the used array rows of a merged batch (ascending): each run the used
     rows of consecutive draw calls with one value (the same object), values[k] the k-th call's."""
-    cut = np.searchsorted(used, np.cumsum([part[2] for part in batch.parts])).tolist()
+    # (the calls' row ends summed in Python: np.cumsum of a list of a few took a merged batch 5 us twice)
+    cut = used.searchsorted(list(accumulate(part[2] for part in batch.parts))).tolist()
     runs, start = [], 0
     for v, stop in zip(values, cut):
         if runs and runs[-1][0] is v:
