@@ -89,9 +89,11 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
     """Covered runs of every triangle, line by line (u: the line axis, v: the axis along a span).
 
     u, v: (n, 3) corners; au, av: (n, 3) edge coefficients on u and v; bias: (n, 3) tie bias.
-    The clip box is [ub0, ub1) x [vb0, vb1) in pixels. Returns (row, line, lo, hi, lines_stepped):
-    for each non-empty run, the triangle's row, its line (pixel index on u) and its inclusive pixel
-    range lo..hi on v, in triangle order then line order.
+    The clip box is [ub0, ub1) x [vb0, vb1) in pixels. Returns (row, line, lo, hi, lines_stepped,
+    length, pixels): for each non-empty run, the triangle's row, its line (pixel index on u), its
+    inclusive pixel range lo..hi on v and its length hi - lo + 1, in triangle order then line order;
+    and the runs' pixels, summed (the spans' lengths and fragments, made here where numpy's two steps
+    cost a small draw call more than the walk's stores).
 
     The doubled edge value at the centre of pixel (line c, w) is
         2E = au*(U2 - 2u_i) + av*(V2 - 2v_i),  U2 = (2c + 1) S,  V2 = (2w + 1) S
@@ -132,7 +134,8 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
     out_line = np.empty(total, np.int64)
     out_lo = np.empty(total, np.int64)
     out_hi = np.empty(total, np.int64)
-    ns = 0
+    out_length = np.empty(total, np.int64)
+    ns = pixels = 0
     for t in range(n):
         c0 = first[t]
         if last[t] < c0:
@@ -158,6 +161,8 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
                 out_line[ns] = c
                 out_lo[ns] = lo
                 out_hi[ns] = hi
+                out_length[ns] = hi - lo + 1
+                pixels += hi - lo + 1
                 ns += 1
             # the next line: N + 2 A S = (f + qf) den + r + qr, with r + qr < 2 den: one carry at most
             r0 += qr0
@@ -172,7 +177,7 @@ def edge_walk(u, v, au, av, bias, S, ub0, ub1, vb0, vb1):
             k2 = r2 >= d2
             r2 -= k2 * d2
             f2 += qf2 + k2
-    return out_row[:ns], out_line[:ns], out_lo[:ns], out_hi[:ns], total
+    return out_row[:ns], out_line[:ns], out_lo[:ns], out_hi[:ns], total, out_length[:ns], pixels
 
 
 def split_edge_walk(u, v, au, av, bias, S, ub, vb) -> tuple:
@@ -187,7 +192,8 @@ def split_edge_walk(u, v, au, av, bias, S, ub, vb) -> tuple:
     if len(parts) == 1:
         return parts[0]
     return (np.concatenate([p[0] + a for p, (a, _) in zip(parts, ranges)]),
-            *(np.concatenate([p[k] for p in parts]) for k in (1, 2, 3)), sum(int(p[4]) for p in parts))
+            *(np.concatenate([p[k] for p in parts]) for k in (1, 2, 3)), sum(int(p[4]) for p in parts),
+            np.concatenate([p[5] for p in parts]), sum(int(p[6]) for p in parts))
 
 
 @helper
@@ -265,8 +271,7 @@ def spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int, with_
         u, v, au, av, ub, vb = setup.x, setup.y, setup.a, setup.b, (x0, x1), (y0, y1)
     else:  # lines are rows (u = y), spans run along x
         u, v, au, av, ub, vb = setup.y, setup.x, setup.b, setup.a, (y0, y1), (x0, x1)
-    row, line, lo, hi, stepped = split_edge_walk(u, v, au, av, setup.bias, S, ub, vb)
-    length = hi - lo + 1
+    row, line, lo, hi, stepped, length, fragments = split_edge_walk(u, v, au, av, setup.bias, S, ub, vb)
     if vertical:
         sx, sy = line, hi  # the top pixel
     else:
@@ -278,7 +283,7 @@ def spans(setup: Setup, box, cfg_raster: RasterConfig, subpixel_bits: int, with_
         start_q = start_values(row, sx, sy, S, setup.triangles, setup.planes, setup.iter_frac_bits,
                                ROUNDING_CODE[Rounding(setup.iter_rounding)])
 
-    work = AreaWork(triangles=setup.n, spans=int(row.shape[0]), fragments=int(length.sum()))
+    work = AreaWork(triangles=setup.n, spans=int(row.shape[0]), fragments=int(fragments))
     if vertical:
         work.columns_stepped = int(stepped)
     else:

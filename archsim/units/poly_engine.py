@@ -432,7 +432,7 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None,
     signed2 = signed_area2(X, Y)
     keep = np.flatnonzero(signed2 != 0)
     n, P = keep.shape[0], V.shape[2]
-    x, y, a, b, bias = (np.empty((n, 3), np.int64) for _ in range(5))
+    x, y, a, b, bias = np.empty((5, n, 3), np.int64)  # (five C-ordered views of one block: one allocation)
     triangles = np.empty((TRIANGLE_ROWS, n), np.int64)
     planes = np.empty((PLANE_ROWS, n, P), np.int64)
     status, bad = check_triangles(X, Y, V, limit)
