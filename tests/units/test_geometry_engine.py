@@ -15,6 +15,7 @@ product, k*u times sum |a_i b_i|), so each tolerance is a small multiple of the 
 
 from __future__ import annotations
 
+import contextlib
 import math
 from fractions import Fraction
 
@@ -1142,6 +1143,31 @@ def test_colour_material_lights_each_vertex_as_its_own_material(face, mode, colo
         one = ge.light_vertices(eye[k:k + 1], normals[k:k + 1], lights, model, m["front"], m["back"])
         assert np.array_equal(got[0][k], one[0][0])
         assert (got[1] is None) == (one[1] is None) and (got[1] is None or np.array_equal(got[1][k], one[1][0]))
+
+
+@settings(max_examples=40)
+@given(seed=st.integers(0, 10_000), cuts=st.lists(st.integers(1, 23), max_size=4, unique=True),
+       colour_material=st.booleans())
+def test_materials_by_runs_light_each_run_as_a_call_of_its_own(seed, cuts, colour_material):
+    """light_vertices with runs (a merged batch's calls, each with its own materials) gives, row for
+    row, the values of one call per run, bit for bit, with colour material or without, compiled and
+    as plain Python (its one kernel call takes the materials and shininess per row)."""
+    r = rng_for(seed)
+    eye, normals, lights, model, front, back = random_scene(r, 24)
+    bounds = [0, *sorted(cuts), 24]
+    runs = []
+    for a, b in zip(bounds, bounds[1:]):
+        _, _, _, _, f, bk = random_scene(r, 1)
+        runs.append((f, bk, a, b))
+    cm = ("front_and_back", "diffuse", r.uniform(0, 1, (24, 4)).astype(np.float32)) if colour_material else None
+    for plain_python in (False, True):
+        with jit.disabled() if plain_python else contextlib.nullcontext():
+            got_f, got_b = ge.light_vertices(eye, normals, lights, model, front, back, cm, tuple(runs))
+            for f, bk, a, b in runs:
+                own = None if cm is None else (*cm[:2], cm[2][a:b])
+                one_f, one_b = ge.light_vertices(eye[a:b], normals[a:b], lights, model, f, bk, own)
+                assert np.array_equal(got_f[a:b], one_f)
+                assert (got_b is None) == (one_b is None) and (got_b is None or np.array_equal(got_b[a:b], one_b))
 
 
 def test_raster_position_is_the_vertex_transform_rounded_and_invalid_outside_the_volume():

@@ -518,17 +518,10 @@ def _light(eye: np.ndarray, colours: np.ndarray, eye_normals: np.ndarray | None,
     lit = state.lighting
     if lit is None:
         return np.clip(colours, F32(0), F32(1)), None
-    if light_runs is None:
-        return _light_by(lit, eye, eye_normals, colours)
-    pieces = [_light_by(run, eye[a:b], eye_normals[a:b], colours[a:b]) for run, a, b in light_runs]
-    back = None if pieces[0][1] is None else np.concatenate([p[1] for p in pieces])  # (two_side is the state's)
-    return np.concatenate([p[0] for p in pieces]), back
-
-
-def _light_by(lit: Lighting, eye: np.ndarray, eye_normals: np.ndarray, colours: np.ndarray):
-    """light_vertices of the rows under one lighting state."""
+    # (a batch's calls' lightings differ from the state's in their materials only: call_lightings)
+    runs = None if light_runs is None else tuple((run.front, run.back, a, b) for run, a, b in light_runs)
     return light_vertices(eye, eye_normals, lit.lights, lit.model, lit.front, lit.back,
-                          (*lit.colour_material, colours) if lit.colour_material else None)
+                          (*lit.colour_material, colours) if lit.colour_material else None, runs)
 
 
 class EyeMemo:

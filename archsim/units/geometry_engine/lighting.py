@@ -229,8 +229,8 @@ def _model_ambient(ambient: tuple) -> np.ndarray:
 
 @functools.lru_cache(maxsize=64)
 def _shininess(faces: tuple[Material, ...]) -> np.ndarray:
-    """Each face's shininess as the lighting kernel takes it (float64; read it only)."""
-    return np.array([m.shininess for m in faces], np.float64)
+    """Each face's shininess as the lighting kernel takes it, (faces, 1) float64 (read it only)."""
+    return np.array([[m.shininess] for m in faces], np.float64)
 
 
 @functools.lru_cache(maxsize=64)
@@ -264,14 +264,17 @@ def _light_kernel(e, nrm, lights, light_colours, mats, model_ambient, shininess,
     """light_vertices' per-vertex work, one vertex at a time in the documented float32 order, into
     out (faces, n, 4); returns LIGHT_NOT_FINITE if a dot product n.L was not finite, else
     COLOUR_OVERFLOW if a lit colour was infinite, else 0. mats (faces, 4, m, 4) with m = 1 (one
-    material) or n (colour material); shininess (faces,) float64."""
+    material) or n (colour material, or materials by runs of rows); shininess (faces, k) float64 with
+    k = 1 or n (materials by runs)."""
     n = e.shape[0]
     faces = mats.shape[0]
     per_vertex = mats.shape[2] > 1
+    shininess_per_vertex = shininess.shape[1] > 1
     flags = 0
     col = np.empty((faces, 3), np.float32)
     for v in range(n):
         mv = v if per_vertex else 0
+        sv = v if shininess_per_vertex else 0
         w = e[v, 3]
         finite = w != _ZERO
         ww = w if finite else _ONE
@@ -323,7 +326,7 @@ def _light_kernel(e, nrm, lights, light_colours, mats, model_ambient, shininess,
             for f in range(faces):
                 fnl = nl if f == 0 else -nl
                 fnh = nh if f == 0 else -nh
-                spec = _pow32(_max0(fnh), shininess[f]) if fnl > _ZERO else _ZERO
+                spec = _pow32(_max0(fnh), shininess[f, sv]) if fnl > _ZERO else _ZERO
                 diff = _max0(fnl)
                 for c in range(3):
                     A = mats[f, 0, mv, c] * light_colours[i, 0, c]
@@ -340,7 +343,7 @@ def _light_kernel(e, nrm, lights, light_colours, mats, model_ambient, shininess,
 
 
 def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Material, back: Material,
-                   colour_material=None):
+                   colour_material=None, runs=None):
     """OpenGL 1.x lighting (GL 1.x spec 2.13.1) of n vertices: (front_rgba (n, 4), back_rgba (n, 4) or None).
 
     eye_pos (n, 4) are eye coordinates, eye_normals (n, 3) transformed (and, with GL_NORMALIZE,
@@ -376,19 +379,34 @@ def light_vertices(eye_pos, eye_normals, lights, model: LightModel, front: Mater
     colour_material: None, or (face, mode, colours) of glColorMaterial: the material parameters that
     mode names (trace.COLOR_MATERIAL_MODES) of that face are each vertex's own colour (colours, (n, 4)
     float32) instead of the material's; the products above are then per vertex, in the same order.
+
+    runs: None, or ((front, back, start, stop), ...), runs of the rows in order that cover them all,
+    each lit with its own materials (a merged batch's calls: front and back above are then not used):
+    the rows' values are those of a call per run, in one kernel call (a call per run took a batch some
+    30-40 us a call more).
     """
     e = np.ascontiguousarray(eye_pos, dtype=F32)
     nrm = np.ascontiguousarray(eye_normals, dtype=F32)
     if e.ndim != 2 or e.shape[1] != 4 or nrm.shape != (e.shape[0], 3):
         raise ValueError(f"light_vertices: expected (n, 4) positions and (n, 3) normals, got {e.shape} "
                          f"and {nrm.shape}")
-    faces = (front, back) if model.two_side else (front,)
     n = e.shape[0]
     rows, light_colours = pack_lights(tuple(lt for lt in lights if lt.enabled))
-    mats = _material_colours(faces, colour_material, n)
-    out = np.empty((len(faces), n, 4), F32)
+    sides = 2 if model.two_side else 1
+    if runs is None:
+        faces = (front, back)[:sides]
+        mats, shininess = _material_colours(faces, colour_material, n), _shininess(faces)
+    else:  # each run's materials over its rows
+        mats = np.empty((sides, len(MATERIAL_COLOURS), n, 4), F32)
+        shininess = np.empty((sides, n), np.float64)
+        for run_front, run_back, a, b in runs:
+            faces = (run_front, run_back)[:sides]
+            own = None if colour_material is None else (*colour_material[:2], colour_material[2][a:b])
+            mats[:, :, a:b] = _material_colours(faces, own, b - a)
+            shininess[:, a:b] = _shininess(faces)
+    out = np.empty((sides, n, 4), F32)
     with jit.python_floats(divide="ignore", invalid="ignore", over="ignore"):
-        flags = _light_kernel(e, nrm, rows, light_colours, mats, _model_ambient(model.ambient), _shininess(faces),
+        flags = _light_kernel(e, nrm, rows, light_colours, mats, _model_ambient(model.ambient), shininess,
                               model.local_viewer, out)
     if flags == LIGHT_NOT_FINITE:
         raise ValueError("lighting: a normal or light direction overflows float32 (its dot product is "
