@@ -352,8 +352,9 @@ def _replaced(state, changes: tuple, spelled: str = ""):
     """replace(state, **dict(changes)) of a frozen state value, kept per (state, changes): a trace sets
     the same fragment states and materials pass after pass (Figure 11: 860 enables, disables and tests,
     and 265 materials at 28 us each made anew, their checks and float32 roundings included). spelled,
-    repr(changes) where the values are floats, keeps values equal but not alike (-0.0 and 0.0, 1 and
-    1.0) apart."""
+    repr(changes) where a value is zero, keeps -0.0 and 0.0 apart, equal values that make different
+    states (a zero keeps its sign through the float32 rounding); other equal values (1 and 1.0) make
+    the same state, which the rounding to float32 sees to."""
     return replace(state, **dict(changes))
 
 
@@ -563,9 +564,11 @@ def _light_model(d: Decoder, cmd):
 
 def set_material(d: Decoder, face: str, param: str, values: tuple) -> None:
     """Set a material parameter (trace.MATERIAL_PARAMS) of one face or both."""
-    params = ("ambient", "diffuse") if param == "ambient_and_diffuse" else (param,)
-    changes = tuple((p, values[0] if p == "shininess" else tuple(values)) for p in params)
-    spelled = repr(changes)
+    v = values[0] if param == "shininess" else tuple(values)
+    changes = (("ambient", v), ("diffuse", v)) if param == "ambient_and_diffuse" else ((param, v),)
+    # (spelled out only where a value is zero, whose sign makes another material: repr costs a material
+    # command a third of its time)
+    spelled = repr(changes) if 0 in values else ""
     for side in ("front", "back") if face == "front_and_back" else (face,):
         d.state.materials[side] = _replaced(d.state.materials[side], changes, spelled)
 

@@ -191,6 +191,26 @@ def test_colour_material_follows_the_current_colour_and_stays_after_disable(tmp_
     assert st_.materials["back"] == type(st_.materials["back"])()  # the back face untouched
 
 
+def test_a_material_keeps_the_sign_of_a_zero_and_makes_one_state_of_equal_values(tmp_path):
+    """Materials are kept per (state, change) (decoder._replaced): the same state changed to -0.0
+    after a change to 0.0 still gives -0.0 (the sign is kept through the float32 rounding, so the two
+    make different materials), and to 1 after 1.0 the material 1.0 gives."""
+    import math
+
+    path = tmp_path / "m.jsonl"
+    with TraceWriter(path, (8, 8)) as t:
+        for face, first, then in (("front", [0.0, 0.5, 1.0, 1.0], [-0.0, 0.5, 1.0, 1.0]),
+                                  ("back", [1.0, 0.5, 0.25, 1.0], [1, 0.5, 0.25, 1])):
+            t.cmd("material", face, "diffuse", first)
+            t.cmd("material", face, "diffuse", [0.8, 0.8, 0.8, 1.0])  # the default material again
+            t.cmd("material", face, "diffuse", then)
+    m = Machine(load_config(VGX), read_trace(path), timing=False)
+    m.run(lambda i, rgba: None)
+    front, back = m.decoder.state.materials["front"], m.decoder.state.materials["back"]
+    assert front.diffuse == (0.0, 0.5, 1.0, 1.0) and math.copysign(1.0, front.diffuse[0]) == -1.0
+    assert back.diffuse == (1.0, 0.5, 0.25, 1.0) and all(type(v) is float for v in back.diffuse)
+
+
 def test_array_batch_shares_the_padding_of_a_shared_array_and_the_fill_of_a_state():
     """array_batch pads a trace's shared (read-only) arrays and fills missing ones from the current
     state once, handing out read-only arrays; a change of the state's colour gives a new fill, and a
