@@ -29,9 +29,10 @@ CONFIGS = ("vgx.toml", "vgx-base.toml", "gl-mesa.toml", "reality-engine.toml")
 
 def _write_trace(path: Path, size: int, mesh: int, convolve: bool, texture: bool = True) -> None:
     """A frame of a lit, z-buffered mesh (mesh triangles, some clipped by the near plane), a large
-    flat triangle and a small one (and again with the stencil test), accumulated, loaded, added to, scaled, convolved (if `convolve`:
-    the fixed arithmetic has it, Mesa's has not) and returned; and (if `texture`: not with a
-    multisample framebuffer) the mesh again, environment-mapped with a mipmapped texture."""
+    flat triangle and a small one (and the small one again with the stencil test), accumulated,
+    loaded, added to, scaled, convolved (if `convolve`: the fixed arithmetic has it, Mesa's has not)
+    and returned; and (if `texture`: not with a multisample framebuffer) the mesh again,
+    environment-mapped with a mipmapped texture."""
     from archsim.core.trace import TraceWriter
     from archsim.tools.bench import wavy_mesh
 

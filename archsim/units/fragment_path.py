@@ -239,8 +239,8 @@ def plain_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, frac, 
     37.0 -> 31.9, Figure 11's lit objects 22.4-23.6 -> 18.7-19.4; the bench's functional run 10% faster);
     the generic test_fragment in this loop, or a stencil-free branch in fragment_kernel's, gave no gain,
     and the stencil steps under a run-time flag here cost plain calls a sixth more time than none
-    (reports/speed-note.md). Each build is 4.5 s of a first run's compile, for configs with fixed-point
-    interpolation only."""
+    (reports/speed-note.md). Each build is 4-5 s of a first run's compile, for configs with
+    fixed-point interpolation only."""
     words, depth, stencil = borrow(words), borrow(depth), borrow(stencil)
     triangles, planes = borrow(triangles), borrow(planes)
     S, G, code, vertical = raster[RASTER_S], raster[RASTER_G], raster[RASTER_ROUNDING], raster[RASTER_VERTICAL]
@@ -272,8 +272,8 @@ def plain_kernel(sx, sy, length, row, triangles, planes, fplanes, raster, frac, 
                 d0, d1, d2, d3, d4 = d0 << scale[0], d1 << scale[1], d2 << scale[2], d3 << scale[3], d4 << scale[4]
             n0, n1, n2, n3, n4 = n0 + bias, n1 + bias, n2 + bias, n3 + bias, n4 + bias
             # Where no value of the span is clamped (unclamped: its first and last pixels' decide), no
-            # fragment's is checked: five clamps a fragment were a quarter of its time on Figure 11's floor
-            # (captured calls: 25.0 -> 18.3 ns a fragment, the lit objects 20.3 -> 16.1).
+            # fragment's is checked: five clamps a fragment were a quarter of its time (captured calls:
+            # Figure 11's plain calls 19.1 -> 13.9 ns a fragment, the bench's 33.8 -> 31.8).
             m = length[s] - 1
             free = (unclamped_z(n0, d0, m, shift, lo0, hi0) and unclamped_r(n1, d1, m, shift, lo1, hi1)
                     and unclamped_g(n2, d2, m, shift, lo2, hi2) and unclamped_b(n3, d3, m, shift, lo3, hi3)
