@@ -34,6 +34,7 @@ producer and the kernel share:
 
 from __future__ import annotations
 
+import functools
 import sys
 from dataclasses import dataclass
 from typing import Callable
@@ -329,8 +330,14 @@ def plain_state(setup: Setup, state: image_engine.FragmentState, n_targets: int)
     if (setup.interpolation == "llvmpipe" or setup.planes.shape[2] != FRAGMENT_PARAMS
             or state.blend or not all(state.colour_mask) or n_targets != 1 or sys.byteorder != "little"):
         return False
-    *_, neg, odd = iterator_scales(setup.frac_bits, setup.iter_frac_bits, ROUNDING_CODE[Rounding(setup.iter_rounding)],
-                                   False)
+    return _one_shift(tuple(setup.frac_bits.tolist()), setup.iter_frac_bits, setup.iter_rounding)
+
+
+@functools.lru_cache(maxsize=64)
+def _one_shift(frac: tuple, G: int, rounding: str) -> bool:
+    """Whether the five parameters' one rounding (iterator_scales) has no sign or parity term: kept per
+    fraction bits and rounding (a run has a few; iterator_scales as plain Python cost a draw call 10 us)."""
+    *_, neg, odd = iterator_scales(np.array(frac, np.int64), G, ROUNDING_CODE[Rounding(rounding)], False)
     return neg == 0 and odd == 0
 
 

@@ -650,19 +650,23 @@ def process(batch: VertexBatch, state: GeometryState,
     if tex is not None:  # the texture coordinates are clipped with the colours, after them
         sent_tex = np.asarray(np.take(batch.texcoord, used, axis=0), F32)
         attrs = np.concatenate([attrs, texture_coordinates(sent_tex, pos32, eye, eye_nrm, tex)], axis=1)
+    n_in = len(clip)  # (the clipper's new vertices come after these)
     clip2, attrs2, tris2, src, counts = clip_triangles(clip, np.ascontiguousarray(attrs), tris, state.clipper)
-    made = np.arange(len(clip2)) >= len(clip)  # the vertices the clipper made
     work.count_clip(counts)
-    out.clipped_at_vertex = np.bincount(last[counts["split"]], minlength=n).astype(np.int64)
+    if len(counts["split"]):  # (none clipped: the zeros out was made with; the common case, its numpy steps skipped)
+        out.clipped_at_vertex = np.bincount(last[counts["split"]], minlength=n).astype(np.int64)
     if len(tris2) == 0:
         return out, work
+    made = None  # which vertices the clipper made (llvmpipe's positions ask), once the rows are final
     if counts["clipped"] or counts["trivially_rejected"]:
         # Only the vertices that surviving triangles use go on (clipping keeps rejected ones in place).
         used, remap = _compact(tris2)
         clip2, attrs2 = np.take(clip2, used, axis=0), np.take(attrs2, used, axis=0)
-        tris2, made = remap[tris2], made[used]
+        tris2, made = remap[tris2], used >= n_in
     xyz = None
     if state.window_transform == "llvmpipe":  # the positions once, for snapping and for llvmpipe's setup
+        if state.clipper == "llvmpipe" and made is None:
+            made = np.arange(len(clip2)) >= n_in
         positions = llvmpipe_positions(clip2, state.viewport, state.depth_range, state.window_height,
                                        made if state.clipper == "llvmpipe" else None)
         xyz = positions[:3]
