@@ -101,6 +101,7 @@ class DrawChain:
         self.span_counts = np.zeros((self.n_sp, 2), np.int64)  # the span processors' (spans, fragments), the same way
         self._built: tuple[DrawSnapshot | None, list[Stage]] = (None, [])
         self.eye_memo = ge.EyeMemo()  # the Geometry Engine's values of repeated draw calls (ge.EyeMemo)
+        self.assembly = ge.Memo(16 << 20)  # and their triangles (ge._assembled)
 
     def records(self) -> dict[str, WorkRecord]:
         """Every unit's work record by its stats name."""
@@ -127,7 +128,8 @@ class DrawChain:
                     partial(_sample_spans, box=snap.box, raster=raster, subpixel_bits=sb,
                             positions=raster.sample_table(sb)))
             self._built = (snap, [
-                Stage("geometry_engine", partial(ge.process, state=snap.geometry, memo=self.eye_memo)),
+                Stage("geometry_engine", partial(ge.process, state=snap.geometry, memo=self.eye_memo,
+                                                    assembly=self.assembly)),
                 Stage("vertex_reorganizer", partial(vr.process, state=snap.reorganizer)),
                 Stage("poly_engine", partial(_setup, raster=raster, subpixel_bits=sb, geometry=snap.geometry,
                                              texturing=snap.texturing)),

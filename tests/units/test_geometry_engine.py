@@ -1109,6 +1109,68 @@ def test_process_with_a_memo_repeats_its_results_exactly(lit):
             assert np.array_equal(getattr(got, name), getattr(want, name)), (k, name)
 
 
+_WINDOW_FIELDS = ("sent", "primitives", "ignored", "assembled", "lights", "clipped_at_vertex", "last", "triangles",
+                  "source", "X", "Y", "Z", "front", "back")
+
+
+@settings(max_examples=60)
+@given(calls=st.lists(st.tuples(st.sampled_from(["triangles", "triangle_strip", "triangle_fan", "quads", "polygon"]),
+                                st.integers(0, 14), st.sampled_from([None, np.int64, np.int32, np.uint16])),
+                      min_size=1, max_size=4),
+       seed=st.integers(0, 1000), lit=st.booleans())
+def test_process_with_an_assembly_memo_gives_what_assembling_anew_gives(calls, seed, lit):
+    """Batches of draw calls (one, or merged: each with its primitive, vertex count and indices, or
+    none) through the Geometry Engine with the assembly memo, twice (the second from the memo), and
+    without: every output equal, the work too. The memo is kept by the indices' bytes with their type
+    and shape: int32 indices whose bytes are an int64 array's are another entry."""
+    r = rng_for(seed)
+    batches, modelviews = [], []
+    for k, (primitive, n, index_type) in enumerate(calls):
+        rows = max(n, 1)
+        pos = np.c_[r.uniform(-1.2, 1.2, (rows, 3)), np.ones(rows)]  # some corners outside: clipped
+        indices = None if index_type is None else r.integers(0, rows, n).astype(index_type)
+        if indices is not None:
+            indices.setflags(write=False)  # (a trace's arrays are read-only)
+        batches.append(ge.VertexBatch(primitive, pos, r.uniform(0, 1, (rows, 4)), r.uniform(-1, 1, (rows, 3)),
+                                      indices))
+        modelviews.append(ge.identity() if k % 2 == 0 else ge.scale_matrix(0.5, 0.5, 1.0))
+    lighting = (ge.Lighting((ge.Light(enabled=True, diffuse=(1.0, 0.5, 0.25, 1.0)),), ge.LightModel(), ge.Material(),
+                            ge.Material(), True) if lit else None)
+    batch = batches[0] if len(batches) == 1 else ge.merge(batches, modelviews)
+    state = ge.GeometryState(modelviews[0], ge.identity(), lighting, False, (0, 0, 64, 64), (0.0, 1.0), 3, 24)
+    memo = ge.Memo()
+    want, want_work = ge.process(batch, state)
+    for k in range(2):
+        got, got_work = ge.process(batch, state, assembly=memo)
+        assert len(memo._kept) == 1 and got_work == want_work
+        for name in _WINDOW_FIELDS:
+            a, b = getattr(got, name), getattr(want, name)
+            assert (a is None) == (b is None) and (a is None or np.array_equal(a, b)), (k, name)
+
+
+def test_the_assembly_memo_keeps_batches_apart_by_their_indices_type_and_their_calls():
+    """Six int32 indices whose bytes are three int64 ones are two triangles, not one; two strips of 3
+    and 3 vertices, merged, are two triangles where strips of 2 and 4 are two others (the same
+    merged indices, 0 to 5)."""
+    pos = np.array([[0.0, 0.0, 0.0, 1.0], [0.5, 0.0, 0.0, 1.0], [0.0, 0.5, 0.0, 1.0]])
+    batches = [ge.VertexBatch("triangles", pos, np.ones((3, 4)), np.tile([0.0, 0.0, 1.0], (3, 1)),
+                              np.array(ix, dtype)) for ix, dtype in (([0, 1, 2], np.int64), ([0, 0, 1, 0, 2, 0], np.int32))]
+    assert batches[0].indices.tobytes() == batches[1].indices.tobytes()
+    strip = lambda n: ge.VertexBatch("triangle_strip", np.c_[np.arange(n) % 2 * 0.5, np.arange(n) * 0.1,  # noqa: E731
+                                                            np.zeros(n), np.ones(n)], np.ones((n, 4)), np.ones((n, 3)))
+    for split in ((3, 3), (2, 4)):
+        batches.append(ge.merge([strip(n) for n in split], [ge.identity()] * 2))
+    assert np.array_equal(batches[2].indices, batches[3].indices)
+    memo = ge.Memo()
+    for batch in batches:
+        got, _ = ge.process(batch, _state(), assembly=memo)
+        want, _ = ge.process(batch, _state())
+        assert got.assembled == want.assembled
+        for name in _WINDOW_FIELDS[5:10]:
+            assert np.array_equal(getattr(got, name), getattr(want, name)), name
+    assert len(memo._kept) == 4
+
+
 # ------------------------------------------------------------------------------------ colour material, raster position
 
 unit_f = st.floats(0.0, 1.0, width=32)

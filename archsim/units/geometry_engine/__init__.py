@@ -81,7 +81,7 @@ from archsim.units.geometry_engine.window import (colour_to_fixed, colour_to_uno
 from archsim.units.vertex_reorganizer import LLVMPIPE_SEGMENT, assemble, llvmpipe_assemble
 
 __all__ = ["TexCoords", "eye_plane", "texture_coordinates", "CLIPPERS", "FLT_MAX", "MAX_COORD", "GeometryState", "GeometryWork", "Light", "LightModel", "Lighting", "Material",
-           "EyeMemo", "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_fixed", "colour_to_unorm8", "eye_light_position",
+           "EyeMemo", "Memo", "VertexBatch", "WindowBatch", "clip_triangles", "colour_to_fixed", "colour_to_unorm8", "eye_light_position",
            "eye_spot_direction", "frustum_matrix", "genwindow_matrix", "identity", "light_vertices", "mat_mul",
            "normal_matrix", "normalize", "ortho_matrix", "outcodes", "process", "raster_position", "rotate_matrix", "scale_matrix",
            "subpixmap_matrix", "to_window", "transform", "transform_normals", "translate_matrix", "window_coordinates",
@@ -220,22 +220,21 @@ def _counting(n: int) -> np.ndarray:
     return counting[:n]
 
 
-def _runs(batch: VertexBatch, used: np.ndarray, modelview: np.ndarray) -> list[list]:
-    """[matrix, start, stop] over the used array rows (ascending): each run the used rows of
-    consecutive draw calls with one modelview (the same array: a push, translate, pop between two
-    calls makes a new one), which transform as one."""
+def _runs(batch: VertexBatch, cuts: list[int] | None, n: int, modelview: np.ndarray) -> list[list]:
+    """[matrix, start, stop] over the n used array rows (ascending; cuts: _assembled's): each run the
+    used rows of consecutive draw calls with one modelview (the same array: a push, translate, pop
+    between two calls makes a new one), which transform as one."""
     if batch.parts is None:
-        return [[modelview, 0, len(used)]]
-    return _runs_of(batch, used, [part[3] for part in batch.parts])
+        return [[modelview, 0, n]]
+    return _runs_of(cuts, [part[3] for part in batch.parts])
 
 
-def _runs_of(batch: VertexBatch, used: np.ndarray, values: list) -> list[list]:
-    """[value, start, stop] over the used array rows of a merged batch (ascending): each run the used
-    rows of consecutive draw calls with one value (the same object), values[k] the k-th call's."""
-    # (the calls' row ends summed in Python: np.cumsum of a list of a few took a merged batch 5 us twice)
-    cut = used.searchsorted(list(accumulate(part[2] for part in batch.parts))).tolist()
+def _runs_of(cuts: list[int], values: list) -> list[list]:
+    """[value, start, stop] over the used array rows of a merged batch (ascending; cuts: each call's
+    end among them, _assembled's): each run the used rows of consecutive draw calls with one value
+    (the same object), values[k] the k-th call's."""
     runs, start = [], 0
-    for v, stop in zip(values, cut):
+    for v, stop in zip(values, cuts):
         if runs and runs[-1][0] is v:
             runs[-1][2] = stop
         elif stop > start:
@@ -524,30 +523,17 @@ def _light(eye: np.ndarray, colours: np.ndarray, eye_normals: np.ndarray | None,
                           (*lit.colour_material, colours) if lit.colour_material else None, runs)
 
 
-class EyeMemo:
-    """The eye coordinates and colours of the draw calls one machine saw lately, by the bytes they are
-    computed from: a scene drawn pass after pass with only its projection changed (the accumulation
-    buffer's jittered antialiasing, section 3.3) transforms and lights the same vertices under the
-    same modelview and lights every pass. The values are a function of the key alone (float32
-    arithmetic in a fixed order), so a repeat reuses them exactly; the arrays are shared: read them
-    only. At most max_bytes of keys and values are kept, the least recently used dropped first."""
+class Memo:
+    """Values kept by key, at most max_bytes of keys and values (_size), the least recently used
+    dropped first. A value is a function of its key alone, so a hit gives what making it anew gives;
+    its arrays are shared: read them only."""
 
     def __init__(self, max_bytes: int = 32 << 20):
         self.max_bytes, self.bytes = max_bytes, 0
         self._kept: OrderedDict[tuple, tuple] = OrderedDict()
 
-    @staticmethod
-    def key(pos32: np.ndarray, col32: np.ndarray, nrm32: np.ndarray, state: GeometryState, runs: list[list],
-            light_runs: list[list] | None = None) -> tuple:
-        """What a draw call's (or a batch's) eye coordinates and colours are computed from (light_runs:
-        _light's, the calls' own lighting by rows)."""
-        lit = state.lighting
-        lights = lit if light_runs is None else tuple((run, a, b) for run, a, b in light_runs)
-        return (pos32.tobytes(), tuple((m.tobytes(), a, b) for m, a, b in runs), lights,
-                nrm32.tobytes() if lit is not None else b"", col32.tobytes() if lit is None or lit.colour_material else b"")
-
     def get(self, key: tuple) -> tuple | None:
-        """(eye, front, back) kept for the key, or None."""
+        """The value kept for the key, or None."""
         value = self._kept.get(key)
         if value is not None:
             self._kept.move_to_end(key)
@@ -555,9 +541,8 @@ class EyeMemo:
 
     @staticmethod
     def _size(key: tuple, value: tuple) -> int:
-        runs = key[1]  # (matrix bytes, start, stop) per run
-        return (sum(a.nbytes for a in value if a is not None) + sum(len(k) for k in key if isinstance(k, bytes))
-                + sum(len(m) for m, _, _ in runs))
+        return (sum(a.nbytes for a in value if isinstance(a, np.ndarray))
+                + sum(len(k) for k in key if isinstance(k, bytes)))
 
     def keep(self, key: tuple, value: tuple) -> None:
         size = self._size(key, value)
@@ -569,10 +554,68 @@ class EyeMemo:
             self.bytes -= self._size(*self._kept.popitem(last=False))
 
 
-def process(batch: VertexBatch, state: GeometryState,
-            memo: EyeMemo | None = None) -> tuple[WindowBatch, GeometryWork]:
+class EyeMemo(Memo):
+    """The eye coordinates and colours of the draw calls one machine saw lately, by the bytes they are
+    computed from: a scene drawn pass after pass with only its projection changed (the accumulation
+    buffer's jittered antialiasing, section 3.3) transforms and lights the same vertices under the
+    same modelview and lights every pass. The values are a function of the key alone (float32
+    arithmetic in a fixed order), so a repeat reuses them exactly."""
+
+    @staticmethod
+    def key(pos32: np.ndarray, col32: np.ndarray, nrm32: np.ndarray, state: GeometryState, runs: list[list],
+            light_runs: list[list] | None = None) -> tuple:
+        """What a draw call's (or a batch's) eye coordinates and colours are computed from (light_runs:
+        _light's, the calls' own lighting by rows)."""
+        lit = state.lighting
+        lights = lit if light_runs is None else tuple((run, a, b) for run, a, b in light_runs)
+        return (pos32.tobytes(), tuple((m.tobytes(), a, b) for m, a, b in runs), lights,
+                nrm32.tobytes() if lit is not None else b"", col32.tobytes() if lit is None or lit.colour_material else b"")
+
+    @staticmethod
+    def _size(key: tuple, value: tuple) -> int:
+        runs = key[1]  # (matrix bytes, start, stop) per run
+        return Memo._size(key, value) + sum(len(m) for m, _, _ in runs)
+
+
+def _assembled(batch: VertexBatch, memo: Memo | None) -> tuple:
+    """The batch's triangles as the Geometry Engine works on them, and what it reads of their
+    grouping: (tris, provoking, ignored, last, used, remap, cuts), tris and provoking into the used
+    array rows (ascending: used; remap, an array row's place among them, -1 for an unused one), last
+    each triangle's completing vertex sent (_last_corner), cuts the used rows' end of each call of a
+    merged batch (None for one call); used and remap None when the primitive makes no triangle.
+    Kept in memo by what they are made of: the primitive and the calls' vertex counts and array rows,
+    and the indices' bytes (a program draws the same index arrays pass after pass: Figure 11's 198
+    batches of draw calls are two, 99 times each; a pass of the bench or of the many small draws, one)."""
+    ix, parts = batch.indices, batch.parts
+    key = None
+    if memo is not None:
+        key = (batch.primitive, len(batch.position),
+               None if parts is None else tuple((p[0], p[1], p[2]) for p in parts),
+               *((None, None, b"") if ix is None else (ix.dtype.str, ix.shape, ix.tobytes())))
+        made = memo.get(key)
+        if made is not None:
+            return made
+    tris, provoking, ignored = _assemble(batch)
+    last = _last_corner(tris)  # a triangle leaves the reorganizer at its last vertex
+    used = remap = cuts = None
+    if len(tris):
+        if ix is not None:
+            tris, provoking = ix[tris], ix[provoking]
+        used, remap = _compact(tris)
+        tris, provoking = remap[tris], remap[provoking]
+        if parts is not None:  # (the calls' row ends summed in Python: np.cumsum of a list of a few cost 5 us)
+            cuts = used.searchsorted(list(accumulate(part[2] for part in parts))).tolist()
+    made = (tris, provoking, ignored, last, used, remap, cuts)
+    if key is not None:
+        memo.keep(key, made)
+    return made
+
+
+def process(batch: VertexBatch, state: GeometryState, memo: EyeMemo | None = None,
+            assembly: Memo | None = None) -> tuple[WindowBatch, GeometryWork]:
     """One draw call through the Geometry Engine: transform, lighting, clipping, window transform
-    (memo: the eye coordinates and colours of earlier draw calls, to reuse and add to).
+    (memo: the eye coordinates and colours of earlier draw calls, to reuse and add to; assembly: their
+    triangles, _assembled's).
 
     Every vertex sent (every index of draw_elements) is one vertex through the Geometry Engine, and the
     work counts it so; the model transforms and lights each distinct array vertex once, which gives the
@@ -581,8 +624,7 @@ def process(batch: VertexBatch, state: GeometryState,
     transforms to non-finite coordinates."""
     n = batch.sent
     work = GeometryWork()
-    tris, provoking, ignored = _assemble(batch)
-    last = _last_corner(tris)  # a triangle leaves the reorganizer at its last vertex
+    tris, provoking, ignored, last, used, remap, cuts = _assembled(batch, assembly)
     lit = state.lighting
     out = WindowBatch(sent=n, primitives=batch.primitives, flat=state.flat, ignored=ignored, assembled=len(tris), lights=len(lit.lights) if lit else 0,
                       clipped_at_vertex=np.zeros(n, np.int64), last=last, triangles=np.zeros((0, 3), np.int64),
@@ -594,11 +636,7 @@ def process(batch: VertexBatch, state: GeometryState,
         work.light_evaluations += n * len(lit.lights)
     if len(tris) == 0:
         return out, work
-    if batch.indices is not None:
-        tris, provoking = batch.indices[tris], batch.indices[provoking]
-    used, remap = _compact(tris)
-    tris, provoking = remap[tris], remap[provoking]
-    runs = _runs(batch, used, state.modelview)
+    runs = _runs(batch, cuts, len(used), state.modelview)
     tex = state.texcoords
     normalized = lit.normalize if lit is not None else tex is not None and tex.normalize
     fused = _vertex_stage(used, batch, runs, state.projection, lit is not None or (tex is not None and tex.uses_normals))
@@ -606,7 +644,7 @@ def process(batch: VertexBatch, state: GeometryState,
         pos32, col32, nrm32, eye, clip, eye_nrm, bad = fused
     else:
         pos32, col32, nrm32 = _rows32(used, batch.position, batch.colour, batch.normal)
-    light_runs = None if batch.lightings is None or lit is None else _runs_of(batch, used, list(batch.lightings))
+    light_runs = None if batch.lightings is None or lit is None else _runs_of(cuts, list(batch.lightings))
     key = EyeMemo.key(pos32, col32, nrm32, state, runs, light_runs) if memo is not None else None
     seen = memo.get(key) if memo is not None else None
     if fused is None:
