@@ -25,7 +25,6 @@ import contextlib
 import gc
 import queue
 import threading
-from copy import copy
 from functools import partial
 from typing import Callable
 
@@ -34,6 +33,7 @@ import numpy as np
 from archsim.core import jit
 from archsim.core.config import Config
 from archsim.core.errors import TraceError
+from archsim.core.frozen import shallow_copy
 from archsim.core.records import DrawBatch, Record, Resolve, StateChange, Swap
 from archsim.core.stats import MemoryTraffic, StatsCollector
 from archsim.core.trace import Command, Trace
@@ -533,7 +533,7 @@ class Machine:
     # the decoder replaces what a setter changes; the others work on the memories at once, once the back
     # end is done)
     def _clear(self, cmd):
-        return partial(self.ops.clear, copy(self.decoder.state), self.decoder.box(), cmd["buffers"])
+        return partial(self.ops.clear, shallow_copy(self.decoder.state), self.decoder.box(), cmd["buffers"])
 
     def _draw_pixels(self, cmd):
         self._back.sync()
@@ -544,7 +544,7 @@ class Machine:
         return self.ops.draw_pixels(self.decoder.state, *self.decoder.raster_target(), cmd["image"])
 
     def _accum(self, cmd):
-        return partial(self.ops.accum, copy(self.decoder.state), self.decoder.box(), cmd["op"], cmd["value"])
+        return partial(self.ops.accum, shallow_copy(self.decoder.state), self.decoder.box(), cmd["op"], cmd["value"])
 
     def _accum_convolve(self, cmd):
         self._back.sync()

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from archsim.core.frozen import field_names
+from archsim.core.frozen import field_names, shallow_copy
 from archsim.core.records import MEMORIES, NO_TRAFFIC, Traffic
 
 STATS_FORMAT = "archsim-stats"
@@ -46,10 +46,7 @@ class WorkRecord:
             mine[name] += theirs[name]
 
     def copy(self):
-        # (the counters are ints: a shallow copy is a copy; five times faster than copy.copy's protocol)
-        out = object.__new__(type(self))
-        out.__dict__.update(self.__dict__)
-        return out
+        return shallow_copy(self)  # (the counters are ints: a shallow copy is a copy)
 
     @classmethod
     def schema(cls, prefix: str) -> dict[str, dict[str, str]]:

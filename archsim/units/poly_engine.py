@@ -461,9 +461,13 @@ def setup(X, Y, V, cfg_raster: RasterConfig, subpixel_bits: int, frac_bits=None,
 
 def check_matches(setup_: Setup, cfg_raster: RasterConfig, who: str) -> None:
     """A later stage must run with the raster config the triangles were set up with."""
+    want = (setup_.tie_rule, setup_.span_direction, setup_.iter_frac_bits, setup_.iter_rounding, setup_.interpolation)
+    # (the config's rounding compared as its name first: Rounding's lookup costs a draw call microseconds)
+    if (cfg_raster.tie_rule, cfg_raster.span_direction, cfg_raster.iter_frac_bits, cfg_raster.iter_rounding,
+            cfg_raster.interpolation) == want:
+        return
     got = (cfg_raster.tie_rule, cfg_raster.span_direction, cfg_raster.iter_frac_bits,
            Rounding(cfg_raster.iter_rounding).value, cfg_raster.interpolation)
-    want = (setup_.tie_rule, setup_.span_direction, setup_.iter_frac_bits, setup_.iter_rounding, setup_.interpolation)
     if got != want:
         raise ValueError(f"{who}: raster config (tie_rule, span_direction, iter_frac_bits, iter_rounding, "
                          f"interpolation) "
