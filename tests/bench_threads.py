@@ -9,6 +9,9 @@ timing), after a warm-up run, each timed run of `Machine.run` gives:
 
 - wall: the run's time;
 - each thread's CPU time (time.thread_time);
+- the threads' CPU time summed, and the wall floor it sets: that sum over the cores, or the busiest
+  thread's CPU time if more (no sharing of the cores or of the GIL runs faster; the run's own
+  kernels' split over more threads aside);
 - the loop's kernels' CPU time, and so its Python (its CPU less its kernels': the GIL held);
 - the back end's work by command (draw calls, clears, accumulation ops): its CPU time and its wait, the
   wall less the CPU time of each job, summed: the time the back end's thread spent not running inside
@@ -23,6 +26,7 @@ ms a run of Figure 11. Workloads: tests/bench_ab.py's (the same traces as tests/
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -43,6 +47,7 @@ from archsim.core.config import load_config  # noqa: E402
 from archsim.core.trace import read_trace  # noqa: E402
 
 JOB_KINDS = {"clear": "clears", "accum": "accumulation ops"}  # any other job is a draw call's (or batch's)
+CORES = len(os.sched_getaffinity(0))  # the cores the threads share
 
 
 class Instruments:
@@ -107,10 +112,13 @@ def measure(trace, config, timing: bool, instruments: Instruments) -> dict[str, 
     out["back end cpu"] = out.pop("cpu archsim-back-end", 0.0)
     if "cpu archsim-timing" in out:
         out["timing thread cpu"] = out.pop("cpu archsim-timing")
+    threads = [out[k] for k in ("loop cpu", "back end cpu", "timing thread cpu") if k in out]
+    out["three threads cpu"] = sum(threads)
+    out["wall floor"] = max(sum(threads) / CORES, max(threads))
     return {k: v * 1000 for k, v in out.items()}
 
 
-ORDER = ("wall", "loop cpu", "loop kernels cpu", "loop python", "back end cpu", "timing thread cpu",
+ORDER = ("wall", "wall floor", "three threads cpu", "loop cpu", "loop kernels cpu", "loop python", "back end cpu", "timing thread cpu",
          "back end draw calls cpu", "back end draw calls wait", "back end clears cpu", "back end clears wait",
          "back end accumulation ops cpu", "back end accumulation ops wait")
 

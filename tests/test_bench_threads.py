@@ -37,3 +37,7 @@ def test_a_runs_figures_add_up_as_the_threads_spent_the_time(monkeypatch):
     assert 0 < jobs <= run["back end cpu"] + 1.0  # the jobs' CPU is the back end's (clock granularity aside)
     assert run["back end draw calls cpu"] > 0 and run["back end clears cpu"] > 0
     assert all(v >= -1.0 for k, v in run.items() if k.endswith(" wait"))
+    threads = run["loop cpu"] + run["back end cpu"] + run["timing thread cpu"]
+    assert run["three threads cpu"] == pytest.approx(threads)
+    assert run["wall floor"] == pytest.approx(max(threads / T.CORES, run["loop cpu"], run["back end cpu"],
+                                                  run["timing thread cpu"]))
