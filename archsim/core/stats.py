@@ -79,33 +79,43 @@ class MemoryTraffic:
 
     def __init__(self):
         self.buffers = {name: BufferTraffic() for name in MEMORIES}
-        self._taken = np.zeros((len(MEMORIES), 2), np.int64)
-        self._moved = False  # any bytes since the last take (most commands move none)
+        self._at = {name: 2 * i for i, name in enumerate(MEMORIES)}  # a memory's place in _since
+        # the bytes read and written per memory since the last take, flat in MEMORIES' order (Python
+        # ints: a take builds one small array from them, where reading the totals back cost it 10 us)
+        self._since = [0] * (2 * len(MEMORIES))
+        self._moved = False  # any read, write or add since the last take (most commands make none)
 
     def read(self, memory: str, nbytes: int) -> None:
-        self.buffers[memory].bytes_read += int(nbytes)
+        n = int(nbytes)
+        self.buffers[memory].bytes_read += n
+        self._since[self._at[memory]] += n
         self._moved = True
 
     def write(self, memory: str, nbytes: int) -> None:
-        self.buffers[memory].bytes_written += int(nbytes)
+        n = int(nbytes)
+        self.buffers[memory].bytes_written += n
+        self._since[self._at[memory] + 1] += n
         self._moved = True
 
     def add(self, moved: np.ndarray) -> None:
         """The bytes read and written of every memory at once ((len(MEMORIES), 2), records.MEMORIES'
         order), as read() and write() of each."""
-        for b, (r, w) in zip(self.buffers.values(), moved.tolist()):
+        flat = moved.ravel().tolist()
+        for b, r, w in zip(self.buffers.values(), flat[0::2], flat[1::2]):
             b.bytes_read += r
             b.bytes_written += w
+        self._since = [a + b for a, b in zip(self._since, flat)]
         self._moved = True
 
     def take(self) -> Traffic:
         """What was read and written per memory since the last take (or since the start)."""
         if not self._moved:
             return NO_TRAFFIC
-        self._moved = False
-        now = np.array([(b.bytes_read, b.bytes_written) for b in self.buffers.values()], np.int64)
-        moved, self._taken = now - self._taken, now
-        return Traffic(moved) if moved.any() else NO_TRAFFIC
+        self._moved, since = False, self._since
+        if not any(since):  # (bytes counted as none)
+            return NO_TRAFFIC
+        self._since = [0] * len(since)
+        return Traffic(np.array(since, np.int64).reshape(len(MEMORIES), 2))
 
 
 class StatsCollector:
