@@ -203,9 +203,9 @@ class Decoder:
         self.state = GLState(viewport=(0, 0, w, h), scissor=(0, 0, w, h), draw_buffer=back, read_buffer=back)
         self._snapshot: DrawSnapshot | None = None
         self._fills = _Filled()  # array_batch's padded and filled arrays
-        # counts the changes to what a draw call's snapshot holds but for the modelview matrix and the
-        # materials (see _keeps_version): consecutive draw calls of one version differ at most in those
-        # (Machine batches them)
+        # counts the changes to what a draw call's snapshot holds but for the modelview matrix, the
+        # materials and the fragment state (see _keeps_version): consecutive draw calls of one version
+        # differ at most in those (Machine batches them)
         self.version = 0
 
     @property
@@ -220,19 +220,24 @@ class Decoder:
         inside = self.inside
         s.apply(self, cmd)
         self._snapshot = None
-        if not self._keeps_version(cmd.name, s):
+        if not self._keeps_version(cmd, s):
             self.version += 1
         return not (s.vertex_data or inside)
 
-    def _keeps_version(self, name: str, s: Setter) -> bool:
-        """The command changed nothing a draw call's snapshot holds but the modelview and the materials:
-        a matrix command in modelview mode, matrix_mode, begin and vertex, the current normal and texture
-        coordinates, the current colour unless color_material makes it a material (a call's current
-        colour and normal go into its vertex arrays, decoder.array_batch and end_primitive), and a
-        material (each call of a batch carries its modelview and its materials: Machine._step)."""
+    def _keeps_version(self, cmd: Command, s: Setter) -> bool:
+        """The command changed nothing a draw call's snapshot holds but the modelview, the materials
+        and the fragment state: a matrix command in modelview mode, matrix_mode, begin and vertex, the
+        current normal and texture coordinates, the current colour unless color_material makes it a
+        material (a call's current colour and normal go into its vertex arrays, decoder.array_batch and
+        end_primitive), a material, and the per-fragment tests, writes and masks (FRAGMENT_COMMANDS,
+        and the fragment capabilities' enable and disable): each call of a batch carries its
+        modelview, its materials and its fragment state (Machine._step)."""
+        name = cmd.name
         if name in MATRIX_OPS:
             return self.state.matrix_mode == "modelview"
-        return (s.vertex_data or name in ("matrix_mode", "normal", "tex_coord", "material")
+        if name in ("enable", "disable"):
+            return cmd["cap"] in _FRAGMENT_CAPS
+        return (s.vertex_data or name in ("matrix_mode", "normal", "tex_coord", "material") or name in FRAGMENT_COMMANDS
                 or (name == "color" and "color_material" not in self.state.enabled))
 
     def box(self) -> Box:
@@ -449,6 +454,9 @@ def _fragment(name: str, **fields: str):
     setter(name)(apply)
 
 
+# the setters of the fragment state alone (and enable, disable of _FRAGMENT_CAPS): Decoder._keeps_version
+FRAGMENT_COMMANDS = frozenset(("depth_func", "depth_mask", "stencil_func", "stencil_op", "stencil_mask", "blend_func",
+                               "color_mask"))
 _fragment("depth_func", depth_func="func")
 _fragment("depth_mask", depth_write="write")
 _fragment("stencil_func", stencil_func="func", stencil_ref="ref", stencil_mask="mask")

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from functools import partial
+from itertools import accumulate
 from typing import Callable
 
 import numpy as np
@@ -136,11 +137,20 @@ class DrawChain:
                 Stage("area_engine", walk)])
         return self._built[1]
 
-    def _fragments(self, raster: Raster, snap: DrawSnapshot) -> tuple[Callable[[], fragment_path.PathResult], bool]:
+    def _fragments(self, raster: Raster, snap: DrawSnapshot, tris: vr.Triangles,
+                   calls: tuple | None = None) -> tuple[Callable[[], fragment_path.PathResult], bool]:
         """The fragment path of the raster's spans as a function to call later, and whether it may run
         behind the calls that follow (DrawJob.deferrable): the untextured single-sample path is checked
         now and raises nothing when called; texturing and the multisample memory check their input as
-        they go (a texture coordinate out of range is the trace's error), so they run at once."""
+        they go (a texture coordinate out of range is the trace's error), so they run at once. calls
+        (draw's): the spans in runs of one fragment state each (fragment_path.prepare_runs)."""
+        if calls is not None:  # (Machine._takes: only on the untextured single-sample path)
+            ends, states = calls
+            # each span's call: the one whose vertices sent hold the vertex completing its triangle
+            call = np.searchsorted(np.asarray(ends, np.int64), tris.vertex[raster.spans.tri], side="right")
+            runs = fragment_path.state_runs(call, states)
+            return fragment_path.prepare_runs(raster.spans, raster.setup, self.config.raster, self.n_sp, runs,
+                                              self.framebuffer, snap.draw_buffers, self.engine_counts), True
         if snap.texturing is not None:
             def run():
                 fed, work = fragment_path.process_textured(raster.spans, raster.setup, self.config.raster, self.n_sp,
@@ -156,18 +166,29 @@ class DrawChain:
                                      self.framebuffer, snap.draw_buffers, self.engine_counts), True
 
     def draw_many(self, batches: list[ge.VertexBatch], modelviews: list[np.ndarray], snap: DrawSnapshot,
-                  materials: list[tuple] | None = None) -> DrawJob:
-        """Consecutive draw calls under one state (snap) but for their modelviews and their materials
-        (each call's (front, back), or None: snap's) down the chain as one batch (ge.merge): the values
-        and work of running them one after another, with the Python and numpy overhead of one call;
-        their items as one record, each call's vertices after the one before's (DrawBatch)."""
+                  materials: list[tuple] | None = None,
+                  fragments: list[image_engine.FragmentState] | None = None) -> DrawJob:
+        """Consecutive draw calls under one state (snap) but for their modelviews, their materials
+        (each call's (front, back), or None: snap's) and their fragment states (each call's, or None:
+        snap's; more than one only on the untextured single-sample path, Machine._takes) down the chain
+        as one batch (ge.merge): the values and work of running them one after another, with the Python
+        and numpy overhead of one call; their items as one record, each call's vertices after the one
+        before's (DrawBatch)."""
         if len(batches) == 1:
             return self.draw(batches[0], snap)
-        return self.draw(ge.merge(batches, modelviews, call_lightings(snap.geometry.lighting, materials)), snap)
+        calls = None
+        # (equal states are one: the decoder may make an equal state anew, and only the untextured
+        # single-sample path takes calls of more than one, Machine._takes)
+        if fragments is not None and any(f is not snap.fragment and f != snap.fragment for f in fragments):
+            calls = (list(accumulate(b.sent for b in batches)), fragments)
+        return self.draw(ge.merge(batches, modelviews, call_lightings(snap.geometry.lighting, materials)), snap,
+                         calls)
 
-    def draw(self, batch: ge.VertexBatch, snap: DrawSnapshot) -> DrawJob:
+    def draw(self, batch: ge.VertexBatch, snap: DrawSnapshot, calls: tuple | None = None) -> DrawJob:
         """Run one draw call down the chain to its spans (the units' errors raise here), and return the
-        rest, the fragment path, as its DrawJob, which gives the call's work record for the timing model."""
+        rest, the fragment path, as its DrawJob, which gives the call's work record for the timing model.
+        calls: for a batch of calls of more than one fragment state, (each call's end among the vertices
+        sent, each call's fragment state)."""
         out, works = {}, []
         for stage in self.stages(snap):
             batch, work = stage.run(batch)
@@ -177,7 +198,7 @@ class DrawChain:
                 break
         window, none = out["geometry_engine"], np.zeros(0, np.int64)
         tris, raster = out.get("vertex_reorganizer"), out.get("area_engine")
-        fragments, deferrable = self._fragments(raster, snap) if raster is not None and raster.n else (None, True)
+        fragments, deferrable = self._fragments(raster, snap, tris, calls) if raster is not None and raster.n else (None, True)
 
         def finish() -> DrawItems:
             fed = None
@@ -214,11 +235,12 @@ def call_lightings(lit: ge.Lighting | None, materials: list[tuple] | None) -> tu
     return tuple(out)
 
 
-def call_snapshot(snap: DrawSnapshot, modelview: np.ndarray, materials: tuple) -> DrawSnapshot:
-    """The snapshot of a call of a batch made under snap: its own modelview and materials."""
+def call_snapshot(snap: DrawSnapshot, modelview: np.ndarray, materials: tuple,
+                  fragment: image_engine.FragmentState) -> DrawSnapshot:
+    """The snapshot of a call of a batch made under snap: its own modelview, materials and fragment state."""
     lit = call_lightings(snap.geometry.lighting, [materials])
     geometry = replace(snap.geometry, modelview=modelview, **({} if lit is None else {"lighting": lit[0]}))
-    return replace(snap, geometry=geometry)
+    return replace(snap, geometry=geometry, fragment=fragment)
 
 
 @dataclass(frozen=True)

@@ -4,8 +4,8 @@ The run loop hands each command to the command decoder (decoder.py: the GL state
 to the unit that executes it: a draw call goes down the draw chain (draw_chain.py: Geometry Engine,
 Vertex Reorganizer, Poly Engine, Area Engine, Span Processors, Image Engines), clears, pixel writes
 and accumulation ops to the box operations on the framebuffer and accumulation memories
-(memory/operations.py); consecutive draw calls under one state but for the modelview and the materials
-wait and go down the chain as one batch (_flush). Every command gives one work record (core/records.py; a batch of draw
+(memory/operations.py); consecutive draw calls under one state but for the modelview, the materials
+and the fragment state wait and go down the chain as one batch (_flush). Every command gives one work record (core/records.py; a batch of draw
 calls one DrawBatch, which the timing model splits into the calls' own rows), which carries
 the bytes its command moved per memory, and the loop hands it to the timing model: `timing.consume`
 is the one place where the functional models and the timing model meet. The work on the memories
@@ -44,6 +44,8 @@ from archsim.units.geometry_engine import VertexBatch
 from archsim.memory.framebuffer import Framebuffer
 from archsim.memory.operations import BoxOperations
 from archsim.memory.sample_memory import SampleMemory
+from archsim.units import fragment_path
+from archsim.units.image_engine import FragmentState
 from archsim.timing.pipeline import NoTiming, PipelineTiming
 from archsim.timing.segments import DRAW_COLUMNS
 
@@ -290,10 +292,12 @@ class Machine:
         self._actions: dict[str, Callable[[Command], Record | Callable[[], Record]]] = {
             name: getattr(self, m) for name, m in ACTIONS.items()}
         # draw calls waiting to run as one batch (_flush): each with its batch, its modelview, the
-        # modelview and material commands (held) between it and the call before, and its materials
-        # (front, back); the first call's snapshot
-        self._pending: list[tuple[Command, VertexBatch, np.ndarray, list[Command], tuple]] = []
+        # modelview, material and fragment commands (held) between it and the call before, its
+        # materials (front, back) and its fragment state; the first call's snapshot, and the batch's
+        # fragment states
+        self._pending: list[tuple[Command, VertexBatch, np.ndarray, list[Command], tuple, FragmentState]] = []
         self._pending_snap: DrawSnapshot | None = None
+        self._pending_fragments: set[FragmentState] = set()
         self._pending_version, self._pending_sent = -1, 0
         self._held: list[Command] = []
         self._back: _BackEnd | None = None  # the back end's thread while run() runs
@@ -405,9 +409,10 @@ class Machine:
     def _step(self, cmd: Command, on_frame, caller: dict) -> None:
         """One command: executed, its record timed, and a displayed frame handed on (to on_frame, in
         the caller's floating-point error mode). Draw calls (vertex arrays, or begin ... end) wait in
-        _pending while the ones after them share their state but for the modelview and the materials
-        (decoder.version), each with its own, and the commands between them that change only those,
-        the current colour or normal wait with them (_flush)."""
+        _pending while the ones after them share their state but for the modelview, the materials and
+        the fragment state (decoder.version; another fragment state where the batch takes it: _takes),
+        each with its own, and the commands between them that change only those, the current colour
+        or normal wait with them (_flush)."""
         decoder, name = self.decoder, cmd.name
         inside = decoder.inside
         if (name in MERGED and not inside) or (name == "end" and inside):
@@ -417,20 +422,26 @@ class Machine:
             except (ValueError, FloatingPointError) as e:
                 raise self._refused(cmd, e) from None
             sent = batch.sent
+            fragment = decoder.state.fragment
             if self._pending and (decoder.version != self._pending_version
-                                  or self._pending_sent + sent > MERGE_VERTICES):
+                                  or self._pending_sent + sent > MERGE_VERTICES
+                                  or (fragment not in self._pending_fragments and not self._takes(fragment))):
                 self._flush()
-            if not self._pending:  # the batch's state (the calls after differ only in their modelviews and materials)
+            if not self._pending:  # the batch's state (the calls after differ only in their modelviews,
+                # materials and fragment states)
                 self._pending_snap, self._pending_version = self._guarded(cmd, decoder.snapshot), decoder.version
+                self._pending_fragments = {fragment}
             materials = decoder.state.materials
             self._pending.append((cmd, batch, decoder.state.stacks["modelview"][-1], self._held,
-                                  (materials["front"], materials["back"])))
+                                  (materials["front"], materials["back"]), fragment))
+            self._pending_fragments.add(fragment)
             self._held, self._pending_sent = [], self._pending_sent + sent
             return
         if self._pending and cmd.name in SETTERS:
             version = self.decoder.version
             record = self._execute(cmd)
-            if self.decoder.version == version:  # the modelview or a material: the batch goes on, the command waits
+            if self.decoder.version == version:  # the modelview, a material or the fragment state: the batch
+                # goes on, the command waits
                 if record is not None:
                     self._held.append(cmd)
                 return
@@ -448,6 +459,13 @@ class Machine:
             self.stats.end_frame({"frame": index, "line": cmd.line})
             with np.errstate(**caller):
                 on_frame(index, self.framebuffer.colour["front"])
+
+    def _takes(self, fragment: FragmentState) -> bool:
+        """Whether the batch waiting may take a call of another fragment state: on the untextured,
+        single-sample path (DrawChain.draw_many, fragment_path.prepare_runs), up to
+        fragment_path.MAX_RUN_STATES states a batch."""
+        return (self._pending_snap.texturing is None and self.config.raster.samples == 1
+                and len(self._pending_fragments) < fragment_path.MAX_RUN_STATES)
 
     def _time(self, cmd: Command, job) -> None:
         """Hand the command's work record, or the function that does its memory work and gives it, to
@@ -474,16 +492,17 @@ class Machine:
             return
         pending, held = self._pending, self._held
         self._pending, self._pending_sent, self._held = [], 0, []
-        snap = self._pending_snap  # the first call's: the others differ from it only in their modelviews and materials
+        snap = self._pending_snap  # the first call's: the others differ from it only in their modelviews,
+        # materials and fragment states
         try:
             items = self._now(self.chain.draw_many([p[1] for p in pending], [p[2] for p in pending], snap,
-                                                   [p[4] for p in pending]))
+                                                   [p[4] for p in pending], [p[5] for p in pending]))
         except (ValueError, FloatingPointError):
             # call by call, each after its held commands, until the call that raises (in _guarded)
-            for cmd, batch, modelview, before, materials in pending:
+            for cmd, batch, modelview, before, materials, fragment in pending:
                 for c in before:
                     self._time(c, StateChange())
-                own = call_snapshot(snap, modelview, materials)
+                own = call_snapshot(snap, modelview, materials, fragment)
                 self._time(cmd, self._guarded(cmd, lambda: self._now(self.chain.draw(batch, own))))
         else:
             if len(pending) > 1:
@@ -492,7 +511,7 @@ class Machine:
                 items = (DrawBatch(items, sent, lines, commands) if isinstance(items, Record) else
                          partial(_batched, items, sent, lines, commands))
             self._time(pending[-1][0], items)
-        for c in held:  # the modelview and material commands after the last call
+        for c in held:  # the modelview, material and fragment commands after the last call
             self._time(c, StateChange())
 
     def _execute(self, cmd: Command):

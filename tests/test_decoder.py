@@ -120,8 +120,8 @@ def test_a_draw_call_reads_a_snapshot_kept_until_the_state_changes_and_a_batch_c
         build(w)
     machine = Machine(load_config(VGX), read_trace(path))
     draw = machine.chain.draw_many
-    machine.chain.draw_many = lambda batches, mvs, snap, materials: (seen.append((len(batches), mvs, snap)),
-                                                                     draw(batches, mvs, snap, materials))[1]
+    machine.chain.draw_many = lambda batches, mvs, snap, *rest: (seen.append((len(batches), mvs, snap)),
+                                                                 draw(batches, mvs, snap, *rest))[1]
     machine.run(lambda i, rgba: None)
     # one batch (Machine._flush): the first two calls under one snapshot, the third under a new
     # modelview only, which it carries with it

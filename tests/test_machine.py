@@ -13,6 +13,7 @@ from archsim.tools.bench import write_bench_trace
 from archsim.core.config import load_config
 from archsim.core.errors import TraceError
 from archsim.machine import Machine
+from archsim.units import fragment_path
 from archsim.core.trace import TraceWriter, read_trace
 from tests.tools.test_cli import ROOT, VGX
 
@@ -341,7 +342,8 @@ PRIMS = ["triangles", "triangle_strip", "triangle_fan", "quads", "quad_strip", "
 @given(draws=st.lists(st.tuples(st.sampled_from(PRIMS), st.integers(1, 9), st.booleans(), st.booleans(),
                                 st.sampled_from(["none", "translate", "push-rotate-pop", "colour", "normal",
                                                  "projection", "shading", "material", "back-material",
-                                                 "material-again"]),
+                                                 "material-again", "depth-func", "depth-mask", "stencil", "blend",
+                                                 "colour-mask", "depth-off"]),
                                 st.integers(0, 2**32 - 1), st.booleans()), min_size=2, max_size=7),
        config=st.sampled_from(["vgx.toml", "gl-mesa.toml", "reality-engine.toml"]), cull=st.booleans(), flat=st.booleans(),
        lit=st.sampled_from(["off", "on", "two-sided", "colour-material"]))
@@ -352,8 +354,10 @@ def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(
     must be those of one call at a time, whatever the primitives, indices, clipping (vertices past the
     window and behind the eye), culling, shading and lighting (one- or two-sided, colour material),
     and whatever comes between two calls: nothing, modelview, colour, normal or material commands
-    (which the batch carries; a material set to what it was, too), or a projection or shading change
-    (which ends it); vertex arrays or begin ... end."""
+    (which the batch carries; a material set to what it was, too), the fragment state's commands (the
+    depth function and mask, the stencil test, blending, the colour mask, the depth test off: the
+    batch carries each call's, on the single-sample path; the multisample config's batch ends), or a
+    projection or shading change (which ends it); vertex arrays or begin ... end."""
     path = tmp_path_factory.mktemp("merge") / "t.jsonl"
     with TraceWriter(path, (24, 20)) as w:
         w.cmd("viewport", 0, 0, 24, 20)
@@ -411,6 +415,21 @@ def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(
                 w.cmd("material", "front_and_back", "specular", [*map(float, r.uniform(0, 1, 3)), 1.0])
             elif between == "material-again":  # the material it has: the decoder keeps the same one
                 w.cmd("material", "front", "emission", [0.0, 0.0, 0.0, 1.0])
+            elif between == "depth-func":  # the fragment state: the batch goes on, each call with its own
+                w.cmd("depth_func", ["less", "lequal", "greater", "always", "notequal"][int(r.integers(0, 5))])
+            elif between == "depth-mask":
+                w.cmd("depth_mask", bool(r.integers(0, 2)))
+            elif between == "stencil":
+                w.cmd("enable", "stencil_test")
+                w.cmd("stencil_func", ["always", "equal", "notequal"][int(r.integers(0, 3))], int(r.integers(0, 3)), 255)
+                w.cmd("stencil_op", "keep", "incr", ["replace", "incr", "invert"][int(r.integers(0, 3))])
+            elif between == "blend":
+                w.cmd("enable", "blend")
+                w.cmd("blend_func", "src_alpha", "one_minus_src_alpha")
+            elif between == "colour-mask":
+                w.cmd("color_mask", True, bool(r.integers(0, 2)), False, True)
+            elif between == "depth-off":
+                w.cmd("disable", "depth_test")
             elif between == "shading":  # a change the snapshot holds: the batch ends
                 w.cmd("shade_model", "smooth" if flat else "flat")
             elif between == "projection":
@@ -483,6 +502,61 @@ def test_draw_calls_with_their_own_materials_run_as_one_batch_lit_each_by_its_ow
     # the left triangle red, the right one green, then blue: each call's own material
     assert [tuple(f[15, 20, :3]) for f in frames] == [(0, 255, 0), (0, 0, 255)]
     assert all(tuple(f[15, 4, :3]) == (255, 0, 0) for f in frames)
+    assert all(np.array_equal(a, b) for a, b in zip(frames, frames1)) and merged == alone
+
+
+@pytest.mark.parametrize("config", ["vgx.toml", "gl-mesa.toml", "reality-engine.toml"])
+def test_draw_calls_apart_by_their_fragment_state_run_as_one_batch_each_with_its_own(tmp_path, config):
+    """Draw calls apart only by fragment-state commands (the depth function and mask, the stencil test
+    and its operations, blending, the colour mask) go down the chain as one batch on the single-sample
+    path, each call's fragments tested and written by its own state, and the states alternating past
+    fragment_path.MAX_RUN_STATES in a pass end a batch there; the multisample path ends a batch at
+    each change. Frames and statistics (the timing's every row) as one call at a time."""
+    squares = [np.array([[x, 4, z], [x + 10, 4, z], [x + 10, 20, z], [x, 20, z]], float)
+               for x, z in ((2, -0.2), (8, 0.3), (14, -0.5), (20, 0.1))]
+    states = [[("depth_func", "less")], [("depth_func", "greater"), ("depth_mask", False)],
+              [("enable", "stencil_test"), ("stencil_func", "always", 1, 255), ("stencil_op", "keep", "keep", "incr")],
+              [("stencil_func", "equal", 1, 255), ("enable", "blend"), ("blend_func", "src_alpha", "one")],
+              [("disable", "blend"), ("disable", "stencil_test"), ("color_mask", True, False, True, True),
+               ("depth_mask", True), ("depth_func", "lequal")]]
+    path = tmp_path / "f.jsonl"
+    with TraceWriter(path, (32, 32)) as w:
+        ortho_pixels(w)
+        w.cmd("enable", "depth_test")
+        w.cmd("clear", ["color", "depth", "stencil"])
+        for k in range(3 * fragment_path.MAX_RUN_STATES):  # the states in turn, then a state a call
+            if k < 2 * len(states):
+                for c in states[k % len(states)]:
+                    w.cmd(*c)
+            else:  # (a stencil reference of each call's own: as many states as calls)
+                w.cmd("enable", "stencil_test")
+                w.cmd("stencil_func", "gequal", k % 256, 255)
+            w.cmd("color", *(np.array([k % 3, k % 5, k % 7, 3]) / [2, 4, 6, 4]).tolist())
+            w.cmd("draw_arrays", "quads", {"vertex": squares[k % 4] + [0, 0, 0.01 * (k % 9)]})
+        w.cmd("swap")
+    trace = read_trace(path)
+
+    def run(merge):
+        import archsim.machine as M
+        saved, M.MERGE_VERTICES = M.MERGE_VERTICES, (M.MERGE_VERTICES if merge else -1)
+        try:
+            machine = Machine(load_config(str(ROOT / "configs" / config)), trace)
+            batches = []
+            flush = machine._flush
+            machine._flush = lambda: (batches.append(len(machine._pending)), flush())[1]
+            frames = []
+            stats = machine.run(lambda i, rgba: frames.append(rgba.copy()))
+        finally:
+            M.MERGE_VERTICES = saved
+        return frames, stats.to_json({}), [n for n in batches if n]
+
+    (frames, merged, batches), (frames1, alone, _) = run(True), run(False)
+    calls = 3 * fragment_path.MAX_RUN_STATES
+    if config == "reality-engine.toml":  # (the multisample framebuffer: a batch per state)
+        assert len(batches) > calls // 2
+    else:  # a batch takes the first MAX_RUN_STATES states it meets
+        assert sum(batches) == calls and len(batches) == 3 and min(batches) >= fragment_path.MAX_RUN_STATES - 2
+    assert np.count_nonzero(frames[0]) > 1000
     assert all(np.array_equal(a, b) for a, b in zip(frames, frames1)) and merged == alone
 
 

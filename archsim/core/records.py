@@ -119,15 +119,17 @@ class DrawItems(Record):
 
 @dataclass
 class DrawBatch(Record):
-    """Consecutive draw calls under one state but for the modelview that the units ran as one batch
-    (geometry_engine.merge): their items as one DrawItems, each call's vertices after the one before's,
-    and each call's vertices sent, trace line and the modelview commands issued just before it, which
-    the timing model issues with it. The timing model gives each call its own row (PipelineTiming)."""
+    """Consecutive draw calls under one state but for the modelview, the materials and the fragment
+    state that the units ran as one batch (geometry_engine.merge): their items as one DrawItems, each
+    call's vertices after the one before's (and each fragment's outcome code its own call's state's:
+    fragment_path.prepare_runs), and each call's vertices sent, trace line and the state commands
+    issued just before it, which the timing model issues with it. The timing model gives each call
+    its own row (PipelineTiming)."""
 
     items: DrawItems
     sent: list[int]
     lines: list[int]
-    commands: list[int]  # the state commands (modelview ones) just before each call but the first
+    commands: list[int]  # the state commands (modelview, material, fragment ones) just before each call but the first
 
 
 @dataclass

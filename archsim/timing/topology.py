@@ -165,6 +165,9 @@ class UnitCosts:
 # The largest number of ticks (of the common time base) any item or the whole run may take: int64 with
 # headroom for sums. An absurd cost on a large window is an error naming the command, not a wrapped time.
 MAX_TICKS = 2**60
+# the outcome tables' costs kept at most (Layout.fragment_costs): a frame has a handful of fragment states, a
+# batch of calls of several states one table of them all
+FRAGMENT_TABLES_KEPT = 1024
 
 
 def _overflow(ticks: int) -> str:
@@ -211,13 +214,14 @@ class Layout:
     _fragment_costs: dict = field(default_factory=dict, repr=False, compare=False)  # _fragment_entry's
 
     def fragment_costs(self, o) -> np.ndarray:
-        """(3,) a fragment's cost per outcome, in 1/denominator image engine cycles: its cycles, its
+        """A fragment's cost per outcome code ((3,), or (3 k,) for a batch of k fragment states:
+        FragmentOutcomes), in 1/denominator image engine cycles: its cycles, its
         blends, and its memory accesses (each buffer read and written, a turnaround per buffer both
         read and written). Kept per outcome tables, so the array is shared: read it only."""
         return self._fragment_entry(o)[0]
 
     def fragment_ticks(self, o) -> np.ndarray:
-        """(3,) fragment_costs as image engine ticks (UnitCosts.ticks), kept with them: read it only."""
+        """fragment_costs as image engine ticks (UnitCosts.ticks), kept with them: read it only."""
         entry = self._fragment_entry(o)
         if entry[1] is None:  # (made when first asked for: their ValueError past MAX_TICKS is the asker's)
             entry[1] = self.costs["image_engine"].ticks(entry[0])
@@ -228,6 +232,8 @@ class Layout:
         key = (o.accesses.tobytes(), o.blends.tobytes())
         entry = self._fragment_costs.get(key)
         if entry is None:
+            if len(self._fragment_costs) >= FRAGMENT_TABLES_KEPT:  # (batches of many states make many tables)
+                self._fragment_costs.clear()
             ie = self.costs["image_engine"].q
             access = np.array([ie[f"{m}_access"] for m in MEMORIES], np.int64)
             reads, writes = o.accesses[:, :, 0], o.accesses[:, :, 1]

@@ -438,6 +438,69 @@ def prepare(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     return run
 
 
+# A batch of draw calls of more than one fragment state (Machine._takes): its spans in runs of one
+# state each, every run's fragments through prepare's path in turn, the fragment outcome codes of the
+# k-th distinct state offset by 3 k (FragmentOutcomes: one int8 code a fragment, so at most 42 states).
+MAX_RUN_STATES = 127 // 3
+
+
+def state_runs(call: np.ndarray, states: list) -> list[tuple[int, int, image_engine.FragmentState]]:
+    """(first span, end span, state) for each run of consecutive spans whose calls (call: each span's
+    call, nondecreasing; states: each call's fragment state) have one fragment state."""
+    cuts = np.flatnonzero(np.diff(call)) + 1  # (the spans where the call changes; a few a batch)
+    runs: list[list] = []
+    for a, b in zip([0, *cuts.tolist()], [*cuts.tolist(), len(call)]):
+        state = states[int(call[a])]
+        if runs and runs[-1][2] == state:
+            runs[-1][1] = b
+        else:
+            runs.append([a, b, state])
+    return [tuple(r) for r in runs]
+
+
+def _span_slice(spans: Spans, a: int, b: int) -> Spans:
+    """Spans a..b-1 (views of the arrays)."""
+    return Spans(tri=spans.tri[a:b], row=spans.row[a:b], x=spans.x[a:b], y=spans.y[a:b], length=spans.length[a:b],
+                 start_q=None if spans.start_q is None else spans.start_q[a:b], span_direction=spans.span_direction)
+
+
+def prepare_runs(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int, runs: list,
+                 framebuffer, draw_buffers: tuple[str, ...], counts: np.ndarray) -> Callable[[], PathResult]:
+    """prepare for spans in runs of one fragment state each (state_runs: (first, end, state)), in
+    their order: the function returned runs each run's half and gives their result as one draw call's,
+    each fragment's outcome code offset by 3 times its state's place among the batch's distinct states
+    (whose outcome tables, FragmentOutcomes' accesses and blends, are those places' in turn), so that
+    each fragment costs the timing model what its own draw call's would. The same values, work and
+    counts as the calls one by one (each run adds its own to counts)."""
+    places: dict = {}
+    halves = []
+    for a, b, state in runs:
+        place = places.setdefault(state, len(places))
+        halves.append((prepare(_span_slice(spans, a, b), setup, cfg_raster, n_span_processors, state, framebuffer,
+                               draw_buffers, counts), place))
+    if len(places) > MAX_RUN_STATES:  # pragma: no cover - Machine._takes holds a batch to MAX_RUN_STATES
+        raise ValueError(f"fragment path: {len(places)} fragment states in one batch, at most {MAX_RUN_STATES}")
+
+    def run() -> PathResult:
+        results = [(half(), place) for half, place in halves]
+        work = SpanWork()
+        tables: dict[int, image_engine.FragmentOutcomes] = {}
+        for r, place in results:
+            work.add(r.work)
+            tables.setdefault(place, r.outcomes)
+        first = results[0][0]
+        order = [tables[k] for k in range(len(tables))]
+        return PathResult(
+            work=work, spans_per_sp=sum(r.spans_per_sp for r, _ in results),
+            fragments_per_sp=sum(r.fragments_per_sp for r, _ in results),
+            engine=np.concatenate([r.engine for r, _ in results]) if len(results) > 1 else first.engine,
+            outcomes=image_engine.FragmentOutcomes(
+                result=np.concatenate([r.outcomes.result + np.int8(3 * place) for r, place in results]),
+                accesses=np.concatenate([o.accesses for o in order]), blends=np.concatenate([o.blends for o in order])))
+
+    return run
+
+
 # ------------------------------------------------------------------------------------- multisample
 @helper
 def sample_value(t, p, X2, Y2, triangles, planes, F, code):

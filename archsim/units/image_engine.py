@@ -379,9 +379,10 @@ def outcome_accesses(per_outcome: dict[str, np.ndarray]) -> np.ndarray:
 class FragmentOutcomes:
     """What the image engines did with each fragment of a draw call, for the timing model."""
 
-    result: np.ndarray  # (nf,) int8: 0 passed, 1 stencil failed, 2 depth failed
-    accesses: np.ndarray  # (3, memories, 2) reads and writes of each memory by one fragment of each outcome
-    blends: np.ndarray  # (3,) blended colour writes of one fragment of each outcome
+    result: np.ndarray  # (nf,) int8: 0 passed, 1 stencil failed, 2 depth failed (a batch of calls of k
+    # fragment states: 3 j + outcome for its call's state, the j-th: fragment_path.prepare_runs)
+    accesses: np.ndarray  # (3 k, memories, 2) reads and writes of each memory by one fragment of each code
+    blends: np.ndarray  # (3 k,) blended colour writes of one fragment of each code
     # raster.samples > 1: (nf, 3) int8, each fragment's covered samples of each outcome (each sample's
     # tests and writes are one fragment's, by its outcome); None for point sampling
     per_sample: np.ndarray | None = None
