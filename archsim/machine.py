@@ -423,18 +423,20 @@ class Machine:
                 raise self._refused(cmd, e) from None
             sent = batch.sent
             fragment = decoder.state.fragment
+            other = fragment is not self._pending[-1][5] if self._pending else False  # (most calls: the same object)
             if self._pending and (decoder.version != self._pending_version
                                   or self._pending_sent + sent > MERGE_VERTICES
-                                  or (fragment not in self._pending_fragments and not self._takes(fragment))):
+                                  or (other and fragment not in self._pending_fragments and not self._takes(fragment))):
                 self._flush()
             if not self._pending:  # the batch's state (the calls after differ only in their modelviews,
                 # materials and fragment states)
                 self._pending_snap, self._pending_version = self._guarded(cmd, decoder.snapshot), decoder.version
                 self._pending_fragments = {fragment}
+            elif other:
+                self._pending_fragments.add(fragment)
             materials = decoder.state.materials
             self._pending.append((cmd, batch, decoder.state.stacks["modelview"][-1], self._held,
                                   (materials["front"], materials["back"]), fragment))
-            self._pending_fragments.add(fragment)
             self._held, self._pending_sent = [], self._pending_sent + sent
             return
         if self._pending and cmd.name in SETTERS:

@@ -461,7 +461,8 @@ def state_runs(call: np.ndarray, states: list) -> list[tuple[int, int, image_eng
 def _span_slice(spans: Spans, a: int, b: int) -> Spans:
     """Spans a..b-1 (views of the arrays)."""
     return Spans(tri=spans.tri[a:b], row=spans.row[a:b], x=spans.x[a:b], y=spans.y[a:b], length=spans.length[a:b],
-                 start_q=None if spans.start_q is None else spans.start_q[a:b], span_direction=spans.span_direction)
+                 start_q=None if spans.start_q is None else spans.start_q[a:b], span_direction=spans.span_direction,
+                 work=spans.work)  # (the walk's work, which the fragment path does not read)
 
 
 def prepare_runs(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int, runs: list,
