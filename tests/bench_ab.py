@@ -38,11 +38,12 @@ def workloads(tmp: Path) -> dict[str, Path]:
     """The workloads' traces by name, the generated ones written into tmp (tests/bench_mesa.py's too)."""
     from archsim.tools.bench import write_bench_trace, write_small_draws_trace
 
-    bench, small = tmp / "bench.jsonl", tmp / "small-draws.jsonl"
+    bench, small, states = tmp / "bench.jsonl", tmp / "small-draws.jsonl", tmp / "small-draws-states.jsonl"
     write_bench_trace(bench, passes=64, triangles=10_000, size=512)
     write_small_draws_trace(small, passes=4, draws=2000, size=256)
-    return {"many small draws": small, "bench": bench, "lit-mesh": ROOT / "traces" / "lit-mesh.jsonl",
-            "Figure 11": ROOT / "traces" / "fig11-all-at-once-66.jsonl"}
+    write_small_draws_trace(states, passes=4, draws=2000, size=256, fragment_states=True)
+    return {"many small draws": small, "many small draws, a state each": states, "bench": bench,
+            "lit-mesh": ROOT / "traces" / "lit-mesh.jsonl", "Figure 11": ROOT / "traces" / "fig11-all-at-once-66.jsonl"}
 
 
 def child(tree: Path, traces: dict[str, str]) -> dict[str, dict[str, float]]:

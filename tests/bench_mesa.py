@@ -6,7 +6,8 @@ Workloads: the raster issue's benchmark (archsim.tools.bench: about 10,000 lit G
 64 jittered passes accumulated, 512x512), the shipped lit-mesh trace, the paper's Figure 11 scene
 (traces/fig11-all-at-once-66.jsonl: motion, depth of field, soft shadows with stencil, 66 passes) and many
 small draws (archsim.tools.bench.write_small_draws_trace: 2,000 draw calls of 4 lit triangles a pass, placed
-with push/translate/pop as imported programs do, 4 passes, 256x256). The engines run in turns
+with push/translate/pop as imported programs do, 4 passes, 256x256), and the same with a depth_func command
+before each draw call (a program that sets its per-fragment state at every call). The engines run in turns
 (archsim, llvmpipe, softpipe, archsim, ...) so that a slow spell of the machine hits all of them; each
 figure is the best of the rounds, after one warm-up run of each (numba compiles or loads its cache,
 Mesa JIT-compiles its shaders). archsim's time is Machine.run (the trace already read); Mesa's is the
@@ -121,7 +122,9 @@ def main(argv=None) -> int:
                      ("Figure 11 (traces/fig11-all-at-once-66.jsonl), 66 passes, 256x256",
                       read_trace(paths["Figure 11"]), 66),
                      ("many small draws: 2,000 draw calls of 4 lit triangles, 4 passes, 256x256 "
-                      "(archsim.tools.bench.write_small_draws_trace)", read_trace(paths["many small draws"]), 4)]
+                      "(archsim.tools.bench.write_small_draws_trace)", read_trace(paths["many small draws"]), 4),
+                     ("many small draws, each after a depth_func command (write_small_draws_trace, "
+                      "fragment_states)", read_trace(paths["many small draws, a state each"]), 4)]
         workloads = [w for w in workloads if not args.only or args.only in w[0]]
         rows = []
         load_before = os.getloadavg()[0]

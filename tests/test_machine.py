@@ -505,6 +505,30 @@ def test_draw_calls_with_their_own_materials_run_as_one_batch_lit_each_by_its_ow
     assert all(np.array_equal(a, b) for a, b in zip(frames, frames1)) and merged == alone
 
 
+def test_the_small_draws_with_a_fragment_state_each_batch_as_the_plain_ones_and_draw_their_image(tmp_path):
+    """archsim.tools.bench's many small draws with a depth_func command before each call (less and
+    lequal in turn): the calls of a pass batch as the plain workload's do (the fragment state rides
+    along), and the image is the plain workload's but where two fragments' z tie."""
+    from archsim.tools.bench import write_small_draws_trace
+
+    runs = {}
+    for states in (False, True):
+        path = tmp_path / f"s{int(states)}.jsonl"
+        assert write_small_draws_trace(path, passes=1, draws=16, size=48, fragment_states=states) == 16
+        trace = read_trace(path)
+        assert sum(c.name == "depth_func" for c in trace.commands) == (16 if states else 0)
+        machine = Machine(load_config(VGX), trace)
+        batches = []
+        flush = machine._flush
+        machine._flush = lambda: (batches.append(len(machine._pending)), flush())[1]
+        frames = []
+        machine.run(lambda i, rgba: frames.append(rgba.copy()))
+        runs[states] = (frames[-1], [n for n in batches if n])
+    (plain, plain_batches), (each, each_batches) = runs[False], runs[True]
+    assert each_batches == plain_batches and max(each_batches) > 1
+    assert np.count_nonzero(plain) > 100 and np.mean(np.any(plain != each, axis=2)) < 0.01
+
+
 @pytest.mark.parametrize("config", ["vgx.toml", "gl-mesa.toml", "reality-engine.toml"])
 def test_draw_calls_apart_by_their_fragment_state_run_as_one_batch_each_with_its_own(tmp_path, config):
     """Draw calls apart only by fragment-state commands (the depth function and mask, the stencil test

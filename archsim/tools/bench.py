@@ -100,11 +100,14 @@ def jittered_passes(w: TraceWriter, passes: int, draw) -> None:
     w.cmd("swap")
 
 
-def write_small_draws_trace(path: Path, passes: int = 4, draws: int = 2000, size: int = 256) -> int:
+def write_small_draws_trace(path: Path, passes: int = 4, draws: int = 2000, size: int = 256,
+                            fragment_states: bool = False) -> int:
     """The many-small-draws workload: what imported OpenGL programs look like (traces/captured/lighting.jsonl's
     pattern): objects of 8 lit triangle strips of 4 triangles each (draw_elements, 6 vertices), each object
     placed with push_matrix, translate, pop_matrix, `draws` draw calls a pass over a size x size window,
-    z-buffered, `passes` jittered passes accumulated. Returns the draw calls per pass."""
+    z-buffered, `passes` jittered passes accumulated. fragment_states: each draw call after a depth_func
+    command, less and lequal in turn (a program that sets its per-fragment state at every draw call;
+    the two give the same image but where two fragments' z tie). Returns the draw calls per pass."""
     rng = np.random.default_rng(7)
     strips = 8
     objects = max(1, draws // strips)
@@ -120,8 +123,9 @@ def write_small_draws_trace(path: Path, passes: int = 4, draws: int = 2000, size
         nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
         shapes.append((pos, nrm))
     places = np.column_stack([rng.uniform(-0.95, 0.95, (objects, 2)), rng.uniform(-0.5, 0.5, objects)])
+    between = ", each after a depth_func command" if fragment_states else ""
     with TraceWriter(path, (size, size), description=f"many small draws: {objects * strips} draw calls of 4 lit "
-                     f"triangles a pass, {passes} jittered passes accumulated") as w:
+                     f"triangles a pass{between}, {passes} jittered passes accumulated") as w:
         w.cmd("viewport", 0, 0, size, size)
         w.cmd("matrix_mode", "modelview")
         w.cmd("load_identity")
@@ -135,7 +139,9 @@ def write_small_draws_trace(path: Path, passes: int = 4, draws: int = 2000, size
             for x, y, z in places:
                 w.cmd("push_matrix")
                 w.cmd("translate", float(x), float(y), float(z))
-                for pos, nrm in shapes:
+                for k, (pos, nrm) in enumerate(shapes):
+                    if fragment_states:
+                        w.cmd("depth_func", ("less", "lequal")[k % 2])
                     w.cmd("draw_elements", "triangle_strip", idx, {"vertex": pos, "normal": nrm})
                 w.cmd("pop_matrix")
 
