@@ -393,54 +393,15 @@ def prepare(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
     """process in two halves: its checks of the input now (ValueError), and the span processors' and
     image engines' work when the returned function is called (it raises nothing): the machine's back
     end runs that half behind the draw calls that follow (machine._BackEnd). Until then the arguments
-    must not change; the framebuffer's contents are read and written only then."""
-    n_sp, n_eng = _engines(spans, setup, cfg_raster, n_span_processors, counts)
-    if setup.planes.shape[2] not in (0, FRAGMENT_PARAMS):
-        raise ValueError(f"fragment path: an untextured setup has {FRAGMENT_PARAMS} fixed-point parameters (z, r, g, "
-                         f"b, a) or none (llvmpipe's floats), not {setup.planes.shape[2]}")
-    # what reads neither the framebuffer's memories nor its contents is made now, by the caller's thread
-    # (the machine's back end is the busier one)
-    n_ie = cfg_raster.image_engines_per_span_processor
-    nf = int(spans.length.sum())
-    writes = any(state.colour_mask)
-    engine_x, engine_y = interleave.engine_tables(framebuffer.width, framebuffer.height, n_sp, n_ie,
-                                                  cfg_raster.image_engine_interleave)
-    fixed = (spans.x, spans.y, spans.length, spans.row, setup.triangles, setup.planes, setup.fplanes,
-             pack_raster(setup, len(draw_buffers) if writes else 0), setup.frac_bits,
-             image_engine.state_codes(state, framebuffer.cfg.stencil_bits), engine_x, engine_y)
-    spans_per_sp = spans_per_processor(spans, n_sp)
-    plain = plain_state(setup, state, len(draw_buffers))
-
-    def run() -> PathResult:
-        n_groups = groups
-        if n_groups is None:  # the work is the fragments (and the threads the running thread's share)
-            n_groups = jit.threads() if nf >= FEED_PARALLEL_MIN else 1
-        engine, result = np.empty(nf, np.int64), np.empty(nf, np.int8)
-        table = np.zeros((n_groups, n_eng, 3), np.int64)
-        targets = [framebuffer.colour[name] for name in draw_buffers] if writes else []
-        if plain:
-            words = targets[0].view(np.uint32).reshape(targets[0].shape[:2])
-            clamps = _run_groups((*fixed, *image_engine.tested_buffers(state, framebuffer), words), n_groups,
-                                 (engine, result, table), stencil_kernel if state.stencil_test else plain_kernel)
-        else:
-            buffers = (targets + targets + [_NO_COLOUR] * 2)[:2]  # a dummy for a buffer not written
-            # (llvmpipe interpolation's float32 may overflow and make NaNs, as llvmpipe's does; the kernel
-            # saturates them. The plain-Python run must not raise on them; the fixed path has no floats.)
-            with jit.python_floats(all="ignore"):
-                clamps = _run_groups((*fixed, *image_engine.tested_buffers(state, framebuffer), *buffers), n_groups,
-                                     (engine, result, table))
-        per_engine = table[0] if n_groups == 1 else table.sum(axis=0)
-        outcomes = image_engine.account(per_engine, result, state, len(draw_buffers), framebuffer, counts)
-        return PathResult(work=SpanWork(spans=spans.n, fragments=nf, parameter_clamps=int(clamps)),
-                          spans_per_sp=spans_per_sp, fragments_per_sp=per_engine.reshape(n_sp, -1).sum(axis=1),
-                          engine=engine, outcomes=outcomes)
-
-    return run
+    must not change; the framebuffer's contents are read and written only then. (prepare_runs with
+    one run.)"""
+    return prepare_runs(spans, setup, cfg_raster, n_span_processors, [(0, spans.n, state)], framebuffer,
+                        draw_buffers, counts, groups)
 
 
 # A batch of draw calls of more than one fragment state (Machine._takes): its spans in runs of one
-# state each, every run's fragments through prepare's path in turn, the fragment outcome codes of the
-# k-th distinct state offset by 3 k (FragmentOutcomes: one int8 code a fragment, so at most 42 states).
+# state each, every run's fragments through the path in turn, the fragment outcome codes of the k-th
+# distinct state offset by 3 k (FragmentOutcomes: one int8 code a fragment, so at most 42 states).
 MAX_RUN_STATES = 127 // 3
 
 
@@ -458,46 +419,80 @@ def state_runs(call: np.ndarray, states: list) -> list[tuple[int, int, image_eng
     return [tuple(r) for r in runs]
 
 
-def _span_slice(spans: Spans, a: int, b: int) -> Spans:
-    """Spans a..b-1 (views of the arrays)."""
-    return Spans(tri=spans.tri[a:b], row=spans.row[a:b], x=spans.x[a:b], y=spans.y[a:b], length=spans.length[a:b],
-                 start_q=None if spans.start_q is None else spans.start_q[a:b], span_direction=spans.span_direction,
-                 work=spans.work)  # (the walk's work, which the fragment path does not read)
-
-
 def prepare_runs(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int, runs: list,
-                 framebuffer, draw_buffers: tuple[str, ...], counts: np.ndarray) -> Callable[[], PathResult]:
-    """prepare for spans in runs of one fragment state each (state_runs: (first, end, state)), in
-    their order: the function returned runs each run's half and gives their result as one draw call's,
-    each fragment's outcome code offset by 3 times its state's place among the batch's distinct states
-    (whose outcome tables, FragmentOutcomes' accesses and blends, are those places' in turn), so that
-    each fragment costs the timing model what its own draw call's would. The same values, work and
-    counts as the calls one by one (each run adds its own to counts)."""
+                 framebuffer, draw_buffers: tuple[str, ...], counts: np.ndarray,
+                 groups: int | None = None) -> Callable[[], PathResult]:
+    """prepare for spans in runs of one fragment state each (state_runs: (first, end, state), in
+    order, covering the spans): the function returned runs each run's spans through the kernel of its
+    state in turn, each adding its own engines' counts to counts, and gives their result as one draw
+    call's, each fragment's outcome code offset by 3 times its state's place among the distinct
+    states (whose outcome tables, FragmentOutcomes' accesses and blends, are those places' in turn),
+    so that each fragment costs the timing model what its own draw call's would. The same values,
+    work and counts as the calls one by one."""
+    n_sp, n_eng = _engines(spans, setup, cfg_raster, n_span_processors, counts)
+    if setup.planes.shape[2] not in (0, FRAGMENT_PARAMS):
+        raise ValueError(f"fragment path: an untextured setup has {FRAGMENT_PARAMS} fixed-point parameters (z, r, g, "
+                         f"b, a) or none (llvmpipe's floats), not {setup.planes.shape[2]}")
+    # what reads neither the framebuffer's memories nor its contents is made now, by the caller's thread
+    # (the machine's back end is the busier one)
+    n_ie = cfg_raster.image_engines_per_span_processor
+    engine_x, engine_y = interleave.engine_tables(framebuffer.width, framebuffer.height, n_sp, n_ie,
+                                                  cfg_raster.image_engine_interleave)
+    if len(runs) == 1:
+        ends = [int(spans.length.sum())]
+    else:
+        ends = np.cumsum(spans.length)[[b - 1 for _, b, _ in runs]].tolist()
+    nf = ends[-1] if ends else 0
     places: dict = {}
-    halves = []
-    for a, b, state in runs:
-        place = places.setdefault(state, len(places))
-        halves.append((prepare(_span_slice(spans, a, b), setup, cfg_raster, n_span_processors, state, framebuffer,
-                               draw_buffers, counts), place))
+    parts = []  # per run: its fragments' first and end, its state, the state's place, the kernel's inputs
+    for (a, b, state), f1, f0 in zip(runs, ends, [0, *ends[:-1]]):
+        writes = any(state.colour_mask)
+        fixed = (spans.x[a:b], spans.y[a:b], spans.length[a:b], spans.row[a:b], setup.triangles, setup.planes,
+                 setup.fplanes, pack_raster(setup, len(draw_buffers) if writes else 0), setup.frac_bits,
+                 image_engine.state_codes(state, framebuffer.cfg.stencil_bits), engine_x, engine_y)
+        parts.append((f0, f1, state, places.setdefault(state, len(places)), fixed, writes,
+                      plain_state(setup, state, len(draw_buffers))))
     if len(places) > MAX_RUN_STATES:  # pragma: no cover - Machine._takes holds a batch to MAX_RUN_STATES
         raise ValueError(f"fragment path: {len(places)} fragment states in one batch, at most {MAX_RUN_STATES}")
+    spans_per_sp = spans_per_processor(spans, n_sp)
 
     def run() -> PathResult:
-        results = [(half(), place) for half, place in halves]
-        work = SpanWork()
-        tables: dict[int, image_engine.FragmentOutcomes] = {}
-        for r, place in results:
-            work.add(r.work)
-            tables.setdefault(place, r.outcomes)
-        first = results[0][0]
-        order = [tables[k] for k in range(len(tables))]
-        return PathResult(
-            work=work, spans_per_sp=sum(r.spans_per_sp for r, _ in results),
-            fragments_per_sp=sum(r.fragments_per_sp for r, _ in results),
-            engine=np.concatenate([r.engine for r, _ in results]) if len(results) > 1 else first.engine,
-            outcomes=image_engine.FragmentOutcomes(
-                result=np.concatenate([r.outcomes.result + np.int8(3 * place) for r, place in results]),
-                accesses=np.concatenate([o.accesses for o in order]), blends=np.concatenate([o.blends for o in order])))
+        engine, result = np.empty(nf, np.int64), np.empty(nf, np.int8)
+        clamps, fragments_per_sp, tables = 0, 0, []
+        for f0, f1, state, place, fixed, writes, plain in parts:
+            n_groups = groups
+            if n_groups is None:  # the work is the fragments (and the threads the running thread's share)
+                n_groups = jit.threads() if f1 - f0 >= FEED_PARALLEL_MIN else 1
+            outputs = (engine[f0:f1], result[f0:f1], np.zeros((n_groups, n_eng, 3), np.int64))
+            targets = [framebuffer.colour[name] for name in draw_buffers] if writes else []
+            if plain:
+                words = targets[0].view(np.uint32).reshape(targets[0].shape[:2])
+                clamps += _run_groups((*fixed, *image_engine.tested_buffers(state, framebuffer), words), n_groups,
+                                      outputs, stencil_kernel if state.stencil_test else plain_kernel)
+            else:
+                buffers = (targets + targets + [_NO_COLOUR] * 2)[:2]  # a dummy for a buffer not written
+                # (llvmpipe interpolation's float32 may overflow and make NaNs, as llvmpipe's does; the kernel
+                # saturates them. The plain-Python run must not raise on them; the fixed path has no floats.)
+                with jit.python_floats(all="ignore"):
+                    clamps += _run_groups((*fixed, *image_engine.tested_buffers(state, framebuffer), *buffers),
+                                          n_groups, outputs)
+            table = outputs[2]
+            per_engine = table[0] if n_groups == 1 else table.sum(axis=0)
+            outcomes = image_engine.account(per_engine, outputs[1], state, len(draw_buffers), framebuffer, counts)
+            if place:
+                outputs[1][:] += np.int8(3 * place)  # (3 place + 2 <= 127: MAX_RUN_STATES)
+            if place == len(tables):
+                tables.append(outcomes)
+            fragments_per_sp = fragments_per_sp + per_engine.reshape(n_sp, -1).sum(axis=1)
+        if len(tables) == 1:
+            outcomes = tables[0] if len(parts) == 1 else image_engine.FragmentOutcomes(
+                result=result, accesses=tables[0].accesses, blends=tables[0].blends)
+        else:
+            outcomes = image_engine.FragmentOutcomes(result=result, accesses=np.concatenate([o.accesses for o in tables]),
+                                                     blends=np.concatenate([o.blends for o in tables]))
+        return PathResult(work=SpanWork(spans=spans.n, fragments=nf, parameter_clamps=int(clamps)),
+                          spans_per_sp=spans_per_sp, fragments_per_sp=fragments_per_sp, engine=engine,
+                          outcomes=outcomes)
 
     return run
 
