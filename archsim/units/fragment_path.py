@@ -458,12 +458,19 @@ def prepare_runs(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_pr
 
     def run() -> PathResult:
         engine, result = np.empty(nf, np.int64), np.empty(nf, np.int8)
-        clamps, fragments_per_sp, tables = 0, 0, []
-        for f0, f1, state, place, fixed, writes, plain in parts:
-            n_groups = groups
-            if n_groups is None:  # the work is the fragments (and the threads the running thread's share)
-                n_groups = jit.threads() if f1 - f0 >= FEED_PARALLEL_MIN else 1
-            outputs = (engine[f0:f1], result[f0:f1], np.zeros((n_groups, n_eng, 3), np.int64))
+        # each run's line groups (the work is its fragments, the threads the running thread's share), and
+        # a table of (engine, outcome) counts a state, which its runs' kernels add to: a state's counts,
+        # traffic and outcome tables are linear in its table, so one account a state gives the runs'
+        threads = jit.threads() if groups is None else groups
+        split = [groups if groups is not None else threads if f1 - f0 >= FEED_PARALLEL_MIN else 1
+                 for f0, f1, *_ in parts]
+        tables: list[np.ndarray] = [None] * len(places)
+        for (_, _, _, place, *_), n_groups in zip(parts, split):
+            if tables[place] is None or tables[place].shape[0] < n_groups:
+                tables[place] = np.zeros((n_groups, n_eng, 3), np.int64)
+        clamps = 0
+        for (f0, f1, state, place, fixed, writes, plain), n_groups in zip(parts, split):
+            outputs = (engine[f0:f1], result[f0:f1], tables[place])
             targets = [framebuffer.colour[name] for name in draw_buffers] if writes else []
             if plain:
                 words = targets[0].view(np.uint32).reshape(targets[0].shape[:2])
@@ -476,20 +483,16 @@ def prepare_runs(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_pr
                 with jit.python_floats(all="ignore"):
                     clamps += _run_groups((*fixed, *image_engine.tested_buffers(state, framebuffer), *buffers),
                                           n_groups, outputs)
-            table = outputs[2]
-            per_engine = table[0] if n_groups == 1 else table.sum(axis=0)
-            outcomes = image_engine.account(per_engine, outputs[1], state, len(draw_buffers), framebuffer, counts)
             if place:
                 outputs[1][:] += np.int8(3 * place)  # (3 place + 2 <= 127: MAX_RUN_STATES)
-            if place == len(tables):
-                tables.append(outcomes)
+        fragments_per_sp, made = 0, []
+        for state, table in zip(places, tables):  # (places: the states in their places' order)
+            per_engine = table[0] if table.shape[0] == 1 else table.sum(axis=0)
+            made.append(image_engine.account(per_engine, result, state, len(draw_buffers), framebuffer, counts))
             fragments_per_sp = fragments_per_sp + per_engine.reshape(n_sp, -1).sum(axis=1)
-        if len(tables) == 1:
-            outcomes = tables[0] if len(parts) == 1 else image_engine.FragmentOutcomes(
-                result=result, accesses=tables[0].accesses, blends=tables[0].blends)
-        else:
-            outcomes = image_engine.FragmentOutcomes(result=result, accesses=np.concatenate([o.accesses for o in tables]),
-                                                     blends=np.concatenate([o.blends for o in tables]))
+        outcomes = made[0] if len(made) == 1 else image_engine.FragmentOutcomes(
+            result=result, accesses=np.concatenate([o.accesses for o in made]),
+            blends=np.concatenate([o.blends for o in made]))
         return PathResult(work=SpanWork(spans=spans.n, fragments=nf, parameter_clamps=int(clamps)),
                           spans_per_sp=spans_per_sp, fragments_per_sp=fragments_per_sp, engine=engine,
                           outcomes=outcomes)
