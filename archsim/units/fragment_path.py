@@ -407,16 +407,14 @@ MAX_RUN_STATES = 127 // 3
 
 def state_runs(call: np.ndarray, states: list) -> list[tuple[int, int, image_engine.FragmentState]]:
     """(first span, end span, state) for each run of consecutive spans whose calls (call: each span's
-    call, nondecreasing; states: each call's fragment state) have one fragment state."""
-    cuts = np.flatnonzero(np.diff(call)) + 1  # (the spans where the call changes; a few a batch)
-    runs: list[list] = []
-    for a, b in zip([0, *cuts.tolist()], [*cuts.tolist(), len(call)]):
-        state = states[int(call[a])]
-        if runs and runs[-1][2] == state:
-            runs[-1][1] = b
-        else:
-            runs.append([a, b, state])
-    return [tuple(r) for r in runs]
+    call, nondecreasing; states: each call's fragment state) have one fragment state (equal states
+    are one)."""
+    ids: dict = {}
+    state_id = np.array([ids.setdefault(state, len(ids)) for state in states], np.int64)
+    of_span = state_id[call]
+    cuts = (np.flatnonzero(of_span[1:] != of_span[:-1]) + 1).tolist()
+    by_id = list(ids)
+    return [(a, b, by_id[int(of_span[a])]) for a, b in zip([0, *cuts], [*cuts, len(call)])]
 
 
 def prepare_runs(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int, runs: list,
@@ -443,15 +441,19 @@ def prepare_runs(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_pr
     else:
         ends = np.cumsum(spans.length)[[b - 1 for _, b, _ in runs]].tolist()
     nf = ends[-1] if ends else 0
-    places: dict = {}
+    places: dict = {}  # per distinct state: its place, and what its runs' kernels take of it
     parts = []  # per run: its fragments' first and end, its state, the state's place, the kernel's inputs
     for (a, b, state), f1, f0 in zip(runs, ends, [0, *ends[:-1]]):
-        writes = any(state.colour_mask)
+        own = places.get(state)
+        if own is None:
+            writes = any(state.colour_mask)
+            own = places[state] = (len(places), writes, pack_raster(setup, len(draw_buffers) if writes else 0),
+                                   image_engine.state_codes(state, framebuffer.cfg.stencil_bits),
+                                   plain_state(setup, state, len(draw_buffers)))
+        place, writes, raster, codes, plain = own
         fixed = (spans.x[a:b], spans.y[a:b], spans.length[a:b], spans.row[a:b], setup.triangles, setup.planes,
-                 setup.fplanes, pack_raster(setup, len(draw_buffers) if writes else 0), setup.frac_bits,
-                 image_engine.state_codes(state, framebuffer.cfg.stencil_bits), engine_x, engine_y)
-        parts.append((f0, f1, state, places.setdefault(state, len(places)), fixed, writes,
-                      plain_state(setup, state, len(draw_buffers))))
+                 setup.fplanes, raster, setup.frac_bits, codes, engine_x, engine_y)
+        parts.append((f0, f1, state, place, fixed, writes, plain))
     if len(places) > MAX_RUN_STATES:  # pragma: no cover - Machine._takes holds a batch to MAX_RUN_STATES
         raise ValueError(f"fragment path: {len(places)} fragment states in one batch, at most {MAX_RUN_STATES}")
     spans_per_sp = spans_per_processor(spans, n_sp)
