@@ -448,9 +448,13 @@ def _colour_mask(d: Decoder, cmd):
 
 def _fragment(name: str, **fields: str):
     """A setter of FragmentState fields (field=argument, or field=(arguments...) for a tuple)."""
+    items = tuple(fields.items())
+
     def apply(d: Decoder, cmd):
-        d.set_fragment(**{f: (tuple(cmd[a] for a in arg) if isinstance(arg, tuple) else cmd[arg])
-                          for f, arg in fields.items()})
+        # (set_fragment's changes made directly: a program may set its fragment state at every draw call)
+        args = cmd.args
+        d.state.fragment = _replaced(d.state.fragment, tuple(
+            (f, tuple(args[a] for a in arg) if type(arg) is tuple else args[arg]) for f, arg in items))
     setter(name)(apply)
 
 
