@@ -335,6 +335,23 @@ def test_smooth_colour_is_the_plane_through_the_corner_colours_rounded_once(tmp_
         assert np.count_nonzero((got != want) & clear & inside[..., None]) > 50
 
 
+def run_batched(cfg, trace, merge: bool = True):
+    """A run's frames, its stats.json and the sizes of the batches Machine._flush ran; merge False: every
+    draw call a batch of its own (the reference a batch must equal)."""
+    import archsim.machine as M
+    saved, M.MERGE_VERTICES = M.MERGE_VERTICES, (M.MERGE_VERTICES if merge else -1)
+    try:
+        machine = Machine(cfg, trace)
+        batches = []
+        flush = machine._flush
+        machine._flush = lambda: (batches.append(len(machine._pending)), flush())[1]
+        frames = []
+        stats = machine.run(lambda i, rgba: frames.append(rgba.copy()))
+    finally:
+        M.MERGE_VERTICES = saved
+    return frames, stats.to_json({}), [n for n in batches if n]
+
+
 PRIMS = ["triangles", "triangle_strip", "triangle_fan", "quads", "quad_strip", "polygon"]
 
 
@@ -439,18 +456,7 @@ def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(
         w.cmd("swap")
     trace, cfg = read_trace(path), load_config(str(ROOT / "configs" / config))
 
-    def run(merge):
-        import archsim.machine as M
-        saved, M.MERGE_VERTICES = M.MERGE_VERTICES, (M.MERGE_VERTICES if merge else -1)
-        try:
-            machine = Machine(cfg, trace)
-            frames = []
-            stats = machine.run(lambda i, rgba: frames.append(rgba.copy()))
-        finally:
-            M.MERGE_VERTICES = saved
-        return frames, stats.to_json({})
-
-    (frames, merged), (frames1, alone) = run(True), run(False)
+    (frames, merged, _), (frames1, alone, _) = run_batched(cfg, trace), run_batched(cfg, trace, False)
     assert len(frames) == len(frames1) and all(np.array_equal(a, b) for a, b in zip(frames, frames1))
     assert merged == alone
 
@@ -483,21 +489,8 @@ def test_draw_calls_with_their_own_materials_run_as_one_batch_lit_each_by_its_ow
         build(w)
     trace = read_trace(path)
 
-    def run(merge):
-        import archsim.machine as M
-        saved, M.MERGE_VERTICES = M.MERGE_VERTICES, (M.MERGE_VERTICES if merge else -1)
-        try:
-            machine = Machine(load_config(VGX), trace)
-            batches = []
-            flush = machine._flush
-            machine._flush = lambda: (batches.append(len(machine._pending)), flush())[1]
-            frames = []
-            stats = machine.run(lambda i, rgba: frames.append(rgba.copy()))
-        finally:
-            M.MERGE_VERTICES = saved
-        return frames, stats.to_json({}), [n for n in batches if n]
-
-    (frames, merged, batches), (frames1, alone, _) = run(True), run(False)
+    cfg = load_config(VGX)
+    (frames, merged, batches), (frames1, alone, _) = run_batched(cfg, trace), run_batched(cfg, trace, False)
     assert batches == [2, 2]  # each pass's two calls as one batch
     # the left triangle red, the right one green, then blue: each call's own material
     assert [tuple(f[15, 20, :3]) for f in frames] == [(0, 255, 0), (0, 0, 255)]
@@ -517,13 +510,8 @@ def test_the_small_draws_with_a_fragment_state_each_batch_as_the_plain_ones_and_
         assert write_small_draws_trace(path, passes=1, draws=16, size=48, fragment_states=states) == 16
         trace = read_trace(path)
         assert sum(c.name == "depth_func" for c in trace.commands) == (16 if states else 0)
-        machine = Machine(load_config(VGX), trace)
-        batches = []
-        flush = machine._flush
-        machine._flush = lambda: (batches.append(len(machine._pending)), flush())[1]
-        frames = []
-        machine.run(lambda i, rgba: frames.append(rgba.copy()))
-        runs[states] = (frames[-1], [n for n in batches if n])
+        frames, _, batches = run_batched(load_config(VGX), trace)
+        runs[states] = (frames[-1], batches)
     (plain, plain_batches), (each, each_batches) = runs[False], runs[True]
     assert each_batches == plain_batches and max(each_batches) > 1
     assert np.count_nonzero(plain) > 100 and np.mean(np.any(plain != each, axis=2)) < 0.01
@@ -560,21 +548,8 @@ def test_draw_calls_apart_by_their_fragment_state_run_as_one_batch_each_with_its
         w.cmd("swap")
     trace = read_trace(path)
 
-    def run(merge):
-        import archsim.machine as M
-        saved, M.MERGE_VERTICES = M.MERGE_VERTICES, (M.MERGE_VERTICES if merge else -1)
-        try:
-            machine = Machine(load_config(str(ROOT / "configs" / config)), trace)
-            batches = []
-            flush = machine._flush
-            machine._flush = lambda: (batches.append(len(machine._pending)), flush())[1]
-            frames = []
-            stats = machine.run(lambda i, rgba: frames.append(rgba.copy()))
-        finally:
-            M.MERGE_VERTICES = saved
-        return frames, stats.to_json({}), [n for n in batches if n]
-
-    (frames, merged, batches), (frames1, alone, _) = run(True), run(False)
+    cfg = load_config(str(ROOT / "configs" / config))
+    (frames, merged, batches), (frames1, alone, _) = run_batched(cfg, trace), run_batched(cfg, trace, False)
     calls = 3 * fragment_path.MAX_RUN_STATES
     if config == "reality-engine.toml":  # (the multisample framebuffer: a batch per state)
         assert len(batches) > calls // 2
