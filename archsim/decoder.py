@@ -204,8 +204,8 @@ class Decoder:
         self._snapshot: DrawSnapshot | None = None
         self._fills = _Filled()  # array_batch's padded and filled arrays
         # counts the changes to what a draw call's snapshot holds but for the modelview matrix, the
-        # materials and the fragment state (see _keeps_version): consecutive draw calls of one version
-        # differ at most in those (Machine batches them)
+        # materials, the fragment state and lighting on or off (see _keeps_version): consecutive draw
+        # calls of one version differ at most in those (Machine batches them)
         self.version = 0
 
     @property
@@ -229,14 +229,15 @@ class Decoder:
         and the fragment state: a matrix command in modelview mode, matrix_mode, begin and vertex, the
         current normal and texture coordinates, the current colour unless color_material makes it a
         material (a call's current colour and normal go into its vertex arrays, decoder.array_batch and
-        end_primitive), a material, and the per-fragment tests, writes and masks (FRAGMENT_COMMANDS,
-        and the fragment capabilities' enable and disable): each call of a batch carries its
-        modelview, its materials and its fragment state (Machine._step)."""
+        end_primitive), a material, the per-fragment tests, writes and masks (FRAGMENT_COMMANDS,
+        and the fragment capabilities' enable and disable), and lighting's enable and disable: each
+        call of a batch carries its modelview, its materials, its fragment state and whether it is
+        lit (Machine._step)."""
         name = cmd.name
         if name in MATRIX_OPS:
             return self.state.matrix_mode == "modelview"
         if name in ("enable", "disable"):
-            return cmd["cap"] in _FRAGMENT_CAPS
+            return cmd["cap"] in _FRAGMENT_CAPS or cmd["cap"] == "lighting"
         return (s.vertex_data or name in ("matrix_mode", "normal", "tex_coord", "material") or name in FRAGMENT_COMMANDS
                 or (name == "color" and "color_material" not in self.state.enabled))
 

@@ -167,13 +167,15 @@ class DrawChain:
 
     def draw_many(self, batches: list[ge.VertexBatch], modelviews: list[np.ndarray], snap: DrawSnapshot,
                   materials: list[tuple] | None = None,
-                  fragments: list[image_engine.FragmentState] | None = None) -> DrawJob:
+                  fragments: list[image_engine.FragmentState] | None = None,
+                  lit: list[bool] | None = None, lighting: ge.Lighting | None = None) -> DrawJob:
         """Consecutive draw calls under one state (snap) but for their modelviews, their materials
         (each call's (front, back), or None: snap's) and their fragment states (each call's, or None:
-        snap's; more than one only on the untextured single-sample path, Machine._takes) down the chain
-        as one batch (ge.merge): the values and work of running them one after another, with the Python
-        and numpy overhead of one call; their items as one record, each call's vertices after the one
-        before's (DrawBatch)."""
+        snap's; more than one only on the untextured single-sample path, Machine._takes) and whether
+        each is lit (lit; lighting: the lit calls' lighting but for their materials, or None: snap's)
+        down the chain as one batch (ge.merge): the values and work of running them one after another,
+        with the Python and numpy overhead of one call; their items as one record, each call's vertices
+        after the one before's (DrawBatch)."""
         if len(batches) == 1:
             return self.draw(batches[0], snap)
         calls = None
@@ -181,8 +183,8 @@ class DrawChain:
         # single-sample path takes calls of more than one, Machine._takes)
         if fragments is not None and any(f is not snap.fragment and f != snap.fragment for f in fragments):
             calls = (list(accumulate(b.sent for b in batches)), fragments)
-        return self.draw(ge.merge(batches, modelviews, call_lightings(snap.geometry.lighting, materials)), snap,
-                         calls)
+        lightings = call_lightings(lighting if lighting is not None else snap.geometry.lighting, materials, lit)
+        return self.draw(ge.merge(batches, modelviews, lightings), snap, calls)
 
     def draw(self, batch: ge.VertexBatch, snap: DrawSnapshot, calls: tuple | None = None) -> DrawJob:
         """Run one draw call down the chain to its spans (the units' errors raise here), and return the
@@ -220,14 +222,21 @@ class DrawChain:
         return DrawJob(finish, deferrable)
 
 
-def call_lightings(lit: ge.Lighting | None, materials: list[tuple] | None) -> tuple[ge.Lighting, ...] | None:
-    """Each call's lighting, the state's (lit) with the call's materials ((front, back) each), or None
-    where every call has lit's own (or none is lit): calls with one material share one object."""
-    if lit is None or materials is None or all(f is lit.front and b is lit.back for f, b in materials):
+def call_lightings(lit: ge.Lighting | None, materials: list[tuple] | None,
+                   on: list[bool] | None = None) -> tuple[ge.Lighting | None, ...] | None:
+    """Each call's lighting: lit (the batch's) with the call's materials ((front, back) each), None for
+    a call with lighting off (on: each call's, or None: every call lit if lit is); or None where every
+    call has lit's own (or none is lit): calls with one material share one object."""
+    mixed = on is not None and not all(on)
+    if lit is None or ((materials is None or all(f is lit.front and b is lit.back for f, b in materials))
+                       and not mixed):
         return None
     made = {(id(lit.front), id(lit.back)): lit}
     out = []
-    for f, b in materials:
+    for k, (f, b) in enumerate(materials if materials is not None else [(lit.front, lit.back)] * len(on)):
+        if mixed and not on[k]:
+            out.append(None)
+            continue
         key = (id(f), id(b))
         if key not in made:
             made[key] = replace(lit, front=f, back=b)
@@ -235,11 +244,12 @@ def call_lightings(lit: ge.Lighting | None, materials: list[tuple] | None) -> tu
     return tuple(out)
 
 
-def call_snapshot(snap: DrawSnapshot, modelview: np.ndarray, materials: tuple,
-                  fragment: image_engine.FragmentState) -> DrawSnapshot:
-    """The snapshot of a call of a batch made under snap: its own modelview, materials and fragment state."""
-    lit = call_lightings(snap.geometry.lighting, [materials])
-    geometry = replace(snap.geometry, modelview=modelview, **({} if lit is None else {"lighting": lit[0]}))
+def call_snapshot(snap: DrawSnapshot, modelview: np.ndarray, materials: tuple, fragment: image_engine.FragmentState,
+                  lighting: ge.Lighting | None) -> DrawSnapshot:
+    """The snapshot of a call of a batch made under snap: its own modelview, materials, fragment state
+    and lighting (the batch's, or None: lighting off)."""
+    lit = call_lightings(lighting, [materials])
+    geometry = replace(snap.geometry, modelview=modelview, lighting=lighting if lit is None else lit[0])
     return replace(snap, geometry=geometry, fragment=fragment)
 
 

@@ -26,6 +26,7 @@ import gc
 import queue
 import threading
 from functools import partial
+from itertools import groupby
 from typing import Callable
 
 import numpy as np
@@ -34,7 +35,7 @@ from archsim.core import jit
 from archsim.core.config import Config
 from archsim.core.errors import TraceError
 from archsim.core.frozen import shallow_copy
-from archsim.core.records import DrawBatch, Record, Resolve, StateChange, Swap
+from archsim.core.records import DrawBatch, DrawItems, Record, Resolve, StateChange, Swap
 from archsim.core.stats import MemoryTraffic, StatsCollector
 from archsim.core.trace import Command, Trace
 from archsim.decoder import BETWEEN_BEGIN_END, SETTERS, Decoder, DrawSnapshot, viewport_problem
@@ -224,9 +225,15 @@ class _BackEnd(_Stage):
 
     def _do(self, cmd: Command, job) -> None:
         try:
-            record = job if isinstance(job, Record) else job()
+            record = job if isinstance(job, (Record, list)) else job()
         except (ValueError, FloatingPointError) as e:
             raise self.refused(cmd, e) from None
+        if isinstance(record, list):  # (a batch's records, _batch_records: its traffic with the first)
+            record[0].traffic = self.traffic.take()
+            for r in record:
+                r.line = cmd.line
+                self.hand_on(cmd, r)
+            return
         record.traffic, record.line = self.traffic.take(), cmd.line
         self.hand_on(cmd, record)
 
@@ -237,9 +244,31 @@ class _BackEnd(_Stage):
             raise TraceError(f"{self.where(cmd)}: {e}") from None
 
 
-def _batched(job: DrawJob, sent: list[int], lines: list[int], commands: list[int]) -> DrawBatch:
-    """A batch of draw calls' record, from the job of their one run down the chain (Machine._flush)."""
-    return DrawBatch(job(), sent, lines, commands)
+def _batched(job: DrawJob, sent: list[int], lines: list[int], commands: list[int],
+             lights: list[int]) -> DrawBatch | list[Record]:
+    """A batch of draw calls' record(s), from the job of their one run down the chain (Machine._flush)."""
+    return _batch_records(job(), sent, lines, commands, lights)
+
+
+def _batch_records(items: DrawItems, sent: list[int], lines: list[int], commands: list[int],
+                   lights: list[int]) -> DrawBatch | list[Record]:
+    """A batch's DrawBatch; where its calls' lights differ (lit and unlit calls: the host sends a lit
+    vertex's normal, the geometry engine lights it), the records of its runs of calls with one count,
+    each run's DrawBatch after the state commands before its first call (a StateChange), as the calls
+    one by one give them: a DrawBatch times each call as a chunk of its own (PipelineTiming)."""
+    if all(n == lights[0] for n in lights):
+        return DrawBatch(items, sent, lines, commands)
+    out: list[Record] = []
+    v = 0
+    for count, run in groupby(range(len(sent)), key=lights.__getitem__):
+        calls = list(run)
+        c0, c1 = calls[0], calls[-1] + 1
+        v1 = v + sum(sent[c0:c1])
+        if c0 and commands[c0]:
+            out.append(StateChange(commands=commands[c0]))
+        out.append(DrawBatch(items.calls(v, v1, count), sent[c0:c1], lines[c0:c1], [0, *commands[c0 + 1:c1]]))
+        v = v1
+    return out
 
 
 # the commands Machine._problem checks before a run
@@ -292,12 +321,13 @@ class Machine:
         self._actions: dict[str, Callable[[Command], Record | Callable[[], Record]]] = {
             name: getattr(self, m) for name, m in ACTIONS.items()}
         # draw calls waiting to run as one batch (_flush): each with its batch, its modelview, the
-        # modelview, material and fragment commands (held) between it and the call before, its
-        # materials (front, back) and its fragment state; the first call's snapshot, and the batch's
-        # fragment states
-        self._pending: list[tuple[Command, VertexBatch, np.ndarray, list[Command], tuple, FragmentState]] = []
+        # modelview, material, fragment and lighting commands (held) between it and the call before, its
+        # materials (front, back), its fragment state and whether it is lit; the first call's snapshot,
+        # and the batch's fragment states
+        self._pending: list[tuple[Command, VertexBatch, np.ndarray, list[Command], tuple, FragmentState, bool]] = []
         self._pending_snap: DrawSnapshot | None = None
         self._pending_fragments: set[FragmentState] = set()
+        self._pending_lighting = None  # the lighting of the batch's lit calls (their materials aside)
         self._pending_version, self._pending_sent = -1, 0
         self._held: list[Command] = []
         self._back: _BackEnd | None = None  # the back end's thread while run() runs
@@ -423,20 +453,25 @@ class Machine:
                 raise self._refused(cmd, e) from None
             sent = batch.sent
             fragment = decoder.state.fragment
+            lit = "lighting" in decoder.state.enabled
             other = fragment is not self._pending[-1][5] if self._pending else False  # (most calls: the same object)
             if self._pending and (decoder.version != self._pending_version
                                   or self._pending_sent + sent > MERGE_VERTICES
-                                  or (other and fragment not in self._pending_fragments and not self._takes(fragment))):
+                                  or (other and fragment not in self._pending_fragments and not self._takes(fragment))
+                                  or (lit != self._pending[-1][6] and self._pending_snap.texturing is not None)):
                 self._flush()
             if not self._pending:  # the batch's state (the calls after differ only in their modelviews,
-                # materials and fragment states)
+                # materials, fragment states and lighting on or off)
                 self._pending_snap, self._pending_version = self._guarded(cmd, decoder.snapshot), decoder.version
                 self._pending_fragments = {fragment}
+                self._pending_lighting = self._pending_snap.geometry.lighting
             elif other:
                 self._pending_fragments.add(fragment)
+            if lit and self._pending_lighting is None:  # the batch's lighting, for its lit calls
+                self._pending_lighting = self._guarded(cmd, decoder.snapshot).geometry.lighting
             materials = decoder.state.materials
             self._pending.append((cmd, batch, decoder.state.stacks["modelview"][-1], self._held,
-                                  (materials["front"], materials["back"]), fragment))
+                                  (materials["front"], materials["back"]), fragment, lit))
             self._held, self._pending_sent = [], self._pending_sent + sent
             return
         if self._pending and cmd.name in SETTERS:
@@ -495,23 +530,26 @@ class Machine:
         pending, held = self._pending, self._held
         self._pending, self._pending_sent, self._held = [], 0, []
         snap = self._pending_snap  # the first call's: the others differ from it only in their modelviews,
-        # materials and fragment states
+        # materials, fragment states and lighting on or off (lighting: the lit calls', any)
+        lighting = self._pending_lighting
         try:
             items = self._now(self.chain.draw_many([p[1] for p in pending], [p[2] for p in pending], snap,
-                                                   [p[4] for p in pending], [p[5] for p in pending]))
+                                                   [p[4] for p in pending], [p[5] for p in pending],
+                                                   [p[6] for p in pending], lighting))
         except (ValueError, FloatingPointError):
             # call by call, each after its held commands, until the call that raises (in _guarded)
-            for cmd, batch, modelview, before, materials, fragment in pending:
+            for cmd, batch, modelview, before, materials, fragment, lit in pending:
                 for c in before:
                     self._time(c, StateChange())
-                own = call_snapshot(snap, modelview, materials, fragment)
+                own = call_snapshot(snap, modelview, materials, fragment, lighting if lit else None)
                 self._time(cmd, self._guarded(cmd, lambda: self._now(self.chain.draw(batch, own))))
         else:
             if len(pending) > 1:
                 sent, lines = [p[1].sent for p in pending], [p[0].line for p in pending]
                 commands = [len(p[3]) for p in pending]
-                items = (DrawBatch(items, sent, lines, commands) if isinstance(items, Record) else
-                         partial(_batched, items, sent, lines, commands))
+                lights = [len(lighting.lights) if p[6] else 0 for p in pending]  # (lighting: any call lit)
+                items = (_batch_records(items, sent, lines, commands, lights) if isinstance(items, Record) else
+                         partial(_batched, items, sent, lines, commands, lights))
             self._time(pending[-1][0], items)
         for c in held:  # the modelview, material and fragment commands after the last call
             self._time(c, StateChange())

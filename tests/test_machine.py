@@ -360,7 +360,7 @@ PRIMS = ["triangles", "triangle_strip", "triangle_fan", "quads", "quad_strip", "
                                 st.sampled_from(["none", "translate", "push-rotate-pop", "colour", "normal",
                                                  "projection", "shading", "material", "back-material",
                                                  "material-again", "depth-func", "depth-mask", "stencil", "blend",
-                                                 "colour-mask", "depth-off"]),
+                                                 "colour-mask", "depth-off", "lighting-off", "lighting-on"]),
                                 st.integers(0, 2**32 - 1), st.booleans()), min_size=2, max_size=7),
        config=st.sampled_from(["vgx.toml", "gl-mesa.toml", "reality-engine.toml"]), cull=st.booleans(), flat=st.booleans(),
        lit=st.sampled_from(["off", "on", "two-sided", "colour-material"]))
@@ -373,8 +373,9 @@ def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(
     and whatever comes between two calls: nothing, modelview, colour, normal or material commands
     (which the batch carries; a material set to what it was, too), the fragment state's commands (the
     depth function and mask, the stencil test, blending, the colour mask, the depth test off: the
-    batch carries each call's, on the single-sample path; the multisample config's batch ends), or a
-    projection or shading change (which ends it); vertex arrays or begin ... end."""
+    batch carries each call's, on the single-sample path; the multisample config's batch ends),
+    lighting turned off or on (the batch carries it: its runs of lit and unlit calls timed as records of
+    their own), or a projection or shading change (which ends it); vertex arrays or begin ... end."""
     path = tmp_path_factory.mktemp("merge") / "t.jsonl"
     with TraceWriter(path, (24, 20)) as w:
         w.cmd("viewport", 0, 0, 24, 20)
@@ -447,6 +448,11 @@ def test_consecutive_draw_calls_run_as_one_batch_give_what_they_give_one_by_one(
                 w.cmd("color_mask", True, bool(r.integers(0, 2)), False, True)
             elif between == "depth-off":
                 w.cmd("disable", "depth_test")
+            elif between == "lighting-off":  # lighting off and on: each call lit or not, in one batch
+                w.cmd("disable", "lighting")
+            elif between == "lighting-on":
+                w.cmd("enable", "lighting")
+                w.cmd("material", "front", "diffuse", [*map(float, r.uniform(0, 1, 3)), 1.0])
             elif between == "shading":  # a change the snapshot holds: the batch ends
                 w.cmd("shade_model", "smooth" if flat else "flat")
             elif between == "projection":
@@ -515,6 +521,58 @@ def test_the_small_draws_with_a_fragment_state_each_batch_as_the_plain_ones_and_
     (plain, plain_batches), (each, each_batches) = runs[False], runs[True]
     assert each_batches == plain_batches and max(each_batches) > 1
     assert np.count_nonzero(plain) > 100 and np.mean(np.any(plain != each, axis=2)) < 0.01
+
+
+@pytest.mark.parametrize("config", ["vgx.toml", "gl-mesa.toml", "reality-engine.toml"])
+@pytest.mark.parametrize("two_side,flat,normalize", [(False, False, False), (True, False, True), (False, True, False)])
+def test_draw_calls_lit_and_unlit_in_turn_run_as_one_batch_each_lit_or_not(tmp_path, config, two_side, flat,
+                                                                           normalize):
+    """A pass as Figure 11 draws it, a lit floor, unlit shadows under the stencil test, lit objects of
+    their own materials (and a lit call that makes no triangle), with lighting turned off and on between
+    them, goes down the chain as one batch (the lit calls' lighting and each call's own lighting on or
+    off ride along), one- or two-sided, smooth or flat, with GL_NORMALIZE or not. Frames and
+    statistics (the timing's every row: the batch's lit and unlit runs are timed as records of their
+    own) as one call at a time."""
+    quad = np.array([[2, 2, 0], [14, 2, 0], [14, 14, 0], [2, 14, 0]], float)
+    up = np.array([[0.2, 0.1, 1.0]] * 4)
+    path = tmp_path / "l.jsonl"
+    with TraceWriter(path, (32, 32)) as w:
+        ortho_pixels(w)
+        w.cmd("light", 0, "position", [0.3, 0.5, 1.0, 0.0])
+        for cap in ("light0", "depth_test") + (("normalize",) if normalize else ()):
+            w.cmd("enable", cap)
+        if two_side:
+            w.cmd("light_model", "two_side", [1.0])
+        if flat:
+            w.cmd("shade_model", "flat")
+        for p in range(2):
+            w.cmd("clear", ["color", "depth", "stencil"])
+            w.cmd("enable", "lighting")
+            w.cmd("enable", "stencil_test")
+            w.cmd("stencil_func", "always", 1, 255)
+            w.cmd("stencil_op", "keep", "keep", "replace")
+            w.cmd("draw_arrays", "quads", {"vertex": quad * [2, 2, 1] + [0, 0, -0.5], "normal": up * 3})
+            w.cmd("disable", "lighting")
+            w.cmd("disable", "depth_test")
+            w.cmd("stencil_func", "equal", 1, 255)
+            w.cmd("stencil_op", "keep", "keep", "zero")
+            for k in range(2):  # (the second one's back face shown: an unlit call's back colours are its front ones)
+                w.cmd("draw_arrays", "quads", {"vertex": (quad if k == 0 else quad[::-1]) + [4 * k + p, 3, 0],
+                                               "color": np.full((4, 4), 0.2 + 0.3 * k)})
+            w.cmd("disable", "stencil_test")
+            w.cmd("enable", "lighting")
+            w.cmd("enable", "depth_test")
+            w.cmd("draw_arrays", "triangles", {"vertex": quad[:2], "normal": up[:2]})  # (no triangle)
+            for k in range(2):
+                w.cmd("material", "front_and_back", "ambient_and_diffuse", [0.9, 0.3 * k, 0.2, 1.0])
+                w.cmd("draw_arrays", "quads", {"vertex": quad[::-1] + [12 + k, 10 * k, 0.3], "normal": -up})
+            w.cmd("swap")
+    trace, cfg = read_trace(path), load_config(str(ROOT / "configs" / config))
+    (frames, merged, batches), (frames1, alone, _) = run_batched(cfg, trace), run_batched(cfg, trace, False)
+    # each pass's six calls as one batch (the multisample path ends one at a fragment-state change)
+    assert batches == ([1, 2, 3] * 2 if config == "reality-engine.toml" else [6, 6])
+    assert all(np.count_nonzero(f) > 2000 for f in frames)
+    assert all(np.array_equal(a, b) for a, b in zip(frames, frames1)) and merged == alone
 
 
 @pytest.mark.parametrize("config", ["vgx.toml", "gl-mesa.toml", "reality-engine.toml"])

@@ -509,15 +509,34 @@ def _eye_normals(normals: np.ndarray, runs: list[list]) -> np.ndarray:
     return _by_runs(lambda m, rows: transform_normals(normal_matrix(m), rows), runs, normals)
 
 
-def _light(eye: np.ndarray, colours: np.ndarray, eye_normals: np.ndarray | None, state: GeometryState,
+def _light(eye: np.ndarray, colours: np.ndarray, eye_normals: np.ndarray | None, lit: Lighting | None,
            light_runs: list[list] | None = None):
     """Front and back (or None) float32 colours of the vertices: lit (eye_normals: _eye_normals) by
-    the state's lighting, or by each run's ([lighting, start, stop] over the rows: a merged batch's
-    calls with their own materials), or the vertex colours clamped."""
-    lit = state.lighting
+    lit, or by each run's ([lighting, start, stop] over the rows: a merged batch's calls with their own
+    materials; None: a call with lighting off), or the vertex colours clamped. A batch's unlit rows'
+    back colours are their front ones (the front colours are what a call without back colours shows on
+    either face)."""
     if lit is None:
         return np.clip(colours, F32(0), F32(1)), None
-    # (a batch's calls' lightings differ from the state's in their materials only: call_lightings)
+    # (a batch's calls' lightings differ from lit in their materials only, or are None: call_lightings)
+    if light_runs is not None and any(run is None for run, _, _ in light_runs):
+        front = np.clip(colours, F32(0), F32(1))
+        back = front.copy() if lit.model.two_side else None
+        lit_rows = [np.arange(a, b) for run, a, b in light_runs if run is not None]
+        if not lit_rows:  # (the lit calls use no rows: they make no triangle)
+            return front, back
+        rows = np.concatenate(lit_rows)
+        runs, k = [], 0
+        for run, a, b in light_runs:
+            if run is not None:  # (each lit run's rows after the one before's, among the lit rows)
+                runs.append((run.front, run.back, k, k + b - a))
+                k += b - a
+        f, bk = light_vertices(eye[rows], eye_normals[rows], lit.lights, lit.model, lit.front, lit.back,
+                               (*lit.colour_material, colours[rows]) if lit.colour_material else None, tuple(runs))
+        front[rows] = f
+        if back is not None:
+            back[rows] = bk
+        return front, back
     runs = None if light_runs is None else tuple((run.front, run.back, a, b) for run, a, b in light_runs)
     return light_vertices(eye, eye_normals, lit.lights, lit.model, lit.front, lit.back,
                           (*lit.colour_material, colours) if lit.colour_material else None, runs)
@@ -562,14 +581,14 @@ class EyeMemo(Memo):
     arithmetic in a fixed order), so a repeat reuses them exactly."""
 
     @staticmethod
-    def key(pos32: np.ndarray, col32: np.ndarray, nrm32: np.ndarray, state: GeometryState, runs: list[list],
+    def key(pos32: np.ndarray, col32: np.ndarray, nrm32: np.ndarray, lit: Lighting | None, runs: list[list],
             light_runs: list[list] | None = None) -> tuple:
-        """What a draw call's (or a batch's) eye coordinates and colours are computed from (light_runs:
-        _light's, the calls' own lighting by rows)."""
-        lit = state.lighting
+        """What a draw call's (or a batch's) eye coordinates and colours are computed from (lit and
+        light_runs: _light's, the calls' own lighting by rows)."""
         lights = lit if light_runs is None else tuple((run, a, b) for run, a, b in light_runs)
+        unlit = lit is None or (light_runs is not None and any(run is None for run, _, _ in light_runs))
         return (pos32.tobytes(), tuple((m.tobytes(), a, b) for m, a, b in runs), lights,
-                nrm32.tobytes() if lit is not None else b"", col32.tobytes() if lit is None or lit.colour_material else b"")
+                nrm32.tobytes() if lit is not None else b"", col32.tobytes() if unlit or lit.colour_material else b"")
 
     @staticmethod
     def _size(key: tuple, value: tuple) -> int:
@@ -625,15 +644,18 @@ def process(batch: VertexBatch, state: GeometryState, memo: EyeMemo | None = Non
     n = batch.sent
     work = GeometryWork()
     tris, provoking, ignored, last, used, remap, cuts = _assembled(batch, assembly)
-    lit = state.lighting
+    lit, lit_sent = state.lighting, n
+    if batch.lightings is not None and any(c is None for c in batch.lightings):  # some calls unlit
+        lit = next((c for c in batch.lightings if c is not None), None)  # (the lit calls' lights and model)
+        lit_sent = sum(part[1] for part, c in zip(batch.parts, batch.lightings) if c is not None)
     out = WindowBatch(sent=n, primitives=batch.primitives, flat=state.flat, ignored=ignored, assembled=len(tris), lights=len(lit.lights) if lit else 0,
                       clipped_at_vertex=np.zeros(n, np.int64), last=last, triangles=np.zeros((0, 3), np.int64),
                       source=_NONE, colour_frac_bits=state.colour_frac_bits)
-    # every vertex sent is transformed (and lit), whether or not it completes a triangle
+    # every vertex sent is transformed (and lit, a lit call's), whether or not it completes a triangle
     work.vertices += n
     if lit is not None:
-        work.lit_vertices += n
-        work.light_evaluations += n * len(lit.lights)
+        work.lit_vertices += lit_sent
+        work.light_evaluations += lit_sent * len(lit.lights)
     if len(tris) == 0:
         return out, work
     runs = _runs(batch, cuts, len(used), state.modelview)
@@ -645,7 +667,7 @@ def process(batch: VertexBatch, state: GeometryState, memo: EyeMemo | None = Non
     else:
         pos32, col32, nrm32 = _rows32(used, batch.position, batch.colour, batch.normal)
     light_runs = None if batch.lightings is None or lit is None else _runs_of(cuts, list(batch.lightings))
-    key = EyeMemo.key(pos32, col32, nrm32, state, runs, light_runs) if memo is not None else None
+    key = EyeMemo.key(pos32, col32, nrm32, lit, runs, light_runs) if memo is not None else None
     seen = memo.get(key) if memo is not None else None
     if fused is None:
         with jit.python_floats(over="ignore", invalid="ignore"):  # overflow is reported below
@@ -670,7 +692,7 @@ def process(batch: VertexBatch, state: GeometryState, memo: EyeMemo | None = Non
         if normalized:  # GL_NORMALIZE by numpy, whichever path: its float32 overflow raises in the run's error mode
             eye_nrm = normalize(eye_nrm)
     if seen is None:
-        front, back = _light(eye, col32, eye_nrm, state, light_runs)
+        front, back = _light(eye, col32, eye_nrm, lit, light_runs)
         if memo is not None:
             memo.keep(key, (eye, front, back))
     else:
