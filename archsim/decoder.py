@@ -349,8 +349,12 @@ class Decoder:
         self.stack()[-1] = ge.mat_mul(self.stack()[-1], m)
 
     def set_fragment(self, **changes) -> None:
+        self.change_fragment(tuple(changes.items()))
+
+    def change_fragment(self, changes: tuple) -> None:
+        """The fragment state with the changes ((field, value), ...) made."""
         # (the values are the trace's checked enums, integers and booleans, or tuples of them: keys)
-        self.state.fragment = _replaced(self.state.fragment, tuple(changes.items()))
+        self.state.fragment = _replaced(self.state.fragment, changes)
 
 
 @functools.lru_cache(maxsize=512)
@@ -452,10 +456,11 @@ def _fragment(name: str, **fields: str):
     items = tuple(fields.items())
 
     def apply(d: Decoder, cmd):
-        # (set_fragment's changes made directly: a program may set its fragment state at every draw call)
+        # (the changes made directly, with no keyword packing: a program may set its fragment state at
+        # every draw call)
         args = cmd.args
-        d.state.fragment = _replaced(d.state.fragment, tuple(
-            (f, tuple(args[a] for a in arg) if type(arg) is tuple else args[arg]) for f, arg in items))
+        d.change_fragment(tuple((f, tuple(args[a] for a in arg) if type(arg) is tuple else args[arg])
+                                for f, arg in items))
     setter(name)(apply)
 
 

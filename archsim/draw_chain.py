@@ -144,13 +144,6 @@ class DrawChain:
         now and raises nothing when called; texturing and the multisample memory check their input as
         they go (a texture coordinate out of range is the trace's error), so they run at once. calls
         (draw's): the spans in runs of one fragment state each (fragment_path.prepare_runs)."""
-        if calls is not None:  # (Machine._takes: only on the untextured single-sample path)
-            ends, states = calls
-            # each span's call: the one whose vertices sent hold the vertex completing its triangle
-            call = np.searchsorted(np.asarray(ends, np.int64), tris.vertex[raster.spans.tri], side="right")
-            runs = fragment_path.state_runs(call, states)
-            return fragment_path.prepare_runs(raster.spans, raster.setup, self.config.raster, self.n_sp, runs,
-                                              self.framebuffer, snap.draw_buffers, self.engine_counts), True
         if snap.texturing is not None:
             def run():
                 fed, work = fragment_path.process_textured(raster.spans, raster.setup, self.config.raster, self.n_sp,
@@ -162,8 +155,14 @@ class DrawChain:
         if raster.samples is not None:  # the multisample framebuffer: its sample memory, whatever the draw buffer
             return partial(fragment_path.process_multisample, raster.samples, raster.setup, self.config.raster,
                            self.n_sp, snap.fragment, self.framebuffer, self.engine_counts), False
-        return fragment_path.prepare(raster.spans, raster.setup, self.config.raster, self.n_sp, snap.fragment,
-                                     self.framebuffer, snap.draw_buffers, self.engine_counts), True
+        runs = [(0, raster.spans.n, snap.fragment)]
+        if calls is not None:  # (Machine._takes: only on this path, the untextured single-sample one)
+            ends, states = calls
+            # each span's call: the one whose vertices sent hold the vertex completing its triangle
+            call = np.searchsorted(np.asarray(ends, np.int64), tris.vertex[raster.spans.tri], side="right")
+            runs = fragment_path.state_runs(call, states)
+        return fragment_path.prepare_runs(raster.spans, raster.setup, self.config.raster, self.n_sp, runs,
+                                          self.framebuffer, snap.draw_buffers, self.engine_counts), True
 
     def draw_many(self, batches: list[ge.VertexBatch], modelviews: list[np.ndarray], snap: DrawSnapshot,
                   materials: list[tuple] | None = None,

@@ -676,13 +676,13 @@ def test_the_loop_and_the_back_end_share_the_cores_and_give_them_back(tmp_path, 
     from archsim import machine as machine_module
     from archsim.units import fragment_path
 
-    prepare, in_back_end = fragment_path.prepare, []
+    prepare, in_back_end = fragment_path.prepare_runs, []
 
     def counted(*args, **kw):
         run = prepare(*args, **kw)
         return lambda: (in_back_end.append(jit.threads()), run())[1]
 
-    monkeypatch.setattr(fragment_path, "prepare", counted)
+    monkeypatch.setattr(fragment_path, "prepare_runs", counted)
     trace = _one_triangle(tmp_path)
     before = jit.threads()
     for timing, waited_for in ((True, True), (False, False)):
@@ -697,7 +697,7 @@ def test_the_loop_and_the_back_end_share_the_cores_and_give_them_back(tmp_path, 
     in_back_end[:] = []
     with pytest.MonkeyPatch.context() as mp:
         _slow_back_end(mp, 0.3)
-        mp.setattr(fragment_path, "prepare", counted)
+        mp.setattr(fragment_path, "prepare_runs", counted)
         path = tmp_path / "cleared.jsonl"
         with TraceWriter(path, (8, 8)) as w:
             w.cmd("viewport", 0, 0, 8, 8)
@@ -720,7 +720,7 @@ def _slow_back_end(monkeypatch, seconds=0.2):
     from archsim.memory import operations
     from archsim.units import fragment_path
 
-    clear, prepare = operations.BoxOperations.clear, fragment_path.prepare
+    clear, prepare = operations.BoxOperations.clear, fragment_path.prepare_runs
 
     def slow_clear(*args, **kw):
         time.sleep(seconds)
@@ -731,7 +731,7 @@ def _slow_back_end(monkeypatch, seconds=0.2):
         return lambda: (time.sleep(seconds), run())[1]
 
     monkeypatch.setattr(operations.BoxOperations, "clear", slow_clear)
-    monkeypatch.setattr(fragment_path, "prepare", slow_prepare)
+    monkeypatch.setattr(fragment_path, "prepare_runs", slow_prepare)
 
 
 def test_a_draw_call_the_loop_waits_for_splits_over_every_core_and_gives_what_one_core_gives(tmp_path):
