@@ -179,12 +179,22 @@ class Step:
     tick `split`, one row each: unit, gap start, end of the gap's idle part, start, finish, leave (a
     view of the solver's workspace: valid until the next chunk)."""
 
-    busy: np.ndarray
-    stalled: np.ndarray
-    idle: np.ndarray
+    acc: np.ndarray  # (3, U): busy, stalled, idle
     group_busy: np.ndarray
     group_drain: np.ndarray
     early: np.ndarray
+
+    @property
+    def busy(self) -> np.ndarray:
+        return self.acc[0]
+
+    @property
+    def stalled(self) -> np.ndarray:
+        return self.acc[1]
+
+    @property
+    def idle(self) -> np.ndarray:
+        return self.acc[2]
 
 
 class ChunkedTiming:
@@ -207,9 +217,10 @@ class ChunkedTiming:
         # per FIFO, the last fifo_depth releases, oldest first (0: no token that far back yet)
         self._release = np.zeros((U, int(self.fifo_depth.max(initial=1))), np.int64)
         self._drain = 0
-        self._busy = np.zeros(U, np.int64)
-        self._stalled = np.zeros(U, np.int64)
-        self._idle = np.zeros(U, np.int64)  # of the gaps so far (the tails are added by the idle property)
+        # busy, stalled and idle ticks so far (the idle of the gaps; the tails are added by the idle
+        # property), rows of one array as a chunk's accounts are (one addition a chunk)
+        self._totals = np.zeros((3, U), np.int64)
+        self._busy, self._stalled, self._idle = self._totals
         # the solver's workspace, kept from chunk to chunk (grown, never shrunk): fresh pages for every
         # draw call would cost more than the solve's own memory traffic
         self._links = np.empty((0, LINK_FIELDS), np.int32)
@@ -281,14 +292,16 @@ class ChunkedTiming:
         none = self._no_items
         return self._solve(item_unit, service, parent, ready, aligned, groups, split, none, none, none, none)
 
-    def step_walked(self, walk, args: tuple, N: int, groups=None, split: int = 0, items=None) -> Step:
-        """Solve the next chunk as step() does, its N items made and swept at once by walk (a kernel:
+    def step_walked(self, walk, args: tuple, group_end: np.ndarray, split: int = 0, items=None) -> Step:
+        """Solve the next chunk as step() does, its items made and swept at once by walk (a kernel:
         items.draw_chunk), called as walk(*args, fifo_depth, period, latency, edge flags, last_leave,
         release, ring, tokens, k_next, split, acc, early, group_end, group_busy, group_drain, unit,
         service, parent) and returning (items, early items); every service whole clock periods
-        (aligned). items: (N,) int32, int64 and int32 arrays for the walk to write the items' units,
-        services and parents into, or None."""
-        group_end, acc, group_busy, group_drain = self._workspace(N, groups)
+        (aligned). group_end: each group's end (nondecreasing; the last, the chunk's item count).
+        items: (N,) int32, int64 and int32 arrays for the walk to write the items' units, services and
+        parents into, or None."""
+        N = int(group_end[-1])
+        acc, group_busy, group_drain = self._workspace(N, group_end)
         unit, service, parent = (self._no_units, self._no_items, self._no_units) if items is None else items
         done, n_early = walk(*args, self.fifo_depth, self.period, self.latency, self._flags, self._last_leave,
                              self._release, self._ring, self._tokens, self._k_next, split, acc, self._early, group_end,
@@ -297,35 +310,32 @@ class ChunkedTiming:
             raise RuntimeError("timing: a draw call's triangles or spans are out of order")
         return self._close(N, acc, group_busy, group_drain, n_early)
 
-    def _workspace(self, N: int, groups, links: bool = False):
+    def _workspace(self, N: int, group_end: np.ndarray, links: bool = False):
         """The solver's workspace grown for N items (the link table and stack too with links: a chunk
-        not in preorder needs them), and a chunk's group ends and zeroed accounts."""
+        not in preorder needs them), and a chunk's zeroed accounts for its groups (their ends)."""
         check_size(N)
         if self._early.shape[0] < N:
             self._early = np.empty((max(N, 2 * self._early.shape[0]), 6), np.int64)
         if links and self._links.shape[0] < N:
             self._links = np.empty((max(N, 2 * self._links.shape[0]), LINK_FIELDS), np.int32)
             self._stack = np.empty(2 * self._links.shape[0], np.int32)
-        group_end = np.full(1, N, np.int64) if groups is None else np.append(np.asarray(groups[1:], np.int64), N)
         U, n = len(self.unit_names), len(group_end)
-        return group_end, np.zeros((3, U), np.int64), np.zeros((n, U), np.int64), np.empty(n, np.int64)
+        return np.zeros((3, U), np.int64), np.zeros((n, U), np.int64), np.empty(n, np.int64)
 
     def _close(self, N: int, acc, group_busy, group_drain, n_early: int) -> Step:
         """The run's totals after a chunk's accounts."""
         if N:
             self._drain = max(self._drain, int(group_drain[-1]))
-        self._busy += acc[0]
-        self._stalled += acc[1]
-        self._idle += acc[2]
-        return Step(busy=acc[0], stalled=acc[1], idle=acc[2], group_busy=group_busy, group_drain=group_drain,
-                    early=self._early[:n_early])
+        self._totals += acc
+        return Step(acc=acc, group_busy=group_busy, group_drain=group_drain, early=self._early[:n_early])
 
     def _solve(self, item_unit, service, parent, ready, aligned, groups, split, S, L, gap_start, issued) -> Step:
         iu = np.ascontiguousarray(item_unit, np.int32)
         svc = np.ascontiguousarray(service, np.int64)
         par = np.ascontiguousarray(parent, np.int32)
         N = iu.shape[0]
-        group_end, acc, group_busy, group_drain = self._workspace(N, groups, links=True)
+        group_end = np.full(1, N, np.int64) if groups is None else np.append(np.asarray(groups[1:], np.int64), N)
+        acc, group_busy, group_drain = self._workspace(N, group_end, links=True)
         floor_s = self._no_items if ready is None else np.ascontiguousarray(ready, np.int64).reshape(N)
         settled, n_early = _chunk_kernel(
             iu, svc, par, self.fifo_depth, self.period, self.latency, self._flags, floor_s, self._last_leave,

@@ -296,22 +296,29 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
 
 @kernel
 def batch_calls(sent, commands, first_host, first_ge, host_ticks, ge_ticks, triangle_vertex, span_triangle,
-                span_length):
-    """A batch's calls laid out in its chunk, as draw_chunk makes its items (PipelineTiming's DrawBatch
-    rule): heads (h, 3) for the calls with state commands before them, (the call's first vertex, the
-    host's ticks, the geometry engine's ticks), the pending commands' (first_host, first_ge) before
-    call 0 and commands[k] commands before call k > 0, their ticks host_ticks[commands[k]] and
-    ge_ticks[commands[k]] (the costs' own, for every count up to the largest); and each call's first
-    item (groups: its head's two items, then 3 a vertex, 1 a triangle, 1 a span, 2 a fragment, after
-    every item of the calls before it). triangle_vertex and span_triangle are nondecreasing, so each
-    call's first triangle, span and fragment are found by one walk (numpy's searchsorted, left)."""
+                span_length, n_fragments, clipped_at_vertex, ge_tick, ie_service):
+    """A batch's calls (or one call's) laid out in its chunk, as draw_chunk makes its items
+    (PipelineTiming.draw), and what the chunk needs besides, in one kernel call (a numpy op costs a
+    microsecond or more, and a Figure 11 run times about 200 batches): heads (h, 3) for the calls with
+    state commands before them, (the call's first vertex, the host's ticks, the geometry engine's
+    ticks), the pending commands' (first_host, first_ge) before call 0 and commands[k] commands before
+    call k > 0, their ticks host_ticks[commands[k]] and ge_ticks[commands[k]] (the costs' own, for
+    every count up to the largest); each call's items' end in the chunk (group_end: its head's two
+    items, then 3 a vertex, 1 a triangle, 1 a span, 2 a fragment, after every item of the calls before
+    it; the last call's end is the chunk's item count, n_fragments being the spans' lengths summed);
+    each vertex's geometry engine ticks, ge_tick, or none when a vertex completes a clipped triangle
+    (clipped: their ticks are the caller's); and the largest of the heads' and the image engines'
+    ticks (ie_service), for the chunk's bound on the run's time. triangle_vertex and span_triangle are
+    nondecreasing, so each call's first triangle, span and fragment are found by one walk (numpy's
+    searchsorted, left).
+    Returns (heads, group_end, ge_service, clipped, largest)."""
     k = sent.shape[0]
     nh = 0
     for i in range(k):
         if (first_host > 0) if i == 0 else (commands[i] > 0):
             nh += 1
     heads = np.empty((nh, 3), np.int64)
-    start = np.empty(k, np.int64)
+    group_end = np.empty(k, np.int64)
     v0 = t = s = f = h = 0
     for i in range(k):
         while t < triangle_vertex.shape[0] and triangle_vertex[t] < v0:
@@ -319,7 +326,8 @@ def batch_calls(sent, commands, first_host, first_ge, host_ticks, ge_ticks, tria
         while s < span_triangle.shape[0] and span_triangle[s] < t:
             f += span_length[s]
             s += 1
-        start[i] = 2 * h + 3 * v0 + t + s + 2 * f
+        if i > 0:  # call i's first item is the end of call i - 1's
+            group_end[i - 1] = 2 * h + 3 * v0 + t + s + 2 * f
         if i == 0 and first_host > 0:
             heads[h, 0], heads[h, 1], heads[h, 2] = v0, first_host, first_ge
             h += 1
@@ -327,7 +335,43 @@ def batch_calls(sent, commands, first_host, first_ge, host_ticks, ge_ticks, tria
             heads[h, 0], heads[h, 1], heads[h, 2] = v0, host_ticks[commands[i]], ge_ticks[commands[i]]
             h += 1
         v0 += sent[i]
-    return heads, start
+    # the last call's end: every item (each triangle is completed by a vertex sent)
+    group_end[k - 1] = 2 * nh + 3 * v0 + triangle_vertex.shape[0] + span_triangle.shape[0] + 2 * n_fragments
+    largest = 0
+    for r in range(nh):
+        largest = max(largest, heads[r, 1], heads[r, 2])
+    for e in range(ie_service.shape[0]):
+        largest = max(largest, ie_service[e])
+    clipped = False
+    for j in range(clipped_at_vertex.shape[0]):
+        if clipped_at_vertex[j] != 0:
+            clipped = True
+            break
+    ge_service = np.empty(0 if clipped else clipped_at_vertex.shape[0], np.int64)
+    ge_service[:] = ge_tick
+    return heads, group_end, ge_service, clipped, largest
+
+
+@kernel
+def call_rows(group_busy, group_drain, before):
+    """Each call's row from its batch's chunk (PipelineTiming.draw; its groups the calls): the ticks it
+    added to the end of the work issued before it (its drain, the largest leave of its items and the
+    earlier ones', less the call before's; the first call's less `before`, the end before the chunk),
+    its busiest unit (the first with the most busy ticks, as numpy's argmax picks) and that unit's
+    busy ticks. Returns (ticks, unit, busy), one row a call."""
+    k, U = group_busy.shape
+    cost, top, busy = np.empty(k, np.int64), np.empty(k, np.int64), np.empty(k, np.int64)
+    last = before
+    for g in range(k):
+        drain = max(group_drain[g], before)
+        cost[g] = drain - last
+        last = drain
+        u = 0
+        for v in range(1, U):
+            if group_busy[g, v] > group_busy[g, u]:
+                u = v
+        top[g], busy[g] = u, group_busy[g, u]
+    return cost, top, busy
 
 
 def network_of(recorded: list, chunks: ChunkedTiming) -> Network:

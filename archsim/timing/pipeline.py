@@ -56,7 +56,7 @@ import numpy as np
 from archsim.core.config import Config
 from archsim.core.records import AccumOp, Clear, DrawBatch, DrawItems, Owners, PixelWrite, Resolve, StateChange, Swap, Traffic
 from archsim.timing.chunks import ChunkedTiming, Step
-from archsim.timing.items import Level, assemble, batch_calls, draw_chunk, network_of
+from archsim.timing.items import Level, assemble, batch_calls, call_rows, draw_chunk, network_of
 from archsim.timing.network import Network
 from archsim.timing.segments import Ledger
 from archsim.timing.topology import MAX_TICKS, _overflow, layout
@@ -65,7 +65,6 @@ from archsim.timing.topology import MAX_TICKS, _overflow, layout
 READS_COLOUR = ("accumulate", "load", "clear_accumulate", "convolve")
 # the distinct box ops whose items _engine_op keeps (a frame has a few; more start the set afresh)
 OP_ITEMS_KEPT = 64
-_NO_HEADS = np.zeros((0, 3), np.int64)  # draw_chunk's heads of a call with no commands pending
 _NO_TICKS, _NO_CODES = np.zeros(0, np.int64), np.zeros(0, np.int8)
 UNITS = ("host", "geometry_engine", "vertex_reorganizer", "poly_engine", "area_engine", "span_processor",
          "image_engine")
@@ -84,7 +83,6 @@ class PipelineTiming:
         self.ledger = Ledger(self.unit_names, self.clock_khz, lay.period)
         self.recorded: list | None = None  # set to [] to keep every chunk's items (for the stepped reference)
         self.pending = 0  # state commands not yet issued
-        self._chunk_busy = np.zeros(len(lay.unit_names), np.int64)  # the last chunk's busy ticks per unit
         self._op_items: dict[tuple, tuple] = {}  # _engine_op's
         self._ticks: dict[tuple, dict] = {}  # _draw_ticks'
         self._commands = (_NO_TICKS, _NO_TICKS)  # _command_table's
@@ -100,13 +98,8 @@ class PipelineTiming:
         the ticks it adds to the end of the work issued so far (the pipeline overlaps it with what came
         before; state commands before it are issued with it), with its busiest unit."""
         self.ledger.add_traffic(record.traffic)
-        before = self.end
         # the rule for the record's type, looked up without singledispatchmethod's per-call wrapper
         _RULES.dispatch(type(record))(self, record)
-        if isinstance(record, DrawItems):
-            busiest = int(np.argmax(self._chunk_busy))
-            self.ledger.open.draws.append((record.line, self.end - before, self.unit_names[busiest],
-                                           self.ledger.in_cycles(busiest, int(self._chunk_busy[busiest]))))
 
     @singledispatchmethod
     def _consume(self, record) -> None:  # pragma: no cover - every record type has its method below
@@ -118,34 +111,11 @@ class PipelineTiming:
 
     @_consume.register
     def _(self, d: DrawItems) -> None:
-        self.draw(d)
+        self.draw(d, [d.vertices], [d.line], [0])
 
     @_consume.register
     def _(self, batch: DrawBatch) -> None:
-        """Draw calls the units ran as one batch: their items solved as one chunk, each call's row as if
-        it had been a chunk of its own. draw_chunk lays each vertex's items out after the one before's
-        (preorder), so each call's items are one run of the chunk; no item is delayed by one issued
-        after it (FIFO order in every unit), so the drain after a call is the largest leave of its
-        items and the earlier ones, and its busy ticks are its items' services."""
-        before = self.end
-        d = batch.items
-        # the calls' heads and first items in one kernel call (a numpy op costs a few microseconds, and
-        # Figure 11's batches are of two or three calls)
-        first = self._take_pending()
-        commands = np.asarray(batch.commands, np.int64)
-        host_ticks, ge_ticks = self._command_table(int(commands.max()))
-        heads, start = batch_calls(np.asarray(batch.sent, np.int64), commands, first[0], first[1], host_ticks,
-                                   ge_ticks, d.triangle_vertex, d.span_triangle, d.span_length)
-        t = self.draw(d, heads, groups=start)
-        drain = np.maximum(t.group_drain, before)
-        cost = drain.copy()  # each call's drain less the one before's (np.diff with prepend: 10 us more)
-        cost[1:] -= drain[:-1]
-        cost[0] -= before
-        top = np.argmax(t.group_busy, axis=1)
-        busy = t.group_busy[np.arange(len(start)), top]
-        names = self.unit_names
-        self.ledger.open.draws.extend(zip(batch.lines, cost.tolist(), [names[u] for u in top.tolist()],
-                                          self.ledger.many_in_cycles(top, busy)))
+        self.draw(batch.items, batch.sent, batch.lines, batch.commands)
 
     @_consume.register
     def _(self, record: Clear) -> None:
@@ -206,20 +176,29 @@ class PipelineTiming:
         with the next chunk."""
         self.pending += 1
 
-    def draw(self, d: DrawItems, heads: np.ndarray | None = None, groups=None) -> Step:
-        """A draw call's items (or a batch's, with the state commands before its calls as heads, and
-        the calls as groups: ChunkedTiming.step) solved as one chunk."""
-        n, m = d.vertices, d.triangle_vertex.shape[0]
+    def draw(self, d: DrawItems, sent: list[int], lines: list[int], commands: list[int]) -> Step:
+        """A draw call's items, or a batch's (the calls' vertices sent, trace lines and the state
+        commands before each but the first: DrawBatch), solved as one chunk (the pending commands go
+        before the first call), each call's row as if it had been a chunk of its own. draw_chunk lays
+        each vertex's items out after the one before's (preorder), so each call's items are one run of
+        the chunk; no item is delayed by one issued after it (FIFO order in every unit), so the drain
+        after a call is the largest leave of its items and the earlier ones, and its busy ticks are its
+        items' services."""
+        before = self.end
+        first = self._take_pending()
+        host_ticks, ge_ticks = self._command_table(max(commands))
         ticks = self._draw_ticks(d.lights, d.textured)
-        clipped = d.clipped_at_vertex.any()
-        ge_service = (self.costs["geometry_engine"].ticks(ticks["ge_num"] + d.clipped_at_vertex * ticks["ge_clip"])
-                      if clipped else np.full(n, ticks["ge"], np.int64))
-        ns, nf = d.span_length.shape[0], d.engine.shape[0]
-        if heads is None:  # one call: the pending commands before its first vertex
-            first = self._take_pending()  # (as batch_calls gives a batch's first call's)
-            heads = np.array([[0, first[0], first[1]]], np.int64) if first[0] else _NO_HEADS
-        N = 2 * len(heads) + 3 * n + m + ns + 2 * nf
         ie_service, ie_code = self._fragment_ticks(d.outcomes, self.costs["image_engine"])
+        # the calls' layout, heads and bound in one kernel call (items.batch_calls)
+        heads, group_end, ge_service, clipped, largest = batch_calls(
+            np.asarray(sent, np.int64), np.asarray(commands, np.int64), first[0], first[1], host_ticks, ge_ticks,
+            d.triangle_vertex, d.span_triangle, d.span_length, d.engine.shape[0], d.clipped_at_vertex, ticks["ge"],
+            ie_service)
+        if clipped:  # a clipped triangle's vertex costs the geometry engine its clip too
+            ge_service = self.costs["geometry_engine"].ticks(ticks["ge_num"] + d.clipped_at_vertex * ticks["ge_clip"])
+            largest = max(largest, int(ge_service.max()))
+        n, m, ns, nf = d.vertices, d.triangle_vertex.shape[0], d.span_length.shape[0], d.engine.shape[0]
+        N = int(group_end[-1])
 
         def total() -> float:  # every item's service (a float: the sum may pass int64)
             filled = np.count_nonzero(d.span_length)  # spans with fragments: their first pays the span's set-up
@@ -228,18 +207,19 @@ class PipelineTiming:
                     + float(ie_total) + n * (ticks["vertex"] + ticks["vr"]) + m * ticks["pe"]
                     + ns * ticks["ae"] + filled * ticks["sp_first"] + (nf - filled) * ticks["sp"])
 
-        largest = max(ticks["largest"], int(ge_service.max()) if clipped else 0,
-                      *(int(a.max()) for a in (heads[:, 1:], ie_service) if a.size))
-        self._check_room(largest, N, total)
+        self._check_room(max(largest, ticks["largest"]), N, total)
         # the items themselves only for the record (the stepped reference)
         items = None if self.recorded is None else (np.empty(N, np.int32), np.empty(N, np.int64), np.empty(N, np.int32))
         args = (self.ids, heads, ticks["vertex"], ge_service, ticks["vr"], d.triangle_vertex, ticks["pe"],
                 d.span_triangle, d.span_length, ticks["ae"], self.n_ie, ticks["sp"], ticks["sp_first"], d.engine,
                 ie_service, ie_code)
-        t = self.chunks.step_walked(draw_chunk, args, N, groups=groups, split=self.ledger.last_end, items=items)
+        t = self.chunks.step_walked(draw_chunk, args, group_end, split=self.ledger.last_end, items=items)
         if items is not None:
             self.recorded.append((*items, np.zeros(N, np.int64)))
-        return self._book(t)
+        self._book(t)
+        # the calls' rows, in stats.json's units when the report is made (Ledger.report)
+        self.ledger.open.draws.append((lines, *call_rows(t.group_busy, t.group_drain, before)))
+        return t
 
     def _draw_ticks(self, lights: int, textured: bool) -> dict:
         """A draw call's service ticks per item that are one number for the call (the host's vertex,
@@ -331,8 +311,9 @@ class PipelineTiming:
         bool: engine e's item waits for every engine e' with waits[e, e'] to finish what came before.
 
         A pass repeats its clears and accumulation ops on the same box with the same costs and bytes,
-        so their items are made once, in preorder (_op_items), and each time only the pending state
-        commands go in front (_issue) and the engines' ready floors (waits) are new."""
+        so their items are made once, in preorder (_op_items), and so are they with the pending state
+        commands' items in front (_headed), for each of the few heads they come with; each time only
+        the engines' ready floors (waits) are new."""
         key = (owners.x0, owners.y0, owners.x1, owners.y1, per_pixel,
                None if traffic is None else traffic.bytes.tobytes())
         made = self._op_items.get(key)
@@ -348,8 +329,14 @@ class PipelineTiming:
             ie_at = np.flatnonzero(unit >= self.ie0)
             if len(self._op_items) >= OP_ITEMS_KEPT:
                 self._op_items.clear()
-            made = self._op_items[key] = (unit, service, parent, ie_at, engines)
-        unit, service, parent, ie_at, engines = made
+            made = self._op_items[key] = (unit, service, parent, ie_at, engines, {})  # {}: with their heads
+        unit, service, parent, ie_at, engines, headed = made
+        head = self._take_pending()
+        if head not in headed:  # (a pass's op has the same commands before it each time: made once)
+            if len(headed) >= OP_ITEMS_KEPT:
+                headed.clear()
+            headed[head] = (*self._headed(head, unit, service, parent), ie_at + (2 if head[0] else 0))
+        unit, service, parent, ie_at = headed[head]
         ready = None
         if waits is not None:
             ie_leave = self.chunks.last_leave[self.ie0:self.ie0 + waits.shape[0]]
@@ -357,7 +344,7 @@ class PipelineTiming:
             ready[ie_at] = np.where(waits, ie_leave[None, :], 0).max(axis=1)[engines]
         if self.recorded is not None:  # (the recorded chunks are never the kept arrays)
             unit, service, parent = unit.copy(), service.copy(), parent.copy()
-        self._issue(unit, service, parent, ready)
+        self._solve(unit, service, parent, ready)
 
     def _broadcast(self, engine_pixels: np.ndarray, host_ticks: np.ndarray, ge_ticks: np.ndarray, per_pixel) -> None:
         """The items of _levels, solved."""
@@ -431,15 +418,21 @@ class PipelineTiming:
         self._issue(*(assemble(levels) if levels else (none, none, none, None)))
 
     def _issue(self, unit, service, parent, ready) -> None:
-        """Solve a chunk's items (in preorder, parents global) after the pending state commands: their
-        host item and its childless geometry engine item go first, every index after them moved by two."""
+        """Solve a chunk's items (in preorder, parents global) after the pending state commands (_headed)."""
         head = self._take_pending()
-        if head[0]:
-            unit = np.concatenate([self.ids[:2], unit])
-            service = np.concatenate([head, service])
-            parent = np.concatenate([[-1, 0], np.where(parent >= 0, parent + 2, -1)])
-            ready = None if ready is None else np.concatenate([np.zeros(2, np.int64), ready])
+        unit, service, parent = self._headed(head, unit, service, parent)
+        if head[0] and ready is not None:
+            ready = np.concatenate([np.zeros(2, np.int64), ready])
         self._solve(unit, service, parent, ready)
+
+    def _headed(self, head: tuple[int, int], unit, service, parent) -> tuple:
+        """A chunk's items after the pending state commands' (head: _take_pending's ticks, (0, 0) for
+        none): their host item and its childless geometry engine item go first, every index after them
+        moved by two."""
+        if not head[0]:
+            return unit, service, parent
+        return (np.concatenate([self.ids[:2], unit]), np.concatenate([np.array(head, np.int64), service]),
+                np.concatenate([[-1, 0], np.where(parent >= 0, parent + 2, -1)]))
 
     def _solve(self, unit, service, parent, ready=None, groups=None) -> Step:
         self._check_room(int(service.max()) if len(service) else 0, len(service),
@@ -462,9 +455,8 @@ class PipelineTiming:
                 raise ValueError(_overflow(int(self.end + t)))
 
     def _book(self, t: Step) -> Step:
-        """A chunk's step into the ledger (its units' intervals) and the last chunk's busy ticks."""
-        self._chunk_busy = t.busy
-        self.ledger.attribute(t.busy, t.stalled, t.idle, t.early)
+        """A chunk's step into the ledger (its units' intervals)."""
+        self.ledger.attribute(t.acc, t.early)
         return t
 
     def _host_op(self, op: str, owners: Owners, traffic: Traffic, reads: bool) -> None:

@@ -13,7 +13,6 @@ consumed in the segment.
 
 from __future__ import annotations
 
-from bisect import bisect_right
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,13 +30,25 @@ DRAW_COLUMNS = ("line", "ticks", "busiest_unit", "busiest_busy_cycles")
 class Segment:
     kind: str  # "pass", "frame" (the rest of a frame after its passes) or "end" (after the last swap)
     line: int  # the trace line that ended it
-    busy: np.ndarray  # (units,) ticks of each state
-    stalled: np.ndarray
-    idle: np.ndarray
+    acc: np.ndarray  # (3, units): the busy, stalled and idle ticks of each unit
     end: int = 0  # model tick at which it ended
     accum: int = 0  # cycles the accumulation ops added to the run's end
     traffic: np.ndarray = field(default_factory=lambda: np.zeros((len(MEMORIES), 2), np.int64))
-    draws: list = field(default_factory=list)  # per draw call: (line, cycles added, busiest unit, its busy)
+    # the draw calls' rows, a run of them a chunk: (their lines, the ticks each added, each one's busiest
+    # unit and that unit's busy ticks: arrays), made into DRAW_COLUMNS' rows by the report
+    draws: list = field(default_factory=list)
+
+    @property
+    def busy(self) -> np.ndarray:
+        return self.acc[0]
+
+    @property
+    def stalled(self) -> np.ndarray:
+        return self.acc[1]
+
+    @property
+    def idle(self) -> np.ndarray:
+        return self.acc[2]
 
 
 @helper
@@ -55,12 +66,19 @@ def _first_after(ends, a):
 
 
 @kernel
-def _pieces(ends, early, U):
-    """(K, 3, U) for the K segment ends given (nondecreasing): the ticks of the early items' busy,
-    stalled and idle intervals (Ledger.attribute's rows) per unit that lie in each segment, segment k
-    holding [ends[k - 1], ends[k]) (k = 0: all before ends[0]); what lies after the last end is left out."""
-    K = ends.shape[0]
-    out = np.zeros((K, 3, U), np.int64)
+def _pieces(ends, early, open_acc):
+    """The early items' busy, stalled and idle intervals (Ledger.attribute's rows) that lie in the
+    segments before the open one, moved out of the open segment's accounts (open_acc, (3, U), less
+    them): the segments' ends given (nondecreasing), segment k holding [ends[k - 1], ends[k]) (k = 0:
+    all before ends[0]); what lies after the last end stays in the open one. Returns (k0, pieces):
+    pieces (K - k0, 3, U) the ticks per unit in segments k0, k0 + 1, ... (k0: the first segment an
+    early item's gap start lies in; an item's gap start is its first tick)."""
+    K, U = ends.shape[0], open_acc.shape[1]
+    first = early[0, 1]
+    for i in range(early.shape[0]):
+        first = min(first, early[i, 1])
+    k0 = _first_after(ends, first)
+    out = np.zeros((K - k0, 3, U), np.int64)
     for i in range(early.shape[0]):
         u = early[i, 0]
         for state in range(3):
@@ -70,10 +88,11 @@ def _pieces(ends, early, U):
             k = _first_after(ends, a)
             while k < K and a < b:
                 cut = min(b, ends[k])
-                out[k, state, u] += cut - a
+                out[k - k0, state, u] += cut - a
+                open_acc[state, u] -= cut - a
                 a = cut
                 k += 1
-    return out
+    return k0, out
 
 
 class Ledger:
@@ -89,6 +108,7 @@ class Ledger:
         self._all_units4 = np.tile(np.arange(U), 4)
         self.segments: list[Segment] = []
         self._ends: list[int] = []  # the segments' ends
+        self._end_ticks = np.zeros(0, np.int64)  # the same as an array (_pieces')
         self.open = self._new()
 
     def in_cycles(self, u: int, ticks: int) -> int | float:
@@ -113,7 +133,7 @@ class Ledger:
 
     def _new(self) -> Segment:
         U = len(self.unit_names)
-        return Segment("end", 0, busy=np.zeros(U, np.int64), stalled=np.zeros(U, np.int64), idle=np.zeros(U, np.int64))
+        return Segment("end", 0, acc=np.zeros((3, U), np.int64))
 
     def add_traffic(self, traffic: Traffic) -> None:
         self.open.traffic += traffic.bytes
@@ -122,30 +142,17 @@ class Ledger:
     def last_end(self) -> int:
         return self.segments[-1].end if self.segments else 0
 
-    def attribute(self, busy, stalled, idle, early) -> None:
-        """Add a chunk's busy, stalled and idle ticks per unit (its items' sums: chunks.Step) to the
-        segments whose intervals they fall in: the open one, but for the parts before the last end of
-        the early items' intervals (Step.early's rows, every item whose gap begins before the last end:
-        unit, gap start, end of the gap's idle part, start, finish, leave; idle is [gap start, its end),
-        busy [start, finish), stalled [finish, leave)), which go to the segments they lie in."""
-        if not (len(early) and self._ends):  # (every tick in the open segment: most chunks)
-            self.open.busy += busy
-            self.open.stalled += stalled
-            self.open.idle += idle
-            return
-        closed = np.zeros((3, len(self.unit_names)), np.int64)
-        k0 = bisect_right(self._ends, int(early[:, 1].min()))  # an item's gap start is its first tick
-        if k0 < len(self._ends):
-            pieces = _pieces(np.array(self._ends[k0:], np.int64), early, len(self.unit_names))
-            for k, piece in enumerate(pieces, k0):
-                seg = self.segments[k]
-                seg.busy += piece[0]
-                seg.stalled += piece[1]
-                seg.idle += piece[2]
-            closed = pieces.sum(axis=0)
-        self.open.busy += busy - closed[0]
-        self.open.stalled += stalled - closed[1]
-        self.open.idle += idle - closed[2]
+    def attribute(self, acc, early) -> None:
+        """Add a chunk's busy, stalled and idle ticks per unit (acc (3, U), its items' sums: chunks.Step)
+        to the segments whose intervals they fall in: the open one, but for the parts before the last
+        end of the early items' intervals (Step.early's rows, every item whose gap begins before the last
+        end: unit, gap start, end of the gap's idle part, start, finish, leave; idle is [gap start, its
+        end), busy [start, finish), stalled [finish, leave)), which go to the segments they lie in."""
+        self.open.acc += acc
+        if len(early) and self._ends:  # (most chunks: every tick in the open segment)
+            k0, pieces = _pieces(self._end_ticks, early, self.open.acc)
+            for seg, piece in zip(self.segments[k0:], pieces):
+                seg.acc += piece
 
     def idle_tails(self, last_leave: np.ndarray, end: int) -> None:
         """Every unit idle from its last item's leave to the end of the run (nothing left to do)."""
@@ -154,8 +161,9 @@ class Ledger:
         rows = np.zeros((U, 6), np.int64)
         rows[:, 0], rows[:, 1] = np.arange(U), last_leave
         rows[:, 2:] = tail_end[:, None]  # the idle tail; no busy or stalled ticks
-        zero = np.zeros(U, np.int64)
-        self.attribute(zero, zero, tail_end - last_leave, rows)
+        acc = np.zeros((3, U), np.int64)
+        acc[2] = tail_end - last_leave
+        self.attribute(acc, rows)
 
     def close(self, kind: str, line: int, end: int) -> None:
         """End the open segment at cycle end (no earlier than the last one's end)."""
@@ -163,6 +171,7 @@ class Ledger:
         seg.kind, seg.line, seg.end = kind, line, max(end, self.last_end)
         self.segments.append(seg)
         self._ends.append(seg.end)
+        self._end_ticks = np.array(self._ends, np.int64)
         self.open = self._new()
 
     # ------------------------------------------------------------------------------------- figures
@@ -175,11 +184,22 @@ class Ledger:
             if seg.kind == "pass":
                 passes.append({"line": seg.line, "stats": self.figures([seg], start)})
             elif seg.kind == "frame":
-                draws = [list(d) for s in frame_segs for d in s.draws]
-                frames.append((self.figures(frame_segs, frame_start), passes, draws))
+                frames.append((self.figures(frame_segs, frame_start), passes,
+                               self._draw_rows([run for s in frame_segs for run in s.draws])))
                 passes, frame_start, frame_segs = [], seg.end, []
             start = seg.end
         return frames, self.figures(self.segments, 0)
+
+    def _draw_rows(self, runs: list[tuple]) -> list[list]:
+        """Segment.draws' runs as DRAW_COLUMNS' rows, the busy ticks in the busiest unit's cycles (one
+        conversion for a frame's calls)."""
+        if not runs:
+            return []
+        lines = [line for run in runs for line in run[0]]
+        ticks, top, busy = (np.concatenate([run[k] for run in runs]) for k in (1, 2, 3))
+        names = self.unit_names
+        return [list(row) for row in zip(lines, ticks.tolist(), [names[u] for u in top.tolist()],
+                                         self.many_in_cycles(top, busy).tolist())]
 
     def figures(self, segs: list[Segment], start: int) -> dict:
         """Timing stats of consecutive segments taken together (a pass, a frame, the run): the interval
@@ -187,12 +207,8 @@ class Ledger:
         end = segs[-1].end if segs else start
         ticks = end - start
         U = len(self.unit_names)
-        if len(segs) == 1:  # a pass: its own arrays (read only)
-            busy, stalled, idle = segs[0].busy, segs[0].stalled, segs[0].idle
-        else:
-            busy = sum((s.busy for s in segs), np.zeros(U, np.int64))
-            stalled = sum((s.stalled for s in segs), np.zeros(U, np.int64))
-            idle = sum((s.idle for s in segs), np.zeros(U, np.int64))
+        # a pass: its own arrays (read only)
+        busy, stalled, idle = segs[0].acc if len(segs) == 1 else sum((s.acc for s in segs), np.zeros((3, U), np.int64))
         seconds = ticks / (self.clock_khz * 1e3)
         accum = sum(s.accum for s in segs)
         out = {"timing.ticks": int(ticks), "timing.seconds": seconds,

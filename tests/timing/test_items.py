@@ -117,7 +117,7 @@ def test_draw_chunk_makes_the_reference_items_and_times_them_as_the_sweep_does(d
     for _ in range(data.draw(st.integers(1, 3))):
         args, N, groups, split = data.draw(draw_calls(net))
         items = tuple(np.empty(N, dt) for dt in (np.int32, np.int64, np.int32))
-        a = walked.step_walked(draw_chunk, args, N, groups=groups, split=split, items=items)
+        a = walked.step_walked(draw_chunk, args, np.append(groups[1:], N), split=split, items=items)
         reference = reference_items(*args)
         for got, want in zip(items, reference):
             np.testing.assert_array_equal(got, want)
@@ -131,9 +131,10 @@ def test_draw_chunk_makes_the_reference_items_and_times_them_as_the_sweep_does(d
 @settings(max_examples=200, deadline=None)
 @given(data=st.data(), calls=st.integers(1, 6), first_host=st.sampled_from([0, 0, 3, 40]))
 def test_batch_calls_lays_a_batch_out_as_numpys_searches_and_the_costs_ticks(data, calls, first_host):
-    """items.batch_calls (the DrawBatch rule's layout of a batch's calls) against the same written
+    """items.batch_calls (PipelineTiming.draw's layout of a batch's calls) against the same written
     with numpy's searchsorted and cumsums: each call's head (the pending commands before the first,
-    commands[k] before call k, with the tables' ticks of that count) and first item."""
+    commands[k] before call k, with the tables' ticks of that count) and end in the chunk, the
+    geometry engine's ticks unless a vertex clips, and the largest of the heads' and engines' ticks."""
     from archsim.timing.items import batch_calls
 
     sent = np.array(data.draw(st.lists(st.integers(0, 6), min_size=calls, max_size=calls)), np.int64)
@@ -149,8 +150,12 @@ def test_batch_calls_lays_a_batch_out_as_numpys_searches_and_the_costs_ticks(dat
                                               max_size=len(span_triangle))), np.int64)
     host_ticks = np.array(data.draw(st.lists(st.integers(1, 10**6), min_size=4, max_size=4)), np.int64)
     ge_ticks = np.array(data.draw(st.lists(st.integers(1, 10**6), min_size=4, max_size=4)), np.int64)
-    heads, start = batch_calls(sent, commands, first_host, 7, host_ticks, ge_ticks, triangle_vertex,
-                               span_triangle, span_length)
+    clipped_at_vertex = np.array(data.draw(st.lists(st.sampled_from([0, 0, 0, 1, 2]), min_size=n, max_size=n)),
+                                 np.int64)
+    ie_service = np.array(data.draw(st.lists(st.integers(1, 10**7), max_size=5)), np.int64)
+    heads, group_end, ge_service, clipped, largest = batch_calls(
+        sent, commands, first_host, 7, host_ticks, ge_ticks, triangle_vertex, span_triangle, span_length,
+        int(span_length.sum()), clipped_at_vertex, 11, ie_service)
 
     v0 = np.cumsum(sent) - sent
     has = commands > 0
@@ -158,10 +163,32 @@ def test_batch_calls_lays_a_batch_out_as_numpys_searches_and_the_costs_ticks(dat
     t0 = np.searchsorted(triangle_vertex, v0)
     s0 = np.searchsorted(span_triangle, t0)
     f0 = np.concatenate([np.zeros(1, np.int64), np.cumsum(span_length)])[s0]
-    assert start.tolist() == (2 * (np.cumsum(has) - has) + 3 * v0 + t0 + s0 + 2 * f0).tolist()
+    start = 2 * (np.cumsum(has) - has) + 3 * v0 + t0 + s0 + 2 * f0
+    N = 2 * int(has.sum()) + 3 * n + m + len(span_triangle) + 2 * int(span_length.sum())
+    assert group_end.tolist() == start[1:].tolist() + [N]
     rows = np.flatnonzero(has)
     assert heads[:, 0].tolist() == v0[rows].tolist()
     want_host, want_ge = host_ticks[commands[rows]], ge_ticks[commands[rows]]
     if has[0]:
         want_host[0], want_ge[0] = first_host, 7
     assert heads[:, 1].tolist() == want_host.tolist() and heads[:, 2].tolist() == want_ge.tolist()
+    assert clipped == bool(clipped_at_vertex.any())
+    assert ge_service.tolist() == ([] if clipped else [11] * n)
+    assert largest == max([0, *want_host.tolist(), *want_ge.tolist(), *ie_service.tolist()])
+
+
+@settings(max_examples=200, deadline=None)
+@given(busy=st.lists(st.lists(st.integers(0, 5), min_size=4, max_size=4), min_size=1, max_size=5),
+       steps=st.lists(st.integers(0, 9), min_size=5, max_size=5), before=st.integers(0, 30))
+def test_call_rows_are_each_calls_added_ticks_and_numpys_argmax(busy, steps, before):
+    """items.call_rows: each call's ticks added to the end (its drain, at least the end before, less
+    the call before's) and its busiest unit as numpy's argmax picks it (the first of a tie)."""
+    from archsim.timing.items import call_rows
+
+    group_busy = np.array(busy, np.int64)
+    group_drain = np.cumsum(steps[:len(busy)]).astype(np.int64)  # drains are nondecreasing
+    ticks, top, top_busy = call_rows(group_busy, group_drain, before)
+    drain = np.maximum(group_drain, before)
+    assert ticks.tolist() == np.diff(drain, prepend=before).tolist()
+    assert top.tolist() == np.argmax(group_busy, axis=1).tolist()
+    assert top_busy.tolist() == group_busy.max(axis=1).tolist()

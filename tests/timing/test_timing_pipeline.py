@@ -360,8 +360,9 @@ def test_a_draw_call_that_would_pass_max_ticks_is_refused_and_one_that_fits_is_s
         timing.chunks._drain = MAX_TICKS - room_ticks
         none = np.zeros(0, np.int64)
         # three unlit vertices and no triangle: their host, geometry engine and reorganizer items
-        timing.draw(DrawItems(vertices=3, lights=0, clipped_at_vertex=np.zeros(3, np.int64), triangle_vertex=none,
-                              span_triangle=none, span_length=none, engine=none, outcomes=None))
+        timing.consume(DrawItems(vertices=3, lights=0, clipped_at_vertex=np.zeros(3, np.int64),
+                                 triangle_vertex=none, span_triangle=none, span_length=none, engine=none,
+                                 outcomes=None))
         return timing
 
     timing = PipelineTiming(load_config(VGX))
