@@ -335,7 +335,9 @@ class PipelineTiming:
         if head not in headed:  # (a pass's op has the same commands before it each time: made once)
             if len(headed) >= OP_ITEMS_KEPT:
                 headed.clear()
-            headed[head] = (*self._headed(head, unit, service, parent), ie_at + (2 if head[0] else 0))
+            unit, service, parent = self._headed(head, unit, service, parent)
+            # (the solver's types, so that each solve takes them as they are)
+            headed[head] = (unit.astype(np.int32), service, parent.astype(np.int32), ie_at + (2 if head[0] else 0))
         unit, service, parent, ie_at = headed[head]
         ready = None
         if waits is not None:

@@ -178,17 +178,25 @@ class Ledger:
     def report(self) -> tuple[list[tuple[dict, list[dict], list]], dict]:
         """Per frame (its figures, its passes' figures, its draw calls' rows: DRAW_COLUMNS) and the whole
         run's figures."""
-        frames, passes, start, frame_start, frame_segs = [], [], 0, 0, []
+        intervals, frame_of, start, frame_start, frame_segs = [], [], 0, 0, []  # figures' intervals, in order
         for seg in self.segments:
             frame_segs.append(seg)
             if seg.kind == "pass":
-                passes.append({"line": seg.line, "stats": self.figures([seg], start)})
+                intervals.append(([seg], start))
             elif seg.kind == "frame":
-                frames.append((self.figures(frame_segs, frame_start), passes,
-                               self._draw_rows([run for s in frame_segs for run in s.draws])))
-                passes, frame_start, frame_segs = [], seg.end, []
+                intervals.append((frame_segs, frame_start))
+                frame_of.append(len(intervals) - 1)
+                frame_start, frame_segs = seg.end, []
             start = seg.end
-        return frames, self.figures(self.segments, 0)
+        intervals.append((self.segments, 0))
+        figures = self.figures(intervals)
+        frames, first = [], 0
+        for k in frame_of:  # a frame's passes are the intervals before it
+            segs = intervals[k][0]
+            passes = [{"line": intervals[i][0][0].line, "stats": figures[i]} for i in range(first, k)]
+            frames.append((figures[k], passes, self._draw_rows([run for s in segs for run in s.draws])))
+            first = k + 1
+        return frames, figures[-1]
 
     def _draw_rows(self, runs: list[tuple]) -> list[list]:
         """Segment.draws' runs as DRAW_COLUMNS' rows, the busy ticks in the busiest unit's cycles (one
@@ -201,37 +209,46 @@ class Ledger:
         return [list(row) for row in zip(lines, ticks.tolist(), [names[u] for u in top.tolist()],
                                          self.many_in_cycles(top, busy).tolist())]
 
-    def figures(self, segs: list[Segment], start: int) -> dict:
-        """Timing stats of consecutive segments taken together (a pass, a frame, the run): the interval
-        in ticks of the common time base and in seconds, and per unit its states in its own cycles."""
-        end = segs[-1].end if segs else start
-        ticks = end - start
-        U = len(self.unit_names)
+    def figures(self, intervals: list[tuple[list[Segment], int]]) -> list[dict]:
+        """Timing stats of each interval of consecutive segments taken together (a pass, a frame, the
+        run; (its segments, its start tick)): the interval in ticks of the common time base and in
+        seconds, and per unit its states in its own cycles. The units' figures of every interval are
+        made in one conversion (in_cycles' values, each element on its own; Figure 11's report writes
+        them for 68 intervals), with no Python loop over the units."""
+        U, P = len(self.unit_names), len(intervals)
+        ticks = [(segs[-1].end if segs else start) - start for segs, start in intervals]
         # a pass: its own arrays (read only)
-        busy, stalled, idle = segs[0].acc if len(segs) == 1 else sum((s.acc for s in segs), np.zeros((3, U), np.int64))
-        seconds = ticks / (self.clock_khz * 1e3)
-        accum = sum(s.accum for s in segs)
-        out = {"timing.ticks": int(ticks), "timing.seconds": seconds,
-               "timing.accum_seconds": accum / (self.clock_khz * 1e3),
-               "timing.accum_share": (accum / ticks) if ticks else 0.0}
-        share = busy / ticks if ticks else np.zeros(U)
-        top = int(np.argmax(share))
-        out["timing.bottleneck"] = self.unit_names[top] if ticks else ""
-        out["timing.bottleneck_busy_share"] = float(share[top]) if ticks else 0.0
-        # every unit's busy, stalled, starved and idle cycles in one conversion (in_cycles' values, each
-        # element on its own) and its share, a row a unit, as stats.json lists them (no Python loop over
-        # the units: Figure 11's report writes them for 68 intervals)
-        states = self.many_in_cycles(self._all_units4, np.concatenate([busy, stalled, ticks - busy - stalled - idle,
-                                                                       idle]))
-        table = np.empty((U, 5), object)
-        table[:, :4] = states.reshape(4, U).T
-        table[:, 4] = share.astype(object)
-        out.update(zip(self._unit_keys, table.ravel().tolist()))
-        traffic = segs[0].traffic if len(segs) == 1 else sum((s.traffic for s in segs),
-                                                             np.zeros((len(MEMORIES), 2), np.int64))
-        for (moved_name, bandwidth_name), moved in zip(self._memory_names, traffic.sum(axis=1).tolist()):
-            out[moved_name] = moved
-            out[bandwidth_name] = moved / seconds if seconds else 0.0
+        acc = np.stack([segs[0].acc if len(segs) == 1 else sum((s.acc for s in segs), np.zeros((3, U), np.int64))
+                        for segs, _ in intervals])
+        busy, stalled, idle = acc[:, 0], acc[:, 1], acc[:, 2]
+        span = np.array(ticks, np.int64)[:, None]
+        share = np.zeros((P, U))
+        some = span[:, 0] > 0
+        share[some] = busy[some] / span[some]
+        top = np.argmax(share, axis=1).tolist()
+        states = self.many_in_cycles(np.tile(self._all_units4, P), np.concatenate(
+            [busy, stalled, span - busy - stalled - idle, idle], axis=1).ravel()).reshape(P, 4, U)
+        table = np.empty((P, U, 5), object)  # a row a unit, as stats.json lists them
+        table[:, :, :4] = states.transpose(0, 2, 1)
+        table[:, :, 4] = share.astype(object)
+        rows = table.reshape(P, 5 * U).tolist()
+        out = []
+        for k, (segs, _) in enumerate(intervals):
+            t = ticks[k]
+            seconds = t / (self.clock_khz * 1e3)
+            accum = sum(s.accum for s in segs)
+            f = {"timing.ticks": int(t), "timing.seconds": seconds,
+                 "timing.accum_seconds": accum / (self.clock_khz * 1e3),
+                 "timing.accum_share": (accum / t) if t else 0.0,
+                 "timing.bottleneck": self.unit_names[top[k]] if t else "",
+                 "timing.bottleneck_busy_share": float(share[k, top[k]]) if t else 0.0}
+            f.update(zip(self._unit_keys, rows[k]))
+            traffic = segs[0].traffic if len(segs) == 1 else sum((s.traffic for s in segs),
+                                                                 np.zeros((len(MEMORIES), 2), np.int64))
+            for (moved_name, bandwidth_name), moved in zip(self._memory_names, traffic.sum(axis=1).tolist()):
+                f[moved_name] = moved
+                f[bandwidth_name] = moved / seconds if seconds else 0.0
+            out.append(f)
         return out
 
     def schema(self) -> dict[str, dict[str, str]]:
