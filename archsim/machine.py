@@ -26,7 +26,6 @@ import gc
 import queue
 import threading
 from functools import partial
-from itertools import groupby
 from typing import Callable
 
 import numpy as np
@@ -35,7 +34,7 @@ from archsim.core import jit
 from archsim.core.config import Config
 from archsim.core.errors import TraceError
 from archsim.core.frozen import shallow_copy
-from archsim.core.records import DrawBatch, DrawItems, Record, Resolve, StateChange, Swap
+from archsim.core.records import DrawBatch, Record, Resolve, StateChange, Swap
 from archsim.core.stats import MemoryTraffic, StatsCollector
 from archsim.core.trace import Command, Trace
 from archsim.decoder import BETWEEN_BEGIN_END, SETTERS, Decoder, DrawSnapshot, viewport_problem
@@ -225,15 +224,9 @@ class _BackEnd(_Stage):
 
     def _do(self, cmd: Command, job) -> None:
         try:
-            record = job if isinstance(job, (Record, list)) else job()
+            record = job if isinstance(job, Record) else job()
         except (ValueError, FloatingPointError) as e:
             raise self.refused(cmd, e) from None
-        if isinstance(record, list):  # (a batch's records, _batch_records: its traffic with the first)
-            record[0].traffic = self.traffic.take()
-            for r in record:
-                r.line = cmd.line
-                self.hand_on(cmd, r)
-            return
         record.traffic, record.line = self.traffic.take(), cmd.line
         self.hand_on(cmd, record)
 
@@ -244,31 +237,9 @@ class _BackEnd(_Stage):
             raise TraceError(f"{self.where(cmd)}: {e}") from None
 
 
-def _batched(job: DrawJob, sent: list[int], lines: list[int], commands: list[int],
-             lights: list[int]) -> DrawBatch | list[Record]:
-    """A batch of draw calls' record(s), from the job of their one run down the chain (Machine._flush)."""
-    return _batch_records(job(), sent, lines, commands, lights)
-
-
-def _batch_records(items: DrawItems, sent: list[int], lines: list[int], commands: list[int],
-                   lights: list[int]) -> DrawBatch | list[Record]:
-    """A batch's DrawBatch; where its calls' lights differ (lit and unlit calls: the host sends a lit
-    vertex's normal, the geometry engine lights it), the records of its runs of calls with one count,
-    each run's DrawBatch after the state commands before its first call (a StateChange), as the calls
-    one by one give them: a DrawBatch times each call as a chunk of its own (PipelineTiming)."""
-    if all(n == lights[0] for n in lights):
-        return DrawBatch(items, sent, lines, commands)
-    out: list[Record] = []
-    v = 0
-    for count, run in groupby(range(len(sent)), key=lights.__getitem__):
-        calls = list(run)
-        c0, c1 = calls[0], calls[-1] + 1
-        v1 = v + sum(sent[c0:c1])
-        if c0 and commands[c0]:
-            out.append(StateChange(commands=commands[c0]))
-        out.append(DrawBatch(items.calls(v, v1, count), sent[c0:c1], lines[c0:c1], [0, *commands[c0 + 1:c1]]))
-        v = v1
-    return out
+def _batched(job: DrawJob, sent: list[int], lines: list[int], commands: list[int], lights: list[int]) -> DrawBatch:
+    """A batch of draw calls' record, from the job of their one run down the chain (Machine._flush)."""
+    return DrawBatch(job(), sent, lines, commands, lights)
 
 
 # the commands Machine._problem checks before a run
@@ -548,7 +519,7 @@ class Machine:
                 sent, lines = [p[1].sent for p in pending], [p[0].line for p in pending]
                 commands = [len(p[3]) for p in pending]
                 lights = [len(lighting.lights) if p[6] else 0 for p in pending]  # (lighting: any call lit)
-                items = (_batch_records(items, sent, lines, commands, lights) if isinstance(items, Record) else
+                items = (DrawBatch(items, sent, lines, commands, lights) if isinstance(items, Record) else
                          partial(_batched, items, sent, lines, commands, lights))
             self._time(pending[-1][0], items)
         for c in held:  # the modelview, material and fragment commands after the last call

@@ -141,13 +141,15 @@ class DrawBatch(Record):
     state that the units ran as one batch (geometry_engine.merge): their items as one DrawItems, each
     call's vertices after the one before's (and each fragment's outcome code its own call's state's:
     fragment_path.prepare_runs), and each call's vertices sent, trace line and the state commands
-    issued just before it, which the timing model issues with it. The timing model gives each call
-    its own row (PipelineTiming)."""
+    issued just before it, which the timing model issues with it, and the lights each call's vertices
+    are lit by (0: an unlit call; items.lights is the batch's lit calls'). The timing model gives each
+    call its own row (PipelineTiming)."""
 
     items: DrawItems
     sent: list[int]
     lines: list[int]
     commands: list[int]  # the state commands (modelview, material, fragment ones) just before each call but the first
+    lights: list[int]
 
 
 @dataclass

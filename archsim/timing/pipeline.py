@@ -50,6 +50,7 @@ from __future__ import annotations
 
 from fractions import Fraction
 from functools import singledispatchmethod
+from itertools import groupby
 
 import numpy as np
 
@@ -115,7 +116,22 @@ class PipelineTiming:
 
     @_consume.register
     def _(self, batch: DrawBatch) -> None:
-        self.draw(batch.items, batch.sent, batch.lines, batch.commands)
+        """A batch of calls all lit by its lights or all unlit, as one chunk; else (lit and unlit calls:
+        the host sends a lit vertex's normal, the geometry engine lights it) its runs of calls with one
+        count, each run's chunk after the state commands before its first call, as the calls one by
+        one give them."""
+        sent, lines, commands, lights = batch.sent, batch.lines, batch.commands, batch.lights
+        if all(n == lights[0] for n in lights):
+            self.draw(batch.items, sent, lines, commands)
+            return
+        v = 0
+        for count, run in groupby(range(len(sent)), key=lights.__getitem__):
+            calls = list(run)
+            c0, c1 = calls[0], calls[-1] + 1
+            v1 = v + sum(sent[c0:c1])
+            self.pending += commands[c0] if c0 else 0
+            self.draw(batch.items.calls(v, v1, count), sent[c0:c1], lines[c0:c1], [0, *commands[c0 + 1:c1]])
+            v = v1
 
     @_consume.register
     def _(self, record: Clear) -> None:
