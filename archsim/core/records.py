@@ -22,7 +22,7 @@ from archsim/units/interleave.py, the one model of the pixel interleave).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -115,24 +115,6 @@ class DrawItems(Record):
     engine: np.ndarray  # (nf,) each fragment's image engine (span processor = engine // engines per sp)
     outcomes: FragmentOutcomes | None  # None when nothing was rasterised
     textured: bool = False  # the host sends each vertex's texture coordinates too
-
-    def calls(self, v0: int, v1: int, lights: int) -> DrawItems:
-        """The items of the vertices sent v0 .. v1 - 1 (a batch's calls, each call's vertices after the
-        one before's) and their triangles, spans and fragments, as those calls' own (indices from 0),
-        with lights per vertex."""
-        t0, t1 = np.searchsorted(self.triangle_vertex, [v0, v1]).tolist()  # (nondecreasing: each call's a run)
-        s0, s1 = np.searchsorted(self.span_triangle, [t0, t1]).tolist()
-        f0 = int(self.span_length[:s0].sum())
-        f1 = f0 + int(self.span_length[s0:s1].sum())
-        o = self.outcomes
-        if o is not None:
-            o = replace(o, result=o.result[f0:f1],
-                        per_sample=None if o.per_sample is None else o.per_sample[f0:f1],
-                        texels=None if o.texels is None else o.texels[f0:f1])
-        return DrawItems(vertices=v1 - v0, lights=lights, clipped_at_vertex=self.clipped_at_vertex[v0:v1],
-                         triangle_vertex=self.triangle_vertex[t0:t1] - v0, span_triangle=self.span_triangle[s0:s1] - t0,
-                         span_length=self.span_length[s0:s1], engine=self.engine[f0:f1], outcomes=o,
-                         textured=self.textured)
 
 
 @dataclass

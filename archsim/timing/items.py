@@ -114,7 +114,7 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
     """A draw call's (or a batch of calls') items (the module docstring's) solved as they are made, in
     preorder, with no arrays of items: before vertex heads[h, 0] (nondecreasing; the vertex count for
     after the last) the pending commands' host item (heads[h, 1] ticks) and its geometry engine item
-    (heads[h, 2]); per vertex its host item (vertex_service), its geometry engine item, its
+    (heads[h, 2]); per vertex j its host item (vertex_service[j]), its geometry engine item, its
     reorganizer item, and per triangle it completes the poly engine item, per span of that the area
     engine item, per fragment of that its span processor and image engine items (fragment f's image
     engine ticks ie_service[ie_code[f]], or ie_service[f] when ie_code is empty). ids: the unit ids of
@@ -132,6 +132,8 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
     unit, service and parent (int32, int64, int32) get the items, for the stepped reference, unless
     they are empty. Every index is read in order (triangle_vertex and span_triangle are
     nondecreasing); returns (items, early items), the items fewer than the chunk's when they are not."""
+    # (vertex_service not borrowed: borrowed, the kernel ran 10-15% longer on Figure 11's and the bench's
+    # replayed records, builds alternated in one process)
     ids, heads, ge_service, triangle_vertex = borrow(ids), borrow(heads), borrow(ge_service), borrow(triangle_vertex)
     span_triangle, span_length, engine, ie_service = (borrow(span_triangle), borrow(span_length), borrow(engine),
                                                       borrow(ie_service))
@@ -183,7 +185,7 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
             c += 1
         completes = t < m and triangle_vertex[t] == j
         _, l_host, k_host, _, _, n_early = _visit_host(
-            host, 0, 0, -1, 0, vertex_service, 0, ge, True, split, c, n_early, period, latency, flags, fifo_depth,
+            host, 0, 0, -1, 0, vertex_service[j], 0, ge, True, split, c, n_early, period, latency, flags, fifo_depth,
             last_leave, ring, tokens, k_next, acc, early, group_busy)
         _, l_ge, k_ge, _, _, n_early = _visit_ge(
             ge, 0, l_host, k_host, l_host, ge_service[j], 0, vr, True, split, c, n_early, period, latency, flags,
@@ -192,7 +194,7 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
             vr, 0, l_ge, k_ge, l_host, vr_service, 0, pe if completes else -1, True, split, c, n_early, period,
             latency, flags, fifo_depth, last_leave, ring, tokens, k_next, acc, early, group_busy)
         if keep:
-            unit[o], service[o], parent[o] = host, vertex_service, -1
+            unit[o], service[o], parent[o] = host, vertex_service[j], -1
             unit[o + 1], service[o + 1], parent[o + 1] = ge, ge_service[j], o
             unit[o + 2], service[o + 2], parent[o + 2] = vr, vr_service, o + 1
         drain = max(drain, l_host, l_ge, l_vr)
@@ -296,7 +298,7 @@ def draw_chunk(ids, heads, vertex_service, ge_service, vr_service, triangle_vert
 
 @kernel
 def batch_calls(sent, commands, first_host, first_ge, host_ticks, ge_ticks, triangle_vertex, span_triangle,
-                span_length, n_fragments, clipped_at_vertex, ge_tick, ie_service):
+                span_length, n_fragments, clipped_at_vertex, call_host, call_ge, ie_service):
     """A batch's calls (or one call's) laid out in its chunk, as draw_chunk makes its items
     (PipelineTiming.draw), and what the chunk needs besides, in one kernel call (a numpy op costs a
     microsecond or more, and a Figure 11 run times about 200 batches): heads (h, 3) for the calls with
@@ -306,12 +308,14 @@ def batch_calls(sent, commands, first_host, first_ge, host_ticks, ge_ticks, tria
     every count up to the largest); each call's items' end in the chunk (group_end: its head's two
     items, then 3 a vertex, 1 a triangle, 1 a span, 2 a fragment, after every item of the calls before
     it; the last call's end is the chunk's item count, n_fragments being the spans' lengths summed);
-    each vertex's geometry engine ticks, ge_tick, or none when a vertex completes a clipped triangle
-    (clipped: their ticks are the caller's); and the largest of the heads' and the image engines'
-    ticks (ie_service), for the chunk's bound on the run's time. triangle_vertex and span_triangle are
+    each vertex's host ticks, its call's call_host (a lit call's vertex sends its normal too), and its
+    geometry engine ticks, its call's call_ge (a lit call's vertex is lit), or none when a vertex
+    completes a clipped triangle (clipped: their ticks are the caller's); and the largest of the
+    heads', the calls' and the image engines' ticks (ie_service), for the chunk's bound on the run's
+    time. triangle_vertex and span_triangle are
     nondecreasing, so each call's first triangle, span and fragment are found by one walk (numpy's
     searchsorted, left).
-    Returns (heads, group_end, ge_service, clipped, largest)."""
+    Returns (heads, group_end, host_service, ge_service, clipped, largest)."""
     k = sent.shape[0]
     nh = 0
     for i in range(k):
@@ -347,9 +351,16 @@ def batch_calls(sent, commands, first_host, first_ge, host_ticks, ge_ticks, tria
         if clipped_at_vertex[j] != 0:
             clipped = True
             break
-    ge_service = np.empty(0 if clipped else clipped_at_vertex.shape[0], np.int64)
-    ge_service[:] = ge_tick
-    return heads, group_end, ge_service, clipped, largest
+    host_service = np.empty(v0, np.int64)
+    ge_service = np.empty(0 if clipped else v0, np.int64)
+    v = 0
+    for i in range(k):
+        host_service[v:v + sent[i]] = call_host[i]
+        if not clipped:
+            ge_service[v:v + sent[i]] = call_ge[i]
+        largest = max(largest, call_host[i], call_ge[i])
+        v += sent[i]
+    return heads, group_end, host_service, ge_service, clipped, largest
 
 
 @kernel

@@ -50,7 +50,6 @@ from __future__ import annotations
 
 from fractions import Fraction
 from functools import singledispatchmethod
-from itertools import groupby
 
 import numpy as np
 
@@ -112,26 +111,11 @@ class PipelineTiming:
 
     @_consume.register
     def _(self, d: DrawItems) -> None:
-        self.draw(d, [d.vertices], [d.line], [0])
+        self.draw(d, [d.vertices], [d.line], [0], [d.lights])
 
     @_consume.register
     def _(self, batch: DrawBatch) -> None:
-        """A batch of calls all lit by its lights or all unlit, as one chunk; else (lit and unlit calls:
-        the host sends a lit vertex's normal, the geometry engine lights it) its runs of calls with one
-        count, each run's chunk after the state commands before its first call, as the calls one by
-        one give them."""
-        sent, lines, commands, lights = batch.sent, batch.lines, batch.commands, batch.lights
-        if all(n == lights[0] for n in lights):
-            self.draw(batch.items, sent, lines, commands)
-            return
-        v = 0
-        for count, run in groupby(range(len(sent)), key=lights.__getitem__):
-            calls = list(run)
-            c0, c1 = calls[0], calls[-1] + 1
-            v1 = v + sum(sent[c0:c1])
-            self.pending += commands[c0] if c0 else 0
-            self.draw(batch.items.calls(v, v1, count), sent[c0:c1], lines[c0:c1], [0, *commands[c0 + 1:c1]])
-            v = v1
+        self.draw(batch.items, batch.sent, batch.lines, batch.commands, batch.lights)
 
     @_consume.register
     def _(self, record: Clear) -> None:
@@ -192,26 +176,34 @@ class PipelineTiming:
         with the next chunk."""
         self.pending += 1
 
-    def draw(self, d: DrawItems, sent: list[int], lines: list[int], commands: list[int]) -> Step:
-        """A draw call's items, or a batch's (the calls' vertices sent, trace lines and the state
-        commands before each but the first: DrawBatch), solved as one chunk (the pending commands go
-        before the first call), each call's row as if it had been a chunk of its own. draw_chunk lays
-        each vertex's items out after the one before's (preorder), so each call's items are one run of
-        the chunk; no item is delayed by one issued after it (FIFO order in every unit), so the drain
-        after a call is the largest leave of its items and the earlier ones, and its busy ticks are its
-        items' services."""
+    def draw(self, d: DrawItems, sent: list[int], lines: list[int], commands: list[int], lights: list[int]) -> Step:
+        """A draw call's items, or a batch's (the calls' vertices sent, trace lines, the state commands
+        before each but the first and the lights each call's vertices are lit by: DrawBatch), solved as
+        one chunk (the pending commands go before the first call), each call's row as if it had been a
+        chunk of its own. draw_chunk lays each vertex's items out after the one before's (preorder), so
+        each call's items are one run of the chunk; no item is delayed by one issued after it (FIFO
+        order in every unit), so the drain after a call is the largest leave of its items and the
+        earlier ones, and its busy ticks are its items' services. A lit call's vertex costs the host
+        its normal and the geometry engine its lights: each call's vertices have their call's ticks."""
         before = self.end
         first = self._take_pending()
         host_ticks, ge_ticks = self._command_table(max(commands))
-        ticks = self._draw_ticks(d.lights, d.textured)
+        per = {n: self._draw_ticks(n, d.textured) for n in set(lights)}  # (a frame's batches: one or two counts)
+        ticks = per[lights[0]]  # (the ticks after the geometry engine's are the same for every count)
+        if len(per) == 1:
+            call_host, call_ge = np.full(len(sent), ticks["vertex"], np.int64), np.full(len(sent), ticks["ge"], np.int64)
+        else:
+            call_host = np.array([per[n]["vertex"] for n in lights], np.int64)
+            call_ge = np.array([per[n]["ge"] for n in lights], np.int64)
         ie_service, ie_code = self._fragment_ticks(d.outcomes, self.costs["image_engine"])
-        # the calls' layout, heads and bound in one kernel call (items.batch_calls)
-        heads, group_end, ge_service, clipped, largest = batch_calls(
+        # the calls' layout, heads, vertices' ticks and bound in one kernel call (items.batch_calls)
+        heads, group_end, host_service, ge_service, clipped, largest = batch_calls(
             np.asarray(sent, np.int64), np.asarray(commands, np.int64), first[0], first[1], host_ticks, ge_ticks,
-            d.triangle_vertex, d.span_triangle, d.span_length, d.engine.shape[0], d.clipped_at_vertex, ticks["ge"],
-            ie_service)
+            d.triangle_vertex, d.span_triangle, d.span_length, d.engine.shape[0], d.clipped_at_vertex, call_host,
+            call_ge, ie_service)
         if clipped:  # a clipped triangle's vertex costs the geometry engine its clip too
-            ge_service = self.costs["geometry_engine"].ticks(ticks["ge_num"] + d.clipped_at_vertex * ticks["ge_clip"])
+            ge_num = np.repeat(np.array([per[n]["ge_num"] for n in lights], np.int64), sent)
+            ge_service = self.costs["geometry_engine"].ticks(ge_num + d.clipped_at_vertex * ticks["ge_clip"])
             largest = max(largest, int(ge_service.max()))
         n, m, ns, nf = d.vertices, d.triangle_vertex.shape[0], d.span_length.shape[0], d.engine.shape[0]
         N = int(group_end[-1])
@@ -219,14 +211,14 @@ class PipelineTiming:
         def total() -> float:  # every item's service (a float: the sum may pass int64)
             filled = np.count_nonzero(d.span_length)  # spans with fragments: their first pays the span's set-up
             ie_total = ie_service[ie_code].sum(dtype=np.float64) if ie_code.size else ie_service.sum(dtype=np.float64)
-            return (float(heads[:, 1:].sum(dtype=np.float64)) + float(ge_service.sum(dtype=np.float64))
-                    + float(ie_total) + n * (ticks["vertex"] + ticks["vr"]) + m * ticks["pe"]
+            return (float(heads[:, 1:].sum(dtype=np.float64)) + float(host_service.sum(dtype=np.float64))
+                    + float(ge_service.sum(dtype=np.float64)) + float(ie_total) + n * ticks["vr"] + m * ticks["pe"]
                     + ns * ticks["ae"] + filled * ticks["sp_first"] + (nf - filled) * ticks["sp"])
 
-        self._check_room(max(largest, ticks["largest"]), N, total)
+        self._check_room(max(largest, *(t["largest"] for t in per.values())), N, total)
         # the items themselves only for the record (the stepped reference)
         items = None if self.recorded is None else (np.empty(N, np.int32), np.empty(N, np.int64), np.empty(N, np.int32))
-        args = (self.ids, heads, ticks["vertex"], ge_service, ticks["vr"], d.triangle_vertex, ticks["pe"],
+        args = (self.ids, heads, host_service, ge_service, ticks["vr"], d.triangle_vertex, ticks["pe"],
                 d.span_triangle, d.span_length, ticks["ae"], self.n_ie, ticks["sp"], ticks["sp_first"], d.engine,
                 ie_service, ie_code)
         t = self.chunks.step_walked(draw_chunk, args, group_end, split=self.ledger.last_end, items=items)

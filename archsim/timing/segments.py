@@ -73,19 +73,24 @@ def _pieces(ends, early, open_acc):
     all before ends[0]); what lies after the last end stays in the open one. Returns (k0, pieces):
     pieces (K - k0, 3, U) the ticks per unit in segments k0, k0 + 1, ... (k0: the first segment an
     early item's gap start lies in; an item's gap start is its first tick)."""
-    K, U = ends.shape[0], open_acc.shape[1]
-    first = early[0, 1]
-    for i in range(early.shape[0]):
-        first = min(first, early[i, 1])
-    k0 = _first_after(ends, first)
+    K, U, n = ends.shape[0], open_acc.shape[1], early.shape[0]
+    # each row's first segment, that of its gap start (its first tick; its later intervals lie at or after
+    # it): one search a row
+    seg_of = np.empty(n, np.int64)
+    k0 = K
+    for i in range(n):
+        seg_of[i] = _first_after(ends, early[i, 1])
+        k0 = min(k0, seg_of[i])
     out = np.zeros((K - k0, 3, U), np.int64)
-    for i in range(early.shape[0]):
+    for i in range(n):
         u = early[i, 0]
         for state in range(3):
             first = 3 + state if state < 2 else 1  # busy: columns 3 to 4, stalled 4 to 5, idle 1 to 2
             a = early[i, first]
             b = early[i, first + 1]
-            k = _first_after(ends, a)
+            k = seg_of[i]
+            while k < K and ends[k] <= a:  # the segment a lies in
+                k += 1
             while k < K and a < b:
                 cut = min(b, ends[k])
                 out[k - k0, state, u] += cut - a

@@ -31,7 +31,7 @@ def reference_items(ids, heads, vertex_service, ge_service, vr_service, triangle
             h += 1
         if j == len(ge_service):
             break
-        v = add(vr, vr_service, add(ge, ge_service[j], add(host, vertex_service, -1)))
+        v = add(vr, vr_service, add(ge, ge_service[j], add(host, vertex_service[j], -1)))
         while t < len(triangle_vertex) and triangle_vertex[t] == j:
             tri = add(pe, pe_service, v)
             while s < len(span_triangle) and span_triangle[s] == t:
@@ -90,7 +90,8 @@ def draw_calls(draw, net):
     heads = np.array([[at, draw(cycles) * period[0], draw(cycles) * period[1]] for at in indices(draw(
         st.integers(0, 3)), n + 1)], np.int64).reshape(-1, 3)
     sp_period = int(np.lcm.reduce(period[5:5 + n_sp]))  # a span's services: whole periods of any span processor
-    args = (ids, heads, draw(cycles) * period[0], np.array([draw(cycles) * period[1] for _ in range(n)], np.int64),
+    args = (ids, heads, np.array([draw(cycles) * period[0] for _ in range(n)], np.int64),
+            np.array([draw(cycles) * period[1] for _ in range(n)], np.int64),
             draw(cycles) * period[2], triangle_vertex, draw(cycles) * period[3], span_triangle, span_length,
             draw(cycles) * period[4], n_ie, draw(cycles) * sp_period, draw(cycles) * sp_period, engine, ie_service,
             ie_code)
@@ -133,8 +134,9 @@ def test_draw_chunk_makes_the_reference_items_and_times_them_as_the_sweep_does(d
 def test_batch_calls_lays_a_batch_out_as_numpys_searches_and_the_costs_ticks(data, calls, first_host):
     """items.batch_calls (PipelineTiming.draw's layout of a batch's calls) against the same written
     with numpy's searchsorted and cumsums: each call's head (the pending commands before the first,
-    commands[k] before call k, with the tables' ticks of that count) and end in the chunk, the
-    geometry engine's ticks unless a vertex clips, and the largest of the heads' and engines' ticks."""
+    commands[k] before call k, with the tables' ticks of that count) and end in the chunk, each
+    vertex's host and geometry engine ticks (its call's; the latter none if a vertex clips), and the
+    largest of the heads', the calls' and the engines' ticks."""
     from archsim.timing.items import batch_calls
 
     sent = np.array(data.draw(st.lists(st.integers(0, 6), min_size=calls, max_size=calls)), np.int64)
@@ -152,10 +154,12 @@ def test_batch_calls_lays_a_batch_out_as_numpys_searches_and_the_costs_ticks(dat
     ge_ticks = np.array(data.draw(st.lists(st.integers(1, 10**6), min_size=4, max_size=4)), np.int64)
     clipped_at_vertex = np.array(data.draw(st.lists(st.sampled_from([0, 0, 0, 1, 2]), min_size=n, max_size=n)),
                                  np.int64)
+    call_host, call_ge = (np.array(data.draw(st.lists(st.integers(1, 10**6), min_size=calls, max_size=calls)),
+                                   np.int64) for _ in range(2))
     ie_service = np.array(data.draw(st.lists(st.integers(1, 10**7), max_size=5)), np.int64)
-    heads, group_end, ge_service, clipped, largest = batch_calls(
+    heads, group_end, host_service, ge_service, clipped, largest = batch_calls(
         sent, commands, first_host, 7, host_ticks, ge_ticks, triangle_vertex, span_triangle, span_length,
-        int(span_length.sum()), clipped_at_vertex, 11, ie_service)
+        int(span_length.sum()), clipped_at_vertex, call_host, call_ge, ie_service)
 
     v0 = np.cumsum(sent) - sent
     has = commands > 0
@@ -173,8 +177,10 @@ def test_batch_calls_lays_a_batch_out_as_numpys_searches_and_the_costs_ticks(dat
         want_host[0], want_ge[0] = first_host, 7
     assert heads[:, 1].tolist() == want_host.tolist() and heads[:, 2].tolist() == want_ge.tolist()
     assert clipped == bool(clipped_at_vertex.any())
-    assert ge_service.tolist() == ([] if clipped else [11] * n)
-    assert largest == max([0, *want_host.tolist(), *want_ge.tolist(), *ie_service.tolist()])
+    assert host_service.tolist() == np.repeat(call_host, sent).tolist()
+    assert ge_service.tolist() == ([] if clipped else np.repeat(call_ge, sent).tolist())
+    assert largest == max([0, *want_host.tolist(), *want_ge.tolist(), *call_host.tolist(), *call_ge.tolist(),
+                           *ie_service.tolist()])
 
 
 @settings(max_examples=200, deadline=None)
