@@ -158,9 +158,10 @@ class DrawChain:
         runs = [(0, raster.spans.n, snap.fragment)]
         if calls is not None:  # (Machine._takes: only on this path, the untextured single-sample one)
             ends, states = calls
-            # each span's call: the one whose vertices sent hold the vertex completing its triangle
-            call = np.searchsorted(np.asarray(ends, np.int64), tris.vertex[raster.spans.tri], side="right")
-            runs = fragment_path.state_runs(call, states)
+            # each call's first span: a span is its triangle's, a triangle the call's whose vertices sent hold
+            # the vertex completing it (both in order: one search a call, not one a span)
+            first_triangle = np.searchsorted(tris.vertex, [0, *ends[:-1]])
+            runs = fragment_path.state_runs(np.searchsorted(raster.spans.tri, first_triangle), raster.spans.n, states)
         return fragment_path.prepare_runs(raster.spans, raster.setup, self.config.raster, self.n_sp, runs,
                                           self.framebuffer, snap.draw_buffers, self.engine_counts), True
 

@@ -405,16 +405,20 @@ def prepare(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_process
 MAX_RUN_STATES = 127 // 3
 
 
-def state_runs(call: np.ndarray, states: list) -> list[tuple[int, int, image_engine.FragmentState]]:
-    """(first span, end span, state) for each run of consecutive spans whose calls (call: each span's
-    call, nondecreasing; states: each call's fragment state) have one fragment state (equal states
-    are one)."""
-    ids: dict = {}
-    state_id = np.array([ids.setdefault(state, len(ids)) for state in states], np.int64)
-    of_span = state_id[call]
-    cuts = (np.flatnonzero(of_span[1:] != of_span[:-1]) + 1).tolist()
-    by_id = list(ids)
-    return [(a, b, by_id[int(of_span[a])]) for a, b in zip([0, *cuts], [*cuts, len(call)])]
+def state_runs(first: np.ndarray, n: int, states: list) -> list[tuple[int, int, image_engine.FragmentState]]:
+    """(first span, end span, state) for each run of consecutive spans whose calls have one fragment
+    state (equal states are one): first, each call's first span (nondecreasing: a call's spans follow
+    the call before's), n the spans, states each call's fragment state."""
+    runs: list[tuple[int, int, image_engine.FragmentState]] = []
+    ends = [*first[1:].tolist(), n]
+    for a, b, state in zip(first.tolist(), ends, states):
+        if a == b:  # (a call without spans)
+            continue
+        if runs and (runs[-1][2] is state or runs[-1][2] == state):
+            runs[-1] = (runs[-1][0], b, runs[-1][2])
+        else:
+            runs.append((a, b, state))
+    return runs
 
 
 def prepare_runs(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_processors: int, runs: list,

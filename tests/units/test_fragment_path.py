@@ -414,3 +414,25 @@ def test_plain_kernel_runs_exactly_the_plain_states():
         cfg = RasterConfig(iter_rounding=rounding.value)
         assert plain_state(setup(X, Y, V, cfg, 3), plain, 1) == expected, rounding
 
+
+
+@settings(max_examples=200, deadline=None)
+@given(spans=st.lists(st.integers(0, 3), min_size=1, max_size=8), picks=st.lists(st.integers(0, 2), min_size=8,
+                                                                                   max_size=8))
+def test_state_runs_are_the_runs_of_each_spans_calls_state(spans, picks):
+    """fragment_path.state_runs from each call's first span: the runs of consecutive spans whose calls'
+    states are equal (equal but distinct states are one), each with that state, covering every span."""
+    made = [FragmentState(), FragmentState(depth_test=True), FragmentState()]  # the first and last equal
+    states = [made[p] for p in picks[:len(spans)]]
+    first = np.concatenate([[0], np.cumsum(spans)[:-1]]).astype(np.int64)
+    n = int(sum(spans))
+    of_span = [states[c] for c, k in enumerate(spans) for _ in range(k)]
+    want = []
+    for s, state in enumerate(of_span):
+        if want and want[-1][2] == state:
+            want[-1][1] = s + 1
+        else:
+            want.append([s, s + 1, state])
+    got = fragment_path.state_runs(first, n, states)
+    assert [(a, b) for a, b, _ in got] == [(a, b) for a, b, _ in want]
+    assert all(g[2] == w[2] for g, w in zip(got, want))
