@@ -112,11 +112,11 @@ class _Stage:
         self.thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.thread.start()
 
-    def submit(self, cmd: Command, job, states: int = 0) -> None:
-        """Queue work(cmd, job, states)."""
+    def submit(self, cmd: Command, job, before: StateChange | None = None) -> None:
+        """Queue work(cmd, job, before)."""
         if self.error is not None:
             raise self.error
-        self.queue.put((cmd, job, states))
+        self.queue.put((cmd, job, before))
 
     def sync(self) -> None:
         """Wait until every job submitted is done."""
@@ -183,22 +183,29 @@ class _BackEnd(_Stage):
         self.states, self.state_cmd = 0, None  # the state commands in a row not yet submitted, the last
         super().__init__(self._do, "archsim-back-end", then, fewer)
 
-    def submit(self, cmd: Command, job, states: int = 0) -> None:
-        # State commands in a row go on with the next command's job as their count, which the timing
-        # model consumes as one record before that job's: each has its cost in the timing model and no
+    def submit(self, cmd: Command, job, before: StateChange | None = None) -> None:
+        # State commands in a row go on as one record (their count) with the next command's job, which
+        # the timing model consumes before that job's: each has its cost in the timing model and no
         # other work, and a record's hand-off to two threads costs more than the model's rule (1,800 of
-        # them a run of Figure 11, and 200 hand-offs of their counts until these rode with the jobs)
+        # them a run of Figure 11, and 200 hand-offs of their records until these rode with the jobs)
         if type(job) is StateChange:
             self.states, self.state_cmd = self.states + 1, cmd
             return
-        super().submit(cmd, job, self.states)
+        super().submit(cmd, job, self._state_record())
+
+    def _state_record(self) -> StateChange | None:
+        """The state commands not yet submitted as one record (its line the last one's), or None."""
+        if not self.states:
+            return None
+        record = StateChange(commands=self.states, line=self.state_cmd.line)
         self.states = 0
+        return record
 
     def _states(self) -> None:
         """The state commands not yet submitted, as one record (after an error the stage drops it)."""
-        if self.states:
-            self.queue.put((self.state_cmd, StateChange(commands=self.states), 0))
-            self.states = 0
+        record = self._state_record()
+        if record is not None:
+            self.queue.put((self.state_cmd, record, None))
 
     @contextlib.contextmanager
     def _waited_for(self):
@@ -224,19 +231,19 @@ class _BackEnd(_Stage):
         with self._waited_for():
             return super().stop(cancel)
 
-    def _do(self, cmd: Command, job, states: int) -> None:
+    def _do(self, cmd: Command, job, before: StateChange | None) -> None:
         try:
             record = job if isinstance(job, Record) else job()
         except (ValueError, FloatingPointError) as e:
             raise self.refused(cmd, e) from None
         record.traffic, record.line = self.traffic.take(), cmd.line
-        self.hand_on(cmd, record, states)
+        self.hand_on(cmd, record, before)
 
-    def _time(self, cmd: Command, record: Record, states: int = 0) -> None:
-        """The record, after the count of state commands before its command (a StateChange)."""
+    def _time(self, cmd: Command, record: Record, before: StateChange | None = None) -> None:
+        """The record, after the state commands before its command (before: their record, or None)."""
         try:
-            if states:
-                self.timing.consume(StateChange(commands=states))
+            if before is not None:
+                self.timing.consume(before)
             self.timing.consume(record)
         except (ValueError, FloatingPointError) as e:  # the timing model refused the items (MAX_TICKS)
             raise TraceError(f"{self.where(cmd)}: {e}") from None

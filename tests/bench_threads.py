@@ -70,10 +70,10 @@ class Instruments:
                 with lock:
                     figures[f"cpu {stage.thread.name}"] += time.thread_time() - start
 
-        def timed_do(back, cmd, job, states):
+        def timed_do(back, cmd, job, before):
             wall, cpu = time.perf_counter(), time.thread_time()
             try:
-                do(back, cmd, job, states)
+                do(back, cmd, job, before)
             finally:
                 kind = JOB_KINDS.get(cmd.name, "draw calls")
                 cpu = time.thread_time() - cpu

@@ -112,8 +112,7 @@ class Ledger:
         self._memory_names = [(f"memory.{name}.bytes_moved", f"memory.{name}.bandwidth") for name in MEMORIES]
         self._all_units4 = np.tile(np.arange(U), 4)
         self.segments: list[Segment] = []
-        self._ends: list[int] = []  # the segments' ends
-        self._end_ticks = np.zeros(0, np.int64)  # the same as an array (_pieces')
+        self._end_ticks = np.zeros(0, np.int64)  # the segments' ends
         self.open = self._new()
 
     def in_cycles(self, u: int, ticks: int) -> int | float:
@@ -154,7 +153,7 @@ class Ledger:
         end: unit, gap start, end of the gap's idle part, start, finish, leave; idle is [gap start, its
         end), busy [start, finish), stalled [finish, leave)), which go to the segments they lie in."""
         self.open.acc += acc
-        if len(early) and self._ends:  # (most chunks: every tick in the open segment)
+        if len(early) and len(self._end_ticks):  # (else, as for most chunks, every tick is the open segment's)
             k0, pieces = _pieces(self._end_ticks, early, self.open.acc)
             for seg, piece in zip(self.segments[k0:], pieces):
                 seg.acc += piece
@@ -175,8 +174,7 @@ class Ledger:
         seg = self.open
         seg.kind, seg.line, seg.end = kind, line, max(end, self.last_end)
         self.segments.append(seg)
-        self._ends.append(seg.end)
-        self._end_ticks = np.array(self._ends, np.int64)
+        self._end_ticks = np.append(self._end_ticks, seg.end)
         self.open = self._new()
 
     # ------------------------------------------------------------------------------------- figures
