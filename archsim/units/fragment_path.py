@@ -475,22 +475,28 @@ def prepare_runs(spans: Spans, setup: Setup, cfg_raster: RasterConfig, n_span_pr
             if tables[place] is None or tables[place].shape[0] < n_groups:
                 tables[place] = np.zeros((n_groups, n_eng, 3), np.int64)
         clamps = 0
+        buffers: dict = {}  # per state's place: its kernel and the memories it works on (made at its first run)
         for (f0, f1, state, place, fixed, writes, plain), n_groups in zip(parts, split):
             outputs = (engine[f0:f1], result[f0:f1], tables[place])
-            targets = [framebuffer.colour[name] for name in draw_buffers] if writes else []
+            if place not in buffers:
+                targets = [framebuffer.colour[name] for name in draw_buffers] if writes else []
+                tested = image_engine.tested_buffers(state, framebuffer)
+                if plain:
+                    words = targets[0].view(np.uint32).reshape(targets[0].shape[:2])
+                    buffers[place] = (stencil_kernel if state.stencil_test else plain_kernel, (*tested, words))
+                else:  # (a dummy for a buffer not written)
+                    buffers[place] = (fragment_kernel, (*tested, *(targets + targets + [_NO_COLOUR] * 2)[:2]))
+            kernel, memories = buffers[place]
             if plain:
-                words = targets[0].view(np.uint32).reshape(targets[0].shape[:2])
-                clamps += _run_groups((*fixed, *image_engine.tested_buffers(state, framebuffer), words), n_groups,
-                                      outputs, stencil_kernel if state.stencil_test else plain_kernel)
+                clamps += _run_groups((*fixed, *memories), n_groups, outputs, kernel)
             else:
-                buffers = (targets + targets + [_NO_COLOUR] * 2)[:2]  # a dummy for a buffer not written
                 # (llvmpipe interpolation's float32 may overflow and make NaNs, as llvmpipe's does; the kernel
                 # saturates them. The plain-Python run must not raise on them; the fixed path has no floats.)
                 with jit.python_floats(all="ignore"):
-                    clamps += _run_groups((*fixed, *image_engine.tested_buffers(state, framebuffer), *buffers),
-                                          n_groups, outputs)
-            if place:
-                outputs[1][:] += np.int8(3 * place)  # (3 place + 2 <= 127: MAX_RUN_STATES)
+                    clamps += _run_groups((*fixed, *memories), n_groups, outputs, kernel)
+        if len(places) > 1:  # each fragment's code offset by 3 times its state's place, once for the batch
+            offset = np.repeat(np.array([3 * part[3] for part in parts], np.int8), [part[1] - part[0] for part in parts])
+            result += offset  # (3 place + 2 <= 127: MAX_RUN_STATES)
         fragments_per_sp, made = 0, []
         for state, table in zip(places, tables):  # (places: the states in their places' order)
             per_engine = table[0] if table.shape[0] == 1 else table.sum(axis=0)
