@@ -29,7 +29,7 @@ import numpy as np
 
 from archsim.core.jit import helper, kernel
 from archsim.timing.fast import FIRST, LAST, LINK_FIELDS, POSITION, check_size, edge_flags, link, solve, sweep
-from archsim.timing.network import Network, Timing, account
+from archsim.timing.network import AccountRows, Network, Timing, account
 
 
 @kernel
@@ -172,29 +172,17 @@ def _chunk_fallback(item_unit, service, parent, fifo_depth, period, latency, rea
 
 
 @dataclass
-class Step:
+class Step(AccountRows):
     """A chunk's timing as the pipeline keeps it (ChunkedTiming.step): per unit its items' busy and
     stalled ticks and their gaps' idle ticks, per group of items (step's groups) each unit's busy ticks
     and the largest leave up to the group's end (0 for none), and the items whose gaps begin before the
     tick `split`, one row each: unit, gap start, end of the gap's idle part, start, finish, leave (a
     view of the solver's workspace: valid until the next chunk)."""
 
-    acc: np.ndarray  # (3, U): busy, stalled, idle
+    acc: np.ndarray  # (3, U): busy, stalled, idle (AccountRows)
     group_busy: np.ndarray
     group_drain: np.ndarray
     early: np.ndarray
-
-    @property
-    def busy(self) -> np.ndarray:
-        return self.acc[0]
-
-    @property
-    def stalled(self) -> np.ndarray:
-        return self.acc[1]
-
-    @property
-    def idle(self) -> np.ndarray:
-        return self.acc[2]
 
 
 class ChunkedTiming:

@@ -172,6 +172,25 @@ def _check_ticks(name, values, count, per, least, what="", names=None):
                          f"tick{'' if least == 1 else 's'}, got {int(arr[i])}")
 
 
+class AccountRows:
+    """Per unit busy, stalled and idle ticks read as the rows 0, 1 and 2 of `acc` (3, U), the array a
+    chunk's accounts are kept in (account's acc): a chunk's step and a segment of the run."""
+
+    acc: np.ndarray
+
+    @property
+    def busy(self) -> np.ndarray:
+        return self.acc[0]
+
+    @property
+    def stalled(self) -> np.ndarray:
+        return self.acc[1]
+
+    @property
+    def idle(self) -> np.ndarray:
+        return self.acc[2]
+
+
 @dataclass
 class Timing:
     """A network's timing (the module docstring): per item its start, finish and leave tick, where the

@@ -19,6 +19,7 @@ import numpy as np
 
 from archsim.core.jit import helper, kernel
 from archsim.core.records import MEMORIES, Traffic
+from archsim.timing.network import AccountRows
 
 # A draw call's row in stats.json (each frame's "draw_calls"): its trace line, the ticks of the common
 # time base it added to the end of the work issued before it, the unit that was busiest with its items
@@ -27,28 +28,16 @@ DRAW_COLUMNS = ("line", "ticks", "busiest_unit", "busiest_busy_cycles")
 
 
 @dataclass
-class Segment:
+class Segment(AccountRows):
     kind: str  # "pass", "frame" (the rest of a frame after its passes) or "end" (after the last swap)
     line: int  # the trace line that ended it
-    acc: np.ndarray  # (3, units): the busy, stalled and idle ticks of each unit
+    acc: np.ndarray  # (3, units): the busy, stalled and idle ticks of each unit (AccountRows)
     end: int = 0  # model tick at which it ended
     accum: int = 0  # cycles the accumulation ops added to the run's end
     traffic: np.ndarray = field(default_factory=lambda: np.zeros((len(MEMORIES), 2), np.int64))
     # the draw calls' rows, a run of them a chunk: (their lines, the ticks each added, each one's busiest
     # unit and that unit's busy ticks: arrays), made into DRAW_COLUMNS' rows by the report
     draws: list = field(default_factory=list)
-
-    @property
-    def busy(self) -> np.ndarray:
-        return self.acc[0]
-
-    @property
-    def stalled(self) -> np.ndarray:
-        return self.acc[1]
-
-    @property
-    def idle(self) -> np.ndarray:
-        return self.acc[2]
 
 
 @helper
