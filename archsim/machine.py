@@ -183,7 +183,7 @@ class _BackEnd(_Stage):
         self.states, self.state_cmd = 0, None  # the state commands in a row not yet submitted, the last
         super().__init__(self._do, "archsim-back-end", then, fewer)
 
-    def submit(self, cmd: Command, job, before: StateChange | None = None) -> None:
+    def submit(self, cmd: Command, job) -> None:
         # State commands in a row go on as one record (their count) with the next command's job, which
         # the timing model consumes before that job's: each has its cost in the timing model and no
         # other work, and a record's hand-off to two threads costs more than the model's rule (1,800 of
