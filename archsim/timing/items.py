@@ -311,10 +311,10 @@ def batch_calls(sent, commands, first_host, first_ge, host_ticks, ge_ticks, tria
     each vertex's host ticks, its call's call_host (a lit call's vertex sends its normal too), and its
     geometry engine ticks, its call's call_ge (a lit call's vertex is lit), or none when a vertex
     completes a clipped triangle (clipped: their ticks are the caller's); and the largest of the
-    heads', the calls' and the image engines' ticks (ie_service), for the chunk's bound on the run's
-    time. triangle_vertex and span_triangle are
-    nondecreasing, so each call's first triangle, span and fragment are found by one walk (numpy's
-    searchsorted, left).
+    heads' and the image engines' ticks (ie_service), for the chunk's bound on the run's time (the
+    calls' own ticks are in the caller's bound already: PipelineTiming._draw_ticks' largest).
+    triangle_vertex and span_triangle are nondecreasing, so each call's first triangle, span and
+    fragment are found by one walk (numpy's searchsorted, left).
     Returns (heads, group_end, host_service, ge_service, clipped, largest)."""
     k = sent.shape[0]
     nh = 0
@@ -358,7 +358,6 @@ def batch_calls(sent, commands, first_host, first_ge, host_ticks, ge_ticks, tria
         host_service[v:v + sent[i]] = call_host[i]
         if not clipped:
             ge_service[v:v + sent[i]] = call_ge[i]
-        largest = max(largest, call_host[i], call_ge[i])
         v += sent[i]
     return heads, group_end, host_service, ge_service, clipped, largest
 

@@ -136,7 +136,7 @@ def test_batch_calls_lays_a_batch_out_as_numpys_searches_and_the_costs_ticks(dat
     with numpy's searchsorted and cumsums: each call's head (the pending commands before the first,
     commands[k] before call k, with the tables' ticks of that count) and end in the chunk, each
     vertex's host and geometry engine ticks (its call's; the latter none if a vertex clips), and the
-    largest of the heads', the calls' and the engines' ticks."""
+    largest of the heads' and the engines' ticks."""
     from archsim.timing.items import batch_calls
 
     sent = np.array(data.draw(st.lists(st.integers(0, 6), min_size=calls, max_size=calls)), np.int64)
@@ -179,8 +179,7 @@ def test_batch_calls_lays_a_batch_out_as_numpys_searches_and_the_costs_ticks(dat
     assert clipped == bool(clipped_at_vertex.any())
     assert host_service.tolist() == np.repeat(call_host, sent).tolist()
     assert ge_service.tolist() == ([] if clipped else np.repeat(call_ge, sent).tolist())
-    assert largest == max([0, *want_host.tolist(), *want_ge.tolist(), *call_host.tolist(), *call_ge.tolist(),
-                           *ie_service.tolist()])
+    assert largest == max([0, *want_host.tolist(), *want_ge.tolist(), *ie_service.tolist()])
 
 
 @settings(max_examples=200, deadline=None)
